@@ -1,0 +1,1 @@
+"""Location determination: minimal and n-point solvers, refinement and RANSAC/LD resection."""

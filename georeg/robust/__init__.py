@@ -1,0 +1,1 @@
+"""The RANSAC paradigm, model-agnostic: engine, samplers, trial-count theory, example models."""

@@ -1,0 +1,167 @@
+"""Rotations and attitude conventions (stated once here, tested in ``tests/test_rotation.py``).
+
+Frames
+------
+* Map frame: right-handed, x = easting, y = northing, z = up, metres.
+* Camera frame: x = image right, y = image down, z = along the optical axis (into the scene).
+* A rotation ``R`` of a :class:`georeg.Pose` maps map-frame vectors to camera-frame vectors:
+  ``x_cam = R @ (X - center)``.
+
+Attitude (heading, pitch, roll; degrees)
+----------------------------------------
+Attitude of the camera *body* frame (forward = image up, right = image right, down = optical
+axis) relative to local-level north-east-down built on the map grid (N = +y, E = +x, D = -z):
+``R_body<-NED = Rx(roll) @ Ry(pitch) @ Rz(heading)`` as *frame* (passive) rotations, the
+aerospace z-y-x order. A nadir photo with image-up pointing north is (0, 0, 0); heading grows
+clockwise seen from above; pitch > 0 tilts the optical axis toward image-up (forward); roll > 0
+tilts it toward image-left.
+
+Omega, phi, kappa (degrees)
+---------------------------
+The photogrammetric (PATB / Orthority) convention: the camera-to-world rotation of a camera
+with axes x right, y up, z backward is ``Rx(omega) @ Ry(phi) @ Rz(kappa)`` as *active*
+rotations; hence ``R_world->cam = diag(1, -1, -1) @ (Rx(omega) Ry(phi) Rz(kappa)).T``.
+A nadir photo with image-up north is again (0, 0, 0).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "rotation_from_hpr",
+    "hpr_from_rotation",
+    "rotation_from_opk",
+    "opk_from_rotation",
+    "hpr_from_opk",
+    "opk_from_hpr",
+    "rotvec_to_matrix",
+    "matrix_to_rotvec",
+    "skew",
+    "rotation_angle_deg",
+]
+
+# Map (E, N, U) vector -> local level (N, E, D) vector.
+_MAP_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+# Body (forward, right, down) vector -> camera (right, down, optical axis) vector.
+_BODY_TO_CAM = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+_FLIP_YZ = np.diag([1.0, -1.0, -1.0])
+
+
+def _active_x(a: float) -> NDArray[np.float64]:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _active_y(a: float) -> NDArray[np.float64]:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _active_z(a: float) -> NDArray[np.float64]:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rotation_from_hpr(heading: float, pitch: float, roll: float) -> NDArray[np.float64]:
+    """World->camera rotation (3, 3) from heading, pitch, roll in degrees (module conventions)."""
+    h, p, r = np.radians([heading, pitch, roll])
+    # A frame rotation by angle a is the transpose of the active rotation by a.
+    body_from_ned = _active_x(r).T @ _active_y(p).T @ _active_z(h).T
+    return _BODY_TO_CAM @ body_from_ned @ _MAP_TO_NED
+
+
+def hpr_from_rotation(R: ArrayLike) -> tuple[float, float, float]:
+    """Heading, pitch, roll in degrees of a world->camera rotation (3, 3).
+
+    Heading is returned in [0, 360), pitch in [-90, 90], roll in (-180, 180]. At pitch = +-90
+    (camera looking at the horizon straight ahead) heading and roll are not separable and the
+    whole rotation about the vertical is put into heading.
+    """
+    M = _BODY_TO_CAM.T @ np.asarray(R, dtype=float) @ _MAP_TO_NED.T
+    s_pitch = float(np.clip(-M[0, 2], -1.0, 1.0))
+    pitch = np.arcsin(s_pitch)
+    if abs(s_pitch) < 1.0 - 1e-12:
+        heading = np.arctan2(M[0, 1], M[0, 0])
+        roll = np.arctan2(M[1, 2], M[2, 2])
+    else:
+        roll = 0.0
+        heading = np.arctan2(-M[1, 0], M[1, 1])
+    return (
+        float(np.degrees(heading) % 360.0),
+        float(np.degrees(pitch)),
+        float(np.degrees(roll)),
+    )
+
+
+def rotation_from_opk(omega: float, phi: float, kappa: float) -> NDArray[np.float64]:
+    """World->camera rotation (3, 3) from photogrammetric omega, phi, kappa in degrees."""
+    o, p, k = np.radians([omega, phi, kappa])
+    cam_to_world = _active_x(o) @ _active_y(p) @ _active_z(k)
+    return _FLIP_YZ @ cam_to_world.T
+
+
+def opk_from_rotation(R: ArrayLike) -> tuple[float, float, float]:
+    """Omega, phi, kappa in degrees of a world->camera rotation (3, 3); phi in [-90, 90]."""
+    C = np.asarray(R, dtype=float).T @ _FLIP_YZ
+    s_phi = float(np.clip(C[0, 2], -1.0, 1.0))
+    phi = np.arcsin(s_phi)
+    if abs(s_phi) < 1.0 - 1e-12:
+        omega = np.arctan2(-C[1, 2], C[2, 2])
+        kappa = np.arctan2(-C[0, 1], C[0, 0])
+    else:
+        omega = 0.0
+        kappa = np.arctan2(C[1, 0], C[1, 1])
+    return float(np.degrees(omega)), float(np.degrees(phi)), float(np.degrees(kappa))
+
+
+def hpr_from_opk(omega: float, phi: float, kappa: float) -> tuple[float, float, float]:
+    """Convert omega, phi, kappa to heading, pitch, roll (all degrees)."""
+    return hpr_from_rotation(rotation_from_opk(omega, phi, kappa))
+
+
+def opk_from_hpr(heading: float, pitch: float, roll: float) -> tuple[float, float, float]:
+    """Convert heading, pitch, roll to omega, phi, kappa (all degrees)."""
+    return opk_from_rotation(rotation_from_hpr(heading, pitch, roll))
+
+
+def skew(v: ArrayLike) -> NDArray[np.float64]:
+    """Cross-product matrices: (..., 3) -> (..., 3, 3) with ``skew(a) @ b == cross(a, b)``."""
+    v = np.asarray(v, dtype=float)
+    z = np.zeros(v.shape[:-1])
+    return np.stack(
+        [
+            np.stack([z, -v[..., 2], v[..., 1]], axis=-1),
+            np.stack([v[..., 2], z, -v[..., 0]], axis=-1),
+            np.stack([-v[..., 1], v[..., 0], z], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def rotvec_to_matrix(rotvec: ArrayLike) -> NDArray[np.float64]:
+    """Rodrigues' formula, batched: rotation vectors (..., 3) in radians -> matrices (..., 3, 3)."""
+    w = np.asarray(rotvec, dtype=float)
+    theta = np.linalg.norm(w, axis=-1)[..., None, None]
+    K = skew(w)
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    eye = np.broadcast_to(np.eye(3), K.shape)
+    return eye + a * K + b * (K @ K)
+
+
+def matrix_to_rotvec(R: ArrayLike) -> NDArray[np.float64]:
+    """Inverse of :func:`rotvec_to_matrix` for a single rotation matrix (3, 3) -> (3,)."""
+    from scipy.spatial.transform import Rotation
+
+    return np.asarray(Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec())
+
+
+def rotation_angle_deg(R1: ArrayLike, R2: ArrayLike) -> float:
+    """Angle in degrees of the rotation ``R1 @ R2.T`` (the attitude difference)."""
+    D = np.asarray(R1, dtype=float) @ np.asarray(R2, dtype=float).T
+    c = (np.trace(D) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
