@@ -1,0 +1,1 @@
+"""CRS handling (pyproj) and georeferenced rasters (rasterio)."""
