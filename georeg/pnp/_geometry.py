@@ -3,8 +3,9 @@
 Pose perturbation (the one parametrisation used for refinement and covariances):
 ``R' = expm(skew(dtheta)) @ R`` and ``C' = C + dC``, parameters ordered
 ``(dC_x, dC_y, dC_z, dtheta_x, dtheta_y, dtheta_z)``: metres in the map frame, then radians
-about the *camera-frame* axes (left multiplication rotates after ``R``). Projections are in *ideal normalized* image coordinates
-(x/z, y/z, no distortion); multiply by the focal length for ideal pixels.
+about the *camera-frame* axes (left multiplication rotates after ``R``). Projections are in
+*ideal normalized* image coordinates (x/z, y/z, no distortion); multiply by the focal length for
+ideal pixels.
 """
 
 from __future__ import annotations
