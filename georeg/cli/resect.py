@@ -1,0 +1,123 @@
+"""``georeg resect``: RANSAC/LD on a list of correspondences (the paper's 6-tuples)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ..camera import Camera
+from ..formats import read_correspondences, resection_to_dict, write_json
+from ..pnp.resect import Resection, resect
+from . import handle_errors
+
+
+def format_summary(res: Resection, ids: list[str]) -> str:
+    """A readable summary of a resection (what the CLI prints)."""
+    c = res.pose.center
+    s = res.std
+    h, p, r = res.pose.heading_pitch_roll()
+    o, ph, k = res.pose.omega_phi_kappa()
+    out = [
+        f"camera centre   x = {c[0]:.3f} m  (sd {s['x']:.3f})",
+        f"                y = {c[1]:.3f} m  (sd {s['y']:.3f})",
+        f"                z = {c[2]:.3f} m  (sd {s['z']:.3f})",
+        f"attitude  heading = {h:9.4f} deg (sd {s['heading']:.4f})",
+        f"            pitch = {p:9.4f} deg (sd {s['pitch']:.4f})",
+        f"             roll = {r:9.4f} deg (sd {s['roll']:.4f})",
+        f"omega/phi/kappa   = {o:.4f}, {ph:.4f}, {k:.4f} deg",
+        f"consensus         = {res.n_inliers} of {res.inliers.size} landmarks, "
+        f"rmse {res.rmse_px:.3f} px, sigma0 {res.sigma0:.3f}",
+        f"triples tried     = {res.trials}, camera positions considered {res.positions_considered}",
+    ]
+    outl = [i for i, ok in zip(ids, res.inliers, strict=True) if not ok]
+    if outl:
+        shown = ", ".join(outl[:20]) + (" ..." if len(outl) > 20 else "")
+        out.append(f"gross errors      = {shown}")
+    for a in res.alternatives:
+        ac = a.pose.center
+        out.append(
+            f"AMBIGUITY: another pose explains {a.n_inliers} landmarks "
+            f"(fit cost x{a.cost_ratio:.2f}) at ({ac[0]:.1f}, {ac[1]:.1f}, {ac[2]:.1f})"
+        )
+    return "\n".join(out)
+
+
+@click.command("resect")
+@click.argument("correspondences", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--camera",
+    "camera_path",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Camera JSON (docs/formats.md).",
+)
+@click.option(
+    "--outlier-prob",
+    type=click.FloatRange(0.0, 1.0, max_open=True),
+    default=None,
+    help="Probability 1-w that a correspondence is a gross error (default: estimated).",
+)
+@click.option(
+    "--confidence",
+    type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
+    default=0.99,
+    show_default=True,
+    help="The paper's confidence number G (gates and trial count).",
+)
+@click.option(
+    "--sigma",
+    "sigma_px",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Image error in pixels where the CSV has no sigma column.",
+)
+@click.option(
+    "--min-consensus",
+    type=click.IntRange(6),
+    default=None,
+    help="The paper's threshold t: stop once a consensus this large is found.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the result JSON here.",
+)
+@click.option("--crs", default=None, help="CRS of the map coordinates (recorded in the JSON).")
+@handle_errors
+def resect_command(
+    correspondences: Path,
+    camera_path: Path,
+    outlier_prob: float | None,
+    confidence: float,
+    sigma_px: float,
+    min_consensus: int | None,
+    seed: int,
+    out_path: Path | None,
+    crs: str | None,
+) -> None:
+    """Locate the camera from CORRESPONDENCES (CSV: id,X,Y,Z,x,y[,sigma_px])."""
+    corr = read_correspondences(correspondences)
+    camera = Camera.from_json(camera_path)
+    sig = corr.sigma_px if corr.sigma_px is not None else np.full(len(corr.ids), sigma_px)
+    if sigma_px <= 0:
+        raise click.BadParameter("must be > 0", param_hint="--sigma")
+    res = resect(
+        corr.world,
+        corr.image,
+        camera,
+        sigma_px=sig,
+        outlier_prob=outlier_prob,
+        confidence=confidence,
+        min_consensus=min_consensus,
+        seed=seed,
+    )
+    click.echo(format_summary(res, corr.ids))
+    if out_path is not None:
+        write_json(out_path, resection_to_dict(res, corr.ids, crs=crs))
+        click.echo(f"wrote {out_path}")

@@ -1,0 +1,221 @@
+"""File formats at the edges: correspondence CSV, camera and result JSON.
+
+Schemas are documented in ``docs/formats.md``.
+
+Every writer goes through :func:`atomic_write` so that nothing already written is lost or left
+half-written when a run fails.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InputError
+from .pnp.resect import Resection
+
+__all__ = [
+    "Correspondences",
+    "read_correspondences",
+    "resection_to_dict",
+    "atomic_write",
+    "write_json",
+]
+
+
+@dataclass(frozen=True)
+class Correspondences:
+    """The paper's list of 6-tuples: landmark map coordinates, image position, expected error."""
+
+    ids: list[str]
+    world: NDArray[np.float64]  # (n, 3) metres
+    image: NDArray[np.float64]  # (n, 2) pixels
+    sigma_px: NDArray[np.float64] | None  # (n,) or None when the file has no sigma column
+
+
+_REQUIRED = ("id", "x", "y", "z", "u", "v")
+_ALIASES = {"X": "x", "Y": "y", "Z": "z", "x_px": "u", "y_px": "v", "col": "u", "row": "v"}
+
+
+def read_correspondences(path: str | Path) -> Correspondences:
+    """Read a correspondence CSV ``id,X,Y,Z,x,y[,sigma_px]`` with a header line.
+
+    Upper-case X, Y, Z are map coordinates (metres), lower-case x, y image pixels; the header
+    may also name the image columns ``u, v``. Errors name the file, line and field.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except OSError as e:
+        raise InputError(f"{p}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not a text CSV file") from None
+    rows = list(csv.reader(line for line in text.splitlines() if line.strip()))
+    if not rows:
+        raise InputError(f"{p}: empty file")
+    header = [h.strip() for h in rows[0]]
+    cols = _map_header(header, p)
+    ids: list[str] = []
+    vals: list[list[float]] = []
+    sig: list[float] = []
+    has_sigma = "sigma_px" in cols
+    for lineno, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise InputError(f"{p}, line {lineno}: expected {len(header)} fields, got {len(row)}")
+        rec: list[float] = []
+        for key in ("x", "y", "z", "u", "v") + (("sigma_px",) if has_sigma else ()):
+            raw = row[cols[key]].strip()
+            try:
+                v = float(raw)
+            except ValueError:
+                raise InputError(
+                    f"{p}, line {lineno}, field '{header[cols[key]]}': not a number: {raw!r}"
+                ) from None
+            if not math.isfinite(v):
+                raise InputError(
+                    f"{p}, line {lineno}, field '{header[cols[key]]}': not finite: {raw!r}"
+                )
+            if key == "sigma_px" and v <= 0:
+                raise InputError(
+                    f"{p}, line {lineno}, field '{header[cols[key]]}': must be > 0, got {raw}"
+                )
+            rec.append(v)
+        ident = row[cols["id"]].strip()
+        if not ident:
+            raise InputError(f"{p}, line {lineno}, field 'id': empty")
+        if ident in ids:
+            raise InputError(f"{p}, line {lineno}, field 'id': duplicate id {ident!r}")
+        ids.append(ident)
+        vals.append(rec[:5])
+        if has_sigma:
+            sig.append(rec[5])
+    if not ids:
+        raise InputError(f"{p}: no correspondences after the header")
+    a = np.asarray(vals, dtype=float)
+    return Correspondences(ids, a[:, :3], a[:, 3:5], np.asarray(sig) if has_sigma else None)
+
+
+def _map_header(header: list[str], p: Path) -> dict[str, int]:
+    cols: dict[str, int] = {}
+    for i, h in enumerate(header):
+        key = _ALIASES.get(h, h)
+        # The paper's own names: upper-case X, Y, Z for the map and lower-case x, y for pixels.
+        if h == "x" and "X" in header:
+            key = "u"
+        elif h == "y" and "Y" in header:
+            key = "v"
+        elif h.lower() in ("sigma", "sigma_px", "std_px"):
+            key = "sigma_px"
+        cols[key] = i
+    missing = [k for k in _REQUIRED if k not in cols]
+    if missing:
+        raise InputError(
+            f"{p}, line 1: header must name id,X,Y,Z,x,y[,sigma_px]; missing {missing}"
+        )
+    return cols
+
+
+def resection_to_dict(
+    res: Resection,
+    ids: list[str] | None = None,
+    *,
+    crs: str | None = None,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The result JSON of ``georeg resect`` (schema in ``docs/formats.md``)."""
+    h, pch, r = res.pose.heading_pitch_roll()
+    o, ph, k = res.pose.omega_phi_kappa()
+    n = res.inliers.size
+    ids = ids if ids is not None else [str(i) for i in range(n)]
+    out: dict[str, Any] = {
+        "crs": crs,
+        "center": dict(zip(("x", "y", "z"), map(float, res.pose.center), strict=True)),
+        "heading_deg": h,
+        "pitch_deg": pch,
+        "roll_deg": r,
+        "omega_deg": o,
+        "phi_deg": ph,
+        "kappa_deg": k,
+        "rotation_world_to_camera": res.pose.R.tolist(),
+        "std": res.std,
+        "covariance": res.covariance.tolist(),
+        "rmse_px": res.rmse_px,
+        "sigma0": res.sigma0,
+        "trials": res.trials,
+        "positions_considered": res.positions_considered,
+        "n_inliers": res.n_inliers,
+        "inliers": [i for i, ok in zip(ids, res.inliers, strict=True) if ok],
+        "outliers": [i for i, ok in zip(ids, res.inliers, strict=True) if not ok],
+        "residuals": [
+            {
+                "id": i,
+                "du_px": float(d[0]),
+                "dv_px": float(d[1]),
+                "mahalanobis": float(m),
+                "inlier": bool(ok),
+            }
+            for i, d, m, ok in zip(ids, res.residuals_px, res.mahalanobis, res.inliers, strict=True)
+        ],
+        "alternatives": [
+            {
+                "center": dict(zip(("x", "y", "z"), map(float, a.pose.center), strict=True)),
+                "heading_pitch_roll_deg": list(a.pose.heading_pitch_roll()),
+                "n_inliers": a.n_inliers,
+                "rmse_px": a.rmse_px,
+                "cost_ratio": a.cost_ratio,
+            }
+            for a in res.alternatives
+        ],
+    }
+    if extra:
+        out.update(extra)
+    return out
+
+
+@contextmanager
+def atomic_write(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path``; rename it over ``path`` only on success."""
+    p = Path(path)
+    if p.parent and not p.parent.exists():
+        raise InputError(f"{p}: directory {p.parent} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def write_json(path: str | Path, obj: Any) -> None:
+    """Write JSON atomically (NaN written as null)."""
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        if isinstance(v, np.generic):
+            return clean(v.item())
+        return v
+
+    with atomic_write(path) as fh:
+        json.dump(clean(obj), fh, indent=2)
+        fh.write("\n")

@@ -1,0 +1,431 @@
+"""Least-squares refinement of a pose on the reprojection error, with covariances.
+
+This is the "least-squares routine" of step (5) of the RANSAC/LD algorithm (Fischler & Bolles
+1980, Section IV.A) that makes the final determination of the CP location and attitude from the
+consensus set.
+
+Parametrisation (shared with :mod:`georeg.pnp._geometry`): ``C' = C + dC`` (metres, map frame)
+and ``R' = expm(skew(dtheta)) @ R`` (radians about the camera axes). :func:`refine` works in
+*pixels*: the residual of point i is ``(camera.pixels(project(X_i)) - uv_i) / sigma_i``, whose
+Jacobian is the normalized-coordinate Jacobian chained with the focal scaling and the Brown
+distortion Jacobian, so lens distortion is modelled exactly and ``sigma_px`` refers to the
+measured (distorted) pixels. World points are recentred on their centroid internally.
+
+Covariance: ``covariance_native = s^2 (J^T W J)^-1`` over (dC, dtheta) at the solution, with
+``W`` the weights 1/sigma^2 (times the robust-loss weights ``rho'`` when a robust loss is used),
+and ``s^2`` either ``sigma0^2`` (``variance="a-posteriori"``, the estimated variance of unit
+weight ``sum w r^2 / (2n - 6)``) or 1 (``variance="a-priori"``: the given ``sigma_px`` are taken
+as the true noise). ``covariance`` is the same over (x, y, z [m], heading, pitch, roll [deg]),
+propagated through the Jacobian of heading/pitch/roll with respect to dtheta (central
+differences on the rotation, step 1e-6 rad, exact to ~1e-12 relative).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+
+from ..camera import Camera, Pose
+from ..errors import DegenerateInputError, InputError
+from ..rotation import hpr_from_rotation, rotvec_to_matrix, skew
+from ._geometry import project_normalized, projection_jacobian
+from .dlt import validate_correspondences
+
+__all__ = ["RefineResult", "refine", "gauss_newton", "hpr_jacobian", "covariance_hpr"]
+
+_LOSSES = ("linear", "huber", "soft_l1", "cauchy")
+
+
+@dataclass(frozen=True)
+class RefineResult:
+    """Outcome of :func:`refine`.
+
+    Attributes
+    ----------
+    pose : Pose
+        Refined pose.
+    covariance : (6, 6) array
+        Over (x, y, z [m], heading, pitch, roll [deg]).
+    covariance_native : (6, 6) array
+        Over (dC_x, dC_y, dC_z [m], dtheta_x, dtheta_y, dtheta_z [rad], camera axes).
+    std : dict
+        Standard deviations ``x, y, z`` (m), ``heading, pitch, roll`` (deg), and ``sigma0``
+        (a-posteriori standard deviation of unit weight, dimensionless; ~1 when ``sigma_px``
+        is right).
+    rmse_px : float
+        sqrt(mean over points of |residual|^2), pixels (unweighted).
+    residuals_px : (n, 2) array
+        Predicted minus observed pixel coordinates.
+    iterations : int
+        Function evaluations used by the optimiser.
+    success : bool
+        The optimiser converged and all points are in front of the camera.
+    weights : (n, 2) array
+        Robust-loss weights rho' of each residual at the solution (all 1 for the linear loss;
+        scipy applies the loss to u and v residuals separately).
+    message : str
+    """
+
+    pose: Pose
+    covariance: NDArray[np.float64]
+    covariance_native: NDArray[np.float64]
+    std: dict[str, float]
+    rmse_px: float
+    residuals_px: NDArray[np.float64]
+    iterations: int
+    success: bool
+    weights: NDArray[np.float64] = field(repr=False)
+    message: str = ""
+
+
+def _expm_so3(w: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rodrigues' formula for a batch of rotation vectors (..., 3) -> (..., 3, 3), lean."""
+    t2 = np.sum(w * w, axis=-1)
+    t = np.sqrt(t2)
+    small = t2 < 1e-16
+    ts = np.where(small, 1.0, t)
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(ts) / ts)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / (ts * ts))
+    K = np.zeros(w.shape[:-1] + (3, 3))
+    K[..., 0, 1] = -w[..., 2]
+    K[..., 0, 2] = w[..., 1]
+    K[..., 1, 0] = w[..., 2]
+    K[..., 1, 2] = -w[..., 0]
+    K[..., 2, 0] = -w[..., 1]
+    K[..., 2, 1] = w[..., 0]
+    out = a[..., None, None] * K + b[..., None, None] * (K @ K)
+    out[..., 0, 0] += 1.0
+    out[..., 1, 1] += 1.0
+    out[..., 2, 2] += 1.0
+    return out
+
+
+def _residual_jacobian(
+    R: NDArray[np.float64], C: NDArray[np.float64], X: NDArray[np.float64], obs: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Residuals (..., m, 2) and Jacobian (..., m, 2, 6); the closed form of
+    :func:`georeg.pnp._geometry.projection_jacobian` with fewer temporaries (tested equal)."""
+    Xc = (X - C[..., None, :]) @ np.swapaxes(R, -1, -2)
+    z = Xc[..., 2]
+    iz = 1.0 / np.where(np.abs(z) < 1e-12, 1e-12, z)
+    x = Xc[..., 0] * iz
+    y = Xc[..., 1] * iz
+    J = np.empty(Xc.shape[:-1] + (2, 6))
+    R0, R1, R2 = R[..., None, 0, :], R[..., None, 1, :], R[..., None, 2, :]
+    J[..., 0, :3] = -iz[..., None] * (R0 - x[..., None] * R2)
+    J[..., 1, :3] = -iz[..., None] * (R1 - y[..., None] * R2)
+    xy = x * y
+    J[..., 0, 3] = -xy
+    J[..., 0, 4] = 1.0 + x * x
+    J[..., 0, 5] = -y
+    J[..., 1, 3] = -(1.0 + y * y)
+    J[..., 1, 4] = xy
+    J[..., 1, 5] = x
+    r = np.stack([x, y], axis=-1) - obs
+    return r, J
+
+
+def gauss_newton(
+    R: NDArray[np.float64],
+    C: NDArray[np.float64],
+    X: NDArray[np.float64],
+    xy_norm: NDArray[np.float64],
+    weights: NDArray[np.float64] | None = None,
+    iterations: int = 5,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Batched Gauss-Newton (with a Levenberg safeguard) on normalized reprojection error.
+
+    Minimises ``sum_i w_i |xy(R, C, X_i) - xy_norm_i|^2`` for every pose of a batch at once;
+    each iteration is a handful of numpy calls. A step that increases a pose's cost is rejected
+    and that pose's damping raised tenfold (accepted steps lower it), so it cannot diverge.
+    Points behind a camera are not treated specially (RANSAC hypotheses have them in front).
+
+    Parameters
+    ----------
+    R : (3, 3) or (b, 3, 3) array
+        Initial world->camera rotations.
+    C : (3,) or (b, 3) array
+        Initial centres, metres. Pass world points and centres *recentred* (e.g. on the
+        centroid of X) for full precision with UTM-sized coordinates.
+    X : (m, 3) or (b, m, 3) array
+        World points, metres.
+    xy_norm : (m, 2) or (b, m, 2) array
+        Observed ideal normalized image coordinates.
+    weights : (m,) or (b, m) array, optional
+        Weights of the squared residuals (1 if omitted), e.g. 0/1 inlier masks. With
+        ``weights = (f / sigma_px)^2`` the inverse of the returned normal matrix is the
+        a-priori covariance of (dC, dtheta).
+    iterations : int
+        Number of iterations (no early exit: fixed cost, as RANSAC local optimisation wants).
+
+    Returns
+    -------
+    R : (..., 3, 3) array
+    C : (..., 3) array
+    normal : (..., 6, 6) array
+        ``J^T W J`` at the returned pose, over (dC, dtheta) as in :mod:`georeg.pnp._geometry`.
+    """
+    R = np.asarray(R, dtype=float)
+    C = np.asarray(C, dtype=float)
+    X = np.asarray(X, dtype=float)
+    obs = np.asarray(xy_norm, dtype=float)
+    m = X.shape[-2]
+    w = np.ones(obs.shape[:-1]) if weights is None else np.asarray(weights, dtype=float)
+    batch = np.broadcast_shapes(R.shape[:-2], C.shape[:-1], X.shape[:-2], obs.shape[:-2])
+    w2 = np.repeat(w, 2, axis=-1)[..., None]  # (..., 2m, 1): the weight of u and v rows
+    lam = np.full(batch, 1e-6)
+    eye = np.eye(6)
+
+    def normal_eq(
+        R: NDArray[np.float64], C: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        r, J = _residual_jacobian(R, C, X, obs)
+        Jr = J.reshape(J.shape[:-3] + (2 * m, 6))
+        rr = r.reshape(r.shape[:-2] + (2 * m, 1))
+        JtW = np.swapaxes(Jr * w2, -1, -2)
+        return JtW @ Jr, (JtW @ rr)[..., 0], np.sum(w2 * rr * rr, axis=(-2, -1))
+
+    def cost_of(R: NDArray[np.float64], C: NDArray[np.float64]) -> NDArray[np.float64]:
+        Xc = (X - C[..., None, :]) @ np.swapaxes(R, -1, -2)
+        z = np.where(np.abs(Xc[..., 2]) < 1e-12, 1e-12, Xc[..., 2])
+        r = Xc[..., :2] / z[..., None] - obs
+        return np.sum(w * np.sum(r * r, axis=-1), axis=-1)
+
+    for _ in range(iterations):
+        N, g, cost = normal_eq(R, C)
+        diag = np.diagonal(N, axis1=-2, axis2=-1)
+        # Levenberg-Marquardt damping on the diagonal, plus a tiny ridge so that a singular
+        # normal matrix (degenerate sample) never makes the batched solve raise.
+        ridge = lam * 1.0 + 0.0
+        A = (
+            N
+            + (ridge[..., None] * diag + 1e-15 * diag.sum(-1, keepdims=True) + 1e-300)[..., None]
+            * eye
+        )
+        delta = -np.linalg.solve(A, g[..., None])[..., 0]
+        Cn = C + delta[..., :3]
+        Rn = _expm_so3(delta[..., 3:]) @ R
+        ok = cost_of(Rn, Cn) <= cost
+        R = np.where(ok[..., None, None], Rn, R)
+        C = np.where(ok[..., None], Cn, C)
+        lam = np.where(ok, np.maximum(lam * 0.1, 1e-12), lam * 10.0)
+    N, _, _ = normal_eq(R, C)
+    return R, C, N
+
+
+def _left_jacobian_so3(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+    """J_l with expm([theta + d]x) ~ expm([J_l d]x) expm([theta]x) to first order."""
+    t = float(np.linalg.norm(theta))
+    K = skew(theta)
+    if t < 1e-6:
+        return np.eye(3) + 0.5 * K + K @ K / 6.0
+    return np.eye(3) + (1.0 - np.cos(t)) / t**2 * K + (t - np.sin(t)) / t**3 * (K @ K)
+
+
+def hpr_jacobian(R: ArrayLike, step: float = 1e-6) -> NDArray[np.float64]:
+    """d (heading, pitch, roll) [deg] / d dtheta [rad] at R (3, 3), by central differences.
+
+    The perturbation is ``R' = expm(skew(dtheta)) @ R``; heading differences are wrapped to
+    (-180, 180]. Undefined at pitch = +-90 deg (gimbal lock).
+    """
+    R = np.asarray(R, dtype=float)
+    G = np.zeros((3, 3))
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = step
+        hp = np.array(hpr_from_rotation(rotvec_to_matrix(e) @ R))
+        hm = np.array(hpr_from_rotation(rotvec_to_matrix(-e) @ R))
+        d = hp - hm
+        d[0] = (d[0] + 180.0) % 360.0 - 180.0
+        d[2] = (d[2] + 180.0) % 360.0 - 180.0
+        G[:, k] = d / (2.0 * step)
+    return G
+
+
+def covariance_hpr(R: ArrayLike, cov_native: ArrayLike) -> NDArray[np.float64]:
+    """Covariance (6, 6) over (x, y, z [m], heading, pitch, roll [deg]) from one over
+    (dC [m], dtheta [rad]) at rotation R (3, 3), by first-order propagation with
+    :func:`hpr_jacobian`."""
+    T = np.zeros((6, 6))
+    T[:3, :3] = np.eye(3)
+    T[3:, 3:] = hpr_jacobian(R)
+    cov = np.asarray(cov_native, dtype=float)
+    return T @ cov @ T.T
+
+
+def _robust_weights(z: NDArray[np.float64], loss: str) -> NDArray[np.float64]:
+    """rho'(z) of scipy's losses, z = (r / f_scale)^2."""
+    if loss == "linear":
+        return np.ones_like(z)
+    if loss == "huber":
+        return np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1.0)))
+    if loss == "soft_l1":
+        return 1.0 / np.sqrt(1.0 + z)
+    if loss == "cauchy":
+        return 1.0 / (1.0 + z)
+    raise InputError(f"refine: unknown loss {loss!r}")
+
+
+def refine(
+    pose: Pose,
+    world_points: ArrayLike,
+    image_points: ArrayLike,
+    camera: Camera,
+    *,
+    sigma_px: float | ArrayLike = 1.0,
+    loss: Literal["linear", "huber", "soft_l1", "cauchy"] = "linear",
+    f_scale: float = 2.0,
+    max_iterations: int = 100,
+    variance: Literal["a-posteriori", "a-priori"] = "a-posteriori",
+) -> RefineResult:
+    """Refine a pose by (robust) Levenberg-Marquardt on the pixel reprojection error.
+
+    Parameters
+    ----------
+    pose : Pose
+        Initial pose (e.g. from :func:`georeg.pnp.npoint.pnp` or a RANSAC hypothesis); all
+        points must be in front of it.
+    world_points : (n, 3) array_like
+        Map coordinates, metres.
+    image_points : (n, 2) array_like
+        Measured pixel coordinates.
+    camera : Camera
+        Calibration, including distortion (modelled exactly).
+    sigma_px : float or (n,) array_like
+        Standard deviation of each image coordinate, pixels (isotropic per point).
+    loss : {"linear", "huber", "soft_l1", "cauchy"}
+        ``"linear"`` uses MINPACK LM (scipy ``method="lm"``); robust losses use ``"trf"``.
+    f_scale : float
+        Robust-loss soft threshold in units of the weighted residual, i.e. multiples of
+        ``sigma_px``.
+    max_iterations : int
+        Maximum number of function evaluations.
+    variance : {"a-posteriori", "a-priori"}
+        Scale the covariance by ``sigma0^2`` estimated from the residuals (needs n >= 4) or
+        trust ``sigma_px`` (scale 1).
+
+    Returns
+    -------
+    RefineResult
+
+    Raises
+    ------
+    InputError
+        Bad shapes, sigma, loss or variance.
+    DegenerateInputError
+        n < 3 (n < 4 for a-posteriori), NaN/inf, points behind the initial pose, or a
+        singular normal matrix at the solution (pose not determined by the points).
+    """
+    if loss not in _LOSSES:
+        raise InputError(f"refine: unknown loss {loss!r} (one of {', '.join(_LOSSES)})")
+    if variance not in ("a-posteriori", "a-priori"):
+        raise InputError(f"refine: variance must be 'a-posteriori' or 'a-priori', got {variance!r}")
+    if not (np.isfinite(f_scale) and f_scale > 0):
+        raise InputError(f"refine: f_scale must be positive, got {f_scale!r}")
+    min_n = 4 if variance == "a-posteriori" else 3
+    X, uv = validate_correspondences(world_points, image_points, min_n, "refine")
+    n = X.shape[0]
+    sig = np.broadcast_to(np.asarray(sigma_px, dtype=float), (n,)).copy()
+    if not np.all(np.isfinite(sig)) or np.any(sig <= 0):
+        raise InputError("refine: sigma_px must be positive and finite")
+
+    origin = X.mean(axis=0)
+    Xl = X - origin
+    R0 = np.asarray(pose.R)
+    C0 = np.asarray(pose.center) - origin
+    _, z0 = project_normalized(R0, C0, Xl)
+    if np.any(z0 <= 0):
+        raise DegenerateInputError(
+            f"refine: {int(np.count_nonzero(z0 <= 0))} point(s) are behind the initial pose"
+        )
+    fxy = np.array([camera.fx, camera.fy])
+    dist = camera.dist
+    inv_sig = 1.0 / sig
+
+    def pose_of(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return rotvec_to_matrix(p[3:]) @ R0, C0 + p[:3]
+
+    def pixel_jacobian(
+        R: NDArray[np.float64], C: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        xy, _, J = projection_jacobian(R, C, Xl)
+        if dist.is_zero:
+            Jp = J * fxy[None, :, None]
+        else:
+            # d pixels / d ideal normalized = diag(f) @ d distorted / d ideal.
+            D = dist._jacobian(xy)
+            Jp = fxy[None, :, None] * np.einsum("mab,mbk->mak", D, J)
+        return camera.pixels(xy), Jp
+
+    def fun(p: NDArray[np.float64]) -> NDArray[np.float64]:
+        R, C = pose_of(p)
+        xy, _ = project_normalized(R, C, Xl)
+        return ((camera.pixels(xy) - uv) * inv_sig[:, None]).ravel()
+
+    def jac(p: NDArray[np.float64]) -> NDArray[np.float64]:
+        R, C = pose_of(p)
+        _, Jp = pixel_jacobian(R, C)
+        Jp = Jp * inv_sig[:, None, None]
+        Jp = Jp.reshape(2 * n, 6).copy()
+        # Global parameters p = (dC, theta) about R0; the geometry Jacobian is for a
+        # perturbation about R(p), related by the SO(3) left Jacobian.
+        Jp[:, 3:] = Jp[:, 3:] @ _left_jacobian_so3(p[3:])
+        return Jp
+
+    kwargs: dict[str, Any] = {"x_scale": "jac", "max_nfev": max_iterations}
+    if loss == "linear":
+        method = "lm"
+    else:
+        method = "trf"
+        kwargs.update(loss=loss, f_scale=f_scale)
+    try:
+        sol = least_squares(fun, np.zeros(6), jac=jac, method=method, **kwargs)
+    except ValueError as e:  # e.g. lm with 2n < 6 residuals
+        raise DegenerateInputError(f"refine: {e}") from None
+
+    R, C = pose_of(sol.x)
+    # Re-orthonormalise (rotvec_to_matrix is orthonormal to rounding; keep Pose's check happy).
+    U, _, Vt = np.linalg.svd(R)
+    R = U @ Vt
+    uv_hat, Jp = pixel_jacobian(R, C)
+    _, z = project_normalized(R, C, Xl)
+    res_px = uv_hat - uv
+    rw = res_px * inv_sig[:, None]
+    # Per-residual robust weights (scipy applies the loss to each of the 2n residuals).
+    rho1 = _robust_weights((rw / f_scale) ** 2, loss)  # (n, 2)
+    Jw = Jp * inv_sig[:, None, None]
+    N = np.einsum("ma,mai,maj->ij", rho1, Jw, Jw)
+    dof = 2 * n - 6
+    sigma0 = float(np.sqrt(np.sum(rho1 * rw * rw) / dof)) if dof > 0 else float("nan")
+    try:
+        cov_unit = np.linalg.inv(N)
+        if not np.all(np.isfinite(cov_unit)) or np.linalg.cond(N) > 1e14:
+            raise np.linalg.LinAlgError
+    except np.linalg.LinAlgError:
+        raise DegenerateInputError(
+            "refine: the normal matrix is singular; the points do not determine the pose"
+        ) from None
+    scale = sigma0**2 if variance == "a-posteriori" else 1.0
+    cov_native = cov_unit * scale
+    cov = covariance_hpr(R, cov_native)
+    sd = np.sqrt(np.diag(cov))
+    std = dict(zip(("x", "y", "z", "heading", "pitch", "roll"), map(float, sd), strict=True))
+    std["sigma0"] = sigma0
+    in_front = bool(np.all(z > 0))
+    msg = str(sol.message) + ("" if in_front else "; some points are behind the camera")
+    return RefineResult(
+        pose=Pose(R, C + origin),
+        covariance=cov,
+        covariance_native=cov_native,
+        std=std,
+        rmse_px=float(np.sqrt(np.mean(np.sum(res_px**2, axis=1)))),
+        residuals_px=res_px,
+        iterations=int(sol.nfev),
+        success=bool(sol.success) and in_front,
+        weights=rho1,
+        message=msg,
+    )

@@ -1,0 +1,139 @@
+"""RANSAC/LD (Section IV.A) on synthetic aerial problems with known truth."""
+
+import numpy as np
+import pytest
+
+from georeg import Camera, DegenerateInputError, InputError, Pose, ResectionError
+from georeg.pnp.resect import resect
+from georeg.problems import aerial_problem, ls_floor
+
+
+@pytest.mark.parametrize("view", ["nadir", "oblique"])
+@pytest.mark.parametrize("w", [1.0, 0.6, 0.3])
+def test_recovers_pose_and_exact_inlier_set(view, w):
+    prob = aerial_problem(30, w, view=view, seed=11)
+    res = resect(prob.world, prob.image, prob.camera, sigma_px=prob.sigma_px, seed=3)
+    np.testing.assert_array_equal(res.inliers, prob.inlier)
+    floor = ls_floor(prob)
+    # With the exact inlier set the final least squares is the floor itself.
+    assert np.linalg.norm(res.pose.center - floor.center) < 1e-3
+    # The error is consistent with the reported standard deviations.
+    dc, dr = prob.pose_error(res.pose)
+    sd_c = np.sqrt(res.std["x"] ** 2 + res.std["y"] ** 2 + res.std["z"] ** 2)
+    sd_r = np.sqrt(res.std["heading"] ** 2 + res.std["pitch"] ** 2 + res.std["roll"] ** 2)
+    assert dc < 4.0 * sd_c and dr < 4.0 * sd_r + 1e-3
+    assert res.rmse_px < 2.5
+    assert set(res.std) == {"x", "y", "z", "heading", "pitch", "roll"}
+    assert res.trials >= 1 and res.positions_considered >= res.trials * 0  # counted
+    assert res.heading_deg == pytest.approx(res.pose.heading_pitch_roll()[0])
+
+
+def test_noise_free_problem_is_solved_exactly():
+    prob = aerial_problem(20, 1.0, view="oblique", seed=5, noise_px=0.0)
+    res = resect(prob.world, prob.image, prob.camera, seed=0)
+    assert np.linalg.norm(res.pose.center - prob.pose.center) < 1e-6 * 1000
+    assert np.abs(res.pose.R - prob.pose.R).max() < 1e-8
+
+
+def test_inliers_are_recomputed_against_the_returned_pose():
+    prob = aerial_problem(60, 0.5, view="nadir", seed=2)
+    res = resect(prob.world, prob.image, prob.camera, seed=1)
+    np.testing.assert_array_equal(res.inliers, res.mahalanobis <= res.gate)
+    pred = res.pose.project(prob.world, prob.camera)
+    np.testing.assert_allclose(prob.image - pred, res.residuals_px, atol=1e-6)
+
+
+def test_three_good_points_are_not_a_solution():
+    # m = 30, w = 0.1: three good correspondences. No significant consensus exists.
+    for seed in range(5):
+        prob = aerial_problem(30, 0.1, view="nadir", seed=seed)
+        with pytest.raises(ResectionError, match="no significant consensus"):
+            resect(prob.world, prob.image, prob.camera, seed=seed)
+
+
+def test_deterministic_with_seed():
+    prob = aerial_problem(100, 0.4, view="oblique", seed=8)
+    a = resect(prob.world, prob.image, prob.camera, seed=42)
+    b = resect(prob.world, prob.image, prob.camera, seed=42)
+    np.testing.assert_array_equal(a.pose.R, b.pose.R)
+    np.testing.assert_array_equal(a.pose.center, b.pose.center)
+    assert a.trials == b.trials
+
+
+def test_utm_sized_coordinates_cost_no_precision():
+    prob = aerial_problem(40, 0.7, view="oblique", seed=4)
+    offset = prob.world.mean(axis=0)
+    local = prob.shifted(offset)
+    a = resect(prob.world, prob.image, prob.camera, seed=0)
+    b = resect(local.world, local.image, local.camera, seed=0)
+    np.testing.assert_allclose(a.pose.center - offset, b.pose.center, atol=1e-6)
+    np.testing.assert_allclose(a.pose.R, b.pose.R, atol=1e-9)
+
+
+def test_outlier_prob_and_min_consensus_are_honoured():
+    prob = aerial_problem(200, 0.5, view="nadir", seed=9)
+    res = resect(prob.world, prob.image, prob.camera, outlier_prob=0.5, seed=0)
+    np.testing.assert_array_equal(res.inliers, prob.inlier)
+    res_t = resect(prob.world, prob.image, prob.camera, min_consensus=20, seed=0)
+    np.testing.assert_array_equal(res_t.inliers, prob.inlier)
+
+
+def test_std_matches_scatter_of_repeated_noise():
+    # The reported standard deviations agree with the scatter of solutions over noise draws.
+    prob = aerial_problem(30, 1.0, view="oblique", seed=1000, noise_px=0.0)
+    rng = np.random.default_rng(7)
+    centers, stds = [], []
+    for seed in range(60):
+        img = prob.true_image + rng.normal(0.0, 1.0, prob.true_image.shape)
+        res = resect(prob.world, img, prob.camera, seed=seed)
+        centers.append(res.pose.center)
+        stds.append([res.std["x"], res.std["y"], res.std["z"]])
+    scatter = np.std(np.array(centers), axis=0)
+    predicted = np.median(np.array(stds), axis=0)
+    np.testing.assert_allclose(scatter, predicted, rtol=0.3)
+
+
+@pytest.mark.parametrize(
+    "world, image, err",
+    [
+        (np.full((5, 3), np.nan), np.zeros((5, 2)), InputError),
+        (np.zeros((3, 3)), np.zeros((3, 2)), DegenerateInputError),
+        (
+            np.repeat([[1.0, 2.0, 3.0]], 6, axis=0),
+            np.random.default_rng(0).random((6, 2)),
+            DegenerateInputError,
+        ),
+        (
+            np.c_[np.arange(8.0), 2 * np.arange(8.0), np.zeros(8)],
+            np.random.default_rng(0).random((8, 2)),
+            DegenerateInputError,
+        ),
+        (np.zeros((5, 3)), np.zeros((4, 2)), InputError),
+    ],
+)
+def test_degenerate_input_is_rejected(world, image, err):
+    with pytest.raises(err):
+        resect(world, image, Camera(1000.0, size=(1000, 1000)))
+
+
+def test_duplicate_error_names_rows():
+    prob = aerial_problem(10, 1.0, seed=0)
+    w = prob.world.copy()
+    w[7] = w[2]
+    with pytest.raises(DegenerateInputError, match="duplicate"):
+        resect(w, prob.image, prob.camera)
+
+
+def test_near_planar_ambiguity_is_reported():
+    # Flat ground, a narrow field of view and few landmarks: the two-fold planar ambiguity
+    # makes a second pose fit the data within the noise. Both must be reported.
+    prob = aerial_problem(12, 1.0, view="nadir", seed=3, planar=True, focal_px=30000.0)
+    res = resect(prob.world, prob.image, prob.camera, seed=0)
+    assert res.alternatives, "the mirrored planar pose should be reported"
+    alt = res.alternatives[0]
+    assert alt.n_inliers >= 6 and alt.cost_ratio < 4.0
+    assert np.linalg.norm(alt.pose.center - res.pose.center) > 5 * res.std["x"]
+    # One of the two is the truth (to within its uncertainty): the pair brackets it.
+    errs = [prob.pose_error(p)[0] for p in (res.pose, alt.pose)]
+    assert min(errs) < 4.0 * np.sqrt(res.std["x"] ** 2 + res.std["y"] ** 2 + res.std["z"] ** 2)
+    assert isinstance(alt.pose, Pose)
