@@ -136,6 +136,7 @@ def gauss_newton(
     xy_norm: NDArray[np.float64],
     weights: NDArray[np.float64] | None = None,
     iterations: int = 5,
+    tol: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Batched Gauss-Newton (with a Levenberg safeguard) on normalized reprojection error.
 
@@ -160,7 +161,11 @@ def gauss_newton(
         ``weights = (f / sigma_px)^2`` the inverse of the returned normal matrix is the
         a-priori covariance of (dC, dtheta).
     iterations : int
-        Number of iterations (no early exit: fixed cost, as RANSAC local optimisation wants).
+        Largest number of iterations.
+    tol : float, optional
+        Stop early once every accepted step is below ``tol`` (metres for the centre, radians
+        for the rotation, after scaling the centre step by the inverse scene depth). None
+        (default): always run ``iterations`` steps.
 
     Returns
     -------
@@ -213,6 +218,14 @@ def gauss_newton(
         R = np.where(ok[..., None, None], Rn, R)
         C = np.where(ok[..., None], Cn, C)
         lam = np.where(ok, np.maximum(lam * 0.1, 1e-12), lam * 10.0)
+        if tol is not None:
+            depth = np.sqrt(np.mean(np.sum((X - C[..., None, :]) ** 2, axis=-1), axis=-1))
+            step = np.maximum(
+                np.abs(delta[..., :3]).max(axis=-1) / depth, np.abs(delta[..., 3:]).max(axis=-1)
+            )
+            # A tiny step, accepted or rejected by round-off, means the minimum is reached.
+            if np.all(step < tol):
+                break
     N, _, _ = normal_eq(R, C)
     return R, C, N
 

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import binom, chi2
+from scipy.stats import binom
 
 from ..camera import Camera, Pose
 from ..errors import DegenerateInputError, InputError, ResectionError
@@ -47,6 +47,9 @@ MIN_CONSENSUS = 6
 #: Largest model-induced standard deviation of a predicted image position admitted in a gate,
 #: in image sigmas (per axis); see :func:`_mahalanobis`.
 _CAP_SIGMAS = 5.0
+#: Gauss-Newton budget and convergence tolerance (relative step) of every least-squares fit.
+_GN_ITERATIONS = 20
+_GN_TOL = 1e-9
 #: Landmarks in the pre-test of each hypothesis (large problems only).
 _PREVIEW = 32
 
@@ -55,7 +58,8 @@ def gate_radius(confidence: float, m: int) -> float:
     """Mahalanobis gate radius such that all ``m`` good data fall inside with probability
     ``>= confidence`` (chi-square, 2 degrees of freedom, Bonferroni over the ``m``)."""
     alpha = (1.0 - confidence) / max(m, 1)
-    return float(np.sqrt(chi2.isf(alpha, df=2)))
+    # The chi-square survival function with 2 degrees of freedom is exp(-c / 2).
+    return math.sqrt(-2.0 * math.log(alpha))
 
 
 @dataclass(frozen=True)
@@ -207,7 +211,13 @@ class LocationModel:
             return None
         R0, C0, _ = _unpack(init)
         R, C, N = gauss_newton(
-            R0[0], C0[0], data.X[inliers], data.xy[inliers], 1.0 / data.var[inliers]
+            R0[0],
+            C0[0],
+            data.X[inliers],
+            data.xy[inliers],
+            1.0 / data.var[inliers],
+            iterations=_GN_ITERATIONS,
+            tol=_GN_TOL,
         )
         try:
             cov = np.linalg.inv(N)
@@ -418,7 +428,7 @@ def resect(
             f"({trials} triples, {considered} camera positions considered)"
         )
 
-    pose, inl, cov_native, N = _final_least_squares(data, result.params, gate)
+    pose, inl, cov_native = _final_least_squares(data, result.params, gate)
     k = int(inl.sum())
     if k < MIN_CONSENSUS:
         raise ResectionError(
@@ -451,7 +461,7 @@ def resect(
         key: float(np.sqrt(cov_hpr[i, i]))
         for i, key in enumerate(("x", "y", "z", "heading", "pitch", "roll"))
     }
-    alternatives = _alternatives(data, result, (R, C), cov_n, inl, ssr, origin, gate, f, seed)
+    alternatives = _alternatives(data, result, (R, C), cov_n, inl, ssr, origin, gate, f)
     return Resection(
         pose=final_pose,
         covariance=cov_hpr,
@@ -480,30 +490,34 @@ def _LD_distances(params: NDArray, data: _LDData, gate: float) -> NDArray[np.flo
 
 def _final_least_squares(
     data: _LDData, params: NDArray, gate: float, max_rounds: int = 10
-) -> tuple[tuple[NDArray, NDArray], NDArray[np.bool_], NDArray, NDArray]:
-    """Least squares on the consensus, extend it with every consistent datum, repeat.
+) -> tuple[tuple[NDArray, NDArray], NDArray[np.bool_], NDArray]:
+    """Least squares on the consensus, extended with every consistent datum, until stable.
 
-    The returned inlier set is recomputed against the returned pose.
+    ``params`` is the engine's result (already a least-squares fit of its consensus); the loop
+    ends when the consensus recomputed against the current least-squares pose is the set that
+    pose was fitted to, so the returned inlier set belongs to the returned pose.
     """
-    R, C, _ = _unpack(params)
-    R, C = R[0], C[0]
-    inl = _LD_distances(params, data, gate) <= gate
-    N = np.eye(6)
+    R, C, cov = _unpack(params)
+    R, C, cov = R[0], C[0], cov[0]
+    fitted: NDArray[np.bool_] | None = None
     for _ in range(max_rounds):
+        inl = _LD_distances(_pack(R[None], C[None], cov[None]), data, gate) <= gate
+        if fitted is not None and np.array_equal(inl, fitted):
+            break
         if inl.sum() < 4:
             break
-        R, C, N = gauss_newton(R, C, data.X[inl], data.xy[inl], 1.0 / data.var[inl])
+        R, C, N = gauss_newton(
+            R,
+            C,
+            data.X[inl],
+            data.xy[inl],
+            1.0 / data.var[inl],
+            iterations=_GN_ITERATIONS,
+            tol=_GN_TOL,
+        )
         cov = np.linalg.inv(N)
-        new = _LD_distances(_pack(R[None], C[None], cov[None]), data, gate) <= gate
-        if np.array_equal(new, inl):
-            break
-        inl = new
-    if inl.sum() >= 4:
-        # One more solve so that pose, covariance and inlier set belong together.
-        R, C, N = gauss_newton(R, C, data.X[inl], data.xy[inl], 1.0 / data.var[inl])
-    cov = np.linalg.inv(N)
-    inl = _LD_distances(_pack(R[None], C[None], cov[None]), data, gate) <= gate
-    return (R, C), inl, cov, N
+        fitted = inl
+    return (R, C), inl, cov
 
 
 def _chance_consensus(
@@ -573,13 +587,12 @@ def _alternatives(
     origin: NDArray,
     gate: float,
     f: float,
-    seed: int | None,
 ) -> list[Alternative]:
     """Distinct poses that explain the data nearly as well as the returned one.
 
-    Candidates are the engine's runners-up (hypotheses with a different consensus) and, for a
-    near-planar landmark set, both IPPE poses and every P3P solution of a few well-spread
-    triples of the final consensus: these find the two-fold planar ambiguity, where both poses
+    Candidates are the engine's runners-up (hypotheses with a different consensus, e.g. the
+    other P3P solutions of a winning triple) and, for a near-planar landmark set, both IPPE
+    poses of the final consensus: these find the two-fold planar ambiguity, where both poses
     explain the *same* consensus. All candidates are refined together (one batched
     Gauss-Newton) by least squares on the final consensus set.
     """
@@ -588,20 +601,13 @@ def _alternatives(
     Rs = [R[0] for R, _ in cands]
     Cs = [C[0] for _, C in cands]
     planar = _planar_candidates(data.X[inl], data.xy[inl])
-    if planar:
-        Rs += [R for R, _ in planar]
-        Cs += [C for _, C in planar]
-        idx = np.nonzero(inl)[0]
-        rng = np.random.default_rng(seed)
-        triples = np.stack([rng.choice(idx, 3, replace=False) for _ in range(4)])
-        Rt, Ct, valid = p3p_batch(data.X[triples], data.bearings[triples])
-        Rs += list(Rt[valid])
-        Cs += list(Ct[valid])
+    Rs += [R for R, _ in planar]
+    Cs += [C for _, C in planar]
     if not Rs:
         return []
     w_in = 1.0 / data.var[inl]
     Rb, Cb, Nb = gauss_newton(
-        np.stack(Rs), np.stack(Cs), data.X[inl], data.xy[inl], w_in, iterations=15
+        np.stack(Rs), np.stack(Cs), data.X[inl], data.xy[inl], w_in, iterations=30, tol=_GN_TOL
     )
     # Candidates are refined to convergence, so two poses are the same minimum when their
     # centres agree to a fraction of the returned pose's standard deviation (an ambiguity
