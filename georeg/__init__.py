@@ -7,6 +7,29 @@ and ``docs/conventions.md``.
 
 from .camera import Camera, Distortion, Pose
 from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
+from .pnp import (
+    Alternative,
+    RefineResult,
+    Resection,
+    dlt,
+    p3p,
+    p3p_batch,
+    p4p_planar,
+    pnp,
+    refine,
+    resect,
+)
+from .problems import LDProblem, aerial_problem, ls_floor
+from .robust import (
+    Circle2D,
+    Line2D,
+    RansacModel,
+    RansacResult,
+    expected_trials,
+    ransac,
+    trials_for_confidence,
+    trials_sd,
+)
 from .rotation import (
     hpr_from_opk,
     hpr_from_rotation,
@@ -26,6 +49,27 @@ __all__ = [
     "InputError",
     "DegenerateInputError",
     "ResectionError",
+    "ransac",
+    "RansacModel",
+    "RansacResult",
+    "Line2D",
+    "Circle2D",
+    "expected_trials",
+    "trials_sd",
+    "trials_for_confidence",
+    "p3p",
+    "p3p_batch",
+    "p4p_planar",
+    "dlt",
+    "pnp",
+    "refine",
+    "RefineResult",
+    "resect",
+    "Resection",
+    "Alternative",
+    "aerial_problem",
+    "LDProblem",
+    "ls_floor",
     "rotation_from_hpr",
     "hpr_from_rotation",
     "rotation_from_opk",

@@ -219,3 +219,71 @@ def write_json(path: str | Path, obj: Any) -> None:
     with atomic_write(path) as fh:
         json.dump(clean(obj), fh, indent=2)
         fh.write("\n")
+
+
+def georeg_result_to_dict(result: Any) -> dict[str, Any]:
+    """The RESULT.json of ``georeg solve`` (schema in ``docs/formats.md``)."""
+    from .geo.crs import crs_to_dict, transform_points
+    from .rotation import opk_from_hpr
+
+    res = result.resection
+    ids = [m.landmark_id for m in result.matches if m.ok]
+    base = resection_to_dict(res, ids)
+    o, p, k = opk_from_hpr(result.heading_deg, result.pitch_deg, result.roll_deg)
+    by_id = dict(zip(ids, range(len(ids)), strict=True))
+    records: list[dict[str, Any]] = []
+    same = result.crs.equals(result.working_crs)
+    for m in result.matches:
+        X = np.asarray(m.xyz, dtype=float)
+        if not same:
+            xo, yo = transform_points(result.working_crs, result.crs, [X[0]], [X[1]])
+            X = np.array([xo[0], yo[0], X[2]])
+        rec: dict[str, Any] = {
+            "id": m.landmark_id,
+            "x": float(X[0]),
+            "y": float(X[1]),
+            "z": float(X[2]),
+            "u_px": float(m.uv[0]),
+            "v_px": float(m.uv[1]),
+            "score": float(m.score),
+            "peak_ratio": float(m.ratio),
+            "sigma_px": float(m.sigma_px),
+            "matched": bool(m.ok),
+        }
+        if m.ok:
+            i = by_id[m.landmark_id]
+            rec["inlier"] = bool(res.inliers[i])
+            rec["residual_px"] = float(np.hypot(*res.residuals_px[i]))
+            if not res.inliers[i]:
+                rec["reason"] = f"gross error: Mahalanobis distance {res.mahalanobis[i]:.1f}"
+        else:
+            rec["inlier"] = False
+            rec["reason"] = m.reason
+        records.append(rec)
+    for ident, reason in result.dropped:
+        records.append({"id": ident, "matched": False, "inlier": False, "reason": reason})
+    return {
+        "crs": crs_to_dict(result.crs),
+        "center": dict(zip(("x", "y", "z"), map(float, result.center), strict=True)),
+        "vertical_datum": result.vertical_datum,
+        "heading_deg": result.heading_deg,
+        "pitch_deg": result.pitch_deg,
+        "roll_deg": result.roll_deg,
+        "true_heading_deg": result.true_heading_deg,
+        "omega_deg": o,
+        "phi_deg": p,
+        "kappa_deg": k,
+        "std": base["std"],
+        "rmse_px": base["rmse_px"],
+        "sigma0": base["sigma0"],
+        "trials": base["trials"],
+        "positions_considered": base["positions_considered"],
+        "n_landmarks": len(result.landmarks),
+        "n_matched": len(ids),
+        "n_inliers": base["n_inliers"],
+        "iterations": result.iterations,
+        "history": result.history,
+        "working_crs": crs_to_dict(result.working_crs),
+        "alternatives": base["alternatives"],
+        "landmarks": records,
+    }

@@ -3,18 +3,48 @@
 Pixel convention: row/column (0, 0) is the *centre* of the top-left pixel, so the map position
 of pixel centre (row, col) is ``transform * (col + 0.5, row + 0.5)`` with rasterio's
 corner-based affine ``transform``.
+
+File I/O (rasterio) lives at the edge: :func:`read_ortho`, :func:`read_dem` (optionally
+reprojected bilinearly into another CRS with ``rasterio.warp``) and :func:`write_geotiff`
+(atomic). :func:`ray_dem_intersection` is the vectorized ray caster used by the synthesizer and
+by landmark visibility tests.
 """
 
 from __future__ import annotations
 
+import math
+import os
+import tempfile
+import warnings
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
+import cv2
 import numpy as np
+import rasterio
+import rasterio.warp
+import rasterio.windows
 from affine import Affine
 from numpy.typing import ArrayLike, NDArray
 from pyproj import CRS
+from rasterio.enums import ColorInterp, Resampling
+from rasterio.errors import NotGeoreferencedWarning, RasterioError, RasterioIOError
 
-__all__ = ["Raster"]
+from ..errors import InputError
+from .crs import parse_crs
+
+__all__ = [
+    "Raster",
+    "read_ortho",
+    "read_dem",
+    "write_geotiff",
+    "ray_dem_intersection",
+    "ray_dem_distance",
+    "remap_bilinear",
+]
 
 
 @dataclass
@@ -33,6 +63,9 @@ class Raster:
         Coordinate reference system of the map coordinates.
     path : str, optional
         The file it came from (for error messages).
+    bands : (b, h, w) float32 array, optional
+        The colour bands (R, G, B) behind ``data`` when the source had them (orthophotos read
+        by :func:`read_ortho`); same grid and mask as ``data``.
     """
 
     data: NDArray[np.float32]
@@ -40,6 +73,7 @@ class Raster:
     transform: Affine
     crs: CRS
     path: str | None = None
+    bands: NDArray[np.float32] | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -54,7 +88,10 @@ class Raster:
     def bounds(self) -> tuple[float, float, float, float]:
         """(left, bottom, right, top) of the raster's outer edges in map units."""
         h, w = self.shape
-        xs, ys = zip(*(self.transform * (c, r) for c, r in ((0, 0), (w, 0), (0, h), (w, h))))
+        t = self.transform
+        corners = ((0, 0), (w, 0), (0, h), (w, h))
+        xs = [t.a * c + t.b * r + t.c for c, r in corners]
+        ys = [t.d * c + t.e * r + t.f for c, r in corners]
         return (min(xs), min(ys), max(xs), max(ys))
 
     def map_to_pixel(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], ...]:
@@ -108,3 +145,679 @@ class Raster:
             + d[r1c, c1c] * fr * fc
         )
         return np.where(ok, val, np.nan), ok
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading
+# ---------------------------------------------------------------------------------------------
+_GEOTIFF_DRIVERS = {"GTiff", "COG"}
+Bounds = tuple[float, float, float, float]
+
+
+def _open(path: str | Path) -> Any:
+    p = str(path)
+    if not os.path.exists(p):
+        raise InputError(f"{p}: file not found")
+    try:
+        with warnings.catch_warnings():
+            # A plain image opens with a warning; we report "not a GeoTIFF" ourselves.
+            warnings.simplefilter("ignore", NotGeoreferencedWarning)
+            ds = rasterio.open(p)
+    except RasterioIOError as e:
+        raise InputError(f"{p}: not a readable GeoTIFF ({e})") from None
+    if ds.driver not in _GEOTIFF_DRIVERS:
+        ds.close()
+        raise InputError(f"{p}: not a GeoTIFF (GDAL driver {ds.driver})")
+    if ds.crs is None:
+        ds.close()
+        raise InputError(f"{p}: the GeoTIFF has no coordinate reference system")
+    if ds.transform.is_identity:
+        ds.close()
+        raise InputError(f"{p}: the GeoTIFF has no georeferencing (identity geotransform)")
+    return ds
+
+
+def _target_grid(
+    ds: Any,
+    dst_crs: CRS,
+    resolution: float | tuple[float, float] | None,
+    bounds: Bounds | None,
+) -> tuple[Affine, int, int]:
+    """Destination (transform, width, height) for warping ``ds`` into ``dst_crs``."""
+    rdst = rasterio.crs.CRS.from_wkt(dst_crs.to_wkt())
+    res: tuple[float, float] | None = None
+    if resolution is not None:
+        r = np.atleast_1d(np.asarray(resolution, dtype=float)).ravel()
+        if r.size == 1:
+            r = np.repeat(r, 2)
+        if r.size != 2 or not np.all(np.isfinite(r)) or np.any(r <= 0):
+            raise InputError(f"resolution must be one or two positive numbers, got {resolution!r}")
+        res = (float(r[0]), float(r[1]))
+    if bounds is None:
+        kw: dict[str, Any] = {} if res is None else {"resolution": res}
+        tr, w, h = rasterio.warp.calculate_default_transform(
+            ds.crs, rdst, ds.width, ds.height, *ds.bounds, **kw
+        )
+        return tr, int(w), int(h)
+    left, bottom, right, top = (float(b) for b in bounds)
+    if not (right > left and top > bottom):
+        raise InputError(f"bounds must be (left, bottom, right, top), got {bounds!r}")
+    if res is None:
+        tr0, _, _ = rasterio.warp.calculate_default_transform(
+            ds.crs, rdst, ds.width, ds.height, *ds.bounds
+        )
+        res = (abs(tr0.a), abs(tr0.e))
+    w = max(1, math.ceil((right - left) / res[0] - 1e-9))
+    h = max(1, math.ceil((top - bottom) / res[1] - 1e-9))
+    return Affine(res[0], 0.0, left, 0.0, -res[1], top), w, h
+
+
+def _source_window(ds: Any, dst_crs: CRS, tr: Affine, w: int, h: int) -> Any:
+    """The part of ``ds`` needed to fill the destination grid (with a margin for the kernel)."""
+    rdst = rasterio.crs.CRS.from_wkt(dst_crs.to_wkt())
+    left, top = tr.c, tr.f
+    right, bottom = tr.c + tr.a * w + tr.b * h, tr.f + tr.d * w + tr.e * h
+    try:
+        sb = rasterio.warp.transform_bounds(
+            rdst,
+            ds.crs,
+            min(left, right),
+            min(top, bottom),
+            max(left, right),
+            max(top, bottom),
+            densify_pts=21,
+        )
+    except RasterioError as e:
+        raise InputError(f"{ds.name}: cannot transform the requested bounds ({e})") from None
+    win = rasterio.windows.from_bounds(*sb, transform=ds.transform)
+    # Pad by a few source pixels so the bilinear (or downsampling) kernel sees its neighbours.
+    pad = 3 + int(max(abs(tr.a), abs(tr.e)) / min(ds.res) * 2)
+    col0 = max(0, math.floor(win.col_off) - pad)
+    row0 = max(0, math.floor(win.row_off) - pad)
+    col1 = min(ds.width, math.ceil(win.col_off + win.width) + pad)
+    row1 = min(ds.height, math.ceil(win.row_off + win.height) + pad)
+    if col1 <= col0 or row1 <= row0:
+        raise InputError(f"{ds.name}: the requested bounds do not overlap the raster")
+    return rasterio.windows.Window(col0, row0, col1 - col0, row1 - row0)
+
+
+def _read_bands(
+    path: str | Path,
+    band_sel: Any,
+    dst_crs: Any,
+    resolution: float | tuple[float, float] | None,
+    bounds: Bounds | None,
+    nodata: float | None,
+) -> tuple[NDArray[np.float32], Affine, CRS, int]:
+    """Read bands as float32 (b, h, w) with NaN where invalid, optionally warped.
+
+    ``band_sel(ds) -> (band indexes, alpha band index or None)``.
+    """
+    with _open(path) as ds:
+        bands, alpha = band_sel(ds)
+        src_crs = parse_crs(ds.crs.to_wkt())
+        dcrs = src_crs if dst_crs is None else parse_crs(dst_crs)
+        same = dcrs == src_crs
+        north_up = ds.transform.b == 0 and ds.transform.d == 0
+        try:
+            if same and resolution is None and north_up:
+                # No resampling: read the pixels (a window when bounds are given).
+                if bounds is None:
+                    win = rasterio.windows.Window(0, 0, ds.width, ds.height)
+                else:
+                    fw = rasterio.windows.from_bounds(*bounds, transform=ds.transform)
+                    c0 = max(0, math.floor(fw.col_off + 1e-6))
+                    r0 = max(0, math.floor(fw.row_off + 1e-6))
+                    c1 = min(ds.width, math.ceil(fw.col_off + fw.width - 1e-6))
+                    r1 = min(ds.height, math.ceil(fw.row_off + fw.height - 1e-6))
+                    if c1 <= c0 or r1 <= r0:
+                        raise InputError(f"{path}: the requested bounds do not overlap the raster")
+                    win = rasterio.windows.Window(c0, r0, c1 - c0, r1 - r0)
+                arr, mask = _read_window(ds, bands, alpha, win, nodata)
+                tr = ds.window_transform(win)
+                arr[:, ~mask] = np.nan
+                return arr, tr, dcrs, ds.count
+            tr, w, h = _target_grid(ds, dcrs, resolution, bounds)
+            win = _source_window(ds, dcrs, tr, w, h)
+            arr, mask = _read_window(ds, bands, alpha, win, nodata)
+            arr[:, ~mask] = np.nan
+            out = np.full((arr.shape[0], h, w), np.nan, dtype=np.float32)
+            rasterio.warp.reproject(
+                arr,
+                out,
+                src_transform=ds.window_transform(win),
+                src_crs=ds.crs,
+                src_nodata=np.nan,
+                dst_transform=tr,
+                dst_crs=rasterio.crs.CRS.from_wkt(dcrs.to_wkt()),
+                dst_nodata=np.nan,
+                resampling=Resampling.bilinear,
+            )
+            return out, tr, dcrs, ds.count
+        except RasterioError as e:
+            raise InputError(f"{path}: cannot read/reproject raster ({e})") from None
+
+
+def _read_window(
+    ds: Any, bands: Sequence[int], alpha: int | None, win: Any, nodata: float | None
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    arr = ds.read(list(bands), window=win, out_dtype=np.float32)
+    # GDAL's mask already merges the nodata value, an internal/external mask and a tagged alpha.
+    mask = np.ones(arr.shape[1:], dtype=bool)
+    for b in bands:
+        mask &= ds.read_masks(b, window=win) > 0
+    if alpha is not None:
+        mask &= ds.read(alpha, window=win) > 0
+    if nodata is not None:
+        mask &= ~(arr == np.float32(nodata)).any(axis=0)
+    mask &= np.isfinite(arr).all(axis=0)
+    return arr, mask
+
+
+def _ortho_bands(ds: Any) -> tuple[list[int], int | None]:
+    ci = list(ds.colorinterp)
+    alpha = None
+    for i, c in enumerate(ci):
+        if c == ColorInterp.alpha:
+            alpha = i + 1
+    if ds.count in (2, 4) and alpha is None:
+        alpha = ds.count  # grey + alpha or RGBA without the alpha tag
+    colour = [i + 1 for i in range(ds.count) if i + 1 != alpha]
+    if len(colour) == 0:
+        raise InputError(f"{ds.name}: no image band besides alpha")
+    if len(colour) >= 3:
+        return colour[:3], alpha
+    return colour[:1], alpha
+
+
+def read_ortho(
+    path: str | Path,
+    dst_crs: Any = None,
+    resolution: float | tuple[float, float] | None = None,
+    bounds: Bounds | None = None,
+    nodata: float | None = None,
+) -> Raster:
+    """Read an orthophoto GeoTIFF as a grey float32 raster (optionally reprojected).
+
+    Parameters
+    ----------
+    path : str or Path
+        GeoTIFF with 1 (grey), 2 (grey + alpha), 3 (RGB) or 4 (RGB + alpha) bands, 8- or
+        16-bit or float. Nodata values, internal masks and alpha are honoured (the last band
+        of a 2- or 4-band file is alpha even without the alpha colour tag).
+    dst_crs : CRS-like, optional
+        Reproject (bilinear, ``rasterio.warp``) into this CRS.
+    resolution : float or (float, float), optional
+        Output pixel size in ``dst_crs`` units (default: GDAL's suggestion).
+    bounds : (left, bottom, right, top), optional
+        Output extent in ``dst_crs`` (or the file's CRS); only the needed part is read.
+    nodata : float, optional
+        Treat this value as nodata in addition to the file's own nodata.
+
+    Returns
+    -------
+    Raster
+        ``data`` = mean of R, G, B (or the single band) in the file's digital numbers,
+        ``valid`` = all bands valid, ``bands`` = the (3, h, w) colour bands when RGB.
+    """
+    arr, tr, crs, _ = _read_bands(path, _ortho_bands, dst_crs, resolution, bounds, nodata)
+    valid = np.asarray(np.isfinite(arr).all(axis=0), dtype=bool)
+    if not valid.any():
+        raise InputError(f"{path}: no valid pixels (all nodata/masked) in the requested area")
+    grey = arr.mean(axis=0, dtype=np.float32) if arr.shape[0] > 1 else arr[0]
+    grey = np.where(valid, grey, np.float32(0)).astype(np.float32)
+    colour = None
+    if arr.shape[0] == 3:
+        colour = np.where(valid[None], arr, np.float32(0)).astype(np.float32)
+    return Raster(grey, valid, tr, crs, str(path), colour)
+
+
+def read_dem(
+    path: str | Path,
+    dst_crs: Any = None,
+    resolution: float | tuple[float, float] | None = None,
+    bounds: Bounds | None = None,
+    nodata: float | None = None,
+) -> Raster:
+    """Read a DEM GeoTIFF (band 1, heights in metres) as float32, optionally reprojected.
+
+    Parameters are as in :func:`read_ortho`; ``nodata`` overrides/extends the file's nodata
+    (e.g. ``nodata=0`` for SRTM tiles whose border fill of 0 carries no nodata tag). Nodata
+    propagates into ``valid`` through the bilinear reprojection.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, not a GeoTIFF, no CRS, or no valid height.
+    """
+
+    def sel(ds: Any) -> tuple[list[int], int | None]:
+        return [1], None
+
+    arr, tr, crs, _ = _read_bands(path, sel, dst_crs, resolution, bounds, nodata)
+    z = arr[0]
+    valid = np.isfinite(z)
+    if not valid.any():
+        raise InputError(f"{path}: the DEM has only nodata in the requested area")
+    return Raster(z.astype(np.float32), valid, tr, crs, str(path))
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+# ---------------------------------------------------------------------------------------------
+def write_geotiff(
+    path: str | Path,
+    data: ArrayLike,
+    transform: Affine,
+    crs: Any,
+    nodata: float | None = None,
+    *,
+    compress: str = "deflate",
+    predictor: int | None = None,
+    tiled: bool = True,
+    photometric: str | None = None,
+    jpeg_quality: int | None = None,
+    colorinterp: Sequence[str] | None = None,
+) -> Path:
+    """Write a GeoTIFF atomically (a temporary file in the same directory, then ``os.replace``).
+
+    Parameters
+    ----------
+    path : output file
+    data : (h, w) or (bands, h, w) array
+        Any numeric dtype rasterio supports (uint8, uint16, int16, float32, ...).
+    transform : affine.Affine
+        Corner-based pixel -> map transform.
+    crs : CRS-like
+    nodata : float, optional
+    compress : "deflate" (default), "lzw", "jpeg", "none"
+    predictor : int, optional
+        Default 2 (horizontal differencing) for integers, 3 (floating point) for floats.
+    photometric : e.g. "YCBCR" with ``compress="jpeg"`` for compact RGB orthophotos.
+    colorinterp : e.g. ("red", "green", "blue", "alpha").
+    """
+    arr = np.asarray(data)
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3 or arr.shape[0] < 1 or min(arr.shape[1:]) < 1:
+        raise InputError(f"write_geotiff: data must be (h, w) or (bands, h, w), got {arr.shape}")
+    p = Path(path)
+    c = parse_crs(crs)
+    profile: dict[str, Any] = {
+        "driver": "GTiff",
+        "width": arr.shape[2],
+        "height": arr.shape[1],
+        "count": arr.shape[0],
+        "dtype": arr.dtype.name,
+        "crs": rasterio.crs.CRS.from_wkt(c.to_wkt()),
+        "transform": transform,
+    }
+    if nodata is not None:
+        profile["nodata"] = nodata
+    comp = compress.lower()
+    if comp != "none":
+        profile["compress"] = comp
+        if comp in ("deflate", "lzw", "zstd"):
+            profile["predictor"] = predictor or (3 if arr.dtype.kind == "f" else 2)
+        if comp == "jpeg" and jpeg_quality is not None:
+            profile["jpeg_quality"] = int(jpeg_quality)
+    if photometric is not None:
+        profile["photometric"] = photometric
+    if tiled and arr.shape[1] >= 256 and arr.shape[2] >= 256:
+        profile.update(tiled=True, blockxsize=256, blockysize=256)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp.tif", dir=p.parent or ".")
+    os.close(fd)
+    try:
+        with rasterio.open(tmp, "w", **profile) as dst:
+            dst.write(arr)
+            if colorinterp is not None:
+                dst.colorinterp = [ColorInterp[str(ci).lower()] for ci in colorinterp]
+        _set_default_mode(tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return p
+
+
+def _set_default_mode(path: str) -> None:
+    """Give a mkstemp file (mode 0600) the mode a plain ``open`` would (0666 & ~umask)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
+# ---------------------------------------------------------------------------------------------
+# Sampling and ray casting
+# ---------------------------------------------------------------------------------------------
+_CV_MAX = 32767  # cv2.remap needs source dimensions below SHRT_MAX
+
+
+def remap_bilinear(
+    image: NDArray[np.float32],
+    rows: ArrayLike,
+    cols: ArrayLike,
+    border: float = np.nan,
+    replicate: bool = False,
+) -> NDArray[np.float32]:
+    """Fast bilinear sampling of a (h, w) or (h, w, c) float32 image at fractional pixel
+    centres (cv2.remap; positions are quantized to 1/32 pixel).
+
+    Returns an array shaped ``rows.shape`` (+ (c,)); ``border`` outside the image (or the
+    nearest edge value with ``replicate``). NaN cells propagate to every sample that touches
+    them, even with zero weight, so a sample on the last row/column needs ``replicate``.
+    """
+    r = np.asarray(rows, dtype=np.float32)
+    c = np.asarray(cols, dtype=np.float32)
+    shape = r.shape
+    n = r.size
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    nch = 1 if img.ndim == 2 else img.shape[2]
+    if n == 0:
+        return np.zeros(shape + (() if img.ndim == 2 else (nch,)), dtype=np.float32)
+    if max(img.shape[:2]) >= _CV_MAX:
+        from scipy.ndimage import map_coordinates
+
+        planes = [img] if img.ndim == 2 else [img[..., k] for k in range(nch)]
+        outs = [
+            map_coordinates(
+                p,
+                [r.ravel(), c.ravel()],
+                order=1,
+                mode="nearest" if replicate else "constant",
+                cval=border,
+            )
+            for p in planes
+        ]
+        res = np.stack(outs, -1) if img.ndim == 3 else outs[0]
+        return res.reshape(shape + (() if img.ndim == 2 else (nch,))).astype(np.float32)
+    width = 1024
+    rows_n = -(-n // width)
+    pad = rows_n * width - n
+    mr = np.concatenate([r.ravel(), np.full(pad, -10.0, np.float32)]).reshape(rows_n, width)
+    mc = np.concatenate([c.ravel(), np.full(pad, -10.0, np.float32)]).reshape(rows_n, width)
+    out = cv2.remap(
+        img,
+        mc,
+        mr,
+        interpolation=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE if replicate else cv2.BORDER_CONSTANT,
+        borderValue=(float(border),) * 4,
+    )
+    out = out.reshape(rows_n * width, *(() if img.ndim == 2 else (nch,)))[:n]
+    return np.asarray(out.reshape(shape + (() if img.ndim == 2 else (nch,))), dtype=np.float32)
+
+
+def _bilinear_exact(
+    z: NDArray[np.float32], row: NDArray[np.float64], col: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Exact bilinear interpolation (NaN where a contributing cell is NaN or outside)."""
+    h, w = z.shape
+    r0 = np.clip(np.floor(row).astype(np.int64), 0, max(h - 2, 0))
+    c0 = np.clip(np.floor(col).astype(np.int64), 0, max(w - 2, 0))
+    fr = row - r0
+    fc = col - c0
+    zf = z.ravel()
+    k = r0 * w + c0
+    dk = 1 if w > 1 else 0
+    dr = w if h > 1 else 0
+    top = zf[k] + (zf[k + dk] - zf[k]) * fc
+    bot = zf[k + dr] + (zf[k + dr + dk] - zf[k + dr]) * fc
+    v = top + (bot - top) * fr
+    outside = (row < -1e-9) | (col < -1e-9) | (row > h - 1 + 1e-9) | (col > w - 1 + 1e-9)
+    return np.where(outside, np.nan, v)
+
+
+def ray_dem_distance(
+    dem: Raster,
+    origins: ArrayLike,
+    directions: ArrayLike,
+    *,
+    max_iter: int = 100000,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Distance along each ray to its first intersection with the DEM surface.
+
+    The DEM surface is the bilinear interpolant of the cell-centre heights. Rays are marched by
+    conservative sphere tracing (the step is the height above the surface divided by a
+    Lipschitz bound of ray-height-minus-terrain, but at least half a DEM cell horizontally), from
+    the ray's entry into the DEM's height range, to the first sign change; the bracket is then
+    refined by the Illinois (false-position) method on the exact bilinear surface.
+
+    Parameters
+    ----------
+    dem : Raster
+        Heights in metres, in the same CRS as the rays.
+    origins : (n, 3) array
+        Ray origins (map x, y, z), metres.
+    directions : (n, 3) array
+        Ray directions (need not be unit length).
+
+    Returns
+    -------
+    t : (n,) array
+        Distance in metres along the *unit* direction; NaN where not ok.
+    ok : (n,) bool array
+        False for rays that miss the DEM, leave it, start under the surface, or hit nodata.
+    """
+    O = np.asarray(origins, dtype=float).reshape(-1, 3)
+    D = np.asarray(directions, dtype=float).reshape(-1, 3)
+    if O.shape != D.shape:
+        O, D = np.broadcast_arrays(O, D)
+        O = O.reshape(-1, 3)
+        D = D.reshape(-1, 3)
+    n = D.shape[0]
+    zgrid = np.where(dem.valid, dem.data, np.nan).astype(np.float32)
+    h, w = zgrid.shape
+    t_all = np.full(n, np.nan)
+    ok_all = np.zeros(n, dtype=bool)
+    if h < 2 or w < 2 or not dem.valid.any() or n == 0:
+        return t_all, ok_all
+    zmin = float(np.nanmin(zgrid))
+    zmax = float(np.nanmax(zgrid))
+    # Lipschitz bound of f(t) = z(t) - dem(t): per-pixel height differences of the bilinear
+    # surface bound its gradient componentwise.
+    gx = float(np.nan_to_num(np.nanmax(np.abs(np.diff(zgrid, axis=1))), nan=0.0))
+    gy = float(np.nan_to_num(np.nanmax(np.abs(np.diff(zgrid, axis=0))), nan=0.0))
+    stats = (zmin, zmax, gx, gy)
+
+    def run(k: int) -> None:
+        sl = slice(k, min(k + _RAY_CHUNK, n))
+        t_all[sl], ok_all[sl] = _ray_chunk(zgrid, dem.transform, stats, O[sl], D[sl], max_iter)
+
+    # Chunks keep temporaries cache-sized (several times faster than whole-array passes) and
+    # run on threads: numpy and cv2 release the GIL. Chunks are independent: deterministic.
+    starts = range(0, n, _RAY_CHUNK)
+    workers = min(os.cpu_count() or 1, 8, len(starts))
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as ex:
+            list(ex.map(run, starts))
+    else:
+        for k in starts:
+            run(k)
+    return t_all, ok_all
+
+
+_RAY_CHUNK = 1 << 17
+
+
+def _ray_chunk(
+    zgrid: NDArray[np.float32],
+    transform: Affine,
+    stats: tuple[float, float, float, float],
+    O: NDArray[np.float64],
+    D: NDArray[np.float64],
+    max_iter: int,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """:func:`ray_dem_distance` for one chunk of rays."""
+    h, w = zgrid.shape
+    zmin, zmax, gx, gy = stats
+    n = D.shape[0]
+    norm = np.linalg.norm(D, axis=1)
+    bad = ~(np.isfinite(norm) & (norm > 0) & np.isfinite(O).all(axis=1))
+    D = D / np.where(bad, 1.0, norm)[:, None]
+    t_out_all = np.full(n, np.nan)
+    ok_all = np.zeros(n, dtype=bool)
+    # Ray in pixel space: (row, col) are affine in t.
+    inv = ~transform
+    c0 = inv.a * O[:, 0] + inv.b * O[:, 1] + inv.c - 0.5
+    r0 = inv.d * O[:, 0] + inv.e * O[:, 1] + inv.f - 0.5
+    dc = inv.a * D[:, 0] + inv.b * D[:, 1]
+    dr = inv.d * D[:, 0] + inv.e * D[:, 1]
+    z0, dz = O[:, 2], D[:, 2]
+
+    zpad = 1e-3 * max(1.0, abs(zmin), abs(zmax))
+    # Parametric interval inside the pixel-centre box and the height slab [zmin, zmax].
+    t_lo = np.zeros(n)
+    t_hi = np.full(n, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for p0, dp, lim in ((c0, dc, w - 1.0), (r0, dr, h - 1.0), (z0, dz, None)):
+            # The height slab is padded so rays start strictly above the highest cell.
+            lo, hi = (0.0, lim) if lim is not None else (zmin - zpad, zmax + zpad)
+            ta = (lo - p0) / dp
+            tb = (hi - p0) / dp
+            par = np.abs(dp) < 1e-15
+            inside = (p0 >= lo) & (p0 <= hi)
+            t1 = np.where(par, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
+            t2 = np.where(par, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
+            t_lo = np.maximum(t_lo, t1)
+            t_hi = np.minimum(t_hi, t2)
+    cand = ~bad & (t_lo <= t_hi) & np.isfinite(t_lo) & np.isfinite(t_hi)
+    # cv2.remap quantizes positions to 1/32 px; allow for that (plus float32 rounding).
+    eps = (gx + gy) / 32.0 + 1e-6 * max(abs(zmin), abs(zmax), 1.0)
+
+    idx = np.nonzero(cand)[0]
+    t = t_lo[idx]
+    tend = t_hi[idx]
+    lip = np.abs(dz[idx]) + gx * np.abs(dc[idx]) + gy * np.abs(dr[idx]) + 1e-12
+    hspeed = np.maximum(np.abs(dc[idx]), np.abs(dr[idx]))
+    min_step = 0.5 / np.maximum(hspeed, 1e-12)
+
+    def f_fast(ii: NDArray[np.int64], tt: NDArray[np.float64]) -> NDArray[np.float64]:
+        zz = remap_bilinear(zgrid, r0[ii] + tt * dr[ii], c0[ii] + tt * dc[ii], replicate=True)
+        return z0[ii] + tt * dz[ii] - zz.astype(np.float64)
+
+    def f_exact(ii: NDArray[np.int64], tt: NDArray[np.float64]) -> NDArray[np.float64]:
+        zz = _bilinear_exact(zgrid, r0[ii] + tt * dr[ii], c0[ii] + tt * dc[ii])
+        return z0[ii] + tt * dz[ii] - zz
+
+    f = f_fast(idx, t)
+    near = ~(f > eps)  # NaN or close to / under the surface: decide on the exact value
+    if near.any():
+        f[near] = f_exact(idx[near], t[near])
+    # Starting under the surface (entering the DEM box through its side below ground, or an
+    # origin below the terrain) is not a surface hit; nor is a nodata start.
+    start_ok = np.isfinite(f) & (f > 0)
+    idx = idx[start_ok]
+    t, tend, lip, min_step, f = (
+        t[start_ok],
+        tend[start_ok],
+        lip[start_ok],
+        min_step[start_ok],
+        f[start_ok],
+    )
+    br_i: list[NDArray[np.int64]] = []
+    br_a: list[NDArray[np.float64]] = []
+    br_b: list[NDArray[np.float64]] = []
+    br_fa: list[NDArray[np.float64]] = []
+    br_fb: list[NDArray[np.float64]] = []
+    it = 0
+    while idx.size and it < max_iter:
+        it += 1
+        step = np.maximum(f / lip, min_step)
+        tn = np.minimum(t + step, tend)
+        fn = f_fast(idx, tn)
+        nodata = ~np.isfinite(fn)
+        crossing = ~nodata & (fn <= eps)
+        if crossing.any():
+            ci = np.nonzero(crossing)[0]
+            fe = f_exact(idx[ci], tn[ci])
+            hit = np.isfinite(fe) & (fe <= 0)
+            hi_ = ci[hit]
+            br_i.append(idx[hi_])
+            br_a.append(t[hi_])
+            br_b.append(tn[hi_])
+            br_fa.append(f[hi_])
+            br_fb.append(fe[hit])
+            # Near misses keep marching with the exact value.
+            fn = fn.copy()
+            fn[ci[~hit]] = np.where(np.isfinite(fe[~hit]), fe[~hit], np.nan)
+            crossing[ci[~hit]] = False
+            nodata[ci[~hit]] = ~np.isfinite(fe[~hit])
+        done = crossing | nodata | (tn >= tend)
+        keep = ~done
+        idx, t, tend, lip, min_step = idx[keep], tn[keep], tend[keep], lip[keep], min_step[keep]
+        f = fn[keep]
+    if not br_i:
+        return t_out_all, ok_all
+    bi = np.concatenate(br_i)
+    a = np.concatenate(br_a)
+    b = np.concatenate(br_b)
+    fa = np.concatenate(br_fa)
+    fb = np.concatenate(br_fb)
+    # Illinois false position on the exact surface, f(a) > 0 >= f(b); converged rays drop out.
+    t_fin = np.full(bi.size, np.nan)
+    act = np.arange(bi.size)
+    side = np.zeros(bi.size, dtype=np.int8)
+    for _ in range(60):
+        denom = fa - fb
+        tm = np.where(
+            denom > 0, (a * (-fb) + b * fa) / np.where(denom > 0, denom, 1.0), 0.5 * (a + b)
+        )
+        fm = f_exact(bi[act], tm)
+        lost = ~np.isfinite(fm)  # nodata inside the bracket (only for long vertical steps)
+        conv = lost | (np.abs(fm) < 1e-6) | ((b - a) < 1e-6)
+        t_fin[act[conv & ~lost]] = tm[conv & ~lost]
+        keep = ~conv
+        if not keep.any():
+            break
+        pos = fm > 0
+        # Replace the endpoint with the same sign; halve the other's f when a side repeats.
+        a_n = np.where(pos, tm, a)
+        fa_n = np.where(pos, fm, np.where(side == -1, fa * 0.5, fa))
+        b_n = np.where(pos, b, tm)
+        fb_n = np.where(pos, np.where(side == 1, fb * 0.5, fb), fm)
+        side_n = np.where(pos, 1, -1).astype(np.int8)
+        act, a, fa, b, fb, side = (
+            act[keep],
+            a_n[keep],
+            fa_n[keep],
+            b_n[keep],
+            fb_n[keep],
+            side_n[keep],
+        )
+    else:
+        t_fin[act] = 0.5 * (a + b)
+    good = np.isfinite(t_fin)
+    t_out_all[bi[good]] = t_fin[good]
+    ok_all[bi[good]] = True
+    return t_out_all, ok_all
+
+
+def ray_dem_intersection(
+    dem: Raster, origins: ArrayLike, directions: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """First intersection of rays with the DEM surface (see :func:`ray_dem_distance`).
+
+    Parameters
+    ----------
+    dem : Raster
+        Heights (metres) in the rays' CRS.
+    origins, directions : (n, 3) arrays
+        Map coordinates (metres); directions need not be normalized.
+
+    Returns
+    -------
+    points : (n, 3) array
+        Intersection points (x, y, z); NaN where not ok.
+    ok : (n,) bool array
+    """
+    O = np.asarray(origins, dtype=float).reshape(-1, 3)
+    D = np.asarray(directions, dtype=float).reshape(-1, 3)
+    O, D = np.broadcast_arrays(O, D)
+    t, ok = ray_dem_distance(dem, O, D)
+    norm = np.linalg.norm(D, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        P = O + D / norm[:, None] * t[:, None]
+    P[~ok] = np.nan
+    return P, ok

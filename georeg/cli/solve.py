@@ -1,0 +1,258 @@
+"""``georeg solve`` (photo -> pose) and ``georeg demo`` (the whole pipeline on the sample scene)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+from ..camera import Camera
+from ..errors import InputError
+from ..formats import georeg_result_to_dict, write_json
+from ..pipeline import ApproxPose, GeoregResult, georegister
+from . import handle_errors
+
+
+def _progress(quiet: bool) -> Any:
+    if quiet:
+        return None
+    state: dict[str, Any] = {"stage": None}
+
+    def cb(stage: str, i: int, n: int) -> None:
+        if stage != state["stage"]:
+            state["stage"] = stage
+        if i == n or i % max(1, n // 20) == 0:
+            click.echo(f"\r{stage}: {i}/{n} landmarks", nl=(i == n), err=True)
+
+    return cb
+
+
+def format_result(r: GeoregResult) -> str:
+    res = r.resection
+    s = res.std
+    c = r.center
+    lines = [
+        f"crs               = {r.crs.name}",
+        f"camera centre     x = {c[0]:.2f} m (sd {s['x']:.2f})",
+        f"                  y = {c[1]:.2f} m (sd {s['y']:.2f})",
+        f"                  z = {c[2]:.2f} m (sd {s['z']:.2f})",
+        f"heading           = {r.heading_deg:.4f} deg grid, {r.true_heading_deg:.4f} true "
+        f"(sd {s['heading']:.4f})",
+        f"pitch, roll       = {r.pitch_deg:.4f}, {r.roll_deg:.4f} deg "
+        f"(sd {s['pitch']:.4f}, {s['roll']:.4f})",
+        f"landmarks         = {len(r.landmarks)} selected, "
+        f"{sum(m.ok for m in r.matches)} matched, {res.n_inliers} in the consensus",
+        f"rmse              = {res.rmse_px:.3f} px, sigma0 {res.sigma0:.2f}, "
+        f"{r.iterations} rounds, {res.trials} triples",
+    ]
+    for a in res.alternatives:
+        lines.append(
+            f"AMBIGUITY: another pose explains {a.n_inliers} landmarks (fit cost "
+            f"x{a.cost_ratio:.2f})"
+        )
+    return "\n".join(lines)
+
+
+@click.command("solve")
+@click.argument("photo", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--ortho",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Reference orthophoto GeoTIFF.",
+)
+@click.option(
+    "--dem",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="DEM GeoTIFF (heights in metres).",
+)
+@click.option(
+    "--camera",
+    "camera_path",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Camera JSON.",
+)
+@click.option(
+    "--approx",
+    "approx_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Approximate pose JSON (crs, x, y, z, heading, pitch, roll).",
+)
+@click.option(
+    "--approx-xyzhpr",
+    default=None,
+    help="Approximate pose as x,y,z,heading,pitch,roll in --approx-crs.",
+)
+@click.option(
+    "--approx-crs", default=None, help="CRS of --approx-xyzhpr (default: the ortho's CRS)."
+)
+@click.option(
+    "--landmarks",
+    "landmarks_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Landmark list (CSV id,x,y[,z] or GeoJSON points).",
+)
+@click.option("--crs", default=None, help="CRS of the result (default: ortho's or its UTM zone).")
+@click.option("--dem-nodata", type=float, default=None, help="Extra DEM nodata value.")
+@click.option("--landmark-count", type=click.IntRange(6), default=80, show_default=True)
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write RESULT.json here.",
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--quiet", is_flag=True, help="No progress output.")
+@handle_errors
+def solve_command(
+    photo: Path,
+    ortho: Path,
+    dem: Path,
+    camera_path: Path,
+    approx_path: Path | None,
+    approx_xyzhpr: str | None,
+    approx_crs: str | None,
+    landmarks_path: Path | None,
+    crs: str | None,
+    dem_nodata: float | None,
+    landmark_count: int,
+    out_path: Path | None,
+    seed: int,
+    quiet: bool,
+) -> None:
+    """Find where PHOTO was taken from, using ORTHO and DEM."""
+    camera = Camera.from_json(camera_path)
+    if approx_path is not None and approx_xyzhpr is not None:
+        raise InputError("give either --approx or --approx-xyzhpr, not both")
+    approx = None
+    if approx_path is not None:
+        approx = ApproxPose.from_json(approx_path)
+    elif approx_xyzhpr is not None:
+        from ..pipeline import _file_crs
+
+        approx = ApproxPose.from_string(approx_xyzhpr, approx_crs or _file_crs(ortho))
+    result = georegister(
+        photo,
+        ortho,
+        dem,
+        camera,
+        approx,
+        landmarks=landmarks_path,
+        crs=crs,
+        n_landmarks=landmark_count,
+        dem_nodata=dem_nodata,
+        seed=seed,
+        progress=_progress(quiet),
+    )
+    click.echo(format_result(result))
+    if out_path is not None:
+        write_json(out_path, georeg_result_to_dict(result))
+        click.echo(f"wrote {out_path}")
+
+
+_SCENE_FILES = ("camera.json", "ortho.tif", "dem.tif")
+
+
+def _find_sample_imagery(data: Path | None) -> Path:
+    """The bundled scene: --data, ./sample_imagery, or the source checkout's copy; else None."""
+    cands = (
+        [data]
+        if data is not None
+        else [
+            Path.cwd() / "sample_imagery",
+            Path(__file__).resolve().parents[2] / "sample_imagery",
+        ]
+    )
+    for c in cands:
+        if c is not None and all((c / f).is_file() for f in _SCENE_FILES):
+            return c
+    if data is not None:
+        raise InputError(f"{data}: not a sample scene folder (needs {', '.join(_SCENE_FILES)})")
+    return Path()
+
+
+@click.command("demo")
+@click.option(
+    "--data",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Sample scene folder (default: ./sample_imagery, else regenerated).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("georeg-demo-out"),
+    show_default=True,
+    help="Output folder.",
+)
+@click.option("--quiet", is_flag=True)
+@handle_errors
+def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
+    """Run the whole pipeline on the bundled sample scene and compare with the truth."""
+    from ..rotation import rotation_angle_deg
+    from ..synth import load_truth_pose
+
+    scene_dir = _find_sample_imagery(data)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if scene_dir == Path():
+        from ..sample_scene import make_sample_scene
+
+        scene_dir = out_dir / "scene"
+        click.echo(f"no sample_imagery/ found: synthesizing the sample scene into {scene_dir}")
+        make_sample_scene(scene_dir, seed=0)
+    camera = Camera.from_json(scene_dir / "camera.json")
+    rows = []
+    for approx_path in sorted(scene_dir.glob("*.approx.json")):
+        name = approx_path.name.removesuffix(".approx.json")
+        photo = next(iter(sorted(scene_dir.glob(f"{name}.*[gf]"))), None)  # .jpg/.png/.tif
+        if photo is None:
+            continue
+        click.echo(f"\n== {name}: {photo.name}")
+        t0 = time.perf_counter()
+        approx = ApproxPose.from_json(approx_path)
+        result = georegister(
+            photo,
+            scene_dir / "ortho.tif",
+            scene_dir / "dem.tif",
+            camera,
+            approx,
+            seed=0,
+            progress=_progress(quiet),
+        )
+        dt = time.perf_counter() - t0
+        truth = load_truth_pose(scene_dir / f"{name}.truth.json")
+        click.echo(format_result(result))
+        err_c = result.resection.pose.center - truth.center
+        err_r = rotation_angle_deg(result.resection.pose.R, truth.R)
+        th, tp, tr = truth.heading_pitch_roll()
+        click.echo(
+            f"truth             = ({truth.center[0]:.2f}, {truth.center[1]:.2f}, "
+            f"{truth.center[2]:.2f}) m, hpr ({th:.4f}, {tp:.4f}, {tr:.4f}) deg"
+        )
+        click.echo(
+            f"error             = {np.linalg.norm(err_c[:2]):.3f} m horizontal, "
+            f"{abs(err_c[2]):.3f} m vertical, {err_r:.4f} deg attitude ({dt:.1f} s)"
+        )
+        out = out_dir / f"{name}.result.json"
+        d = georeg_result_to_dict(result)
+        d["truth_error"] = {
+            "horizontal_m": float(np.linalg.norm(err_c[:2])),
+            "vertical_m": float(abs(err_c[2])),
+            "attitude_deg": float(err_r),
+        }
+        write_json(out, d)
+        rows.append((name, float(np.linalg.norm(err_c[:2])), float(err_r)))
+    click.echo(f"\nresults written to {out_dir.resolve()}/")
+    for name, eh, er in rows:
+        click.echo(f"  {name:<14s} horizontal error {eh:7.3f} m   attitude error {er:.4f} deg")
+    sys.stdout.flush()

@@ -1,0 +1,161 @@
+"""``georeg synth``: render a synthetic aerial photo (with truth) from an ortho and a DEM."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from ..camera import Camera, Pose
+from ..errors import InputError
+from . import fail, handle_errors
+
+__all__ = ["synth_command", "parse_pose"]
+
+
+def parse_pose(text: str) -> Pose:
+    """``"x,y,z,heading,pitch,roll"`` (metres, degrees) -> :class:`Pose`."""
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 6:
+        raise InputError(f"--pose needs 6 comma-separated numbers x,y,z,h,p,r, got {text!r}")
+    try:
+        x, y, z, h, p, r = (float(v) for v in parts)
+    except ValueError:
+        raise InputError(f"--pose: not numbers: {text!r}") from None
+    return Pose.from_heading_pitch_roll([x, y, z], h, p, r)
+
+
+@click.command("synth")
+@click.option(
+    "--ortho",
+    "ortho",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Orthophoto GeoTIFF (any CRS).",
+)
+@click.option(
+    "--dem",
+    "dem",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="DEM GeoTIFF (heights in metres).",
+)
+@click.option(
+    "--camera",
+    "camera_path",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Camera JSON (with size).",
+)
+@click.option(
+    "--pose",
+    "pose_text",
+    required=True,
+    help="x,y,z,heading,pitch,roll in the working CRS (metres, degrees).",
+)
+@click.option(
+    "--crs",
+    default=None,
+    help="Working CRS of --pose (default: the ortho's, or its UTM zone if geographic).",
+)
+@click.option(
+    "--dem-nodata",
+    type=float,
+    default=None,
+    help="Extra DEM nodata value (e.g. 0 for SRTM border fill).",
+)
+@click.option(
+    "--noise",
+    "noise_std",
+    type=click.FloatRange(0),
+    default=0.0,
+    show_default=True,
+    help="Gaussian noise sigma in DN.",
+)
+@click.option(
+    "--blur",
+    "blur_sigma",
+    type=click.FloatRange(0),
+    default=0.0,
+    show_default=True,
+    help="Gaussian blur sigma in pixels.",
+)
+@click.option("--gain", type=click.FloatRange(0, min_open=True), default=1.0, show_default=True)
+@click.option("--gamma", type=click.FloatRange(0, min_open=True), default=1.0, show_default=True)
+@click.option(
+    "--vignetting",
+    type=click.FloatRange(0, 1),
+    default=0.0,
+    show_default=True,
+    help="cos^4 falloff strength (0..1).",
+)
+@click.option(
+    "--colour/--grey",
+    "colour",
+    default=False,
+    show_default=True,
+    help="Render RGB from a colour ortho.",
+)
+@click.option("--seed", type=int, default=None, help="Noise seed.")
+@click.option(
+    "--out",
+    "out_photo",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Output photo (.png, .tif, .jpg).",
+)
+@click.option(
+    "--truth",
+    "out_truth",
+    default=None,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Output truth JSON.",
+)
+@handle_errors
+def synth_command(
+    ortho: Path,
+    dem: Path,
+    camera_path: Path,
+    pose_text: str,
+    crs: str | None,
+    dem_nodata: float | None,
+    noise_std: float,
+    blur_sigma: float,
+    gain: float,
+    gamma: float,
+    vignetting: float,
+    colour: bool,
+    seed: int | None,
+    out_photo: Path,
+    out_truth: Path | None,
+) -> None:
+    """Render the photo a camera at --pose would take of the ortho draped on the DEM."""
+    from ..synth import synthesize
+
+    camera = Camera.from_json(camera_path)
+    if camera.size is None:
+        fail(f"{camera_path}: the camera needs 'size' to render a photo")
+    pose = parse_pose(pose_text)
+    t0 = time.perf_counter()
+    truth = synthesize(
+        ortho,
+        dem,
+        camera,
+        pose,
+        out_photo,
+        out_truth,
+        crs=crs,
+        dem_nodata=dem_nodata,
+        noise_std=noise_std,
+        blur_sigma=blur_sigma,
+        gain=gain,
+        gamma=gamma,
+        vignetting=vignetting,
+        colour=colour,
+        seed=seed,
+    )
+    click.echo(
+        f"wrote {out_photo} ({truth['valid_fraction'] * 100:.1f} % of pixels see the ortho, "
+        f"{time.perf_counter() - t0:.1f} s)" + (f" and {out_truth}" if out_truth else "")
+    )

@@ -1,0 +1,432 @@
+"""Landmarks: ground control points to find in the photo.
+
+A landmark is a map point (x, y, z in metres, the ortho/DEM CRS) whose surroundings in the
+orthophoto are distinctive enough to be located by correlation. They are either selected
+automatically from the ortho (:func:`select_landmarks`) or read from a file
+(:func:`read_landmarks`, CSV or GeoJSON); heights missing from a file come from the DEM
+(:func:`fill_heights`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+from ..geo.raster import Raster
+from .matching import second_peak
+
+__all__ = ["Landmark", "fill_heights", "read_landmarks", "select_landmarks"]
+
+
+@dataclass(frozen=True)
+class Landmark:
+    """A ground point to locate in the photo.
+
+    Attributes
+    ----------
+    id : str
+    x, y, z : float
+        Map coordinates (metres); ``z`` is NaN when unknown (see :func:`fill_heights`).
+    source : str
+        Where it came from ("auto", or "file:line").
+    strength : float
+        Corner strength (structure-tensor minimum eigenvalue, grey^2 / px^2), NaN if unknown.
+    distinctiveness : float
+        1 - (second-best self-correlation peak within the search radius), NaN if unknown.
+    """
+
+    id: str
+    x: float
+    y: float
+    z: float = math.nan
+    source: str = ""
+    strength: float = math.nan
+    distinctiveness: float = math.nan
+
+    @property
+    def xyz(self) -> NDArray[np.float64]:
+        return np.array([self.x, self.y, self.z])
+
+
+# --------------------------------------------------------------------------------------------
+# automatic selection
+
+
+def _region_mask(ortho: Raster, region: Any) -> NDArray[np.bool_]:
+    """Ortho-pixel mask of a polygon ((k, 2) map vertices) or bbox (left, bottom, right, top)."""
+    h, w = ortho.shape
+    arr = np.asarray(region, dtype=float)
+    if arr.ndim == 1 and arr.size == 4:
+        left, bottom, right, top = arr
+        if not (right > left and top > bottom):
+            raise InputError(f"region bbox must be (left, bottom, right, top), got {region!r}")
+        arr = np.array([[left, bottom], [right, bottom], [right, top], [left, top]])
+    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 3 or not np.all(np.isfinite(arr)):
+        raise InputError("region must be a bbox (left, bottom, right, top) or (k>=3, 2) polygon")
+    row, col = ortho.map_to_pixel(arr[:, 0], arr[:, 1])
+    mask = np.zeros((h, w), np.uint8)
+    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)  # 4 fractional bits
+    cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
+    return mask.astype(bool)
+
+
+def _min_eigen(img: NDArray[np.float32], win: int) -> NDArray[np.float32]:
+    """Structure-tensor minimum eigenvalue averaged over ``win`` x ``win`` (vectorized)."""
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+    k = (win, win)
+    a = cv2.boxFilter(gx * gx, -1, k, borderType=cv2.BORDER_REFLECT)
+    b = cv2.boxFilter(gx * gy, -1, k, borderType=cv2.BORDER_REFLECT)
+    c = cv2.boxFilter(gy * gy, -1, k, borderType=cv2.BORDER_REFLECT)
+    return np.asarray(0.5 * (a + c) - np.sqrt(0.25 * (a - c) ** 2 + b * b), dtype=np.float32)
+
+
+def select_landmarks(
+    ortho: Raster,
+    dem: Raster,
+    n: int,
+    *,
+    region: ArrayLike | None = None,
+    chip_m: float | None = None,
+    chip_px: int = 64,
+    search_radius_px: int = 32,
+    min_distinctiveness: float = 0.25,
+    min_strength: float | None = None,
+    seed: int | None = None,
+) -> list[Landmark]:
+    """Automatically select well-textured, distinctive, well-spread landmarks.
+
+    Parameters
+    ----------
+    ortho : Raster
+        Grey orthophoto.
+    dem : Raster
+        Heights (metres); landmark z is interpolated bilinearly.
+    n : int
+        Number of landmarks wanted (fewer are returned when the ortho has fewer good chips).
+    region : bbox (left, bottom, right, top) or (k, 2) polygon in map coords, optional
+        Expected photo footprint; default the whole ortho.
+    chip_m : float, optional
+        Chip side in metres (overrides ``chip_px``).
+    chip_px : int
+        Chip side in ortho pixels.
+    search_radius_px : int
+        Radius (ortho pixels) over which a chip must not resemble its own surroundings.
+    min_distinctiveness : float
+        Minimum of 1 - (second self-correlation peak outside the central lobe).
+    min_strength : float, optional
+        Minimum corner strength; default 5 % of the 99th percentile over the region.
+    seed : int, optional
+        Jitters the spreading grid's origin; None = no jitter (fully deterministic).
+
+    Returns
+    -------
+    list of Landmark
+        Sorted by id ("A0000", ...), ``source="auto"``.
+    """
+    if n <= 0:
+        raise InputError(f"n must be positive, got {n}")
+    chip = int(round(chip_m / ortho.resolution[0])) if chip_m is not None else int(chip_px)
+    if chip < 8:
+        raise InputError(f"chip must be >= 8 ortho pixels, got {chip}")
+    rad = int(search_radius_px)
+    if rad < 2:
+        raise InputError(f"search_radius_px must be >= 2, got {search_radius_px}")
+    h, w = ortho.shape
+    # Very large chips: work on a reduced ortho so the filters stay cheap (chip ~ 48 px).
+    f = max(1, chip // 48)
+    img = np.where(ortho.valid, ortho.data, 0).astype(np.float32)
+    valid = ortho.valid.copy()
+    if f > 1:
+        img = np.asarray(
+            cv2.resize(img, (w // f, h // f), interpolation=cv2.INTER_AREA), np.float32
+        )
+        vsmall = cv2.resize(
+            valid.astype(np.float32), (w // f, h // f), interpolation=cv2.INTER_AREA
+        )
+        valid = np.asarray(vsmall) > 0.999
+    hh, ww = img.shape
+    c_px, r_px = max(chip // f, 8), max(rad // f, 2)
+
+    # A chip is usable when every ortho pixel of it is valid and its centre lies in the region.
+    k_odd = c_px | 1  # odd, so the footprint is symmetric about the centre pixel
+    vf = cv2.boxFilter(valid.astype(np.float32), -1, (k_odd, k_odd), borderType=cv2.BORDER_CONSTANT)
+    usable = vf > 0.999
+    if region is not None:
+        rm = _region_mask(ortho, region)
+        if f > 1:
+            rm = rm[: hh * f : f, : ww * f : f][:hh, :ww]
+        usable &= rm
+    half = c_px // 2 + r_px
+    usable[:half] = False
+    usable[-half:] = False
+    usable[:, :half] = False
+    usable[:, -half:] = False
+    if not usable.any():
+        return []
+
+    strength = _min_eigen(img, c_px)
+    s_thr = (
+        min_strength
+        if min_strength is not None
+        else 0.05 * float(np.percentile(strength[usable], 99))
+    )
+    # Non-maximum suppression over a chip-sized neighbourhood.
+    dil = cv2.dilate(strength, np.ones((c_px // 2 * 2 + 1,) * 2, np.uint8))
+    peaks = usable & (strength >= dil) & (strength > s_thr)
+    pr, pc = np.nonzero(peaks)
+    if pr.size == 0:
+        return []
+    ps = strength[pr, pc]
+    # Plateaus (e.g. periodic texture) pass the >= test everywhere: keep the strongest
+    # candidate per half-chip bin.
+    b = max(c_px // 2, 1)
+    bins = (pr // b) * (ww // b + 1) + pc // b
+    o = np.lexsort((-ps, bins))
+    first = o[np.r_[True, bins[o][1:] != bins[o][:-1]]]
+    pr, pc, ps = pr[first], pc[first], ps[first]
+
+    # DEM: valid height at the centre and around the chip footprint (9 points).
+    xs, ys = ortho.pixel_to_map(pr * f + (f - 1) / 2.0, pc * f + (f - 1) / 2.0)
+    hw_m = 0.5 * chip * np.array(ortho.resolution)
+    offs = np.array([[i, j] for i in (-1, 0, 1) for j in (-1, 0, 1)], float) * hw_m
+    _, okd = dem.sample(xs[:, None] + offs[None, :, 0], ys[:, None] + offs[None, :, 1])
+    keep = okd.all(axis=1)
+    pr, pc, ps, xs, ys = pr[keep], pc[keep], ps[keep], xs[keep], ys[keep]
+    if pr.size == 0:
+        return []
+
+    # Spreading grid: about n cells over the usable area's bounding box.
+    ur, uc = np.nonzero(usable)
+    r0, r1, c0, c1 = ur.min(), ur.max() + 1, uc.min(), uc.max() + 1
+    aspect = (c1 - c0) / max(r1 - r0, 1)
+    gx = max(1, int(round(math.sqrt(n * aspect))))
+    gy = max(1, int(math.ceil(n / gx)))
+    jitter = np.random.default_rng(seed).random(2) if seed is not None else np.zeros(2)
+    cell_h, cell_w = (r1 - r0) / gy, (c1 - c0) / gx
+    cy = np.clip(((pr - r0) / cell_h + jitter[0]).astype(int), 0, gy)
+    cx = np.clip(((pc - c0) / cell_w + jitter[1]).astype(int), 0, gx)
+    cell = cy * (gx + 1) + cx
+
+    order = np.lexsort((-ps, cell))  # by cell, strongest first
+    pr, pc, ps, xs, ys, cell = pr[order], pc[order], ps[order], xs[order], ys[order], cell[order]
+    starts = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]])
+    ends = np.r_[starts[1:], len(cell)]
+
+    def distinct(k: int) -> float:
+        r, c = int(pr[k]), int(pc[k])
+        t0 = c_px // 2
+        tpl = img[r - t0 : r - t0 + c_px, c - t0 : c - t0 + c_px]
+        win = img[r - t0 - r_px : r - t0 + c_px + r_px, c - t0 - r_px : c - t0 + c_px + r_px]
+        if float(tpl.std()) <= 1e-6:
+            return 0.0
+        ncc = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
+        return 1.0 - max(second_peak(ncc, r_px, r_px, radius=r_px), 0.0)
+
+    chosen: list[tuple[int, float]] = []
+    min_dist2 = float(c_px) ** 2
+    # Round 1: the best distinctive candidate of every cell (strongest cells first when there
+    # are more cells than wanted); later rounds fill up with runners-up kept a chip apart.
+    # Self-similarity tests are the expensive part: a few per cell (repetitive or flat cells
+    # would otherwise be tried exhaustively).
+    ptr = starts.copy()
+    tries = np.zeros(len(starts), int)
+    max_tries = 6
+    for _round in range(4):
+        picks: list[tuple[int, float]] = []
+        for ci in range(len(starts)):
+            while ptr[ci] < ends[ci] and tries[ci] < max_tries:
+                k = int(ptr[ci])
+                ptr[ci] += 1
+                if chosen or picks:
+                    prev = np.array([q for q, _ in chosen + picks])
+                    d2 = (pr[prev] - pr[k]) ** 2 + (pc[prev] - pc[k]) ** 2
+                    if d2.min() < min_dist2:
+                        continue
+                tries[ci] += 1
+                dv = distinct(k)
+                if dv >= min_distinctiveness:
+                    picks.append((k, dv))
+                    break
+        picks.sort(key=lambda t: -ps[t[0]])
+        chosen.extend(picks[: n - len(chosen)])
+        if len(chosen) >= n or not picks:
+            break
+
+    zs, _ = dem.sample(xs, ys)
+    out = []
+    # Stable ids: ordered north-west to south-east.
+    chosen.sort(key=lambda t: (pr[t[0]], pc[t[0]]))
+    for j, (k, dv) in enumerate(chosen):
+        out.append(
+            Landmark(
+                f"A{j:04d}",
+                float(xs[k]),
+                float(ys[k]),
+                float(zs[k]),
+                "auto",
+                float(ps[k]),
+                float(dv),
+            )
+        )
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# files
+
+
+def _num(v: Any, what: str, where: str, allow_empty: bool = False) -> float:
+    if allow_empty and (v is None or (isinstance(v, str) and v.strip() == "")):
+        return math.nan
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: {what} is not a number: {v!r}") from None
+    if not math.isfinite(x):
+        raise InputError(f"{where}: {what} is not finite: {v!r}")
+    return x
+
+
+def _read_csv(p: Path, text: str) -> list[Landmark]:
+    lines = text.splitlines()
+    reader = csv.reader(lines)
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise InputError(f"{p}: empty landmark file") from None
+    cols = [c.strip().lower() for c in header]
+    for need in ("id", "x", "y"):
+        if need not in cols:
+            raise InputError(f"{p}, line 1: header needs columns id,x,y[,z]; got {header!r}")
+    ii, ix, iy = cols.index("id"), cols.index("x"), cols.index("y")
+    iz = cols.index("z") if "z" in cols else None
+    out = []
+    for row in reader:
+        lineno = reader.line_num
+        if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
+            continue
+        where = f"{p}, line {lineno}"
+        if len(row) < len(cols):
+            raise InputError(f"{where}: expected {len(cols)} fields, got {len(row)}")
+        lid = row[ii].strip()
+        if not lid:
+            raise InputError(f"{where}: empty id")
+        x = _num(row[ix], "x", where)
+        y = _num(row[iy], "y", where)
+        z = _num(row[iz], "z", where, allow_empty=True) if iz is not None else math.nan
+        out.append(Landmark(lid, x, y, z, f"{p.name}:{lineno}"))
+    return out
+
+
+def _read_geojson(p: Path, text: str) -> list[Landmark]:
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InputError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
+    if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
+        raise InputError(f"{p}: expected a GeoJSON FeatureCollection")
+    feats = doc.get("features")
+    if not isinstance(feats, list):
+        raise InputError(f"{p}: 'features' must be a list")
+    out = []
+    for k, ft in enumerate(feats):
+        where = f"{p}, feature {k}"
+        if not isinstance(ft, dict):
+            raise InputError(f"{where}: not a JSON object")
+        props = ft.get("properties") or {}
+        if not isinstance(props, dict):
+            raise InputError(f"{where}: 'properties' must be an object")
+        lid = ft.get("id", props.get("id"))
+        if lid is None or str(lid).strip() == "":
+            raise InputError(f"{where}: no id (feature 'id' or properties.id)")
+        where = f"{p}, feature {k} (id {lid})"
+        geom = ft.get("geometry")
+        if not isinstance(geom, dict) or geom.get("type") != "Point":
+            raise InputError(f"{where}: geometry must be a Point")
+        coords = geom.get("coordinates")
+        if not isinstance(coords, list) or not 2 <= len(coords) <= 3:
+            raise InputError(f"{where}: Point coordinates must be [x, y] or [x, y, z]")
+        x = _num(coords[0], "x", where)
+        y = _num(coords[1], "y", where)
+        if len(coords) == 3:
+            z = _num(coords[2], "z", where)
+        else:
+            z = _num(props.get("z"), "z", where, allow_empty=True)
+        out.append(Landmark(str(lid), x, y, z, f"{p.name}#{k}"))
+    return out
+
+
+def read_landmarks(path: str | Path) -> list[Landmark]:
+    """Read landmarks from a CSV or GeoJSON file.
+
+    CSV: a header with columns ``id, x, y`` and optionally ``z`` (any order, case-insensitive,
+    extra columns ignored; empty z = unknown; lines starting with ``#`` are skipped).
+    GeoJSON: a FeatureCollection of Points; id from the feature ``id`` or ``properties.id``;
+    z from the third coordinate or ``properties.z``. Coordinates are map metres in the
+    ortho/DEM CRS. Unknown heights are NaN (see :func:`fill_heights`).
+
+    Raises
+    ------
+    InputError
+        Unreadable file, bad header, bad number, duplicate id; the message names the file and
+        the line (CSV) or feature index (GeoJSON).
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except OSError as e:
+        raise InputError(f"{p}: cannot read landmark file ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not a UTF-8 text file") from None
+    is_json = p.suffix.lower() in (".geojson", ".json") or text.lstrip().startswith("{")
+    lms = _read_geojson(p, text) if is_json else _read_csv(p, text)
+    seen: dict[str, str] = {}
+    for lm in lms:
+        if lm.id in seen:
+            raise InputError(f"{p}: duplicate landmark id {lm.id!r} ({seen[lm.id]}, {lm.source})")
+        seen[lm.id] = lm.source
+    if not lms:
+        raise InputError(f"{p}: no landmarks")
+    return lms
+
+
+def fill_heights(
+    landmarks: Sequence[Landmark], dem: Raster
+) -> tuple[list[Landmark], list[tuple[Landmark, str]]]:
+    """Give landmarks without z the bilinear DEM height.
+
+    Returns
+    -------
+    kept : list of Landmark
+        Landmarks with a height (given or filled), input order.
+    dropped : list of (Landmark, reason)
+        Landmarks whose height is unknown and not available from the DEM.
+    """
+    need = [i for i, lm in enumerate(landmarks) if not math.isfinite(lm.z)]
+    filled: dict[int, float] = {}
+    if need:
+        x = np.array([landmarks[i].x for i in need])
+        y = np.array([landmarks[i].y for i in need])
+        z, ok = dem.sample(x, y)
+        filled = {i: float(zz) for i, zz, o in zip(need, z, ok, strict=True) if o}
+    kept: list[Landmark] = []
+    dropped: list[tuple[Landmark, str]] = []
+    for i, lm in enumerate(landmarks):
+        if math.isfinite(lm.z):
+            kept.append(lm)
+        elif i in filled:
+            kept.append(replace(lm, z=filled[i]))
+        else:
+            dropped.append((lm, f"no DEM height at ({lm.x:.2f}, {lm.y:.2f})"))
+    return kept, dropped

@@ -1,0 +1,456 @@
+"""Landmark matching by normalized cross-correlation of pose-warped ortho chips.
+
+For every landmark the approximate pose predicts an image position; the pose uncertainty,
+propagated through the projection Jacobian, gives a per-landmark search window (a k-sigma box).
+The ortho chip is rendered as the photo would see it (:mod:`georeg.features.warp`) and
+correlated with ``cv2.matchTemplate(TM_CCOEFF_NORMED)`` inside that window only, coarse-to-fine
+on an image pyramid when the window is large. The peak is refined to sub-pixel precision by
+least-squares matching (:mod:`georeg.features.subpixel`), whose covariance gives ``sigma_px``,
+the image error used to weight the observation in resection.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ..camera import Camera, Pose
+from ..errors import InputError
+from ..geo.raster import Raster
+from ..pnp._geometry import projection_jacobian
+from .subpixel import lsm_refine, parabola_peak, peak_curvature
+from .warp import LocalPlane, fit_local_planes, warp_template
+
+__all__ = ["Match", "match_landmarks", "search_ellipses", "second_peak"]
+
+
+class _LandmarkLike(Protocol):
+    """Anything with read-only ``id``, ``x``, ``y``, ``z`` (e.g. :class:`Landmark`)."""
+
+    @property
+    def id(self) -> str: ...
+    @property
+    def x(self) -> float: ...
+    @property
+    def y(self) -> float: ...
+    @property
+    def z(self) -> float: ...
+
+
+@dataclass
+class Match:
+    """Result of matching one landmark.
+
+    Attributes
+    ----------
+    landmark_id : str
+    uv : (2,) float
+        Matched photo pixel (pixel-centre convention); NaN when nothing was found.
+    uv_pred : (2,) float
+        Position predicted by the approximate pose.
+    score : float
+        Match quality: the correlation after least-squares matching (shape and radiometry
+        compensated) when it converged, else the NCC peak.
+    ratio : float
+        Second-best peak outside the main lobe divided by the peak (lower is better).
+    sigma_px : float
+        Expected image error (px, per axis) from the least-squares-matching covariance, or a
+        curvature-based estimate when LSM did not converge.
+    ok : bool
+        False when the match should not be used; ``reason`` says why.
+    reason : str
+    xyz : (3,) float
+        Landmark map coordinates (metres) used for the prediction.
+    cov : (2, 2) float
+        Covariance of ``uv`` (px^2), NaN when unknown.
+    method : str
+        "lsm" or "parabola" (sub-pixel method used), "" when not matched.
+    ncc_peak : float
+        Raw NCC peak of the template warped with the approximate pose (full resolution).
+    """
+
+    landmark_id: str
+    uv: NDArray[np.float64]
+    uv_pred: NDArray[np.float64]
+    score: float
+    ratio: float
+    sigma_px: float
+    ok: bool
+    reason: str = ""
+    xyz: NDArray[np.float64] = field(default_factory=lambda: np.full(3, np.nan))
+    cov: NDArray[np.float64] = field(default_factory=lambda: np.full((2, 2), np.nan))
+    method: str = ""
+    ncc_peak: float = np.nan
+
+
+def second_peak(
+    ncc: NDArray[Any], r: int, c: int, *, lobe_frac: float = 0.5, radius: int = 16
+) -> float:
+    """Highest correlation outside the main lobe of the peak at (r, c).
+
+    The main lobe is the 8-connected region around the peak where ``ncc >= lobe_frac * peak``
+    (searched within ``radius`` pixels), grown by one pixel.
+
+    Returns
+    -------
+    float
+        The second peak value (-1 when nothing lies outside the lobe).
+    """
+    h, w = ncc.shape
+    peak = float(ncc[r, c])
+    r0, r1 = max(r - radius, 0), min(r + radius + 1, h)
+    c0, c1 = max(c - radius, 0), min(c + radius + 1, w)
+    sub = ncc[r0:r1, c0:c1]
+    above = (sub >= lobe_frac * peak).astype(np.uint8)
+    _, labels = cv2.connectedComponents(above, connectivity=8)
+    lobe = (labels == labels[r - r0, c - c0]).astype(np.uint8)
+    lobe = cv2.dilate(lobe, np.ones((3, 3), np.uint8)).astype(bool)
+    tmp = ncc.copy()
+    tmp[r0:r1, c0:c1][lobe] = -1.0
+    return float(tmp.max()) if tmp.size else -1.0
+
+
+def search_ellipses(
+    camera: Camera,
+    pose: Pose,
+    xyz: NDArray[np.float64],
+    *,
+    sigma_xy_m: float,
+    sigma_z_m: float,
+    sigma_angle_deg: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Predicted pixels and their covariance from the pose uncertainty.
+
+    Parameters
+    ----------
+    camera, pose : Camera, Pose
+    xyz : (n, 3) array
+        Landmarks (map metres).
+    sigma_xy_m, sigma_z_m : float
+        Standard deviations of the camera centre, horizontal and vertical (metres).
+    sigma_angle_deg : float
+        Standard deviation of each attitude angle (degrees, isotropic).
+
+    Returns
+    -------
+    uv : (n, 2) predicted pixels (with distortion), NaN behind the camera
+    cov : (n, 2, 2) image covariance (px^2) to first order (distortion ignored)
+    front : (n,) bool, True for points in front of the camera
+    """
+    uv = pose.project(xyz, camera)
+    _, z, J = projection_jacobian(pose.R, pose.center, xyz)
+    Jp = J * np.array([camera.fx, camera.fy])[:, None]
+    sa = np.radians(sigma_angle_deg)
+    P = np.diag([sigma_xy_m**2, sigma_xy_m**2, sigma_z_m**2, sa**2, sa**2, sa**2])
+    cov = Jp @ P @ np.swapaxes(Jp, -1, -2)
+    return uv, cov, z > 0
+
+
+def _down(a: NDArray[np.float32], levels: int) -> NDArray[np.float32]:
+    for _ in range(levels):
+        a = np.asarray(cv2.pyrDown(a), dtype=np.float32)
+    return a
+
+
+def _fill_masked(tpl: NDArray[np.float32], mask: NDArray[np.bool_]) -> NDArray[np.float32]:
+    # Mean-filled pixels add nothing to the NCC numerator: a cheap stand-in for masked NCC.
+    if mask.all():
+        return tpl
+    return np.where(mask, tpl, np.float32(tpl[mask].mean())).astype(np.float32)
+
+
+def match_landmarks(
+    photo: NDArray[np.floating],
+    camera: Camera,
+    approx_pose: Pose,
+    landmarks: Sequence[_LandmarkLike],
+    ortho: Raster,
+    dem: Raster,
+    *,
+    sigma_xy_m: float = 100.0,
+    sigma_z_m: float = 50.0,
+    sigma_angle_deg: float = 5.0,
+    n_sigma: float = 3.0,
+    template_px: int = 64,
+    min_score: float = 0.5,
+    max_ratio: float = 0.85,
+    min_valid: float = 0.7,
+    window_px: int | tuple[int, int] | None = None,
+    max_window_px: int | None = None,
+    sigma_min_px: float = 0.05,
+    refine: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Match]:
+    """Find each landmark in the photo by correlating pose-warped ortho chips.
+
+    Parameters
+    ----------
+    photo : (h, w) array
+        Grey photo (any real dtype, used as float32).
+    camera : Camera
+    approx_pose : Pose
+        Approximate exterior orientation (e.g. from GNSS/INS metadata).
+    landmarks : sequence of Landmark
+        Objects with ``id``, ``x``, ``y``, ``z`` (map metres); NaN ``z`` is taken from the DEM.
+    ortho, dem : Raster
+        Reference orthophoto (grey) and DEM (metres), same CRS as the landmarks and pose.
+    sigma_xy_m, sigma_z_m, sigma_angle_deg : float
+        Uncertainty of the approximate pose (camera centre horizontal / vertical, metres;
+        attitude angles, degrees) that sets the search windows.
+    n_sigma : float
+        Half-width of the search box in standard deviations.
+    template_px : int
+        Template side (photo pixels).
+    min_score, max_ratio : float
+        Quality floor: NCC peak at least ``min_score``, second-peak ratio at most ``max_ratio``.
+    min_valid : float
+        Minimum fraction of template pixels on valid ortho.
+    window_px : int or (height, width), optional
+        Override: search window (range of template-centre positions) of this size, centred on
+        the prediction, instead of the one from the pose uncertainty.
+    max_window_px : int, optional
+        Cap on the search-window side (pixels).
+    sigma_min_px : float
+        Floor on ``sigma_px`` (px): the LSM covariance ignores model errors of the rendering.
+    refine : bool
+        Least-squares sub-pixel refinement (else the parabola only).
+    progress : callable(i, n), optional
+        Called after each landmark.
+
+    Returns
+    -------
+    list of Match
+        One per landmark, in input order.
+    """
+    img = np.asarray(photo)
+    if img.ndim != 2:
+        raise InputError(f"photo must be a 2-D grey image, got shape {img.shape}")
+    img = np.ascontiguousarray(img, dtype=np.float32)
+    h, w = img.shape
+    tw = th = int(template_px)
+    if tw < 8:
+        raise InputError(f"template_px must be >= 8, got {template_px}")
+    n = len(landmarks)
+    if n == 0:
+        return []
+    xyz = np.array([[lm.x, lm.y, lm.z] for lm in landmarks], dtype=float)
+    ids = [str(lm.id) for lm in landmarks]
+    missing = ~np.isfinite(xyz[:, 2])
+    has_height = np.ones(n, bool)
+    if missing.any():
+        zz, okz = dem.sample(xyz[missing, 0], xyz[missing, 1])
+        xyz[missing, 2] = np.where(okz, zz, np.nan)
+        has_height[missing] = okz
+    xyz_safe = np.where(np.isfinite(xyz), xyz, 0.0)
+    uv_pred, cov, front = search_ellipses(
+        camera,
+        approx_pose,
+        xyz_safe,
+        sigma_xy_m=sigma_xy_m,
+        sigma_z_m=sigma_z_m,
+        sigma_angle_deg=sigma_angle_deg,
+    )
+    if window_px is not None:
+        wh = (window_px, window_px) if isinstance(window_px, int) else window_px
+        half = np.tile([(wh[1] - 1) / 2.0, (wh[0] - 1) / 2.0], (n, 1))
+    else:
+        half = n_sigma * np.sqrt(np.maximum(np.stack([cov[:, 0, 0], cov[:, 1, 1]], -1), 0))
+        half = np.maximum(half, 4.0)
+    if max_window_px is not None:
+        half = np.minimum(half, (max_window_px - 1) / 2.0)
+    # Pyramid depth: the coarse template keeps >= 16 px; a level per factor 2 of window excess.
+    max_level = max(int(np.floor(np.log2(tw / 16.0))), 0)
+    pyr = _LazyPyramid(img)
+    # Terrain planes for all landmarks in one DEM lookup, each over its template footprint.
+    depth = approx_pose.to_camera(xyz_safe)[:, 2]
+    radius = 0.5 * max(tw, th) * np.where(depth > 0, depth, 0.0) / camera.f
+    planes = fit_local_planes(dem, xyz_safe, radius)
+
+    out: list[Match] = []
+    for i in range(n):
+        m = _match_one(
+            ids[i],
+            img,
+            camera,
+            approx_pose,
+            xyz[i],
+            bool(has_height[i]),
+            uv_pred[i],
+            bool(front[i]),
+            half[i],
+            ortho,
+            dem,
+            tw,
+            th,
+            max_level,
+            min_score,
+            max_ratio,
+            min_valid,
+            sigma_min_px,
+            refine,
+            pyr,
+            planes[i],
+        )
+        out.append(m)
+        if progress is not None:
+            progress(i + 1, n)
+    return out
+
+
+class _LazyPyramid:
+    """Gaussian pyramid of the photo, built on first use (level l pixel q <-> 2**l * q)."""
+
+    def __init__(self, img: NDArray[np.float32]) -> None:
+        self.levels = [img]
+
+    def get(self, level: int) -> NDArray[np.float32]:
+        while len(self.levels) <= level:
+            self.levels.append(np.asarray(cv2.pyrDown(self.levels[-1]), dtype=np.float32))
+        return self.levels[level]
+
+
+def _match_one(
+    lid: str,
+    img: NDArray[np.float32],
+    camera: Camera,
+    pose: Pose,
+    X: NDArray[np.float64],
+    has_height: bool,
+    uvp: NDArray[np.float64],
+    front: bool,
+    half: NDArray[np.float64],
+    ortho: Raster,
+    dem: Raster,
+    tw: int,
+    th: int,
+    max_level: int,
+    min_score: float,
+    max_ratio: float,
+    min_valid: float,
+    sigma_min_px: float,
+    refine: bool,
+    pyr: _LazyPyramid,
+    plane: LocalPlane,
+) -> Match:
+    h, w = img.shape
+    cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
+    nan2 = np.full(2, np.nan)
+
+    def fail(reason: str, score: float = np.nan, ratio: float = np.nan) -> Match:
+        return Match(lid, nan2.copy(), uvp.copy(), score, ratio, np.nan, False, reason, X.copy())
+
+    if not has_height:
+        return fail("on nodata: no DEM height at the landmark")
+    if not front or not np.all(np.isfinite(uvp)):
+        return fail("behind the camera")
+    # Range of template top-left positions (integers) that keeps the template in the photo.
+    lo_u = max(int(np.ceil(uvp[0] - half[0] - cx)), 0)
+    hi_u = min(int(np.floor(uvp[0] + half[0] - cx)), w - tw)
+    lo_v = max(int(np.ceil(uvp[1] - half[1] - cy)), 0)
+    hi_v = min(int(np.floor(uvp[1] + half[1] - cy)), h - th)
+    if hi_u < lo_u or hi_v < lo_v:
+        return fail("outside photo")
+
+    wt = warp_template(X, pose, camera, ortho, dem, size=(th, tw), center_uv=uvp, plane=plane)
+    frac = float(wt.mask.mean())
+    if frac < min_valid:
+        return fail(f"on nodata: template {100 * frac:.0f}% valid")
+    tpl = _fill_masked(wt.template, wt.mask)
+    # Relative test: a constant chip still shows float round-off after warping.
+    if not float(tpl.std()) > 1e-4 * max(float(np.abs(tpl).mean()), 1e-3):
+        return fail("no texture in the template")
+
+    nu, nv = hi_u - lo_u + 1, hi_v - lo_v + 1
+    level = 0
+    if max(nu, nv) > 4 * max(tw, th) and max_level > 0:
+        level = min(max_level, int(np.ceil(np.log2(max(nu, nv) / (4.0 * max(tw, th))))))
+        level = max(level, 1)
+    if level > 0:
+        s = 2**level
+        tpl_c = _down(tpl, level)
+        # Coarse top-left q <-> full top-left s * q.
+        q_lo_u, q_hi_u = int(np.ceil(lo_u / s)), int(np.floor(hi_u / s))
+        q_lo_v, q_hi_v = int(np.ceil(lo_v / s)), int(np.floor(hi_v / s))
+        ch, cw = tpl_c.shape
+        win_c = pyr.get(level)[q_lo_v : q_hi_v + ch, q_lo_u : q_hi_u + cw]
+        if win_c.shape[0] < ch or win_c.shape[1] < cw:
+            return fail("outside photo")
+        ncc_c = cv2.matchTemplate(win_c, tpl_c, cv2.TM_CCOEFF_NORMED)
+        # Up to 4 coarse candidates, separated by a quarter template, refined at full res.
+        tmp = ncc_c.copy()
+        sup = max(ch // 4, 2)
+        cands = []
+        for _ in range(4):
+            _, v, _, (qc, qr) = cv2.minMaxLoc(tmp)
+            if v < 0.5 * min_score:
+                break
+            cands.append((q_lo_u + qc, q_lo_v + qr))
+            tmp[max(qr - sup, 0) : qr + sup + 1, max(qc - sup, 0) : qc + sup + 1] = -1.0
+        if not cands:
+            return fail(f"peak {float(ncc_c.max()):.2f} below {min_score:g} (coarse)")
+        mrg = s + 2
+        best = None
+        fine = []
+        for qu, qv in cands:
+            u0 = min(max(s * qu - mrg, lo_u), hi_u)
+            u1 = max(min(s * qu + mrg, hi_u), lo_u)
+            v0 = min(max(s * qv - mrg, lo_v), hi_v)
+            v1 = max(min(s * qv + mrg, hi_v), lo_v)
+            win = img[v0 : v1 + th, u0 : u1 + tw]
+            ncc = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
+            _, pk, _, (pc, pr) = cv2.minMaxLoc(ncc)
+            fine.append((pk, u0 + pc, v0 + pr))
+            if best is None or pk > best[0]:
+                best = (pk, u0 + pc, v0 + pr, ncc, pr, pc, u0, v0)
+        assert best is not None
+        score, bu, bv, ncc, pr, pc, u0, v0 = best
+        others = [
+            f[0] for f in fine if abs(f[1] - bu) > 3 or abs(f[2] - bv) > 3
+        ]  # distinct peaks only
+        sec = max([second_peak(ncc, pr, pc)] + others)
+    else:
+        u0, v0 = lo_u, lo_v
+        win = img[lo_v : hi_v + th, lo_u : hi_u + tw]
+        ncc = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
+        _, score, _, (pc, pr) = cv2.minMaxLoc(ncc)
+        bu, bv = u0 + pc, v0 + pr
+        sec = second_peak(ncc, pr, pc)
+    score = float(score)
+    ratio = max(float(sec), 0.0) / score if score > 0 else np.nan
+
+    rr, ccol = parabola_peak(ncc, pr, pc)
+    uv_par = np.array([u0 + ccol + cx, v0 + rr + cy])
+    cr, cc_ = peak_curvature(ncc, pr, pc)
+    # Parabola fallback: the shift at which the fitted peak would lose (1 - score), at least
+    # the parabola's pixel-locking level.
+    curv = max(0.5 * (cr + cc_), 1e-6)
+    sig_par = max(float(np.sqrt(2.0 * max(1.0 - score, 1e-4) / curv)), 0.15)
+    uv, sigma, cov, method = uv_par, sig_par, np.eye(2) * sig_par**2, "parabola"
+    quality = score
+    if refine:
+        res = lsm_refine(img, wt.template, wt.mask, uv_par, max_shift=3.0)
+        if res.converged:
+            uv, method = res.uv, "lsm"
+            sigma = max(res.sigma_px, sigma_min_px)
+            cov = res.cov
+            # The approximate pose warps the chip slightly wrong (scale/rotation); LSM's affine
+            # undoes that, so its post-fit correlation is the fairer quality measure.
+            quality = max(score, res.ncc)
+    m = Match(
+        lid, uv, uvp.copy(), quality, ratio, float(sigma), True, "", X.copy(), cov, method, score
+    )
+
+    on_edge_u = bu in (lo_u, hi_u) and hi_u > lo_u
+    on_edge_v = bv in (lo_v, hi_v) and hi_v > lo_v
+    if quality < min_score:
+        m.ok, m.reason = False, f"peak {quality:.2f} below {min_score:g}"
+    elif ratio > max_ratio:
+        m.ok, m.reason = False, f"ambiguous: second peak ratio {ratio:.2f}"
+    elif on_edge_u or on_edge_v:
+        m.ok, m.reason = False, "peak on the search-window edge"
+    return m

@@ -1,0 +1,216 @@
+"""Coordinate reference systems (pyproj).
+
+Axis order: **always x/y = easting/northing or longitude/latitude**, whatever the CRS's
+authority axis order says (pyproj ``always_xy=True`` everywhere). Angles are degrees, linear
+units metres.
+
+Meridian convergence
+--------------------
+``gamma = meridian_convergence(crs, x, y)`` is the angle, in degrees clockwise, from *true*
+north (the meridian through the point) to *grid* north (+y of ``crs``). Hence an azimuth
+measured from grid north converts to true north as ``true = grid + gamma``
+(:func:`true_heading`). For transverse Mercator, ``tan(gamma) = tan(lon - lon0) * sin(lat)``
+on the sphere: positive east of the central meridian in the northern hemisphere, where the
+meridians lean toward the central meridian (true north is left of grid north).
+
+Vertical datum: heights are never transformed; ``z`` is passed through as given and
+:func:`vertical_datum_name` reports the datum of a compound CRS so it can be written out.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
+
+from ..errors import InputError
+
+__all__ = [
+    "parse_crs",
+    "horizontal_crs",
+    "is_metric_projected",
+    "working_crs",
+    "utm_crs",
+    "meridian_convergence",
+    "true_heading",
+    "grid_heading",
+    "transform_points",
+    "vertical_datum_name",
+    "crs_to_dict",
+]
+
+_WGS84 = CRS.from_epsg(4326)
+
+
+def parse_crs(value: Any) -> CRS:
+    """A :class:`pyproj.CRS` from an EPSG code (int or digits), ``"EPSG:xxxx"``, WKT, a PROJ
+    string or an existing CRS.
+
+    Raises
+    ------
+    InputError
+        Naming the value when it is not a CRS pyproj understands.
+    """
+    if isinstance(value, CRS):
+        return value
+    if value is None or isinstance(value, bool):
+        raise InputError(f"crs: not a coordinate reference system: {value!r}")
+    v: Any = value
+    if isinstance(value, str):
+        v = value.strip()
+        if v.isdigit():
+            v = int(v)
+    elif hasattr(value, "to_wkt"):  # rasterio.crs.CRS and friends
+        v = value.to_wkt()
+    try:
+        return CRS.from_user_input(v)
+    except (CRSError, TypeError, ValueError) as e:
+        shown = value if len(str(value)) < 120 else str(value)[:117] + "..."
+        raise InputError(f"crs: cannot parse {shown!r} ({e})") from None
+
+
+def horizontal_crs(crs: Any) -> CRS:
+    """The horizontal part of a (possibly compound or 3-D) CRS."""
+    crs = parse_crs(crs)
+    if crs.is_compound:
+        for sub in crs.sub_crs_list:
+            if sub.is_projected or sub.is_geographic:
+                return sub
+    if crs.is_geographic and len(crs.axis_info) == 3:
+        return crs.geodetic_crs.to_2d() if crs.geodetic_crs is not None else crs.to_2d()
+    return crs
+
+
+def is_metric_projected(crs: Any) -> bool:
+    """True when the horizontal CRS is projected with metre axes."""
+    h = horizontal_crs(crs)
+    if not h.is_projected:
+        return False
+    units = {(a.unit_name or "").lower() for a in h.axis_info[:2]}
+    return units <= {"metre", "meter", "m"}
+
+
+def utm_crs(lon: float, lat: float) -> CRS:
+    """The WGS 84 / UTM zone CRS (EPSG 326zz north, 327zz south) containing (lon, lat)."""
+    if not (math.isfinite(lon) and math.isfinite(lat) and -90 <= lat <= 90):
+        raise InputError(f"cannot pick a UTM zone for lon={lon!r}, lat={lat!r}")
+    zone = int(math.floor(((lon + 180.0) % 360.0) / 6.0)) + 1
+    zone = min(max(zone, 1), 60)
+    return CRS.from_epsg((32600 if lat >= 0 else 32700) + zone)
+
+
+def working_crs(crs: Any, x: float, y: float) -> CRS:
+    """The metric CRS to work in around (x, y), given in ``crs``.
+
+    ``crs`` itself when it is projected in metres, otherwise the UTM zone containing the point.
+    """
+    crs = parse_crs(crs)
+    if is_metric_projected(crs):
+        return crs
+    lon, lat = transform_points(crs, _WGS84, [x], [y])
+    return utm_crs(float(lon[0]), float(lat[0]))
+
+
+def _transformer(src: CRS, dst: CRS) -> Transformer:
+    return Transformer.from_crs(src, dst, always_xy=True)
+
+
+def transform_points(
+    src: Any, dst: Any, x: ArrayLike, y: ArrayLike, z: ArrayLike | None = None
+) -> tuple[NDArray[np.float64], ...]:
+    """Transform horizontal positions from ``src`` to ``dst`` (x/y order, see module doc).
+
+    Parameters
+    ----------
+    src, dst : anything :func:`parse_crs` accepts
+    x, y : arrays of the same shape
+        Easting/longitude and northing/latitude in ``src``.
+    z : array, optional
+        Heights; returned unchanged (no vertical datum transformation).
+
+    Returns
+    -------
+    (x, y) or (x, y, z) float arrays in ``dst``.
+    """
+    s = horizontal_crs(src)
+    d = horizontal_crs(dst)
+    xa = np.asarray(x, dtype=float)
+    ya = np.asarray(y, dtype=float)
+    if s == d:
+        xo, yo = xa.copy(), ya.copy()
+    else:
+        xo, yo = _transformer(s, d).transform(xa, ya)
+        xo = np.asarray(xo, dtype=float)
+        yo = np.asarray(yo, dtype=float)
+    if z is None:
+        return xo, yo
+    return xo, yo, np.array(z, dtype=float)
+
+
+def meridian_convergence(crs: Any, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64] | float:
+    """Angle (degrees, clockwise) from true north to grid north at (x, y) in ``crs``.
+
+    Computed numerically from the grid direction of a short northward geodetic step, so it is
+    valid for any projection. Zero for a geographic CRS.
+    """
+    h = horizontal_crs(crs)
+    xa = np.asarray(x, dtype=float)
+    ya = np.asarray(y, dtype=float)
+    scalar = xa.ndim == 0 and ya.ndim == 0
+    if h.is_geographic:
+        out = np.zeros(np.broadcast(xa, ya).shape)
+    else:
+        geo = h.geodetic_crs or _WGS84
+        lon, lat = _transformer(h, geo).transform(xa, ya)
+        lon = np.asarray(lon, dtype=float)
+        lat = np.asarray(lat, dtype=float)
+        # A symmetric northward step of ~1 m; near the pole, step south/north around it.
+        dlat = 1e-5
+        inv = _transformer(geo, h)
+        xn, yn = inv.transform(lon, np.minimum(lat + dlat, 90.0))
+        xs, ys = inv.transform(lon, np.maximum(lat - dlat, -90.0))
+        # Grid azimuth of true north; convergence is its negative.
+        az = np.degrees(np.arctan2(np.asarray(xn) - xs, np.asarray(yn) - ys))
+        out = -az
+    return float(out) if scalar else out
+
+
+def true_heading(grid_heading: ArrayLike, crs: Any, x: ArrayLike, y: ArrayLike) -> Any:
+    """Azimuth from true north (degrees, [0, 360)) of an azimuth from grid north at (x, y)."""
+    g = np.asarray(grid_heading, dtype=float) + meridian_convergence(crs, x, y)
+    g = np.mod(g, 360.0)
+    return float(g) if np.ndim(g) == 0 else g
+
+
+def grid_heading(true_heading_deg: ArrayLike, crs: Any, x: ArrayLike, y: ArrayLike) -> Any:
+    """Inverse of :func:`true_heading`: azimuth from grid north (degrees, [0, 360))."""
+    g = np.asarray(true_heading_deg, dtype=float) - meridian_convergence(crs, x, y)
+    g = np.mod(g, 360.0)
+    return float(g) if np.ndim(g) == 0 else g
+
+
+def vertical_datum_name(crs: Any) -> str | None:
+    """Name of the vertical datum of a compound (or vertical) CRS, else None."""
+    if crs is None:
+        return None
+    c = parse_crs(crs)
+    subs = c.sub_crs_list if c.is_compound else [c]
+    for sub in subs:
+        if sub.is_vertical:
+            return sub.datum.name if sub.datum is not None else sub.name
+    return None
+
+
+def crs_to_dict(crs: Any) -> dict[str, Any]:
+    """JSON-ready description: ``{"wkt": ..., "epsg": int or None, "vertical_datum": ...}``."""
+    c = parse_crs(crs)
+    return {
+        "wkt": c.to_wkt(),
+        "epsg": c.to_epsg(),
+        "name": c.name,
+        "vertical_datum": vertical_datum_name(c),
+    }

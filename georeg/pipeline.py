@@ -1,0 +1,561 @@
+"""From photo to pose: landmarks -> correlation matches -> RANSAC/LD -> result.
+
+:func:`georegister` is the application: it reads the photo, the orthophoto and the DEM, works in
+a metric projected frame (the ortho's CRS when it is one, else the UTM zone of the scene),
+selects or reads landmarks, finds them in the photo by normalized cross-correlation guided by
+the approximate pose, solves the pose with :func:`georeg.resect`, then re-predicts every
+landmark through the improved pose and matches again with tight windows until the pose stops
+moving. Only this module and the CLI see every stage.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from pyproj import CRS
+
+from .camera import Camera, Pose
+from .errors import InputError, ResectionError
+from .features.landmarks import Landmark, fill_heights, read_landmarks, select_landmarks
+from .features.matching import Match, match_landmarks
+from .geo.crs import (
+    grid_heading,
+    is_metric_projected,
+    parse_crs,
+    transform_points,
+    true_heading,
+    vertical_datum_name,
+    working_crs,
+)
+from .geo.raster import Raster, read_dem, read_ortho
+from .pnp.resect import MIN_CONSENSUS, Resection, resect
+from .rotation import rotation_angle_deg
+
+__all__ = ["ApproxPose", "GeoregResult", "georegister", "read_photo", "transfer_pose"]
+
+
+# -- inputs ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ApproxPose:
+    """An approximate pose (GNSS/INS or flight plan) with its uncertainty.
+
+    Attributes
+    ----------
+    crs : pyproj.CRS
+        CRS of ``x, y, z`` (heading relative to its grid north).
+    x, y, z : float
+        Camera centre.
+    heading, pitch, roll : float
+        Attitude in degrees (``docs/conventions.md``).
+    sigma_xy_m, sigma_z_m, sigma_angle_deg : float
+        One-sigma uncertainty of the position (horizontal, vertical; metres) and angles.
+    """
+
+    crs: CRS
+    x: float
+    y: float
+    z: float
+    heading: float
+    pitch: float
+    roll: float
+    sigma_xy_m: float = 100.0
+    sigma_z_m: float = 50.0
+    sigma_angle_deg: float = 5.0
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], source: str = "approx") -> ApproxPose:
+        """From the APPROX.json schema of ``docs/formats.md``."""
+        if not isinstance(d, Mapping):
+            raise InputError(f"{source}: expected a JSON object")
+        if "crs" not in d:
+            raise InputError(f"{source}: field 'crs' is required (EPSG code, WKT or PROJ)")
+        try:
+            crs = parse_crs(d["crs"])
+        except InputError as e:
+            raise InputError(f"{source}: {e}") from None
+        vals: dict[str, float] = {}
+        for key in ("x", "y", "z", "heading", "pitch", "roll"):
+            if key not in d:
+                raise InputError(f"{source}: field '{key}' is required")
+            vals[key] = _finite(d[key], f"{source}: field '{key}'")
+        for key in ("sigma_xy_m", "sigma_z_m", "sigma_angle_deg"):
+            if key in d:
+                v = _finite(d[key], f"{source}: field '{key}'")
+                if v <= 0:
+                    raise InputError(f"{source}: field '{key}' must be > 0, got {v}")
+                vals[key] = v
+        return cls(crs=crs, **vals)
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> ApproxPose:
+        p = Path(path)
+        try:
+            d = json.loads(p.read_text())
+        except OSError as e:
+            raise InputError(f"{p}: cannot read ({e.strerror})") from None
+        except json.JSONDecodeError as e:
+            raise InputError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
+        return cls.from_dict(d, source=str(p))
+
+    @classmethod
+    def from_string(cls, text: str, crs: Any, **sigmas: float) -> ApproxPose:
+        """From ``"x,y,z,heading,pitch,roll"`` (the CLI's ``--approx-xyzhpr``)."""
+        parts = [s.strip() for s in text.split(",")]
+        if len(parts) != 6:
+            raise InputError(f"--approx-xyzhpr needs 6 comma-separated numbers, got {text!r}")
+        v = [_finite(s, f"--approx-xyzhpr value {s!r}") for s in parts]
+        return cls(parse_crs(crs), *v, **sigmas)
+
+
+def _finite(v: Any, what: str) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: not a number: {v!r}") from None
+    if not math.isfinite(f):
+        raise InputError(f"{what}: not finite: {v!r}")
+    return f
+
+
+def read_photo(path: str | Path) -> NDArray[np.float32]:
+    """Read a photo (TIFF, JPEG, PNG; 8/16-bit, grey or colour) as grey float32 (h, w).
+
+    Georeferencing tags in the file are ignored: a photo is a plain image.
+    """
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: photo not found")
+    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH)
+    if img is None:
+        raise InputError(f"{p}: not a readable image (TIFF, JPEG or PNG)")
+    img = np.asarray(img)
+    if img.ndim == 3:
+        nb = img.shape[2]
+        colour = img[..., :3].astype(np.float32) if nb >= 3 else img[..., :1].astype(np.float32)
+        img = colour.mean(axis=2)
+    return np.ascontiguousarray(img, dtype=np.float32)
+
+
+def transfer_pose(
+    center: NDArray[np.float64], hpr: tuple[float, float, float], src: CRS, dst: CRS
+) -> tuple[NDArray[np.float64], tuple[float, float, float]]:
+    """Express a camera centre and attitude given in ``src`` in ``dst``.
+
+    The local level frame is built on each CRS's grid north, so only the heading changes: by
+    the difference of the two meridian convergences at the point. Heights are carried as given.
+    """
+    if src.equals(dst):
+        return np.asarray(center, dtype=float), hpr
+    x, y, z = transform_points(src, dst, [center[0]], [center[1]], [center[2]])
+    t = true_heading(hpr[0], src, center[0], center[1])
+    h = grid_heading(t, dst, float(x[0]), float(y[0]))
+    return np.array([x[0], y[0], z[0]], dtype=float), (float(h), hpr[1], hpr[2])
+
+
+# -- result ------------------------------------------------------------------------------------
+
+
+@dataclass
+class GeoregResult:
+    """What :func:`georegister` found.
+
+    Attributes
+    ----------
+    resection : Resection
+        The final RANSAC/LD result in the working frame (``working_crs``).
+    crs : pyproj.CRS
+        Output CRS (``center`` and ``heading_deg`` are in it).
+    center : (3,) array
+        Camera centre in ``crs`` (height as the DEM's vertical datum).
+    heading_deg, pitch_deg, roll_deg : float
+        Attitude relative to ``crs``'s grid north.
+    true_heading_deg : float
+        Heading relative to true north.
+    landmarks : list of Landmark
+        Every landmark considered (working frame).
+    matches : list of Match
+        The final matches, one per landmark that reached matching.
+    dropped : list of (id, reason)
+        Landmarks dropped before matching (no height, outside the photo, ...).
+    working_crs : pyproj.CRS
+        The metric frame the solve happened in.
+    iterations : int
+        Match-and-solve rounds.
+    history : list of dict
+        Per round: number of matches, inliers, centre shift (m), rotation change (deg).
+    """
+
+    resection: Resection
+    crs: CRS
+    center: NDArray[np.float64]
+    heading_deg: float
+    pitch_deg: float
+    roll_deg: float
+    true_heading_deg: float
+    landmarks: list[Landmark]
+    matches: list[Match]
+    dropped: list[tuple[str, str]]
+    working_crs: CRS
+    iterations: int
+    history: list[dict[str, float]] = field(default_factory=list)
+    vertical_datum: str | None = None
+
+    @property
+    def pose(self) -> Pose:
+        """The pose in the working frame."""
+        return self.resection.pose
+
+    @property
+    def std(self) -> dict[str, float]:
+        return self.resection.std
+
+
+# -- the pipeline ------------------------------------------------------------------------------
+
+ProgressFn = Callable[[str, int, int], None]
+
+
+def georegister(
+    photo: str | Path | NDArray[Any],
+    ortho: str | Path,
+    dem: str | Path,
+    camera: Camera,
+    approx: ApproxPose | None = None,
+    *,
+    landmarks: str | Path | list[Landmark] | None = None,
+    crs: Any = None,
+    n_landmarks: int = 80,
+    template_px: int = 48,
+    dem_nodata: float | None = None,
+    max_iterations: int = 4,
+    confidence: float = 0.99,
+    max_sigma0: float = 3.0,
+    seed: int | None = 0,
+    progress: ProgressFn | None = None,
+) -> GeoregResult:
+    """Find the pose of an aerial photo from an orthophoto and a DEM.
+
+    Parameters
+    ----------
+    photo : path or (h, w) array
+        The photograph (plain image; its size must match ``camera.size`` when given).
+    ortho, dem : path
+        Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and resolution).
+    camera : Camera
+        Interior orientation.
+    approx : ApproxPose
+        Approximate pose and its uncertainty (required: it guides the correlation).
+    landmarks : path or list of Landmark, optional
+        A landmark list (CSV or GeoJSON, coordinates in the ortho's CRS) instead of automatic
+        selection.
+    crs : CRS-like, optional
+        CRS of the result; default the ortho's CRS when projected, else its UTM zone.
+    n_landmarks : int
+        Landmarks to select automatically.
+    template_px : int
+        Side of the correlation template in photo pixels.
+    dem_nodata : float, optional
+        Extra DEM nodata value (e.g. 0 for SRTM tiles with an untagged 0 fill).
+    max_iterations : int
+        Largest number of match-and-solve rounds.
+    confidence : float
+        The paper's confidence number G, passed to :func:`georeg.resect`.
+    max_sigma0 : float
+        Largest admitted a-posteriori sigma of unit weight: residuals far above the matches'
+        sigma mean the solution is not trustworthy and the run fails.
+    seed : int, optional
+        Seed of every random choice.
+    progress : callable(stage, i, n), optional
+        Called while matching (per landmark).
+
+    Returns
+    -------
+    GeoregResult
+
+    Raises
+    ------
+    InputError
+        Missing approximate pose, unreadable or mismatched inputs.
+    ResectionError
+        No significant consensus, or residuals far above the matches' sigma.
+    """
+    if approx is None:
+        raise InputError(
+            "an approximate pose is needed to guide the correlation: give an APPROX.json "
+            "(--approx, fields crs, x, y, z, heading, pitch, roll) or "
+            "--approx-xyzhpr x,y,z,heading,pitch,roll"
+        )
+    img = read_photo(photo) if not isinstance(photo, np.ndarray) else photo.astype(np.float32)
+    if img.ndim != 2:
+        raise InputError(f"photo must be a grey (h, w) image, got shape {img.shape}")
+    h_img, w_img = img.shape
+    if camera.size is not None and tuple(camera.size) != (w_img, h_img):
+        raise InputError(
+            f"{photo if not isinstance(photo, np.ndarray) else 'photo'}: size {w_img}x{h_img} "
+            f"does not match the camera size {camera.size[0]}x{camera.size[1]}"
+        )
+    if camera.size is None:
+        camera = replace(camera, size=(w_img, h_img))
+
+    ortho_crs = _file_crs(ortho)
+    lon_lat = transform_points(approx.crs, CRS.from_epsg(4326), [approx.x], [approx.y])
+    wcrs = (
+        ortho_crs
+        if is_metric_projected(ortho_crs)
+        else working_crs(CRS.from_epsg(4326), float(lon_lat[0][0]), float(lon_lat[1][0]))
+    )
+    out_crs = wcrs if crs is None else parse_crs(crs)
+
+    c0, hpr0 = transfer_pose(
+        np.array([approx.x, approx.y, approx.z]),
+        (approx.heading, approx.pitch, approx.roll),
+        approx.crs,
+        wcrs,
+    )
+    pose0 = Pose.from_heading_pitch_roll(c0, *hpr0)
+
+    bounds = _footprint_bounds(pose0, camera, approx, dem, wcrs, dem_nodata)
+    dem_r = read_dem(dem, dst_crs=wcrs, bounds=bounds, nodata=dem_nodata)
+    ortho_r = read_ortho(ortho, dst_crs=wcrs, bounds=bounds)
+    footprint = _footprint(pose0, camera, dem_r)
+    if footprint is None:
+        raise InputError(
+            f"{ortho}: the photo's footprint (from the approximate pose) does not intersect "
+            "the DEM / orthophoto"
+        )
+
+    dropped: list[tuple[str, str]] = []
+    if landmarks is None:
+        gsd = _photo_gsd(pose0, camera, dem_r)
+        chip_m = template_px * gsd
+        lms = select_landmarks(
+            ortho_r,
+            dem_r,
+            n_landmarks,
+            region=footprint,
+            chip_m=max(chip_m, 16 * ortho_r.resolution[0]),
+            seed=seed,
+        )
+    else:
+        given = read_landmarks(landmarks) if not isinstance(landmarks, list) else landmarks
+        lms = _landmarks_to(given, ortho_crs, wcrs)
+        lms, lost = fill_heights(lms, dem_r)
+        dropped += [(lm.id, reason) for lm, reason in lost]
+    if len(lms) < MIN_CONSENSUS:
+        raise ResectionError(
+            f"only {len(lms)} usable landmarks in the photo's footprint; at least "
+            f"{MIN_CONSENSUS} are needed (the six-member rule)"
+        )
+
+    pose = pose0
+    sig_xy, sig_z, sig_ang = approx.sigma_xy_m, approx.sigma_z_m, approx.sigma_angle_deg
+    history: list[dict[str, float]] = []
+    res: Resection | None = None
+    matches: list[Match] = []
+    it = 0
+    for it in range(1, max_iterations + 1):
+        cb = _stage_progress(progress, f"matching round {it}")
+        matches = match_landmarks(
+            img,
+            camera,
+            pose,
+            lms,
+            ortho_r,
+            dem_r,
+            sigma_xy_m=sig_xy,
+            sigma_z_m=sig_z,
+            sigma_angle_deg=sig_ang,
+            template_px=template_px,
+            progress=cb,
+        )
+        good = [m for m in matches if m.ok]
+        if len(good) < MIN_CONSENSUS:
+            reasons = _top_reasons(matches)
+            raise ResectionError(
+                f"only {len(good)} landmarks matched with sufficient quality (of "
+                f"{len(matches)}); at least {MIN_CONSENSUS} are needed. Most common reasons: "
+                f"{reasons}"
+            )
+        world = np.array([m.xyz for m in good])
+        uv = np.array([m.uv for m in good])
+        sigma = np.array([max(m.sigma_px, 0.05) for m in good])
+        quality = np.array([m.score for m in good])
+        new = resect(
+            world,
+            uv,
+            camera,
+            sigma_px=sigma,
+            quality=quality,
+            confidence=confidence,
+            seed=seed,
+        )
+        dc = float(np.linalg.norm(new.pose.center - pose.center))
+        dr = rotation_angle_deg(new.pose.R, pose.R)
+        history.append(
+            {"matches": len(good), "inliers": new.n_inliers, "shift_m": dc, "rotation_deg": dr}
+        )
+        res = new
+        gsd = _photo_gsd(new.pose, camera, dem_r)
+        converged = dc < 0.05 * gsd and dr < math.degrees(0.05 / camera.f)
+        pose = new.pose
+        # Tight windows around the improved pose: a few standard deviations, floored so that
+        # the search still covers the matches' own errors.
+        sd = new.std
+        sig_xy = max(3.0 * math.hypot(sd["x"], sd["y"]), 2.0 * gsd)
+        sig_z = max(3.0 * sd["z"], 2.0 * gsd)
+        sig_ang = max(
+            3.0 * max(sd["heading"], sd["pitch"], sd["roll"]), math.degrees(2.0 / camera.f)
+        )
+        if converged and it > 1:
+            break
+    assert res is not None
+    if res.sigma0 > max_sigma0:
+        raise ResectionError(
+            f"the consensus of {res.n_inliers} landmarks has residuals far above the matches' "
+            f"sigma (sigma0 = {res.sigma0:.2f} > {max_sigma0}); the pose is not trustworthy"
+        )
+
+    c_out, hpr_out = transfer_pose(res.pose.center, res.pose.heading_pitch_roll(), wcrs, out_crs)
+    th = true_heading(hpr_out[0], out_crs, c_out[0], c_out[1])
+    return GeoregResult(
+        resection=res,
+        crs=out_crs,
+        center=c_out,
+        heading_deg=hpr_out[0],
+        pitch_deg=hpr_out[1],
+        roll_deg=hpr_out[2],
+        true_heading_deg=float(th),
+        landmarks=lms,
+        matches=matches,
+        dropped=dropped,
+        working_crs=wcrs,
+        iterations=it,
+        history=history,
+        vertical_datum=vertical_datum_name(_file_crs(dem)),
+    )
+
+
+# -- helpers -----------------------------------------------------------------------------------
+
+
+def _stage_progress(progress: ProgressFn | None, stage: str) -> Callable[[int, int], None] | None:
+    if progress is None:
+        return None
+    return lambda i, n: progress(stage, i, n)
+
+
+def _file_crs(path: str | Path) -> CRS:
+    from .geo.raster import _open
+
+    with _open(path) as ds:
+        return parse_crs(ds.crs.to_wkt())
+
+
+def _landmarks_to(lms: list[Landmark], src: CRS, dst: CRS) -> list[Landmark]:
+    if src.equals(dst) or not lms:
+        return list(lms)
+    x, y = transform_points(src, dst, [lm.x for lm in lms], [lm.y for lm in lms])
+    return [replace(lm, x=float(a), y=float(b)) for lm, a, b in zip(lms, x, y, strict=True)]
+
+
+def _top_reasons(matches: list[Match], k: int = 3) -> str:
+    from collections import Counter
+
+    reasons = Counter(m.reason.split(":")[0] for m in matches if not m.ok and m.reason)
+    return "; ".join(f"{r} ({n})" for r, n in reasons.most_common(k)) or "none recorded"
+
+
+def _image_border(camera: Camera, n: int = 5) -> NDArray[np.float64]:
+    assert camera.size is not None
+    w, h = camera.size
+    t = np.linspace(0.0, 1.0, n)
+    u = np.concatenate([t * (w - 1), np.full(n, w - 1.0), (1 - t) * (w - 1), np.zeros(n)])
+    v = np.concatenate([np.zeros(n), t * (h - 1), np.full(n, h - 1.0), (1 - t) * (h - 1)])
+    return np.stack([u, v], axis=1)
+
+
+def _rays(pose: Pose, camera: Camera, uv: NDArray[np.float64]) -> NDArray[np.float64]:
+    return camera.bearings(uv) @ pose.R  # camera -> map: R^T b, row-wise
+
+
+def _footprint_bounds(
+    pose: Pose,
+    camera: Camera,
+    approx: ApproxPose,
+    dem: str | Path,
+    wcrs: CRS,
+    dem_nodata: float | None,
+) -> tuple[float, float, float, float]:
+    """Map bounds that cover the photo's footprint for any pose within the approximate pose's
+    uncertainty: the border rays, widened by 3 sigma of angle, cut a horizontal plane at the
+    lowest terrain height near the nadir point, plus 3 sigma of position."""
+    # Rays are traced no flatter than 10 degrees below the horizon: about 6 flying heights.
+    reach_max = 6.0 * max(abs(pose.center[2]), 100.0) + 3.0 * approx.sigma_xy_m
+    coarse = read_dem(
+        dem,
+        dst_crs=wcrs,
+        bounds=_square(pose.center, reach_max),
+        nodata=dem_nodata,
+        resolution=max(10.0, reach_max / 400.0),
+    )
+    z_ground = float(np.min(coarse.data[coarse.valid]))
+    uv = _image_border(camera)
+    dirs = _rays(pose, camera, uv)
+    # Widen: tilt every ray outward by 3 sigma of angle (about the pose's own axes).
+    spread = math.radians(3.0 * approx.sigma_angle_deg)
+    down = np.array([0.0, 0.0, -1.0])
+    pts = []
+    height = max(pose.center[2] - z_ground, 1.0)
+    for d in dirs:
+        horiz = d - down * (d @ down)
+        hn = np.linalg.norm(horiz)
+        elev = math.atan2(-d[2], hn)  # angle below the horizon
+        elev = max(elev - spread, math.radians(10.0))  # never trace near-horizontal rays
+        reach = height / math.tan(elev)
+        az = horiz / hn if hn > 1e-9 else np.array([1.0, 0.0, 0.0])
+        pts.append(pose.center[:2] + az[:2] * reach)
+    pts_a = np.array(pts)
+    margin = 3.0 * approx.sigma_xy_m + 0.1 * height
+    left, bottom = pts_a.min(axis=0) - margin
+    right, top = pts_a.max(axis=0) + margin
+    return (float(left), float(bottom), float(right), float(top))
+
+
+def _square(c: NDArray[np.float64], half: float) -> tuple[float, float, float, float]:
+    return (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
+
+
+def _footprint(pose: Pose, camera: Camera, dem: Raster) -> NDArray[np.float64] | None:
+    """Polygon (k, 2) where the photo's border rays meet the DEM (None when they miss)."""
+    from .geo.raster import ray_dem_intersection
+
+    uv = _image_border(camera, n=9)
+    P, ok = ray_dem_intersection(
+        dem, np.broadcast_to(pose.center, (len(uv), 3)), _rays(pose, camera, uv)
+    )
+    if ok.sum() < 3:
+        return None
+    return P[ok, :2]
+
+
+def _photo_gsd(pose: Pose, camera: Camera, dem: Raster) -> float:
+    """Ground sample distance (m/px) at the image centre."""
+    from .geo.raster import ray_dem_intersection
+
+    assert camera.size is not None
+    uv = np.array([[(camera.size[0] - 1) / 2.0, (camera.size[1] - 1) / 2.0]])
+    P, ok = ray_dem_intersection(dem, pose.center[None], _rays(pose, camera, uv))
+    if not ok[0]:
+        return float(max(pose.center[2] - float(np.median(dem.data[dem.valid])), 1.0) / camera.f)
+    return float(np.linalg.norm(P[0] - pose.center) / camera.f)

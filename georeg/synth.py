@@ -1,0 +1,554 @@
+"""Synthetic aerial photos from an orthophoto and a DEM, with known truth.
+
+Each photo pixel's ray (through :meth:`Camera.normalized`, so the photo is what a *distorting*
+lens records) is cast into the DEM (:func:`georeg.geo.raster.ray_dem_intersection`) and the
+orthophoto is resampled at the hit. Antialiasing: a Gaussian pyramid of the ortho is sampled at
+the level matching each pixel's ground footprint (trilinear "mipmapping"), so oblique far-field
+pixels average the ground they cover instead of aliasing.
+
+Radiometry, in order: blur (Gaussian, photo pixels), gain and gamma
+(``out = 255 * clip(gain * v / 255, 0, 1) ** gamma``), vignetting
+(``v * (1 - vignetting * (1 - cos^4 theta))``, theta off the optical axis), additive Gaussian
+noise (``noise_std`` DN, seeded), rounding to uint8.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .camera import Camera, Pose
+from .errors import InputError
+from .geo.crs import crs_to_dict, is_metric_projected, parse_crs, working_crs
+from .geo.raster import (
+    Raster,
+    _set_default_mode,
+    ray_dem_distance,
+    ray_dem_intersection,
+    read_dem,
+    read_ortho,
+    remap_bilinear,
+)
+
+__all__ = [
+    "render_photo",
+    "project_landmarks",
+    "photo_ground_points",
+    "synthesize",
+    "write_image",
+    "pose_to_dict",
+]
+
+_MAX_LEVEL = 8
+
+
+def _pixel_grid(camera: Camera) -> tuple[int, int, NDArray[np.float64]]:
+    if camera.size is None:
+        raise InputError("camera.size is required to render a photo")
+    w, h = camera.size
+    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    return w, h, np.stack([u.ravel(), v.ravel()], axis=-1)
+
+
+def photo_ground_points(
+    dem: Raster, camera: Camera, pose: Pose, uv: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Ground points (n, 3) seen at photo pixels ``uv`` (n, 2) and whether the ray hit."""
+    xy = camera.normalized(np.asarray(uv, dtype=float).reshape(-1, 2))
+    rays_cam = np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
+    rays = rays_cam @ pose.R  # R.T @ b for each row
+    return ray_dem_intersection(dem, np.broadcast_to(pose.center, rays.shape), rays)
+
+
+def _value_range(ortho: Raster) -> tuple[float, float]:
+    vals = ortho.data[ortho.valid]
+    if vals.size == 0:
+        raise InputError("the orthophoto has no valid pixel under the photo")
+    hi = float(vals.max())
+    if hi <= 255.0 and float(vals.min()) >= 0.0:
+        return 0.0, 255.0
+    # 16-bit / float orthos: stretch the 0.5..99.5 percentiles to 0..255.
+    lo, hi = np.percentile(vals, [0.5, 99.5])
+    return float(lo), float(max(hi, lo + 1e-6))
+
+
+def render_photo(
+    ortho: Raster,
+    dem: Raster,
+    camera: Camera,
+    pose: Pose,
+    *,
+    noise_std: float = 0.0,
+    blur_sigma: float = 0.0,
+    gain: float = 1.0,
+    gamma: float = 1.0,
+    vignetting: float = 0.0,
+    seed: int | None = None,
+    colour: bool = False,
+    value_range: tuple[float, float] | None = None,
+    antialias: bool = True,
+) -> tuple[NDArray[np.uint8], NDArray[np.bool_]]:
+    """Render the photo a camera at ``pose`` would take of the ortho draped on the DEM.
+
+    Parameters
+    ----------
+    ortho : Raster
+        Orthophoto (grey ``data``; ``bands`` (3, h, w) for ``colour=True``), same CRS as ``dem``.
+    dem : Raster
+        Heights in metres.
+    camera : Camera
+        With ``size``; distortion is honoured.
+    pose : Pose
+        Exterior orientation in the rasters' CRS.
+    noise_std : float
+        Gaussian noise standard deviation in DN (0..255 scale).
+    blur_sigma : float
+        Gaussian blur sigma in photo pixels.
+    gain, gamma : float
+        Radiometric response (see module docstring).
+    vignetting : float in [0, 1]
+        Strength of the cos^4 falloff (1 = full cos^4).
+    seed : int, optional
+        Noise seed.
+    colour : bool
+        Render the RGB ``bands`` (output (h, w, 3), R, G, B order).
+    value_range : (lo, hi), optional
+        Ortho values mapped to 0..255 (default 0..255 for 8-bit data, else 0.5/99.5 percentiles).
+    antialias : bool
+        Footprint-matched Gaussian-pyramid sampling (default on).
+
+    Returns
+    -------
+    image : (h, w) or (h, w, 3) uint8
+    valid : (h, w) bool
+        Pixels whose ray hit the DEM and landed on valid ortho data (others are 0).
+    """
+    if not (0.0 <= vignetting <= 1.0):
+        raise InputError(f"vignetting must be in [0, 1], got {vignetting!r}")
+    if gain <= 0 or gamma <= 0 or noise_std < 0 or blur_sigma < 0:
+        raise InputError("gain and gamma must be > 0, noise_std and blur_sigma >= 0")
+    if colour and ortho.bands is None:
+        raise InputError("colour=True needs an orthophoto with RGB bands")
+    if camera.size is None:
+        raise InputError("camera.size is required to render a photo")
+    w, h = camera.size
+    n = w * h
+    rays = np.empty((n, 3))
+    cos2 = np.empty(n, np.float32)  # cos^2 of the ideal ray angle off the optical axis
+
+    def stage_rays(sl: slice) -> None:
+        k = np.arange(sl.start, sl.stop)
+        uv = np.stack([(k % w).astype(float), (k // w).astype(float)], axis=-1)
+        xy = _normalized(camera, uv)
+        r2 = (xy**2).sum(axis=1)
+        cos2[sl] = 1.0 / (1.0 + r2)
+        rays[sl] = np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1) @ pose.R
+
+    _in_chunks(n, stage_rays)
+    P, ok = ray_dem_intersection(dem, np.broadcast_to(pose.center, rays.shape), rays)
+
+    level = np.zeros((h, w), np.float32)
+    if antialias:
+        # Ground footprint of a photo pixel, in ortho pixels: sqrt |det d(X, Y)/d(u, v)|.
+        # Relative to the camera: float32 of raw UTM coordinates would have 3 cm steps.
+        Xg = (P[:, 0] - pose.center[0]).reshape(h, w).astype(np.float32)
+        Yg = (P[:, 1] - pose.center[1]).reshape(h, w).astype(np.float32)
+        with np.errstate(invalid="ignore"):
+            dXu, dXv = _diff(Xg)
+            dYu, dYv = _diff(Yg)
+            area = np.abs(dXu * dYv - dXv * dYu)
+            ores = math.sqrt(ortho.resolution[0] * ortho.resolution[1])
+            fp = np.sqrt(area) / np.float32(ores)
+            level = np.where(np.isfinite(fp) & (fp > 1.0), np.log2(np.maximum(fp, 1.0)), 0.0)
+        level = np.minimum(level, _MAX_LEVEL).astype(np.float32)
+    level_flat = level.ravel()
+    src = ortho.bands.transpose(1, 2, 0) if colour and ortho.bands is not None else ortho.data
+    nmax = int(np.ceil(level_flat[ok].max())) if ok.any() else 0
+    pyramid = _build_pyramid(src, ortho.valid, nmax)
+    nch = 3 if colour else 1
+    values = np.full((n, nch), np.nan)
+
+    def stage_sample(sl: slice) -> None:
+        okc = ok[sl]
+        orow, ocol = ortho.map_to_pixel(P[sl, 0], P[sl, 1])
+        orow = np.where(okc, orow, -1e6)
+        ocol = np.where(okc, ocol, -1e6)
+        values[sl] = _sample_pyramid(pyramid, orow, ocol, level_flat[sl])
+
+    _in_chunks(n, stage_sample)
+    valid = ok & np.isfinite(values).all(axis=1)
+
+    lo, hi = value_range if value_range is not None else _value_range(ortho)
+    img: Any = (values - lo) * (255.0 / (hi - lo))
+    fill = float(np.nanmean(img[valid])) if valid.any() else 0.0
+    img = np.where(valid[:, None], img, fill).reshape(h, w, -1).astype(np.float32)
+
+    if blur_sigma > 0:
+        img = cv2.GaussianBlur(img, (0, 0), blur_sigma, borderType=cv2.BORDER_REFLECT)
+        img = img.reshape(h, w, -1)
+    if gain != 1.0 or gamma != 1.0:
+        img = 255.0 * np.clip(gain * img / 255.0, 0.0, 1.0) ** gamma
+    if vignetting > 0:
+        # Vignetting follows the ideal ray angle off the optical axis.
+        fall = 1.0 - vignetting * (1.0 - cos2.astype(float) ** 2)
+        img = img * fall.reshape(h, w, 1)
+    if noise_std > 0:
+        rng = np.random.default_rng(seed)
+        img = img + rng.normal(0.0, noise_std, size=img.shape)
+    out = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    vmask = valid.reshape(h, w)
+    out[~vmask] = 0
+    return (out if colour else out[..., 0]), vmask
+
+
+_CHUNK = 1 << 17
+
+
+def _normalized(camera: Camera, uv: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:meth:`Camera.normalized` by fixed-point iteration ``x <- x - (D(x) - x_d)``.
+
+    For mapping-camera distortion (|dD/dx - I| << 1) this converges in a handful of cheap
+    steps, ~3x faster than batched Newton; points not converged to 1e-13 fall back to
+    :meth:`Camera.normalized`, so the result is the same to rounding.
+    """
+    if camera.dist.is_zero:
+        return camera.normalized(uv)
+    cx, cy = camera.pp
+    xd = np.stack([(uv[:, 0] - cx) / camera.fx, (uv[:, 1] - cy) / camera.fy], axis=-1)
+    x = xd.copy()
+    r = np.full_like(x, np.inf)
+    for _ in range(30):
+        r = camera.dist.apply(x) - xd
+        x -= r
+        if np.abs(r).max() < 1e-13:
+            break
+    bad = ~(np.abs(r).max(axis=1) < 1e-13)
+    if bad.any():
+        x[bad] = camera.normalized(uv[bad])
+    return x
+
+
+def _in_chunks(n: int, fn: Callable[[slice], None]) -> None:
+    """Run ``fn`` over slices of ``range(n)`` on a thread pool (numpy/cv2 release the GIL).
+
+    Cache-sized chunks are several times faster than whole-array numpy passes; each chunk
+    writes a disjoint slice, so the result does not depend on scheduling.
+    """
+    starts = range(0, n, _CHUNK)
+    workers = min(os.cpu_count() or 1, 8, len(starts))
+    slices = [slice(k, min(k + _CHUNK, n)) for k in starts]
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as ex:
+            list(ex.map(fn, slices))
+    else:
+        for sl in slices:
+            fn(sl)
+
+
+def _diff(a: NDArray[np.float32]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Central differences along columns and rows (one-sided at the edges)."""
+    du = np.empty_like(a)
+    dv = np.empty_like(a)
+    if a.shape[1] > 1:
+        du[:, 1:-1] = 0.5 * (a[:, 2:] - a[:, :-2])
+        du[:, 0] = a[:, 1] - a[:, 0]
+        du[:, -1] = a[:, -1] - a[:, -2]
+    else:
+        du[:] = np.nan
+    if a.shape[0] > 1:
+        dv[1:-1] = 0.5 * (a[2:] - a[:-2])
+        dv[0] = a[1] - a[0]
+        dv[-1] = a[-1] - a[-2]
+    else:
+        dv[:] = np.nan
+    return du, dv
+
+
+def _build_pyramid(
+    src: NDArray[np.float32], valid: NDArray[np.bool_], nmax: int
+) -> list[tuple[NDArray[np.float32], NDArray[np.float32]]]:
+    """Gaussian pyramid (``cv2.pyrDown``) of an image (h, w) or (h, w, c) and of its validity.
+
+    Invalid cells are filled with the mean before filtering so they do not smear NaN across
+    whole blocks; the filtered validity masks them again when sampling.
+    """
+    fillv = float(src[valid].mean()) if valid.any() else 0.0
+    vm = valid if src.ndim == 2 else valid[..., None]
+    cur: Any = np.ascontiguousarray(np.where(vm, src, fillv), dtype=np.float32)
+    mask: Any = valid.astype(np.float32)
+    levels = [(cur, mask)]
+    for _ in range(nmax):
+        if min(cur.shape[:2]) < 2:
+            break
+        cur = cv2.pyrDown(cur)
+        mask = cv2.pyrDown(mask)
+        levels.append((cur, mask))
+    return levels
+
+
+def _sample_pyramid(
+    pyramid: list[tuple[NDArray[np.float32], NDArray[np.float32]]],
+    row: NDArray[np.float64],
+    col: NDArray[np.float64],
+    level: NDArray[np.float32],
+) -> NDArray[np.float64]:
+    """Trilinear sampling of a pyramid at level-0 pixel-centre positions (n,) -> (n, c).
+
+    ``cv2.pyrDown`` keeps even samples, so pyramid level k sees position ``p / 2**k``.
+    NaN where the (filtered) validity is below 0.999.
+    """
+    nch = 1 if pyramid[0][0].ndim == 2 else pyramid[0][0].shape[2]
+    out = np.zeros((row.size, nch))
+    lev = np.minimum(level.astype(np.float64), len(pyramid) - 1)
+    lo = np.floor(lev).astype(int)
+    frac = lev - lo
+    for k, (cur, mask) in enumerate(pyramid):
+        sel_lo = lo == k
+        sel_hi = (lo == k - 1) & (frac > 0)
+        sel = sel_lo | sel_hi
+        if not sel.any():
+            continue
+        s = 0.5**k
+        rr, cc = row[sel] * s, col[sel] * s
+        vals = remap_bilinear(cur, rr, cc).reshape(-1, nch).astype(np.float64)
+        m = remap_bilinear(mask, rr, cc)
+        vals[~(m > 0.999)] = np.nan
+        wgt = np.where(sel_lo[sel], 1.0 - frac[sel], frac[sel])
+        out[sel] += vals * wgt[:, None]
+    return out
+
+
+def project_landmarks(
+    points: ArrayLike,
+    camera: Camera,
+    pose: Pose,
+    dem: Raster | None = None,
+    *,
+    tol: float | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Where 3-D map points appear in the photo (truth) and whether they are visible.
+
+    Parameters
+    ----------
+    points : (n, 3) array
+        Map coordinates, metres.
+    camera, pose : the photo's camera and pose
+    dem : Raster, optional
+        When given, points hidden behind terrain are not visible (ray/DEM occlusion test).
+    tol : float, optional
+        Metres a point may lie beyond the first terrain hit and still count as visible
+        (default: the DEM's coarser resolution).
+
+    Returns
+    -------
+    uv : (n, 2) pixels (NaN behind the camera)
+    visible : (n,) bool: in front, inside the image, not occluded.
+    """
+    X = np.asarray(points, dtype=float).reshape(-1, 3)
+    uv = pose.project(X, camera)
+    vis: NDArray[np.bool_] = np.asarray(np.isfinite(uv).all(axis=1), dtype=bool)
+    if camera.size is not None:
+        vis &= camera.contains(np.where(np.isfinite(uv), uv, -1e9))
+    if dem is not None and vis.any():
+        d = X - pose.center
+        dist = np.linalg.norm(d, axis=1)
+        t, ok = ray_dem_distance(dem, np.broadcast_to(pose.center, d.shape), d)
+        tol_m = max(dem.resolution) if tol is None else float(tol)
+        occluded = ok & (t < dist - tol_m)
+        vis &= ~occluded
+    return uv, vis
+
+
+# ---------------------------------------------------------------------------------------------
+# File edge
+# ---------------------------------------------------------------------------------------------
+def _atomic_path(final: Path) -> str:
+    fd, tmp = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=final.suffix, dir=final.parent)
+    os.close(fd)
+    return tmp
+
+
+def write_image(path: str | Path, image: NDArray[np.uint8], *, jpeg_quality: int = 95) -> Path:
+    """Write a uint8 (h, w) grey or (h, w, 3) RGB photo atomically; format by extension
+    (.png, .tif/.tiff, .jpg/.jpeg), no georeferencing."""
+    p = Path(path)
+    ext = p.suffix.lower()
+    if ext not in (".png", ".tif", ".tiff", ".jpg", ".jpeg"):
+        raise InputError(f"{p}: photo extension must be .png, .tif, .tiff, .jpg or .jpeg")
+    img = image[..., ::-1] if image.ndim == 3 else image  # cv2 writes BGR
+    params: list[int] = []
+    if ext in (".jpg", ".jpeg"):
+        params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]
+    elif ext == ".png":
+        params = [cv2.IMWRITE_PNG_COMPRESSION, 9]
+    tmp = _atomic_path(p)
+    try:
+        if not cv2.imwrite(tmp, np.ascontiguousarray(img), params):
+            raise InputError(f"{p}: could not write the image")
+        _set_default_mode(tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return p
+
+
+def write_json_atomic(path: str | Path, obj: Any) -> Path:
+    """Write JSON atomically (temporary file in the same directory, then ``os.replace``)."""
+    p = Path(path)
+    tmp = _atomic_path(p)
+    try:
+        with open(tmp, "w") as fh:
+            json.dump(obj, fh, indent=2, sort_keys=False)
+            fh.write("\n")
+        _set_default_mode(tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return p
+
+
+def pose_to_dict(pose: Pose) -> dict[str, Any]:
+    """JSON-ready pose: centre, R (world->camera), heading/pitch/roll and omega/phi/kappa."""
+    h, p, r = pose.heading_pitch_roll()
+    o, ph, k = pose.omega_phi_kappa()
+    return {
+        "center": [float(v) for v in pose.center],
+        "R": [[float(v) for v in row] for row in pose.R],
+        "heading": h,
+        "pitch": p,
+        "roll": r,
+        "omega": o,
+        "phi": ph,
+        "kappa": k,
+    }
+
+
+def _footprint_bounds(
+    dem: Raster, camera: Camera, pose: Pose, n: int = 33
+) -> tuple[float, float, float, float] | None:
+    """Ground bounding box of the photo, from a coarse grid of rays (None if nothing hit)."""
+    assert camera.size is not None
+    w, h = camera.size
+    us = np.linspace(-0.5, w - 0.5, n)
+    vs = np.linspace(-0.5, h - 0.5, n)
+    uu, vv = np.meshgrid(us, vs)
+    P, ok = photo_ground_points(dem, camera, pose, np.stack([uu.ravel(), vv.ravel()], -1))
+    if not ok.any():
+        return None
+    x, y = P[ok, 0], P[ok, 1]
+    # Coarse sampling can miss the extremes between grid rays; pad generously.
+    pad = 0.05 * max(np.ptp(x), np.ptp(y)) + 4 * max(dem.resolution)
+    return (x.min() - pad, y.min() - pad, x.max() + pad, y.max() + pad)
+
+
+def synthesize(
+    ortho_path: str | Path,
+    dem_path: str | Path,
+    camera: Camera,
+    pose: Pose,
+    out_photo: str | Path,
+    out_truth: str | Path | None = None,
+    *,
+    crs: Any = None,
+    dem_nodata: float | None = None,
+    ortho_resolution: float | None = None,
+    jpeg_quality: int = 95,
+    **options: Any,
+) -> dict[str, Any]:
+    """Render a photo from files and write it (and a truth JSON).
+
+    Parameters
+    ----------
+    ortho_path, dem_path : GeoTIFFs (any CRS; reprojected bilinearly to the working CRS)
+    camera, pose : the photo's camera and its pose in the working CRS
+    out_photo : .png / .tif / .jpg output
+    out_truth : JSON output, optional: camera, pose, crs, options, seed
+    crs : CRS-like, optional
+        Working CRS of ``pose`` (default: the ortho's CRS if metric, else its UTM zone).
+    dem_nodata : float, optional
+        Extra DEM nodata value (e.g. 0 for SRTM fill).
+    ortho_resolution : float, optional
+        Resample the ortho to this pixel size (metres) in the working CRS.
+    **options
+        Passed to :func:`render_photo` (noise_std, blur_sigma, gain, gamma, vignetting, seed,
+        colour, ...).
+
+    Returns
+    -------
+    dict
+        The truth record (also written to ``out_truth``).
+    """
+    if crs is not None:
+        wcrs = parse_crs(crs)
+        if not is_metric_projected(wcrs):
+            raise InputError(
+                f"crs: the working CRS must be projected in metres (the pose is in metres), "
+                f"got {wcrs.name!r}"
+            )
+    else:
+        from .geo.raster import _open
+
+        with _open(ortho_path) as ds:
+            ocrs = parse_crs(ds.crs.to_wkt())
+            b = ds.bounds
+        if is_metric_projected(ocrs):
+            wcrs = ocrs
+        else:
+            wcrs = working_crs(ocrs, 0.5 * (b.left + b.right), 0.5 * (b.bottom + b.top))
+    dem = read_dem(dem_path, dst_crs=wcrs, nodata=dem_nodata)
+    bounds = _footprint_bounds(dem, camera, pose)
+    if bounds is None:
+        raise InputError(
+            f"the photo at {[round(float(v), 3) for v in pose.center]} sees none of the DEM "
+            f"{dem_path} (check the pose and its CRS)"
+        )
+    ortho = read_ortho(ortho_path, dst_crs=wcrs, bounds=bounds, resolution=ortho_resolution)
+    image, valid = render_photo(ortho, dem, camera, pose, **options)
+    write_image(out_photo, image, jpeg_quality=jpeg_quality)
+    truth: dict[str, Any] = {
+        "photo": Path(out_photo).name,
+        "camera": camera.to_dict(),
+        "pose": pose_to_dict(pose),
+        "crs": crs_to_dict(wcrs),
+        "ortho": str(ortho_path),
+        "dem": str(dem_path),
+        "options": {k: v for k, v in options.items() if _jsonable(v)},
+        "seed": options.get("seed"),
+        "valid_fraction": float(valid.mean()),
+    }
+    if out_truth is not None:
+        write_json_atomic(out_truth, truth)
+    return truth
+
+
+def _jsonable(v: Any) -> bool:
+    try:
+        json.dumps(v)
+    except TypeError:
+        return False
+    return True
+
+
+def load_truth_pose(truth: Mapping[str, Any] | str | Path) -> Pose:
+    """The :class:`Pose` stored in a truth JSON (path or parsed dict)."""
+    d: Any = truth
+    if not isinstance(truth, Mapping):
+        d = json.loads(Path(truth).read_text())
+    try:
+        return Pose(np.asarray(d["pose"]["R"], float), np.asarray(d["pose"]["center"], float))
+    except (KeyError, TypeError) as e:
+        raise InputError(f"truth: missing pose field ({e})") from None

@@ -1,0 +1,221 @@
+"""Landmark selection on synthetic orthos and landmark file reading."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+from affine import Affine
+from pyproj import CRS
+
+from georeg.errors import InputError
+from georeg.features.landmarks import Landmark, fill_heights, read_landmarks, select_landmarks
+from georeg.geo.raster import Raster
+
+X0, Y0 = 300000.0, 5000000.0
+CRS_UTM = CRS.from_epsg(32633)
+
+
+def texture(h: int, w: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    out = np.zeros((h, w), np.float32)
+    for s in (1.5, 4.0, 12.0):
+        b = cv2.GaussianBlur(rng.standard_normal((h, w)).astype(np.float32), (0, 0), s)
+        out += b / b.std()
+    return out * 30 + 128
+
+
+def tilted_dem(res: float = 10.0, n: int = 130) -> Raster:
+    T = Affine(res, 0, X0 - 2 * res, 0, -res, Y0 + 2 * res)
+    rows, cols = np.mgrid[0:n, 0:n].astype(float)
+    x = T.c + res * (cols + 0.5)
+    y = T.f - res * (rows + 0.5)
+    return Raster(dem_height(x, y).astype(np.float32), np.ones((n, n), bool), T, CRS_UTM)
+
+
+def dem_height(x, y):
+    return 400.0 + 0.03 * (x - X0) - 0.01 * (y - Y0)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """1200 x 1200 ortho (1 m) in 3 x 3 blocks of 400 px: some flat, periodic or nodata."""
+    data = texture(1200, 1200, 0)
+    valid = np.ones(data.shape, bool)
+    data[0:400, 0:400] = 90.0  # flat (a lake)
+    yy, xx = np.mgrid[0:400, 800:1200]
+    data[0:400, 800:1200] = 128 + 40 * np.sin(2 * np.pi * xx / 10) * np.sin(2 * np.pi * yy / 10)
+    valid[800:1200, 0:400] = False  # nodata
+    data[800:1200, 0:400] = 0.0
+    ortho = Raster(data, valid, Affine(1.0, 0, X0, 0, -1.0, Y0), CRS_UTM)
+    dem = tilted_dem()
+    # A DEM hole under one textured block.
+    r, c = dem.map_to_pixel(X0 + 1000.0, Y0 - 1000.0)
+    dem.valid[int(r) - 8 : int(r) + 9, int(c) - 8 : int(c) + 9] = False  # +- 80 m
+    return ortho, dem
+
+
+def _block(ortho: Raster, lm: Landmark) -> tuple[int, int]:
+    r, c = ortho.map_to_pixel(lm.x, lm.y)
+    return int(r // 400), int(c // 400)
+
+
+def test_selection_avoids_bad_areas_and_spreads(scene):
+    ortho, dem = scene
+    lms = select_landmarks(ortho, dem, 40, chip_px=48, search_radius_px=24)
+    assert len(lms) == 40
+    blocks = [_block(ortho, lm) for lm in lms]
+    assert not {(0, 0), (0, 2), (2, 0)} & set(blocks)  # flat, periodic, nodata
+    # Chips are entirely on valid ortho and away from the DEM hole.
+    for lm in lms:
+        r, c = ortho.map_to_pixel(lm.x, lm.y)
+        r, c = int(round(float(r))), int(round(float(c)))
+        assert ortho.valid[r - 24 : r + 25, c - 24 : c + 25].all()
+        # DEM samples within ~90 m (Chebyshev) of the hole centre are invalid; the chip's
+        # corners reach 24 m out.
+        assert max(abs(lm.x - (X0 + 1000)), abs(lm.y - (Y0 - 1000))) > 90 - 24 - 5
+    # Spread: all six usable blocks get landmarks, no two closer than a chip.
+    counts = {b: blocks.count(b) for b in set(blocks)}
+    assert set(counts) == {(0, 1), (1, 0), (1, 1), (1, 2), (2, 1), (2, 2)}
+    assert min(counts.values()) >= 3
+    xy = np.array([[lm.x, lm.y] for lm in lms])
+    d = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+    d[np.diag_indices(len(lms))] = np.inf
+    assert d.min() >= 48 - 1e-9
+    # Heights from the DEM (a plane, so bilinear interpolation is exact).
+    z = np.array([lm.z for lm in lms])
+    assert np.allclose(z, dem_height(xy[:, 0], xy[:, 1]), atol=1e-3)
+    assert all(lm.distinctiveness >= 0.25 and lm.source == "auto" for lm in lms)
+    assert len({lm.id for lm in lms}) == len(lms)
+
+
+def test_selection_respects_region_and_is_deterministic(scene):
+    ortho, dem = scene
+    region = (X0 + 420.0, Y0 - 780.0, X0 + 780.0, Y0 - 420.0)  # the centre block
+    a = select_landmarks(ortho, dem, 12, region=region, chip_px=32, seed=4)
+    b = select_landmarks(ortho, dem, 12, region=region, chip_px=32, seed=4)
+    assert a == b and len(a) == 12
+    for lm in a:
+        assert region[0] <= lm.x <= region[2] and region[1] <= lm.y <= region[3]
+    poly = np.array([[X0 + 420, Y0 - 420], [X0 + 780, Y0 - 420], [X0 + 420, Y0 - 780]])
+    tri = select_landmarks(ortho, dem, 6, region=poly, chip_px=32)
+    # Inside the triangle: below the line from (420, -420) to (420, -780) side... x + |y| <= c.
+    for lm in tri:
+        assert (lm.x - X0) + (Y0 - lm.y) <= 1200 + 1.0
+    with pytest.raises(InputError, match="region"):
+        select_landmarks(ortho, dem, 5, region=(1, 2, 0, 3))
+
+
+def test_selection_on_featureless_ortho_returns_nothing():
+    ortho = Raster(
+        np.full((300, 300), 50.0, np.float32),
+        np.ones((300, 300), bool),
+        Affine(1.0, 0, X0, 0, -1.0, Y0),
+        CRS_UTM,
+    )
+    assert select_landmarks(ortho, tilted_dem(), 10, min_strength=1e-3) == []
+
+
+def test_read_csv_and_geojson(tmp_path):
+    p = tmp_path / "gcp.csv"
+    p.write_text(
+        "ID, X ,y,z,comment\n# a comment\nA,300010.5,4999990,412.5,church\nB,300020,4999980,,\n"
+    )
+    lms = read_landmarks(p)
+    assert [lm.id for lm in lms] == ["A", "B"]
+    assert (lms[0].x, lms[0].y, lms[0].z) == (300010.5, 4999990.0, 412.5)
+    assert math.isnan(lms[1].z)
+    assert lms[1].source == "gcp.csv:4"
+
+    g = tmp_path / "gcp.geojson"
+    fc = {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "id": "p1",
+                "geometry": {"type": "Point", "coordinates": [1, 2, 3]},
+            },
+            {
+                "type": "Feature",
+                "properties": {"id": 7, "z": 9.5},
+                "geometry": {"type": "Point", "coordinates": [4, 5]},
+            },
+            {
+                "type": "Feature",
+                "properties": {"id": "q"},
+                "geometry": {"type": "Point", "coordinates": [6, 7]},
+            },
+        ],
+    }
+    g.write_text(json.dumps(fc))
+    lms = read_landmarks(g)
+    assert [(lm.id, lm.x, lm.y) for lm in lms] == [("p1", 1, 2), ("7", 4, 5), ("q", 6, 7)]
+    assert lms[0].z == 3 and lms[1].z == 9.5 and math.isnan(lms[2].z)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("name,x,y\nA,1,2\n", "line 1"),
+        ("id,x,y\nA,1,2\nB,oops,3\n", "line 3.*x is not a number"),
+        ("id,x,y,z\nA,1,2,3\nB,1\n", "line 3"),
+        ("id,x,y\nA,1,2\nA,3,4\n", "duplicate landmark id 'A'"),
+        ("id,x,y\nA,1,nan\n", "line 2.*not finite"),
+        ("id,x,y\n", "no landmarks"),
+    ],
+)
+def test_bad_csv_names_the_line(tmp_path, text, match):
+    p = tmp_path / "bad.csv"
+    p.write_text(text)
+    with pytest.raises(InputError, match=match) as e:
+        read_landmarks(p)
+    assert "bad.csv" in str(e.value)
+
+
+@pytest.mark.parametrize(
+    ("features", "match"),
+    [
+        ([{"id": "a", "geometry": {"type": "LineString", "coordinates": [[0, 0], [1, 1]]}}],
+         "feature 0.*Point"),
+        ([{"id": "a", "geometry": {"type": "Point", "coordinates": [0, 0]}},
+          {"geometry": {"type": "Point", "coordinates": [0, 0]}}], "feature 1.*no id"),
+        ([{"id": "a", "geometry": {"type": "Point", "coordinates": [0, "x"]}}],
+         "feature 0.*y is not a number"),
+        ([{"id": "a", "geometry": {"type": "Point", "coordinates": [0]}}], "feature 0"),
+    ],
+)  # fmt: skip
+def test_bad_geojson_names_the_feature(tmp_path, features, match):
+    p = tmp_path / "bad.geojson"
+    p.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
+    with pytest.raises(InputError, match=match):
+        read_landmarks(p)
+
+
+def test_unreadable_files(tmp_path):
+    with pytest.raises(InputError, match="cannot read"):
+        read_landmarks(tmp_path / "missing.csv")
+    p = tmp_path / "x.geojson"
+    p.write_text("{not json")
+    with pytest.raises(InputError, match="not valid JSON"):
+        read_landmarks(p)
+    p.write_text(json.dumps({"type": "Feature"}))
+    with pytest.raises(InputError, match="FeatureCollection"):
+        read_landmarks(p)
+
+
+def test_fill_heights_from_dem():
+    dem = tilted_dem()
+    lms = [
+        Landmark("given", X0 + 10, Y0 - 10, 5.0),
+        Landmark("fill", X0 + 333.3, Y0 - 444.4),
+        Landmark("outside", X0 - 5000, Y0),
+    ]
+    kept, dropped = fill_heights(lms, dem)
+    assert [lm.id for lm in kept] == ["given", "fill"]
+    assert kept[0].z == 5.0
+    assert kept[1].z == pytest.approx(dem_height(X0 + 333.3, Y0 - 444.4), abs=1e-3)
+    assert [(lm.id, "no DEM height" in why) for lm, why in dropped] == [("outside", True)]

@@ -1,0 +1,131 @@
+"""CRS parsing, working CRS, meridian convergence (analytic) and point transforms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pyproj import CRS
+
+from georeg.errors import InputError
+from georeg.geo.crs import (
+    grid_heading,
+    horizontal_crs,
+    meridian_convergence,
+    parse_crs,
+    transform_points,
+    true_heading,
+    vertical_datum_name,
+    working_crs,
+)
+
+
+@pytest.mark.parametrize(
+    "value",
+    [
+        32734,
+        "32734",
+        "EPSG:32734",
+        "epsg:32734",
+        CRS.from_epsg(32734).to_wkt(),
+        "+proj=utm +zone=34 +south +datum=WGS84 +units=m +no_defs",
+    ],
+)
+def test_parse_crs_forms(value: object) -> None:
+    c = parse_crs(value)
+    assert c.is_projected
+    # Same projection whatever the spelling: a point maps to the same coordinates.
+    x, y = transform_points(4326, c, [20.0], [-34.0])
+    x0, y0 = transform_points(4326, 32734, [20.0], [-34.0])
+    assert abs(x[0] - x0[0]) < 1e-6 and abs(y[0] - y0[0]) < 1e-6
+
+
+@pytest.mark.parametrize("bad", ["EPSG:999999", "not a crs", "", None, True])
+def test_parse_crs_errors_name_the_value(bad: object) -> None:
+    with pytest.raises(InputError) as ei:
+        parse_crs(bad)
+    assert repr(bad)[:10] in str(ei.value) or "crs" in str(ei.value)
+
+
+def test_working_crs() -> None:
+    assert working_crs(32734, 300000, 6200000).to_epsg() == 32734
+    # Swellendam (lon 20.5, lat -34.0): UTM zone 34 south.
+    assert working_crs(4326, 20.5, -34.0).to_epsg() == 32734
+    # Northern hemisphere, zone 33 (12..18 E).
+    assert working_crs("EPSG:4326", 15.1, 50.0).to_epsg() == 32633
+    # West of Greenwich.
+    assert working_crs(4326, -113.0, 37.3).to_epsg() == 32612
+    # Compound geographic + height: still picks UTM.
+    assert working_crs("EPSG:4326+5773", 20.5, -34.0).to_epsg() == 32734
+
+
+@pytest.mark.parametrize(
+    "lon, lat", [(23.0, 50.0), (19.0, 50.0), (23.5, -34.0), (18.2, -34.0), (21.0, 10.0)]
+)
+def test_meridian_convergence_analytic_utm(lon: float, lat: float) -> None:
+    crs = CRS.from_epsg(32634 if lat > 0 else 32734)  # central meridian 21 E
+    x, y = transform_points(4326, crs, [lon], [lat])
+    gamma = meridian_convergence(crs, x[0], y[0])
+    dlon = math.radians(lon - 21.0)
+    # Spherical transverse Mercator: tan(gamma) = tan(dlon) sin(lat); ellipsoidal terms are
+    # O(dlon^3 e'^2) (< 1e-3 deg here).
+    expected = math.degrees(math.atan(math.tan(dlon) * math.sin(math.radians(lat))))
+    assert gamma == pytest.approx(expected, abs=2e-3)
+    # First-order rule of thumb gamma ~ (lon - lon0) sin(lat).
+    assert gamma == pytest.approx((lon - 21.0) * math.sin(math.radians(lat)), abs=0.01)
+
+
+def test_meridian_convergence_sign_by_northward_step() -> None:
+    """True north's grid azimuth is -gamma: step north along the meridian and look."""
+    crs = CRS.from_epsg(32634)
+    lon, lat = 23.0, 50.0
+    x0, y0 = transform_points(4326, crs, [lon], [lat])
+    x1, y1 = transform_points(4326, crs, [lon], [lat + 0.01])  # ~1.1 km north
+    az_true_north_in_grid = math.degrees(math.atan2(x1[0] - x0[0], y1[0] - y0[0]))
+    gamma = meridian_convergence(crs, x0[0], y0[0])
+    assert gamma > 0  # east of the central meridian, northern hemisphere
+    assert az_true_north_in_grid == pytest.approx(-gamma, abs=1e-3)
+    # So a heading along the meridian (true 0) has grid heading -gamma, and back.
+    assert true_heading(-gamma, crs, x0[0], y0[0]) == pytest.approx(0.0, abs=1e-9)
+    assert grid_heading(0.0, crs, x0[0], y0[0]) == pytest.approx((-gamma) % 360, abs=1e-9)
+    # A true eastward step (along the parallel, locally) has true heading 90.
+    x2, y2 = transform_points(4326, crs, [lon + 1e-4], [lat])
+    grid_az = math.degrees(math.atan2(x2[0] - x0[0], y2[0] - y0[0]))
+    assert true_heading(grid_az, crs, x0[0], y0[0]) == pytest.approx(90.0, abs=1e-3)
+
+
+def test_meridian_convergence_matches_pyproj_factors() -> None:
+    from pyproj import Proj
+
+    crs = CRS.from_epsg(32734)
+    lon, lat = np.array([18.5, 20.0, 23.9]), np.array([-33.0, -34.0, -30.0])
+    x, y = transform_points(4326, crs, lon, lat)
+    g = meridian_convergence(crs, x, y)
+    ref = Proj(crs).get_factors(lon, lat).meridian_convergence
+    assert np.allclose(g, ref, atol=1e-6)
+    assert meridian_convergence(4326, 20.0, -34.0) == 0.0
+
+
+def test_transform_points_roundtrip_and_z_passthrough() -> None:
+    lon = np.array([20.5, 20.51, 20.52])
+    lat = np.array([-34.0, -33.99, -33.98])
+    z = np.array([100.0, 200.0, 300.0])
+    x, y, zz = transform_points(4326, 32734, lon, lat, z)
+    assert np.all(zz == z)
+    lo, la = transform_points(32734, 4326, x, y)
+    assert np.allclose(lo, lon, atol=1e-10) and np.allclose(la, lat, atol=1e-10)
+    # always_xy: easting first, near the false easting minus ~47 km at 20.5 E.
+    assert 400000 < x[0] < 500000 and y[0] > 6_000_000
+
+
+def test_vertical_datum() -> None:
+    comp = parse_crs("EPSG:32734+5773")
+    assert comp.is_compound
+    assert "EGM96" in (vertical_datum_name(comp) or "")
+    assert horizontal_crs(comp).to_epsg() == 32734
+    assert vertical_datum_name(32734) is None
+    assert vertical_datum_name(None) is None
+    # Heights are kept as given when transforming from a compound CRS.
+    x, y, z = transform_points(comp, 4326, [300000.0], [6200000.0], [123.4])
+    assert z[0] == 123.4

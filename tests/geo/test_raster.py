@@ -1,0 +1,313 @@
+"""Raster I/O through real GeoTIFF files, pixel-centre convention, reprojection, masks,
+and ray/DEM intersection against analytic surfaces."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import rasterio
+from affine import Affine
+from pyproj import CRS
+
+from georeg.errors import InputError
+from georeg.geo.crs import transform_points
+from georeg.geo.raster import (
+    Raster,
+    ray_dem_distance,
+    ray_dem_intersection,
+    read_dem,
+    read_ortho,
+    write_geotiff,
+)
+
+UTM34S = CRS.from_epsg(32734)
+SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+
+
+def _grid(h: int, w: int, tr: Affine) -> tuple[np.ndarray, np.ndarray]:
+    """Map coordinates of pixel centres, computed by hand from the affine coefficients."""
+    r, c = np.mgrid[0:h, 0:w].astype(float)
+    x = tr.c + tr.a * (c + 0.5) + tr.b * (r + 0.5)
+    y = tr.f + tr.d * (c + 0.5) + tr.e * (r + 0.5)
+    return x, y
+
+
+# ---------------------------------------------------------------------------------------------
+# Round trips and the pixel-centre convention
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.int16])
+def test_roundtrip_single_band(tmp_path: Path, dtype: type) -> None:
+    rng = np.random.default_rng(0)
+    data = (rng.random((37, 53)) * 200).astype(dtype)
+    tr = Affine(0.5, 0, 300000.0, 0, -0.5, 6200000.0)
+    p = write_geotiff(tmp_path / "a.tif", data, tr, UTM34S)
+    assert not [f for f in tmp_path.iterdir() if f.name != "a.tif"]  # no temp file left
+    o = read_ortho(p)
+    d = read_dem(p)
+    assert o.data.dtype == np.float32 and o.valid.all()
+    assert np.array_equal(o.data, data.astype(np.float32))
+    assert np.array_equal(d.data, data.astype(np.float32))
+    assert o.transform == tr and o.crs == UTM34S and o.bands is None
+    with rasterio.open(p) as ds:
+        assert ds.profile["compress"] == "deflate"
+
+
+def test_write_is_atomic_and_overwrites(tmp_path: Path) -> None:
+    tr = Affine(1.0, 0, 300000.0, 0, -1.0, 6200000.0)
+    p = tmp_path / "o.tif"
+    write_geotiff(p, np.zeros((4, 4), np.uint8), tr, UTM34S)
+    write_geotiff(p, np.full((3, 4, 4), 7, np.uint8), tr, UTM34S)
+    assert read_ortho(p).bands is not None and read_ortho(p).data[0, 0] == 7
+    with pytest.raises(TypeError):  # rasterio cannot write bool: the target stays intact
+        write_geotiff(p, np.zeros((4, 4), bool), tr, UTM34S)
+    assert [f.name for f in tmp_path.iterdir()] == ["o.tif"]
+    assert read_ortho(p).data[0, 0] == 7
+    with pytest.raises(InputError, match="bands, h, w"):
+        write_geotiff(p, np.zeros(5), tr, UTM34S)
+
+
+def test_pixel_centre_convention(tmp_path: Path) -> None:
+    h, w = 20, 30
+    data = np.arange(h * w, dtype=np.float32).reshape(h, w) * 3.0
+    tr = Affine(2.0, 0, 500000.0, 0, -2.0, 6100000.0)
+    r = read_dem(write_geotiff(tmp_path / "c.tif", data, tr, UTM34S))
+    x, y = _grid(h, w, tr)
+    vals, ok = r.sample(x, y)
+    assert ok.all() and np.array_equal(vals, data)
+    # Top-left pixel centre is one half pixel in from the corner.
+    assert r.pixel_to_map(0, 0) == (500001.0, 6099999.0)
+    rr, cc = r.map_to_pixel(500001.0, 6099999.0)
+    assert rr == 0.0 and cc == 0.0
+    # Half way between two centres: the mean of the two.
+    v, _ = r.sample(500002.0, 6099999.0)
+    assert v == pytest.approx(0.5 * (data[0, 0] + data[0, 1]))
+
+
+def test_rgb_and_alpha(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    rgb = rng.integers(0, 256, (3, 16, 24)).astype(np.uint8)
+    alpha = np.full((16, 24), 255, np.uint8)
+    alpha[:, :5] = 0
+    tr = Affine(1.0, 0, 300000.0, 0, -1.0, 6200000.0)
+    p = write_geotiff(
+        tmp_path / "rgba.tif",
+        np.concatenate([rgb, alpha[None]]),
+        tr,
+        UTM34S,
+        colorinterp=("red", "green", "blue", "alpha"),
+    )
+    o = read_ortho(p)
+    assert np.array_equal(o.valid, alpha > 0)
+    exp = rgb.astype(np.float32).mean(axis=0)
+    assert np.allclose(o.data[o.valid], exp[alpha > 0], atol=1e-4)
+    assert o.bands is not None and np.array_equal(o.bands[:, o.valid], rgb[:, alpha > 0])
+    # Grey + alpha.
+    p3 = write_geotiff(tmp_path / "ga.tif", np.stack([rgb[0], alpha]), tr, UTM34S)
+    g = read_ortho(p3)
+    assert np.array_equal(g.valid, alpha > 0) and g.bands is None
+    assert np.array_equal(g.data[g.valid], rgb[0][alpha > 0].astype(np.float32))
+    # 4 bands without the alpha tag: band 4 is still taken as alpha.
+    p2 = write_geotiff(tmp_path / "rgbx.tif", np.concatenate([rgb, alpha[None]]), tr, UTM34S)
+    assert np.array_equal(read_ortho(p2).valid, alpha > 0)
+
+
+def test_nodata_and_internal_mask(tmp_path: Path) -> None:
+    data = np.full((10, 12), 1000, np.uint16)
+    data[2:4, 3:6] = 65535
+    tr = Affine(1.0, 0, 300000.0, 0, -1.0, 6200000.0)
+    o = read_ortho(write_geotiff(tmp_path / "n.tif", data, tr, UTM34S, nodata=65535))
+    assert not o.valid[2:4, 3:6].any() and o.valid.sum() == 120 - 6
+    # A GDAL per-dataset internal mask (no nodata value).
+    p = tmp_path / "m.tif"
+    with rasterio.Env(GDAL_TIFF_INTERNAL_MASK=True):
+        with rasterio.open(
+            p,
+            "w",
+            driver="GTiff",
+            width=12,
+            height=10,
+            count=1,
+            dtype="uint8",
+            crs="EPSG:32734",
+            transform=tr,
+        ) as ds:
+            ds.write(np.full((10, 12), 77, np.uint8), 1)
+            m = np.full((10, 12), 255, np.uint8)
+            m[5:, 8:] = 0
+            ds.write_mask(m)
+    o = read_ortho(p)
+    assert np.array_equal(o.valid, m > 0)
+
+
+def test_errors(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="not found"):
+        read_ortho(tmp_path / "missing.tif")
+    png = tmp_path / "x.png"
+    cv2.imwrite(str(png), np.zeros((8, 8), np.uint8))
+    with pytest.raises(InputError, match="x.png.*not a GeoTIFF"):
+        read_ortho(png)
+    txt = tmp_path / "t.tif"
+    txt.write_text("hello")
+    with pytest.raises(InputError, match="t.tif"):
+        read_dem(txt)
+    nocrs = tmp_path / "nocrs.tif"
+    with rasterio.open(
+        nocrs,
+        "w",
+        driver="GTiff",
+        width=4,
+        height=4,
+        count=1,
+        dtype="uint8",
+        transform=Affine(1, 0, 10, 0, -1, 10),
+    ) as ds:
+        ds.write(np.zeros((1, 4, 4), np.uint8))
+    with pytest.raises(InputError, match="nocrs.tif.*coordinate reference system"):
+        read_ortho(nocrs)
+    allnd = write_geotiff(
+        tmp_path / "nd.tif", np.zeros((5, 5), np.int16), Affine(1, 0, 0, 0, -1, 0), UTM34S
+    )
+    with pytest.raises(InputError, match="nd.tif.*only nodata"):
+        read_dem(allnd, nodata=0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Reprojection
+# ---------------------------------------------------------------------------------------------
+def test_reprojection_4326_to_utm_preserves_positions(tmp_path: Path) -> None:
+    # A geographic raster (2.5e-5 deg pixels, like the NGI orthos) whose value is a linear
+    # function of lon/lat: bilinear resampling reproduces it exactly, so any error is position.
+    lon0, lat0, d = 20.50, -33.97, 2.5e-5
+    h, w = 240, 200
+    tr = Affine(d, 0, lon0, 0, -d, lat0)
+    lon, lat = _grid(h, w, tr)
+    a, b = 4.0e5, 3.0e5  # value units per degree (~0.1 per 2.5e-5 deg pixel... per metre ~3.6)
+    val = (a * (lon - lon0) + b * (lat - lat0 + h * d)).astype(np.float32)
+    p = write_geotiff(tmp_path / "geo.tif", val, tr, 4326)
+    r = read_dem(p, dst_crs=32734, resolution=1.0)
+    assert r.crs.to_epsg() == 32734 and r.resolution == (1.0, 1.0)
+    rows, cols = np.mgrid[5 : r.shape[0] - 5 : 7, 5 : r.shape[1] - 5 : 7]
+    rows, cols = rows.ravel(), cols.ravel()
+    keep = r.valid[rows, cols]
+    rows, cols = rows[keep], cols[keep]
+    assert rows.size > 200
+    x, y = r.pixel_to_map(rows, cols)
+    lo, la = transform_points(32734, 4326, x, y)
+    expected = a * (lo - lon0) + b * (la - lat0 + h * d)
+    # One metre is ~1.1e-5 deg of longitude here; the value changes ~4.3/m east, ~2.7/m north.
+    err_m = np.abs(r.data[rows, cols] - expected) / np.hypot(a * 1.08e-5, b * 9.0e-6)
+    assert np.median(err_m) < 0.05 and err_m.max() < 0.2
+    # Known points: a lon/lat maps to the UTM position where the sample equals its value.
+    for plon, plat in [(20.5012, -33.9712), (20.5031, -33.9745)]:
+        px, py = transform_points(4326, 32734, [plon], [plat])
+        v, ok = r.sample(px, py)
+        assert ok[0]
+        assert v[0] == pytest.approx(a * (plon - lon0) + b * (plat - lat0 + h * d), abs=0.5)
+
+
+def test_reprojection_with_bounds_and_nodata_propagation(tmp_path: Path) -> None:
+    # SRTM-like int16 DEM with a 0 border fill and no nodata tag, in UTM 33S.
+    z = np.full((60, 80), 300, np.int16)
+    z[:, :10] = 0
+    tr = Affine(90.0, 0, 969000.0, 0, -90.0, 6250000.0)
+    p = write_geotiff(tmp_path / "srtm.tif", z, tr, 32733)
+    raw = read_dem(p)
+    assert raw.valid.all()  # without the override, 0 is a height
+    dem = read_dem(p, nodata=0)
+    assert not dem.valid[:, :10].any() and dem.valid[:, 10:].all()
+    # Reprojected into UTM 34S: cells fed by fill are invalid, the rest read 300.
+    r = read_dem(p, dst_crs=32734, resolution=30.0, nodata=0)
+    assert r.valid.any() and (~r.valid).any()
+    assert np.allclose(r.data[r.valid], 300.0, atol=1e-3)
+    # Bounds crop (same CRS, no resampling): exactly the covering cells.
+    b = (969000.0 + 900.0, 6250000.0 - 1800.0, 969000.0 + 1800.0, 6250000.0 - 900.0)
+    c = read_dem(p, bounds=b, nodata=0)
+    assert c.shape == (10, 10) and c.bounds == b and c.valid.all()
+
+
+# ---------------------------------------------------------------------------------------------
+# Ray / DEM intersection
+# ---------------------------------------------------------------------------------------------
+def _plane_dem(a: float, b: float, c: float, res: float = 5.0, n: int = 200) -> Raster:
+    tr = Affine(res, 0, 1000.0, 0, -res, 2000.0)
+    x, y = _grid(n, n, tr)
+    z = (c + a * (x - 1000.0) + b * (y - 1000.0)).astype(np.float32)
+    return Raster(z, np.ones_like(z, bool), tr, UTM34S)
+
+
+@pytest.mark.parametrize("a, b", [(0.0, 0.0), (0.3, -0.2), (-0.8, 0.5)])
+def test_ray_plane_analytic(a: float, b: float) -> None:
+    c = 100.0
+    dem = _plane_dem(a, b, c)
+    rng = np.random.default_rng(2)
+    n = 4000
+    O = np.column_stack(
+        [rng.uniform(1300, 1700, n), rng.uniform(1300, 1700, n), rng.uniform(900, 1500, n)]
+    )
+    D = np.column_stack([rng.normal(0, 0.4, n), rng.normal(0, 0.4, n), -np.ones(n)])
+    P, ok = ray_dem_intersection(dem, O, D)
+    # Analytic: O + t D on z = c + a (x - 1000) + b (y - 1000).
+    num = c + a * (O[:, 0] - 1000) + b * (O[:, 1] - 1000) - O[:, 2]
+    t = num / (D[:, 2] - a * D[:, 0] - b * D[:, 1])
+    Pe = O + t[:, None] * D
+    inside = (Pe[:, 0] > 1002.5) & (Pe[:, 0] < 1997.5) & (Pe[:, 1] > 1002.5) & (Pe[:, 1] < 1997.5)
+    assert np.array_equal(ok, inside)
+    assert np.abs(P[ok] - Pe[ok]).max() < 1e-3
+    assert np.isnan(P[~ok]).all()
+
+
+def test_ray_first_hit_on_ridge_and_misses() -> None:
+    # Tent ridge z = max(0, 100 - |x - 1500|), apex on a cell centre: bilinear is exact.
+    res = 5.0
+    tr = Affine(res, 0, 1000.0 - 2.5, 0, -res, 2000.0 + 2.5)
+    x, y = _grid(201, 201, tr)
+    z = np.maximum(0.0, 100.0 - np.abs(x - 1500.0)).astype(np.float32)
+    dem = Raster(z, np.ones_like(z, bool), tr, UTM34S)
+    # A ray descending gently toward +x from x = 1100, z = 80: hits the ridge's west flank
+    # where 80 - 0.05 s = 100 - (1500 - (1100 + s))  =>  s = 380 / 1.05.
+    O = np.array([[1100.0, 1500.0, 80.0]])
+    D = np.array([[1.0, 0.0, -0.05]])
+    P, ok = ray_dem_intersection(dem, O, D)
+    s = 380.0 / 1.05
+    assert ok[0] and np.allclose(P[0], [1100.0 + s, 1500.0, 80.0 - 0.05 * s], atol=1e-4)
+    # Misses: pointing up, leaving the DEM, starting under ground, zero direction.
+    O = np.array(
+        [
+            [1500.0, 1500.0, 500.0],
+            [1100.0, 1500.0, 500.0],
+            [1500.0, 1500.0, 50.0],
+            [1500.0, 1500.0, 500.0],
+        ]
+    )
+    D = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, -0.01], [0.0, 0.0, -1.0], [0.0, 0.0, 0.0]])
+    _, ok = ray_dem_intersection(dem, O, D)
+    assert not ok.any()
+    # Distance form agrees with the point form.
+    t, ok = ray_dem_distance(dem, [[1500.0, 1500.0, 500.0]], [[0.0, 0.0, -2.0]])
+    assert ok[0] and t[0] == pytest.approx(400.0, abs=1e-5)
+
+
+def test_ray_nodata() -> None:
+    dem = _plane_dem(0.0, 0.0, 100.0)
+    dem.valid[90:110, 90:110] = False
+    O = np.array([[1500.0, 1500.0, 1000.0], [1200.0, 1200.0, 1000.0]])
+    D = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]])
+    P, ok = ray_dem_intersection(dem, O, D)
+    assert not ok[0] and ok[1] and P[1, 2] == pytest.approx(100.0)
+
+
+@pytest.mark.shared_data
+@pytest.mark.skipif(not SHARED.exists(), reason="shared data absent")
+def test_shared_ngi_ortho_and_srtm_into_utm() -> None:
+    base = SHARED / "swellendam_ngi_ortho_srtm"
+    o = read_ortho(base / "3320D_2010_315_RGB_LATLNG.tif", dst_crs=32734)
+    assert o.crs.to_epsg() == 32734 and o.bands is not None and o.valid.mean() > 0.9
+    # ~2.3-2.8 m pixels on the ground; GDAL picks a square size in between.
+    assert 1.5 < o.resolution[0] < 3.0
+    dem = read_dem(base / "srtm_41_19.tif", dst_crs=32734, nodata=0, bounds=o.bounds)
+    assert dem.valid.all()
+    # SOURCE.md: SRTM heights inside the 3320D footprint are 189..1074 m.
+    assert 150 < float(dem.data.min()) and float(dem.data.max()) < 1100
