@@ -47,11 +47,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..camera import Pose
 from ..errors import DegenerateInputError, InputError
+from . import _kernels
 
 __all__ = [
     "P3PMethod",
     "p3p",
     "p3p_batch",
+    "p3p_batch_reference",
     "p3p_fischler_bolles_batch",
     "p3p_kneip_batch",
     "fischler_bolles_quartic",
@@ -973,7 +975,44 @@ def _finish(
 
 
 def p3p_batch(world: ArrayLike, bearings: ArrayLike) -> tuple[F64, F64, NDArray[np.bool_]]:
-    """Vectorised Lambda Twist P3P over ``k`` triples (the RANSAC/LD inner loop).
+    """Lambda Twist P3P over ``k`` triples (the RANSAC/LD inner loop), compiled.
+
+    The numba kernel :func:`georeg.pnp._kernels.lambda_twist` transcribes
+    :func:`p3p_batch_reference` (same formulas, guards and slot order) at well under a
+    microsecond of overhead per call instead of ~300 numpy calls; the two agree to rounding
+    (up to the order of the solutions of a triple, which follows the eigenvector order).
+
+    Parameters
+    ----------
+    world : (k, 3, 3) array
+        Map points, one triple per row block, metres (any offset; recentred internally).
+    bearings : (k, 3, 3) array
+        Camera-frame ray directions (need not be unit).
+
+    Returns
+    -------
+    R : (k, 4, 3, 3) array
+        World->camera rotations (NaN where invalid).
+    C : (k, 4, 3) array
+        Camera centres in map coordinates, metres (NaN where invalid).
+    valid : (k, 4) bool array
+        Which of the four slots hold a solution (valid ones come first). Degenerate or
+        non-finite triples simply have no valid slot.
+    """
+    X = np.asarray(world, dtype=float)
+    F = np.asarray(bearings, dtype=float)
+    if X.ndim != 3 or X.shape[1:] != (3, 3) or F.shape != X.shape:
+        raise InputError(
+            f"world and bearings must both have shape (k, 3, 3), got {X.shape} and {F.shape}"
+        )
+    return _kernels.lambda_twist(X, F)
+
+
+def p3p_batch_reference(
+    world: ArrayLike, bearings: ArrayLike
+) -> tuple[F64, F64, NDArray[np.bool_]]:
+    """Vectorised numpy Lambda Twist P3P over ``k`` triples: the reference implementation
+    of :func:`p3p_batch` (which tests compare against).
 
     Parameters
     ----------

@@ -16,8 +16,11 @@ Covariance: ``covariance_native = s^2 (J^T W J)^-1`` over (dC, dtheta) at the so
 and ``s^2`` either ``sigma0^2`` (``variance="a-posteriori"``, the estimated variance of unit
 weight ``sum w r^2 / (2n - 6)``) or 1 (``variance="a-priori"``: the given ``sigma_px`` are taken
 as the true noise). ``covariance`` is the same over (x, y, z [m], heading, pitch, roll [deg]),
-propagated through the Jacobian of heading/pitch/roll with respect to dtheta (central
-differences on the rotation, step 1e-6 rad, exact to ~1e-12 relative).
+propagated through the Jacobian of heading/pitch/roll with respect to dtheta (analytic; central
+differences on the rotation next to gimbal lock, see :func:`hpr_jacobian`).
+
+:func:`gauss_newton` runs poses that share one point set (every use in georeg) through a
+compiled transcription (:mod:`georeg.pnp._kernels`) of its numpy iteration.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ from scipy.optimize import least_squares
 
 from ..camera import Camera, Pose
 from ..errors import DegenerateInputError, InputError
-from ..rotation import hpr_from_rotation, rotvec_to_matrix, skew
+from ..rotation import _BODY_TO_CAM, _MAP_TO_NED, hpr_from_rotation, rotvec_to_matrix, skew
+from . import _kernels
 from ._geometry import project_normalized, projection_jacobian
 from .dlt import validate_correspondences
 
@@ -137,6 +141,8 @@ def gauss_newton(
     weights: NDArray[np.float64] | None = None,
     iterations: int = 5,
     tol: float | None = None,
+    *,
+    independent: bool = False,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Batched Gauss-Newton (with a Levenberg safeguard) on normalized reprojection error.
 
@@ -166,6 +172,9 @@ def gauss_newton(
         Stop early once every accepted step is below ``tol`` (metres for the centre, radians
         for the rotation, after scaling the centre step by the inverse scene depth). None
         (default): always run ``iterations`` steps.
+    independent : bool
+        With ``tol``: each pose of a batch stops on its own step instead of the whole batch
+        iterating until every pose's step is below ``tol`` (default False, the lock-step rule).
 
     Returns
     -------
@@ -179,7 +188,39 @@ def gauss_newton(
     X = np.asarray(X, dtype=float)
     obs = np.asarray(xy_norm, dtype=float)
     m = X.shape[-2]
+    if (
+        X.ndim == 2
+        and obs.shape == (m, 2)
+        and R.ndim in (2, 3)
+        and R.shape[-2:] == (3, 3)
+        and C.shape == R.shape[:-1]
+        and (weights is None or np.shape(weights) == (m,))
+    ):
+        # Poses sharing one point set (every use in georeg): the compiled transcription of the
+        # iteration below, same steps, damping and lock-step stopping rule.
+        w1 = np.ones(m) if weights is None else np.asarray(weights, dtype=float)
+        one = R.ndim == 2
+        Rk, Ck, Nk = _kernels.gauss_newton_shared(
+            R.reshape(-1, 3, 3), C.reshape(-1, 3), X, obs, w1, iterations, tol, independent
+        )
+        if one:
+            return Rk[0], Ck[0], Nk[0]
+        return Rk, Ck, Nk
     w = np.ones(obs.shape[:-1]) if weights is None else np.asarray(weights, dtype=float)
+    if independent and tol is not None and R.ndim > 2:
+        outs = [
+            gauss_newton(
+                R[i],
+                C[i] if C.ndim > 1 else C,
+                X[i] if X.ndim > 2 else X,
+                obs[i] if obs.ndim > 2 else obs,
+                w[i] if w.ndim > 1 else w,
+                iterations,
+                tol,
+            )
+            for i in range(R.shape[0])
+        ]
+        return tuple(np.stack([o[j] for o in outs]) for j in range(3))  # type: ignore[return-value]
     batch = np.broadcast_shapes(R.shape[:-2], C.shape[:-1], X.shape[:-2], obs.shape[:-2])
     w2 = np.repeat(w, 2, axis=-1)[..., None]  # (..., 2m, 1): the weight of u and v rows
     lam = np.full(batch, 1e-6)
@@ -239,13 +280,21 @@ def _left_jacobian_so3(theta: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.eye(3) + (1.0 - np.cos(t)) / t**2 * K + (t - np.sin(t)) / t**3 * (K @ K)
 
 
-def hpr_jacobian(R: ArrayLike, step: float = 1e-6) -> NDArray[np.float64]:
-    """d (heading, pitch, roll) [deg] / d dtheta [rad] at R (3, 3), by central differences.
+def hpr_jacobian(R: ArrayLike, step: float | None = None) -> NDArray[np.float64]:
+    """d (heading, pitch, roll) [deg] / d dtheta [rad] at R (3, 3).
 
-    The perturbation is ``R' = expm(skew(dtheta)) @ R``; heading differences are wrapped to
-    (-180, 180]. Undefined at pitch = +-90 deg (gimbal lock).
+    The perturbation is ``R' = expm(skew(dtheta)) @ R``. Analytic (differentiating the
+    arcsine/arctangents of :func:`georeg.rotation.hpr_from_rotation`) unless ``step`` is given
+    or the pitch is within ~0.1 deg of +-90 deg, where central differences with step ``step``
+    (default 1e-6 rad; heading differences wrapped to (-180, 180]) are used. Undefined at
+    pitch = +-90 deg (gimbal lock).
     """
     R = np.asarray(R, dtype=float)
+    if step is None:
+        M = _BODY_TO_CAM.T @ R @ _MAP_TO_NED.T
+        if abs(M[0, 2]) < 1.0 - 1e-6:
+            return _kernels.hpr_jacobian_analytic(R, _BODY_TO_CAM.T, _MAP_TO_NED.T)
+        step = 1e-6
     G = np.zeros((3, 3))
     for k in range(3):
         e = np.zeros(3)

@@ -31,11 +31,12 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import binom
+from scipy.special import bdtrc
 
 from ..camera import Camera, Pose
 from ..errors import DegenerateInputError, InputError, ResectionError
 from ..robust import ransac
+from . import _kernels
 from ._geometry import projection_jacobian
 from .p3p import p3p_batch
 from .refine import covariance_hpr, gauss_newton
@@ -185,26 +186,18 @@ class LocationModel:
         if R.shape[0] == 0:
             return np.zeros((0, _NP)), owner
         s = samples[owner]  # (h, 3)
-        xy_hat, z, J = projection_jacobian(R, C, data.X[s])  # J (h, 3, 2, 6)
-        Js = J.reshape(-1, 6, 6)
-        var = np.repeat(data.var[s], 2, axis=1)  # (h, 6)
-        # cov = J^-1 diag(var) J^-T ; singular triples give non-finite covariance: drop them.
-        with np.errstate(all="ignore"):
-            ok = np.abs(np.linalg.det(Js)) > 1e-300
-            Jinv = np.linalg.inv(np.where(ok[:, None, None], Js, np.eye(6)))
-        cov = np.einsum("hij,hj,hkj->hik", Jinv, var, Jinv)
-        ok &= np.all(np.isfinite(cov.reshape(-1, 36)), axis=1) & np.all(z > 0, axis=1)
+        # cov = J^-1 diag(var) J^-T with J the 6x6 Jacobian of the three image points (compiled
+        # transcription of _p3p_covariances_reference); singular triples are dropped.
+        cov, ok = _kernels.p3p_covariances(R, C, data.X[s], data.var[s])
         return _pack(R[ok], C[ok], cov[ok]), owner[ok]
 
     def residuals(
         self, params: NDArray, data: _LDData, index: NDArray[np.intp] | None = None
     ) -> NDArray[np.float64]:
-        R, C, cov = _unpack(params)
-        if index is None:
-            X, xy, var, cap = data.X, data.xy, data.var, data.cap
-        else:
-            X, xy, var, cap = data.X[index], data.xy[index], data.var[index], data.cap[index]
-        return _mahalanobis(R, C, cov, X, xy, var, cap, self.gate)
+        # Compiled transcription of _mahalanobis (the numpy reference, kept for the tests).
+        return _kernels.mahalanobis(
+            np.atleast_2d(params), data.X, data.xy, data.var, data.cap, self.gate, index
+        )
 
     def fit(self, data: _LDData, inliers: NDArray[np.bool_], init: NDArray | None = None) -> Any:
         if init is None or inliers.sum() < 4:
@@ -228,6 +221,22 @@ class LocationModel:
         return _pack(R[None], C[None], cov[None])[0]
 
 
+def _p3p_covariances_reference(
+    R: NDArray, C: NDArray, X: NDArray, var: NDArray
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Numpy reference of :func:`georeg.pnp._kernels.p3p_covariances` (poses (h, 3, 3),
+    (h, 3), their triples (h, 3, 3) and image variances (h, 3)) -> cov (h, 6, 6), ok (h,)."""
+    _, z, J = projection_jacobian(R, C, X)  # J (h, 3, 2, 6)
+    Js = J.reshape(-1, 6, 6)
+    v = np.repeat(var, 2, axis=1)  # (h, 6)
+    with np.errstate(all="ignore"):
+        ok = np.abs(np.linalg.det(Js)) > 1e-300
+        Jinv = np.linalg.inv(np.where(ok[:, None, None], Js, np.eye(6)))
+        cov = np.einsum("hij,hj,hkj->hik", Jinv, v, Jinv)
+    ok &= np.all(np.isfinite(cov.reshape(-1, 36)), axis=1) & np.all(z > 0, axis=1)
+    return np.where(ok[:, None, None], cov, 0.0), ok
+
+
 def _mahalanobis(
     R: NDArray,
     C: NDArray,
@@ -239,6 +248,9 @@ def _mahalanobis(
     gate: float,
 ) -> NDArray[np.float64]:
     """Mahalanobis distances (h, m) of observations from predictions under pose uncertainty.
+
+    Numpy reference of :func:`georeg.pnp._kernels.mahalanobis`, which
+    :meth:`LocationModel.residuals` uses.
 
     The ellipse of datum i under hypothesis h has covariance ``S = J cov J^T + var_i I`` with
     ``J`` the 2x6 projection Jacobian. A degenerate hypothesis has a huge ``cov`` and would
@@ -311,12 +323,9 @@ def _check_inputs(
         raise InputError("sigma_px must be positive")
     if n < 4:
         raise DegenerateInputError(f"need at least 4 correspondences, got {n}")
-    _, first, counts = np.unique(X, axis=0, return_index=True, return_counts=True)
-    if np.any(counts > 1):
-        dup = np.nonzero(counts > 1)[0][:5]
-        raise DegenerateInputError(
-            f"duplicate world points (first at row(s) {sorted(first[dup].tolist())})"
-        )
+    dup = _kernels.duplicate_rows(X)  # numpy.unique(axis=0) semantics, without its overhead
+    if dup.size:
+        raise DegenerateInputError(f"duplicate world points (first at row(s) {dup.tolist()})")
     Xc = X - X.mean(axis=0)
     s = np.linalg.svd(Xc, compute_uv=False)
     if s[1] <= 1e-9 * max(s[0], 1e-300):
@@ -397,7 +406,14 @@ def resect(
     var = (sig / f) ** 2
     bear = np.concatenate([xy, np.ones((n, 1))], axis=1)
     bear /= np.linalg.norm(bear, axis=1, keepdims=True)
-    data = _LDData(X=X, xy=xy, bearings=bear, var=var, cap=_CAP_SIGMAS**2 * 2.0 * var)
+    # Contiguous float64 arrays: the compiled kernels read them in place.
+    data = _LDData(
+        X=np.ascontiguousarray(X),
+        xy=np.ascontiguousarray(xy, dtype=np.float64),
+        bearings=bear,
+        var=np.ascontiguousarray(var),
+        cap=_CAP_SIGMAS**2 * 2.0 * var,
+    )
     gate = gate_radius(confidence, n)
     w = None if outlier_prob is None else 1.0 - outlier_prob
 
@@ -543,7 +559,11 @@ def _chance_consensus(
     var_px = float(np.median(data.var)) * camera.f**2
     ellipse = math.pi * gate**2 * var_px * (1.0 + _CAP_SIGMAS**2)
     p = min(ellipse / area_px, 1.0)
-    return float(tests * binom.sf(k - 3 - 1, m - 3, p))
+    # Binomial survival function P(N > k - 4), N ~ B(m - 3, p); scipy.special.bdtrc is the
+    # same quantity as scipy.stats.binom.sf without the distribution machinery (~50 us).
+    if k - 4 >= m - 3:
+        return 0.0
+    return float(tests * bdtrc(k - 3 - 1, m - 3, p))
 
 
 def _planar_candidates(
@@ -607,7 +627,14 @@ def _alternatives(
         return []
     w_in = 1.0 / data.var[inl]
     Rb, Cb, Nb = gauss_newton(
-        np.stack(Rs), np.stack(Cs), data.X[inl], data.xy[inl], w_in, iterations=30, tol=_GN_TOL
+        np.stack(Rs),
+        np.stack(Cs),
+        data.X[inl],
+        data.xy[inl],
+        w_in,
+        iterations=30,
+        tol=_GN_TOL,
+        independent=True,  # a slowly converging candidate does not keep the others iterating
     )
     # Candidates are refined to convergence, so two poses are the same minimum when their
     # centres agree to a fraction of the returned pose's standard deviation (an ambiguity

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
+from ._kernels import spread_choose
 
 __all__ = [
     "Sampler",
@@ -316,7 +317,8 @@ class SpreadSampler:
         self.rng = rng
         self.coords = xy
         order = self.base.order
-        self._ranked = xy if order is None else xy[order]  # coordinates in rank order
+        # coordinates in rank order (contiguous for the compiled kernel)
+        self._ranked = np.ascontiguousarray(xy if order is None else xy[order])
         if min_separation is None:
             if not (0.0 <= fraction < 1.0):
                 raise InputError(f"spread fraction must be in [0, 1), got {fraction!r}")
@@ -353,23 +355,13 @@ class SpreadSampler:
         ranks = np.empty((k, n), dtype=np.intp)
         first = np.minimum(np.floor(self.rng.random(k) * pool).astype(np.intp), pool - 1)
         ranks[:, 0] = np.where(forced, pool - 1, first)
-        rows = np.arange(k)
         for j in range(1, n):
-            cand = np.minimum(
-                np.floor(self.rng.random((k, attempts)) * pool[:, None]).astype(np.intp),
-                pool[:, None] - 1,
+            # Compiled rejection step (stops at the first feasible candidate); the random draws
+            # are the same as a numpy formulation's, so are the samples.
+            choice, stuck = spread_choose(
+                self.rng.random((k, attempts)), pool, ranks, j, self._ranked, self.min_separation
             )
-            pc = self._ranked[cand]  # (k, attempts, d)
-            chosen = self._ranked[ranks[:, :j]]  # (k, j, d)
-            d = np.linalg.norm(pc[:, :, None, :] - chosen[:, None, :, :], axis=-1)  # (k, a, j)
-            taken = np.any(cand[:, :, None] == ranks[:, None, :j], axis=-1)
-            dmin = np.where(taken, -1.0, d.min(axis=-1))
-            feasible = dmin >= self.min_separation
-            has = feasible.any(axis=1)
-            pick = np.where(has, np.argmax(feasible, axis=1), np.argmax(dmin, axis=1))
-            choice = cand[rows, pick]
             # All draws already taken (tiny pools): fall back to the first free rank.
-            stuck = dmin[rows, pick] < 0
             if stuck.any():
                 for r in np.nonzero(stuck)[0]:
                     free = np.setdiff1d(np.arange(pool[r]), ranks[r, :j])

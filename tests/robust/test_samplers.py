@@ -178,3 +178,43 @@ def test_spread_with_prosac_keeps_schedule() -> None:
         pool = 3 + int(np.sum(tp[:-1] <= t))
         assert rank_of[s[t - 1]].max() == pool - 1  # PROSAC's newest member is still there
     assert _rows_distinct(s)
+
+
+def _spread_reference(sp, k):  # type: ignore[no-untyped-def]
+    """SpreadSampler.draw in plain numpy (the formulation the compiled kernel replaced)."""
+    n, attempts = sp.n, sp.attempts
+    pool, forced = sp.base._schedule(k)
+    ranks = np.empty((k, n), dtype=np.intp)
+    first = np.minimum(np.floor(sp.rng.random(k) * pool).astype(np.intp), pool - 1)
+    ranks[:, 0] = np.where(forced, pool - 1, first)
+    rows = np.arange(k)
+    for j in range(1, n):
+        u = sp.rng.random((k, attempts))
+        cand = np.minimum(np.floor(u * pool[:, None]).astype(np.intp), pool[:, None] - 1)
+        d = np.linalg.norm(
+            sp._ranked[cand][:, :, None, :] - sp._ranked[ranks[:, :j]][:, None, :, :], axis=-1
+        )
+        taken = np.any(cand[:, :, None] == ranks[:, None, :j], axis=-1)
+        dmin = np.where(taken, -1.0, d.min(axis=-1))
+        feasible = dmin >= sp.min_separation
+        pick = np.where(feasible.any(axis=1), np.argmax(feasible, axis=1), np.argmax(dmin, axis=1))
+        choice = cand[rows, pick]
+        for r in np.nonzero(dmin[rows, pick] < 0)[0]:
+            choice[r] = sp.rng.choice(np.setdiff1d(np.arange(pool[r]), ranks[r, :j]))
+        ranks[:, j] = choice
+    return ranks if sp.base.order is None else sp.base.order[ranks]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_spread_sampler_equals_numpy_formulation(seed: int) -> None:
+    from georeg.robust import SpreadSampler
+
+    rng = np.random.default_rng(seed)
+    m = [5, 8, 30, 200][seed % 4]
+    xy = rng.random((m, 2)) * 2000
+    q = rng.random(m) if seed % 3 == 0 else None
+    sep = [None, 0.0, 500.0, 3000.0][seed % 4]
+    a = SpreadSampler(xy, 3, np.random.default_rng(seed), quality=q, min_separation=sep)
+    b = SpreadSampler(xy, 3, np.random.default_rng(seed), quality=q, min_separation=sep)
+    for k in (8, 16, 256):
+        np.testing.assert_array_equal(a.draw(k), _spread_reference(b, k))
