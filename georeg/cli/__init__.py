@@ -3,7 +3,6 @@ is the model). Every user error is a one-line message on stderr and exit status 
 
 from __future__ import annotations
 
-import importlib
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -45,19 +44,18 @@ def cli() -> None:
     """georeg: find where an aerial photo was taken from (RANSAC location determination)."""
 
 
-# Commands live in their own modules and are registered here; a module that fails to import
-# must not take the whole CLI down with it, so each is imported by name.
-_COMMANDS = {
-    "resect": ("georeg.cli.resect", "resect_command"),
-    "synth": ("georeg.cli.synth", "synth_command"),
-    "solve": ("georeg.cli.solve", "solve_command"),
-    "demo": ("georeg.cli.solve", "demo_command"),
-}
-for _name, (_module, _attr) in _COMMANDS.items():
-    try:
-        cli.add_command(getattr(importlib.import_module(_module), _attr), _name)
-    except (ImportError, AttributeError):  # pragma: no cover - optional during development
-        pass
+def _register() -> None:
+    # Commands live in their own modules and use the helpers above, so they are imported
+    # only once those exist.
+    from .resect import resect_command
+    from .solve import demo_command, solve_command
+    from .synth import synth_command
+
+    for cmd in (resect_command, solve_command, demo_command, synth_command):
+        cli.add_command(cmd)
+
+
+_register()
 
 
 def main(argv: list[str] | None = None) -> int:
