@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from .camera import Camera, Pose
 from .errors import DegenerateInputError, InputError
 from .pnp._geometry import projection_jacobian
-from .rotation import rotation_angle_deg, rotvec_to_matrix, skew
+from .rotation import left_jacobian, rotation_angle_deg, rotvec_to_matrix
 
 __all__ = [
     "LDProblem",
@@ -389,15 +389,6 @@ def camera_from_problem(problem: LDProblem) -> Camera:
     return problem.camera
 
 
-def _left_jacobian(phi: NDArray[np.float64]) -> NDArray[np.float64]:
-    """SO(3) left Jacobian: ``exp(phi + d) ~= exp(J_l(phi) d) exp(phi)``."""
-    th = float(np.linalg.norm(phi))
-    K = skew(phi)
-    if th < 1e-8:
-        return np.eye(3) + 0.5 * K
-    return np.eye(3) + (1.0 - math.cos(th)) / th**2 * K + (th - math.sin(th)) / th**3 * (K @ K)
-
-
 def ls_floor(problem: LDProblem, start: Pose | None = None) -> Pose:
     """Least-squares pose on the true inliers only: the accuracy floor of any robust method.
 
@@ -448,7 +439,7 @@ def ls_floor(problem: LDProblem, start: Pose | None = None) -> Pose:
         R, C = unpack(p)
         _, _, J = projection_jacobian(R, C, X)
         J = J.reshape(-1, 6).copy()
-        J[:, 3:] = J[:, 3:] @ _left_jacobian(p[3:])
+        J[:, 3:] = J[:, 3:] @ left_jacobian(p[3:])
         return J * wgt[:, None]
 
     method = "lm" if 2 * idx.size >= 6 else "trf"

@@ -38,6 +38,7 @@ __all__ = [
     "opk_from_hpr",
     "rotvec_to_matrix",
     "matrix_to_rotvec",
+    "left_jacobian",
     "skew",
     "rotation_angle_deg",
 ]
@@ -143,14 +144,28 @@ def skew(v: ArrayLike) -> NDArray[np.float64]:
 def rotvec_to_matrix(rotvec: ArrayLike) -> NDArray[np.float64]:
     """Rodrigues' formula, batched: rotation vectors (..., 3) in radians -> matrices (..., 3, 3)."""
     w = np.asarray(rotvec, dtype=float)
-    theta = np.linalg.norm(w, axis=-1)[..., None, None]
+    t2 = np.sum(w * w, axis=-1)
+    small = t2 < 1e-16
+    ts = np.where(small, 1.0, np.sqrt(t2))
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(ts) / ts)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / (ts * ts))
     K = skew(w)
-    small = theta < 1e-8
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
-    eye = np.broadcast_to(np.eye(3), K.shape)
-    return eye + a * K + b * (K @ K)
+    out = a[..., None, None] * K + b[..., None, None] * (K @ K)
+    out[..., 0, 0] += 1.0
+    out[..., 1, 1] += 1.0
+    out[..., 2, 2] += 1.0
+    return out
+
+
+def left_jacobian(rotvec: ArrayLike) -> NDArray[np.float64]:
+    """SO(3) left Jacobian (3, 3) of a rotation vector (3,): to first order,
+    ``expm([w + d]x) = expm([J_l(w) d]x) expm([w]x)``."""
+    w = np.asarray(rotvec, dtype=float)
+    t = float(np.linalg.norm(w))
+    K = skew(w)
+    if t < 1e-6:
+        return np.eye(3) + 0.5 * K + K @ K / 6.0
+    return np.eye(3) + (1.0 - np.cos(t)) / t**2 * K + (t - np.sin(t)) / t**3 * (K @ K)
 
 
 def matrix_to_rotvec(R: ArrayLike) -> NDArray[np.float64]:

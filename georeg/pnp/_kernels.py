@@ -806,7 +806,7 @@ def _cost(R: F64, C: F64, X: F64, obs: F64, w: F64) -> float:
 
 @_jit
 def _expm_left(wv: F64, R: F64, out: F64) -> None:
-    """``out = expm(skew(wv)) @ R`` (``georeg.pnp.refine._expm_so3`` formula)."""
+    """``out = expm(skew(wv)) @ R`` (``georeg.rotation.rotvec_to_matrix`` formula)."""
     t2 = wv[0] * wv[0] + wv[1] * wv[1] + wv[2] * wv[2]
     if t2 < 1e-16:
         a = 1.0 - t2 / 6.0

@@ -34,7 +34,13 @@ from scipy.optimize import least_squares
 
 from ..camera import Camera, Pose
 from ..errors import DegenerateInputError, InputError
-from ..rotation import _BODY_TO_CAM, _MAP_TO_NED, hpr_from_rotation, rotvec_to_matrix, skew
+from ..rotation import (
+    _BODY_TO_CAM,
+    _MAP_TO_NED,
+    hpr_from_rotation,
+    left_jacobian,
+    rotvec_to_matrix,
+)
 from . import _kernels
 from ._geometry import project_normalized, projection_jacobian
 from .dlt import validate_correspondences
@@ -84,28 +90,6 @@ class RefineResult:
     success: bool
     weights: NDArray[np.float64] = field(repr=False)
     message: str = ""
-
-
-def _expm_so3(w: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rodrigues' formula for a batch of rotation vectors (..., 3) -> (..., 3, 3), lean."""
-    t2 = np.sum(w * w, axis=-1)
-    t = np.sqrt(t2)
-    small = t2 < 1e-16
-    ts = np.where(small, 1.0, t)
-    a = np.where(small, 1.0 - t2 / 6.0, np.sin(ts) / ts)
-    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / (ts * ts))
-    K = np.zeros(w.shape[:-1] + (3, 3))
-    K[..., 0, 1] = -w[..., 2]
-    K[..., 0, 2] = w[..., 1]
-    K[..., 1, 0] = w[..., 2]
-    K[..., 1, 2] = -w[..., 0]
-    K[..., 2, 0] = -w[..., 1]
-    K[..., 2, 1] = w[..., 0]
-    out = a[..., None, None] * K + b[..., None, None] * (K @ K)
-    out[..., 0, 0] += 1.0
-    out[..., 1, 1] += 1.0
-    out[..., 2, 2] += 1.0
-    return out
 
 
 def _residual_jacobian(
@@ -254,7 +238,7 @@ def gauss_newton(
         )
         delta = -np.linalg.solve(A, g[..., None])[..., 0]
         Cn = C + delta[..., :3]
-        Rn = _expm_so3(delta[..., 3:]) @ R
+        Rn = rotvec_to_matrix(delta[..., 3:]) @ R
         ok = cost_of(Rn, Cn) <= cost
         R = np.where(ok[..., None, None], Rn, R)
         C = np.where(ok[..., None], Cn, C)
@@ -269,15 +253,6 @@ def gauss_newton(
                 break
     N, _, _ = normal_eq(R, C)
     return R, C, N
-
-
-def _left_jacobian_so3(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-    """J_l with expm([theta + d]x) ~ expm([J_l d]x) expm([theta]x) to first order."""
-    t = float(np.linalg.norm(theta))
-    K = skew(theta)
-    if t < 1e-6:
-        return np.eye(3) + 0.5 * K + K @ K / 6.0
-    return np.eye(3) + (1.0 - np.cos(t)) / t**2 * K + (t - np.sin(t)) / t**3 * (K @ K)
 
 
 def hpr_jacobian(R: ArrayLike, step: float | None = None) -> NDArray[np.float64]:
@@ -435,7 +410,7 @@ def refine(
         Jp = Jp.reshape(2 * n, 6).copy()
         # Global parameters p = (dC, theta) about R0; the geometry Jacobian is for a
         # perturbation about R(p), related by the SO(3) left Jacobian.
-        Jp[:, 3:] = Jp[:, 3:] @ _left_jacobian_so3(p[3:])
+        Jp[:, 3:] = Jp[:, 3:] @ left_jacobian(p[3:])
         return Jp
 
     kwargs: dict[str, Any] = {"x_scale": "jac", "max_nfev": max_iterations}
