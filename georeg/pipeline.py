@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -235,13 +236,15 @@ def georegister(
     *,
     landmarks: str | Path | list[Landmark] | None = None,
     crs: Any = None,
-    n_landmarks: int = 80,
+    n_landmarks: int = 150,
     template_px: int = 48,
     dem_nodata: float | None = None,
     max_iterations: int = 4,
     confidence: float = 0.99,
     max_sigma0: float = 3.0,
     seed: int | None = 0,
+    min_sigma_px: float = 0.3,
+    max_sigma_px: float = 1.0,
     progress: ProgressFn | None = None,
 ) -> GeoregResult:
     """Find the pose of an aerial photo from an orthophoto and a DEM.
@@ -325,7 +328,11 @@ def georegister(
     )
     pose0 = Pose.from_heading_pitch_roll(c0, *hpr0)
 
+    for path in (dem, ortho):
+        _check_overlap(path, pose0, wcrs)
     bounds = _footprint_bounds(pose0, camera, approx, dem, wcrs, dem_nodata)
+    for path in (dem, ortho):
+        _check_overlap(path, pose0, wcrs, bounds)
     dem_r = read_dem(dem, dst_crs=wcrs, bounds=bounds, nodata=dem_nodata)
     ortho_r = read_ortho(ortho, dst_crs=wcrs, bounds=bounds)
     footprint = _footprint(pose0, camera, dem_r)
@@ -336,17 +343,9 @@ def georegister(
         )
 
     dropped: list[tuple[str, str]] = []
+    auto = landmarks is None
     if landmarks is None:
-        gsd = _photo_gsd(pose0, camera, dem_r)
-        chip_m = template_px * gsd
-        lms = select_landmarks(
-            ortho_r,
-            dem_r,
-            n_landmarks,
-            region=footprint,
-            chip_m=max(chip_m, 16 * ortho_r.resolution[0]),
-            seed=seed,
-        )
+        lms = _select(ortho_r, dem_r, pose0, camera, footprint, n_landmarks, template_px, seed)
     else:
         given = read_landmarks(landmarks) if not isinstance(landmarks, list) else landmarks
         lms = _landmarks_to(given, ortho_crs, wcrs)
@@ -377,8 +376,13 @@ def georegister(
             sigma_z_m=sig_z,
             sigma_angle_deg=sig_ang,
             template_px=template_px,
+            sigma_min_px=min_sigma_px,
             progress=cb,
         )
+        for m in matches:
+            if m.ok and not m.sigma_px <= max_sigma_px:
+                m.ok = False
+                m.reason = f"imprecise: sigma {m.sigma_px:.2f} px > {max_sigma_px:g} px"
         good = [m for m in matches if m.ok]
         if len(good) < MIN_CONSENSUS:
             reasons = _top_reasons(matches)
@@ -389,7 +393,7 @@ def georegister(
             )
         world = np.array([m.xyz for m in good])
         uv = np.array([m.uv for m in good])
-        sigma = np.array([max(m.sigma_px, 0.05) for m in good])
+        sigma = np.array([max(m.sigma_px, min_sigma_px) for m in good])
         quality = np.array([m.score for m in good])
         new = resect(
             world,
@@ -419,6 +423,17 @@ def georegister(
         )
         if converged and it > 1:
             break
+        if auto and it == 1:
+            # The first pose is good to about a GSD: select the landmarks again inside the
+            # photo's real footprint. The approximate footprint (widened by the prior's
+            # uncertainty) wastes a large share of them outside the photo, and with them
+            # accuracy, most of all for obliques, where a few degrees of pitch move the far edge
+            # by hundreds of metres.
+            inner = _footprint(pose, camera, dem_r, inset_px=0.5 * template_px + 2.0)
+            if inner is not None:
+                again = _select(ortho_r, dem_r, pose, camera, inner, n_landmarks, template_px, seed)
+                if len(again) >= len(good):
+                    lms = again
     assert res is not None
     if res.sigma0 > max_sigma0:
         raise ResectionError(
@@ -462,6 +477,33 @@ def _file_crs(path: str | Path) -> CRS:
         return parse_crs(ds.crs.to_wkt())
 
 
+def _check_overlap(
+    path: str | Path,
+    pose: Pose,
+    wcrs: CRS,
+    bounds: tuple[float, float, float, float] | None = None,
+) -> None:
+    """Fail early, naming the file, when the photo's region cannot be on the raster: the
+    search ``bounds`` (or, before they are known, a disc of ten flying heights around the
+    approximate centre) must overlap the raster's extent."""
+    from rasterio.warp import transform_bounds
+
+    from .geo.raster import _open
+
+    with _open(path) as ds:
+        fb = transform_bounds(ds.crs, wcrs, *ds.bounds, densify_pts=21)
+    if bounds is None:
+        bounds = _square(pose.center, 10.0 * max(abs(pose.center[2]), 100.0))
+    if bounds[0] > fb[2] or bounds[2] < fb[0] or bounds[1] > fb[3] or bounds[3] < fb[1]:
+        c = pose.center
+        raise InputError(
+            f"{path}: the photo's footprint (from the approximate pose at x={c[0]:.1f}, "
+            f"y={c[1]:.1f} in {wcrs.name}) lies outside the raster (extent x "
+            f"{fb[0]:.1f}..{fb[2]:.1f}, y {fb[1]:.1f}..{fb[3]:.1f}); check the approximate "
+            "pose and its CRS"
+        )
+
+
 def _landmarks_to(lms: list[Landmark], src: CRS, dst: CRS) -> list[Landmark]:
     if src.equals(dst) or not lms:
         return list(lms)
@@ -472,17 +514,43 @@ def _landmarks_to(lms: list[Landmark], src: CRS, dst: CRS) -> list[Landmark]:
 def _top_reasons(matches: list[Match], k: int = 3) -> str:
     from collections import Counter
 
-    reasons = Counter(m.reason.split(":")[0] for m in matches if not m.ok and m.reason)
+    # Group by kind: numbers in the reasons (peak values, percentages) would split them.
+    kinds = (re.sub(r"\s*-?\d+(\.\d+)?%?", "", m.reason.split(":")[0]).strip() for m in matches)
+    reasons = Counter(
+        k.replace("peak below", "correlation peak too low")
+        for k, m in zip(kinds, matches, strict=True)
+        if not m.ok and m.reason
+    )
     return "; ".join(f"{r} ({n})" for r, n in reasons.most_common(k)) or "none recorded"
 
 
-def _image_border(camera: Camera, n: int = 5) -> NDArray[np.float64]:
+def _image_border(camera: Camera, n: int = 5, inset_px: float = 0.0) -> NDArray[np.float64]:
+    """Points (4n, 2) around the image border, ``inset_px`` inside it, clockwise."""
     assert camera.size is not None
     w, h = camera.size
+    a = min(inset_px, 0.25 * (w - 1), 0.25 * (h - 1))
     t = np.linspace(0.0, 1.0, n)
-    u = np.concatenate([t * (w - 1), np.full(n, w - 1.0), (1 - t) * (w - 1), np.zeros(n)])
-    v = np.concatenate([np.zeros(n), t * (h - 1), np.full(n, h - 1.0), (1 - t) * (h - 1)])
+    u0, u1, v0, v1 = a, w - 1.0 - a, a, h - 1.0 - a
+    u = np.concatenate([u0 + t * (u1 - u0), np.full(n, u1), u1 - t * (u1 - u0), np.full(n, u0)])
+    v = np.concatenate([np.full(n, v0), v0 + t * (v1 - v0), np.full(n, v1), v1 - t * (v1 - v0)])
     return np.stack([u, v], axis=1)
+
+
+def _select(
+    ortho: Raster,
+    dem: Raster,
+    pose: Pose,
+    camera: Camera,
+    region: NDArray[np.float64],
+    n: int,
+    template_px: int,
+    seed: int | None,
+) -> list[Landmark]:
+    """Automatic landmarks in ``region``, their chip as large on the ground as the template."""
+    chip_m = template_px * _photo_gsd(pose, camera, dem)
+    return select_landmarks(
+        ortho, dem, n, region=region, chip_m=max(chip_m, 16 * ortho.resolution[0]), seed=seed
+    )
 
 
 def _rays(pose: Pose, camera: Camera, uv: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -536,11 +604,14 @@ def _square(c: NDArray[np.float64], half: float) -> tuple[float, float, float, f
     return (c[0] - half, c[1] - half, c[0] + half, c[1] + half)
 
 
-def _footprint(pose: Pose, camera: Camera, dem: Raster) -> NDArray[np.float64] | None:
-    """Polygon (k, 2) where the photo's border rays meet the DEM (None when they miss)."""
+def _footprint(
+    pose: Pose, camera: Camera, dem: Raster, inset_px: float = 0.0
+) -> NDArray[np.float64] | None:
+    """Polygon (k, 2) where the photo's border rays (``inset_px`` inside the image edge) meet
+    the DEM (None when they miss)."""
     from .geo.raster import ray_dem_intersection
 
-    uv = _image_border(camera, n=9)
+    uv = _image_border(camera, n=9, inset_px=inset_px)
     P, ok = ray_dem_intersection(
         dem, np.broadcast_to(pose.center, (len(uv), 3)), _rays(pose, camera, uv)
     )

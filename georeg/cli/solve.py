@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TextIO
 
 import click
 import numpy as np
@@ -17,18 +18,48 @@ from ..pipeline import ApproxPose, GeoregResult, georegister
 from . import handle_errors
 
 
-def _progress(quiet: bool) -> Any:
-    if quiet:
-        return None
-    state: dict[str, Any] = {"stage": None}
+class _Progress:
+    """One status line on stderr that updates in place while landmarks are matched.
 
-    def cb(stage: str, i: int, n: int) -> None:
-        if stage != state["stage"]:
-            state["stage"] = stage
-        if i == n or i % max(1, n // 20) == 0:
-            click.echo(f"\r{stage}: {i}/{n} landmarks", nl=(i == n), err=True)
+    On a terminal the line is rewritten (carriage return, then clear to the end of the line)
+    at most every ~0.1 s and finished with a newline when a stage completes; elsewhere (a log
+    file, a pipe) only the completed stage is written, so logs get one clean line per stage.
+    """
 
-    return cb
+    def __init__(self, stream: TextIO | None = None, min_interval_s: float = 0.1) -> None:
+        self.stream: TextIO = stream if stream is not None else sys.stderr
+        try:
+            self.tty = bool(self.stream.isatty())
+        except (AttributeError, ValueError):  # closed or file-like without isatty
+            self.tty = False
+        self.min_interval_s = min_interval_s
+        self._last = -math.inf
+        self._open = False
+
+    def __call__(self, stage: str, i: int, n: int) -> None:
+        done = i >= n
+        now = time.monotonic()
+        if not done and (not self.tty or now - self._last < self.min_interval_s):
+            return
+        self._last = now
+        text = f"{stage}: {i}/{n} landmarks"
+        if self.tty:
+            self.stream.write("\r\x1b[K" + text + ("\n" if done else ""))
+            self._open = not done
+        elif done:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End an unfinished line (e.g. when a stage failed halfway)."""
+        if self._open:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._open = False
+
+
+def _progress(quiet: bool) -> _Progress | None:
+    return None if quiet else _Progress()
 
 
 def format_result(r: GeoregResult) -> str:
@@ -102,7 +133,13 @@ def format_result(r: GeoregResult) -> str:
 )
 @click.option("--crs", default=None, help="CRS of the result (default: ortho's or its UTM zone).")
 @click.option("--dem-nodata", type=float, default=None, help="Extra DEM nodata value.")
-@click.option("--landmark-count", type=click.IntRange(6), default=80, show_default=True)
+@click.option(
+    "--landmark-count",
+    type=click.IntRange(6),
+    default=150,
+    show_default=True,
+    help="Landmarks to select automatically.",
+)
 @click.option(
     "--out",
     "out_path",
@@ -130,6 +167,9 @@ def solve_command(
     quiet: bool,
 ) -> None:
     """Find where PHOTO was taken from, using ORTHO and DEM."""
+    if out_path is not None and not out_path.parent.is_dir():
+        # Checked first: a long solve must not end in "cannot write".
+        raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
     camera = Camera.from_json(camera_path)
     if approx_path is not None and approx_xyzhpr is not None:
         raise InputError("give either --approx or --approx-xyzhpr, not both")
@@ -140,19 +180,24 @@ def solve_command(
         from ..pipeline import _file_crs
 
         approx = ApproxPose.from_string(approx_xyzhpr, approx_crs or _file_crs(ortho))
-    result = georegister(
-        photo,
-        ortho,
-        dem,
-        camera,
-        approx,
-        landmarks=landmarks_path,
-        crs=crs,
-        n_landmarks=landmark_count,
-        dem_nodata=dem_nodata,
-        seed=seed,
-        progress=_progress(quiet),
-    )
+    progress = _progress(quiet)
+    try:
+        result = georegister(
+            photo,
+            ortho,
+            dem,
+            camera,
+            approx,
+            landmarks=landmarks_path,
+            crs=crs,
+            n_landmarks=landmark_count,
+            dem_nodata=dem_nodata,
+            seed=seed,
+            progress=progress,
+        )
+    finally:
+        if progress is not None:
+            progress.close()
     click.echo(format_result(result))
     if out_path is not None:
         write_json(out_path, georeg_result_to_dict(result))
@@ -220,15 +265,20 @@ def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
         click.echo(f"\n== {name}: {photo.name}")
         t0 = time.perf_counter()
         approx = ApproxPose.from_json(approx_path)
-        result = georegister(
-            photo,
-            scene_dir / "ortho.tif",
-            scene_dir / "dem.tif",
-            camera,
-            approx,
-            seed=0,
-            progress=_progress(quiet),
-        )
+        progress = _progress(quiet)
+        try:
+            result = georegister(
+                photo,
+                scene_dir / "ortho.tif",
+                scene_dir / "dem.tif",
+                camera,
+                approx,
+                seed=0,
+                progress=progress,
+            )
+        finally:
+            if progress is not None:
+                progress.close()
         dt = time.perf_counter() - t0
         truth = load_truth_pose(scene_dir / f"{name}.truth.json")
         click.echo(format_result(result))

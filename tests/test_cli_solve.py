@@ -1,0 +1,293 @@
+"""``georeg solve`` and ``georeg demo``: RESULT.json fields, prior options, landmark files,
+progress output, and one-line errors (exit 2, no traceback, no --out written)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rasterio
+from affine import Affine
+
+from georeg.camera import Camera
+from georeg.cli import main
+from georeg.features.landmarks import select_landmarks
+from georeg.geo.raster import read_dem, read_ortho
+from georeg.rotation import rotation_angle_deg
+from georeg.synth import load_truth_pose, photo_ground_points
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
+PHOTO = "oblique45"  # the quickest of the three to solve
+
+
+def _files(name: str = PHOTO) -> dict[str, str]:
+    return {
+        "photo": str(SAMPLE / f"{name}.jpg"),
+        "ortho": str(SAMPLE / "ortho.tif"),
+        "dem": str(SAMPLE / "dem.tif"),
+        "camera": str(SAMPLE / "camera.json"),
+        "approx": str(SAMPLE / f"{name}.approx.json"),
+    }
+
+
+def _args(f: dict[str, str], *extra: str, approx: bool = True) -> list[str]:
+    a = ["solve", f["photo"], "--ortho", f["ortho"], "--dem", f["dem"], "--camera", f["camera"]]
+    if approx:
+        a += ["--approx", f["approx"]]
+    return a + list(extra)
+
+
+def _gsd_and_truth(name: str = PHOTO) -> tuple[float, object]:
+    truth = load_truth_pose(SAMPLE / f"{name}.truth.json")
+    cam = Camera.from_json(SAMPLE / "camera.json")
+    assert cam.size is not None
+    P, ok = photo_ground_points(
+        read_dem(SAMPLE / "dem.tif"),
+        cam,
+        truth,
+        [[(cam.size[0] - 1) / 2, (cam.size[1] - 1) / 2]],
+    )
+    return float(np.linalg.norm(P[0] - truth.center)) / cam.f, truth
+
+
+def _check_close_to_truth(d: dict, name: str = PHOTO) -> None:
+    from georeg.camera import Pose
+
+    gsd, truth = _gsd_and_truth(name)
+    assert isinstance(truth, Pose)
+    c = d["center"]
+    est = Pose.from_heading_pitch_roll(
+        np.array([c["x"], c["y"], c["z"]]), d["heading_deg"], d["pitch_deg"], d["roll_deg"]
+    )
+    assert math.hypot(c["x"] - truth.center[0], c["y"] - truth.center[1]) <= gsd
+    assert rotation_angle_deg(est.R, truth.R) <= 0.05
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, str, str]:
+    """One ``georeg solve --out`` run, shared by the field checks (capsys is per test)."""
+    out = tmp_path_factory.mktemp("solve") / "RESULT.json"
+    err, std = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
+        code = main(_args(_files(), "--out", str(out)))
+    assert code == 0, err.getvalue()
+    return json.loads(out.read_text()), std.getvalue(), err.getvalue()
+
+
+def test_solve_result_fields(solved: tuple[dict, str, str]) -> None:
+    d, stdout, _ = solved
+    assert d["crs"]["epsg"] == 32734
+    assert set(d["center"]) == {"x", "y", "z"}
+    for key in (
+        "heading_deg",
+        "pitch_deg",
+        "roll_deg",
+        "true_heading_deg",
+        "omega_deg",
+        "phi_deg",
+        "kappa_deg",
+        "rmse_px",
+        "sigma0",
+    ):
+        assert math.isfinite(d[key]), key
+    assert set(d["std"]) == {"x", "y", "z", "heading", "pitch", "roll"}
+    assert all(v > 0 for v in d["std"].values())
+    assert d["trials"] >= 1 and d["n_inliers"] >= 6
+    # UTM 34S at 21 E: the central meridian and grid north differ by a degree near 34 S.
+    assert 0.3 < (d["true_heading_deg"] - d["heading_deg"]) % 360 < 2.0
+    _check_close_to_truth(d)
+
+    recs = d["landmarks"]
+    assert len(recs) == d["n_landmarks"]
+    assert len({r["id"] for r in recs}) == len(recs)
+    inl = [r for r in recs if r["inlier"]]
+    assert len(inl) == d["n_inliers"]
+    for r in recs:
+        assert isinstance(r["matched"], bool) and isinstance(r["inlier"], bool)
+        if r["matched"]:
+            for k in ("x", "y", "z", "u_px", "v_px", "score", "sigma_px", "residual_px"):
+                assert math.isfinite(r[k]), (r["id"], k)
+        if not r["inlier"]:
+            assert r["reason"], r["id"]
+    assert all(r["residual_px"] < 2.0 for r in inl)
+    assert "camera centre" in stdout and "wrote" in stdout
+
+
+def test_progress_is_one_line_per_stage(solved: tuple[dict, str, str]) -> None:
+    _, _, stderr = solved
+    lines = stderr.splitlines()
+    assert lines and all(ln.startswith("matching round ") for ln in lines)
+    assert "\r" not in stderr  # not a terminal: completed stages only, no carriage returns
+    assert all(ln.endswith("landmarks") for ln in lines)
+
+
+def test_approx_xyzhpr_and_quiet(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+    xyzhpr = ",".join(str(a[k]) for k in ("x", "y", "z", "heading", "pitch", "roll"))
+    out = tmp_path / "r.json"
+    f = _files()
+    code = main(_args(f, "--approx-xyzhpr", xyzhpr, "--quiet", "--out", str(out), approx=False))
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    assert cap.err == ""
+    _check_close_to_truth(json.loads(out.read_text()))
+
+
+def _landmark_list(n: int = 40) -> list[tuple[str, float, float, float]]:
+    _, truth = _gsd_and_truth()
+    cam = Camera.from_json(SAMPLE / "camera.json")
+    dem = read_dem(SAMPLE / "dem.tif")
+    assert cam.size is not None
+    w, h = cam.size
+    uv = np.array([[u, v] for u in (100, w - 101) for v in (100, h - 101)], float)
+    P, ok = photo_ground_points(dem, cam, truth, uv[[0, 1, 3, 2]])  # type: ignore[arg-type]
+    assert ok.all()
+    ortho = read_ortho(SAMPLE / "ortho.tif")
+    lms = select_landmarks(ortho, dem, n, region=P[:, :2], chip_m=40.0, seed=1)
+    assert len(lms) >= 20
+    return [(f"GCP-{k}", lm.x, lm.y, lm.z) for k, lm in enumerate(lms)]
+
+
+@pytest.mark.parametrize("kind", ["csv", "geojson"])
+def test_landmark_files(kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    lms = _landmark_list()
+    path = tmp_path / f"gcp.{kind}"
+    if kind == "csv":
+        # Upper-case header, heights given for half of them (the rest from the DEM).
+        rows = ["ID,X,Y,Z"] + [
+            f"{i},{x:.3f},{y:.3f},{z:.3f}" if k % 2 else f"{i},{x:.3f},{y:.3f},"
+            for k, (i, x, y, z) in enumerate(lms)
+        ]
+        path.write_text("\n".join(rows) + "\n")
+    else:
+        feats = [
+            {
+                "type": "Feature",
+                "id": i,
+                "properties": {},
+                "geometry": {"type": "Point", "coordinates": [x, y] + ([z] if k % 2 else [])},
+            }
+            for k, (i, x, y, z) in enumerate(lms)
+        ]
+        path.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    out = tmp_path / "r.json"
+    code = main(_args(_files(), "--landmarks", str(path), "--quiet", "--out", str(out)))
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    d = json.loads(out.read_text())
+    assert {r["id"] for r in d["landmarks"]} == {i for i, *_ in lms}
+    assert d["n_inliers"] >= 15
+    _check_close_to_truth(d)
+
+
+def test_demo_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["demo", "--data", str(SAMPLE), "--out", str(tmp_path), "--quiet"])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    for name in ("nadir", "oblique30", "oblique45"):
+        d = json.loads((tmp_path / f"{name}.result.json").read_text())
+        gsd, _ = _gsd_and_truth(name)
+        assert d["truth_error"]["horizontal_m"] <= gsd
+        assert d["truth_error"]["attitude_deg"] <= 0.05
+    assert "horizontal error" in cap.out
+
+
+# -- errors -----------------------------------------------------------------------------------
+
+
+def _write_geotiff(path: Path, data: np.ndarray, crs: str | None, nodata: float | None) -> None:
+    profile = {
+        "driver": "GTiff",
+        "height": data.shape[0],
+        "width": data.shape[1],
+        "count": 1,
+        "dtype": data.dtype.name,
+        "transform": Affine(5.0, 0, 330000.0, 0, -5.0, 6230000.0),
+    }
+    if crs is not None:
+        profile["crs"] = crs
+    if nodata is not None:
+        profile["nodata"] = nodata
+    with rasterio.open(path, "w", **profile) as ds:
+        ds.write(data, 1)
+
+
+def _bad_inputs(case: str, tmp: Path) -> tuple[dict[str, str], list[str], str, list[str]]:
+    """Files for one failure case, extra options, the file to be named, words to expect."""
+    f = _files()
+    extra: list[str] = []
+    if case == "ortho-not-geotiff":
+        shutil.copy(SAMPLE / f"{PHOTO}.jpg", tmp / "ortho.tif")
+        f["ortho"] = str(tmp / "ortho.tif")
+        return f, extra, f["ortho"], ["not a", "GeoTIFF"]
+    if case == "dem-no-crs":
+        _write_geotiff(tmp / "dem.tif", np.full((600, 600), 300, np.float32), None, None)
+        f["dem"] = str(tmp / "dem.tif")
+        return f, extra, f["dem"], ["coordinate reference system"]
+    if case == "photo-size":
+        cam = json.loads((SAMPLE / "camera.json").read_text())
+        cam["size"] = [1400, 900]
+        (tmp / "camera.json").write_text(json.dumps(cam))
+        f["camera"] = str(tmp / "camera.json")
+        return f, extra, f["photo"], ["1500x1000", "1400x900"]
+    if case == "footprint-outside":
+        a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+        a["x"] += 50000.0
+        (tmp / "approx.json").write_text(json.dumps(a))
+        f["approx"] = str(tmp / "approx.json")
+        return f, extra, "", ["footprint"]
+    if case == "dem-all-nodata":
+        _write_geotiff(tmp / "dem.tif", np.full((600, 600), -9999, np.float32), "EPSG:32734", -9999)
+        f["dem"] = str(tmp / "dem.tif")
+        return f, extra, f["dem"], ["nodata"]
+    if case == "no-approx":
+        return f, ["--no-approx"], "", ["approximate pose", "--approx"]
+    if case == "photo-missing":
+        f["photo"] = str(tmp / "nope.jpg")
+        return f, extra, f["photo"], ["not found"]
+    raise AssertionError(case)
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "ortho-not-geotiff",
+        "dem-no-crs",
+        "photo-size",
+        "footprint-outside",
+        "dem-all-nodata",
+        "no-approx",
+        "photo-missing",
+    ],
+)
+@pytest.mark.parametrize("existing_out", [False, True], ids=["new-out", "old-out"])
+def test_bad_input_one_line_error(
+    case: str, existing_out: bool, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f, extra, named, words = _bad_inputs(case, tmp_path)
+    out = tmp_path / "RESULT.json"
+    if existing_out:
+        out.write_text("earlier result\n")
+    no_approx = "--no-approx" in extra
+    extra = [e for e in extra if e != "--no-approx"]
+    code = main(_args(f, *extra, "--quiet", "--out", str(out), approx=not no_approx))
+    cap = capsys.readouterr()
+    assert code == 2
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1, cap.err
+    assert lines[0].startswith("georeg: error: ")
+    assert "Traceback" not in cap.err + cap.out
+    assert named in lines[0]
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    if existing_out:
+        assert out.read_text() == "earlier result\n"
+    else:
+        assert not out.exists()
+    assert not list(tmp_path.glob(".RESULT.json*"))  # no temporary left behind
