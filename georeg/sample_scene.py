@@ -24,9 +24,10 @@ from affine import Affine
 from numpy.typing import NDArray
 
 from .camera import Camera, Pose
+from .formats import write_json
 from .geo.crs import crs_to_dict, parse_crs
 from .geo.raster import read_dem, read_ortho, write_geotiff
-from .synth import pose_to_dict, render_photo, write_image, write_json_atomic
+from .synth import pose_to_dict, render_photo, write_image
 
 __all__ = ["make_sample_scene", "SCENE_CRS"]
 
@@ -430,7 +431,7 @@ def make_sample_scene(
     f = 1451.0 * w / 1500.0
     camera = Camera(f, size=(w, h), distortion={"k1": -0.005, "k2": 0.001})
     cam_path = out / "camera.json"
-    write_json_atomic(cam_path, camera.to_dict())
+    write_json(cam_path, camera.to_dict())
 
     # Render from the files as written (the JPEG-compressed ortho), so truth matches the disk.
     dem = read_dem(dem_path)
@@ -461,7 +462,7 @@ def make_sample_scene(
             "valid_fraction": round(float(valid.mean()), 6),
         }
         tpath = out / f"{name}.truth.json"
-        write_json_atomic(tpath, truth)
+        write_json(tpath, truth)
         # The prior: 50-100 m horizontally in a random direction, 20-40 m vertically,
         # 3-5 degrees on each angle with random signs.
         arng = np.random.default_rng([seed, k, 7])
@@ -482,7 +483,7 @@ def make_sample_scene(
             "sigma_angle_deg": 5.0,
         }
         apath = out / f"{name}.approx.json"
-        write_json_atomic(apath, approx)
+        write_json(apath, approx)
         written[name] = {"photo": photo, "truth": tpath, "approx": apath}
     return written
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -27,12 +26,13 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._atomic import atomic_path
 from .camera import Camera, Pose
 from .errors import InputError
+from .formats import write_json
 from .geo.crs import crs_to_dict, is_metric_projected, parse_crs, working_crs
 from .geo.raster import (
     Raster,
-    _set_default_mode,
     ray_dem_distance,
     ray_dem_intersection,
     read_dem,
@@ -372,12 +372,6 @@ def project_landmarks(
 # ---------------------------------------------------------------------------------------------
 # File edge
 # ---------------------------------------------------------------------------------------------
-def _atomic_path(final: Path) -> str:
-    fd, tmp = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=final.suffix, dir=final.parent)
-    os.close(fd)
-    return tmp
-
-
 def write_image(path: str | Path, image: NDArray[np.uint8], *, jpeg_quality: int = 95) -> Path:
     """Write a uint8 (h, w) grey or (h, w, 3) RGB photo atomically; format by extension
     (.png, .tif/.tiff, .jpg/.jpeg), no georeferencing."""
@@ -391,33 +385,9 @@ def write_image(path: str | Path, image: NDArray[np.uint8], *, jpeg_quality: int
         params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]
     elif ext == ".png":
         params = [cv2.IMWRITE_PNG_COMPRESSION, 9]
-    tmp = _atomic_path(p)
-    try:
+    with atomic_path(p) as tmp:
         if not cv2.imwrite(tmp, np.ascontiguousarray(img), params):
             raise InputError(f"{p}: could not write the image")
-        _set_default_mode(tmp)
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return p
-
-
-def write_json_atomic(path: str | Path, obj: Any) -> Path:
-    """Write JSON atomically (temporary file in the same directory, then ``os.replace``)."""
-    p = Path(path)
-    tmp = _atomic_path(p)
-    try:
-        with open(tmp, "w") as fh:
-            json.dump(obj, fh, indent=2, sort_keys=False)
-            fh.write("\n")
-        _set_default_mode(tmp)
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return p
 
 
@@ -531,7 +501,7 @@ def synthesize(
         "valid_fraction": float(valid.mean()),
     }
     if out_truth is not None:
-        write_json_atomic(out_truth, truth)
+        write_json(out_truth, truth)
     return truth
 
 

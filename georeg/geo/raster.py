@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -33,6 +32,7 @@ from pyproj import CRS
 from rasterio.enums import ColorInterp, Resampling
 from rasterio.errors import NotGeoreferencedWarning, RasterioError, RasterioIOError
 
+from .._atomic import atomic_path
 from ..errors import InputError
 from .crs import parse_crs
 
@@ -465,27 +465,11 @@ def write_geotiff(
         profile["photometric"] = photometric
     if tiled and arr.shape[1] >= 256 and arr.shape[2] >= 256:
         profile.update(tiled=True, blockxsize=256, blockysize=256)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp.tif", dir=p.parent or ".")
-    os.close(fd)
-    try:
-        with rasterio.open(tmp, "w", **profile) as dst:
-            dst.write(arr)
-            if colorinterp is not None:
-                dst.colorinterp = [ColorInterp[str(ci).lower()] for ci in colorinterp]
-        _set_default_mode(tmp)
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(p, suffix=".tmp.tif") as tmp, rasterio.open(tmp, "w", **profile) as dst:
+        dst.write(arr)
+        if colorinterp is not None:
+            dst.colorinterp = [ColorInterp[str(ci).lower()] for ci in colorinterp]
     return p
-
-
-def _set_default_mode(path: str) -> None:
-    """Give a mkstemp file (mode 0600) the mode a plain ``open`` would (0666 & ~umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
 
 
 # ---------------------------------------------------------------------------------------------
