@@ -274,3 +274,90 @@ def georeg_result_to_dict(result: Any) -> dict[str, Any]:
         "alternatives": base["alternatives"],
         "landmarks": records,
     }
+
+
+#: Columns of the exterior-orientation CSV (one row per photo; angles in degrees).
+EO_COLUMNS = (
+    "photo", "status", "x", "y", "z", "omega", "phi", "kappa", "heading", "pitch", "roll",
+    "true_heading", "std_x", "std_y", "std_z", "std_heading", "std_pitch", "std_roll",
+    "rmse_px", "n_inliers", "reason",
+)  # fmt: skip
+
+
+def eo_record(photo: str, result: Any | None, reason: str = "") -> dict[str, Any]:
+    """One row of the exterior-orientation CSV for a solved photo (or a failed one, with
+    ``result=None`` and the reason)."""
+    if result is None:
+        return {"photo": photo, "status": "failed", "reason": reason}
+    from .rotation import opk_from_hpr
+
+    o, p, k = opk_from_hpr(result.heading_deg, result.pitch_deg, result.roll_deg)
+    sd = result.resection.std
+    c = result.center
+    return {
+        "photo": photo,
+        "status": "ok",
+        "x": float(c[0]),
+        "y": float(c[1]),
+        "z": float(c[2]),
+        "omega": o,
+        "phi": p,
+        "kappa": k,
+        "heading": result.heading_deg,
+        "pitch": result.pitch_deg,
+        "roll": result.roll_deg,
+        "true_heading": result.true_heading_deg,
+        **{f"std_{key}": float(sd[key]) for key in ("x", "y", "z", "heading", "pitch", "roll")},
+        "rmse_px": float(result.resection.rmse_px),
+        "n_inliers": int(result.resection.n_inliers),
+        "reason": reason,
+    }
+
+
+def write_eo_csv(path: str | Path, records: list[dict[str, Any]]) -> None:
+    """Write exterior orientations (:data:`EO_COLUMNS`) as CSV, atomically."""
+    with atomic_write(path) as fh:
+        w = csv.DictWriter(fh, fieldnames=list(EO_COLUMNS), extrasaction="ignore")
+        w.writeheader()
+        for r in records:
+            w.writerow({k: (f"{v:.6f}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def footprints_geojson(items: list[tuple[str, Any]]) -> dict[str, Any]:
+    """GeoJSON FeatureCollection (RFC 7946: WGS 84 longitude/latitude) of the solved photos:
+    the footprint polygon and the camera position of each ``(photo, GeoregResult)``."""
+    from pyproj import CRS
+
+    from .geo.crs import transform_points
+
+    wgs84 = CRS.from_epsg(4326)
+    feats: list[dict[str, Any]] = []
+    for photo, r in items:
+        props = {
+            "photo": photo,
+            "z": float(r.center[2]),
+            "heading_deg": r.heading_deg,
+            "pitch_deg": r.pitch_deg,
+            "roll_deg": r.roll_deg,
+            "n_inliers": int(r.resection.n_inliers),
+        }
+        lon, lat = transform_points(r.crs, wgs84, [r.center[0]], [r.center[1]])
+        feats.append(
+            {
+                "type": "Feature",
+                "properties": {**props, "kind": "camera"},
+                "geometry": {"type": "Point", "coordinates": [float(lon[0]), float(lat[0])]},
+            }
+        )
+        if r.footprint is not None and len(r.footprint) >= 3:
+            fx, fy = transform_points(r.crs, wgs84, r.footprint[:, 0], r.footprint[:, 1])
+            ring = [[float(a), float(b)] for a, b in zip(fx, fy, strict=True)]
+            ring.append(ring[0])
+            feats.append(
+                {
+                    "type": "Feature",
+                    "properties": {**props, "kind": "footprint"},
+                    "geometry": {"type": "Polygon", "coordinates": [ring]},
+                }
+            )
+    return {"type": "FeatureCollection", "features": feats}

@@ -195,6 +195,10 @@ class GeoregResult:
         Match-and-solve rounds.
     history : list of dict
         Per round: number of matches, inliers, centre shift (m), rotation change (deg).
+    vertical_datum : str or None
+        Vertical datum of the DEM (heights are carried through as given).
+    footprint : (k, 2) array or None
+        Where the photo's border meets the DEM under the solved pose, in ``crs``.
     """
 
     resection: Resection
@@ -211,6 +215,7 @@ class GeoregResult:
     iterations: int
     history: list[dict[str, float]] = field(default_factory=list)
     vertical_datum: str | None = None
+    footprint: NDArray[np.float64] | None = None
 
     @property
     def pose(self) -> Pose:
@@ -458,6 +463,7 @@ def georegister(
         iterations=it,
         history=history,
         vertical_datum=vertical_datum_name(_file_crs(dem)),
+        footprint=_footprint_in(res.pose, camera, dem_r, wcrs, out_crs),
     )
 
 
@@ -618,6 +624,16 @@ def _footprint(
     if ok.sum() < 3:
         return None
     return P[ok, :2]
+
+
+def _footprint_in(
+    pose: Pose, camera: Camera, dem: Raster, src: CRS, dst: CRS
+) -> NDArray[np.float64] | None:
+    fp = _footprint(pose, camera, dem)
+    if fp is None or src.equals(dst):
+        return fp
+    x, y = transform_points(src, dst, fp[:, 0], fp[:, 1])
+    return np.stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)], axis=1)
 
 
 def _photo_gsd(pose: Pose, camera: Camera, dem: Raster) -> float:

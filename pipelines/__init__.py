@@ -1,0 +1,1 @@
+"""Batch pipelines over whole flights (run as scripts: ``python -m pipelines.flight``)."""
