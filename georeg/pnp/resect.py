@@ -88,9 +88,12 @@ class Resection:
     inliers : (n,) bool array
         The final consensus set, recomputed against ``pose``.
     residuals_px : (n, 2) array
-        Observed minus predicted image position (ideal pixels) for every datum.
+        Observed minus predicted image position for every datum, in pixels of the ideal
+        (distortion-free) image.
     mahalanobis : (n,) array
-        Normalized residual of every datum against ``pose`` (gate: ``gate``).
+        Normalized residual of every datum against ``pose``.
+    gate : float
+        Mahalanobis radius of the consensus gate (see :func:`gate_radius`).
     trials : int
         Triples considered.
     positions_considered : int
@@ -462,14 +465,14 @@ def resect(
             f"chance (expected {nfa:.2g} such sets among {considered} hypotheses)"
         )
     xy_hat, _ = _project(R, C, X)
-    res_px = (xy - xy_hat) * f
-    m_in = k
+    res_px = (xy - xy_hat) * np.array([camera.fx, camera.fy])
     ssr = float(np.sum(res_px[inl] ** 2 / sig[inl, None] ** 2))
-    dof = max(2 * m_in - 6, 1)
+    dof = max(2 * k - 6, 1)
     sigma0 = math.sqrt(ssr / dof)
     rmse = float(np.sqrt(np.mean(np.sum(res_px[inl] ** 2, axis=1))))
     # Covariances are scaled by the a-posteriori variance factor only when it exceeds one:
-    # optimistic matches (sigma too large) must not claim more precision than given.
+    # residuals larger than the given sigmas widen them, but residuals smaller than the
+    # sigmas never claim more precision than the observations were said to have.
     cov_n = cov_native * max(sigma0**2, 1.0)
     final_pose = Pose(R, C + origin)
     cov_hpr = covariance_hpr(final_pose.R, cov_n)
