@@ -2,7 +2,7 @@
 
 Run::
 
-    python bench/bench_resect.py            # full grid, 20 trials per setting
+    python bench/bench_resect.py            # full grid, 50 trials per setting (~7 min)
     python bench/bench_resect.py --quick    # a short run
     python bench/bench_resect.py --trials 10 --json out.json
 
@@ -387,7 +387,7 @@ def verdict(summary: list[dict[str, Any]], has_resect: bool) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--trials", type=int, default=None, help="trials per setting (default 20)")
+    ap.add_argument("--trials", type=int, default=None, help="trials per setting (default 50)")
     ap.add_argument("--quick", action="store_true", help="short run: 3 trials, fewer settings")
     ap.add_argument("--m", type=int, nargs="+", default=None, help="numbers of correspondences")
     ap.add_argument("--w", type=float, nargs="+", default=None, help="good fractions")
@@ -399,7 +399,7 @@ def main(argv: list[str] | None = None) -> int:
     ms = a.m or ([30, 200] if a.quick else [30, 200, 1000])
     ws = a.w or ([0.8, 0.4, 0.1] if a.quick else [0.8, 0.4, 0.2, 0.1])
     views = a.views or ["nadir", "oblique"]
-    trials = a.trials or (3 if a.quick else 20)
+    trials = a.trials or (3 if a.quick else 50)
 
     methods: dict[str, Method] = {}
     resect_extra: dict[str, Any] | None = None
