@@ -284,6 +284,12 @@ def georegister(
         sigma mean the solution is not trustworthy and the run fails.
     seed : int, optional
         Seed of every random choice.
+    min_sigma_px : float
+        Floor of a match's expected image error (px): least-squares matching reports its own
+        precision (often ~0.01 px), not the model errors of chip warping and resampling.
+    max_sigma_px : float
+        Matches less precise than this (px) are dropped with a reason: a vague match widens
+        its gate enough to admit a wrong landmark.
     progress : callable(stage, i, n), optional
         Called while matching (per landmark).
 
