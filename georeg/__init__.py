@@ -7,6 +7,8 @@ and ``docs/conventions.md``.
 
 from .camera import Camera, Distortion, Pose
 from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
+from .ortho import OrthoImage, orthorectify, write_orthophoto
+from .pipeline import ApproxPose, GeoregResult, georegister
 from .pnp import (
     Alternative,
     RefineResult,
@@ -67,6 +69,12 @@ __all__ = [
     "resect",
     "Resection",
     "Alternative",
+    "georegister",
+    "ApproxPose",
+    "GeoregResult",
+    "orthorectify",
+    "write_orthophoto",
+    "OrthoImage",
     "aerial_problem",
     "LDProblem",
     "ls_floor",

@@ -82,6 +82,46 @@ class Distortion:
         return xy
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+# JSON field -> allowed lengths of a list of numbers (0: a single number is allowed too).
+_NUMBER_FIELDS: dict[str, tuple[int, ...]] = {
+    "focal_px": (0, 2),
+    "focal_mm": (0,),
+    "pixel_mm": (0, 2),
+    "principal_point": (2,),
+    "size": (2,),
+}
+
+
+def _check_json_types(d: Mapping[str, Any], source: str) -> None:
+    """Numbers must be JSON numbers: a string "1000" or ``true`` is a mistake in the file
+    (Python would quietly read them as 1000.0 and 1.0)."""
+    for key, lengths in _NUMBER_FIELDS.items():
+        v = d.get(key)
+        if v is None:
+            continue
+        if _is_number(v) and 0 in lengths:
+            continue
+        if isinstance(v, list) and len(v) in lengths and all(_is_number(x) for x in v):
+            continue
+        want = " or ".join("a number" if n == 0 else f"a list of {n} numbers" for n in lengths)
+        raise InputError(f"{source}: field '{key}' must be {want}, got {v!r}")
+    dist = d.get("distortion")
+    if dist is None:
+        return
+    if isinstance(dist, Mapping):
+        for k, v in dist.items():
+            if not _is_number(v):
+                raise InputError(f"{source}: field 'distortion.{k}' must be a number, got {v!r}")
+    elif not (isinstance(dist, list) and all(_is_number(x) for x in dist)):
+        raise InputError(
+            f"{source}: field 'distortion' must be an object {{k1, k2, k3, p1, p2}}, got {dist!r}"
+        )
+
+
 @dataclass(frozen=True)
 class Camera:
     """A pinhole camera with optional Brown-Conrady distortion.
@@ -111,10 +151,18 @@ class Camera:
             raise InputError(f"focal_px must be one or two positive numbers, got {self.focal_px!r}")
         object.__setattr__(self, "focal_px", (float(f[0]), float(f[1])))
         if self.size is not None:
-            s = tuple(int(v) for v in self.size)
-            if len(s) != 2 or min(s) <= 0:
-                raise InputError(f"size must be (width, height) > 0, got {self.size!r}")
-            object.__setattr__(self, "size", s)
+            try:
+                sf = [float(v) for v in self.size]
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"size must be (width, height) in pixels, got {self.size!r}"
+                ) from None
+            # int() would quietly truncate 1500.7: only whole pixel counts.
+            if len(sf) != 2 or not all(math.isfinite(v) and v > 0 and v == int(v) for v in sf):
+                raise InputError(
+                    f"size must be two whole numbers (width, height) > 0, got {self.size!r}"
+                )
+            object.__setattr__(self, "size", (int(sf[0]), int(sf[1])))
         pp = self.principal_point
         if pp is None:
             if self.size is None:
@@ -137,6 +185,10 @@ class Camera:
             if len(vals) != 5:
                 raise InputError("distortion must be (k1, k2, k3, p1, p2)")
             d = Distortion(*vals)
+        coef = [getattr(d, k) for k in _DIST_KEYS]
+        if not all(math.isfinite(c) for c in coef):
+            bad = {k: c for k, c in zip(_DIST_KEYS, coef, strict=True) if not math.isfinite(c)}
+            raise InputError(f"distortion coefficients must be finite, got {bad}")
         object.__setattr__(self, "distortion", d)
 
     # -- construction -------------------------------------------------------------------
@@ -190,11 +242,15 @@ class Camera:
         """Read a camera JSON file (see ``docs/formats.md``)."""
         p = Path(path)
         try:
-            data = json.loads(p.read_text())
+            data = json.loads(p.read_text(encoding="utf-8"))
         except OSError as e:
             raise InputError(f"{p}: cannot read camera file ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise InputError(f"{p}: not a UTF-8 JSON text file") from None
         except json.JSONDecodeError as e:
             raise InputError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
+        if isinstance(data, Mapping):
+            _check_json_types(data, str(p))
         return cls.from_dict(data, source=str(p))
 
     def to_dict(self) -> dict[str, Any]:

@@ -116,6 +116,12 @@ def _map_header(header: list[str], p: Path) -> dict[str, int]:
             key = "v"
         elif h.lower() in ("sigma", "sigma_px", "std_px"):
             key = "sigma_px"
+        if key in cols:
+            # Two columns for one field: which one is meant cannot be guessed.
+            raise InputError(
+                f"{p}, line 1: columns {cols[key] + 1} ({header[cols[key]]!r}) and {i + 1} "
+                f"({h!r}) both give '{key}'"
+            )
         cols[key] = i
     missing = [k for k in _REQUIRED if k not in cols]
     if missing:

@@ -28,6 +28,7 @@ from .features.landmarks import Landmark, fill_heights, read_landmarks, select_l
 from .features.matching import Match, match_landmarks
 from .geo.crs import (
     grid_heading,
+    horizontal_crs,
     is_metric_projected,
     parse_crs,
     transform_points,
@@ -73,39 +74,48 @@ class ApproxPose:
     sigma_angle_deg: float = 5.0
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], source: str = "approx") -> ApproxPose:
-        """From the APPROX.json schema of ``docs/formats.md``."""
+    def from_dict(
+        cls, d: Mapping[str, Any], source: str = "approx", *, json_numbers: bool = False
+    ) -> ApproxPose:
+        """From the APPROX.json schema of ``docs/formats.md``.
+
+        Values may be numbers or numeric strings (e.g. a CSV row); with ``json_numbers``
+        (what :meth:`from_json` uses) only numbers will do, as JSON has them.
+        """
         if not isinstance(d, Mapping):
             raise InputError(f"{source}: expected a JSON object")
         if "crs" not in d:
             raise InputError(f"{source}: field 'crs' is required (EPSG code, WKT or PROJ)")
         try:
-            crs = parse_crs(d["crs"])
+            crs = _position_crs(d["crs"])
         except InputError as e:
-            raise InputError(f"{source}: {e}") from None
+            raise InputError(f"{source}: field 'crs': {str(e).removeprefix('crs: ')}") from None
         vals: dict[str, float] = {}
         for key in ("x", "y", "z", "heading", "pitch", "roll"):
             if key not in d:
                 raise InputError(f"{source}: field '{key}' is required")
-            vals[key] = _finite(d[key], f"{source}: field '{key}'")
+            vals[key] = _finite(d[key], f"{source}: field '{key}'", json_numbers)
         for key in ("sigma_xy_m", "sigma_z_m", "sigma_angle_deg"):
             if key in d:
-                v = _finite(d[key], f"{source}: field '{key}'")
+                v = _finite(d[key], f"{source}: field '{key}'", json_numbers)
                 if v <= 0:
                     raise InputError(f"{source}: field '{key}' must be > 0, got {v}")
                 vals[key] = v
+        _check_position(crs, vals["x"], vals["y"], source)
         return cls(crs=crs, **vals)
 
     @classmethod
     def from_json(cls, path: str | Path) -> ApproxPose:
         p = Path(path)
         try:
-            d = json.loads(p.read_text())
+            d = json.loads(p.read_text(encoding="utf-8"))
         except OSError as e:
             raise InputError(f"{p}: cannot read ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise InputError(f"{p}: not a UTF-8 JSON text file") from None
         except json.JSONDecodeError as e:
             raise InputError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
-        return cls.from_dict(d, source=str(p))
+        return cls.from_dict(d, source=str(p), json_numbers=True)
 
     @classmethod
     def from_string(cls, text: str, crs: Any, **sigmas: float) -> ApproxPose:
@@ -114,10 +124,16 @@ class ApproxPose:
         if len(parts) != 6:
             raise InputError(f"--approx-xyzhpr needs 6 comma-separated numbers, got {text!r}")
         v = [_finite(s, f"--approx-xyzhpr value {s!r}") for s in parts]
-        return cls(parse_crs(crs), *v, **sigmas)
+        c = _position_crs(crs)
+        _check_position(c, v[0], v[1], "--approx-xyzhpr")
+        return cls(c, *v, **sigmas)
 
 
-def _finite(v: Any, what: str) -> float:
+def _finite(v: Any, what: str, json_number: bool = False) -> float:
+    """``v`` as a finite float; with ``json_number`` only a JSON number will do (a string
+    "12.5" or ``true`` in a JSON file is a mistake, not a number)."""
+    if json_number and (isinstance(v, bool) or not isinstance(v, int | float)):
+        raise InputError(f"{what}: must be a number, got {v!r}")
     try:
         f = float(v)
     except (TypeError, ValueError):
@@ -125,6 +141,35 @@ def _finite(v: Any, what: str) -> float:
     if not math.isfinite(f):
         raise InputError(f"{what}: not finite: {v!r}")
     return f
+
+
+def _position_crs(value: Any) -> CRS:
+    """A CRS that can locate a camera: it needs a horizontal (projected or geographic) part."""
+    crs = parse_crs(value)
+    h = horizontal_crs(crs)
+    if not (h.is_projected or h.is_geographic):
+        raise InputError(
+            f"crs: {crs.name!r} has no horizontal coordinates (give a projected or geographic "
+            "CRS, e.g. EPSG:32734 or EPSG:4326)"
+        )
+    return crs
+
+
+def _check_position(crs: CRS, x: float, y: float, source: str) -> None:
+    """Fail, naming ``source``, when (x, y) is not a place on Earth in ``crs`` (latitude
+    beyond 90 degrees, or a projected position that does not map back to longitude and
+    latitude): the solve would otherwise fail later with a puzzling message."""
+    with np.errstate(all="ignore"):
+        try:
+            lon, lat = transform_points(crs, CRS.from_epsg(4326), [x], [y])
+            lo, la = float(lon[0]), float(lat[0])
+        except Exception:  # pyproj raises ProjError or returns inf, depending on the CRS
+            lo = la = math.nan
+    if not (math.isfinite(lo) and math.isfinite(la) and abs(la) <= 90.0):
+        kind = "longitude, latitude" if horizontal_crs(crs).is_geographic else "easting, northing"
+        raise InputError(
+            f"{source}: x={x:g}, y={y:g} is not a position in {crs.name} (x, y must be {kind})"
+        )
 
 
 def read_photo(path: str | Path) -> NDArray[np.float32]:
@@ -137,7 +182,15 @@ def read_photo(path: str | Path) -> NDArray[np.float32]:
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: photo not found")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH)
+    # libtiff warns on stderr about every GeoTIFF tag it does not know: noise, since the
+    # georeferencing of a photo is ignored anyway.
+    log = cv2.utils.logging
+    level = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_ERROR)
+    try:
+        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH)
+    finally:
+        log.setLogLevel(level)
     if img is None:
         raise InputError(f"{p}: not a readable image (TIFF, JPEG or PNG)")
     img = np.asarray(img)
@@ -314,6 +367,12 @@ def georegister(
     if img.ndim != 2:
         raise InputError(f"photo must be a grey (h, w) image, got shape {img.shape}")
     h_img, w_img = img.shape
+    if min(h_img, w_img) < 2 * template_px:
+        raise InputError(
+            f"{photo if not isinstance(photo, np.ndarray) else 'photo'}: {w_img}x{h_img} pixels "
+            f"is too small (the {template_px}-pixel correlation templates need at least "
+            f"{2 * template_px}x{2 * template_px})"
+        )
     if camera.size is not None and tuple(camera.size) != (w_img, h_img):
         raise InputError(
             f"{photo if not isinstance(photo, np.ndarray) else 'photo'}: size {w_img}x{h_img} "
@@ -329,7 +388,7 @@ def georegister(
         if is_metric_projected(ortho_crs)
         else working_crs(CRS.from_epsg(4326), float(lon_lat[0][0]), float(lon_lat[1][0]))
     )
-    out_crs = wcrs if crs is None else parse_crs(crs)
+    out_crs = wcrs if crs is None else _position_crs(crs)
 
     c0, hpr0 = transfer_pose(
         np.array([approx.x, approx.y, approx.z]),
@@ -344,17 +403,30 @@ def georegister(
     bounds = _footprint_bounds(pose0, camera, approx, dem, wcrs, dem_nodata)
     for path in (dem, ortho):
         _check_overlap(path, pose0, wcrs, bounds)
+    # Only where the DEM is can rays land: a wide prior (large sigma_xy_m) must not make the
+    # reprojected rasters larger than the DEM itself.
+    bounds = _intersect(bounds, _extent(dem, wcrs, pad=0.01))
     dem_r = read_dem(dem, dst_crs=wcrs, bounds=bounds, nodata=dem_nodata)
     ortho_r = read_ortho(ortho, dst_crs=wcrs, bounds=bounds)
     footprint = _footprint(pose0, camera, dem_r)
     if footprint is None:
+        z_here, ok_here = dem_r.sample([pose0.center[0]], [pose0.center[1]])
+        why = "check the approximate pose and its CRS"
+        if ok_here[0] and pose0.center[2] <= z_here[0]:
+            why = (
+                f"the approximate camera height z={pose0.center[2]:.1f} is not above the "
+                f"terrain there ({z_here[0]:.1f} in {dem})"
+            )
+        elif pose0.optical_axis[2] >= 0:
+            why = "the approximate attitude looks at or above the horizon"
         raise InputError(
             f"{ortho}: the photo's footprint (from the approximate pose) does not intersect "
-            "the DEM / orthophoto"
+            f"the DEM / orthophoto: {why}"
         )
 
     dropped: list[tuple[str, str]] = []
     auto = landmarks is None
+    given: list[Landmark] = []
     if landmarks is None:
         lms = _select(ortho_r, dem_r, pose0, camera, footprint, n_landmarks, template_px, seed)
     else:
@@ -363,9 +435,18 @@ def georegister(
         lms, lost = fill_heights(lms, dem_r)
         dropped += [(lm.id, reason) for lm, reason in lost]
     if len(lms) < MIN_CONSENSUS:
-        raise ResectionError(
-            f"only {len(lms)} usable landmarks in the photo's footprint; at least "
-            f"{MIN_CONSENSUS} are needed (the six-member rule)"
+        if auto:
+            raise ResectionError(
+                f"{ortho}: only {len(lms)} landmarks could be selected in the photo's footprint "
+                f"(too little texture there?); at least {MIN_CONSENSUS} are needed (the "
+                "six-member rule)"
+            )
+        src = landmarks if not isinstance(landmarks, list) else "the landmark list"
+        raise InputError(
+            f"{src}: only {len(lms)} of {len(given)} landmarks are usable (with a height, in "
+            f"the DEM); at least {MIN_CONSENSUS} are needed (the six-member rule); check "
+            "that the coordinates are in the orthophoto's CRS"
+            + (f" (e.g. {dropped[0][0]}: {dropped[0][1]})" if dropped else "")
         )
 
     pose = pose0
@@ -582,12 +663,13 @@ def _footprint_bounds(
     lowest terrain height near the nadir point, plus 3 sigma of position."""
     # Rays are traced no flatter than 10 degrees below the horizon: about 6 flying heights.
     reach_max = 6.0 * max(abs(pose.center[2]), 100.0) + 3.0 * approx.sigma_xy_m
+    region = _intersect(_square(pose.center, reach_max), _extent(dem, wcrs, pad=0.01))
     coarse = read_dem(
         dem,
         dst_crs=wcrs,
-        bounds=_square(pose.center, reach_max),
+        bounds=region,
         nodata=dem_nodata,
-        resolution=max(10.0, reach_max / 400.0),
+        resolution=max(10.0, max(region[2] - region[0], region[3] - region[1]) / 400.0),
     )
     z_ground = float(np.min(coarse.data[coarse.valid]))
     uv = _image_border(camera)
@@ -600,16 +682,45 @@ def _footprint_bounds(
     for d in dirs:
         horiz = d - down * (d @ down)
         hn = np.linalg.norm(horiz)
-        elev = math.atan2(-d[2], hn)  # angle below the horizon
-        elev = max(elev - spread, math.radians(10.0))  # never trace near-horizontal rays
+        elev0 = math.atan2(-d[2], hn)  # angle below the horizon
+        elev = max(elev0 - spread, math.radians(10.0))  # never trace near-horizontal rays
         reach = height / math.tan(elev)
         az = horiz / hn if hn > 1e-9 else np.array([1.0, 0.0, 0.0])
         pts.append(pose.center[:2] + az[:2] * reach)
+        # Tilted the other way the ray lands nearer the nadir, or (large angle sigmas) swings
+        # past it: the box must reach back to the camera and beyond.
+        near = elev0 + spread
+        if near < math.pi / 2:
+            pts.append(pose.center[:2] + az[:2] * (height / math.tan(near)))
+        else:
+            back = height / math.tan(max(math.pi - near, math.radians(10.0)))
+            pts.append(pose.center[:2] - az[:2] * back)
     pts_a = np.array(pts)
     margin = 3.0 * approx.sigma_xy_m + 0.1 * height
     left, bottom = pts_a.min(axis=0) - margin
     right, top = pts_a.max(axis=0) + margin
     return (float(left), float(bottom), float(right), float(top))
+
+
+def _extent(path: str | Path, wcrs: CRS, pad: float = 0.0) -> tuple[float, float, float, float]:
+    """A raster's extent in ``wcrs``, widened by ``pad`` times its size on each side."""
+    from rasterio.warp import transform_bounds
+
+    from .geo.raster import _open
+
+    with _open(path) as ds:
+        left, bottom, right, top = transform_bounds(ds.crs, wcrs, *ds.bounds, densify_pts=21)
+    dx, dy = pad * (right - left), pad * (top - bottom)
+    return (left - dx, bottom - dy, right + dx, top + dy)
+
+
+def _intersect(
+    a: tuple[float, float, float, float], b: tuple[float, float, float, float]
+) -> tuple[float, float, float, float]:
+    """Intersection of two (left, bottom, right, top) boxes (``a`` when they do not overlap:
+    the readers then report the miss, naming the file)."""
+    out = (max(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), min(a[3], b[3]))
+    return out if out[2] > out[0] and out[3] > out[1] else a
 
 
 def _square(c: NDArray[np.float64], half: float) -> tuple[float, float, float, float]:

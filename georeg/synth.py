@@ -372,13 +372,16 @@ def project_landmarks(
 # ---------------------------------------------------------------------------------------------
 # File edge
 # ---------------------------------------------------------------------------------------------
+_PHOTO_EXTS = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
+
+
 def write_image(path: str | Path, image: NDArray[np.uint8], *, jpeg_quality: int = 95) -> Path:
     """Write a uint8 (h, w) grey or (h, w, 3) RGB photo atomically; format by extension
     (.png, .tif/.tiff, .jpg/.jpeg), no georeferencing."""
     p = Path(path)
     ext = p.suffix.lower()
-    if ext not in (".png", ".tif", ".tiff", ".jpg", ".jpeg"):
-        raise InputError(f"{p}: photo extension must be .png, .tif, .tiff, .jpg or .jpeg")
+    if ext not in _PHOTO_EXTS:
+        raise InputError(f"{p}: photo extension must be {', '.join(_PHOTO_EXTS)}")
     img = image[..., ::-1] if image.ndim == 3 else image  # cv2 writes BGR
     params: list[int] = []
     if ext in (".jpg", ".jpeg"):
@@ -462,6 +465,13 @@ def synthesize(
     dict
         The truth record (also written to ``out_truth``).
     """
+    # Outputs are checked before the work, so that the photo is never written without its
+    # truth file (or rendered for nothing).
+    _check_output_dir(out_photo)
+    if Path(out_photo).suffix.lower() not in _PHOTO_EXTS:
+        raise InputError(f"{out_photo}: photo extension must be {', '.join(_PHOTO_EXTS)}")
+    if out_truth is not None:
+        _check_output_dir(out_truth)
     if crs is not None:
         wcrs = parse_crs(crs)
         if not is_metric_projected(wcrs):
@@ -488,7 +498,6 @@ def synthesize(
         )
     ortho = read_ortho(ortho_path, dst_crs=wcrs, bounds=bounds, resolution=ortho_resolution)
     image, valid = render_photo(ortho, dem, camera, pose, **options)
-    write_image(out_photo, image, jpeg_quality=jpeg_quality)
     truth: dict[str, Any] = {
         "photo": Path(out_photo).name,
         "camera": camera.to_dict(),
@@ -500,9 +509,22 @@ def synthesize(
         "seed": options.get("seed"),
         "valid_fraction": float(valid.mean()),
     }
-    if out_truth is not None:
-        write_json(out_truth, truth)
+    # The photo is renamed into place only after the truth file is written: a failed run
+    # leaves neither (and both earlier files intact).
+    with atomic_path(out_photo) as tmp_photo:
+        write_image(tmp_photo, image, jpeg_quality=jpeg_quality)
+        if out_truth is not None:
+            write_json(out_truth, truth)
     return truth
+
+
+def _check_output_dir(path: str | Path) -> None:
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise InputError(f"{p}: is a directory, not a file name")
+    if not parent.is_dir():
+        raise InputError(f"{p}: directory {parent} does not exist")
 
 
 def _jsonable(v: Any) -> bool:
@@ -516,9 +538,16 @@ def _jsonable(v: Any) -> bool:
 def load_truth_pose(truth: Mapping[str, Any] | str | Path) -> Pose:
     """The :class:`Pose` stored in a truth JSON (path or parsed dict)."""
     d: Any = truth
+    src = "truth"
     if not isinstance(truth, Mapping):
-        d = json.loads(Path(truth).read_text())
+        src = str(truth)
+        try:
+            d = json.loads(Path(truth).read_text(encoding="utf-8"))
+        except OSError as e:
+            raise InputError(f"{src}: cannot read truth file ({e.strerror})") from None
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            raise InputError(f"{src}: not a JSON truth file") from None
     try:
         return Pose(np.asarray(d["pose"]["R"], float), np.asarray(d["pose"]["center"], float))
-    except (KeyError, TypeError) as e:
-        raise InputError(f"truth: missing pose field ({e})") from None
+    except (KeyError, TypeError, ValueError) as e:
+        raise InputError(f"{src}: missing or invalid pose field ({e})") from None

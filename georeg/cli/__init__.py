@@ -1,19 +1,23 @@
 """The ``georeg`` command line: thin click commands over the library API (rasterio's ``rio``
-is the model). Every user error is a one-line message on stderr and exit status 2."""
+is the model). Every user error is a one-line message on stderr and exit status 2; an
+unexpected failure is a one-line "internal error" with exit status 1 (set ``GEOREG_DEBUG=1``
+for the traceback)."""
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 from typing import Any
 
 import click
 
-from ..errors import GeoregError
+from ..errors import GeoregError, InputError
 
-__all__ = ["main", "cli", "fail", "handle_errors"]
+__all__ = ["main", "cli", "fail", "handle_errors", "crs_option"]
 
 EXIT_USAGE = 2
+EXIT_INTERNAL = 1
 
 
 def fail(message: str, code: int = EXIT_USAGE) -> None:
@@ -22,18 +26,54 @@ def fail(message: str, code: int = EXIT_USAGE) -> None:
     raise SystemExit(code)
 
 
+def crs_option(value: str | None, option: str) -> Any:
+    """Parse a CRS given on the command line (``None`` passes through); errors name the
+    option. The CRS must have a horizontal part (projected or geographic): positions are
+    given or written in it."""
+    if value is None:
+        return None
+    from ..geo.crs import horizontal_crs, parse_crs
+
+    try:
+        crs = parse_crs(value)
+    except GeoregError as e:
+        raise InputError(f"{option}: {str(e).removeprefix('crs: ')}") from None
+    h = horizontal_crs(crs)
+    if not (h.is_projected or h.is_geographic):
+        raise InputError(
+            f"{option}: {crs.name!r} ({value}) has no horizontal coordinates; give a projected "
+            "or geographic CRS (e.g. EPSG:32734 or EPSG:4326)"
+        )
+    return crs
+
+
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn georeg's own errors (bad input, no consensus) into one-line messages."""
+    """Turn georeg's own errors (bad input, no consensus) into one-line messages.
+
+    Anything else is a bug, not bad input (the readers validate what they read): it is still
+    reported on one line, as an internal error naming the exception type, exit status 1.
+    """
     import functools
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
+        except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+            raise  # click's own: usage errors are reported by main()
         except GeoregError as e:
             fail(str(e))
         except OSError as e:
             fail(f"{e.filename or ''}: {e.strerror or e}".lstrip(": "))
+        except Exception as e:  # last resort: no traceback for the user
+            if os.environ.get("GEOREG_DEBUG"):
+                raise
+            msg = " ".join(str(e).split()) or "(no message)"
+            fail(
+                f"internal error ({type(e).__name__}: {msg}); please report it "
+                "(GEOREG_DEBUG=1 shows the traceback)",
+                EXIT_INTERNAL,
+            )
 
     return wrapper
 
@@ -47,11 +87,12 @@ def cli() -> None:
 def _register() -> None:
     # Commands live in their own modules and use the helpers above, so they are imported
     # only once those exist.
+    from .ortho import ortho_command
     from .resect import resect_command
     from .solve import demo_command, solve_command
     from .synth import synth_command
 
-    for cmd in (resect_command, solve_command, demo_command, synth_command):
+    for cmd in (resect_command, solve_command, demo_command, synth_command, ortho_command):
         cli.add_command(cmd)
 
 
@@ -59,12 +100,26 @@ _register()
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console-script entry point."""
+    """Console-script entry point: the exit status (0 ok, 2 bad input/usage, 1 internal)."""
     try:
-        cli.main(args=argv, prog_name="georeg", standalone_mode=True)
+        rv = cli.main(args=argv, prog_name="georeg", standalone_mode=False)
+    except click.exceptions.NoArgsIsHelpError as e:
+        e.show()  # bare ``georeg``: the help text
+        return e.exit_code
+    except click.UsageError as e:
+        # One line like every other error, naming the option and value (click's message).
+        hint = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
+        click.echo(f"georeg: error: {' '.join(e.format_message().split())}{hint}", err=True)
+        return e.exit_code
+    except click.ClickException as e:
+        click.echo(f"georeg: error: {' '.join(e.format_message().split())}", err=True)
+        return e.exit_code
+    except click.exceptions.Abort:
+        click.echo("georeg: aborted", err=True)
+        return EXIT_INTERNAL
     except SystemExit as e:
         return int(e.code or 0) if not isinstance(e.code, str) else EXIT_USAGE
-    return 0
+    return rv if isinstance(rv, int) else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

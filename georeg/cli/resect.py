@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
 import numpy as np
 
 from ..camera import Camera
+from ..errors import InputError
 from ..formats import read_correspondences, resection_to_dict, write_json
 from ..pnp.resect import Resection, resect
-from . import handle_errors
+from . import crs_option, handle_errors
 
 
 def format_summary(res: Resection, ids: list[str]) -> str:
@@ -80,7 +82,7 @@ def format_summary(res: Resection, ids: list[str]) -> str:
     default=None,
     help="The paper's threshold t: stop once a consensus this large is found.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Random seed.")
 @click.option(
     "--out",
     "out_path",
@@ -102,21 +104,27 @@ def resect_command(
     crs: str | None,
 ) -> None:
     """Locate the camera from CORRESPONDENCES (CSV: id,X,Y,Z,x,y[,sigma_px])."""
+    # Options first: a bad value must not cost a run, nor be found only when writing.
+    if not (math.isfinite(sigma_px) and sigma_px > 0):
+        raise InputError(f"--sigma must be a finite number > 0, got {sigma_px!r}")
+    crs_option(crs, "--crs")
     corr = read_correspondences(correspondences)
     camera = Camera.from_json(camera_path)
     sig = corr.sigma_px if corr.sigma_px is not None else np.full(len(corr.ids), sigma_px)
-    if sigma_px <= 0:
-        raise click.BadParameter("must be > 0", param_hint="--sigma")
-    res = resect(
-        corr.world,
-        corr.image,
-        camera,
-        sigma_px=sig,
-        outlier_prob=outlier_prob,
-        confidence=confidence,
-        min_consensus=min_consensus,
-        seed=seed,
-    )
+    try:
+        res = resect(
+            corr.world,
+            corr.image,
+            camera,
+            sigma_px=sig,
+            outlier_prob=outlier_prob,
+            confidence=confidence,
+            min_consensus=min_consensus,
+            seed=seed,
+        )
+    except InputError as e:
+        # Too few, duplicate or degenerate correspondences: a property of the file.
+        raise InputError(f"{correspondences}: {e}") from None
     click.echo(format_summary(res, corr.ids))
     if out_path is not None:
         write_json(out_path, resection_to_dict(res, corr.ids, crs=crs))

@@ -15,7 +15,7 @@ from ..camera import Camera
 from ..errors import InputError
 from ..formats import georeg_result_to_dict, write_json
 from ..pipeline import ApproxPose, GeoregResult, georegister
-from . import handle_errors
+from . import crs_option, handle_errors
 
 
 class _Progress:
@@ -147,7 +147,7 @@ def format_result(r: GeoregResult) -> str:
     default=None,
     help="Write RESULT.json here.",
 )
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--quiet", is_flag=True, help="No progress output.")
 @handle_errors
 def solve_command(
@@ -170,16 +170,18 @@ def solve_command(
     if out_path is not None and not out_path.parent.is_dir():
         # Checked first: a long solve must not end in "cannot write".
         raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
-    camera = Camera.from_json(camera_path)
     if approx_path is not None and approx_xyzhpr is not None:
         raise InputError("give either --approx or --approx-xyzhpr, not both")
+    out_crs = crs_option(crs, "--crs")
+    a_crs = crs_option(approx_crs, "--approx-crs")
+    camera = Camera.from_json(camera_path)
     approx = None
     if approx_path is not None:
         approx = ApproxPose.from_json(approx_path)
     elif approx_xyzhpr is not None:
         from ..pipeline import _file_crs
 
-        approx = ApproxPose.from_string(approx_xyzhpr, approx_crs or _file_crs(ortho))
+        approx = ApproxPose.from_string(approx_xyzhpr, a_crs or _file_crs(ortho))
     progress = _progress(quiet)
     try:
         result = georegister(
@@ -189,7 +191,7 @@ def solve_command(
             camera,
             approx,
             landmarks=landmarks_path,
-            crs=crs,
+            crs=out_crs,
             n_landmarks=landmark_count,
             dem_nodata=dem_nodata,
             seed=seed,
@@ -265,6 +267,8 @@ def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
         click.echo(f"\n== {name}: {photo.name}")
         t0 = time.perf_counter()
         approx = ApproxPose.from_json(approx_path)
+        # Read before the solve: a broken truth file must not cost a run.
+        truth = load_truth_pose(scene_dir / f"{name}.truth.json")
         progress = _progress(quiet)
         try:
             result = georegister(
@@ -280,7 +284,6 @@ def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
             if progress is not None:
                 progress.close()
         dt = time.perf_counter() - t0
-        truth = load_truth_pose(scene_dir / f"{name}.truth.json")
         click.echo(format_result(result))
         err_c = result.resection.pose.center - truth.center
         err_r = rotation_angle_deg(result.resection.pose.R, truth.R)

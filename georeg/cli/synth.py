@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -23,6 +24,8 @@ def parse_pose(text: str) -> Pose:
         x, y, z, h, p, r = (float(v) for v in parts)
     except ValueError:
         raise InputError(f"--pose: not numbers: {text!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, z, h, p, r)):
+        raise InputError(f"--pose: not finite numbers: {text!r}")
     return Pose.from_heading_pitch_roll([x, y, z], h, p, r)
 
 
@@ -97,7 +100,7 @@ def parse_pose(text: str) -> Pose:
     show_default=True,
     help="Render RGB from a colour ortho.",
 )
-@click.option("--seed", type=int, default=None, help="Noise seed.")
+@click.option("--seed", type=click.IntRange(0), default=None, help="Noise seed.")
 @click.option(
     "--out",
     "out_photo",

@@ -350,6 +350,8 @@ def _read_geojson(p: Path, text: str) -> list[Landmark]:
         lid = ft.get("id", props.get("id"))
         if lid is None or str(lid).strip() == "":
             raise InputError(f"{where}: no id (feature 'id' or properties.id)")
+        if isinstance(lid, bool) or not isinstance(lid, str | int | float):
+            raise InputError(f"{where}: id must be a string or a number, got {lid!r}")
         where = f"{p}, feature {k} (id {lid})"
         geom = ft.get("geometry")
         if not isinstance(geom, dict) or geom.get("type") != "Point":
@@ -357,6 +359,10 @@ def _read_geojson(p: Path, text: str) -> list[Landmark]:
         coords = geom.get("coordinates")
         if not isinstance(coords, list) or not 2 <= len(coords) <= 3:
             raise InputError(f"{where}: Point coordinates must be [x, y] or [x, y, z]")
+        # JSON numbers only: Python would read "331600" or true as numbers.
+        for name, c in zip("xyz", coords, strict=False):
+            if isinstance(c, bool) or not isinstance(c, int | float):
+                raise InputError(f"{where}: {name} is not a number: {c!r}")
         x = _num(coords[0], "x", where)
         y = _num(coords[1], "y", where)
         if len(coords) == 3:

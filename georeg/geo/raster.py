@@ -174,6 +174,16 @@ def _open(path: str | Path) -> Any:
     if ds.transform.is_identity:
         ds.close()
         raise InputError(f"{p}: the GeoTIFF has no georeferencing (identity geotransform)")
+    if ds.crs.is_geographic:
+        # Degrees can only span the globe (a little more for pixel edges): larger numbers are
+        # metres under a wrong CRS tag, which would otherwise surface as an infinite extent.
+        b = ds.bounds
+        if not (-361.0 <= b.left <= b.right <= 361.0 and -91.0 <= b.bottom <= b.top <= 91.0):
+            ds.close()
+            raise InputError(
+                f"{p}: the extent x {b.left:.6g}..{b.right:.6g}, y {b.bottom:.6g}..{b.top:.6g} "
+                f"is not in degrees, yet the CRS ({ds.crs}) is geographic; is the CRS tag right?"
+            )
     return ds
 
 

@@ -1,0 +1,185 @@
+"""``georeg ortho``: orthorectify a photo with a known pose (e.g. the RESULT.json of ``solve``)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+from numpy.typing import NDArray
+from pyproj import CRS
+
+from ..camera import Camera, Pose
+from ..errors import InputError
+from ..geo.crs import horizontal_crs, is_metric_projected, parse_crs
+from . import crs_option, handle_errors
+
+
+def read_colour_photo(path: Path) -> NDArray[Any]:
+    """A photo as (h, w) or (h, w, 3) in R, G, B order, dtype kept (8/16-bit); georeferencing
+    tags are ignored (a photo is a plain image); an alpha channel is dropped."""
+    import cv2
+
+    if not path.is_file():
+        raise InputError(f"{path}: photo not found")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH)
+    if img is None:
+        raise InputError(f"{path}: not a readable image (TIFF, JPEG or PNG)")
+    img = np.asarray(img)
+    if img.ndim == 3:
+        if img.shape[2] >= 3:
+            img = img[..., 2::-1]  # OpenCV's BGR(A) -> RGB
+        else:
+            img = img[..., 0]
+    return np.ascontiguousarray(img)
+
+
+def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
+    """Pose and its CRS from a RESULT.json of ``georeg solve`` (``crs``, ``center``,
+    ``heading_deg``, ``pitch_deg``, ``roll_deg``; heading relative to the CRS's grid north).
+
+    Also accepts a truth JSON of ``georeg synth`` (``crs`` and ``pose`` with ``center``, ``R``).
+    """
+    try:
+        d = json.loads(path.read_text())
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+    except json.JSONDecodeError as e:
+        raise InputError(f"{path}: not valid JSON (line {e.lineno}: {e.msg})") from None
+    if not isinstance(d, dict) or "crs" not in d:
+        raise InputError(f"{path}: field 'crs' is required")
+    c = d["crs"]
+    try:
+        crs = parse_crs(c.get("wkt") or c.get("epsg") if isinstance(c, dict) else c)
+    except InputError as e:
+        raise InputError(f"{path}: {e}") from None
+    try:
+        if "pose" in d and isinstance(d["pose"], dict) and "R" in d["pose"]:
+            pose = Pose(np.asarray(d["pose"]["R"], float), np.asarray(d["pose"]["center"], float))
+        else:
+            cen = d["center"]
+            center = np.array([float(cen["x"]), float(cen["y"]), float(cen["z"])])
+            hpr = (float(d["heading_deg"]), float(d["pitch_deg"]), float(d["roll_deg"]))
+            pose = Pose.from_heading_pitch_roll(center, *hpr)
+    except KeyError as e:
+        raise InputError(f"{path}: field {e} is required") from None
+    except (TypeError, ValueError) as e:
+        raise InputError(f"{path}: invalid pose field ({e})") from None
+    return pose, crs
+
+
+def _pose_from_string(text: str, crs: CRS) -> Pose:
+    parts = [s.strip() for s in text.split(",")]
+    if len(parts) != 6:
+        raise InputError(f"--pose needs 6 comma-separated numbers x,y,z,h,p,r, got {text!r}")
+    try:
+        v = [float(s) for s in parts]
+    except ValueError:
+        raise InputError(f"--pose: not a number in {text!r}") from None
+    if not all(math.isfinite(x) for x in v):
+        raise InputError(f"--pose: not finite: {text!r}")
+    return Pose.from_heading_pitch_roll(v[:3], *v[3:])
+
+
+@click.command("ortho")
+@click.argument("photo", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--dem",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="DEM GeoTIFF (heights in metres, same vertical datum as the camera height).",
+)
+@click.option(
+    "--camera",
+    "camera_path",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Camera JSON.",
+)
+@click.option(
+    "--pose-json",
+    "pose_json",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="RESULT.json of `georeg solve` (or a synth truth JSON).",
+)
+@click.option("--pose", "pose_text", default=None, help="Pose as x,y,z,heading,pitch,roll.")
+@click.option(
+    "--pose-crs", default=None, help="CRS of --pose (default: the DEM's CRS; metric projected)."
+)
+@click.option("--crs", default=None, help="CRS of the orthophoto (default: the pose's CRS).")
+@click.option("--resolution", type=float, default=None, help="Cell size (default: photo GSD).")
+@click.option("--dem-nodata", type=float, default=None, help="Extra DEM nodata value.")
+@click.option("--occlusion", is_flag=True, help="Mark ground hidden by the terrain as nodata.")
+@click.option("--alpha", is_flag=True, help="Write an alpha band instead of nodata = 0.")
+@click.option(
+    "--out",
+    "out_path",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Output orthophoto GeoTIFF.",
+)
+@handle_errors
+def ortho_command(
+    photo: Path,
+    dem: Path,
+    camera_path: Path,
+    pose_json: Path | None,
+    pose_text: str | None,
+    pose_crs: str | None,
+    crs: str | None,
+    resolution: float | None,
+    dem_nodata: float | None,
+    occlusion: bool,
+    alpha: bool,
+    out_path: Path,
+) -> None:
+    """Orthorectify PHOTO onto the DEM with a known pose, write a GeoTIFF."""
+    from ..geo.raster import read_dem
+    from ..ortho import orthorectify, write_orthophoto
+    from ..pipeline import ApproxPose, _file_crs, _footprint_bounds
+
+    if not out_path.parent.is_dir():
+        raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
+    if (pose_json is None) == (pose_text is None):
+        raise InputError("give exactly one of --pose-json RESULT.json or --pose x,y,z,h,p,r")
+    if resolution is not None and not (math.isfinite(resolution) and resolution > 0):
+        raise InputError(f"--resolution must be > 0, got {resolution}")
+    camera = Camera.from_json(camera_path)
+    img = read_colour_photo(photo)
+    dem_crs = _file_crs(dem)
+    if pose_json is not None:
+        pose, frame = pose_from_result_json(pose_json)
+    else:
+        assert pose_text is not None
+        frame = crs_option(pose_crs, "--pose-crs") or dem_crs
+        pose = _pose_from_string(pose_text, frame)
+    if not is_metric_projected(frame):
+        raise InputError(f"the pose's CRS must be projected in metres, got {frame.name!r}")
+    # Only the DEM under the photo is read (reprojected into the pose's frame when needed);
+    # the bounds are those the pipeline uses for a pose known to about a metre and 0.5 deg.
+    h, p, r = pose.heading_pitch_roll()
+    x, y, z = (float(v) for v in pose.center)
+    near = ApproxPose(frame, x, y, z, h, p, r, 1.0, 1.0, 0.5)
+    bounds = _footprint_bounds(pose, camera, near, dem, frame, dem_nodata)
+    # No resampling when the pose's frame is the DEM's (or its horizontal part).
+    same = horizontal_crs(frame).equals(horizontal_crs(dem_crs))
+    dem_r = read_dem(dem, dst_crs=None if same else frame, bounds=bounds, nodata=dem_nodata)
+    result = orthorectify(
+        img,
+        camera,
+        pose,
+        dem_r,
+        resolution=resolution,
+        crs=crs_option(crs, "--crs"),
+        occlusion=occlusion,
+    )
+    write_orthophoto(out_path, result, alpha=alpha)
+    h_o, w_o = result.shape
+    click.echo(
+        f"wrote {out_path}: {w_o} x {h_o} cells of {result.resolution[0]:.3g} m, "
+        f"{100.0 * result.valid.mean():.1f} % seen"
+    )

@@ -1,0 +1,452 @@
+"""Orthorectification: a photo with a known pose, draped on the DEM, resampled to a map grid.
+
+For every output cell centre ``(x, y)``: the height ``z`` is the DEM's bilinear interpolant,
+``(x, y, z)`` is projected through the pose and the (distorting) camera into the photo, and the
+photo is sampled there bilinearly (``cv2.remap``). This is the inverse of
+:func:`georeg.synth.render_photo`, which casts photo rays into the DEM.
+
+A cell is nodata when its DEM height is missing, when it lies behind the camera, when it
+projects outside the photo, when its ideal (undistorted) ray lies outside the lens's valid field
+(far outside the image a Brown polynomial folds back and would put far-away ground *inside* the
+photo), or -- with ``occlusion=True`` -- when the terrain hides it from the camera. Occlusion is
+tested by casting the ray from the camera centre toward the cell's ground point into the DEM
+(:func:`georeg.geo.raster.ray_dem_distance`): the cell is hidden when the ray meets the terrain
+clearly before reaching it. It is off by default: near-nadir frames over terrain that is low
+relative to the flying height are hardly ever self-occluded, and the test costs one ray march
+per cell. Without it, hidden ground receives the colour of whatever the camera saw in front of
+it ("double mapping"), as in a classic orthorectification without a true-ortho step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from affine import Affine
+from numpy.typing import ArrayLike, NDArray
+from pyproj import CRS
+
+from .camera import Camera, Pose
+from .errors import InputError
+from .geo.crs import horizontal_crs, parse_crs, transform_points
+from .geo.raster import (
+    Raster,
+    ray_dem_distance,
+    ray_dem_intersection,
+    remap_bilinear,
+    write_geotiff,
+)
+
+__all__ = ["OrthoImage", "orthorectify", "write_orthophoto", "photo_gsd", "photo_footprint"]
+
+Bounds = tuple[float, float, float, float]
+
+#: Output cells per processing chunk (bounds the temporaries to a few tens of MB).
+_CHUNK_CELLS = 1 << 18
+
+
+@dataclass
+class OrthoImage:
+    """An orthorectified photo on a north-up map grid.
+
+    Attributes
+    ----------
+    data : (bands, h, w) float32 array
+        Photo values (the photo's digital numbers, bands in the photo's channel order); 0 where
+        not valid.
+    valid : (h, w) bool array
+        True where the cell was seen by the photo (see :func:`orthorectify`).
+    transform : affine.Affine
+        rasterio's corner-based pixel -> map transform (north-up).
+    crs : pyproj.CRS
+        CRS of the grid.
+    dtype : numpy dtype
+        The photo's dtype; :func:`write_orthophoto` writes in it.
+    """
+
+    data: NDArray[np.float32]
+    valid: NDArray[np.bool_]
+    transform: Affine
+    crs: CRS
+    dtype: np.dtype[Any]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(h, w) of the grid."""
+        return (int(self.valid.shape[0]), int(self.valid.shape[1]))
+
+    @property
+    def resolution(self) -> tuple[float, float]:
+        """(x, y) cell size in map units (positive)."""
+        return (abs(self.transform.a), abs(self.transform.e))
+
+    @property
+    def bounds(self) -> Bounds:
+        """(left, bottom, right, top) of the grid's outer edges."""
+        h, w = self.shape
+        t = self.transform
+        return (t.c, t.f + t.e * h, t.c + t.a * w, t.f)
+
+    def to_raster(self) -> Raster:
+        """The same grid as a :class:`georeg.geo.raster.Raster` (grey = band mean, RGB in
+        ``bands`` when there are three bands), e.g. as a reference orthophoto in memory."""
+        grey = self.data.mean(axis=0, dtype=np.float32) if self.data.shape[0] > 1 else self.data[0]
+        bands = self.data.copy() if self.data.shape[0] == 3 else None
+        return Raster(
+            grey.astype(np.float32), self.valid.copy(), self.transform, self.crs, None, bands
+        )
+
+
+# -- geometry helpers ----------------------------------------------------------------------------
+
+
+def _image_grid(camera: Camera, n: int) -> NDArray[np.float64]:
+    """(n*n, 2) pixels on a regular grid spanning the whole image, border included."""
+    assert camera.size is not None
+    w, h = camera.size
+    u, v = np.meshgrid(np.linspace(-0.5, w - 0.5, n), np.linspace(-0.5, h - 0.5, n))
+    return np.stack([u.ravel(), v.ravel()], axis=1)
+
+
+def _ground(
+    pose: Pose, camera: Camera, dem: Raster, uv: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    rays = camera.bearings(uv) @ pose.R  # camera -> map: R^T b, row-wise
+    return ray_dem_intersection(dem, np.broadcast_to(pose.center, rays.shape), rays)
+
+
+def photo_gsd(pose: Pose, camera: Camera, dem: Raster) -> float:
+    """Ground sample distance (metres per pixel) at the image centre: the distance from the
+    camera to the ground seen there, divided by the focal length in pixels.
+
+    Raises
+    ------
+    InputError
+        When the central ray misses the DEM.
+    """
+    if camera.size is None:
+        raise InputError("camera.size is required")
+    w, h = camera.size
+    P, ok = _ground(pose, camera, dem, np.array([[(w - 1) / 2.0, (h - 1) / 2.0]]))
+    if not ok[0]:
+        raise InputError(
+            "the ray through the image centre misses the DEM: give the output resolution"
+        )
+    return float(np.linalg.norm(P[0] - pose.center)) / camera.f
+
+
+def photo_footprint(pose: Pose, camera: Camera, dem: Raster, n: int = 21) -> NDArray[np.float64]:
+    """Ground points (k, 2) seen at an ``n x n`` grid of photo pixels spanning the image
+    (border included) whose rays meet the DEM; map x, y in the DEM's CRS.
+
+    A grid rather than the border alone so that obliques whose upper rays pass above the
+    horizon or leave the DEM still give the extent of the ground they see.
+    """
+    if camera.size is None:
+        raise InputError("camera.size is required")
+    P, ok = _ground(pose, camera, dem, _image_grid(camera, n))
+    return P[ok, :2]
+
+
+def _field_limit(camera: Camera) -> float:
+    """Largest ideal normalized radius the photo can record, with a margin: where the
+    distortion polynomial is trusted (beyond it, it may fold back into the image)."""
+    assert camera.size is not None
+    w, h = camera.size
+    t = np.linspace(0.0, 1.0, 33)
+    u = np.concatenate([t * w - 0.5, np.full_like(t, w - 0.5), t * w - 0.5, np.full_like(t, -0.5)])
+    v = np.concatenate([np.full_like(t, -0.5), t * h - 0.5, np.full_like(t, h - 0.5), t * h - 0.5])
+    xy = camera.normalized(np.stack([u, v], axis=1))
+    return float(np.sqrt((xy**2).sum(axis=1)).max()) * 1.05 + 1e-9
+
+
+def _grid(bounds: Bounds, res: tuple[float, float], snap: bool) -> tuple[Affine, int, int]:
+    left, bottom, right, top = bounds
+    rx, ry = res
+    if snap:
+        # Default grids align to multiples of the cell size, so neighbouring orthos line up.
+        left = math.floor(left / rx) * rx
+        right = math.ceil(right / rx) * rx
+        bottom = math.floor(bottom / ry) * ry
+        top = math.ceil(top / ry) * ry
+    w = max(1, math.ceil((right - left) / rx - 1e-9))
+    h = max(1, math.ceil((top - bottom) / ry - 1e-9))
+    return Affine(rx, 0.0, left, 0.0, -ry, top), w, h
+
+
+def _parse_resolution(resolution: float | tuple[float, float]) -> tuple[float, float]:
+    r = np.atleast_1d(np.asarray(resolution, dtype=float)).ravel()
+    if r.size == 1:
+        r = np.repeat(r, 2)
+    if r.size != 2 or not np.all(np.isfinite(r)) or np.any(r <= 0):
+        raise InputError(f"resolution must be one or two positive numbers, got {resolution!r}")
+    return float(r[0]), float(r[1])
+
+
+# -- the orthorectifier --------------------------------------------------------------------------
+
+
+def orthorectify(
+    photo: ArrayLike,
+    camera: Camera,
+    pose: Pose,
+    dem: Raster,
+    *,
+    resolution: float | tuple[float, float] | None = None,
+    bounds: Bounds | None = None,
+    crs: Any = None,
+    occlusion: bool = False,
+    occlusion_tol_m: float | None = None,
+) -> OrthoImage:
+    """Orthorectify a photo with a known pose onto a north-up map grid.
+
+    Parameters
+    ----------
+    photo : (h, w) or (h, w, c) array
+        The photo (any numeric dtype), pixel (0, 0) = centre of the top-left pixel; its size
+        must match ``camera.size`` when that is set.
+    camera : Camera
+        Interior orientation (distortion honoured).
+    pose : Pose
+        Exterior orientation in the DEM's CRS (metres; ``x_cam = R @ (X - center)``).
+    dem : Raster
+        Heights in metres, in the pose's frame; bilinear between cell centres.
+    resolution : float or (float, float), optional
+        Output cell size in ``crs`` units. Default: the photo's GSD at the image centre
+        (:func:`photo_gsd`), converted to ``crs`` units at the footprint's centre.
+    bounds : (left, bottom, right, top), optional
+        Output extent in ``crs``. Default: the box around the photo's footprint on the DEM
+        (:func:`photo_footprint`), clipped to the DEM and snapped outward to whole cells.
+    crs : CRS-like, optional
+        CRS of the output grid. Default: the DEM's (= the pose's) CRS. Cell centres are
+        transformed into the DEM's CRS horizontally; heights are the DEM's.
+    occlusion : bool
+        Mark cells hidden from the camera by the terrain as nodata (one ray march per cell).
+    occlusion_tol_m : float, optional
+        A cell is hidden when the ray from the camera meets the DEM more than this short of
+        the cell's ground point. Default: the DEM's cell size.
+
+    Returns
+    -------
+    OrthoImage
+        ``data`` (bands, h, w) float32 in the photo's units, ``valid`` (h, w).
+
+    Raises
+    ------
+    InputError
+        Photo/camera size mismatch, bad resolution or bounds, or a footprint off the DEM.
+    """
+    img = np.asarray(photo)
+    if img.ndim not in (2, 3) or img.shape[0] < 1 or img.shape[1] < 1:
+        raise InputError(f"photo must be (h, w) or (h, w, c), got shape {img.shape}")
+    if not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
+        raise InputError(f"photo must be numeric, got dtype {img.dtype}")
+    h_img, w_img = img.shape[:2]
+    if camera.size is None:
+        camera = Camera(camera.focal_px, camera.principal_point, (w_img, h_img), camera.dist)
+    elif tuple(camera.size) != (w_img, h_img):
+        raise InputError(
+            f"photo size {w_img}x{h_img} does not match the camera size "
+            f"{camera.size[0]}x{camera.size[1]}"
+        )
+    dem_crs = dem.crs
+    out_crs = dem_crs if crs is None else parse_crs(crs)
+    # A compound DEM CRS (projected + vertical) and its horizontal part share the grid.
+    h_dem, h_out = horizontal_crs(dem_crs), horizontal_crs(out_crs)
+    same = h_out.equals(h_dem)
+
+    def to_dem(x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[Any, Any]:
+        if same:
+            return x, y
+        tx, ty = transform_points(h_out, h_dem, x.ravel(), y.ravel())
+        return tx, ty
+
+    if bounds is None or resolution is None:
+        fp = photo_footprint(pose, camera, dem)
+        if fp.shape[0] < 3:
+            raise InputError("the photo's footprint (from the pose) does not meet the DEM")
+    if resolution is None:
+        gsd = photo_gsd(pose, camera, dem)
+        if same:
+            res = (gsd, gsd)
+        else:
+            # One GSD east and north at the footprint's centre, measured in the output CRS.
+            cx, cy = fp.mean(axis=0)
+            xs, ys = transform_points(h_dem, h_out, [cx, cx + gsd, cx], [cy, cy, cy + gsd])
+            xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+            rx = math.hypot(xs[1] - xs[0], ys[1] - ys[0])
+            ry = math.hypot(xs[2] - xs[0], ys[2] - ys[0])
+            res = (rx, ry)
+        # Rounded to 3 significant digits: a readable cell size, within 0.5 % of the GSD.
+        res = tuple(float(f"{r:.3g}") for r in res)  # type: ignore[assignment]
+    else:
+        res = _parse_resolution(resolution)
+    if bounds is None:
+        if same:
+            fx, fy = fp[:, 0], fp[:, 1]
+            dl, db, dr, dt = dem.bounds
+        else:
+            fx, fy = (
+                np.asarray(a, float) for a in transform_points(h_dem, h_out, fp[:, 0], fp[:, 1])
+            )
+            dl, db, dr, dt = _transformed_bounds(dem.bounds, h_dem, h_out)
+        box = (
+            max(float(fx.min()), dl),
+            max(float(fy.min()), db),
+            min(float(fx.max()), dr),
+            min(float(fy.max()), dt),
+        )
+        if not (box[2] > box[0] and box[3] > box[1]):
+            raise InputError("the photo's footprint (from the pose) does not meet the DEM")
+        transform, w, h = _grid(box, res, snap=True)
+    else:
+        bl = [float(v) for v in bounds]
+        ordered = len(bl) == 4 and bl[2] > bl[0] and bl[3] > bl[1]
+        if not (ordered and all(map(math.isfinite, bl))):
+            raise InputError(f"bounds must be finite (left, bottom, right, top), got {bounds!r}")
+        transform, w, h = _grid((bl[0], bl[1], bl[2], bl[3]), res, snap=False)
+
+    src = np.ascontiguousarray(img.reshape(h_img, w_img, -1), dtype=np.float32)
+    nb = src.shape[2]
+    if nb == 1:
+        src2: NDArray[np.float32] = src[..., 0]
+    elif nb <= 4:
+        src2 = src
+    else:
+        raise InputError(f"photo has {nb} channels; at most 4 are supported")
+    r_max = _field_limit(camera)
+    tol = occlusion_tol_m if occlusion_tol_m is not None else max(dem.resolution)
+
+    out = np.zeros((nb, h, w), dtype=np.float32)
+    valid = np.zeros((h, w), dtype=bool)
+    rows_per = max(1, _CHUNK_CELLS // w)
+    cols = np.arange(w, dtype=float)
+    for r0 in range(0, h, rows_per):
+        rr = np.arange(r0, min(h, r0 + rows_per), dtype=float)
+        cc, rg = np.meshgrid(cols, rr)
+        x = transform.a * (cc + 0.5) + transform.c
+        y = transform.e * (rg + 0.5) + transform.f
+        xd, yd = to_dem(x, y)
+        xd = np.asarray(xd, float).reshape(x.shape)
+        yd = np.asarray(yd, float).reshape(y.shape)
+        z, ok = dem.sample(xd, yd)
+        ok = ok.ravel()
+        # Relative to the camera, component by component: (n, 3) @ (3, 3) matmuls are slow.
+        d = (
+            xd.ravel() - pose.center[0],
+            yd.ravel() - pose.center[1],
+            np.where(ok, z.ravel(), 0.0) - pose.center[2],
+        )
+        R = pose.R
+        xc, yc, zc = (R[i, 0] * d[0] + R[i, 1] * d[1] + R[i, 2] * d[2] for i in range(3))
+        ok &= zc > 0
+        zs = np.where(ok, zc, 1.0)
+        xn, yn = np.where(ok, xc / zs, 0.0), np.where(ok, yc / zs, 0.0)
+        ok &= xn * xn + yn * yn <= r_max * r_max
+        uv = camera.pixels(np.stack([xn, yn], axis=-1))
+        ok &= camera.contains(uv)
+        if occlusion and ok.any():
+            idx = np.nonzero(ok)[0]
+            rays = np.stack([d[0][idx], d[1][idx], d[2][idx]], axis=1)
+            dist = np.linalg.norm(rays, axis=1)
+            t, hit = ray_dem_distance(dem, np.broadcast_to(pose.center, rays.shape), rays)
+            hidden = hit & (t < dist - tol)
+            ok[idx[hidden]] = False
+        vals = remap_bilinear(src2, uv[:, 1], uv[:, 0], border=0.0, replicate=True)
+        vals = np.where(ok[:, None], vals.reshape(-1, nb), np.float32(0.0))
+        n_r = rr.size
+        out[:, r0 : r0 + n_r] = np.moveaxis(vals.reshape(n_r, w, nb), -1, 0)
+        valid[r0 : r0 + n_r] = ok.reshape(n_r, w)
+    return OrthoImage(out, valid, transform, out_crs, img.dtype)
+
+
+def _transformed_bounds(b: Bounds, src: CRS, dst: CRS) -> Bounds:
+    t = np.linspace(0.0, 1.0, 21)
+    xs = np.concatenate(
+        [
+            b[0] + t * (b[2] - b[0]),
+            np.full_like(t, b[2]),
+            b[0] + t * (b[2] - b[0]),
+            np.full_like(t, b[0]),
+        ]
+    )
+    ys = np.concatenate(
+        [
+            np.full_like(t, b[1]),
+            b[1] + t * (b[3] - b[1]),
+            np.full_like(t, b[3]),
+            b[1] + t * (b[3] - b[1]),
+        ]
+    )
+    x, y = transform_points(src, dst, xs, ys)
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    return (float(x.min()), float(y.min()), float(x.max()), float(y.max()))
+
+
+# -- writing -----------------------------------------------------------------------------------
+
+
+def write_orthophoto(
+    path: str | Path,
+    ortho: OrthoImage,
+    *,
+    nodata: float | None = 0,
+    alpha: bool = False,
+    compress: str = "deflate",
+) -> Path:
+    """Write an :class:`OrthoImage` as a GeoTIFF (atomically, via ``write_geotiff``).
+
+    Parameters
+    ----------
+    path : output file
+    ortho : OrthoImage
+    nodata : float, optional
+        Value written in nodata cells and tagged as the file's nodata (default 0). Seen cells
+        whose value equals it are nudged by one unit (integer photos) so that they do not read
+        back as nodata. Ignored with ``alpha``.
+    alpha : bool
+        Write an alpha band (255 / 65535 seen, 0 nodata) instead of a nodata value; for 3-band
+        photos the file is tagged RGBA.
+    compress : "deflate" (default), "lzw", "none", ...
+
+    Returns
+    -------
+    Path
+    """
+    dt = np.dtype(ortho.dtype)
+    data = ortho.data
+    if dt.kind in "iub":
+        info = np.iinfo(dt) if dt.kind != "b" else np.iinfo(np.uint8)
+        dt = dt if dt.kind != "b" else np.dtype(np.uint8)
+        arr = np.clip(np.rint(data), info.min, info.max).astype(dt)
+    else:
+        arr = data.astype(dt)
+    nb = arr.shape[0]
+    colorinterp: list[str] | None = None
+    if alpha:
+        top = np.iinfo(dt).max if dt.kind in "iu" else 1.0
+        a = np.where(ortho.valid, top, 0).astype(dt)[None]
+        arr = np.where(ortho.valid[None], arr, 0).astype(dt)
+        arr = np.concatenate([arr, a], axis=0)
+        colorinterp = ["red", "green", "blue", "alpha"] if nb == 3 else ["gray", "alpha"]
+        if nb not in (1, 3):
+            colorinterp = None
+        nd: float | None = None
+    else:
+        nd = nodata
+        if nodata is not None:
+            fill = np.asarray(nodata).astype(dt)
+            if dt.kind in "iu":
+                info = np.iinfo(dt)
+                nudge = fill + 1 if int(fill) < info.max else fill - 1
+                hit = ortho.valid[None] & (arr == fill)
+                arr = np.where(hit, nudge.astype(dt), arr)
+            arr = np.where(ortho.valid[None], arr, fill).astype(dt)
+        if nb == 3:
+            colorinterp = ["red", "green", "blue"]
+    return write_geotiff(
+        path, arr, ortho.transform, ortho.crs, nd, compress=compress, colorinterp=colorinterp
+    )

@@ -1,0 +1,812 @@
+"""An adversarial user: bad files, fields and options for every ``georeg`` command.
+
+Each bad input must give exit status 2 and one line on stderr, ``georeg: error: ...``, that
+names the file, field or value and what is wrong, never a traceback; no output file may be
+created, and an earlier one must survive. Valid but unusual inputs (16-bit and RGBA photos,
+rasters in different CRSs, a single-band 16-bit ortho with nodata) must solve, to within a
+ground pixel of the truth.
+
+Complements ``test_cli_resect.py`` / ``test_cli_solve.py`` (their cases are not repeated).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+import rasterio
+import rasterio.errors
+import rasterio.warp
+from affine import Affine
+
+from georeg.cli import main
+from georeg.problems import aerial_problem
+from georeg.rotation import rotation_angle_deg
+from georeg.synth import load_truth_pose
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
+PHOTO = "oblique45"  # the quickest of the sample photos to solve
+FAST = ["--landmark-count", "40", "--quiet"]
+
+
+def _run(args: list[Any], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    code = main([str(a) for a in args])
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def _assert_one_line_error(code: int, out: str, err: str, *words: str) -> str:
+    """Exit 2, a single ``georeg: error:`` line containing every word, no traceback."""
+    assert code == 2, (code, err)
+    assert "Traceback" not in out + err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    line = lines[0]
+    assert line.startswith("georeg: error: "), line
+    for w in words:
+        assert w in line, (w, line)
+    return line
+
+
+# ---------------------------------------------------------------------------------------------
+# resect: correspondence CSV, camera JSON, options
+
+
+@pytest.fixture(scope="module")
+def resect_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("resect")
+    prob = aerial_problem(20, 1.0, seed=0)
+    rows = ["id,X,Y,Z,x,y,sigma_px"] + [
+        f"L{i},{X[0]:.4f},{X[1]:.4f},{X[2]:.4f},{uv[0]:.4f},{uv[1]:.4f},1.0"
+        for i, (X, uv) in enumerate(zip(prob.world, prob.image, strict=True))
+    ]
+    (d / "good.csv").write_text("\n".join(rows) + "\n")
+    (d / "camera.json").write_text(json.dumps(prob.camera.to_dict()))
+    return {"dir": d, "csv": d / "good.csv", "camera": d / "camera.json"}
+
+
+_HEADER = "id,X,Y,Z,x,y,sigma_px"
+
+
+@pytest.mark.parametrize(
+    "content, words",
+    [
+        (b"", ["empty file"]),
+        (_HEADER.encode() + b"\n", ["no correspondences"]),
+        (b"id,X,Y,Z,x,y\nA\xe9,1,2,3,4,5\n", ["not a text CSV"]),  # Latin-1
+        (bytes(range(256)) * 4, ["not a text CSV"]),  # binary
+        (b"id;X;Y;Z;x;y\nA;1;2;3;4;5\n", ["line 1", "header"]),  # semicolons
+        (b"id\tX\tY\tZ\tx\ty\nA\t1\t2\t3\t4\t5\n", ["line 1", "header"]),
+        (_HEADER.encode() + b"\nA,nan,2,3,4,5,1\n", ["line 2", "'X'", "not finite"]),
+        (_HEADER.encode() + b"\nA,1,inf,3,4,5,1\n", ["line 2", "'Y'", "not finite"]),
+        (_HEADER.encode() + b"\nA,1,2,1e400,4,5,1\n", ["line 2", "'Z'", "not finite"]),
+        (_HEADER.encode() + b"\nA,1,2,3,4,5,0\n", ["line 2", "'sigma_px'", "> 0"]),
+        (_HEADER.encode() + b"\nA,1,2,3\x00,4,5,1\n", ["line 2", "'Z'", "not a number"]),
+        (b"id,X,Y,Z,x,y,x\nA,1,2,3,4,5,6\n", ["line 1", "both give"]),  # duplicate column
+        (b"<html><body>oops</body></html>\n", ["line 1", "header"]),
+        # Three rows pass the reader; the solver's refusal must still name the file.
+        (
+            (_HEADER + "\nA,0,0,0,1,1,1\nB,9,0,0,2,1,1\nC,0,9,1,1,2,1\n").encode(),
+            ["at least"],
+        ),
+        (
+            (_HEADER + "\n" + "\n".join(f"L{i},1,2,3,4,5,1" for i in range(8)) + "\n").encode(),
+            ["duplicate world points"],
+        ),
+    ],
+    ids=[
+        "empty",
+        "header-only",
+        "latin1",
+        "binary",
+        "semicolons",
+        "tabs",
+        "nan",
+        "inf",
+        "1e400",
+        "sigma-0",
+        "nul",
+        "duplicate-column",
+        "html",
+        "3-rows",
+        "all-same-point",
+    ],
+)
+def test_bad_correspondence_csv(
+    content: bytes,
+    words: list[str],
+    resect_files: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_bytes(content)
+    out = tmp_path / "result.json"
+    code, so, se = _run(["resect", bad, "--camera", resect_files["camera"], "--out", out], capsys)
+    _assert_one_line_error(code, so, se, "bad.csv", *words)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "transform",
+    [
+        lambda t: "\ufeff" + t,  # byte-order mark
+        lambda t: t.replace("\n", "\n\n"),  # blank lines
+        lambda t: t.replace("\n", "\r\n"),  # Windows line ends
+        lambda t: t.replace(",", ", "),  # spaces after commas
+        lambda t: "\n".join(ln + "," for ln in t.splitlines()) + "\n",  # trailing commas
+    ],
+    ids=["bom", "blank-lines", "crlf", "spaces", "trailing-commas"],
+)
+def test_unusual_but_valid_csv(
+    transform: Any,
+    resect_files: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    p = tmp_path / "c.csv"
+    p.write_bytes(transform(resect_files["csv"].read_text()).encode("utf-8"))
+    out = tmp_path / "r.json"
+    code, _, err = _run(["resect", p, "--camera", resect_files["camera"], "--out", out], capsys)
+    assert code == 0, err
+    assert json.loads(out.read_text())["n_inliers"] == 20
+
+
+_CAM = {"focal_px": 2000.0, "principal_point": [999.5, 999.5], "size": [2000, 2000]}
+
+
+@pytest.mark.parametrize(
+    "camera, words",
+    [
+        ("", ["not valid JSON"]),
+        ("[1, 2, 3]", ["expected a JSON object"]),
+        ({**_CAM, "focal_px": "2000"}, ["'focal_px'", "must be a number"]),
+        ({**_CAM, "focal_px": True}, ["'focal_px'", "True"]),
+        ({**_CAM, "focal_px": {"f": 1}}, ["'focal_px'"]),
+        ({**_CAM, "focal_px": 0}, ["focal_px", "positive"]),
+        ({**_CAM, "focal_px": -5}, ["focal_px", "positive"]),
+        ('{"focal_px": NaN, "principal_point": [1, 1]}', ["focal_px", "nan"]),
+        ({**_CAM, "size": [0, 10]}, ["size", "[0, 10]"]),
+        ({**_CAM, "size": [10, 10, 3]}, ["size", "[10, 10, 3]"]),
+        ({**_CAM, "size": [2000.5, 2000]}, ["size", "whole numbers"]),
+        ({**_CAM, "size": "2000x2000"}, ["'size'", "2000x2000"]),
+        ('{"focal_px": 2000, "principal_point": [NaN, 1]}', ["principal_point", "nan"]),
+        ({**_CAM, "principal_point": "centre"}, ["'principal_point'", "centre"]),
+        ({**_CAM, "distortion": [0.0, 0.0, 0.0, 0.0]}, ["distortion", "k1, k2, k3, p1, p2"]),
+        ({**_CAM, "distortion": "none"}, ["'distortion'", "none"]),
+        ({**_CAM, "distortion": {"k1": "0.1"}}, ["'distortion.k1'", "must be a number"]),
+        ('{"focal_px": 2000, "size": [10, 10], "distortion": {"k1": NaN}}', ["k1", "finite"]),
+        ({**_CAM, "distortion": {"k4": 0.1}}, ["k4"]),
+        ({"size": [10, 10]}, ["focal_px"]),
+        ({"focal_mm": 50, "pixel_mm": 0.01}, ["size is required"]),
+        ({"focal_mm": "50", "pixel_mm": 0.01, "size": [10, 10]}, ["'focal_mm'"]),
+        ({"focal_mm": 50, "pixel_mm": 0, "size": [10, 10]}, ["pixel_mm", "positive"]),
+    ],
+    ids=[
+        "empty",
+        "list",
+        "focal-string",
+        "focal-bool",
+        "focal-object",
+        "focal-0",
+        "focal-negative",
+        "focal-nan",
+        "size-0",
+        "size-3",
+        "size-fraction",
+        "size-string",
+        "pp-nan",
+        "pp-string",
+        "distortion-4",
+        "distortion-string",
+        "distortion-string-value",
+        "distortion-nan",
+        "distortion-unknown",
+        "no-focal",
+        "metric-no-size",
+        "focal-mm-string",
+        "pixel-mm-0",
+    ],
+)
+def test_bad_camera_json(
+    camera: Any,
+    words: list[str],
+    resect_files: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    p = tmp_path / "badcam.json"
+    p.write_text(camera if isinstance(camera, str) else json.dumps(camera))
+    code, so, se = _run(["resect", resect_files["csv"], "--camera", p], capsys)
+    _assert_one_line_error(code, so, se, "badcam.json", *words)
+
+
+def test_binary_camera_and_approx_files(
+    resect_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    p = tmp_path / "binary.json"
+    p.write_bytes(b"\xff\xfe\x00\x01 not json")
+    code, so, se = _run(["resect", resect_files["csv"], "--camera", p], capsys)
+    _assert_one_line_error(code, so, se, "binary.json", "UTF-8")
+    code, so, se = _run(_solve_args(approx=p), capsys)
+    _assert_one_line_error(code, so, se, "binary.json", "UTF-8")
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--sigma", "0"], ["--sigma", "> 0"]),
+        (["--sigma", "nan"], ["--sigma", "nan"]),
+        (["--crs", "garbage"], ["--crs", "garbage"]),
+        (["--crs", "EPSG:5773"], ["--crs", "no horizontal"]),  # a vertical CRS
+        (["--seed", "-1"], ["--seed", "-1"]),
+        (["--confidence", "1.5"], ["--confidence", "1.5"]),
+        (["--bogus"], ["--bogus"]),
+    ],
+    ids=["sigma-0", "sigma-nan", "crs-garbage", "crs-vertical", "seed-negative", "conf", "bogus"],
+)
+def test_bad_resect_options(
+    extra: list[str],
+    words: list[str],
+    resect_files: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = tmp_path / "r.json"
+    out.write_text("earlier\n")
+    args = ["resect", resect_files["csv"], "--camera", resect_files["camera"], "--out", out]
+    code, so, se = _run(args + extra, capsys)
+    _assert_one_line_error(code, so, se, *words)
+    assert out.read_text() == "earlier\n"
+
+
+def test_directories_and_missing_dirs_as_files(
+    resect_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    csv, cam = resect_files["csv"], resect_files["camera"]
+    for args, words in [
+        (["resect", tmp_path, "--camera", cam], ["CORRESPONDENCES", "is a directory"]),
+        (["resect", csv, "--camera", tmp_path], ["--camera", "is a directory"]),
+        (["resect", csv, "--camera", cam, "--out", tmp_path], ["--out", "is a directory"]),
+        (
+            ["resect", csv, "--camera", cam, "--out", tmp_path / "no" / "r.json"],
+            ["does not exist"],
+        ),
+        (["resect", tmp_path / "nope.csv", "--camera", cam], ["nope.csv", "cannot read"]),
+    ]:
+        code, so, se = _run(args, capsys)
+        _assert_one_line_error(code, so, se, str(tmp_path), *words)
+    assert not (tmp_path / "no").exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# solve: photo, rasters, approximate pose, landmarks, options
+
+
+def _solve_args(
+    photo: Any = None,
+    ortho: Any = None,
+    dem: Any = None,
+    camera: Any = None,
+    approx: Any = None,
+    extra: list[Any] | tuple[Any, ...] = (),
+    use_approx: bool = True,
+) -> list[Any]:
+    a = [
+        "solve",
+        photo or SAMPLE / f"{PHOTO}.jpg",
+        "--ortho",
+        ortho or SAMPLE / "ortho.tif",
+        "--dem",
+        dem or SAMPLE / "dem.tif",
+        "--camera",
+        camera or SAMPLE / "camera.json",
+    ]
+    if use_approx:
+        a += ["--approx", approx or SAMPLE / f"{PHOTO}.approx.json"]
+    return a + FAST + list(extra)
+
+
+def _approx(**changes: Any) -> dict[str, Any]:
+    a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+    a.update(changes)
+    return {k: v for k, v in a.items() if v is not _DROP}
+
+
+_DROP = object()
+
+
+def _dem_profile() -> tuple[np.ndarray, dict[str, Any]]:
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        return ds.read(1), dict(ds.profile)
+
+
+def _photo_grey() -> np.ndarray:
+    img = cv2.imread(str(SAMPLE / f"{PHOTO}.jpg"), cv2.IMREAD_COLOR)
+    return np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
+
+
+def _case_photo(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
+    p = tmp / "photo.jpg"
+    if case == "zero-bytes":
+        p.write_bytes(b"")
+        return _solve_args(photo=p), ["photo.jpg", "not a readable image"]
+    if case == "text-as-jpg":
+        p.write_text("hello, I am not a photo\n")
+        return _solve_args(photo=p), ["photo.jpg", "not a readable image"]
+    if case == "directory":
+        return _solve_args(photo=tmp), ["PHOTO", "is a directory"]
+    if case == "1x1":
+        p = tmp / "one.png"
+        cv2.imwrite(str(p), np.zeros((1, 1), np.uint8))
+        return _solve_args(photo=p), ["one.png", "1x1", "too small"]
+    raise AssertionError(case)
+
+
+def _case_raster(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
+    z, prof = _dem_profile()
+    p = tmp / "raster.tif"
+    if case == "png-renamed":
+        cv2.imwrite(str(tmp / "x.png"), _photo_grey()[:200, :200])
+        (tmp / "x.png").rename(p)
+        return _solve_args(dem=p), ["raster.tif", "not a GeoTIFF"]
+    if case == "empty-tif":
+        p.write_bytes(b"")
+        return _solve_args(ortho=p), ["raster.tif", "not a readable GeoTIFF"]
+    if case == "identity-transform":
+        prof["transform"] = Affine.identity()
+        with pytest.warns(rasterio.errors.NotGeoreferencedWarning):
+            with rasterio.open(p, "w", **prof) as ds:
+                ds.write(z, 1)
+        return _solve_args(dem=p), ["raster.tif", "identity geotransform"]
+    if case == "degrees-tag-on-metres":
+        prof["crs"] = "EPSG:4326"  # the grid is UTM metres: the tag is wrong
+        with rasterio.open(p, "w", **prof) as ds:
+            ds.write(z, 1)
+        return _solve_args(dem=p), ["raster.tif", "not in degrees", "geographic"]
+    if case == "dem-off-the-footprint":
+        prof.update(width=20, height=20)  # a 100 m corner of the scene
+        with rasterio.open(p, "w", **prof) as ds:
+            ds.write(z[:20, :20], 1)
+        return _solve_args(dem=p), ["raster.tif", "footprint", "outside the raster"]
+    if case == "ortho-all-nodata":
+        with rasterio.open(SAMPLE / "ortho.tif") as ds:
+            op = dict(ds.profile)
+        op["nodata"] = 0
+        with rasterio.open(p, "w", **op) as ds:
+            ds.write(np.zeros((op["count"], op["height"], op["width"]), np.uint8))
+        return _solve_args(ortho=p), ["raster.tif", "no valid pixels"]
+    if case == "ortho-featureless":
+        with rasterio.open(SAMPLE / "ortho.tif") as ds:
+            op = dict(ds.profile)
+        with rasterio.open(p, "w", **op) as ds:
+            ds.write(np.full((op["count"], op["height"], op["width"]), 120, np.uint8))
+        return _solve_args(ortho=p), ["raster.tif", "landmarks could be selected"]
+    raise AssertionError(case)
+
+
+def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
+    p = tmp / "approx.json"
+    bad: dict[str, tuple[Any, list[str]]] = {
+        "crs-unknown": (_approx(crs="EPSG:999999"), ["'crs'", "EPSG:999999"]),
+        "crs-vertical": (_approx(crs="EPSG:5773"), ["'crs'", "no horizontal"]),
+        "crs-null": (_approx(crs=None), ["'crs'", "None"]),
+        "x-string": (_approx(x="331460.9"), ["'x'", "must be a number"]),
+        "z-bool": (_approx(z=True), ["'z'", "must be a number"]),
+        "missing-heading": (_approx(heading=_DROP), ["'heading'", "required"]),
+        "sigma-0": (_approx(sigma_xy_m=0), ["'sigma_xy_m'", "> 0"]),
+        "sigma-string": (_approx(sigma_angle_deg="5"), ["'sigma_angle_deg'", "number"]),
+        "latitude-100": (
+            _approx(crs="EPSG:4326", x=21.1, y=100.0),
+            ["x=21.1, y=100", "longitude, latitude"],
+        ),
+        # Degrees in a projected CRS: the footprint is nowhere near the rasters.
+        "lonlat-in-utm": (_approx(x=21.1, y=-33.95), ["footprint", "check the approximate"]),
+        "below-terrain": (_approx(z=100.0), ["camera height z=100.0", "terrain"]),
+        "looking-up": (_approx(pitch=200.0), ["horizon"]),
+        "list": ([], ["expected a JSON object"]),
+    }
+    if case in bad:
+        doc, words = bad[case]
+        p.write_text(json.dumps(doc))
+        named = [] if case in ("lonlat-in-utm", "below-terrain", "looking-up") else ["approx.json"]
+        return _solve_args(approx=p), named + words
+    if case == "nan":
+        p.write_text(json.dumps(_approx(x=math.nan)))  # json writes NaN, which JSON lacks
+        return _solve_args(approx=p), ["approx.json", "'x'", "not finite"]
+    if case == "xyzhpr-letters":
+        return _solve_args(extra=["--approx-xyzhpr", "a,b,c,d,e,f"], use_approx=False), [
+            "--approx-xyzhpr",
+            "'a'",
+        ]
+    if case == "xyzhpr-5":
+        return _solve_args(extra=["--approx-xyzhpr", "1,2,3,4,5"], use_approx=False), [
+            "--approx-xyzhpr",
+            "6",
+        ]
+    if case == "approx-crs-garbage":
+        extra = ["--approx-xyzhpr", "331460,6228459,1997,10,-4,-3", "--approx-crs", "garbage"]
+        return _solve_args(extra=extra, use_approx=False), ["--approx-crs", "garbage"]
+    if case == "both":
+        return _solve_args(extra=["--approx-xyzhpr", "1,2,3,4,5,6"]), ["not both"]
+    raise AssertionError(case)
+
+
+def _landmark_doc(features: list[dict[str, Any]]) -> str:
+    return json.dumps({"type": "FeatureCollection", "features": features})
+
+
+def _feature(ident: Any, geometry: Any) -> dict[str, Any]:
+    return {"type": "Feature", "id": ident, "properties": {}, "geometry": geometry}
+
+
+def _case_landmarks(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
+    pt = {"type": "Point", "coordinates": [331600.0, 6229000.0]}
+    files: dict[str, tuple[str, str, list[str]]] = {
+        "line-geometry": (
+            "gcp.geojson",
+            _landmark_doc([_feature("a", {"type": "LineString", "coordinates": [[0, 0], [1, 1]]})]),
+            ["feature 0", "Point"],
+        ),
+        "null-geometry": ("gcp.geojson", _landmark_doc([_feature("a", None)]), ["Point"]),
+        "string-coords": (
+            "gcp.geojson",
+            _landmark_doc([_feature("a", {"type": "Point", "coordinates": ["331600", "1"]})]),
+            ["feature 0", "x is not a number: '331600'"],
+        ),
+        "bool-coords": (
+            "gcp.geojson",
+            _landmark_doc([_feature("a", {"type": "Point", "coordinates": [True, 1.0]})]),
+            ["x is not a number: True"],
+        ),
+        "object-id": (
+            "gcp.geojson",
+            _landmark_doc([_feature({"n": 1}, pt)]),
+            ["feature 0", "id must be"],
+        ),
+        "duplicate-ids-geojson": (
+            "gcp.geojson",
+            _landmark_doc([_feature("a", pt), _feature("a", pt)]),
+            ["duplicate landmark id 'a'"],
+        ),
+        "single-feature": ("gcp.geojson", json.dumps(_feature("a", pt)), ["FeatureCollection"]),
+        "nan-z": ("gcp.csv", "id,x,y,z\nA,331600,6229000,nan\n", ["line 2", "z", "not finite"]),
+        "semicolons": ("gcp.csv", "id;x;y\nA;331600;6229000\n", ["line 1", "header"]),
+        "short-row": ("gcp.csv", "id,x,y,z\nA,331600\n", ["line 2", "fields"]),
+        "wrong-crs": (  # degrees where metres are expected: nothing lands on the DEM
+            "gcp.csv",
+            "id,x,y\n" + "".join(f"L{i},{21 + i / 100},-33.9\n" for i in range(10)),
+            ["only 0 of 10", "CRS"],
+        ),
+    }
+    name, text, words = files[case]
+    p = tmp / name
+    p.write_text(text)
+    return _solve_args(extra=["--landmarks", p]), [name, *words]
+
+
+def _case_options(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
+    if case == "crs-garbage":
+        return _solve_args(extra=["--crs", "garbage"]), ["--crs", "garbage"]
+    if case == "crs-vertical":
+        return _solve_args(extra=["--crs", "EPSG:5773"]), ["--crs", "no horizontal"]
+    if case == "seed-negative":
+        return _solve_args(extra=["--seed", "-3"]), ["--seed", "-3"]
+    if case == "landmark-count-2":
+        return _solve_args(extra=["--landmark-count", "2"]), ["--landmark-count", "2"]
+    if case == "out-directory":
+        return _solve_args(extra=["--out", tmp]), ["--out", "is a directory"]
+    if case == "out-missing-dir":
+        return _solve_args(extra=["--out", tmp / "no" / "R.json"]), ["does not exist"]
+    raise AssertionError(case)
+
+
+_SOLVE_CASES = (
+    [("photo", c) for c in ("zero-bytes", "text-as-jpg", "directory", "1x1")]
+    + [
+        ("raster", c)
+        for c in (
+            "png-renamed",
+            "empty-tif",
+            "identity-transform",
+            "degrees-tag-on-metres",
+            "dem-off-the-footprint",
+            "ortho-all-nodata",
+            "ortho-featureless",
+        )
+    ]
+    + [
+        ("approx", c)
+        for c in (
+            "crs-unknown",
+            "crs-vertical",
+            "crs-null",
+            "x-string",
+            "z-bool",
+            "missing-heading",
+            "sigma-0",
+            "sigma-string",
+            "latitude-100",
+            "lonlat-in-utm",
+            "below-terrain",
+            "looking-up",
+            "list",
+            "nan",
+            "xyzhpr-letters",
+            "xyzhpr-5",
+            "approx-crs-garbage",
+            "both",
+        )
+    ]
+    + [
+        ("landmarks", c)
+        for c in (
+            "line-geometry",
+            "null-geometry",
+            "string-coords",
+            "bool-coords",
+            "object-id",
+            "duplicate-ids-geojson",
+            "single-feature",
+            "nan-z",
+            "semicolons",
+            "short-row",
+            "wrong-crs",
+        )
+    ]
+    + [
+        ("options", c)
+        for c in (
+            "crs-garbage",
+            "crs-vertical",
+            "seed-negative",
+            "landmark-count-2",
+            "out-directory",
+            "out-missing-dir",
+        )
+    ]
+)
+_BUILDERS = {
+    "photo": _case_photo,
+    "raster": _case_raster,
+    "approx": _case_approx,
+    "landmarks": _case_landmarks,
+    "options": _case_options,
+}
+
+
+@pytest.mark.parametrize("kind, case", _SOLVE_CASES, ids=[f"{k}-{c}" for k, c in _SOLVE_CASES])
+def test_bad_solve_input(
+    kind: str, case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args, words = _BUILDERS[kind](case, tmp_path)
+    out = tmp_path / "RESULT.json"
+    out.write_text("earlier result\n")
+    if "--out" not in [str(a) for a in args]:
+        args = args + ["--out", out]
+    code, so, se = _run(args, capsys)
+    _assert_one_line_error(code, so, se, *words)
+    assert out.read_text() == "earlier result\n"
+    assert not list(tmp_path.glob(".RESULT.json*"))  # no temporary left behind
+
+
+# -- valid but unusual inputs -----------------------------------------------------------------
+
+
+def _check_solution(out: Path) -> None:
+    """Within a ground pixel (about 0.7 m for this photo) and 0.05 degrees of the truth."""
+    from georeg.camera import Pose
+
+    d = json.loads(out.read_text())
+    truth = load_truth_pose(SAMPLE / f"{PHOTO}.truth.json")
+    c = d["center"]
+    est = Pose.from_heading_pitch_roll(
+        [c["x"], c["y"], c["z"]], d["heading_deg"], d["pitch_deg"], d["roll_deg"]
+    )
+    assert math.hypot(c["x"] - truth.center[0], c["y"] - truth.center[1]) < 1.0
+    assert rotation_angle_deg(est.R, truth.R) < 0.05
+
+
+def _warp(src: Path, dst: Path, crs: str) -> None:
+    with rasterio.open(src) as ds:
+        tr, w, h = rasterio.warp.calculate_default_transform(
+            ds.crs, crs, ds.width, ds.height, *ds.bounds
+        )
+        prof = dict(ds.profile)
+        prof.update(crs=crs, transform=tr, width=w, height=h)
+        with rasterio.open(dst, "w", **prof) as out:
+            for b in range(1, ds.count + 1):
+                rasterio.warp.reproject(
+                    rasterio.band(ds, b),
+                    rasterio.band(out, b),
+                    resampling=rasterio.warp.Resampling.bilinear,
+                )
+
+
+def _unusual(case: str, tmp: Path) -> list[Any]:
+    if case == "photo-16bit-tiff":
+        p = tmp / "photo16.tif"
+        cv2.imwrite(str(p), _photo_grey().astype(np.uint16) * 257)
+        return _solve_args(photo=p)
+    if case == "photo-rgba-png":
+        img = cv2.imread(str(SAMPLE / f"{PHOTO}.jpg"), cv2.IMREAD_COLOR)
+        p = tmp / "photo.png"
+        cv2.imwrite(str(p), np.dstack([img, np.full(img.shape[:2], 255, np.uint8)]))
+        return _solve_args(photo=p)
+    if case == "dem-in-web-mercator":
+        # Ortho in UTM 34S, DEM in EPSG:3857 (metres, but a different projection).
+        p = tmp / "dem3857.tif"
+        _warp(SAMPLE / "dem.tif", p, "EPSG:3857")
+        return _solve_args(dem=p)
+    if case == "ortho-grey16-nodata":
+        with rasterio.open(SAMPLE / "ortho.tif") as ds:
+            rgb = ds.read().astype(np.float32)
+            prof = dict(ds.profile)
+        g16 = (rgb.mean(axis=0) * 200.0).astype(np.uint16) + 1
+        g16[:300] = 0  # a nodata strip along the north edge
+        prof.update(count=1, dtype="uint16", nodata=0, photometric="minisblack", compress="deflate")
+        p = tmp / "ortho16.tif"
+        with rasterio.open(p, "w", **prof) as ds:
+            ds.write(g16, 1)
+        return _solve_args(ortho=p)
+    raise AssertionError(case)
+
+
+@pytest.mark.parametrize(
+    "case", ["photo-16bit-tiff", "photo-rgba-png", "dem-in-web-mercator", "ortho-grey16-nodata"]
+)
+def test_unusual_but_valid_solve_inputs(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "R.json"
+    code, _, err = _run(_unusual(case, tmp_path) + ["--out", out], capsys)
+    assert code == 0, err
+    _check_solution(out)
+
+
+# ---------------------------------------------------------------------------------------------
+# synth and demo
+
+
+@pytest.fixture(scope="module")
+def small_camera(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("synth") / "cam.json"
+    p.write_text(json.dumps({"focal_px": 145.1, "size": [150, 100]}))
+    return p
+
+
+def _synth_args(camera: Path, out: Path, *extra: Any, pose: str = "331600,6229000,2000,0,0,0"):
+    return [
+        "synth",
+        "--ortho",
+        SAMPLE / "ortho.tif",
+        "--dem",
+        SAMPLE / "dem.tif",
+        "--camera",
+        camera,
+        "--pose",
+        pose,
+        "--out",
+        out,
+        *extra,
+    ]
+
+
+@pytest.mark.parametrize(
+    "pose, extra, words",
+    [
+        ("nan,6229000,2000,0,0,0", [], ["--pose", "not finite"]),
+        ("1,2,3,4,5", [], ["--pose", "6"]),
+        ("331600,6229000,2000,0,0,0", ["--seed", "-1"], ["--seed", "-1"]),
+        ("331600,6229000,2000,0,0,0", ["--crs", "EPSG:5773"], ["crs", "EGM96"]),
+        ("0,0,2000,0,0,0", [], ["sees none of the DEM", "dem.tif"]),
+    ],
+    ids=["pose-nan", "pose-5", "seed-negative", "crs-vertical", "pose-off-the-map"],
+)
+def test_bad_synth_input_keeps_old_photo(
+    pose: str,
+    extra: list[str],
+    words: list[str],
+    small_camera: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = tmp_path / "p.png"
+    out.write_bytes(b"earlier photo")
+    code, so, se = _run(_synth_args(small_camera, out, *extra, pose=pose), capsys)
+    _assert_one_line_error(code, so, se, *words)
+    assert out.read_bytes() == b"earlier photo"
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["p.png"]
+
+
+def test_synth_missing_truth_dir_writes_no_photo(
+    small_camera: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "p.png"
+    truth = tmp_path / "no" / "t.json"
+    code, so, se = _run(_synth_args(small_camera, out, "--truth", truth), capsys)
+    _assert_one_line_error(code, so, se, str(truth), "does not exist")
+    assert not out.exists()  # the photo without its truth would be a half-written result
+    code, so, se = _run(_synth_args(small_camera, out, "--truth", tmp_path), capsys)
+    _assert_one_line_error(code, so, se, "--truth", "is a directory")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_demo_names_a_broken_scene_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scene = tmp_path / "scene"
+    scene.mkdir()
+    for f in ("camera.json", "ortho.tif", "dem.tif", f"{PHOTO}.jpg", f"{PHOTO}.approx.json"):
+        os.symlink(SAMPLE / f, scene / f)
+    (scene / f"{PHOTO}.truth.json").write_text('{"pose": {"R": "identity"}}')
+    args = ["demo", "--data", scene, "--out", tmp_path / "out", "--quiet"]
+    code, so, se = _run(args, capsys)
+    _assert_one_line_error(code, so, se, f"{PHOTO}.truth.json", "pose")
+    code, so, se = _run(["demo", "--data", SAMPLE / "camera.json"], capsys)
+    _assert_one_line_error(code, so, se, "--data", "is a file")
+
+
+# ---------------------------------------------------------------------------------------------
+# last resort, and the real process
+
+
+def test_unexpected_error_is_one_line_internal_error(
+    resect_files: dict[str, Path],
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import georeg.cli.resect as cli_resect
+
+    def boom(path: Any) -> Any:
+        raise ZeroDivisionError("division by zero\nsecond line")
+
+    monkeypatch.setattr(cli_resect, "read_correspondences", boom)
+    code, so, se = _run(["resect", resect_files["csv"], "--camera", resect_files["camera"]], capsys)
+    assert code == 1
+    assert "Traceback" not in so + se and len(se.strip().splitlines()) == 1
+    assert "internal error (ZeroDivisionError: division by zero second line)" in se
+    monkeypatch.setenv("GEOREG_DEBUG", "1")
+    with pytest.raises(ZeroDivisionError):
+        main(["resect", str(resect_files["csv"]), "--camera", str(resect_files["camera"])])
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["resect", "{d}/nope.csv", "--camera", "{d}/cam.json"], ["nope.csv", "cannot read"]),
+        (["resect", "{d}", "--camera", "{d}/cam.json"], ["is a directory"]),
+        (["solve", "{d}/photo.jpg", "--ortho", "o.tif"], ["Missing option", "--dem"]),
+        (["synth", "--nonsense"], ["--nonsense"]),
+    ],
+    ids=["missing-file", "directory", "missing-option", "unknown-option"],
+)
+def test_real_process_exit_status_and_stderr(
+    args: list[str], words: list[str], tmp_path: Path
+) -> None:
+    cmd = [sys.executable, "-m", "georeg.cli", *(a.format(d=tmp_path) for a in args)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    _assert_one_line_error(r.returncode, r.stdout, r.stderr, *words)
+
+
+def test_geotiff_photo_reads_without_libtiff_noise(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """A photo delivered as a GeoTIFF is valid; OpenCV's libtiff must not write a warning per
+    unknown GeoTIFF tag to the process's stderr (it bypasses Python's sys.stderr)."""
+    from georeg.pipeline import read_photo
+
+    z, prof = _dem_profile()
+    p = tmp_path / "photo.tif"
+    with rasterio.open(p, "w", **prof) as ds:
+        ds.write(z, 1)
+    capfd.readouterr()
+    img = read_photo(p)
+    assert img.shape == z.shape and np.allclose(img, z)
+    assert capfd.readouterr().err == ""
