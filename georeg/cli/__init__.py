@@ -8,13 +8,25 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import click
 
 from ..errors import GeoregError, InputError
 
-__all__ = ["main", "cli", "fail", "handle_errors", "crs_option"]
+__all__ = [
+    "main",
+    "cli",
+    "fail",
+    "handle_errors",
+    "crs_option",
+    "parse_pose",
+    "ortho_option",
+    "dem_option",
+    "camera_option",
+    "dem_nodata_option",
+]
 
 EXIT_USAGE = 2
 EXIT_INTERNAL = 1
@@ -45,6 +57,54 @@ def crs_option(value: str | None, option: str) -> Any:
             "or geographic CRS (e.g. EPSG:32734 or EPSG:4326)"
         )
     return crs
+
+
+def parse_pose(text: str, option: str = "--pose") -> Any:
+    """``"x,y,z,heading,pitch,roll"`` (metres, degrees) -> :class:`georeg.Pose`; errors name
+    ``option``."""
+    import math
+
+    from ..camera import Pose
+
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 6:
+        raise InputError(f"{option} needs 6 comma-separated numbers x,y,z,h,p,r, got {text!r}")
+    try:
+        v = [float(x) for x in parts]
+    except ValueError:
+        raise InputError(f"{option}: not numbers: {text!r}") from None
+    if not all(math.isfinite(x) for x in v):
+        raise InputError(f"{option}: not finite numbers: {text!r}")
+    return Pose.from_heading_pitch_roll(v[:3], *v[3:])
+
+
+def _file_option(name: str, dest: str | None, help: str, required: bool = True) -> Any:
+    decls = (name,) if dest is None else (name, dest)
+    return click.option(
+        *decls, required=required, type=click.Path(dir_okay=False, path_type=Path), help=help
+    )
+
+
+# Options shared by several commands (one declaration each, as rasterio's ``rio`` does).
+def ortho_option(help: str = "Reference orthophoto GeoTIFF (any CRS).") -> Any:
+    return _file_option("--ortho", None, help)
+
+
+def dem_option(help: str = "DEM GeoTIFF (heights in metres).") -> Any:
+    return _file_option("--dem", None, help)
+
+
+def camera_option(help: str = "Camera JSON (docs/formats.md).") -> Any:
+    return _file_option("--camera", "camera_path", help)
+
+
+def dem_nodata_option() -> Any:
+    return click.option(
+        "--dem-nodata",
+        type=float,
+        default=None,
+        help="Extra DEM nodata value (e.g. 0 for an SRTM border fill without a nodata tag).",
+    )
 
 
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -15,7 +15,14 @@ from pyproj import CRS
 from ..camera import Camera, Pose
 from ..errors import InputError
 from ..geo.crs import horizontal_crs, is_metric_projected, parse_crs
-from . import crs_option, handle_errors
+from . import (
+    camera_option,
+    crs_option,
+    dem_nodata_option,
+    dem_option,
+    handle_errors,
+    parse_pose,
+)
 
 
 def read_colour_photo(path: Path) -> NDArray[Any]:
@@ -71,34 +78,10 @@ def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
     return pose, crs
 
 
-def _pose_from_string(text: str, crs: CRS) -> Pose:
-    parts = [s.strip() for s in text.split(",")]
-    if len(parts) != 6:
-        raise InputError(f"--pose needs 6 comma-separated numbers x,y,z,h,p,r, got {text!r}")
-    try:
-        v = [float(s) for s in parts]
-    except ValueError:
-        raise InputError(f"--pose: not a number in {text!r}") from None
-    if not all(math.isfinite(x) for x in v):
-        raise InputError(f"--pose: not finite: {text!r}")
-    return Pose.from_heading_pitch_roll(v[:3], *v[3:])
-
-
 @click.command("ortho")
 @click.argument("photo", type=click.Path(dir_okay=False, path_type=Path))
-@click.option(
-    "--dem",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="DEM GeoTIFF (heights in metres, same vertical datum as the camera height).",
-)
-@click.option(
-    "--camera",
-    "camera_path",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Camera JSON.",
-)
+@dem_option("DEM GeoTIFF (heights in metres, same vertical datum as the camera height).")
+@camera_option()
 @click.option(
     "--pose-json",
     "pose_json",
@@ -112,7 +95,7 @@ def _pose_from_string(text: str, crs: CRS) -> Pose:
 )
 @click.option("--crs", default=None, help="CRS of the orthophoto (default: the pose's CRS).")
 @click.option("--resolution", type=float, default=None, help="Cell size (default: photo GSD).")
-@click.option("--dem-nodata", type=float, default=None, help="Extra DEM nodata value.")
+@dem_nodata_option()
 @click.option("--occlusion", is_flag=True, help="Mark ground hidden by the terrain as nodata.")
 @click.option("--alpha", is_flag=True, help="Write an alpha band instead of nodata = 0.")
 @click.option(
@@ -156,7 +139,7 @@ def ortho_command(
     else:
         assert pose_text is not None
         frame = crs_option(pose_crs, "--pose-crs") or dem_crs
-        pose = _pose_from_string(pose_text, frame)
+        pose = parse_pose(pose_text)
     if not is_metric_projected(frame):
         raise InputError(f"the pose's CRS must be projected in metres, got {frame.name!r}")
     # Only the DEM under the photo is read (reprojected into the pose's frame when needed);

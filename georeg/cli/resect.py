@@ -12,7 +12,7 @@ from ..camera import Camera
 from ..errors import InputError
 from ..formats import read_correspondences, resection_to_dict, write_json
 from ..pnp.resect import Resection, resect
-from . import crs_option, handle_errors
+from . import camera_option, crs_option, handle_errors
 
 
 def format_summary(res: Resection, ids: list[str]) -> str:
@@ -48,13 +48,7 @@ def format_summary(res: Resection, ids: list[str]) -> str:
 
 @click.command("resect")
 @click.argument("correspondences", type=click.Path(dir_okay=False, path_type=Path))
-@click.option(
-    "--camera",
-    "camera_path",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Camera JSON (docs/formats.md).",
-)
+@camera_option()
 @click.option(
     "--outlier-prob",
     type=click.FloatRange(0.0, 1.0, max_open=True),

@@ -15,7 +15,14 @@ from ..camera import Camera
 from ..errors import InputError
 from ..formats import georeg_result_to_dict, write_json
 from ..pipeline import ApproxPose, GeoregResult, georegister
-from . import crs_option, handle_errors
+from . import (
+    camera_option,
+    crs_option,
+    dem_nodata_option,
+    dem_option,
+    handle_errors,
+    ortho_option,
+)
 
 
 class _Progress:
@@ -90,25 +97,9 @@ def format_result(r: GeoregResult) -> str:
 
 @click.command("solve")
 @click.argument("photo", type=click.Path(dir_okay=False, path_type=Path))
-@click.option(
-    "--ortho",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Reference orthophoto GeoTIFF.",
-)
-@click.option(
-    "--dem",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="DEM GeoTIFF (heights in metres).",
-)
-@click.option(
-    "--camera",
-    "camera_path",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Camera JSON.",
-)
+@ortho_option()
+@dem_option()
+@camera_option()
 @click.option(
     "--approx",
     "approx_path",
@@ -132,7 +123,7 @@ def format_result(r: GeoregResult) -> str:
     help="Landmark list (CSV id,x,y[,z] or GeoJSON points).",
 )
 @click.option("--crs", default=None, help="CRS of the result (default: ortho's or its UTM zone).")
-@click.option("--dem-nodata", type=float, default=None, help="Extra DEM nodata value.")
+@dem_nodata_option()
 @click.option(
     "--landmark-count",
     type=click.IntRange(6),

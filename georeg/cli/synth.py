@@ -2,55 +2,29 @@
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
 import click
 
-from ..camera import Camera, Pose
-from ..errors import InputError
-from . import fail, handle_errors
+from ..camera import Camera
+from . import (
+    camera_option,
+    dem_nodata_option,
+    dem_option,
+    fail,
+    handle_errors,
+    ortho_option,
+    parse_pose,
+)
 
-__all__ = ["synth_command", "parse_pose"]
-
-
-def parse_pose(text: str) -> Pose:
-    """``"x,y,z,heading,pitch,roll"`` (metres, degrees) -> :class:`Pose`."""
-    parts = [p.strip() for p in text.split(",")]
-    if len(parts) != 6:
-        raise InputError(f"--pose needs 6 comma-separated numbers x,y,z,h,p,r, got {text!r}")
-    try:
-        x, y, z, h, p, r = (float(v) for v in parts)
-    except ValueError:
-        raise InputError(f"--pose: not numbers: {text!r}") from None
-    if not all(math.isfinite(v) for v in (x, y, z, h, p, r)):
-        raise InputError(f"--pose: not finite numbers: {text!r}")
-    return Pose.from_heading_pitch_roll([x, y, z], h, p, r)
+__all__ = ["synth_command"]
 
 
 @click.command("synth")
-@click.option(
-    "--ortho",
-    "ortho",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Orthophoto GeoTIFF (any CRS).",
-)
-@click.option(
-    "--dem",
-    "dem",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="DEM GeoTIFF (heights in metres).",
-)
-@click.option(
-    "--camera",
-    "camera_path",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Camera JSON (with size).",
-)
+@ortho_option("Orthophoto GeoTIFF (any CRS).")
+@dem_option()
+@camera_option("Camera JSON (with size).")
 @click.option(
     "--pose",
     "pose_text",
@@ -62,12 +36,7 @@ def parse_pose(text: str) -> Pose:
     default=None,
     help="Working CRS of --pose (default: the ortho's, or its UTM zone if geographic).",
 )
-@click.option(
-    "--dem-nodata",
-    type=float,
-    default=None,
-    help="Extra DEM nodata value (e.g. 0 for SRTM border fill).",
-)
+@dem_nodata_option()
 @click.option(
     "--noise",
     "noise_std",
