@@ -4,46 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _pnp_scenes import CAM, CAM_DIST, make_scene, scene_pose
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from georeg import Camera, DegenerateInputError, InputError, Pose
+from georeg import Camera, DegenerateInputError, InputError
 from georeg.pnp.dlt import dlt, dlt_matrix, dlt_normalized
-
-CAM = Camera(3000.0, size=(4000, 3000))
-CAM_DIST = Camera(
-    (3010.0, 2990.0), (2010.0, 1490.0), (4000, 3000), distortion=(-0.08, 0.02, 0.0, 1e-3, -5e-4)
-)
-UTM = np.array([500000.0, 6200000.0, 0.0])
-
-
-def make_scene(
-    rng: np.random.Generator,
-    n: int,
-    pose: Pose,
-    camera: Camera,
-    relief: float = 150.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """n ground points seen by ``pose``: uniform pixels, rays hit terrain z = pose z0 + h."""
-    uv_all = rng.uniform([0, 0], np.asarray(camera.size) - 1.0, (4 * n + 50, 2))
-    rays = camera.bearings(uv_all) @ pose.R  # map-frame directions
-    down = rays[:, 2] < -0.25  # keep rays that reach the ground at a sane depth
-    uv, rays = uv_all[down][:n], rays[down][:n]
-    assert len(uv) == n
-    ground = pose.center[2] - 1500.0 + rng.uniform(-relief, relief, n)
-    depth = (ground - pose.center[2]) / rays[:, 2]
-    return pose.center + rays * depth[:, None], uv
-
-
-def _pose(h: float, p: float, r: float, offset: np.ndarray = UTM) -> Pose:
-    return Pose.from_heading_pitch_roll(offset + [123.4, -56.7, 1500.0], h, p, r)
 
 
 @pytest.mark.parametrize("n", [6, 7, 30, 200])
 @pytest.mark.parametrize("camera", [CAM, CAM_DIST], ids=["pinhole", "distorted"])
 def test_noise_free_recovery(n: int, camera: Camera) -> None:
     rng = np.random.default_rng(n)
-    truth = _pose(37.0, 20.0, -10.0)
+    truth = scene_pose(37.0, 20.0, -10.0)
     X, uv = make_scene(rng, n, truth, camera)
     est = dlt(X, uv, camera)
     assert np.abs(est.R - truth.R).max() < 1e-8
@@ -52,7 +25,7 @@ def test_noise_free_recovery(n: int, camera: Camera) -> None:
 
 def test_matrix_is_projection() -> None:
     rng = np.random.default_rng(1)
-    truth = _pose(200.0, 5.0, 3.0)
+    truth = scene_pose(200.0, 5.0, 3.0)
     X, uv = make_scene(rng, 20, truth, CAM_DIST)
     T = dlt_matrix(X, uv, CAM_DIST)
     assert T.shape == (3, 4)
@@ -66,7 +39,7 @@ def test_matrix_is_projection() -> None:
 
 def test_normalized_core_matches() -> None:
     rng = np.random.default_rng(2)
-    truth = _pose(10.0, 0.0, 0.0)
+    truth = scene_pose(10.0, 0.0, 0.0)
     X, uv = make_scene(rng, 12, truth, CAM)
     R, C, _ = dlt_normalized(X, CAM.normalized(uv))
     assert np.abs(R - truth.R).max() < 1e-8
@@ -79,7 +52,7 @@ def test_noisy_estimate_is_close() -> None:
     The DLT fits all 11 projective degrees of freedom, so near-nadir with modest relief its
     error is several times the 6-dof maximum-likelihood bound (~0.15 m here)."""
     rng = np.random.default_rng(3)
-    truth = _pose(75.0, 10.0, 5.0)
+    truth = scene_pose(75.0, 10.0, 5.0)
     X, uv = make_scene(rng, 100, truth, CAM)
     est = dlt(X, uv + rng.normal(0.0, 0.5, uv.shape), CAM)
     assert np.linalg.norm(est.center - truth.center) < 5.0
@@ -89,14 +62,14 @@ def test_noisy_estimate_is_close() -> None:
 
 def test_rejects_too_few_points() -> None:
     rng = np.random.default_rng(4)
-    X, uv = make_scene(rng, 5, _pose(0, 0, 0), CAM)
+    X, uv = make_scene(rng, 5, scene_pose(0, 0, 0), CAM)
     with pytest.raises(DegenerateInputError, match="at least 6"):
         dlt(X, uv, CAM)
 
 
 def test_rejects_coplanar() -> None:
     rng = np.random.default_rng(5)
-    X, uv = make_scene(rng, 30, _pose(0, 10, 0), CAM, relief=0.0)
+    X, uv = make_scene(rng, 30, scene_pose(0, 10, 0), CAM, relief=0.0)
     with pytest.raises(DegenerateInputError, match="coplanar.*(p4p_planar|pnp)"):
         dlt(X, uv, CAM)
 
@@ -104,7 +77,7 @@ def test_rejects_coplanar() -> None:
 def test_rejects_tilted_plane() -> None:
     """Coplanarity is detected for any plane, not only horizontal ones."""
     rng = np.random.default_rng(6)
-    truth = _pose(30, 0, 0)
+    truth = scene_pose(30, 0, 0)
     a = rng.uniform(-500, 500, (20, 2))
     X = truth.center + np.c_[a, -1500 + 0.3 * a[:, 0] - 0.2 * a[:, 1]]
     uv = truth.project(X, CAM)
@@ -115,7 +88,7 @@ def test_rejects_tilted_plane() -> None:
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
 def test_rejects_non_finite(bad: float) -> None:
     rng = np.random.default_rng(7)
-    X, uv = make_scene(rng, 10, _pose(0, 0, 0), CAM)
+    X, uv = make_scene(rng, 10, scene_pose(0, 0, 0), CAM)
     X2 = X.copy()
     X2[3, 1] = bad
     with pytest.raises(DegenerateInputError, match="world_points"):
@@ -128,7 +101,7 @@ def test_rejects_non_finite(bad: float) -> None:
 
 def test_rejects_duplicates() -> None:
     rng = np.random.default_rng(8)
-    X, uv = make_scene(rng, 10, _pose(0, 0, 0), CAM)
+    X, uv = make_scene(rng, 10, scene_pose(0, 0, 0), CAM)
     X[7] = X[2]
     with pytest.raises(DegenerateInputError, match="duplicate"):
         dlt(X, uv, CAM)
@@ -155,7 +128,7 @@ def test_property_random_poses(
     heading: float, pitch: float, roll: float, n: int, seed: int
 ) -> None:
     rng = np.random.default_rng(seed)
-    truth = _pose(heading, pitch, roll)
+    truth = scene_pose(heading, pitch, roll)
     X, uv = make_scene(rng, n, truth, CAM_DIST, relief=300.0)
     est = dlt(X, uv, CAM_DIST)
     assert np.abs(est.R - truth.R).max() < 1e-6

@@ -5,39 +5,12 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from _pnp_scenes import CAM, CAM_DIST, UTM, make_scene, scene_pose
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from georeg import Camera, DegenerateInputError, InputError, Pose
+from georeg import DegenerateInputError, InputError, Pose
 from georeg.pnp.npoint import epnp_normalized, pnp
-
-CAM = Camera(3000.0, size=(4000, 3000))
-CAM_DIST = Camera(
-    (3010.0, 2990.0), (2010.0, 1490.0), (4000, 3000), distortion=(-0.08, 0.02, 0.0, 1e-3, -5e-4)
-)
-UTM = np.array([500000.0, 6200000.0, 0.0])
-
-
-def make_scene(
-    rng: np.random.Generator,
-    n: int,
-    pose: Pose,
-    camera: Camera,
-    relief: float = 150.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """n ground points seen by ``pose``: uniform pixels, rays hit terrain z = pose z0 + h."""
-    uv_all = rng.uniform([0, 0], np.asarray(camera.size) - 1.0, (4 * n + 50, 2))
-    rays = camera.bearings(uv_all) @ pose.R
-    down = rays[:, 2] < -0.25
-    uv, rays = uv_all[down][:n], rays[down][:n]
-    assert len(uv) == n
-    ground = pose.center[2] - 1500.0 + rng.uniform(-relief, relief, n)
-    depth = (ground - pose.center[2]) / rays[:, 2]
-    return pose.center + rays * depth[:, None], uv
-
-
-def _pose(h: float, p: float, r: float, offset: np.ndarray = UTM) -> Pose:
-    return Pose.from_heading_pitch_roll(offset + [123.4, -56.7, 1500.0], h, p, r)
 
 
 @pytest.mark.parametrize("relief", [0.0, 1.0, 150.0], ids=["planar", "near-planar", "relief"])
@@ -45,7 +18,7 @@ def _pose(h: float, p: float, r: float, offset: np.ndarray = UTM) -> Pose:
 @pytest.mark.parametrize("polish", [0, 2])
 def test_noise_free_recovery(relief: float, n: int, polish: int) -> None:
     rng = np.random.default_rng(n + int(relief))
-    truth = _pose(37.0, 20.0, -10.0)
+    truth = scene_pose(37.0, 20.0, -10.0)
     X, uv = make_scene(rng, n, truth, CAM_DIST, relief)
     est = pnp(X, uv, CAM_DIST, polish_iterations=polish)
     assert np.abs(est.R - truth.R).max() < 1e-8
@@ -67,7 +40,7 @@ def test_tilted_plane_and_vertical_wall() -> None:
 def test_utm_matches_local() -> None:
     """The same noisy scene in a local frame and in UTM gives the same answer (recentring)."""
     rng = np.random.default_rng(12)
-    local = _pose(120.0, 10.0, 4.0, offset=np.zeros(3))
+    local = scene_pose(120.0, 10.0, 4.0, offset=np.zeros(3))
     X, uv = make_scene(rng, 40, local, CAM)
     uv = uv + rng.normal(0.0, 1.0, uv.shape)
     a = pnp(X, uv, CAM)
@@ -79,7 +52,7 @@ def test_utm_matches_local() -> None:
 def test_noisy_close_to_opencv_epnp() -> None:
     """Independent check: with noise, bare EPnP agrees with OpenCV's EPnP to noise level."""
     rng = np.random.default_rng(13)
-    truth = _pose(300.0, 15.0, -5.0, offset=np.zeros(3))
+    truth = scene_pose(300.0, 15.0, -5.0, offset=np.zeros(3))
     X, uv = make_scene(rng, 100, truth, CAM)
     uv = uv + rng.normal(0.0, 0.5, uv.shape)
     est = pnp(X, uv, CAM, polish_iterations=0)
@@ -96,7 +69,7 @@ def test_noisy_close_to_opencv_epnp() -> None:
 
 def test_epnp_normalized_core() -> None:
     rng = np.random.default_rng(14)
-    truth = _pose(5.0, 0.0, 0.0)
+    truth = scene_pose(5.0, 0.0, 0.0)
     X, uv = make_scene(rng, 8, truth, CAM)
     R, C = epnp_normalized(X, CAM.normalized(uv), polish_iterations=0)
     assert np.abs(R - truth.R).max() < 1e-8
@@ -105,13 +78,13 @@ def test_epnp_normalized_core() -> None:
 
 def test_rejects_too_few() -> None:
     rng = np.random.default_rng(15)
-    X, uv = make_scene(rng, 3, _pose(0, 0, 0), CAM)
+    X, uv = make_scene(rng, 3, scene_pose(0, 0, 0), CAM)
     with pytest.raises(DegenerateInputError, match="at least 4"):
         pnp(X, uv, CAM)
 
 
 def test_rejects_collinear() -> None:
-    truth = _pose(0, 0, 0)
+    truth = scene_pose(0, 0, 0)
     t = np.linspace(-200.0, 200.0, 10)
     X = truth.center + np.c_[t, 0.5 * t, np.full(10, -1500.0)]
     uv = truth.project(X, CAM)
@@ -121,7 +94,7 @@ def test_rejects_collinear() -> None:
 
 def test_rejects_non_finite_and_duplicates() -> None:
     rng = np.random.default_rng(16)
-    X, uv = make_scene(rng, 10, _pose(0, 0, 0), CAM)
+    X, uv = make_scene(rng, 10, scene_pose(0, 0, 0), CAM)
     Xn = X.copy()
     Xn[0, 2] = np.nan
     with pytest.raises(DegenerateInputError, match="NaN"):
@@ -150,7 +123,7 @@ def test_property_random_poses(
     heading: float, pitch: float, roll: float, n: int, planar: bool, seed: int
 ) -> None:
     rng = np.random.default_rng(seed)
-    truth = _pose(heading, pitch, roll)
+    truth = scene_pose(heading, pitch, roll)
     X, uv = make_scene(rng, n, truth, CAM_DIST, relief=0.0 if planar else 300.0)
     est = pnp(X, uv, CAM_DIST)
     assert np.abs(est.R - truth.R).max() < 1e-6

@@ -5,40 +5,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from _pnp_scenes import CAM, CAM_DIST, UTM, make_scene, scene_pose
 from scipy.spatial.transform import Rotation
 
 from georeg import Camera, DegenerateInputError, InputError, Pose
 from georeg.pnp._geometry import projection_jacobian
 from georeg.pnp.refine import _residual_jacobian, gauss_newton, hpr_jacobian, refine
 
-CAM = Camera(3000.0, size=(4000, 3000))
-CAM_DIST = Camera(
-    (3010.0, 2990.0), (2010.0, 1490.0), (4000, 3000), distortion=(-0.08, 0.02, 0.0, 1e-3, -5e-4)
-)
-UTM = np.array([500000.0, 6200000.0, 0.0])
 HPR = ("heading", "pitch", "roll")
-
-
-def make_scene(
-    rng: np.random.Generator,
-    n: int,
-    pose: Pose,
-    camera: Camera,
-    relief: float = 150.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """n ground points seen by ``pose``: uniform pixels, rays hit terrain z = pose z0 + h."""
-    uv_all = rng.uniform([0, 0], np.asarray(camera.size) - 1.0, (4 * n + 50, 2))
-    rays = camera.bearings(uv_all) @ pose.R
-    down = rays[:, 2] < -0.25
-    uv, rays = uv_all[down][:n], rays[down][:n]
-    assert len(uv) == n
-    ground = pose.center[2] - 1500.0 + rng.uniform(-relief, relief, n)
-    depth = (ground - pose.center[2]) / rays[:, 2]
-    return pose.center + rays * depth[:, None], uv
-
-
-def _pose(h: float, p: float, r: float, offset: np.ndarray = UTM) -> Pose:
-    return Pose.from_heading_pitch_roll(offset + [123.4, -56.7, 1500.0], h, p, r)
 
 
 def _perturb(pose: Pose, rng: np.random.Generator, dc: float, dang_deg: float) -> Pose:
@@ -65,7 +39,7 @@ def _hpr_error(est: Pose, truth: Pose) -> np.ndarray:
 @pytest.mark.parametrize("loss", ["linear", "huber", "soft_l1", "cauchy"])
 def test_noise_free_recovery(camera: Camera, loss: str) -> None:
     rng = np.random.default_rng(1)
-    truth = _pose(37.0, 20.0, -10.0, offset=np.zeros(3))
+    truth = scene_pose(37.0, 20.0, -10.0, offset=np.zeros(3))
     X, uv = make_scene(rng, 40, truth, camera)
     start = _perturb(truth, rng, 20.0, 2.0)
     res = refine(start, X, uv, camera, loss=loss, variance="a-priori")  # type: ignore[arg-type]
@@ -78,7 +52,7 @@ def test_noise_free_recovery(camera: Camera, loss: str) -> None:
 
 def test_noise_free_utm() -> None:
     rng = np.random.default_rng(2)
-    truth = _pose(250.0, -30.0, 15.0)
+    truth = scene_pose(250.0, -30.0, 15.0)
     X, uv = make_scene(rng, 25, truth, CAM_DIST)
     res = refine(_perturb(truth, rng, 30.0, 3.0), X, uv, CAM_DIST, variance="a-priori")
     assert np.abs(res.pose.R - truth.R).max() < 1e-8
@@ -95,7 +69,7 @@ def _monte_carlo(
     """Refine ``trials`` noisy copies of one scene; returns native and hpr errors, predicted
     covariances (native and x/y/z/h/p/r) and the sigma0 estimates."""
     rng = np.random.default_rng(seed)
-    truth = _pose(60.0, 15.0, 5.0)
+    truth = scene_pose(60.0, 15.0, 5.0)
     X, uv = make_scene(rng, sigma.size, truth, camera)
     e_nat, e_user, cov_nat, cov_user, s0 = [], [], [], [], []
     for _ in range(trials):
@@ -143,7 +117,7 @@ def test_covariance_matches_monte_carlo(camera: Camera, hetero: bool) -> None:
 
 def test_a_priori_and_a_posteriori_agree_when_sigma_is_true() -> None:
     rng = np.random.default_rng(20)
-    truth = _pose(10.0, 5.0, -3.0)
+    truth = scene_pose(10.0, 5.0, -3.0)
     X, uv = make_scene(rng, 500, truth, CAM)
     noisy = uv + rng.normal(0.0, 0.7, uv.shape)
     a = refine(truth, X, noisy, CAM, sigma_px=0.7, variance="a-priori")
@@ -165,7 +139,7 @@ def test_a_priori_and_a_posteriori_agree_when_sigma_is_true() -> None:
 @pytest.mark.parametrize("loss", ["huber", "soft_l1", "cauchy"])
 def test_robust_loss_downweights_outlier(loss: str) -> None:
     rng = np.random.default_rng(30)
-    truth = _pose(100.0, 10.0, 0.0)
+    truth = scene_pose(100.0, 10.0, 0.0)
     X, uv = make_scene(rng, 60, truth, CAM)
     noisy = uv + rng.normal(0.0, 1.0, uv.shape)
     bad = noisy.copy()
@@ -188,7 +162,7 @@ def test_robust_loss_downweights_outlier(loss: str) -> None:
 
 def test_utm_same_as_local() -> None:
     rng = np.random.default_rng(40)
-    local = _pose(200.0, 25.0, 10.0, offset=np.zeros(3))
+    local = scene_pose(200.0, 25.0, 10.0, offset=np.zeros(3))
     X, uv = make_scene(rng, 50, local, CAM_DIST)
     noisy = uv + rng.normal(0.0, 1.0, uv.shape)
     start = _perturb(local, rng, 10.0, 1.0)
@@ -202,7 +176,7 @@ def test_utm_same_as_local() -> None:
 def test_matches_opencv_lm() -> None:
     """Independent ML estimate: OpenCV's LM refinement reaches the same minimum."""
     rng = np.random.default_rng(50)
-    truth = _pose(45.0, 10.0, 5.0, offset=np.zeros(3))
+    truth = scene_pose(45.0, 10.0, 5.0, offset=np.zeros(3))
     X, uv = make_scene(rng, 80, truth, CAM)
     noisy = uv + rng.normal(0.0, 1.0, uv.shape)
     res = refine(truth, X, noisy, CAM)
@@ -223,7 +197,7 @@ def test_matches_opencv_lm() -> None:
 
 def test_hpr_jacobian_against_rotation_differences() -> None:
     """d(h, p, r)/d dtheta predicts the attitude change of a small rotation."""
-    R = _pose(123.0, 30.0, -20.0).R
+    R = scene_pose(123.0, 30.0, -20.0).R
     G = hpr_jacobian(R)
     rng = np.random.default_rng(60)
     for _ in range(5):
@@ -252,7 +226,7 @@ def test_fast_jacobian_equals_geometry() -> None:
 
 def test_gauss_newton_batch() -> None:
     rng = np.random.default_rng(80)
-    truth = _pose(80.0, 20.0, 10.0)
+    truth = scene_pose(80.0, 20.0, 10.0)
     X, uv = make_scene(rng, 100, truth, CAM)
     noisy = uv + rng.normal(0.0, 1.0, uv.shape)
     origin = X.mean(axis=0)
@@ -277,7 +251,7 @@ def test_gauss_newton_batch() -> None:
 
 def test_gauss_newton_mask_weights_ignore_outliers() -> None:
     rng = np.random.default_rng(90)
-    truth = _pose(0.0, 0.0, 0.0, offset=np.zeros(3))
+    truth = scene_pose(0.0, 0.0, 0.0, offset=np.zeros(3))
     X, uv = make_scene(rng, 40, truth, CAM)
     uv[:5] += 100.0  # outliers
     xy = CAM.normalized(uv)
@@ -291,7 +265,7 @@ def test_gauss_newton_mask_weights_ignore_outliers() -> None:
 
 def test_gauss_newton_does_not_diverge_from_bad_start() -> None:
     rng = np.random.default_rng(100)
-    truth = _pose(0.0, 0.0, 0.0, offset=np.zeros(3))
+    truth = scene_pose(0.0, 0.0, 0.0, offset=np.zeros(3))
     X, uv = make_scene(rng, 30, truth, CAM)
     xy = CAM.normalized(uv)
     start = _perturb(truth, rng, 300.0, 15.0)
@@ -311,7 +285,7 @@ def test_gauss_newton_does_not_diverge_from_bad_start() -> None:
 
 def test_bad_input() -> None:
     rng = np.random.default_rng(110)
-    truth = _pose(0.0, 0.0, 0.0)
+    truth = scene_pose(0.0, 0.0, 0.0)
     X, uv = make_scene(rng, 10, truth, CAM)
     with pytest.raises(InputError, match="loss"):
         refine(truth, X, uv, CAM, loss="tukey")  # type: ignore[arg-type]
