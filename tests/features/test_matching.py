@@ -5,57 +5,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from affine import Affine
-from pyproj import CRS
+from _feature_scenes import X0, Y0, Z0, make_rasters, render, texture
 
 from georeg.camera import Camera, Pose
 from georeg.features.landmarks import Landmark
 from georeg.features.matching import match_landmarks, search_ellipses, second_peak
 from georeg.features.warp import warp_template
-from georeg.geo.raster import Raster
 
-Z0 = 100.0
-X0, Y0 = 500000.0, 4200800.0
-RES = 0.5
-CRS_UTM = CRS.from_epsg(32633)
 CAM = Camera(600.0, size=(480, 360))
-
-
-def texture(h: int, w: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    out = np.zeros((h, w), np.float32)
-    for s in (1.5, 4.0, 12.0):
-        b = cv2.GaussianBlur(rng.standard_normal((h, w)).astype(np.float32), (0, 0), s)
-        out += b / b.std()
-    return out * 30 + 128
-
-
-def make_rasters(seed: int = 0, size: int = 1600):
-    data = texture(size, size, seed)
-    ortho = Raster(data, np.ones(data.shape, bool), Affine(RES, 0, X0, 0, -RES, Y0), CRS_UTM)
-    n = int(size * RES / 10) + 3
-    dem = Raster(
-        np.full((n, n), Z0, np.float32),
-        np.ones((n, n), bool),
-        Affine(10.0, 0, X0 - 10, 0, -10.0, Y0 + 10),
-        CRS_UTM,
-    )
-    return ortho, dem
-
-
-def render(ortho: Raster, camera: Camera, pose: Pose, ss: int = 2) -> np.ndarray:
-    """Photo of the plane z = Z0 by the textbook homography K [r1 r2 r3 z0 + t], supersampled."""
-    t = ortho.transform
-    ref = np.array([t.c, t.f, 0.0])
-    A = np.array([[t.a, t.b, 0.5 * (t.a + t.b)], [t.d, t.e, 0.5 * (t.d + t.e)], [0, 0, 1.0]])
-    K = camera.K.copy()
-    K[:2, :2] *= ss
-    K[:2, 2] = ss * K[:2, 2] + (ss - 1) / 2
-    R, C = pose.R, pose.center - ref
-    H = K @ np.column_stack([R[:, 0], R[:, 1], R[:, 2] * Z0 - R @ C]) @ A
-    w, h = camera.size
-    big = cv2.warpPerspective(ortho.data, H, (w * ss, h * ss), flags=cv2.INTER_LINEAR)
-    return cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
 
 
 def look_at(heading: float, pitch: float, height: float) -> Pose:
