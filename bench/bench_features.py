@@ -1,8 +1,8 @@
 """Benchmark of the feature stage: landmark matching speed and sub-pixel accuracy.
 
 Scene: a 2000 x 2000 photo (f = 2000 px, 1500 m above flat ground, slightly oblique) of a
-procedural textured ortho (0.5 m, 4000 x 4000) rendered with ``georeg.synth.render_photo`` when
-available, else by the plane homography (supersampled 2 x 2). Landmarks come from
+procedural textured ortho (0.5 m, 4000 x 4000) rendered with ``georeg.synth.render_photo`` (or, with
+``--renderer homography``, by the exact plane homography, supersampled 2 x 2). Landmarks come from
 :func:`georeg.features.select_landmarks` over the photo footprint; the truth is their
 projection through the true pose.
 
@@ -11,7 +11,7 @@ full-image ``matchTemplate`` per landmark (a few timed, extrapolated) and to the
 the correlations (64 x 64 template in a 256 x 256 window per landmark), and the sub-pixel error
 against truth (median, 90 %) of the parabola and of least-squares matching.
 
-Run: ``python bench/bench_features.py [--quick] [--renderer auto|synth|homography]``
+Run: ``python bench/bench_features.py [--quick] [--renderer synth|homography]``
 """
 
 from __future__ import annotations
@@ -77,16 +77,12 @@ def render_homography(ortho: Raster, camera: Camera, pose: Pose, ss: int = 2) ->
 
 
 def render(ortho, dem, camera, pose, renderer: str, noise: float, seed: int) -> tuple:
-    if renderer in ("auto", "synth"):
-        try:
-            from georeg.synth import render_photo  # type: ignore[attr-defined]
+    if renderer == "synth":
+        from georeg.synth import render_photo
 
-            img, _ = render_photo(ortho, dem, camera, pose, noise_std=noise, seed=seed)
-            return img.astype(np.float32), "georeg.synth.render_photo"
-        except Exception as e:  # pragma: no cover - depends on the other module's state
-            if renderer == "synth":
-                raise
-            print(f"(render_photo unavailable: {type(e).__name__}: {e}; using the homography)")
+        img, _ = render_photo(ortho, dem, camera, pose, noise_std=noise, seed=seed)
+        return img.astype(np.float32), "georeg.synth.render_photo"
+    # The exact plane homography: an independent renderer for flat ground.
     img = render_homography(ortho, camera, pose)
     img += np.random.default_rng(seed).normal(0, noise, img.shape).astype(np.float32)
     return img, "plane homography, 2x2 supersampled"
@@ -112,7 +108,7 @@ def time_it(fn, reps: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="25 and 100 landmarks only")
-    ap.add_argument("--renderer", default="auto", choices=["auto", "synth", "homography"])
+    ap.add_argument("--renderer", default="synth", choices=["synth", "homography"])
     ap.add_argument("--noise", type=float, default=2.0, help="photo noise std (grey levels)")
     args = ap.parse_args()
 
