@@ -19,8 +19,8 @@ import pytest
 import rasterio
 from affine import Affine
 from click.testing import CliRunner
-from matplotlib.path import Path as PolyPath
 from pyproj import CRS
+from skimage.measure import points_in_poly
 
 from georeg.camera import Camera, Pose
 from georeg.cli.ortho import ortho_command
@@ -126,7 +126,7 @@ def test_nodata_exactly_outside_the_footprint(
     P, ok = photo_ground_points(dem, camera, pose, np.stack([u, v], axis=1))
     assert ok.all()
     x, y = _cell_centres(o)
-    inside = PolyPath(P[:, :2]).contains_points(np.stack([x.ravel(), y.ravel()], 1))
+    inside = points_in_poly(np.stack([x.ravel(), y.ravel()], 1), P[:, :2])
     inside = inside.reshape(o.shape)
     assert 0.3 < o.valid.mean() < 0.9  # a rotated footprint in its bounding box
     # Disagreement only in a band of about one cell along the outline.
