@@ -346,6 +346,9 @@ def orthorectify(
         zs = np.where(ok, zc, 1.0)
         xn, yn = np.where(ok, xc / zs, 0.0), np.where(ok, yc / zs, 0.0)
         ok &= xn * xn + yn * yn <= r_max * r_max
+        # Rays near the horizon give huge xn, yn: the distortion polynomial (r^6) would overflow
+        # the float32 sample positions. Such cells are nodata anyway; sample them at the centre.
+        xn, yn = np.where(ok, xn, 0.0), np.where(ok, yn, 0.0)
         uv = camera.pixels(np.stack([xn, yn], axis=-1))
         ok &= camera.contains(uv)
         if occlusion and ok.any():
