@@ -40,7 +40,14 @@ from .geo.raster import Raster, read_dem, read_ortho
 from .pnp.resect import MIN_CONSENSUS, Resection, resect
 from .rotation import rotation_angle_deg
 
-__all__ = ["ApproxPose", "GeoregResult", "georegister", "read_photo", "transfer_pose"]
+__all__ = [
+    "ApproxPose",
+    "GeoregResult",
+    "georegister",
+    "default_template_px",
+    "read_photo",
+    "transfer_pose",
+]
 
 
 # -- inputs ------------------------------------------------------------------------------------
@@ -295,7 +302,7 @@ def georegister(
     landmarks: str | Path | list[Landmark] | None = None,
     crs: Any = None,
     n_landmarks: int = 150,
-    template_px: int = 48,
+    template_px: int | None = None,
     dem_nodata: float | None = None,
     max_iterations: int = 4,
     confidence: float = 0.99,
@@ -324,8 +331,9 @@ def georegister(
         CRS of the result; default the ortho's CRS when projected, else its UTM zone.
     n_landmarks : int
         Landmarks to select automatically.
-    template_px : int
-        Side of the correlation template in photo pixels.
+    template_px : int, optional
+        Side of the correlation template in photo pixels; default
+        :func:`default_template_px` of the photo size.
     dem_nodata : float, optional
         Extra DEM nodata value (e.g. 0 for SRTM tiles with an untagged 0 fill).
     max_iterations : int
@@ -367,6 +375,8 @@ def georegister(
     if img.ndim != 2:
         raise InputError(f"photo must be a grey (h, w) image, got shape {img.shape}")
     h_img, w_img = img.shape
+    if template_px is None:
+        template_px = default_template_px(w_img, h_img)
     if min(h_img, w_img) < 2 * template_px:
         raise InputError(
             f"{photo if not isinstance(photo, np.ndarray) else 'photo'}: {w_img}x{h_img} pixels "
@@ -555,6 +565,17 @@ def georegister(
 
 
 # -- helpers -----------------------------------------------------------------------------------
+
+
+def default_template_px(width: int, height: int) -> int:
+    """Correlation template side (px) for a photo: about 1/28 of its short side, 24 to 48 px.
+
+    Large templates are more distinctive but suffer more from what a local plane cannot warp
+    (relief, trees, buildings) and leave fewer landmarks in a small photo or a narrow overlap;
+    measured on the sample scene (1500x1000: 36 px), real NGI frames (640x1152 at 5.8 m GSD:
+    24 px) and oblique drone frames (1368x912: 32 px).
+    """
+    return int(np.clip(4 * round(min(width, height) / 28.0 / 4.0), 24, 48))
 
 
 def _stage_progress(progress: ProgressFn | None, stage: str) -> Callable[[int, int], None] | None:

@@ -36,7 +36,8 @@ Accuracy and why the tolerances are what they are (measured; template 32 px, ref
   up to 4x (0142: dz = 0.09 m = 4 sd(z)): the reference carries the other frames' SfM EO, the
   DSM's errors and the orthos' relief displacement of trees; the "truth" is itself an SfM EO.
   So the check is absolute: horizontal < 2 GSD, |dz| < 1.5 GSD, attitude < 0.15 degrees.
-* A 48 px template (the default) leaves too few good matches for 0018 (it overlaps only two of
+* The template is the default for a 1368x912 photo (32 px). A 48 px template leaves too
+  few good matches for 0018 (it overlaps only two of
   the other frames; 4-5 good matches); 64 px fails for three frames: larger chips cover more
   trees, whose appearance changes with the viewing direction.
 """
@@ -70,7 +71,7 @@ pytestmark = [
     pytest.mark.skipif(not (DATA / "io" / "odm_xyz_opk.csv").is_file(), reason=f"{DATA} absent"),
 ]
 
-TEMPLATE_PX = 32
+TEMPLATE_PX = None  # the default for the photo size (32 px here)
 REF_RES_M = 0.2
 
 

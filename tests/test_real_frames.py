@@ -50,7 +50,7 @@ pytestmark = [
     pytest.mark.skipif(not (DATA / "io" / "ngi_xyz_opk.csv").is_file(), reason=f"{DATA} absent"),
 ]
 
-TEMPLATE_PX = 24  # ~140 m on the ground: at 5.9 m GSD a 48 px chip leaves too few landmarks
+TEMPLATE_PX = None  # the default for the photo size (24 px here)
 CONSENSUS_TOL_PX = 2.0
 
 
