@@ -132,6 +132,12 @@ def format_result(r: GeoregResult) -> str:
     help="Landmarks to select automatically.",
 )
 @click.option(
+    "--template-px",
+    type=click.IntRange(8, 256),
+    default=None,
+    help="Correlation template side in photo pixels (default: from the photo size, 24-48).",
+)
+@click.option(
     "--out",
     "out_path",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -153,6 +159,7 @@ def solve_command(
     crs: str | None,
     dem_nodata: float | None,
     landmark_count: int,
+    template_px: int | None,
     out_path: Path | None,
     seed: int,
     quiet: bool,
@@ -184,6 +191,7 @@ def solve_command(
             landmarks=landmarks_path,
             crs=out_crs,
             n_landmarks=landmark_count,
+            template_px=template_px,
             dem_nodata=dem_nodata,
             seed=seed,
             progress=progress,
