@@ -9,7 +9,6 @@ normalized coordinates (k1, k2, k3 radial; p1, p2 tangential).
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._jsonfile import read_json
 from .errors import InputError
 from .rotation import (
     hpr_from_rotation,
@@ -241,14 +241,7 @@ class Camera:
     def from_json(cls, path: str | Path) -> Camera:
         """Read a camera JSON file (see ``docs/formats.md``)."""
         p = Path(path)
-        try:
-            data = json.loads(p.read_text(encoding="utf-8"))
-        except OSError as e:
-            raise InputError(f"{p}: cannot read camera file ({e.strerror})") from None
-        except UnicodeDecodeError:
-            raise InputError(f"{p}: not a UTF-8 JSON text file") from None
-        except json.JSONDecodeError as e:
-            raise InputError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
+        data = read_json(p, "camera file")
         if isinstance(data, Mapping):
             _check_json_types(data, str(p))
         return cls.from_dict(data, source=str(p))

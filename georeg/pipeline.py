@@ -10,7 +10,6 @@ moving. Only this module and the CLI see every stage.
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Callable, Mapping
@@ -22,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pyproj import CRS
 
+from ._jsonfile import read_json
 from .camera import Camera, Pose
 from .errors import InputError, ResectionError
 from .features.landmarks import Landmark, fill_heights, read_landmarks, select_landmarks
@@ -113,16 +113,8 @@ class ApproxPose:
 
     @classmethod
     def from_json(cls, path: str | Path) -> ApproxPose:
-        p = Path(path)
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except OSError as e:
-            raise InputError(f"{p}: cannot read ({e.strerror})") from None
-        except UnicodeDecodeError:
-            raise InputError(f"{p}: not a UTF-8 JSON text file") from None
-        except json.JSONDecodeError as e:
-            raise InputError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
-        return cls.from_dict(d, source=str(p), json_numbers=True)
+        d = read_json(path, "approximate pose file")
+        return cls.from_dict(d, source=str(path), json_numbers=True)
 
     @classmethod
     def from_string(cls, text: str, crs: Any, **sigmas: float) -> ApproxPose:

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._atomic import atomic_path
+from ._jsonfile import read_json
 from .camera import Camera, Pose
 from .errors import InputError
 from .formats import write_json
@@ -541,12 +542,7 @@ def load_truth_pose(truth: Mapping[str, Any] | str | Path) -> Pose:
     src = "truth"
     if not isinstance(truth, Mapping):
         src = str(truth)
-        try:
-            d = json.loads(Path(truth).read_text(encoding="utf-8"))
-        except OSError as e:
-            raise InputError(f"{src}: cannot read truth file ({e.strerror})") from None
-        except (UnicodeDecodeError, json.JSONDecodeError):
-            raise InputError(f"{src}: not a JSON truth file") from None
+        d = read_json(truth, "truth file")
     try:
         return Pose(np.asarray(d["pose"]["R"], float), np.asarray(d["pose"]["center"], float))
     except (KeyError, TypeError, ValueError) as e:

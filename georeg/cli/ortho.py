@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pyproj import CRS
 
+from .._jsonfile import read_json
 from ..camera import Camera, Pose
 from ..errors import InputError
 from ..geo.crs import horizontal_crs, is_metric_projected, parse_crs
@@ -50,12 +50,7 @@ def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
 
     Also accepts a truth JSON of ``georeg synth`` (``crs`` and ``pose`` with ``center``, ``R``).
     """
-    try:
-        d = json.loads(path.read_text())
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})") from None
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}: not valid JSON (line {e.lineno}: {e.msg})") from None
+    d = read_json(path, "pose file")
     if not isinstance(d, dict) or "crs" not in d:
         raise InputError(f"{path}: field 'crs' is required")
     c = d["crs"]
