@@ -78,7 +78,13 @@ class Distortion:
             if np.all(np.abs(r) < 1e-14):
                 break
             J = self._jacobian(xy)
-            xy = xy - np.linalg.solve(J, r[..., None])[..., 0]
+            # Closed-form 2 x 2 solve: a batched LAPACK call per iteration costs far more.
+            a, b, c, d = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
+            det = a * d - b * c
+            step = np.stack([d * r[..., 0] - b * r[..., 1], a * r[..., 1] - c * r[..., 0]], -1)
+            xy = xy - step / det[..., None]
+            if np.all(np.abs(step) < 1e-15 * np.abs(det[..., None])):
+                break
         return xy
 
 

@@ -10,7 +10,7 @@ projects outside the photo, when its ideal (undistorted) ray lies outside the le
 (far outside the image a Brown polynomial folds back and would put far-away ground *inside* the
 photo), or -- with ``occlusion=True`` -- when the terrain hides it from the camera. Occlusion is
 tested by casting the ray from the camera centre toward the cell's ground point into the DEM
-(:func:`georeg.geo.raster.ray_dem_distance`): the cell is hidden when the ray meets the terrain
+(:func:`georeg.geo.viewing.ray_dem_distance`): the cell is hidden when the ray meets the terrain
 clearly before reaching it. It is off by default: near-nadir frames over terrain that is low
 relative to the flying height are hardly ever self-occluded, and the test costs one ray march
 per cell. Without it, hidden ground receives the colour of whatever the camera saw in front of
@@ -34,11 +34,10 @@ from .errors import InputError
 from .geo.crs import horizontal_crs, parse_crs, transform_points
 from .geo.raster import (
     Raster,
-    ray_dem_distance,
-    ray_dem_intersection,
     remap_bilinear,
     write_geotiff,
 )
+from .geo.viewing import ray_dem_distance, ray_dem_intersection
 
 __all__ = ["OrthoImage", "orthorectify", "write_orthophoto", "photo_gsd", "photo_footprint"]
 

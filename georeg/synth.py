@@ -1,7 +1,7 @@
 """Synthetic aerial photos from an orthophoto and a DEM, with known truth.
 
 Each photo pixel's ray (through :meth:`Camera.normalized`, so the photo is what a *distorting*
-lens records) is cast into the DEM (:func:`georeg.geo.raster.ray_dem_intersection`) and the
+lens records) is cast into the DEM (:func:`georeg.geo.viewing.ray_dem_intersection`) and the
 orthophoto is resampled at the hit. Antialiasing: a Gaussian pyramid of the ortho is sampled at
 the level matching each pixel's ground footprint (trilinear "mipmapping"), so oblique far-field
 pixels average the ground they cover instead of aliasing.
@@ -34,12 +34,11 @@ from .formats import write_json
 from .geo.crs import crs_to_dict, is_metric_projected, parse_crs, working_crs
 from .geo.raster import (
     Raster,
-    ray_dem_distance,
-    ray_dem_intersection,
     read_dem,
     read_ortho,
     remap_bilinear,
 )
+from .geo.viewing import ray_dem_distance, ray_dem_intersection
 
 __all__ = [
     "render_photo",

@@ -6,8 +6,7 @@ corner-based affine ``transform``.
 
 File I/O (rasterio) lives at the edge: :func:`read_ortho`, :func:`read_dem` (optionally
 reprojected bilinearly into another CRS with ``rasterio.warp``) and :func:`write_geotiff`
-(atomic). :func:`ray_dem_intersection` is the vectorized ray caster used by the synthesizer and
-by landmark visibility tests.
+(atomic). Rays are cast in :mod:`georeg.geo.viewing`.
 """
 
 from __future__ import annotations
@@ -16,7 +15,6 @@ import math
 import os
 import warnings
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,8 +39,6 @@ __all__ = [
     "read_ortho",
     "read_dem",
     "write_geotiff",
-    "ray_dem_intersection",
-    "ray_dem_distance",
     "remap_bilinear",
 ]
 
@@ -548,6 +544,9 @@ def _bilinear_exact(
 ) -> NDArray[np.float64]:
     """Exact bilinear interpolation (NaN where a contributing cell is NaN or outside)."""
     h, w = z.shape
+    # NaN positions (rays that missed) index cell 0 and come out NaN through ``outside``.
+    row = np.where(np.isfinite(row), row, -1.0)
+    col = np.where(np.isfinite(col), col, -1.0)
     r0 = np.clip(np.floor(row).astype(np.int64), 0, max(h - 2, 0))
     c0 = np.clip(np.floor(col).astype(np.int64), 0, max(w - 2, 0))
     fr = row - r0
@@ -561,257 +560,3 @@ def _bilinear_exact(
     v = top + (bot - top) * fr
     outside = (row < -1e-9) | (col < -1e-9) | (row > h - 1 + 1e-9) | (col > w - 1 + 1e-9)
     return np.where(outside, np.nan, v)
-
-
-def ray_dem_distance(
-    dem: Raster,
-    origins: ArrayLike,
-    directions: ArrayLike,
-    *,
-    max_iter: int = 100000,
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Distance along each ray to its first intersection with the DEM surface.
-
-    The DEM surface is the bilinear interpolant of the cell-centre heights. Rays are marched by
-    conservative sphere tracing (the step is the height above the surface divided by a
-    Lipschitz bound of ray-height-minus-terrain, but at least half a DEM cell horizontally), from
-    the ray's entry into the DEM's height range, to the first sign change; the bracket is then
-    refined by the Illinois (false-position) method on the exact bilinear surface.
-
-    Parameters
-    ----------
-    dem : Raster
-        Heights in metres, in the same CRS as the rays.
-    origins : (n, 3) array
-        Ray origins (map x, y, z), metres.
-    directions : (n, 3) array
-        Ray directions (need not be unit length).
-
-    Returns
-    -------
-    t : (n,) array
-        Distance in metres along the *unit* direction; NaN where not ok.
-    ok : (n,) bool array
-        False for rays that miss the DEM, leave it, start under the surface, or hit nodata.
-    """
-    O = np.asarray(origins, dtype=float).reshape(-1, 3)
-    D = np.asarray(directions, dtype=float).reshape(-1, 3)
-    if O.shape != D.shape:
-        O, D = np.broadcast_arrays(O, D)
-        O = O.reshape(-1, 3)
-        D = D.reshape(-1, 3)
-    n = D.shape[0]
-    zgrid = np.where(dem.valid, dem.data, np.nan).astype(np.float32)
-    h, w = zgrid.shape
-    t_all = np.full(n, np.nan)
-    ok_all = np.zeros(n, dtype=bool)
-    if h < 2 or w < 2 or not dem.valid.any() or n == 0:
-        return t_all, ok_all
-    zmin = float(np.nanmin(zgrid))
-    zmax = float(np.nanmax(zgrid))
-    # Lipschitz bound of f(t) = z(t) - dem(t): per-pixel height differences of the bilinear
-    # surface bound its gradient componentwise.
-    gx = float(np.nan_to_num(np.nanmax(np.abs(np.diff(zgrid, axis=1))), nan=0.0))
-    gy = float(np.nan_to_num(np.nanmax(np.abs(np.diff(zgrid, axis=0))), nan=0.0))
-    stats = (zmin, zmax, gx, gy)
-
-    def run(k: int) -> None:
-        sl = slice(k, min(k + _RAY_CHUNK, n))
-        t_all[sl], ok_all[sl] = _ray_chunk(zgrid, dem.transform, stats, O[sl], D[sl], max_iter)
-
-    # Chunks keep temporaries cache-sized (several times faster than whole-array passes) and
-    # run on threads: numpy and cv2 release the GIL. Chunks are independent: deterministic.
-    starts = range(0, n, _RAY_CHUNK)
-    workers = min(os.cpu_count() or 1, 8, len(starts))
-    if workers > 1:
-        with ThreadPoolExecutor(workers) as ex:
-            list(ex.map(run, starts))
-    else:
-        for k in starts:
-            run(k)
-    return t_all, ok_all
-
-
-_RAY_CHUNK = 1 << 17
-
-
-def _ray_chunk(
-    zgrid: NDArray[np.float32],
-    transform: Affine,
-    stats: tuple[float, float, float, float],
-    O: NDArray[np.float64],
-    D: NDArray[np.float64],
-    max_iter: int,
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """:func:`ray_dem_distance` for one chunk of rays."""
-    h, w = zgrid.shape
-    zmin, zmax, gx, gy = stats
-    n = D.shape[0]
-    norm = np.linalg.norm(D, axis=1)
-    bad = ~(np.isfinite(norm) & (norm > 0) & np.isfinite(O).all(axis=1))
-    D = D / np.where(bad, 1.0, norm)[:, None]
-    t_out_all = np.full(n, np.nan)
-    ok_all = np.zeros(n, dtype=bool)
-    # Ray in pixel space: (row, col) are affine in t.
-    inv = ~transform
-    c0 = inv.a * O[:, 0] + inv.b * O[:, 1] + inv.c - 0.5
-    r0 = inv.d * O[:, 0] + inv.e * O[:, 1] + inv.f - 0.5
-    dc = inv.a * D[:, 0] + inv.b * D[:, 1]
-    dr = inv.d * D[:, 0] + inv.e * D[:, 1]
-    z0, dz = O[:, 2], D[:, 2]
-
-    zpad = 1e-3 * max(1.0, abs(zmin), abs(zmax))
-    # Parametric interval inside the pixel-centre box and the height slab [zmin, zmax].
-    t_lo = np.zeros(n)
-    t_hi = np.full(n, np.inf)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for p0, dp, lim in ((c0, dc, w - 1.0), (r0, dr, h - 1.0), (z0, dz, None)):
-            # The height slab is padded so rays start strictly above the highest cell.
-            lo, hi = (0.0, lim) if lim is not None else (zmin - zpad, zmax + zpad)
-            ta = (lo - p0) / dp
-            tb = (hi - p0) / dp
-            par = np.abs(dp) < 1e-15
-            inside = (p0 >= lo) & (p0 <= hi)
-            t1 = np.where(par, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
-            t2 = np.where(par, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
-            t_lo = np.maximum(t_lo, t1)
-            t_hi = np.minimum(t_hi, t2)
-    cand = ~bad & (t_lo <= t_hi) & np.isfinite(t_lo) & np.isfinite(t_hi)
-    # cv2.remap quantizes positions to 1/32 px; allow for that (plus float32 rounding).
-    eps = (gx + gy) / 32.0 + 1e-6 * max(abs(zmin), abs(zmax), 1.0)
-
-    idx = np.nonzero(cand)[0]
-    t = t_lo[idx]
-    tend = t_hi[idx]
-    lip = np.abs(dz[idx]) + gx * np.abs(dc[idx]) + gy * np.abs(dr[idx]) + 1e-12
-    hspeed = np.maximum(np.abs(dc[idx]), np.abs(dr[idx]))
-    min_step = 0.5 / np.maximum(hspeed, 1e-12)
-
-    def f_fast(ii: NDArray[np.int64], tt: NDArray[np.float64]) -> NDArray[np.float64]:
-        zz = remap_bilinear(zgrid, r0[ii] + tt * dr[ii], c0[ii] + tt * dc[ii], replicate=True)
-        return z0[ii] + tt * dz[ii] - zz.astype(np.float64)
-
-    def f_exact(ii: NDArray[np.int64], tt: NDArray[np.float64]) -> NDArray[np.float64]:
-        zz = _bilinear_exact(zgrid, r0[ii] + tt * dr[ii], c0[ii] + tt * dc[ii])
-        return z0[ii] + tt * dz[ii] - zz
-
-    f = f_fast(idx, t)
-    near = ~(f > eps)  # NaN or close to / under the surface: decide on the exact value
-    if near.any():
-        f[near] = f_exact(idx[near], t[near])
-    # Starting under the surface (entering the DEM box through its side below ground, or an
-    # origin below the terrain) is not a surface hit; nor is a nodata start.
-    start_ok = np.isfinite(f) & (f > 0)
-    idx = idx[start_ok]
-    t, tend, lip, min_step, f = (
-        t[start_ok],
-        tend[start_ok],
-        lip[start_ok],
-        min_step[start_ok],
-        f[start_ok],
-    )
-    br_i: list[NDArray[np.int64]] = []
-    br_a: list[NDArray[np.float64]] = []
-    br_b: list[NDArray[np.float64]] = []
-    br_fa: list[NDArray[np.float64]] = []
-    br_fb: list[NDArray[np.float64]] = []
-    it = 0
-    while idx.size and it < max_iter:
-        it += 1
-        step = np.maximum(f / lip, min_step)
-        tn = np.minimum(t + step, tend)
-        fn = f_fast(idx, tn)
-        nodata = ~np.isfinite(fn)
-        crossing = ~nodata & (fn <= eps)
-        if crossing.any():
-            ci = np.nonzero(crossing)[0]
-            fe = f_exact(idx[ci], tn[ci])
-            hit = np.isfinite(fe) & (fe <= 0)
-            hi_ = ci[hit]
-            br_i.append(idx[hi_])
-            br_a.append(t[hi_])
-            br_b.append(tn[hi_])
-            br_fa.append(f[hi_])
-            br_fb.append(fe[hit])
-            # Near misses keep marching with the exact value.
-            fn = fn.copy()
-            fn[ci[~hit]] = np.where(np.isfinite(fe[~hit]), fe[~hit], np.nan)
-            crossing[ci[~hit]] = False
-            nodata[ci[~hit]] = ~np.isfinite(fe[~hit])
-        done = crossing | nodata | (tn >= tend)
-        keep = ~done
-        idx, t, tend, lip, min_step = idx[keep], tn[keep], tend[keep], lip[keep], min_step[keep]
-        f = fn[keep]
-    if not br_i:
-        return t_out_all, ok_all
-    bi = np.concatenate(br_i)
-    a = np.concatenate(br_a)
-    b = np.concatenate(br_b)
-    fa = np.concatenate(br_fa)
-    fb = np.concatenate(br_fb)
-    # Illinois false position on the exact surface, f(a) > 0 >= f(b); converged rays drop out.
-    t_fin = np.full(bi.size, np.nan)
-    act = np.arange(bi.size)
-    side = np.zeros(bi.size, dtype=np.int8)
-    for _ in range(60):
-        denom = fa - fb
-        tm = np.where(
-            denom > 0, (a * (-fb) + b * fa) / np.where(denom > 0, denom, 1.0), 0.5 * (a + b)
-        )
-        fm = f_exact(bi[act], tm)
-        lost = ~np.isfinite(fm)  # nodata inside the bracket (only for long vertical steps)
-        conv = lost | (np.abs(fm) < 1e-6) | ((b - a) < 1e-6)
-        t_fin[act[conv & ~lost]] = tm[conv & ~lost]
-        keep = ~conv
-        if not keep.any():
-            break
-        pos = fm > 0
-        # Replace the endpoint with the same sign; halve the other's f when a side repeats.
-        a_n = np.where(pos, tm, a)
-        fa_n = np.where(pos, fm, np.where(side == -1, fa * 0.5, fa))
-        b_n = np.where(pos, b, tm)
-        fb_n = np.where(pos, np.where(side == 1, fb * 0.5, fb), fm)
-        side_n = np.where(pos, 1, -1).astype(np.int8)
-        act, a, fa, b, fb, side = (
-            act[keep],
-            a_n[keep],
-            fa_n[keep],
-            b_n[keep],
-            fb_n[keep],
-            side_n[keep],
-        )
-    else:
-        t_fin[act] = 0.5 * (a + b)
-    good = np.isfinite(t_fin)
-    t_out_all[bi[good]] = t_fin[good]
-    ok_all[bi[good]] = True
-    return t_out_all, ok_all
-
-
-def ray_dem_intersection(
-    dem: Raster, origins: ArrayLike, directions: ArrayLike
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """First intersection of rays with the DEM surface (see :func:`ray_dem_distance`).
-
-    Parameters
-    ----------
-    dem : Raster
-        Heights (metres) in the rays' CRS.
-    origins, directions : (n, 3) arrays
-        Map coordinates (metres); directions need not be normalized.
-
-    Returns
-    -------
-    points : (n, 3) array
-        Intersection points (x, y, z); NaN where not ok.
-    ok : (n,) bool array
-    """
-    O = np.asarray(origins, dtype=float).reshape(-1, 3)
-    D = np.asarray(directions, dtype=float).reshape(-1, 3)
-    O, D = np.broadcast_arrays(O, D)
-    t, ok = ray_dem_distance(dem, O, D)
-    norm = np.linalg.norm(D, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        P = O + D / norm[:, None] * t[:, None]
-    P[~ok] = np.nan
-    return P, ok

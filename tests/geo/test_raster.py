@@ -16,12 +16,11 @@ from georeg.errors import InputError
 from georeg.geo.crs import transform_points
 from georeg.geo.raster import (
     Raster,
-    ray_dem_distance,
-    ray_dem_intersection,
     read_dem,
     read_ortho,
     write_geotiff,
 )
+from georeg.geo.viewing import ray_dem_distance, ray_dem_intersection
 
 UTM34S = CRS.from_epsg(32734)
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"

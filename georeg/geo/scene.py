@@ -1,0 +1,418 @@
+"""The scene: reference orthophoto and DEM, sampled where they are.
+
+Both rasters stay in their own CRS and grid. Only the window that the photo's footprint needs
+is read (a COG, a VRT mosaic or a many-GB GeoTIFF is never read whole), and the orthophoto is
+read decimated by a whole factor when it is much finer than the photo needs, so memory follows
+the footprint and the photo's resolution, not the size of the reference. Working-frame points
+(metric, where the pose lives) reach the rasters' pixels through a checked
+:class:`~georeg.geo.gridmap.GridMap`; heights are bilinear in the DEM's own cells, and chips
+are resampled once, straight from the ortho's pixels into photo geometry
+(:mod:`georeg.features.prediction`).
+
+The reference's own accuracy (:class:`ReferenceAccuracy`) travels with the scene: it becomes
+each landmark's ground covariance and part of the reported pose standard deviation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from affine import Affine
+from numpy.typing import ArrayLike, NDArray
+from pyproj import CRS
+from rasterio.enums import Resampling
+from rasterio.errors import RasterioError
+from rasterio.windows import Window
+
+from ..errors import InputError
+from .crs import horizontal_crs, parse_crs, transform_points
+from .gridmap import GridMap
+from .raster import Raster, _bilinear_exact, _open, _ortho_bands
+from .viewing import HeightGrid
+
+__all__ = ["ReferenceAccuracy", "OrthoLayer", "Scene", "open_scene", "raster_accuracy_tags"]
+
+Bounds = tuple[float, float, float, float]
+
+# Metadata items (GDAL tags, case-insensitive) that state a raster's accuracy in metres
+# (1-sigma / RMSE). There is no single standard; these are the names in common use.
+_HORIZONTAL_TAGS = ("horizontal_accuracy", "accuracy_xy", "rmse_xy", "horizontal_rmse", "ce_rmse")
+_VERTICAL_TAGS = ("vertical_accuracy", "accuracy_z", "rmse_z", "vertical_rmse", "le_rmse")
+
+
+@dataclass(frozen=True)
+class ReferenceAccuracy:
+    """One-sigma accuracy of the reference rasters, metres.
+
+    Attributes
+    ----------
+    ortho_sigma_m : float
+        Horizontal error of an orthophoto position, per axis.
+    dem_sigma_m : float
+        Vertical error of a DEM height.
+    frame_correlation : float
+        Share (0..1) of those variances that is common to the whole photo footprint (a
+        georeferencing shift of the tile, a datum offset): it moves the camera with the
+        landmarks and cannot average out over many landmarks. The rest is independent from
+        landmark to landmark.
+    source : str
+        Where the values came from ("default", "option", "metadata").
+    """
+
+    ortho_sigma_m: float
+    dem_sigma_m: float
+    frame_correlation: float = 0.5
+    source: str = "default"
+
+    def __post_init__(self) -> None:
+        for name in ("ortho_sigma_m", "dem_sigma_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise InputError(f"{name} must be a finite number >= 0, got {v!r}")
+        if not 0.0 <= self.frame_correlation <= 1.0:
+            raise InputError(f"frame_correlation must be in [0, 1], got {self.frame_correlation}")
+
+    @property
+    def random_cov(self) -> NDArray[np.float64]:
+        """(3, 3) ground covariance of one landmark, independent part (m^2)."""
+        k = 1.0 - self.frame_correlation
+        return np.diag([k * self.ortho_sigma_m**2] * 2 + [k * self.dem_sigma_m**2])
+
+    @property
+    def common_cov(self) -> NDArray[np.float64]:
+        """(3, 3) ground covariance shared by every landmark of a photo (m^2)."""
+        k = self.frame_correlation
+        return np.diag([k * self.ortho_sigma_m**2] * 2 + [k * self.dem_sigma_m**2])
+
+
+def raster_accuracy_tags(path: str | Path) -> tuple[float | None, float | None]:
+    """(horizontal, vertical) accuracy in metres stated in a GeoTIFF's metadata, or None."""
+    with _open(path) as ds:
+        tags = {k.lower(): v for k, v in ds.tags().items()}
+        for b in range(1, ds.count + 1):
+            tags.update({k.lower(): v for k, v in ds.tags(b).items() if k.lower() not in tags})
+
+    def first(names: tuple[str, ...]) -> float | None:
+        for n in names:
+            if n in tags:
+                try:
+                    v = float(str(tags[n]).split()[0])
+                except (ValueError, IndexError):
+                    continue
+                if math.isfinite(v) and v >= 0:
+                    return v
+        return None
+
+    return first(_HORIZONTAL_TAGS), first(_VERTICAL_TAGS)
+
+
+@dataclass(frozen=True)
+class OrthoLayer:
+    """An orthophoto window on its own grid, addressed from the working frame.
+
+    Attributes
+    ----------
+    raster : Raster
+        Grey levels (``data``) and validity in the file's CRS, a window of the file, possibly
+        decimated (``decimation``).
+    gridmap : GridMap
+        Working-frame (x, y) -> fractional (row, col) of ``raster``.
+    resolution_m : float
+        Pixel size of ``raster`` in metres of the working frame (geometric mean of the axes).
+    decimation : int
+        Whole factor by which the file was decimated on reading (1 = full resolution).
+    """
+
+    raster: Raster
+    gridmap: GridMap
+    resolution_m: float
+    decimation: int = 1
+    _blurred: dict[float, tuple[NDArray[np.float32], NDArray[np.float32]]] = field(
+        default_factory=dict, compare=False, repr=False
+    )
+
+    def blurred(self, sigma: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """(grey, validity) Gaussian-blurred by ``sigma`` ortho pixels, NaN-free; cached per
+        sigma (callers quantise it). Invalid pixels are filled with the mean before blurring,
+        and the blurred validity tells how much of a sample came from valid ground."""
+        import cv2
+
+        key = round(float(sigma), 3)
+        if key not in self._blurred:
+            r = self.raster
+            v: NDArray[Any] = r.valid.astype(np.float32)
+            d: NDArray[Any] = r.data.astype(np.float32)
+            if key > 0:
+                if not r.valid.all():
+                    d = np.where(r.valid, d, np.float32(d[r.valid].mean()))
+                d = np.asarray(cv2.GaussianBlur(d, (0, 0), key, borderType=cv2.BORDER_REFLECT))
+                v = np.asarray(cv2.GaussianBlur(v, (0, 0), key, borderType=cv2.BORDER_REFLECT))
+            self._blurred[key] = (np.asarray(d, np.float32), np.asarray(v, np.float32))
+        return self._blurred[key]
+
+    def pixel(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(row, col) of working-frame points."""
+        return self.gridmap(x, y)
+
+    def sample(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Bilinear grey level at working-frame (x, y): (values, ok)."""
+        row, col = self.gridmap(x, y)
+        z = np.where(self.raster.valid, self.raster.data, np.nan).astype(np.float32)
+        v = _bilinear_exact(z, np.asarray(row, float), np.asarray(col, float))
+        ok = np.isfinite(v)
+        return np.where(ok, v, np.nan), ok
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Reference rasters of one photo, in their own grids, and the working frame.
+
+    Attributes
+    ----------
+    crs : pyproj.CRS
+        The working frame (metric): poses, rays and landmarks are in it.
+    ortho : OrthoLayer
+    dem : HeightGrid
+    accuracy : ReferenceAccuracy
+    bounds : (left, bottom, right, top)
+        The working-frame region the windows cover.
+    ortho_path, dem_path : str
+    """
+
+    crs: CRS
+    ortho: OrthoLayer
+    dem: HeightGrid
+    accuracy: ReferenceAccuracy
+    bounds: Bounds
+    ortho_path: str
+    dem_path: str
+
+    def heights(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Bilinear DEM heights at working-frame (x, y): (values, ok)."""
+        return self.dem.sample(x, y)
+
+    def dem_in(self, crs: CRS) -> _HeightsIn:
+        """The DEM as a sampler taking (x, y) in ``crs`` (for landmark selection on the ortho
+        grid)."""
+        return _HeightsIn(self, crs)
+
+
+@dataclass(frozen=True)
+class _HeightsIn:
+    scene: Scene
+    crs: CRS
+
+    def sample(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        xa = np.asarray(x, dtype=float)
+        ya = np.asarray(y, dtype=float)
+        if _same_horizontal(self.crs, self.scene.crs):
+            return self.scene.heights(xa, ya)
+        X, Y = transform_points(self.crs, self.scene.crs, xa.ravel(), ya.ravel())
+        v, ok = self.scene.heights(np.asarray(X).reshape(xa.shape), np.asarray(Y).reshape(xa.shape))
+        return v, ok
+
+
+def _same_horizontal(a: CRS, b: CRS) -> bool:
+    return bool(horizontal_crs(a).equals(horizontal_crs(b)))
+
+
+def _window(ds: Any, bounds: Bounds, wcrs: CRS, pad_px: int) -> Window:
+    """The file window covering working-frame ``bounds`` (its densified edge mapped into the
+    file's pixels; works for rotated geotransforms), padded, clipped."""
+    left, bottom, right, top = bounds
+    t = np.linspace(0.0, 1.0, 41)
+    ex = np.concatenate([left + t * (right - left), np.full_like(t, right)])
+    ex = np.concatenate([ex, right - t * (right - left), np.full_like(t, left)])
+    ey = np.concatenate([np.full_like(t, bottom), bottom + t * (top - bottom)])
+    ey = np.concatenate([ey, np.full_like(t, top), top - t * (top - bottom)])
+    src = parse_crs(ds.crs.to_wkt())
+    with np.errstate(all="ignore"):
+        if _same_horizontal(wcrs, src):
+            X, Y = ex, ey
+        else:
+            X, Y = transform_points(wcrs, src, ex, ey)
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    good = np.isfinite(X) & np.isfinite(Y)
+    if not good.any():
+        raise InputError(f"{ds.name}: the photo's region cannot be placed in the raster's CRS")
+    inv = ~ds.transform
+    cols = inv.a * X[good] + inv.b * Y[good] + inv.c
+    rows = inv.d * X[good] + inv.e * Y[good] + inv.f
+    c0 = max(0, math.floor(cols.min()) - pad_px)
+    r0 = max(0, math.floor(rows.min()) - pad_px)
+    c1 = min(ds.width, math.ceil(cols.max()) + pad_px)
+    r1 = min(ds.height, math.ceil(rows.max()) + pad_px)
+    if c1 <= c0 or r1 <= r0:
+        raise InputError(f"{ds.name}: the photo's region does not overlap the raster")
+    return Window(c0, r0, c1 - c0, r1 - r0)
+
+
+def _read(
+    path: str | Path,
+    bounds: Bounds,
+    wcrs: CRS,
+    *,
+    kind: str,
+    nodata: float | None,
+    max_resolution_m: float | None = None,
+) -> tuple[Raster, int]:
+    """Read the window of ``path`` over ``bounds`` (working frame) on the file's own grid,
+    decimated by the largest whole factor that keeps the pixel at most ``max_resolution_m``.
+
+    Returns the raster (grey for an ortho, band 1 for a DEM; NaN-free with ``valid``) and the
+    decimation factor.
+    """
+    with _open(path) as ds:
+        if kind == "ortho":
+            bands, alpha = _ortho_bands(ds)
+        else:
+            bands, alpha = [1], None
+        win = _window(ds, bounds, wcrs, pad_px=4)
+        src = parse_crs(ds.crs.to_wkt())
+        k = 1
+        if max_resolution_m is not None and max_resolution_m > 0:
+            res_m = _pixel_metres(
+                ds.transform,
+                src,
+                wcrs,
+                win.col_off + 0.5 * win.width,
+                win.row_off + 0.5 * win.height,
+            )
+            k = max(1, int(math.floor(max_resolution_m / res_m + 1e-9)))
+            k = min(k, max(1, int(min(win.width, win.height) // 8)))
+        out_h = max(1, int(win.height // k))
+        out_w = max(1, int(win.width // k))
+        # A whole-factor window keeps pixel centres exact: trim the window to a multiple of k.
+        win = Window(win.col_off, win.row_off, out_w * k, out_h * k)
+        try:
+            kw: dict[str, Any] = {"window": win}
+            if k > 1:
+                # GDAL averages whole blocks; an averaged mask is valid only where every
+                # pixel of the block was.
+                kw.update(resampling=Resampling.average)
+            arr = ds.read(
+                bands,
+                out_dtype=np.float32,
+                fill_value=0,
+                out_shape=(len(bands), out_h, out_w),
+                **kw,
+            )
+            mask = np.ones(arr.shape[1:], dtype=bool)
+            for b in bands:
+                m = ds.read_masks(b, out_shape=(out_h, out_w), **kw)
+                mask &= m > 254.5
+            if alpha is not None:
+                a = ds.read(alpha, out_shape=(out_h, out_w), out_dtype=np.float32, **kw)
+                mask &= a > 0 if k == 1 else a >= float(a.max()) - 0.5
+        except (RasterioError, MemoryError) as e:
+            raise InputError(f"{path}: cannot read the window the photo needs ({e})") from None
+        if nodata is not None:
+            # Only DEMs take an extra nodata value, and they are never decimated.
+            mask &= ~(arr == np.float32(nodata)).any(axis=0)
+        mask &= np.isfinite(arr).all(axis=0)
+        tr = ds.window_transform(win) @ Affine.scale(k, k)
+        grey = arr.mean(axis=0, dtype=np.float32) if arr.shape[0] > 1 else arr[0]
+        grey = np.where(mask, grey, np.float32(0)).astype(np.float32)
+        return Raster(grey, mask, tr, src, str(path)), k
+
+
+def _pixel_metres(transform: Affine, crs: CRS, wcrs: CRS, col: float, row: float) -> float:
+    """Geometric-mean pixel size (working-frame metres) of a grid at pixel (col, row)."""
+    t = transform
+    pts_c = np.array([col, col + 1.0, col])
+    pts_r = np.array([row, row, row + 1.0])
+    X = t.a * pts_c + t.b * pts_r + t.c
+    Y = t.d * pts_c + t.e * pts_r + t.f
+    if not _same_horizontal(crs, wcrs):
+        X, Y = transform_points(crs, wcrs, X, Y)
+    X = np.asarray(X, float)
+    Y = np.asarray(Y, float)
+    area = abs((X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0]))
+    if not (math.isfinite(area) and area > 0):
+        raise InputError(f"cannot measure the pixel size of the grid in {wcrs.name}")
+    return float(math.sqrt(area))
+
+
+def open_scene(
+    ortho: str | Path,
+    dem: str | Path,
+    crs: CRS,
+    bounds: Bounds,
+    *,
+    dem_nodata: float | None = None,
+    ortho_resolution_m: float | None = None,
+    ortho_sigma_m: float | None = None,
+    dem_sigma_m: float | None = None,
+    frame_correlation: float = 0.5,
+) -> Scene:
+    """Open the reference rasters over a working-frame region.
+
+    Parameters
+    ----------
+    ortho, dem : path
+        Reference orthophoto and DEM GeoTIFFs (any CRS, any grid; they may differ).
+    crs : pyproj.CRS
+        The working frame (metric projected).
+    bounds : (left, bottom, right, top)
+        Region of the working frame to read (metres): the photo's footprint and its margin.
+    dem_nodata : float, optional
+        Extra DEM nodata value (e.g. 0 for SRTM tiles with an untagged 0 fill).
+    ortho_resolution_m : float, optional
+        Coarsest ortho pixel that is still useful (metres): the ortho is read decimated by
+        the largest whole factor that stays at or below it. Default full resolution.
+    ortho_sigma_m, dem_sigma_m : float, optional
+        One-sigma horizontal accuracy of the ortho and vertical accuracy of the DEM (metres).
+        Default: the value in the file's metadata when it states one, else one ortho pixel
+        and a tenth of a DEM cell (``docs/conventions.md``, reference accuracy).
+    frame_correlation : float
+        Share of the reference variance common to the whole footprint
+        (:class:`ReferenceAccuracy`).
+
+    Returns
+    -------
+    Scene
+    """
+    wcrs = parse_crs(crs)
+    o_r, k = _read(
+        ortho, bounds, wcrs, kind="ortho", nodata=None, max_resolution_m=ortho_resolution_m
+    )
+    if not o_r.valid.any():
+        raise InputError(f"{ortho}: no valid pixels (all nodata/masked) in the photo's region")
+    d_r, _ = _read(dem, bounds, wcrs, kind="dem", nodata=dem_nodata)
+    if not d_r.valid.any():
+        raise InputError(f"{dem}: the DEM has only nodata in the photo's region")
+    o_map = _gridmap(wcrs, o_r, bounds, str(ortho))
+    d_map = _gridmap(wcrs, d_r, bounds, str(dem))
+    o_res = _pixel_metres(o_r.transform, o_r.crs, wcrs, 0.5 * o_r.shape[1], 0.5 * o_r.shape[0])
+    d_res = _pixel_metres(d_r.transform, d_r.crs, wcrs, 0.5 * d_r.shape[1], 0.5 * d_r.shape[0])
+    tag_h, _ = raster_accuracy_tags(ortho)
+    _, tag_v = raster_accuracy_tags(dem)
+    source = "option" if ortho_sigma_m is not None or dem_sigma_m is not None else "default"
+    if ortho_sigma_m is None:
+        ortho_sigma_m = tag_h if tag_h is not None else o_res / k  # a file pixel
+        source = "metadata" if tag_h is not None and source == "default" else source
+    if dem_sigma_m is None:
+        dem_sigma_m = tag_v if tag_v is not None else max(0.1 * d_res, 0.1)
+        source = "metadata" if tag_v is not None and source == "default" else source
+    acc = ReferenceAccuracy(float(ortho_sigma_m), float(dem_sigma_m), frame_correlation, source)
+    z = np.where(d_r.valid, d_r.data, np.nan).astype(np.float32)
+    return Scene(
+        crs=wcrs,
+        ortho=OrthoLayer(o_r, o_map, o_res, k),
+        dem=HeightGrid(z, d_map, str(dem)),
+        accuracy=acc,
+        bounds=tuple(float(b) for b in bounds),  # type: ignore[arg-type]
+        ortho_path=str(ortho),
+        dem_path=str(dem),
+    )
+
+
+def _gridmap(wcrs: CRS, r: Raster, bounds: Bounds, name: str) -> GridMap:
+    if _same_horizontal(wcrs, r.crs):
+        return GridMap.affine(r.transform)
+    return GridMap.fit(horizontal_crs(wcrs), horizontal_crs(r.crs), r.transform, bounds, name=name)
