@@ -266,7 +266,19 @@ def georeg_result_to_dict(result: Any) -> dict[str, Any]:
         "omega_deg": o,
         "phi_deg": p,
         "kappa_deg": k,
-        "std": base["std"],
+        "std": result.std,
+        "crb_std": result.crb_std,
+        "std_terms": result.std_terms,
+        "reference_accuracy": (
+            None
+            if result.reference_accuracy is None
+            else {
+                "ortho_sigma_m": result.reference_accuracy.ortho_sigma_m,
+                "dem_sigma_m": result.reference_accuracy.dem_sigma_m,
+                "frame_correlation": result.reference_accuracy.frame_correlation,
+                "source": result.reference_accuracy.source,
+            }
+        ),
         "rmse_px": base["rmse_px"],
         "sigma0": base["sigma0"],
         "trials": base["trials"],
@@ -298,7 +310,7 @@ def eo_record(photo: str, result: Any | None, reason: str = "") -> dict[str, Any
     from .rotation import opk_from_hpr
 
     o, p, k = opk_from_hpr(result.heading_deg, result.pitch_deg, result.roll_deg)
-    sd = result.resection.std
+    sd = result.std
     c = result.center
     return {
         "photo": photo,

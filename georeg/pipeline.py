@@ -24,7 +24,8 @@ from pyproj import CRS
 from ._jsonfile import read_json
 from .camera import Camera, Pose
 from .errors import InputError, ResectionError
-from .features.landmarks import Landmark, fill_heights, read_landmarks, select_landmarks
+from .features.landmarks import Landmark, read_landmarks, select_landmarks
+from .features.locate import MatchOptions, match_rendered
 from .features.matching import Match, match_landmarks
 from .geo.crs import (
     grid_heading,
@@ -37,6 +38,9 @@ from .geo.crs import (
     working_crs,
 )
 from .geo.raster import Raster, read_dem, read_ortho
+from .geo.scene import ReferenceAccuracy, Scene, open_scene
+from .geo.viewing import HeightGrid, footprint, image_border, photo_gsd, pixel_rays
+from .pnp.adjust import Adjustment, adjust
 from .pnp.resect import MIN_CONSENSUS, Resection, resect
 from .rotation import rotation_angle_deg
 
@@ -44,6 +48,14 @@ __all__ = [
     "ApproxPose",
     "GeoregResult",
     "georegister",
+    "load_photo",
+    "start_pose",
+    "open_reference",
+    "choose_landmarks",
+    "user_landmarks",
+    "match",
+    "adjust_pose",
+    "make_result",
     "default_template_px",
     "read_photo",
     "transfer_pose",
@@ -251,6 +263,11 @@ class GeoregResult:
         Vertical datum of the DEM (heights are carried through as given).
     footprint : (k, 2) array or None
         Where the photo's border meets the DEM under the solved pose, in ``crs``.
+    adjustment : Adjustment or None
+        The final generalised least-squares adjustment (pose, covariance with every term,
+        the matches' Cramér-Rao bound, which terms make up the std).
+    reference_accuracy : ReferenceAccuracy or None
+        The reference accuracy that went into the std.
     """
 
     resection: Resection
@@ -268,15 +285,28 @@ class GeoregResult:
     history: list[dict[str, float]] = field(default_factory=list)
     vertical_datum: str | None = None
     footprint: NDArray[np.float64] | None = None
+    adjustment: Adjustment | None = None
+    reference_accuracy: ReferenceAccuracy | None = None
 
     @property
     def pose(self) -> Pose:
         """The pose in the working frame."""
-        return self.resection.pose
+        return self.adjustment.pose if self.adjustment is not None else self.resection.pose
 
     @property
     def std(self) -> dict[str, float]:
-        return self.resection.std
+        """One-sigma of x, y, z (m) and heading, pitch, roll (deg): matching, model error and
+        reference accuracy included (``std_terms`` says how much each contributes)."""
+        return self.adjustment.std if self.adjustment is not None else self.resection.std
+
+    @property
+    def crb_std(self) -> dict[str, float]:
+        """The pose's Cramér-Rao bound from the matches' covariances alone."""
+        return self.adjustment.crb_std if self.adjustment is not None else {}
+
+    @property
+    def std_terms(self) -> dict[str, Any]:
+        return dict(self.adjustment.std_terms) if self.adjustment is not None else {}
 
 
 # -- the pipeline ------------------------------------------------------------------------------
@@ -302,9 +332,18 @@ def georegister(
     seed: int | None = 0,
     min_sigma_px: float = 0.3,
     max_sigma_px: float = 1.0,
+    prediction: str = "render",
+    ortho_sigma_m: float | None = None,
+    dem_sigma_m: float | None = None,
+    frame_correlation: float = 0.5,
     progress: ProgressFn | None = None,
 ) -> GeoregResult:
     """Find the pose of an aerial photo from an orthophoto and a DEM.
+
+    A short composition of the stages (each a function of this module, usable alone):
+    :func:`load_photo` -> :func:`start_pose` -> :func:`open_reference` (the scene) ->
+    :func:`choose_landmarks` -> rounds of :func:`match` (prediction and matching) and
+    :func:`georeg.resect` -> :func:`adjust_pose` (refinement) -> :func:`make_result`.
 
     Parameters
     ----------
@@ -333,16 +372,28 @@ def georegister(
     confidence : float
         The paper's confidence number G, passed to :func:`georeg.resect`.
     max_sigma0 : float
-        Largest admitted a-posteriori sigma of unit weight: residuals far above the matches'
-        sigma mean the solution is not trustworthy and the run fails.
+        Largest admitted a-posteriori sigma of unit weight of the RANSAC/LD consensus:
+        residuals far above the matches' sigma mean the solution is not trustworthy.
     seed : int, optional
         Seed of every random choice.
     min_sigma_px : float
-        Floor of a match's expected image error (px): least-squares matching reports its own
-        precision (often ~0.01 px), not the model errors of chip warping and resampling.
+        Floor of a match's sigma for the RANSAC/LD consensus gate (px): the matches' own
+        Cramér-Rao bounds (often ~0.01-0.05 px) ignore model errors, and a gate that narrow
+        would reject correct landmarks. The final adjustment uses the bounds themselves plus
+        a model error estimated from the residuals.
     max_sigma_px : float
         Matches less precise than this (px) are dropped with a reason: a vague match widens
         its gate enough to admit a wrong landmark.
+    prediction : {"render", "plane"}
+        How the reference is predicted in photo geometry: ``"render"`` casts every template
+        pixel into the DEM (:mod:`georeg.features.prediction`); ``"plane"`` warps ortho
+        chips through a local DEM plane (the earlier matcher, kept for comparison).
+    ortho_sigma_m, dem_sigma_m : float, optional
+        One-sigma accuracy of the reference: ortho horizontal (per axis) and DEM vertical,
+        metres. Default: the file's metadata when it states one, else one ortho pixel and a
+        tenth of a DEM cell (``docs/conventions.md``).
+    frame_correlation : float
+        Share of the reference variance common to the whole footprint (0..1).
     progress : callable(stage, i, n), optional
         Called while matching (per landmark).
 
@@ -357,144 +408,59 @@ def georegister(
     ResectionError
         No significant consensus, or residuals far above the matches' sigma.
     """
+    if prediction not in ("render", "plane"):
+        raise InputError(f"prediction must be 'render' or 'plane', got {prediction!r}")
+    img, camera, template_px = load_photo(photo, camera, template_px)
     if approx is None:
         raise InputError(
             "an approximate pose is needed to guide the correlation: give an APPROX.json "
             "(--approx, fields crs, x, y, z, heading, pitch, roll) or "
             "--approx-xyzhpr x,y,z,heading,pitch,roll"
         )
-    img = read_photo(photo) if not isinstance(photo, np.ndarray) else photo.astype(np.float32)
-    if img.ndim != 2:
-        raise InputError(f"photo must be a grey (h, w) image, got shape {img.shape}")
-    h_img, w_img = img.shape
-    if template_px is None:
-        template_px = default_template_px(w_img, h_img)
-    if min(h_img, w_img) < 2 * template_px:
-        raise InputError(
-            f"{photo if not isinstance(photo, np.ndarray) else 'photo'}: {w_img}x{h_img} pixels "
-            f"is too small (the {template_px}-pixel correlation templates need at least "
-            f"{2 * template_px}x{2 * template_px})"
-        )
-    if camera.size is not None and tuple(camera.size) != (w_img, h_img):
-        raise InputError(
-            f"{photo if not isinstance(photo, np.ndarray) else 'photo'}: size {w_img}x{h_img} "
-            f"does not match the camera size {camera.size[0]}x{camera.size[1]}"
-        )
-    if camera.size is None:
-        camera = replace(camera, size=(w_img, h_img))
-
-    ortho_crs = _file_crs(ortho)
-    lon_lat = transform_points(approx.crs, CRS.from_epsg(4326), [approx.x], [approx.y])
-    wcrs = (
-        ortho_crs
-        if is_metric_projected(ortho_crs)
-        else working_crs(CRS.from_epsg(4326), float(lon_lat[0][0]), float(lon_lat[1][0]))
-    )
+    wcrs, pose0 = start_pose(ortho, approx)
     out_crs = wcrs if crs is None else _position_crs(crs)
-
-    c0, hpr0 = transfer_pose(
-        np.array([approx.x, approx.y, approx.z]),
-        (approx.heading, approx.pitch, approx.roll),
-        approx.crs,
+    scene = open_reference(
+        ortho,
+        dem,
+        camera,
+        approx,
         wcrs,
+        pose0,
+        dem_nodata=dem_nodata,
+        ortho_sigma_m=ortho_sigma_m,
+        dem_sigma_m=dem_sigma_m,
+        frame_correlation=frame_correlation,
     )
-    pose0 = Pose.from_heading_pitch_roll(c0, *hpr0)
-
-    for path in (dem, ortho):
-        _check_overlap(path, pose0, wcrs)
-    bounds = _footprint_bounds(pose0, camera, approx, dem, wcrs, dem_nodata)
-    for path in (dem, ortho):
-        _check_overlap(path, pose0, wcrs, bounds)
-    # Only where the DEM is can rays land: a wide prior (large sigma_xy_m) must not make the
-    # reprojected rasters larger than the DEM itself.
-    bounds = _intersect(bounds, _extent(dem, wcrs, pad=0.01))
-    dem_r = read_dem(dem, dst_crs=wcrs, bounds=bounds, nodata=dem_nodata)
-    ortho_r = read_ortho(ortho, dst_crs=wcrs, bounds=bounds)
-    footprint = _footprint(pose0, camera, dem_r)
+    footprint = _footprint(pose0, camera, scene.dem)
     if footprint is None:
-        z_here, ok_here = dem_r.sample([pose0.center[0]], [pose0.center[1]])
-        why = "check the approximate pose and its CRS"
-        if ok_here[0] and pose0.center[2] <= z_here[0]:
-            why = (
-                f"the approximate camera height z={pose0.center[2]:.1f} is not above the "
-                f"terrain there ({z_here[0]:.1f} in {dem})"
-            )
-        elif pose0.optical_axis[2] >= 0:
-            why = "the approximate attitude looks at or above the horizon"
-        raise InputError(
-            f"{ortho}: the photo's footprint (from the approximate pose) does not intersect "
-            f"the DEM / orthophoto: {why}"
-        )
-
+        _no_footprint(pose0, scene, ortho, dem)
+    assert footprint is not None
     dropped: list[tuple[str, str]] = []
     auto = landmarks is None
-    given: list[Landmark] = []
     if landmarks is None:
-        lms = _select(ortho_r, dem_r, pose0, camera, footprint, n_landmarks, template_px, seed)
+        lms = choose_landmarks(scene, pose0, camera, footprint, n_landmarks, template_px, seed)
+        _enough_selected(lms, ortho)
     else:
-        given = read_landmarks(landmarks) if not isinstance(landmarks, list) else landmarks
-        lms = _landmarks_to(given, ortho_crs, wcrs)
-        lms, lost = fill_heights(lms, dem_r)
-        dropped += [(lm.id, reason) for lm, reason in lost]
-    if len(lms) < MIN_CONSENSUS:
-        if auto:
-            raise ResectionError(
-                f"{ortho}: only {len(lms)} landmarks could be selected in the photo's footprint "
-                f"(too little texture there?); at least {MIN_CONSENSUS} are needed (the "
-                "six-member rule)"
-            )
-        src = landmarks if not isinstance(landmarks, list) else "the landmark list"
-        raise InputError(
-            f"{src}: only {len(lms)} of {len(given)} landmarks are usable (with a height, in "
-            f"the DEM); at least {MIN_CONSENSUS} are needed (the six-member rule); check "
-            "that the coordinates are in the orthophoto's CRS"
-            + (f" (e.g. {dropped[0][0]}: {dropped[0][1]})" if dropped else "")
-        )
+        lms, dropped = user_landmarks(scene, landmarks)
+    legacy = _legacy_rasters(ortho, dem, scene, dem_nodata) if prediction == "plane" else None
 
     pose = pose0
-    sig_xy, sig_z, sig_ang = approx.sigma_xy_m, approx.sigma_z_m, approx.sigma_angle_deg
+    sig = (approx.sigma_xy_m, approx.sigma_z_m, approx.sigma_angle_deg)
     history: list[dict[str, float]] = []
     res: Resection | None = None
+    good: list[Match] = []
     matches: list[Match] = []
     it = 0
     for it in range(1, max_iterations + 1):
         cb = _stage_progress(progress, f"matching round {it}")
-        matches = match_landmarks(
-            img,
-            camera,
-            pose,
-            lms,
-            ortho_r,
-            dem_r,
-            sigma_xy_m=sig_xy,
-            sigma_z_m=sig_z,
-            sigma_angle_deg=sig_ang,
-            template_px=template_px,
-            sigma_min_px=min_sigma_px,
-            progress=cb,
-        )
-        for m in matches:
-            if m.ok and not m.sigma_px <= max_sigma_px:
-                m.ok = False
-                m.reason = f"imprecise: sigma {m.sigma_px:.2f} px > {max_sigma_px:g} px"
-        good = [m for m in matches if m.ok]
-        if len(good) < MIN_CONSENSUS:
-            reasons = _top_reasons(matches)
-            raise ResectionError(
-                f"only {len(good)} landmarks matched with sufficient quality (of "
-                f"{len(matches)}); at least {MIN_CONSENSUS} are needed. Most common reasons: "
-                f"{reasons}"
-            )
-        world = np.array([m.xyz for m in good])
-        uv = np.array([m.uv for m in good])
-        sigma = np.array([max(m.sigma_px, min_sigma_px) for m in good])
-        quality = np.array([m.score for m in good])
+        matches = match(img, camera, pose, scene, lms, sig, template_px, legacy, min_sigma_px, cb)
+        good = _screen(matches, max_sigma_px)
         new = resect(
-            world,
-            uv,
+            np.array([m.xyz for m in good]),
+            np.array([m.uv for m in good]),
             camera,
-            sigma_px=sigma,
-            quality=quality,
+            sigma_px=np.array([max(m.sigma_px, min_sigma_px) for m in good]),
+            quality=np.array([m.score for m in good]),
             confidence=confidence,
             seed=seed,
         )
@@ -504,17 +470,10 @@ def georegister(
             {"matches": len(good), "inliers": new.n_inliers, "shift_m": dc, "rotation_deg": dr}
         )
         res = new
-        gsd = _photo_gsd(new.pose, camera, dem_r)
+        gsd = _photo_gsd(new.pose, camera, scene.dem)
         converged = dc < 0.05 * gsd and dr < math.degrees(0.05 / camera.f)
         pose = new.pose
-        # Tight windows around the improved pose: a few standard deviations, floored so that
-        # the search still covers the matches' own errors.
-        sd = new.std
-        sig_xy = max(3.0 * math.hypot(sd["x"], sd["y"]), 2.0 * gsd)
-        sig_z = max(3.0 * sd["z"], 2.0 * gsd)
-        sig_ang = max(
-            3.0 * max(sd["heading"], sd["pitch"], sd["roll"]), math.degrees(2.0 / camera.f)
-        )
+        sig = _next_windows(new, gsd, camera)
         if converged and it > 1:
             break
         if auto and it == 1:
@@ -523,9 +482,9 @@ def georegister(
             # uncertainty) wastes a large share of them outside the photo, and with them
             # accuracy, most of all for obliques, where a few degrees of pitch move the far edge
             # by hundreds of metres.
-            inner = _footprint(pose, camera, dem_r, inset_px=0.5 * template_px + 2.0)
+            inner = _footprint(pose, camera, scene.dem, inset_px=0.5 * template_px + 2.0)
             if inner is not None:
-                again = _select(ortho_r, dem_r, pose, camera, inner, n_landmarks, template_px, seed)
+                again = choose_landmarks(scene, pose, camera, inner, n_landmarks, template_px, seed)
                 if len(again) >= len(good):
                     lms = again
     assert res is not None
@@ -534,8 +493,234 @@ def georegister(
             f"the consensus of {res.n_inliers} landmarks has residuals far above the matches' "
             f"sigma (sigma0 = {res.sigma0:.2f} > {max_sigma0}); the pose is not trustworthy"
         )
+    adj = adjust_pose(res, good, camera, scene)
+    return make_result(res, adj, camera, scene, out_crs, lms, matches, dropped, it, history, dem)
 
-    c_out, hpr_out = transfer_pose(res.pose.center, res.pose.heading_pitch_roll(), wcrs, out_crs)
+
+# -- stages ------------------------------------------------------------------------------------
+
+
+def load_photo(
+    photo: str | Path | NDArray[Any], camera: Camera, template_px: int | None
+) -> tuple[NDArray[np.float32], Camera, int]:
+    """Read and check the photo: (grey image, camera with its size, template size)."""
+    img = read_photo(photo) if not isinstance(photo, np.ndarray) else photo.astype(np.float32)
+    name = photo if not isinstance(photo, np.ndarray) else "photo"
+    if img.ndim != 2:
+        raise InputError(f"photo must be a grey (h, w) image, got shape {img.shape}")
+    h_img, w_img = img.shape
+    if template_px is None:
+        template_px = default_template_px(w_img, h_img)
+    if min(h_img, w_img) < 2 * template_px:
+        raise InputError(
+            f"{name}: {w_img}x{h_img} pixels is too small (the {template_px}-pixel correlation "
+            f"templates need at least {2 * template_px}x{2 * template_px})"
+        )
+    if camera.size is not None and tuple(camera.size) != (w_img, h_img):
+        raise InputError(
+            f"{name}: size {w_img}x{h_img} does not match the camera size "
+            f"{camera.size[0]}x{camera.size[1]}"
+        )
+    if camera.size is None:
+        camera = replace(camera, size=(w_img, h_img))
+    return img, camera, int(template_px)
+
+
+def start_pose(ortho: str | Path, approx: ApproxPose) -> tuple[CRS, Pose]:
+    """The working frame (the ortho's CRS when metric projected, else the UTM zone of the
+    approximate position) and the approximate pose in it."""
+    ortho_crs = _file_crs(ortho)
+    lon_lat = transform_points(approx.crs, CRS.from_epsg(4326), [approx.x], [approx.y])
+    wcrs = (
+        ortho_crs
+        if is_metric_projected(ortho_crs)
+        else working_crs(CRS.from_epsg(4326), float(lon_lat[0][0]), float(lon_lat[1][0]))
+    )
+    c0, hpr0 = transfer_pose(
+        np.array([approx.x, approx.y, approx.z]),
+        (approx.heading, approx.pitch, approx.roll),
+        approx.crs,
+        wcrs,
+    )
+    return wcrs, Pose.from_heading_pitch_roll(c0, *hpr0)
+
+
+def open_reference(
+    ortho: str | Path,
+    dem: str | Path,
+    camera: Camera,
+    approx: ApproxPose,
+    wcrs: CRS,
+    pose0: Pose,
+    *,
+    dem_nodata: float | None = None,
+    ortho_sigma_m: float | None = None,
+    dem_sigma_m: float | None = None,
+    frame_correlation: float = 0.5,
+) -> Scene:
+    """The scene: the windows of the ortho and DEM that any pose within the approximate
+    pose's uncertainty can see, on their own grids; the ortho decimated to about half the
+    photo's finest expected GSD."""
+    for path in (dem, ortho):
+        _check_overlap(path, pose0, wcrs)
+    bounds = _footprint_bounds(pose0, camera, approx, dem, wcrs, dem_nodata)
+    for path in (dem, ortho):
+        _check_overlap(path, pose0, wcrs, bounds)
+    # Only where the DEM is can rays land: a wide prior (large sigma_xy_m) must not make the
+    # windows larger than the DEM itself.
+    bounds = _intersect(bounds, _extent(dem, wcrs, pad=0.01))
+    # The nearest ground any admissible pose sees sets the finest useful ortho pixel.
+    z_ground = _lowest_ground(dem, wcrs, bounds, dem_nodata)
+    nearest = max(pose0.center[2] - z_ground - 3.0 * approx.sigma_z_m, 0.1 * pose0.center[2])
+    finest_gsd = max(nearest, 1.0) / camera.f
+    return open_scene(
+        ortho,
+        dem,
+        wcrs,
+        bounds,
+        dem_nodata=dem_nodata,
+        ortho_resolution_m=0.5 * finest_gsd,
+        ortho_sigma_m=ortho_sigma_m,
+        dem_sigma_m=dem_sigma_m,
+        frame_correlation=frame_correlation,
+    )
+
+
+def choose_landmarks(
+    scene: Scene,
+    pose: Pose,
+    camera: Camera,
+    region: NDArray[np.float64],
+    n: int,
+    template_px: int,
+    seed: int | None,
+) -> list[Landmark]:
+    """Automatic landmarks inside ``region`` (working-frame polygon), selected on the ortho's
+    own grid, their chip as large on the ground as the template; working-frame x, y with
+    the DEM's height."""
+    ortho = scene.ortho
+    gsd = _photo_gsd(pose, camera, scene.dem)
+    if not math.isfinite(gsd):
+        gsd = ortho.resolution_m
+    chip_px = max(int(round(template_px * gsd / ortho.resolution_m)), 16)
+    ocrs = ortho.raster.crs
+    if horizontal_crs(ocrs).equals(horizontal_crs(scene.crs)):
+        reg = region
+    else:
+        rx, ry = transform_points(scene.crs, ocrs, region[:, 0], region[:, 1])
+        reg = np.stack([np.asarray(rx, float), np.asarray(ry, float)], axis=1)
+    found = select_landmarks(
+        ortho.raster, scene.dem_in(ocrs), n, region=reg, chip_px=chip_px, seed=seed
+    )
+    return _to_working(found, ocrs, scene)
+
+
+def user_landmarks(
+    scene: Scene, landmarks: str | Path | list[Landmark]
+) -> tuple[list[Landmark], list[tuple[str, str]]]:
+    """A user's landmark list (coordinates in the ortho's CRS) in the working frame; heights
+    from the DEM where not given. Returns the usable ones and (id, reason) for the rest."""
+    given = read_landmarks(landmarks) if not isinstance(landmarks, list) else landmarks
+    lms = _landmarks_to(given, scene.ortho.raster.crs, scene.crs)
+    out: list[Landmark] = []
+    dropped: list[tuple[str, str]] = []
+    if lms:
+        xs = np.array([lm.x for lm in lms])
+        ys = np.array([lm.y for lm in lms])
+        z, ok = scene.heights(xs, ys)
+        for lm, zi, oki in zip(lms, z, ok, strict=True):
+            if math.isfinite(lm.z):
+                out.append(lm)
+            elif oki:
+                out.append(replace(lm, z=float(zi)))
+            else:
+                dropped.append((lm.id, "no DEM height at the landmark (outside the DEM or nodata)"))
+    if len(out) < MIN_CONSENSUS:
+        src = landmarks if not isinstance(landmarks, list) else "the landmark list"
+        raise InputError(
+            f"{src}: only {len(out)} of {len(given)} landmarks are usable (with a height, in "
+            f"the DEM); at least {MIN_CONSENSUS} are needed (the six-member rule); check "
+            "that the coordinates are in the orthophoto's CRS"
+            + (f" (e.g. {dropped[0][0]}: {dropped[0][1]})" if dropped else "")
+        )
+    return out, dropped
+
+
+def match(
+    img: NDArray[np.float32],
+    camera: Camera,
+    pose: Pose,
+    scene: Scene,
+    lms: list[Landmark],
+    sigmas: tuple[float, float, float],
+    template_px: int,
+    legacy: tuple[Raster, Raster] | None = None,
+    min_sigma_px: float = 0.3,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Match]:
+    """Prediction and matching: every landmark located in the photo around its prediction
+    from ``pose`` with uncertainty ``sigmas`` (xy m, z m, angle deg). With ``legacy``
+    (working-frame ortho and DEM rasters) the local-plane matcher runs instead."""
+    if legacy is not None:
+        return match_landmarks(
+            img,
+            camera,
+            pose,
+            lms,
+            legacy[0],
+            legacy[1],
+            sigma_xy_m=sigmas[0],
+            sigma_z_m=sigmas[1],
+            sigma_angle_deg=sigmas[2],
+            template_px=template_px,
+            sigma_min_px=min_sigma_px,
+            progress=progress,
+        )
+    return match_rendered(
+        img,
+        camera,
+        pose,
+        scene,
+        np.array([[lm.x, lm.y, lm.z] for lm in lms]),
+        [lm.id for lm in lms],
+        sigma_xy_m=sigmas[0],
+        sigma_z_m=sigmas[1],
+        sigma_angle_deg=sigmas[2],
+        options=MatchOptions(template_px=template_px),
+        progress=progress,
+    )
+
+
+def adjust_pose(res: Resection, good: list[Match], camera: Camera, scene: Scene) -> Adjustment:
+    """Refinement: generalised least squares on the consensus with each match's covariance
+    and the reference's accuracy (:func:`georeg.pnp.adjust.adjust`)."""
+    inl = np.nonzero(res.inliers)[0]
+    X = np.array([good[i].xyz for i in inl])
+    uv = np.array([good[i].uv for i in inl])
+    cov = np.array([_match_cov(good[i]) for i in inl])
+    acc = scene.accuracy
+    return adjust(
+        res.pose, X, uv, cov, camera, ground_cov=acc.random_cov, common_cov=acc.common_cov
+    )
+
+
+def make_result(
+    res: Resection,
+    adj: Adjustment,
+    camera: Camera,
+    scene: Scene,
+    out_crs: CRS,
+    lms: list[Landmark],
+    matches: list[Match],
+    dropped: list[tuple[str, str]],
+    iterations: int,
+    history: list[dict[str, float]],
+    dem: str | Path,
+) -> GeoregResult:
+    """The result in the output CRS."""
+    c_out, hpr_out = transfer_pose(
+        adj.pose.center, adj.pose.heading_pitch_roll(), scene.crs, out_crs
+    )
     th = true_heading(hpr_out[0], out_crs, c_out[0], c_out[1])
     return GeoregResult(
         resection=res,
@@ -548,12 +733,106 @@ def georegister(
         landmarks=lms,
         matches=matches,
         dropped=dropped,
-        working_crs=wcrs,
-        iterations=it,
+        working_crs=scene.crs,
+        iterations=iterations,
         history=history,
         vertical_datum=vertical_datum_name(_file_crs(dem)),
-        footprint=_footprint_in(res.pose, camera, dem_r, wcrs, out_crs),
+        footprint=_footprint_in(adj.pose, camera, scene.dem, scene.crs, out_crs),
+        adjustment=adj,
+        reference_accuracy=scene.accuracy,
     )
+
+
+def _match_cov(m: Match) -> NDArray[np.float64]:
+    c = np.asarray(m.cov, dtype=float)
+    if c.shape == (2, 2) and np.all(np.isfinite(c)) and np.linalg.det(c) > 0:
+        return c
+    s = m.sigma_px if math.isfinite(m.sigma_px) else 1.0
+    return np.eye(2) * s * s
+
+
+def _screen(matches: list[Match], max_sigma_px: float) -> list[Match]:
+    """Matches good enough for RANSAC/LD; fails when fewer than the six-member rule."""
+    for m in matches:
+        if m.ok and not m.sigma_px <= max_sigma_px:
+            m.ok = False
+            m.reason = f"imprecise: sigma {m.sigma_px:.2f} px > {max_sigma_px:g} px"
+    good = [m for m in matches if m.ok]
+    if len(good) < MIN_CONSENSUS:
+        raise ResectionError(
+            f"only {len(good)} landmarks matched with sufficient quality (of "
+            f"{len(matches)}); at least {MIN_CONSENSUS} are needed. Most common reasons: "
+            f"{_top_reasons(matches)}"
+        )
+    return good
+
+
+def _next_windows(res: Resection, gsd: float, camera: Camera) -> tuple[float, float, float]:
+    """Tight windows around an improved pose: a few standard deviations, floored so that
+    the search still covers the matches' own errors."""
+    sd = res.std
+    return (
+        max(3.0 * math.hypot(sd["x"], sd["y"]), 2.0 * gsd),
+        max(3.0 * sd["z"], 2.0 * gsd),
+        max(3.0 * max(sd["heading"], sd["pitch"], sd["roll"]), math.degrees(2.0 / camera.f)),
+    )
+
+
+def _enough_selected(lms: list[Landmark], ortho: str | Path) -> None:
+    if len(lms) < MIN_CONSENSUS:
+        raise ResectionError(
+            f"{ortho}: only {len(lms)} landmarks could be selected in the photo's footprint "
+            f"(too little texture there?); at least {MIN_CONSENSUS} are needed (the "
+            "six-member rule)"
+        )
+
+
+def _no_footprint(pose0: Pose, scene: Scene, ortho: str | Path, dem: str | Path) -> None:
+    z_here, ok_here = scene.heights([pose0.center[0]], [pose0.center[1]])
+    why = "check the approximate pose and its CRS"
+    if ok_here[0] and pose0.center[2] <= z_here[0]:
+        why = (
+            f"the approximate camera height z={pose0.center[2]:.1f} is not above the "
+            f"terrain there ({z_here[0]:.1f} in {dem})"
+        )
+    elif pose0.optical_axis[2] >= 0:
+        why = "the approximate attitude looks at or above the horizon"
+    raise InputError(
+        f"{ortho}: the photo's footprint (from the approximate pose) does not intersect "
+        f"the DEM / orthophoto: {why}"
+    )
+
+
+def _to_working(found: list[Landmark], ocrs: CRS, scene: Scene) -> list[Landmark]:
+    if not found:
+        return []
+    lms = _landmarks_to(found, ocrs, scene.crs)
+    z, ok = scene.heights(np.array([lm.x for lm in lms]), np.array([lm.y for lm in lms]))
+    return [replace(lm, z=float(zi)) for lm, zi, oki in zip(lms, z, ok, strict=True) if oki]
+
+
+def _legacy_rasters(
+    ortho: str | Path, dem: str | Path, scene: Scene, dem_nodata: float | None
+) -> tuple[Raster, Raster]:
+    """Ortho and DEM reprojected onto working-frame grids (the local-plane matcher's input)."""
+    b = scene.bounds
+    return (
+        read_ortho(ortho, dst_crs=scene.crs, bounds=b),
+        read_dem(dem, dst_crs=scene.crs, bounds=b, nodata=dem_nodata),
+    )
+
+
+def _lowest_ground(
+    dem: str | Path, wcrs: CRS, bounds: tuple[float, float, float, float], nodata: float | None
+) -> float:
+    coarse = read_dem(
+        dem,
+        dst_crs=wcrs,
+        bounds=bounds,
+        nodata=nodata,
+        resolution=max(10.0, max(bounds[2] - bounds[0], bounds[3] - bounds[1]) / 400.0),
+    )
+    return float(np.min(coarse.data[coarse.valid]))
 
 
 # -- helpers -----------------------------------------------------------------------------------
@@ -630,37 +909,8 @@ def _top_reasons(matches: list[Match], k: int = 3) -> str:
     return "; ".join(f"{r} ({n})" for r, n in reasons.most_common(k)) or "none recorded"
 
 
-def _image_border(camera: Camera, n: int = 5, inset_px: float = 0.0) -> NDArray[np.float64]:
-    """Points (4n, 2) around the image border, ``inset_px`` inside it, clockwise."""
-    assert camera.size is not None
-    w, h = camera.size
-    a = min(inset_px, 0.25 * (w - 1), 0.25 * (h - 1))
-    t = np.linspace(0.0, 1.0, n)
-    u0, u1, v0, v1 = a, w - 1.0 - a, a, h - 1.0 - a
-    u = np.concatenate([u0 + t * (u1 - u0), np.full(n, u1), u1 - t * (u1 - u0), np.full(n, u0)])
-    v = np.concatenate([np.full(n, v0), v0 + t * (v1 - v0), np.full(n, v1), v1 - t * (v1 - v0)])
-    return np.stack([u, v], axis=1)
-
-
-def _select(
-    ortho: Raster,
-    dem: Raster,
-    pose: Pose,
-    camera: Camera,
-    region: NDArray[np.float64],
-    n: int,
-    template_px: int,
-    seed: int | None,
-) -> list[Landmark]:
-    """Automatic landmarks in ``region``, their chip as large on the ground as the template."""
-    chip_m = template_px * _photo_gsd(pose, camera, dem)
-    return select_landmarks(
-        ortho, dem, n, region=region, chip_m=max(chip_m, 16 * ortho.resolution[0]), seed=seed
-    )
-
-
 def _rays(pose: Pose, camera: Camera, uv: NDArray[np.float64]) -> NDArray[np.float64]:
-    return camera.bearings(uv) @ pose.R  # camera -> map: R^T b, row-wise
+    return pixel_rays(pose, camera, uv)
 
 
 def _footprint_bounds(
@@ -685,7 +935,7 @@ def _footprint_bounds(
         resolution=max(10.0, max(region[2] - region[0], region[3] - region[1]) / 400.0),
     )
     z_ground = float(np.min(coarse.data[coarse.valid]))
-    uv = _image_border(camera)
+    uv = image_border(camera)
     dirs = _rays(pose, camera, uv)
     # Widen: tilt every ray outward by 3 sigma of angle (about the pose's own axes).
     spread = math.radians(3.0 * approx.sigma_angle_deg)
@@ -741,23 +991,13 @@ def _square(c: NDArray[np.float64], half: float) -> tuple[float, float, float, f
 
 
 def _footprint(
-    pose: Pose, camera: Camera, dem: Raster, inset_px: float = 0.0
+    pose: Pose, camera: Camera, dem: HeightGrid, inset_px: float = 0.0
 ) -> NDArray[np.float64] | None:
-    """Polygon (k, 2) where the photo's border rays (``inset_px`` inside the image edge) meet
-    the DEM (None when they miss)."""
-    from .geo.raster import ray_dem_intersection
-
-    uv = _image_border(camera, n=9, inset_px=inset_px)
-    P, ok = ray_dem_intersection(
-        dem, np.broadcast_to(pose.center, (len(uv), 3)), _rays(pose, camera, uv)
-    )
-    if ok.sum() < 3:
-        return None
-    return P[ok, :2]
+    return footprint(pose, camera, dem, inset_px=inset_px)
 
 
 def _footprint_in(
-    pose: Pose, camera: Camera, dem: Raster, src: CRS, dst: CRS
+    pose: Pose, camera: Camera, dem: HeightGrid, src: CRS, dst: CRS
 ) -> NDArray[np.float64] | None:
     fp = _footprint(pose, camera, dem)
     if fp is None or src.equals(dst):
@@ -766,13 +1006,10 @@ def _footprint_in(
     return np.stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)], axis=1)
 
 
-def _photo_gsd(pose: Pose, camera: Camera, dem: Raster) -> float:
-    """Ground sample distance (m/px) at the image centre."""
-    from .geo.raster import ray_dem_intersection
-
-    assert camera.size is not None
-    uv = np.array([[(camera.size[0] - 1) / 2.0, (camera.size[1] - 1) / 2.0]])
-    P, ok = ray_dem_intersection(dem, pose.center[None], _rays(pose, camera, uv))
-    if not ok[0]:
-        return float(max(pose.center[2] - float(np.median(dem.data[dem.valid])), 1.0) / camera.f)
-    return float(np.linalg.norm(P[0] - pose.center) / camera.f)
+def _photo_gsd(pose: Pose, camera: Camera, dem: HeightGrid) -> float:
+    """Ground sample distance (m/px) at the image centre (from the height above the
+    median terrain when the central ray misses)."""
+    g = photo_gsd(pose, camera, dem)
+    if math.isfinite(g):
+        return g
+    return float(max(pose.center[2] - float(np.nanmedian(dem.z)), 1.0) / camera.f)

@@ -71,7 +71,7 @@ def _progress(quiet: bool) -> _Progress | None:
 
 def format_result(r: GeoregResult) -> str:
     res = r.resection
-    s = res.std
+    s = r.std
     c = r.center
     lines = [
         f"crs               = {r.crs.name}",
@@ -138,6 +138,28 @@ def format_result(r: GeoregResult) -> str:
     help="Correlation template side in photo pixels (default: from the photo size, 24-48).",
 )
 @click.option(
+    "--ortho-sigma",
+    type=click.FloatRange(0.0),
+    default=None,
+    help="Horizontal accuracy of the ortho, metres, one sigma per axis (default: the file's "
+    "metadata, else one ortho pixel).",
+)
+@click.option(
+    "--dem-sigma",
+    type=click.FloatRange(0.0),
+    default=None,
+    help="Vertical accuracy of the DEM, metres, one sigma (default: the file's metadata, else "
+    "a tenth of a DEM cell).",
+)
+@click.option(
+    "--prediction",
+    type=click.Choice(["render", "plane"]),
+    default="render",
+    show_default=True,
+    help="Predict the photo by rendering the reference through the DEM, or by warping chips "
+    "through local planes (the earlier matcher).",
+)
+@click.option(
     "--out",
     "out_path",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -160,6 +182,9 @@ def solve_command(
     dem_nodata: float | None,
     landmark_count: int,
     template_px: int | None,
+    ortho_sigma: float | None,
+    dem_sigma: float | None,
+    prediction: str,
     out_path: Path | None,
     seed: int,
     quiet: bool,
@@ -194,6 +219,9 @@ def solve_command(
             template_px=template_px,
             dem_nodata=dem_nodata,
             seed=seed,
+            prediction=prediction,
+            ortho_sigma_m=ortho_sigma,
+            dem_sigma_m=dem_sigma,
             progress=progress,
         )
     finally:

@@ -15,7 +15,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import cv2
 import numpy as np
@@ -26,6 +26,15 @@ from ..geo.raster import Raster
 from .matching import second_peak
 
 __all__ = ["Landmark", "fill_heights", "read_landmarks", "select_landmarks"]
+
+
+class HeightSampler(Protocol):
+    """Anything with ``sample(x, y) -> (heights, ok)`` in the ortho's CRS (a DEM
+    :class:`~georeg.geo.raster.Raster`, or :meth:`georeg.geo.scene.Scene.dem_in`)."""
+
+    def sample(
+        self, x: ArrayLike, y: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]: ...
 
 
 @dataclass(frozen=True)
@@ -93,7 +102,7 @@ def _min_eigen(img: NDArray[np.float32], win: int) -> NDArray[np.float32]:
 
 def select_landmarks(
     ortho: Raster,
-    dem: Raster,
+    dem: HeightSampler,
     n: int,
     *,
     region: ArrayLike | None = None,
@@ -110,8 +119,8 @@ def select_landmarks(
     ----------
     ortho : Raster
         Grey orthophoto.
-    dem : Raster
-        Heights (metres); landmark z is interpolated bilinearly.
+    dem : Raster or HeightSampler
+        Heights (metres) at (x, y) in the ortho's CRS; landmark z is interpolated bilinearly.
     n : int
         Number of landmarks wanted (fewer are returned when the ortho has fewer good chips).
     region : bbox (left, bottom, right, top) or (k, 2) polygon in map coords, optional

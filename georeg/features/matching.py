@@ -314,6 +314,103 @@ class _LazyPyramid:
         return self.levels[level]
 
 
+@dataclass(frozen=True)
+class _Peak:
+    score: float
+    bu: int  # template top-left (u, v) of the best peak, photo pixels
+    bv: int
+    ncc: NDArray[np.float32]  # correlation surface around it
+    pr: int  # peak (row, col) in ``ncc``
+    pc: int
+    u0: int  # photo top-left of ncc[0, 0]
+    v0: int
+    ratio: float
+
+
+def _search(
+    img: NDArray[np.float32],
+    pyr: _LazyPyramid,
+    tpl: NDArray[np.float32],
+    lo_u: int,
+    hi_u: int,
+    lo_v: int,
+    hi_v: int,
+    max_level: int,
+    min_score: float,
+) -> _Peak | str:
+    """NCC search of ``tpl`` for top-left positions in [lo_u, hi_u] x [lo_v, hi_v], coarse to
+    fine on the photo pyramid when the window is large; the reason string when it fails."""
+    th, tw = tpl.shape
+    nu, nv = hi_u - lo_u + 1, hi_v - lo_v + 1
+    level = 0
+    if max(nu, nv) > 4 * max(tw, th) and max_level > 0:
+        level = min(max_level, int(np.ceil(np.log2(max(nu, nv) / (4.0 * max(tw, th))))))
+        level = max(level, 1)
+    if level > 0:
+        s = 2**level
+        tpl_c = _down(tpl, level)
+        # Coarse top-left q <-> full top-left s * q.
+        q_lo_u, q_hi_u = int(np.ceil(lo_u / s)), int(np.floor(hi_u / s))
+        q_lo_v, q_hi_v = int(np.ceil(lo_v / s)), int(np.floor(hi_v / s))
+        ch, cw = tpl_c.shape
+        win_c = pyr.get(level)[q_lo_v : q_hi_v + ch, q_lo_u : q_hi_u + cw]
+        if win_c.shape[0] < ch or win_c.shape[1] < cw:
+            return "outside photo"
+        ncc_c = cv2.matchTemplate(win_c, tpl_c, cv2.TM_CCOEFF_NORMED)
+        # Up to 4 coarse candidates, separated by a quarter template, refined at full res.
+        tmp = ncc_c.copy()
+        sup = max(ch // 4, 2)
+        cands = []
+        for _ in range(4):
+            _, v, _, (qc, qr) = cv2.minMaxLoc(tmp)
+            if v < 0.5 * min_score:
+                break
+            cands.append((q_lo_u + qc, q_lo_v + qr))
+            tmp[max(qr - sup, 0) : qr + sup + 1, max(qc - sup, 0) : qc + sup + 1] = -1.0
+        if not cands:
+            return f"peak {float(ncc_c.max()):.2f} below {min_score:g} (coarse)"
+        mrg = s + 2
+        best = None
+        fine = []
+        for qu, qv in cands:
+            u0 = min(max(s * qu - mrg, lo_u), hi_u)
+            u1 = max(min(s * qu + mrg, hi_u), lo_u)
+            v0 = min(max(s * qv - mrg, lo_v), hi_v)
+            v1 = max(min(s * qv + mrg, hi_v), lo_v)
+            win = img[v0 : v1 + th, u0 : u1 + tw]
+            ncc = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
+            _, pk, _, (pc, pr) = cv2.minMaxLoc(ncc)
+            fine.append((pk, u0 + pc, v0 + pr))
+            if best is None or pk > best[0]:
+                best = (pk, u0 + pc, v0 + pr, ncc, pr, pc, u0, v0)
+        assert best is not None
+        score, bu, bv, ncc, pr, pc, u0, v0 = best
+        others = [
+            f[0] for f in fine if abs(f[1] - bu) > 3 or abs(f[2] - bv) > 3
+        ]  # distinct peaks only
+        sec = max([second_peak(ncc, pr, pc)] + others)
+    else:
+        u0, v0 = lo_u, lo_v
+        win = img[lo_v : hi_v + th, lo_u : hi_u + tw]
+        ncc = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
+        _, score, _, (pc, pr) = cv2.minMaxLoc(ncc)
+        bu, bv = u0 + pc, v0 + pr
+        sec = second_peak(ncc, pr, pc)
+    score = float(score)
+    ratio = max(float(sec), 0.0) / score if score > 0 else np.nan
+    return _Peak(
+        score,
+        int(bu),
+        int(bv),
+        np.asarray(ncc, np.float32),
+        int(pr),
+        int(pc),
+        int(u0),
+        int(v0),
+        ratio,
+    )
+
+
 def _match_one(
     lid: str,
     img: NDArray[np.float32],
@@ -365,63 +462,11 @@ def _match_one(
     if not float(tpl.std()) > 1e-4 * max(float(np.abs(tpl).mean()), 1e-3):
         return fail("no texture in the template")
 
-    nu, nv = hi_u - lo_u + 1, hi_v - lo_v + 1
-    level = 0
-    if max(nu, nv) > 4 * max(tw, th) and max_level > 0:
-        level = min(max_level, int(np.ceil(np.log2(max(nu, nv) / (4.0 * max(tw, th))))))
-        level = max(level, 1)
-    if level > 0:
-        s = 2**level
-        tpl_c = _down(tpl, level)
-        # Coarse top-left q <-> full top-left s * q.
-        q_lo_u, q_hi_u = int(np.ceil(lo_u / s)), int(np.floor(hi_u / s))
-        q_lo_v, q_hi_v = int(np.ceil(lo_v / s)), int(np.floor(hi_v / s))
-        ch, cw = tpl_c.shape
-        win_c = pyr.get(level)[q_lo_v : q_hi_v + ch, q_lo_u : q_hi_u + cw]
-        if win_c.shape[0] < ch or win_c.shape[1] < cw:
-            return fail("outside photo")
-        ncc_c = cv2.matchTemplate(win_c, tpl_c, cv2.TM_CCOEFF_NORMED)
-        # Up to 4 coarse candidates, separated by a quarter template, refined at full res.
-        tmp = ncc_c.copy()
-        sup = max(ch // 4, 2)
-        cands = []
-        for _ in range(4):
-            _, v, _, (qc, qr) = cv2.minMaxLoc(tmp)
-            if v < 0.5 * min_score:
-                break
-            cands.append((q_lo_u + qc, q_lo_v + qr))
-            tmp[max(qr - sup, 0) : qr + sup + 1, max(qc - sup, 0) : qc + sup + 1] = -1.0
-        if not cands:
-            return fail(f"peak {float(ncc_c.max()):.2f} below {min_score:g} (coarse)")
-        mrg = s + 2
-        best = None
-        fine = []
-        for qu, qv in cands:
-            u0 = min(max(s * qu - mrg, lo_u), hi_u)
-            u1 = max(min(s * qu + mrg, hi_u), lo_u)
-            v0 = min(max(s * qv - mrg, lo_v), hi_v)
-            v1 = max(min(s * qv + mrg, hi_v), lo_v)
-            win = img[v0 : v1 + th, u0 : u1 + tw]
-            ncc = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
-            _, pk, _, (pc, pr) = cv2.minMaxLoc(ncc)
-            fine.append((pk, u0 + pc, v0 + pr))
-            if best is None or pk > best[0]:
-                best = (pk, u0 + pc, v0 + pr, ncc, pr, pc, u0, v0)
-        assert best is not None
-        score, bu, bv, ncc, pr, pc, u0, v0 = best
-        others = [
-            f[0] for f in fine if abs(f[1] - bu) > 3 or abs(f[2] - bv) > 3
-        ]  # distinct peaks only
-        sec = max([second_peak(ncc, pr, pc)] + others)
-    else:
-        u0, v0 = lo_u, lo_v
-        win = img[lo_v : hi_v + th, lo_u : hi_u + tw]
-        ncc = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
-        _, score, _, (pc, pr) = cv2.minMaxLoc(ncc)
-        bu, bv = u0 + pc, v0 + pr
-        sec = second_peak(ncc, pr, pc)
-    score = float(score)
-    ratio = max(float(sec), 0.0) / score if score > 0 else np.nan
+    found = _search(img, pyr, tpl, lo_u, hi_u, lo_v, hi_v, max_level, min_score)
+    if isinstance(found, str):
+        return fail(found)
+    score, bu, bv, ncc, pr, pc = found.score, found.bu, found.bv, found.ncc, found.pr, found.pc
+    u0, v0, ratio = found.u0, found.v0, found.ratio
 
     rr, ccol = parabola_peak(ncc, pr, pc)
     uv_par = np.array([u0 + ccol + cx, v0 + rr + cy])

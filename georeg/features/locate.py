@@ -1,0 +1,407 @@
+"""Locate landmarks in the photo against the rendered prediction (render, then match).
+
+For each landmark the current pose predicts a photo position and (from its uncertainty) a
+search window. The reference is rendered into photo geometry around the prediction
+(:func:`georeg.features.prediction.render_templates`) and found in the photo by normalized
+cross-correlation (coarse to fine for large windows). The sub-pixel shift ``d`` is then
+estimated without ever resampling the photo: the model is
+
+    photo(q) = a + b * R(q - d)
+
+over the integer photo pixels ``q`` of a patch, with ``R`` the rendering at the current pose
+(``a``, ``b`` absorb another band, season, sensor or 16-bit DN scale). Each Gauss-Newton step
+*re-renders* the template at the shifted positions, so no interpolation of either image biases
+the fixed point. The match is the pair (ground point seen at the template centre, the photo
+position that shows it).
+
+The match covariance is the Cramér-Rao bound of the shift, ``N^-1 (J^T C J) N^-1`` with
+``J = b grad R``, ``N = J^T J`` and ``C`` the residuals' autocovariance estimated from the patch
+itself (lags up to 2 px, Bartlett-tapered): residuals that are correlated between neighbouring
+pixels (blur, resampling, relief the DEM lacks) carry less information than white noise of the
+same variance, and the white-noise bound would claim too much precision.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..camera import Camera, Pose
+from ..errors import InputError
+from ..geo.scene import Scene
+from .matching import Match, _LazyPyramid, _search, search_ellipses
+from .prediction import Prediction, render_templates
+from .subpixel import parabola_peak
+
+__all__ = ["MatchOptions", "match_rendered", "shift_covariance"]
+
+
+@dataclass(frozen=True)
+class MatchOptions:
+    """Options of :func:`match_rendered`.
+
+    Attributes
+    ----------
+    template_px : int
+        Template side (photo pixels).
+    n_sigma : float
+        Half-width of the search box in standard deviations of the prediction.
+    min_score : float
+        Lowest admitted correlation (after the sub-pixel fit).
+    max_ratio : float
+        Highest admitted second-peak / peak ratio (ambiguity).
+    min_valid : float
+        Lowest admitted fraction of rendered template pixels.
+    max_iterations : int
+        Re-rendering Gauss-Newton steps of the sub-pixel fit.
+    tolerance_px : float
+        The fit stops when a step is smaller than this (px).
+    """
+
+    template_px: int = 32
+    n_sigma: float = 3.0
+    min_score: float = 0.5
+    max_ratio: float = 0.85
+    min_valid: float = 0.7
+    max_iterations: int = 3
+    tolerance_px: float = 0.02
+
+
+def _lag_products(
+    J: NDArray[np.float64], m: NDArray[np.bool_], lag: tuple[int, int]
+) -> tuple[NDArray[np.float64], int]:
+    """sum_q J(q) J(q + lag)^T over valid pairs, and the number of pairs."""
+    dy, dx = lag
+    th, tw = m.shape
+    ys = slice(max(0, -dy), th - max(0, dy))
+    yd = slice(max(0, dy), th - max(0, -dy))
+    xs = slice(max(0, -dx), tw - max(0, dx))
+    xd = slice(max(0, dx), tw - max(0, -dx))
+    mm = m[ys, xs] & m[yd, xd]
+    A = (J[ys, xs] * mm[..., None]).reshape(-1, J.shape[-1])
+    B = J[yd, xd].reshape(-1, J.shape[-1])
+    return A.T @ B, int(mm.sum())
+
+
+def shift_covariance(
+    J: NDArray[np.float64], e: NDArray[np.float64], m: NDArray[np.bool_], max_lag: int = 2
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Cramér-Rao covariance (2, 2) of a patch shift, white and correlation-corrected.
+
+    Parameters
+    ----------
+    J : (th, tw, 2) array
+        Derivative of the model with respect to the shift at each pixel (grey / px), with the
+        radiometric nuisance projected out.
+    e : (th, tw) array
+        Residuals (grey).
+    m : (th, tw) bool array
+        Pixels that took part.
+    max_lag : int
+        Largest residual lag (px) of the autocovariance.
+
+    Returns
+    -------
+    white, coloured : (2, 2) arrays (px^2)
+        ``s^2 N^-1`` and the sandwich ``N^-1 (J^T C J) N^-1``; the second falls back to the
+        first when the autocovariance estimate is not positive definite.
+    """
+    Jm = J[m]
+    npx = len(Jm)
+    N = Jm.T @ Jm
+    Ninv = np.linalg.inv(N)
+    em = e[m]
+    s2 = float(em @ em) / max(npx - 4, 1)
+    white = s2 * Ninv
+    M = s2 * N * 0.0
+    # Lags (dy, dx) and (-dy, -dx) give transposed products: take one of each pair twice.
+    for dy in range(0, max_lag + 1):
+        for dx in range(-max_lag, max_lag + 1):
+            if dy == 0 and dx < 0:
+                continue
+            taper = (1.0 - abs(dy) / (max_lag + 1.0)) * (1.0 - abs(dx) / (max_lag + 1.0))
+            ee, npairs = _lag_products(e[..., None], m, (dy, dx))
+            if npairs < 8:
+                continue
+            c = taper * float(ee[0, 0]) / npairs
+            JJ, _ = _lag_products(J, m, (dy, dx))
+            M += c * JJ if (dy, dx) == (0, 0) else c * (JJ + JJ.T)
+    coloured = Ninv @ M @ Ninv
+    coloured = 0.5 * (coloured + coloured.T)
+    if not (np.all(np.isfinite(coloured)) and np.linalg.eigvalsh(coloured).min() > 0):
+        coloured = white
+    return np.asarray(white, float), np.asarray(coloured, float)
+
+
+@dataclass
+class _Fit:
+    d: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    cov_white: NDArray[np.float64]
+    rho: float
+    converged: bool
+
+
+def _gn_step(
+    P: NDArray[np.float64], T: NDArray[np.float64], m: NDArray[np.bool_]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float] | None:
+    """One Gauss-Newton step of ``P = a + b T(q - d)``: (delta d, J, e, rho), or None."""
+    gx = np.zeros_like(T)
+    gy = np.zeros_like(T)
+    gx[:, 1:-1] = 0.5 * (T[:, 2:] - T[:, :-2])
+    gy[1:-1, :] = 0.5 * (T[2:, :] - T[:-2, :])
+    # Central differences need both neighbours inside the mask.
+    mi = m.copy()
+    mi[:, 0] = mi[:, -1] = mi[0, :] = mi[-1, :] = False
+    mi[:, 1:-1] &= m[:, 2:] & m[:, :-2]
+    mi[1:-1, :] &= m[2:, :] & m[:-2, :]
+    if mi.sum() < 16:
+        return None
+    t = T[mi]
+    p = P[mi]
+    tc = t - t.mean()
+    pc = p - p.mean()
+    tv = float(tc @ tc)
+    pv = float(pc @ pc)
+    if not (tv > 0 and pv > 0):
+        return None
+    b = float(tc @ pc) / tv
+    rho = float(tc @ pc) / np.sqrt(tv * pv)
+    if not b > 0:
+        return None
+    e = np.zeros_like(T)
+    e[mi] = pc - b * tc
+    # d/dd of b T(q - d) = -b grad T; the offset a is projected out by centring.
+    J = np.zeros(T.shape + (2,))
+    jx = -b * gx[mi]
+    jy = -b * gy[mi]
+    J[mi, 0] = jx - jx.mean()
+    J[mi, 1] = jy - jy.mean()
+    Jm = J[mi]
+    N = Jm.T @ Jm
+    try:
+        delta = np.linalg.solve(N, Jm.T @ e[mi])
+    except np.linalg.LinAlgError:
+        return None
+    return np.asarray(delta, float), J, np.where(mi, e, 0.0), float(rho)
+
+
+def match_rendered(
+    photo: NDArray[np.floating],
+    camera: Camera,
+    pose: Pose,
+    scene: Scene,
+    xyz: NDArray[np.float64],
+    ids: Sequence[str],
+    *,
+    sigma_xy_m: float,
+    sigma_z_m: float,
+    sigma_angle_deg: float,
+    options: MatchOptions | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Match]:
+    """Find landmarks in the photo by correlation with the reference rendered at ``pose``.
+
+    Parameters
+    ----------
+    photo : (h, w) array
+        Grey photo.
+    camera : Camera
+    pose : Pose
+        Current pose (working frame).
+    scene : Scene
+    xyz : (n, 3) array
+        Landmarks (working frame, metres; on the DEM).
+    ids : sequence of str
+    sigma_xy_m, sigma_z_m, sigma_angle_deg : float
+        Uncertainty of ``pose`` (sets the search windows).
+    options : MatchOptions, optional
+    progress : callable(i, n), optional
+
+    Returns
+    -------
+    list of Match
+        One per landmark, in order. ``xyz`` of a match is the ground point seen at the
+        template centre (the correspondence's 3-D point), ``uv`` where the photo shows it,
+        ``cov`` its Cramér-Rao covariance (correlation-corrected).
+    """
+    opt = options or MatchOptions()
+    img = np.ascontiguousarray(photo, dtype=np.float32)
+    if img.ndim != 2:
+        raise InputError(f"photo must be a 2-D grey image, got shape {img.shape}")
+    h, w = img.shape
+    tw = th = int(opt.template_px)
+    n = len(xyz)
+    if n == 0:
+        return []
+    cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
+    xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
+    uv_pred, cov, front = search_ellipses(
+        camera,
+        pose,
+        xyz,
+        sigma_xy_m=sigma_xy_m,
+        sigma_z_m=sigma_z_m,
+        sigma_angle_deg=sigma_angle_deg,
+    )
+    half = opt.n_sigma * np.sqrt(np.maximum(np.stack([cov[:, 0, 0], cov[:, 1, 1]], -1), 0))
+    half = np.maximum(half, 4.0)
+    nan2 = np.full(2, np.nan)
+    out: list[Match | None] = [None] * n
+
+    def fail(i: int, reason: str, score: float = np.nan, ratio: float = np.nan) -> None:
+        out[i] = Match(
+            ids[i], nan2.copy(), uv_pred[i].copy(), score, ratio, np.nan, False, reason, xyz[i]
+        )
+
+    live = []
+    for i in range(n):
+        if not front[i] or not np.all(np.isfinite(uv_pred[i])):
+            fail(i, "behind the camera")
+        elif not (-cx <= uv_pred[i, 0] <= w - 1 + cx and -cy <= uv_pred[i, 1] <= h - 1 + cy):
+            fail(i, "outside photo")
+        else:
+            live.append(i)
+    if not live:
+        return [m for m in out if m is not None]
+    idx = np.array(live)
+    pred = render_templates(scene, pose, camera, uv_pred[idx] - [cx, cy], (th, tw))
+    max_level = max(int(np.floor(np.log2(tw / 16.0))), 0)
+    pyr = _LazyPyramid(img)
+    # Integer search: top-left positions of the template in the photo.
+    shifts = np.full((len(idx), 2), np.nan)
+    found_info: dict[int, tuple[float, float, bool]] = {}
+    for k, i in enumerate(idx):
+        frac = float(pred.masks[k].mean())
+        if frac < opt.min_valid:
+            fail(i, f"on nodata: template {100 * frac:.0f}% valid")
+            continue
+        tpl = pred.templates[k]
+        mk = pred.masks[k]
+        if not mk.all():
+            tpl = np.where(mk, tpl, np.float32(tpl[mk].mean()))
+        if not float(tpl[mk].std()) > 1e-4 * max(float(np.abs(tpl[mk]).mean()), 1e-3):
+            fail(i, "no texture in the template")
+            continue
+        o = pred.origins[k]
+        lo_u = max(int(np.ceil(o[0] - half[i, 0])), 0)
+        hi_u = min(int(np.floor(o[0] + half[i, 0])), w - tw)
+        lo_v = max(int(np.ceil(o[1] - half[i, 1])), 0)
+        hi_v = min(int(np.floor(o[1] + half[i, 1])), h - th)
+        if hi_u < lo_u or hi_v < lo_v:
+            fail(i, "outside photo")
+            continue
+        pk = _search(img, pyr, tpl, lo_u, hi_u, lo_v, hi_v, max_level, opt.min_score)
+        if isinstance(pk, str):
+            fail(i, pk)
+            continue
+        rr, cc = parabola_peak(pk.ncc, pk.pr, pk.pc)
+        top_left = np.array([pk.u0 + cc, pk.v0 + rr])
+        shifts[k] = top_left - o
+        on_edge = (pk.bu in (lo_u, hi_u) and hi_u > lo_u) or (pk.bv in (lo_v, hi_v) and hi_v > lo_v)
+        found_info[k] = (pk.score, pk.ratio, on_edge)
+    fits = _refine(img, scene, pose, camera, pred, shifts, list(found_info), opt)
+    for k, i in enumerate(idx):
+        if k not in found_info:
+            continue
+        score, ratio, on_edge = found_info[k]
+        fit, fpred = fits.get(k, (None, None))
+        if fit is None or fpred is None or not fit.converged:
+            fail(i, "sub-pixel fit did not converge", score, ratio)
+            continue
+        ground = fpred
+        uv = ground[1]
+        X = ground[0]
+        if not np.all(np.isfinite(X)):
+            fail(i, "template centre ray misses the DEM", score, ratio)
+            continue
+        sigma = float(np.sqrt(max(np.trace(fit.cov), 0.0) / 2.0))
+        quality = max(fit.rho, score) if np.isfinite(fit.rho) else score
+        m = Match(
+            ids[i],
+            uv,
+            uv_pred[i].copy(),
+            quality,
+            ratio,
+            sigma,
+            True,
+            "",
+            X,
+            fit.cov,
+            "render-lsm",
+            score,
+        )
+        if quality < opt.min_score:
+            m.ok, m.reason = False, f"peak {quality:.2f} below {opt.min_score:g}"
+        elif ratio > opt.max_ratio:
+            m.ok, m.reason = False, f"ambiguous: second peak ratio {ratio:.2f}"
+        elif on_edge:
+            m.ok, m.reason = False, "peak on the search-window edge"
+        out[i] = m
+        if progress is not None:
+            progress(i + 1, n)
+    return [m for m in out if m is not None]
+
+
+def _refine(
+    img: NDArray[np.float32],
+    scene: Scene,
+    pose: Pose,
+    camera: Camera,
+    pred: Prediction,
+    shifts: NDArray[np.float64],
+    which: list[int],
+    opt: MatchOptions,
+) -> dict[int, tuple[_Fit, tuple[NDArray[np.float64], NDArray[np.float64]]]]:
+    """Re-rendering Gauss-Newton on the shift of every template in ``which`` (batched: one
+    render per iteration for all of them)."""
+    h, w = img.shape
+    th, tw = pred.templates.shape[1:]
+    cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
+    d = shifts.copy()
+    active = np.zeros(len(d), bool)
+    active[which] = True
+    done: dict[int, tuple[_Fit, tuple[NDArray[np.float64], NDArray[np.float64]]]] = {}
+    for it in range(opt.max_iterations):
+        ks = np.nonzero(active)[0]
+        if ks.size == 0:
+            break
+        # The photo patch is integer-aligned: render at positions shifted by -d from it.
+        q0 = np.round(pred.origins[ks] + d[ks])
+        inside = (q0[:, 0] >= 0) & (q0[:, 1] >= 0) & (q0[:, 0] <= w - tw) & (q0[:, 1] <= h - th)
+        for k in ks[~inside]:
+            active[k] = False
+        ks, q0 = ks[inside], q0[inside]
+        if ks.size == 0:
+            break
+        rp = render_templates(scene, pose, camera, q0 - d[ks], (th, tw))
+        for j, k in enumerate(ks):
+            u0, v0 = int(q0[j, 0]), int(q0[j, 1])
+            P = img[v0 : v0 + th, u0 : u0 + tw].astype(np.float64)
+            T = rp.templates[j].astype(np.float64)
+            m = rp.masks[j]
+            step = _gn_step(P, T, m)
+            if step is None:
+                active[k] = False
+                continue
+            delta, J, e, rho = step
+            if not np.all(np.isfinite(delta)) or np.hypot(*delta) > 3.0:
+                active[k] = False
+                continue
+            d[k] = d[k] + delta
+            size = float(np.hypot(*delta))
+            small = size < opt.tolerance_px
+            if small or it == opt.max_iterations - 1:
+                white, coloured = shift_covariance(J, e, np.abs(J).sum(axis=2) > 0, max_lag=2)
+                # The ground point of this render's centre ray, at (q0 - d_old) + (cx, cy),
+                # shows in the photo at that position + d_new = q0 + (cx, cy) + delta.
+                uv = q0[j] + np.array([cx, cy]) + delta
+                done[k] = (
+                    _Fit(d[k].copy(), coloured, white, rho, size < 0.1),
+                    (rp.ground[j].copy(), uv),
+                )
+                active[k] = False
+    return done

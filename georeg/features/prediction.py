@@ -1,0 +1,253 @@
+"""Prediction: the reference rendered into photo geometry at the current pose.
+
+Every template pixel is a ray of the photo: it is cast into the DEM on the DEM's own grid
+(first hit, so hidden ground is not drawn), and the orthophoto is sampled where the ray lands,
+on the ortho's own grid, once. A template so rendered follows the relief inside the chip,
+which a local plane cannot, and each pixel knows the ground point it shows: the ground point of
+a match is the hit of the template-centre ray, not a landmark height taken from elsewhere.
+
+Antialiasing: where the ortho is finer than the photo, the ortho crop under a chip is blurred
+with a Gaussian of ``0.5 sqrt(s^2 - 1)`` ortho pixels (``s`` ortho pixels per photo pixel), so
+the rendered pixel integrates about the ground a photo pixel sees.
+
+Ray casting cost: a full march (:func:`georeg.geo.viewing.ray_dem_distance`) is made on a
+coarse sub-grid of each chip; the other pixels start from the interpolated range and converge
+by Newton's method on the same bilinear surface, falling back to a full march wherever the
+coarse ranges jump (an occlusion edge) or Newton does not converge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..camera import Camera, Pose
+from ..geo.raster import _bilinear_exact
+from ..geo.scene import Scene
+from ..geo.viewing import HeightGrid, pixel_rays, ray_dem_distance
+
+__all__ = ["Prediction", "render_templates", "cast_rays"]
+
+_COARSE_STRIDE = 4
+_NEWTON_TOL_M = 1e-4
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Templates of the reference as the photo should show them at one pose.
+
+    Attributes
+    ----------
+    templates : (n, th, tw) float32
+        Rendered grey levels (0 where ``masks`` is False).
+    masks : (n, th, tw) bool
+        Pixels whose ray met the DEM and landed on valid ortho.
+    origins : (n, 2) float
+        Photo position (u, v) of template pixel (0, 0); template pixel (r, c) is photo
+        position ``origins + (c, r)`` (fractional in general).
+    ground : (n, 3) float
+        Working-frame point seen at the template centre ``origins + ((tw-1)/2, (th-1)/2)``,
+        NaN where that ray missed.
+    ranges : (n, th, tw) float
+        Distance (m) from the camera to each pixel's ground point (NaN where missed).
+    scale : (n,) float
+        Ortho pixels per photo pixel at the template centre.
+    """
+
+    templates: NDArray[np.float32]
+    masks: NDArray[np.bool_]
+    origins: NDArray[np.float64]
+    ground: NDArray[np.float64]
+    ranges: NDArray[np.float64]
+    scale: NDArray[np.float64]
+
+    @property
+    def ok(self) -> NDArray[np.bool_]:
+        return np.asarray(np.isfinite(self.ground).all(axis=1), dtype=bool)
+
+
+def _newton(
+    dem: HeightGrid,
+    O: NDArray[np.float64],
+    D: NDArray[np.float64],
+    t0: NDArray[np.float64],
+    iterations: int = 8,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Converge ``f(t) = O_z + t D_z - h(O + t D) = 0`` from ``t0`` (unit directions).
+
+    Each step costs one surface lookup."""
+    t = t0.copy()
+    g = dem.gridmap
+    ok = np.isfinite(t)
+    fp = None
+    for _ in range(iterations):
+        x = O[:, 0] + t * D[:, 0]
+        y = O[:, 1] + t * D[:, 1]
+        r, c = g(x, y)
+        h = _bilinear_exact(dem.z, r, c)
+        f = O[:, 2] + t * D[:, 2] - h
+        if fp is None:
+            # The slope along the ray, taken once (a chord method): it hardly changes over
+            # the fraction of a cell the iteration moves.
+            dt = 0.5
+            r2, c2 = g(x + dt * D[:, 0], y + dt * D[:, 1])
+            fp = D[:, 2] - (_bilinear_exact(dem.z, r2, c2) - h) / dt
+        with np.errstate(invalid="ignore", divide="ignore"):
+            step = np.where(fp < -1e-9, f / fp, np.nan)
+        t = t - step
+        ok &= np.isfinite(t)
+        if np.all(~ok | (np.abs(np.nan_to_num(step)) < _NEWTON_TOL_M)):
+            break
+    x = O[:, 0] + t * D[:, 0]
+    y = O[:, 1] + t * D[:, 1]
+    r, c = g(x, y)
+    f = O[:, 2] + t * D[:, 2] - _bilinear_exact(dem.z, r, c)
+    ok &= np.isfinite(f) & (np.abs(f) < 1e-3) & (t > 0)
+    return t, ok
+
+
+def cast_rays(
+    dem: HeightGrid,
+    center: NDArray[np.float64],
+    directions: NDArray[np.float64],
+    shape: tuple[int, int, int],
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Ranges (m) to the first DEM hit of chip-shaped ray bundles.
+
+    Parameters
+    ----------
+    dem : HeightGrid
+    center : (3,) array
+        Camera centre (working frame).
+    directions : (n * th * tw, 3) array
+        Unit ray directions, chip by chip, row-major inside each chip.
+    shape : (n, th, tw)
+
+    Returns
+    -------
+    t : (n, th, tw) array, NaN where the ray misses
+    ok : (n, th, tw) bool
+    """
+    n, th, tw = shape
+    D = directions.reshape(n, th, tw, 3)
+    s = _COARSE_STRIDE
+    rr = np.unique(np.r_[np.arange(0, th, s), th - 1])
+    cc = np.unique(np.r_[np.arange(0, tw, s), tw - 1])
+    Dc = D[:, rr][:, :, cc].reshape(-1, 3)
+    tc, okc = ray_dem_distance(dem, np.broadcast_to(center, Dc.shape), Dc)
+    tc = tc.reshape(n, len(rr), len(cc))
+    # Interpolate the coarse ranges to every pixel (separable linear in row and column).
+    ri = np.interp(np.arange(th), rr, np.arange(len(rr)))
+    ci = np.interp(np.arange(tw), cc, np.arange(len(cc)))
+    r0 = np.clip(np.floor(ri).astype(int), 0, max(len(rr) - 2, 0))
+    c0 = np.clip(np.floor(ci).astype(int), 0, max(len(cc) - 2, 0))
+    r1 = np.minimum(r0 + 1, len(rr) - 1)
+    c1 = np.minimum(c0 + 1, len(cc) - 1)
+    fr = (ri - r0)[None, :, None]
+    fc = (ci - c0)[None, None, :]
+    a = tc[:, r0][:, :, c0]
+    b = tc[:, r0][:, :, c1]
+    c = tc[:, r1][:, :, c0]
+    d = tc[:, r1][:, :, c1]
+    t0 = (a * (1 - fc) + b * fc) * (1 - fr) + (c * (1 - fc) + d * fc) * fr
+    # A jump between neighbouring coarse ranges is an occlusion edge (or a miss): there
+    # the interpolated start may sit on hidden ground, so those pixels get a full march.
+    quad = np.stack([a, b, c, d])
+    with np.errstate(invalid="ignore"):
+        spread = np.nanmax(quad, axis=0) - np.nanmin(quad, axis=0)
+        smooth = np.isfinite(quad).all(axis=0) & (spread < 0.02 * np.nanmin(quad, axis=0))
+    t = np.full((n, th, tw), np.nan)
+    ok = np.zeros((n, th, tw), dtype=bool)
+    Df = D.reshape(-1, 3)
+    sm = smooth.reshape(-1)
+    if sm.any():
+        Os = np.broadcast_to(center, (int(sm.sum()), 3))
+        tn, okn = _newton(dem, Os, Df[sm], t0.reshape(-1)[sm])
+        t.reshape(-1)[sm] = np.where(okn, tn, np.nan)
+        ok.reshape(-1)[sm] = okn
+    rest = ~ok.reshape(-1)
+    if rest.any():
+        Dr = Df[rest]
+        tr, okr = ray_dem_distance(dem, np.broadcast_to(center, Dr.shape), Dr)
+        t.reshape(-1)[rest] = tr
+        ok.reshape(-1)[rest] = okr
+    return t, ok
+
+
+def render_templates(
+    scene: Scene,
+    pose: Pose,
+    camera: Camera,
+    origins: NDArray[np.float64],
+    size: tuple[int, int],
+    *,
+    antialias: bool = True,
+) -> Prediction:
+    """Render ``n`` templates of the reference at photo positions through ``pose``.
+
+    Parameters
+    ----------
+    scene : Scene
+    pose : Pose
+        Working-frame pose.
+    camera : Camera
+    origins : (n, 2) array
+        Photo position (u, v) of each template's pixel (0, 0) (fractional allowed).
+    size : (th, tw)
+        Template size (photo pixels).
+    antialias : bool
+        Blur the ortho where it is finer than the photo.
+
+    Returns
+    -------
+    Prediction
+    """
+    th, tw = size
+    origins = np.asarray(origins, dtype=float).reshape(-1, 2)
+    n = len(origins)
+    cc, rr = np.meshgrid(np.arange(tw, dtype=float), np.arange(th, dtype=float))
+    uv = origins[:, None, None, :] + np.stack([cc, rr], axis=-1)[None]
+    dirs = pixel_rays(pose, camera, uv.reshape(-1, 2))
+    t, hit = cast_rays(scene.dem, pose.center, dirs, (n, th, tw))
+    P = pose.center + dirs.reshape(n, th, tw, 3) * t[..., None]
+    orow, ocol = scene.ortho.pixel(P[..., 0], P[..., 1])
+    orow = np.where(hit, orow, np.nan)
+    ocol = np.where(hit, ocol, np.nan)
+    templates = np.zeros((n, th, tw), np.float32)
+    masks = np.zeros((n, th, tw), bool)
+    scale = _local_scale(orow, ocol)
+    # Antialiasing blur per chip, quantised to quarter pixels so that whole-window blurred
+    # copies of the ortho can be shared (and cached) by the chips that need the same one.
+    sig = 0.5 * np.sqrt(np.maximum(np.nan_to_num(scale) ** 2 - 1.0, 0.0))
+    level = np.where(antialias & (sig > 0.3), np.round(sig * 4.0) / 4.0, 0.0)
+    for lv in np.unique(level):
+        sel = np.nonzero(level == lv)[0]
+        data, valid = scene.ortho.blurred(float(lv))
+        vals = _bilinear_exact(data, orow[sel], ocol[sel])
+        vok = _bilinear_exact(valid, orow[sel], ocol[sel])
+        m = hit[sel] & np.isfinite(vals) & (np.nan_to_num(vok) > 0.999)
+        templates[sel] = np.where(m, vals, 0.0).astype(np.float32)
+        masks[sel] = m
+    # The ground point of the template centre: its own ray, cast in full (it may fall
+    # between pixels of an even-sized template).
+    centre = origins + np.array([(tw - 1) / 2.0, (th - 1) / 2.0])
+    dc = pixel_rays(pose, camera, centre)
+    tcen, okc = ray_dem_distance(scene.dem, np.broadcast_to(pose.center, dc.shape), dc)
+    ground = np.where(okc[:, None], pose.center + dc * tcen[:, None], np.nan)
+    return Prediction(templates, masks, origins, ground, np.where(hit, t, np.nan), scale)
+
+
+def _local_scale(orow: NDArray[np.float64], ocol: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Ortho pixels per photo pixel at each template's centre (sqrt |det| of the local
+    Jacobian, from the neighbours of the centre pixel); (n,)."""
+    n, th, tw = orow.shape
+    ci, ri = (tw - 1) // 2, (th - 1) // 2
+    j0, j1 = max(ci - 1, 0), min(ci + 1, tw - 1)
+    k0, k1 = max(ri - 1, 0), min(ri + 1, th - 1)
+    du_c = (ocol[:, ri, j1] - ocol[:, ri, j0]) / (j1 - j0)
+    du_r = (orow[:, ri, j1] - orow[:, ri, j0]) / (j1 - j0)
+    dv_c = (ocol[:, k1, ci] - ocol[:, k0, ci]) / (k1 - k0)
+    dv_r = (orow[:, k1, ci] - orow[:, k0, ci]) / (k1 - k0)
+    return np.asarray(np.sqrt(np.abs(du_c * dv_r - du_r * dv_c)), dtype=float)
