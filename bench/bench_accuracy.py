@@ -1,0 +1,510 @@
+"""Accuracy benchmark of georegister on real geodata with truth independent of georeg.
+
+    python bench/bench_accuracy.py [--quick] [--seeds N] [--no-memory]
+
+Suites (``tests/accuracy_cases.py``): Swellendam renders (NGI ortho + SRTM, nadir and
+25-30 degree oblique, random heading, photometric changes, with and without lens distortion),
+cross-band Landsat renders (Zion; band 3 photo, band 4 reference), NGI frames against a mosaic
+of the other three (AT truth) and ODM drone frames against a mosaic of the other three (SfM
+truth). Each photo is solved with ``prediction="render"`` and ``prediction="plane"`` in the
+same run (when georegister takes ``prediction``; else once with today's default).
+
+Prints Markdown: a table per suite, a summary with PASS/FAIL against the targets, a coverage
+table (fraction of solves with |error / std| <= 1 and <= 2 per axis) and the peak memory of a
+solve on the normal reference next to one on a ~10x larger (upsampled) reference. Failures are
+counted and shown, never dropped. Numbers georeg does not report yet are printed as "-".
+Progress goes to stderr. Needs ``../shared/data``; writes only to a temporary directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pickle
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+import accuracy_cases as ac  # noqa: E402
+
+SUITES = ("swellendam", "zion", "ngi", "odm")
+TITLES = {
+    "swellendam": "Swellendam renders (NGI ortho + SRTM)",
+    "zion": "Cross-band Landsat renders (Zion, b3 photo vs b4 reference)",
+    "ngi": "NGI leave-one-out (AT truth)",
+    "odm": "Drone frames leave-one-out (SfM truth)",
+}
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# -- case lists -------------------------------------------------------------------------------
+
+
+def case_specs(quick: bool, seeds: int, tmp: Path) -> Iterator[tuple[str, Callable[[], Any]]]:
+    """(suite, builder) for every case; builders are called lazily (renders take seconds)."""
+    if ac.swellendam_available():
+        if quick:
+            configs = [
+                (ac.SWELLENDAM_TILES[0], False, "mild"),
+                (ac.SWELLENDAM_TILES[1], True, "strong"),
+            ]
+        else:
+            configs = [
+                (tile, obl, var)
+                for tile in ac.SWELLENDAM_TILES
+                for obl in (False, True)
+                for var in ("mild", "strong")
+            ]
+        for k in range(1 if quick else seeds):
+            for i, (tile, obl, var) in enumerate(configs):
+                seed = 1000 + 100 * k + i
+                yield (
+                    "swellendam",
+                    (
+                        lambda t=tile, o=obl, v=var, s=seed: ac.swellendam_case(
+                            t, o, v, s, distortion=s % 2 == 1
+                        )
+                    ),
+                )
+    if ac.zion_available():
+        variants = ["mild"] if quick else ["mild", "strong", "mild", "strong"]
+        for k in range(1 if quick else seeds):
+            for i, var in enumerate(variants):
+                seed = 2000 + 100 * k + i
+                yield "zion", (lambda v=var, s=seed: ac.zion_case(s, v))
+    if ac.ngi_available():
+        keys = ac.NGI_KEYS[1:2] if quick else ac.NGI_KEYS
+        for k in range(1 if quick else seeds):
+            for i, key in enumerate(keys):
+                seed = 3000 + 100 * k + i
+                yield "ngi", (lambda kk=key, s=seed: ac.ngi_case(kk, s, tmp))
+    if ac.odm_available():
+        keys = ac.ODM_KEYS[1:2] if quick else ac.ODM_KEYS
+        for k in range(1 if quick else seeds):
+            for i, key in enumerate(keys):
+                seed = 4000 + 100 * k + i
+                yield "odm", (lambda kk=key, s=seed: ac.odm_case(kk, s, tmp))
+
+
+# -- formatting -------------------------------------------------------------------------------
+
+
+def f(v: float | None, nd: int = 3) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:.{nd}f}"
+
+
+def med(vals: list[float]) -> float | None:
+    return float(np.median(vals)) if vals else None
+
+
+def worst(vals: list[float]) -> float | None:
+    return float(np.max(vals)) if vals else None
+
+
+def verdict(ok: bool | None) -> str:
+    return "-" if ok is None else ("PASS" if ok else "FAIL")
+
+
+def suite_table(
+    suite: str, rows: list[tuple[ac.Outcome, ac.Outcome | None]], has_plane: bool
+) -> None:
+    print(f"\n### {TITLES[suite]}\n")
+    print(
+        "| case | GSD (m) | horiz (m) | horiz (GSD) | vert (m) | att max (deg) | err/CRB "
+        "| time (s) | plane horiz (GSD) | plane att (deg) | plane time (s) | time render/plane |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r, p in rows:
+        c = r.case
+        g = c.gsd_m
+        if r.ok:
+            cells = [
+                f(r.horizontal_m),
+                f(r.horizontal_m / g, 4),
+                f(r.err["z"]),
+                f(r.attitude_deg, 5),
+                f(r.crb_ratio(), 2),
+            ]
+        else:
+            cells = [f"FAILED: {r.error[:60]}", "-", "-", "-", "-"]
+        if p is not None and p.ok:
+            pc = [
+                f(p.horizontal_m / g, 4),
+                f(p.attitude_deg, 5),
+                f(p.seconds, 2),
+                f(r.seconds / p.seconds, 2),
+            ]
+        elif p is not None:
+            pc = [f"FAILED: {p.error[:40]}", "-", f(p.seconds, 2), "-"]
+        else:
+            pc = ["-"] * 4
+        print(
+            f"| {c.name} | {f(g, 3)} | "
+            + " | ".join(cells)
+            + f" | {f(r.seconds, 2)} | "
+            + " | ".join(pc)
+            + " |"
+        )
+    ok = [r for r, _ in rows if r.ok]
+    fails = len(rows) - len(ok)
+    hg = [r.horizontal_m / r.case.gsd_m for r in ok]
+    att = [r.attitude_deg for r in ok]
+    crb = [x for x in (r.crb_ratio() for r in ok) if x is not None]
+    print(
+        f"\n{len(rows)} solves, **{fails} failed**; horizontal median {f(med(hg), 4)} / worst "
+        f"{f(worst(hg), 4)} GSD; attitude median {f(med(att), 5)} / worst {f(worst(att), 5)} deg; "
+        f"err/CRB median {f(med(crb), 2)}"
+        + (
+            ""
+            if has_plane
+            else "; georegister has no `prediction=` yet: one run with today's default"
+        )
+    )
+    if has_plane:
+        pok = [p for _, p in rows if p is not None and p.ok]
+        ratios = [r.seconds / p.seconds for r, p in rows if p and r.ok and p.ok]
+        pf = sum(1 for _, p in rows if p is not None and not p.ok)
+        phg = [p.horizontal_m / p.case.gsd_m for p in pok]
+        print(
+            f"plane: {pf} failed; horizontal median {f(med(phg), 4)} / worst "
+            f"{f(worst(phg), 4)} GSD; median time render/plane {f(med(ratios), 2)}"
+        )
+
+
+def targets(
+    results: dict[str, list[tuple[ac.Outcome, ac.Outcome | None]]], has_plane: bool
+) -> list[tuple[str, str, str]]:
+    """(target, measured, verdict) rows."""
+    out: list[tuple[str, str, str]] = []
+
+    def ok_of(s: str) -> list[ac.Outcome]:
+        return [r for r, _ in results.get(s, []) if r.ok]
+
+    def nfail(s: str) -> int:
+        return sum(1 for r, _ in results.get(s, []) if not r.ok)
+
+    if results.get("swellendam"):
+        rs = ok_of("swellendam")
+        hg = [r.horizontal_m / r.case.gsd_m for r in rs]
+        att = [r.attitude_deg for r in rs]
+        fl = nfail("swellendam")
+        out.append(
+            (
+                "Swellendam: median horizontal <= 0.05 GSD",
+                f(med(hg), 4),
+                verdict(fl == 0 and bool(hg) and med(hg) <= 0.05),
+            )
+        )
+        out.append(
+            (
+                "Swellendam: worst horizontal <= 0.1 GSD",
+                f(worst(hg), 4) + (f" ({fl} failed)" if fl else ""),
+                verdict(fl == 0 and bool(hg) and worst(hg) <= 0.1),
+            )
+        )
+        out.append(
+            (
+                "Swellendam: attitude <= 0.005 deg (worst)",
+                f(worst(att), 5),
+                verdict(fl == 0 and bool(att) and worst(att) <= 0.005),
+            )
+        )
+    if results.get("zion"):
+        rs = ok_of("zion")
+        fl = nfail("zion")
+        hg = [r.horizontal_m / r.case.gsd_m for r in rs]
+        att = [r.attitude_deg for r in rs]
+        out.append(
+            (
+                "Landsat: horizontal <= 0.1 GSD (worst)",
+                f(worst(hg), 4) + (f" ({fl} failed)" if fl else ""),
+                verdict(fl == 0 and bool(hg) and worst(hg) <= 0.1),
+            )
+        )
+        out.append(
+            (
+                "Landsat: attitude <= 0.01 deg (worst)",
+                f(worst(att), 5),
+                verdict(fl == 0 and bool(att) and worst(att) <= 0.01),
+            )
+        )
+    if results.get("ngi"):
+        rs = ok_of("ngi")
+        fl = nfail("ngi")
+        hg = [r.horizontal_m / r.case.gsd_m for r in rs]
+        att = [r.attitude_deg for r in rs]
+        out.append(
+            (
+                "NGI: every frame <= 0.5 GSD",
+                f(worst(hg), 4) + (f" ({fl} failed)" if fl else ""),
+                verdict(fl == 0 and bool(hg) and worst(hg) <= 0.5),
+            )
+        )
+        out.append(
+            (
+                "NGI: every frame <= 0.03 deg",
+                f(worst(att), 5),
+                verdict(fl == 0 and bool(att) and worst(att) <= 0.03),
+            )
+        )
+    if results.get("odm"):
+        pairs = results["odm"]
+        if has_plane:
+            rh = [r.horizontal_m / r.case.gsd_m for r, p in pairs if r.ok]
+            ph = [p.horizontal_m / p.case.gsd_m for _, p in pairs if p is not None and p.ok]
+            rf = sum(1 for r, _ in pairs if not r.ok)
+            pf = sum(1 for _, p in pairs if p is not None and not p.ok)
+            good = rf <= pf and bool(rh) and bool(ph) and med(rh) <= 1.1 * med(ph)
+            out.append(
+                (
+                    "Drone: no worse than plane (median horiz, failures)",
+                    f"{f(med(rh), 3)} vs {f(med(ph), 3)} GSD; {rf} vs {pf} failed",
+                    verdict(good),
+                )
+            )
+        else:
+            out.append(("Drone: no worse than today", "no `prediction=`: only today's run", "-"))
+    for s in SUITES:
+        if not results.get(s):
+            continue
+        crb = [x for x in (r.crb_ratio() for r in ok_of(s)) if x is not None]
+        out.append(
+            (
+                f"{s}: pose error / CRB <= 1.5 (median)",
+                f(med(crb), 2) if crb else "- (no crb_std)",
+                verdict(None if not crb else med(crb) <= 1.5),
+            )
+        )
+    return out
+
+
+def coverage(all_ok: list[ac.Outcome]) -> tuple[list[str], bool | None]:
+    lines = ["| axis | n | abs(err/std) <= 1 | abs(err/std) <= 2 |", "|---|---|---|---|"]
+    good = True
+    for a in ac.AXES:
+        z = np.array([abs(r.z_scores()[a]) for r in all_ok])
+        if z.size == 0:
+            return lines, None
+        f1, f2 = float(np.mean(z <= 1)), float(np.mean(z <= 2))
+        good &= f2 >= 0.95 and 0.60 <= f1 <= 0.75
+        lines.append(f"| {a} | {z.size} | {f1:.0%} | {f2:.0%} |")
+    return lines, good
+
+
+# -- memory -----------------------------------------------------------------------------------
+
+
+def _rss_mb(field: str) -> float:
+    """``VmRSS`` or ``VmHWM`` (peak) of this process in MB from /proc (Linux), else the
+    getrusage peak. ``ru_maxrss`` alone would not do: Linux carries it over from the forking
+    parent across exec, so a child would report the bench's own peak."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    # ru_maxrss is in kilobytes on Linux.
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def memory_child(job: Path, ortho: str) -> None:
+    """Run one solve from a pickled case; print RSS before, peak RSS during, time, ok."""
+    import georeg  # noqa: F401  (imported before the baseline)
+
+    case = pickle.loads(job.read_bytes())
+    case.ortho_path = Path(ortho)
+    base = _rss_mb("VmRSS")
+    try:
+        # Reset the peak so that it is the solve's ("5" = clear the high-water mark).
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        pass
+    t0 = time.perf_counter()
+    out = ac.solve(case, "render")
+    dt = time.perf_counter() - t0
+    print(f"{base:.1f} {_rss_mb('VmHWM'):.1f} {dt:.2f} {int(out.ok)} {out.error[:80]!r}")
+
+
+def upsampled_reference(src: Path, dst: Path, factor: float) -> tuple[int, int]:
+    """Write ``src`` upsampled by ``factor`` per axis (bilinear) as a tiled deflate GeoTIFF."""
+    import rasterio
+    from rasterio.enums import Resampling
+
+    with rasterio.open(src) as ds:
+        h, w = int(ds.height * factor), int(ds.width * factor)
+        prof = ds.profile.copy()
+        prof.update(
+            width=w,
+            height=h,
+            transform=ds.transform * ds.transform.scale(ds.width / w, ds.height / h),
+            compress="deflate",
+            tiled=True,
+            blockxsize=512,
+            blockysize=512,
+        )
+        with rasterio.open(dst, "w", **prof) as out:
+            # Band by band: the whole upsampled RGBA would be ~130 MB in memory at once.
+            for b in range(1, ds.count + 1):
+                out.write(ds.read(b, out_shape=(h, w), resampling=Resampling.bilinear), b)
+    return w, h
+
+
+def memory_section(tmp: Path) -> None:
+    print("\n## Memory (peak RSS of one solve, separate processes)\n")
+    if not ac.swellendam_available():
+        print("Swellendam data absent: skipped.")
+        return
+    case = ac.swellendam_case(ac.SWELLENDAM_TILES[0], False, "mild", 77)
+    job = tmp / "memjob.pkl"
+    job.write_bytes(pickle.dumps(case))
+    src = case.ortho_path
+    big = tmp / "ortho_10x.tif"
+    log("writing the 10x reference ...")
+    w, h = upsampled_reference(src, big, math.sqrt(10.0))
+    print("| reference | pixels | RSS before (MB) | peak RSS in the solve (MB) | solve (s) | ok |")
+    print("|---|---|---|---|---|---|")
+    peaks = []
+    import rasterio
+
+    for label, path in (("normal", src), ("10x upsampled", big)):
+        with rasterio.open(path) as ds:
+            npx = ds.width * ds.height
+        cmd = [sys.executable, __file__, "--memory-child", str(job), str(path)]
+        p = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        try:
+            base, peak, secs, ok, _ = p.stdout.strip().splitlines()[-1].split(" ", 4)
+            peaks.append(float(peak))
+            print(
+                f"| {label} {path.name} | {npx / 1e6:.1f} M | {float(base):.0f} | "
+                f"{float(peak):.0f} | {secs} | {'yes' if ok == '1' else 'no'} |"
+            )
+        except (ValueError, IndexError):
+            print(
+                f"| {label} | {npx / 1e6:.1f} M | - | - | - | "
+                f"child failed: {p.stderr.strip()[-120:]} |"
+            )
+    if len(peaks) == 2:
+        print(
+            "\nMemory flat on the 10x reference (peak <= 1.2 x normal): "
+            f"{verdict(peaks[1] <= 1.2 * peaks[0])} ({peaks[1] / peaks[0]:.2f}x; {w}x{h} px)"
+        )
+
+
+# -- main -------------------------------------------------------------------------------------
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="one case per suite configuration family")
+    ap.add_argument("--seeds", type=int, default=5, help="seeds per case configuration (full run)")
+    ap.add_argument("--no-memory", action="store_true", help="skip the memory comparison")
+    ap.add_argument("--memory-only", action="store_true", help="only the memory comparison")
+    ap.add_argument("--memory-child", nargs=2, help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.memory_child:
+        memory_child(Path(a.memory_child[0]), a.memory_child[1])
+        return
+    if a.memory_only:
+        memory_section(Path(tempfile.mkdtemp(prefix="georeg_bench_mem_")))
+        return
+    if not ac.DATA.is_dir():
+        print(f"{ac.DATA} absent: nothing to benchmark.")
+        return
+    import inspect
+
+    import georeg
+
+    has_plane = "prediction" in inspect.signature(georeg.georegister).parameters
+    tmp = Path(tempfile.mkdtemp(prefix="georeg_bench_acc_"))
+    results: dict[str, list[tuple[ac.Outcome, ac.Outcome | None]]] = {}
+    t_start = time.perf_counter()
+    build_errors: list[str] = []
+    for suite, build in case_specs(a.quick, a.seeds, tmp):
+        t0 = time.perf_counter()
+        try:
+            case = build()
+        except Exception as e:  # a case that cannot be built is shown, not dropped
+            build_errors.append(f"{suite}: {type(e).__name__}: {e}")
+            log(f"[{suite}] build failed: {e}")
+            continue
+        tb = time.perf_counter() - t0
+        r = ac.solve(case, "render" if has_plane else None)
+        p = ac.solve(case, "plane") if has_plane else None
+        results.setdefault(suite, []).append((r, p))
+        msg = (
+            f"h={r.horizontal_m / case.gsd_m:.3f} GSD att={r.attitude_deg:.4f}"
+            if r.ok
+            else r.error[:80]
+        )
+        log(f"[{suite}] {case.name}: built {tb:.1f}s, solved {r.seconds:.1f}s: {msg}")
+    has_crb = any(r.crb_std for rs in results.values() for r, _ in rs)
+    print(f"# georeg accuracy benchmark ({'quick' if a.quick else f'full, {a.seeds} seeds'})\n")
+    print(
+        f"georegister `prediction=`: {'yes' if has_plane else 'not yet (plane columns -)'}; "
+        f"`crb_std`: {'yes' if has_crb else 'not yet (-)'}; "
+        f"wall time {time.perf_counter() - t_start:.0f} s"
+    )
+    if build_errors:
+        print("\nCases that could not be built: " + "; ".join(build_errors))
+    for s in SUITES:
+        if results.get(s):
+            suite_table(s, results[s], has_plane)
+    all_ok = [r for rs in results.values() for r, _ in rs if r.ok]
+    n_all = sum(len(rs) for rs in results.values())
+    print(f"\n## Coverage of the reported std ({len(all_ok)} successful of {n_all} solves)\n")
+    lines, cov_ok = coverage(all_ok)
+    print("\n".join(lines))
+    rows = targets(results, has_plane)
+    rows.append(
+        (
+            "Coverage: abs(err/std) <= 2 in >= 95 %, <= 1 in 60-75 % (every axis)",
+            "table above",
+            verdict(cov_ok),
+        )
+    )
+    times = [r.seconds for s in ("swellendam", "zion") for r, _ in results.get(s, []) if r.ok]
+    ptimes = [
+        p.seconds for s in ("swellendam", "zion") for _, p in results.get(s, []) if p and p.ok
+    ]
+    if has_plane:
+        tv = verdict(bool(times) and bool(ptimes) and med(times) <= 1.1 * med(ptimes))
+        rows.append(
+            (
+                "Time per 800x800 photo no worse than plane (median, <= 1.1x)",
+                f"{f(med(times), 2)} s vs {f(med(ptimes), 2)} s",
+                tv,
+            )
+        )
+    else:
+        rows.append(
+            (
+                "Time per 800x800 photo (today ~2.5 s)",
+                f"{f(med(times), 2)} s median",
+                verdict(bool(times) and med(times) <= 2.75),
+            )
+        )
+    print("\n## Targets\n")
+    print("| target | measured | verdict |")
+    print("|---|---|---|")
+    for t, m, v in rows:
+        print(f"| {t} | {m} | {v} |")
+    if not a.no_memory:
+        memory_section(tmp)
+
+
+if __name__ == "__main__":
+    main()
