@@ -825,6 +825,7 @@ def _legacy_rasters(
 def _lowest_ground(
     dem: str | Path, wcrs: CRS, bounds: tuple[float, float, float, float], nodata: float | None
 ) -> float:
+    """Lowest DEM height in ``bounds``, from a coarse read (about 400 cells a side)."""
     coarse = read_dem(
         dem,
         dst_crs=wcrs,
@@ -909,10 +910,6 @@ def _top_reasons(matches: list[Match], k: int = 3) -> str:
     return "; ".join(f"{r} ({n})" for r, n in reasons.most_common(k)) or "none recorded"
 
 
-def _rays(pose: Pose, camera: Camera, uv: NDArray[np.float64]) -> NDArray[np.float64]:
-    return pixel_rays(pose, camera, uv)
-
-
 def _footprint_bounds(
     pose: Pose,
     camera: Camera,
@@ -927,16 +924,8 @@ def _footprint_bounds(
     # Rays are traced no flatter than 10 degrees below the horizon: about 6 flying heights.
     reach_max = 6.0 * max(abs(pose.center[2]), 100.0) + 3.0 * approx.sigma_xy_m
     region = _intersect(_square(pose.center, reach_max), _extent(dem, wcrs, pad=0.01))
-    coarse = read_dem(
-        dem,
-        dst_crs=wcrs,
-        bounds=region,
-        nodata=dem_nodata,
-        resolution=max(10.0, max(region[2] - region[0], region[3] - region[1]) / 400.0),
-    )
-    z_ground = float(np.min(coarse.data[coarse.valid]))
-    uv = image_border(camera)
-    dirs = _rays(pose, camera, uv)
+    z_ground = _lowest_ground(dem, wcrs, region, dem_nodata)
+    dirs = pixel_rays(pose, camera, image_border(camera))
     # Widen: tilt every ray outward by 3 sigma of angle (about the pose's own axes).
     spread = math.radians(3.0 * approx.sigma_angle_deg)
     down = np.array([0.0, 0.0, -1.0])
