@@ -16,7 +16,7 @@ position that shows it).
 
 The match covariance is the Cramér-Rao bound of the shift, ``N^-1 (J^T C J) N^-1`` with
 ``J = b grad R``, ``N = J^T J`` and ``C`` the residuals' autocovariance estimated from the patch
-itself (lags up to 2 px, Bartlett-tapered): residuals that are correlated between neighbouring
+itself (lags up to 4 px): residuals that are correlated between neighbouring
 pixels (blur, resampling, relief the DEM lacks) carry less information than white noise of the
 same variance, and the white-noise bound would claim too much precision.
 """
@@ -70,24 +70,8 @@ class MatchOptions:
     tolerance_px: float = 0.02
 
 
-def _lag_products(
-    J: NDArray[np.float64], m: NDArray[np.bool_], lag: tuple[int, int]
-) -> tuple[NDArray[np.float64], int]:
-    """sum_q J(q) J(q + lag)^T over valid pairs, and the number of pairs."""
-    dy, dx = lag
-    th, tw = m.shape
-    ys = slice(max(0, -dy), th - max(0, dy))
-    yd = slice(max(0, dy), th - max(0, -dy))
-    xs = slice(max(0, -dx), tw - max(0, dx))
-    xd = slice(max(0, dx), tw - max(0, -dx))
-    mm = m[ys, xs] & m[yd, xd]
-    A = (J[ys, xs] * mm[..., None]).reshape(-1, J.shape[-1])
-    B = J[yd, xd].reshape(-1, J.shape[-1])
-    return A.T @ B, int(mm.sum())
-
-
 def shift_covariance(
-    J: NDArray[np.float64], e: NDArray[np.float64], m: NDArray[np.bool_], max_lag: int = 2
+    J: NDArray[np.float64], e: NDArray[np.float64], m: NDArray[np.bool_], max_lag: int = 4
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Cramér-Rao covariance (2, 2) of a patch shift, white and correlation-corrected.
 
@@ -116,19 +100,9 @@ def shift_covariance(
     em = e[m]
     s2 = float(em @ em) / max(npx - 4, 1)
     white = s2 * Ninv
-    M = s2 * N * 0.0
-    # Lags (dy, dx) and (-dy, -dx) give transposed products: take one of each pair twice.
-    for dy in range(0, max_lag + 1):
-        for dx in range(-max_lag, max_lag + 1):
-            if dy == 0 and dx < 0:
-                continue
-            taper = (1.0 - abs(dy) / (max_lag + 1.0)) * (1.0 - abs(dx) / (max_lag + 1.0))
-            ee, npairs = _lag_products(e[..., None], m, (dy, dx))
-            if npairs < 8:
-                continue
-            c = taper * float(ee[0, 0]) / npairs
-            JJ, _ = _lag_products(J, m, (dy, dx))
-            M += c * JJ if (dy, dx) == (0, 0) else c * (JJ + JJ.T)
+    from ._kernels import coloured_products
+
+    M = coloured_products(J, e, m, max_lag)
     coloured = Ninv @ M @ Ninv
     coloured = 0.5 * (coloured + coloured.T)
     if not (np.all(np.isfinite(coloured)) and np.linalg.eigvalsh(coloured).min() > 0):
@@ -362,6 +336,7 @@ def _refine(
     th, tw = pred.templates.shape[1:]
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
     d = shifts.copy()
+    ranges = pred.ranges.copy()
     active = np.zeros(len(d), bool)
     active[which] = True
     done: dict[int, tuple[_Fit, tuple[NDArray[np.float64], NDArray[np.float64]]]] = {}
@@ -377,7 +352,9 @@ def _refine(
         ks, q0 = ks[inside], q0[inside]
         if ks.size == 0:
             break
-        rp = render_templates(scene, pose, camera, q0 - d[ks], (th, tw))
+        # The chips move by about a pixel at most: the last ranges start the ray casting.
+        rp = render_templates(scene, pose, camera, q0 - d[ks], (th, tw), ranges=ranges[ks])
+        ranges[ks] = rp.ranges
         for j, k in enumerate(ks):
             u0, v0 = int(q0[j, 0]), int(q0[j, 1])
             P = img[v0 : v0 + th, u0 : u0 + tw].astype(np.float64)
@@ -395,7 +372,7 @@ def _refine(
             size = float(np.hypot(*delta))
             small = size < opt.tolerance_px
             if small or it == opt.max_iterations - 1:
-                white, coloured = shift_covariance(J, e, np.abs(J).sum(axis=2) > 0, max_lag=2)
+                white, coloured = shift_covariance(J, e, np.abs(J).sum(axis=2) > 0)
                 # The ground point of this render's centre ray, at (q0 - d_old) + (cx, cy),
                 # shows in the photo at that position + d_new = q0 + (cx, cy) + delta.
                 uv = q0[j] + np.array([cx, cy]) + delta

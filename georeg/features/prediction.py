@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..camera import Camera, Pose
-from ..geo.raster import _bilinear_exact
+from ..geo.gridmap import GridMap
 from ..geo.scene import Scene
 from ..geo.viewing import HeightGrid, pixel_rays, ray_dem_distance
 
@@ -85,25 +85,20 @@ def _newton(
     for _ in range(iterations):
         x = O[:, 0] + t * D[:, 0]
         y = O[:, 1] + t * D[:, 1]
-        r, c = g(x, y)
-        h = _bilinear_exact(dem.z, r, c)
+        h = g.sample(dem.z, x, y)
         f = O[:, 2] + t * D[:, 2] - h
         if fp is None:
             # The slope along the ray, taken once (a chord method): it hardly changes over
             # the fraction of a cell the iteration moves.
             dt = 0.5
-            r2, c2 = g(x + dt * D[:, 0], y + dt * D[:, 1])
-            fp = D[:, 2] - (_bilinear_exact(dem.z, r2, c2) - h) / dt
+            fp = D[:, 2] - (g.sample(dem.z, x + dt * D[:, 0], y + dt * D[:, 1]) - h) / dt
         with np.errstate(invalid="ignore", divide="ignore"):
             step = np.where(fp < -1e-9, f / fp, np.nan)
         t = t - step
         ok &= np.isfinite(t)
         if np.all(~ok | (np.abs(np.nan_to_num(step)) < _NEWTON_TOL_M)):
             break
-    x = O[:, 0] + t * D[:, 0]
-    y = O[:, 1] + t * D[:, 1]
-    r, c = g(x, y)
-    f = O[:, 2] + t * D[:, 2] - _bilinear_exact(dem.z, r, c)
+    f = O[:, 2] + t * D[:, 2] - g.sample(dem.z, O[:, 0] + t * D[:, 0], O[:, 1] + t * D[:, 1])
     ok &= np.isfinite(f) & (np.abs(f) < 1e-3) & (t > 0)
     return t, ok
 
@@ -113,6 +108,7 @@ def cast_rays(
     center: NDArray[np.float64],
     directions: NDArray[np.float64],
     shape: tuple[int, int, int],
+    start: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Ranges (m) to the first DEM hit of chip-shaped ray bundles.
 
@@ -124,6 +120,9 @@ def cast_rays(
     directions : (n * th * tw, 3) array
         Unit ray directions, chip by chip, row-major inside each chip.
     shape : (n, th, tw)
+    start : (n, th, tw) array, optional
+        Ranges of nearly the same rays (a render of the same chips a fraction of a pixel
+        away): Newton starts there instead of from a coarse march.
 
     Returns
     -------
@@ -132,6 +131,9 @@ def cast_rays(
     """
     n, th, tw = shape
     D = directions.reshape(n, th, tw, 3)
+    if start is not None:
+        t0, smooth = _smooth_start(start)
+        return _converge(dem, center, D, t0, smooth)
     s = _COARSE_STRIDE
     rr = np.unique(np.r_[np.arange(0, th, s), th - 1])
     cc = np.unique(np.r_[np.arange(0, tw, s), tw - 1])
@@ -158,6 +160,33 @@ def cast_rays(
     with np.errstate(invalid="ignore"):
         spread = np.nanmax(quad, axis=0) - np.nanmin(quad, axis=0)
         smooth = np.isfinite(quad).all(axis=0) & (spread < 0.02 * np.nanmin(quad, axis=0))
+    return _converge(dem, center, D, t0, smooth)
+
+
+def _smooth_start(
+    start: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Start ranges and where they are trustworthy: finite, and no jump (an occlusion edge)
+    to any 8-neighbour."""
+    from scipy.ndimage import maximum_filter, minimum_filter
+
+    filled = np.where(np.isfinite(start), start, np.inf)
+    hi = maximum_filter(np.where(np.isfinite(start), start, -np.inf), size=(1, 3, 3))
+    lo = minimum_filter(filled, size=(1, 3, 3))
+    with np.errstate(invalid="ignore"):
+        smooth = np.isfinite(hi) & np.isfinite(lo) & (hi - lo < 0.02 * lo)
+    return start, smooth
+
+
+def _converge(
+    dem: HeightGrid,
+    center: NDArray[np.float64],
+    D: NDArray[np.float64],
+    t0: NDArray[np.float64],
+    smooth: NDArray[np.bool_],
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Newton from ``t0`` where ``smooth``, a full march elsewhere and where Newton fails."""
+    n, th, tw = t0.shape
     t = np.full((n, th, tw), np.nan)
     ok = np.zeros((n, th, tw), dtype=bool)
     Df = D.reshape(-1, 3)
@@ -184,6 +213,7 @@ def render_templates(
     size: tuple[int, int],
     *,
     antialias: bool = True,
+    ranges: NDArray[np.float64] | None = None,
 ) -> Prediction:
     """Render ``n`` templates of the reference at photo positions through ``pose``.
 
@@ -199,6 +229,9 @@ def render_templates(
         Template size (photo pixels).
     antialias : bool
         Blur the ortho where it is finer than the photo.
+    ranges : (n, th, tw) array, optional
+        Ranges of a render of the same chips less than a pixel away (speeds up the ray
+        casting; see :func:`cast_rays`).
 
     Returns
     -------
@@ -210,14 +243,13 @@ def render_templates(
     cc, rr = np.meshgrid(np.arange(tw, dtype=float), np.arange(th, dtype=float))
     uv = origins[:, None, None, :] + np.stack([cc, rr], axis=-1)[None]
     dirs = pixel_rays(pose, camera, uv.reshape(-1, 2))
-    t, hit = cast_rays(scene.dem, pose.center, dirs, (n, th, tw))
+    t, hit = cast_rays(scene.dem, pose.center, dirs, (n, th, tw), start=ranges)
     P = pose.center + dirs.reshape(n, th, tw, 3) * t[..., None]
-    orow, ocol = scene.ortho.pixel(P[..., 0], P[..., 1])
-    orow = np.where(hit, orow, np.nan)
-    ocol = np.where(hit, ocol, np.nan)
+    px = np.where(hit, P[..., 0], np.nan)
+    py = np.where(hit, P[..., 1], np.nan)
     templates = np.zeros((n, th, tw), np.float32)
     masks = np.zeros((n, th, tw), bool)
-    scale = _local_scale(orow, ocol)
+    scale = _local_scale(scene.ortho.gridmap, px, py)
     # Antialiasing blur per chip, quantised to quarter pixels so that whole-window blurred
     # copies of the ortho can be shared (and cached) by the chips that need the same one.
     sig = 0.5 * np.sqrt(np.maximum(np.nan_to_num(scale) ** 2 - 1.0, 0.0))
@@ -225,8 +257,8 @@ def render_templates(
     for lv in np.unique(level):
         sel = np.nonzero(level == lv)[0]
         data, valid = scene.ortho.blurred(float(lv))
-        vals = _bilinear_exact(data, orow[sel], ocol[sel])
-        vok = _bilinear_exact(valid, orow[sel], ocol[sel])
+        vals = scene.ortho.gridmap.sample(data, px[sel], py[sel])
+        vok = scene.ortho.gridmap.sample(valid, px[sel], py[sel])
         m = hit[sel] & np.isfinite(vals) & (np.nan_to_num(vok) > 0.999)
         templates[sel] = np.where(m, vals, 0.0).astype(np.float32)
         masks[sel] = m
@@ -239,15 +271,20 @@ def render_templates(
     return Prediction(templates, masks, origins, ground, np.where(hit, t, np.nan), scale)
 
 
-def _local_scale(orow: NDArray[np.float64], ocol: NDArray[np.float64]) -> NDArray[np.float64]:
+def _local_scale(
+    gridmap: GridMap, px: NDArray[np.float64], py: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Ortho pixels per photo pixel at each template's centre (sqrt |det| of the local
-    Jacobian, from the neighbours of the centre pixel); (n,)."""
-    n, th, tw = orow.shape
+    Jacobian, from the ground points of the centre pixel's neighbours); (n,)."""
+    n, th, tw = px.shape
     ci, ri = (tw - 1) // 2, (th - 1) // 2
     j0, j1 = max(ci - 1, 0), min(ci + 1, tw - 1)
     k0, k1 = max(ri - 1, 0), min(ri + 1, th - 1)
-    du_c = (ocol[:, ri, j1] - ocol[:, ri, j0]) / (j1 - j0)
-    du_r = (orow[:, ri, j1] - orow[:, ri, j0]) / (j1 - j0)
-    dv_c = (ocol[:, k1, ci] - ocol[:, k0, ci]) / (k1 - k0)
-    dv_r = (orow[:, k1, ci] - orow[:, k0, ci]) / (k1 - k0)
+    rows = np.array([ri, ri, k0, k1])
+    cols = np.array([j0, j1, ci, ci])
+    orow, ocol = gridmap(px[:, rows, cols], py[:, rows, cols])
+    du_c = (ocol[:, 1] - ocol[:, 0]) / (j1 - j0)
+    du_r = (orow[:, 1] - orow[:, 0]) / (j1 - j0)
+    dv_c = (ocol[:, 3] - ocol[:, 2]) / (k1 - k0)
+    dv_r = (orow[:, 3] - orow[:, 2]) / (k1 - k0)
     return np.asarray(np.sqrt(np.abs(du_c * dv_r - du_r * dv_c)), dtype=float)

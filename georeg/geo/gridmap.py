@@ -176,6 +176,24 @@ class GridMap:
             row = row * u + pr
         return row, col
 
+    def sample(self, z: NDArray[np.floating], x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
+        """Bilinear values of the grid ``z`` (cell-centre values, NaN = none) at working-frame
+        (x, y): NaN outside the cell centres or next to a NaN cell (compiled; equal to
+        ``_bilinear_exact(z, *self(x, y))``)."""
+        from ._kernels import sample_mapped
+
+        xa = np.asarray(x, dtype=float)
+        return sample_mapped(
+            np.asarray(z, dtype=np.float32),
+            self.coef,
+            self.x0,
+            self.y0,
+            self.scale,
+            self.degree,
+            xa,
+            np.broadcast_to(np.asarray(y, dtype=float), xa.shape),
+        )
+
     def jacobian(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64]:
         """d(col, row) / d(x, y) at the points, shape (..., 2, 2) (pixels per metre)."""
         x = np.asarray(x, dtype=float)

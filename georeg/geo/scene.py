@@ -31,7 +31,7 @@ from rasterio.windows import Window
 from ..errors import InputError
 from .crs import horizontal_crs, parse_crs, transform_points
 from .gridmap import GridMap
-from .raster import Raster, _bilinear_exact, _open, _ortho_bands
+from .raster import Raster, _open, _ortho_bands
 from .viewing import HeightGrid
 
 __all__ = ["ReferenceAccuracy", "OrthoLayer", "Scene", "open_scene", "raster_accuracy_tags"]
@@ -160,9 +160,8 @@ class OrthoLayer:
 
     def sample(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Bilinear grey level at working-frame (x, y): (values, ok)."""
-        row, col = self.gridmap(x, y)
         z = np.where(self.raster.valid, self.raster.data, np.nan).astype(np.float32)
-        v = _bilinear_exact(z, np.asarray(row, float), np.asarray(col, float))
+        v = self.gridmap.sample(z, x, y)
         ok = np.isfinite(v)
         return np.where(ok, v, np.nan), ok
 

@@ -68,8 +68,7 @@ class HeightGrid:
 
     def sample(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Bilinear heights at working-frame (x, y): (values, ok); NaN where not ok."""
-        row, col = self.gridmap(x, y)
-        v = _bilinear_exact(self.z, np.asarray(row, float), np.asarray(col, float))
+        v = self.gridmap.sample(self.z, x, y)
         ok = np.isfinite(v)
         return np.where(ok, v, np.nan), ok
 
@@ -264,15 +263,21 @@ def _ray_chunk(
     hspeed = np.maximum(np.abs(dc[idx]), np.abs(dr[idx]))
     min_step = 0.5 / np.maximum(hspeed, 1e-12)
 
+    def f_exact(ii: NDArray[np.int64], tt: NDArray[np.float64]) -> NDArray[np.float64]:
+        if affine:
+            rr, cc = pix(ii, tt)
+            zz = _bilinear_exact(zgrid, rr, cc)
+        else:
+            zz = gmap.sample(zgrid, Ox[ii] + tt * Dx[ii], Oy[ii] + tt * Dy[ii])
+        return z0[ii] + tt * dz[ii] - zz
+
     def f_fast(ii: NDArray[np.int64], tt: NDArray[np.float64]) -> NDArray[np.float64]:
+        if not affine:
+            # The compiled exact lookup is as cheap as cv2's quantised one here.
+            return f_exact(ii, tt)
         rr, cc = pix(ii, tt)
         zz = remap_bilinear(zgrid, rr, cc, replicate=True)
         return z0[ii] + tt * dz[ii] - zz.astype(np.float64)
-
-    def f_exact(ii: NDArray[np.int64], tt: NDArray[np.float64]) -> NDArray[np.float64]:
-        rr, cc = pix(ii, tt)
-        zz = _bilinear_exact(zgrid, rr, cc)
-        return z0[ii] + tt * dz[ii] - zz
 
     f = f_fast(idx, t)
     near = ~(f > eps)  # NaN or close to / under the surface: decide on the exact value

@@ -1,0 +1,78 @@
+"""Render-then-match pieces: the match covariance (a Cramer-Rao bound) against Monte Carlo,
+and its compiled lag products against a numpy transcription."""
+
+import cv2
+import numpy as np
+
+from georeg.features._kernels import coloured_products
+from georeg.features.locate import _gn_step, shift_covariance
+
+
+def _coloured_reference(J, e, m, max_lag):
+    M = np.zeros((2, 2))
+    th, tw = m.shape
+    for dy in range(0, max_lag + 1):
+        for dx in range(-max_lag, max_lag + 1):
+            if dy == 0 and dx < 0:
+                continue
+            ys, yd = slice(0, th - dy), slice(dy, th)
+            xs = slice(max(0, -dx), tw - max(0, dx))
+            xd = slice(max(0, dx), tw - max(0, -dx))
+            mm = m[ys, xs] & m[yd, xd]
+            if mm.sum() < 8:
+                continue
+            ee = float((e[ys, xs] * e[yd, xd])[mm].sum()) / mm.sum()
+            JJ = J[ys, xs][mm].T @ J[yd, xd][mm]
+            M += ee * (JJ if (dy, dx) == (0, 0) else JJ + JJ.T)
+    return M
+
+
+def test_compiled_lag_products_equal_the_numpy_transcription() -> None:
+    rng = np.random.default_rng(3)
+    J = rng.normal(size=(20, 24, 2))
+    e = rng.normal(size=(20, 24))
+    m = rng.uniform(size=(20, 24)) > 0.2
+    assert np.allclose(coloured_products(J, e, m, 4), _coloured_reference(J, e, m, 4))
+
+
+def _pattern(n: int, shift: tuple[float, float]) -> np.ndarray:
+    """A smooth analytic texture sampled at pixel centres displaced by ``shift`` (exact)."""
+    yy, xx = np.mgrid[0:n, 0:n].astype(float)
+    x, y = xx - shift[0], yy - shift[1]
+    return (
+        100
+        + 20 * np.sin(0.45 * x + 0.2 * y)
+        + 15 * np.cos(0.31 * y - 0.17 * x)
+        + 8 * np.sin(0.9 * x * 0.5 + 0.7 * y * 0.5)
+    )
+
+
+def test_white_noise_bound_matches_monte_carlo_and_coloured_noise_is_widened() -> None:
+    rng = np.random.default_rng(7)
+    n, sd = 32, 2.0
+    m = np.ones((n, n), bool)
+    for blur in (0.0, 1.0):
+        est, bounds = [], []
+        for _ in range(300):
+            noise = rng.normal(0, sd, (n, n))
+            if blur:
+                noise = cv2.GaussianBlur(noise, (0, 0), blur) * (sd / 0.28)
+            P = _pattern(n, (0.3, -0.2)) + noise
+            # Three Gauss-Newton steps on the exact model (re-rendering = re-evaluating T).
+            d = np.zeros(2)
+            for _ in range(3):
+                out = _gn_step(P, _pattern(n, tuple(d)), m)
+                assert out is not None
+                delta, J, e, _ = out
+                d = d + delta
+            white, coloured = shift_covariance(J, e, np.abs(J).sum(axis=2) > 0)
+            est.append(d)
+            bounds.append(coloured if blur else white)
+        est = np.array(est)
+        mc = np.cov(est.T)
+        bound = np.mean(bounds, axis=0)
+        # The estimator is unbiased and the bound describes its scatter (Monte-Carlo error
+        # of a variance from 300 draws is about 8 %; 25 % covers it).
+        assert np.allclose(est.mean(axis=0), [0.3, -0.2], atol=4 * np.sqrt(np.diag(mc) / 300))
+        ratio = np.diag(mc) / np.diag(bound)
+        assert np.all((ratio > 0.75) & (ratio < 1.33)), (blur, ratio)
