@@ -294,28 +294,25 @@ def _read(
                 # GDAL averages whole blocks; an averaged mask is valid only where every
                 # pixel of the block was.
                 kw.update(resampling=Resampling.average)
-            arr = ds.read(
-                bands,
-                out_dtype=np.float32,
-                fill_value=0,
-                out_shape=(len(bands), out_h, out_w),
-                **kw,
-            )
-            mask = np.ones(arr.shape[1:], dtype=bool)
+            # Band by band into one grey sum: a window never holds all bands at once.
+            grey = np.zeros((out_h, out_w), dtype=np.float32)
+            mask = np.ones((out_h, out_w), dtype=bool)
             for b in bands:
-                m = ds.read_masks(b, out_shape=(out_h, out_w), **kw)
-                mask &= m > 254.5
+                band = ds.read(b, out_dtype=np.float32, out_shape=(out_h, out_w), **kw)
+                mask &= ds.read_masks(b, out_shape=(out_h, out_w), **kw) > 254.5
+                mask &= np.isfinite(band)
+                if nodata is not None:
+                    # Only DEMs take an extra nodata value, and they are never decimated.
+                    mask &= band != np.float32(nodata)
+                grey += np.where(np.isfinite(band), band, np.float32(0))
+                del band
+            grey /= np.float32(len(bands))
             if alpha is not None:
                 a = ds.read(alpha, out_shape=(out_h, out_w), out_dtype=np.float32, **kw)
                 mask &= a > 0 if k == 1 else a >= float(a.max()) - 0.5
         except (RasterioError, MemoryError) as e:
             raise InputError(f"{path}: cannot read the window the photo needs ({e})") from None
-        if nodata is not None:
-            # Only DEMs take an extra nodata value, and they are never decimated.
-            mask &= ~(arr == np.float32(nodata)).any(axis=0)
-        mask &= np.isfinite(arr).all(axis=0)
         tr = ds.window_transform(win) @ Affine.scale(k, k)
-        grey = arr.mean(axis=0, dtype=np.float32) if arr.shape[0] > 1 else arr[0]
         grey = np.where(mask, grey, np.float32(0)).astype(np.float32)
         return Raster(grey, mask, tr, src, str(path)), k
 
