@@ -185,7 +185,9 @@ def _converge(
     t0: NDArray[np.float64],
     smooth: NDArray[np.bool_],
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Newton from ``t0`` where ``smooth``, a full march elsewhere and where Newton fails."""
+    """Newton from ``t0`` where ``smooth``; where Newton fails there, a march that starts a
+    little before ``t0`` (no neighbour's range jumps, so nothing nearer hides the ground);
+    a full march from the camera everywhere else."""
     n, th, tw = t0.shape
     t = np.full((n, th, tw), np.nan)
     ok = np.zeros((n, th, tw), dtype=bool)
@@ -196,6 +198,14 @@ def _converge(
         tn, okn = _newton(dem, Os, Df[sm], t0.reshape(-1)[sm])
         t.reshape(-1)[sm] = np.where(okn, tn, np.nan)
         ok.reshape(-1)[sm] = okn
+    near = sm & ~ok.reshape(-1)
+    if near.any():
+        # 5 % of the range is more than the 2 % neighbour spread a smooth start allows.
+        back = 0.95 * t0.reshape(-1)[near]
+        Dn = Df[near]
+        tn, okn = ray_dem_distance(dem, center + Dn * back[:, None], Dn)
+        t.reshape(-1)[near] = np.where(okn, back + tn, np.nan)
+        ok.reshape(-1)[near] = okn
     rest = ~ok.reshape(-1)
     if rest.any():
         Dr = Df[rest]

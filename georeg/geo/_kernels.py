@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 __all__ = ["sample_mapped"]
 
-_jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True, parallel=True)
+_jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 
 @_jit
@@ -34,7 +34,7 @@ def _sample(
     out: NDArray[np.float64],
 ) -> None:
     h, w = z.shape
-    for n in nb.prange(x.size):  # points are independent: deterministic in parallel
+    for n in range(x.size):
         u = (x[n] - x0) / scale
         v = (y[n] - y0) / scale
         col = 0.0
