@@ -28,6 +28,13 @@ from .matching import second_peak
 __all__ = ["Landmark", "fill_heights", "read_landmarks", "select_landmarks"]
 
 
+#: Default corner-strength floor, as a fraction of the region's 99th percentile. Low, because
+#: a match's covariance comes from its own chip (a weak chip is weighted as such): a high floor
+#: lets a few strong edges (roads, roofs) crowd out the texture that covers the rest of the
+#: footprint.
+MIN_STRENGTH_FRACTION = 0.01
+
+
 class HeightSampler(Protocol):
     """Anything with ``sample(x, y) -> (heights, ok)`` in the ortho's CRS (a DEM
     :class:`~georeg.geo.raster.Raster`, or :meth:`georeg.geo.scene.Scene.dem_in`)."""
@@ -134,7 +141,8 @@ def select_landmarks(
     min_distinctiveness : float
         Minimum of 1 - (second self-correlation peak outside the central lobe).
     min_strength : float, optional
-        Minimum corner strength; default 5 % of the 99th percentile over the region.
+        Minimum corner strength; default :data:`MIN_STRENGTH_FRACTION` (1 %) of the 99th
+        percentile over the region.
     seed : int, optional
         Jitters the spreading grid's origin; None = no jitter (fully deterministic).
 
@@ -188,7 +196,7 @@ def select_landmarks(
     s_thr = (
         min_strength
         if min_strength is not None
-        else 0.05 * float(np.percentile(strength[usable], 99))
+        else MIN_STRENGTH_FRACTION * float(np.percentile(strength[usable], 99))
     )
     # Non-maximum suppression over a chip-sized neighbourhood.
     dil = cv2.dilate(strength, np.ones((c_px // 2 * 2 + 1,) * 2, np.uint8))
