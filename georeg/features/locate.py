@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from ..camera import Camera, Pose
 from ..errors import InputError
 from ..geo.scene import Scene
-from .matching import Match, _LazyPyramid, _search, search_ellipses
+from .matching import Match, _gate, _LazyPyramid, _search, search_ellipses
 from .prediction import Prediction, render_templates
 from .subpixel import parabola_peak
 
@@ -112,10 +112,10 @@ def shift_covariance(
 
 @dataclass
 class _Fit:
-    d: NDArray[np.float64]
-    cov: NDArray[np.float64]
-    cov_white: NDArray[np.float64]
-    rho: float
+    xyz: NDArray[np.float64]  # ground point of the final render's centre ray
+    uv: NDArray[np.float64]  # where the photo shows it
+    cov: NDArray[np.float64]  # Cramer-Rao covariance of uv (px^2)
+    rho: float  # post-fit correlation
     converged: bool
 
 
@@ -282,38 +282,30 @@ def match_rendered(
         if k not in found_info:
             continue
         score, ratio, on_edge = found_info[k]
-        fit, fpred = fits.get(k, (None, None))
-        if fit is None or fpred is None or not fit.converged:
+        fit = fits.get(k)
+        if fit is None or not fit.converged:
             fail(i, "sub-pixel fit did not converge", score, ratio)
             continue
-        ground = fpred
-        uv = ground[1]
-        X = ground[0]
-        if not np.all(np.isfinite(X)):
+        if not np.all(np.isfinite(fit.xyz)):
             fail(i, "template centre ray misses the DEM", score, ratio)
             continue
         sigma = float(np.sqrt(max(np.trace(fit.cov), 0.0) / 2.0))
         quality = max(fit.rho, score) if np.isfinite(fit.rho) else score
         m = Match(
             ids[i],
-            uv,
+            fit.uv,
             uv_pred[i].copy(),
             quality,
             ratio,
             sigma,
             True,
             "",
-            X,
+            fit.xyz,
             fit.cov,
             "render-lsm",
             score,
         )
-        if quality < opt.min_score:
-            m.ok, m.reason = False, f"peak {quality:.2f} below {opt.min_score:g}"
-        elif ratio > opt.max_ratio:
-            m.ok, m.reason = False, f"ambiguous: second peak ratio {ratio:.2f}"
-        elif on_edge:
-            m.ok, m.reason = False, "peak on the search-window edge"
+        _gate(m, opt.min_score, opt.max_ratio, on_edge)
         out[i] = m
         if progress is not None:
             progress(i + 1, n)
@@ -329,7 +321,7 @@ def _refine(
     shifts: NDArray[np.float64],
     which: list[int],
     opt: MatchOptions,
-) -> dict[int, tuple[_Fit, tuple[NDArray[np.float64], NDArray[np.float64]]]]:
+) -> dict[int, _Fit]:
     """Re-rendering Gauss-Newton on the shift of every template in ``which`` (batched: one
     render per iteration for all of them)."""
     h, w = img.shape
@@ -339,7 +331,7 @@ def _refine(
     ranges = pred.ranges.copy()
     active = np.zeros(len(d), bool)
     active[which] = True
-    done: dict[int, tuple[_Fit, tuple[NDArray[np.float64], NDArray[np.float64]]]] = {}
+    done: dict[int, _Fit] = {}
     for it in range(opt.max_iterations):
         ks = np.nonzero(active)[0]
         if ks.size == 0:
@@ -372,13 +364,10 @@ def _refine(
             size = float(np.hypot(*delta))
             small = size < opt.tolerance_px
             if small or it == opt.max_iterations - 1:
-                white, coloured = shift_covariance(J, e, np.abs(J).sum(axis=2) > 0)
+                _, coloured = shift_covariance(J, e, np.abs(J).sum(axis=2) > 0)
                 # The ground point of this render's centre ray, at (q0 - d_old) + (cx, cy),
                 # shows in the photo at that position + d_new = q0 + (cx, cy) + delta.
                 uv = q0[j] + np.array([cx, cy]) + delta
-                done[k] = (
-                    _Fit(d[k].copy(), coloured, white, rho, size < 0.1),
-                    (rp.ground[j].copy(), uv),
-                )
+                done[k] = _Fit(rp.ground[j].copy(), uv, coloured, rho, size < 0.1)
                 active[k] = False
     return done

@@ -490,12 +490,16 @@ def _match_one(
         lid, uv, uvp.copy(), quality, ratio, float(sigma), True, "", X.copy(), cov, method, score
     )
 
-    on_edge_u = bu in (lo_u, hi_u) and hi_u > lo_u
-    on_edge_v = bv in (lo_v, hi_v) and hi_v > lo_v
-    if quality < min_score:
-        m.ok, m.reason = False, f"peak {quality:.2f} below {min_score:g}"
-    elif ratio > max_ratio:
-        m.ok, m.reason = False, f"ambiguous: second peak ratio {ratio:.2f}"
-    elif on_edge_u or on_edge_v:
-        m.ok, m.reason = False, "peak on the search-window edge"
+    on_edge = (bu in (lo_u, hi_u) and hi_u > lo_u) or (bv in (lo_v, hi_v) and hi_v > lo_v)
+    _gate(m, min_score, max_ratio, on_edge)
     return m
+
+
+def _gate(m: Match, min_score: float, max_ratio: float, on_edge: bool) -> None:
+    """The quality floor of a match, recorded in ``m.ok`` / ``m.reason``."""
+    if m.score < min_score:
+        m.ok, m.reason = False, f"peak {m.score:.2f} below {min_score:g}"
+    elif m.ratio > max_ratio:
+        m.ok, m.reason = False, f"ambiguous: second peak ratio {m.ratio:.2f}"
+    elif on_edge:
+        m.ok, m.reason = False, "peak on the search-window edge"

@@ -63,10 +63,6 @@ class Prediction:
     ranges: NDArray[np.float64]
     scale: NDArray[np.float64]
 
-    @property
-    def ok(self) -> NDArray[np.bool_]:
-        return np.asarray(np.isfinite(self.ground).all(axis=1), dtype=bool)
-
 
 def _newton(
     dem: HeightGrid,

@@ -154,10 +154,6 @@ class OrthoLayer:
             self._blurred[key] = (np.asarray(d, np.float32), np.asarray(v, np.float32))
         return self._blurred[key]
 
-    def pixel(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(row, col) of working-frame points."""
-        return self.gridmap(x, y)
-
     def sample(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Bilinear grey level at working-frame (x, y): (values, ok)."""
         z = np.where(self.raster.valid, self.raster.data, np.nan).astype(np.float32)

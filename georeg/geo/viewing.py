@@ -62,10 +62,6 @@ class HeightGrid:
         z = np.where(dem.valid, dem.data, np.nan).astype(np.float32)
         return cls(z, GridMap.affine(dem.transform), dem.path)
 
-    @property
-    def exact_affine(self) -> bool:
-        return self.gridmap.degree == 1
-
     def sample(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Bilinear heights at working-frame (x, y): (values, ok); NaN where not ok."""
         v = self.gridmap.sample(self.z, x, y)
