@@ -305,6 +305,10 @@ def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
                 camera,
                 approx,
                 seed=0,
+                # The sample photos were synthesized from this very ortho and DEM: the
+                # reference is exact, so the std shows the matching alone.
+                ortho_sigma_m=0.0,
+                dem_sigma_m=0.0,
                 progress=progress,
             )
         finally:
@@ -312,8 +316,8 @@ def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
                 progress.close()
         dt = time.perf_counter() - t0
         click.echo(format_result(result))
-        err_c = result.resection.pose.center - truth.center
-        err_r = rotation_angle_deg(result.resection.pose.R, truth.R)
+        err_c = result.pose.center - truth.center
+        err_r = rotation_angle_deg(result.pose.R, truth.R)
         th, tp, tr = truth.heading_pitch_roll()
         click.echo(
             f"truth             = ({truth.center[0]:.2f}, {truth.center[1]:.2f}, "
