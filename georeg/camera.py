@@ -572,6 +572,25 @@ class Camera:
     def without_distortion(self) -> Camera:
         return Camera(self.focal_px, self.principal_point, self.size)
 
+    def at_level(self, level: int) -> Camera:
+        """The camera of pyramid level ``level`` of its photo (decimated by ``s = 2**level``,
+        :func:`georeg.photo.decimate`): focal length / s, principal point
+        ``(c + 0.5) / s - 0.5`` (pixel centres), size ``w // s`` by ``h // s``; the same
+        distortion (it acts on normalised coordinates). Level 0 is the camera itself."""
+        if level == 0:
+            return self
+        s = float(1 << int(level))
+        cx, cy = self.pp
+        size = None if self.size is None else (self.size[0] // int(s), self.size[1] // int(s))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the full-resolution camera already warned
+            return Camera(
+                (self.fx / s, self.fy / s),
+                ((cx + 0.5) / s - 0.5, (cy + 0.5) / s - 0.5),
+                size,
+                self.distortion,
+            )
+
     def contains(self, uv: ArrayLike, margin: float = 0.0) -> NDArray[np.bool_]:
         """True for pixels (n, 2) inside the image (needs ``size``), pixel-centre convention."""
         if self.size is None:

@@ -753,6 +753,7 @@ def georeg_result_to_dict(
         "outliers": [i for i, ok in zip(ids, res.inliers, strict=True) if not ok],
         "residuals": _residual_records(ids, resid, res.mahalanobis, res.inliers, d),
         "iterations": int(result.iterations),
+        "photo_level": int(getattr(result, "photo_level", 0)),
         "history": [
             {k: v if isinstance(v, int) else _sig(v, 6, d.enabled) for k, v in h.items()}
             for h in result.history

@@ -46,7 +46,15 @@ from .errors import InputError
 if TYPE_CHECKING:
     from .camera import Camera
 
-__all__ = ["read_photo", "read_colour_photo", "is_tiff", "photo_size", "check_photo_size"]
+__all__ = [
+    "read_photo",
+    "read_photo_level",
+    "decimate",
+    "read_colour_photo",
+    "is_tiff",
+    "photo_size",
+    "check_photo_size",
+]
 
 #: First four bytes of a TIFF (little/big endian) and of a BigTIFF.
 _TIFF_MAGIC = (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")
@@ -305,3 +313,153 @@ def read_photo(path: str | Path, camera: Camera | None = None) -> NDArray[np.flo
         # Summed in the order OpenCV's B, G, R had (bit-identical for float photos too).
         return np.ascontiguousarray(img[..., ::-1].astype(np.float32).mean(axis=2))
     return np.ascontiguousarray(img, dtype=np.float32)
+
+
+# -- pyramid levels ----------------------------------------------------------------------------
+#
+# Level ``k`` of a photo is its image decimated by ``s = 2**k``: pixel (i, j) of the level is
+# the mean of the s x s block of full-resolution pixels whose top-left one is (s i, s j), and
+# the level is ``w // s`` by ``h // s`` (a partial block at the right or bottom edge is dropped).
+# With the pixel-centre convention a level-k position u maps to ``s (u + 0.5) - 0.5`` at full
+# resolution (``Camera.at_level`` scales the camera the same way).
+
+
+def decimate(img: NDArray[Any], level: int) -> NDArray[np.float32]:
+    """Level ``level`` of a grey image: means of ``2**level``-pixel square blocks.
+
+    Parameters
+    ----------
+    img : (h, w) array
+        Grey image (any real dtype).
+    level : int
+        Pyramid level, >= 0 (0 returns the image as float32).
+
+    Returns
+    -------
+    (h // 2**level, w // 2**level) float32 array
+    """
+    s = 1 << int(level)
+    h, w = img.shape[0] // s, img.shape[1] // s
+    if s == 1:
+        return np.ascontiguousarray(img, dtype=np.float32)
+    out = np.empty((h, w), np.float32)
+    # Row bands keep the float copy to a band's size, whatever the photo's.
+    band = max(1, (1 << 22) // max(w * s * s, 1))
+    for r0 in range(0, h, band):
+        r1 = min(h, r0 + band)
+        block = np.asarray(img[r0 * s : r1 * s, : w * s], dtype=np.float32)
+        out[r0:r1] = block.reshape(r1 - r0, s, w, s).mean(axis=(1, 3))
+    return out
+
+
+def _grey(img: NDArray[Any]) -> NDArray[np.float32]:
+    if img.ndim == 3:
+        return np.ascontiguousarray(img.astype(np.float32).mean(axis=2))
+    return np.ascontiguousarray(img, dtype=np.float32)
+
+
+def _jpeg_level(p: Path, level: int) -> NDArray[np.float32] | None:
+    """A JPEG decoded at up to 1/8 scale by libjpeg's DCT scaling (each output pixel is the
+    mean of its block, so memory follows the level, not the photo), then block means."""
+    import cv2
+
+    k = min(level, 3)
+    reduced = (cv2.IMREAD_REDUCED_COLOR_2, cv2.IMREAD_REDUCED_COLOR_4, cv2.IMREAD_REDUCED_COLOR_8)
+    # As at full resolution, the stored orientation: EXIF rotation is not applied.
+    flags = reduced[k - 1] | cv2.IMREAD_IGNORE_ORIENTATION
+    log = cv2.utils.logging
+    old = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_ERROR)
+    try:
+        img = cv2.imread(str(p), flags)
+    finally:
+        log.setLogLevel(old)
+    if img is None:
+        return None
+    return decimate(_grey(np.asarray(img)), level - k)
+
+
+def _tiff_level(p: Path, level: int) -> NDArray[np.float32] | None:
+    """A TIFF's block means, read in bands of rows (GDAL's decimated reads would use the
+    file's overviews, whose pixels are not whole blocks when the size is not a multiple of
+    their factor, and round to the file's integer type); None for a palette TIFF."""
+    import rasterio
+    from rasterio.enums import ColorInterp
+    from rasterio.errors import NotGeoreferencedWarning, RasterioError
+    from rasterio.windows import Window
+
+    s = 1 << level
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NotGeoreferencedWarning)
+            with rasterio.open(p) as ds:
+                interp = list(ds.colorinterp)
+                colour = [i + 1 for i, c in enumerate(interp) if c != ColorInterp.alpha]
+                if not colour:
+                    raise _unreadable(p)
+                if len(colour) < 3 and interp[colour[0] - 1] == ColorInterp.palette:
+                    return None
+                bands = colour[:3] if len(colour) >= 3 else colour[:1]
+                w, h = ds.width // s, ds.height // s
+                out = np.empty((h, w), np.float32)
+                # About 16 MB of full-resolution samples per read, whole level rows.
+                rows = max(1, (1 << 24) // max(ds.width * s * len(bands), 1))
+                for r0 in range(0, h, rows):
+                    r1 = min(h, r0 + rows)
+                    win = Window(0, r0 * s, w * s, (r1 - r0) * s)
+                    data = ds.read(bands, window=win)
+                    out[r0:r1] = decimate(data.mean(axis=0, dtype=np.float32), level)
+    except RasterioError:
+        raise _unreadable(p) from None
+    return out
+
+
+def read_photo_level(
+    path: str | Path, level: int, camera: Camera | None = None
+) -> NDArray[np.float32]:
+    """Read level ``level`` of a photo's pyramid as grey float32, without decoding it whole
+    at full resolution where the format allows.
+
+    JPEGs are decoded at 1/2, 1/4 or 1/8 scale by libjpeg (DCT scaling) and averaged further
+    for higher levels; TIFFs are read in bands of rows and averaged, so that memory follows
+    the level, not the photo; other formats are decoded whole and then averaged. The grey value
+    is the mean of the colour bands, as :func:`read_photo`'s.
+
+    Parameters
+    ----------
+    path : str or Path
+        The photo.
+    level : int
+        Pyramid level (>= 0): the photo decimated by ``2**level`` (block means; see
+        :func:`decimate` for the pixel mapping).
+    camera : Camera, optional
+        The full-resolution camera; its size is checked against the header first.
+
+    Returns
+    -------
+    (h // 2**level, w // 2**level) float32 array
+
+    Raises
+    ------
+    InputError
+        As :func:`read_photo`.
+    """
+    level = int(level)
+    if level < 0:
+        raise ValueError(f"level must be >= 0, got {level}")
+    if level == 0:
+        return read_photo(path, camera)
+    p, head = _existing(path)
+    size = check_photo_size(p, camera) if camera is not None else photo_size(p)
+    out: NDArray[np.float32] | None = None
+    if head[:4] in _TIFF_MAGIC:
+        out = _tiff_level(p, level)
+    elif head.startswith(_JPEG_MAGIC):
+        out = _jpeg_level(p, level)
+        if out is not None and size is not None:
+            # libjpeg's scaled size rounds up: drop the partial edge block.
+            s = 1 << level
+            out = np.ascontiguousarray(out[: size[1] // s, : size[0] // s])
+    if out is None:
+        out = decimate(_grey(read_colour_photo(p)), level)
+    return out

@@ -51,7 +51,7 @@ from .geo.viewing import (
     photo_gsd,
     pixel_rays,
 )
-from .photo import read_photo
+from .photo import check_photo_size, decimate, read_photo, read_photo_level
 from .pnp.adjust import Adjustment, adjust
 from .pnp.resect import MIN_CONSENSUS, Resection, resect
 from .rotation import rotation_angle_deg
@@ -69,6 +69,9 @@ __all__ = [
     "adjust_pose",
     "make_result",
     "default_template_px",
+    "photo_camera",
+    "pyramid_level",
+    "to_full_resolution",
     "read_photo",
     "transfer_pose",
 ]
@@ -137,6 +140,9 @@ class GeoregResult:
         What the solve had to assume: a retry of the first round with a wider prior or the
         heading flipped (``docs/conventions.md``, "When a solve fails"), DEM heights converted
         from feet.
+    photo_level : int
+        Pyramid level the photo was matched at (decimated by ``2**photo_level``); every pixel
+        quantity above is in full-resolution pixels all the same.
     """
 
     resection: Resection
@@ -157,6 +163,7 @@ class GeoregResult:
     adjustment: Adjustment | None = None
     reference_accuracy: ReferenceAccuracy | None = None
     warnings: list[str] = field(default_factory=list)
+    photo_level: int = 0
 
     @property
     def pose(self) -> Pose:
@@ -211,6 +218,7 @@ def georegister(
     search_area: tuple[float, float, float, float] | None = None,
     search_crs: Any = None,
     height_range: tuple[float, float] | None = None,
+    photo_level: int | str = "auto",
 ) -> GeoregResult:
     """Find the pose of an aerial photo from an orthophoto and a DEM.
 
@@ -240,8 +248,8 @@ def georegister(
     n_landmarks : int
         Landmarks to select automatically.
     template_px : int, optional
-        Side of the correlation template in photo pixels; default
-        :func:`default_template_px` of the photo size.
+        Side of the correlation template in pixels of the pyramid level matched (see
+        ``photo_level``); default :func:`default_template_px` of that level's size.
     dem_nodata : float, optional
         Extra DEM nodata value (e.g. 0 for SRTM tiles with an untagged 0 fill).
     max_iterations : int
@@ -253,6 +261,14 @@ def georegister(
         residuals far above the matches' sigma mean the solution is not trustworthy.
     seed : int, optional
         Seed of every random choice.
+    photo_level : int or "auto"
+        Level of the photo's pyramid to match at: the photo decimated by ``2**level`` (block
+        means, read decimated where the format allows: :func:`georeg.photo.read_photo_level`).
+        ``"auto"`` (default) takes the coarsest level whose GSD at the approximate pose is
+        still no coarser than the reference ortho's pixel (:func:`pyramid_level`): a photo
+        ten times finer than the reference is matched at level 3. Matches, their sigma and
+        residuals are reported in full-resolution pixels; ``template_px``, ``min_sigma_px``
+        and ``max_sigma_px`` are in pixels of the level matched.
     min_sigma_px : float
         Floor of a match's sigma for the RANSAC/LD consensus gate (px): the matches' own
         Cramér-Rao bounds (often ~0.01-0.05 px) ignore model errors, and a gate that narrow
@@ -300,7 +316,9 @@ def georegister(
     """
     if prediction not in ("render", "plane"):
         raise InputError(f"prediction must be 'render' or 'plane', got {prediction!r}")
-    img, camera, template_px = load_photo(photo, camera, template_px)
+    if not (photo_level == "auto" or (isinstance(photo_level, int) and photo_level >= 0)):
+        raise InputError(f"photo_level must be 'auto' or a level >= 0, got {photo_level!r}")
+    full_camera = photo_camera(photo, camera)
     if approx is None and search_area is None and height_range is None:
         raise InputError(
             "an approximate pose is needed to guide the correlation: give an APPROX.json "
@@ -311,6 +329,7 @@ def georegister(
     if approx is None:
         from .find_pose import search_approx
 
+        img, camera, template_px = load_photo(photo, full_camera, template_px)
         cands, found, _ = search_approx(
             img, ortho, dem, camera, search_area, search_crs, height_range
         )
@@ -342,6 +361,7 @@ def georegister(
             "dem_sigma_m": dem_sigma_m,
             "frame_correlation": frame_correlation,
             "progress": progress,
+            "photo_level": photo_level,
         }
         best: tuple[int, GeoregResult] | None = None
         cand_errors: list[str] = []
@@ -372,7 +392,17 @@ def georegister(
         "dem_sigma_m": dem_sigma_m,
         "frame_correlation": frame_correlation,
     }
-    scene = open_reference(ortho, dem, camera, approx, wcrs, pose0, **ref)
+    scene = open_reference(ortho, dem, full_camera, approx, wcrs, pose0, **ref)
+    if photo_level == "auto":
+        level = pyramid_level(
+            _photo_gsd(pose0, full_camera, scene.dem),
+            scene.ortho.resolution_m,
+            full_camera.size,
+            photo,
+        )
+    else:
+        level = int(photo_level)
+    img, camera, template_px = load_photo(photo, full_camera, template_px, level)
 
     def first_round(
         a: ApproxPose, prior: str, sc: Scene | None = None, note: str = ""
@@ -476,25 +506,136 @@ def georegister(
             f"the consensus of {res.n_inliers} landmarks has residuals far above the matches' "
             f"sigma (sigma0 = {res.sigma0:.2f} > {max_sigma0}); the pose is not trustworthy"
         )
+    if level:
+        # Back to full-resolution pixels before the adjustment, so that everything reported
+        # (matches, sigma, residuals, model errors) is in the photo's own pixels.
+        matches = [to_full_resolution(m, level) for m in matches]
+        good = [m for m in matches if m.ok]
+        res = _resection_to_full(res, level)
+        camera = full_camera
     adj = adjust_pose(res, good, camera, scene)
     notes = _warnings(first, res, scene, pose0)
-    return make_result(
+    out = make_result(
         res, adj, camera, scene, out_crs, lms, matches, dropped, it, history, dem, notes
     )
+    out.photo_level = level
+    return out
 
 
 # -- stages ------------------------------------------------------------------------------------
 
 
+def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
+    """The camera with the photo's size, read from the file's header (nothing decoded) or
+    the array's shape; checks that the two agree."""
+    if isinstance(photo, np.ndarray):
+        if photo.ndim != 2:
+            raise InputError(f"photo must be a grey (h, w) image, got shape {photo.shape}")
+        h, w = photo.shape
+        if camera.size is not None and tuple(camera.size) != (w, h):
+            raise InputError(
+                f"photo: size {w}x{h} does not match the camera size "
+                f"{camera.size[0]}x{camera.size[1]}"
+            )
+        size: tuple[int, int] | None = (int(w), int(h))
+    else:
+        size = check_photo_size(photo, camera)
+    if camera.size is None and size is not None:
+        camera = replace(camera, size=size)
+    return camera
+
+
+#: A pyramid level keeps at least this many pixels on the photo's short side.
+MIN_LEVEL_SIDE_PX = 96
+#: Fewer reference pixels than this across the footprint's short side cannot be correlated.
+MIN_REFERENCE_SIDE_PX = 48
+
+
+def pyramid_level(
+    photo_gsd_m: float,
+    reference_gsd_m: float,
+    size: tuple[int, int] | None,
+    photo: Any = "photo",
+) -> int:
+    """The pyramid level to match at: the coarsest whose GSD is no coarser than the reference.
+
+    Parameters
+    ----------
+    photo_gsd_m : float
+        Ground sample distance of the full-resolution photo at its centre (m/px).
+    reference_gsd_m : float
+        Pixel size of the reference ortho (m).
+    size : (width, height) or None
+        Full-resolution photo size; None (a format whose size is known only after decoding)
+        gives level 0.
+    photo : str, optional
+        Named in the error.
+
+    Returns
+    -------
+    int
+        ``floor(log2(reference_gsd_m / photo_gsd_m))``, at least 0, at most the level that
+        keeps :data:`MIN_LEVEL_SIDE_PX` on the short side.
+
+    Raises
+    ------
+    InputError
+        The photo covers fewer than :data:`MIN_REFERENCE_SIDE_PX` reference pixels across:
+        the reference is too coarse for it.
+    """
+    if size is None or not (photo_gsd_m > 0 and reference_gsd_m > 0):
+        return 0
+    ratio = reference_gsd_m / photo_gsd_m
+    short = min(size)
+    across = short / ratio
+    if across < MIN_REFERENCE_SIDE_PX:
+        name = photo if isinstance(photo, str | Path) else "photo"
+        raise InputError(
+            f"{name}: its {size[0]}x{size[1]} pixels cover only about "
+            f"{size[0] / ratio:.0f}x{size[1] / ratio:.0f} pixels of the reference ortho (photo "
+            f"GSD {photo_gsd_m:.3g} m, reference {reference_gsd_m:.3g} m, {ratio:.0f}x coarser): "
+            f"too few to correlate; give a reference of at most "
+            f"{short * photo_gsd_m / (2 * MIN_REFERENCE_SIDE_PX):.2g} m pixels, or a photo that "
+            "covers more ground"
+        )
+    level = max(0, math.floor(math.log2(ratio) + 1e-9))
+    while level > 0 and short >> level < MIN_LEVEL_SIDE_PX:
+        level -= 1
+    return level
+
+
+def to_full_resolution(m: Match, level: int) -> Match:
+    """A match found at pyramid level ``level``, in full-resolution pixels (positions through
+    the pixel centres, sigma and covariance scaled by ``2**level``)."""
+    s = float(1 << level)
+    return replace(
+        m,
+        uv=s * (np.asarray(m.uv, dtype=float) + 0.5) - 0.5,
+        uv_pred=s * (np.asarray(m.uv_pred, dtype=float) + 0.5) - 0.5,
+        sigma_px=s * m.sigma_px,
+        cov=s * s * np.asarray(m.cov, dtype=float),
+    )
+
+
+def _resection_to_full(res: Resection, level: int) -> Resection:
+    s = float(1 << level)
+    return replace(res, residuals_px=s * np.asarray(res.residuals_px), rmse_px=s * res.rmse_px)
+
+
 @stage("photo")
 def load_photo(
-    photo: str | Path | NDArray[Any], camera: Camera, template_px: int | None
+    photo: str | Path | NDArray[Any], camera: Camera, template_px: int | None, level: int = 0
 ) -> tuple[NDArray[np.float32], Camera, int]:
-    """Read and check the photo: (grey image, camera with its size, template size)."""
-    img = photo.astype(np.float32) if isinstance(photo, np.ndarray) else read_photo(photo, camera)
+    """Read and check the photo at pyramid level ``level``: (grey image, the level's camera
+    with its size, template size in the level's pixels)."""
+    if isinstance(photo, np.ndarray):
+        img = decimate(photo, level) if level else photo.astype(np.float32)
+    else:
+        img = read_photo_level(photo, level, camera) if level else read_photo(photo, camera)
     name = photo if not isinstance(photo, np.ndarray) else "photo"
     if img.ndim != 2:
         raise InputError(f"photo must be a grey (h, w) image, got shape {img.shape}")
+    camera = camera.at_level(level) if level else camera
     h_img, w_img = img.shape
     if template_px is None:
         template_px = default_template_px(w_img, h_img)

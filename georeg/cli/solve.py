@@ -199,7 +199,16 @@ def format_result(r: GeoregResult) -> str:
     "--template-px",
     type=click.IntRange(8, 256),
     default=None,
-    help="Correlation template side in photo pixels (default: from the photo size, 24-48).",
+    help="Correlation template side in pixels of the pyramid level matched (default: from "
+    "that level's size, 24-48).",
+)
+@click.option(
+    "--photo-level",
+    type=str,
+    default="auto",
+    show_default=True,
+    help="Pyramid level to match the photo at (decimated by 2**LEVEL), or 'auto': the "
+    "coarsest level still as fine as the reference ortho.",
 )
 @click.option(
     "--ortho-sigma",
@@ -257,6 +266,7 @@ def solve_command(
     dem_nodata: float | None,
     landmark_count: int,
     template_px: int | None,
+    photo_level: str,
     ortho_sigma: float | None,
     dem_sigma: float | None,
     prediction: str,
@@ -310,6 +320,7 @@ def solve_command(
             crs=out_crs,
             n_landmarks=landmark_count,
             template_px=template_px,
+            photo_level=_level(photo_level),
             dem_nodata=dem_nodata,
             seed=seed,
             prediction=prediction,
@@ -467,3 +478,15 @@ def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
     for name, eh, er in rows:
         click.echo(f"  {name:<14s} horizontal error {eh:7.3f} m   attitude error {er:.4f} deg")
     sys.stdout.flush()
+
+
+def _level(text: str) -> int | str:
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        level = int(text)
+    except ValueError:
+        level = -1
+    if level < 0:
+        raise InputError(f"--photo-level must be 'auto' or a whole number >= 0, got {text!r}")
+    return level
