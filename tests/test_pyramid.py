@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -21,6 +22,7 @@ from georeg.camera import Camera, Pose
 from georeg.errors import InputError
 from georeg.photo import decimate, read_photo, read_photo_level
 from georeg.pipeline import MIN_LEVEL_SIDE_PX, pyramid_level
+from georeg.testing import render as ir  # the independent renderer (tests/independent_render.py)
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
 
@@ -153,11 +155,9 @@ def test_solve_cli_refuses_a_bad_level(capsys: pytest.CaptureFixture[str]) -> No
 
 
 @pytest.fixture(scope="module")
-def fine_photo(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+def fine_photo(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """A 2000x1500 JPEG at 0.12 m GSD of the bundled scene, whose ortho has 1 m pixels
     (GSD ratio 8.3), rendered by the independent renderer."""
-    import independent_render as ir
-
     w, h = 2000, 1500
     f = 0.97 * w
     with rasterio.open(SAMPLE / "dem.tif") as ds:
@@ -183,9 +183,9 @@ def fine_photo(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     return {"path": path, "C": C, "hpr": hpr, "camera": Camera(f, size=(w, h))}
 
 
-def test_solve_at_level_three_of_a_photo_eight_times_finer(fine_photo: dict[str, object]) -> None:
+def test_solve_at_level_three_of_a_photo_eight_times_finer(fine_photo: dict[str, Any]) -> None:
     C = np.asarray(fine_photo["C"])
-    h0, p0, r0 = fine_photo["hpr"]  # type: ignore[misc]
+    h0, p0, r0 = (float(a) for a in fine_photo["hpr"])
     camera = fine_photo["camera"]
     assert isinstance(camera, Camera)
     approx = georeg.ApproxPose(
@@ -201,7 +201,7 @@ def test_solve_at_level_three_of_a_photo_eight_times_finer(fine_photo: dict[str,
         sigma_angle_deg=1.0,
     )
     res = georeg.georegister(
-        fine_photo["path"],  # type: ignore[arg-type]
+        fine_photo["path"],
         SAMPLE / "ortho.tif",
         SAMPLE / "dem.tif",
         camera,
@@ -216,8 +216,6 @@ def test_solve_at_level_three_of_a_photo_eight_times_finer(fine_photo: dict[str,
     assert abs(((res.heading_deg - h0) + 180) % 360 - 180) < 0.01
     # Everything in full-resolution pixels: the matches sit where the true pose projects
     # their ground points (well within one level-3 pixel, 8 px), inside the full image.
-    import independent_render as ir
-
     cam = ir.PinholeCamera(fx=camera.fx, fy=camera.fy, cx=999.5, cy=749.5, width=2000, height=1500)
     good = [m for m in res.matches if m.ok]
     X = np.array([m.xyz for m in good])
