@@ -329,9 +329,13 @@ def georegister(
     if approx is None:
         from .find_pose import search_approx
 
-        img, camera, template_px = load_photo(photo, full_camera, template_px)
+        # The search is coarse: a level of at most SEARCH_SIDE_PX on the short side is plenty,
+        # and a 450 MP frame is never held at full resolution.
+        short = min(full_camera.size) if full_camera.size is not None else 0
+        s_level = max(0, math.ceil(math.log2(short / SEARCH_SIDE_PX))) if short else 0
+        img, s_camera, _ = load_photo(photo, full_camera, None, s_level)
         cands, found, _ = search_approx(
-            img, ortho, dem, camera, search_area, search_crs, height_range
+            img, ortho, dem, s_camera, search_area, search_crs, height_range
         )
         top = found.candidates[0]
         peaks = (
@@ -367,7 +371,7 @@ def georegister(
         cand_errors: list[str] = []
         for k, cand in enumerate(cands):
             try:
-                r = georegister(img, ortho, dem, camera, cand, **kw)
+                r = georegister(photo, ortho, dem, full_camera, cand, **kw)
             except ResectionError as e:
                 cand_errors.append(f"candidate {k + 1}: {e}")
                 continue
@@ -545,6 +549,8 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
     return camera
 
 
+#: The global search (no approximate pose) runs on a level at most this large (short side).
+SEARCH_SIDE_PX = 1024
 #: A pyramid level keeps at least this many pixels on the photo's short side.
 MIN_LEVEL_SIDE_PX = 96
 #: Fewer reference pixels than this across the footprint's short side cannot be correlated.
