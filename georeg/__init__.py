@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
     from .flight import flight
     from .ortho import OrthoImage, orthorectify, write_orthophoto
-    from .pipeline import ApproxPose, GeoregResult, georegister
+    from .pipeline import ApproxPose, GeoregResult, SolveOptions, georegister
     from .pnp import (
         Alternative,
         RefineResult,
@@ -66,7 +66,7 @@ _SOURCES: dict[str, str] = {
     ),
     "flight": ".flight",
     **dict.fromkeys(("OrthoImage", "orthorectify", "write_orthophoto"), ".ortho"),
-    **dict.fromkeys(("ApproxPose", "GeoregResult", "georegister"), ".pipeline"),
+    **dict.fromkeys(("ApproxPose", "GeoregResult", "SolveOptions", "georegister"), ".pipeline"),
     **dict.fromkeys(
         (
             "Alternative",
@@ -137,6 +137,7 @@ __all__ = [
     "Resection",
     "Alternative",
     "georegister",
+    "SolveOptions",
     "flight",
     "ApproxPose",
     "GeoregResult",

@@ -754,6 +754,7 @@ def georeg_result_to_dict(
         "residuals": _residual_records(ids, resid, res.mahalanobis, res.inliers, d),
         "iterations": int(result.iterations),
         "photo_level": int(getattr(result, "photo_level", 0)),
+        "template_px": int(getattr(result, "template_px", 0)),
         "history": [
             {k: v if isinstance(v, int) else _sig(v, 6, d.enabled) for k, v in h.items()}
             for h in result.history

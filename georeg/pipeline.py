@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +59,7 @@ from .rotation import rotation_angle_deg
 __all__ = [
     "ApproxPose",
     "GeoregResult",
+    "SolveOptions",
     "georegister",
     "load_photo",
     "start_pose",
@@ -143,6 +144,8 @@ class GeoregResult:
     photo_level : int
         Pyramid level the photo was matched at (decimated by ``2**photo_level``); every pixel
         quantity above is in full-resolution pixels all the same.
+    template_px : int
+        Side of the correlation templates of the final matches, in pixels of that level.
     """
 
     resection: Resection
@@ -164,6 +167,7 @@ class GeoregResult:
     reference_accuracy: ReferenceAccuracy | None = None
     warnings: list[str] = field(default_factory=list)
     photo_level: int = 0
+    template_px: int = 0
 
     @property
     def pose(self) -> Pose:
@@ -191,6 +195,123 @@ class GeoregResult:
 ProgressFn = Callable[[str, int, int], None]
 
 
+@dataclass(frozen=True)
+class SolveOptions:
+    """Options of :func:`georegister`, validated on creation; every field is also accepted by
+    :func:`georegister` as a keyword shortcut (``georegister(..., n_landmarks=80)``).
+
+    Attributes
+    ----------
+    crs : CRS-like, optional
+        CRS of the result; default the ortho's CRS when projected, else its UTM zone.
+    n_landmarks : int
+        Landmarks to select automatically.
+    template_px : int, optional
+        Side of the correlation template in pixels of the pyramid level matched (see
+        ``photo_level``); default :func:`default_template_px` of that level's size.
+    photo_level : int or "auto"
+        Level of the photo's pyramid to match at: the photo decimated by ``2**level`` (block
+        means, read decimated where the format allows: :func:`georeg.photo.read_photo_level`).
+        ``"auto"`` (default) takes the coarsest level whose GSD at the approximate pose is
+        still no coarser than the reference ortho's pixel (:func:`pyramid_level`): a photo
+        ten times finer than the reference is matched at level 3. Matches, their sigma and
+        residuals are reported in full-resolution pixels; ``template_px``, ``min_sigma_px``
+        and ``max_sigma_px`` are in pixels of the level matched.
+    prediction : {"render", "plane"}
+        How the reference is predicted in photo geometry: ``"render"`` casts every template
+        pixel into the DEM (:mod:`georeg.features.prediction`); ``"plane"`` warps ortho
+        chips through a local DEM plane (the earlier matcher, kept for comparison).
+    max_iterations : int
+        Largest number of match-and-solve rounds.
+    confidence : float
+        The paper's confidence number G, passed to :func:`georeg.resect`.
+    max_sigma0 : float
+        Largest admitted a-posteriori sigma of unit weight of the RANSAC/LD consensus:
+        residuals far above the matches' sigma mean the solution is not trustworthy.
+    min_sigma_px : float
+        Floor of a match's sigma for the RANSAC/LD consensus gate (px): the matches' own
+        Cramér-Rao bounds (often ~0.01-0.05 px) ignore model errors, and a gate that narrow
+        would reject correct landmarks. The final adjustment uses the bounds themselves plus
+        a model error estimated from the residuals.
+    max_sigma_px : float
+        Matches less precise than this (px) are dropped with a reason: a vague match widens
+        its gate enough to admit a wrong landmark.
+    seed : int, optional
+        Seed of every random choice.
+    dem_nodata : float, optional
+        Extra DEM nodata value (e.g. 0 for SRTM tiles with an untagged 0 fill).
+    ortho_sigma_m, dem_sigma_m : float, optional
+        One-sigma accuracy of the reference: ortho horizontal (per axis) and DEM vertical,
+        metres. Default: the file's metadata when it states one, else one ortho pixel and a
+        tenth of a DEM cell (``docs/conventions.md``).
+    frame_correlation : float
+        Share of the reference variance common to the whole footprint (0..1).
+    refine_template_scale : float, optional
+        After the rounds converge, the landmarks are matched once more with templates this
+        many times larger, and the larger ones are kept unless the pose std from their matches
+        is clearly worse (:data:`WIDER_TEMPLATE_MARGIN`); ``RESULT.json``'s ``template_px``
+        says which. None (or 1) keeps the first size.
+    search_area : (minx, miny, maxx, maxy), optional
+        Without an approximate pose: where the camera may be, in ``search_crs`` (default the
+        ortho's CRS); default the whole ortho.
+    search_crs : CRS-like, optional
+        CRS of ``search_area``.
+    height_range : (min, max), optional
+        Without an approximate pose: camera height above the ground, metres (default
+        :data:`georeg.find_pose.DEFAULT_HEIGHT_RANGE_M`).
+    progress : callable(stage, i, n), optional
+        Called while matching (per landmark).
+    """
+
+    crs: Any = None
+    n_landmarks: int = 150
+    template_px: int | None = None
+    photo_level: int | str = "auto"
+    prediction: str = "render"
+    max_iterations: int = 4
+    confidence: float = 0.99
+    max_sigma0: float = 3.0
+    min_sigma_px: float = 0.3
+    max_sigma_px: float = 1.0
+    seed: int | None = 0
+    dem_nodata: float | None = None
+    ortho_sigma_m: float | None = None
+    dem_sigma_m: float | None = None
+    frame_correlation: float = 0.5
+    refine_template_scale: float | None = 2.0
+    search_area: tuple[float, float, float, float] | None = None
+    search_crs: Any = None
+    height_range: tuple[float, float] | None = None
+    progress: ProgressFn | None = None
+
+    def __post_init__(self) -> None:
+        if self.prediction not in ("render", "plane"):
+            raise InputError(f"prediction must be 'render' or 'plane', got {self.prediction!r}")
+        lv = self.photo_level
+        if not (lv == "auto" or (isinstance(lv, int) and not isinstance(lv, bool) and lv >= 0)):
+            raise InputError(f"photo_level must be 'auto' or a level >= 0, got {lv!r}")
+
+    @classmethod
+    def merged(cls, options: SolveOptions | None, shortcuts: dict[str, Any]) -> SolveOptions:
+        """``options`` (default: the defaults) with the keyword ``shortcuts`` applied."""
+        base = options if options is not None else cls()
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(shortcuts) - names)
+        if unknown:
+            raise TypeError(f"georegister() got an unexpected keyword argument {unknown[0]!r}")
+        return replace(base, **shortcuts) if shortcuts else base
+
+    @property
+    def reference(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`open_reference` these options set."""
+        return {
+            "dem_nodata": self.dem_nodata,
+            "ortho_sigma_m": self.ortho_sigma_m,
+            "dem_sigma_m": self.dem_sigma_m,
+            "frame_correlation": self.frame_correlation,
+        }
+
+
 @single_threaded_blas
 def georegister(
     photo: str | Path | NDArray[Any],
@@ -200,25 +321,8 @@ def georegister(
     approx: ApproxPose | None = None,
     *,
     landmarks: str | Path | list[Landmark] | None = None,
-    crs: Any = None,
-    n_landmarks: int = 150,
-    template_px: int | None = None,
-    dem_nodata: float | None = None,
-    max_iterations: int = 4,
-    confidence: float = 0.99,
-    max_sigma0: float = 3.0,
-    seed: int | None = 0,
-    min_sigma_px: float = 0.3,
-    max_sigma_px: float = 1.0,
-    prediction: str = "render",
-    ortho_sigma_m: float | None = None,
-    dem_sigma_m: float | None = None,
-    frame_correlation: float = 0.5,
-    progress: ProgressFn | None = None,
-    search_area: tuple[float, float, float, float] | None = None,
-    search_crs: Any = None,
-    height_range: tuple[float, float] | None = None,
-    photo_level: int | str = "auto",
+    options: SolveOptions | None = None,
+    **shortcuts: Any,
 ) -> GeoregResult:
     """Find the pose of an aerial photo from an orthophoto and a DEM.
 
@@ -243,60 +347,12 @@ def georegister(
     landmarks : path or list of Landmark, optional
         A landmark list (CSV or GeoJSON, coordinates in the ortho's CRS) instead of automatic
         selection.
-    crs : CRS-like, optional
-        CRS of the result; default the ortho's CRS when projected, else its UTM zone.
-    n_landmarks : int
-        Landmarks to select automatically.
-    template_px : int, optional
-        Side of the correlation template in pixels of the pyramid level matched (see
-        ``photo_level``); default :func:`default_template_px` of that level's size.
-    dem_nodata : float, optional
-        Extra DEM nodata value (e.g. 0 for SRTM tiles with an untagged 0 fill).
-    max_iterations : int
-        Largest number of match-and-solve rounds.
-    confidence : float
-        The paper's confidence number G, passed to :func:`georeg.resect`.
-    max_sigma0 : float
-        Largest admitted a-posteriori sigma of unit weight of the RANSAC/LD consensus:
-        residuals far above the matches' sigma mean the solution is not trustworthy.
-    seed : int, optional
-        Seed of every random choice.
-    photo_level : int or "auto"
-        Level of the photo's pyramid to match at: the photo decimated by ``2**level`` (block
-        means, read decimated where the format allows: :func:`georeg.photo.read_photo_level`).
-        ``"auto"`` (default) takes the coarsest level whose GSD at the approximate pose is
-        still no coarser than the reference ortho's pixel (:func:`pyramid_level`): a photo
-        ten times finer than the reference is matched at level 3. Matches, their sigma and
-        residuals are reported in full-resolution pixels; ``template_px``, ``min_sigma_px``
-        and ``max_sigma_px`` are in pixels of the level matched.
-    min_sigma_px : float
-        Floor of a match's sigma for the RANSAC/LD consensus gate (px): the matches' own
-        Cramér-Rao bounds (often ~0.01-0.05 px) ignore model errors, and a gate that narrow
-        would reject correct landmarks. The final adjustment uses the bounds themselves plus
-        a model error estimated from the residuals.
-    max_sigma_px : float
-        Matches less precise than this (px) are dropped with a reason: a vague match widens
-        its gate enough to admit a wrong landmark.
-    prediction : {"render", "plane"}
-        How the reference is predicted in photo geometry: ``"render"`` casts every template
-        pixel into the DEM (:mod:`georeg.features.prediction`); ``"plane"`` warps ortho
-        chips through a local DEM plane (the earlier matcher, kept for comparison).
-    ortho_sigma_m, dem_sigma_m : float, optional
-        One-sigma accuracy of the reference: ortho horizontal (per axis) and DEM vertical,
-        metres. Default: the file's metadata when it states one, else one ortho pixel and a
-        tenth of a DEM cell (``docs/conventions.md``).
-    frame_correlation : float
-        Share of the reference variance common to the whole footprint (0..1).
-    progress : callable(stage, i, n), optional
-        Called while matching (per landmark).
-    search_area : (minx, miny, maxx, maxy), optional
-        Without ``approx``: where the camera may be, in ``search_crs`` (default the ortho's
-        CRS); default the whole ortho.
-    search_crs : CRS-like, optional
-        CRS of ``search_area``.
-    height_range : (min, max), optional
-        Without ``approx``: camera height above the ground, metres (default
-        :data:`georeg.find_pose.DEFAULT_HEIGHT_RANGE_M`).
+    options : SolveOptions, optional
+        Everything else (:class:`SolveOptions`: output CRS, landmark count, template size,
+        pyramid level, prediction, RANSAC/LD settings, reference accuracy, global search,
+        progress callback).
+    **shortcuts
+        Any field of :class:`SolveOptions` by name, applied over ``options``.
 
     Returns
     -------
@@ -314,202 +370,31 @@ def georegister(
         that finds nothing is retried with ``sigma_xy_m`` widened, then with the heading
         flipped, before that (``docs/conventions.md``, "When a solve fails").
     """
-    if prediction not in ("render", "plane"):
-        raise InputError(f"prediction must be 'render' or 'plane', got {prediction!r}")
-    if not (photo_level == "auto" or (isinstance(photo_level, int) and photo_level >= 0)):
-        raise InputError(f"photo_level must be 'auto' or a level >= 0, got {photo_level!r}")
+    opt = SolveOptions.merged(options, shortcuts)
     full_camera = photo_camera(photo, camera)
-    if approx is None and search_area is None and height_range is None:
-        raise InputError(
-            "an approximate pose is needed to guide the correlation: give an APPROX.json "
-            "(--approx, fields crs, x, y, z, heading, pitch, roll), --approx-xyzhpr or "
-            "--approx-opk; or ask for the global search of a near-vertical photo with "
-            "--search-area MINX,MINY,MAXX,MAXY and/or --height-range MIN,MAX"
-        )
     if approx is None:
-        from .find_pose import search_approx
-
-        # The search is coarse: a level of at most SEARCH_SIDE_PX on the short side is plenty,
-        # and a 450 MP frame is never held at full resolution.
-        short = min(full_camera.size) if full_camera.size is not None else 0
-        s_level = max(0, math.ceil(math.log2(short / SEARCH_SIDE_PX))) if short else 0
-        img, s_camera, _ = load_photo(photo, full_camera, None, s_level)
-        cands, found, _ = search_approx(
-            img, ortho, dem, s_camera, search_area, search_crs, height_range
-        )
-        top = found.candidates[0]
-        peaks = (
-            f"best peak: correlation {top.score:.2f}, z {top.z:.1f} (needs "
-            f"{found.significance_z:g}), margin {found.margin:.2f} over the best elsewhere"
-        )
-        if not cands:
-            raise ResectionError(
-                "no approximate pose given, and the photo was not found in the search area "
-                f"({peaks}): is it the right area? give --search-area / --height-range, or an "
-                "approximate pose (--approx)"
-            )
-        kw: dict[str, Any] = {
-            "landmarks": landmarks,
-            "crs": crs,
-            "n_landmarks": n_landmarks,
-            "template_px": template_px,
-            "dem_nodata": dem_nodata,
-            "max_iterations": max_iterations,
-            "confidence": confidence,
-            "max_sigma0": max_sigma0,
-            "seed": seed,
-            "min_sigma_px": min_sigma_px,
-            "max_sigma_px": max_sigma_px,
-            "prediction": prediction,
-            "ortho_sigma_m": ortho_sigma_m,
-            "dem_sigma_m": dem_sigma_m,
-            "frame_correlation": frame_correlation,
-            "progress": progress,
-            "photo_level": photo_level,
-        }
-        best: tuple[int, GeoregResult] | None = None
-        cand_errors: list[str] = []
-        for k, cand in enumerate(cands):
-            try:
-                r = georegister(photo, ortho, dem, full_camera, cand, **kw)
-            except ResectionError as e:
-                cand_errors.append(f"candidate {k + 1}: {e}")
-                continue
-            if best is None or r.resection.n_inliers > best[1].resection.n_inliers:
-                best = (k, r)
-        if best is None:
-            raise ResectionError(
-                f"no approximate pose given; the global search's {len(cands)} candidate(s) "
-                f"gave no consensus ({peaks}): " + "; ".join(cand_errors)[:400]
-            )
-        k, r = best
-        r.warnings.append(
-            f"no approximate pose: found by the global search (candidate {k + 1} of "
-            f"{len(cands)}, {peaks}; {found.hypotheses} heading/height hypotheses)"
-        )
-        return r
+        return _search_and_solve(photo, ortho, dem, full_camera, landmarks, opt)
     wcrs, pose0 = start_pose(ortho, approx)
-    out_crs = wcrs if crs is None else _position_crs(crs)
-    ref: dict[str, Any] = {
-        "dem_nodata": dem_nodata,
-        "ortho_sigma_m": ortho_sigma_m,
-        "dem_sigma_m": dem_sigma_m,
-        "frame_correlation": frame_correlation,
-    }
-    scene = open_reference(ortho, dem, full_camera, approx, wcrs, pose0, **ref)
-    if photo_level == "auto":
-        level = pyramid_level(
-            _photo_gsd(pose0, full_camera, scene.dem),
-            scene.ortho.resolution_m,
-            full_camera.size,
-            photo,
-        )
-    else:
-        level = int(photo_level)
-    img, camera, template_px = load_photo(photo, full_camera, template_px, level)
-
-    def first_round(
-        a: ApproxPose, prior: str, sc: Scene | None = None, note: str = ""
-    ) -> _FirstRound:
-        """Landmarks chosen around prior ``a`` (in ``sc``, else in a scene opened for it),
-        matched once and solved; :class:`_NothingMatched` when they give no pose. ``prior``
-        describes ``a``, ``note`` the round on the progress line."""
-        p0 = start_pose(ortho, a)[1]
-        sc = sc if sc is not None else open_reference(ortho, dem, camera, a, wcrs, p0, **ref)
-        region = _search_region(p0, camera, sc)
-        if region is None:
-            _no_footprint(p0, sc, ortho, dem)
-        assert region is not None
-        dropped: list[tuple[str, str]] = []
-        if landmarks is None:
-            lms = choose_landmarks(sc, p0, camera, region, n_landmarks, template_px, seed)
-            _enough_selected(lms, ortho)
-        else:
-            lms, dropped = user_landmarks(sc, landmarks)
-        legacy = _legacy_rasters(ortho, dem, sc, dem_nodata) if prediction == "plane" else None
-        sig = (a.sigma_xy_m, a.sigma_z_m, a.sigma_angle_deg)
-        cb = _stage_progress(progress, "matching round 1" + (f" ({note})" if note else ""))
-        matches = match(img, camera, p0, sc, lms, sig, template_px, legacy, min_sigma_px, cb)
-        try:
-            good = _screen(matches, max_sigma_px)
-            res = _resect(good, camera, min_sigma_px, confidence, seed)
-        except (ResectionError, DegenerateInputError) as e:
-            tried = diagnose.Attempt(
-                prior, len(matches), sum(m.ok for m in matches), _top_reasons(matches)
-            )
-            raise _NothingMatched(str(e), tried) from None
-        return _FirstRound(prior, sc, p0, lms, dropped, legacy, matches, good, res)
-
-    _check_camera_height(
-        scene,
-        pose0,
-        approx,
-        dem,
-        lambda: first_round(
-            approx,
-            "with the DEM's heights read as feet",
-            open_reference(ortho, dem, camera, approx, wcrs, pose0, dem_unit=diagnose.FEET, **ref),
-            "diagnosis with the DEM's heights read as feet",
-        ),
+    out_crs = wcrs if opt.crs is None else _position_crs(opt.crs)
+    scene = open_reference(ortho, dem, full_camera, approx, wcrs, pose0, **opt.reference)
+    level = (
+        _auto_level(photo, full_camera, scene, pose0, dem)
+        if opt.photo_level == "auto"
+        else int(opt.photo_level)
     )
-    # The first round, retried when it finds nothing: with a wider prior, then with the
-    # heading flipped (docs/conventions.md, "When a solve fails"); later rounds start from its pose.
-    priors = _priors(approx)
-    failed: list[diagnose.Attempt] = []
-    first: _FirstRound | None = None
-    for k, (a, prior) in enumerate(priors):
-        try:
-            first = first_round(a, prior, None if k else scene, f"retry {prior}" if k else "")
-            break
-        except _NothingMatched as e:
-            failed.append(e.attempt)
-        except GeoregError as e:  # a retry's prior that leaves the reference, say
-            if k == 0:
-                raise
-            failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
-    if first is None:
-        widest = max(a.sigma_xy_m for a, _ in priors)
-        raise ResectionError(diagnose.nothing_matched(failed, widest))
-    scene, lms, dropped, legacy = first.scene, first.lms, first.dropped, first.legacy
-    matches, good, new = first.matches, first.good, first.res
-
-    pose = first.pose0
-    history: list[dict[str, float]] = []
-    res = new
-    it = 1
-    for it in range(1, max_iterations + 1):
-        dc = float(np.linalg.norm(new.pose.center - pose.center))
-        dr = rotation_angle_deg(new.pose.R, pose.R)
-        history.append(
-            {"matches": len(good), "inliers": new.n_inliers, "shift_m": dc, "rotation_deg": dr}
-        )
-        res = new
-        gsd = _photo_gsd(new.pose, camera, scene.dem)
-        converged = dc < 0.05 * gsd and dr < math.degrees(0.05 / camera.f)
-        pose = new.pose
-        sig = _next_windows(new, gsd, camera)
-        if (converged and it > 1) or it == max_iterations:
-            break
-        if landmarks is None and it == 1:
-            # The first pose is good to about a GSD: select the landmarks again inside the
-            # photo's real footprint. The approximate footprint (widened by the prior's
-            # uncertainty) wastes a large share of them outside the photo, and with them
-            # accuracy, most of all for obliques, where a few degrees of pitch move the far edge
-            # by hundreds of metres.
-            inner = _search_region(pose, camera, scene, inset_px=0.5 * template_px + 2.0)
-            if inner is not None:
-                again = choose_landmarks(scene, pose, camera, inner, n_landmarks, template_px, seed)
-                if len(again) >= len(good):
-                    lms = again
-        cb = _stage_progress(progress, f"matching round {it + 1}")
-        matches = match(img, camera, pose, scene, lms, sig, template_px, legacy, min_sigma_px, cb)
-        good = _screen(matches, max_sigma_px)
-        new = _resect(good, camera, min_sigma_px, confidence, seed)
-    if res.sigma0 > max_sigma0:
+    img, camera, template_px = load_photo(photo, full_camera, opt.template_px, level)
+    solve = _Solve(img, camera, ortho, dem, wcrs, landmarks, template_px, opt)
+    first = solve.first_rounds(approx, scene, pose0)
+    scene = first.scene
+    rounds = solve.iterate(first)
+    if rounds.res.sigma0 > opt.max_sigma0:
+        res = rounds.res
         raise ResectionError(
             f"the consensus of {res.n_inliers} landmarks has residuals far above the matches' "
-            f"sigma (sigma0 = {res.sigma0:.2f} > {max_sigma0}); the pose is not trustworthy"
+            f"sigma (sigma0 = {res.sigma0:.2f} > {opt.max_sigma0}); the pose is not trustworthy"
         )
+    rounds, adj = solve.wider_templates(rounds, scene, first.legacy)
+    res, good, matches = rounds.res, rounds.good, rounds.matches
     if level:
         # Back to full-resolution pixels before the adjustment, so that everything reported
         # (matches, sigma, residuals, model errors) is in the photo's own pixels.
@@ -517,13 +402,319 @@ def georegister(
         good = [m for m in matches if m.ok]
         res = _resection_to_full(res, level)
         camera = full_camera
-    adj = adjust_pose(res, good, camera, scene)
+        adj = adjust_pose(res, good, camera, scene)
     notes = _warnings(first, res, scene, pose0)
     out = make_result(
-        res, adj, camera, scene, out_crs, lms, matches, dropped, it, history, dem, notes
+        res,
+        adj,
+        camera,
+        scene,
+        out_crs,
+        rounds.lms,
+        matches,
+        first.dropped,
+        rounds.iterations,
+        rounds.history,
+        dem,
+        notes,
     )
     out.photo_level = level
+    out.template_px = rounds.template_px
     return out
+
+
+def _search_and_solve(
+    photo: str | Path | NDArray[Any],
+    ortho: str | Path,
+    dem: str | Path,
+    camera: Camera,
+    landmarks: str | Path | list[Landmark] | None,
+    opt: SolveOptions,
+) -> GeoregResult:
+    """No approximate pose: the global search's candidates, each solved guided; the one with
+    the most inliers wins."""
+    if opt.search_area is None and opt.height_range is None:
+        raise InputError(
+            "an approximate pose is needed to guide the correlation: give an APPROX.json "
+            "(--approx, fields crs, x, y, z, heading, pitch, roll), --approx-xyzhpr or "
+            "--approx-opk; or ask for the global search of a near-vertical photo with "
+            "--search-area MINX,MINY,MAXX,MAXY and/or --height-range MIN,MAX"
+        )
+    from .find_pose import search_approx
+
+    # The search is coarse: a level of at most SEARCH_SIDE_PX on the short side is plenty,
+    # and a 450 MP frame is never held at full resolution.
+    short = min(camera.size) if camera.size is not None else 0
+    s_level = max(0, math.ceil(math.log2(short / SEARCH_SIDE_PX))) if short else 0
+    img, s_camera, _ = load_photo(photo, camera, None, s_level)
+    cands, found, _ = search_approx(
+        img, ortho, dem, s_camera, opt.search_area, opt.search_crs, opt.height_range
+    )
+    top = found.candidates[0]
+    peaks = (
+        f"best peak: correlation {top.score:.2f}, z {top.z:.1f} (needs "
+        f"{found.significance_z:g}), margin {found.margin:.2f} over the best elsewhere"
+    )
+    if not cands:
+        raise ResectionError(
+            "no approximate pose given, and the photo was not found in the search area "
+            f"({peaks}): is it the right area? give --search-area / --height-range, or an "
+            "approximate pose (--approx)"
+        )
+    guided = replace(opt, search_area=None, search_crs=None, height_range=None)
+    best: tuple[int, GeoregResult] | None = None
+    cand_errors: list[str] = []
+    for k, cand in enumerate(cands):
+        try:
+            r = georegister(photo, ortho, dem, camera, cand, landmarks=landmarks, options=guided)
+        except ResectionError as e:
+            cand_errors.append(f"candidate {k + 1}: {e}")
+            continue
+        if best is None or r.resection.n_inliers > best[1].resection.n_inliers:
+            best = (k, r)
+    if best is None:
+        raise ResectionError(
+            f"no approximate pose given; the global search's {len(cands)} candidate(s) "
+            f"gave no consensus ({peaks}): " + "; ".join(cand_errors)[:400]
+        )
+    k, r = best
+    r.warnings.append(
+        f"no approximate pose: found by the global search (candidate {k + 1} of "
+        f"{len(cands)}, {peaks}; {found.hypotheses} heading/height hypotheses)"
+    )
+    return r
+
+
+@dataclass(frozen=True)
+class _Rounds:
+    """Where the rounds of a guided solve ended: the resection, its good and all matches, the
+    landmarks, the number of rounds and their history, the final pose and search windows,
+    and the template size of the final matches (level pixels)."""
+
+    res: Resection
+    good: list[Match]
+    matches: list[Match]
+    lms: list[Landmark]
+    iterations: int
+    history: list[dict[str, float]]
+    pose: Pose
+    sig: tuple[float, float, float]
+    template_px: int
+
+
+#: The wider templates of the last round are kept unless the pose std from their matches is
+#: more than this many times that of the converged round's: an estimated std carries sampling
+#: noise of several percent (a few hundred residuals), and the larger templates carry more
+#: signal, so they win a near tie.
+WIDER_TEMPLATE_MARGIN = 1.2
+
+
+def _matching_std_m(adj: Adjustment) -> float:
+    """Horizontal position std (m) from the matches alone: their white and correlated errors,
+    not the reference's accuracy (the same for any template size)."""
+    t = adj.std_terms
+    white, corr = t["matching"], t["correlated"]
+    assert isinstance(white, dict) and isinstance(corr, dict)
+    return math.sqrt(sum(white[a] ** 2 + corr[a] ** 2 for a in ("x", "y")))
+
+
+@dataclass(frozen=True)
+class _Solve:
+    """The inputs every round of a guided solve shares: the photo at its pyramid level and
+    that level's camera, the reference files, the working frame, the landmark source, the
+    template size and the options."""
+
+    img: NDArray[np.float32]
+    camera: Camera
+    ortho: str | Path
+    dem: str | Path
+    wcrs: CRS
+    landmarks: str | Path | list[Landmark] | None
+    template_px: int
+    opt: SolveOptions
+
+    def match(
+        self,
+        pose: Pose,
+        scene: Scene,
+        lms: list[Landmark],
+        sig: tuple[float, float, float],
+        legacy: tuple[Raster, Raster] | None,
+        note: str,
+    ) -> list[Match]:
+        cb = _stage_progress(self.opt.progress, note)
+        o = self.opt
+        return match(
+            self.img,
+            self.camera,
+            pose,
+            scene,
+            lms,
+            sig,
+            self.template_px,
+            legacy,
+            o.min_sigma_px,
+            cb,
+        )
+
+    def resect(self, matches: list[Match]) -> tuple[list[Match], Resection]:
+        o = self.opt
+        good = _screen(matches, o.max_sigma_px)
+        return good, _resect(good, self.camera, o.min_sigma_px, o.confidence, o.seed)
+
+    def landmarks_in(self, scene: Scene, pose: Pose, region: NDArray[np.float64]) -> list[Landmark]:
+        o = self.opt
+        return choose_landmarks(
+            scene, pose, self.camera, region, o.n_landmarks, self.template_px, o.seed
+        )
+
+    def first_round(
+        self, a: ApproxPose, prior: str, sc: Scene | None = None, note: str = ""
+    ) -> _FirstRound:
+        """Landmarks chosen around prior ``a`` (in ``sc``, else in a scene opened for it),
+        matched once and solved; :class:`_NothingMatched` when they give no pose. ``prior``
+        describes ``a``, ``note`` the round on the progress line."""
+        o = self.opt
+        p0 = start_pose(self.ortho, a)[1]
+        if sc is None:
+            sc = open_reference(self.ortho, self.dem, self.camera, a, self.wcrs, p0, **o.reference)
+        region = _search_region(p0, self.camera, sc)
+        if region is None:
+            _no_footprint(p0, sc, self.ortho, self.dem)
+        assert region is not None
+        dropped: list[tuple[str, str]] = []
+        if self.landmarks is None:
+            lms = self.landmarks_in(sc, p0, region)
+            _enough_selected(lms, self.ortho)
+        else:
+            lms, dropped = user_landmarks(sc, self.landmarks)
+        legacy = (
+            _legacy_rasters(self.ortho, self.dem, sc, o.dem_nodata)
+            if o.prediction == "plane"
+            else None
+        )
+        sig = (a.sigma_xy_m, a.sigma_z_m, a.sigma_angle_deg)
+        label = "matching round 1" + (f" ({note})" if note else "")
+        matches = self.match(p0, sc, lms, sig, legacy, label)
+        try:
+            good, res = self.resect(matches)
+        except (ResectionError, DegenerateInputError) as e:
+            tried = diagnose.Attempt(
+                prior, len(matches), sum(m.ok for m in matches), _top_reasons(matches)
+            )
+            raise _NothingMatched(str(e), tried) from None
+        return _FirstRound(prior, sc, p0, lms, dropped, legacy, matches, good, res)
+
+    def first_rounds(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> _FirstRound:
+        """The first round, after the DEM-unit diagnosis, retried when it finds nothing: with
+        a wider prior, then with the heading flipped (``docs/conventions.md``, "When a solve
+        fails")."""
+        _check_camera_height(
+            scene,
+            pose0,
+            approx,
+            self.dem,
+            lambda: self.first_round(
+                approx,
+                "with the DEM's heights read as feet",
+                open_reference(
+                    self.ortho,
+                    self.dem,
+                    self.camera,
+                    approx,
+                    self.wcrs,
+                    pose0,
+                    dem_unit=diagnose.FEET,
+                    **self.opt.reference,
+                ),
+                "diagnosis with the DEM's heights read as feet",
+            ),
+        )
+        priors = _priors(approx)
+        failed: list[diagnose.Attempt] = []
+        for k, (a, prior) in enumerate(priors):
+            try:
+                return self.first_round(
+                    a, prior, None if k else scene, f"retry {prior}" if k else ""
+                )
+            except _NothingMatched as e:
+                failed.append(e.attempt)
+            except GeoregError as e:  # a retry's prior that leaves the reference, say
+                if k == 0:
+                    raise
+                failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
+        widest = max(a.sigma_xy_m for a, _ in priors)
+        raise ResectionError(diagnose.nothing_matched(failed, widest))
+
+    def iterate(self, first: _FirstRound) -> _Rounds:
+        """Rounds of re-prediction through the improved pose and matching in tight windows
+        until the pose stops moving."""
+        scene, lms, legacy = first.scene, first.lms, first.legacy
+        matches, good, new = first.matches, first.good, first.res
+        pose = first.pose0
+        history: list[dict[str, float]] = []
+        res = new
+        it = 1
+        for it in range(1, self.opt.max_iterations + 1):
+            dc = float(np.linalg.norm(new.pose.center - pose.center))
+            dr = rotation_angle_deg(new.pose.R, pose.R)
+            history.append(
+                {"matches": len(good), "inliers": new.n_inliers, "shift_m": dc, "rotation_deg": dr}
+            )
+            res = new
+            gsd = _photo_gsd(new.pose, self.camera, scene.dem)
+            converged = dc < 0.05 * gsd and dr < math.degrees(0.05 / self.camera.f)
+            pose = new.pose
+            sig = _next_windows(new, gsd, self.camera)
+            if (converged and it > 1) or it == self.opt.max_iterations:
+                break
+            if self.landmarks is None and it == 1:
+                # The first pose is good to about a GSD: select the landmarks again inside the
+                # photo's real footprint. The approximate footprint (widened by the prior's
+                # uncertainty) wastes a large share of them outside the photo, and with them
+                # accuracy, most of all for obliques, where a few degrees of pitch move the far
+                # edge by hundreds of metres.
+                inset = 0.5 * self.template_px + 2.0
+                inner = _search_region(pose, self.camera, scene, inset_px=inset)
+                if inner is not None:
+                    again = self.landmarks_in(scene, pose, inner)
+                    if len(again) >= len(good):
+                        lms = again
+            matches = self.match(pose, scene, lms, sig, legacy, f"matching round {it + 1}")
+            good, new = self.resect(matches)
+        return _Rounds(res, good, matches, lms, it, history, pose, sig, self.template_px)
+
+    def wider_templates(
+        self, r: _Rounds, scene: Scene, legacy: tuple[Raster, Raster] | None
+    ) -> tuple[_Rounds, Adjustment]:
+        """The converged round matched once more with templates ``refine_template_scale``
+        times larger, at the final pose and windows; the one whose pose the matches (alone,
+        without the reference's accuracy) determine better wins, the larger templates unless
+        their std is more than :data:`WIDER_TEMPLATE_MARGIN` times larger.
+
+        Larger templates carry more signal, and where the photo is noise-limited they pin
+        each landmark down better; where the reference and the photo differ in ways the
+        prediction does not model (relief the DEM lacks, trees, buildings, another sensor),
+        larger templates take in more of that difference, and the residuals show it."""
+        adj = adjust_pose(r.res, r.good, self.camera, scene)
+        k = self.opt.refine_template_scale
+        tp = int(round(self.template_px * k)) if k is not None else self.template_px
+        h, w = self.img.shape
+        if tp <= self.template_px or 2 * tp > min(h, w):
+            return r, adj
+        wide = replace(self, template_px=tp)
+        try:
+            label = f"matching round {r.iterations + 1} (wider templates)"
+            matches = wide.match(r.pose, scene, r.lms, r.sig, legacy, label)
+            good, res = wide.resect(matches)
+            adj_w = adjust_pose(res, good, self.camera, scene)
+        except (ResectionError, DegenerateInputError):
+            return r, adj
+        if res.sigma0 > self.opt.max_sigma0:
+            return r, adj
+        if _matching_std_m(adj_w) > WIDER_TEMPLATE_MARGIN * _matching_std_m(adj):
+            return r, adj
+        return replace(r, res=res, good=good, matches=matches, template_px=tp), adj_w
 
 
 # -- stages ------------------------------------------------------------------------------------
@@ -1036,6 +1227,27 @@ def _resect(
     )
 
 
+def _auto_level(
+    photo: str | Path | NDArray[Any], camera: Camera, scene: Scene, pose0: Pose, dem: str | Path
+) -> int:
+    """:func:`pyramid_level` at the approximate pose; 0 when the camera is at or below the
+    terrain (no GSD to speak of: :func:`_check_camera_height` names the mistake)."""
+    terrain, known = _terrain_under(scene, pose0)
+    z = float(pose0.center[2])
+    if diagnose.camera_below_terrain(z, terrain, str(dem), known) is not None:
+        return 0
+    gsd = _photo_gsd(pose0, camera, scene.dem)
+    return pyramid_level(gsd, scene.ortho.resolution_m, camera.size, photo)
+
+
+def _terrain_under(scene: Scene, pose0: Pose) -> tuple[float, bool]:
+    """DEM height under the camera (the lowest of the window when it is off the DEM), and
+    whether it is the height under it."""
+    c = pose0.center
+    z_here, ok = scene.heights([c[0]], [c[1]])
+    return (float(z_here[0]) if ok[0] else float(np.nanmin(scene.dem.z))), bool(ok[0])
+
+
 def _check_camera_height(
     scene: Scene,
     pose0: Pose,
@@ -1048,9 +1260,8 @@ def _check_camera_height(
     above ground, or a DEM in feet that does not say so. When feet could explain it,
     ``as_feet`` (a first round with the heights read as feet) decides: a pose means feet."""
     c = pose0.center
-    z_here, ok = scene.heights([c[0]], [c[1]])
-    terrain = float(z_here[0]) if ok[0] else float(np.nanmin(scene.dem.z))
-    cause = diagnose.camera_below_terrain(float(c[2]), terrain, str(dem), bool(ok[0]))
+    terrain, known = _terrain_under(scene, pose0)
+    cause = diagnose.camera_below_terrain(float(c[2]), terrain, str(dem), known)
     if cause is None:
         return
     if diagnose.feet_could_explain(float(c[2]), terrain, scene.dem_unit, approx.sigma_z_m):

@@ -203,6 +203,14 @@ def format_result(r: GeoregResult) -> str:
     "that level's size, 24-48).",
 )
 @click.option(
+    "--refine-template-scale",
+    type=click.FloatRange(1.0),
+    default=2.0,
+    show_default=True,
+    help="After the rounds converge, match once more with templates this many times larger "
+    "and keep them unless the pose they give is less certain (1: skip; faster).",
+)
+@click.option(
     "--photo-level",
     type=str,
     default="auto",
@@ -266,6 +274,7 @@ def solve_command(
     dem_nodata: float | None,
     landmark_count: int,
     template_px: int | None,
+    refine_template_scale: float,
     photo_level: str,
     ortho_sigma: float | None,
     dem_sigma: float | None,
@@ -321,6 +330,7 @@ def solve_command(
             n_landmarks=landmark_count,
             template_px=template_px,
             photo_level=_level(photo_level),
+            refine_template_scale=refine_template_scale,
             dem_nodata=dem_nodata,
             seed=seed,
             prediction=prediction,
