@@ -20,7 +20,10 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from .camera import Camera, Distortion, Pose
     from .camera_formats import read_camera
     from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
+    from .features.landmarks import Landmark
+    from .features.matching import Match
     from .flight import flight
+    from .geo.raster import Raster
     from .ortho import OrthoImage, orthorectify, write_orthophoto
     from .pipeline import ApproxPose, GeoregResult, SolveOptions, georegister
     from .pnp import (
@@ -35,7 +38,6 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
         refine,
         resect,
     )
-    from .problems import LDProblem, aerial_problem, ls_floor
     from .robust import (
         Circle2D,
         Line2D,
@@ -67,6 +69,9 @@ _SOURCES: dict[str, str] = {
     "flight": ".flight",
     **dict.fromkeys(("OrthoImage", "orthorectify", "write_orthophoto"), ".ortho"),
     **dict.fromkeys(("ApproxPose", "GeoregResult", "SolveOptions", "georegister"), ".pipeline"),
+    "Landmark": ".features.landmarks",
+    "Match": ".features.matching",
+    "Raster": ".geo.raster",
     **dict.fromkeys(
         (
             "Alternative",
@@ -82,7 +87,6 @@ _SOURCES: dict[str, str] = {
         ),
         ".pnp",
     ),
-    **dict.fromkeys(("LDProblem", "aerial_problem", "ls_floor"), ".problems"),
     **dict.fromkeys(
         (
             "Circle2D",
@@ -141,12 +145,12 @@ __all__ = [
     "flight",
     "ApproxPose",
     "GeoregResult",
+    "Landmark",
+    "Match",
+    "Raster",
     "orthorectify",
     "write_orthophoto",
     "OrthoImage",
-    "aerial_problem",
-    "LDProblem",
-    "ls_floor",
     "rotation_from_hpr",
     "hpr_from_rotation",
     "rotation_from_opk",

@@ -357,9 +357,6 @@ def solve_command(
             click.echo(f"wrote {out_path}")
 
 
-_SCENE_FILES = ("camera.json", "ortho.tif", "dem.tif")
-
-
 def _numbers(text: str | None, n: int, option: str) -> Any:
     """``n`` comma-separated finite numbers (None passes through)."""
     if text is None:
@@ -375,21 +372,14 @@ def _numbers(text: str | None, n: int, option: str) -> Any:
 
 
 def _find_sample_imagery(data: Path | None) -> Path:
-    """The bundled scene: --data, ./sample_imagery, or the source checkout's copy; else None."""
-    cands = (
-        [data]
-        if data is not None
-        else [
-            Path.cwd() / "sample_imagery",
-            Path(__file__).resolve().parents[2] / "sample_imagery",
-        ]
-    )
-    for c in cands:
-        if c is not None and all((c / f).is_file() for f in _SCENE_FILES):
-            return c
-    if data is not None:
-        raise InputError(f"{data}: not a sample scene folder (needs {', '.join(_SCENE_FILES)})")
-    return Path()
+    """The bundled scene: --data, else :func:`georeg.data.find_sample_scene`; else Path()."""
+    from ..data import SCENE_FILES, find_sample_scene
+
+    if data is None:
+        return find_sample_scene() or Path()
+    if not all((data / f).is_file() for f in SCENE_FILES):
+        raise InputError(f"{data}: not a sample scene folder (needs {', '.join(SCENE_FILES)})")
+    return data
 
 
 @click.command("demo")
@@ -417,11 +407,11 @@ def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
     scene_dir = _find_sample_imagery(data)
     out_dir.mkdir(parents=True, exist_ok=True)
     if scene_dir == Path():
-        from ..sample_scene import make_sample_scene
+        from ..data import sample_scene
 
         scene_dir = out_dir / "scene"
         click.echo(f"no sample_imagery/ found: synthesizing the sample scene into {scene_dir}")
-        make_sample_scene(scene_dir, seed=0)
+        sample_scene(scene_dir)
     camera = read_camera(scene_dir / "camera.json")
     rows = []
     for approx_path in sorted(scene_dir.glob("*.approx.json")):

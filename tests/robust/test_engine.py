@@ -322,9 +322,9 @@ def test_alternatives_report_a_second_structure() -> None:
     assert b == pytest.approx(-2, abs=0.05) and a == pytest.approx(3, abs=0.2)
 
 
-def test_models_follow_the_protocol_and_are_reexported() -> None:
-    import georeg.models
+def test_models_follow_the_protocol_and_are_public() -> None:
+    import georeg
     from georeg.robust import RansacModel
 
-    assert georeg.models.Line2D is Line2D and georeg.models.Circle2D is Circle2D
+    assert georeg.Line2D is Line2D and georeg.Circle2D is Circle2D
     assert isinstance(Line2D(), RansacModel) and isinstance(Circle2D(), RansacModel)
