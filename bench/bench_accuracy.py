@@ -459,12 +459,15 @@ def main() -> None:
     if not ac.DATA.is_dir():
         print(f"{ac.DATA} absent: nothing to benchmark.")
         return
+    import dataclasses
     import inspect
 
     import georeg
 
-    has_plane = "prediction" in inspect.signature(georeg.georegister).parameters
-    has_plane = has_plane and not a.no_plane
+    accepted = set(inspect.signature(georeg.georegister).parameters)
+    if hasattr(georeg, "SolveOptions"):  # keyword shortcuts for its fields
+        accepted |= {f.name for f in dataclasses.fields(georeg.SolveOptions)}
+    has_plane = "prediction" in accepted and not a.no_plane
     tmp = Path(tempfile.mkdtemp(prefix="georeg_bench_acc_"))
     results: dict[str, list[tuple[ac.Outcome, ac.Outcome | None]]] = {}
     t_start = time.perf_counter()

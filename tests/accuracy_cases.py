@@ -21,6 +21,7 @@ to temporary directories and never committed.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import inspect
 import json
 import math
@@ -581,7 +582,10 @@ def georegister_kwargs(
     names of those it does not (so callers can print "-" instead of faking numbers)."""
     import georeg
 
-    params = inspect.signature(georeg.georegister).parameters
+    params = set(inspect.signature(georeg.georegister).parameters)
+    options = getattr(georeg, "SolveOptions", None)  # keyword shortcuts for its fields
+    if options is not None:
+        params |= {f.name for f in dataclasses.fields(options)}
     want: dict[str, Any] = {
         "crs": case.truth.crs,
         "seed": case.seed,
