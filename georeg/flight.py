@@ -34,7 +34,7 @@ import os
 import sys
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, TextIO
@@ -50,6 +50,7 @@ __all__ = [
     "flight",
     "find_jobs",
     "run_flight",
+    "RunOptions",
     "run_job",
     "collect",
     "Job",
@@ -676,6 +677,37 @@ def _executor(
             cluster.close()
 
 
+@dataclass(frozen=True)
+class RunOptions:
+    """How :func:`flight` and :func:`run_flight` run the photos.
+
+    Attributes
+    ----------
+    workers : int
+        Worker processes of the local Dask cluster; 1 runs in this process (no Dask needed).
+    scheduler : str, optional
+        Address of an existing ``dask.distributed`` scheduler (then ``workers`` is ignored).
+    processes : bool
+        Local cluster workers as processes (default) or threads.
+    redo : bool
+        Solve again the photos an earlier run finished.
+    progress : text stream, optional
+        Where the live count line goes (e.g. ``sys.stderr``); None for silence.
+    verbose : bool
+        Also one line per finished photo.
+    rewrite_every_s : float
+        Rewrite the flight files at most this often while results arrive (and at the end).
+    """
+
+    workers: int = 1
+    scheduler: str | None = None
+    processes: bool = True
+    redo: bool = False
+    progress: TextIO | None = None
+    verbose: bool = False
+    rewrite_every_s: float = 5.0
+
+
 def flight(
     photos: str | Path,
     ortho: str | Path,
@@ -685,14 +717,8 @@ def flight(
     *,
     approx: str | Path | None = None,
     approx_crs: str | None = None,
-    workers: int = 1,
-    scheduler: str | None = None,
-    processes: bool = True,
-    redo: bool = False,
     seed: int = 0,
-    progress: TextIO | None = None,
-    verbose: bool = False,
-    rewrite_every_s: float = 5.0,
+    **run: Any,
 ) -> FlightSummary:
     """Georegister every photo of a flight (see the module docstring for the files).
 
@@ -711,23 +737,12 @@ def flight(
         Approximate-pose table (:func:`find_jobs`).
     approx_crs : str, optional
         CRS of the table when it names none.
-    workers : int
-        Worker processes of the local Dask cluster; 1 runs in this process (no Dask needed).
-    scheduler : str, optional
-        Address of an existing ``dask.distributed`` scheduler (then ``workers`` is ignored).
-    processes : bool
-        Local cluster workers as processes (default) or threads.
-    redo : bool
-        Solve again the photos an earlier run finished.
     seed : int
         Seed of the first photo (each next one gets the next seed): reproducible whatever
         the scheduling.
-    progress : text stream, optional
-        Where the live count line goes (e.g. ``sys.stderr``); None for silence.
-    verbose : bool
-        Also one line per finished photo.
-    rewrite_every_s : float
-        Rewrite the flight files at most this often while results arrive (and at the end).
+    **run
+        The fields of :class:`RunOptions` (``workers``, ``scheduler``, ``processes``,
+        ``redo``, ``progress``, ``verbose``, ``rewrite_every_s``), or ``options=RunOptions(...)``.
 
     Returns
     -------
@@ -748,22 +763,19 @@ def flight(
     for what, path in (("ortho", ortho), ("dem", dem)):
         if not Path(path).is_file():
             raise InputError(f"{path}: no such {what} file")
+    opts = _run_options(run)
     jobs = find_jobs(photos, approx, approx_crs, seed, exclude=(ortho, dem))
-    return _run(
-        jobs,
-        Path(ortho),
-        Path(dem),
-        cam,
-        Path(out_dir),
-        workers=workers,
-        scheduler=scheduler,
-        processes=processes,
-        redo=redo,
-        progress=progress,
-        verbose=verbose,
-        rewrite_every_s=rewrite_every_s,
-        camera_path=camera_path,
-    )[0]
+    return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
+
+
+def _run_options(run: dict[str, Any]) -> RunOptions:
+    """``options=RunOptions(...)`` and/or its fields as keywords, merged."""
+    base = run.pop("options", None) or RunOptions()
+    names = {f.name for f in fields(RunOptions)}
+    unknown = sorted(set(run) - names)
+    if unknown:
+        raise TypeError(f"unexpected keyword argument {unknown[0]!r}")
+    return replace(base, **run) if run else base
 
 
 def run_flight(
@@ -773,11 +785,8 @@ def run_flight(
     camera: Camera,
     out_dir: Path,
     *,
-    workers: int = 1,
-    scheduler: str | None = None,
-    redo: bool = False,
-    progress: TextIO | None = None,
     camera_path: Path | None = None,
+    **run: Any,
 ) -> list[dict[str, Any]]:
     """Run a list of jobs (:func:`find_jobs`) as :func:`flight` does; the EO rows.
 
@@ -787,11 +796,11 @@ def run_flight(
     ortho, dem : Path
     camera : Camera
     out_dir : Path
-    workers, scheduler, redo, progress
-        As :func:`flight`.
     camera_path : Path, optional
         The camera file, recorded (hashed) in every RESULT.json; without it the camera's
         parameters are recorded as an option.
+    **run
+        As :func:`flight`'s (:class:`RunOptions`).
 
     Returns
     -------
@@ -799,18 +808,8 @@ def run_flight(
         One row of ``exterior_orientations.csv`` per job (:func:`georeg.formats.eo_record`),
         in photo order.
     """
-    return _run(
-        jobs,
-        Path(ortho),
-        Path(dem),
-        camera,
-        Path(out_dir),
-        workers=workers,
-        scheduler=scheduler,
-        redo=redo,
-        progress=progress,
-        camera_path=camera_path,
-    )[1]
+    opts = _run_options(run)
+    return _run(jobs, Path(ortho), Path(dem), camera, Path(out_dir), opts, camera_path)[1]
 
 
 def _run(
@@ -819,14 +818,7 @@ def _run(
     dem: Path,
     cam: Camera,
     out: Path,
-    *,
-    workers: int = 1,
-    scheduler: str | None = None,
-    processes: bool = True,
-    redo: bool = False,
-    progress: TextIO | None = None,
-    verbose: bool = False,
-    rewrite_every_s: float = 5.0,
+    opts: RunOptions,
     camera_path: Path | None = None,
 ) -> tuple[FlightSummary, list[dict[str, Any]]]:
     from .formats import file_record
@@ -845,16 +837,16 @@ def _run(
     entries: dict[str, dict[str, Any]] = {}
     todo = []
     for j in jobs:
-        if records[j.name].status == "done" and not redo:
+        if records[j.name].status == "done" and not opts.redo:
             entries[j.name] = {"photo": j.name, "status": "skipped", "reason": "",
                                "seconds": None}  # fmt: skip
         else:
             todo.append(j)
-    bar = _Progress(len(jobs), progress, verbose)
+    bar = _Progress(len(jobs), opts.progress, opts.verbose)
     bar.skipped = len(jobs) - len(todo)
     by_name = {j.name: j for j in jobs}
     last_write, write_cost = time.monotonic(), 0.0
-    for job, got in _executor(todo, args, workers, scheduler, processes):
+    for job, got in _executor(todo, args, opts.workers, opts.scheduler, opts.processes):
         if isinstance(got, BaseException):
             reason = f"worker lost: {type(got).__name__}: {_one_line(got)}"
             try:
@@ -868,7 +860,7 @@ def _run(
             records[job.name] = _Record(job.name, "failed", got["reason"] or "no result file")
         bar.update(got)
         # Rewriting never takes more than a sixth of the time: at least 5x its own cost apart.
-        if time.monotonic() - last_write >= max(rewrite_every_s, 5.0 * write_cost):
+        if time.monotonic() - last_write >= max(opts.rewrite_every_s, 5.0 * write_cost):
             t_write = time.monotonic()
             write_flight_files(out, [records[j.name] for j in jobs], cam)
             last_write = time.monotonic()
