@@ -744,6 +744,9 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
 SEARCH_SIDE_PX = 1024
 #: A pyramid level keeps at least this many pixels on the photo's short side.
 MIN_LEVEL_SIDE_PX = 96
+#: Smallest default template (pixels) at a pyramid level above 0: at most 1/8 of the level's
+#: short side, but no smaller than this.
+MIN_LEVEL_TEMPLATE_PX = 16
 #: Fewer reference pixels than this across the footprint's short side cannot be correlated.
 MIN_REFERENCE_SIDE_PX = 48
 
@@ -836,6 +839,11 @@ def load_photo(
     h_img, w_img = img.shape
     if template_px is None:
         template_px = default_template_px(w_img, h_img)
+        if level:
+            # A level exists because the reference is coarse: the footprint then holds few
+            # reference pixels, and a smaller template fits more landmarks into it (a
+            # 1500x1000 photo at GSD ratio 10 covers 150x100 reference pixels).
+            template_px = min(template_px, max(MIN_LEVEL_TEMPLATE_PX, min(w_img, h_img) // 8))
     if min(h_img, w_img) < 2 * template_px:
         raise InputError(
             f"{name}: {w_img}x{h_img} pixels is too small (the {template_px}-pixel correlation "
