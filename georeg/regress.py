@@ -4,7 +4,9 @@
 records (flat dicts); :func:`write_report` writes a report folder (``report.html``, self-contained
 with its PNG plots as data URIs; ``report.md`` with the PNGs beside it; ``records.csv``;
 ``records.json``); :func:`compare` tests a new run against an old one, per-trial, and says
-which figures got worse beyond their noise.
+which figures got worse beyond their noise. With ``workers > 1`` or a ``scheduler``, :func:`run`
+runs the trials of every suite as ``dask.distributed`` futures, in chunks (:func:`run_chunk`),
+and returns the same records as in one process.
 
 The truth of every trial comes from the generator (:func:`georeg.problems.aerial_problem`),
 never from the code under test; the paper's printed numbers are shown beside ours, not asserted.
@@ -12,9 +14,11 @@ never from the code under test; the paper's printed numbers are shown beside our
 Suites
 ------
 ``ivc``
-    Section IV.C. 20 landmarks, 5 gross errors (10 to 40 px from the truth), 1 px noise. The
-    paper's least-squares pruning heuristic (:func:`ls_pruning`) and RANSAC/LD
-    (:func:`georeg.pnp.resect.resect`) on the same data.
+    Section IV.C. 20 landmarks, 5 gross errors (10 to 40 px from the truth), 1 px noise, in two
+    layouts (:func:`ivc_problem`: independent directions, and one shifted cluster as
+    correlation on a repetitive pattern makes them). The paper's least-squares pruning
+    heuristic (:func:`ls_pruning`, both readings of its "three standard deviations") and
+    RANSAC/LD (:func:`georeg.pnp.resect.resect`) on the same data.
 ``table1``
     Section IV.D, Table 1. 30 landmarks, w = 0.8 and 0.6, nadir and oblique, gross errors
     >= 10 px, 1 px noise. The paper's columns beside success, inlier precision/recall, pose error
@@ -41,13 +45,14 @@ import sys
 import time
 import zlib
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._threads import single_threaded_blas
 from .camera import Pose
 from .errors import GeoregError, InputError
 from .problems import LDProblem, View, aerial_problem, gross_count
@@ -67,9 +72,13 @@ __all__ = [
     "EXIT_REGRESSION",
     "Comparison",
     "RUNNERS",
+    "IVC_LAYOUTS",
+    "IVC_METHODS",
     "compare",
+    "ivc_problem",
     "ls_pruning",
     "run",
+    "run_chunk",
     "write_comparison",
     "write_report",
 ]
@@ -305,15 +314,55 @@ def _crlb(p: LDProblem) -> NDArray[np.float64]:
 
 # -- the paper's least-squares pruning heuristic (Section IV.C) ---------------------------------
 
+#: How :func:`ls_pruning` scales the normalized error: ``"fit"`` by the a-posteriori standard
+#: deviation of unit weight of the new model (the classical three-sigma rule), ``"prior"`` by
+#: the given image sigmas alone.
+PruneScale = Literal["fit", "prior"]
+
 
 @dataclass(frozen=True)
 class Pruning:
-    """Result of :func:`ls_pruning`: the returned pose, the kept correspondences, and the
-    number of deletions made."""
+    """Result of :func:`ls_pruning`.
+
+    Attributes
+    ----------
+    pose : Pose
+        The returned least-squares pose (fitted to the ``kept`` correspondences).
+    kept : (m,) bool array
+        The correspondences the returned model includes.
+    deletions : int
+        Correspondences deleted for good (judged gross errors).
+    tested : tuple of (int, float)
+        Every tentative deletion in order: (index, its normalized error under the model fitted
+        without it). All but the last exceed the threshold, unless the heuristic ran out of data.
+    """
 
     pose: Pose
     kept: NDArray[np.bool_]
     deletions: int
+    tested: tuple[tuple[int, float], ...] = ()
+
+
+def _left_out_error(
+    fit: Any, world: NDArray[np.float64], image: NDArray[np.float64], camera: Any, sigma: float
+) -> float:
+    """Normalized error ``sqrt(e' C^-1 e)`` of one left-out correspondence under a fitted model:
+    ``e`` its predicted minus observed position, ``C = sigma^2 I + J cov J'`` the covariance of
+    that difference (its own image noise plus the model's prediction uncertainty, ``J`` the
+    pixel Jacobian of its projection). ``sigma`` and ``fit.covariance_native`` carry the same
+    variance factor (a-posteriori or a-priori)."""
+    from .pnp._geometry import projection_jacobian
+
+    R = np.asarray(fit.pose.R)
+    C0 = np.asarray(fit.pose.center, dtype=float) - world
+    xy, _, J = projection_jacobian(R, C0, np.zeros((1, 3)))
+    J = np.asarray(J)[0]
+    if not camera.dist.is_zero:  # d pixels / d ideal normalized, as in georeg.pnp.refine
+        J = np.asarray(camera.dist._jacobian(np.asarray(xy)))[0] @ J
+    Jp = J * np.array([camera.fx, camera.fy])[:, None]
+    cov = sigma**2 * np.eye(2) + Jp @ np.asarray(fit.covariance_native) @ Jp.T
+    e = fit.pose.project(world[None, :], camera)[0] - image
+    return float(np.sqrt(e @ np.linalg.solve(cov, e)))
 
 
 def ls_pruning(
@@ -325,16 +374,26 @@ def ls_pruning(
     sigma_px: NDArray[np.float64] | float = 1.0,
     threshold_sigmas: float = PRUNE_SIGMAS,
     min_points: int = 6,
+    scale: PruneScale = "fit",
 ) -> Pruning:
     """The least-squares "delete the worst residual" heuristic, as described in Section IV.C.
 
     1. Use all correspondences to instantiate a model (least squares from ``start``).
     2. On the basis of that model, delete the correspondence with the largest deviation from its
-       predicted image location.
-    3. Instantiate a new model without it.
-    4. If the new model implies a normalized error ``|e| / sigma`` for the deleted
-       correspondence larger than ``threshold_sigmas``, it is a gross error: leave it out and
-       continue deleting. Otherwise it is good: return the model that included it.
+       predicted image location (in units of its own ``sigma_px``).
+    3. Instantiate a new model without it (least squares again, from the previous model).
+    4. If the new model implies a normalized error for the deleted correspondence larger than
+       ``threshold_sigmas`` standard deviations, it is a gross error: leave it out and continue
+       deleting. Otherwise it is good: return the model that included it.
+
+    Deletion also stops when ``min_points`` correspondences remain ("no longer sufficient data",
+    Section I). The normalized error is the Mahalanobis length of the deleted datum's
+    predicted-minus-observed position under the covariance of that difference: its image noise
+    plus the new model's prediction uncertainty (the error ellipse of Bolles [1978] that
+    RANSAC/LD's step 4 uses too). The paper does not say which standard deviation it used:
+    ``scale="fit"`` (default) scales both by the new model's a-posteriori standard deviation of
+    unit weight, estimated from its residuals, as a photogrammetric adjustment reports it (Wolf
+    [1974]), the classical three-sigma rule; ``scale="prior"`` trusts ``sigma_px``.
 
     Parameters
     ----------
@@ -352,32 +411,49 @@ def ls_pruning(
     threshold_sigmas : float
         The paper's "three standard deviations".
     min_points : int
-        Stop deleting when this few correspondences remain ("no longer sufficient data").
+        Stop deleting when this few correspondences remain.
+    scale : {"fit", "prior"}
+        Standard deviation the normalized error is in units of (see above).
 
     Returns
     -------
     Pruning
+
+    Raises
+    ------
+    InputError
+        Unknown ``scale``.
+    DegenerateInputError
+        A least-squares fit failed (points behind the start pose, a singular normal matrix).
     """
     from .pnp.refine import refine
 
+    if scale not in ("fit", "prior"):
+        raise InputError(f"ls_pruning: scale must be 'fit' or 'prior', got {scale!r}")
+    variance: Literal["a-posteriori", "a-priori"] = "a-posteriori" if scale == "fit" else "a-priori"
     m = len(world)
     sig = np.broadcast_to(np.asarray(sigma_px, dtype=float), (m,))
     keep = np.ones(m, dtype=bool)
-    pose = refine(start, world, image, camera, sigma_px=sig).pose
+    pose = refine(start, world, image, camera, sigma_px=sig, variance=variance).pose
     deletions = 0
+    tested: list[tuple[int, float]] = []
     while int(keep.sum()) > min_points:
         idx = np.flatnonzero(keep)
         e = np.linalg.norm(pose.project(world[idx], camera) - image[idx], axis=1) / sig[idx]
         j = int(idx[int(np.argmax(e))])
         trial = keep.copy()
         trial[j] = False
-        new = refine(pose, world[trial], image[trial], camera, sigma_px=sig[trial]).pose
-        ej = float(np.linalg.norm(new.project(world[j : j + 1], camera)[0] - image[j]) / sig[j])
+        fit = refine(
+            pose, world[trial], image[trial], camera, sigma_px=sig[trial], variance=variance
+        )
+        s0 = float(fit.std["sigma0"]) if scale == "fit" else 1.0
+        ej = _left_out_error(fit, world[j], image[j], camera, s0 * float(sig[j]))
+        tested.append((j, ej))
         if ej <= threshold_sigmas:
             break  # the deleted datum is consistent with the new model: keep the old model
-        keep, pose = trial, new
+        keep, pose = trial, fit.pose
         deletions += 1
-    return Pruning(pose=pose, kept=keep, deletions=deletions)
+    return Pruning(pose=pose, kept=keep, deletions=deletions, tested=tuple(tested))
 
 
 # -- suite runners -----------------------------------------------------------------------------
@@ -391,6 +467,71 @@ def _problem_with_gross(m: int, n_gross: int, seed: int, **kw: Any) -> LDProblem
     return aerial_problem(m, w, seed=seed, **kw)
 
 
+#: Layouts of the gross errors of the IV.C suite (``layouts``), see :func:`ivc_problem`.
+IVC_LAYOUTS = ("independent", "shifted")
+#: Methods of the IV.C suite, in record order: the heuristic with both readings of its
+#: standard deviation (:func:`ls_pruning`), and RANSAC/LD.
+IVC_METHODS: dict[str, PruneScale | None] = {
+    "ls_pruning": "fit",
+    "ls_pruning_prior": "prior",
+    "resect": None,
+}
+
+
+def ivc_problem(
+    m: int, n_gross: int, seed: int, layout: str, min_gross_px: float, noise_px: float = 1.0
+) -> LDProblem:
+    """A Section IV.C problem: ``m`` landmarks of which ``n_gross`` are gross errors, each
+    displaced ``min_gross_px`` to ``4 min_gross_px`` from its true image position, Gaussian
+    noise of ``noise_px`` on the others (:func:`georeg.problems.aerial_problem`, nadir).
+
+    ``layout="independent"``: each gross error in its own random direction (a mismatch at an
+    unrelated spot). ``layout="shifted"``: the ``n_gross`` landmarks nearest (in the image) a
+    random landmark, all displaced by one common vector -- cross-correlation locking onto the
+    neighbouring period of a repetitive pattern (rows of buildings, a street grid, crop rows)
+    makes the same mistake, by the pattern's period, at every landmark of that area.
+
+    Parameters
+    ----------
+    m, n_gross : int
+    seed : int
+        Problem seed (the same landmarks, camera and noise for both layouts).
+    layout : {"independent", "shifted"}
+    min_gross_px, noise_px : float
+        Pixels.
+
+    Returns
+    -------
+    LDProblem
+    """
+    if layout == "independent":
+        return _problem_with_gross(
+            m, n_gross, seed, noise_px=noise_px, min_gross_px=min_gross_px, outliers="near"
+        )
+    if layout != "shifted":
+        raise InputError(f"layout must be one of {IVC_LAYOUTS}, got {layout!r}")
+    if not 0 < n_gross < m:
+        raise InputError(f"cannot place {n_gross} gross errors among {m}")
+    p = aerial_problem(m, 1.0, seed=seed, noise_px=noise_px)
+    rng = np.random.default_rng([seed, 2])
+    centre = int(rng.integers(m))
+    gross = np.argsort(np.linalg.norm(p.image - p.image[centre], axis=1), kind="stable")[:n_gross]
+    ang = rng.uniform(0.0, 2.0 * np.pi)
+    shift = rng.uniform(min_gross_px, 4.0 * min_gross_px) * np.array([np.cos(ang), np.sin(ang)])
+    size = np.asarray(p.camera.size, dtype=float)
+    if np.any((p.true_image[gross] + shift < 0.0) | (p.true_image[gross] + shift > size)):
+        shift = -shift  # keep the mistakes inside the image
+    # Each mistake keeps its own measurement noise, but stays >= min_gross_px from the truth.
+    d = p.image[gross] - p.true_image[gross] + shift
+    r = np.linalg.norm(d, axis=1, keepdims=True)
+    moved = p.true_image[gross] + d * np.maximum(1.0, min_gross_px / np.maximum(r, 1e-12))
+    image = p.image.copy()
+    image[gross] = moved
+    inlier = np.ones(m, dtype=bool)
+    inlier[gross] = False
+    return replace(p, image=image, inlier=inlier, w=1.0 - n_gross / m)
+
+
 def run_ivc(
     trials: int,
     seed: int,
@@ -399,39 +540,48 @@ def run_ivc(
     n_gross: int,
     noise_px: float,
     min_gross_px: float,
-    outliers: str,
+    layouts: Sequence[str],
     approx_sigma_m: float,
     approx_sigma_deg: float,
     max_trials: int | None,
     progress: Progress | None = None,
+    start: int = 0,
 ) -> list[Record]:
-    """Section IV.C: the pruning heuristic and RANSAC/LD on the same problems."""
+    """Section IV.C: the pruning heuristic (both readings of its threshold) and RANSAC/LD on
+    the same problems, ``trials`` per gross-error layout (:func:`ivc_problem`). Trial ``i``
+    of every layout is the same landmarks, camera and noise (seed ``seed + i``)."""
     out: list[Record] = []
-    for i in range(trials):
-        s = seed + i
-        p = _problem_with_gross(
-            m, n_gross, s, noise_px=noise_px, min_gross_px=min_gross_px, outliers=outliers
-        )
-        rng = np.random.default_rng([s, 1])
-        h, pi, ro = p.pose.heading_pitch_roll()
-        start = Pose.from_heading_pitch_roll(
-            np.asarray(p.pose.center) + rng.normal(0.0, approx_sigma_m, 3),
-            *(np.array([h, pi, ro]) + rng.normal(0.0, approx_sigma_deg, 3)),
-        )
-        rec = _base_record("ivc", "all", "ls_pruning", i, s, p)
-        t0 = time.perf_counter()
-        try:
-            pr = ls_pruning(p.world, p.image, p.camera, start, sigma_px=p.sigma_px)
-            rec["runtime_s"] = time.perf_counter() - t0
-            _score_pose(rec, p, pr.pose, pr.kept)
-        except GeoregError as e:
-            rec["error"] = f"{type(e).__name__}: {e}"[:160]
-        out.append(rec)
-        rec = _base_record("ivc", "all", "resect", i, s, p)
-        _run_resect(rec, p, s, max_trials)
-        out.append(rec)
-        if progress:
-            progress("ivc", i + 1, trials)
+    total, done = trials * len(layouts), 0
+    for layout in layouts:
+        for i in range(start, start + trials):
+            s = seed + i
+            p = ivc_problem(m, n_gross, s, layout, min_gross_px, noise_px)
+            rng = np.random.default_rng([s, 1])
+            h, pi, ro = p.pose.heading_pitch_roll()
+            approx = Pose.from_heading_pitch_roll(
+                np.asarray(p.pose.center) + rng.normal(0.0, approx_sigma_m, 3),
+                *(np.array([h, pi, ro]) + rng.normal(0.0, approx_sigma_deg, 3)),
+            )
+            for method, scale in IVC_METHODS.items():
+                rec = _base_record("ivc", layout, method, i, s, p)
+                if scale is None:
+                    _run_resect(rec, p, s, max_trials)
+                    out.append(rec)
+                    continue
+                t0 = time.perf_counter()
+                try:
+                    pr = ls_pruning(
+                        p.world, p.image, p.camera, approx, sigma_px=p.sigma_px, scale=scale
+                    )
+                    rec["runtime_s"] = time.perf_counter() - t0
+                    _score_pose(rec, p, pr.pose, pr.kept)
+                    rec["deletions"] = pr.deletions
+                except GeoregError as e:
+                    rec["error"] = f"{type(e).__name__}: {e}"[:160]
+                out.append(rec)
+            done += 1
+            if progress:
+                progress("ivc", done, total)
     return out
 
 
@@ -446,13 +596,14 @@ def run_table1(
     min_gross_px: float,
     max_trials: int | None,
     progress: Progress | None = None,
+    start: int = 0,
 ) -> list[Record]:
     """Table 1: ``trials`` problems per (w, view)."""
     out: list[Record] = []
     total = trials * len(ws) * len(views)
     done = 0
     for k, (w, view) in enumerate((w, v) for w in ws for v in views):
-        for i in range(trials):
+        for i in range(start, start + trials):
             s = seed + 10_000 * k + i
             p = aerial_problem(
                 m,
@@ -496,13 +647,14 @@ def run_ive(
     min_gross_px: float,
     max_trials: int | None,
     progress: Progress | None = None,
+    start: int = 0,
 ) -> list[Record]:
     """Section IV.E: std, z-scores, 95 % coverage and the Cramer-Rao ratio per trial."""
     from scipy.stats import chi2
 
     focal_px = altitude_ft / gsd_ft  # GSD = H / f_px
     out: list[Record] = []
-    for i in range(trials):
+    for i in range(start, start + trials):
         s = seed + i
         p = _problem_with_gross(
             m,
@@ -607,6 +759,7 @@ def run_breakdown(
     peers: bool,
     max_trials: int | None,
     progress: Progress | None = None,
+    start: int = 0,
 ) -> list[Record]:
     """Success and wrong-pose rate per (m, w), for resect and the installed peers."""
     others = _peer_methods() if peers else {}
@@ -615,7 +768,7 @@ def run_breakdown(
     done = 0
     for a, m in enumerate(ms):
         for b, w in enumerate(ws):
-            for i in range(trials):
+            for i in range(start, start + trials):
                 s = seed + 1_000_000 * a + 10_000 * b + i
                 p = aerial_problem(int(m), w, seed=s, noise_px=noise_px, min_gross_px=min_gross_px)
                 group = f"m={m} w={w:g}"
@@ -656,6 +809,10 @@ def run_danger(trials: int, seed: int, **kw: Any) -> list[Record]:
     return run(trials, seed, **kw)
 
 
+#: The suite runners. Each is called as ``runner(trials, seed, *, progress, start, **params)``
+#: and runs trials ``start`` to ``start + trials - 1`` of every setting, trial ``i``'s problems
+#: and draws seeded by ``seed + i`` (plus a fixed offset per setting) alone, so that any split
+#: of the trials into chunks gives the same records (:func:`run_chunk`).
 RUNNERS: dict[str, Callable[..., list[Record]]] = {
     "ivc": run_ivc,
     "table1": run_table1,
@@ -684,6 +841,141 @@ def _coerce(value: str, like: Any) -> Any:
     return value
 
 
+def _chunks(n: int, size: int) -> list[tuple[int, int]]:
+    """Trial ranges ``(start, count)`` of ``n`` trials in chunks of at most ``size``."""
+    return [(a, min(size, n - a)) for a in range(0, n, max(size, 1))]
+
+
+@single_threaded_blas
+def run_chunk(
+    runner: str,
+    start: int,
+    count: int,
+    seed: int,
+    params: dict[str, Any],
+    progress: Progress | None = None,
+) -> list[Record]:
+    """Trials ``start`` to ``start + count - 1`` of a suite: what a Dask worker runs (and a
+    run in one process, as one chunk). BLAS is limited to one thread, as for a photo's solve
+    (:mod:`georeg._threads`): the matrices are small, parallelism is one chunk per worker, and
+    a local run and a distributed one compute with the same threads.
+
+    Parameters
+    ----------
+    runner : str
+        Name in :data:`RUNNERS`.
+    start, count : int
+        First trial index and number of trials.
+    seed : int
+        The suite's base seed (trial ``i``'s problems and draws derive from it and ``i``).
+    params : dict
+        The runner's keyword parameters.
+    progress : callable, optional
+        Passed to the runner.
+
+    Returns
+    -------
+    list of dict
+        The runner's records of those trials.
+    """
+    return RUNNERS[runner](count, seed, start=start, progress=progress, **params)
+
+
+def _canonical(records: list[Record]) -> list[Record]:
+    """The records of one suite in a fixed order, whatever the chunks they came from: by
+    setting (group, in order of first appearance), then trial, then the order the runner wrote
+    them in. A run in one chunk and a run in many give the same list."""
+    rank: dict[Any, int] = {}
+    for r in records:
+        rank.setdefault(r["group"], len(rank))
+    order = sorted(
+        range(len(records)), key=lambda k: (rank[records[k]["group"]], records[k]["trial"], k)
+    )
+    return [records[k] for k in order]
+
+
+@dataclass(frozen=True)
+class _Job:
+    suite: str
+    runner: str
+    start: int
+    count: int
+    seed: int
+    params: dict[str, Any]
+
+
+def _run_dask(
+    jobs: list[_Job],
+    totals: dict[str, int],
+    workers: int,
+    scheduler: str | None,
+    processes: bool,
+    progress: Progress | None,
+) -> tuple[dict[str, list[list[Record]]], dict[str, float], list[str]]:
+    """Run the chunks as Dask futures (as :func:`georeg.flight._executor` does: a local
+    cluster of ``workers`` single-threaded workers, or the scheduler at ``scheduler``). A chunk
+    whose worker was lost (or that raised) is run again here -- its trials are seeded, so the
+    result is the same -- and named in the returned list.
+
+    Returns
+    -------
+    (records per suite as a list per chunk in trial order, seconds until each suite's last
+    chunk, lost chunks)
+    """
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise InputError(
+            "running on several workers or a scheduler needs Dask: pip install georeg[dask] "
+            "(or run with --workers 1)"
+        ) from None
+    import asyncio
+
+    out: dict[str, list[tuple[int, list[Record]]]] = {j.suite: [] for j in jobs}
+    done = dict.fromkeys(totals, 0)
+    seconds: dict[str, float] = {}
+    lost: list[str] = []
+    t0 = time.perf_counter()
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=processes, dashboard_address=None
+        )
+    try:
+        with Client(cluster if cluster is not None else scheduler) as client:
+            futures = {
+                client.submit(
+                    run_chunk,
+                    j.runner,
+                    j.start,
+                    j.count,
+                    j.seed,
+                    j.params,
+                    key=f"georeg-regress-{j.suite}-{j.start}-{j.count}-{j.seed}",
+                    pure=False,
+                ): j
+                for j in jobs
+            }
+            for fut in as_completed(futures):
+                job = futures[fut]
+                try:
+                    recs = fut.result()
+                except (Exception, asyncio.CancelledError) as e:  # KilledWorker, lost, ...
+                    lost.append(f"{job.suite}[{job.start}:{job.start + job.count}]: {e!r}"[:200])
+                    recs = run_chunk(job.runner, job.start, job.count, job.seed, job.params)
+                fut.release()
+                out[job.suite].append((job.start, recs))
+                done[job.suite] += job.count
+                if done[job.suite] == totals[job.suite]:
+                    seconds[job.suite] = time.perf_counter() - t0
+                if progress:
+                    progress(job.suite, done[job.suite], totals[job.suite])
+    finally:
+        if cluster is not None:
+            cluster.close()
+    return {k: [r for _, r in sorted(v, key=lambda x: x[0])] for k, v in out.items()}, seconds, lost
+
+
 def run(
     suites: Iterable[str] | None = None,
     *,
@@ -692,6 +984,10 @@ def run(
     mode: str = "default",
     overrides: dict[str, str] | None = None,
     progress: Progress | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
+    processes: bool = True,
+    chunk: int | None = None,
 ) -> dict[str, Any]:
     """Run suites and return ``{"meta": ..., "records": [...]}``.
 
@@ -710,10 +1006,24 @@ def run(
         ``noise_px`` or ``max_trials``); recorded in the report as a deliberate change.
     progress : callable, optional
         Called as ``progress(suite, done, total)``.
+    workers : int
+        Workers of a local ``dask.distributed`` cluster; 1 runs in this process (no Dask
+        needed).
+    scheduler : str, optional
+        Address of an existing ``dask.distributed`` scheduler (then ``workers`` is ignored;
+        its workers need georeg installed).
+    processes : bool
+        Local cluster workers as processes (default) or threads.
+    chunk : int, optional
+        Trials per Dask future (default: about four futures per worker and suite).
 
     Returns
     -------
     dict
+        The records do not depend on ``workers``, ``scheduler`` or ``chunk``: trial ``i`` of a
+        suite is seeded by the suite's seed and ``i`` alone, and the records are put in one
+        order (:func:`_canonical`). Only their wall times (``runtime_s``, ``render_s``) differ
+        between runs.
     """
     names = list(SUITES) if suites is None else list(suites)
     unknown = [n for n in names if n not in SUITES]
@@ -721,14 +1031,17 @@ def run(
         raise InputError(f"unknown suite(s) {unknown}; known: {sorted(SUITES)}")
     if mode not in ("default", "quick", "full"):
         raise InputError(f"mode must be default, quick or full, got {mode!r}")
+    if workers < 1:
+        raise InputError(f"workers must be >= 1, got {workers}")
+    if chunk is not None and chunk < 1:
+        raise InputError(f"chunk must be >= 1, got {chunk}")
     overrides = dict(overrides or {})
     known_keys = {k for s in SUITES.values() for k in s.params}
     bad = sorted(set(overrides) - known_keys)
     if bad:
         raise InputError(f"--set: unknown parameter(s) {bad}; known: {sorted(known_keys)}")
-    records: list[Record] = []
-    meta_suites: dict[str, Any] = {}
-    t_all = time.perf_counter()
+    jobs: list[_Job] = []
+    plan: dict[str, tuple[int, dict[str, Any]]] = {}
     for name in names:
         suite: Suite = SUITES[name]
         params = dict(suite.params)
@@ -746,15 +1059,45 @@ def run(
         )
         if n < 1:
             raise InputError(f"trials must be >= 1, got {n}")
-        t0 = time.perf_counter()
-        recs = RUNNERS[suite.runner](n, _suite_seed(name, seed), progress=progress, **params)
-        records.extend(recs)
-        meta_suites[name] = {
-            "title": suite.title,
+        plan[name] = (n, params)
+    distributed = scheduler is not None or workers > 1
+    t_all = time.perf_counter()
+    by_suite: dict[str, list[Record]] = {}
+    seconds: dict[str, float] = {}
+    lost: list[str] = []
+    if distributed:
+        for name, (n, params) in plan.items():
+            size = chunk or max(1, math.ceil(n / (4 * workers)))
+            base = _suite_seed(name, seed)
+            jobs += [
+                _Job(name, SUITES[name].runner, a, c, base, params) for a, c in _chunks(n, size)
+            ]
+        # The suites cut into the fewest chunks first: their chunks are the long poles (e.g. the
+        # image suite, one trial per setting). The order changes no record.
+        per_suite = {name: sum(j.suite == name for j in jobs) for name in plan}
+        jobs.sort(key=lambda j: per_suite[j.suite])
+        parts, seconds, lost = _run_dask(
+            jobs, {k: v[0] for k, v in plan.items()}, workers, scheduler, processes, progress
+        )
+        for name in plan:
+            by_suite[name] = _canonical([r for part in parts[name] for r in part])
+    else:
+        for name, (n, params) in plan.items():
+            t0 = time.perf_counter()
+            base = _suite_seed(name, seed)
+            recs = run_chunk(SUITES[name].runner, 0, n, base, params, progress)
+            by_suite[name] = _canonical(recs)
+            seconds[name] = time.perf_counter() - t0
+    records: list[Record] = [r for name in plan for r in by_suite[name]]
+    meta_suites: dict[str, Any] = {
+        name: {
+            "title": SUITES[name].title,
             "trials": n,
             "params": {k: list(v) if isinstance(v, tuple) else v for k, v in params.items()},
-            "seconds": round(time.perf_counter() - t0, 3),
+            "seconds": round(seconds.get(name, math.nan), 3),
         }
+        for name, (n, params) in plan.items()
+    }
     import georeg
 
     meta = {
@@ -765,6 +1108,11 @@ def run(
         "suites": meta_suites,
         "seconds": round(time.perf_counter() - t_all, 3),
         "alpha": ALPHA,
+        "dask": (
+            {"workers": workers, "scheduler": scheduler, "chunks": len(jobs), "rerun_here": lost}
+            if distributed
+            else None
+        ),
     }
     return {"meta": meta, "records": records}
 
@@ -856,76 +1204,143 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
+def _ivc_kept_any(rs: list[Record]) -> tuple[int, int]:
+    """(trials whose returned set keeps >= 1 gross error, trials that returned a set)."""
+    kept = _finite(r["gross_kept"] for r in rs)
+    return int(np.sum(kept > 0)), len(kept)
+
+
 def _section_ivc(records: list[Record]) -> Section:
     rs = _select(records, suite="ivc")
     plt = _plt()
+    layouts = [g for g in IVC_LAYOUTS if _select(rs, group=g)]
+    layouts += sorted({r["group"] for r in rs} - set(layouts))
+    label = {
+        "ls_pruning": "LS pruning (sigma from the fit)",
+        "ls_pruning_prior": "LS pruning (a-priori sigma)",
+        "resect": "RANSAC/LD",
+    }
     rows = []
-    for method in ("ls_pruning", "resect"):
-        mr = _select(rs, method=method)
-        kept = _finite(r["gross_kept"] for r in mr)
-        rows.append(
-            [
-                method,
-                str(len(mr)),
-                _rate(mr, "returned"),
-                f"{int(np.sum(kept > 0))}/{len(mr)}",
-                _fmt(_mean(kept)),
-                _fmt(_mean(r["good_dropped"] for r in mr)),
-                _rate(mr, "exact"),
-                _rate(mr, "success"),
-                _fmt(_median(r["center_err_m"] for r in mr)),
-            ]
-        )
-    first = _select(rs, trial=0)
+    for layout in layouts:
+        for method in IVC_METHODS:
+            mr = _select(rs, group=layout, method=method)
+            if not mr:
+                continue
+            k, n = _ivc_kept_any(mr)
+            lo, hi = _wilson(k, n) if n else (math.nan, math.nan)
+            rows.append(
+                [
+                    layout,
+                    label.get(method, method),
+                    str(len(mr)),
+                    f"{k}/{n} ({_fmt(k / max(n, 1), 2)}; 95 % {_fmt(lo, 2)}-{_fmt(hi, 2)})",
+                    _fmt(_mean(r["gross_kept"] for r in mr)),
+                    _fmt(_mean(r["good_dropped"] for r in mr)),
+                    _fmt(_mean(r["precision"] for r in mr)),
+                    _fmt(_mean(r["recall"] for r in mr)),
+                    _fmt(_median(r["center_err_m"] for r in mr)),
+                    _fmt(_median(r["rot_err_deg"] for r in mr)),
+                    _rate(mr, "success"),
+                ]
+            )
+    m = rs[0]["m"] if rs else PAPER_IVC["m"]
+    n_gross = rs[0]["n_gross"] if rs else PAPER_IVC["gross"]
     text = [
-        "20 landmarks, 5 gross errors 10-40 px from their true image positions, 1 px noise. "
-        "Both methods run on the same problems. The pruning heuristic is implemented as the "
-        "paper describes it (least squares on all correspondences from an approximate pose "
-        f"within ~30 m and ~1 degree; delete the worst; stop when the deleted datum's normalized "
-        f"error under the new model is at most {PRUNE_SIGMAS:g} sigma).",
+        f"{m} landmarks, {n_gross} gross errors 10-40 px from their true image positions, 1 px "
+        "noise on the others (nadir). Two layouts of the gross errors, on the same landmarks, "
+        "camera and noise: 'independent', each displaced in its own random direction (the "
+        "issue's stated setting); 'shifted', the landmarks nearest one landmark all displaced "
+        "by one common vector, as cross-correlation makes its mistakes on a repetitive pattern "
+        "(locking onto the neighbouring period at every landmark of that area). All methods "
+        "run on the same data. The pruning heuristic is the paper's, as real code: least "
+        "squares on all correspondences from an approximate pose (within ~30 m and ~1 degree); "
+        "delete the worst; refit without it; if the deleted datum's normalized error under the "
+        f"new model exceeds {PRUNE_SIGMAS:g} standard deviations, leave it out and continue, "
+        "otherwise return the model that included it. The paper does not say which standard "
+        "deviation it normalized by: 'sigma from the fit' is the new model's a-posteriori "
+        "standard deviation (the classical three-sigma rule), 'a-priori sigma' the known 1 px; "
+        "both include the model's prediction uncertainty.",
         f"The paper (Section IV.C) reports one problem it found: the heuristic returned "
         f"{PAPER_IVC['heuristic_kept']} correspondences of which "
         f"{PAPER_IVC['heuristic_gross_kept']} were gross errors; RANSAC found the correct "
         f"solution on its {PAPER_IVC['ransac_triples']}nd triple with no gross error. Our rows "
-        "are rates over many seeded problems, so they show how often the heuristic fails on "
-        "this generator, not that it always does.",
+        "are rates over seeded problems, so they show how often each method keeps a gross "
+        "error on each layout, not that the heuristic always fails.",
     ]
-    if first:
-        t = ", ".join(
-            f"{r['method']}: kept {_fmt(r['n_final'])} with {_fmt(r['gross_kept'])} gross"
-            for r in first
+    # What the numbers show, computed (no expected outcome is written here).
+    for layout in layouts:
+        parts = []
+        for method in IVC_METHODS:
+            k, n = _ivc_kept_any(_select(rs, group=layout, method=method))
+            if n:
+                parts.append(f"{label.get(method, method)} {k}/{n}")
+        if parts:
+            text.append(
+                f"'{layout}': trials whose returned set keeps a gross error: "
+                + ", ".join(parts)
+                + "."
+            )
+    # The paper's own method: find a problem on which the heuristic fails, show RANSAC on it.
+    for layout in layouts:
+        fail = [
+            r
+            for r in _select(rs, group=layout, method="ls_pruning")
+            if math.isfinite(float(r["gross_kept"])) and r["gross_kept"] > 0
+        ]
+        if not fail:
+            text.append(f"'{layout}': the heuristic kept no gross error in any trial.")
+            continue
+        f0 = fail[0]
+        other = _select(rs, group=layout, method="resect", trial=f0["trial"])
+        tail = (
+            f"; RANSAC/LD on the same problem kept {_fmt(other[0]['n_final'])} with "
+            f"{_fmt(other[0]['gross_kept'])} gross"
+            if other
+            else ""
         )
-        text.append(f"Trial 0 in detail: {t}.")
+        text.append(
+            f"'{layout}', first problem on which the heuristic failed (trial {f0['trial']}, as "
+            f"the paper 'found a specific problem'): it kept {_fmt(f0['n_final'])} "
+            f"correspondences with {_fmt(f0['gross_kept'])} gross errors, after "
+            f"{_fmt(f0.get('deletions', math.nan))} deletions{tail}."
+        )
     table = Table(
         "Section IV.C over seeded problems",
         [
+            "layout",
             "method",
             "trials",
-            "returned",
             "kept >= 1 gross",
             "mean gross kept",
             "mean good dropped",
-            "exact set",
-            "success",
+            "precision",
+            "recall",
             "median centre err (m)",
+            "median rot err (deg)",
+            "success",
         ],
         rows,
     )
-    fig, ax = plt.subplots(figsize=(6, 3.2))
-    bins = np.arange(-0.5, 6.5, 1.0)
-    for method, off in (("ls_pruning", -0.18), ("resect", 0.18)):
-        kept = _finite(r["gross_kept"] for r in _select(rs, method=method))
-        h, _ = np.histogram(kept, bins=bins)
-        ax.bar(np.arange(6) + off, h, width=0.36, label=method)
-    ax.set_xlabel("gross errors kept in the returned set")
-    ax.set_ylabel("trials")
-    ax.legend()
+    fig, axes = plt.subplots(1, max(len(layouts), 1), figsize=(4.2 * max(len(layouts), 1), 3.2))
+    axes = np.atleast_1d(axes)
+    bins = np.arange(-0.5, n_gross + 1.5, 1.0)
+    width = 0.8 / len(IVC_METHODS)
+    for ax, layout in zip(axes, layouts, strict=False):
+        for j, method in enumerate(IVC_METHODS):
+            kept = _finite(r["gross_kept"] for r in _select(rs, group=layout, method=method))
+            h, _ = np.histogram(kept, bins=bins)
+            off = (j - (len(IVC_METHODS) - 1) / 2) * width
+            ax.bar(np.arange(n_gross + 1) + off, h, width=width, label=label.get(method, method))
+        ax.set_title(layout)
+        ax.set_xlabel("gross errors kept in the returned set")
+        ax.set_ylabel("trials")
+    axes[0].legend(fontsize=7)
     fig.tight_layout()
     return Section(
         "Section IV.C: least-squares pruning against RANSAC/LD",
         text,
         [table],
-        [("ivc_gross_kept.png", "Gross errors kept per trial, both methods", _png(fig))],
+        [("ivc_gross_kept.png", "Gross errors kept per trial, per layout and method", _png(fig))],
     )
 
 
@@ -1377,6 +1792,17 @@ def _header_lines(meta: dict[str, Any]) -> list[str]:
         "Truth comes from the seeded generator (georeg.problems.aerial_problem); the paper's "
         "printed values are shown beside ours for comparison, not used as pass marks.",
     ]
+    dk = meta.get("dask")
+    if dk:
+        where = dk.get("scheduler") or f"a local cluster of {dk.get('workers')} workers"
+        lines.append(
+            f"Trials ran as {dk.get('chunks')} Dask futures on {where} (the same records as a "
+            "run in one process: every trial is seeded by its suite's seed and its index)."
+        )
+        if dk.get("rerun_here"):
+            lines.append(
+                "Chunks lost on the cluster and rerun here: " + "; ".join(dk["rerun_here"])
+            )
     if over:
         lines.append(
             "DELIBERATE PARAMETER OVERRIDES (this run is not the standard suite): "

@@ -188,16 +188,18 @@ def run_danger(
     circle_m: int,
     circle_gross: int,
     progress: Any = None,
+    start: int = 0,
 ) -> list[Record]:
-    """The ``danger`` suite (see the module docstring)."""
+    """The ``danger`` suite (see the module docstring): trials ``start`` to
+    ``start + trials - 1``, the Figure 5 records only in the chunk that starts at 0."""
     from .camera import Camera
     from .errors import GeoregError
     from .pnp.resect import resect
 
-    out = _fig5_records()
+    out = _fig5_records() if start == 0 else []  # trial-independent: once per run
     total = trials * (len(ratios) + len(circle_ratios) + 1)
     done = 0
-    for i in range(trials):
+    for i in range(start, start + trials):
         s_i = seed + i
         rng = np.random.default_rng([s_i, 7])
         P = _triangle(rng, radius_m)

@@ -119,8 +119,10 @@ def run_image(
     size_px: tuple[int, int],
     supersample: int,
     progress: Any = None,
+    start: int = 0,
 ) -> list[Record]:
-    """Render, solve and score ``trials`` photos per setting (see the module docstring)."""
+    """Render, solve and score ``trials`` photos per setting, trials ``start`` to
+    ``start + trials - 1`` (see the module docstring)."""
     import json
 
     from pyproj import CRS
@@ -150,7 +152,7 @@ def run_image(
     out: list[Record] = []
     done = 0
     for k, (factor, label, prm) in enumerate(settings):
-        for i in range(trials):
+        for i in range(start, start + trials):
             s = seed + 1000 * k + i
             rng = np.random.default_rng([s, 21])
             heading = float(rng.uniform(0, 360))

@@ -71,7 +71,7 @@ SUITES: dict[str, Suite] = {
                 "n_gross": 5,
                 "noise_px": 1.0,
                 "min_gross_px": 10.0,
-                "outliers": "near",
+                "layouts": ("independent", "shifted"),
                 "approx_sigma_m": 30.0,
                 "approx_sigma_deg": 1.0,
                 "max_trials": None,

@@ -60,13 +60,16 @@ def test_ls_pruning_removes_large_gross_errors_and_stops():
     inlier[bad] = False
     p = replace(p, image=img, inlier=inlier)
     start = replace(p.pose, center=np.asarray(p.pose.center) + np.array([20.0, -15.0, 10.0]))
-    pr = regress.ls_pruning(p.world, p.image, p.camera, start, sigma_px=p.sigma_px)
-    # Both gross errors deleted, then the heuristic stopped at a consistent datum.
-    assert not pr.kept[bad].any()
-    assert pr.deletions == 2
-    assert pr.kept.sum() == 18
-    dc, dr = p.pose_error(pr.pose)
-    assert dc < 5.0 and dr < 0.5
+    for scale in ("prior", "fit"):
+        pr = regress.ls_pruning(p.world, p.image, p.camera, start, sigma_px=p.sigma_px, scale=scale)
+        # Both gross errors deleted first, then the heuristic stopped at a consistent datum.
+        assert not pr.kept[bad].any()
+        assert {j for j, _ in pr.tested[:2]} == set(bad.tolist())
+        assert pr.tested[-1][1] <= regress.PRUNE_SIGMAS
+        dc, dr = p.pose_error(pr.pose)
+        assert dc < 5.0 and dr < 0.5
+        if scale == "prior":  # the known 1 px: no good datum is 3 sigma off here
+            assert pr.deletions == 2 and pr.kept.sum() == 18
 
 
 def test_ls_pruning_deletes_nothing_on_clean_data():
@@ -108,8 +111,10 @@ def test_report_folder_files_and_raw_results(quick_report: Path):
             assert r["center_err_m"] <= 3.0 * r["std_center_m"]
     # Both IV.C methods ran on the same problems.
     ivc = [r for r in recs if r["suite"] == "ivc"]
-    by = {m: [r["seed"] for r in ivc if r["method"] == m] for m in ("ls_pruning", "resect")}
-    assert by["ls_pruning"] == by["resect"] and len(by["resect"]) == SUITES["ivc"].quick
+    n_layouts = len(SUITES["ivc"].params["layouts"])
+    by = {m: [r["seed"] for r in ivc if r["method"] == m] for m in regress.IVC_METHODS}
+    assert by["ls_pruning"] == by["ls_pruning_prior"] == by["resect"]
+    assert len(by["resect"]) == n_layouts * SUITES["ivc"].quick
     assert all(r["n_gross"] == 5 and r["m"] == 20 for r in ivc)
     ive = [r for r in recs if r["suite"] == "ive"]
     assert all(r["n_gross"] == 3 and r["m"] == 25 for r in ive)

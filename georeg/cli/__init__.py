@@ -115,6 +115,23 @@ def dem_nodata_option() -> Any:
     )
 
 
+def dask_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``--workers N`` (a local Dask cluster) and ``--scheduler ADDRESS`` (an existing one)."""
+    fn = click.option(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="Address of an existing dask.distributed scheduler (e.g. tcp://host:8786).",
+    )(fn)
+    return click.option(
+        "--workers",
+        type=click.IntRange(1),
+        default=1,
+        show_default=True,
+        help="Worker processes of a local Dask cluster (1: in this process, no Dask needed).",
+    )(fn)
+
+
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Turn georeg's own errors (bad input, no consensus) into one-line messages.
 

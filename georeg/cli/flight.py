@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..flight import EXIT_BAD_INPUT, EXIT_OK, EXIT_SOME_FAILED, collect, flight, print_summary
-from . import camera_option, dem_option, handle_errors, ortho_option
+from . import camera_option, dask_options, dem_option, handle_errors, ortho_option
 
 _EPILOG = f"""\b
 Exit status:
@@ -40,19 +40,7 @@ Exit status:
     "photo. Default: <stem>.approx.json beside each photo (or PHOTOS is a manifest CSV).",
 )
 @click.option("--approx-crs", default=None, help="CRS of the --approx table if it names none.")
-@click.option(
-    "--workers",
-    type=click.IntRange(1),
-    default=1,
-    show_default=True,
-    help="Worker processes of a local Dask cluster (1: in this process, no Dask needed).",
-)
-@click.option(
-    "--scheduler",
-    default=None,
-    metavar="ADDRESS",
-    help="Address of an existing dask.distributed scheduler (e.g. tcp://host:8786).",
-)
+@dask_options
 @click.option("--redo", is_flag=True, help="Solve again the photos an earlier run finished.")
 @click.option(
     "--collect",

@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
-from . import handle_errors
+from . import dask_options, handle_errors
 
 __all__ = ["regress_command"]
 
@@ -63,6 +63,7 @@ def _parse_set(values: tuple[str, ...]) -> dict[str, str]:
     default=None,
     help="Old report folder: exit 3 when a figure got worse beyond its noise.",
 )
+@dask_options
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
 @handle_errors
 def regress_command(
@@ -74,9 +75,16 @@ def regress_command(
     overrides: tuple[str, ...],
     out: Path,
     compare_dir: Path | None,
+    workers: int,
+    scheduler: str | None,
     no_progress: bool,
 ) -> int:
-    """Run the regression suites and write a report folder."""
+    """Run the regression suites and write a report folder.
+
+    With --workers N or --scheduler ADDRESS the trials of every suite run as Dask futures, in
+    chunks; every trial is seeded by the suite seed and its index, so the records are those
+    of a run in this process.
+    """
     if quick and full:
         raise InputError("--quick and --full exclude each other")
     from .. import regress
@@ -91,6 +99,8 @@ def regress_command(
         mode="quick" if quick else "full" if full else "default",
         overrides=_parse_set(overrides),
         progress=None if no_progress else regress.stderr_progress,
+        workers=workers,
+        scheduler=scheduler,
     )
     cmp = regress.compare(old, result) if old is not None else None
     files = regress.write_report(result, out, cmp)
