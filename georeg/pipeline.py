@@ -507,6 +507,11 @@ class _Rounds:
 #: noise of several percent (a few hundred residuals), and the larger templates carry more
 #: signal, so they win a near tie.
 WIDER_TEMPLATE_MARGIN = 1.2
+#: ... and unless the two horizontal positions differ by more than this many times the root
+#: sum of squares of their (matching) std: under noise alone the squared shift is at most a
+#: scaled chi-square with 2 degrees of freedom, so 1.5 rejects at most ~10 % of noise-only
+#: cases (exp(-1.5^2)).
+WIDER_TEMPLATE_CONSISTENCY = 1.5
 
 
 def _matching_std_m(adj: Adjustment) -> float:
@@ -688,9 +693,10 @@ class _Solve:
         self, r: _Rounds, scene: Scene, legacy: tuple[Raster, Raster] | None
     ) -> tuple[_Rounds, Adjustment]:
         """The converged round matched once more with templates ``refine_template_scale``
-        times larger, at the final pose and windows; the one whose pose the matches (alone,
-        without the reference's accuracy) determine better wins, the larger templates unless
-        their std is more than :data:`WIDER_TEMPLATE_MARGIN` times larger.
+        times larger, at the final pose and windows. The larger templates are kept unless the
+        pose std from their matches (alone, without the reference's accuracy) is more than
+        :data:`WIDER_TEMPLATE_MARGIN` times larger, or their position disagrees with the
+        first beyond what noise explains (:data:`WIDER_TEMPLATE_CONSISTENCY`).
 
         Larger templates carry more signal, and where the photo is noise-limited they pin
         each landmark down better; where the reference and the photo differ in ways the
@@ -712,7 +718,15 @@ class _Solve:
             return r, adj
         if res.sigma0 > self.opt.max_sigma0:
             return r, adj
-        if _matching_std_m(adj_w) > WIDER_TEMPLATE_MARGIN * _matching_std_m(adj):
+        s1, s2 = _matching_std_m(adj), _matching_std_m(adj_w)
+        if s2 > WIDER_TEMPLATE_MARGIN * s1:
+            return r, adj
+        # Two estimates from overlapping pixels differ by at most sqrt(s1^2 + s2^2) (rms) when
+        # only noise separates them; a larger shift means an error that grows with the
+        # template (parallax of buildings and trees the DEM lacks, a reference made from other
+        # views), which the residuals cannot show (it moves the whole pose): keep the first.
+        shift = float(np.hypot(*(adj_w.pose.center[:2] - adj.pose.center[:2])))
+        if shift > WIDER_TEMPLATE_CONSISTENCY * math.hypot(s1, s2):
             return r, adj
         return replace(r, res=res, good=good, matches=matches, template_px=tp), adj_w
 
