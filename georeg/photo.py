@@ -80,10 +80,22 @@ def _unreadable(p: Path) -> InputError:
     return InputError(f"{p}: not a readable image (TIFF, JPEG or PNG)")
 
 
+def _colour_bands(ds: Any, p: Path) -> tuple[list[int], bool]:
+    """The bands a photo's grey comes from (1-based: R, G, B, or the first; alpha dropped), and
+    whether that band is a palette index."""
+    from rasterio.enums import ColorInterp
+
+    interp = list(ds.colorinterp)
+    colour = [i + 1 for i, c in enumerate(interp) if c != ColorInterp.alpha]
+    if not colour:
+        raise _unreadable(p)
+    palette = len(colour) < 3 and interp[colour[0] - 1] == ColorInterp.palette
+    return (colour[:3] if len(colour) >= 3 else colour[:1]), palette
+
+
 def _read_tiff(p: Path) -> NDArray[Any]:
     """(h, w) or (h, w, 3) R, G, B of a TIFF, dtype kept (rasterio, no stderr output)."""
     import rasterio
-    from rasterio.enums import ColorInterp
     from rasterio.errors import NotGeoreferencedWarning, RasterioError
 
     try:
@@ -91,18 +103,14 @@ def _read_tiff(p: Path) -> NDArray[Any]:
             # A plain camera TIFF has no georeferencing; that is what a photo is.
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             with rasterio.open(p) as ds:
-                interp = list(ds.colorinterp)
-                colour = [i + 1 for i, c in enumerate(interp) if c != ColorInterp.alpha]
-                if not colour:
-                    raise _unreadable(p)
-                if len(colour) < 3 and interp[colour[0] - 1] == ColorInterp.palette:
-                    index = ds.read(colour[0])
-                    table = ds.colormap(colour[0])
+                bands, palette = _colour_bands(ds, p)
+                if palette:
+                    index = ds.read(bands[0])
+                    table = ds.colormap(bands[0])
                     lut = np.zeros((max(max(table, default=0), int(index.max())) + 1, 3), np.uint8)
                     for k, rgba in table.items():
                         lut[k] = rgba[:3]
                     return np.ascontiguousarray(lut[index])
-                bands = colour[:3] if len(colour) >= 3 else colour[:1]
                 data = ds.read(bands)
     except RasterioError:
         raise _unreadable(p) from None
@@ -384,7 +392,6 @@ def _tiff_level(p: Path, level: int) -> NDArray[np.float32] | None:
     file's overviews, whose pixels are not whole blocks when the size is not a multiple of
     their factor, and round to the file's integer type); None for a palette TIFF."""
     import rasterio
-    from rasterio.enums import ColorInterp
     from rasterio.errors import NotGeoreferencedWarning, RasterioError
     from rasterio.windows import Window
 
@@ -393,13 +400,9 @@ def _tiff_level(p: Path, level: int) -> NDArray[np.float32] | None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             with rasterio.open(p) as ds:
-                interp = list(ds.colorinterp)
-                colour = [i + 1 for i, c in enumerate(interp) if c != ColorInterp.alpha]
-                if not colour:
-                    raise _unreadable(p)
-                if len(colour) < 3 and interp[colour[0] - 1] == ColorInterp.palette:
+                bands, palette = _colour_bands(ds, p)
+                if palette:
                     return None
-                bands = colour[:3] if len(colour) >= 3 else colour[:1]
                 w, h = ds.width // s, ds.height // s
                 out = np.empty((h, w), np.float32)
                 # About 16 MB of full-resolution samples per read, whole level rows.
