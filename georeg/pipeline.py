@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from pyproj import CRS
 
 from . import diagnose
+from ._options import merge_options
 from ._threads import single_threaded_blas
 from ._timing import stage
 from .approx import ApproxPose, _position_crs
@@ -294,12 +295,7 @@ class SolveOptions:
     @classmethod
     def merged(cls, options: SolveOptions | None, shortcuts: dict[str, Any]) -> SolveOptions:
         """``options`` (default: the defaults) with the keyword ``shortcuts`` applied."""
-        base = options if options is not None else cls()
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(shortcuts) - names)
-        if unknown:
-            raise TypeError(f"georegister() got an unexpected keyword argument {unknown[0]!r}")
-        return replace(base, **shortcuts) if shortcuts else base
+        return merge_options(cls, options, shortcuts, "georegister")
 
     @property
     def reference(self) -> dict[str, Any]:
