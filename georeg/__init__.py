@@ -160,8 +160,15 @@ __all__ = [
 ]
 
 
+#: Public submodules, reachable as ``georeg.<name>`` without an import (``georeg.data`` as
+#: ``skimage.data``).
+_SUBMODULES = ("data",)
+
+
 def __getattr__(name: str) -> Any:
     """Import the submodule defining public ``name`` on first use and keep the value."""
+    if name in _SUBMODULES:
+        return importlib.import_module("." + name, __name__)
     source = _SOURCES.get(name)
     if source is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
@@ -171,7 +178,9 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+    # The product only: not the loader's own names (importlib, sys, _SOURCES, ...) nor the
+    # internal submodules that importing a product binds on the package.
+    return sorted([*__all__, *_SUBMODULES, "__version__"])
 
 
 class _Package(types.ModuleType):

@@ -41,3 +41,11 @@ def test_top_level_names_the_product_only() -> None:
         assert product in names
     assert georeg.Landmark.__module__ == "georeg.features.landmarks"
     assert georeg.data.sample_scene is sample_scene
+
+
+def test_dir_lists_the_product_and_nothing_of_the_loader() -> None:
+    georeg.georegister  # noqa: B018  (binds internal submodules such as georeg.pipeline)
+    names = set(dir(georeg))
+    assert names == {*georeg.__all__, "data", "__version__"}
+    for internal in ("importlib", "sys", "types", "Any", "TYPE_CHECKING", "pipeline", "camera"):
+        assert internal not in names
