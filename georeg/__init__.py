@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from .camera import Camera, Distortion, Pose
-    from .camera_formats import read_camera
+    from .camera_formats import read_camera, read_film_camera
     from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
     from .features.landmarks import Landmark
     from .features.matching import Match
@@ -56,13 +56,15 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
         rotation_from_hpr,
         rotation_from_opk,
     )
+    from .scan import FiducialMark, FilmCamera, InteriorOrientation, rectify_scan
 
 __version__ = "0.1.0"
 
 #: Public name -> the submodule (relative to ``georeg``) that defines it.
 _SOURCES: dict[str, str] = {
     **dict.fromkeys(("Camera", "Distortion", "Pose"), ".camera"),
-    "read_camera": ".camera_formats",
+    **dict.fromkeys(("read_camera", "read_film_camera"), ".camera_formats"),
+    **dict.fromkeys(("FiducialMark", "FilmCamera", "InteriorOrientation", "rectify_scan"), ".scan"),
     **dict.fromkeys(
         ("DegenerateInputError", "GeoregError", "InputError", "ResectionError"), ".errors"
     ),
@@ -118,6 +120,11 @@ __all__ = [
     "Distortion",
     "Pose",
     "read_camera",
+    "read_film_camera",
+    "FilmCamera",
+    "FiducialMark",
+    "InteriorOrientation",
+    "rectify_scan",
     "GeoregError",
     "InputError",
     "DegenerateInputError",

@@ -30,7 +30,7 @@ import re
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -38,7 +38,10 @@ from ._jsonfile import parse_json
 from .camera import Camera, Distortion, _check_json_types, _is_number, _shown
 from .errors import InputError
 
-__all__ = ["read_camera", "ACCEPTED_FORMATS"]
+if TYPE_CHECKING:
+    from .scan import FilmCamera
+
+__all__ = ["read_camera", "read_film_camera", "is_film_camera", "ACCEPTED_FORMATS"]
 
 ACCEPTED_FORMATS = (
     "georeg camera JSON",
@@ -196,6 +199,12 @@ def _from_data(data: Any, p: Path, name: str | None) -> Camera:
         # Orthority's legacy single-camera layout: the parameters at the top level.
         cam_id = str(data.get("name", "unknown"))
         return _orthority_camera({cam_id: data}, p, name)
+    if "fiducials_mm" in keys:
+        raise InputError(
+            f"{p}: a film camera (it has fiducials_mm): its photo is a scan, whose interior "
+            "orientation 'georeg solve' measures first (from Python: read_film_camera and "
+            "georeg.scan.rectify_scan)"
+        )
     if keys & _GEOREG_KEYS:
         _check_json_types(data, str(p))
         return _build(str(p), lambda: _georeg_camera(data))
@@ -725,3 +734,113 @@ def _colmap_params(tokens: list[str]) -> Camera:
         size=(w, h),
         distortion=Distortion(**coef),
     )
+
+
+# -- 5. Film cameras (scanned photos) ------------------------------------------------------
+
+_FILM_KEYS = frozenset(
+    {
+        "focal_mm",
+        "fiducials_mm",
+        "principal_point_mm",
+        "scan_pixel_mm",
+        "scan_dpi",
+        "fiducial_mark",
+        "search_mm",
+        "frame_pixel_mm",
+        "name",
+        "description",
+    }
+)
+_MARK_KEYS = frozenset({"shape", "size_mm", "line_mm", "polarity", "template", "template_pixel_mm"})
+
+
+def is_film_camera(path: str | Path) -> bool:
+    """Whether ``path`` is a film camera JSON (it has ``fiducials_mm``); False for anything
+    else, unreadable files included (:func:`read_camera` then says what is wrong)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8").removeprefix("\ufeff"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return False
+    return isinstance(data, Mapping) and "fiducials_mm" in data
+
+
+def read_film_camera(path: str | Path) -> FilmCamera:
+    """Read a film camera JSON (``docs/formats.md``, "Film cameras"): the calibration report's
+    focal length, principal point and fiducial coordinates (mm), the scan's pixel size, and
+    the look of the marks.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the field: unreadable, not a film camera, a missing or invalid
+        field, an unknown field (a misspelling would otherwise be ignored).
+    """
+    from .scan import FiducialMark, FilmCamera
+
+    p = Path(path)
+    try:
+        data = parse_json(p.read_text(encoding="utf-8").removeprefix("\ufeff"), p)
+    except OSError as e:
+        raise InputError(f"{p}: cannot read camera file ({e.strerror or e})") from None
+    if not isinstance(data, Mapping) or "fiducials_mm" not in data:
+        raise InputError(f"{p}: not a film camera (a JSON object with fiducials_mm)")
+    unknown = sorted(set(data) - _FILM_KEYS)
+    if unknown:
+        raise InputError(
+            f"{p}: unknown field '{unknown[0]}' (a film camera has {sorted(_FILM_KEYS)})"
+        )
+    try:
+        return FilmCamera(
+            focal_mm=_positive(data.get("focal_mm"), "focal_mm"),
+            fiducials_mm=_fiducials(data["fiducials_mm"]),
+            scan_pixel_mm=_scan_pixel(data),
+            principal_point_mm=_xy(
+                data.get("principal_point_mm", [0.0, 0.0]), "principal_point_mm"
+            ),
+            mark=_mark(data.get("fiducial_mark", {}), p, FiducialMark),
+            search_mm=_positive(data.get("search_mm", 10.0), "search_mm"),
+            frame_pixel_mm=None
+            if data.get("frame_pixel_mm") is None
+            else _positive(data["frame_pixel_mm"], "frame_pixel_mm"),
+        )
+    except InputError as e:
+        raise InputError(f"{p}: {e}") from None
+
+
+def _fiducials(v: Any) -> dict[str, tuple[float, float]]:
+    if not isinstance(v, Mapping) or not v:
+        raise InputError("fiducials_mm must be an object of name: [x, y] (mm)")
+    return {str(k): _xy(xy, f"fiducials_mm.{k}") for k, xy in v.items()}
+
+
+def _xy(v: Any, field: str) -> tuple[float, float]:
+    """Film coordinates ``[x, y]`` (mm, any sign)."""
+    if isinstance(v, Sequence) and not isinstance(v, str) and len(v) == 2:
+        return _number(v[0], field), _number(v[1], field)
+    raise InputError(f"field '{field}' must be [x, y] in mm, got {v!r}")
+
+
+def _scan_pixel(d: Mapping[str, Any]) -> float:
+    if d.get("scan_pixel_mm") is not None:
+        return _positive(d["scan_pixel_mm"], "scan_pixel_mm")
+    if d.get("scan_dpi") is not None:
+        return 25.4 / _positive(d["scan_dpi"], "scan_dpi")
+    raise InputError("needs 'scan_pixel_mm' (mm per scan pixel) or 'scan_dpi'")
+
+
+def _mark(v: Any, p: Path, cls: Any) -> Any:
+    if not isinstance(v, Mapping):
+        raise InputError("fiducial_mark must be an object (shape, size_mm, polarity, ...)")
+    unknown = sorted(set(v) - _MARK_KEYS)
+    if unknown:
+        raise InputError(f"unknown field 'fiducial_mark.{unknown[0]}'")
+    kw: dict[str, Any] = {k: v[k] for k in ("shape", "polarity") if k in v}
+    for k in ("size_mm", "line_mm", "template_pixel_mm"):
+        if k in v:
+            kw[k] = _positive(v[k], f"fiducial_mark.{k}")
+    if "template" in v:
+        from .photo import read_photo
+
+        kw["template"] = read_photo(p.parent / str(v["template"]))
+    return cls(**kw)

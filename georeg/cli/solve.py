@@ -8,14 +8,14 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import click
 import numpy as np
 
 from .._timing import collect, process_seconds, stage
 from ..approx import read_approx
-from ..camera_formats import read_camera
+from ..camera_formats import is_film_camera, read_camera, read_film_camera
 from ..errors import InputError
 from ..formats import (
     NOT_RESULT_OPTIONS,
@@ -34,6 +34,9 @@ from . import (
     handle_errors,
     ortho_option,
 )
+
+if TYPE_CHECKING:
+    from ..scan import InteriorOrientation, RectifiedScan
 
 
 class _Progress:
@@ -305,7 +308,12 @@ def solve_command(
     with stage("inputs (camera, approx)"):
         out_crs = crs_option(crs, "--crs")
         a_crs = crs_option(approx_crs, "--approx-crs")
-        camera = read_camera(camera_path)
+        scan = None
+        if is_film_camera(camera_path):
+            scan = _rectified_scan(photo, camera_path)
+            camera = scan.camera
+        else:
+            camera = read_camera(camera_path)
         approx = None
         from ..pipeline import _file_crs
 
@@ -320,7 +328,7 @@ def solve_command(
     progress = _progress(quiet)
     try:
         result = georegister(
-            photo,
+            photo if scan is None else scan.image,
             ortho,
             dem,
             camera,
@@ -345,16 +353,43 @@ def solve_command(
         if progress is not None:
             progress.close()
     with stage("writing"):
+        if scan is not None:
+            click.echo(format_interior(scan.interior))
         click.echo(format_result(result))
         if out_path is not None:
             # --verbose (the stage times) does not change the result: not recorded.
             exclude = NOT_RESULT_OPTIONS | {"verbose"}
             inputs = command_inputs(click.get_current_context(), exclude=exclude)
-            write_json(
-                out_path,
-                georeg_result_to_dict(result, camera=camera, command="solve", inputs=inputs),
-            )
+            d = georeg_result_to_dict(result, camera=camera, command="solve", inputs=inputs)
+            if scan is not None:
+                d["interior_orientation"] = scan.to_dict()
+            write_json(out_path, d)
             click.echo(f"wrote {out_path}")
+
+
+def _rectified_scan(photo: Path, camera_path: Path) -> RectifiedScan:
+    """The scan measured by its fiducials and resampled into its frame image."""
+    from ..photo import read_photo
+    from ..scan import rectify_scan
+
+    film = read_film_camera(camera_path)
+    with stage("interior orientation"):
+        try:
+            return rectify_scan(read_photo(photo), film)
+        except InputError as e:
+            raise InputError(f"{photo}: {e}") from None
+
+
+def format_interior(io: InteriorOrientation) -> str:
+    """One line on the interior orientation of a scan."""
+    n, m = len(io.names), len(io.names) + len(io.missing)
+    rms = "exact (3 marks)" if math.isnan(io.rms_um) else f"rms {io.rms_um:.1f} um"
+    px, py = io.pixel_um
+    missing = f"; not found: {', '.join(io.missing)}" if io.missing else ""
+    return (
+        f"interior orientation: {n} of {m} fiducials, {rms}, scan pixel {px:.3f} x {py:.3f} "
+        f"um, rotation {io.rotation_deg:+.3f} deg{missing}"
+    )
 
 
 def _numbers(text: str | None, n: int, option: str) -> Any:
