@@ -1,6 +1,6 @@
 """The RANSAC paradigm, model-agnostic: engine, samplers, trial-count theory, example models."""
 
-from .engine import RansacModel, RansacResult, ransac
+from .engine import RansacModel, RansacOptions, RansacResult, ransac
 from .models import Circle2D, Line2D
 from .samplers import (
     ExhaustiveSampler,
@@ -16,6 +16,7 @@ from .theory import consensus_threshold, expected_trials, trials_for_confidence,
 __all__ = [
     "ransac",
     "RansacModel",
+    "RansacOptions",
     "RansacResult",
     "Line2D",
     "Circle2D",

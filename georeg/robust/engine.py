@@ -30,17 +30,18 @@ and data give an identical result.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._options import merge_options
 from ..errors import InputError
 from .samplers import ExhaustiveSampler, Sampler, make_sampler
 from .theory import consensus_threshold, trials_for_confidence
 
-__all__ = ["RansacModel", "RansacResult", "ransac"]
+__all__ = ["RansacModel", "RansacOptions", "RansacResult", "ransac"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -235,30 +236,430 @@ def _check_positive_int(name: str, value: Any, minimum: int = 1) -> int:
     return int(value)
 
 
+@dataclass(frozen=True)
+class RansacOptions:
+    """Settings of :func:`ransac`; every field is also accepted by :func:`ransac` as a keyword
+    shortcut (``ransac(data, model, 0.8, seed=0, max_trials=500)``).
+
+    Attributes
+    ----------
+    confidence : float
+        Desired probability ``z`` of drawing at least one error-free subset (default 0.99).
+    inlier_ratio : float, optional
+        A-priori ``w``. If given, the trial count is fixed by it (no adaptation) and the default
+        ``min_consensus`` is :func:`~georeg.robust.theory.consensus_threshold` ``(m, n, w)`` =
+        ``min(m, max(n + 5, ceil(w m)))`` (Section II.C). If None, ``w`` is estimated from the
+        best consensus so far.
+    min_consensus : int, optional
+        ``t``, a number of data: stop as soon as a consensus of ``t`` or more is found. None
+        and no ``inlier_ratio``: no early stop on consensus size.
+    max_trials : int, optional
+        Cap on subsets drawn (default 10000).
+    seed : int or numpy.random.Generator, optional
+        Seed of all random choices.
+    scoring : {"ransac", "msac"}
+        Hypothesis score (module docstring).
+    local_optimization : bool
+        LO-RANSAC: whenever a new best hypothesis appears, iterate least squares on its inliers
+        and re-selection of inliers (at most ``lo_iterations`` times) and keep the result if it
+        scores better (default True).
+    min_separation : float, optional
+        Minimum member distance for spread samples, in the units of ``spread`` (default 10 %
+        of the extent's diagonal).
+    batch_size : int, optional
+        Subsets per batch. Default: starts at 8 and doubles up to 256, so easy problems stop
+        after few trials and hard ones amortise the per-batch overhead.
+    preview : int, optional
+        ``d`` of the T(d,d) pre-test (Chum & Matas 2002), a number of data: each batch's
+        hypotheses are first scored on ``d`` random data and only those compatible with all
+        ``d`` are scored fully. The ``d`` data are shared by the batch. Default None (no
+        pre-test).
+    preview_min_inliers : int, optional
+        Relaxes the pre-test to T(d, j): a hypothesis passes with ``j`` or more compatible
+        data among the ``d`` (default ``j = d``). At low inlier ratios T(d, d) rejects most
+        good hypotheses while a small ``j`` still rejects almost every wrong one.
+    min_inliers : int, optional
+        Smallest final consensus (number of data) counted as success (default
+        ``sample_size + 1``).
+    n_alternatives : int
+        How many alternative hypotheses to report (default 3; 0 disables).
+    alternative_overlap : float
+        Maximum Jaccard overlap (a fraction in [0, 1]) of an alternative's consensus with the
+        winner's and with the other alternatives' (default 0.5).
+    lo_iterations, final_iterations : int
+        Iteration caps of local optimisation (default 5) and of the final refit/extension
+        (default 10).
+    """
+
+    confidence: float = 0.99
+    inlier_ratio: float | None = None
+    min_consensus: int | None = None
+    max_trials: int | None = None
+    seed: int | np.random.Generator | None = None
+    scoring: Literal["ransac", "msac"] = "ransac"
+    local_optimization: bool = True
+    min_separation: float | None = None
+    batch_size: int | None = None
+    preview: int | None = None
+    preview_min_inliers: int | None = None
+    min_inliers: int | None = None
+    n_alternatives: int = 3
+    alternative_overlap: float = 0.5
+    lo_iterations: int = 5
+    final_iterations: int = 10
+
+
+@dataclass(frozen=True)
+class _Limits:
+    """The integer settings of one call, checked and with their defaults resolved."""
+
+    max_trials: int
+    min_consensus: int | None
+    batch_size: int | None
+    preview: int | None
+    min_inliers: int
+    n_alternatives: int
+    lo_iterations: int
+    final_iterations: int
+
+
+def _checked(opt: RansacOptions, threshold: float, n: int) -> tuple[float, _Limits]:
+    """Validate the threshold and the options (InputError naming the first bad one)."""
+    threshold = float(threshold)
+    if not (threshold > 0.0 and math.isfinite(threshold)):
+        raise InputError(f"threshold must be a positive finite number, got {threshold!r}")
+    if not (0.0 < opt.confidence < 1.0):
+        raise InputError(f"confidence must be strictly between 0 and 1, got {opt.confidence!r}")
+    if opt.inlier_ratio is not None and not (0.0 < opt.inlier_ratio <= 1.0):
+        raise InputError(f"inlier_ratio must be in (0, 1], got {opt.inlier_ratio!r}")
+    if opt.scoring not in ("ransac", "msac"):
+        raise InputError(f"scoring must be 'ransac' or 'msac', got {opt.scoring!r}")
+    max_trials = (
+        10_000 if opt.max_trials is None else _check_positive_int("max_trials", opt.max_trials)
+    )
+    min_consensus = opt.min_consensus
+    if min_consensus is not None:
+        min_consensus = _check_positive_int("min_consensus", min_consensus)
+    batch_size = opt.batch_size
+    if batch_size is not None:
+        batch_size = _check_positive_int("batch_size", batch_size)
+    preview = opt.preview
+    if preview is not None:
+        preview = _check_positive_int("preview", preview)
+    min_inliers = (
+        n + 1 if opt.min_inliers is None else _check_positive_int("min_inliers", opt.min_inliers, 0)
+    )
+    n_alternatives = _check_positive_int("n_alternatives", opt.n_alternatives, 0)
+    if not (0.0 <= opt.alternative_overlap <= 1.0):
+        raise InputError(f"alternative_overlap must be in [0, 1], got {opt.alternative_overlap!r}")
+    lo_iterations = _check_positive_int("lo_iterations", opt.lo_iterations, 0)
+    final_iterations = _check_positive_int("final_iterations", opt.final_iterations, 0)
+    return threshold, _Limits(
+        max_trials,
+        min_consensus,
+        batch_size,
+        preview,
+        min_inliers,
+        n_alternatives,
+        lo_iterations,
+        final_iterations,
+    )
+
+
+def _failure(
+    m: int, opt: RansacOptions, lim: _Limits, reason: str, trials: int = 0, hypotheses: int = 0
+) -> RansacResult:
+    """The result of a search that found no model at all."""
+    return RansacResult(
+        params=None,
+        inliers=np.zeros(m, dtype=bool),
+        n_inliers=0,
+        trials=trials,
+        hypotheses=hypotheses,
+        score=math.inf if opt.scoring == "msac" else 0.0,
+        success=False,
+        reason=reason,
+        stopped_by="",
+        min_consensus=lim.min_consensus,
+    )
+
+
+def _choose_sampler(
+    sampler: Sampler | Literal["exhaustive"] | None,
+    quality: ArrayLike | None,
+    spread: ArrayLike | None,
+    opt: RansacOptions,
+    max_trials: int,
+    size: tuple[int, int],
+    rng: np.random.Generator,
+) -> Sampler:
+    """The caller's sampler (checked against ``size`` = (m, n)), or one made from quality/spread."""
+    m, n = size
+    if sampler is not None:
+        if quality is not None or spread is not None:
+            raise InputError("give either sampler or quality/spread, not both")
+        if isinstance(sampler, str):
+            if sampler != "exhaustive":
+                raise InputError(f"sampler must be a Sampler or 'exhaustive', got {sampler!r}")
+            return ExhaustiveSampler(m, n)
+        if sampler.m != m or sampler.n != n:
+            raise InputError(f"sampler draws {sampler.n} of {sampler.m} data, need {n} of {m}")
+        return sampler
+    # PROSAC's T_N = max_trials: sampling has become uniform by the time the cap is hit.
+    return make_sampler(
+        m,
+        n,
+        rng,
+        quality=quality,
+        spread=spread,
+        min_separation=opt.min_separation,
+        t_n=float(max_trials),
+    )
+
+
+@dataclass(frozen=True)
+class _Run:
+    """The fixed inputs of one search: data, model, checked settings, sampler and budgets."""
+
+    data: Any
+    model: RansacModel
+    n: int
+    m: int
+    threshold: float
+    opt: RansacOptions
+    lim: _Limits
+    rng: np.random.Generator
+    sampler: Sampler
+    scorer: _Scorer
+    degenerate: Any
+    n_subsets: int
+    fixed_budget: int | float | None
+
+    @property
+    def exhaustive(self) -> bool:
+        """Whether every subset is tried once (the confidence-based count does not apply)."""
+        return isinstance(self.sampler, ExhaustiveSampler)
+
+    @property
+    def pool_cap(self) -> int:
+        """How many runners-up to keep so that ``n_alternatives`` distinct ones survive."""
+        return 4 * self.lim.n_alternatives + 4 if self.lim.n_alternatives else 0
+
+    def score_one(self, p: np.ndarray) -> tuple[BoolArray, int, float, float]:
+        """Inlier mask, count, cost and key of the single hypothesis ``p``."""
+        inl, count, cost, key = self.scorer(np.asarray(self.model.residuals(p[None], self.data)))
+        return inl[0], int(count[0]), float(cost[0]), float(key[0])
+
+
+@dataclass
+class _Search:
+    """What the search has found so far: the best hypothesis, the runners-up, the counters."""
+
+    best_inl: BoolArray
+    pool: tuple[np.ndarray | None, BoolArray, FloatArray, IntArray]
+    best_params: np.ndarray | None = None
+    best_count: int = 0
+    best_key: float = -math.inf
+    trials: int = 0
+    hypotheses: int = 0
+
+
+def _budget(run: _Run, st: _Search) -> int | float:
+    """Subsets to draw in all: the cap, lowered by the a-priori or the adaptive confidence count."""
+    budget: int | float = run.lim.max_trials
+    if run.exhaustive:
+        pass
+    elif run.fixed_budget is not None:
+        budget = min(budget, run.fixed_budget)
+    elif st.best_count > 0:
+        budget = min(
+            budget, trials_for_confidence(st.best_count / run.m, run.n, run.opt.confidence)
+        )
+    return budget
+
+
+def _stop_reason(run: _Run, st: _Search, budget: int | float) -> str | None:
+    """Why the search stops now (``stopped_by``), or None to draw another batch."""
+    if run.lim.min_consensus is not None and st.best_count >= run.lim.min_consensus:
+        return "consensus"
+    if st.trials >= budget:
+        if run.exhaustive and st.trials >= run.n_subsets:
+            return "exhausted"
+        return "max_trials" if budget == run.lim.max_trials else "confidence"
+    return None
+
+
+def _preview(run: _Run, params: np.ndarray) -> np.ndarray:
+    """The hypotheses that pass the T(d, j) pre-test on ``d`` random data shared by the batch."""
+    preview = run.lim.preview
+    assert preview is not None
+    idx = run.rng.choice(run.m, size=preview, replace=False)
+    r_pre = np.asarray(run.model.residuals(params, run.data, idx))
+    j = run.opt.preview_min_inliers
+    need = preview if j is None else min(j, preview)
+    passed = np.sum(np.isfinite(r_pre) & (r_pre <= run.threshold), axis=1) >= need
+    return params[passed]
+
+
+def _hypotheses(run: _Run, st: _Search, k: int) -> np.ndarray | None:
+    """Draw ``k`` subsets and instantiate their models (None: the sampler is exhausted).
+
+    Degenerate subsets count as trials; the returned batch may be empty.
+    """
+    samples = np.asarray(run.sampler.draw(k), dtype=np.intp)
+    if samples.shape[0] == 0:
+        return None
+    st.trials += samples.shape[0]
+    if run.degenerate is not None:
+        samples = samples[~np.asarray(run.degenerate(run.data, samples), dtype=bool)]
+        if samples.shape[0] == 0:
+            return np.zeros(0)
+    params, _owner = run.model.fit_minimal(run.data, samples)
+    params = np.asarray(params, dtype=np.float64)
+    h = params.shape[0]
+    st.hypotheses += h
+    if h == 0:
+        return params
+    if run.lim.preview is not None and run.lim.preview < run.m:
+        params = _preview(run, params)
+    return params
+
+
+def _local_optimize(
+    run: _Run, p: np.ndarray, inl: BoolArray, key: float
+) -> tuple[np.ndarray, BoolArray, float]:
+    """LO-RANSAC: refit on the inliers and re-select them while the score improves."""
+    for _ in range(run.lim.lo_iterations):
+        q = run.model.fit(run.data, inl, init=p)
+        if q is None:
+            break
+        q = np.asarray(q, dtype=np.float64)
+        q_inl, _, _, q_key = run.score_one(q)
+        if not q_key > key:
+            break
+        same = np.array_equal(q_inl, inl)
+        p, inl, key = q, q_inl, q_key
+        if same:
+            break
+    return p, inl, key
+
+
+def _score_batch(run: _Run, st: _Search, params: np.ndarray) -> None:
+    """Score a batch on all data, add it to the runners-up and keep its best if it is a new best."""
+    inl, count, _cost, key = run.scorer(np.asarray(run.model.residuals(params, run.data)))
+    if run.pool_cap:
+        st.pool = _merge_pool(
+            st.pool, (params, inl, key, count), run.pool_cap, run.opt.alternative_overlap
+        )
+    i = int(np.argmax(key))
+    if key[i] > st.best_key:
+        p, p_inl, p_key = params[i], inl[i], float(key[i])
+        if run.opt.local_optimization:
+            p, p_inl, p_key = _local_optimize(run, p, p_inl, p_key)
+        st.best_params, st.best_inl, st.best_key = p, p_inl, p_key
+        st.best_count = int(p_inl.sum())
+
+
+def _search(run: _Run) -> tuple[_Search, str]:
+    """Draw batches of subsets until a stopping rule holds; the findings and ``stopped_by``."""
+    m = run.m
+    st = _Search(
+        best_inl=np.zeros(m, dtype=bool),
+        pool=(None, np.zeros((0, m), dtype=bool), np.zeros(0), np.zeros(0, dtype=np.intp)),
+    )
+    next_batch = 8
+    while True:
+        budget = _budget(run, st)
+        stop = _stop_reason(run, st, budget)
+        if stop is not None:
+            return st, stop
+        k = min(int(budget) - st.trials, run.lim.batch_size or next_batch)
+        next_batch = min(2 * next_batch, 256)
+        params = _hypotheses(run, st, k)
+        if params is None:
+            return st, "exhausted"
+        if params.shape[0] == 0:
+            continue
+        _score_batch(run, st, params)
+
+
+def _final_refit(run: _Run, st: _Search) -> tuple[np.ndarray, BoolArray]:
+    """Least squares on the best consensus, extended until stable (Section II)."""
+    assert st.best_params is not None
+    params_f, inl_f = st.best_params, st.best_inl
+    n, best_count = run.n, st.best_count
+    q = run.model.fit(run.data, inl_f, init=params_f) if inl_f.sum() >= n else None
+    if q is None:
+        return params_f, inl_f
+    q = np.asarray(q, dtype=np.float64)
+    q_inl, q_count, _, _ = run.score_one(q)
+    # Accept the smoothed model unless it lost most of the consensus (a broken refit).
+    if q_count < min(best_count, max(n, best_count // 2)):
+        return params_f, inl_f
+    params_f, inl_f = q, q_inl
+    for _ in range(run.lim.final_iterations):
+        q = run.model.fit(run.data, inl_f, init=params_f)
+        if q is None:
+            break
+        q = np.asarray(q, dtype=np.float64)
+        q_inl, q_count, _, _ = run.score_one(q)
+        if q_count < int(inl_f.sum()):
+            break
+        same = np.array_equal(q_inl, inl_f)
+        params_f, inl_f = q, q_inl
+        if same:
+            break
+    return params_f, inl_f
+
+
+def _pick_alternatives(run: _Run, st: _Search, inl_f: BoolArray) -> list[tuple[np.ndarray, int]]:
+    """The best runners-up whose consensus sets differ substantially from the winner's."""
+    alternatives: list[tuple[np.ndarray, int]] = []
+    pool_params, pool_inl, pool_key, pool_count = st.pool
+    if not (run.pool_cap and pool_params is not None and pool_key.size):
+        return alternatives
+    chosen = [inl_f]
+    for j in range(pool_key.size):
+        cand = pool_inl[j]
+        if pool_count[j] == 0:
+            continue
+        overlaps = [
+            np.logical_and(cand, c).sum() / max(1, np.logical_or(cand, c).sum()) for c in chosen
+        ]
+        if max(overlaps) < run.opt.alternative_overlap:
+            alternatives.append((pool_params[j].copy(), int(pool_count[j])))
+            chosen.append(cand)
+            if len(alternatives) >= run.lim.n_alternatives:
+                break
+    return alternatives
+
+
+def _reason(run: _Run, st: _Search, stopped_by: str, n_final: int) -> str:
+    """How the search ended, or why its final consensus is too small."""
+    how = {
+        "consensus": f"consensus reached t={run.lim.min_consensus}",
+        "confidence": f"confidence {run.opt.confidence} reached",
+        "max_trials": f"trial cap max_trials={run.lim.max_trials} reached",
+        "exhausted": "all subsets tried",
+    }[stopped_by]
+    if n_final >= run.lim.min_inliers:
+        return f"{how} after {st.trials} subsets; consensus of {n_final} of {run.m} data"
+    return (
+        f"largest consensus has {n_final} of {run.m} data, fewer than "
+        f"min_inliers={run.lim.min_inliers} ({how} after {st.trials} subsets)"
+    )
+
+
 def ransac(
     data: Any,
     model: RansacModel,
     threshold: float,
     *,
-    confidence: float = 0.99,
-    inlier_ratio: float | None = None,
-    min_consensus: int | None = None,
-    max_trials: int | None = None,
-    seed: int | np.random.Generator | None = None,
-    scoring: Literal["ransac", "msac"] = "ransac",
-    local_optimization: bool = True,
     quality: ArrayLike | None = None,
     spread: ArrayLike | None = None,
-    min_separation: float | None = None,
     sampler: Sampler | Literal["exhaustive"] | None = None,
-    batch_size: int | None = None,
-    preview: int | None = None,
-    preview_min_inliers: int | None = None,
-    min_inliers: int | None = None,
-    n_alternatives: int = 3,
-    alternative_overlap: float = 0.5,
-    lo_iterations: int = 5,
-    final_iterations: int = 10,
+    options: RansacOptions | None = None,
+    **shortcuts: Any,
 ) -> RansacResult:
     """Fit ``model`` to ``data`` containing gross errors by random sample consensus.
 
@@ -271,58 +672,22 @@ def ransac(
     threshold : float
         Error tolerance (paper Section II.A), same units as ``model.residuals``; a datum with
         residual ``<= threshold`` is compatible with the model.
-    confidence : float, optional
-        Desired probability ``z`` of drawing at least one error-free subset (default 0.99).
-    inlier_ratio : float, optional
-        A-priori ``w``. If given, the trial count is fixed by it (no adaptation) and the default
-        ``min_consensus`` is :func:`~georeg.robust.theory.consensus_threshold` ``(m, n, w)`` =
-        ``min(m, max(n + 5, ceil(w m)))`` (Section II.C). If None, ``w`` is estimated from the
-        best consensus so far.
-    min_consensus : int, optional
-        ``t``: stop as soon as a consensus of ``t`` or more is found. None and no
-        ``inlier_ratio``: no early stop on consensus size.
-    max_trials : int, optional
-        Cap on subsets drawn (default 10000).
-    seed : int or numpy.random.Generator, optional
-        Seed of all random choices.
-    scoring : {"ransac", "msac"}, optional
-        Hypothesis score (module docstring).
-    local_optimization : bool, optional
-        LO-RANSAC: whenever a new best hypothesis appears, iterate least squares on its inliers
-        and re-selection of inliers (at most ``lo_iterations`` times) and keep the result if it
-        scores better (default True).
     quality : (m,) array_like, optional
         Per-datum quality (higher is better): sample with PROSAC, with ``T_N = max_trials`` so
         that sampling is uniform by the time the trial cap is reached.
     spread : (m, d) array_like, optional
         Per-datum coordinates: draw spatially spread samples (Section IV.A step 1); combined
         with PROSAC when ``quality`` is also given.
-    min_separation : float, optional
-        Minimum member distance for spread samples (default 10 % of the extent's diagonal).
     sampler : Sampler or "exhaustive", optional
         Explicit sampler (overrides ``quality``/``spread``, which must then be None);
         ``"exhaustive"`` tries every ``n``-subset once in lexicographic order (``confidence``
         is then ignored; ``min_consensus`` and ``max_trials`` still stop early).
-    batch_size : int, optional
-        Subsets per batch. Default: starts at 8 and doubles up to 256, so easy problems stop
-        after few trials and hard ones amortise the per-batch overhead.
-    preview : int, optional
-        ``d`` of the T(d,d) pre-test (Chum & Matas 2002): each batch's hypotheses are first
-        scored on ``d`` random data and only those compatible with all ``d`` are scored fully.
-        The ``d`` data are shared by the batch. Default None (no pre-test).
-    preview_min_inliers : int, optional
-        Relaxes the pre-test to T(d, j): a hypothesis passes with ``j`` or more compatible
-        data among the ``d`` (default ``j = d``). At low inlier ratios T(d, d) rejects most
-        good hypotheses while a small ``j`` still rejects almost every wrong one.
-    min_inliers : int, optional
-        Smallest final consensus counted as success (default ``sample_size + 1``).
-    n_alternatives : int, optional
-        How many alternative hypotheses to report (default 3; 0 disables).
-    alternative_overlap : float, optional
-        Maximum Jaccard overlap of an alternative's consensus with the winner's and with the
-        other alternatives' (default 0.5).
-    lo_iterations, final_iterations : int, optional
-        Iteration caps of local optimisation and of the final refit/extension.
+    options : RansacOptions, optional
+        Confidence, stopping, scoring, sampling and refinement settings (default
+        ``RansacOptions()``).
+    **shortcuts
+        Any field of :class:`RansacOptions` by keyword (``seed=0``, ``max_trials=500``, ...),
+        applied over ``options``.
 
     Returns
     -------
@@ -334,261 +699,68 @@ def ransac(
     ------
     InputError
         On invalid parameters (names the parameter and value) or data rejected by the model.
+    TypeError
+        For a keyword that is not a field of :class:`RansacOptions`.
     """
-    # ---- validation -------------------------------------------------------------------------
+    opt = merge_options(RansacOptions, options, shortcuts, "ransac")
     n = _check_positive_int("model.sample_size", getattr(model, "sample_size", None))
     validate = getattr(model, "validate_data", None)
     if validate is not None:
         data = validate(data)
     m = len(data)
-    threshold = float(threshold)
-    if not (threshold > 0.0 and math.isfinite(threshold)):
-        raise InputError(f"threshold must be a positive finite number, got {threshold!r}")
-    if not (0.0 < confidence < 1.0):
-        raise InputError(f"confidence must be strictly between 0 and 1, got {confidence!r}")
-    if inlier_ratio is not None and not (0.0 < inlier_ratio <= 1.0):
-        raise InputError(f"inlier_ratio must be in (0, 1], got {inlier_ratio!r}")
-    if scoring not in ("ransac", "msac"):
-        raise InputError(f"scoring must be 'ransac' or 'msac', got {scoring!r}")
-    max_trials = 10_000 if max_trials is None else _check_positive_int("max_trials", max_trials)
-    if min_consensus is not None:
-        min_consensus = _check_positive_int("min_consensus", min_consensus)
-    if batch_size is not None:
-        batch_size = _check_positive_int("batch_size", batch_size)
-    if preview is not None:
-        preview = _check_positive_int("preview", preview)
-    min_inliers = (
-        n + 1 if min_inliers is None else _check_positive_int("min_inliers", min_inliers, 0)
-    )
-    n_alternatives = _check_positive_int("n_alternatives", n_alternatives, 0)
-    if not (0.0 <= alternative_overlap <= 1.0):
-        raise InputError(f"alternative_overlap must be in [0, 1], got {alternative_overlap!r}")
-    lo_iterations = _check_positive_int("lo_iterations", lo_iterations, 0)
-    final_iterations = _check_positive_int("final_iterations", final_iterations, 0)
-
-    def failure(reason: str, trials: int = 0, hypotheses: int = 0) -> RansacResult:
-        return RansacResult(
-            params=None,
-            inliers=np.zeros(m, dtype=bool),
-            n_inliers=0,
-            trials=trials,
-            hypotheses=hypotheses,
-            score=math.inf if scoring == "msac" else 0.0,
-            success=False,
-            reason=reason,
-            stopped_by="",
-            min_consensus=min_consensus,
-        )
-
+    threshold, lim = _checked(opt, threshold, n)
     if m < n:
-        return failure(f"only {m} data, but the model needs {n} to instantiate")
+        return _failure(m, opt, lim, f"only {m} data, but the model needs {n} to instantiate")
 
+    seed = opt.seed
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    if sampler is not None:
-        if quality is not None or spread is not None:
-            raise InputError("give either sampler or quality/spread, not both")
-        if isinstance(sampler, str):
-            if sampler != "exhaustive":
-                raise InputError(f"sampler must be a Sampler or 'exhaustive', got {sampler!r}")
-            sampler = ExhaustiveSampler(m, n)
-        elif sampler.m != m or sampler.n != n:
-            raise InputError(f"sampler draws {sampler.n} of {sampler.m} data, need {n} of {m}")
-        the_sampler: Sampler = sampler
-    else:
-        # PROSAC's T_N = max_trials: sampling has become uniform by the time the cap is hit.
-        the_sampler = make_sampler(
-            m,
-            n,
-            rng,
-            quality=quality,
-            spread=spread,
-            min_separation=min_separation,
-            t_n=float(max_trials),
-        )
-    exhaustive = isinstance(the_sampler, ExhaustiveSampler)
+    the_sampler = _choose_sampler(sampler, quality, spread, opt, lim.max_trials, (m, n), rng)
     n_subsets = math.comb(m, n)
-    if exhaustive:
+    if isinstance(the_sampler, ExhaustiveSampler):
         # Trying every subset is deterministic: the confidence-based count does not apply.
-        max_trials = min(max_trials, n_subsets)
-
-    if min_consensus is None and inlier_ratio is not None:
-        min_consensus = consensus_threshold(m, n, inlier_ratio)
-    fixed_budget = (
-        trials_for_confidence(inlier_ratio, n, confidence) if inlier_ratio is not None else None
+        lim = replace(lim, max_trials=min(lim.max_trials, n_subsets))
+    if lim.min_consensus is None and opt.inlier_ratio is not None:
+        lim = replace(lim, min_consensus=consensus_threshold(m, n, opt.inlier_ratio))
+    w = opt.inlier_ratio
+    run = _Run(
+        data=data,
+        model=model,
+        n=n,
+        m=m,
+        threshold=threshold,
+        opt=opt,
+        lim=lim,
+        rng=rng,
+        sampler=the_sampler,
+        scorer=_Scorer(threshold, m, opt.scoring),
+        degenerate=getattr(model, "is_degenerate_sample", None),
+        n_subsets=n_subsets,
+        fixed_budget=trials_for_confidence(w, n, opt.confidence) if w is not None else None,
     )
 
-    scorer = _Scorer(threshold, m, scoring)
-    degenerate = getattr(model, "is_degenerate_sample", None)
-
-    # ---- best-so-far state ------------------------------------------------------------------
-    best_params: np.ndarray | None = None
-    best_inl = np.zeros(m, dtype=bool)
-    best_count = 0
-    best_key = -math.inf
-    # Pool of the top hypotheses for alternatives: parameters, inlier masks, keys, counts.
-    pool_cap = 4 * n_alternatives + 4 if n_alternatives else 0
-    pool_params: np.ndarray | None = None
-    pool_inl = np.zeros((0, m), dtype=bool)
-    pool_key = np.zeros(0)
-    pool_count = np.zeros(0, dtype=np.intp)
-
-    def score_one(p: np.ndarray) -> tuple[BoolArray, int, float, float]:
-        inl, count, cost, key = scorer(np.asarray(model.residuals(p[None], data)))
-        return inl[0], int(count[0]), float(cost[0]), float(key[0])
-
-    def local_optimize(
-        p: np.ndarray, inl: BoolArray, key: float
-    ) -> tuple[np.ndarray, BoolArray, float]:
-        for _ in range(lo_iterations):
-            q = model.fit(data, inl, init=p)
-            if q is None:
-                break
-            q = np.asarray(q, dtype=np.float64)
-            q_inl, _, _, q_key = score_one(q)
-            if not q_key > key:
-                break
-            same = np.array_equal(q_inl, inl)
-            p, inl, key = q, q_inl, q_key
-            if same:
-                break
-        return p, inl, key
-
-    trials = 0
-    hypotheses = 0
-    stopped_by = "max_trials"
-    next_batch = 8
-    while True:
-        budget: int | float = max_trials
-        if exhaustive:
-            pass
-        elif fixed_budget is not None:
-            budget = min(budget, fixed_budget)
-        elif best_count > 0:
-            budget = min(budget, trials_for_confidence(best_count / m, n, confidence))
-        if min_consensus is not None and best_count >= min_consensus:
-            stopped_by = "consensus"
-            break
-        if trials >= budget:
-            if exhaustive and trials >= n_subsets:
-                stopped_by = "exhausted"
-            else:
-                stopped_by = "max_trials" if budget == max_trials else "confidence"
-            break
-        k = min(int(budget) - trials, batch_size or next_batch)
-        next_batch = min(2 * next_batch, 256)
-        samples = np.asarray(the_sampler.draw(k), dtype=np.intp)
-        if samples.shape[0] == 0:
-            stopped_by = "exhausted"
-            break
-        trials += samples.shape[0]
-        if degenerate is not None:
-            samples = samples[~np.asarray(degenerate(data, samples), dtype=bool)]
-            if samples.shape[0] == 0:
-                continue
-        params, _owner = model.fit_minimal(data, samples)
-        params = np.asarray(params, dtype=np.float64)
-        h = params.shape[0]
-        hypotheses += h
-        if h == 0:
-            continue
-        if preview is not None and preview < m:
-            idx = rng.choice(m, size=preview, replace=False)
-            r_pre = np.asarray(model.residuals(params, data, idx))
-            need = preview if preview_min_inliers is None else min(preview_min_inliers, preview)
-            passed = np.sum(np.isfinite(r_pre) & (r_pre <= threshold), axis=1) >= need
-            params = params[passed]
-            if params.shape[0] == 0:
-                continue
-        inl, count, _cost, key = scorer(np.asarray(model.residuals(params, data)))
-
-        if pool_cap:
-            pool_params, pool_inl, pool_key, pool_count = _merge_pool(
-                (pool_params, pool_inl, pool_key, pool_count),
-                (params, inl, key, count),
-                pool_cap,
-                alternative_overlap,
-            )
-
-        i = int(np.argmax(key))
-        if key[i] > best_key:
-            p, p_inl, p_key = params[i], inl[i], float(key[i])
-            if local_optimization:
-                p, p_inl, p_key = local_optimize(p, p_inl, p_key)
-            best_params, best_inl, best_key = p, p_inl, p_key
-            best_count = int(p_inl.sum())
-
-    if best_params is None:
-        return failure(
-            f"no model could be instantiated from {trials} subsets (all degenerate?)",
-            trials,
-            hypotheses,
+    st, stopped_by = _search(run)
+    if st.best_params is None:
+        return _failure(
+            m,
+            opt,
+            lim,
+            f"no model could be instantiated from {st.trials} subsets (all degenerate?)",
+            st.trials,
+            st.hypotheses,
         )
-
-    # ---- final least squares on the consensus, extended until stable (Section II) ------------
-    params_f, inl_f = best_params, best_inl
-    q = model.fit(data, inl_f, init=params_f) if inl_f.sum() >= n else None
-    if q is not None:
-        q = np.asarray(q, dtype=np.float64)
-        q_inl, q_count, _, _ = score_one(q)
-        # Accept the smoothed model unless it lost most of the consensus (a broken refit).
-        if q_count >= min(best_count, max(n, best_count // 2)):
-            params_f, inl_f = q, q_inl
-            for _ in range(final_iterations):
-                q = model.fit(data, inl_f, init=params_f)
-                if q is None:
-                    break
-                q = np.asarray(q, dtype=np.float64)
-                q_inl, q_count, _, _ = score_one(q)
-                if q_count < int(inl_f.sum()):
-                    break
-                same = np.array_equal(q_inl, inl_f)
-                params_f, inl_f = q, q_inl
-                if same:
-                    break
-    _, n_final, cost_final, _ = score_one(params_f)
-    score = cost_final if scoring == "msac" else float(n_final)
-
-    # ---- alternatives: best hypotheses with substantially different consensus sets ---------
-    alternatives: list[tuple[np.ndarray, int]] = []
-    if pool_cap and pool_params is not None and pool_key.size:
-        chosen = [inl_f]
-        for j in range(pool_key.size):
-            cand = pool_inl[j]
-            if pool_count[j] == 0:
-                continue
-            overlaps = [
-                np.logical_and(cand, c).sum() / max(1, np.logical_or(cand, c).sum()) for c in chosen
-            ]
-            if max(overlaps) < alternative_overlap:
-                alternatives.append((pool_params[j].copy(), int(pool_count[j])))
-                chosen.append(cand)
-                if len(alternatives) >= n_alternatives:
-                    break
-
-    how = {
-        "consensus": f"consensus reached t={min_consensus}",
-        "confidence": f"confidence {confidence} reached",
-        "max_trials": f"trial cap max_trials={max_trials} reached",
-        "exhausted": "all subsets tried",
-    }[stopped_by]
-    success = n_final >= min_inliers
-    if success:
-        reason = f"{how} after {trials} subsets; consensus of {n_final} of {m} data"
-    else:
-        reason = (
-            f"largest consensus has {n_final} of {m} data, fewer than min_inliers={min_inliers} "
-            f"({how} after {trials} subsets)"
-        )
+    params_f, inl_f = _final_refit(run, st)
+    _, n_final, cost_final, _ = run.score_one(params_f)
+    score = cost_final if opt.scoring == "msac" else float(n_final)
     return RansacResult(
         params=params_f,
         inliers=inl_f,
         n_inliers=int(n_final),
-        trials=trials,
-        hypotheses=hypotheses,
+        trials=st.trials,
+        hypotheses=st.hypotheses,
         score=float(score),
-        success=bool(success),
-        reason=reason,
-        alternatives=alternatives,
+        success=bool(n_final >= lim.min_inliers),
+        reason=_reason(run, st, stopped_by, n_final),
+        alternatives=_pick_alternatives(run, st, inl_f),
         stopped_by=stopped_by,
-        min_consensus=min_consensus,
+        min_consensus=lim.min_consensus,
     )
