@@ -41,6 +41,13 @@ def _check_n(n: int) -> int:
     return int(n)
 
 
+def _error_free_probability(w: float, n: int) -> float:
+    """``b = w**n``, the chance that a random ``n``-subset is free of gross errors (checked)."""
+    w = _check_w(w)
+    n = _check_n(n)
+    return w**n
+
+
 def expected_trials(w: float, n: int) -> float:
     """Expected number of subsets drawn until the first error-free one, ``E(k) = w**-n``.
 
@@ -56,9 +63,7 @@ def expected_trials(w: float, n: int) -> float:
     float
         ``w**-n``; ``math.inf`` when ``w == 0`` (no error-free subset can ever be drawn).
     """
-    w = _check_w(w)
-    n = _check_n(n)
-    b = w**n
+    b = _error_free_probability(w, n)
     return math.inf if b == 0.0 else 1.0 / b
 
 
@@ -67,19 +72,15 @@ def trials_sd(w: float, n: int) -> float:
 
     Parameters
     ----------
-    w : float
-        Probability in [0, 1] that a datum is within tolerance of the correct model.
-    n : int
-        Minimal subset size (>= 1).
+    w, n : float, int
+        The inlier ratio and the minimal subset size, as for :func:`expected_trials`.
 
     Returns
     -------
     float
         ``sqrt(1 - w**n) / w**n``; ``math.inf`` when ``w == 0``, ``0.0`` when ``w == 1``.
     """
-    w = _check_w(w)
-    n = _check_n(n)
-    b = w**n
+    b = _error_free_probability(w, n)
     return math.inf if b == 0.0 else math.sqrt(1.0 - b) / b
 
 
@@ -109,12 +110,10 @@ def trials_for_confidence(w: float, n: int, z: float) -> int | float:
     InputError
         If ``w`` is outside [0, 1], ``n`` is not a positive integer or ``z`` is outside (0, 1).
     """
-    w = _check_w(w)
-    n = _check_n(n)
+    b = _error_free_probability(w, n)
     z = float(z)
     if not (0.0 < z < 1.0):
         raise InputError(f"confidence z must be strictly between 0 and 1, got z={z!r}")
-    b = w**n
     if b >= 1.0:
         return 1
     if b == 0.0:
