@@ -30,6 +30,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
         Alternative,
         RefineResult,
         Resection,
+        ResectOptions,
         dlt,
         p3p,
         p3p_batch,
@@ -77,6 +78,7 @@ _SOURCES: dict[str, str] = {
         (
             "Alternative",
             "RefineResult",
+            "ResectOptions",
             "Resection",
             "dlt",
             "p3p",
@@ -142,6 +144,7 @@ __all__ = [
     "RefineResult",
     "resect",
     "Resection",
+    "ResectOptions",
     "Alternative",
     "georegister",
     "SolveOptions",

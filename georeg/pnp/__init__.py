@@ -10,7 +10,7 @@ from .npoint import pnp
 from .p3p import p3p, p3p_batch
 from .p4p import P4PSteps, fischler_bolles_p4p, p4p_planar
 from .refine import RefineResult, covariance_hpr, refine
-from .resect import MIN_CONSENSUS, Alternative, Resection, gate_radius, resect
+from .resect import MIN_CONSENSUS, Alternative, Resection, ResectOptions, gate_radius, resect
 
 __all__ = [
     "p3p",
@@ -26,6 +26,7 @@ __all__ = [
     "covariance_hpr",
     "resect",
     "Resection",
+    "ResectOptions",
     "Alternative",
     "gate_radius",
     "MIN_CONSENSUS",

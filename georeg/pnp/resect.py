@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import bdtrc
 
+from .._options import merge_options
 from ..camera import Camera, Pose
 from ..errors import DegenerateInputError, InputError, ResectionError
 from ..robust import ransac
@@ -41,7 +42,7 @@ from ._geometry import projection_jacobian
 from .p3p import p3p_batch
 from .refine import covariance_hpr, gauss_newton
 
-__all__ = ["Resection", "Alternative", "resect", "gate_radius", "MIN_CONSENSUS"]
+__all__ = ["Resection", "Alternative", "ResectOptions", "resect", "gate_radius", "MIN_CONSENSUS"]
 
 #: The paper's six-member rule: fewer consistent landmarks than this is a failure.
 MIN_CONSENSUS = 6
@@ -339,19 +340,149 @@ def _check_inputs(
 # -- the algorithm ---------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class ResectOptions:
+    """Settings of :func:`resect`; every field is also accepted by :func:`resect` as a keyword
+    shortcut (``resect(world, image, camera, seed=0)``).
+
+    Attributes
+    ----------
+    outlier_prob : float, optional
+        Probability ``1 - w`` (in [0, 1)) that a correspondence is a gross mismatch. When
+        omitted, ``w`` is re-estimated from the best consensus found so far.
+    confidence : float
+        The paper's confidence number G, a probability in (0, 1): used for the error-ellipse
+        gates and for the number of trials (default 0.99).
+    min_consensus : int, optional
+        The paper's threshold t, a number of landmarks: stop as soon as a consensus this large
+        is found.
+    max_trials : int, optional
+        Upper bound on the triples drawn.
+    significance : float
+        Largest admitted expected number of consensus sets this large arising by chance from
+        wrong hypotheses (an a-contrario test guarding the six-member rule; default 0.01).
+    seed : int, optional
+        Seed of every random choice.
+    """
+
+    outlier_prob: float | None = None
+    confidence: float = 0.99
+    min_consensus: int | None = None
+    max_trials: int | None = None
+    significance: float = 0.01
+    seed: int | None = None
+
+
+@dataclass(frozen=True)
+class _Solution:
+    """The returned pose (recentred frame) on its final consensus, with its fit statistics."""
+
+    R: NDArray[np.float64]
+    C: NDArray[np.float64]
+    cov: NDArray[np.float64]  # (6, 6), scaled by the variance factor when it exceeds one
+    inliers: NDArray[np.bool_]
+    residuals_px: NDArray[np.float64]
+    ssr: float  # weighted sum of squared residuals over the inliers
+    sigma0: float
+    rmse_px: float
+
+
+def _ld_data(
+    world_points: ArrayLike, image_points: ArrayLike, sigma_px: ArrayLike, camera: Camera
+) -> tuple[_LDData, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Checked inputs as the model's data (map points recentred): data, origin, uv, sigma."""
+    X_raw, uv, sig = _check_inputs(world_points, image_points, sigma_px)
+    n = X_raw.shape[0]
+    origin = X_raw.mean(axis=0)
+    X = X_raw - origin
+    xy = camera.normalized(uv)
+    if not np.all(np.isfinite(xy)):
+        raise InputError("image_points could not be undistorted")
+    var = (sig / camera.f) ** 2
+    bear = np.concatenate([xy, np.ones((n, 1))], axis=1)
+    bear /= np.linalg.norm(bear, axis=1, keepdims=True)
+    # Contiguous float64 arrays: the compiled kernels read them in place.
+    data = _LDData(
+        X=np.ascontiguousarray(X),
+        xy=np.ascontiguousarray(xy, dtype=np.float64),
+        bearings=bear,
+        var=np.ascontiguousarray(var),
+        cap=_CAP_SIGMAS**2 * 2.0 * var,
+    )
+    return data, origin, uv, sig
+
+
+def _consensus_search(
+    data: _LDData,
+    uv: NDArray[np.float64],
+    quality: ArrayLike | None,
+    opt: ResectOptions,
+    gate: float,
+) -> Any:
+    """The RANSAC engine on the LD model (Section IV.A steps 1-4 and 6); raises on failure."""
+    n = len(data)
+    w = None if opt.outlier_prob is None else 1.0 - opt.outlier_prob
+    result = ransac(
+        data,
+        LocationModel(gate),
+        gate,
+        confidence=opt.confidence,
+        inlier_ratio=w,
+        min_consensus=opt.min_consensus,
+        max_trials=opt.max_trials,
+        seed=opt.seed,
+        scoring="msac",
+        local_optimization=True,
+        quality=None if quality is None else np.asarray(quality, dtype=float),
+        spread=uv,
+        min_inliers=MIN_CONSENSUS,
+        # Pre-test T(d, 1): almost no wrong pose has even one of d random landmarks inside its
+        # small ellipses, while a right one misses all d only with probability (1 - w)^d.
+        preview=_PREVIEW if n > 2 * _PREVIEW else None,
+        preview_min_inliers=1,
+    )
+    if result.params is None or not result.success:
+        raise ResectionError(
+            f"no significant consensus: {result.reason} "
+            f"({int(result.trials)} triples, {int(result.hypotheses)} camera positions "
+            "considered)"
+        )
+    return result
+
+
+def _solution(
+    data: _LDData,
+    pose: tuple[NDArray, NDArray],
+    cov_native: NDArray,
+    inl: NDArray[np.bool_],
+    sig: NDArray[np.float64],
+    camera: Camera,
+) -> _Solution:
+    """Residuals, a-posteriori sigma, RMSE and the scaled covariance of the final pose."""
+    R, C = pose
+    k = int(inl.sum())
+    xy_hat, _ = _project(R, C, data.X)
+    res_px = (data.xy - xy_hat) * np.array([camera.fx, camera.fy])
+    ssr = float(np.sum(res_px[inl] ** 2 / sig[inl, None] ** 2))
+    dof = max(2 * k - 6, 1)
+    sigma0 = math.sqrt(ssr / dof)
+    rmse = float(np.sqrt(np.mean(np.sum(res_px[inl] ** 2, axis=1))))
+    # Covariances are scaled by the a-posteriori variance factor only when it exceeds one:
+    # residuals larger than the given sigmas widen them, but residuals smaller than the
+    # sigmas never claim more precision than the observations were said to have.
+    cov_n = cov_native * max(sigma0**2, 1.0)
+    return _Solution(R, C, cov_n, inl, res_px, ssr, sigma0, rmse)
+
+
 def resect(
     world_points: ArrayLike,
     image_points: ArrayLike,
     camera: Camera,
     *,
     sigma_px: ArrayLike = 1.0,
-    outlier_prob: float | None = None,
-    confidence: float = 0.99,
-    min_consensus: int | None = None,
     quality: ArrayLike | None = None,
-    max_trials: int | None = None,
-    significance: float = 0.01,
-    seed: int | None = None,
+    options: ResectOptions | None = None,
+    **shortcuts: Any,
 ) -> Resection:
     """Find the camera pose from landmark correspondences containing gross errors.
 
@@ -365,23 +496,14 @@ def resect(
         Interior orientation (focal length, principal point, distortion).
     sigma_px : float or (n,) array
         Expected image error of each observation in pixels (the 6-tuples' sixth element).
-    outlier_prob : float, optional
-        Probability ``1 - w`` that a correspondence is a gross mismatch. When omitted, ``w`` is
-        re-estimated from the best consensus found so far.
-    confidence : float
-        The paper's confidence number G: the probability used for the error-ellipse gates and
-        for the number of trials.
-    min_consensus : int, optional
-        The paper's threshold t: stop as soon as a consensus this large is found.
     quality : (n,) array, optional
         Match quality (higher is better) for PROSAC ordering of the samples.
-    max_trials : int, optional
-        Upper bound on the triples drawn.
-    significance : float
-        Largest admitted expected number of consensus sets this large arising by chance from
-        wrong hypotheses (an a-contrario test guarding the six-member rule).
-    seed : int, optional
-        Seed of every random choice.
+    options : ResectOptions, optional
+        Outlier probability, confidence, stopping, significance and seed (default
+        ``ResectOptions()``).
+    **shortcuts
+        Any field of :class:`ResectOptions` by keyword (``seed=0``, ``confidence=0.999``,
+        ...), applied over ``options``.
 
     Returns
     -------
@@ -393,59 +515,20 @@ def resect(
         Malformed or degenerate input.
     ResectionError
         No significant consensus (fewer than six consistent landmarks, or one chance explains).
+    TypeError
+        For a keyword that is not a field of :class:`ResectOptions`.
     """
-    if not 0.0 < confidence < 1.0:
-        raise InputError(f"confidence must be in (0, 1), got {confidence}")
-    if outlier_prob is not None and not 0.0 <= outlier_prob < 1.0:
-        raise InputError(f"outlier_prob must be in [0, 1), got {outlier_prob}")
-    X_raw, uv, sig = _check_inputs(world_points, image_points, sigma_px)
-    n = X_raw.shape[0]
-    origin = X_raw.mean(axis=0)
-    X = X_raw - origin
-    xy = camera.normalized(uv)
-    if not np.all(np.isfinite(xy)):
-        raise InputError("image_points could not be undistorted")
-    f = camera.f
-    var = (sig / f) ** 2
-    bear = np.concatenate([xy, np.ones((n, 1))], axis=1)
-    bear /= np.linalg.norm(bear, axis=1, keepdims=True)
-    # Contiguous float64 arrays: the compiled kernels read them in place.
-    data = _LDData(
-        X=np.ascontiguousarray(X),
-        xy=np.ascontiguousarray(xy, dtype=np.float64),
-        bearings=bear,
-        var=np.ascontiguousarray(var),
-        cap=_CAP_SIGMAS**2 * 2.0 * var,
-    )
-    gate = gate_radius(confidence, n)
-    w = None if outlier_prob is None else 1.0 - outlier_prob
-
-    result = ransac(
-        data,
-        LocationModel(gate),
-        gate,
-        confidence=confidence,
-        inlier_ratio=w,
-        min_consensus=min_consensus,
-        max_trials=max_trials,
-        seed=seed,
-        scoring="msac",
-        local_optimization=True,
-        quality=None if quality is None else np.asarray(quality, dtype=float),
-        spread=uv,
-        min_inliers=MIN_CONSENSUS,
-        # Pre-test T(d, 1): almost no wrong pose has even one of d random landmarks inside its
-        # small ellipses, while a right one misses all d only with probability (1 - w)^d.
-        preview=_PREVIEW if n > 2 * _PREVIEW else None,
-        preview_min_inliers=1,
-    )
+    opt = merge_options(ResectOptions, options, shortcuts, "resect")
+    if not 0.0 < opt.confidence < 1.0:
+        raise InputError(f"confidence must be in (0, 1), got {opt.confidence}")
+    if opt.outlier_prob is not None and not 0.0 <= opt.outlier_prob < 1.0:
+        raise InputError(f"outlier_prob must be in [0, 1), got {opt.outlier_prob}")
+    data, origin, uv, sig = _ld_data(world_points, image_points, sigma_px, camera)
+    n = len(data)
+    gate = gate_radius(opt.confidence, n)
+    result = _consensus_search(data, uv, quality, opt, gate)
     trials = int(result.trials)
     considered = int(result.hypotheses)
-    if result.params is None or not result.success:
-        raise ResectionError(
-            f"no significant consensus: {result.reason} "
-            f"({trials} triples, {considered} camera positions considered)"
-        )
 
     pose, inl, cov_native = _final_least_squares(data, result.params, gate)
     k = int(inl.sum())
@@ -459,41 +542,31 @@ def resect(
     params = _pack(R[None], C[None], cov_native[None])
     d = _LD_distances(params, data, gate)
     nfa = _chance_consensus(data, params, gate, k, max(considered, 1), camera)
-    if nfa > significance:
+    if nfa > opt.significance:
         raise ResectionError(
             f"no significant consensus: {k} consistent landmarks out of {n} could arise by "
             f"chance (expected {nfa:.2g} such sets among {considered} hypotheses)"
         )
-    xy_hat, _ = _project(R, C, X)
-    res_px = (xy - xy_hat) * np.array([camera.fx, camera.fy])
-    ssr = float(np.sum(res_px[inl] ** 2 / sig[inl, None] ** 2))
-    dof = max(2 * k - 6, 1)
-    sigma0 = math.sqrt(ssr / dof)
-    rmse = float(np.sqrt(np.mean(np.sum(res_px[inl] ** 2, axis=1))))
-    # Covariances are scaled by the a-posteriori variance factor only when it exceeds one:
-    # residuals larger than the given sigmas widen them, but residuals smaller than the
-    # sigmas never claim more precision than the observations were said to have.
-    cov_n = cov_native * max(sigma0**2, 1.0)
+    best = _solution(data, pose, cov_native, inl, sig, camera)
     final_pose = Pose(R, C + origin)
-    cov_hpr = covariance_hpr(final_pose.R, cov_n)
+    cov_hpr = covariance_hpr(final_pose.R, best.cov)
     std = {
         key: float(np.sqrt(cov_hpr[i, i]))
         for i, key in enumerate(("x", "y", "z", "heading", "pitch", "roll"))
     }
-    alternatives = _alternatives(data, result, (R, C), cov_n, inl, ssr, origin, gate, f)
     return Resection(
         pose=final_pose,
         covariance=cov_hpr,
         std=std,
         inliers=inl,
-        residuals_px=res_px,
+        residuals_px=best.residuals_px,
         mahalanobis=d,
         trials=trials,
         positions_considered=considered,
-        rmse_px=rmse,
-        sigma0=sigma0,
+        rmse_px=best.rmse_px,
+        sigma0=best.sigma0,
         gate=gate,
-        alternatives=alternatives,
+        alternatives=_alternatives(data, result, best, origin, gate, camera.f),
         extra={"chance_consensus": nfa, "origin": origin},
     )
 
@@ -601,15 +674,7 @@ def _planar_candidates(
 
 
 def _alternatives(
-    data: _LDData,
-    result: Any,
-    best: tuple[NDArray, NDArray],
-    cov_best: NDArray,
-    inl: NDArray[np.bool_],
-    ssr_best: float,
-    origin: NDArray,
-    gate: float,
-    f: float,
+    data: _LDData, result: Any, best: _Solution, origin: NDArray, gate: float, f: float
 ) -> list[Alternative]:
     """Distinct poses that explain the data nearly as well as the returned one.
 
@@ -619,7 +684,7 @@ def _alternatives(
     explain the *same* consensus. All candidates are refined together (one batched
     Gauss-Newton) by least squares on the final consensus set.
     """
-    R0, C0 = best
+    C0, cov_best, inl, ssr_best = best.C, best.cov, best.inliers, best.ssr
     cands = [_unpack(p)[:2] for p, _ in (getattr(result, "alternatives", None) or [])]
     Rs = [R[0] for R, _ in cands]
     Cs = [C[0] for _, C in cands]
