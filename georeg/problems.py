@@ -18,17 +18,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._options import merge_options
 from .camera import Camera, Pose
 from .errors import DegenerateInputError, InputError
 from .pnp._geometry import projection_jacobian
 from .rotation import left_jacobian, rotation_angle_deg, rotvec_to_matrix
 
 __all__ = [
+    "AerialOptions",
     "LDProblem",
     "Terrain",
     "aerial_problem",
@@ -237,37 +239,13 @@ def _random_terrain(
     return Terrain(base, x0, y0, amp, kvec, rng.uniform(0.0, 2.0 * np.pi, k))
 
 
-def aerial_problem(
-    m: int,
-    w: float,
-    *,
-    view: View = "nadir",
-    seed: int,
-    size: tuple[int, int] = (2000, 2000),
-    focal_px: float = 2000.0,
-    noise_px: float = 1.0,
-    min_gross_px: float = 10.0,
-    origin: tuple[float, float] = (500000.0, 6200000.0),
-    altitude_m: float = 1000.0,
-    relief_m: float = 100.0,
-    ground_m: float = 250.0,
-    planar: bool = False,
-    outliers: Outliers = "uniform",
-) -> LDProblem:
-    """A seeded synthetic aerial Location Determination Problem.
+@dataclass(frozen=True)
+class AerialOptions:
+    """Settings of :func:`aerial_problem`; every field is also accepted by
+    :func:`aerial_problem` as a keyword shortcut (``aerial_problem(30, 0.5, seed=1, noise_px=0)``).
 
-    Parameters
+    Attributes
     ----------
-    m : int
-        Number of correspondences (>= 1).
-    w : float
-        Fraction of good correspondences, in [0, 1]; exactly ``round((1 - w) m)`` randomly chosen
-        correspondences are gross errors.
-    view : {"nadir", "oblique"}
-        ``"nadir"``: pitch and roll uniform in +-3 degrees; ``"oblique"``: pitch uniform in
-        [30, 45] degrees, roll in +-3 degrees. Heading is uniform in [0, 360) for both.
-    seed : int
-        Seed of every random choice; equal seeds give identical problems.
     size : (int, int)
         Image (width, height), pixels.
     focal_px : float
@@ -292,11 +270,25 @@ def aerial_problem(
         ``"uniform"``: gross errors uniform over the image; ``"near"``: displaced from the true
         projection by ``min_gross_px`` to ``4 min_gross_px`` in a random direction (the typical
         correlation mismatch), kept inside the image.
-
-    Returns
-    -------
-    LDProblem
     """
+
+    size: tuple[int, int] = (2000, 2000)
+    focal_px: float = 2000.0
+    noise_px: float = 1.0
+    min_gross_px: float = 10.0
+    origin: tuple[float, float] = (500000.0, 6200000.0)
+    altitude_m: float = 1000.0
+    relief_m: float = 100.0
+    ground_m: float = 250.0
+    planar: bool = False
+    outliers: Outliers = "uniform"
+
+
+def _checked_settings(
+    m: int, w: float, view: View, opt: AerialOptions
+) -> tuple[float, AerialOptions, Camera]:
+    """Validate the arguments (InputError naming the first bad one): w, the options with the
+    lengths as floats (relief 0 when planar), and the camera."""
     if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
         raise InputError(f"m must be an integer >= 1, got {m!r}")
     w = float(w)
@@ -304,39 +296,134 @@ def aerial_problem(
         raise InputError(f"w must be in [0, 1], got {w!r}")
     if view not in ("nadir", "oblique"):
         raise InputError(f"view must be 'nadir' or 'oblique', got {view!r}")
-    if outliers not in ("uniform", "near"):
-        raise InputError(f"outliers must be 'uniform' or 'near', got {outliers!r}")
-    focal_px = _check_positive("focal_px", focal_px)
-    noise_px = _check_positive("noise_px", noise_px, allow_zero=True)
-    min_gross_px = _check_positive("min_gross_px", min_gross_px, allow_zero=True)
-    altitude_m = _check_positive("altitude_m", altitude_m)
-    relief_m = 0.0 if planar else _check_positive("relief_m", relief_m, allow_zero=True)
-    if not math.isfinite(float(ground_m)):
-        raise InputError(f"ground_m must be finite, got {ground_m!r}")
+    if opt.outliers not in ("uniform", "near"):
+        raise InputError(f"outliers must be 'uniform' or 'near', got {opt.outliers!r}")
+    focal_px = _check_positive("focal_px", opt.focal_px)
+    noise_px = _check_positive("noise_px", opt.noise_px, allow_zero=True)
+    min_gross_px = _check_positive("min_gross_px", opt.min_gross_px, allow_zero=True)
+    altitude_m = _check_positive("altitude_m", opt.altitude_m)
+    relief_m = 0.0 if opt.planar else _check_positive("relief_m", opt.relief_m, allow_zero=True)
+    if not math.isfinite(float(opt.ground_m)):
+        raise InputError(f"ground_m must be finite, got {opt.ground_m!r}")
+    origin = opt.origin
     if len(origin) != 2 or not all(math.isfinite(float(v)) for v in origin):
         raise InputError(f"origin must be (easting, northing), got {origin!r}")
-    camera = Camera(focal_px, size=size)
+    camera = Camera(focal_px, size=opt.size)
     width, height = camera.size  # type: ignore[misc]
     if relief_m >= altitude_m:
         raise InputError(f"relief_m ({relief_m}) must be below altitude_m ({altitude_m})")
     diag = math.hypot(width, height)
-    if min_gross_px > 0.25 * diag and outliers == "uniform":
+    if min_gross_px > 0.25 * diag and opt.outliers == "uniform":
         raise InputError(f"min_gross_px={min_gross_px} is too large for a {width}x{height} image")
+    opt = replace(
+        opt,
+        focal_px=focal_px,
+        noise_px=noise_px,
+        min_gross_px=min_gross_px,
+        altitude_m=altitude_m,
+        relief_m=relief_m,
+    )
+    return w, opt, camera
 
-    rng = np.random.default_rng(seed)
-    x0, y0 = float(origin[0]), float(origin[1])
-    terrain = _random_terrain(rng, float(ground_m), x0, y0, relief_m)
+
+def _random_pose(
+    rng: np.random.Generator, view: View, opt: AerialOptions
+) -> tuple[NDArray[np.float64], Pose]:
+    """Camera centre within +-500 m of the origin at the flying height, and its attitude."""
+    x0, y0 = float(opt.origin[0]), float(opt.origin[1])
     center = np.array(
         [
             x0 + rng.uniform(-500.0, 500.0),
             y0 + rng.uniform(-500.0, 500.0),
-            float(ground_m) + altitude_m,
+            float(opt.ground_m) + opt.altitude_m,
         ]
     )
     heading = rng.uniform(0.0, 360.0)
     pitch = rng.uniform(-3.0, 3.0) if view == "nadir" else rng.uniform(30.0, 45.0)
     roll = rng.uniform(-3.0, 3.0)
-    pose = Pose.from_heading_pitch_roll(center, heading, pitch, roll)
+    return center, Pose.from_heading_pitch_roll(center, heading, pitch, roll)
+
+
+def _place_gross(
+    rng: np.random.Generator,
+    image: NDArray[np.float64],
+    true_image: NDArray[np.float64],
+    gross_idx: NDArray[np.intp],
+    bounds: tuple[NDArray[np.float64], NDArray[np.float64]],
+    opt: AerialOptions,
+) -> None:
+    """Overwrite ``image`` at ``gross_idx`` with gross errors at least ``min_gross_px`` from
+    the truth and inside ``bounds`` (redrawn until they are)."""
+    lo, hi = bounds
+    min_gross_px = opt.min_gross_px
+    todo = gross_idx.copy()
+    for _ in range(10000):
+        if todo.size == 0:
+            break
+        if opt.outliers == "uniform":
+            cand = rng.uniform(lo, hi, (todo.size, 2))
+        else:
+            r = rng.uniform(min_gross_px, 4.0 * max(min_gross_px, 1.0), todo.size)
+            a = rng.uniform(0.0, 2.0 * np.pi, todo.size)
+            cand = true_image[todo] + r[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
+        image[todo] = cand
+        far = np.linalg.norm(cand - true_image[todo], axis=1) >= min_gross_px
+        inside = np.all((cand >= lo) & (cand <= hi), axis=1)
+        todo = todo[~(far & inside)]
+    else:  # pragma: no cover - only with absurd settings
+        raise InputError("could not place gross errors; lower min_gross_px")
+
+
+def aerial_problem(
+    m: int,
+    w: float,
+    *,
+    view: View = "nadir",
+    seed: int,
+    options: AerialOptions | None = None,
+    **shortcuts: Any,
+) -> LDProblem:
+    """A seeded synthetic aerial Location Determination Problem.
+
+    Parameters
+    ----------
+    m : int
+        Number of correspondences (>= 1).
+    w : float
+        Fraction of good correspondences, in [0, 1]; exactly ``round((1 - w) m)`` randomly chosen
+        correspondences are gross errors.
+    view : {"nadir", "oblique"}
+        ``"nadir"``: pitch and roll uniform in +-3 degrees; ``"oblique"``: pitch uniform in
+        [30, 45] degrees, roll in +-3 degrees. Heading is uniform in [0, 360) for both.
+    seed : int
+        Seed of every random choice; equal seeds give identical problems.
+    options : AerialOptions, optional
+        Image size, focal length, noise, gross-error placement and terrain (default
+        ``AerialOptions()``).
+    **shortcuts
+        Any field of :class:`AerialOptions` by keyword (``noise_px=0.0``, ``planar=True``,
+        ...), applied over ``options``.
+
+    Returns
+    -------
+    LDProblem
+
+    Raises
+    ------
+    InputError
+        For an invalid argument or setting (names it).
+    TypeError
+        For a keyword that is not a field of :class:`AerialOptions`.
+    """
+    opt = merge_options(AerialOptions, options, shortcuts, "aerial_problem")
+    w, opt, camera = _checked_settings(m, w, view, opt)
+    width, height = camera.size  # type: ignore[misc]
+    noise_px = opt.noise_px
+
+    rng = np.random.default_rng(seed)
+    x0, y0 = float(opt.origin[0]), float(opt.origin[1])
+    terrain = _random_terrain(rng, float(opt.ground_m), x0, y0, opt.relief_m)
+    center, pose = _random_pose(rng, view, opt)
 
     lo = np.array([-0.5, -0.5])
     hi = np.array([width - 0.5, height - 0.5])
@@ -352,22 +439,7 @@ def aerial_problem(
     inlier[gross_idx] = False
 
     image = true_image + rng.normal(0.0, noise_px, (m, 2)) if noise_px > 0 else true_image.copy()
-    todo = gross_idx.copy()
-    for _ in range(10000):
-        if todo.size == 0:
-            break
-        if outliers == "uniform":
-            cand = rng.uniform(lo, hi, (todo.size, 2))
-        else:
-            r = rng.uniform(min_gross_px, 4.0 * max(min_gross_px, 1.0), todo.size)
-            a = rng.uniform(0.0, 2.0 * np.pi, todo.size)
-            cand = true_image[todo] + r[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
-        image[todo] = cand
-        far = np.linalg.norm(cand - true_image[todo], axis=1) >= min_gross_px
-        inside = np.all((cand >= lo) & (cand <= hi), axis=1)
-        todo = todo[~(far & inside)]
-    else:  # pragma: no cover - only with absurd settings
-        raise InputError("could not place gross errors; lower min_gross_px")
+    _place_gross(rng, image, true_image, gross_idx, (lo, hi), opt)
 
     return LDProblem(
         world=world,
