@@ -115,6 +115,23 @@ def dem_nodata_option() -> Any:
     )
 
 
+def max_size_option(default: float, help: str) -> Any:
+    """``--max-size GB``: the largest output or render a command starts (refused before work)."""
+    return click.option(
+        "--max-size",
+        "max_size_gb",
+        type=click.FloatRange(0, min_open=True),
+        default=default,
+        show_default=True,
+        help=help,
+    )
+
+
+def out_file_option(dest: str, help: str) -> Any:
+    """``--out FILE``, required: the command's output file."""
+    return _file_option("--out", dest, help)
+
+
 def dask_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """``--workers N`` (a local Dask cluster) and ``--scheduler ADDRESS`` (an existing one)."""
     fn = click.option(

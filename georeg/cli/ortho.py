@@ -25,6 +25,8 @@ from . import (
     dem_nodata_option,
     dem_option,
     handle_errors,
+    max_size_option,
+    out_file_option,
     parse_pose,
 )
 
@@ -129,22 +131,12 @@ def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
 @dem_nodata_option()
 @click.option("--occlusion", is_flag=True, help="Mark ground hidden by the terrain as nodata.")
 @click.option("--alpha", is_flag=True, help="Write an alpha band instead of nodata = 0.")
-@click.option(
-    "--max-size",
-    "max_size_gb",
-    type=click.FloatRange(0, min_open=True),
-    default=DEFAULT_MAX_SIZE_GB,
-    show_default=True,
-    help="Largest orthophoto to write, GB uncompressed; a larger grid is refused before "
+@max_size_option(
+    DEFAULT_MAX_SIZE_GB,
+    "Largest orthophoto to write, GB uncompressed; a larger grid is refused before "
     "anything is allocated.",
 )
-@click.option(
-    "--out",
-    "out_path",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Output orthophoto GeoTIFF.",
-)
+@out_file_option("out_path", "Output orthophoto GeoTIFF.")
 @handle_errors
 def ortho_command(
     photo: Path,

@@ -14,7 +14,9 @@ from . import (
     dem_option,
     fail,
     handle_errors,
+    max_size_option,
     ortho_option,
+    out_file_option,
     parse_pose,
 )
 
@@ -70,22 +72,12 @@ __all__ = ["synth_command"]
     help="Render RGB from a colour ortho.",
 )
 @click.option("--seed", type=click.IntRange(0), default=None, help="Noise seed.")
-@click.option(
-    "--max-size",
-    "max_size_gb",
-    type=click.FloatRange(0, min_open=True),
-    default=8.0,
-    show_default=True,
-    help="Largest render, GB of working memory (about 140 bytes a photo pixel, 210 in "
+@max_size_option(
+    8.0,
+    "Largest render, GB of working memory (about 140 bytes a photo pixel, 210 in "
     "colour); a larger camera is refused before anything is read.",
 )
-@click.option(
-    "--out",
-    "out_photo",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Output photo (.png, .tif, .jpg).",
-)
+@out_file_option("out_photo", "Output photo (.png, .tif, .jpg).")
 @click.option(
     "--truth",
     "out_truth",
