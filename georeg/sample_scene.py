@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -185,32 +186,48 @@ def _hillshade(z: NDArray[np.float32], res: float, az: float = 315.0, alt: float
     return np.clip(hs, 0.0, 1.0)
 
 
-def _ortho(
-    rng: np.random.Generator, lay: _Layout, z: NDArray[np.float32], dem_res: float, res: float
-) -> NDArray[np.uint8]:
-    e = lay.extent
-    s = lay.s
-    n = int(round(e / res))
-    shape = (n, n)
-    px = 1.0 / res  # pixels per metre
-    x = (np.arange(n, dtype=np.float32) + 0.5) * res
-    y = (np.arange(n, dtype=np.float32)[:, None] + 0.5) * res
-    vc = lay.valley_center(x)[None, :]
-    d = np.abs(y - vc)  # distance from the river line (m, along northing)
+@dataclass(frozen=True)
+class _Grid:
+    """The ortho's pixel grid, in map metres from the north-west corner."""
 
-    # Hill shading and slope from the DEM, resampled to the ortho grid.
-    zi = cv2.resize(z, shape[::-1], interpolation=cv2.INTER_LINEAR)
-    shade = cv2.resize(
-        _hillshade(z, dem_res).astype(np.float32), shape[::-1], interpolation=cv2.INTER_LINEAR
-    )
+    e: float  # scene extent (m)
+    s: float  # scene scale (extent / 3000 m)
+    n: int  # pixels a side
+    res: float  # pixel size (m)
+    x: NDArray  # (n,) float32 pixel-centre offsets east
+    y: NDArray  # (n, 1) float32 pixel-centre offsets south
 
-    # Land-cover weights: fields on the valley floor, scrub on slopes, rock on high ground.
-    wobble = 120.0 * s * _fbm(rng, shape, 300 * px * s, 3)
-    floor_w = np.clip(1.0 - (d + wobble - 380.0 * s) / (120.0 * s), 0.0, 1.0)
-    high = np.clip((zi - np.percentile(zi, 80)) / (40.0 * s), 0.0, 1.0)
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(n, n)."""
+        return (self.n, self.n)
 
-    # Field parcels in a rotated frame: strips of random width, cut into random lengths.
-    ang = np.radians(lay.field_angle)
+    @property
+    def px(self) -> float:
+        """Pixels per metre."""
+        return 1.0 / self.res
+
+    def pts(self, xy: Any) -> NDArray:
+        """Map metres -> cv2 fixed-point pixel coordinates (shift :data:`_SHIFT`), (k, 1, 2)."""
+        k = float(1 << _SHIFT) * self.px
+        return np.round(np.asarray(xy) * k).astype(np.int32).reshape(-1, 1, 2)
+
+
+#: Sub-pixel bits of the cv2 drawing calls (antialiased vector features).
+_SHIFT = 4
+#: Main road's offset south of the river (m at full scale); the village lines it.
+_ROAD_OFF = 160.0
+
+
+def _field_parcels(
+    rng: np.random.Generator, g: _Grid, field_angle: float
+) -> tuple[NDArray[np.int32], NDArray[np.float32], int]:
+    """Field parcels in a rotated frame: strips of random width, cut into random lengths.
+
+    Returns each pixel's parcel id, its distance to the parcel's edge (m) and the id count.
+    """
+    s, x, y, shape = g.s, g.x, g.y, g.shape
+    ang = np.radians(field_angle)
     p = x * np.cos(ang) + y * np.sin(ang)
     q = -x * np.sin(ang) + y * np.cos(ang)
     pmin, pmax = float(p.min()), float(p.max())
@@ -239,7 +256,19 @@ def _ortho(
         de = np.minimum(q[m] - qb[j], qb[j + 1] - q[m])
         de = np.minimum(de, np.minimum(p[m] - pb[i], pb[i + 1] - p[m]))
         dist_edge[m] = de
-    nf = nstrip * (maxf + 1)
+    return field, dist_edge, nstrip * (maxf + 1)
+
+
+def _field_colour(
+    rng: np.random.Generator,
+    g: _Grid,
+    field: NDArray[np.int32],
+    dist_edge: NDArray[np.float32],
+    nf: int,
+) -> NDArray:
+    """RGB of the fields: each parcel a crop (rows, pasture, ploughed, orchard), hue and
+    brightness of its own, darkened by hedges along the parcel edges."""
+    s, x, y, shape, px = g.s, g.x, g.y, g.shape, g.px
     ftype = rng.integers(0, 4, nf)  # 0 rows, 1 pasture, 2 ploughed, 3 orchard
     fang = rng.uniform(0, np.pi, nf)
     fper = rng.uniform(2.5, 9.0, nf) * max(s, 0.35)
@@ -267,28 +296,27 @@ def _ortho(
     )
     base_field = palette_field[fhue[field]] * (0.6 + 0.6 * fbright[field])[..., None]
     tex_field = base_field * (0.7 + 0.5 * field_tex)[..., None]
-    tex_field = tex_field * (1.0 - 0.55 * hedge)[..., None]
+    return tex_field * (1.0 - 0.55 * hedge)[..., None]
 
-    # Scrub / fynbos: multi-scale noise, olive to grey-green; rock: grey, crisp fine noise.
+
+def _slope_colours(rng: np.random.Generator, g: _Grid) -> tuple[NDArray, NDArray]:
+    """RGB of scrub / fynbos (multi-scale noise, olive to grey-green) and of rock (grey,
+    crisp fine noise), sharing their noise."""
+    s, shape, px = g.s, g.shape, g.px
     fine = _fbm(rng, shape, 6 * px * s + 2, 3)
     mid = _fbm(rng, shape, 40 * px * s, 4)
     scrub_l = np.clip(0.62 + 0.28 * mid + 0.22 * fine, 0.05, 1.3)
     tex_scrub = np.stack([125 * scrub_l, 130 * scrub_l, 95 * scrub_l], -1)
     rock_l = np.clip(0.75 + 0.2 * mid + 0.25 * fine, 0.05, 1.3)
     tex_rock = np.stack([165 * rock_l, 160 * rock_l, 150 * rock_l], -1)
+    return tex_scrub, tex_rock
 
-    img = tex_scrub * (1 - floor_w)[..., None] + tex_field * floor_w[..., None]
-    img = img * (1 - high)[..., None] + tex_rock * high[..., None]
-    img = img.astype(np.float32)
 
-    # Vector features drawn with sub-pixel antialiasing (cv2 shift = 4 bits).
-    canvas = np.clip(img, 0, 255).astype(np.uint8)
-    sh = 4
-    k = float(1 << sh) * px
-
-    def pts(xy: Any) -> NDArray:
-        return np.round(np.asarray(xy) * k).astype(np.int32).reshape(-1, 1, 2)
-
+def _draw_roads(
+    rng: np.random.Generator, canvas: NDArray[np.uint8], lay: _Layout, g: _Grid
+) -> None:
+    """The river, the main road along it, and crossing roads and farm tracks."""
+    e, s, px, pts, sh = g.e, g.s, g.px, g.pts, _SHIFT
     xs = np.linspace(-50 * s, e + 50 * s, 400)
     river = np.stack([xs, lay.valley_center(xs)], -1)
     cv2.polylines(
@@ -297,7 +325,7 @@ def _ortho(
     cv2.polylines(
         canvas, [pts(river)], False, (40, 60, 70), max(1, int(8 * s * px)), cv2.LINE_AA, sh
     )
-    road_off = 160.0 * s
+    road_off = _ROAD_OFF * s
     road = np.stack([xs, lay.valley_center(xs) + road_off + 30 * s * np.sin(xs / (210 * s))], -1)
     cv2.polylines(
         canvas, [pts(road)], False, (190, 185, 175), max(2, int(7 * s * px)), cv2.LINE_AA, sh
@@ -311,7 +339,13 @@ def _ortho(
         colour = (170, 160, 140) if width < 5 * s else (185, 180, 170)
         cv2.polylines(canvas, [pts(track)], False, colour, max(1, int(width * px)), cv2.LINE_AA, sh)
 
-    # Trees: clumps on slopes and along the river, each tree a shadow then a crown.
+
+def _draw_trees(
+    rng: np.random.Generator, canvas: NDArray[np.uint8], lay: _Layout, g: _Grid
+) -> None:
+    """Clumps of trees on the slopes and along the river, each tree a shadow then a crown."""
+    e, s, pts, sh = g.e, g.s, g.pts, _SHIFT
+    k = float(1 << sh) * g.px
     sun = np.array([0.6, 0.4]) * s  # shadow offset direction (m per m of radius)
     centres = []
     for _ in range(160):
@@ -347,9 +381,14 @@ def _ortho(
                 sh,
             )
 
-    # Village: blocks of houses along the main road.
+
+def _draw_village(
+    rng: np.random.Generator, canvas: NDArray[np.uint8], lay: _Layout, g: _Grid
+) -> None:
+    """Blocks of houses along the main road, each a shadow, a roof and a shaded roof half."""
+    s, pts, sh = g.s, g.pts, _SHIFT
     vx = lay.village[0]
-    vy = float(lay.valley_center(np.array([vx]))[0]) + road_off
+    vy = float(lay.valley_center(np.array([vx]))[0]) + _ROAD_OFF * s
     for _ in range(70):
         bx = vx + rng.normal(0, 90 * s)
         by = vy + rng.choice([-1, 1]) * rng.uniform(12, 60) * s + rng.normal(0, 10 * s)
@@ -366,6 +405,45 @@ def _ortho(
         half = np.array([[-bl, -bw], [bl, -bw], [bl, 0], [-bl, 0]]) / 2
         hc = half @ np.array([[ca, sa], [-sa, ca]]) + [bx, by]
         cv2.fillPoly(canvas, [pts(hc)], tuple(int(0.8 * cc) for cc in col), cv2.LINE_AA, sh)
+
+
+def _ortho(
+    rng: np.random.Generator, lay: _Layout, z: NDArray[np.float32], dem_res: float, res: float
+) -> NDArray[np.uint8]:
+    e = lay.extent
+    s = lay.s
+    n = int(round(e / res))
+    x = (np.arange(n, dtype=np.float32) + 0.5) * res
+    y = (np.arange(n, dtype=np.float32)[:, None] + 0.5) * res
+    g = _Grid(e, s, n, res, x, y)
+    shape, px = g.shape, g.px
+    vc = lay.valley_center(x)[None, :]
+    d = np.abs(y - vc)  # distance from the river line (m, along northing)
+
+    # Hill shading and slope from the DEM, resampled to the ortho grid.
+    zi = cv2.resize(z, shape[::-1], interpolation=cv2.INTER_LINEAR)
+    shade = cv2.resize(
+        _hillshade(z, dem_res).astype(np.float32), shape[::-1], interpolation=cv2.INTER_LINEAR
+    )
+
+    # Land-cover weights: fields on the valley floor, scrub on slopes, rock on high ground.
+    wobble = 120.0 * s * _fbm(rng, shape, 300 * px * s, 3)
+    floor_w = np.clip(1.0 - (d + wobble - 380.0 * s) / (120.0 * s), 0.0, 1.0)
+    high = np.clip((zi - np.percentile(zi, 80)) / (40.0 * s), 0.0, 1.0)
+
+    field, dist_edge, nf = _field_parcels(rng, g, lay.field_angle)
+    tex_field = _field_colour(rng, g, field, dist_edge, nf)
+    tex_scrub, tex_rock = _slope_colours(rng, g)
+
+    img = tex_scrub * (1 - floor_w)[..., None] + tex_field * floor_w[..., None]
+    img = img * (1 - high)[..., None] + tex_rock * high[..., None]
+    img = img.astype(np.float32)
+
+    # Vector features drawn with sub-pixel antialiasing.
+    canvas = np.clip(img, 0, 255).astype(np.uint8)
+    _draw_roads(rng, canvas, lay, g)
+    _draw_trees(rng, canvas, lay, g)
+    _draw_village(rng, canvas, lay, g)
 
     out = canvas.astype(np.float32)
     out *= (0.55 + 0.55 * shade)[..., None]
