@@ -19,6 +19,7 @@ import math
 import os
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._atomic import atomic_path
 from ._jsonfile import read_json
+from ._options import merge_options
 from .camera import Camera, Pose
 from .errors import InputError
 from .formats import write_json
@@ -41,6 +43,8 @@ from .geo.raster import (
 from .geo.viewing import ray_dem_distance, ray_dem_intersection
 
 __all__ = [
+    "RenderOptions",
+    "SynthOptions",
     "render_photo",
     "project_landmarks",
     "photo_ground_points",
@@ -129,21 +133,49 @@ def _value_range(ortho: Raster) -> tuple[float, float]:
     return float(lo), float(max(hi, lo + 1e-6))
 
 
+@dataclass(frozen=True)
+class RenderOptions:
+    """Settings of :func:`render_photo`: radiometry, noise and sampling.
+
+    Attributes
+    ----------
+    noise_std : float
+        Gaussian noise standard deviation in DN (0..255 scale).
+    blur_sigma : float
+        Gaussian blur sigma in photo pixels.
+    gain, gamma : float
+        Radiometric response (see module docstring); dimensionless.
+    vignetting : float in [0, 1]
+        Strength of the cos^4 falloff (1 = full cos^4).
+    seed : int, optional
+        Noise seed.
+    colour : bool
+        Render the RGB ``bands`` (output (h, w, 3), R, G, B order).
+    value_range : (lo, hi), optional
+        Ortho values (the ortho's units) mapped to 0..255 (default 0..255 for 8-bit data,
+        else the 0.5/99.5 percentiles).
+    antialias : bool
+        Footprint-matched Gaussian-pyramid sampling (default on).
+    """
+
+    noise_std: float = 0.0
+    blur_sigma: float = 0.0
+    gain: float = 1.0
+    gamma: float = 1.0
+    vignetting: float = 0.0
+    seed: int | None = None
+    colour: bool = False
+    value_range: tuple[float, float] | None = None
+    antialias: bool = True
+
+
 def render_photo(
     ortho: Raster,
     dem: Raster,
     camera: Camera,
     pose: Pose,
-    *,
-    noise_std: float = 0.0,
-    blur_sigma: float = 0.0,
-    gain: float = 1.0,
-    gamma: float = 1.0,
-    vignetting: float = 0.0,
-    seed: int | None = None,
-    colour: bool = False,
-    value_range: tuple[float, float] | None = None,
-    antialias: bool = True,
+    options: RenderOptions | None = None,
+    **shortcuts: Any,
 ) -> tuple[NDArray[np.uint8], NDArray[np.bool_]]:
     """Render the photo a camera at ``pose`` would take of the ortho draped on the DEM.
 
@@ -157,22 +189,12 @@ def render_photo(
         With ``size``; distortion is honoured.
     pose : Pose
         Exterior orientation in the rasters' CRS.
-    noise_std : float
-        Gaussian noise standard deviation in DN (0..255 scale).
-    blur_sigma : float
-        Gaussian blur sigma in photo pixels.
-    gain, gamma : float
-        Radiometric response (see module docstring).
-    vignetting : float in [0, 1]
-        Strength of the cos^4 falloff (1 = full cos^4).
-    seed : int, optional
-        Noise seed.
-    colour : bool
-        Render the RGB ``bands`` (output (h, w, 3), R, G, B order).
-    value_range : (lo, hi), optional
-        Ortho values mapped to 0..255 (default 0..255 for 8-bit data, else 0.5/99.5 percentiles).
-    antialias : bool
-        Footprint-matched Gaussian-pyramid sampling (default on).
+    options : RenderOptions, optional
+        Radiometry, noise and sampling (default ``RenderOptions()``).
+    **shortcuts
+        Fields of :class:`RenderOptions` by keyword (``noise_std``, ``blur_sigma``, ``gain``,
+        ``gamma``, ``vignetting``, ``seed``, ``colour``, ``value_range``, ``antialias``),
+        applied over ``options``.
 
     Returns
     -------
@@ -180,18 +202,44 @@ def render_photo(
     valid : (h, w) bool
         Pixels whose ray hit the DEM and landed on valid ortho data (others are 0).
     """
-    if not (0.0 <= vignetting <= 1.0):
-        raise InputError(f"vignetting must be in [0, 1], got {vignetting!r}")
-    if gain <= 0 or gamma <= 0 or noise_std < 0 or blur_sigma < 0:
+    opt = merge_options(RenderOptions, options, shortcuts, "render_photo")
+    if not (0.0 <= opt.vignetting <= 1.0):
+        raise InputError(f"vignetting must be in [0, 1], got {opt.vignetting!r}")
+    if opt.gain <= 0 or opt.gamma <= 0 or opt.noise_std < 0 or opt.blur_sigma < 0:
         raise InputError("gain and gamma must be > 0, noise_std and blur_sigma >= 0")
-    if colour and ortho.bands is None:
+    if opt.colour and ortho.bands is None:
         raise InputError("colour=True needs an orthophoto with RGB bands")
     if camera.size is None:
         raise InputError("camera.size is required to render a photo")
     w, h = camera.size
+    P, ok, cos2 = _cast_rays(dem, camera, pose)
+    level = np.zeros((h, w), np.float32)
+    if opt.antialias:
+        level = _footprint_levels(P, pose, ortho, (h, w))
+    values = _sample_ortho(ortho, P, ok, level.ravel(), opt.colour)
+    valid = ok & np.isfinite(values).all(axis=1)
+
+    lo, hi = opt.value_range if opt.value_range is not None else _value_range(ortho)
+    img: Any = (values - lo) * (255.0 / (hi - lo))
+    fill = float(np.nanmean(img[valid])) if valid.any() else 0.0
+    img = np.where(valid[:, None], img, fill).reshape(h, w, -1).astype(np.float32)
+    img = _radiometry(img, cos2, opt)
+    out = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    vmask = valid.reshape(h, w)
+    out[~vmask] = 0
+    return (out if opt.colour else out[..., 0]), vmask
+
+
+def _cast_rays(
+    dem: Raster, camera: Camera, pose: Pose
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float32]]:
+    """Each photo pixel's ray cast into the DEM, row-major: ground points (n, 3), hit (n,),
+    and cos^2 of the ideal ray's angle off the optical axis (n,), for the vignetting."""
+    assert camera.size is not None
+    w, h = camera.size
     n = w * h
     rays = np.empty((n, 3))
-    cos2 = np.empty(n, np.float32)  # cos^2 of the ideal ray angle off the optical axis
+    cos2 = np.empty(n, np.float32)
 
     def stage_rays(sl: slice) -> None:
         k = np.arange(sl.start, sl.stop)
@@ -203,22 +251,39 @@ def render_photo(
 
     _in_chunks(n, stage_rays)
     P, ok = ray_dem_intersection(dem, np.broadcast_to(pose.center, rays.shape), rays)
+    return P, ok, cos2
 
-    level = np.zeros((h, w), np.float32)
-    if antialias:
-        # Ground footprint of a photo pixel, in ortho pixels: sqrt |det d(X, Y)/d(u, v)|.
-        # Relative to the camera: float32 of raw UTM coordinates would have 3 cm steps.
-        Xg = (P[:, 0] - pose.center[0]).reshape(h, w).astype(np.float32)
-        Yg = (P[:, 1] - pose.center[1]).reshape(h, w).astype(np.float32)
-        with np.errstate(invalid="ignore"):
-            dXu, dXv = _diff(Xg)
-            dYu, dYv = _diff(Yg)
-            area = np.abs(dXu * dYv - dXv * dYu)
-            ores = math.sqrt(ortho.resolution[0] * ortho.resolution[1])
-            fp = np.sqrt(area) / np.float32(ores)
-            level = np.where(np.isfinite(fp) & (fp > 1.0), np.log2(np.maximum(fp, 1.0)), 0.0)
-        level = np.minimum(level, _MAX_LEVEL).astype(np.float32)
-    level_flat = level.ravel()
+
+def _footprint_levels(
+    P: NDArray[np.float64], pose: Pose, ortho: Raster, shape: tuple[int, int]
+) -> NDArray[np.float32]:
+    """Pyramid level (h, w) matching each photo pixel's ground footprint: log2 of its size
+    in ortho pixels (0 below one pixel, at most :data:`_MAX_LEVEL`)."""
+    h, w = shape
+    # Ground footprint of a photo pixel, in ortho pixels: sqrt |det d(X, Y)/d(u, v)|.
+    # Relative to the camera: float32 of raw UTM coordinates would have 3 cm steps.
+    Xg = (P[:, 0] - pose.center[0]).reshape(h, w).astype(np.float32)
+    Yg = (P[:, 1] - pose.center[1]).reshape(h, w).astype(np.float32)
+    with np.errstate(invalid="ignore"):
+        dXu, dXv = _diff(Xg)
+        dYu, dYv = _diff(Yg)
+        area = np.abs(dXu * dYv - dXv * dYu)
+        ores = math.sqrt(ortho.resolution[0] * ortho.resolution[1])
+        fp = np.sqrt(area) / np.float32(ores)
+        level = np.where(np.isfinite(fp) & (fp > 1.0), np.log2(np.maximum(fp, 1.0)), 0.0)
+    return np.minimum(level, _MAX_LEVEL).astype(np.float32)
+
+
+def _sample_ortho(
+    ortho: Raster,
+    P: NDArray[np.float64],
+    ok: NDArray[np.bool_],
+    level_flat: NDArray[np.float32],
+    colour: bool,
+) -> NDArray[np.float64]:
+    """Ortho values (n, bands) at the ground points, from the pyramid at each pixel's level;
+    NaN where the ray missed or the ortho has no data."""
+    n = P.shape[0]
     src = ortho.bands.transpose(1, 2, 0) if colour and ortho.bands is not None else ortho.data
     nmax = int(np.ceil(level_flat[ok].max())) if ok.any() else 0
     pyramid = _build_pyramid(src, ortho.valid, nmax)
@@ -233,29 +298,25 @@ def render_photo(
         values[sl] = _sample_pyramid(pyramid, orow, ocol, level_flat[sl])
 
     _in_chunks(n, stage_sample)
-    valid = ok & np.isfinite(values).all(axis=1)
+    return values
 
-    lo, hi = value_range if value_range is not None else _value_range(ortho)
-    img: Any = (values - lo) * (255.0 / (hi - lo))
-    fill = float(np.nanmean(img[valid])) if valid.any() else 0.0
-    img = np.where(valid[:, None], img, fill).reshape(h, w, -1).astype(np.float32)
 
-    if blur_sigma > 0:
-        img = cv2.GaussianBlur(img, (0, 0), blur_sigma, borderType=cv2.BORDER_REFLECT)
+def _radiometry(img: Any, cos2: NDArray[np.float32], opt: RenderOptions) -> Any:
+    """Blur, gain and gamma, vignetting and noise on the (h, w, c) image, in that order."""
+    h, w = img.shape[:2]
+    if opt.blur_sigma > 0:
+        img = cv2.GaussianBlur(img, (0, 0), opt.blur_sigma, borderType=cv2.BORDER_REFLECT)
         img = img.reshape(h, w, -1)
-    if gain != 1.0 or gamma != 1.0:
-        img = 255.0 * np.clip(gain * img / 255.0, 0.0, 1.0) ** gamma
-    if vignetting > 0:
+    if opt.gain != 1.0 or opt.gamma != 1.0:
+        img = 255.0 * np.clip(opt.gain * img / 255.0, 0.0, 1.0) ** opt.gamma
+    if opt.vignetting > 0:
         # Vignetting follows the ideal ray angle off the optical axis.
-        fall = 1.0 - vignetting * (1.0 - cos2.astype(float) ** 2)
+        fall = 1.0 - opt.vignetting * (1.0 - cos2.astype(float) ** 2)
         img = img * fall.reshape(h, w, 1)
-    if noise_std > 0:
-        rng = np.random.default_rng(seed)
-        img = img + rng.normal(0.0, noise_std, size=img.shape)
-    out = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-    vmask = valid.reshape(h, w)
-    out[~vmask] = 0
-    return (out if colour else out[..., 0]), vmask
+    if opt.noise_std > 0:
+        rng = np.random.default_rng(opt.seed)
+        img = img + rng.normal(0.0, opt.noise_std, size=img.shape)
+    return img
 
 
 _CHUNK = 1 << 17
@@ -475,6 +536,37 @@ def _footprint_bounds(
     return (x.min() - pad, y.min() - pad, x.max() + pad, y.max() + pad)
 
 
+@dataclass(frozen=True)
+class SynthOptions:
+    """Settings of :func:`synthesize` for reading the rasters and writing the photo.
+
+    Attributes
+    ----------
+    crs : CRS-like, optional
+        Working CRS of ``pose`` (default: the ortho's CRS if metric, else its UTM zone).
+    dem_nodata : float, optional
+        Extra DEM nodata value (metres; e.g. 0 for SRTM fill).
+    ortho_resolution : float, optional
+        Resample the ortho to this pixel size (metres) in the working CRS. Default the file's
+        own, unless the window under the photo would pass 2^24 pixels: then the pixel that
+        brings it to that size.
+    jpeg_quality : int
+        JPEG quality (0..100) of a .jpg photo.
+    max_bytes : float
+        Largest working memory of the render (bytes, :func:`render_bytes`); a larger photo is
+        refused before anything is read or allocated.
+    """
+
+    crs: Any = None
+    dem_nodata: float | None = None
+    ortho_resolution: float | None = None
+    jpeg_quality: int = 95
+    max_bytes: float = MAX_RENDER_BYTES
+
+
+_SYNTH_FIELDS = frozenset(f.name for f in fields(SynthOptions))
+
+
 def synthesize(
     ortho_path: str | Path,
     dem_path: str | Path,
@@ -482,13 +574,8 @@ def synthesize(
     pose: Pose,
     out_photo: str | Path,
     out_truth: str | Path | None = None,
-    *,
-    crs: Any = None,
-    dem_nodata: float | None = None,
-    ortho_resolution: float | None = None,
-    jpeg_quality: int = 95,
-    max_bytes: float = MAX_RENDER_BYTES,
-    **options: Any,
+    options: SynthOptions | None = None,
+    **shortcuts: Any,
 ) -> dict[str, Any]:
     """Render a photo from files and write it (and a truth JSON).
 
@@ -498,26 +585,22 @@ def synthesize(
     camera, pose : the photo's camera and its pose in the working CRS
     out_photo : .png / .tif / .jpg output
     out_truth : JSON output, optional: camera, pose, crs, options, seed
-    crs : CRS-like, optional
-        Working CRS of ``pose`` (default: the ortho's CRS if metric, else its UTM zone).
-    dem_nodata : float, optional
-        Extra DEM nodata value (e.g. 0 for SRTM fill).
-    ortho_resolution : float, optional
-        Resample the ortho to this pixel size (metres) in the working CRS. Default the file's
-        own, unless the window under the photo would pass 2^24 pixels: then the pixel that
-        brings it to that size.
-    max_bytes : float
-        Largest working memory of the render (:func:`render_bytes`); a larger photo is
-        refused before anything is read or allocated.
-    **options
-        Passed to :func:`render_photo` (noise_std, blur_sigma, gain, gamma, vignetting, seed,
-        colour, ...).
+    options : SynthOptions, optional
+        Reading and writing settings (default ``SynthOptions()``).
+    **shortcuts
+        Fields of :class:`SynthOptions` by keyword (``crs``, ``dem_nodata``,
+        ``ortho_resolution``, ``jpeg_quality``, ``max_bytes``), applied over ``options``;
+        every other keyword is passed to :func:`render_photo` (noise_std, blur_sigma, gain,
+        gamma, vignetting, seed, colour, ...) and recorded in the truth's ``options``.
 
     Returns
     -------
     dict
         The truth record (also written to ``out_truth``).
     """
+    own = {k: v for k, v in shortcuts.items() if k in _SYNTH_FIELDS}
+    opt = merge_options(SynthOptions, options, own, "synthesize")
+    render = {k: v for k, v in shortcuts.items() if k not in _SYNTH_FIELDS}
     # Outputs are checked before the work, so that the photo is never written without its
     # truth file (or rendered for nothing).
     _check_output_dir(out_photo)
@@ -525,8 +608,8 @@ def synthesize(
         raise InputError(f"{out_photo}: photo extension must be {', '.join(_PHOTO_EXTS)}")
     if out_truth is not None:
         _check_output_dir(out_truth)
-    if crs is not None:
-        wcrs = parse_crs(crs)
+    if opt.crs is not None:
+        wcrs = parse_crs(opt.crs)
         if not is_metric_projected(wcrs):
             raise InputError(
                 f"crs: the working CRS must be projected in metres (the pose is in metres), "
@@ -542,12 +625,12 @@ def synthesize(
             wcrs = ocrs
         else:
             wcrs = working_crs(ocrs, 0.5 * (b.left + b.right), 0.5 * (b.bottom + b.top))
-    check_render_size(camera, bool(options.get("colour", False)), max_bytes)
+    check_render_size(camera, bool(render.get("colour", False)), opt.max_bytes)
     dem = read_dem(
         dem_path,
         dst_crs=wcrs,
-        nodata=dem_nodata,
-        bounds=_dem_region(dem_path, camera, pose, wcrs, dem_nodata),
+        nodata=opt.dem_nodata,
+        bounds=_dem_region(dem_path, camera, pose, wcrs, opt.dem_nodata),
     )
     bounds = _footprint_bounds(dem, camera, pose)
     if bounds is None:
@@ -555,10 +638,11 @@ def synthesize(
             f"the photo at {[round(float(v), 3) for v in pose.center]} sees none of the DEM "
             f"{dem_path} (check the pose and its CRS)"
         )
+    ortho_resolution = opt.ortho_resolution
     if ortho_resolution is None:
         ortho_resolution = _ortho_read_resolution(ortho_path, wcrs, bounds)
     ortho = read_ortho(ortho_path, dst_crs=wcrs, bounds=bounds, resolution=ortho_resolution)
-    image, valid = render_photo(ortho, dem, camera, pose, **options)
+    image, valid = render_photo(ortho, dem, camera, pose, **render)
     truth: dict[str, Any] = {
         "photo": Path(out_photo).name,
         "camera": camera.to_dict(),
@@ -566,14 +650,14 @@ def synthesize(
         "crs": crs_to_dict(wcrs),
         "ortho": str(ortho_path),
         "dem": str(dem_path),
-        "options": {k: v for k, v in options.items() if _jsonable(v)},
-        "seed": options.get("seed"),
+        "options": {k: v for k, v in render.items() if _jsonable(v)},
+        "seed": render.get("seed"),
         "valid_fraction": float(valid.mean()),
     }
     # The photo is renamed into place only after the truth file is written: a failed run
     # leaves neither (and both earlier files intact).
     with atomic_path(out_photo) as tmp_photo:
-        write_image(tmp_photo, image, jpeg_quality=jpeg_quality)
+        write_image(tmp_photo, image, jpeg_quality=opt.jpeg_quality)
         if out_truth is not None:
             write_json(out_truth, truth)
     return truth
