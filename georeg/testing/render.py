@@ -37,9 +37,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -51,8 +51,10 @@ from rasterio.transform import Affine
 __all__ = [
     "Dem",
     "Ortho",
+    "OrthoOptions",
     "Photometric",
     "PinholeCamera",
+    "RenderOptions",
     "RenderResult",
     "XYMap",
     "apply_photometric",
@@ -899,6 +901,43 @@ def _bbox(x: F64, y: F64, pad: float) -> tuple[float, float, float, float]:
     )
 
 
+@dataclass(frozen=True)
+class RenderOptions:
+    """Settings of :func:`render`.
+
+    Attributes
+    ----------
+    supersample : int
+        Sub-pixel rays per pixel along each axis.
+    photometric : Photometric, optional
+        Photometric changes (default none).
+    seed : int
+        Seed of the noise.
+    dtype : "float32" or "uint8"
+        Type of the image returned.
+    coarse_px : int
+        Spacing (photo pixels) of the exactly marched rays that bracket the others.
+    chunk_rows : int
+        Photo rows per batch (memory).
+    """
+
+    supersample: int = 3
+    photometric: Photometric | None = None
+    seed: int = 0
+    dtype: str = "float32"
+    coarse_px: int = 8
+    chunk_rows: int = 50
+
+
+_T = TypeVar("_T")
+
+
+def _merged(cls: type[_T], options: _T | None, shortcuts: dict[str, Any]) -> _T:
+    """``options`` (default ``cls()``) with the keyword ``shortcuts`` applied; an unknown
+    keyword is a TypeError. (georeg has a helper for this; this module imports none.)"""
+    return replace(options if options is not None else cls(), **shortcuts)  # type: ignore[type-var]
+
+
 def render(
     ortho: Ortho,
     dem: Dem,
@@ -906,13 +945,8 @@ def render(
     camera: PinholeCamera,
     R: ArrayLike,
     C: ArrayLike,
-    *,
-    supersample: int = 3,
-    photometric: Photometric | None = None,
-    seed: int = 0,
-    dtype: str = "float32",
-    coarse_px: int = 8,
-    chunk_rows: int = 50,
+    options: RenderOptions | None = None,
+    **shortcuts: Any,
 ) -> RenderResult:
     """Render the grey photo a camera at pose (R, C) in ``world_crs`` would take.
 
@@ -929,17 +963,14 @@ def render(
     camera : PinholeCamera
     R, C : arrays (3, 3), (3,)
         Pose: ``x_cam = R (X - C)``.
-    supersample : int
-        Sub-pixel rays per pixel along each axis.
-    photometric : Photometric, optional
-    seed : int
-        Seed of the noise.
-    dtype : "float32" or "uint8"
-    coarse_px : int
-        Spacing (px) of the exactly marched rays that bracket the others.
-    chunk_rows : int
-        Photo rows per batch (memory).
+    options : RenderOptions, optional
+        Supersampling, photometry, noise seed, output type and batching.
+    **shortcuts
+        Fields of :class:`RenderOptions` by keyword (``supersample``, ``photometric``,
+        ``seed``, ``dtype``, ``coarse_px``, ``chunk_rows``), applied over ``options``.
     """
+    opt = _merged(RenderOptions, options, shortcuts)
+    seed, coarse_px, chunk_rows = opt.seed, opt.coarse_px, opt.chunk_rows
     R = np.asarray(R, dtype=float)
     C = np.asarray(C, dtype=float)
     w, h = camera.width, camera.height
@@ -970,7 +1001,7 @@ def render(
     omap = XYMap(world_crs, ortho.crs, obox, post=ortho.pixel_affine)
     lattice_err = max(terrain.map.max_error(seed=seed), omap.max_error(seed=seed))
 
-    n = supersample
+    n = opt.supersample
     offs = (np.arange(n) + 0.5) / n - 0.5
     out = np.zeros((h, w))
     valid = np.zeros((h, w), dtype=bool)
@@ -1005,15 +1036,38 @@ def render(
         vok = vok.reshape(rows, n, w, n)
         out[r0:r1] = val.mean(axis=(1, 3))
         valid[r0:r1] = vok.all(axis=(1, 3))
-    p = photometric or Photometric()
+    p = opt.photometric or Photometric()
     img, valid = apply_photometric(out, valid, p, np.random.default_rng(seed))
-    if dtype == "uint8":
+    if opt.dtype == "uint8":
         img8 = np.clip(np.rint(img), 0, 255).astype(np.uint8)
         return RenderResult(img8, valid, n_fallback, lattice_err)
     return RenderResult(img, valid, n_fallback, lattice_err)
 
 
 # -- orthorectification --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OrthoOptions:
+    """The output grid and batching of :func:`orthorectify`; ``bounds`` and ``resolution``
+    are required.
+
+    Attributes
+    ----------
+    bounds : (left, bottom, right, top)
+        Output extent in ``grid_crs`` units; cells of ``resolution`` from the top-left corner.
+    resolution : float
+        Cell size in ``grid_crs`` units.
+    grid_crs : CRS-like, optional
+        CRS of the output grid (default ``world_crs``).
+    chunk_rows : int
+        Output rows per batch (memory).
+    """
+
+    bounds: tuple[float, float, float, float] | None = None
+    resolution: float | None = None
+    grid_crs: Any = None
+    chunk_rows: int = 256
 
 
 def orthorectify(
@@ -1023,11 +1077,8 @@ def orthorectify(
     C: ArrayLike,
     world_crs: Any,
     dem: Dem,
-    *,
-    bounds: tuple[float, float, float, float],
-    resolution: float,
-    grid_crs: Any = None,
-    chunk_rows: int = 256,
+    options: OrthoOptions | None = None,
+    **shortcuts: Any,
 ) -> tuple[NDArray[np.float32], Affine]:
     """Project a photo with a known pose onto a north-up grid (no occlusion test).
 
@@ -1042,12 +1093,10 @@ def orthorectify(
     world_crs : CRS-like
         Metric CRS of the pose.
     dem : Dem
-    bounds : (left, bottom, right, top)
-        Output extent in ``grid_crs``; cells of ``resolution`` from the top-left corner.
-    resolution : float
-        Cell size in ``grid_crs`` units.
-    grid_crs : CRS-like, optional
-        CRS of the output grid (default ``world_crs``).
+    options : OrthoOptions
+        The output grid (``bounds``, ``resolution``, ``grid_crs``) and ``chunk_rows``.
+    **shortcuts
+        Fields of :class:`OrthoOptions` by keyword, applied over ``options``.
 
     Returns
     -------
@@ -1055,6 +1104,13 @@ def orthorectify(
         NaN where the photo does not see the cell or the DEM has no height.
     transform : Affine
     """
+    opt = _merged(OrthoOptions, options, shortcuts)
+    for name in ("bounds", "resolution"):
+        if getattr(opt, name) is None:
+            raise TypeError(f"orthorectify() missing 1 required keyword-only argument: {name!r}")
+    assert opt.bounds is not None and opt.resolution is not None
+    bounds, resolution, chunk_rows = opt.bounds, opt.resolution, opt.chunk_rows
+    grid_crs = opt.grid_crs
     R = np.asarray(R, dtype=float)
     C = np.asarray(C, dtype=float)
     gcrs = horizontal_crs(world_crs if grid_crs is None else grid_crs)
