@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from .features.matching import Match
     from .flight import flight
     from .geo.raster import Raster
-    from .ortho import OrthoImage, orthorectify, write_orthophoto
+    from .ortho import OrthoImage, OrthoOptions, orthorectify, write_orthophoto
     from .pipeline import ApproxPose, GeoregResult, SolveOptions, georegister
     from .pnp import (
         Alternative,
@@ -67,7 +67,7 @@ _SOURCES: dict[str, str] = {
         ("DegenerateInputError", "GeoregError", "InputError", "ResectionError"), ".errors"
     ),
     "flight": ".flight",
-    **dict.fromkeys(("OrthoImage", "orthorectify", "write_orthophoto"), ".ortho"),
+    **dict.fromkeys(("OrthoImage", "OrthoOptions", "orthorectify", "write_orthophoto"), ".ortho"),
     **dict.fromkeys(("ApproxPose", "GeoregResult", "SolveOptions", "georegister"), ".pipeline"),
     "Landmark": ".features.landmarks",
     "Match": ".features.matching",
@@ -149,6 +149,7 @@ __all__ = [
     "Match",
     "Raster",
     "orthorectify",
+    "OrthoOptions",
     "write_orthophoto",
     "OrthoImage",
     "rotation_from_hpr",

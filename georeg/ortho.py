@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from pyproj import CRS
 from rasterio.windows import Window
 
+from ._options import merge_options
 from .camera import Camera, Pose
 from .errors import InputError
 from .geo.crs import horizontal_crs, parse_crs, transform_points
@@ -40,6 +41,8 @@ from .geo.viewing import ray_dem_distance, ray_dem_intersection
 __all__ = [
     "OrthoImage",
     "OrthoGrid",
+    "OrthoOptions",
+    "OrthoFileOptions",
     "ortho_grid",
     "gsd_resolution",
     "orthorectify",
@@ -438,17 +441,63 @@ class _Rectifier:
         return np.moveaxis(vals.reshape(n_r, n_c, nb), -1, 0), ok.reshape(n_r, n_c)
 
 
+@dataclass(frozen=True)
+class OrthoOptions:
+    """Settings of :func:`orthorectify`: the output grid and the occlusion test.
+
+    Attributes
+    ----------
+    resolution : float or (float, float), optional
+        Output cell size in ``crs`` units. Default: the photo's GSD at the image centre
+        (:func:`photo_gsd`), converted to ``crs`` units at the footprint's centre.
+    bounds : (left, bottom, right, top), optional
+        Output extent in ``crs`` units. Default: the box around the photo's footprint on the
+        DEM (:func:`photo_footprint`), clipped to the DEM and snapped outward to whole cells.
+    crs : CRS-like, optional
+        CRS of the output grid. Default: the DEM's (= the pose's) CRS. Cell centres are
+        transformed into the DEM's CRS horizontally; heights are the DEM's.
+    occlusion : bool
+        Mark cells hidden from the camera by the terrain as nodata (one ray march per cell).
+    occlusion_tol_m : float, optional
+        A cell is hidden when the ray from the camera meets the DEM more than this (metres)
+        short of the cell's ground point. Default: the DEM's cell size.
+    """
+
+    resolution: float | tuple[float, float] | None = None
+    bounds: Bounds | None = None
+    crs: Any = None
+    occlusion: bool = False
+    occlusion_tol_m: float | None = None
+
+
+@dataclass(frozen=True)
+class OrthoFileOptions(OrthoOptions):
+    """Settings of :func:`orthorectify_to_file`: those of :class:`OrthoOptions` and the
+    file's (as in :func:`write_orthophoto`).
+
+    Attributes
+    ----------
+    nodata : float, optional
+        Value written in nodata cells and tagged as the file's nodata (photo units; default
+        0). Ignored with ``alpha``.
+    alpha : bool
+        Write an alpha band instead of a nodata value.
+    compress : str
+        GeoTIFF compression: "deflate" (default), "lzw", "none", ...
+    """
+
+    nodata: float | None = 0
+    alpha: bool = False
+    compress: str = "deflate"
+
+
 def orthorectify(
     photo: ArrayLike,
     camera: Camera,
     pose: Pose,
     dem: Raster,
-    *,
-    resolution: float | tuple[float, float] | None = None,
-    bounds: Bounds | None = None,
-    crs: Any = None,
-    occlusion: bool = False,
-    occlusion_tol_m: float | None = None,
+    options: OrthoOptions | None = None,
+    **shortcuts: Any,
 ) -> OrthoImage:
     """Orthorectify a photo with a known pose onto a north-up map grid.
 
@@ -466,20 +515,11 @@ def orthorectify(
         Exterior orientation in the DEM's CRS (metres; ``x_cam = R @ (X - center)``).
     dem : Raster
         Heights in metres, in the pose's frame; bilinear between cell centres.
-    resolution : float or (float, float), optional
-        Output cell size in ``crs`` units. Default: the photo's GSD at the image centre
-        (:func:`photo_gsd`), converted to ``crs`` units at the footprint's centre.
-    bounds : (left, bottom, right, top), optional
-        Output extent in ``crs``. Default: the box around the photo's footprint on the DEM
-        (:func:`photo_footprint`), clipped to the DEM and snapped outward to whole cells.
-    crs : CRS-like, optional
-        CRS of the output grid. Default: the DEM's (= the pose's) CRS. Cell centres are
-        transformed into the DEM's CRS horizontally; heights are the DEM's.
-    occlusion : bool
-        Mark cells hidden from the camera by the terrain as nodata (one ray march per cell).
-    occlusion_tol_m : float, optional
-        A cell is hidden when the ray from the camera meets the DEM more than this short of
-        the cell's ground point. Default: the DEM's cell size.
+    options : OrthoOptions, optional
+        The output grid (``resolution``, ``bounds``, ``crs``) and the occlusion test
+        (``occlusion``, ``occlusion_tol_m``); default ``OrthoOptions()``.
+    **shortcuts
+        Fields of :class:`OrthoOptions` by keyword, applied over ``options``.
 
     Returns
     -------
@@ -491,11 +531,17 @@ def orthorectify(
     InputError
         Photo/camera size mismatch, bad resolution or bounds, or a footprint off the DEM.
     """
+    opt = merge_options(OrthoOptions, options, shortcuts, "orthorectify")
     img, camera = _check_photo(photo, camera)
-    grid = ortho_grid(camera, pose, dem, resolution=resolution, bounds=bounds, crs=crs)
-    rect = _Rectifier(img, camera, pose, dem, grid, occlusion, occlusion_tol_m)
+    grid = _options_grid(camera, pose, dem, opt)
+    rect = _Rectifier(img, camera, pose, dem, grid, opt.occlusion, opt.occlusion_tol_m)
     out, valid = rect.cells(0, grid.height, 0, grid.width)
     return OrthoImage(out, valid, grid.transform, grid.crs, img.dtype)
+
+
+def _options_grid(camera: Camera, pose: Pose, dem: Raster, opt: OrthoOptions) -> OrthoGrid:
+    """:func:`ortho_grid` for the grid settings of ``opt``."""
+    return ortho_grid(camera, pose, dem, resolution=opt.resolution, bounds=opt.bounds, crs=opt.crs)
 
 
 def _transformed_bounds(b: Bounds, src: CRS, dst: CRS) -> Bounds:
@@ -631,16 +677,10 @@ def orthorectify_to_file(
     camera: Camera,
     pose: Pose,
     dem: Raster,
+    options: OrthoFileOptions | None = None,
     *,
     grid: OrthoGrid | None = None,
-    resolution: float | tuple[float, float] | None = None,
-    bounds: Bounds | None = None,
-    crs: Any = None,
-    occlusion: bool = False,
-    occlusion_tol_m: float | None = None,
-    nodata: float | None = 0,
-    alpha: bool = False,
-    compress: str = "deflate",
+    **shortcuts: Any,
 ) -> tuple[OrthoGrid, float]:
     """Orthorectify a photo straight into a GeoTIFF, one block of cells at a time.
 
@@ -652,26 +692,32 @@ def orthorectify_to_file(
     Parameters
     ----------
     path : output file
-    photo, camera, pose, dem, resolution, bounds, crs, occlusion, occlusion_tol_m
+    photo, camera, pose, dem
         As in :func:`orthorectify`.
+    options : OrthoFileOptions, optional
+        The settings of :func:`orthorectify` (``resolution``, ``bounds``, ``crs``,
+        ``occlusion``, ``occlusion_tol_m``) and of :func:`write_orthophoto` (``nodata``,
+        ``alpha``, ``compress``); default ``OrthoFileOptions()``.
     grid : OrthoGrid, optional
         The output grid, when already computed by :func:`ortho_grid` (then ``resolution``,
         ``bounds`` and ``crs`` are not used).
-    nodata, alpha, compress
-        As in :func:`write_orthophoto`.
+    **shortcuts
+        Fields of :class:`OrthoFileOptions` by keyword, applied over ``options``.
 
     Returns
     -------
     (OrthoGrid, float)
         The grid written and the fraction of its cells the photo sees.
     """
+    opt = merge_options(OrthoFileOptions, options, shortcuts, "orthorectify_to_file")
+    alpha = opt.alpha
     img, camera = _check_photo(photo, camera)
     if grid is None:
-        grid = ortho_grid(camera, pose, dem, resolution=resolution, bounds=bounds, crs=crs)
-    rect = _Rectifier(img, camera, pose, dem, grid, occlusion, occlusion_tol_m)
-    dt, count, nd, ci = _file_layout(rect.nb, img.dtype, alpha=alpha, nodata=nodata)
+        grid = _options_grid(camera, pose, dem, opt)
+    rect = _Rectifier(img, camera, pose, dem, grid, opt.occlusion, opt.occlusion_tol_m)
+    dt, count, nd, ci = _file_layout(rect.nb, img.dtype, alpha=alpha, nodata=opt.nodata)
     h, w = grid.shape
-    profile = geotiff_profile(w, h, count, dt, grid.transform, grid.crs, nd, compress=compress)
+    profile = geotiff_profile(w, h, count, dt, grid.transform, grid.crs, nd, compress=opt.compress)
     seen = 0
     with geotiff_writer(path, profile, colorinterp=ci) as dst:
         for r0, r1, c0, c1 in _blocks(h, w):
