@@ -40,6 +40,7 @@ y down, z forward; bearings need not be unit vectors.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -105,17 +106,21 @@ def _solve3(J: F64, r: F64) -> tuple[F64, F64]:
 # ----------------------------------------------------------------------------------------
 # input handling
 # ----------------------------------------------------------------------------------------
+def _checked_arrays(*named: tuple[str, ArrayLike, tuple[int, ...]]) -> list[F64]:
+    """Each ``(name, value, shape)`` as a float array; every shape is checked before any value,
+    so a wrong shape is reported ahead of a NaN in another input (p3p, p4p)."""
+    arrays = [np.asarray(value, dtype=float) for _, value, _ in named]
+    for (name, _, shape), a in zip(named, arrays, strict=True):
+        if a.shape != shape:
+            raise InputError(f"{name} must have shape {shape}, got {a.shape}")
+    for (name, _, _), a in zip(named, arrays, strict=True):
+        if not np.all(np.isfinite(a)):
+            raise InputError(f"{name} contain NaN or inf")
+    return arrays
+
+
 def _check_triple(world_points: ArrayLike, bearings: ArrayLike) -> tuple[F64, F64]:
-    X = np.asarray(world_points, dtype=float)
-    F = np.asarray(bearings, dtype=float)
-    if X.shape != (3, 3):
-        raise InputError(f"world_points must have shape (3, 3), got {X.shape}")
-    if F.shape != (3, 3):
-        raise InputError(f"bearings must have shape (3, 3), got {F.shape}")
-    if not np.all(np.isfinite(X)):
-        raise InputError("world_points contain NaN or inf")
-    if not np.all(np.isfinite(F)):
-        raise InputError("bearings contain NaN or inf")
+    X, F = _checked_arrays(("world_points", world_points, (3, 3)), ("bearings", bearings, (3, 3)))
     nf = np.linalg.norm(F, axis=1)
     if np.any(nf == 0):
         raise InputError(f"bearings contain a zero vector (row {int(np.argmin(nf))})")
@@ -681,13 +686,19 @@ def _kneip_core(X0: F64, F0: F64) -> tuple[F64, F64, NDArray[np.bool_]]:
 # ----------------------------------------------------------------------------------------
 # Lambda Twist (Persson & Nordberg 2018), batched
 # ----------------------------------------------------------------------------------------
-def _prepare_batch(world: ArrayLike, bearings: ArrayLike) -> tuple[F64, F64, F64]:
+def _as_batch(world: ArrayLike, bearings: ArrayLike) -> tuple[F64, F64]:
+    """Both batches as float arrays, checked to be (k, 3, 3)."""
     X = np.asarray(world, dtype=float)
     F = np.asarray(bearings, dtype=float)
     if X.ndim != 3 or X.shape[1:] != (3, 3) or F.shape != X.shape:
         raise InputError(
             f"world and bearings must both have shape (k, 3, 3), got {X.shape} and {F.shape}"
         )
+    return X, F
+
+
+def _prepare_batch(world: ArrayLike, bearings: ArrayLike) -> tuple[F64, F64, F64]:
+    X, F = _as_batch(world, bearings)
     offset = X.mean(axis=1)
     return X - offset[:, None, :], _normalize(F), offset
 
@@ -717,42 +728,76 @@ def _real_cubic_root(c3: F64, c2: F64, c1: F64, c0: F64) -> F64:
     return x
 
 
-def _lambda_twist_soa(X: F64, F: F64, refine: int = 5) -> tuple[F64, F64, NDArray[np.bool_]]:
-    """Lambda Twist on k recentred triples, structure-of-arrays throughout.
+# Structure-of-arrays 3-vectors: three component arrays, each (k,) or (4, k).
+Vec = list[F64]
 
-    Every quantity is a (k,) or (4, k) array of one scalar component: numpy is slow at
-    reductions over tiny trailing axes, and this layout keeps the RANSAC inner loop at a few
-    microseconds per triple.
 
-    Returns R (k, 4, 3, 3), C (k, 4, 3) (recentred frame) and validity (k, 4).
+def _vsub(p: Vec, q: Vec) -> Vec:
+    """p - q, component by component."""
+    return [p[0] - q[0], p[1] - q[1], p[2] - q[2]]
+
+
+def _vdot(p: Vec, q: Vec) -> F64:
+    """p . q, component by component."""
+    return p[0] * q[0] + p[1] * q[1] + p[2] * q[2]
+
+
+def _vcross(p: Vec, q: Vec) -> Vec:
+    """p x q, component by component."""
+    return [p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]]
+
+
+def _vunit(p: Vec) -> Vec:
+    """p / |p| (a zero vector stays zero)."""
+    n = np.sqrt(_vdot(p, p))
+    n = np.where(n > 0, n, 1.0)
+    return [p[0] / n, p[1] / n, p[2] / n]
+
+
+def _vdet(c0: Vec, c1: Vec, c2: Vec) -> F64:
+    """Determinant of the 3x3 matrices with columns c0, c1, c2."""
+    return _vdot(c0, _vcross(c1, c2))
+
+
+@dataclass(frozen=True)
+class _Triples:
+    """k recentred triples as component arrays, with the coefficients of the leg equations.
+
+    ``a_ij`` are the squared sides divided by ``s2`` (their mean, so that thresholds are
+    scale-free), ``b_ij = -2 f_i . f_j``: ``|l_i f_i - l_j f_j|^2 = a_ij`` in units of ``s2``.
     """
+
+    x: list[Vec]
+    f: list[Vec]
+    a12: F64
+    a13: F64
+    a23: F64
+    b12: F64
+    b13: F64
+    b23: F64
+    s2: F64
+
+
+def _soa_triples(X: F64, F: F64) -> _Triples:
+    """Split (k, 3, 3) points and unit bearings into components; sides relative to the triangle."""
     x = [[np.ascontiguousarray(X[:, i, j]) for j in range(3)] for i in range(3)]
     f = [[np.ascontiguousarray(F[:, i, j]) for j in range(3)] for i in range(3)]
-
-    def sub(p: list[F64], q: list[F64]) -> list[F64]:
-        return [p[0] - q[0], p[1] - q[1], p[2] - q[2]]
-
-    def dot(p: list[F64], q: list[F64]) -> F64:
-        return p[0] * q[0] + p[1] * q[1] + p[2] * q[2]
-
-    def cross(p: list[F64], q: list[F64]) -> list[F64]:
-        return [p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]]
-
-    def unit(p: list[F64]) -> list[F64]:
-        n = np.sqrt(dot(p, p))
-        n = np.where(n > 0, n, 1.0)
-        return [p[0] / n, p[1] / n, p[2] / n]
-
-    d12, d13, d23 = sub(x[0], x[1]), sub(x[0], x[2]), sub(x[1], x[2])
-    a12, a13, a23 = dot(d12, d12), dot(d13, d13), dot(d23, d23)
-    b12, b13, b23 = -2 * dot(f[0], f[1]), -2 * dot(f[0], f[2]), -2 * dot(f[1], f[2])
-    # Side lengths relative to the triangle, so that thresholds are scale-free.
+    d12, d13, d23 = _vsub(x[0], x[1]), _vsub(x[0], x[2]), _vsub(x[1], x[2])
+    a12, a13, a23 = _vdot(d12, d12), _vdot(d13, d13), _vdot(d23, d23)
+    b12, b13, b23 = -2 * _vdot(f[0], f[1]), -2 * _vdot(f[0], f[2]), -2 * _vdot(f[1], f[2])
     s2 = (a12 + a13 + a23) / 3.0
     s2 = np.where(s2 > 0, s2, 1.0)
-    a12, a13, a23 = a12 / s2, a13 / s2, a23 / s2
+    return _Triples(x, f, a12 / s2, a13 / s2, a23 / s2, b12, b13, b23, s2)
+
+
+def _conic_pencil(t: _Triples) -> tuple[list[Vec], list[Vec]]:
+    """The two homogeneous conics D1, D2 whose pencil holds the degenerate member.
+
+    Lambda^T M_ij Lambda = a_ij;  D1 = a23 M12 - a12 M23,  D2 = a23 M13 - a13 M23 (symmetric,
+    stored as columns of three component arrays).
+    """
+    a12, a13, a23, b12, b13, b23 = t.a12, t.a13, t.a23, t.b12, t.b13, t.b23
     z = np.zeros_like(a12)
-    # Lambda^T M_ij Lambda = a_ij;  D1 = a23 M12 - a12 M23,  D2 = a23 M13 - a13 M23 (symmetric,
-    # stored as columns of three component arrays).
     D1 = [
         [a23, a23 * b12 / 2, z],
         [a23 * b12 / 2, a23 - a12, -a12 * b23 / 2],
@@ -763,23 +808,32 @@ def _lambda_twist_soa(X: F64, F: F64, refine: int = 5) -> tuple[F64, F64, NDArra
         [z, -a13, -a13 * b23 / 2],
         [a23 * b13 / 2, -a13 * b23 / 2, a23 - a13],
     ]
+    return D1, D2
 
-    def det(c0: list[F64], c1: list[F64], c2: list[F64]) -> F64:
-        return dot(c0, cross(c1, c2))
 
-    u, v = D1, D2  # columns (symmetric: rows = columns)
-    c3 = det(v[0], v[1], v[2])
-    c2 = det(u[0], v[1], v[2]) + det(v[0], u[1], v[2]) + det(v[0], v[1], u[2])
-    c1 = det(v[0], u[1], u[2]) + det(u[0], v[1], u[2]) + det(u[0], u[1], v[2])
-    c0 = det(u[0], u[1], u[2])
+def _degenerate_weights(u: list[Vec], v: list[Vec]) -> tuple[F64, F64]:
+    """Weights (wa, wb) of the degenerate member D0 = wa D1 + wb D2: det(D0) = 0, a cubic.
+
+    ``u``, ``v`` are D1, D2 by columns (symmetric: rows = columns).
+    """
+    c3 = _vdet(v[0], v[1], v[2])
+    c2 = _vdet(u[0], v[1], v[2]) + _vdet(v[0], u[1], v[2]) + _vdet(v[0], v[1], u[2])
+    c1 = _vdet(v[0], u[1], u[2]) + _vdet(u[0], v[1], u[2]) + _vdet(u[0], u[1], v[2])
+    c0 = _vdet(u[0], u[1], u[2])
     # If det(D2) is the smaller end, solve the reversed pencil D2 + mu D1 instead.
     rev = np.abs(c3) < np.abs(c0)
     g = _real_cubic_root(
         np.where(rev, c0, c3), np.where(rev, c1, c2), np.where(rev, c2, c1), np.where(rev, c3, c0)
     )
-    wa = np.where(rev, g, 1.0)  # D0 = wa D1 + wb D2
-    wb = np.where(rev, 1.0, g)
-    D0 = np.empty((a12.shape[0], 3, 3))
+    return np.where(rev, g, 1.0), np.where(rev, 1.0, g)
+
+
+def _split_degenerate(
+    D1: list[Vec], D2: list[Vec], wa: F64, wb: F64
+) -> tuple[list[Vec], F64, NDArray[np.bool_]]:
+    """Eigenvectors (e1, e2, e3) of D0 by decreasing |eigenvalue|, the line slope s, and which
+    triples have a D0 that splits into two real lines (eigenvalues of opposite sign)."""
+    D0 = np.empty((wa.shape[0], 3, 3))
     for i in range(3):
         for j in range(3):
             D0[:, i, j] = wa * D1[i][j] + wb * D2[i][j]
@@ -789,69 +843,93 @@ def _lambda_twist_soa(X: F64, F: F64, refine: int = 5) -> tuple[F64, F64, NDArra
     order = np.argsort(-np.abs(sig), axis=1)
     sig = np.take_along_axis(sig, order, axis=1)
     E = np.take_along_axis(E, order[:, None, :], axis=2)
-    e1 = [E[:, 0, 0], E[:, 1, 0], E[:, 2, 0]]
-    e2 = [E[:, 0, 1], E[:, 1, 1], E[:, 2, 1]]
-    e3 = [E[:, 0, 2], E[:, 1, 2], E[:, 2, 2]]
+    e = [[E[:, 0, c], E[:, 1, c], E[:, 2, c]] for c in range(3)]
     s1, s2_ = sig[:, 0], sig[:, 1]
     good &= s1 * s2_ < 0
     s = np.sqrt(np.maximum(-s2_ / np.where(s1 != 0, s1, 1.0), 0.0))
-    # On a line of the degenerate conic D1 and D2 are proportional; use the one not obtained
-    # by cancellation (D2 when D0 ~ D1, i.e. small weight on D2, and vice versa).
-    use2 = np.abs(wb) < np.abs(wa)
-    Dq = [[np.where(use2, D2[i][j], D1[i][j]) for j in range(3)] for i in range(3)]
+    return e, s, good
 
-    def quad(p: list[F64], q: list[F64]) -> F64:
-        return dot(p, [dot(Dq[0], q), dot(Dq[1], q), dot(Dq[2], q)])
 
-    A3 = quad(e3, e3)
+def _quad(Dq: list[Vec], p: Vec, q: Vec) -> F64:
+    """p^T Dq q."""
+    return _vdot(p, [_vdot(Dq[0], q), _vdot(Dq[1], q), _vdot(Dq[2], q)])
+
+
+def _intersect_lines(
+    t: _Triples, Dq: list[Vec], e: list[Vec], s: F64, good: NDArray[np.bool_]
+) -> tuple[F64, F64, F64, NDArray[np.bool_]]:
+    """Legs (4, k) each where the two lines of D0 meet the conic Dq, scaled onto the sides,
+    and which of the four are real with positive legs."""
+    e1, e2, e3 = e
+    A3 = _quad(Dq, e3, e3)
     lam_list: list[list[F64]] = []
     ok_list: list[NDArray[np.bool_]] = []
     for sgn in (1.0, -1.0):
         # sigma1 p^2 + sigma2 q^2 = 0 (p = e1.L, q = e2.L) gives the line (e1 - sgn s e2).L = 0,
         # whose plane is spanned by e3 and v = (s e1 + sgn e2) / |.|.
-        vv = unit([s * e1[i] + sgn * e2[i] for i in range(3)])
-        B = quad(e3, vv)
-        Cq = quad(vv, vv)
+        vv = _vunit([s * e1[i] + sgn * e2[i] for i in range(3)])
+        B = _quad(Dq, e3, vv)
+        Cq = _quad(Dq, vv, vv)
         disc = B * B - A3 * Cq
         q = -(B + np.where(B >= 0, 1.0, -1.0) * np.sqrt(np.maximum(disc, 0.0)))
         for al, be in ((q, A3), (Cq, q)):
             lam = [al * e3[i] + be * vv[i] for i in range(3)]
             l1, l2, l3 = lam
-            S = 2 * (l1 * l1 + l2 * l2 + l3 * l3) + b12 * l1 * l2 + b13 * l1 * l3 + b23 * l2 * l3
-            m = np.sqrt((a12 + a13 + a23) / np.where(S > 0, S, 1.0))
+            S = (
+                2 * (l1 * l1 + l2 * l2 + l3 * l3)
+                + t.b12 * l1 * l2
+                + t.b13 * l1 * l3
+                + t.b23 * l2 * l3
+            )
+            m = np.sqrt((t.a12 + t.a13 + t.a23) / np.where(S > 0, S, 1.0))
             m = np.where(l1 + l2 + l3 < 0, -m, m)
             lam = [m * l1, m * l2, m * l3]
             ok = good & (disc >= 0) & (S > 0) & (lam[0] > 0) & (lam[1] > 0) & (lam[2] > 0)
             lam_list.append(lam)
             ok_list.append(ok)
-    L1 = np.stack([lam[0] for lam in lam_list])  # (4, k)
+    L1 = np.stack([lam[0] for lam in lam_list])
     L2 = np.stack([lam[1] for lam in lam_list])
     L3 = np.stack([lam[2] for lam in lam_list])
-    valid = np.stack(ok_list)
+    return L1, L2, L3, np.stack(ok_list)
 
-    def resid(l1: F64, l2: F64, l3: F64) -> tuple[tuple[F64, F64, F64], tuple[F64, ...]]:
-        # |l_i f_i - l_j f_j|^2 - a_ij evaluated on the difference vectors: the expanded form
-        # l_i^2 + l_j^2 - 2 cos l_i l_j cancels catastrophically for nearly parallel rays
-        # (narrow fields of view), this one does not.
-        p = [[l1 * f[0][c] for c in range(3)], [l2 * f[1][c] for c in range(3)]]
-        p.append([l3 * f[2][c] for c in range(3)])
-        u12, u13, u23 = sub(p[0], p[1]), sub(p[0], p[2]), sub(p[1], p[2])
-        r = (dot(u12, u12) - a12, dot(u13, u13) - a13, dot(u23, u23) - a23)
-        jac = (
-            2 * dot(f[0], u12),
-            -2 * dot(f[1], u12),
-            2 * dot(f[0], u13),
-            -2 * dot(f[2], u13),
-            2 * dot(f[1], u23),
-            -2 * dot(f[2], u23),
-        )
-        return r, jac
 
-    r, jac = resid(L1, L2, L3)
+def _leg_residuals(
+    t: _Triples, l1: F64, l2: F64, l3: F64
+) -> tuple[tuple[F64, F64, F64], tuple[F64, ...]]:
+    """Residuals of the three leg equations and the six nonzero entries of their Jacobian.
+
+    |l_i f_i - l_j f_j|^2 - a_ij evaluated on the difference vectors: the expanded form
+    l_i^2 + l_j^2 - 2 cos l_i l_j cancels catastrophically for nearly parallel rays (narrow
+    fields of view), this one does not.
+    """
+    f = t.f
+    p = [[l1 * f[0][c] for c in range(3)], [l2 * f[1][c] for c in range(3)]]
+    p.append([l3 * f[2][c] for c in range(3)])
+    u12, u13, u23 = _vsub(p[0], p[1]), _vsub(p[0], p[2]), _vsub(p[1], p[2])
+    r = (_vdot(u12, u12) - t.a12, _vdot(u13, u13) - t.a13, _vdot(u23, u23) - t.a23)
+    jac = (
+        2 * _vdot(f[0], u12),
+        -2 * _vdot(f[1], u12),
+        2 * _vdot(f[0], u13),
+        -2 * _vdot(f[2], u13),
+        2 * _vdot(f[1], u23),
+        -2 * _vdot(f[2], u23),
+    )
+    return r, jac
+
+
+def _polish_legs(
+    t: _Triples, L1: F64, L2: F64, L3: F64, refine: int
+) -> tuple[F64, F64, F64, tuple[F64, F64, F64]]:
+    """Gauss-Newton on the three leg equations (Cramer's rule); the legs and their residuals.
+
+    A step is kept only where it lowers the residual and keeps the legs positive.
+    """
+    r, jac = _leg_residuals(t, L1, L2, L3)
     # Step length: halved after a rejected step, so that a Jacobian made nearly singular by two
     # close solutions does not freeze the iteration.
     alpha = np.ones_like(L1)
-    for _ in range(refine):  # Gauss-Newton on the three leg equations, Cramer's rule
+    for _ in range(refine):
         j11, j12, j21, j23, j32, j33 = jac
         dt = -j11 * j23 * j32 - j12 * j21 * j33
         dts = np.where(dt != 0, dt, 1.0)
@@ -860,7 +938,7 @@ def _lambda_twist_soa(X: F64, F: F64, refine: int = 5) -> tuple[F64, F64, NDArra
         x2 = (j11 * (r[1] * j33 - j23 * r[2]) - r[0] * (j21 * j33)) / dts
         x3 = (j11 * (-j32 * r[1]) - j12 * (j21 * r[2]) + r[0] * (j21 * j32)) / dts
         n1, n2, n3 = L1 - alpha * x1, L2 - alpha * x2, L3 - alpha * x3
-        rn, jn = resid(n1, n2, n3)
+        rn, jn = _leg_residuals(t, n1, n2, n3)
         better = (
             (dt != 0)
             & (
@@ -875,14 +953,12 @@ def _lambda_twist_soa(X: F64, F: F64, refine: int = 5) -> tuple[F64, F64, NDArra
         r = tuple(np.where(better, a, b) for a, b in zip(rn, r, strict=True))  # type: ignore[assignment]
         jac = tuple(np.where(better, a, b) for a, b in zip(jn, jac, strict=True))
         alpha = np.where(better, 1.0, 0.5 * alpha)
-    res = np.maximum(np.maximum(np.abs(r[0]), np.abs(r[1])), np.abs(r[2])) / np.maximum(
-        np.maximum(a12, a13), a23
-    )
-    valid &= res < _LEG_TOL
-    sc = np.sqrt(s2)
-    L1, L2, L3 = L1 * sc, L2 * sc, L3 * sc
-    # Duplicates (double roots) -> keep the first copy.
-    Ls = (L1, L2, L3)
+    return L1, L2, L3, r
+
+
+def _drop_double_roots(Ls: tuple[F64, F64, F64], valid: NDArray[np.bool_]) -> None:
+    """Invalidate, in place, a slot whose legs repeat an earlier valid slot's (a double root)."""
+    L1, L2, L3 = Ls
     top = np.maximum(np.maximum(L1, L2), L3).max(axis=0)
     for i in range(1, 4):
         for j in range(i):
@@ -894,28 +970,63 @@ def _lambda_twist_soa(X: F64, F: F64, refine: int = 5) -> tuple[F64, F64, NDArra
                 <= 1e-6 * top
             )
             valid[i] &= ~same
-    # Pose: rotate the world triangle's frame onto the camera triangle's.
+
+
+def _pose_from_legs_soa(t: _Triples, L1: F64, L2: F64, L3: F64) -> tuple[F64, F64]:
+    """R (4, k, 3, 3) and C (4, k, 3): the world triangle's frame rotated onto the camera's."""
+    x, f = t.x, t.f
     Y = [
         [L1 * f[0][c] for c in range(3)],
         [L2 * f[1][c] for c in range(3)],
         [L3 * f[2][c] for c in range(3)],
     ]
-    gx1 = unit(sub(x[1], x[0]))
-    gx3 = unit(cross(sub(x[1], x[0]), sub(x[2], x[0])))
-    gx2 = cross(gx3, gx1)
-    e12 = sub(Y[1], Y[0])
-    gy1 = unit(e12)
-    gy3 = unit(cross(e12, sub(Y[2], Y[0])))
-    gy2 = cross(gy3, gy1)
-    R = np.empty((4, a12.shape[0], 3, 3))
+    gx1 = _vunit(_vsub(x[1], x[0]))
+    gx3 = _vunit(_vcross(_vsub(x[1], x[0]), _vsub(x[2], x[0])))
+    gx2 = _vcross(gx3, gx1)
+    e12 = _vsub(Y[1], Y[0])
+    gy1 = _vunit(e12)
+    gy3 = _vunit(_vcross(e12, _vsub(Y[2], Y[0])))
+    gy2 = _vcross(gy3, gy1)
+    k = t.a12.shape[0]
+    R = np.empty((4, k, 3, 3))
     for i in range(3):
         for j in range(3):
             R[:, :, i, j] = gy1[i] * gx1[j] + gy2[i] * gx2[j] + gy3[i] * gx3[j]
     ym = [(Y[0][c] + Y[1][c] + Y[2][c]) / 3.0 for c in range(3)]
     xm = [(x[0][c] + x[1][c] + x[2][c]) / 3.0 for c in range(3)]
-    C = np.empty((4, a12.shape[0], 3))
+    C = np.empty((4, k, 3))
     for j in range(3):
         C[:, :, j] = xm[j] - (R[:, :, 0, j] * ym[0] + R[:, :, 1, j] * ym[1] + R[:, :, 2, j] * ym[2])
+    return R, C
+
+
+def _lambda_twist_soa(X: F64, F: F64, refine: int = 5) -> tuple[F64, F64, NDArray[np.bool_]]:
+    """Lambda Twist on k recentred triples, structure-of-arrays throughout.
+
+    Every quantity is a (k,) or (4, k) array of one scalar component: numpy is slow at
+    reductions over tiny trailing axes, and this layout keeps the RANSAC inner loop at a few
+    microseconds per triple.
+
+    Returns R (k, 4, 3, 3), C (k, 4, 3) (recentred frame) and validity (k, 4).
+    """
+    t = _soa_triples(X, F)
+    D1, D2 = _conic_pencil(t)
+    wa, wb = _degenerate_weights(D1, D2)
+    e, s, good = _split_degenerate(D1, D2, wa, wb)
+    # On a line of the degenerate conic D1 and D2 are proportional; use the one not obtained
+    # by cancellation (D2 when D0 ~ D1, i.e. small weight on D2, and vice versa).
+    use2 = np.abs(wb) < np.abs(wa)
+    Dq = [[np.where(use2, D2[i][j], D1[i][j]) for j in range(3)] for i in range(3)]
+    L1, L2, L3, valid = _intersect_lines(t, Dq, e, s, good)
+    L1, L2, L3, r = _polish_legs(t, L1, L2, L3, refine)
+    res = np.maximum(np.maximum(np.abs(r[0]), np.abs(r[1])), np.abs(r[2])) / np.maximum(
+        np.maximum(t.a12, t.a13), t.a23
+    )
+    valid &= res < _LEG_TOL
+    sc = np.sqrt(t.s2)
+    L1, L2, L3 = L1 * sc, L2 * sc, L3 * sc
+    _drop_double_roots((L1, L2, L3), valid)
+    R, C = _pose_from_legs_soa(t, L1, L2, L3)
     return R.transpose(1, 0, 2, 3), C.transpose(1, 0, 2), valid.T
 
 
@@ -999,12 +1110,7 @@ def p3p_batch(world: ArrayLike, bearings: ArrayLike) -> tuple[F64, F64, NDArray[
         Which of the four slots hold a solution (valid ones come first). Degenerate or
         non-finite triples simply have no valid slot.
     """
-    X = np.asarray(world, dtype=float)
-    F = np.asarray(bearings, dtype=float)
-    if X.ndim != 3 or X.shape[1:] != (3, 3) or F.shape != X.shape:
-        raise InputError(
-            f"world and bearings must both have shape (k, 3, 3), got {X.shape} and {F.shape}"
-        )
+    X, F = _as_batch(world, bearings)
     return _kernels.lambda_twist(X, F)
 
 
@@ -1014,22 +1120,9 @@ def p3p_batch_reference(
     """Vectorised numpy Lambda Twist P3P over ``k`` triples: the reference implementation
     of :func:`p3p_batch` (which tests compare against).
 
-    Parameters
-    ----------
-    world : (k, 3, 3) array
-        Map points, one triple per row block, metres (any offset; recentred internally).
-    bearings : (k, 3, 3) array
-        Camera-frame ray directions (need not be unit).
-
-    Returns
-    -------
-    R : (k, 4, 3, 3) array
-        World->camera rotations (NaN where invalid).
-    C : (k, 4, 3) array
-        Camera centres in map coordinates, metres (NaN where invalid).
-    valid : (k, 4) bool array
-        Which of the four slots hold a solution (valid ones come first). Degenerate or
-        non-finite triples simply have no valid slot.
+    Parameters and returns are those of :func:`p3p_batch`: ``world`` and ``bearings`` (k, 3, 3);
+    ``R`` (k, 4, 3, 3), ``C`` (k, 4, 3) in map coordinates (NaN where invalid) and ``valid``
+    (k, 4), valid slots first.
     """
     X, F, offset = _prepare_batch(world, bearings)
     finite = np.all(np.isfinite(X), axis=(1, 2)) & np.all(np.isfinite(F), axis=(1, 2))

@@ -24,7 +24,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..camera import Camera, Pose
-from ..errors import DegenerateInputError, InputError
+from ..errors import DegenerateInputError
+from .p3p import _checked_arrays
 
 __all__ = ["P4PSteps", "fischler_bolles_p4p", "p4p_planar", "collineation"]
 
@@ -206,16 +207,9 @@ def p4p_planar(
         Non-coplanar points, three collinear points, a camera in the object plane, or no
         solution with the points in front of the camera.
     """
-    X = np.asarray(world_points, dtype=float)
-    uv = np.asarray(image_points, dtype=float)
-    if X.shape != (4, 3):
-        raise InputError(f"world_points must have shape (4, 3), got {X.shape}")
-    if uv.shape != (4, 2):
-        raise InputError(f"image_points must have shape (4, 2), got {uv.shape}")
-    if not np.all(np.isfinite(X)):
-        raise InputError("world_points contain NaN or inf")
-    if not np.all(np.isfinite(uv)):
-        raise InputError("image_points contain NaN or inf")
+    X, uv = _checked_arrays(
+        ("world_points", world_points, (4, 3)), ("image_points", image_points, (4, 2))
+    )
     origin = X.mean(axis=0)
     Xc = X - origin
     _, sv, Vt = np.linalg.svd(Xc)
