@@ -31,6 +31,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._options import merge_options
 from ..camera import Camera, Pose
 from ..errors import DegenerateInputError, InputError
 from ..rotation import (
@@ -44,7 +45,14 @@ from . import _kernels
 from ._geometry import project_normalized, projection_jacobian
 from .dlt import validate_correspondences
 
-__all__ = ["RefineResult", "refine", "gauss_newton", "hpr_jacobian", "covariance_hpr"]
+__all__ = [
+    "RefineOptions",
+    "RefineResult",
+    "refine",
+    "gauss_newton",
+    "hpr_jacobian",
+    "covariance_hpr",
+]
 
 _LOSSES = ("linear", "huber", "soft_l1", "cauchy")
 
@@ -191,54 +199,99 @@ def gauss_newton(
         return Rk, Ck, Nk
     w = np.ones(obs.shape[:-1]) if weights is None else np.asarray(weights, dtype=float)
     if independent and tol is not None and R.ndim > 2:
-        outs = [
-            gauss_newton(
-                R[i],
-                C[i] if C.ndim > 1 else C,
-                X[i] if X.ndim > 2 else X,
-                obs[i] if obs.ndim > 2 else obs,
-                w[i] if w.ndim > 1 else w,
-                iterations,
-                tol,
-            )
-            for i in range(R.shape[0])
-        ]
-        return tuple(np.stack([o[j] for o in outs]) for j in range(3))  # type: ignore[return-value]
+        return _gauss_newton_each(R, C, X, obs, w, iterations, tol)
+    return _gauss_newton_lockstep(R, C, X, obs, w, iterations, tol)
+
+
+def _gauss_newton_each(
+    R: NDArray[np.float64],
+    C: NDArray[np.float64],
+    X: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    w: NDArray[np.float64],
+    iterations: int,
+    tol: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`gauss_newton` pose by pose, so that each stops on its own step (``independent``)."""
+    outs = [
+        gauss_newton(
+            R[i],
+            C[i] if C.ndim > 1 else C,
+            X[i] if X.ndim > 2 else X,
+            obs[i] if obs.ndim > 2 else obs,
+            w[i] if w.ndim > 1 else w,
+            iterations,
+            tol,
+        )
+        for i in range(R.shape[0])
+    ]
+    return tuple(np.stack([o[j] for o in outs]) for j in range(3))  # type: ignore[return-value]
+
+
+def _normal_equations(
+    R: NDArray[np.float64],
+    C: NDArray[np.float64],
+    X: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    w2: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``J^T W J``, ``J^T W r`` and the cost ``r^T W r``, with ``w2`` the weight of each row."""
+    m = X.shape[-2]
+    r, J = _residual_jacobian(R, C, X, obs)
+    Jr = J.reshape(J.shape[:-3] + (2 * m, 6))
+    rr = r.reshape(r.shape[:-2] + (2 * m, 1))
+    JtW = np.swapaxes(Jr * w2, -1, -2)
+    return JtW @ Jr, (JtW @ rr)[..., 0], np.sum(w2 * rr * rr, axis=(-2, -1))
+
+
+def _weighted_cost(
+    R: NDArray[np.float64],
+    C: NDArray[np.float64],
+    X: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    w: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """The cost alone (no Jacobian), to accept or reject a step."""
+    Xc = (X - C[..., None, :]) @ np.swapaxes(R, -1, -2)
+    z = np.where(np.abs(Xc[..., 2]) < 1e-12, 1e-12, Xc[..., 2])
+    r = Xc[..., :2] / z[..., None] - obs
+    return np.sum(w * np.sum(r * r, axis=-1), axis=-1)
+
+
+def _damped_step(
+    N: NDArray[np.float64], g: NDArray[np.float64], lam: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The Levenberg-Marquardt step over (dC, dtheta) at damping ``lam``."""
+    diag = np.diagonal(N, axis1=-2, axis2=-1)
+    # Levenberg-Marquardt damping on the diagonal, plus a tiny ridge so that a singular
+    # normal matrix (degenerate sample) never makes the batched solve raise.
+    ridge = lam * 1.0 + 0.0
+    A = N + (ridge[..., None] * diag + 1e-15 * diag.sum(-1, keepdims=True) + 1e-300)[
+        ..., None
+    ] * np.eye(6)
+    return -np.linalg.solve(A, g[..., None])[..., 0]
+
+
+def _gauss_newton_lockstep(
+    R: NDArray[np.float64],
+    C: NDArray[np.float64],
+    X: NDArray[np.float64],
+    obs: NDArray[np.float64],
+    w: NDArray[np.float64],
+    iterations: int,
+    tol: float | None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The numpy iteration of :func:`gauss_newton`: the whole batch steps until every pose's
+    step is below ``tol`` (or ``iterations`` steps)."""
     batch = np.broadcast_shapes(R.shape[:-2], C.shape[:-1], X.shape[:-2], obs.shape[:-2])
     w2 = np.repeat(w, 2, axis=-1)[..., None]  # (..., 2m, 1): the weight of u and v rows
     lam = np.full(batch, 1e-6)
-    eye = np.eye(6)
-
-    def normal_eq(
-        R: NDArray[np.float64], C: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        r, J = _residual_jacobian(R, C, X, obs)
-        Jr = J.reshape(J.shape[:-3] + (2 * m, 6))
-        rr = r.reshape(r.shape[:-2] + (2 * m, 1))
-        JtW = np.swapaxes(Jr * w2, -1, -2)
-        return JtW @ Jr, (JtW @ rr)[..., 0], np.sum(w2 * rr * rr, axis=(-2, -1))
-
-    def cost_of(R: NDArray[np.float64], C: NDArray[np.float64]) -> NDArray[np.float64]:
-        Xc = (X - C[..., None, :]) @ np.swapaxes(R, -1, -2)
-        z = np.where(np.abs(Xc[..., 2]) < 1e-12, 1e-12, Xc[..., 2])
-        r = Xc[..., :2] / z[..., None] - obs
-        return np.sum(w * np.sum(r * r, axis=-1), axis=-1)
-
     for _ in range(iterations):
-        N, g, cost = normal_eq(R, C)
-        diag = np.diagonal(N, axis1=-2, axis2=-1)
-        # Levenberg-Marquardt damping on the diagonal, plus a tiny ridge so that a singular
-        # normal matrix (degenerate sample) never makes the batched solve raise.
-        ridge = lam * 1.0 + 0.0
-        A = (
-            N
-            + (ridge[..., None] * diag + 1e-15 * diag.sum(-1, keepdims=True) + 1e-300)[..., None]
-            * eye
-        )
-        delta = -np.linalg.solve(A, g[..., None])[..., 0]
+        N, g, cost = _normal_equations(R, C, X, obs, w2)
+        delta = _damped_step(N, g, lam)
         Cn = C + delta[..., :3]
         Rn = rotvec_to_matrix(delta[..., 3:]) @ R
-        ok = cost_of(Rn, Cn) <= cost
+        ok = _weighted_cost(Rn, Cn, X, obs, w) <= cost
         R = np.where(ok[..., None, None], Rn, R)
         C = np.where(ok[..., None], Cn, C)
         lam = np.where(ok, np.maximum(lam * 0.1, 1e-12), lam * 10.0)
@@ -250,7 +303,7 @@ def gauss_newton(
             # A tiny step, accepted or rejected by round-off, means the minimum is reached.
             if np.all(step < tol):
                 break
-    N, _, _ = normal_eq(R, C)
+    N, _, _ = _normal_equations(R, C, X, obs, w2)
     return R, C, N
 
 
@@ -306,6 +359,170 @@ def _robust_weights(z: NDArray[np.float64], loss: str) -> NDArray[np.float64]:
     raise InputError(f"refine: unknown loss {loss!r}")
 
 
+Loss = Literal["linear", "huber", "soft_l1", "cauchy"]
+Variance = Literal["a-posteriori", "a-priori"]
+
+
+@dataclass(frozen=True)
+class RefineOptions:
+    """Settings of :func:`refine`; every field is also accepted by :func:`refine` as a keyword
+    shortcut (``refine(..., loss="huber")``).
+
+    Attributes
+    ----------
+    loss : {"linear", "huber", "soft_l1", "cauchy"}
+        ``"linear"`` uses MINPACK LM (scipy ``method="lm"``); robust losses use ``"trf"``.
+    f_scale : float
+        Robust-loss soft threshold in units of the weighted residual, i.e. multiples of
+        ``sigma_px`` (dimensionless).
+    max_iterations : int
+        Maximum number of function evaluations.
+    variance : {"a-posteriori", "a-priori"}
+        Scale the covariance by ``sigma0^2`` estimated from the residuals (needs n >= 4) or
+        trust ``sigma_px`` (scale 1).
+    """
+
+    loss: Loss = "linear"
+    f_scale: float = 2.0
+    max_iterations: int = 100
+    variance: Variance = "a-posteriori"
+
+
+def _check_options(opt: RefineOptions) -> None:
+    """Reject an unknown loss or variance and a non-positive ``f_scale``."""
+    if opt.loss not in _LOSSES:
+        raise InputError(f"refine: unknown loss {opt.loss!r} (one of {', '.join(_LOSSES)})")
+    if opt.variance not in ("a-posteriori", "a-priori"):
+        raise InputError(
+            f"refine: variance must be 'a-posteriori' or 'a-priori', got {opt.variance!r}"
+        )
+    if not (np.isfinite(opt.f_scale) and opt.f_scale > 0):
+        raise InputError(f"refine: f_scale must be positive, got {opt.f_scale!r}")
+
+
+@dataclass(frozen=True)
+class _RefineProblem:
+    """One refinement's data, recentred: the residuals and Jacobian of the pose update ``p``.
+
+    ``p = (dC, theta)`` about the initial pose (R0, C0); ``inv_sig`` (n,) is 1 / sigma_px.
+    """
+
+    Xl: NDArray[np.float64]
+    uv: NDArray[np.float64]
+    inv_sig: NDArray[np.float64]
+    R0: NDArray[np.float64]
+    C0: NDArray[np.float64]
+    camera: Camera
+    fxy: NDArray[np.float64]
+
+    def pose_of(self, p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The pose (R, C) of the update ``p``."""
+        return rotvec_to_matrix(p[3:]) @ self.R0, self.C0 + p[:3]
+
+    def pixel_jacobian(
+        self, R: NDArray[np.float64], C: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Predicted pixels (n, 2) and their Jacobian (n, 2, 6), through the distortion."""
+        xy, _, J = projection_jacobian(R, C, self.Xl)
+        dist = self.camera.dist
+        if dist.is_zero:
+            Jp = J * self.fxy[None, :, None]
+        else:
+            # d pixels / d ideal normalized = diag(f) @ d distorted / d ideal.
+            D = dist._jacobian(xy)
+            Jp = self.fxy[None, :, None] * np.einsum("mab,mbk->mak", D, J)
+        return self.camera.pixels(xy), Jp
+
+    def fun(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Weighted pixel residuals (2n,)."""
+        R, C = self.pose_of(p)
+        xy, _ = project_normalized(R, C, self.Xl)
+        return ((self.camera.pixels(xy) - self.uv) * self.inv_sig[:, None]).ravel()
+
+    def jac(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Jacobian (2n, 6) of :meth:`fun` with respect to ``p``."""
+        R, C = self.pose_of(p)
+        _, Jp = self.pixel_jacobian(R, C)
+        Jp = Jp * self.inv_sig[:, None, None]
+        Jp = Jp.reshape(2 * len(self.Xl), 6).copy()
+        # Global parameters p = (dC, theta) about R0; the geometry Jacobian is for a
+        # perturbation about R(p), related by the SO(3) left Jacobian.
+        Jp[:, 3:] = Jp[:, 3:] @ left_jacobian(p[3:])
+        return Jp
+
+
+def _refine_problem(
+    pose: Pose,
+    world_points: ArrayLike,
+    image_points: ArrayLike,
+    camera: Camera,
+    sigma_px: float | ArrayLike,
+    min_n: int,
+) -> tuple[_RefineProblem, NDArray[np.float64]]:
+    """The checked, recentred problem and the origin it is recentred on."""
+    X, uv = validate_correspondences(world_points, image_points, min_n, "refine")
+    n = X.shape[0]
+    sig = np.broadcast_to(np.asarray(sigma_px, dtype=float), (n,)).copy()
+    if not np.all(np.isfinite(sig)) or np.any(sig <= 0):
+        raise InputError("refine: sigma_px must be positive and finite")
+    origin = X.mean(axis=0)
+    Xl = X - origin
+    R0 = np.asarray(pose.R)
+    C0 = np.asarray(pose.center) - origin
+    _, z0 = project_normalized(R0, C0, Xl)
+    if np.any(z0 <= 0):
+        raise DegenerateInputError(
+            f"refine: {int(np.count_nonzero(z0 <= 0))} point(s) are behind the initial pose"
+        )
+    fxy = np.array([camera.fx, camera.fy])
+    return _RefineProblem(Xl, uv, 1.0 / sig, R0, C0, camera, fxy), origin
+
+
+def _least_squares(prob: _RefineProblem, opt: RefineOptions) -> Any:
+    """scipy's least squares from the initial pose: LM for the linear loss, else TRF."""
+    # Imported here: scipy.optimize costs ~0.7 s of start-up, and a photo's solve never needs it.
+    from scipy.optimize import least_squares
+
+    kwargs: dict[str, Any] = {"x_scale": "jac", "max_nfev": opt.max_iterations}
+    if opt.loss == "linear":
+        method = "lm"
+    else:
+        method = "trf"
+        kwargs.update(loss=opt.loss, f_scale=opt.f_scale)
+    try:
+        return least_squares(prob.fun, np.zeros(6), jac=prob.jac, method=method, **kwargs)
+    except ValueError as e:  # e.g. lm with 2n < 6 residuals
+        raise DegenerateInputError(f"refine: {e}") from None
+
+
+def _fit_statistics(
+    prob: _RefineProblem, R: NDArray[np.float64], C: NDArray[np.float64], opt: RefineOptions
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float, bool]:
+    """Residuals (px), robust weights, native covariance, sigma0 and whether every point is in
+    front, at the solution."""
+    uv_hat, Jp = prob.pixel_jacobian(R, C)
+    _, z = project_normalized(R, C, prob.Xl)
+    res_px = uv_hat - prob.uv
+    inv_sig = prob.inv_sig
+    rw = res_px * inv_sig[:, None]
+    # Per-residual robust weights (scipy applies the loss to each of the 2n residuals).
+    rho1 = _robust_weights((rw / opt.f_scale) ** 2, opt.loss)  # (n, 2)
+    Jw = Jp * inv_sig[:, None, None]
+    N = np.einsum("ma,mai,maj->ij", rho1, Jw, Jw)
+    dof = 2 * len(prob.Xl) - 6
+    sigma0 = float(np.sqrt(np.sum(rho1 * rw * rw) / dof)) if dof > 0 else float("nan")
+    try:
+        cov_unit = np.linalg.inv(N)
+        if not np.all(np.isfinite(cov_unit)) or np.linalg.cond(N) > 1e14:
+            raise np.linalg.LinAlgError
+    except np.linalg.LinAlgError:
+        raise DegenerateInputError(
+            "refine: the normal matrix is singular; the points do not determine the pose"
+        ) from None
+    scale = sigma0**2 if opt.variance == "a-posteriori" else 1.0
+    return res_px, rho1, cov_unit * scale, sigma0, bool(np.all(z > 0))
+
+
 def refine(
     pose: Pose,
     world_points: ArrayLike,
@@ -313,10 +530,8 @@ def refine(
     camera: Camera,
     *,
     sigma_px: float | ArrayLike = 1.0,
-    loss: Literal["linear", "huber", "soft_l1", "cauchy"] = "linear",
-    f_scale: float = 2.0,
-    max_iterations: int = 100,
-    variance: Literal["a-posteriori", "a-priori"] = "a-posteriori",
+    options: RefineOptions | None = None,
+    **shortcuts: Any,
 ) -> RefineResult:
     """Refine a pose by (robust) Levenberg-Marquardt on the pixel reprojection error.
 
@@ -333,16 +548,12 @@ def refine(
         Calibration, including distortion (modelled exactly).
     sigma_px : float or (n,) array_like
         Standard deviation of each image coordinate, pixels (isotropic per point).
-    loss : {"linear", "huber", "soft_l1", "cauchy"}
-        ``"linear"`` uses MINPACK LM (scipy ``method="lm"``); robust losses use ``"trf"``.
-    f_scale : float
-        Robust-loss soft threshold in units of the weighted residual, i.e. multiples of
-        ``sigma_px``.
-    max_iterations : int
-        Maximum number of function evaluations.
-    variance : {"a-posteriori", "a-priori"}
-        Scale the covariance by ``sigma0^2`` estimated from the residuals (needs n >= 4) or
-        trust ``sigma_px`` (scale 1).
+    options : RefineOptions, optional
+        The loss, its ``f_scale``, the largest number of function evaluations
+        (``max_iterations``) and the covariance scaling (``variance``); None for the defaults.
+    **shortcuts
+        Any field of :class:`RefineOptions` by name (``loss="huber"``), applied over
+        ``options``.
 
     Returns
     -------
@@ -355,106 +566,24 @@ def refine(
     DegenerateInputError
         n < 3 (n < 4 for a-posteriori), NaN/inf, points behind the initial pose, or a
         singular normal matrix at the solution (pose not determined by the points).
+    TypeError
+        A keyword that is not a field of :class:`RefineOptions`.
     """
-    if loss not in _LOSSES:
-        raise InputError(f"refine: unknown loss {loss!r} (one of {', '.join(_LOSSES)})")
-    if variance not in ("a-posteriori", "a-priori"):
-        raise InputError(f"refine: variance must be 'a-posteriori' or 'a-priori', got {variance!r}")
-    if not (np.isfinite(f_scale) and f_scale > 0):
-        raise InputError(f"refine: f_scale must be positive, got {f_scale!r}")
-    min_n = 4 if variance == "a-posteriori" else 3
-    X, uv = validate_correspondences(world_points, image_points, min_n, "refine")
-    n = X.shape[0]
-    sig = np.broadcast_to(np.asarray(sigma_px, dtype=float), (n,)).copy()
-    if not np.all(np.isfinite(sig)) or np.any(sig <= 0):
-        raise InputError("refine: sigma_px must be positive and finite")
+    opt = merge_options(RefineOptions, options, shortcuts, "refine")
+    _check_options(opt)
+    min_n = 4 if opt.variance == "a-posteriori" else 3
+    prob, origin = _refine_problem(pose, world_points, image_points, camera, sigma_px, min_n)
+    sol = _least_squares(prob, opt)
 
-    origin = X.mean(axis=0)
-    Xl = X - origin
-    R0 = np.asarray(pose.R)
-    C0 = np.asarray(pose.center) - origin
-    _, z0 = project_normalized(R0, C0, Xl)
-    if np.any(z0 <= 0):
-        raise DegenerateInputError(
-            f"refine: {int(np.count_nonzero(z0 <= 0))} point(s) are behind the initial pose"
-        )
-    fxy = np.array([camera.fx, camera.fy])
-    dist = camera.dist
-    inv_sig = 1.0 / sig
-
-    def pose_of(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        return rotvec_to_matrix(p[3:]) @ R0, C0 + p[:3]
-
-    def pixel_jacobian(
-        R: NDArray[np.float64], C: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        xy, _, J = projection_jacobian(R, C, Xl)
-        if dist.is_zero:
-            Jp = J * fxy[None, :, None]
-        else:
-            # d pixels / d ideal normalized = diag(f) @ d distorted / d ideal.
-            D = dist._jacobian(xy)
-            Jp = fxy[None, :, None] * np.einsum("mab,mbk->mak", D, J)
-        return camera.pixels(xy), Jp
-
-    def fun(p: NDArray[np.float64]) -> NDArray[np.float64]:
-        R, C = pose_of(p)
-        xy, _ = project_normalized(R, C, Xl)
-        return ((camera.pixels(xy) - uv) * inv_sig[:, None]).ravel()
-
-    def jac(p: NDArray[np.float64]) -> NDArray[np.float64]:
-        R, C = pose_of(p)
-        _, Jp = pixel_jacobian(R, C)
-        Jp = Jp * inv_sig[:, None, None]
-        Jp = Jp.reshape(2 * n, 6).copy()
-        # Global parameters p = (dC, theta) about R0; the geometry Jacobian is for a
-        # perturbation about R(p), related by the SO(3) left Jacobian.
-        Jp[:, 3:] = Jp[:, 3:] @ left_jacobian(p[3:])
-        return Jp
-
-    # Imported here: scipy.optimize costs ~0.7 s of start-up, and a photo's solve never needs it.
-    from scipy.optimize import least_squares
-
-    kwargs: dict[str, Any] = {"x_scale": "jac", "max_nfev": max_iterations}
-    if loss == "linear":
-        method = "lm"
-    else:
-        method = "trf"
-        kwargs.update(loss=loss, f_scale=f_scale)
-    try:
-        sol = least_squares(fun, np.zeros(6), jac=jac, method=method, **kwargs)
-    except ValueError as e:  # e.g. lm with 2n < 6 residuals
-        raise DegenerateInputError(f"refine: {e}") from None
-
-    R, C = pose_of(sol.x)
+    R, C = prob.pose_of(sol.x)
     # Re-orthonormalise (rotvec_to_matrix is orthonormal to rounding; keep Pose's check happy).
     U, _, Vt = np.linalg.svd(R)
     R = U @ Vt
-    uv_hat, Jp = pixel_jacobian(R, C)
-    _, z = project_normalized(R, C, Xl)
-    res_px = uv_hat - uv
-    rw = res_px * inv_sig[:, None]
-    # Per-residual robust weights (scipy applies the loss to each of the 2n residuals).
-    rho1 = _robust_weights((rw / f_scale) ** 2, loss)  # (n, 2)
-    Jw = Jp * inv_sig[:, None, None]
-    N = np.einsum("ma,mai,maj->ij", rho1, Jw, Jw)
-    dof = 2 * n - 6
-    sigma0 = float(np.sqrt(np.sum(rho1 * rw * rw) / dof)) if dof > 0 else float("nan")
-    try:
-        cov_unit = np.linalg.inv(N)
-        if not np.all(np.isfinite(cov_unit)) or np.linalg.cond(N) > 1e14:
-            raise np.linalg.LinAlgError
-    except np.linalg.LinAlgError:
-        raise DegenerateInputError(
-            "refine: the normal matrix is singular; the points do not determine the pose"
-        ) from None
-    scale = sigma0**2 if variance == "a-posteriori" else 1.0
-    cov_native = cov_unit * scale
+    res_px, rho1, cov_native, sigma0, in_front = _fit_statistics(prob, R, C, opt)
     cov = covariance_hpr(R, cov_native)
     sd = np.sqrt(np.diag(cov))
     std = dict(zip(("x", "y", "z", "heading", "pitch", "roll"), map(float, sd), strict=True))
     std["sigma0"] = sigma0
-    in_front = bool(np.all(z > 0))
     msg = str(sol.message) + ("" if in_front else "; some points are behind the camera")
     return RefineResult(
         pose=Pose(R, C + origin),
