@@ -35,10 +35,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._options import merge_options
 from .._threads import single_threaded_blas
 from ..camera import Camera, Pose
 from ..errors import DegenerateInputError
@@ -46,7 +48,7 @@ from ..rotation import rotvec_to_matrix
 from ._geometry import projection_jacobian
 from .refine import covariance_hpr
 
-__all__ = ["Adjustment", "adjust", "correlated_error"]
+__all__ = ["AdjustOptions", "Adjustment", "adjust", "correlated_error"]
 
 _KEYS = ("x", "y", "z", "heading", "pitch", "roll")
 
@@ -225,6 +227,186 @@ def _ideal_cov(camera: Camera, xy: NDArray[np.float64], cov_px: NDArray[np.float
     return Ai @ cov_px @ np.swapaxes(Ai, -1, -2)
 
 
+@dataclass(frozen=True)
+class AdjustOptions:
+    """Settings of :func:`adjust`; every field is also accepted by :func:`adjust` as a keyword
+    shortcut (``adjust(..., common_cov=c)``).
+
+    Attributes
+    ----------
+    common_cov : (3, 3) array, optional
+        Ground covariance shared by all points (m^2), added to the position covariance.
+    iterations : int
+        Gauss-Newton iterations.
+    estimate_model_error : bool
+        Estimate the isotropic model-error variance from the residuals.
+    """
+
+    common_cov: ArrayLike | None = None
+    iterations: int = 10
+    estimate_model_error: bool = True
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """The adjustment's data, recentred: ground points, ideal observations and their
+    covariances (ideal normalised units; ``G`` the ground covariances, m^2, or None)."""
+
+    Xr: NDArray[np.float64]
+    xy: NDArray[np.float64]
+    C_m: NDArray[np.float64]
+    G: NDArray[np.float64] | None
+    iterations: int
+
+    def ground_blocks(self, J: NDArray) -> NDArray:
+        """The ground covariances propagated into the image through the Jacobian ``J``."""
+        if self.G is None:
+            return np.zeros_like(self.C_m)
+        JX = -J[:, :, :3]
+        return JX @ self.G @ np.swapaxes(JX, -1, -2)
+
+    def system(
+        self, R: NDArray, C: NDArray, s2: float, with_ground: bool = True
+    ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Normal matrix, right-hand side, residuals and weights at (R, C) with model error
+        ``s2``."""
+        xh, _, J = projection_jacobian(R, C, self.Xr)
+        r = self.xy - xh
+        S = self.C_m + s2 * np.eye(2)
+        if self.G is not None and with_ground:
+            JX = -J[:, :, :3]  # d xy / d X = - d xy / d C
+            S = S + JX @ self.G @ np.swapaxes(JX, -1, -2)
+        W = np.linalg.inv(S)
+        N = np.einsum("nki,nkl,nlj->ij", J, W, J)
+        b = np.einsum("nki,nkl,nl->i", J, W, r)
+        return N, b, r, W
+
+    def chi2(self, R: NDArray, C: NDArray, s2: float) -> float:
+        """Weighted sum of squared residuals at (R, C) with model error ``s2``."""
+        _, _, r, W = self.system(R, C, s2)
+        return float(np.einsum("ni,nij,nj->", r, W, r))
+
+    def fit(self, R: NDArray, C: NDArray, s2: float) -> tuple[NDArray, NDArray]:
+        """Gauss-Newton on the pose with model error ``s2``."""
+        for _ in range(self.iterations):
+            N, b, _, _ = self.system(R, C, s2)
+            try:
+                dp = np.linalg.solve(N, b)
+            except np.linalg.LinAlgError:
+                raise DegenerateInputError("singular normal matrix in the adjustment") from None
+            C = C + dp[:3]
+            R = rotvec_to_matrix(dp[3:]) @ R
+            if np.abs(dp[:3]).max() < 1e-7 and np.abs(dp[3:]).max() < 1e-12:
+                break
+        return R, C
+
+
+def _model_error_at_dof(prob: _Problem, R: NDArray, C: NDArray, dof: int) -> float:
+    """Variance component: the model-error variance at which chi^2 equals its dof (bisection)."""
+    if prob.chi2(R, C, 0.0) <= dof:
+        return 0.0
+    lo, hi = 0.0, 1e-8
+    while prob.chi2(R, C, hi) > dof and hi < 1.0:
+        hi *= 4.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if prob.chi2(R, C, mid) > dof else (lo, mid)
+    return hi
+
+
+def _fit_white(
+    prob: _Problem, R: NDArray, C: NDArray, s2_m: float, estimate: bool, dof: int
+) -> tuple[NDArray, NDArray, float]:
+    """The pose fitted with the white model error, re-estimated (``estimate``) and refitted
+    until it settles (at most three fits)."""
+    for outer in range(3):
+        R, C = prob.fit(R, C, s2_m)
+        if not estimate or outer == 2:
+            break
+        s2_new = _model_error_at_dof(prob, R, C, dof)
+        if abs(s2_new - s2_m) <= 1e-3 * max(s2_new, 1e-30):
+            s2_m = s2_new
+            break
+        s2_m = s2_new
+    return R, C, s2_m
+
+
+@dataclass(frozen=True)
+class _CovTerms:
+    """The pose covariance over (dC, dtheta) by source, and the model-error components."""
+
+    native: NDArray  # GLS total, without the footprint-wide reference error
+    white: NDArray
+    correlated: NDArray
+    ground: NDArray
+    variance_factor: float
+    s2_white: float
+    s2_correlated: float
+    length_px: float
+
+
+def _terms_correlated(
+    prob: _Problem,
+    N: NDArray,
+    W: NDArray,
+    J: NDArray,
+    corr: tuple[float, float, float, NDArray[np.float64]],
+) -> _CovTerms:
+    """Sandwich covariances with the REML components (which replace the variance factor)."""
+    s2_m, s2_c, length_px, K = corr
+    Ni = np.linalg.inv(N)
+    B = np.einsum("nij,njk->nik", W, J)  # (n, 2, 6): W J, block by block
+    cov_white = _sandwich(Ni, B, _blocks(prob.C_m + s2_m * np.eye(2)))
+    cov_corr = s2_c * _sandwich(Ni, B, np.kron(K, np.eye(2)))
+    cov_ground = _sandwich(Ni, B, _blocks(prob.ground_blocks(J)))
+    cov_native = cov_white + cov_corr + cov_ground
+    return _CovTerms(cov_native, cov_white, cov_corr, cov_ground, 1.0, s2_m, s2_c, length_px)
+
+
+def _terms_white(
+    prob: _Problem, R: NDArray, C: NDArray, N: NDArray, s2_m: float, sigma0: float, dof: int
+) -> _CovTerms:
+    """Inverse-normal covariances scaled by the variance factor."""
+    # With many degrees of freedom sigma0 is well determined either way; with few, it
+    # may widen the covariance but never narrow it.
+    vf = sigma0**2 if dof >= 30 else max(sigma0**2, 1.0)
+    cov_native = np.linalg.inv(N) * vf
+    N_match, *_ = prob.system(R, C, s2_m, with_ground=False)
+    cov_white = np.linalg.inv(N_match) * vf
+    cov_ground = cov_native - cov_white
+    return _CovTerms(cov_native, cov_white, np.zeros((6, 6)), cov_ground, vf, s2_m, 0.0, math.nan)
+
+
+def _to_std(R: NDArray, cov: NDArray) -> dict[str, float]:
+    """Standard deviations (x, y, z [m], heading, pitch, roll [deg]) of a native covariance."""
+    c = covariance_hpr(R, cov)
+    return {k: float(np.sqrt(max(c[i, i], 0.0))) for i, k in enumerate(_KEYS)}
+
+
+def _std_terms(
+    R: NDArray, t: _CovTerms, cov_common: NDArray, f2: float, sigma0: float
+) -> dict[str, object]:
+    """Per axis, the standard deviation of each term alone, and the model-error components."""
+    s_gls = _to_std(R, t.native)
+    s_white_ground = _to_std(R, t.white + t.ground)
+    s_white = _to_std(R, t.white)
+    return {
+        "matching": s_white,
+        "correlated": {
+            k: float(np.sqrt(max(s_gls[k] ** 2 - s_white_ground[k] ** 2, 0.0))) for k in _KEYS
+        },
+        "reference_independent": {
+            k: float(np.sqrt(max(s_white_ground[k] ** 2 - s_white[k] ** 2, 0.0))) for k in _KEYS
+        },
+        "reference_common": _to_std(R, cov_common),
+        "model_error_px": float(np.sqrt(t.s2_white * f2)),
+        "correlated_error_px": float(np.sqrt(t.s2_correlated * f2)),
+        "correlation_length_px": t.length_px,
+        "sigma0": sigma0,
+        "variance_factor_applied": t.variance_factor,
+    }
+
+
 @single_threaded_blas
 def adjust(
     pose: Pose,
@@ -234,9 +416,8 @@ def adjust(
     camera: Camera,
     *,
     ground_cov: ArrayLike | None = None,
-    common_cov: ArrayLike | None = None,
-    iterations: int = 10,
-    estimate_model_error: bool = True,
+    options: AdjustOptions | None = None,
+    **shortcuts: Any,
 ) -> Adjustment:
     """Generalised least squares of the pose on correspondences with full covariances.
 
@@ -253,12 +434,12 @@ def adjust(
     camera : Camera
     ground_cov : (3, 3) or (n, 3, 3) array, optional
         Independent ground covariance of each point (m^2).
-    common_cov : (3, 3) array, optional
-        Ground covariance shared by all points (m^2), added to the position covariance.
-    iterations : int
-        Gauss-Newton iterations.
-    estimate_model_error : bool
-        Estimate the isotropic model-error variance from the residuals.
+    options : AdjustOptions, optional
+        The common ground covariance (``common_cov``), the Gauss-Newton iterations and
+        whether to estimate the model error; None for the defaults.
+    **shortcuts
+        Any field of :class:`AdjustOptions` by name (``common_cov=c``), applied over
+        ``options``.
 
     Returns
     -------
@@ -268,7 +449,10 @@ def adjust(
     ------
     DegenerateInputError
         Fewer than 4 points or a singular normal matrix.
+    TypeError
+        A keyword that is not a field of :class:`AdjustOptions`.
     """
+    opt = merge_options(AdjustOptions, options, shortcuts, "adjust")
     X = np.asarray(world_points, dtype=float).reshape(-1, 3)
     uv = np.asarray(image_points, dtype=float).reshape(-1, 2)
     C_px = np.asarray(image_cov, dtype=float).reshape(-1, 2, 2)
@@ -278,147 +462,49 @@ def adjust(
     origin = X.mean(axis=0)
     Xr = X - origin
     xy = camera.normalized(uv)
-    C_m = _ideal_cov(camera, xy, C_px)
-    f2 = camera.fx * camera.fy
     G = None
     if ground_cov is not None:
         G = np.broadcast_to(np.asarray(ground_cov, dtype=float), (n, 3, 3))
+    prob = _Problem(Xr, xy, _ideal_cov(camera, xy, C_px), G, opt.iterations)
     R = pose.R.copy()
     C = pose.center - origin
     s2_m = 0.0  # model-error variance, ideal normalised units
-
-    def system(
-        R: NDArray, C: NDArray, s2: float, with_ground: bool = True
-    ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-        xh, _, J = projection_jacobian(R, C, Xr)
-        r = xy - xh
-        S = C_m + s2 * np.eye(2)
-        if G is not None and with_ground:
-            JX = -J[:, :, :3]  # d xy / d X = - d xy / d C
-            S = S + JX @ G @ np.swapaxes(JX, -1, -2)
-        W = np.linalg.inv(S)
-        N = np.einsum("nki,nkl,nlj->ij", J, W, J)
-        b = np.einsum("nki,nkl,nl->i", J, W, r)
-        return N, b, r, W
-
-    def chi2(R: NDArray, C: NDArray, s2: float) -> float:
-        _, _, r, W = system(R, C, s2)
-        return float(np.einsum("ni,nij,nj->", r, W, r))
-
     dof = max(2 * n - 6, 1)
 
-    def gauss_newton(R: NDArray, C: NDArray, s2: float) -> tuple[NDArray, NDArray]:
-        for _ in range(iterations):
-            N, b, _, _ = system(R, C, s2)
-            try:
-                dp = np.linalg.solve(N, b)
-            except np.linalg.LinAlgError:
-                raise DegenerateInputError("singular normal matrix in the adjustment") from None
-            C = C + dp[:3]
-            R = rotvec_to_matrix(dp[3:]) @ R
-            if np.abs(dp[:3]).max() < 1e-7 and np.abs(dp[3:]).max() < 1e-12:
-                break
-        return R, C
-
-    def ground_blocks(J: NDArray) -> NDArray:
-        if G is None:
-            return np.zeros_like(C_m)
-        JX = -J[:, :, :3]
-        return JX @ G @ np.swapaxes(JX, -1, -2)
-
     corr = None
-    if estimate_model_error and n >= MIN_CORRELATED_POINTS:
+    if opt.estimate_model_error and n >= MIN_CORRELATED_POINTS:
         # White and correlated model error by REML at the fit without model error, then the
         # weights refitted with the white part (the correlated part enters the covariance).
-        R, C = gauss_newton(R, C, 0.0)
-        _, _, r, _ = system(R, C, 0.0)
+        R, C = prob.fit(R, C, 0.0)
+        _, _, r, _ = prob.system(R, C, 0.0)
         _, _, J = projection_jacobian(R, C, Xr)
-        corr = correlated_error(r, J, C_m + ground_blocks(J), uv, camera.size)
+        corr = correlated_error(r, J, prob.C_m + prob.ground_blocks(J), uv, camera.size)
         if corr is not None:
             s2_m = corr[0]
-    for outer in range(3):
-        R, C = gauss_newton(R, C, s2_m)
-        if not estimate_model_error or corr is not None or outer == 2:
-            break
-        # Variance component: the model-error variance at which chi^2 equals its dof.
-        if chi2(R, C, 0.0) <= dof:
-            s2_new = 0.0
-        else:
-            lo, hi = 0.0, 1e-8
-            while chi2(R, C, hi) > dof and hi < 1.0:
-                hi *= 4.0
-            for _ in range(50):
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if chi2(R, C, mid) > dof else (lo, mid)
-            s2_new = hi
-        if abs(s2_new - s2_m) <= 1e-3 * max(s2_new, 1e-30):
-            s2_m = s2_new
-            break
-        s2_m = s2_new
+    R, C, s2_m = _fit_white(prob, R, C, s2_m, opt.estimate_model_error and corr is None, dof)
 
-    N, _, r, W = system(R, C, s2_m)
-    sigma0 = math.sqrt(chi2(R, C, s2_m) / dof)
-    N_crb, *_ = system(R, C, 0.0, with_ground=False)
+    N, _, r, W = prob.system(R, C, s2_m)
+    sigma0 = math.sqrt(prob.chi2(R, C, s2_m) / dof)
+    N_crb, *_ = prob.system(R, C, 0.0, with_ground=False)
     cov_crb = np.linalg.inv(N_crb)
     cov_common = np.zeros((6, 6))
-    if common_cov is not None:
-        cov_common[:3, :3] = np.asarray(common_cov, dtype=float)
+    if opt.common_cov is not None:
+        cov_common[:3, :3] = np.asarray(opt.common_cov, dtype=float)
     final = Pose(R, C + origin)
     _, _, J = projection_jacobian(R, C, Xr)
-    S_ground = ground_blocks(J)
-    s2_c = 0.0
-    length_px = math.nan
     if corr is not None:
-        # The REML components replace the white estimate and the variance factor.
-        s2_m, s2_c, length_px, K = corr
-        Ni = np.linalg.inv(N)
-        B = np.einsum("nij,njk->nik", W, J)  # (n, 2, 6): W J, block by block
-        cov_white = _sandwich(Ni, B, _blocks(C_m + s2_m * np.eye(2)))
-        cov_corr = s2_c * _sandwich(Ni, B, np.kron(K, np.eye(2)))
-        cov_ground = _sandwich(Ni, B, _blocks(S_ground))
-        cov_native = cov_white + cov_corr + cov_ground
-        vf = 1.0
+        terms = _terms_correlated(prob, N, W, J, corr)
     else:
-        # With many degrees of freedom sigma0 is well determined either way; with few, it
-        # may widen the covariance but never narrow it.
-        vf = sigma0**2 if dof >= 30 else max(sigma0**2, 1.0)
-        cov_native = np.linalg.inv(N) * vf
-        N_match, *_ = system(R, C, s2_m, with_ground=False)
-        cov_white = np.linalg.inv(N_match) * vf
-        cov_corr = np.zeros((6, 6))
-        cov_ground = cov_native - cov_white
-
-    def to_std(cov: NDArray) -> dict[str, float]:
-        c = covariance_hpr(final.R, cov)
-        return {k: float(np.sqrt(max(c[i, i], 0.0))) for i, k in enumerate(_KEYS)}
-
-    total = covariance_hpr(final.R, cov_native + cov_common)
-    std = {k: float(np.sqrt(max(total[i, i], 0.0))) for i, k in enumerate(_KEYS)}
-    s_gls = to_std(cov_native)
-    s_white_ground = to_std(cov_white + cov_ground)
-    s_white = to_std(cov_white)
-    terms: dict[str, object] = {
-        "matching": s_white,
-        "correlated": {
-            k: float(np.sqrt(max(s_gls[k] ** 2 - s_white_ground[k] ** 2, 0.0))) for k in _KEYS
-        },
-        "reference_independent": {
-            k: float(np.sqrt(max(s_white_ground[k] ** 2 - s_white[k] ** 2, 0.0))) for k in _KEYS
-        },
-        "reference_common": to_std(cov_common),
-        "model_error_px": float(np.sqrt(s2_m * f2)),
-        "correlated_error_px": float(np.sqrt(s2_c * f2)),
-        "correlation_length_px": length_px,
-        "sigma0": sigma0,
-        "variance_factor_applied": vf,
-    }
+        terms = _terms_white(prob, R, C, N, s2_m, sigma0, dof)
+    f2 = camera.fx * camera.fy
+    total = covariance_hpr(final.R, terms.native + cov_common)
     return Adjustment(
         pose=final,
         covariance=total,
-        std=std,
-        crb_std=to_std(cov_crb),
-        std_terms=terms,
+        std={k: float(np.sqrt(max(total[i, i], 0.0))) for i, k in enumerate(_KEYS)},
+        crb_std=_to_std(final.R, cov_crb),
+        std_terms=_std_terms(final.R, terms, cov_common, f2, sigma0),
         residuals_px=r * np.array([camera.fx, camera.fy]),
         sigma0=sigma0,
-        model_error_px=float(np.sqrt(s2_m * f2)),
+        model_error_px=float(np.sqrt(terms.s2_white * f2)),
     )
