@@ -28,6 +28,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from .pipeline import ApproxPose, GeoregResult, SolveOptions, georegister
     from .pnp import (
         Alternative,
+        RefineOptions,
         RefineResult,
         Resection,
         dlt,
@@ -75,6 +76,7 @@ _SOURCES: dict[str, str] = {
     **dict.fromkeys(
         (
             "Alternative",
+            "RefineOptions",
             "RefineResult",
             "Resection",
             "dlt",
@@ -136,6 +138,7 @@ __all__ = [
     "dlt",
     "pnp",
     "refine",
+    "RefineOptions",
     "RefineResult",
     "resect",
     "Resection",

@@ -9,7 +9,7 @@ from .dlt import dlt, dlt_matrix
 from .npoint import pnp
 from .p3p import p3p, p3p_batch
 from .p4p import P4PSteps, fischler_bolles_p4p, p4p_planar
-from .refine import RefineResult, covariance_hpr, refine
+from .refine import RefineOptions, RefineResult, covariance_hpr, refine
 from .resect import MIN_CONSENSUS, Alternative, Resection, gate_radius, resect
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "dlt_matrix",
     "pnp",
     "refine",
+    "RefineOptions",
     "RefineResult",
     "covariance_hpr",
     "resect",
