@@ -28,6 +28,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from .pipeline import ApproxPose, GeoregResult, SolveOptions, georegister
     from .pnp import (
         Alternative,
+        RefineOptions,
         RefineResult,
         Resection,
         ResectOptions,
@@ -79,6 +80,7 @@ _SOURCES: dict[str, str] = {
     **dict.fromkeys(
         (
             "Alternative",
+            "RefineOptions",
             "RefineResult",
             "ResectOptions",
             "Resection",
@@ -148,6 +150,7 @@ __all__ = [
     "dlt",
     "pnp",
     "refine",
+    "RefineOptions",
     "RefineResult",
     "resect",
     "Resection",
