@@ -644,37 +644,22 @@ def _executor(
             except Exception as e:  # e.g. the output folder went away
                 yield j, e
         return
-    try:
-        from dask.distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise InputError(
-            "running on several workers or a scheduler needs Dask: pip install georeg[dask] "
-            "(or run with --workers 1)"
-        ) from None
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=processes,
-            dashboard_address=None,
-        )
-    try:
-        with Client(cluster if cluster is not None else scheduler) as client:
-            futures = {
-                client.submit(run_job, j, *args, key=f"georeg-flight-{i}-{j.stem}", pure=False): j
-                for i, j in enumerate(jobs)
-            }
-            for fut in as_completed(futures):
-                job = futures[fut]
-                try:
-                    yield job, fut.result()
-                except (Exception, asyncio.CancelledError) as e:  # KilledWorker, lost, ...
-                    yield job, e
-                fut.release()
-    finally:
-        if cluster is not None:
-            cluster.close()
+    from ._dask import dask_client
+
+    with dask_client(workers, scheduler, processes) as client:
+        from dask.distributed import as_completed
+
+        futures = {
+            client.submit(run_job, j, *args, key=f"georeg-flight-{i}-{j.stem}", pure=False): j
+            for i, j in enumerate(jobs)
+        }
+        for fut in as_completed(futures):
+            job = futures[fut]
+            try:
+                yield job, fut.result()
+            except (Exception, asyncio.CancelledError) as e:  # KilledWorker, lost, ...
+                yield job, e
+            fut.release()
 
 
 @dataclass(frozen=True)

@@ -922,57 +922,45 @@ def _run_dask(
     (records per suite as a list per chunk in trial order, seconds until each suite's last
     chunk, lost chunks)
     """
-    try:
-        from dask.distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise InputError(
-            "running on several workers or a scheduler needs Dask: pip install georeg[dask] "
-            "(or run with --workers 1)"
-        ) from None
     import asyncio
+
+    from ._dask import dask_client
 
     out: dict[str, list[tuple[int, list[Record]]]] = {j.suite: [] for j in jobs}
     done = dict.fromkeys(totals, 0)
     seconds: dict[str, float] = {}
     lost: list[str] = []
     t0 = time.perf_counter()
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=processes, dashboard_address=None
-        )
-    try:
-        with Client(cluster if cluster is not None else scheduler) as client:
-            futures = {
-                client.submit(
-                    run_chunk,
-                    j.runner,
-                    j.start,
-                    j.count,
-                    j.seed,
-                    j.params,
-                    key=f"georeg-regress-{j.suite}-{j.start}-{j.count}-{j.seed}",
-                    pure=False,
-                ): j
-                for j in jobs
-            }
-            for fut in as_completed(futures):
-                job = futures[fut]
-                try:
-                    recs = fut.result()
-                except (Exception, asyncio.CancelledError) as e:  # KilledWorker, lost, ...
-                    lost.append(f"{job.suite}[{job.start}:{job.start + job.count}]: {e!r}"[:200])
-                    recs = run_chunk(job.runner, job.start, job.count, job.seed, job.params)
-                fut.release()
-                out[job.suite].append((job.start, recs))
-                done[job.suite] += job.count
-                if done[job.suite] == totals[job.suite]:
-                    seconds[job.suite] = time.perf_counter() - t0
-                if progress:
-                    progress(job.suite, done[job.suite], totals[job.suite])
-    finally:
-        if cluster is not None:
-            cluster.close()
+    with dask_client(workers, scheduler, processes) as client:
+        from dask.distributed import as_completed
+
+        futures = {
+            client.submit(
+                run_chunk,
+                j.runner,
+                j.start,
+                j.count,
+                j.seed,
+                j.params,
+                key=f"georeg-regress-{j.suite}-{j.start}-{j.count}-{j.seed}",
+                pure=False,
+            ): j
+            for j in jobs
+        }
+        for fut in as_completed(futures):
+            job = futures[fut]
+            try:
+                recs = fut.result()
+            except (Exception, asyncio.CancelledError) as e:  # KilledWorker, lost, ...
+                lost.append(f"{job.suite}[{job.start}:{job.start + job.count}]: {e!r}"[:200])
+                recs = run_chunk(job.runner, job.start, job.count, job.seed, job.params)
+            fut.release()
+            out[job.suite].append((job.start, recs))
+            done[job.suite] += job.count
+            if done[job.suite] == totals[job.suite]:
+                seconds[job.suite] = time.perf_counter() - t0
+            if progress:
+                progress(job.suite, done[job.suite], totals[job.suite])
     return {k: [r for _, r in sorted(v, key=lambda x: x[0])] for k, v in out.items()}, seconds, lost
 
 
