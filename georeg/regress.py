@@ -44,7 +44,7 @@ import math
 import sys
 import time
 import zlib
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -52,6 +52,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from ._options import merge_options
 from ._threads import single_threaded_blas
 from .camera import Pose
 from .errors import GeoregError, InputError
@@ -74,6 +75,7 @@ __all__ = [
     "RUNNERS",
     "IVC_LAYOUTS",
     "IVC_METHODS",
+    "RegressOptions",
     "compare",
     "ivc_problem",
     "ls_pruning",
@@ -532,52 +534,90 @@ def ivc_problem(
     return replace(p, image=image, inlier=inlier, w=1.0 - n_gross / m)
 
 
+# The runners' settings. Their defaults are the suites' parameters
+# (:data:`georeg.regression_suites.SUITES`), which :func:`run` passes as keywords.
+
+
+@dataclass(frozen=True)
+class IvcOptions:
+    """Settings of :func:`run_ivc` (Section IV.C).
+
+    Attributes
+    ----------
+    m, n_gross : int
+        Landmarks, and gross errors among them.
+    noise_px : float
+        Image noise of the good correspondences, pixels (standard deviation).
+    min_gross_px : float
+        Least displacement of a gross error from its true image position, pixels.
+    layouts : tuple of str
+        Gross-error layouts (:data:`IVC_LAYOUTS`, :func:`ivc_problem`).
+    approx_sigma_m, approx_sigma_deg : float
+        Error of the pruning heuristic's approximate pose: centre (m) and angles (degrees),
+        standard deviations per axis.
+    max_trials : int, optional
+        Cap on resect's triples (None: its own stopping rule).
+    """
+
+    m: int = 20
+    n_gross: int = 5
+    noise_px: float = 1.0
+    min_gross_px: float = 10.0
+    layouts: tuple[str, ...] = ("independent", "shifted")
+    approx_sigma_m: float = 30.0
+    approx_sigma_deg: float = 1.0
+    max_trials: int | None = None
+
+
+def _ivc_approx(p: LDProblem, s: int, opt: IvcOptions) -> Pose:
+    """The heuristic's approximate pose: the truth perturbed by trial ``s``'s own draws."""
+    rng = np.random.default_rng([s, 1])
+    h, pi, ro = p.pose.heading_pitch_roll()
+    return Pose.from_heading_pitch_roll(
+        np.asarray(p.pose.center) + rng.normal(0.0, opt.approx_sigma_m, 3),
+        *(np.array([h, pi, ro]) + rng.normal(0.0, opt.approx_sigma_deg, 3)),
+    )
+
+
+def _ivc_pruning(rec: Record, p: LDProblem, approx: Pose, scale: PruneScale) -> None:
+    """Run the pruning heuristic on ``p`` and score it into ``rec`` (a refusal is recorded)."""
+    t0 = time.perf_counter()
+    try:
+        pr = ls_pruning(p.world, p.image, p.camera, approx, sigma_px=p.sigma_px, scale=scale)
+        rec["runtime_s"] = time.perf_counter() - t0
+        _score_pose(rec, p, pr.pose, pr.kept)
+        rec["deletions"] = pr.deletions
+    except GeoregError as e:
+        rec["error"] = f"{type(e).__name__}: {e}"[:160]
+
+
 def run_ivc(
     trials: int,
     seed: int,
+    options: IvcOptions | None = None,
     *,
-    m: int,
-    n_gross: int,
-    noise_px: float,
-    min_gross_px: float,
-    layouts: Sequence[str],
-    approx_sigma_m: float,
-    approx_sigma_deg: float,
-    max_trials: int | None,
     progress: Progress | None = None,
     start: int = 0,
+    **shortcuts: Any,
 ) -> list[Record]:
     """Section IV.C: the pruning heuristic (both readings of its threshold) and RANSAC/LD on
     the same problems, ``trials`` per gross-error layout (:func:`ivc_problem`). Trial ``i``
-    of every layout is the same landmarks, camera and noise (seed ``seed + i``)."""
+    of every layout is the same landmarks, camera and noise (seed ``seed + i``). Settings:
+    :class:`IvcOptions` (or its fields as keywords)."""
+    opt = merge_options(IvcOptions, options, shortcuts, "run_ivc")
     out: list[Record] = []
-    total, done = trials * len(layouts), 0
-    for layout in layouts:
+    total, done = trials * len(opt.layouts), 0
+    for layout in opt.layouts:
         for i in range(start, start + trials):
             s = seed + i
-            p = ivc_problem(m, n_gross, s, layout, min_gross_px, noise_px)
-            rng = np.random.default_rng([s, 1])
-            h, pi, ro = p.pose.heading_pitch_roll()
-            approx = Pose.from_heading_pitch_roll(
-                np.asarray(p.pose.center) + rng.normal(0.0, approx_sigma_m, 3),
-                *(np.array([h, pi, ro]) + rng.normal(0.0, approx_sigma_deg, 3)),
-            )
+            p = ivc_problem(opt.m, opt.n_gross, s, layout, opt.min_gross_px, opt.noise_px)
+            approx = _ivc_approx(p, s, opt)
             for method, scale in IVC_METHODS.items():
                 rec = _base_record("ivc", layout, method, i, s, p)
                 if scale is None:
-                    _run_resect(rec, p, s, max_trials)
-                    out.append(rec)
-                    continue
-                t0 = time.perf_counter()
-                try:
-                    pr = ls_pruning(
-                        p.world, p.image, p.camera, approx, sigma_px=p.sigma_px, scale=scale
-                    )
-                    rec["runtime_s"] = time.perf_counter() - t0
-                    _score_pose(rec, p, pr.pose, pr.kept)
-                    rec["deletions"] = pr.deletions
-                except GeoregError as e:
-                    rec["error"] = f"{type(e).__name__}: {e}"[:160]
+                    _run_resect(rec, p, s, opt.max_trials)
+                else:
+                    _ivc_pruning(rec, p, approx, scale)
                 out.append(rec)
             done += 1
             if progress:
@@ -585,37 +625,61 @@ def run_ivc(
     return out
 
 
+@dataclass(frozen=True)
+class Table1Options:
+    """Settings of :func:`run_table1` (Section IV.D, Table 1).
+
+    Attributes
+    ----------
+    m : int
+        Landmarks.
+    ws : tuple of float
+        Inlier ratios w (fraction of good correspondences).
+    views : tuple of {"nadir", "oblique"}
+        Camera attitudes (:func:`georeg.problems.aerial_problem`).
+    noise_px, min_gross_px : float
+        Image noise of the good correspondences and least gross error, pixels.
+    max_trials : int, optional
+        Cap on resect's triples (None: its own stopping rule).
+    """
+
+    m: int = 30
+    ws: tuple[float, ...] = (0.8, 0.6)
+    views: tuple[View, ...] = ("nadir", "oblique")
+    noise_px: float = 1.0
+    min_gross_px: float = 10.0
+    max_trials: int | None = None
+
+
 def run_table1(
     trials: int,
     seed: int,
+    options: Table1Options | None = None,
     *,
-    m: int,
-    ws: Sequence[float],
-    views: Sequence[View],
-    noise_px: float,
-    min_gross_px: float,
-    max_trials: int | None,
     progress: Progress | None = None,
     start: int = 0,
+    **shortcuts: Any,
 ) -> list[Record]:
-    """Table 1: ``trials`` problems per (w, view)."""
+    """Table 1: ``trials`` problems per (w, view). Settings: :class:`Table1Options` (or its
+    fields as keywords)."""
+    opt = merge_options(Table1Options, options, shortcuts, "run_table1")
     out: list[Record] = []
-    total = trials * len(ws) * len(views)
+    total = trials * len(opt.ws) * len(opt.views)
     done = 0
-    for k, (w, view) in enumerate((w, v) for w in ws for v in views):
+    for k, (w, view) in enumerate((w, v) for w in opt.ws for v in opt.views):
         for i in range(start, start + trials):
             s = seed + 10_000 * k + i
             p = aerial_problem(
-                m,
+                opt.m,
                 w,
                 view=view,
                 seed=s,
-                noise_px=noise_px,
-                min_gross_px=min_gross_px,
+                noise_px=opt.noise_px,
+                min_gross_px=opt.min_gross_px,
             )
             rec = _base_record("table1", f"w={w:g} {view}", "resect", i, s, p)
             rec["w"] = float(w)
-            _run_resect(rec, p, s, max_trials)
+            _run_resect(rec, p, s, opt.max_trials)
             sc = sequential_count(p, s)
             rec.update(
                 triples_seq=sc.triples or math.nan,
@@ -633,58 +697,93 @@ def run_table1(
     return out
 
 
+@dataclass(frozen=True)
+class IveOptions:
+    """Settings of :func:`run_ive` (Section IV.E).
+
+    Attributes
+    ----------
+    m, n_gross : int
+        Landmarks, and gross errors among them.
+    altitude_ft : float
+        Flying height, feet.
+    lens_in : float
+        Focal length of the lens, inches (recorded; the geometry follows from ``gsd_ft``).
+    size_px : int
+        Side of the square image, pixels.
+    gsd_ft : float
+        Ground sample distance, feet per pixel (the focal length in pixels is
+        ``altitude_ft / gsd_ft``).
+    noise_px, min_gross_px : float
+        Image noise of the good correspondences and least gross error, pixels.
+    max_trials : int, optional
+        Cap on resect's triples (None: its own stopping rule).
+    """
+
+    m: int = 25
+    n_gross: int = 3
+    altitude_ft: float = 4000.0
+    lens_in: float = 6.0
+    size_px: int = 2000
+    gsd_ft: float = 2.0
+    noise_px: float = 1.0
+    min_gross_px: float = 10.0
+    max_trials: int | None = None
+
+
+def _score_covariance(rec: Record, res: Any, p: LDProblem) -> None:
+    """Per-axis std, error and z of resect's pose in ``rec``, and the 6-dof chi-square of its
+    error under the reported covariance (its 95 % region holds the truth or not)."""
+    from scipy.stats import chi2
+
+    d = _hpr_error(res.pose, p.pose)
+    cov = np.asarray(res.covariance)
+    for k, ax in enumerate(_AXES):
+        rec[f"std_{ax}"] = float(res.std[ax])
+        rec[f"err_{ax}"] = float(d[k])
+        rec[f"z_{ax}"] = float(d[k] / res.std[ax])
+    try:
+        q = float(d @ np.linalg.solve(cov, d))
+    except np.linalg.LinAlgError:
+        q = math.inf
+    rec["chi2_pose"] = q
+    rec["pose_cdf"] = float(chi2.cdf(q, 6))
+    rec["covered95"] = bool(q <= _CHI2_95_6)
+
+
 def run_ive(
     trials: int,
     seed: int,
+    options: IveOptions | None = None,
     *,
-    m: int,
-    n_gross: int,
-    altitude_ft: float,
-    lens_in: float,
-    size_px: int,
-    gsd_ft: float,
-    noise_px: float,
-    min_gross_px: float,
-    max_trials: int | None,
     progress: Progress | None = None,
     start: int = 0,
+    **shortcuts: Any,
 ) -> list[Record]:
-    """Section IV.E: std, z-scores, 95 % coverage and the Cramer-Rao ratio per trial."""
-    from scipy.stats import chi2
-
-    focal_px = altitude_ft / gsd_ft  # GSD = H / f_px
+    """Section IV.E: std, z-scores, 95 % coverage and the Cramer-Rao ratio per trial.
+    Settings: :class:`IveOptions` (or its fields as keywords)."""
+    opt = merge_options(IveOptions, options, shortcuts, "run_ive")
+    focal_px = opt.altitude_ft / opt.gsd_ft  # GSD = H / f_px
     out: list[Record] = []
     for i in range(start, start + trials):
         s = seed + i
         p = _problem_with_gross(
-            m,
-            n_gross,
+            opt.m,
+            opt.n_gross,
             s,
-            size=(size_px, size_px),
+            size=(opt.size_px, opt.size_px),
             focal_px=focal_px,
-            altitude_m=altitude_ft * FEET,
-            noise_px=noise_px,
-            min_gross_px=min_gross_px,
+            altitude_m=opt.altitude_ft * FEET,
+            noise_px=opt.noise_px,
+            min_gross_px=opt.min_gross_px,
         )
         rec = _base_record("ive", "all", "resect", i, s, p)
-        rec["lens_in"] = lens_in
-        res = _run_resect(rec, p, s, max_trials)
+        rec["lens_in"] = opt.lens_in
+        res = _run_resect(rec, p, s, opt.max_trials)
         crlb = _crlb(p)
         rec["crlb_center_m"] = float(np.sqrt(np.trace(crlb[:3, :3])))
         if res is not None:
-            d = _hpr_error(res.pose, p.pose)
-            cov = np.asarray(res.covariance)
-            for k, ax in enumerate(_AXES):
-                rec[f"std_{ax}"] = float(res.std[ax])
-                rec[f"err_{ax}"] = float(d[k])
-                rec[f"z_{ax}"] = float(d[k] / res.std[ax])
-            try:
-                q = float(d @ np.linalg.solve(cov, d))
-            except np.linalg.LinAlgError:
-                q = math.inf
-            rec["chi2_pose"] = q
-            rec["pose_cdf"] = float(chi2.cdf(q, 6))
-            rec["covered95"] = bool(q <= _CHI2_95_6)
+            _score_covariance(rec, res, p)
         out.append(rec)
         if progress:
             progress("ive", i + 1, trials)
@@ -748,46 +847,79 @@ def _peer_methods() -> dict[str, Callable[[LDProblem, int], Pose | None]]:
     return methods
 
 
+@dataclass(frozen=True)
+class BreakdownOptions:
+    """Settings of :func:`run_breakdown`.
+
+    Attributes
+    ----------
+    ms : tuple of int
+        Landmark counts.
+    ws : tuple of float
+        Inlier ratios w.
+    noise_px, min_gross_px : float
+        Image noise of the good correspondences and least gross error, pixels.
+    peers : bool
+        Also run poselib and pycolmap (those installed) on the same problems.
+    max_trials : int, optional
+        Cap on resect's triples (None: its own stopping rule).
+    """
+
+    ms: tuple[int, ...] = (30, 100, 300, 1000)
+    ws: tuple[float, ...] = (0.9, 0.7, 0.5, 0.3, 0.2, 0.1, 0.05)
+    noise_px: float = 1.0
+    min_gross_px: float = 10.0
+    peers: bool = True
+    max_trials: int | None = None
+
+
+def _run_peer(
+    rec: Record, p: LDProblem, fn: Callable[[LDProblem, int], Pose | None], s: int
+) -> None:
+    """Run one peer method on ``p`` and score it into ``rec`` (a crash is recorded)."""
+    t0 = time.perf_counter()
+    try:
+        pose = fn(p, s)
+    except Exception as e:  # a peer's crash is its refusal, and is recorded
+        pose = None
+        rec["error"] = f"{type(e).__name__}: {e}"[:160]
+    rec["runtime_s"] = time.perf_counter() - t0
+    if pose is not None:
+        _score_pose(rec, p, pose, None)
+
+
 def run_breakdown(
     trials: int,
     seed: int,
+    options: BreakdownOptions | None = None,
     *,
-    ms: Sequence[int],
-    ws: Sequence[float],
-    noise_px: float,
-    min_gross_px: float,
-    peers: bool,
-    max_trials: int | None,
     progress: Progress | None = None,
     start: int = 0,
+    **shortcuts: Any,
 ) -> list[Record]:
-    """Success and wrong-pose rate per (m, w), for resect and the installed peers."""
-    others = _peer_methods() if peers else {}
+    """Success and wrong-pose rate per (m, w), for resect and the installed peers. Settings:
+    :class:`BreakdownOptions` (or its fields as keywords)."""
+    opt = merge_options(BreakdownOptions, options, shortcuts, "run_breakdown")
+    others = _peer_methods() if opt.peers else {}
     out: list[Record] = []
-    total = trials * len(ms) * len(ws)
+    total = trials * len(opt.ms) * len(opt.ws)
     done = 0
-    for a, m in enumerate(ms):
-        for b, w in enumerate(ws):
+    for a, m in enumerate(opt.ms):
+        for b, w in enumerate(opt.ws):
             for i in range(start, start + trials):
                 s = seed + 1_000_000 * a + 10_000 * b + i
-                p = aerial_problem(int(m), w, seed=s, noise_px=noise_px, min_gross_px=min_gross_px)
+                p = aerial_problem(
+                    int(m), w, seed=s, noise_px=opt.noise_px, min_gross_px=opt.min_gross_px
+                )
                 group = f"m={m} w={w:g}"
                 rec = _base_record("breakdown", group, "resect", i, s, p)
                 rec["w"] = float(w)
-                _run_resect(rec, p, s, max_trials)
+                _run_resect(rec, p, s, opt.max_trials)
                 out.append(rec)
                 for name, fn in others.items():
                     rec = _base_record("breakdown", group, name, i, s, p)
                     rec["w"] = float(w)
-                    t0 = time.perf_counter()
-                    try:
-                        pose = fn(p, s)
-                    except Exception as e:  # a peer's crash is its refusal, and is recorded
-                        pose = None
-                        rec["error"] = f"{type(e).__name__}: {e}"[:160]
-                    rec["runtime_s"] = time.perf_counter() - t0
-                    if pose is not None:
-                        _score_pose(rec, p, pose, None)
+                    _run_peer(rec, p, fn, s)
                     out.append(rec)
                 done += 1
                 if progress:
@@ -964,25 +1096,12 @@ def _run_dask(
     return {k: [r for _, r in sorted(v, key=lambda x: x[0])] for k, v in out.items()}, seconds, lost
 
 
-def run(
-    suites: Iterable[str] | None = None,
-    *,
-    trials: int | None = None,
-    seed: int = 0,
-    mode: str = "default",
-    overrides: dict[str, str] | None = None,
-    progress: Progress | None = None,
-    workers: int = 1,
-    scheduler: str | None = None,
-    processes: bool = True,
-    chunk: int | None = None,
-) -> dict[str, Any]:
-    """Run suites and return ``{"meta": ..., "records": [...]}``.
+@dataclass(frozen=True)
+class RegressOptions:
+    """What :func:`run` runs, and where.
 
-    Parameters
+    Attributes
     ----------
-    suites : iterable of str, optional
-        Names in :data:`SUITES` (default: all).
     trials : int, optional
         Trials per setting, overriding the suite's count for ``mode``.
     seed : int
@@ -992,8 +1111,6 @@ def run(
     overrides : dict of str to str, optional
         ``KEY=VALUE`` parameter overrides applied to every suite that has the key (e.g.
         ``noise_px`` or ``max_trials``); recorded in the report as a deliberate change.
-    progress : callable, optional
-        Called as ``progress(suite, done, total)``.
     workers : int
         Workers of a local ``dask.distributed`` cluster; 1 runs in this process (no Dask
         needed).
@@ -1004,6 +1121,126 @@ def run(
         Local cluster workers as processes (default) or threads.
     chunk : int, optional
         Trials per Dask future (default: about four futures per worker and suite).
+    """
+
+    trials: int | None = None
+    seed: int = 0
+    mode: str = "default"
+    overrides: dict[str, str] | None = None
+    workers: int = 1
+    scheduler: str | None = None
+    processes: bool = True
+    chunk: int | None = None
+
+
+#: A run's plan: per suite, (trials, the runner's keyword parameters).
+_Plan = dict[str, tuple[int, dict[str, Any]]]
+
+
+def _check_run(names: list[str], opt: RegressOptions, overrides: dict[str, str]) -> None:
+    """Refuse unknown suites, modes and ``--set`` keys, and impossible worker counts."""
+    unknown = [n for n in names if n not in SUITES]
+    if unknown:
+        raise InputError(f"unknown suite(s) {unknown}; known: {sorted(SUITES)}")
+    if opt.mode not in ("default", "quick", "full"):
+        raise InputError(f"mode must be default, quick or full, got {opt.mode!r}")
+    if opt.workers < 1:
+        raise InputError(f"workers must be >= 1, got {opt.workers}")
+    if opt.chunk is not None and opt.chunk < 1:
+        raise InputError(f"chunk must be >= 1, got {opt.chunk}")
+    known_keys = {k for s in SUITES.values() for k in s.params}
+    bad = sorted(set(overrides) - known_keys)
+    if bad:
+        raise InputError(f"--set: unknown parameter(s) {bad}; known: {sorted(known_keys)}")
+
+
+def _plan(names: list[str], opt: RegressOptions, overrides: dict[str, str]) -> _Plan:
+    """Each suite's trial count and parameters: its own, the mode's, then the overrides."""
+    plan: _Plan = {}
+    for name in names:
+        suite: Suite = SUITES[name]
+        params = dict(suite.params)
+        if opt.mode == "quick":
+            params.update(QUICK_PARAMS.get(name, {}))
+        elif opt.mode == "full":
+            params.update(FULL_PARAMS.get(name, {}))
+        for k, v in overrides.items():
+            if k in params:
+                params[k] = _coerce(v, params[k])
+        n = (
+            opt.trials
+            if opt.trials is not None
+            else {"default": suite.trials, "quick": suite.quick, "full": suite.full}[opt.mode]
+        )
+        if n < 1:
+            raise InputError(f"trials must be >= 1, got {n}")
+        plan[name] = (n, params)
+    return plan
+
+
+def _dask_jobs(plan: _Plan, opt: RegressOptions) -> list[_Job]:
+    """The plan cut into chunks, the suites cut into the fewest chunks first."""
+    jobs: list[_Job] = []
+    for name, (n, params) in plan.items():
+        size = opt.chunk or max(1, math.ceil(n / (4 * opt.workers)))
+        base = _suite_seed(name, opt.seed)
+        jobs += [_Job(name, SUITES[name].runner, a, c, base, params) for a, c in _chunks(n, size)]
+    # The suites cut into the fewest chunks first: their chunks are the long poles (e.g. the
+    # image suite, one trial per setting). The order changes no record.
+    per_suite = {name: sum(j.suite == name for j in jobs) for name in plan}
+    jobs.sort(key=lambda j: per_suite[j.suite])
+    return jobs
+
+
+def _run_local(
+    plan: _Plan, seed: int, progress: Progress | None
+) -> tuple[dict[str, list[Record]], dict[str, float]]:
+    """Every suite in this process, as one chunk: (records per suite, seconds per suite)."""
+    by_suite: dict[str, list[Record]] = {}
+    seconds: dict[str, float] = {}
+    for name, (n, params) in plan.items():
+        t0 = time.perf_counter()
+        base = _suite_seed(name, seed)
+        recs = run_chunk(SUITES[name].runner, 0, n, base, params, progress)
+        by_suite[name] = _canonical(recs)
+        seconds[name] = time.perf_counter() - t0
+    return by_suite, seconds
+
+
+def _meta_suites(plan: _Plan, seconds: dict[str, float]) -> dict[str, Any]:
+    """The report's record of each suite: title, trials, parameters (JSON) and seconds."""
+    return {
+        name: {
+            "title": SUITES[name].title,
+            "trials": n,
+            "params": {k: list(v) if isinstance(v, tuple) else v for k, v in params.items()},
+            "seconds": round(seconds.get(name, math.nan), 3),
+        }
+        for name, (n, params) in plan.items()
+    }
+
+
+def run(
+    suites: Iterable[str] | None = None,
+    options: RegressOptions | None = None,
+    *,
+    progress: Progress | None = None,
+    **shortcuts: Any,
+) -> dict[str, Any]:
+    """Run suites and return ``{"meta": ..., "records": [...]}``.
+
+    Parameters
+    ----------
+    suites : iterable of str, optional
+        Names in :data:`SUITES` (default: all).
+    options : RegressOptions, optional
+        Trials, seed, mode, overrides and the Dask settings (``workers``, ``scheduler``,
+        ``processes``, ``chunk``); default ``RegressOptions()``.
+    progress : callable, optional
+        Called as ``progress(suite, done, total)``.
+    **shortcuts
+        Fields of :class:`RegressOptions` as keywords (e.g. ``trials=3, mode="quick"``),
+        applied over ``options``.
 
     Returns
     -------
@@ -1013,91 +1250,42 @@ def run(
         order (:func:`_canonical`). Only their wall times (``runtime_s``, ``render_s``) differ
         between runs.
     """
+    opt = merge_options(RegressOptions, options, shortcuts, "run")
     names = list(SUITES) if suites is None else list(suites)
-    unknown = [n for n in names if n not in SUITES]
-    if unknown:
-        raise InputError(f"unknown suite(s) {unknown}; known: {sorted(SUITES)}")
-    if mode not in ("default", "quick", "full"):
-        raise InputError(f"mode must be default, quick or full, got {mode!r}")
-    if workers < 1:
-        raise InputError(f"workers must be >= 1, got {workers}")
-    if chunk is not None and chunk < 1:
-        raise InputError(f"chunk must be >= 1, got {chunk}")
-    overrides = dict(overrides or {})
-    known_keys = {k for s in SUITES.values() for k in s.params}
-    bad = sorted(set(overrides) - known_keys)
-    if bad:
-        raise InputError(f"--set: unknown parameter(s) {bad}; known: {sorted(known_keys)}")
-    jobs: list[_Job] = []
-    plan: dict[str, tuple[int, dict[str, Any]]] = {}
-    for name in names:
-        suite: Suite = SUITES[name]
-        params = dict(suite.params)
-        if mode == "quick":
-            params.update(QUICK_PARAMS.get(name, {}))
-        elif mode == "full":
-            params.update(FULL_PARAMS.get(name, {}))
-        for k, v in overrides.items():
-            if k in params:
-                params[k] = _coerce(v, params[k])
-        n = (
-            trials
-            if trials is not None
-            else {"default": suite.trials, "quick": suite.quick, "full": suite.full}[mode]
-        )
-        if n < 1:
-            raise InputError(f"trials must be >= 1, got {n}")
-        plan[name] = (n, params)
-    distributed = scheduler is not None or workers > 1
+    overrides = dict(opt.overrides or {})
+    _check_run(names, opt, overrides)
+    plan = _plan(names, opt, overrides)
+    distributed = opt.scheduler is not None or opt.workers > 1
     t_all = time.perf_counter()
-    by_suite: dict[str, list[Record]] = {}
-    seconds: dict[str, float] = {}
+    jobs: list[_Job] = []
     lost: list[str] = []
     if distributed:
-        for name, (n, params) in plan.items():
-            size = chunk or max(1, math.ceil(n / (4 * workers)))
-            base = _suite_seed(name, seed)
-            jobs += [
-                _Job(name, SUITES[name].runner, a, c, base, params) for a, c in _chunks(n, size)
-            ]
-        # The suites cut into the fewest chunks first: their chunks are the long poles (e.g. the
-        # image suite, one trial per setting). The order changes no record.
-        per_suite = {name: sum(j.suite == name for j in jobs) for name in plan}
-        jobs.sort(key=lambda j: per_suite[j.suite])
+        jobs = _dask_jobs(plan, opt)
+        totals = {k: v[0] for k, v in plan.items()}
         parts, seconds, lost = _run_dask(
-            jobs, {k: v[0] for k, v in plan.items()}, workers, scheduler, processes, progress
+            jobs, totals, opt.workers, opt.scheduler, opt.processes, progress
         )
-        for name in plan:
-            by_suite[name] = _canonical([r for part in parts[name] for r in part])
+        by_suite = {name: _canonical([r for part in parts[name] for r in part]) for name in plan}
     else:
-        for name, (n, params) in plan.items():
-            t0 = time.perf_counter()
-            base = _suite_seed(name, seed)
-            recs = run_chunk(SUITES[name].runner, 0, n, base, params, progress)
-            by_suite[name] = _canonical(recs)
-            seconds[name] = time.perf_counter() - t0
+        by_suite, seconds = _run_local(plan, opt.seed, progress)
     records: list[Record] = [r for name in plan for r in by_suite[name]]
-    meta_suites: dict[str, Any] = {
-        name: {
-            "title": SUITES[name].title,
-            "trials": n,
-            "params": {k: list(v) if isinstance(v, tuple) else v for k, v in params.items()},
-            "seconds": round(seconds.get(name, math.nan), 3),
-        }
-        for name, (n, params) in plan.items()
-    }
     import georeg
 
     meta = {
         "georeg_version": getattr(georeg, "__version__", "unknown"),
-        "seed": seed,
-        "mode": mode,
+        "seed": opt.seed,
+        "mode": opt.mode,
         "overrides": overrides,
-        "suites": meta_suites,
+        "suites": _meta_suites(plan, seconds),
         "seconds": round(time.perf_counter() - t_all, 3),
         "alpha": ALPHA,
         "dask": (
-            {"workers": workers, "scheduler": scheduler, "chunks": len(jobs), "rerun_here": lost}
+            {
+                "workers": opt.workers,
+                "scheduler": opt.scheduler,
+                "chunks": len(jobs),
+                "rerun_here": lost,
+            }
             if distributed
             else None
         ),
@@ -1198,16 +1386,16 @@ def _ivc_kept_any(rs: list[Record]) -> tuple[int, int]:
     return int(np.sum(kept > 0)), len(kept)
 
 
-def _section_ivc(records: list[Record]) -> Section:
-    rs = _select(records, suite="ivc")
-    plt = _plt()
-    layouts = [g for g in IVC_LAYOUTS if _select(rs, group=g)]
-    layouts += sorted({r["group"] for r in rs} - set(layouts))
-    label = {
-        "ls_pruning": "LS pruning (sigma from the fit)",
-        "ls_pruning_prior": "LS pruning (a-priori sigma)",
-        "resect": "RANSAC/LD",
-    }
+#: Row labels of the IV.C methods.
+_IVC_LABEL = {
+    "ls_pruning": "LS pruning (sigma from the fit)",
+    "ls_pruning_prior": "LS pruning (a-priori sigma)",
+    "resect": "RANSAC/LD",
+}
+
+
+def _ivc_rows(rs: list[Record], layouts: list[str]) -> list[list[str]]:
+    """The IV.C table: per layout and method, gross errors kept, precision, errors, success."""
     rows = []
     for layout in layouts:
         for method in IVC_METHODS:
@@ -1219,7 +1407,7 @@ def _section_ivc(records: list[Record]) -> Section:
             rows.append(
                 [
                     layout,
-                    label.get(method, method),
+                    _IVC_LABEL.get(method, method),
                     str(len(mr)),
                     f"{k}/{n} ({_fmt(k / max(n, 1), 2)}; 95 % {_fmt(lo, 2)}-{_fmt(hi, 2)})",
                     _fmt(_mean(r["gross_kept"] for r in mr)),
@@ -1231,9 +1419,12 @@ def _section_ivc(records: list[Record]) -> Section:
                     _rate(mr, "success"),
                 ]
             )
-    m = rs[0]["m"] if rs else PAPER_IVC["m"]
-    n_gross = rs[0]["n_gross"] if rs else PAPER_IVC["gross"]
-    text = [
+    return rows
+
+
+def _ivc_setting(m: int, n_gross: int) -> list[str]:
+    """The IV.C section's fixed paragraphs: the setting, the heuristic, the paper's finding."""
+    return [
         f"{m} landmarks, {n_gross} gross errors 10-40 px from their true image positions, 1 px "
         "noise on the others (nadir). Two layouts of the gross errors, on the same landmarks, "
         "camera and noise: 'independent', each displaced in its own random direction (the "
@@ -1255,20 +1446,25 @@ def _section_ivc(records: list[Record]) -> Section:
         "are rates over seeded problems, so they show how often each method keeps a gross "
         "error on each layout, not that the heuristic always fails.",
     ]
-    # What the numbers show, computed (no expected outcome is written here).
+
+
+def _ivc_findings(rs: list[Record], layouts: list[str]) -> list[str]:
+    """What the numbers show, computed (no expected outcome is written here): per layout, how
+    often each method kept a gross error, then the paper's own method -- a problem on which
+    the heuristic fails, and RANSAC on it."""
+    text = []
     for layout in layouts:
         parts = []
         for method in IVC_METHODS:
             k, n = _ivc_kept_any(_select(rs, group=layout, method=method))
             if n:
-                parts.append(f"{label.get(method, method)} {k}/{n}")
+                parts.append(f"{_IVC_LABEL.get(method, method)} {k}/{n}")
         if parts:
             text.append(
                 f"'{layout}': trials whose returned set keeps a gross error: "
                 + ", ".join(parts)
                 + "."
             )
-    # The paper's own method: find a problem on which the heuristic fails, show RANSAC on it.
     for layout in layouts:
         fail = [
             r
@@ -1292,6 +1488,41 @@ def _section_ivc(records: list[Record]) -> Section:
             f"correspondences with {_fmt(f0['gross_kept'])} gross errors, after "
             f"{_fmt(f0.get('deletions', math.nan))} deletions{tail}."
         )
+    return text
+
+
+def _ivc_plot(rs: list[Record], layouts: list[str], n_gross: int) -> bytes:
+    """PNG: histograms of the gross errors kept per trial, one panel per layout."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, max(len(layouts), 1), figsize=(4.2 * max(len(layouts), 1), 3.2))
+    axes = np.atleast_1d(axes)
+    bins = np.arange(-0.5, n_gross + 1.5, 1.0)
+    width = 0.8 / len(IVC_METHODS)
+    for ax, layout in zip(axes, layouts, strict=False):
+        for j, method in enumerate(IVC_METHODS):
+            kept = _finite(r["gross_kept"] for r in _select(rs, group=layout, method=method))
+            h, _ = np.histogram(kept, bins=bins)
+            off = (j - (len(IVC_METHODS) - 1) / 2) * width
+            ax.bar(
+                np.arange(n_gross + 1) + off, h, width=width, label=_IVC_LABEL.get(method, method)
+            )
+        ax.set_title(layout)
+        ax.set_xlabel("gross errors kept in the returned set")
+        ax.set_ylabel("trials")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _section_ivc(records: list[Record]) -> Section:
+    rs = _select(records, suite="ivc")
+    _plt()  # fail before any work when matplotlib is missing
+    layouts = [g for g in IVC_LAYOUTS if _select(rs, group=g)]
+    layouts += sorted({r["group"] for r in rs} - set(layouts))
+    rows = _ivc_rows(rs, layouts)
+    m = rs[0]["m"] if rs else PAPER_IVC["m"]
+    n_gross = rs[0]["n_gross"] if rs else PAPER_IVC["gross"]
+    text = _ivc_setting(m, n_gross) + _ivc_findings(rs, layouts)
     table = Table(
         "Section IV.C over seeded problems",
         [
@@ -1309,26 +1540,17 @@ def _section_ivc(records: list[Record]) -> Section:
         ],
         rows,
     )
-    fig, axes = plt.subplots(1, max(len(layouts), 1), figsize=(4.2 * max(len(layouts), 1), 3.2))
-    axes = np.atleast_1d(axes)
-    bins = np.arange(-0.5, n_gross + 1.5, 1.0)
-    width = 0.8 / len(IVC_METHODS)
-    for ax, layout in zip(axes, layouts, strict=False):
-        for j, method in enumerate(IVC_METHODS):
-            kept = _finite(r["gross_kept"] for r in _select(rs, group=layout, method=method))
-            h, _ = np.histogram(kept, bins=bins)
-            off = (j - (len(IVC_METHODS) - 1) / 2) * width
-            ax.bar(np.arange(n_gross + 1) + off, h, width=width, label=label.get(method, method))
-        ax.set_title(layout)
-        ax.set_xlabel("gross errors kept in the returned set")
-        ax.set_ylabel("trials")
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
     return Section(
         "Section IV.C: least-squares pruning against RANSAC/LD",
         text,
         [table],
-        [("ivc_gross_kept.png", "Gross errors kept per trial, per layout and method", _png(fig))],
+        [
+            (
+                "ivc_gross_kept.png",
+                "Gross errors kept per trial, per layout and method",
+                _ivc_plot(rs, layouts, n_gross),
+            )
+        ],
     )
 
 
@@ -1356,33 +1578,41 @@ def _good_success(g: list[Record]) -> float:
     return (drawn - failed) / drawn if drawn else math.nan
 
 
-def _section_table1(records: list[Record]) -> Section:
+def _theory_cells(g: list[Record], w: float) -> list[str]:
+    """The stopping-theory columns of trials ``g`` at inlier ratio ``w``: E(k) +- SD(k), the
+    first all-good triple (uniform and spread sampler) with its z, the paper's count, q and
+    E(k) / q."""
     from .robust.theory import expected_trials, trials_sd
 
-    rs = _select(records, suite="table1")
-    plt = _plt()
+    fg, fg_z = _seq_stats(g, w, "first_good_seq")
+    fs, fs_z = _seq_stats(g, w, "first_good_spread")
+    seq, _ = _seq_stats(g, w, "triples_seq")
+    q = _good_success(g)
+    return [
+        f"{expected_trials(w, 3):.2f} ± {trials_sd(w, 3):.2f}",
+        fg,
+        fg_z,
+        fs,
+        fs_z,
+        seq,
+        _fmt(q, 2),
+        _fmt(expected_trials(w, 3) / q if q > 0 else math.nan, 2),
+    ]
+
+
+def _table1_rows(records: list[Record], rs: list[Record]) -> list[list[str]]:
+    """Our Table 1 rows: one per (w, view), then one per w over both views (theory only)."""
     rows = []
     for group, _method in _groups(records, "table1"):
         g = _select(rs, group=group)
         w = float(g[0]["w"])
-        fg, fg_z = _seq_stats(g, w, "first_good_seq")
-        fs, fs_z = _seq_stats(g, w, "first_good_spread")
-        seq, _ = _seq_stats(g, w, "triples_seq")
-        q = _good_success(g)
         rows.append(
             [
                 group,
                 str(len(g)),
                 _fmt(_mean(r["n_good"] for r in g), 1),
                 _fmt(_mean(r["n_final"] for r in g), 1),
-                f"{expected_trials(w, 3):.2f} ± {trials_sd(w, 3):.2f}",
-                fg,
-                fg_z,
-                fs,
-                fs_z,
-                seq,
-                _fmt(q, 2),
-                _fmt(expected_trials(w, 3) / q if q > 0 else math.nan, 2),
+                *_theory_cells(g, w),
                 _fmt(_mean(r.get("positions_seq") for r in g), 1),
                 _fmt(_mean(r["triples"] for r in g), 1),
                 str(resect_rule_trials(w)),
@@ -1397,17 +1627,15 @@ def _section_table1(records: list[Record]) -> Section:
         )
     for w in sorted({float(r["w"]) for r in rs}, reverse=True):
         g = [r for r in rs if abs(float(r["w"]) - w) < 1e-9]
-        fg, fg_z = _seq_stats(g, w, "first_good_seq")
-        fs, fs_z = _seq_stats(g, w, "first_good_spread")
-        seq, _ = _seq_stats(g, w, "triples_seq")
-        q = _good_success(g)
         rows.append(
-            [f"w={w:g} (both views)", str(len(g)), "", ""]
-            + [f"{expected_trials(w, 3):.2f} ± {trials_sd(w, 3):.2f}", fg, fg_z, fs, fs_z, seq]
-            + [_fmt(q, 2), _fmt(expected_trials(w, 3) / q if q > 0 else math.nan, 2)]
-            + [""] * 10
+            [f"w={w:g} (both views)", str(len(g)), "", ""] + _theory_cells(g, w) + [""] * 10
         )
-    ours = Table(
+    return rows
+
+
+def _table1_ours(rows: list[list[str]]) -> Table:
+    """Our Table 1, with its columns."""
+    return Table(
         "Ours: per (w, view), means over the trials. Sequential: the paper's count (one "
         "uniformly random triple at a time until a consensus >= t); resect: its own stopping "
         "rule",
@@ -1437,6 +1665,10 @@ def _section_table1(records: list[Record]) -> Section:
         ],
         rows,
     )
+
+
+def _table1_paper(rs: list[Record]) -> Table:
+    """The paper's Table 1 rows beside our first trials at the same w."""
     side = []
     for w, prow in PAPER_TABLE1.items():
         # Our first trials at this w, alternating between the views.
@@ -1459,7 +1691,7 @@ def _section_table1(records: list[Record]) -> Section:
                     else ["-"] * 5
                 )
             )
-    paper = Table(
+    return Table(
         "The paper's Table 1 (Fischler & Bolles 1980, Section IV.D, 'ten typical problems') "
         "beside our first trials at the same w (triples and positions: the sequential count)",
         [
@@ -1476,31 +1708,42 @@ def _section_table1(records: list[Record]) -> Section:
         ],
         side,
     )
-    text = [
-        "30 landmarks, gross errors >= 10 px (uniform over the image), 1 px noise, w = 0.8 and "
-        "0.6, nadir (pitch and roll within 3 degrees) and oblique (pitch 30-45 degrees).",
-        "Triples considered. The stopping theory of Section II.B, E(k) = w^-3 and SD(k) = "
-        "sqrt(1 - w^3) / w^3, is the number of random triples drawn until the first one free "
-        "of gross errors. resect's own 'triples' are not that count: it draws batches of 8, 16, "
-        "32, ... triples and stops when it has drawn k_G = ceil(log(1 - G) / log(1 - w^3)) of "
-        "them (G = 0.99, w re-estimated from the best consensus): 7 at w = 0.8 and 19 at w = "
-        "0.6, i.e. 8 and 19 with the first batch of 8 ('resect rule' column, which its counts "
-        "match). They measure the assurance it buys, not the wait for a good triple, so they sit "
-        "far above E(k) by design.",
-        "The comparable counts come from the paper's procedure run with the same P3P model and "
-        "error ellipses, one uniformly random triple at a time until a consensus >= t = ceil(w "
-        "m) (the number of good correspondences), every draw classified with the generator's "
-        "truth. (1) The index of the first all-good triple is the theory's k: its mean must "
-        "agree with E(k) within the standard error SD(k) / sqrt(n), |z| < 3; so must the first "
-        "all-good triple of resect's spread sampler. (2) The paper's count, until a consensus "
-        ">= t, is larger: only a share q of the all-good triples reach t (the rest give no real "
-        "or well-conditioned P3P solution, as near their danger cylinder, or ellipses whose "
-        "model part is capped at 5 image sigmas and so miss far good landmarks), so its "
-        "expectation is E(k) / q, shown beside it. The paper's printed triples (1 to 11) are "
-        "single problems and lie within that spread.",
-        "Final consensus: the paper's is sometimes smaller than its good count; ours is the "
-        "exact inlier set when 'exact set' says so.",
-    ]
+
+
+#: The Table 1 section's paragraphs: the setting, and how to read the counts.
+_TABLE1_TEXT = [
+    "30 landmarks, gross errors >= 10 px (uniform over the image), 1 px noise, w = 0.8 and "
+    "0.6, nadir (pitch and roll within 3 degrees) and oblique (pitch 30-45 degrees).",
+    "Triples considered. The stopping theory of Section II.B, E(k) = w^-3 and SD(k) = "
+    "sqrt(1 - w^3) / w^3, is the number of random triples drawn until the first one free "
+    "of gross errors. resect's own 'triples' are not that count: it draws batches of 8, 16, "
+    "32, ... triples and stops when it has drawn k_G = ceil(log(1 - G) / log(1 - w^3)) of "
+    "them (G = 0.99, w re-estimated from the best consensus): 7 at w = 0.8 and 19 at w = "
+    "0.6, i.e. 8 and 19 with the first batch of 8 ('resect rule' column, which its counts "
+    "match). They measure the assurance it buys, not the wait for a good triple, so they sit "
+    "far above E(k) by design.",
+    "The comparable counts come from the paper's procedure run with the same P3P model and "
+    "error ellipses, one uniformly random triple at a time until a consensus >= t = ceil(w "
+    "m) (the number of good correspondences), every draw classified with the generator's "
+    "truth. (1) The index of the first all-good triple is the theory's k: its mean must "
+    "agree with E(k) within the standard error SD(k) / sqrt(n), |z| < 3; so must the first "
+    "all-good triple of resect's spread sampler. (2) The paper's count, until a consensus "
+    ">= t, is larger: only a share q of the all-good triples reach t (the rest give no real "
+    "or well-conditioned P3P solution, as near their danger cylinder, or ellipses whose "
+    "model part is capped at 5 image sigmas and so miss far good landmarks), so its "
+    "expectation is E(k) / q, shown beside it. The paper's printed triples (1 to 11) are "
+    "single problems and lie within that spread.",
+    "Final consensus: the paper's is sometimes smaller than its good count; ours is the "
+    "exact inlier set when 'exact set' says so.",
+]
+
+
+def _table1_plot(rs: list[Record]) -> bytes:
+    """PNG: per w, the triples considered against the geometric law, the paper's values and
+    resect's own count."""
+    from .robust.theory import expected_trials, trials_sd
+
+    plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
     for ax, w in zip(axes, PAPER_TABLE1, strict=True):
         g = [r for r in rs if abs(float(r["w"]) - w) < 1e-9]
@@ -1529,16 +1772,24 @@ def _section_table1(records: list[Record]) -> Section:
         ax.set_xlim(0.3, min(kmax, 40) + 0.7)
         ax.legend(fontsize=6)
     fig.tight_layout()
+    return _png(fig)
+
+
+def _section_table1(records: list[Record]) -> Section:
+    rs = _select(records, suite="table1")
+    _plt()  # fail before any work when matplotlib is missing
+    ours = _table1_ours(_table1_rows(records, rs))
+    paper = _table1_paper(rs)
     return Section(
         "Table 1: synthetic problems of 30 landmarks",
-        text,
+        list(_TABLE1_TEXT),
         [paper, ours],
         [
             (
                 "table1_triples.png",
                 "Triples considered until the first consensus >= t against the geometric law "
                 "of the stopping theory, the paper's values and resect's own count",
-                _png(fig),
+                _table1_plot(rs),
             )
         ],
     )
