@@ -44,7 +44,7 @@ import math
 import sys
 import time
 import zlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -1357,6 +1357,19 @@ class Section:
 def _rate(rs: list[Record], key: str) -> str:
     k = sum(1 for r in rs if r.get(key))
     return f"{k}/{len(rs)}"
+
+
+#: A column of :func:`_column_table`: its header and the function that formats its cell from
+#: the records of one row.
+Column = tuple[str, Callable[[list[Record]], str]]
+
+
+def _column_table(caption: str, columns: Sequence[Column], groups: Iterable[list[Record]]) -> Table:
+    """A table of one row per group of records, each column given as its header beside the
+    function of its cell, so that a header and its cells cannot drift apart."""
+    return Table(
+        caption, [head for head, _ in columns], [[cell(g) for _, cell in columns] for g in groups]
+    )
 
 
 def _plt() -> Any:

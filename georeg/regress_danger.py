@@ -31,13 +31,24 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-__all__ = ["run_danger", "section_danger", "fig5_problem", "look_at", "centre_std_per_px"]
+from ._options import merge_options
+
+__all__ = [
+    "DangerOptions",
+    "run_danger",
+    "section_danger",
+    "fig5_problem",
+    "look_at",
+    "centre_std_per_px",
+]
 
 F64 = NDArray[np.float64]
 Record = dict[str, Any]
@@ -175,133 +186,215 @@ def _fig5_records() -> list[Record]:
     return out
 
 
-def run_danger(
-    trials: int,
-    seed: int,
-    *,
-    ratios: tuple[float, ...],
-    height_m: float,
-    radius_m: float,
-    focal_px: float,
-    noise_px: float,
-    circle_ratios: tuple[float, ...],
-    circle_m: int,
-    circle_gross: int,
-    progress: Any = None,
-    start: int = 0,
-) -> list[Record]:
-    """The ``danger`` suite (see the module docstring): trials ``start`` to
-    ``start + trials - 1``, the Figure 5 records only in the chunk that starts at 0."""
-    from .camera import Camera
+@dataclass(frozen=True)
+class DangerOptions:
+    """Settings of :func:`run_danger`; the defaults are the suite's parameters
+    (:data:`georeg.regression_suites.SUITES`).
+
+    Attributes
+    ----------
+    ratios : tuple of float
+        Camera distances from the triangle's circumcentre, in circumradii (1: on the danger
+        cylinder).
+    height_m : float
+        Camera height above the ground, metres.
+    radius_m : float
+        Radius within which the landmarks lie, metres.
+    focal_px : float
+        Focal length, pixels.
+    noise_px : float
+        Image noise, pixels (standard deviation).
+    circle_ratios : tuple of float
+        Camera distances from the centre of the landmark circle, in radii (the full problem).
+    circle_m, circle_gross : int
+        Landmarks of the full problem, and gross errors among them.
+    """
+
+    ratios: tuple[float, ...] = (0.0, 0.5, 0.8, 0.9, 0.95, 0.98, 0.99, 1.0, 1.01, 1.02, 1.05,
+                                 1.1, 1.2, 1.5, 2.0)  # fmt: skip
+    height_m: float = 1000.0
+    radius_m: float = 400.0
+    focal_px: float = 1000.0
+    noise_px: float = 1.0
+    circle_ratios: tuple[float, ...] = (0.0, 0.5, 0.9, 1.0, 1.1, 1.5)
+    circle_m: int = 12
+    circle_gross: int = 2
+
+
+@dataclass(frozen=True)
+class _Trial:
+    """One trial's draws: the landmark triangle ``P``, its circumcentre ``o`` and radius ``r``,
+    the camera's azimuth ``az`` about it and the image noise of the three points."""
+
+    i: int
+    seed: int
+    P: F64
+    o: F64
+    r: float
+    az: float
+    noise: F64
+
+
+def _draw_trial(i: int, seed: int, opt: DangerOptions) -> _Trial:
+    """Trial ``i``'s draws, from its own seed alone (in this order)."""
+    rng = np.random.default_rng([seed, 7])
+    P = _triangle(rng, opt.radius_m)
+    o, r = _circumcircle(P)
+    az = rng.uniform(0, 2 * math.pi)
+    noise = rng.normal(0.0, opt.noise_px, (3, 2))
+    return _Trial(i, seed, P, o, r, az, noise)
+
+
+def _cylinder_records(t: _Trial, s: float, opt: DangerOptions) -> list[Record]:
+    """The camera at ``s`` circumradii from the circumcentre: per solver, the solutions from
+    the exact rays (count, error, nearest companion) and from the noisy ones, and the
+    first-order centre std per pixel."""
+    P, r, az = t.P, t.r, t.az
+    C = t.o + np.array([s * r * math.cos(az), s * r * math.sin(az), opt.height_m])
+    R = look_at(C, P.mean(axis=0))
+    std = centre_std_per_px(R, C, P, opt.focal_px)
+    F = _bearings(R, C, P)
+    uv = _project(R, C, P, opt.focal_px) + t.noise
+    Fn = np.column_stack([uv / opt.focal_px, np.ones(3)])
+    out = []
+    for method in ("lambda-twist", "fischler-bolles"):
+        rec = _rec("cylinder", method, t.i, t.seed, float(s))
+        cs = _solve(method, P, F)
+        d = [float(np.linalg.norm(c - C)) for c in cs]
+        rec["n_solutions"] = len(cs)
+        rec["circumradius_m"] = r
+        rec["std_per_px_m"] = std
+        rec["noise_px"] = opt.noise_px
+        if cs:
+            j = int(np.argmin(d))
+            rec["err_exact_m"] = d[j]
+            others = [float(np.linalg.norm(c - cs[j])) for k, c in enumerate(cs) if k != j]
+            rec["companion_m"] = min(others) if others else math.nan
+        csn = _solve(method, P, Fn)
+        rec["n_solutions_noisy"] = len(csn)
+        if csn:
+            e = min(float(np.linalg.norm(c - C)) for c in csn)
+            rec.update(err_noisy_m=e, returned=True)
+            rec["success"] = bool(e < 3.0 * opt.noise_px * std + 1e-6)
+        out.append(rec)
+    return out
+
+
+def _circle_problem(
+    t: _Trial, layout: str, s: float, opt: DangerOptions, pp: F64
+) -> tuple[F64, F64, F64, F64, NDArray[np.intp]]:
+    """The full problem of ``layout`` ("circle" or "disc"), camera at ``s`` radii from the
+    centre: (landmarks, camera centre, rotation, image points with ``circle_gross`` gross
+    errors, the indices of those errors), from the trial's second seed (in this order)."""
+    m = opt.circle_m
+    rng2 = np.random.default_rng([t.seed, 11])
+    ang = np.sort(rng2.uniform(0, 2 * math.pi, m))
+    rad = opt.radius_m * (np.ones(m) if layout == "circle" else np.sqrt(rng2.uniform(0.05, 1.0, m)))
+    X = np.column_stack([rad * np.cos(ang), rad * np.sin(ang), np.zeros(m)])
+    C = np.array(
+        [s * opt.radius_m * math.cos(t.az), s * opt.radius_m * math.sin(t.az), opt.height_m]
+    )
+    R = look_at(C, np.zeros(3))
+    uv = _project(R, C, X, opt.focal_px) + rng2.normal(0, opt.noise_px, (m, 2))
+    bad = rng2.choice(m, opt.circle_gross, replace=False)
+    dirs = rng2.normal(size=(opt.circle_gross, 2))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    uv[bad] += dirs * rng2.uniform(15.0, 40.0, (opt.circle_gross, 1))
+    uv += pp
+    return X, C, R, uv, bad
+
+
+def _circle_record(t: _Trial, layout: str, s: float, opt: DangerOptions, cam: Any) -> Record:
+    """resect on the full problem (:func:`_circle_problem`): how it reports it (success,
+    reported std, alternatives, triples); a refusal is recorded."""
     from .errors import GeoregError
     from .pnp.resect import resect
 
+    X, C, R, uv, bad = _circle_problem(t, layout, s, opt, np.asarray(cam.pp))
+    rec = _rec(layout, "resect", t.i, t.seed, float(s))
+    rec["std_per_px_m"] = centre_std_per_px(R, C, X, opt.focal_px)
+    t0 = time.perf_counter()
+    try:
+        res = resect(X, uv, cam, sigma_px=opt.noise_px, seed=t.seed)
+    except GeoregError as e:
+        rec["error"] = f"{type(e).__name__}: {e}"[:160]
+    else:
+        err = float(np.linalg.norm(np.asarray(res.pose.center) - C))
+        std_c = math.sqrt(sum(res.std[a] ** 2 for a in ("x", "y", "z")))
+        inl = np.ones(opt.circle_m, dtype=bool)
+        inl[bad] = False
+        rec.update(
+            returned=True,
+            center_err_m=err,
+            std_center_m=std_c,
+            z_center=err / std_c if std_c > 0 else math.inf,
+            # Exact consensus and an error within 3 reported sigmas (the geometry
+            # sets the precision: ~6 m per px here, so no fixed metre tolerance).
+            success=bool(np.array_equal(res.inliers, inl) and err <= 3.0 * std_c),
+            n_alternatives=len(res.alternatives),
+            triples=int(res.trials),
+            positions=int(res.positions_considered),
+        )
+    rec["runtime_s"] = time.perf_counter() - t0
+    return rec
+
+
+def run_danger(
+    trials: int,
+    seed: int,
+    options: DangerOptions | None = None,
+    *,
+    progress: Any = None,
+    start: int = 0,
+    **shortcuts: Any,
+) -> list[Record]:
+    """The ``danger`` suite (see the module docstring): trials ``start`` to
+    ``start + trials - 1``, the Figure 5 records only in the chunk that starts at 0.
+    Settings: :class:`DangerOptions` (or its fields as keywords)."""
+    from .camera import Camera
+
+    opt = merge_options(DangerOptions, options, shortcuts, "run_danger")
     out = _fig5_records() if start == 0 else []  # trial-independent: once per run
-    total = trials * (len(ratios) + len(circle_ratios) + 1)
+    total = trials * (len(opt.ratios) + len(opt.circle_ratios) + 1)
     done = 0
     for i in range(start, start + trials):
-        s_i = seed + i
-        rng = np.random.default_rng([s_i, 7])
-        P = _triangle(rng, radius_m)
-        o, r = _circumcircle(P)
-        az = rng.uniform(0, 2 * math.pi)
-        noise = rng.normal(0.0, noise_px, (3, 2))
-        for s in ratios:
-            C = o + np.array([s * r * math.cos(az), s * r * math.sin(az), height_m])
-            R = look_at(C, P.mean(axis=0))
-            std = centre_std_per_px(R, C, P, focal_px)
-            F = _bearings(R, C, P)
-            uv = _project(R, C, P, focal_px) + noise
-            Fn = np.column_stack([uv / focal_px, np.ones(3)])
-            for method in ("lambda-twist", "fischler-bolles"):
-                rec = _rec("cylinder", method, i, s_i, float(s))
-                cs = _solve(method, P, F)
-                d = [float(np.linalg.norm(c - C)) for c in cs]
-                rec["n_solutions"] = len(cs)
-                rec["circumradius_m"] = r
-                rec["std_per_px_m"] = std
-                rec["noise_px"] = noise_px
-                if cs:
-                    j = int(np.argmin(d))
-                    rec["err_exact_m"] = d[j]
-                    others = [float(np.linalg.norm(c - cs[j])) for k, c in enumerate(cs) if k != j]
-                    rec["companion_m"] = min(others) if others else math.nan
-                csn = _solve(method, P, Fn)
-                rec["n_solutions_noisy"] = len(csn)
-                if csn:
-                    e = min(float(np.linalg.norm(c - C)) for c in csn)
-                    rec.update(err_noisy_m=e, returned=True)
-                    rec["success"] = bool(e < 3.0 * noise_px * std + 1e-6)
-                out.append(rec)
+        t = _draw_trial(i, seed + i, opt)
+        for s in opt.ratios:
+            out += _cylinder_records(t, s, opt)
             done += 1
             if progress:
                 progress("danger", done, total)
         # The full problem: landmarks on one circle (or spread over the disc, the control).
-        cam = Camera(focal_px=focal_px, size=(2000, 2000))
-        for layout, svals in (("circle", circle_ratios), ("disc", (1.0,))):
+        cam = Camera(focal_px=opt.focal_px, size=(2000, 2000))
+        for layout, svals in (("circle", opt.circle_ratios), ("disc", (1.0,))):
             for s in svals:
-                rng2 = np.random.default_rng([s_i, 11])
-                ang = np.sort(rng2.uniform(0, 2 * math.pi, circle_m))
-                rad = radius_m * (np.ones(circle_m) if layout == "circle" else
-                                  np.sqrt(rng2.uniform(0.05, 1.0, circle_m)))  # fmt: skip
-                X = np.column_stack([rad * np.cos(ang), rad * np.sin(ang), np.zeros(circle_m)])
-                C = np.array([s * radius_m * math.cos(az), s * radius_m * math.sin(az), height_m])
-                R = look_at(C, np.zeros(3))
-                uv = _project(R, C, X, focal_px) + rng2.normal(0, noise_px, (circle_m, 2))
-                bad = rng2.choice(circle_m, circle_gross, replace=False)
-                dirs = rng2.normal(size=(circle_gross, 2))
-                dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-                uv[bad] += dirs * rng2.uniform(15.0, 40.0, (circle_gross, 1))
-                uv += np.asarray(cam.pp)
-                rec = _rec(layout, "resect", i, s_i, float(s))
-                rec["std_per_px_m"] = centre_std_per_px(R, C, X, focal_px)
-                t0 = time.perf_counter()
-                try:
-                    res = resect(X, uv, cam, sigma_px=noise_px, seed=s_i)
-                except GeoregError as e:
-                    rec["error"] = f"{type(e).__name__}: {e}"[:160]
-                else:
-                    err = float(np.linalg.norm(np.asarray(res.pose.center) - C))
-                    std_c = math.sqrt(sum(res.std[a] ** 2 for a in ("x", "y", "z")))
-                    inl = np.ones(circle_m, dtype=bool)
-                    inl[bad] = False
-                    rec.update(
-                        returned=True,
-                        center_err_m=err,
-                        std_center_m=std_c,
-                        z_center=err / std_c if std_c > 0 else math.inf,
-                        # Exact consensus and an error within 3 reported sigmas (the geometry
-                        # sets the precision: ~6 m per px here, so no fixed metre tolerance).
-                        success=bool(np.array_equal(res.inliers, inl) and err <= 3.0 * std_c),
-                        n_alternatives=len(res.alternatives),
-                        triples=int(res.trials),
-                        positions=int(res.positions_considered),
-                    )
-                rec["runtime_s"] = time.perf_counter() - t0
-                out.append(rec)
+                out.append(_circle_record(t, layout, s, opt, cam))
                 done += 1
                 if progress:
                     progress("danger", done, total)
     return out
 
 
-def section_danger(records: list[Record]) -> Any:
-    """The report section of the ``danger`` suite."""
-    from .regress import Section, Table, _fmt, _median, _plt, _png, _rate, _select
+def _fig5_table(rs: list[Record]) -> Any:
+    """Figure 5: per P3P method, the solutions returned and the paper's found among them."""
+    from .regress import Table, _fmt, _select
 
-    rs = _select(records, suite="danger")
-    fig5 = _select(rs, group="fig5")
-    t5 = Table(
+    return Table(
         "Figure 5 (the paper's tetrahedron: four solutions, legs (4,4,4) and L rotated about "
         "each side, which shortens the opposite leg to 1)",
         ["method", "solutions returned", "paper's solutions found", "legs (LA/LB/LC)"],
         [
             [r["method"], _fmt(r["n_solutions"]), f"{r['paper_solutions_found']}/4", r["legs"]]
-            for r in fig5
+            for r in _select(rs, group="fig5")
         ],
     )
-    cyl = _select(rs, group="cylinder")
-    ratios = sorted({float(r["ratio"]) for r in cyl})
+
+
+def _cylinder_table(cyl: list[Record], ratios: list[float]) -> Any:
+    """Per distance s from the circumcentre: solutions of both solvers, conditioning, and
+    Lambda Twist on the noisy rays."""
+    from .regress import Table, _fmt, _median, _rate
+
     rows = []
     for s in ratios:
         g = [r for r in cyl if r["ratio"] == s and r["method"] == "lambda-twist"]
@@ -320,7 +413,7 @@ def section_danger(records: list[Record]) -> Any:
             ]
         )
     noise = f"{float(cyl[0]['noise_px']):g} px" if cyl else "-"
-    tc = Table(
+    return Table(
         "Camera at s x circumradius from the circumcentre (s = 1: on the danger cylinder); "
         "medians over the random triangles",
         [
@@ -336,44 +429,46 @@ def section_danger(records: list[Record]) -> Any:
         ],
         rows,
     )
-    crow = []
+
+
+def _resect_table(rs: list[Record]) -> Any:
+    """The full problem: per layout and s, how resect reported it."""
+    from .regress import Column, _column_table, _fmt, _median, _rate, _select
+
+    groups = []
     for layout in ("circle", "disc"):
         g_all = _select(rs, group=layout)
         for s in sorted({float(r["ratio"]) for r in g_all}):
-            g = [r for r in g_all if r["ratio"] == s]
-            crow.append(
-                [
-                    layout,
-                    f"{s:g}",
-                    str(len(g)),
-                    _rate(g, "returned"),
-                    _rate(g, "success"),
-                    _fmt(_median(r.get("center_err_m", math.nan) for r in g), 3),
-                    _fmt(_median(r.get("std_center_m", math.nan) for r in g), 3),
-                    _fmt(_median(r["std_per_px_m"] for r in g), 3),
-                    _fmt(float(np.mean([r.get("n_alternatives", 0) for r in g])), 2),
-                    _fmt(_median(r.get("triples", math.nan) for r in g), 1),
-                ]
-            )
-    tr = Table(
+            groups.append([r for r in g_all if r["ratio"] == s])
+
+    def median(key: str, nd: int) -> Callable[[list[Record]], str]:
+        return lambda g: _fmt(_median(r.get(key, math.nan) for r in g), nd)
+
+    columns: list[Column] = [
+        ("layout", lambda g: g[0]["group"]),
+        ("s", lambda g: f"{float(g[0]['ratio']):g}"),
+        ("trials", lambda g: str(len(g))),
+        ("returned", lambda g: _rate(g, "returned")),
+        ("success (exact set, err <= 3 std)", lambda g: _rate(g, "success")),
+        ("median centre err (m)", median("center_err_m", 3)),
+        ("median reported centre std (m)", median("std_center_m", 3)),
+        ("first-order std per px, all landmarks (m)", median("std_per_px_m", 3)),
+        (
+            "mean alternatives reported",
+            lambda g: _fmt(float(np.mean([r.get("n_alternatives", 0) for r in g])), 2),
+        ),
+        ("median triples", median("triples", 1)),
+    ]
+    return _column_table(
         "The whole problem: landmarks on one circle (every triple shares one danger cylinder) "
         "or spread over the disc, 2 gross errors, solved by resect",
-        [
-            "layout",
-            "s",
-            "trials",
-            "returned",
-            "success (exact set, err <= 3 std)",
-            "median centre err (m)",
-            "median reported centre std (m)",
-            "first-order std per px, all landmarks (m)",
-            "mean alternatives reported",
-            "median triples",
-        ],
-        crow,
+        columns,
+        groups,
     )
-    plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+
+
+def _plot_solutions(ax: Any, cyl: list[Record], ratios: list[float]) -> None:
+    """Panel: mean real P3P solutions against s - 1, exact and noisy rays, both solvers."""
     sm1 = [s - 1.0 for s in ratios]
     for meth, mk in (("lambda-twist", "o"), ("fischler-bolles", "s")):
         for key, ls, lab in (
@@ -384,61 +479,90 @@ def section_danger(records: list[Record]) -> Any:
                 float(np.mean([r[key] for r in cyl if r["ratio"] == s and r["method"] == meth]))
                 for s in ratios
             ]
-            axes[0].plot(sm1, ns, marker=mk, ms=3, ls=ls, label=f"{meth}, {lab}")
-    axes[0].set_xscale("symlog", linthresh=0.01)
-    axes[0].axvline(0.0, color="r", lw=0.8)
-    axes[0].set_xlabel("s - 1 (s = distance from circumcentre / circumradius)")
-    axes[0].set_ylabel("mean real P3P solutions")
-    axes[0].legend(fontsize=6)
+            ax.plot(sm1, ns, marker=mk, ms=3, ls=ls, label=f"{meth}, {lab}")
+    ax.set_xscale("symlog", linthresh=0.01)
+    ax.axvline(0.0, color="r", lw=0.8)
+    ax.set_xlabel("s - 1 (s = distance from circumcentre / circumradius)")
+    ax.set_ylabel("mean real P3P solutions")
+    ax.legend(fontsize=6)
+
+
+def _plot_conditioning(ax: Any, cyl: list[Record]) -> None:
+    """Panel: centre std per px and companion distance against the distance to the cylinder,
+    with the 1 / |s - 1| law fitted to the middle range."""
     lt = [r for r in cyl if r["method"] == "lambda-twist" and r["ratio"] != 1.0]
     dist = np.array([abs(float(r["ratio"]) - 1.0) for r in lt])
     std = np.array([float(r["std_per_px_m"]) for r in lt])
     comp = np.array([float(r.get("companion_m", math.nan)) for r in lt])
-    axes[1].loglog(dist, std, ".", ms=3, label="first-order centre std per px (m)")
-    axes[1].loglog(dist, comp, "x", ms=3, label="true-to-companion distance (m)")
+    ax.loglog(dist, std, ".", ms=3, label="first-order centre std per px (m)")
+    ax.loglog(dist, comp, "x", ms=3, label="true-to-companion distance (m)")
     ok = (dist > 0.005) & (dist < 0.3) & np.isfinite(std)
     if ok.any():
         k = float(np.exp(np.median(np.log(std[ok] * dist[ok]))))
         xs = np.logspace(-2.2, 0, 20)
-        axes[1].loglog(xs, k / xs, "k--", lw=1, label="~ 1 / |s - 1|")
-    axes[1].set_xlabel("|s - 1| (distance to the danger cylinder / r)")
-    axes[1].set_ylabel("metres")
-    axes[1].legend(fontsize=6)
+        ax.loglog(xs, k / xs, "k--", lw=1, label="~ 1 / |s - 1|")
+    ax.set_xlabel("|s - 1| (distance to the danger cylinder / r)")
+    ax.set_ylabel("metres")
+    ax.legend(fontsize=6)
+
+
+def _plot_circle(ax: Any, rs: list[Record]) -> None:
+    """Panel: resect's reported centre std and centre error against s, landmarks on a circle."""
+    from .regress import _median, _select
+
     g = _select(rs, group="circle")
     sv = sorted({float(r["ratio"]) for r in g})
-    axes[2].plot(
+    ax.plot(
         sv, [_median(r.get("std_center_m", math.nan) for r in g if r["ratio"] == s) for s in sv],
         "o-", label="resect: reported centre std",
     )  # fmt: skip
-    axes[2].plot(
+    ax.plot(
         sv, [_median(r.get("center_err_m", math.nan) for r in g if r["ratio"] == s) for s in sv],
         "s--", label="resect: centre error",
     )  # fmt: skip
-    axes[2].set_ylim(bottom=0)
-    axes[2].axvline(1.0, color="r", lw=0.8)
-    axes[2].set_xlabel("s (12 landmarks on one circle)")
-    axes[2].set_ylabel("metres (median)")
-    axes[2].legend(fontsize=6)
+    ax.set_ylim(bottom=0)
+    ax.axvline(1.0, color="r", lw=0.8)
+    ax.set_xlabel("s (12 landmarks on one circle)")
+    ax.set_ylabel("metres (median)")
+    ax.legend(fontsize=6)
+
+
+#: The danger section's paragraphs: what Figures 3 and 5 show, and how georeg reports it.
+_DANGER_TEXT = [
+    "Figure 5 of the paper shows that P3P can have four solutions; Figure 3's principle "
+    "(a centre of perspective on the circle through the control points sees them under "
+    "the same angles) is behind its P4P/P5P examples (Figures 6 and 7, whose coordinates are "
+    "only drawn, not printed, so they are not rebuilt here) and behind the 'danger "
+    "cylinder' of P3P: with the camera on the vertical cylinder through the circumcircle "
+    "of the landmark triangle, two solutions merge and the pose is not determined to first "
+    "order.",
+    "How georeg reports it: p3p returns every real solution (two of them close together "
+    "near s = 1, or none when noise makes that pair complex); resect turns each into a "
+    "hypothesis with its first-order covariance, so a hypothesis from a triple near its "
+    "cylinder has wide error ellipses rather than a confident wrong consensus, and the "
+    "final least squares on all consensus members (which do not share that cylinder "
+    "unless they all lie on one circle) reports the pose's own std.",
+]
+
+
+def section_danger(records: list[Record]) -> Any:
+    """The report section of the ``danger`` suite."""
+    from .regress import Section, _plt, _png, _select
+
+    rs = _select(records, suite="danger")
+    cyl = _select(rs, group="cylinder")
+    ratios = sorted({float(r["ratio"]) for r in cyl})
+    tables = [_fig5_table(rs), _cylinder_table(cyl, ratios), _resect_table(rs)]
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+    _plot_solutions(axes[0], cyl, ratios)
+    _plot_conditioning(axes[1], cyl)
+    _plot_circle(axes[2], rs)
     fig.tight_layout()
-    text = [
-        "Figure 5 of the paper shows that P3P can have four solutions; Figure 3's principle "
-        "(a centre of perspective on the circle through the control points sees them under "
-        "the same angles) is behind its P4P/P5P examples (Figures 6 and 7, whose coordinates are "
-        "only drawn, not printed, so they are not rebuilt here) and behind the 'danger "
-        "cylinder' of P3P: with the camera on the vertical cylinder through the circumcircle "
-        "of the landmark triangle, two solutions merge and the pose is not determined to first "
-        "order.",
-        "How georeg reports it: p3p returns every real solution (two of them close together "
-        "near s = 1, or none when noise makes that pair complex); resect turns each into a "
-        "hypothesis with its first-order covariance, so a hypothesis from a triple near its "
-        "cylinder has wide error ellipses rather than a confident wrong consensus, and the "
-        "final least squares on all consensus members (which do not share that cylinder "
-        "unless they all lie on one circle) reports the pose's own std.",
-    ]
     return Section(
         "Beyond the paper: the danger cylinder and the ambiguous P3P configurations",
-        text,
-        [t5, tc, tr],
+        list(_DANGER_TEXT),
+        tables,
         [("danger.png", "P3P solutions, conditioning and resect near the danger cylinder",
           _png(fig))],
     )  # fmt: skip

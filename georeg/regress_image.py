@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -111,6 +112,224 @@ def _wrap(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
 
+@dataclass(frozen=True)
+class _Scene:
+    """The reference scene as the renderer reads it, and the camera of the photos."""
+
+    folder: Path
+    camera: Any  # georeg.Camera
+    pc: Any  # georeg.testing.render.PinholeCamera
+    world: Any  # pyproj.CRS
+    ortho: Any
+    dem: Any
+    terrain: Any
+    bounds: tuple[float, float, float, float]
+
+
+def _load_scene(size_px: tuple[int, int]) -> _Scene:
+    """The bundled scene (:func:`scene_dir`), its camera scaled to ``size_px``."""
+    import json
+
+    from pyproj import CRS
+
+    import georeg
+
+    from .testing import render as ir
+
+    scene = scene_dir()
+    cam_doc = json.loads((scene / "camera.json").read_text())
+    scale = size_px[0] / float(cam_doc["size"][0])
+    camera = georeg.Camera(
+        focal_px=float(cam_doc["focal_px"]) * scale,
+        size=(int(size_px[0]), int(size_px[1])),
+        distortion=cam_doc.get("distortion"),
+    )
+    world = CRS.from_epsg(32734)
+    ortho = ir.Ortho(scene / "ortho.tif")
+    dem = ir.Dem(scene / "dem.tif")
+    return _Scene(
+        scene,
+        camera,
+        ir.PinholeCamera.from_camera(camera),
+        world,
+        ortho,
+        dem,
+        ir.Terrain(dem, world),
+        tuple(ortho.bounds),
+    )
+
+
+def _true_pose(
+    rng: np.random.Generator, prm: dict[str, Any], sc: _Scene
+) -> tuple[tuple[float, float, float], Any, Any]:
+    """The pose a photo is rendered from: (heading, pitch, roll), world->camera rotation and
+    centre, ``agl_m`` above the ground near the scene's middle (first draws of ``rng``)."""
+    from .testing import render as ir
+
+    x0, y0, x1, y1 = sc.bounds
+    heading = float(rng.uniform(0, 360))
+    hpr = (heading, float(prm["pitch_deg"]), float(rng.uniform(-1.5, 1.5)))
+    R = ir.world_to_camera_hpr(*hpr)
+    gx = 0.5 * (x0 + x1) + rng.uniform(-200, 200)
+    gy = 0.5 * (y0 + y1) + rng.uniform(-200, 200)
+    if prm["pitch_deg"] > 5:
+        # The footprint reaches beyond the aim point in the viewing direction.
+        back = 0.2 * prm["agl_m"] * math.tan(math.radians(prm["pitch_deg"]))
+        gx -= back * math.sin(math.radians(heading))
+        gy -= back * math.cos(math.radians(heading))
+    gz = float(sc.terrain.height(np.array([gx]), np.array([gy]))[0])
+    C = np.array([gx, gy, gz]) - (prm["agl_m"] / -R[2, 2]) * R[2]
+    return hpr, R, C
+
+
+def _approx_pose(
+    rng: np.random.Generator,
+    prm: dict[str, Any],
+    hpr: tuple[float, float, float],
+    C: Any,
+    world: Any,
+) -> Any:
+    """The approximate pose given to georegister: the truth off by the setting's ranges, with
+    its sigmas (the next draws of ``rng``, after :func:`_true_pose`'s)."""
+    from georeg.approx import ApproxPose
+
+    a = prm["approx"]
+    az = rng.uniform(0, 2 * math.pi)
+    dxy = rng.uniform(a[0], a[1])
+    dz = rng.uniform(a[2], a[3]) * rng.choice([-1.0, 1.0])
+    dh, dp, dr = (rng.uniform(a[4], a[5]) * rng.choice([-1.0, 1.0]) for _ in range(3))
+    return ApproxPose(
+        world,
+        float(C[0] + dxy * math.cos(az)),
+        float(C[1] + dxy * math.sin(az)),
+        float(C[2] + dz),
+        hpr[0] + dh,
+        hpr[1] + dp,
+        hpr[2] + dr,
+        sigma_xy_m=a[6],
+        sigma_z_m=a[7],
+        sigma_angle_deg=a[8],
+    )
+
+
+def _image_record(
+    factor: str, label: str, i: int, s: int, prm: dict[str, Any], gsd: float
+) -> Record:
+    """A photo's record before it is solved: its setting, and a failure until scored."""
+    return {
+        "suite": "image",
+        "group": f"{factor}: {label}",
+        "factor": factor,
+        "method": "georegister",
+        "trial": i,
+        "seed": s,
+        "agl_m": prm["agl_m"],
+        "pitch_deg": prm["pitch_deg"],
+        "gsd_m": gsd,
+        "n_landmarks": prm["n_landmarks"],
+        "returned": False,
+        "success": False,
+        "wrong": False,
+        "center_err_m": math.nan,
+        "rot_err_deg": math.nan,
+        "error": "",
+    }
+
+
+def _render(
+    rec: Record, sc: _Scene, pose: tuple[Any, Any], prm: dict[str, Any], s: int, supersample: int
+) -> Any:
+    """The photo of the setting ``prm`` from ``pose`` = (R, C), float32 with its invalid
+    pixels (outside the ortho) at the mean of the valid ones; render time in ``rec``."""
+    from .testing import render as ir
+
+    R, C = pose
+    gain, gamma, offset, vig = prm["light"]
+    phot = ir.Photometric(
+        gain=gain,
+        gamma=gamma,
+        offset=offset,
+        vignetting=vig,
+        blur_sigma_px=prm["blur_px"],
+        noise_sigma=prm["noise_dn"],
+    )
+    t0 = time.perf_counter()
+    r = ir.render(sc.ortho, sc.dem, sc.world, sc.pc, R, C, photometric=phot, seed=s,
+                  supersample=supersample)  # fmt: skip
+    rec["render_s"] = time.perf_counter() - t0
+    rec["valid_fraction"] = float(r.valid.mean())
+    img = r.image.astype(np.float32)
+    img[~r.valid] = float(img[r.valid].mean()) if r.valid.any() else 0.0
+    return img
+
+
+def _score(rec: Record, res: Any, hpr: tuple[float, float, float], C: Any) -> None:
+    """Score georegister's result against the rendered pose into ``rec``: errors, success,
+    per-axis z and, in the working CRS, the 6-dof 95 % region of the covariance."""
+    from scipy.stats import chi2
+
+    from .testing import render as ir
+
+    c = np.asarray(res.center, dtype=float)
+    d = np.array(
+        [
+            *(c - C),
+            _wrap(float(res.heading_deg) - hpr[0]),
+            float(res.pitch_deg) - hpr[1],
+            _wrap(float(res.roll_deg) - hpr[2]),
+        ]
+    )
+    Rt = np.asarray(ir.world_to_camera_hpr(*hpr))
+    Re = np.asarray(res.pose.R)
+    rot = math.degrees(math.acos(float(np.clip((np.trace(Re @ Rt.T) - 1) / 2, -1.0, 1.0))))
+    ce = float(np.linalg.norm(d[:3]))
+    rec.update(returned=True, center_err_m=ce, rot_err_deg=rot)
+    rec["success"] = bool(ce < 5.0 and rot < 0.5)
+    rec["wrong"] = not rec["success"]
+    rec["inliers"] = int(res.resection.n_inliers)
+    rec["matches"] = len(res.matches)
+    for j, ax in enumerate(_AXES):
+        sd = float(res.std[ax])
+        rec[f"std_{ax}"] = sd
+        rec[f"err_{ax}"] = float(d[j])
+        rec[f"z_{ax}"] = float(d[j] / sd) if sd > 0 else math.inf
+    cov = None if res.adjustment is None else np.asarray(res.adjustment.covariance)
+    if cov is not None and res.working_crs == res.crs:
+        try:
+            q = float(d @ np.linalg.solve(cov, d))
+        except np.linalg.LinAlgError:
+            q = math.inf
+        rec["chi2_pose"] = q
+        rec["pose_cdf"] = float(chi2.cdf(q, 6))
+        rec["covered95"] = bool(q <= chi2.ppf(0.95, 6))
+
+
+def _solve_photo(rec: Record, sc: _Scene, img: Any, approx: Any, n_landmarks: int, s: int) -> Any:
+    """georegister the photo against the scene (its reference taken as the truth); None, with
+    the error in ``rec``, when it fails; solve time in ``rec``."""
+    import georeg
+
+    t0 = time.perf_counter()
+    try:
+        res = georeg.georegister(
+            img,
+            sc.folder / "ortho.tif",
+            sc.folder / "dem.tif",
+            sc.camera,
+            approx,
+            crs=sc.world,
+            n_landmarks=n_landmarks,
+            seed=s,
+            ortho_sigma_m=0.0,
+            dem_sigma_m=0.0,
+        )
+    except Exception as e:  # a failure is a result: counted and shown
+        rec["error"] = f"{type(e).__name__}: {e}"[:160]
+        res = None
+    rec["runtime_s"] = time.perf_counter() - t0
+    return res
+
+
 def run_image(
     trials: int,
     seed: int,
@@ -123,30 +342,7 @@ def run_image(
 ) -> list[Record]:
     """Render, solve and score ``trials`` photos per setting, trials ``start`` to
     ``start + trials - 1`` (see the module docstring)."""
-    import json
-
-    from pyproj import CRS
-    from scipy.stats import chi2
-
-    import georeg
-    from georeg.approx import ApproxPose
-
-    from .testing import render as ir
-
-    scene = scene_dir()
-    cam_doc = json.loads((scene / "camera.json").read_text())
-    scale = size_px[0] / float(cam_doc["size"][0])
-    camera = georeg.Camera(
-        focal_px=float(cam_doc["focal_px"]) * scale,
-        size=(int(size_px[0]), int(size_px[1])),
-        distortion=cam_doc.get("distortion"),
-    )
-    pc = ir.PinholeCamera.from_camera(camera)
-    world = CRS.from_epsg(32734)
-    ortho = ir.Ortho(scene / "ortho.tif")
-    dem = ir.Dem(scene / "dem.tif")
-    terrain = ir.Terrain(dem, world)
-    x0, y0, x1, y1 = ortho.bounds
+    sc = _load_scene(size_px)
     settings = _settings(levels)
     total = trials * len(settings)
     out: list[Record] = []
@@ -155,122 +351,13 @@ def run_image(
         for i in range(start, start + trials):
             s = seed + 1000 * k + i
             rng = np.random.default_rng([s, 21])
-            heading = float(rng.uniform(0, 360))
-            hpr = (heading, float(prm["pitch_deg"]), float(rng.uniform(-1.5, 1.5)))
-            R = ir.world_to_camera_hpr(*hpr)
-            gsd = prm["agl_m"] / pc.f
-            gx = 0.5 * (x0 + x1) + rng.uniform(-200, 200)
-            gy = 0.5 * (y0 + y1) + rng.uniform(-200, 200)
-            if prm["pitch_deg"] > 5:
-                # The footprint reaches beyond the aim point in the viewing direction.
-                back = 0.2 * prm["agl_m"] * math.tan(math.radians(prm["pitch_deg"]))
-                gx -= back * math.sin(math.radians(heading))
-                gy -= back * math.cos(math.radians(heading))
-            gz = float(terrain.height(np.array([gx]), np.array([gy]))[0])
-            C = np.array([gx, gy, gz]) - (prm["agl_m"] / -R[2, 2]) * R[2]
-            gain, gamma, offset, vig = prm["light"]
-            phot = ir.Photometric(
-                gain=gain,
-                gamma=gamma,
-                offset=offset,
-                vignetting=vig,
-                blur_sigma_px=prm["blur_px"],
-                noise_sigma=prm["noise_dn"],
-            )
-            rec: Record = {
-                "suite": "image",
-                "group": f"{factor}: {label}",
-                "factor": factor,
-                "method": "georegister",
-                "trial": i,
-                "seed": s,
-                "agl_m": prm["agl_m"],
-                "pitch_deg": prm["pitch_deg"],
-                "gsd_m": gsd,
-                "n_landmarks": prm["n_landmarks"],
-                "returned": False,
-                "success": False,
-                "wrong": False,
-                "center_err_m": math.nan,
-                "rot_err_deg": math.nan,
-                "error": "",
-            }
-            t0 = time.perf_counter()
-            r = ir.render(ortho, dem, world, pc, R, C, photometric=phot, seed=s,
-                          supersample=supersample)  # fmt: skip
-            rec["render_s"] = time.perf_counter() - t0
-            rec["valid_fraction"] = float(r.valid.mean())
-            img = r.image.astype(np.float32)
-            img[~r.valid] = float(img[r.valid].mean()) if r.valid.any() else 0.0
-            a = prm["approx"]
-            az = rng.uniform(0, 2 * math.pi)
-            dxy = rng.uniform(a[0], a[1])
-            dz = rng.uniform(a[2], a[3]) * rng.choice([-1.0, 1.0])
-            dh, dp, dr = (rng.uniform(a[4], a[5]) * rng.choice([-1.0, 1.0]) for _ in range(3))
-            approx = ApproxPose(
-                world,
-                float(C[0] + dxy * math.cos(az)),
-                float(C[1] + dxy * math.sin(az)),
-                float(C[2] + dz),
-                hpr[0] + dh,
-                hpr[1] + dp,
-                hpr[2] + dr,
-                sigma_xy_m=a[6],
-                sigma_z_m=a[7],
-                sigma_angle_deg=a[8],
-            )
-            t0 = time.perf_counter()
-            try:
-                res = georeg.georegister(
-                    img,
-                    scene / "ortho.tif",
-                    scene / "dem.tif",
-                    camera,
-                    approx,
-                    crs=world,
-                    n_landmarks=int(prm["n_landmarks"]),
-                    seed=s,
-                    ortho_sigma_m=0.0,
-                    dem_sigma_m=0.0,
-                )
-            except Exception as e:  # a failure is a result: counted and shown
-                rec["error"] = f"{type(e).__name__}: {e}"[:160]
-            else:
-                c = np.asarray(res.center, dtype=float)
-                d = np.array(
-                    [
-                        *(c - C),
-                        _wrap(float(res.heading_deg) - hpr[0]),
-                        float(res.pitch_deg) - hpr[1],
-                        _wrap(float(res.roll_deg) - hpr[2]),
-                    ]
-                )
-                Rt = np.asarray(ir.world_to_camera_hpr(*hpr))
-                Re = np.asarray(res.pose.R)
-                rot = math.degrees(
-                    math.acos(float(np.clip((np.trace(Re @ Rt.T) - 1) / 2, -1.0, 1.0)))
-                )
-                ce = float(np.linalg.norm(d[:3]))
-                rec.update(returned=True, center_err_m=ce, rot_err_deg=rot)
-                rec["success"] = bool(ce < 5.0 and rot < 0.5)
-                rec["wrong"] = not rec["success"]
-                rec["inliers"] = int(res.resection.n_inliers)
-                rec["matches"] = len(res.matches)
-                for j, ax in enumerate(_AXES):
-                    sd = float(res.std[ax])
-                    rec[f"std_{ax}"] = sd
-                    rec[f"err_{ax}"] = float(d[j])
-                    rec[f"z_{ax}"] = float(d[j] / sd) if sd > 0 else math.inf
-                cov = None if res.adjustment is None else np.asarray(res.adjustment.covariance)
-                if cov is not None and res.working_crs == res.crs:
-                    try:
-                        q = float(d @ np.linalg.solve(cov, d))
-                    except np.linalg.LinAlgError:
-                        q = math.inf
-                    rec["chi2_pose"] = q
-                    rec["pose_cdf"] = float(chi2.cdf(q, 6))
-                    rec["covered95"] = bool(q <= chi2.ppf(0.95, 6))
-            rec["runtime_s"] = time.perf_counter() - t0
+            hpr, R, C = _true_pose(rng, prm, sc)
+            rec = _image_record(factor, label, i, s, prm, prm["agl_m"] / sc.pc.f)
+            img = _render(rec, sc, (R, C), prm, s, supersample)
+            approx = _approx_pose(rng, prm, hpr, C, sc.world)
+            res = _solve_photo(rec, sc, img, approx, int(prm["n_landmarks"]), s)
+            if res is not None:
+                _score(rec, res, hpr, C)
             out.append(rec)
             done += 1
             if progress:
@@ -278,33 +365,57 @@ def run_image(
     return out
 
 
+def _returned(gr: list[Record]) -> list[Record]:
+    """The photos of ``gr`` that georegister solved."""
+    return [r for r in gr if r["returned"]]
+
+
+def _z_within(gr: list[Record]) -> str:
+    """Share of the per-axis |error / sigma| of the returned poses within 1.96."""
+    from .regress import _fmt
+
+    z = np.array([abs(r[f"z_{a}"]) for r in _returned(gr) for a in _AXES])
+    return _fmt(float(np.mean(z <= 1.96)) if z.size else math.nan, 2)
+
+
+def _setting_table(rs: list[Record], groups: list[str]) -> Any:
+    """Per setting: success, errors, reported sigma and its coverage, failures."""
+    from .regress import Column, _column_table, _fmt, _median, _rate, _select
+
+    columns: list[Column] = [
+        ("setting", lambda gr: gr[0]["group"]),
+        ("photos", lambda gr: str(len(gr))),
+        ("GSD (m)", lambda gr: _fmt(_median(r["gsd_m"] for r in gr), 2)),
+        ("success", lambda gr: _rate(gr, "success")),
+        ("median centre err (m)", lambda gr: _fmt(_median(r["center_err_m"] for r in gr), 3)),
+        (
+            "median horizontal std (m)",
+            lambda gr: _fmt(_median(math.hypot(r["std_x"], r["std_y"]) for r in _returned(gr)), 3),
+        ),
+        ("median rot err (deg)", lambda gr: _fmt(_median(r["rot_err_deg"] for r in gr), 4)),
+        ("|z| <= 1.96 (axes)", _z_within),
+        ("95 % region holds truth", lambda gr: _rate(_returned(gr), "covered95")),
+        ("median inliers", lambda gr: _fmt(_median(r.get("inliers", math.nan) for r in gr), 0)),
+        ("median solve (s)", lambda gr: _fmt(_median(r["runtime_s"] for r in gr), 1)),
+        (
+            "failures",
+            lambda gr: "; ".join(sorted({r["error"][:60] for r in gr if r["error"]})) or "",
+        ),
+    ]
+    return _column_table(
+        "Per setting: success, errors, reported sigma and its coverage",
+        columns,
+        [_select(rs, group=g) for g in groups],
+    )
+
+
 def section_image(records: list[Record]) -> Any:
     """The report section of the image-level suite."""
-    from .regress import Section, Table, _fmt, _median, _plt, _png, _rate, _select, _wilson
+    from .regress import Section, _plt, _png, _select, _wilson
 
     rs = _select(records, suite="image")
     groups = list(dict.fromkeys(r["group"] for r in rs))
-    rows = []
-    for g in groups:
-        gr = _select(rs, group=g)
-        ok = [r for r in gr if r["returned"]]
-        z = np.array([abs(r[f"z_{a}"]) for r in ok for a in _AXES])
-        rows.append(
-            [
-                g,
-                str(len(gr)),
-                _fmt(_median(r["gsd_m"] for r in gr), 2),
-                _rate(gr, "success"),
-                _fmt(_median(r["center_err_m"] for r in gr), 3),
-                _fmt(_median(math.hypot(r["std_x"], r["std_y"]) for r in ok), 3),
-                _fmt(_median(r["rot_err_deg"] for r in gr), 4),
-                _fmt(float(np.mean(z <= 1.96)) if z.size else math.nan, 2),
-                _rate(ok, "covered95"),
-                _fmt(_median(r.get("inliers", math.nan) for r in gr), 0),
-                _fmt(_median(r["runtime_s"] for r in gr), 1),
-                "; ".join(sorted({r["error"][:60] for r in gr if r["error"]})) or "",
-            ]
-        )
+    table = _setting_table(rs, groups)
     ok = [r for r in rs if r["returned"]]
     z_all = np.array([r[f"z_{a}"] for r in ok for a in _AXES], dtype=float)
     n_cov = [r for r in ok if "covered95" in r]
@@ -326,24 +437,6 @@ def section_image(records: list[Record]) -> Any:
         f"{k}/{len(n_cov)} truths (Wilson {lo:.2f}-{hi:.2f}). A default run has few photos, so "
         "these intervals are wide; --full narrows them.",
     ]
-    table = Table(
-        "Per setting: success, errors, reported sigma and its coverage",
-        [
-            "setting",
-            "photos",
-            "GSD (m)",
-            "success",
-            "median centre err (m)",
-            "median horizontal std (m)",
-            "median rot err (deg)",
-            "|z| <= 1.96 (axes)",
-            "95 % region holds truth",
-            "median inliers",
-            "median solve (s)",
-            "failures",
-        ],
-        rows,
-    )
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     ys = np.arange(len(groups))
