@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
     from .features.landmarks import Landmark
     from .features.matching import Match
-    from .flight import flight
+    from .flight import FlightOptions, flight
     from .geo.raster import Raster
     from .ortho import OrthoImage, orthorectify, write_orthophoto
     from .pipeline import ApproxPose, GeoregResult, SolveOptions, georegister
@@ -66,7 +66,7 @@ _SOURCES: dict[str, str] = {
     **dict.fromkeys(
         ("DegenerateInputError", "GeoregError", "InputError", "ResectionError"), ".errors"
     ),
-    "flight": ".flight",
+    **dict.fromkeys(("FlightOptions", "flight"), ".flight"),
     **dict.fromkeys(("OrthoImage", "orthorectify", "write_orthophoto"), ".ortho"),
     **dict.fromkeys(("ApproxPose", "GeoregResult", "SolveOptions", "georegister"), ".pipeline"),
     "Landmark": ".features.landmarks",
@@ -143,6 +143,7 @@ __all__ = [
     "georegister",
     "SolveOptions",
     "flight",
+    "FlightOptions",
     "ApproxPose",
     "GeoregResult",
     "Landmark",

@@ -34,13 +34,14 @@ import os
 import sys
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, TextIO
 
 import numpy as np
 
+from ._options import merge_options
 from .approx import ApproxRow, name_match, read_approx_csv
 from .camera import Camera
 from .errors import GeoregError, InputError
@@ -50,6 +51,7 @@ __all__ = [
     "flight",
     "find_jobs",
     "run_flight",
+    "FlightOptions",
     "RunOptions",
     "run_job",
     "collect",
@@ -693,6 +695,24 @@ class RunOptions:
     rewrite_every_s: float = 5.0
 
 
+@dataclass(frozen=True)
+class FlightOptions(RunOptions):
+    """How :func:`flight` finds and runs the photos: :class:`RunOptions` and the two settings
+    of finding the jobs (:func:`find_jobs`).
+
+    Attributes
+    ----------
+    approx_crs : str, optional
+        CRS of the approximate-pose table when it names none.
+    seed : int
+        Seed of the first photo (each next one gets the next seed): reproducible whatever
+        the scheduling.
+    """
+
+    approx_crs: str | None = None
+    seed: int = 0
+
+
 def flight(
     photos: str | Path,
     ortho: str | Path,
@@ -701,9 +721,8 @@ def flight(
     out_dir: str | Path,
     *,
     approx: str | Path | None = None,
-    approx_crs: str | None = None,
-    seed: int = 0,
-    **run: Any,
+    options: RunOptions | None = None,
+    **shortcuts: Any,
 ) -> FlightSummary:
     """Georegister every photo of a flight (see the module docstring for the files).
 
@@ -720,14 +739,15 @@ def flight(
         Where the results go (created; shared by the workers on a cluster).
     approx : str or Path, optional
         Approximate-pose table (:func:`find_jobs`).
-    approx_crs : str, optional
-        CRS of the table when it names none.
-    seed : int
-        Seed of the first photo (each next one gets the next seed): reproducible whatever
-        the scheduling.
-    **run
-        The fields of :class:`RunOptions` (``workers``, ``scheduler``, ``processes``,
-        ``redo``, ``progress``, ``verbose``, ``rewrite_every_s``), or ``options=RunOptions(...)``.
+    options : FlightOptions or RunOptions, optional
+        How to find and run the photos (a plain :class:`RunOptions` takes ``approx_crs=None``
+        and ``seed=0``).
+    **shortcuts
+        Fields of :class:`FlightOptions` as keywords, applied over ``options``:
+        ``approx_crs`` (CRS of the table when it names none), ``seed`` (of the first photo;
+        each next one gets the next seed, reproducible whatever the scheduling), and those of
+        :class:`RunOptions` (``workers``, ``scheduler``, ``processes``, ``redo``,
+        ``progress``, ``verbose``, ``rewrite_every_s``).
 
     Returns
     -------
@@ -748,19 +768,17 @@ def flight(
     for what, path in (("ortho", ortho), ("dem", dem)):
         if not Path(path).is_file():
             raise InputError(f"{path}: no such {what} file")
-    opts = _run_options(run)
-    jobs = find_jobs(photos, approx, approx_crs, seed, exclude=(ortho, dem))
+    opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
+    jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem))
     return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
 
 
-def _run_options(run: dict[str, Any]) -> RunOptions:
-    """``options=RunOptions(...)`` and/or its fields as keywords, merged."""
-    base = run.pop("options", None) or RunOptions()
-    names = {f.name for f in fields(RunOptions)}
-    unknown = sorted(set(run) - names)
-    if unknown:
-        raise TypeError(f"unexpected keyword argument {unknown[0]!r}")
-    return replace(base, **run) if run else base
+def _flight_options(options: RunOptions | None) -> FlightOptions | None:
+    """A caller's :class:`RunOptions` as :class:`FlightOptions` (job-finding defaults)."""
+    if options is None or isinstance(options, FlightOptions):
+        return options
+    # Field by field: dataclasses.asdict would deep-copy the progress stream.
+    return FlightOptions(**{f.name: getattr(options, f.name) for f in fields(RunOptions)})
 
 
 def run_flight(
@@ -771,7 +789,8 @@ def run_flight(
     out_dir: Path,
     *,
     camera_path: Path | None = None,
-    **run: Any,
+    options: RunOptions | None = None,
+    **shortcuts: Any,
 ) -> list[dict[str, Any]]:
     """Run a list of jobs (:func:`find_jobs`) as :func:`flight` does; the EO rows.
 
@@ -784,8 +803,10 @@ def run_flight(
     camera_path : Path, optional
         The camera file, recorded (hashed) in every RESULT.json; without it the camera's
         parameters are recorded as an option.
-    **run
-        As :func:`flight`'s (:class:`RunOptions`).
+    options : RunOptions, optional
+        How to run the jobs (default ``RunOptions()``).
+    **shortcuts
+        Fields of :class:`RunOptions` as keywords, applied over ``options``.
 
     Returns
     -------
@@ -793,7 +814,7 @@ def run_flight(
         One row of ``exterior_orientations.csv`` per job (:func:`georeg.formats.eo_record`),
         in photo order.
     """
-    opts = _run_options(run)
+    opts = merge_options(RunOptions, options, shortcuts, "run_flight")
     return _run(jobs, Path(ortho), Path(dem), camera, Path(out_dir), opts, camera_path)[1]
 
 
