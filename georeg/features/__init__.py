@@ -7,7 +7,7 @@ to sub-pixel precision by least-squares matching. The resulting 2-D/3-D correspo
 their image sigmas feed the RANSAC resection.
 """
 
-from .landmarks import Landmark, fill_heights, read_landmarks, select_landmarks
+from .landmarks import Landmark, LandmarkOptions, fill_heights, read_landmarks, select_landmarks
 from .matching import Match, match_landmarks, search_ellipses, second_peak
 from .subpixel import LSMResult, lsm_refine, parabola_peak, peak_curvature
 from .warp import (
@@ -22,6 +22,7 @@ from .warp import (
 __all__ = [
     "Landmark",
     "select_landmarks",
+    "LandmarkOptions",
     "read_landmarks",
     "fill_heights",
     "Match",

@@ -21,11 +21,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._jsonfile import parse_json
+from .._options import merge_options
 from ..errors import InputError
 from ..geo.raster import Raster
 from .matching import second_peak
 
-__all__ = ["Landmark", "fill_heights", "read_landmarks", "select_landmarks"]
+__all__ = ["Landmark", "LandmarkOptions", "fill_heights", "read_landmarks", "select_landmarks"]
 
 
 #: Default corner-strength floor, as a fraction of the region's 99th percentile. Low, because
@@ -149,31 +150,12 @@ def _min_eigen(img: NDArray[np.float32], win: int) -> NDArray[np.float32]:
     return a
 
 
-def select_landmarks(
-    ortho: Raster,
-    dem: HeightSampler,
-    n: int,
-    *,
-    region: ArrayLike | None = None,
-    chip_m: float | None = None,
-    chip_px: int = 64,
-    search_radius_px: int = 32,
-    min_distinctiveness: float = 0.25,
-    min_strength: float | None = None,
-    seed: int | None = None,
-) -> list[Landmark]:
-    """Automatically select well-textured, distinctive, well-spread landmarks.
+@dataclass(frozen=True)
+class LandmarkOptions:
+    """Settings of :func:`select_landmarks`.
 
-    Parameters
+    Attributes
     ----------
-    ortho : Raster
-        Grey orthophoto.
-    dem : Raster or HeightSampler
-        Heights (metres) at (x, y) in the ortho's CRS; landmark z is interpolated bilinearly.
-    n : int
-        Number of landmarks wanted (fewer are returned when the ortho has fewer good chips).
-    region : bbox (left, bottom, right, top) or (k, 2) polygon in map coords, optional
-        Expected photo footprint; default the whole ortho.
     chip_m : float, optional
         Chip side in metres (overrides ``chip_px``).
     chip_px : int
@@ -181,26 +163,63 @@ def select_landmarks(
     search_radius_px : int
         Radius (ortho pixels) over which a chip must not resemble its own surroundings.
     min_distinctiveness : float
-        Minimum of 1 - (second self-correlation peak outside the central lobe).
+        Minimum of 1 - (second self-correlation peak outside the central lobe), dimensionless.
     min_strength : float, optional
-        Minimum corner strength; default :data:`MIN_STRENGTH_FRACTION` (1 %) of the 99th
-        percentile over the region.
+        Minimum corner strength (grey^2 / px^2); default :data:`MIN_STRENGTH_FRACTION` (1 %) of
+        the 99th percentile over the region.
     seed : int, optional
         Jitters the spreading grid's origin; None = no jitter (fully deterministic).
-
-    Returns
-    -------
-    list of Landmark
-        Sorted by id ("A0000", ...), ``source="auto"``.
     """
-    if n <= 0:
-        raise InputError(f"n must be positive, got {n}")
-    chip = int(round(chip_m / ortho.resolution[0])) if chip_m is not None else int(chip_px)
+
+    chip_m: float | None = None
+    chip_px: int = 64
+    search_radius_px: int = 32
+    min_distinctiveness: float = 0.25
+    min_strength: float | None = None
+    seed: int | None = None
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """The image selection works on: the (possibly reduced) ortho and the chip geometry."""
+
+    img: NDArray[np.float32]  # grey, 0 where invalid
+    f: int  # reduction factor: grid pixel (r, c) covers ortho pixels f r .. f r + f - 1
+    chip: int  # chip side, full-resolution ortho pixels
+    c_px: int  # chip side, grid pixels
+    r_px: int  # self-similarity search radius, grid pixels
+
+
+@dataclass(frozen=True)
+class _Candidates:
+    """Candidate chip centres: grid (row, col), corner strength and map (x, y)."""
+
+    pr: NDArray[np.intp]
+    pc: NDArray[np.intp]
+    ps: NDArray[np.float32]
+    xs: NDArray[np.float64]
+    ys: NDArray[np.float64]
+
+    def take(self, sel: NDArray[Any]) -> _Candidates:
+        """The candidates at ``sel`` (a boolean mask or an index array)."""
+        return _Candidates(self.pr[sel], self.pc[sel], self.ps[sel], self.xs[sel], self.ys[sel])
+
+
+def _chip_sides(ortho: Raster, opt: LandmarkOptions) -> tuple[int, int]:
+    """Chip side and search radius in full-resolution ortho pixels, checked."""
+    chip = (
+        int(round(opt.chip_m / ortho.resolution[0])) if opt.chip_m is not None else int(opt.chip_px)
+    )
     if chip < 8:
         raise InputError(f"chip must be >= 8 ortho pixels, got {chip}")
-    rad = int(search_radius_px)
+    rad = int(opt.search_radius_px)
     if rad < 2:
-        raise InputError(f"search_radius_px must be >= 2, got {search_radius_px}")
+        raise InputError(f"search_radius_px must be >= 2, got {opt.search_radius_px}")
+    return chip, rad
+
+
+def _selection_grid(ortho: Raster, chip: int, rad: int) -> tuple[_Grid, NDArray[np.bool_]]:
+    """The ortho reduced as far as selection allows, and its validity."""
     h, w = ortho.shape
     # Very large chips: work on a reduced ortho so the filters stay cheap (chip ~ 48 px).
     f = max(1, chip // 48)
@@ -213,24 +232,35 @@ def select_landmarks(
     else:
         img = np.where(ortho.valid, ortho.data, np.float32(0)).astype(np.float32, copy=False)
         valid = ortho.valid.copy()
-    hh, ww = img.shape
-    c_px, r_px = max(chip // f, 8), max(rad // f, 2)
+    return _Grid(img, f, chip, max(chip // f, 8), max(rad // f, 2)), valid
 
-    # A chip is usable when every ortho pixel of it is valid and its centre lies in the region.
-    k_odd = c_px | 1  # odd, so the footprint is symmetric about the centre pixel
+
+def _usable(
+    ortho: Raster, grid: _Grid, valid: NDArray[np.bool_], region: ArrayLike | None
+) -> NDArray[np.bool_]:
+    """Grid pixels that can centre a chip: every ortho pixel of it valid, the centre in the
+    region, the chip and its search radius inside the grid."""
+    hh, ww = grid.img.shape
+    k_odd = grid.c_px | 1  # odd, so the footprint is symmetric about the centre pixel
     vf = cv2.boxFilter(valid.astype(np.float32), -1, (k_odd, k_odd), borderType=cv2.BORDER_CONSTANT)
     usable = vf > 0.999
     if region is not None:
-        usable &= _region_mask(ortho, region, step=f)[:hh, :ww]
-    half = c_px // 2 + r_px
+        usable &= _region_mask(ortho, region, step=grid.f)[:hh, :ww]
+    half = grid.c_px // 2 + grid.r_px
     usable[:half] = False
     usable[-half:] = False
     usable[:, :half] = False
     usable[:, -half:] = False
-    if not usable.any():
-        return []
+    return usable
 
-    strength = _min_eigen(img, c_px)
+
+def _corner_peaks(
+    grid: _Grid, usable: NDArray[np.bool_], min_strength: float | None
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float32]]:
+    """Local maxima of corner strength above the floor, one per half-chip bin: (row, col,
+    strength) in grid pixels."""
+    c_px = grid.c_px
+    strength = _min_eigen(grid.img, c_px)
     s_thr = (
         min_strength
         if min_strength is not None
@@ -241,27 +271,40 @@ def select_landmarks(
     peaks = usable & (strength >= dil) & (strength > s_thr)
     pr, pc = np.nonzero(peaks)
     if pr.size == 0:
-        return []
+        return pr, pc, strength[pr, pc]
     ps = strength[pr, pc]
     # Plateaus (e.g. periodic texture) pass the >= test everywhere: keep the strongest
     # candidate per half-chip bin.
     b = max(c_px // 2, 1)
-    bins = (pr // b) * (ww // b + 1) + pc // b
+    bins = (pr // b) * (grid.img.shape[1] // b + 1) + pc // b
     o = np.lexsort((-ps, bins))
     first = o[np.r_[True, bins[o][1:] != bins[o][:-1]]]
-    pr, pc, ps = pr[first], pc[first], ps[first]
+    return pr[first], pc[first], ps[first]
 
-    # DEM: valid height at the centre and around the chip footprint (9 points).
+
+def _on_dem(
+    ortho: Raster,
+    dem: HeightSampler,
+    grid: _Grid,
+    peaks: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float32]],
+) -> _Candidates:
+    """The peaks whose chip has a valid DEM height at its centre and around its footprint
+    (9 points), with their map coordinates."""
+    pr, pc, ps = peaks
+    f, chip = grid.f, grid.chip
     xs, ys = ortho.pixel_to_map(pr * f + (f - 1) / 2.0, pc * f + (f - 1) / 2.0)
     hw_m = 0.5 * chip * np.array(ortho.resolution)
     offs = np.array([[i, j] for i in (-1, 0, 1) for j in (-1, 0, 1)], float) * hw_m
     _, okd = dem.sample(xs[:, None] + offs[None, :, 0], ys[:, None] + offs[None, :, 1])
-    keep = okd.all(axis=1)
-    pr, pc, ps, xs, ys = pr[keep], pc[keep], ps[keep], xs[keep], ys[keep]
-    if pr.size == 0:
-        return []
+    keep = np.asarray(okd.all(axis=1))
+    return _Candidates(pr, pc, ps, xs, ys).take(keep)
 
-    # Spreading grid: about n cells over the usable area's bounding box.
+
+def _spreading_cells(
+    usable: NDArray[np.bool_], cand: _Candidates, n: int, seed: int | None
+) -> NDArray[np.intp]:
+    """Cell index of every candidate in a grid of about ``n`` cells over the usable area's
+    bounding box (its origin jittered by ``seed``)."""
     ur, uc = np.nonzero(usable.any(axis=1))[0], np.nonzero(usable.any(axis=0))[0]
     r0, r1, c0, c1 = ur.min(), ur.max() + 1, uc.min(), uc.max() + 1
     aspect = (c1 - c0) / max(r1 - r0, 1)
@@ -269,27 +312,33 @@ def select_landmarks(
     gy = max(1, int(math.ceil(n / gx)))
     jitter = np.random.default_rng(seed).random(2) if seed is not None else np.zeros(2)
     cell_h, cell_w = (r1 - r0) / gy, (c1 - c0) / gx
-    cy = np.clip(((pr - r0) / cell_h + jitter[0]).astype(int), 0, gy)
-    cx = np.clip(((pc - c0) / cell_w + jitter[1]).astype(int), 0, gx)
-    cell = cy * (gx + 1) + cx
+    cy = np.clip(((cand.pr - r0) / cell_h + jitter[0]).astype(int), 0, gy)
+    cx = np.clip(((cand.pc - c0) / cell_w + jitter[1]).astype(int), 0, gx)
+    return np.asarray(cy * (gx + 1) + cx)
 
-    order = np.lexsort((-ps, cell))  # by cell, strongest first
-    pr, pc, ps, xs, ys, cell = pr[order], pc[order], ps[order], xs[order], ys[order], cell[order]
+
+def _distinctiveness(grid: _Grid, r: int, c: int) -> float:
+    """1 - the second self-correlation peak of the chip centred at grid pixel (r, c)."""
+    img, c_px, r_px = grid.img, grid.c_px, grid.r_px
+    t0 = c_px // 2
+    tpl = img[r - t0 : r - t0 + c_px, c - t0 : c - t0 + c_px]
+    win = img[r - t0 - r_px : r - t0 + c_px + r_px, c - t0 - r_px : c - t0 + c_px + r_px]
+    if float(tpl.std()) <= 1e-6:
+        return 0.0
+    ncc = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
+    return 1.0 - max(second_peak(ncc, r_px, r_px, radius=r_px), 0.0)
+
+
+def _pick_spread(
+    grid: _Grid, cand: _Candidates, cell: NDArray[np.intp], n: int, min_distinctiveness: float
+) -> list[tuple[int, float]]:
+    """Up to ``n`` distinctive candidates spread over the cells: (index into ``cand``,
+    distinctiveness); ``cand`` and ``cell`` sorted by cell, strongest first."""
+    pr, pc, ps = cand.pr, cand.pc, cand.ps
     starts = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]])
     ends = np.r_[starts[1:], len(cell)]
-
-    def distinct(k: int) -> float:
-        r, c = int(pr[k]), int(pc[k])
-        t0 = c_px // 2
-        tpl = img[r - t0 : r - t0 + c_px, c - t0 : c - t0 + c_px]
-        win = img[r - t0 - r_px : r - t0 + c_px + r_px, c - t0 - r_px : c - t0 + c_px + r_px]
-        if float(tpl.std()) <= 1e-6:
-            return 0.0
-        ncc = cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
-        return 1.0 - max(second_peak(ncc, r_px, r_px, radius=r_px), 0.0)
-
     chosen: list[tuple[int, float]] = []
-    min_dist2 = float(c_px) ** 2
+    min_dist2 = float(grid.c_px) ** 2
     # Round 1: the best distinctive candidate of every cell (strongest cells first when there
     # are more cells than wanted); later rounds fill up with runners-up kept a chip apart.
     # Self-similarity tests are the expensive part: a few per cell (repetitive or flat cells
@@ -309,7 +358,7 @@ def select_landmarks(
                     if d2.min() < min_dist2:
                         continue
                 tries[ci] += 1
-                dv = distinct(k)
+                dv = _distinctiveness(grid, int(pr[k]), int(pc[k]))
                 if dv >= min_distinctiveness:
                     picks.append((k, dv))
                     break
@@ -317,20 +366,74 @@ def select_landmarks(
         chosen.extend(picks[: n - len(chosen)])
         if len(chosen) >= n or not picks:
             break
+    return chosen
 
-    zs, _ = dem.sample(xs, ys)
+
+def select_landmarks(
+    ortho: Raster,
+    dem: HeightSampler,
+    n: int,
+    *,
+    region: ArrayLike | None = None,
+    options: LandmarkOptions | None = None,
+    **shortcuts: Any,
+) -> list[Landmark]:
+    """Automatically select well-textured, distinctive, well-spread landmarks.
+
+    Parameters
+    ----------
+    ortho : Raster
+        Grey orthophoto.
+    dem : Raster or HeightSampler
+        Heights (metres) at (x, y) in the ortho's CRS; landmark z is interpolated bilinearly.
+    n : int
+        Number of landmarks wanted (fewer are returned when the ortho has fewer good chips).
+    region : bbox (left, bottom, right, top) or (k, 2) polygon in map coords, optional
+        Expected photo footprint; default the whole ortho.
+    options : LandmarkOptions, optional
+        Chip size, search radius, thresholds and seed (defaults: ``LandmarkOptions()``).
+    **shortcuts
+        Fields of :class:`LandmarkOptions` as keywords (``chip_m``, ``chip_px``,
+        ``search_radius_px``, ``min_distinctiveness``, ``min_strength``, ``seed``), applied
+        over ``options``.
+
+    Returns
+    -------
+    list of Landmark
+        Sorted by id ("A0000", ...), ``source="auto"``.
+    """
+    opt = merge_options(LandmarkOptions, options, shortcuts, "select_landmarks")
+    if n <= 0:
+        raise InputError(f"n must be positive, got {n}")
+    chip, rad = _chip_sides(ortho, opt)
+    grid, valid = _selection_grid(ortho, chip, rad)
+    usable = _usable(ortho, grid, valid, region)
+    if not usable.any():
+        return []
+    peaks = _corner_peaks(grid, usable, opt.min_strength)
+    if peaks[0].size == 0:
+        return []
+    cand = _on_dem(ortho, dem, grid, peaks)
+    if cand.pr.size == 0:
+        return []
+    cell = _spreading_cells(usable, cand, n, opt.seed)
+    order = np.lexsort((-cand.ps, cell))  # by cell, strongest first
+    cand, cell = cand.take(order), cell[order]
+    chosen = _pick_spread(grid, cand, cell, n, opt.min_distinctiveness)
+
+    zs, _ = dem.sample(cand.xs, cand.ys)
     out = []
     # Stable ids: ordered north-west to south-east.
-    chosen.sort(key=lambda t: (pr[t[0]], pc[t[0]]))
+    chosen.sort(key=lambda t: (cand.pr[t[0]], cand.pc[t[0]]))
     for j, (k, dv) in enumerate(chosen):
         out.append(
             Landmark(
                 f"A{j:04d}",
-                float(xs[k]),
-                float(ys[k]),
+                float(cand.xs[k]),
+                float(cand.ys[k]),
                 float(zs[k]),
                 "auto",
-                float(ps[k]),
+                float(cand.ps[k]),
                 float(dv),
             )
         )
