@@ -124,6 +124,110 @@ def _failed(uv0: NDArray[np.float64], it: int) -> LSMResult:
     return LSMResult(uv0.copy(), nan2, np.nan, False, it, np.eye(2), np.nan, np.nan, np.nan)
 
 
+@dataclass(frozen=True)
+class _TemplateModel:
+    """The template's side of the least-squares matching, fixed over the iterations."""
+
+    Tc: NDArray[np.float32]  # centred template (flat), zero off the mask
+    wgt: NDArray[np.float32]  # 1 on the pixels that take part, else 0 (flat)
+    npx: float  # number of those pixels
+    t_mean: float
+    t_var: float
+    J0: NDArray[np.float32]  # (n_geo, th * tw) Jacobian in the template frame
+    N0: NDArray[np.float64]  # J0 J0^T
+
+
+def _template_model(
+    T: NDArray[np.float32], template_mask: NDArray[np.bool_] | None, affine: bool
+) -> _TemplateModel | None:
+    """Gradients, weights and normal matrix of the template; None when too few pixels or no
+    texture take part."""
+    th, tw = T.shape
+    m = np.ones((th, tw), bool) if template_mask is None else np.asarray(template_mask, bool)
+    # Central differences need both neighbours: drop the border and pixels next to the mask.
+    mi = np.zeros((th, tw), np.uint8)
+    mi[1:-1, 1:-1] = m[1:-1, 1:-1]
+    if not m.all():
+        k3 = np.ones((3, 3), np.uint8)
+        mi = np.asarray(
+            cv2.erode(mi, k3, borderType=cv2.BORDER_CONSTANT, borderValue=0), dtype=np.uint8
+        )
+    wgt = mi.astype(np.float32).reshape(-1)
+    npx = float(wgt.sum())
+    n_geo = 6 if affine else 2
+    if npx <= n_geo + 4:
+        return None
+    cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
+    x = np.broadcast_to(np.arange(tw, dtype=np.float32) - np.float32(cx), (th, tw)).reshape(-1)
+    y = np.broadcast_to(
+        (np.arange(th, dtype=np.float32) - np.float32(cy))[:, None], (th, tw)
+    ).reshape(-1)
+    gx = np.zeros((th, tw), np.float32)
+    gy = np.zeros((th, tw), np.float32)
+    gx[:, 1:-1] = 0.5 * (T[:, 2:] - T[:, :-2])
+    gy[1:-1, :] = 0.5 * (T[2:, :] - T[:-2, :])
+    gx = gx.reshape(-1) * wgt
+    gy = gy.reshape(-1) * wgt
+    Tf = T.reshape(-1)
+    t_mean = float(Tf @ wgt) / npx
+    Tc = (Tf - np.float32(t_mean)) * wgt
+    t_var = float(Tc @ Tc) / npx
+    if not t_var > 0:
+        return None
+    J0 = np.stack([gx, gy, gx * x, gx * y, gy * x, gy * y] if affine else [gx, gy])
+    N0 = (J0 @ J0.T).astype(np.float64)
+    return _TemplateModel(Tc, wgt, npx, t_mean, t_var, J0, N0)
+
+
+def _photo_crop(
+    photo: NDArray[np.floating], uv0: NDArray[np.float64], size: tuple[int, int], max_shift: float
+) -> tuple[NDArray[np.float32], int, int] | None:
+    """The photo crop holding every sample the iteration may need (generous for the affine)
+    and its top-left (col, row); None when too little of it is in the photo."""
+    th, tw = size
+    h, w = photo.shape
+    half = 0.5 * np.hypot(tw, th) * 1.25 + max_shift + 3
+    c0 = max(int(np.floor(uv0[0] - half)), 0)
+    c1 = min(int(np.ceil(uv0[0] + half)) + 1, w)
+    r0 = max(int(np.floor(uv0[1] - half)), 0)
+    r1 = min(int(np.ceil(uv0[1] + half)) + 1, h)
+    if c1 - c0 < 4 or r1 - r0 < 4:
+        return None
+    return np.ascontiguousarray(photo[r0:r1, c0:c1], dtype=np.float32), c0, r0
+
+
+def _jacobian_map(A: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(6, 6) map of the template-frame Jacobian to the photo frame (gradients through A^-T)."""
+    i00, i01, i10, i11 = np.linalg.inv(A).ravel()
+    return np.array(
+        [
+            [i00, i01, 0, 0, 0, 0],
+            [i10, i11, 0, 0, 0, 0],
+            [0, 0, i00, 0, i01, 0],
+            [0, 0, 0, i00, 0, i01],
+            [0, 0, i10, 0, i11, 0],
+            [0, 0, 0, i10, 0, i11],
+        ]
+    )
+
+
+def _diverged(
+    uv0: NDArray[np.float64],
+    s: NDArray[np.float64],
+    A: NDArray[np.float64],
+    max_shift: float,
+    shape: tuple[int, int],
+) -> bool:
+    """The guard of the iteration: moved too far, shape degenerate, or left the photo."""
+    h, w = shape
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return bool(
+        np.hypot(*(s - uv0)) > max_shift
+        or not 0.5 < det < 2.0
+        or not (-0.5 <= s[0] <= w - 0.5 and -0.5 <= s[1] <= h - 0.5)
+    )
+
+
 def lsm_refine(
     photo: NDArray[np.floating],
     template: NDArray[np.floating],
@@ -173,49 +277,16 @@ def lsm_refine(
     h, w = photo.shape
     if th < 5 or tw < 5:
         return _failed(uv0, 0)
-    m = np.ones((th, tw), bool) if template_mask is None else np.asarray(template_mask, bool)
-    # Central differences need both neighbours: drop the border and pixels next to the mask.
-    mi = np.zeros((th, tw), np.uint8)
-    mi[1:-1, 1:-1] = m[1:-1, 1:-1]
-    if not m.all():
-        k3 = np.ones((3, 3), np.uint8)
-        mi = np.asarray(
-            cv2.erode(mi, k3, borderType=cv2.BORDER_CONSTANT, borderValue=0), dtype=np.uint8
-        )
-    wgt = mi.astype(np.float32).reshape(-1)
-    npx = float(wgt.sum())
+    tm = _template_model(T, template_mask, affine)
+    if tm is None:
+        return _failed(uv0, 0)
+    found = _photo_crop(photo, uv0, (th, tw), max_shift)
+    if found is None:
+        return _failed(uv0, 0)
+    crop, c0, r0 = found
     n_geo = 6 if affine else 2
-    if npx <= n_geo + 4:
-        return _failed(uv0, 0)
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
-    x = np.broadcast_to(np.arange(tw, dtype=np.float32) - np.float32(cx), (th, tw)).reshape(-1)
-    y = np.broadcast_to(
-        (np.arange(th, dtype=np.float32) - np.float32(cy))[:, None], (th, tw)
-    ).reshape(-1)
-    gx = np.zeros((th, tw), np.float32)
-    gy = np.zeros((th, tw), np.float32)
-    gx[:, 1:-1] = 0.5 * (T[:, 2:] - T[:, :-2])
-    gy[1:-1, :] = 0.5 * (T[2:, :] - T[:-2, :])
-    gx = gx.reshape(-1) * wgt
-    gy = gy.reshape(-1) * wgt
-    Tf = T.reshape(-1)
-    t_mean = float(Tf @ wgt) / npx
-    Tc = (Tf - np.float32(t_mean)) * wgt  # centred template, zero off the mask
-    t_var = float(Tc @ Tc) / npx
-    if not t_var > 0:
-        return _failed(uv0, 0)
-    J0 = np.stack([gx, gy, gx * x, gx * y, gy * x, gy * y] if affine else [gx, gy])
-    N0 = (J0 @ J0.T).astype(np.float64)
-
-    # Photo crop holding every sample the iteration may need (generous for the affine).
-    half = 0.5 * np.hypot(tw, th) * 1.25 + max_shift + 3
-    c0 = max(int(np.floor(uv0[0] - half)), 0)
-    c1 = min(int(np.ceil(uv0[0] + half)) + 1, w)
-    r0 = max(int(np.floor(uv0[1] - half)), 0)
-    r1 = min(int(np.ceil(uv0[1] + half)) + 1, h)
-    if c1 - c0 < 4 or r1 - r0 < 4:
-        return _failed(uv0, 0)
-    crop = np.ascontiguousarray(photo[r0:r1, c0:c1], dtype=np.float32)
+    npx, wgt, Tc = tm.npx, tm.wgt, tm.Tc
 
     A = np.eye(2)
     s = uv0.copy()
@@ -240,19 +311,9 @@ def lsm_refine(
         e = Tc - np.float32(gain) * Pc  # residual of the best radiometric fit
         # Jacobian columns J = J0^T Mt: photo-frame gradient = A^-T template gradient.
         if affine:
-            i00, i01, i10, i11 = np.linalg.inv(A).ravel()
-            Mt = np.array(
-                [
-                    [i00, i01, 0, 0, 0, 0],
-                    [i10, i11, 0, 0, 0, 0],
-                    [0, 0, i00, 0, i01, 0],
-                    [0, 0, 0, i00, 0, i01],
-                    [0, 0, i10, 0, i11, 0],
-                    [0, 0, 0, i10, 0, i11],
-                ]
-            )
-        N = Mt.T @ N0 @ Mt
-        b = Mt.T @ (J0 @ e).astype(np.float64)
+            Mt = _jacobian_map(A)
+        N = Mt.T @ tm.N0 @ Mt
+        b = Mt.T @ (tm.J0 @ e).astype(np.float64)
         try:
             dp = np.linalg.solve(N, b)
         except np.linalg.LinAlgError:
@@ -262,12 +323,7 @@ def lsm_refine(
         s = s + dp[:2]
         if affine:
             A = A + np.array([[dp[2], dp[3]], [dp[4], dp[5]]])
-        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-        if (
-            np.hypot(*(s - uv0)) > max_shift
-            or not 0.5 < det < 2.0
-            or not (-0.5 <= s[0] <= w - 0.5 and -0.5 <= s[1] <= h - 0.5)
-        ):
+        if _diverged(uv0, s, A, max_shift, (h, w)):
             return _failed(uv0, it)
         if np.hypot(dp[0], dp[1]) < tol:
             s0 = float(e @ e) / max(npx - n_geo - 2, 1.0)
@@ -276,7 +332,7 @@ def lsm_refine(
             except np.linalg.LinAlgError:
                 return _failed(uv0, it)
             sig = float(np.sqrt(max(np.trace(cov), 0.0) / 2.0))
-            rho = cov_tp / np.sqrt(t_var * p_var)
-            offset = t_mean - gain * p_mean
+            rho = cov_tp / np.sqrt(tm.t_var * p_var)
+            offset = tm.t_mean - gain * p_mean
             return LSMResult(s, cov, sig, True, it, A, gain, offset, np.sqrt(s0), float(rho))
     return _failed(uv0, max_iter)
