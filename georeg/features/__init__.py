@@ -13,6 +13,7 @@ from .subpixel import LSMResult, lsm_refine, parabola_peak, peak_curvature
 from .warp import (
     LocalPlane,
     WarpedTemplate,
+    WarpOptions,
     fit_local_plane,
     fit_local_planes,
     plane_homography,
@@ -39,4 +40,5 @@ __all__ = [
     "fit_local_planes",
     "plane_homography",
     "warp_template",
+    "WarpOptions",
 ]

@@ -13,17 +13,20 @@ the top-left pixel, which is also OpenCV's convention for ``warpPerspective`` / 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._options import merge_options
 from ..camera import Camera, Pose
 from ..errors import InputError
 from ..geo.raster import Raster
 
 __all__ = [
     "LocalPlane",
+    "WarpOptions",
     "WarpedTemplate",
     "fit_local_plane",
     "fit_local_planes",
@@ -221,115 +224,150 @@ def _in_front(
     return np.isfinite(lam) & (lam > 0)
 
 
-def warp_template(
-    xyz: ArrayLike,
-    pose: Pose,
-    camera: Camera,
-    ortho: Raster,
-    dem: Raster,
-    *,
-    size: int | tuple[int, int] = 64,
-    center_uv: ArrayLike | None = None,
-    plane: LocalPlane | None = None,
-    antialias: bool = True,
-) -> WarpedTemplate:
-    """Render the ortho around a landmark as the photo sees it through ``pose``.
+@dataclass(frozen=True)
+class WarpOptions:
+    """Settings of :func:`warp_template`.
 
-    Parameters
+    Attributes
     ----------
-    xyz : (3,) array
-        Landmark map coordinates (metres); z may be NaN (then the DEM plane's height is used).
-    pose : Pose
-        (Approximate) exterior orientation.
-    camera : Camera
-    ortho, dem : Raster
-        Reference orthophoto (grey) and DEM (metres), same CRS as the landmark and pose.
     size : int or (th, tw)
         Template size in photo pixels.
     center_uv : (2,) array, optional
-        Photo pixel the template is centred on; default the landmark's projection. The
+        Photo pixel (u, v) the template is centred on; default the landmark's projection. The
         template centre ``((tw - 1) / 2, (th - 1) / 2)`` lands exactly on this pixel.
     plane : LocalPlane, optional
-        Reuse a fitted plane; by default fitted to the DEM over the template footprint.
+        A fitted terrain plane to reuse; default fitted to the DEM over the template footprint.
     antialias : bool
         Gaussian prefilter of the ortho when it is finer than the photo (avoids aliasing).
-
-    Returns
-    -------
-    WarpedTemplate
     """
+
+    size: int | tuple[int, int] = 64
+    center_uv: ArrayLike | None = None
+    plane: LocalPlane | None = None
+    antialias: bool = True
+
+
+@dataclass(frozen=True)
+class _Footprint:
+    """Where the template's pixels fall on the ortho, (col, row) pixel centres."""
+
+    corners_cr: NDArray[np.float64]  # points spanning the footprint (the 4 corners or all)
+    colrow: NDArray[np.float64] | None  # every template pixel's position (remap), else None
+    # (the projective path: the 4 corners map the whole template)
+
+
+@dataclass(frozen=True)
+class _Crop:
+    """The ortho cropped to a footprint, with its validity."""
+
+    data: NDArray[np.float32]  # grey, nodata filled, blurred when antialiased
+    valid: NDArray[np.float32]  # 1 where valid, else 0
+    c0: int  # ortho (col, row) of crop pixel (0, 0)
+    r0: int
+    all_valid: bool  # the footprint lies wholly on valid ortho
+
+
+def _blank(
+    shape: tuple[int, int],
+    origin: NDArray[np.float64],
+    H: NDArray[np.float64],
+    scale: float,
+    plane: LocalPlane,
+) -> WarpedTemplate:
+    """A template with no valid pixel (nothing of the ortho seen there)."""
+    return WarpedTemplate(
+        np.zeros(shape, np.float32), np.zeros(shape, bool), origin, H, scale, plane
+    )
+
+
+def _template_shape(size: int | tuple[int, int]) -> tuple[int, int]:
+    """(th, tw) of a template size, checked."""
     th, tw = (size, size) if isinstance(size, int | np.integer) else (int(size[0]), int(size[1]))
     if th < 3 or tw < 3:
         raise InputError(f"template size must be >= 3 pixels, got {size!r}")
-    X = np.asarray(xyz, dtype=float).reshape(3)
-    if center_uv is None:
-        Xp = X.copy()
-        if not np.isfinite(Xp[2]):
-            zz, ok = dem.sample(Xp[0], Xp[1])
-            Xp[2] = float(zz) if bool(ok) else 0.0
-        c_uv = pose.project(Xp[None], camera)[0]
-    else:
-        c_uv = np.asarray(center_uv, dtype=float).reshape(2)
-    origin = c_uv - np.array([(tw - 1) / 2.0, (th - 1) / 2.0])
-    empty = WarpedTemplate(
-        np.zeros((th, tw), np.float32),
-        np.zeros((th, tw), bool),
-        origin,
-        np.full((3, 3), np.nan),
-        np.nan,
-        plane if plane is not None else LocalPlane(X[0], X[1], X[2], 0, 0, 0, False),
-    )
-    if not np.all(np.isfinite(c_uv)):
-        return empty
-    if plane is None:
-        depth = float(pose.to_camera(np.where(np.isfinite(X), X, 0.0)[None])[0, 2])
-        gsd = abs(depth) / camera.f if depth > 0 else max(dem.resolution)
-        z_fix = float(X[2]) if np.isfinite(X[2]) else None
-        plane = fit_local_plane(dem, X[0], X[1], 0.5 * max(th, tw) * gsd, z=z_fix)
-    if not plane.ok or not np.isfinite(plane.z0):
-        return WarpedTemplate(empty.template, empty.mask, origin, empty.H, np.nan, plane)
+    return int(th), int(tw)
 
-    H = plane_homography(pose, camera, ortho, plane)
-    distorted = not camera.dist.is_zero
-    if distorted:
-        # Per-pixel ideal coordinates of the template grid (distortion is not projective).
-        cc, rr = np.meshgrid(np.arange(tw, dtype=float), np.arange(th, dtype=float))
-        uv = np.column_stack([cc.ravel() + origin[0], rr.ravel() + origin[1]])
-        uv_ideal = camera.undistort_points(uv)
-        front = _in_front(pose, camera, plane, uv_ideal)
-        if not front.any():
-            return WarpedTemplate(empty.template, empty.mask, origin, H, np.nan, plane)
-        colrow = _apply_h(H, uv_ideal)
-        colrow[~front] = -1e6
-        corners_cr = colrow[front]
-    else:
+
+def _centre_pixel(
+    X: NDArray[np.float64], pose: Pose, camera: Camera, dem: Raster, center_uv: ArrayLike | None
+) -> NDArray[np.float64]:
+    """The photo pixel of the template centre: given, else the landmark's projection (its
+    height from the DEM when unknown)."""
+    if center_uv is not None:
+        return np.asarray(center_uv, dtype=float).reshape(2)
+    Xp = X.copy()
+    if not np.isfinite(Xp[2]):
+        zz, ok = dem.sample(Xp[0], Xp[1])
+        Xp[2] = float(zz) if bool(ok) else 0.0
+    return pose.project(Xp[None], camera)[0]
+
+
+def _footprint_plane(
+    X: NDArray[np.float64], pose: Pose, camera: Camera, dem: Raster, side: int
+) -> LocalPlane:
+    """The terrain plane fitted over a template of ``side`` photo pixels around ``X``."""
+    depth = float(pose.to_camera(np.where(np.isfinite(X), X, 0.0)[None])[0, 2])
+    gsd = abs(depth) / camera.f if depth > 0 else max(dem.resolution)
+    z_fix = float(X[2]) if np.isfinite(X[2]) else None
+    return fit_local_plane(dem, X[0], X[1], 0.5 * side * gsd, z=z_fix)
+
+
+def _per_pixel_footprint(
+    pose: Pose,
+    camera: Camera,
+    plane: LocalPlane,
+    H: NDArray[np.float64],
+    uv_ideal: NDArray[np.float64],
+) -> _Footprint | None:
+    """The footprint of every template pixel (ideal pixels ``uv_ideal``); pixels whose ray
+    misses the plane are sent far off the ortho. None when no pixel sees the plane."""
+    front = _in_front(pose, camera, plane, uv_ideal)
+    if not front.any():
+        return None
+    colrow = _apply_h(H, uv_ideal)
+    colrow[~front] = -1e6
+    return _Footprint(colrow[front], colrow)
+
+
+def _template_footprint(
+    pose: Pose,
+    camera: Camera,
+    plane: LocalPlane,
+    H: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    shape: tuple[int, int],
+) -> _Footprint | None:
+    """The template's footprint on the ortho: its 4 corners through ``H`` when the template is
+    projective (no distortion, all in front of the camera), else per pixel."""
+    th, tw = shape
+    if camera.dist.is_zero:
         corners = origin + np.array([[0, 0], [tw - 1, 0], [0, th - 1], [tw - 1, th - 1]], float)
-        front4 = _in_front(pose, camera, plane, corners)
-        if not front4.all():
-            # Part of the template is above the plane's horizon: fall back to the per-pixel path.
-            cc, rr = np.meshgrid(np.arange(tw, dtype=float), np.arange(th, dtype=float))
-            uv_ideal = np.column_stack([cc.ravel() + origin[0], rr.ravel() + origin[1]])
-            front = _in_front(pose, camera, plane, uv_ideal)
-            if not front.any():
-                return WarpedTemplate(empty.template, empty.mask, origin, H, np.nan, plane)
-            colrow = _apply_h(H, uv_ideal)
-            colrow[~front] = -1e6
-            corners_cr = colrow[front]
-            distorted = True  # use the remap path
-        else:
-            corners_cr = _apply_h(H, corners)
+        if _in_front(pose, camera, plane, corners).all():
+            return _Footprint(_apply_h(H, corners), None)
+    # Distortion is not projective, and part of a template above the plane's horizon has no
+    # footprint: per-pixel ideal coordinates of the template grid.
+    cc, rr = np.meshgrid(np.arange(tw, dtype=float), np.arange(th, dtype=float))
+    uv = np.column_stack([cc.ravel() + origin[0], rr.ravel() + origin[1]])
+    uv_ideal = camera.undistort_points(uv) if not camera.dist.is_zero else uv
+    return _per_pixel_footprint(pose, camera, plane, H, uv_ideal)
 
-    # Local scale: Jacobian of photo -> ortho at the template centre.
-    c_ideal = camera.undistort_points(c_uv[None])[0] if distorted else c_uv
+
+def _local_scale(
+    H: NDArray[np.float64], camera: Camera, c_uv: NDArray[np.float64], per_pixel: bool
+) -> float:
+    """Ortho pixels per photo pixel at the template centre: sqrt |det J| of photo -> ortho,
+    the geometric mean of the Jacobian's singular values."""
+    c_ideal = camera.undistort_points(c_uv[None])[0] if per_pixel else c_uv
     cen = _apply_h(H, c_ideal[None])[0]
     eps = 0.5
     du = _apply_h(H, (c_ideal + [eps, 0.0])[None])[0] - cen
     dv = _apply_h(H, (c_ideal + [0.0, eps])[None])[0] - cen
-    # Geometric mean of the singular values = sqrt |det J|.
-    scale = float(np.sqrt(abs(du[0] * dv[1] - du[1] * dv[0]))) / eps
-    sigma = 0.5 * np.sqrt(max(scale**2 - 1.0, 0.0)) if antialias else 0.0
+    return float(np.sqrt(abs(du[0] * dv[1] - du[1] * dv[0]))) / eps
 
-    # Crop the ortho to the footprint (+ filter margin) so the blur and warp stay cheap.
+
+def _ortho_crop(ortho: Raster, corners_cr: NDArray[np.float64], sigma: float) -> _Crop | None:
+    """The ortho over the footprint plus the filter margin (so the blur and warp stay cheap),
+    blurred by ``sigma``; None when the footprint is (nearly) off the ortho."""
     oh, ow = ortho.shape
     pad = int(np.ceil(3 * sigma)) + 2
     c0 = int(np.floor(corners_cr[:, 0].min())) - pad
@@ -338,7 +376,7 @@ def warp_template(
     r1 = int(np.ceil(corners_cr[:, 1].max())) + pad + 1
     c0c, c1c, r0c, r1c = max(c0, 0), min(c1, ow), max(r0, 0), min(r1, oh)
     if c1c - c0c < 2 or r1c - r0c < 2:
-        return WarpedTemplate(empty.template, empty.mask, origin, H, scale, plane)
+        return None
     crop = np.ascontiguousarray(ortho.data[r0c:r1c, c0c:c1c], dtype=np.float32)
     vcrop = ortho.valid[r0c:r1c, c0c:c1c]
     if not vcrop.all():
@@ -354,26 +392,100 @@ def warp_template(
         and corners_cr[:, 0].max() <= ow - 1
         and corners_cr[:, 1].max() <= oh - 1
     )
-    all_valid = inside and bool(vcrop.all())
-    vf = vcrop.astype(np.float32)
+    return _Crop(crop, vcrop.astype(np.float32), c0c, r0c, inside and bool(vcrop.all()))
 
-    shift = np.array([[1.0, 0.0, -c0c], [0.0, 1.0, -r0c], [0.0, 0.0, 1.0]])
-    if distorted:
-        mx = (colrow[:, 0] - c0c).reshape(th, tw).astype(np.float32)
-        my = (colrow[:, 1] - r0c).reshape(th, tw).astype(np.float32)
-        tpl = cv2.remap(crop, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        val = cv2.remap(vf, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+
+def _resample(
+    crop: _Crop,
+    fp: _Footprint,
+    H: NDArray[np.float64],
+    origin: NDArray[np.float64],
+    shape: tuple[int, int],
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """The template and its mask, sampled bilinearly from the crop."""
+    th, tw = shape
+    if fp.colrow is not None:
+        mx = (fp.colrow[:, 0] - crop.c0).reshape(th, tw).astype(np.float32)
+        my = (fp.colrow[:, 1] - crop.r0).reshape(th, tw).astype(np.float32)
+        tpl = cv2.remap(crop.data, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        val = cv2.remap(crop.valid, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
     else:
         # Template pixel (c, r) -> photo (origin + (c, r)) -> ortho crop.
+        shift = np.array([[1.0, 0.0, -crop.c0], [0.0, 1.0, -crop.r0], [0.0, 0.0, 1.0]])
         T = np.array([[1.0, 0.0, origin[0]], [0.0, 1.0, origin[1]], [0.0, 0.0, 1.0]])
         M = shift @ H @ T
         flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-        tpl = cv2.warpPerspective(crop, M, (tw, th), flags=flags, borderMode=cv2.BORDER_CONSTANT)
-        if all_valid:
-            return WarpedTemplate(
-                np.asarray(tpl, np.float32), np.ones((th, tw), bool), origin, H, scale, plane
-            )
-        val = cv2.warpPerspective(vf, M, (tw, th), flags=flags, borderMode=cv2.BORDER_CONSTANT)
+        tpl = cv2.warpPerspective(
+            crop.data, M, (tw, th), flags=flags, borderMode=cv2.BORDER_CONSTANT
+        )
+        if crop.all_valid:
+            return np.asarray(tpl, np.float32), np.ones((th, tw), bool)
+        val = cv2.warpPerspective(
+            crop.valid, M, (tw, th), flags=flags, borderMode=cv2.BORDER_CONSTANT
+        )
     mask = val > 0.999
-    tpl32 = np.where(mask, tpl, np.float32(0.0)).astype(np.float32, copy=False)
-    return WarpedTemplate(tpl32, mask, origin, H, scale, plane)
+    return np.where(mask, tpl, np.float32(0.0)).astype(np.float32, copy=False), mask
+
+
+def warp_template(
+    xyz: ArrayLike,
+    pose: Pose,
+    camera: Camera,
+    ortho: Raster,
+    dem: Raster,
+    options: WarpOptions | None = None,
+    **shortcuts: Any,
+) -> WarpedTemplate:
+    """Render the ortho around a landmark as the photo sees it through ``pose``.
+
+    Parameters
+    ----------
+    xyz : (3,) array
+        Landmark map coordinates (metres); z may be NaN (then the DEM plane's height is used).
+    pose : Pose
+        (Approximate) exterior orientation.
+    camera : Camera
+    ortho, dem : Raster
+        Reference orthophoto (grey) and DEM (metres), same CRS as the landmark and pose.
+    options : WarpOptions, optional
+        Template size, centre pixel, plane and antialiasing (defaults: ``WarpOptions()``).
+    **shortcuts
+        Fields of :class:`WarpOptions` as keywords (``size``, ``center_uv``, ``plane``,
+        ``antialias``), applied over ``options``.
+
+    Returns
+    -------
+    WarpedTemplate
+    """
+    opt = merge_options(WarpOptions, options, shortcuts, "warp_template")
+    th, tw = _template_shape(opt.size)
+    X = np.asarray(xyz, dtype=float).reshape(3)
+    c_uv = _centre_pixel(X, pose, camera, dem, opt.center_uv)
+    origin = c_uv - np.array([(tw - 1) / 2.0, (th - 1) / 2.0])
+    plane = opt.plane
+
+    nan_h = np.full((3, 3), np.nan)
+    if not np.all(np.isfinite(c_uv)):
+        return _blank(
+            (th, tw),
+            origin,
+            nan_h,
+            np.nan,
+            plane if plane is not None else LocalPlane(X[0], X[1], X[2], 0, 0, 0, False),
+        )
+    if plane is None:
+        plane = _footprint_plane(X, pose, camera, dem, max(th, tw))
+    if not plane.ok or not np.isfinite(plane.z0):
+        return _blank((th, tw), origin, nan_h, np.nan, plane)
+
+    H = plane_homography(pose, camera, ortho, plane)
+    fp = _template_footprint(pose, camera, plane, H, origin, (th, tw))
+    if fp is None:
+        return _blank((th, tw), origin, H, np.nan, plane)
+    scale = _local_scale(H, camera, c_uv, fp.colrow is not None)
+    sigma = 0.5 * np.sqrt(max(scale**2 - 1.0, 0.0)) if opt.antialias else 0.0
+    crop = _ortho_crop(ortho, fp.corners_cr, sigma)
+    if crop is None:
+        return _blank((th, tw), origin, H, scale, plane)
+    tpl, mask = _resample(crop, fp, H, origin, (th, tw))
+    return WarpedTemplate(tpl, mask, origin, H, scale, plane)
