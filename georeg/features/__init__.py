@@ -8,7 +8,7 @@ their image sigmas feed the RANSAC resection.
 """
 
 from .landmarks import Landmark, LandmarkOptions, fill_heights, read_landmarks, select_landmarks
-from .matching import Match, match_landmarks, search_ellipses, second_peak
+from .matching import LandmarkMatchOptions, Match, match_landmarks, search_ellipses, second_peak
 from .subpixel import LSMResult, lsm_refine, parabola_peak, peak_curvature
 from .warp import (
     LocalPlane,
@@ -28,6 +28,7 @@ __all__ = [
     "fill_heights",
     "Match",
     "match_landmarks",
+    "LandmarkMatchOptions",
     "search_ellipses",
     "second_peak",
     "LSMResult",

@@ -25,14 +25,26 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._options import merge_options
 from ..camera import Camera, Pose
 from ..errors import InputError
 from ..geo.scene import Scene
-from .matching import Match, _gate, _LazyPyramid, _search, search_ellipses
+from .matching import (
+    Match,
+    _fill_masked,
+    _gate,
+    _LazyPyramid,
+    _no_match,
+    _search,
+    _textured,
+    _Window,
+    search_ellipses,
+)
 from .prediction import Prediction, render_templates
 from .subpixel import parabola_peak
 
@@ -59,6 +71,13 @@ class MatchOptions:
         Re-rendering Gauss-Newton steps of the sub-pixel fit.
     tolerance_px : float
         The fit stops when a step is smaller than this (px).
+    sigma_xy_m, sigma_z_m : float
+        Uncertainty of the pose's camera centre, horizontal and vertical (metres, one sigma):
+        with ``sigma_angle_deg`` it sets the search windows. Required (None: not given).
+    sigma_angle_deg : float
+        Uncertainty of each attitude angle (degrees, one sigma). Required.
+    progress : callable(i, n), optional
+        Called after each matched landmark.
     """
 
     template_px: int = 32
@@ -68,6 +87,10 @@ class MatchOptions:
     min_valid: float = 0.7
     max_iterations: int = 3
     tolerance_px: float = 0.02
+    sigma_xy_m: float | None = None
+    sigma_z_m: float | None = None
+    sigma_angle_deg: float | None = None
+    progress: Callable[[int, int], None] | None = None
 
 
 def shift_covariance(
@@ -163,6 +186,116 @@ def _gn_step(
     return np.asarray(delta, float), J, np.where(mi, e, 0.0), float(rho)
 
 
+@dataclass
+class _Outcomes:
+    """Every landmark's match, filled in as the stages decide (None: still open)."""
+
+    ids: Sequence[str]
+    xyz: NDArray[np.float64]
+    uv_pred: NDArray[np.float64]
+    out: list[Match | None]
+
+    def fail(self, i: int, reason: str, score: float = np.nan, ratio: float = np.nan) -> None:
+        """Landmark ``i`` is not matched, for ``reason``."""
+        self.out[i] = _no_match(self.ids[i], self.uv_pred[i], self.xyz[i], reason, score, ratio)
+
+    def matches(self) -> list[Match]:
+        """The decided matches, in landmark order."""
+        return [m for m in self.out if m is not None]
+
+
+def _pose_sigmas(opt: MatchOptions) -> tuple[float, float, float]:
+    """The pose uncertainty (xy m, z m, angle deg): required, as it sets the search windows."""
+    xy, z, a = opt.sigma_xy_m, opt.sigma_z_m, opt.sigma_angle_deg
+    if xy is None or z is None or a is None:
+        names = ("sigma_xy_m", "sigma_z_m", "sigma_angle_deg")
+        missing = [f"'{k}'" for k, v in zip(names, (xy, z, a), strict=True) if v is None]
+        raise TypeError(
+            f"match_rendered() missing required keyword argument(s): {', '.join(missing)}"
+        )
+    return xy, z, a
+
+
+def _in_view(
+    res: _Outcomes, front: NDArray[np.bool_], shape: tuple[int, int], c: tuple[float, float]
+) -> list[int]:
+    """The landmarks whose template may overlap the photo; the others fail."""
+    h, w = shape
+    cx, cy = c
+    uv_pred = res.uv_pred
+    live = []
+    for i in range(len(uv_pred)):
+        if not front[i] or not np.all(np.isfinite(uv_pred[i])):
+            res.fail(i, "behind the camera")
+        elif not (-cx <= uv_pred[i, 0] <= w - 1 + cx and -cy <= uv_pred[i, 1] <= h - 1 + cy):
+            res.fail(i, "outside photo")
+        else:
+            live.append(i)
+    return live
+
+
+def _find_template(
+    img: NDArray[np.float32],
+    pyr: _LazyPyramid,
+    pred: Prediction,
+    k: int,
+    half: NDArray[np.float64],
+    max_level: int,
+    opt: MatchOptions,
+) -> tuple[NDArray[np.float64], tuple[float, float, bool]] | str:
+    """Integer search of rendered template ``k`` within ``half`` (u, v) px of its predicted
+    top-left: (shift of the parabola peak from the prediction, (score, ratio, on the
+    window's edge)), or the reason it failed."""
+    h, w = img.shape
+    th, tw = pred.templates.shape[1:]
+    frac = float(pred.masks[k].mean())
+    if frac < opt.min_valid:
+        return f"on nodata: template {100 * frac:.0f}% valid"
+    mk = pred.masks[k]
+    tpl = _fill_masked(pred.templates[k], mk)
+    if not _textured(tpl[mk]):
+        return "no texture in the template"
+    o = pred.origins[k]
+    box = _Window.clamped(o - half, o + half, w - tw, h - th)
+    if box.empty:
+        return "outside photo"
+    pk = _search(img, pyr, tpl, box, max_level, opt.min_score)
+    if isinstance(pk, str):
+        return pk
+    rr, cc = parabola_peak(pk.ncc, pk.pr, pk.pc)
+    top_left = np.array([pk.u0 + cc, pk.v0 + rr])
+    return top_left - o, (pk.score, pk.ratio, box.on_edge(pk.bu, pk.bv))
+
+
+def _fitted_match(
+    lid: str,
+    uv_pred: NDArray[np.float64],
+    fit: _Fit,
+    found: tuple[float, float, bool],
+    opt: MatchOptions,
+) -> Match:
+    """The match of a converged sub-pixel fit, gated."""
+    score, ratio, on_edge = found
+    sigma = float(np.sqrt(max(np.trace(fit.cov), 0.0) / 2.0))
+    quality = max(fit.rho, score) if np.isfinite(fit.rho) else score
+    m = Match(
+        lid,
+        fit.uv,
+        uv_pred.copy(),
+        quality,
+        ratio,
+        sigma,
+        True,
+        "",
+        fit.xyz,
+        fit.cov,
+        "render-lsm",
+        score,
+    )
+    _gate(m, opt.min_score, opt.max_ratio, on_edge)
+    return m
+
+
 def match_rendered(
     photo: NDArray[np.floating],
     camera: Camera,
@@ -171,11 +304,8 @@ def match_rendered(
     xyz: NDArray[np.float64],
     ids: Sequence[str],
     *,
-    sigma_xy_m: float,
-    sigma_z_m: float,
-    sigma_angle_deg: float,
     options: MatchOptions | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    **shortcuts: Any,
 ) -> list[Match]:
     """Find landmarks in the photo by correlation with the reference rendered at ``pose``.
 
@@ -190,10 +320,13 @@ def match_rendered(
     xyz : (n, 3) array
         Landmarks (working frame, metres; on the DEM).
     ids : sequence of str
-    sigma_xy_m, sigma_z_m, sigma_angle_deg : float
-        Uncertainty of ``pose`` (sets the search windows).
     options : MatchOptions, optional
-    progress : callable(i, n), optional
+        Template, search and fit settings; its ``sigma_xy_m``, ``sigma_z_m`` and
+        ``sigma_angle_deg`` (the uncertainty of ``pose``, which sets the search windows) are
+        required, here or as keywords.
+    **shortcuts
+        Fields of :class:`MatchOptions` as keywords (``sigma_xy_m``, ``sigma_z_m``,
+        ``sigma_angle_deg``, ``progress``, ``template_px``, ...), applied over ``options``.
 
     Returns
     -------
@@ -202,7 +335,8 @@ def match_rendered(
         template centre (the correspondence's 3-D point), ``uv`` where the photo shows it,
         ``cov`` its Cramér-Rao covariance (correlation-corrected).
     """
-    opt = options or MatchOptions()
+    opt = merge_options(MatchOptions, options, shortcuts, "match_rendered")
+    sig_xy, sig_z, sig_a = _pose_sigmas(opt)
     img = np.ascontiguousarray(photo, dtype=np.float32)
     if img.ndim != 2:
         raise InputError(f"photo must be a 2-D grey image, got shape {img.shape}")
@@ -214,33 +348,14 @@ def match_rendered(
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
     xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
     uv_pred, cov, front = search_ellipses(
-        camera,
-        pose,
-        xyz,
-        sigma_xy_m=sigma_xy_m,
-        sigma_z_m=sigma_z_m,
-        sigma_angle_deg=sigma_angle_deg,
+        camera, pose, xyz, sigma_xy_m=sig_xy, sigma_z_m=sig_z, sigma_angle_deg=sig_a
     )
     half = opt.n_sigma * np.sqrt(np.maximum(np.stack([cov[:, 0, 0], cov[:, 1, 1]], -1), 0))
     half = np.maximum(half, 4.0)
-    nan2 = np.full(2, np.nan)
-    out: list[Match | None] = [None] * n
-
-    def fail(i: int, reason: str, score: float = np.nan, ratio: float = np.nan) -> None:
-        out[i] = Match(
-            ids[i], nan2.copy(), uv_pred[i].copy(), score, ratio, np.nan, False, reason, xyz[i]
-        )
-
-    live = []
-    for i in range(n):
-        if not front[i] or not np.all(np.isfinite(uv_pred[i])):
-            fail(i, "behind the camera")
-        elif not (-cx <= uv_pred[i, 0] <= w - 1 + cx and -cy <= uv_pred[i, 1] <= h - 1 + cy):
-            fail(i, "outside photo")
-        else:
-            live.append(i)
+    res = _Outcomes(ids, xyz, uv_pred, [None] * n)
+    live = _in_view(res, front, (h, w), (cx, cy))
     if not live:
-        return [m for m in out if m is not None]
+        return res.matches()
     idx = np.array(live)
     pred = render_templates(scene, pose, camera, uv_pred[idx] - [cx, cy], (th, tw))
     max_level = max(int(np.floor(np.log2(tw / 16.0))), 0)
@@ -249,67 +364,27 @@ def match_rendered(
     shifts = np.full((len(idx), 2), np.nan)
     found_info: dict[int, tuple[float, float, bool]] = {}
     for k, i in enumerate(idx):
-        frac = float(pred.masks[k].mean())
-        if frac < opt.min_valid:
-            fail(i, f"on nodata: template {100 * frac:.0f}% valid")
+        found = _find_template(img, pyr, pred, k, half[i], max_level, opt)
+        if isinstance(found, str):
+            res.fail(i, found)
             continue
-        tpl = pred.templates[k]
-        mk = pred.masks[k]
-        if not mk.all():
-            tpl = np.where(mk, tpl, np.float32(tpl[mk].mean()))
-        if not float(tpl[mk].std()) > 1e-4 * max(float(np.abs(tpl[mk]).mean()), 1e-3):
-            fail(i, "no texture in the template")
-            continue
-        o = pred.origins[k]
-        lo_u = max(int(np.ceil(o[0] - half[i, 0])), 0)
-        hi_u = min(int(np.floor(o[0] + half[i, 0])), w - tw)
-        lo_v = max(int(np.ceil(o[1] - half[i, 1])), 0)
-        hi_v = min(int(np.floor(o[1] + half[i, 1])), h - th)
-        if hi_u < lo_u or hi_v < lo_v:
-            fail(i, "outside photo")
-            continue
-        pk = _search(img, pyr, tpl, lo_u, hi_u, lo_v, hi_v, max_level, opt.min_score)
-        if isinstance(pk, str):
-            fail(i, pk)
-            continue
-        rr, cc = parabola_peak(pk.ncc, pk.pr, pk.pc)
-        top_left = np.array([pk.u0 + cc, pk.v0 + rr])
-        shifts[k] = top_left - o
-        on_edge = (pk.bu in (lo_u, hi_u) and hi_u > lo_u) or (pk.bv in (lo_v, hi_v) and hi_v > lo_v)
-        found_info[k] = (pk.score, pk.ratio, on_edge)
+        shifts[k], found_info[k] = found
     fits = _refine(img, scene, pose, camera, pred, shifts, list(found_info), opt)
     for k, i in enumerate(idx):
         if k not in found_info:
             continue
-        score, ratio, on_edge = found_info[k]
+        score, ratio, _ = found_info[k]
         fit = fits.get(k)
         if fit is None or not fit.converged:
-            fail(i, "sub-pixel fit did not converge", score, ratio)
+            res.fail(i, "sub-pixel fit did not converge", score, ratio)
             continue
         if not np.all(np.isfinite(fit.xyz)):
-            fail(i, "template centre ray misses the DEM", score, ratio)
+            res.fail(i, "template centre ray misses the DEM", score, ratio)
             continue
-        sigma = float(np.sqrt(max(np.trace(fit.cov), 0.0) / 2.0))
-        quality = max(fit.rho, score) if np.isfinite(fit.rho) else score
-        m = Match(
-            ids[i],
-            fit.uv,
-            uv_pred[i].copy(),
-            quality,
-            ratio,
-            sigma,
-            True,
-            "",
-            fit.xyz,
-            fit.cov,
-            "render-lsm",
-            score,
-        )
-        _gate(m, opt.min_score, opt.max_ratio, on_edge)
-        out[i] = m
-        if progress is not None:
-            progress(i + 1, n)
-    return [m for m in out if m is not None]
+        res.out[i] = _fitted_match(ids[i], uv_pred[i], fit, found_info[k], opt)
+        if opt.progress is not None:
+            opt.progress(i + 1, n)
+    return res.matches()
 
 
 def _refine(

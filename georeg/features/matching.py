@@ -19,14 +19,15 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from .._options import merge_options
 from ..camera import Camera, Pose
 from ..errors import InputError
 from ..geo.raster import Raster
 from ..pnp._geometry import projection_jacobian
 from .subpixel import lsm_refine, parabola_peak, peak_curvature
-from .warp import LocalPlane, fit_local_planes, warp_template
+from .warp import LocalPlane, WarpedTemplate, fit_local_planes, warp_template
 
-__all__ = ["Match", "match_landmarks", "search_ellipses", "second_peak"]
+__all__ = ["LandmarkMatchOptions", "Match", "match_landmarks", "search_ellipses", "second_peak"]
 
 
 class _LandmarkLike(Protocol):
@@ -164,6 +165,207 @@ def _fill_masked(tpl: NDArray[np.float32], mask: NDArray[np.bool_]) -> NDArray[n
     return np.where(mask, tpl, np.float32(tpl[mask].mean())).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class LandmarkMatchOptions:
+    """Settings of :func:`match_landmarks`.
+
+    Attributes
+    ----------
+    sigma_xy_m, sigma_z_m : float
+        Uncertainty of the approximate camera centre, horizontal and vertical (metres, one
+        sigma); with ``sigma_angle_deg`` it sets the search windows.
+    sigma_angle_deg : float
+        Uncertainty of each attitude angle (degrees, one sigma).
+    n_sigma : float
+        Half-width of the search box in standard deviations.
+    template_px : int
+        Template side (photo pixels).
+    min_score, max_ratio : float
+        Quality floor: NCC peak at least ``min_score``, second-peak ratio at most ``max_ratio``
+        (dimensionless).
+    min_valid : float
+        Minimum fraction of template pixels on valid ortho.
+    window_px : int or (height, width), optional
+        Override: search window (range of template-centre positions, pixels) of this size,
+        centred on the prediction, instead of the one from the pose uncertainty.
+    max_window_px : int, optional
+        Cap on the search-window side (pixels).
+    sigma_min_px : float
+        Floor on ``sigma_px`` (px): the LSM covariance ignores model errors of the rendering.
+    refine : bool
+        Least-squares sub-pixel refinement (else the parabola only).
+    progress : callable(i, n), optional
+        Called after each landmark.
+    """
+
+    sigma_xy_m: float = 100.0
+    sigma_z_m: float = 50.0
+    sigma_angle_deg: float = 5.0
+    n_sigma: float = 3.0
+    template_px: int = 64
+    min_score: float = 0.5
+    max_ratio: float = 0.85
+    min_valid: float = 0.7
+    window_px: int | tuple[int, int] | None = None
+    max_window_px: int | None = None
+    sigma_min_px: float = 0.05
+    refine: bool = True
+    progress: Callable[[int, int], None] | None = None
+
+
+@dataclass(frozen=True)
+class _Window:
+    """Range of template top-left positions (photo pixels, inclusive) searched."""
+
+    lo_u: int
+    hi_u: int
+    lo_v: int
+    hi_v: int
+
+    @classmethod
+    def clamped(
+        cls, lo: NDArray[np.float64], hi: NDArray[np.float64], max_u: int, max_v: int
+    ) -> _Window:
+        """The integer positions in [lo, hi] (u, v) that keep the template in the photo
+        (top-left at most ``(max_u, max_v)``)."""
+        return cls(
+            max(int(np.ceil(lo[0])), 0),
+            min(int(np.floor(hi[0])), max_u),
+            max(int(np.ceil(lo[1])), 0),
+            min(int(np.floor(hi[1])), max_v),
+        )
+
+    @property
+    def empty(self) -> bool:
+        """No position keeps the template in the photo."""
+        return self.hi_u < self.lo_u or self.hi_v < self.lo_v
+
+    def on_edge(self, bu: int, bv: int) -> bool:
+        """The peak at top-left (bu, bv) lies on the window's edge (it may be a slope)."""
+        return bool(
+            (bu in (self.lo_u, self.hi_u) and self.hi_u > self.lo_u)
+            or (bv in (self.lo_v, self.hi_v) and self.hi_v > self.lo_v)
+        )
+
+
+def _no_match(
+    lid: str,
+    uv_pred: NDArray[np.float64],
+    xyz: NDArray[np.float64],
+    reason: str,
+    score: float = np.nan,
+    ratio: float = np.nan,
+) -> Match:
+    """The unusable match of a landmark, with the reason."""
+    nan2 = np.full(2, np.nan)
+    return Match(lid, nan2, uv_pred.copy(), score, ratio, np.nan, False, reason, xyz)
+
+
+def _textured(values: NDArray[np.float32]) -> bool:
+    """The template pixels vary: a relative test, as a constant chip still shows float
+    round-off after rendering."""
+    return float(values.std()) > 1e-4 * max(float(np.abs(values).mean()), 1e-3)
+
+
+def _grey_photo(photo: NDArray[np.floating]) -> NDArray[np.float32]:
+    """The photo as a contiguous float32 grey image, checked."""
+    img = np.asarray(photo)
+    if img.ndim != 2:
+        raise InputError(f"photo must be a 2-D grey image, got shape {img.shape}")
+    return np.ascontiguousarray(img, dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class _Targets:
+    """Every landmark's prediction: id, map point, height known, predicted pixel, in front of
+    the camera, search half-widths (u, v) and terrain plane."""
+
+    ids: list[str]
+    xyz: NDArray[np.float64]
+    has_height: NDArray[np.bool_]
+    uv_pred: NDArray[np.float64]
+    front: NDArray[np.bool_]
+    half: NDArray[np.float64]
+    planes: list[LocalPlane]
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What every landmark's match shares: photo and its pyramid, camera, pose, reference,
+    template size and settings."""
+
+    img: NDArray[np.float32]
+    pyr: _LazyPyramid
+    camera: Camera
+    pose: Pose
+    ortho: Raster
+    dem: Raster
+    tw: int
+    th: int
+    max_level: int  # coarsest pyramid level searched
+    opt: LandmarkMatchOptions
+
+
+def _landmark_points(
+    landmarks: Sequence[_LandmarkLike], dem: Raster
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """(n, 3) map points, unknown heights from the DEM (NaN off it), and which have a height."""
+    n = len(landmarks)
+    xyz = np.array([[lm.x, lm.y, lm.z] for lm in landmarks], dtype=float)
+    missing = ~np.isfinite(xyz[:, 2])
+    has_height = np.ones(n, bool)
+    if missing.any():
+        zz, okz = dem.sample(xyz[missing, 0], xyz[missing, 1])
+        xyz[missing, 2] = np.where(okz, zz, np.nan)
+        has_height[missing] = okz
+    return xyz, has_height
+
+
+def _half_windows(
+    cov: NDArray[np.float64], n: int, opt: LandmarkMatchOptions
+) -> NDArray[np.float64]:
+    """(n, 2) search half-widths (u, v) in pixels: ``n_sigma`` of the prediction's
+    uncertainty (at least 4 px), or the fixed window; capped."""
+    if opt.window_px is not None:
+        wp = opt.window_px
+        wh = (wp, wp) if isinstance(wp, int) else wp
+        half = np.tile([(wh[1] - 1) / 2.0, (wh[0] - 1) / 2.0], (n, 1))
+    else:
+        half = opt.n_sigma * np.sqrt(np.maximum(np.stack([cov[:, 0, 0], cov[:, 1, 1]], -1), 0))
+        half = np.maximum(half, 4.0)
+    if opt.max_window_px is not None:
+        half = np.minimum(half, (opt.max_window_px - 1) / 2.0)
+    return half
+
+
+def _targets(
+    camera: Camera,
+    pose: Pose,
+    landmarks: Sequence[_LandmarkLike],
+    dem: Raster,
+    side: int,
+    opt: LandmarkMatchOptions,
+) -> _Targets:
+    """Predictions, search windows and terrain planes (over a template of ``side`` photo
+    pixels) of all landmarks, in one DEM lookup each."""
+    xyz, has_height = _landmark_points(landmarks, dem)
+    xyz_safe = np.where(np.isfinite(xyz), xyz, 0.0)
+    uv_pred, cov, front = search_ellipses(
+        camera,
+        pose,
+        xyz_safe,
+        sigma_xy_m=opt.sigma_xy_m,
+        sigma_z_m=opt.sigma_z_m,
+        sigma_angle_deg=opt.sigma_angle_deg,
+    )
+    half = _half_windows(cov, len(landmarks), opt)
+    depth = pose.to_camera(xyz_safe)[:, 2]
+    radius = 0.5 * side * np.where(depth > 0, depth, 0.0) / camera.f
+    planes = fit_local_planes(dem, xyz_safe, radius)
+    ids = [str(lm.id) for lm in landmarks]
+    return _Targets(ids, xyz, has_height, uv_pred, front, half, planes)
+
+
 def match_landmarks(
     photo: NDArray[np.floating],
     camera: Camera,
@@ -172,19 +374,8 @@ def match_landmarks(
     ortho: Raster,
     dem: Raster,
     *,
-    sigma_xy_m: float = 100.0,
-    sigma_z_m: float = 50.0,
-    sigma_angle_deg: float = 5.0,
-    n_sigma: float = 3.0,
-    template_px: int = 64,
-    min_score: float = 0.5,
-    max_ratio: float = 0.85,
-    min_valid: float = 0.7,
-    window_px: int | tuple[int, int] | None = None,
-    max_window_px: int | None = None,
-    sigma_min_px: float = 0.05,
-    refine: bool = True,
-    progress: Callable[[int, int], None] | None = None,
+    options: LandmarkMatchOptions | None = None,
+    **shortcuts: Any,
 ) -> list[Match]:
     """Find each landmark in the photo by correlating pose-warped ortho chips.
 
@@ -199,106 +390,37 @@ def match_landmarks(
         Objects with ``id``, ``x``, ``y``, ``z`` (map metres); NaN ``z`` is taken from the DEM.
     ortho, dem : Raster
         Reference orthophoto (grey) and DEM (metres), same CRS as the landmarks and pose.
-    sigma_xy_m, sigma_z_m, sigma_angle_deg : float
-        Uncertainty of the approximate pose (camera centre horizontal / vertical, metres;
-        attitude angles, degrees) that sets the search windows.
-    n_sigma : float
-        Half-width of the search box in standard deviations.
-    template_px : int
-        Template side (photo pixels).
-    min_score, max_ratio : float
-        Quality floor: NCC peak at least ``min_score``, second-peak ratio at most ``max_ratio``.
-    min_valid : float
-        Minimum fraction of template pixels on valid ortho.
-    window_px : int or (height, width), optional
-        Override: search window (range of template-centre positions) of this size, centred on
-        the prediction, instead of the one from the pose uncertainty.
-    max_window_px : int, optional
-        Cap on the search-window side (pixels).
-    sigma_min_px : float
-        Floor on ``sigma_px`` (px): the LSM covariance ignores model errors of the rendering.
-    refine : bool
-        Least-squares sub-pixel refinement (else the parabola only).
-    progress : callable(i, n), optional
-        Called after each landmark.
+    options : LandmarkMatchOptions, optional
+        Pose uncertainty, search window, template size, quality floors, refinement and a
+        progress callback (defaults: ``LandmarkMatchOptions()``).
+    **shortcuts
+        Fields of :class:`LandmarkMatchOptions` as keywords (``sigma_xy_m``, ``sigma_z_m``,
+        ``sigma_angle_deg``, ``n_sigma``, ``template_px``, ``min_score``, ``max_ratio``,
+        ``min_valid``, ``window_px``, ``max_window_px``, ``sigma_min_px``, ``refine``,
+        ``progress``), applied over ``options``.
 
     Returns
     -------
     list of Match
         One per landmark, in input order.
     """
-    img = np.asarray(photo)
-    if img.ndim != 2:
-        raise InputError(f"photo must be a 2-D grey image, got shape {img.shape}")
-    img = np.ascontiguousarray(img, dtype=np.float32)
-    h, w = img.shape
-    tw = th = int(template_px)
+    opt = merge_options(LandmarkMatchOptions, options, shortcuts, "match_landmarks")
+    img = _grey_photo(photo)
+    tw = th = int(opt.template_px)
     if tw < 8:
-        raise InputError(f"template_px must be >= 8, got {template_px}")
+        raise InputError(f"template_px must be >= 8, got {opt.template_px}")
     n = len(landmarks)
     if n == 0:
         return []
-    xyz = np.array([[lm.x, lm.y, lm.z] for lm in landmarks], dtype=float)
-    ids = [str(lm.id) for lm in landmarks]
-    missing = ~np.isfinite(xyz[:, 2])
-    has_height = np.ones(n, bool)
-    if missing.any():
-        zz, okz = dem.sample(xyz[missing, 0], xyz[missing, 1])
-        xyz[missing, 2] = np.where(okz, zz, np.nan)
-        has_height[missing] = okz
-    xyz_safe = np.where(np.isfinite(xyz), xyz, 0.0)
-    uv_pred, cov, front = search_ellipses(
-        camera,
-        approx_pose,
-        xyz_safe,
-        sigma_xy_m=sigma_xy_m,
-        sigma_z_m=sigma_z_m,
-        sigma_angle_deg=sigma_angle_deg,
-    )
-    if window_px is not None:
-        wh = (window_px, window_px) if isinstance(window_px, int) else window_px
-        half = np.tile([(wh[1] - 1) / 2.0, (wh[0] - 1) / 2.0], (n, 1))
-    else:
-        half = n_sigma * np.sqrt(np.maximum(np.stack([cov[:, 0, 0], cov[:, 1, 1]], -1), 0))
-        half = np.maximum(half, 4.0)
-    if max_window_px is not None:
-        half = np.minimum(half, (max_window_px - 1) / 2.0)
+    targets = _targets(camera, approx_pose, landmarks, dem, max(tw, th), opt)
     # Pyramid depth: the coarse template keeps >= 16 px; a level per factor 2 of window excess.
     max_level = max(int(np.floor(np.log2(tw / 16.0))), 0)
-    pyr = _LazyPyramid(img)
-    # Terrain planes for all landmarks in one DEM lookup, each over its template footprint.
-    depth = approx_pose.to_camera(xyz_safe)[:, 2]
-    radius = 0.5 * max(tw, th) * np.where(depth > 0, depth, 0.0) / camera.f
-    planes = fit_local_planes(dem, xyz_safe, radius)
-
+    ctx = _Context(img, _LazyPyramid(img), camera, approx_pose, ortho, dem, tw, th, max_level, opt)
     out: list[Match] = []
     for i in range(n):
-        m = _match_one(
-            ids[i],
-            img,
-            camera,
-            approx_pose,
-            xyz[i],
-            bool(has_height[i]),
-            uv_pred[i],
-            bool(front[i]),
-            half[i],
-            ortho,
-            dem,
-            tw,
-            th,
-            max_level,
-            min_score,
-            max_ratio,
-            min_valid,
-            sigma_min_px,
-            refine,
-            pyr,
-            planes[i],
-        )
-        out.append(m)
-        if progress is not None:
-            progress(i + 1, n)
+        out.append(_match_one(ctx, targets, i))
+        if opt.progress is not None:
+            opt.progress(i + 1, n)
     return out
 
 
@@ -331,15 +453,13 @@ def _search(
     img: NDArray[np.float32],
     pyr: _LazyPyramid,
     tpl: NDArray[np.float32],
-    lo_u: int,
-    hi_u: int,
-    lo_v: int,
-    hi_v: int,
+    box: _Window,
     max_level: int,
     min_score: float,
 ) -> _Peak | str:
-    """NCC search of ``tpl`` for top-left positions in [lo_u, hi_u] x [lo_v, hi_v], coarse to
-    fine on the photo pyramid when the window is large; the reason string when it fails."""
+    """NCC search of ``tpl`` for top-left positions in ``box``, coarse to fine on the photo
+    pyramid when the window is large; the reason string when it fails."""
+    lo_u, hi_u, lo_v, hi_v = box.lo_u, box.hi_u, box.lo_v, box.hi_v
     th, tw = tpl.shape
     nu, nv = hi_u - lo_u + 1, hi_v - lo_v + 1
     level = 0
@@ -411,65 +531,16 @@ def _search(
     )
 
 
-def _match_one(
-    lid: str,
-    img: NDArray[np.float32],
-    camera: Camera,
-    pose: Pose,
-    X: NDArray[np.float64],
-    has_height: bool,
-    uvp: NDArray[np.float64],
-    front: bool,
-    half: NDArray[np.float64],
-    ortho: Raster,
-    dem: Raster,
-    tw: int,
-    th: int,
-    max_level: int,
-    min_score: float,
-    max_ratio: float,
-    min_valid: float,
-    sigma_min_px: float,
-    refine: bool,
-    pyr: _LazyPyramid,
-    plane: LocalPlane,
-) -> Match:
-    h, w = img.shape
+def _subpixel(
+    img: NDArray[np.float32], wt: WarpedTemplate, found: _Peak, opt: LandmarkMatchOptions
+) -> tuple[NDArray[np.float64], float, NDArray[np.float64], str, float]:
+    """Sub-pixel position of the template centre at a peak: (uv, sigma_px, cov, method,
+    quality), by least-squares matching when it converges, else the parabola."""
+    th, tw = wt.template.shape
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
-    nan2 = np.full(2, np.nan)
-
-    def fail(reason: str, score: float = np.nan, ratio: float = np.nan) -> Match:
-        return Match(lid, nan2.copy(), uvp.copy(), score, ratio, np.nan, False, reason, X.copy())
-
-    if not has_height:
-        return fail("on nodata: no DEM height at the landmark")
-    if not front or not np.all(np.isfinite(uvp)):
-        return fail("behind the camera")
-    # Range of template top-left positions (integers) that keeps the template in the photo.
-    lo_u = max(int(np.ceil(uvp[0] - half[0] - cx)), 0)
-    hi_u = min(int(np.floor(uvp[0] + half[0] - cx)), w - tw)
-    lo_v = max(int(np.ceil(uvp[1] - half[1] - cy)), 0)
-    hi_v = min(int(np.floor(uvp[1] + half[1] - cy)), h - th)
-    if hi_u < lo_u or hi_v < lo_v:
-        return fail("outside photo")
-
-    wt = warp_template(X, pose, camera, ortho, dem, size=(th, tw), center_uv=uvp, plane=plane)
-    frac = float(wt.mask.mean())
-    if frac < min_valid:
-        return fail(f"on nodata: template {100 * frac:.0f}% valid")
-    tpl = _fill_masked(wt.template, wt.mask)
-    # Relative test: a constant chip still shows float round-off after warping.
-    if not float(tpl.std()) > 1e-4 * max(float(np.abs(tpl).mean()), 1e-3):
-        return fail("no texture in the template")
-
-    found = _search(img, pyr, tpl, lo_u, hi_u, lo_v, hi_v, max_level, min_score)
-    if isinstance(found, str):
-        return fail(found)
-    score, bu, bv, ncc, pr, pc = found.score, found.bu, found.bv, found.ncc, found.pr, found.pc
-    u0, v0, ratio = found.u0, found.v0, found.ratio
-
+    score, ncc, pr, pc = found.score, found.ncc, found.pr, found.pc
     rr, ccol = parabola_peak(ncc, pr, pc)
-    uv_par = np.array([u0 + ccol + cx, v0 + rr + cy])
+    uv_par = np.array([found.u0 + ccol + cx, found.v0 + rr + cy])
     cr, cc_ = peak_curvature(ncc, pr, pc)
     # Parabola fallback: the shift at which the fitted peak would lose (1 - score), at least
     # the parabola's pixel-locking level.
@@ -477,21 +548,63 @@ def _match_one(
     sig_par = max(float(np.sqrt(2.0 * max(1.0 - score, 1e-4) / curv)), 0.15)
     uv, sigma, cov, method = uv_par, sig_par, np.eye(2) * sig_par**2, "parabola"
     quality = score
-    if refine:
+    if opt.refine:
         res = lsm_refine(img, wt.template, wt.mask, uv_par, max_shift=3.0)
         if res.converged:
             uv, method = res.uv, "lsm"
-            sigma = max(res.sigma_px, sigma_min_px)
+            sigma = max(res.sigma_px, opt.sigma_min_px)
             cov = res.cov
             # The approximate pose warps the chip slightly wrong (scale/rotation); LSM's affine
             # undoes that, so its post-fit correlation is the fairer quality measure.
             quality = max(score, res.ncc)
-    m = Match(
-        lid, uv, uvp.copy(), quality, ratio, float(sigma), True, "", X.copy(), cov, method, score
-    )
+    return uv, sigma, cov, method, quality
 
-    on_edge = (bu in (lo_u, hi_u) and hi_u > lo_u) or (bv in (lo_v, hi_v) and hi_v > lo_v)
-    _gate(m, min_score, max_ratio, on_edge)
+
+def _match_one(ctx: _Context, t: _Targets, i: int) -> Match:
+    """Landmark ``i`` located in the photo: warped chip, NCC search, sub-pixel fit, gate."""
+    lid, X, uvp = t.ids[i], t.xyz[i], t.uv_pred[i]
+    h, w = ctx.img.shape
+    tw, th = ctx.tw, ctx.th
+    c = np.array([(tw - 1) / 2.0, (th - 1) / 2.0])
+    opt = ctx.opt
+
+    if not bool(t.has_height[i]):
+        return _no_match(lid, uvp, X.copy(), "on nodata: no DEM height at the landmark")
+    if not bool(t.front[i]) or not np.all(np.isfinite(uvp)):
+        return _no_match(lid, uvp, X.copy(), "behind the camera")
+    win = _Window.clamped(uvp - t.half[i] - c, uvp + t.half[i] - c, w - tw, h - th)
+    if win.empty:
+        return _no_match(lid, uvp, X.copy(), "outside photo")
+
+    wt = warp_template(
+        X, ctx.pose, ctx.camera, ctx.ortho, ctx.dem, size=(th, tw), center_uv=uvp, plane=t.planes[i]
+    )
+    frac = float(wt.mask.mean())
+    if frac < opt.min_valid:
+        return _no_match(lid, uvp, X.copy(), f"on nodata: template {100 * frac:.0f}% valid")
+    tpl = _fill_masked(wt.template, wt.mask)
+    if not _textured(tpl):
+        return _no_match(lid, uvp, X.copy(), "no texture in the template")
+
+    found = _search(ctx.img, ctx.pyr, tpl, win, ctx.max_level, opt.min_score)
+    if isinstance(found, str):
+        return _no_match(lid, uvp, X.copy(), found)
+    uv, sigma, cov, method, quality = _subpixel(ctx.img, wt, found, opt)
+    m = Match(
+        lid,
+        uv,
+        uvp.copy(),
+        quality,
+        found.ratio,
+        float(sigma),
+        True,
+        "",
+        X.copy(),
+        cov,
+        method,
+        found.score,
+    )
+    _gate(m, opt.min_score, opt.max_ratio, win.on_edge(found.bu, found.bv))
     return m
 
 
