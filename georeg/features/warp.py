@@ -433,6 +433,7 @@ def warp_template(
     camera: Camera,
     ortho: Raster,
     dem: Raster,
+    *,
     options: WarpOptions | None = None,
     **shortcuts: Any,
 ) -> WarpedTemplate:
