@@ -7,12 +7,13 @@ to sub-pixel precision by least-squares matching. The resulting 2-D/3-D correspo
 their image sigmas feed the RANSAC resection.
 """
 
-from .landmarks import Landmark, fill_heights, read_landmarks, select_landmarks
-from .matching import Match, match_landmarks, search_ellipses, second_peak
+from .landmarks import Landmark, LandmarkOptions, fill_heights, read_landmarks, select_landmarks
+from .matching import LandmarkMatchOptions, Match, match_landmarks, search_ellipses, second_peak
 from .subpixel import LSMResult, lsm_refine, parabola_peak, peak_curvature
 from .warp import (
     LocalPlane,
     WarpedTemplate,
+    WarpOptions,
     fit_local_plane,
     fit_local_planes,
     plane_homography,
@@ -22,10 +23,12 @@ from .warp import (
 __all__ = [
     "Landmark",
     "select_landmarks",
+    "LandmarkOptions",
     "read_landmarks",
     "fill_heights",
     "Match",
     "match_landmarks",
+    "LandmarkMatchOptions",
     "search_ellipses",
     "second_peak",
     "LSMResult",
@@ -38,4 +41,5 @@ __all__ = [
     "fit_local_planes",
     "plane_homography",
     "warp_template",
+    "WarpOptions",
 ]
