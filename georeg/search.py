@@ -258,8 +258,45 @@ def global_search(
     InputError
         An empty area, a bad height range, or a photo too small for the search.
     """
-
     opt = options or SearchOptions()
+    img, hmin, hmax, box_area = _checked_inputs(photo, area, height_range)
+    plan = _plan(img.shape, camera, ortho_transform, box_area, (hmin, hmax), opt)
+    ortho32 = np.asarray(ortho, dtype=np.float32)
+    # Coarse to fine: the sweep over every heading and height runs at a level where the
+    # photo's central square is about COARSE_TEMPLATE_PX wide; the best positions are then
+    # refined at the search resolution around each, with steps a quarter as large.
+    S1 = _search_image(ortho32, ortho_transform, plan.box, plan.r1)
+    sweep = _Sweep(img, camera, plan.box, box_area, hmax)
+    found1, n_hyp = _coarse_peaks(sweep, S1, plan, hmin)
+    radius = 0.25 * plan.short_min
+    seeds, rest1 = _distinct(found1, radius, REFINED_PEAKS)
+    S = _search_image(ortho32, ortho_transform, plan.box, plan.r) if plan.r < plan.r1 else S1
+    found, n_refined = _refine_seeds(sweep, S, plan, seeds, hmin, opt.heading_step_deg)
+    if not found:
+        found = list(seeds)
+    found.sort(key=lambda p: -p[0])
+    cands, _ = _distinct(found, radius, opt.n_candidates)
+    out, margin = _scored(cands, found1, rest1, radius)
+    return SearchResult(
+        candidates=out,
+        resolution_m=plan.r,
+        heading_step_deg=opt.heading_step_deg,
+        height_step=opt.height_step,
+        significant=out[0].z >= opt.min_z,
+        margin=margin,
+        hypotheses=n_hyp + n_refined,
+        significance_z=opt.min_z,
+    )
+
+
+_Peak = tuple[float, float, float, float, float]  # (score, x, y, height, heading)
+_Box = tuple[float, float, float, float]
+
+
+def _checked_inputs(
+    photo: NDArray[np.floating], area: _Box, height_range: tuple[float, float]
+) -> tuple[NDArray[np.float32], float, float, _Box]:
+    """The photo as float32 grey, the height range and the area, rejected when unusable."""
     img = np.asarray(photo, dtype=np.float32)
     if img.ndim != 2:
         raise InputError(f"photo must be a grey (h, w) image, got shape {img.shape}")
@@ -269,46 +306,106 @@ def global_search(
     x0, y0, x1, y1 = (float(v) for v in area)
     if not (x1 > x0 and y1 > y0):
         raise InputError(f"search area must have minx < maxx and miny < maxy, got {area}")
-    h, w = img.shape
+    return img, hmin, hmax, (x0, y0, x1, y1)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """The search's grids and steps.
+
+    Attributes
+    ----------
+    r, r1 : float
+        Cell of the search resolution and of the coarse sweep (metres).
+    box : (minx, miny, maxx, maxy)
+        The area padded by half the largest footprint (metres).
+    short_min : float
+        The footprint's short side at the lowest height (metres).
+    step1, hstep1 : float
+        The coarse sweep's heading step (degrees) and relative height step.
+    """
+
+    r: float
+    r1: float
+    box: _Box
+    short_min: float
+    step1: float
+    hstep1: float
+
+
+def _plan(
+    shape: tuple[int, ...],
+    camera: Camera,
+    transform: tuple[float, float, float, float, float, float],
+    area: _Box,
+    heights: tuple[float, float],
+    opt: SearchOptions,
+) -> _Plan:
+    """Resolutions and steps: as coarse as the area's size allows while the photo's central
+    square keeps ``min_template_px``, never finer than the reference."""
+    h, w = shape
+    hmin, hmax = heights
+    x0, y0, x1, y1 = area
     f = camera.f
     short_min = min(w, h) * hmin / f  # footprint's short side at the lowest height (m)
     long_max = max(w, h) * hmax / f
     r_area = max(x1 - x0, y1 - y0) / opt.max_search_px
     r_templ = short_min / (math.sqrt(2.0) * opt.min_template_px)
-    a, b, _, d, e, _ = ortho_transform
+    a, b, _, d, e, _ = transform
     res = math.sqrt(abs(a * e - b * d))
     r = max(min(r_area, r_templ), res)
     pad = 0.5 * long_max
-    box = (x0 - pad, y0 - pad, x1 + pad, y1 + pad)
-    ortho32 = np.asarray(ortho, dtype=np.float32)
-    # Coarse to fine: the sweep over every heading and height runs at a level where the
-    # photo's central square is about COARSE_TEMPLATE_PX wide; the best positions are then
-    # refined at the search resolution around each, with steps a quarter as large.
-    r1 = max(r, short_min / (math.sqrt(2.0) * COARSE_TEMPLATE_PX))
-    step1 = min(2.0 * opt.heading_step_deg, 15.0)
-    hstep1 = min(2.0 * opt.height_step, 0.4)
-    S1 = _search_image(ortho32, ortho_transform, box, r1)
-    heights1 = _heights(hmin, hmax, hstep1)
-    headings1 = np.arange(0.0, 360.0, step1)
-    sweep = _Sweep(img, camera, box, (x0, y0, x1, y1), hmax)
-    found1 = sweep.run(S1, r1, (0, 0), heights1, headings1, peaks_per=4)
+    return _Plan(
+        r=r,
+        r1=max(r, short_min / (math.sqrt(2.0) * COARSE_TEMPLATE_PX)),
+        box=(x0 - pad, y0 - pad, x1 + pad, y1 + pad),
+        short_min=short_min,
+        step1=min(2.0 * opt.heading_step_deg, 15.0),
+        hstep1=min(2.0 * opt.height_step, 0.4),
+    )
+
+
+def _coarse_peaks(
+    sweep: _Sweep, S1: NDArray[np.float32], plan: _Plan, hmin: float
+) -> tuple[list[_Peak], int]:
+    """The coarse sweep over every heading and height: its peaks best first, and the number
+    of hypotheses."""
+    heights1 = _heights(hmin, sweep.hmax, plan.hstep1)
+    headings1 = np.arange(0.0, 360.0, plan.step1)
+    found1 = sweep.run(S1, plan.r1, (0, 0), heights1, headings1, peaks_per=4)
     if not found1:
         raise InputError(
             "the photo's footprint is too small or too large for the search area at the "
             "given height range (check --height-range and the camera's focal length)"
         )
     found1.sort(key=lambda p: -p[0])
-    radius = 0.25 * short_min
-    seeds, rest1 = _distinct(found1, radius, REFINED_PEAKS)
-    S = _search_image(ortho32, ortho_transform, box, r) if r < r1 else S1
-    found: list[tuple[float, float, float, float, float]] = []
-    n_hyp = len(heights1) * len(headings1)
+    return found1, len(heights1) * len(headings1)
+
+
+def _refine_seeds(
+    sweep: _Sweep,
+    S: NDArray[np.float32],
+    plan: _Plan,
+    seeds: list[_Peak],
+    hmin: float,
+    heading_step_deg: float,
+) -> tuple[list[_Peak], int]:
+    """Each seed's best peak at the search resolution, with steps a quarter of the coarse
+    ones, in a window around it; and the number of hypotheses."""
+    h, w = sweep.img.shape
+    f = sweep.camera.f
+    r, r1, box = plan.r, plan.r1, plan.box
+    step1, hstep1 = plan.step1, plan.hstep1
+    found: list[_Peak] = []
+    n_hyp = 0
     for sd in seeds:
         _, px, py, H0, hd0 = sd
         hs = [
-            H for H in H0 * np.exp(np.linspace(-hstep1, hstep1, 5)) if hmin / 1.2 <= H <= hmax * 1.2
+            H
+            for H in H0 * np.exp(np.linspace(-hstep1, hstep1, 5))
+            if hmin / 1.2 <= H <= sweep.hmax * 1.2
         ]
-        hds = hd0 + np.arange(-step1, step1 + 1e-9, opt.heading_step_deg / 2.0)
+        hds = hd0 + np.arange(-step1, step1 + 1e-9, heading_step_deg / 2.0)
         # A window of a few coarse cells around the seed, plus the largest template.
         half = 3.0 * r1 + 0.5 * max(w, h) * max(hs) / f
         col0 = max(int((px - half - box[0]) / r), 0)
@@ -320,17 +417,21 @@ def global_search(
         n_hyp += len(hs) * len(hds)
         if got:
             found.append(max(got, key=lambda p: p[0]))
-    if not found:
-        found = list(seeds)
-    found.sort(key=lambda p: -p[0])
-    cands, _ = _distinct(found, radius, opt.n_candidates)
+    return found, n_hyp
+
+
+def _scored(
+    cands: list[_Peak], found1: list[_Peak], rest1: list[float], radius: float
+) -> tuple[tuple[SearchCandidate, ...], float]:
+    """The candidates with their robust z-scores, and the best score's margin over the best
+    elsewhere."""
     # The null: the coarse level's best score at every other distinct position. The z-score
     # compares coarse scores (the refined ones are higher by the finer steps).
     others = np.array(rest1[1:]) if len(rest1) > 2 else np.array([0.0, 0.0])
     med = float(np.median(others))
     mad = 1.4826 * float(np.median(np.abs(others - med))) or 1e-6
 
-    def z_at(c: tuple[float, float, float, float, float]) -> float:
+    def z_at(c: _Peak) -> float:
         near = [p[0] for p in found1 if math.hypot(p[1] - c[1], p[2] - c[2]) < radius]
         return ((max(near) if near else c[0]) - med) / mad
 
@@ -339,16 +440,7 @@ def global_search(
         for c in cands
     )
     runner = float(others.max()) if len(rest1) > 1 else 0.0
-    return SearchResult(
-        candidates=out,
-        resolution_m=r,
-        heading_step_deg=opt.heading_step_deg,
-        height_step=opt.height_step,
-        significant=out[0].z >= opt.min_z,
-        margin=(rest1[0] if rest1 else 0.0) - runner,
-        hypotheses=n_hyp,
-        significance_z=opt.min_z,
-    )
+    return out, (rest1[0] if rest1 else 0.0) - runner
 
 
 def _heights(hmin: float, hmax: float, step: float) -> list[float]:
