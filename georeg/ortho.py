@@ -615,7 +615,9 @@ def write_orthophoto(
     h, w = ortho.shape
     if h < 1 or w < 1:
         raise InputError(f"write_orthophoto: the grid is empty ({w} x {h} cells)")
-    profile = geotiff_profile(w, h, count, dt, ortho.transform, ortho.crs, nd, compress=compress)
+    profile = geotiff_profile(
+        w, h, count, dt, ortho.transform, ortho.crs, nodata=nd, compress=compress
+    )
     with geotiff_writer(path, profile, colorinterp=ci) as dst:
         for r0, r1, c0, c1 in _blocks(h, w):
             block = _file_block(
@@ -671,7 +673,9 @@ def orthorectify_to_file(
     rect = _Rectifier(img, camera, pose, dem, grid, occlusion, occlusion_tol_m)
     dt, count, nd, ci = _file_layout(rect.nb, img.dtype, alpha=alpha, nodata=nodata)
     h, w = grid.shape
-    profile = geotiff_profile(w, h, count, dt, grid.transform, grid.crs, nd, compress=compress)
+    profile = geotiff_profile(
+        w, h, count, dt, grid.transform, grid.crs, nodata=nd, compress=compress
+    )
     seen = 0
     with geotiff_writer(path, profile, colorinterp=ci) as dst:
         for r0, r1, c0, c1 in _blocks(h, w):

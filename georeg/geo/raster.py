@@ -32,6 +32,7 @@ from rasterio.enums import ColorInterp, Resampling
 from rasterio.errors import NotGeoreferencedWarning, RasterioError, RasterioIOError
 
 from .._atomic import atomic_path
+from .._options import merge_options
 from ..errors import InputError
 from .crs import parse_crs, require_earth_crs
 
@@ -40,6 +41,7 @@ __all__ = [
     "read_ortho",
     "read_dem",
     "write_geotiff",
+    "GeoTiffOptions",
     "geotiff_profile",
     "geotiff_writer",
     "remap_bilinear",
@@ -520,6 +522,36 @@ def read_dem(
 # ---------------------------------------------------------------------------------------------
 # Writing
 # ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GeoTiffOptions:
+    """Creation options of :func:`write_geotiff` and :func:`geotiff_profile`; every field is
+    also accepted by them as a keyword shortcut (``write_geotiff(..., compress="lzw")``).
+
+    Attributes
+    ----------
+    nodata : float, optional
+        The file's nodata value (in the data's units); default none.
+    compress : str
+        "deflate" (default), "lzw", "zstd", "jpeg" or "none".
+    predictor : int, optional
+        Default 2 (horizontal differencing) for integers, 3 (floating point) for floats; used
+        with deflate, lzw and zstd.
+    tiled : bool
+        Tiles of 256 x 256 pixels when both sides are at least 256 (else GDAL's strips).
+    photometric : str, optional
+        e.g. "YCBCR" with ``compress="jpeg"`` for compact RGB orthophotos.
+    jpeg_quality : int, optional
+        JPEG quality (1-100) with ``compress="jpeg"``; default GDAL's.
+    """
+
+    nodata: float | None = None
+    compress: str = "deflate"
+    predictor: int | None = None
+    tiled: bool = True
+    photometric: str | None = None
+    jpeg_quality: int | None = None
+
+
 def geotiff_profile(
     width: int,
     height: int,
@@ -527,19 +559,18 @@ def geotiff_profile(
     dtype: Any,
     transform: Affine,
     crs: Any,
-    nodata: float | None = None,
     *,
-    compress: str = "deflate",
-    predictor: int | None = None,
-    tiled: bool = True,
-    photometric: str | None = None,
-    jpeg_quality: int | None = None,
+    options: GeoTiffOptions | None = None,
+    **shortcuts: Any,
 ) -> dict[str, Any]:
     """The rasterio creation profile :func:`write_geotiff` and :func:`geotiff_writer` use.
 
     Tiled 256 x 256 when ``tiled`` and both sides are at least 256 (else GDAL's strips);
     ``predictor`` defaults to 2 (horizontal differencing) for integers, 3 for floats.
+    ``options`` (:class:`GeoTiffOptions`) or its fields as keywords set nodata, compression,
+    predictor, tiling, photometric interpretation and JPEG quality.
     """
+    opt = merge_options(GeoTiffOptions, options, shortcuts, "geotiff_profile")
     dt = np.dtype(dtype)
     profile: dict[str, Any] = {
         "driver": "GTiff",
@@ -550,18 +581,18 @@ def geotiff_profile(
         "crs": rasterio.crs.CRS.from_wkt(parse_crs(crs).to_wkt()),
         "transform": transform,
     }
-    if nodata is not None:
-        profile["nodata"] = nodata
-    comp = compress.lower()
+    if opt.nodata is not None:
+        profile["nodata"] = opt.nodata
+    comp = opt.compress.lower()
     if comp != "none":
         profile["compress"] = comp
         if comp in ("deflate", "lzw", "zstd"):
-            profile["predictor"] = predictor or (3 if dt.kind == "f" else 2)
-        if comp == "jpeg" and jpeg_quality is not None:
-            profile["jpeg_quality"] = int(jpeg_quality)
-    if photometric is not None:
-        profile["photometric"] = photometric
-    if tiled and height >= 256 and width >= 256:
+            profile["predictor"] = opt.predictor or (3 if dt.kind == "f" else 2)
+        if comp == "jpeg" and opt.jpeg_quality is not None:
+            profile["jpeg_quality"] = int(opt.jpeg_quality)
+    if opt.photometric is not None:
+        profile["photometric"] = opt.photometric
+    if opt.tiled and height >= 256 and width >= 256:
         profile.update(tiled=True, blockxsize=256, blockysize=256)
     return profile
 
@@ -571,14 +602,10 @@ def write_geotiff(
     data: ArrayLike,
     transform: Affine,
     crs: Any,
-    nodata: float | None = None,
     *,
-    compress: str = "deflate",
-    predictor: int | None = None,
-    tiled: bool = True,
-    photometric: str | None = None,
-    jpeg_quality: int | None = None,
+    options: GeoTiffOptions | None = None,
     colorinterp: Sequence[str] | None = None,
+    **shortcuts: Any,
 ) -> Path:
     """Write a GeoTIFF atomically (a temporary file in the same directory, then ``os.replace``).
 
@@ -590,31 +617,22 @@ def write_geotiff(
     transform : affine.Affine
         Corner-based pixel -> map transform.
     crs : CRS-like
-    nodata : float, optional
-    compress : "deflate" (default), "lzw", "jpeg", "none"
-    predictor : int, optional
-        Default 2 (horizontal differencing) for integers, 3 (floating point) for floats.
-    photometric : e.g. "YCBCR" with ``compress="jpeg"`` for compact RGB orthophotos.
+    options : GeoTiffOptions, optional
+        Nodata, compression ("deflate" by default), predictor, tiling, photometric
+        interpretation, JPEG quality (:class:`GeoTiffOptions`).
     colorinterp : e.g. ("red", "green", "blue", "alpha").
+    **shortcuts
+        Any field of :class:`GeoTiffOptions` by name (``nodata=...``, ``compress="jpeg"``,
+        ``photometric="YCBCR"``), applied over ``options``.
     """
+    opt = merge_options(GeoTiffOptions, options, shortcuts, "write_geotiff")
     arr = np.asarray(data)
     if arr.ndim == 2:
         arr = arr[None]
     if arr.ndim != 3 or arr.shape[0] < 1 or min(arr.shape[1:]) < 1:
         raise InputError(f"write_geotiff: data must be (h, w) or (bands, h, w), got {arr.shape}")
     profile = geotiff_profile(
-        arr.shape[2],
-        arr.shape[1],
-        arr.shape[0],
-        arr.dtype,
-        transform,
-        crs,
-        nodata,
-        compress=compress,
-        predictor=predictor,
-        tiled=tiled,
-        photometric=photometric,
-        jpeg_quality=jpeg_quality,
+        arr.shape[2], arr.shape[1], arr.shape[0], arr.dtype, transform, crs, options=opt
     )
     p = Path(path)
     with atomic_path(p, suffix=".tmp.tif") as tmp, rasterio.open(tmp, "w", **profile) as dst:
