@@ -30,6 +30,7 @@ from rasterio.errors import RasterioError
 from rasterio.windows import Window
 
 from .. import diagnose
+from .._options import merge_options
 from ..diagnose import METRES, HeightUnit
 from ..errors import InputError
 from .crs import horizontal_crs, parse_crs, transform_points
@@ -42,6 +43,7 @@ __all__ = [
     "OrthoLayer",
     "Scene",
     "open_scene",
+    "SceneOptions",
     "raster_accuracy_tags",
     "dem_height_unit",
 ]
@@ -573,19 +575,54 @@ def _pixel_metres(transform: Affine, crs: CRS, wcrs: CRS, col: float, row: float
     return float(math.sqrt(area))
 
 
+@dataclass(frozen=True)
+class SceneOptions:
+    """Options of :func:`open_scene`; every field is also accepted by it as a keyword shortcut
+    (``open_scene(..., dem_nodata=0)``).
+
+    Attributes
+    ----------
+    dem_nodata : float, optional
+        Extra DEM nodata value (e.g. 0 for SRTM tiles with an untagged 0 fill).
+    ortho_resolution_m : float, optional
+        Coarsest ortho pixel that is still useful (metres): the ortho is read decimated by
+        the largest whole factor that stays at or below it. Default full resolution.
+    ortho_sigma_m, dem_sigma_m : float, optional
+        One-sigma horizontal accuracy of the ortho and vertical accuracy of the DEM (metres).
+        Default: the value in the file's metadata when it states one, else one ortho pixel
+        and a tenth of a DEM cell (``docs/conventions.md``, reference accuracy).
+    frame_correlation : float
+        Share of the reference variance common to the whole footprint
+        (:class:`ReferenceAccuracy`), 0..1.
+    dem_unit : HeightUnit, optional
+        Unit of the DEM's heights; default what the file states (:func:`dem_height_unit`).
+        Heights are converted to metres.
+    dem_resolution_m : float, optional
+        Coarsest useful DEM cell (metres): whole blocks of heights averaged (a block with any
+        nodata cell is nodata), so that a DEM far finer than the photo (a 10 cm drone DSM
+        under a metre of GSD) is read in memory that follows the photo. Default twice
+        ``ortho_resolution_m`` (the pipeline's half GSD): heights at the photo's own pixel
+        spacing, finer relief being more than the photo can resolve. 0 reads the DEM at full
+        resolution.
+    """
+
+    dem_nodata: float | None = None
+    ortho_resolution_m: float | None = None
+    ortho_sigma_m: float | None = None
+    dem_sigma_m: float | None = None
+    frame_correlation: float = 0.5
+    dem_unit: HeightUnit | None = None
+    dem_resolution_m: float | None = None
+
+
 def open_scene(
     ortho: str | Path,
     dem: str | Path,
     crs: CRS,
     bounds: Bounds,
     *,
-    dem_nodata: float | None = None,
-    ortho_resolution_m: float | None = None,
-    ortho_sigma_m: float | None = None,
-    dem_sigma_m: float | None = None,
-    frame_correlation: float = 0.5,
-    dem_unit: HeightUnit | None = None,
-    dem_resolution_m: float | None = None,
+    options: SceneOptions | None = None,
+    **shortcuts: Any,
 ) -> Scene:
     """Open the reference rasters over a working-frame region.
 
@@ -597,28 +634,11 @@ def open_scene(
         The working frame (metric projected).
     bounds : (left, bottom, right, top)
         Region of the working frame to read (metres): the photo's footprint and its margin.
-    dem_nodata : float, optional
-        Extra DEM nodata value (e.g. 0 for SRTM tiles with an untagged 0 fill).
-    ortho_resolution_m : float, optional
-        Coarsest ortho pixel that is still useful (metres): the ortho is read decimated by
-        the largest whole factor that stays at or below it. Default full resolution.
-    dem_resolution_m : float, optional
-        Likewise for the DEM (whole blocks of heights averaged; a block with any nodata cell
-        is nodata), so that a DEM far finer than the photo (a 10 cm drone DSM under a metre
-        of GSD) is read in memory that follows the photo. Default twice
-        ``ortho_resolution_m`` (the pipeline's half GSD): heights at the photo's own pixel
-        spacing, finer relief being more than the photo can resolve. 0 reads the DEM at full
-        resolution.
-    ortho_sigma_m, dem_sigma_m : float, optional
-        One-sigma horizontal accuracy of the ortho and vertical accuracy of the DEM (metres).
-        Default: the value in the file's metadata when it states one, else one ortho pixel
-        and a tenth of a DEM cell (``docs/conventions.md``, reference accuracy).
-    frame_correlation : float
-        Share of the reference variance common to the whole footprint
-        (:class:`ReferenceAccuracy`).
-    dem_unit : HeightUnit, optional
-        Unit of the DEM's heights; default what the file states (:func:`dem_height_unit`).
-        Heights are converted to metres.
+    options : SceneOptions, optional
+        Extra DEM nodata, the coarsest useful ortho and DEM resolutions, the reference's
+        accuracy and its frame correlation, the DEM's height unit (:class:`SceneOptions`).
+    **shortcuts
+        Any field of :class:`SceneOptions` by name, applied over ``options``.
 
     Returns
     -------
@@ -630,6 +650,10 @@ def open_scene(
         Unreadable windows, no valid data, or a raster that holds the other kind of data (an
         ortho of heights, a DEM of image bands: ``--ortho`` and ``--dem`` swapped).
     """
+    opt = merge_options(SceneOptions, options, shortcuts, "open_scene")
+    ortho_resolution_m = opt.ortho_resolution_m
+    dem_resolution_m = opt.dem_resolution_m
+    ortho_sigma_m, dem_sigma_m = opt.ortho_sigma_m, opt.dem_sigma_m
     wcrs = parse_crs(crs)
     o_r, k = _read(
         ortho, bounds, wcrs, kind="ortho", nodata=None, max_resolution_m=ortho_resolution_m
@@ -639,11 +663,11 @@ def open_scene(
     if dem_resolution_m is None and ortho_resolution_m is not None:
         dem_resolution_m = 2.0 * ortho_resolution_m
     d_r, kd = _read(
-        dem, bounds, wcrs, kind="dem", nodata=dem_nodata, max_resolution_m=dem_resolution_m
+        dem, bounds, wcrs, kind="dem", nodata=opt.dem_nodata, max_resolution_m=dem_resolution_m
     )
     if not d_r.valid.any():
         raise InputError(f"{dem}: the DEM has only nodata in the photo's region")
-    unit = dem_unit if dem_unit is not None else dem_height_unit(dem)
+    unit = opt.dem_unit if opt.dem_unit is not None else dem_height_unit(dem)
     n, dtype, _, band_unit = _bands(ortho)
     cause = diagnose.ortho_looks_like_dem(str(ortho), n, dtype, o_r.data, o_r.valid, band_unit)
     if cause is None:
@@ -664,7 +688,7 @@ def open_scene(
     if dem_sigma_m is None:
         dem_sigma_m = tag_v if tag_v is not None else max(0.1 * d_res / kd, 0.1)  # file cell
         source = "metadata" if tag_v is not None and source == "default" else source
-    acc = ReferenceAccuracy(float(ortho_sigma_m), float(dem_sigma_m), frame_correlation, source)
+    acc = ReferenceAccuracy(float(ortho_sigma_m), float(dem_sigma_m), opt.frame_correlation, source)
     z = (np.where(d_r.valid, d_r.data, np.nan) * unit.metres).astype(np.float32)
     return Scene(
         crs=wcrs,
