@@ -65,11 +65,14 @@ __all__ = [
     "load_photo",
     "start_pose",
     "open_reference",
+    "ReferenceOptions",
     "choose_landmarks",
     "user_landmarks",
     "match",
+    "MatchRoundOptions",
     "adjust_pose",
     "make_result",
+    "SolveRecord",
     "default_template_px",
     "photo_camera",
     "pyramid_level",
@@ -400,20 +403,10 @@ def georegister(
         camera = full_camera
         adj = adjust_pose(res, good, camera, scene)
     notes = _warnings(first, res, scene, pose0)
-    out = make_result(
-        res,
-        adj,
-        camera,
-        scene,
-        out_crs,
-        rounds.lms,
-        matches,
-        first.dropped,
-        rounds.iterations,
-        rounds.history,
-        dem,
-        notes,
+    record = SolveRecord(
+        rounds.lms, matches, first.dropped, rounds.iterations, rounds.history, notes
     )
+    out = make_result(res, adj, camera, scene, out_crs, dem, record)
     out.photo_level = level
     out.template_px = rounds.template_px
     return out
@@ -552,10 +545,10 @@ class _Solve:
             scene,
             lms,
             sig,
-            self.template_px,
-            legacy,
-            o.min_sigma_px,
-            cb,
+            template_px=self.template_px,
+            legacy=legacy,
+            min_sigma_px=o.min_sigma_px,
+            progress=cb,
         )
 
     def resect(self, matches: list[Match]) -> tuple[list[Match], Resection]:
@@ -889,6 +882,33 @@ def start_pose(ortho: str | Path, approx: ApproxPose) -> tuple[CRS, Pose]:
     return wcrs, Pose.from_heading_pitch_roll(c0, *hpr0)
 
 
+@dataclass(frozen=True)
+class ReferenceOptions:
+    """Options of :func:`open_reference`; every field is also accepted by it as a keyword
+    shortcut (``open_reference(..., dem_nodata=0)``). :func:`open_reference` sets the ortho's
+    resolution itself (half the photo's finest expected GSD).
+
+    Attributes
+    ----------
+    dem_nodata : float, optional
+        Extra DEM nodata value (e.g. 0 for SRTM tiles with an untagged 0 fill).
+    ortho_sigma_m, dem_sigma_m : float, optional
+        One-sigma accuracy of the reference: ortho horizontal (per axis) and DEM vertical,
+        metres. Default: the file's metadata when it states one, else one ortho pixel and a
+        tenth of a DEM cell (``docs/conventions.md``).
+    frame_correlation : float
+        Share of the reference variance common to the whole footprint (0..1).
+    dem_unit : HeightUnit, optional
+        Unit of the DEM's heights; default what the file states, else metres.
+    """
+
+    dem_nodata: float | None = None
+    ortho_sigma_m: float | None = None
+    dem_sigma_m: float | None = None
+    frame_correlation: float = 0.5
+    dem_unit: HeightUnit | None = None
+
+
 @stage("scene/rasters")
 def open_reference(
     ortho: str | Path,
@@ -898,19 +918,20 @@ def open_reference(
     wcrs: CRS,
     pose0: Pose,
     *,
-    dem_nodata: float | None = None,
-    ortho_sigma_m: float | None = None,
-    dem_sigma_m: float | None = None,
-    frame_correlation: float = 0.5,
-    dem_unit: HeightUnit | None = None,
+    options: ReferenceOptions | None = None,
+    **shortcuts: Any,
 ) -> Scene:
     """The scene: the windows of the ortho and DEM that any pose within the approximate
     pose's uncertainty can see, on their own grids; the ortho decimated to about half the
     photo's finest expected GSD. The DEM's heights are in ``dem_unit`` (default: what the
-    file states, else metres) and converted to metres."""
+    file states, else metres) and converted to metres. ``options``
+    (:class:`ReferenceOptions`) or its fields as keywords set the DEM's nodata and unit and
+    the reference's accuracy."""
+    opt = merge_options(ReferenceOptions, options, shortcuts, "open_reference")
+    dem_nodata = opt.dem_nodata
     for path in (dem, ortho):
         _check_overlap(path, pose0, wcrs)
-    unit = dem_unit if dem_unit is not None else dem_height_unit(dem)
+    unit = opt.dem_unit if opt.dem_unit is not None else dem_height_unit(dem)
     bounds = _footprint_bounds(pose0, camera, approx, dem, wcrs, dem_nodata, unit.metres)
     for path in (dem, ortho):
         _check_overlap(path, pose0, wcrs, bounds)
@@ -928,9 +949,9 @@ def open_reference(
         bounds,
         dem_nodata=dem_nodata,
         ortho_resolution_m=0.5 * finest_gsd,
-        ortho_sigma_m=ortho_sigma_m,
-        dem_sigma_m=dem_sigma_m,
-        frame_correlation=frame_correlation,
+        ortho_sigma_m=opt.ortho_sigma_m,
+        dem_sigma_m=opt.dem_sigma_m,
+        frame_correlation=opt.frame_correlation,
         dem_unit=unit,
     )
 
@@ -997,6 +1018,30 @@ def user_landmarks(
     return out, dropped
 
 
+@dataclass(frozen=True)
+class MatchRoundOptions:
+    """Options of :func:`match`; every field is also accepted by it as a keyword shortcut
+    (``match(..., template_px=64)``).
+
+    Attributes
+    ----------
+    template_px : int
+        Side of the correlation template (pixels of the photo given); required.
+    legacy : (Raster, Raster), optional
+        Working-frame ortho and DEM rasters: the local-plane matcher runs instead of the
+        rendered prediction.
+    min_sigma_px : float
+        Floor of a match's sigma for the plane matcher (pixels).
+    progress : callable(i, n), optional
+        Called per matched landmark; ends with ``i == n``.
+    """
+
+    template_px: int | None = None
+    legacy: tuple[Raster, Raster] | None = None
+    min_sigma_px: float = 0.3
+    progress: Callable[[int, int], None] | None = None
+
+
 @stage("matching (render + NCC)")
 def match(
     img: NDArray[np.float32],
@@ -1005,24 +1050,29 @@ def match(
     scene: Scene,
     lms: list[Landmark],
     sigmas: tuple[float, float, float],
-    template_px: int,
-    legacy: tuple[Raster, Raster] | None = None,
-    min_sigma_px: float = 0.3,
-    progress: Callable[[int, int], None] | None = None,
+    *,
+    options: MatchRoundOptions | None = None,
+    **shortcuts: Any,
 ) -> list[Match]:
     """Prediction and matching: every landmark located in the photo around its prediction
-    from ``pose`` with uncertainty ``sigmas`` (xy m, z m, angle deg). With ``legacy``
-    (working-frame ortho and DEM rasters) the local-plane matcher runs instead.
-    ``progress(i, n)`` ends with ``i == n`` (the matchers report matched landmarks only)."""
+    from ``pose`` with uncertainty ``sigmas`` (xy m, z m, angle deg), with templates of
+    ``template_px``. With ``legacy`` (working-frame ortho and DEM rasters) the local-plane
+    matcher runs instead. ``progress(i, n)`` ends with ``i == n`` (the matchers report
+    matched landmarks only). Settings in ``options`` (:class:`MatchRoundOptions`) or as
+    keywords."""
+    opt = merge_options(MatchRoundOptions, options, shortcuts, "match")
+    if opt.template_px is None:
+        raise TypeError("match() missing the setting 'template_px'")
+    progress = opt.progress
     if progress is None:
-        return _match(img, camera, pose, scene, lms, sigmas, template_px, legacy, min_sigma_px)
+        return _match(img, camera, pose, scene, lms, sigmas, opt)
     last = [0]
 
     def report(i: int, n: int) -> None:
         last[0] = i
         progress(i, n)
 
-    out = _match(img, camera, pose, scene, lms, sigmas, template_px, legacy, min_sigma_px, report)
+    out = _match(img, camera, pose, scene, lms, sigmas, replace(opt, progress=report))
     if last[0] < len(lms):
         progress(len(lms), len(lms))
     return out
@@ -1035,11 +1085,16 @@ def _match(
     scene: Scene,
     lms: list[Landmark],
     sigmas: tuple[float, float, float],
-    template_px: int,
-    legacy: tuple[Raster, Raster] | None,
-    min_sigma_px: float,
-    progress: Callable[[int, int], None] | None = None,
+    opt: MatchRoundOptions,
 ) -> list[Match]:
+    """The matcher ``opt`` asks for (plane or rendered), run over every landmark."""
+    template_px, legacy, min_sigma_px, progress = (
+        opt.template_px,
+        opt.legacy,
+        opt.min_sigma_px,
+        opt.progress,
+    )
+    assert template_px is not None
     if legacy is not None:
         return match_landmarks(
             img,
@@ -1084,6 +1139,35 @@ def adjust_pose(res: Resection, good: list[Match], camera: Camera, scene: Scene)
     )
 
 
+@dataclass(frozen=True)
+class SolveRecord:
+    """What the rounds of a solve found, for :func:`make_result`; every field is also
+    accepted by it as a keyword (``make_result(..., lms=..., matches=...)``).
+
+    Attributes
+    ----------
+    lms : list of Landmark
+        Every landmark considered (working frame).
+    matches : list of Match
+        The final matches.
+    dropped : list of (id, reason)
+        Landmarks dropped before matching.
+    iterations : int
+        Match-and-solve rounds.
+    history : list of dict
+        Per round: matches, inliers, centre shift (m), rotation change (deg).
+    warnings : list of str, optional
+        What the solve had to assume.
+    """
+
+    lms: list[Landmark]
+    matches: list[Match]
+    dropped: list[tuple[str, str]]
+    iterations: int
+    history: list[dict[str, float]]
+    warnings: list[str] | None = None
+
+
 @stage("result")
 def make_result(
     res: Resection,
@@ -1091,15 +1175,15 @@ def make_result(
     camera: Camera,
     scene: Scene,
     out_crs: CRS,
-    lms: list[Landmark],
-    matches: list[Match],
-    dropped: list[tuple[str, str]],
-    iterations: int,
-    history: list[dict[str, float]],
     dem: str | Path,
-    warnings: list[str] | None = None,
+    record: SolveRecord | None = None,
+    **fields: Any,
 ) -> GeoregResult:
-    """The result in the output CRS (``warnings``: what the solve had to assume)."""
+    """The result in the output CRS: ``record`` (:class:`SolveRecord`, or its fields as
+    keywords) says what the rounds found and what the solve had to assume."""
+    # Not merge_options: the record has no defaults, and a missing field must fail as a
+    # missing argument did.
+    rec = replace(record, **fields) if record is not None else SolveRecord(**fields)
     c_out, hpr_out = transfer_pose(
         adj.pose.center, adj.pose.heading_pitch_roll(), scene.crs, out_crs
     )
@@ -1112,17 +1196,17 @@ def make_result(
         pitch_deg=hpr_out[1],
         roll_deg=hpr_out[2],
         true_heading_deg=float(th),
-        landmarks=lms,
-        matches=matches,
-        dropped=dropped,
+        landmarks=rec.lms,
+        matches=rec.matches,
+        dropped=rec.dropped,
         working_crs=scene.crs,
-        iterations=iterations,
-        history=history,
+        iterations=rec.iterations,
+        history=rec.history,
         vertical_datum=vertical_datum_name(_file_crs(dem)),
         footprint=_footprint_in(adj.pose, camera, scene.dem, scene.crs, out_crs),
         adjustment=adj,
         reference_accuracy=scene.accuracy,
-        warnings=list(warnings or []),
+        warnings=list(rec.warnings or []),
     )
 
 
