@@ -374,8 +374,9 @@ def _rectified_scan(photo: Path, camera_path: Path) -> RectifiedScan:
 
     film = read_film_camera(camera_path)
     with stage("interior orientation"):
+        scan = read_photo(photo)  # its errors name the file already
         try:
-            return rectify_scan(read_photo(photo), film)
+            return rectify_scan(scan, film)
         except InputError as e:
             raise InputError(f"{photo}: {e}") from None
 
