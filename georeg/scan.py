@@ -34,6 +34,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import cv2
@@ -328,6 +329,24 @@ class RectifiedScan:
     interior: InteriorOrientation
     frame_pixel_mm: float
     frame_origin_mm: tuple[float, float]
+
+    def write(self, path: str | Path) -> Path:
+        """Write the frame image (a plain image, TIFF or PNG by the extension): 8 bit when its
+        grey levels fit, else 16 bit, else float32; written to a temporary file first."""
+        from ._atomic import atomic_path
+
+        img = np.asarray(self.image)
+        if img.dtype.kind == "f":
+            top = float(np.nanmax(img)) if img.size else 0.0
+            if top <= 255.0:
+                img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+            elif top <= 65535.0:
+                img = np.clip(np.rint(img), 0, 65535).astype(np.uint16)
+        p = Path(path)
+        with atomic_path(p) as tmp:
+            if not cv2.imwrite(tmp, img):
+                raise InputError(f"{p}: cannot write the frame image (use .tif or .png)")
+        return p
 
     def to_dict(self) -> dict[str, Any]:
         """The RESULT.json ``interior_orientation`` block."""

@@ -264,11 +264,22 @@ def test_a_scan_solves_end_to_end_with_its_interior_orientation(
             approx,
             "--out",
             str(d / "RESULT.json"),
+            "--frame-image",
+            str(d / "frame.tif"),
             "--quiet",
         ]
     )
     printed = capsys.readouterr()
     assert code == 0, printed.err
+    # The frame image, read back by rasterio: film axes, 0.2 mm pixels from (-113, 113) mm, so
+    # each mark sits at its film coordinates, and the synthesized dots are bright there.
+    with rasterio.open(d / "frame.tif") as ds:
+        frame = ds.read(1)
+        assert (ds.width, ds.height, ds.dtypes[0]) == (1131, 1131, "uint8")
+    for x, y in FIDUCIALS.values():
+        c, r = round((x + 113.0) / 0.2), round((113.0 - y) / 0.2)
+        beside = c - 6 if x > 0 else c + 6  # 1.2 mm towards the middle: the dark frame
+        assert frame[r, c] > 150 and frame[r, beside] < 60, (x, y)
     out = json.loads((d / "RESULT.json").read_text())
     io = out["interior_orientation"]
     assert set(io["fiducials"]) == set(FIDUCIALS) and io["missing"] == []
@@ -350,3 +361,27 @@ def test_solve_of_a_scan_without_marks_exits_2_naming_the_scan(
     assert code == 2 and not out.exists()
     assert f"{scan}: found " in err and "consistent fiducial marks of 8" in err
     assert "Traceback" not in err and err.count("\n") == 1
+
+
+def test_frame_image_without_a_film_camera_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(
+        [
+            "solve",
+            str(SAMPLE / "nadir.jpg"),
+            "--ortho",
+            str(SAMPLE / "ortho.tif"),
+            "--dem",
+            str(SAMPLE / "dem.tif"),
+            "--camera",
+            str(SAMPLE / "camera.json"),
+            "--approx",
+            str(SAMPLE / "nadir.approx.json"),
+            "--frame-image",
+            str(tmp_path / "frame.tif"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "--frame-image needs a film camera (fiducials_mm)" in err
+    assert not (tmp_path / "frame.tif").exists()

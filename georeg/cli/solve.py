@@ -250,6 +250,14 @@ def format_result(r: GeoregResult) -> str:
     default=None,
     help="Write RESULT.json here.",
 )
+@click.option(
+    "--frame-image",
+    "frame_image",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="With a film camera: write the scan resampled into its frame image (the image the "
+    "pose and RESULT.json's image coordinates refer to) here, .tif or .png.",
+)
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--quiet", is_flag=True, help="No progress output.")
 @click.option(
@@ -283,6 +291,7 @@ def solve_command(
     dem_sigma: float | None,
     prediction: str,
     out_path: Path | None,
+    frame_image: Path | None,
     seed: int,
     quiet: bool,
 ) -> None:
@@ -290,6 +299,8 @@ def solve_command(
     if out_path is not None and not out_path.parent.is_dir():
         # Checked first: a long solve must not end in "cannot write".
         raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
+    if frame_image is not None and not frame_image.parent.is_dir():
+        raise InputError(f"{frame_image}: directory {frame_image.parent} does not exist")
     created_utc()  # likewise a malformed SOURCE_DATE_EPOCH (the result's time stamp)
     given = [
         o
@@ -313,6 +324,10 @@ def solve_command(
             scan = _rectified_scan(photo, camera_path)
             camera = scan.camera
         else:
+            if frame_image is not None:
+                raise InputError(
+                    f"--frame-image needs a film camera (fiducials_mm); {camera_path} is not one"
+                )
             camera = read_camera(camera_path)
         approx = None
         from ..pipeline import _file_crs
@@ -358,13 +373,15 @@ def solve_command(
         click.echo(format_result(result))
         if out_path is not None:
             # --verbose (the stage times) does not change the result: not recorded.
-            exclude = NOT_RESULT_OPTIONS | {"verbose"}
+            exclude = NOT_RESULT_OPTIONS | {"verbose", "frame_image"}
             inputs = command_inputs(click.get_current_context(), exclude=exclude)
             d = georeg_result_to_dict(result, camera=camera, command="solve", inputs=inputs)
             if scan is not None:
                 d["interior_orientation"] = scan.to_dict()
             write_json(out_path, d)
             click.echo(f"wrote {out_path}")
+        if scan is not None and frame_image is not None:
+            click.echo(f"wrote {scan.write(frame_image)}")
 
 
 def _rectified_scan(photo: Path, camera_path: Path) -> RectifiedScan:
