@@ -535,6 +535,7 @@ class _Solve:
         sig: tuple[float, float, float],
         legacy: tuple[Raster, Raster] | None,
         note: str,
+        search: bool = True,
     ) -> list[Match]:
         cb = _stage_progress(self.opt.progress, note)
         o = self.opt
@@ -548,6 +549,7 @@ class _Solve:
             template_px=self.template_px,
             legacy=legacy,
             min_sigma_px=o.min_sigma_px,
+            search=search,
             progress=cb,
         )
 
@@ -700,7 +702,9 @@ class _Solve:
         wide = replace(self, template_px=tp)
         try:
             label = f"matching round {r.iterations + 1} (wider templates)"
-            matches = wide.match(r.pose, scene, r.lms, r.sig, legacy, label)
+            # At the converged pose every prediction is good to a fraction of a pixel: the
+            # fit starts there, without a search of the windows.
+            matches = wide.match(r.pose, scene, r.lms, r.sig, legacy, label, search=False)
             good, res = wide.resect(matches)
             adj_w = adjust_pose(res, good, self.camera, scene)
         except (ResectionError, DegenerateInputError):
@@ -1032,6 +1036,10 @@ class MatchRoundOptions:
         rendered prediction.
     min_sigma_px : float
         Floor of a match's sigma for the plane matcher (pixels).
+    search : bool
+        Search each window by NCC before the sub-pixel fit (rendered prediction only; see
+        :class:`~georeg.features.locate.MatchOptions`). False for a pose already good to a
+        fraction of a pixel.
     progress : callable(i, n), optional
         Called per matched landmark; ends with ``i == n``.
     """
@@ -1039,6 +1047,7 @@ class MatchRoundOptions:
     template_px: int | None = None
     legacy: tuple[Raster, Raster] | None = None
     min_sigma_px: float = 0.3
+    search: bool = True
     progress: Callable[[int, int], None] | None = None
 
 
@@ -1120,7 +1129,7 @@ def _match(
         sigma_xy_m=sigmas[0],
         sigma_z_m=sigmas[1],
         sigma_angle_deg=sigmas[2],
-        options=MatchOptions(template_px=template_px),
+        options=MatchOptions(template_px=template_px, search=opt.search),
         progress=progress,
     )
 

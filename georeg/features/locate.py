@@ -76,6 +76,12 @@ class MatchOptions:
         with ``sigma_angle_deg`` it sets the search windows. Required (None: not given).
     sigma_angle_deg : float
         Uncertainty of each attitude angle (degrees, one sigma). Required.
+    search : bool
+        Search the window by NCC before the sub-pixel fit (the default). False starts the
+        fit at the prediction: for a pose already good to a fraction of a pixel (the
+        wider-template round at the converged pose), where the search only repeats what
+        the fit finds; the post-fit correlation then stands in for the peak score, and no
+        second-peak ratio is measured.
     progress : callable(i, n), optional
         Called after each matched landmark.
     """
@@ -90,6 +96,7 @@ class MatchOptions:
     sigma_xy_m: float | None = None
     sigma_z_m: float | None = None
     sigma_angle_deg: float | None = None
+    search: bool = True
     progress: Callable[[int, int], None] | None = None
 
 
@@ -276,6 +283,8 @@ def _fitted_match(
 ) -> Match:
     """The match of a converged sub-pixel fit, gated."""
     score, ratio, on_edge = found
+    if not np.isfinite(score):  # no search: the fit's correlation is the score
+        score = fit.rho
     sigma = float(np.sqrt(max(np.trace(fit.cov), 0.0) / 2.0))
     quality = max(fit.rho, score) if np.isfinite(fit.rho) else score
     m = Match(
@@ -357,18 +366,10 @@ def match_rendered(
     if not live:
         return res.matches()
     idx = np.array(live)
-    pred = render_templates(scene, pose, camera, uv_pred[idx] - [cx, cy], (th, tw))
-    max_level = max(int(np.floor(np.log2(tw / 16.0))), 0)
-    pyr = _LazyPyramid(img)
-    # Integer search: top-left positions of the template in the photo.
-    shifts = np.full((len(idx), 2), np.nan)
-    found_info: dict[int, tuple[float, float, bool]] = {}
-    for k, i in enumerate(idx):
-        found = _find_template(img, pyr, pred, k, half[i], max_level, opt)
-        if isinstance(found, str):
-            res.fail(i, found)
-            continue
-        shifts[k], found_info[k] = found
+    if opt.search:
+        pred, shifts, found_info = _searched(img, scene, pose, camera, uv_pred, idx, half, res, opt)
+    else:
+        pred, shifts, found_info = _unsearched(scene, pose, camera, uv_pred, idx, res, opt)
     fits = _refine(img, scene, pose, camera, pred, shifts, list(found_info), opt)
     for k, i in enumerate(idx):
         if k not in found_info:
@@ -385,6 +386,81 @@ def match_rendered(
         if opt.progress is not None:
             opt.progress(i + 1, n)
     return res.matches()
+
+
+_Found = dict[int, tuple[float, float, bool]]
+
+
+def _searched(
+    img: NDArray[np.float32],
+    scene: Scene,
+    pose: Pose,
+    camera: Camera,
+    uv_pred: NDArray[np.float64],
+    idx: NDArray[np.intp],
+    half: NDArray[np.float64],
+    res: _Outcomes,
+    opt: MatchOptions,
+) -> tuple[Prediction, NDArray[np.float64], _Found]:
+    """The templates rendered at their predictions and searched for by NCC in their
+    windows: (prediction, shift of each found template from its prediction, (score, ratio,
+    on the window's edge) of each found one); the others fail in ``res``."""
+    th = tw = int(opt.template_px)
+    cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
+    pred = render_templates(scene, pose, camera, uv_pred[idx] - [cx, cy], (th, tw))
+    max_level = max(int(np.floor(np.log2(tw / 16.0))), 0)
+    pyr = _LazyPyramid(img)
+    # Integer search: top-left positions of the template in the photo.
+    shifts = np.full((len(idx), 2), np.nan)
+    found_info: _Found = {}
+    for k, i in enumerate(idx):
+        found = _find_template(img, pyr, pred, k, half[i], max_level, opt)
+        if isinstance(found, str):
+            res.fail(i, found)
+            continue
+        shifts[k], found_info[k] = found
+    return pred, shifts, found_info
+
+
+def _unsearched(
+    scene: Scene,
+    pose: Pose,
+    camera: Camera,
+    uv_pred: NDArray[np.float64],
+    idx: NDArray[np.intp],
+    res: _Outcomes,
+    opt: MatchOptions,
+) -> tuple[Prediction, NDArray[np.float64], _Found]:
+    """The fit's start without a search: every template at its prediction (shift 0), with
+    the same validity and texture checks as the search. Rendered at the whole-pixel
+    positions of the photo patches, which is what the fit's first step renders: it takes
+    this render (see :func:`_refine`)."""
+    th = tw = int(opt.template_px)
+    cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
+    pred = render_templates(scene, pose, camera, np.round(uv_pred[idx] - [cx, cy]), (th, tw))
+    shifts = np.zeros((len(idx), 2))
+    found_info: _Found = {}
+    for k, i in enumerate(idx):
+        frac = float(pred.masks[k].mean())
+        if frac < opt.min_valid:
+            res.fail(i, f"on nodata: template {100 * frac:.0f}% valid")
+        elif not _textured(pred.templates[k][pred.masks[k]]):
+            res.fail(i, "no texture in the template")
+        else:
+            found_info[k] = (np.nan, np.nan, False)
+    return pred, shifts, found_info
+
+
+def _taken(pred: Prediction, ks: NDArray[np.intp]) -> Prediction:
+    """The templates ``ks`` of ``pred``."""
+    return Prediction(
+        pred.templates[ks],
+        pred.masks[ks],
+        pred.origins[ks],
+        pred.ground[ks],
+        pred.ranges[ks],
+        pred.scale[ks],
+    )
 
 
 def _refine(
@@ -419,8 +495,11 @@ def _refine(
         ks, q0 = ks[inside], q0[inside]
         if ks.size == 0:
             break
-        # The chips move by about a pixel at most: the last ranges start the ray casting.
-        rp = render_templates(scene, pose, camera, q0 - d[ks], (th, tw), ranges=ranges[ks])
+        if np.array_equal(q0 - d[ks], pred.origins[ks]):
+            rp = _taken(pred, ks)  # the prediction is this render already
+        else:
+            # The chips move by about a pixel at most: the last ranges start the ray casting.
+            rp = render_templates(scene, pose, camera, q0 - d[ks], (th, tw), ranges=ranges[ks])
         ranges[ks] = rp.ranges
         for j, k in enumerate(ks):
             u0, v0 = int(q0[j, 0]), int(q0[j, 1])

@@ -152,10 +152,12 @@ def cast_rays(
     t0 = (a * (1 - fc) + b * fc) * (1 - fr) + (c * (1 - fc) + d * fc) * fr
     # A jump between neighbouring coarse ranges is an occlusion edge (or a miss): there
     # the interpolated start may sit on hidden ground, so those pixels get a full march.
-    quad = np.stack([a, b, c, d])
+    # fmax/fmin skip NaN like nanmax/nanmin, without their warning where all four miss.
+    hi = np.fmax(np.fmax(a, b), np.fmax(c, d))
+    lo = np.fmin(np.fmin(a, b), np.fmin(c, d))
+    finite = np.isfinite(a) & np.isfinite(b) & np.isfinite(c) & np.isfinite(d)
     with np.errstate(invalid="ignore"):
-        spread = np.nanmax(quad, axis=0) - np.nanmin(quad, axis=0)
-        smooth = np.isfinite(quad).all(axis=0) & (spread < 0.02 * np.nanmin(quad, axis=0))
+        smooth = finite & (hi - lo < 0.02 * lo)
     return _converge(dem, center, D, t0, smooth)
 
 

@@ -16,7 +16,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["sample_mapped"]
+__all__ = ["bilinear_pair", "sample_mapped"]
 
 _jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
@@ -70,6 +70,76 @@ def _sample(
         top = z00 + (z01 - z00) * fc
         bot = z10 + (z11 - z10) * fc
         out[n] = top + (bot - top) * fr
+
+
+@_jit
+def _cell(
+    z: NDArray[np.float32], r0: int, c0: int, r1: int, c1: int, fr: float, fc: float
+) -> float:
+    z00 = float(z[r0, c0])
+    z01 = float(z[r0, c1])
+    z10 = float(z[r1, c0])
+    z11 = float(z[r1, c1])
+    top = z00 + (z01 - z00) * fc
+    bot = z10 + (z11 - z10) * fc
+    return top + (bot - top) * fr
+
+
+@_jit
+def _bilinear_pair(
+    a: NDArray[np.float32],
+    b: NDArray[np.float32],
+    row: NDArray[np.float64],
+    col: NDArray[np.float64],
+    out_a: NDArray[np.float64],
+    out_b: NDArray[np.float64],
+) -> None:
+    h, w = a.shape
+    for n in range(row.size):
+        r = row[n]
+        c = col[n]
+        if (
+            not (math.isfinite(r) and math.isfinite(c))
+            or r < -1e-9
+            or c < -1e-9
+            or r > h - 1 + 1e-9
+            or c > w - 1 + 1e-9
+        ):
+            out_a[n] = np.nan
+            out_b[n] = np.nan
+            continue
+        r0 = min(max(int(math.floor(r)), 0), max(h - 2, 0))
+        c0 = min(max(int(math.floor(c)), 0), max(w - 2, 0))
+        fr = r - r0
+        fc = c - c0
+        r1 = r0 + 1 if h > 1 else r0
+        c1 = c0 + 1 if w > 1 else c0
+        out_a[n] = _cell(a, r0, c0, r1, c1, fr, fc)
+        out_b[n] = _cell(b, r0, c0, r1, c1, fr, fc)
+
+
+def bilinear_pair(
+    a: NDArray[np.float32],
+    b: NDArray[np.float32],
+    row: NDArray[np.float64],
+    col: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Bilinear values of two same-shaped grids at the same (row, col) pixel positions, with
+    :func:`georeg.geo.raster._bilinear_exact`'s rules (NaN outside the cell centres or at a
+    NaN position); the positions are looked up once for both. Shape of ``row``."""
+    ra = np.ascontiguousarray(row, dtype=np.float64)
+    ca = np.ascontiguousarray(np.broadcast_to(col, ra.shape), dtype=np.float64)
+    out_a = np.empty(ra.shape, dtype=np.float64)
+    out_b = np.empty(ra.shape, dtype=np.float64)
+    _bilinear_pair(
+        np.ascontiguousarray(a, dtype=np.float32),
+        np.ascontiguousarray(b, dtype=np.float32),
+        ra.reshape(-1),
+        ca.reshape(-1),
+        out_a.reshape(-1),
+        out_b.reshape(-1),
+    )
+    return out_a, out_b
 
 
 def sample_mapped(

@@ -16,7 +16,7 @@ each landmark's ground covariance and part of the reported pose standard deviati
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -229,6 +229,8 @@ class OrthoLayer:
         """
         import cv2
 
+        from ._kernels import bilinear_pair
+
         xa = np.asarray(x, dtype=float)
         ya = np.broadcast_to(np.asarray(y, dtype=float), xa.shape)
         vals = np.full(xa.shape, np.nan)
@@ -258,11 +260,11 @@ class OrthoLayer:
             if key > 0:
                 if fill is not None:
                     d = np.where(v > 0, d, fill)
-                d = cv2.GaussianBlur(d, (0, 0), key, borderType=cv2.BORDER_REFLECT)
-                v = cv2.GaussianBlur(v, (0, 0), key, borderType=cv2.BORDER_REFLECT)
-            shifted = _shifted(self.gridmap, r0, c0)
-            vals[i] = shifted.sample(np.asarray(d, np.float32), xa[i], ya[i])
-            vok[i] = shifted.sample(np.asarray(v, np.float32), xa[i], ya[i])
+                # One two-channel blur: the kernel runs over each channel alone.
+                dv = cv2.GaussianBlur(np.dstack([d, v]), (0, 0), key, borderType=cv2.BORDER_REFLECT)
+                d, v = dv[..., 0], dv[..., 1]
+            # The grid positions are known already: sample both crops there, once.
+            vals[i], vok[i] = bilinear_pair(d, v, ri - r0, ci - c0)
         return vals, vok
 
     def _fill(self) -> np.float32 | None:
@@ -279,13 +281,6 @@ class OrthoLayer:
         v = self.gridmap.sample(z, x, y)
         ok = np.isfinite(v)
         return np.where(ok, v, np.nan), ok
-
-
-def _shifted(g: GridMap, row0: int, col0: int) -> GridMap:
-    """``g`` onto the crop of its grid that starts at pixel (row0, col0)."""
-    coef = np.array(g.coef, dtype=float)
-    coef[0] -= (col0, row0)  # the constant term (u^0 v^0) of (col, row)
-    return replace(g, coef=coef)
 
 
 @dataclass(frozen=True)

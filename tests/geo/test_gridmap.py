@@ -82,3 +82,49 @@ def test_compiled_sample_equals_numpy_bilinear(affine: bool) -> None:
 def test_region_off_the_earth_is_refused() -> None:
     with pytest.raises(InputError, match="cannot be transformed"):
         GridMap.fit(UTM34S, GEO, T_GEO, (1e9, 1e9, 1.1e9, 1.1e9))
+
+
+def test_bilinear_pair_equals_numpy_bilinear_of_each_grid() -> None:
+    from georeg.geo._kernels import bilinear_pair
+
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=(40, 50)).astype(np.float32)
+    b = rng.uniform(size=(40, 50)).astype(np.float32)
+    a[5, 7] = np.nan
+    r = rng.uniform(-2, 41, 3000)
+    c = rng.uniform(-2, 51, 3000)
+    r[:4] = np.nan
+    ga, gb = bilinear_pair(a, b, r, c)
+    for got, z in ((ga, a), (gb, b)):
+        ref = _bilinear_exact(z, r, c)
+        assert np.array_equal(np.isnan(ref), np.isnan(got))
+        ok = np.isfinite(ref)
+        assert ok.sum() > 2000
+        assert np.allclose(got[ok], ref[ok], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.75, 1.5])
+def test_sample_blurred_equals_sampling_the_whole_blurred_window(sigma: float) -> None:
+    # Chip by chip crops blurred alone give what a blur of the whole window gives, away
+    # from the window's border (where the two reflect at different edges).
+    from georeg.geo.raster import Raster
+    from georeg.geo.scene import OrthoLayer
+
+    rng = np.random.default_rng(3)
+    data = rng.uniform(0, 255, size=(240, 200)).astype(np.float32)
+    valid = np.ones(data.shape, bool)
+    valid[100:110, 60:75] = False
+    g = GridMap.fit(UTM34S, GEO, T_GEO, BOUNDS)
+    layer = OrthoLayer(Raster(data, valid, T_GEO, GEO), g, 2.5)
+    # Working-frame points whose grid positions lie well inside the window, in 5 chips.
+    rows = rng.uniform(30, 210, size=(5, 1, 1)) + rng.uniform(-8, 8, size=(5, 6, 6))
+    cols = rng.uniform(30, 170, size=(5, 1, 1)) + rng.uniform(-8, 8, size=(5, 6, 6))
+    inv = Transformer.from_crs(GEO, UTM34S, always_xy=True)
+    lon = T_GEO.c + T_GEO.a * (cols + 0.5) + T_GEO.b * (rows + 0.5)
+    lat = T_GEO.f + T_GEO.d * (cols + 0.5) + T_GEO.e * (rows + 0.5)
+    x, y = inv.transform(lon, lat)
+    vals, vok = layer.sample_blurred(sigma, x, y)
+    d, v = layer.blurred(sigma)
+    r, c = g(x, y)
+    assert np.allclose(vals, _bilinear_exact(d, r, c), rtol=0, atol=1e-3)
+    assert np.allclose(vok, _bilinear_exact(v, r, c), rtol=0, atol=1e-5)
