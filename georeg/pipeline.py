@@ -503,6 +503,15 @@ WIDER_TEMPLATE_MARGIN = 1.2
 WIDER_TEMPLATE_CONSISTENCY = 1.5
 
 
+#: The rounds stop (from the second on) when the pose moved the predictions by less than
+#: this many photo pixels (position over the GSD, rotation times the focal length): the
+#: rendered templates then differ from the next round's by a sub-pixel shift, which the
+#: re-rendering fit absorbs, and a further round only confirms. Measured on Swellendam and
+#: NGI cases: second rounds that moved 0.17-0.2 GSD were followed by third rounds that moved
+#: 0.000-0.009 m (under 0.002 GSD).
+CONVERGED_PX = 0.5
+
+
 def _matching_std_m(adj: Adjustment) -> float:
     """Horizontal position std (m) from the matches alone: their white and correlated errors,
     not the reference's accuracy (the same for any template size)."""
@@ -659,7 +668,7 @@ class _Solve:
             )
             res = new
             gsd = _photo_gsd(new.pose, self.camera, scene.dem)
-            converged = dc < 0.05 * gsd and dr < math.degrees(0.05 / self.camera.f)
+            converged = dc < CONVERGED_PX * gsd and dr < math.degrees(CONVERGED_PX / self.camera.f)
             pose = new.pose
             sig = _next_windows(new, gsd, self.camera)
             if (converged and it > 1) or it == self.opt.max_iterations:
