@@ -152,45 +152,14 @@ class _Fit:
 def _gn_step(
     P: NDArray[np.float64], T: NDArray[np.float64], m: NDArray[np.bool_]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float] | None:
-    """One Gauss-Newton step of ``P = a + b T(q - d)``: (delta d, J, e, rho), or None."""
-    gx = np.zeros_like(T)
-    gy = np.zeros_like(T)
-    gx[:, 1:-1] = 0.5 * (T[:, 2:] - T[:, :-2])
-    gy[1:-1, :] = 0.5 * (T[2:, :] - T[:-2, :])
-    # Central differences need both neighbours inside the mask.
-    mi = m.copy()
-    mi[:, 0] = mi[:, -1] = mi[0, :] = mi[-1, :] = False
-    mi[:, 1:-1] &= m[:, 2:] & m[:, :-2]
-    mi[1:-1, :] &= m[2:, :] & m[:-2, :]
-    if mi.sum() < 16:
-        return None
-    t = T[mi]
-    p = P[mi]
-    tc = t - t.mean()
-    pc = p - p.mean()
-    tv = float(tc @ tc)
-    pv = float(pc @ pc)
-    if not (tv > 0 and pv > 0):
-        return None
-    b = float(tc @ pc) / tv
-    rho = float(tc @ pc) / np.sqrt(tv * pv)
-    if not b > 0:
-        return None
-    e = np.zeros_like(T)
-    e[mi] = pc - b * tc
-    # d/dd of b T(q - d) = -b grad T; the offset a is projected out by centring.
-    J = np.zeros(T.shape + (2,))
-    jx = -b * gx[mi]
-    jy = -b * gy[mi]
-    J[mi, 0] = jx - jx.mean()
-    J[mi, 1] = jy - jy.mean()
-    Jm = J[mi]
-    N = Jm.T @ Jm
-    try:
-        delta = np.linalg.solve(N, Jm.T @ e[mi])
-    except np.linalg.LinAlgError:
-        return None
-    return np.asarray(delta, float), J, np.where(mi, e, 0.0), float(rho)
+    """One Gauss-Newton step of ``P = a + b T(q - d)``: (delta d, J, e, rho), or None.
+
+    ``b`` and ``a`` are the least-squares gain and offset (the offset projected out by
+    centring), ``J = -b grad T`` by central differences over the pixels whose neighbours
+    are inside ``m`` (centred), ``e`` the residuals; compiled (``features/_kernels.py``)."""
+    from ._kernels import gn_step
+
+    return gn_step(P, T, m)
 
 
 @dataclass

@@ -3,9 +3,54 @@ and its compiled lag products against a numpy transcription."""
 
 import cv2
 import numpy as np
+from numpy.typing import NDArray
 
-from georeg.features._kernels import coloured_products
+from georeg.features._kernels import coloured_products, gn_step
 from georeg.features.locate import _gn_step, shift_covariance
+
+
+def _gn_step_reference(
+    P: NDArray[np.float64], T: NDArray[np.float64], m: NDArray[np.bool_]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float] | None:
+    """The numpy formulation the compiled step transcribes."""
+    gx = np.zeros_like(T)
+    gy = np.zeros_like(T)
+    gx[:, 1:-1] = 0.5 * (T[:, 2:] - T[:, :-2])
+    gy[1:-1, :] = 0.5 * (T[2:, :] - T[:-2, :])
+    # Central differences need both neighbours inside the mask.
+    mi = m.copy()
+    mi[:, 0] = mi[:, -1] = mi[0, :] = mi[-1, :] = False
+    mi[:, 1:-1] &= m[:, 2:] & m[:, :-2]
+    mi[1:-1, :] &= m[2:, :] & m[:-2, :]
+    if mi.sum() < 16:
+        return None
+    t = T[mi]
+    p = P[mi]
+    tc = t - t.mean()
+    pc = p - p.mean()
+    tv = float(tc @ tc)
+    pv = float(pc @ pc)
+    if not (tv > 0 and pv > 0):
+        return None
+    b = float(tc @ pc) / tv
+    rho = float(tc @ pc) / np.sqrt(tv * pv)
+    if not b > 0:
+        return None
+    e = np.zeros_like(T)
+    e[mi] = pc - b * tc
+    # d/dd of b T(q - d) = -b grad T; the offset a is projected out by centring.
+    J = np.zeros(T.shape + (2,))
+    jx = -b * gx[mi]
+    jy = -b * gy[mi]
+    J[mi, 0] = jx - jx.mean()
+    J[mi, 1] = jy - jy.mean()
+    Jm = J[mi]
+    N = Jm.T @ Jm
+    try:
+        delta = np.linalg.solve(N, Jm.T @ e[mi])
+    except np.linalg.LinAlgError:
+        return None
+    return np.asarray(delta, float), J, np.where(mi, e, 0.0), float(rho)
 
 
 def _coloured_reference(J, e, m, max_lag):
@@ -148,3 +193,25 @@ def test_fit_without_search_at_the_true_pose_finds_what_the_search_finds() -> No
         # a mean of ~30 of them (sd ~0.5) and the bias of a covariance estimated per chip.
         assert np.mean(z) < 4.0, (s, np.mean(z))
     assert all(np.isnan(m.ratio) for m in found[False].values())
+
+
+def test_compiled_gn_step_equals_the_numpy_formulation() -> None:
+    rng = np.random.default_rng(4)
+    for k in range(40):
+        th, tw = (28, 28) if k % 2 else (17, 23)
+        T = cv2.GaussianBlur(rng.normal(0, 30, (th, tw)), (0, 0), 1.2) + 100
+        P = 0.8 * np.roll(T, 1, axis=1) + 5 + rng.normal(0, 2, (th, tw))
+        m = rng.uniform(size=(th, tw)) > (0.05 if k % 3 else 0.6)
+        ref = _gn_step_reference(P, T, m)
+        got = gn_step(P, T, m)
+        assert (ref is None) == (got is None)
+        if ref is None or got is None:
+            continue
+        for a, b in zip(ref[:3], got[:3], strict=True):
+            assert np.allclose(a, b, rtol=1e-9, atol=1e-9)
+        assert abs(ref[3] - got[3]) < 1e-12
+    # Too few pixels, a flat patch and a negative gain give no step.
+    T = rng.normal(size=(10, 10))
+    assert gn_step(T, T, np.zeros((10, 10), bool)) is None
+    assert gn_step(T, np.ones((10, 10)), np.ones((10, 10), bool)) is None
+    assert gn_step(-T, T, np.ones((10, 10), bool)) is None
