@@ -27,6 +27,7 @@ OpenDroneMap ``gcp_list.txt`` (https://docs.opendronemap.org/gcp/)
 from __future__ import annotations
 
 import functools
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -188,7 +189,12 @@ def odm_crs_header(crs: Any) -> str:
     code = h.to_epsg()
     if code is not None:
         return f"EPSG:{code}"
-    return str(h.to_proj4())
+    # ODM wants a PROJ string here; pyproj warns on every conversion to one ("You will likely
+    # lose important projection information"), which would reach the user's terminal once
+    # per flight. The horizontal CRS's PROJ string is what the header is meant to carry.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "You will likely lose", UserWarning)
+        return str(h.to_proj4())
 
 
 def write_odm_gcp_list(path: str | Path, results: Sequence[tuple[str, dict[str, Any]]]) -> None:

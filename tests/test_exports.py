@@ -6,6 +6,7 @@ header's CRS."""
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 from pyproj import CRS
 
 from georeg import Camera, Distortion
-from georeg.exports import write_colmap, write_odm_gcp_list
+from georeg.exports import odm_crs_header, write_colmap, write_odm_gcp_list
 from georeg.synth import load_truth_pose
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
@@ -128,3 +129,20 @@ def test_odm_gcp_list_has_inlier_landmarks_and_a_pyproj_crs(tmp_path):
             assert np.allclose(r["im"], (m["u_px"], m["v_px"]), atol=1e-9)
             assert r["name"] == f"{Path(photo).stem}:{m['id']}"
     assert len({r["name"] for r in rows}) == len(rows)  # names never merge two points
+
+
+def test_odm_header_of_a_crs_without_epsg_code_is_a_quiet_proj_string():
+    # Orthority's NGI .prj: Lo25 as a PROJ string, with no EPSG code; as WKT and as the
+    # compound CRS a DEM carries it (+ EGM2008 height), the header is its horizontal part.
+    lo25 = CRS.from_proj4("+proj=tmerc +lat_0=0 +lon_0=25 +k=1 +x_0=0 +y_0=0 +datum=WGS84 +units=m")
+    compound = CRS.from_user_input(
+        f'COMPD_CS["Lo25 + EGM2008",{lo25.to_wkt("WKT1_GDAL")},'
+        'VERT_CS["EGM2008 height",VERT_DATUM["EGM2008 geoid",2005,AUTHORITY["EPSG","1027"]],'
+        'UNIT["metre",1],AXIS["Up",UP]]]'
+    )
+    for crs in (lo25, lo25.to_wkt(), compound):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # pyproj's "lose important information" warning
+            header = odm_crs_header(crs)
+        assert header.startswith("+proj=tmerc"), header
+        assert CRS.from_user_input(header).equals(lo25), header
