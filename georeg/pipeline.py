@@ -1010,8 +1010,9 @@ def user_landmarks(
     if len(out) < MIN_CONSENSUS:
         src = landmarks if not isinstance(landmarks, list) else "the landmark list"
         raise InputError(
-            f"{src}: only {len(out)} of {len(given)} landmarks are usable (with a height, in "
-            f"the DEM); at least {MIN_CONSENSUS} are needed (the six-member rule); check "
+            f"{src}: only {len(out)} of {len(given)} landmarks "
+            f"{'is' if len(out) == 1 else 'are'} usable (with a height, in the DEM); at least "
+            f"{MIN_CONSENSUS} are needed (the six-member rule); check "
             "that the coordinates are in the orthophoto's CRS"
             + (f" (e.g. {dropped[0][0]}: {dropped[0][1]})" if dropped else "")
         )
