@@ -92,6 +92,87 @@ def test_cold_cache_is_announced_before_the_compile_and_warm_is_silent(tmp_path:
     assert out[-1] == "COMPILES 0"
 
 
+# The first-look check, in a process that has imported neither numba nor the kernels.
+SURELY = textwrap.dedent(
+    """
+    import sys
+    import georeg
+    from georeg import _jit
+
+    print("SURELY", _jit.surely_cold({mods!r}), "numba" in sys.modules, flush=True)
+    """
+)
+
+# ``georeg demo`` as a user starts it, recording for each stderr line whether numba had
+# been imported when it was written (a --data that is not a scene ends it at once).
+EARLY = textwrap.dedent(
+    """
+    import sys
+    from georeg.cli import main
+
+    class Err:
+        def write(self, s):
+            s = s.decode() if isinstance(s, bytes) else s  # click.echo may write bytes
+            if s.strip():
+                print("ERR", "numba" in sys.modules, s.strip(), flush=True)
+            return len(s)
+
+        def flush(self):
+            pass
+
+    sys.stderr = Err()
+    print("CODE", main({args!r}), flush=True)
+    """
+)
+
+
+def _python(script: str, cache: Path, **env_vars: str) -> list[str]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    env.update(env_vars)
+    r = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+        cwd=ROOT,
+    )
+    assert r.returncode == 0, r.stderr
+    return r.stdout.splitlines()
+
+
+def test_surely_cold_without_importing_numba(tmp_path: Path) -> None:
+    cache = tmp_path / "numba-cache"
+    mods = ("georeg.robust._kernels",)
+    (line,) = _python(SURELY.format(mods=mods), cache)
+    # No index anywhere: certainly cold, and where numba will write (as cache_state says).
+    assert line == f"SURELY {cache} False" or line.startswith(f"SURELY {cache}/robust_"), line
+    assert line.endswith(" False")  # numba not imported
+    out, _ = _run(cache, mods)  # compiles the kernel, numba writes its index
+    assert out[0].split()[4] == line.split()[1]  # the same place as numba's own answer
+    (line,) = _python(SURELY.format(mods=mods), cache)
+    assert line == "SURELY None False"  # an index exists: the precise check decides
+    # Another module still has none; a disabled JIT or a locator override is not followed.
+    (line,) = _python(SURELY.format(mods=("georeg.pnp._kernels",)), cache)
+    assert line.startswith(f"SURELY {cache}"), line
+    (line,) = _python(SURELY.format(mods=mods), tmp_path / "c2", NUMBA_DISABLE_JIT="1")
+    assert line == "SURELY None False"
+
+
+@pytest.mark.parametrize("extra", [[], ["--quiet"]], ids=["plain", "quiet"])
+def test_cold_demo_says_so_before_importing_numba(extra: list[str], tmp_path: Path) -> None:
+    args = ["demo", "--data", str(tmp_path / "no-scene"), "--out", str(tmp_path / "o"), *extra]
+    lines = _python(EARLY.format(args=args), tmp_path / "numba-cache")
+    errs = [ln for ln in lines if ln.startswith("ERR ")]
+    assert lines[-1] == "CODE 2" and errs[-1].startswith("ERR True georeg: error: "), lines
+    if extra:
+        assert len(errs) == 1, lines  # --quiet: the error only
+    else:
+        assert errs[0] == f"ERR False {_notice(str(tmp_path / 'numba-cache'))}", lines
+        assert len(errs) == 2, lines  # once, not again at the command's own check
+
+
 def test_compile_the_check_did_not_foresee_is_announced_when_it_starts(tmp_path: Path) -> None:
     """Checking no modules up front: the notice comes from numba's compile event."""
     cache = tmp_path / "numba-cache"
