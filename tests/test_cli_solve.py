@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import rasterio
 from affine import Affine
+from result_schema import read_valid
 
 from georeg.camera import Camera
 from georeg.cli import main
@@ -77,7 +78,7 @@ def solved(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, str, str]:
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
         code = main(_args(_files(), "--out", str(out)))
     assert code == 0, err.getvalue()
-    return json.loads(out.read_text()), std.getvalue(), err.getvalue()
+    return read_valid(out), std.getvalue(), err.getvalue()
 
 
 def test_solve_result_fields(solved: tuple[dict, str, str]) -> None:
@@ -137,7 +138,7 @@ def test_approx_xyzhpr_and_quiet(capsys: pytest.CaptureFixture[str], tmp_path: P
     cap = capsys.readouterr()
     assert code == 0, cap.err
     assert cap.err == ""
-    _check_close_to_truth(json.loads(out.read_text()))
+    _check_close_to_truth(read_valid(out))
 
 
 def _landmark_list(n: int = 40) -> list[tuple[str, float, float, float]]:
@@ -153,6 +154,25 @@ def _landmark_list(n: int = 40) -> list[tuple[str, float, float, float]]:
     lms = select_landmarks(ortho, dem, n, region=P[:, :2], chip_m=40.0, seed=1)
     assert len(lms) >= 20
     return [(f"GCP-{k}", lm.x, lm.y, lm.z) for k, lm in enumerate(lms)]
+
+
+@pytest.mark.parametrize("n_inside", [0, 1, 2])
+def test_too_few_usable_landmarks_in_the_right_number(
+    n_inside: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Landmarks at the sample DEM's centre (usable) and 50 km off it (no height there).
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        b = ds.bounds
+    cx, cy = (b.left + b.right) / 2, (b.bottom + b.top) / 2
+    rows = ["id,x,y"] + [f"in{k},{cx + 10 * k},{cy}" for k in range(n_inside)]
+    rows += [f"out{k},{cx + 50_000.0},{cy + 10 * k}" for k in range(3)]
+    path = tmp_path / "gcp.csv"
+    path.write_text("\n".join(rows) + "\n")
+    code = main(_args(_files(), "--landmarks", str(path), "--quiet"))
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    verb = "is" if n_inside == 1 else "are"
+    assert f"{path}: only {n_inside} of {n_inside + 3} landmarks {verb} usable" in err, err
 
 
 @pytest.mark.parametrize("kind", ["csv", "geojson"])
@@ -181,7 +201,7 @@ def test_landmark_files(kind: str, tmp_path: Path, capsys: pytest.CaptureFixture
     code = main(_args(_files(), "--landmarks", str(path), "--quiet", "--out", str(out)))
     cap = capsys.readouterr()
     assert code == 0, cap.err
-    d = json.loads(out.read_text())
+    d = read_valid(out)
     assert {r["id"] for r in d["landmarks"]} == {i for i, *_ in lms}
     assert d["n_inliers"] >= 15
     _check_close_to_truth(d)
@@ -192,7 +212,7 @@ def test_demo_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     cap = capsys.readouterr()
     assert code == 0, cap.err
     for name in ("nadir", "oblique30", "oblique45"):
-        d = json.loads((tmp_path / f"{name}.result.json").read_text())
+        d = read_valid(tmp_path / f"{name}.result.json")
         gsd, _ = _gsd_and_truth(name)
         assert d["truth_error"]["horizontal_m"] <= gsd
         assert d["truth_error"]["attitude_deg"] <= 0.05

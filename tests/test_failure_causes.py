@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,7 @@ import numpy as np
 import pytest
 import rasterio
 from rasterio.crs import CRS as RioCRS
+from result_schema import read_valid
 
 from georeg.camera import Camera, Pose
 from georeg.cli import main
@@ -67,6 +69,27 @@ def _error(code: int, err: str) -> str:
     return lines[0]
 
 
+def _prior_off(stdout: str, retry: str) -> tuple[float, float]:
+    """From the WARNING line of a solve that needed ``retry``: how far off (m, heading deg)
+    it says the approximate pose was."""
+    lines = [ln for ln in stdout.splitlines() if ln.startswith("WARNING: nothing matched")]
+    assert len(lines) == 1, stdout
+    m = re.search(
+        rf"solved {re.escape(retry)}: the approximate pose is (\d+) m and (\d+) deg "
+        r"\(heading\) off; check it",
+        lines[0],
+    )
+    assert m, lines[0]
+    return float(m.group(1)), float(m.group(2))
+
+
+def _off(approx: dict[str, Any], truth: Pose) -> tuple[float, float]:
+    """How far (m horizontally, heading deg) the APPROX.json ``approx`` is from the truth."""
+    dm = math.hypot(approx["x"] - truth.center[0], approx["y"] - truth.center[1])
+    h = truth.heading_pitch_roll()[0]
+    return dm, abs((approx["heading"] - h + 180.0) % 360.0 - 180.0)
+
+
 def _approx(tmp: Path, name: str, **changes: float) -> Path:
     """The sample photo ``name``'s APPROX.json with ``changes``, written to ``tmp``."""
     d = json.loads((SAMPLE / f"{name}.approx.json").read_text())
@@ -97,9 +120,9 @@ def _sample_heights() -> np.ndarray:
 
 
 def _check_pose(out: Path, truth: Pose, max_xy_m: float) -> None:
-    """RESULT.json's pose within ``max_xy_m`` metres of the truth, horizontally and in z (so
-    z is in metres), and within 0.05 degrees in attitude."""
-    d = json.loads(out.read_text())
+    """RESULT.json, valid against its schema, with a pose within ``max_xy_m`` metres of the
+    truth, horizontally and in z (so z is in metres), and within 0.05 degrees in attitude."""
+    d = read_valid(out)
     c = d["center"]
     est = Pose.from_heading_pitch_roll(
         [c["x"], c["y"], c["z"]], d["heading_deg"], d["pitch_deg"], d["roll_deg"]
@@ -117,10 +140,14 @@ def test_dem_in_feet_tagged_is_converted(
 ) -> None:
     dem = _dem(tmp_path, _sample_heights() / FOOT_M, unit="ft")
     out = tmp_path / "R.json"
-    code, _, err = _solve(
+    code, stdout, err = _solve(
         capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem, out=out
     )
     assert code == 0, err
+    # Solved, and the conversion is said on stdout and in RESULT.json.
+    said = f"{dem}: heights in ft (band unit), converted to metres"
+    assert f"WARNING: {said}" in stdout
+    assert said in json.loads(out.read_text())["warnings"]
     # The nadir photo's GSD is about 1.2 m; z comes out in metres, not feet.
     _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 1.0)
 
@@ -158,10 +185,16 @@ def test_prior_1km_off_solves_with_a_wider_prior(
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     approx = _approx(tmp_path, "nadir", x=a["x"] + 1000.0)  # sigma_xy_m stays 100
     out = tmp_path / "R.json"
-    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    code, stdout, err = _solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
     assert code == 0, err
     assert "matching round 1 (retry with sigma_xy_m widened to 500): 40/40 landmarks" in err
     assert "heading flipped" not in err  # the first retry solved it
+    # The cause is named: how far off the prior was, on stdout and in RESULT.json.
+    truth = load_truth_pose(SAMPLE / "nadir.truth.json")
+    off_m, off_deg = _prior_off(stdout, "with sigma_xy_m widened to 500")
+    want_m, want_deg = _off(json.loads(approx.read_text()), truth)
+    assert want_m > 900.0 and abs(off_m - want_m) < 2.0 and abs(off_deg - want_deg) < 1.0
+    assert any("sigma_xy_m widened" in w for w in json.loads(out.read_text())["warnings"])
     _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 1.0)
 
 
@@ -174,9 +207,14 @@ def test_heading_flipped_solves_with_the_flipped_retry(
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     approx = _approx(tmp_path, "nadir", heading=a["heading"] + 180.0)
     out = tmp_path / "R.json"
-    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    code, stdout, err = _solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
     assert code == 0, err
     assert f"matching round 1 (retry with the heading flipped to {a['heading']:g})" in err
+    off_m, off_deg = _prior_off(stdout, f"with the heading flipped to {a['heading']:g}")
+    want_m, want_deg = _off(
+        json.loads(approx.read_text()), load_truth_pose(SAMPLE / "nadir.truth.json")
+    )
+    assert want_deg > 170.0 and abs(off_deg - want_deg) < 1.0 and abs(off_m - want_m) < 2.0
     _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 1.0)
 
 

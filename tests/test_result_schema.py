@@ -25,6 +25,7 @@ import jsonschema
 import numpy as np
 import pytest
 from pyproj import CRS
+from result_schema import SCHEMA, assert_valid, schema_errors
 from shapely.geometry import Polygon, shape
 
 from georeg import Camera, georegister
@@ -55,23 +56,9 @@ from pipelines.flight import EO_CSV, FOOTPRINTS, ORTHORITY_CSV, find_jobs, run_f
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_imagery"
-SCHEMA = json.loads((ROOT / "docs" / "result.schema.json").read_text())
-VALIDATOR = jsonschema.Draft202012Validator(
-    SCHEMA, format_checker=jsonschema.Draft202012Validator.FORMAT_CHECKER
-)
 PHOTO = "oblique45"  # the quickest sample photo to solve
 EPOCH = "1700000000"
 EPOCH_UTC = "2023-11-14T22:13:20Z"
-
-
-def schema_errors(d: Any) -> list[str]:
-    """Every way ``d`` breaks the schema, as ``path: message`` lines."""
-    return sorted(f"{e.json_path}: {e.message}" for e in VALIDATOR.iter_errors(d))
-
-
-def assert_valid(d: Any) -> None:
-    errors = schema_errors(d)
-    assert not errors, "\n".join(errors[:20])
 
 
 def sha256(path: str | Path) -> str:

@@ -13,8 +13,10 @@ import math
 import cv2
 import numpy as np
 import pytest
+from result_schema import assert_valid
 
 from georeg import Camera, InputError
+from georeg.formats import georeg_result_to_dict
 from georeg.search import SearchOptions, global_search
 
 RES = 5.0  # ortho cell (m)
@@ -144,3 +146,7 @@ def test_georegister_without_approximate_pose(ortho: np.ndarray, tmp_path) -> No
     assert abs(r.center[2] - (100.0 + hgt)) < 2 * RES
     assert abs((r.heading_deg - hd + 180.0) % 360.0 - 180.0) < 0.2
     assert any("global search" in w for w in r.warnings)
+    # Its RESULT.json (what ``georeg solve`` without --approx writes) is valid.
+    d = georeg_result_to_dict(r, camera=CAM, command="solve")
+    assert_valid(d)
+    assert any("global search" in w for w in d["warnings"])
