@@ -262,3 +262,12 @@ def test_selftest_warms_every_kernel(capsys: pytest.CaptureFixture[str]) -> None
         warm()
     assert watch.compiles == n
     assert capsys.readouterr().err == ""
+
+
+def test_cold_flight_says_so_before_its_workers_compile(tmp_path: Path) -> None:
+    # flight's workers compile in their own processes; the command says so at its start.
+    args = ["flight", str(tmp_path / "no-photos"), "--out", str(tmp_path / "o")]
+    lines = _python(EARLY.format(args=args), tmp_path / "numba-cache")
+    errs = [ln for ln in lines if ln.startswith("ERR ")]
+    assert lines[-1] == "CODE 2", lines
+    assert errs[0] == f"ERR False {_notice(str(tmp_path / 'numba-cache'))}", lines

@@ -273,9 +273,10 @@ class LazyGroup(click.Group):
                 formatter.write_dl([(n, short_help(n, limit)) for n in names])
 
 
-# A cold numba cache costs ~20 s of compiling: solve and demo say so at once (their first
-# compile comes seconds in), resect and regress at their first compile (which comes at once);
-# selftest reports it itself. synth and ortho use no kernels.
+# A cold numba cache costs ~20 s of compiling: solve, demo and flight say so at once (their
+# first compile comes seconds in, flight's in each worker), resect and regress at their
+# first compile (which comes at once); selftest reports it itself. synth and ortho use no
+# kernels.
 _ALL_KERNELS: tuple[tuple[str, ...] | None, bool] = (None, True)  # georeg._jit.KERNEL_MODULES
 _RESECT_KERNELS = (("georeg.pnp._kernels", "georeg.robust._kernels"), False)
 
@@ -305,7 +306,9 @@ COMMANDS: dict[str, LazyCommand] = {
         ".ortho:ortho_command",
         "Orthorectify PHOTO onto the DEM with a known pose, write a GeoTIFF.",
     ),
-    "flight": LazyCommand(".flight:flight_command", "Georegister every photo of a flight."),
+    "flight": LazyCommand(
+        ".flight:flight_command", "Georegister every photo of a flight.", _ALL_KERNELS
+    ),
     "selftest": LazyCommand(
         ".selftest:selftest_command",
         "Compile every numerical kernel (once; cached) and solve a sample photo.",
