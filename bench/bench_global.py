@@ -308,52 +308,20 @@ class Run:
     notes: list[str] = field(default_factory=list)
 
 
-def _pose_errors(res: Any, truth: Any) -> dict[str, float]:
-    c = np.asarray(res.center, dtype=float)
-    return {
-        "x": float(c[0] - truth.x),
-        "y": float(c[1] - truth.y),
-        "z": float(c[2] - truth.z),
-        "heading": ac.wrap180(float(res.heading_deg) - truth.heading),
-        "pitch": float(res.pitch_deg) - truth.pitch,
-        "roll": ac.wrap180(float(res.roll_deg) - truth.roll),
-    }
-
-
 def solve_global(photo: Photo, pixels: Any = None) -> tuple[Any, list[str]]:
     """``georegister`` with no approximate pose over the photo's search area and height range
     (``pixels`` replaces the photo's image: the controls). Returns an ``ac.Outcome`` (errors
     against the truth when a pose came back) and the result's warnings."""
-    import georeg
-
-    case = photo.case
-    kwargs, missing = ac.georegister_kwargs(case, None)
-    img = case.photo if pixels is None else pixels
-    t0 = time.perf_counter()
-    try:
-        res = georeg.georegister(
-            img,
-            case.ortho_path,
-            case.dem_path,
-            case.camera,
-            None,
-            search_area=photo.area,
-            search_crs=case.truth.crs,
-            height_range=photo.height_range,
-            **kwargs,
-        )
-    except Exception as e:  # a failure is a result: classified and shown, never dropped
-        return ac.Outcome(
-            case,
-            None,
-            False,
-            time.perf_counter() - t0,
-            f"{type(e).__name__}: {e}",
-            unsupported=missing,
-        ), []
-    dt = time.perf_counter() - t0
-    out = ac.Outcome(case, None, True, dt, err=_pose_errors(res, case.truth), unsupported=missing)
-    return out, list(getattr(res, "warnings", []))
+    out = ac.solve(
+        photo.case,
+        None,
+        photo=pixels,
+        with_approx=False,
+        search_area=photo.area,
+        search_crs=photo.case.truth.crs,
+        height_range=photo.height_range,
+    )
+    return out, out.warnings
 
 
 def classify(out: Any, suite: str) -> str:

@@ -147,7 +147,12 @@ def search_approx(
     pad = 0.5 * max(w, h) * hr[1] / camera.f
     big = (box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad)
     grey = _read_warped(ortho, wcrs, big, res, 3)
-    grey2 = np.nanmean(grey, axis=0) if np.isfinite(grey).any() else grey[0]
+    # The bands' mean where any is valid (NaN elsewhere), without nanmean's warning on the
+    # cells off the ortho.
+    ok = np.isfinite(grey)
+    n = ok.sum(axis=0)
+    mean = np.where(ok, grey, 0.0).sum(axis=0) / np.maximum(n, 1)
+    grey2 = np.where(n > 0, mean, np.nan).astype(grey.dtype)
     heights = _read_warped(dem, wcrs, box, max(res, (box[2] - box[0]) / 256), 1)[0]
     if not np.isfinite(heights).any():
         raise InputError(f"{dem}: no heights under the search area")

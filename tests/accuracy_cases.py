@@ -614,6 +614,7 @@ class Outcome:
     crb_std: dict[str, float] | None = None
     std_terms: Any = None
     unsupported: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # the result's own warnings
 
     @property
     def horizontal_m(self) -> float:
@@ -640,15 +641,46 @@ def wrap180(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
 
-def solve(case: AccuracyCase, prediction: str | None = "render") -> Outcome:
-    """Run ``georeg.georegister`` on a case and compare with the truth."""
+def pose_errors(res: Any, truth: TruePose) -> dict[str, float]:
+    """Error of a result's pose against the truth: x, y, z (m), heading, pitch, roll (deg,
+    wrapped)."""
+    c = np.asarray(res.center, dtype=float)
+    return {
+        "x": float(c[0] - truth.x),
+        "y": float(c[1] - truth.y),
+        "z": float(c[2] - truth.z),
+        "heading": wrap180(float(res.heading_deg) - truth.heading),
+        "pitch": float(res.pitch_deg) - truth.pitch,
+        "roll": wrap180(float(res.roll_deg) - truth.roll),
+    }
+
+
+def solve(
+    case: AccuracyCase,
+    prediction: str | None = "render",
+    *,
+    photo: Any = None,
+    with_approx: bool = True,
+    **extra: Any,
+) -> Outcome:
+    """Run ``georeg.georegister`` on a case and compare with the truth.
+
+    ``photo`` replaces the case's image (a control), ``with_approx=False`` solves without
+    the approximate pose (the global search; its area and heights in ``extra``), ``extra``
+    are further georegister keywords."""
     import georeg
 
     kwargs, missing = georegister_kwargs(case, prediction)
+    kwargs.update(extra)
     t0 = time.perf_counter()
     try:
         res = georeg.georegister(
-            case.photo, case.ortho_path, case.dem_path, case.camera, case.approx, **kwargs
+            case.photo if photo is None else photo,
+            case.ortho_path,
+            case.dem_path,
+            case.camera,
+            case.approx if with_approx else None,
+            **kwargs,
         )
     except Exception as e:  # a failure is a result: counted and shown, never dropped
         return Outcome(
@@ -660,27 +692,18 @@ def solve(case: AccuracyCase, prediction: str | None = "render") -> Outcome:
             unsupported=missing,
         )
     dt = time.perf_counter() - t0
-    t = case.truth
-    c = np.asarray(res.center, dtype=float)
-    err = {
-        "x": float(c[0] - t.x),
-        "y": float(c[1] - t.y),
-        "z": float(c[2] - t.z),
-        "heading": wrap180(float(res.heading_deg) - t.heading),
-        "pitch": float(res.pitch_deg) - t.pitch,
-        "roll": wrap180(float(res.roll_deg) - t.roll),
-    }
     crb = getattr(res, "crb_std", None)
     return Outcome(
         case,
         prediction,
         True,
         dt,
-        err=err,
+        err=pose_errors(res, case.truth),
         std={k: float(v) for k, v in dict(res.std).items()},
         crb_std=None if crb is None else {k: float(v) for k, v in dict(crb).items()},
         std_terms=getattr(res, "std_terms", None),
         unsupported=missing,
+        warnings=[str(w) for w in getattr(res, "warnings", [])],
     )
 
 
