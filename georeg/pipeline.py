@@ -545,6 +545,7 @@ class _Solve:
         legacy: tuple[Raster, Raster] | None,
         note: str,
         search: bool = True,
+        fit_steps: int | None = None,
     ) -> list[Match]:
         cb = _stage_progress(self.opt.progress, note)
         o = self.opt
@@ -559,6 +560,7 @@ class _Solve:
             legacy=legacy,
             min_sigma_px=o.min_sigma_px,
             search=search,
+            fit_steps=fit_steps,
             progress=cb,
         )
 
@@ -600,7 +602,9 @@ class _Solve:
         )
         sig = (a.sigma_xy_m, a.sigma_z_m, a.sigma_angle_deg)
         label = "matching round 1" + (f" ({note})" if note else "")
-        matches = self.match(p0, sc, lms, sig, legacy, label)
+        # This round's pose only has to be good to about a GSD (the next rounds match again
+        # through it): one Gauss-Newton step from the correlation peak is plenty.
+        matches = self.match(p0, sc, lms, sig, legacy, label, fit_steps=1)
         try:
             good, res = self.resect(matches)
         except (ResectionError, DegenerateInputError) as e:
@@ -1050,6 +1054,9 @@ class MatchRoundOptions:
         Search each window by NCC before the sub-pixel fit (rendered prediction only; see
         :class:`~georeg.features.locate.MatchOptions`). False for a pose already good to a
         fraction of a pixel.
+    fit_steps : int, optional
+        Re-rendering Gauss-Newton steps of each sub-pixel fit (rendered prediction only;
+        default that of :class:`~georeg.features.locate.MatchOptions`).
     progress : callable(i, n), optional
         Called per matched landmark; ends with ``i == n``.
     """
@@ -1058,6 +1065,7 @@ class MatchRoundOptions:
     legacy: tuple[Raster, Raster] | None = None
     min_sigma_px: float = 0.3
     search: bool = True
+    fit_steps: int | None = None
     progress: Callable[[int, int], None] | None = None
 
 
@@ -1129,6 +1137,9 @@ def _match(
             sigma_min_px=min_sigma_px,
             progress=progress,
         )
+    mo = MatchOptions(template_px=template_px, search=opt.search)
+    if opt.fit_steps is not None:
+        mo = replace(mo, max_iterations=opt.fit_steps)
     return match_rendered(
         img,
         camera,
@@ -1139,7 +1150,7 @@ def _match(
         sigma_xy_m=sigmas[0],
         sigma_z_m=sigmas[1],
         sigma_angle_deg=sigmas[2],
-        options=MatchOptions(template_px=template_px, search=opt.search),
+        options=mo,
         progress=progress,
     )
 
