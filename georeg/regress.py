@@ -79,6 +79,7 @@ __all__ = [
     "compare",
     "ivc_problem",
     "ls_pruning",
+    "pose_coverage",
     "run",
     "run_chunk",
     "write_comparison",
@@ -97,7 +98,8 @@ ROT_TOL_DEG = 0.5
 PRUNE_SIGMAS = 3.0
 #: Paired differences smaller than this fraction of the old value are ties (rounding).
 PAIRED_RTOL = 1e-6
-#: Chi-square 95 % quantile with 6 degrees of freedom (the pose has 6 parameters).
+#: Chi-square 95 % quantile with 6 degrees of freedom (the pose has 6 parameters), as
+#: ``scipy.stats.chi2.ppf(0.95, 6)`` gives it (a constant: scipy.stats is slow to import).
 _CHI2_95_6 = 12.591587243743977
 _AXES = ("x", "y", "z", "heading", "pitch", "roll")
 
@@ -731,24 +733,30 @@ class IveOptions:
     max_trials: int | None = None
 
 
-def _score_covariance(rec: Record, res: Any, p: LDProblem) -> None:
-    """Per-axis std, error and z of resect's pose in ``rec``, and the 6-dof chi-square of its
-    error under the reported covariance (its 95 % region holds the truth or not)."""
+def pose_coverage(d: NDArray[np.float64], cov: NDArray[np.float64]) -> dict[str, float | bool]:
+    """The chi-square of a 6-dof pose error ``d`` (x, y, z, heading, pitch, roll) under its
+    reported covariance ``cov``: ``chi2_pose`` = d' cov^-1 d (inf when ``cov`` is singular),
+    its cdf under chi-square(6) (``pose_cdf``, uniform when the covariance is right) and
+    whether the 95 % region holds the truth (``covered95``). Shared by the solver-level and the
+    image-level suites."""
     from scipy.stats import chi2
 
-    d = _hpr_error(res.pose, p.pose)
-    cov = np.asarray(res.covariance)
-    for k, ax in enumerate(_AXES):
-        rec[f"std_{ax}"] = float(res.std[ax])
-        rec[f"err_{ax}"] = float(d[k])
-        rec[f"z_{ax}"] = float(d[k] / res.std[ax])
     try:
         q = float(d @ np.linalg.solve(cov, d))
     except np.linalg.LinAlgError:
         q = math.inf
-    rec["chi2_pose"] = q
-    rec["pose_cdf"] = float(chi2.cdf(q, 6))
-    rec["covered95"] = bool(q <= _CHI2_95_6)
+    return {"chi2_pose": q, "pose_cdf": float(chi2.cdf(q, 6)), "covered95": bool(q <= _CHI2_95_6)}
+
+
+def _score_covariance(rec: Record, res: Any, p: LDProblem) -> None:
+    """Per-axis std, error and z of resect's pose in ``rec``, and the 6-dof chi-square of its
+    error under the reported covariance (:func:`pose_coverage`)."""
+    d = _hpr_error(res.pose, p.pose)
+    for k, ax in enumerate(_AXES):
+        rec[f"std_{ax}"] = float(res.std[ax])
+        rec[f"err_{ax}"] = float(d[k])
+        rec[f"z_{ax}"] = float(d[k] / res.std[ax])
+    rec.update(pose_coverage(d, np.asarray(res.covariance)))
 
 
 def run_ive(

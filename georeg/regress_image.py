@@ -266,8 +266,7 @@ def _render(
 def _score(rec: Record, res: Any, hpr: tuple[float, float, float], C: Any) -> None:
     """Score georegister's result against the rendered pose into ``rec``: errors, success,
     per-axis z and, in the working CRS, the 6-dof 95 % region of the covariance."""
-    from scipy.stats import chi2
-
+    from .regress import pose_coverage
     from .testing import render as ir
 
     c = np.asarray(res.center, dtype=float)
@@ -293,15 +292,8 @@ def _score(rec: Record, res: Any, hpr: tuple[float, float, float], C: Any) -> No
         rec[f"std_{ax}"] = sd
         rec[f"err_{ax}"] = float(d[j])
         rec[f"z_{ax}"] = float(d[j] / sd) if sd > 0 else math.inf
-    cov = None if res.adjustment is None else np.asarray(res.adjustment.covariance)
-    if cov is not None and res.working_crs == res.crs:
-        try:
-            q = float(d @ np.linalg.solve(cov, d))
-        except np.linalg.LinAlgError:
-            q = math.inf
-        rec["chi2_pose"] = q
-        rec["pose_cdf"] = float(chi2.cdf(q, 6))
-        rec["covered95"] = bool(q <= chi2.ppf(0.95, 6))
+    if res.adjustment is not None and res.working_crs == res.crs:
+        rec.update(pose_coverage(d, np.asarray(res.adjustment.covariance)))
 
 
 def _solve_photo(rec: Record, sc: _Scene, img: Any, approx: Any, n_landmarks: int, s: int) -> Any:

@@ -78,6 +78,32 @@ def test_ls_pruning_deletes_nothing_on_clean_data():
     assert pr.deletions == 0 and pr.kept.all()
 
 
+def test_pose_coverage_is_the_chi_square_region_of_the_covariance():
+    """The one helper both the solver-level and the image-level suites score with: d' C^-1 d
+    against chi-square(6). Errors drawn from N(0, C) fall in the 95 % region at a rate within
+    3.5 binomial standard errors of 0.95, and their cdf values are uniform."""
+    from scipy.stats import chi2, kstest
+
+    assert regress._CHI2_95_6 == chi2.ppf(0.95, 6)
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(6, 6))
+    cov = a @ a.T + 0.1 * np.eye(6)  # correlated, well conditioned
+    chol = np.linalg.cholesky(cov)
+    n = 4000
+    scores = [regress.pose_coverage(chol @ rng.normal(size=6), cov) for _ in range(n)]
+    k = sum(bool(s["covered95"]) for s in scores)
+    assert abs(k / n - 0.95) < 3.5 * math.sqrt(0.95 * 0.05 / n)
+    assert kstest([s["pose_cdf"] for s in scores], "uniform").pvalue > 1e-3
+    # On the boundary's either side, and a singular covariance covers nothing.
+    d = chol @ np.ones(6)
+    q = float(d @ np.linalg.solve(cov, d))
+    for f, inside in ((0.999, True), (1.001, False)):
+        s = regress.pose_coverage(d * math.sqrt(f * regress._CHI2_95_6 / q), cov)
+        assert s["covered95"] is inside and s["chi2_pose"] == pytest.approx(f * regress._CHI2_95_6)
+    s = regress.pose_coverage(d, np.zeros((6, 6)))
+    assert s["chi2_pose"] == math.inf and s["covered95"] is False
+
+
 # -- the report --------------------------------------------------------------------------------
 
 
