@@ -362,6 +362,11 @@ def test_first_all_good_triple_follows_the_stopping_theory(w: float):
     # E(k) / q, with the spread of the paper's count (a geometric of rate w^3 q) for its error.
     b = w**3 * q
     assert abs(np.mean(seq) - ek / q) < 3.5 * math.sqrt(1 - b) / b / math.sqrt(n)
+    # The paper's printed triples (single problems, Table 1) lie within that law's spread:
+    # none is beyond its 99.5 % quantile, P(k >= k_paper) = (1 - b)^(k_paper - 1) > 0.005.
+    for good, consensus, triples, positions in PAPER_TABLE1[w]:
+        assert consensus <= good and positions >= triples >= 1
+        assert (1 - b) ** (triples - 1) > 0.005, (w, triples, b)
 
 
 def test_table1_report_puts_theory_beside_the_counts(quick_report: Path):
@@ -374,6 +379,55 @@ def test_table1_report_puts_theory_beside_the_counts(quick_report: Path):
     for w in (0.8, 0.6):
         tw = [r["triples"] for r in t1 if r["w"] == w]
         assert np.median(tw) == regress.resect_rule_trials(w)
+
+
+# -- Section IV.E: the paper's standard deviations, and calibration ----------------------------
+
+
+@pytest.fixture(scope="module")
+def ive_default() -> list[dict]:
+    """The IV.E suite of a default run (its 500 seeded problems, seed 0)."""
+    n = SUITES["ive"].trials
+    assert n >= 500
+    return regress.run(["ive"], mode="default")["records"]
+
+
+def test_ive_std_within_a_factor_of_2_of_the_papers(ive_default: list[dict]):
+    """The issue's target: where the geometry matches, our median reported std is within a
+    factor of 2 of the paper's final std. X is left out: the paper's X std (0.1 ft) is 64
+    times smaller than its Y std, which a camera looking straight down at landmarks spread
+    over the photo cannot give (X and Y are symmetric there, as our std are: within 10 %)."""
+    from georeg.regression_suites import FEET
+
+    assert all(r["returned"] for r in ive_default)
+    med = {ax: float(np.median([r[f"std_{ax}"] for r in ive_default])) for ax in PAPER_IVE_STD}
+    for ax in ("x", "y", "z"):
+        med[ax] /= FEET  # ours in metres, the paper's in feet
+    for ax, paper in PAPER_IVE_STD.items():
+        if ax != "x":
+            assert 0.5 <= med[ax] / paper <= 2.0, (ax, med[ax], paper)
+    assert abs(med["x"] / med["y"] - 1.0) < 0.1
+
+
+def test_ive_sigmas_are_calibrated_over_500_trials(ive_default: list[dict]):
+    """Coverage of the 95 % region of the reported 6x6 covariance in 93-97 % (the issue's
+    range, about 2 binomial standard errors at n = 500), and error over sigma of unit spread
+    per axis: resect scales its covariance by max(sigma0^2, 1), so the expected std of z is
+    sqrt(E[1 / max(chi2_nu / nu, 1)]) (nu = 2 n_inliers - 6), within 3.5 standard errors
+    (1 / sqrt(2 n) relative) of it."""
+    from scipy.integrate import quad
+    from scipy.stats import chi2
+
+    n = len(ive_default)
+    cov = sum(bool(r["covered95"]) for r in ive_default) / n
+    assert 0.93 <= cov <= 0.97, cov
+    nus = [2 * r["n_good"] - 6 for r in ive_default]
+    e = {nu: quad(lambda x, nu=nu: chi2.pdf(x, nu) / max(x / nu, 1.0), 0, 10 * nu, points=[nu])[0]
+         for nu in set(nus)}  # fmt: skip
+    expected = math.sqrt(np.mean([e[nu] for nu in nus]))
+    for ax in PAPER_IVE_STD:
+        sd = float(np.std([r[f"z_{ax}"] for r in ive_default]))
+        assert abs(sd - expected) < 3.5 * expected / math.sqrt(2 * n), (ax, sd, expected)
 
 
 # -- the danger cylinder ------------------------------------------------------------------------
