@@ -5,6 +5,7 @@ and a run of the same code with another seed are not)."""
 from __future__ import annotations
 
 import csv
+import html
 import json
 import math
 import re
@@ -175,8 +176,8 @@ def _chromium() -> str | None:
     return None
 
 
-def _images_loaded(browser: str, page: Path) -> tuple[int, int]:
-    """(decoded, total) images of ``page`` as headless Chromium reports them."""
+def _dom(browser: str, page: Path) -> str:
+    """The DOM of ``page`` after headless Chromium loaded it and ran its script."""
     cmd = [
         browser,
         "--headless",
@@ -186,7 +187,12 @@ def _images_loaded(browser: str, page: Path) -> tuple[int, int]:
         "--dump-dom",
         page.resolve().as_uri(),
     ]
-    dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True).stdout
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True).stdout
+
+
+def _images_loaded(browser: str, page: Path) -> tuple[int, int]:
+    """(decoded, total) images of ``page`` as headless Chromium reports them."""
+    dom = _dom(browser, page)
     m = re.search(r'data-images-loaded="(\d+)/(\d+)"', dom)
     assert m, "the page did not finish loading (no data-images-loaded on <body>)"
     return int(m.group(1)), int(m.group(2))
@@ -203,6 +209,18 @@ def test_html_report_renders_in_headless_chromium(quick_report: Path, tmp_path: 
     ok, total = _images_loaded(browser, page)
     assert total == text.count("<img") == N_PLOTS
     assert ok == total
+    # Chromium parsed every section (one <h2> per suite) and every table of the Markdown
+    # report into the page.
+    md = (quick_report / "report.md").read_text()
+    sections = re.findall(r"^## (.+)$", md, flags=re.M)
+    dom = _dom(browser, page)
+    h2 = [html.unescape(h) for h in re.findall(r"<h2>(.*?)</h2>", dom)]
+    assert h2 == sections and len(h2) == len(SUITES)
+    assert dom.count("<table>") == md.count("\n|---") > len(SUITES)
+    # A page cut short (a report written half) loses sections and fails this check.
+    cut = tmp_path / "cut.html"
+    cut.write_text(text[: text.index("<h2>", text.index("<h2>") + 1)])
+    assert len(re.findall(r"<h2>(.*?)</h2>", _dom(browser, cut))) == 1
     # The check catches a broken page: one image with a corrupt payload does not decode.
     broken = tmp_path / "broken.html"
     broken.write_text(text.replace("data:image/png;base64,iVBOR", "data:image/png;base64,AAAA", 1))
