@@ -10,6 +10,14 @@ degrees, 60 landmarks): altitude, obliquity, error of the approximate pose, blur
 illumination (gain, gamma, offset, vignetting) and landmark count. A default run renders the
 base and the hardest level of each factor; ``--full`` every level, with more trials.
 
+When ``../shared/data`` is present (beside the current directory or beside the checkout this
+module runs from), its Swellendam scene (an NGI 2010 orthophoto tile, EPSG:4326, over the SRTM
+tile in UTM 33S; solved in UTM 34S) is rendered the same way, the photos solved against the
+tile and the DEM in their own CRSs (:data:`SHARED_SCENES`): its base case in a default run,
+with ``--full`` also every level of the factors that keep the footprint on the 2.5 km wide
+tile (not altitude or obliquity). Those data are test-only by licence: the photos exist only
+in memory, and only their scores reach the report.
+
 Truth: the pose given to the renderer; the reference *is* the truth (``ortho_sigma_m =
 dem_sigma_m = 0``), so the reported sigmas are those of the matching and the model error, and
 their coverage (error over sigma per axis, and the 6-dof 95 % region of the covariance) is the
@@ -26,7 +34,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["LEVELS", "BASE", "run_image", "section_image", "scene_dir"]
+__all__ = [
+    "LEVELS",
+    "BASE",
+    "SHARED_SCENES",
+    "run_image",
+    "section_image",
+    "scene_dir",
+    "shared_data_dir",
+]
 
 Record = dict[str, Any]
 
@@ -67,6 +83,19 @@ LEVELS: dict[str, list[tuple[str, dict[str, Any]]]] = {
 _AXES = ("x", "y", "z", "heading", "pitch", "roll")
 _SCENE_FILES = ("camera.json", "ortho.tif", "dem.tif")
 
+#: Scenes of ``../shared/data`` (used when present): reference ortho and DEM (paths inside the
+#: data folder), the DEM's fill value and the EPSG code of the metric world CRS.
+SHARED_SCENES: dict[str, dict[str, Any]] = {
+    "swellendam": {
+        "ortho": "swellendam_ngi_ortho_srtm/3420B_2010_328_RGB_LATLNG.tif",
+        "dem": "swellendam_ngi_ortho_srtm/srtm_41_19.tif",
+        "dem_nodata": 0.0,  # the SRTM tile's rotated border (no nodata tag)
+        "world_epsg": 32734,
+    },
+}
+#: Factors that move the footprint (left out on the shared scenes: their tiles are narrow).
+_GEOMETRIC = ("altitude", "obliquity")
+
 
 def scene_dir() -> Path:
     """The bundled sample scene: ./sample_imagery or the checkout's copy, else one generated
@@ -96,12 +125,30 @@ def scene_dir() -> Path:
     return cache
 
 
-def _settings(levels: str) -> list[tuple[str, str, dict[str, Any]]]:
-    """(factor, label, parameters) of the run: the base once, then the other levels."""
+def shared_data_dir() -> Path | None:
+    """``../shared/data`` beside the current directory or beside this checkout, when it holds
+    a scene of :data:`SHARED_SCENES`; else None."""
+    here = Path(__file__).resolve().parents[2] / "shared" / "data"
+    for c in (Path.cwd().parent / "shared" / "data", here):
+        if any(_shared_available(c, name) for name in SHARED_SCENES):
+            return c
+    return None
+
+
+def _shared_available(folder: Path, name: str) -> bool:
+    spec = SHARED_SCENES[name]
+    return (folder / spec["ortho"]).is_file() and (folder / spec["dem"]).is_file()
+
+
+def _settings(levels: str, geometric: bool = True) -> list[tuple[str, str, dict[str, Any]]]:
+    """(factor, label, parameters) of the run: the base once, then the other levels (without
+    the factors that move the footprint unless ``geometric``)."""
     out = [("base", "base", dict(BASE))]
     if levels == "base":
         return out
     for factor, lv in LEVELS.items():
+        if not geometric and factor in _GEOMETRIC:
+            continue
         chosen = lv[1:] if levels == "all" else lv[-1:]
         for label, over in chosen:
             out.append((factor, label, {**BASE, **over}))
@@ -116,7 +163,10 @@ def _wrap(a: float) -> float:
 class _Scene:
     """The reference scene as the renderer reads it, and the camera of the photos."""
 
-    folder: Path
+    name: str
+    ortho_path: Path
+    dem_path: Path
+    dem_nodata: float | None
     camera: Any  # georeg.Camera
     pc: Any  # georeg.testing.render.PinholeCamera
     world: Any  # pyproj.CRS
@@ -126,11 +176,13 @@ class _Scene:
     bounds: tuple[float, float, float, float]
 
 
-def _load_scene(size_px: tuple[int, int]) -> _Scene:
-    """The bundled scene (:func:`scene_dir`), its camera scaled to ``size_px``."""
+def _load_scene(size_px: tuple[int, int], name: str = "sample") -> _Scene:
+    """The bundled scene (:func:`scene_dir`) or a scene of :data:`SHARED_SCENES`, with the
+    bundled camera scaled to ``size_px``; ``bounds``: the reference's extent in the world CRS
+    (the largest axis-aligned box inside it)."""
     import json
 
-    from pyproj import CRS
+    from pyproj import CRS, Transformer
 
     import georeg
 
@@ -144,18 +196,33 @@ def _load_scene(size_px: tuple[int, int]) -> _Scene:
         size=(int(size_px[0]), int(size_px[1])),
         distortion=cam_doc.get("distortion"),
     )
-    world = CRS.from_epsg(32734)
-    ortho = ir.Ortho(scene / "ortho.tif")
-    dem = ir.Dem(scene / "dem.tif")
+    if name == "sample":
+        ortho_path, dem_path, nodata, world = (
+            scene / "ortho.tif", scene / "dem.tif", None, CRS.from_epsg(32734)
+        )  # fmt: skip
+    else:
+        spec, data = SHARED_SCENES[name], shared_data_dir()
+        assert data is not None and _shared_available(data, name), name
+        ortho_path, dem_path = data / spec["ortho"], data / spec["dem"]
+        nodata, world = spec["dem_nodata"], CRS.from_epsg(spec["world_epsg"])
+    ortho = ir.Ortho(ortho_path)
+    dem = ir.Dem(dem_path, nodata)
+    left, bottom, right, top = ortho.bounds
+    to_w = Transformer.from_crs(ortho.crs, world, always_xy=True)
+    xs, ys = to_w.transform([left, left, right, right], [bottom, top, bottom, top])
+    bounds = (max(xs[0], xs[1]), max(ys[0], ys[2]), min(xs[2], xs[3]), min(ys[1], ys[3]))
     return _Scene(
-        scene,
+        name,
+        ortho_path,
+        dem_path,
+        nodata,
         camera,
         ir.PinholeCamera.from_camera(camera),
         world,
         ortho,
         dem,
         ir.Terrain(dem, world),
-        tuple(ortho.bounds),
+        tuple(float(b) for b in bounds),  # type: ignore[arg-type]
     )
 
 
@@ -213,12 +280,13 @@ def _approx_pose(
 
 
 def _image_record(
-    factor: str, label: str, i: int, s: int, prm: dict[str, Any], gsd: float
+    scene: str, factor: str, label: str, i: int, s: int, prm: dict[str, Any], gsd: float
 ) -> Record:
     """A photo's record before it is solved: its setting, and a failure until scored."""
     return {
         "suite": "image",
-        "group": f"{factor}: {label}",
+        "group": f"{factor}: {label}" if scene == "sample" else f"{scene} {factor}: {label}",
+        "scene": scene,
         "factor": factor,
         "method": "georegister",
         "trial": i,
@@ -305,11 +373,12 @@ def _solve_photo(rec: Record, sc: _Scene, img: Any, approx: Any, n_landmarks: in
     try:
         res = georeg.georegister(
             img,
-            sc.folder / "ortho.tif",
-            sc.folder / "dem.tif",
+            sc.ortho_path,
+            sc.dem_path,
             sc.camera,
             approx,
             crs=sc.world,
+            dem_nodata=sc.dem_nodata,
             n_landmarks=n_landmarks,
             seed=s,
             ortho_sigma_m=0.0,
@@ -329,32 +398,49 @@ def run_image(
     levels: str,
     size_px: tuple[int, int],
     supersample: int,
+    shared: bool = True,
+    shared_levels: str = "base",
     progress: Any = None,
     start: int = 0,
 ) -> list[Record]:
     """Render, solve and score ``trials`` photos per setting, trials ``start`` to
-    ``start + trials - 1`` (see the module docstring)."""
-    sc = _load_scene(size_px)
-    settings = _settings(levels)
-    total = trials * len(settings)
+    ``start + trials - 1`` (see the module docstring): on the bundled scene at ``levels``,
+    then, when ``shared`` and ``../shared/data`` is present, on its scenes at
+    ``shared_levels`` (the footprint-moving factors left out)."""
+    data = shared_data_dir() if shared else None
+    names = [n for n in SHARED_SCENES if data is not None and _shared_available(data, n)]
+    plan = [("sample", _settings(levels))]
+    plan += [(n, _settings(shared_levels, geometric=False)) for n in names]
+    total = trials * sum(len(st) for _, st in plan)
     out: list[Record] = []
     done = 0
-    for k, (factor, label, prm) in enumerate(settings):
-        for i in range(start, start + trials):
-            s = seed + 1000 * k + i
-            rng = np.random.default_rng([s, 21])
-            hpr, R, C = _true_pose(rng, prm, sc)
-            rec = _image_record(factor, label, i, s, prm, prm["agl_m"] / sc.pc.f)
-            img = _render(rec, sc, (R, C), prm, s, supersample)
-            approx = _approx_pose(rng, prm, hpr, C, sc.world)
-            res = _solve_photo(rec, sc, img, approx, int(prm["n_landmarks"]), s)
-            if res is not None:
-                _score(rec, res, hpr, C)
-            out.append(rec)
-            done += 1
-            if progress:
-                progress("image", done, total)
+    for j, (name, settings) in enumerate(plan):
+        sc = _load_scene(size_px, name)
+        for k, (factor, label, prm) in enumerate(settings):
+            for i in range(start, start + trials):
+                s = seed + 100_000 * j + 1000 * k + i
+                out.append(_photo_trial(sc, (factor, label, prm), i, s, supersample))
+                done += 1
+                if progress:
+                    progress("image", done, total)
     return out
+
+
+def _photo_trial(
+    sc: _Scene, setting: tuple[str, str, dict[str, Any]], i: int, s: int, supersample: int
+) -> Record:
+    """One photo of ``setting`` = (factor, label, parameters): true pose, render, approximate
+    pose, solve, score."""
+    factor, label, prm = setting
+    rng = np.random.default_rng([s, 21])
+    hpr, R, C = _true_pose(rng, prm, sc)
+    rec = _image_record(sc.name, factor, label, i, s, prm, prm["agl_m"] / sc.pc.f)
+    img = _render(rec, sc, (R, C), prm, s, supersample)
+    approx = _approx_pose(rng, prm, hpr, C, sc.world)
+    res = _solve_photo(rec, sc, img, approx, int(prm["n_landmarks"]), s)
+    if res is not None:
+        _score(rec, res, hpr, C)
+    return rec
 
 
 def _returned(gr: list[Record]) -> list[Record]:
@@ -407,6 +493,7 @@ def section_image(records: list[Record]) -> Any:
 
     rs = _select(records, suite="image")
     groups = list(dict.fromkeys(r["group"] for r in rs))
+    shared = list(dict.fromkeys(r["scene"] for r in rs if r.get("scene", "sample") != "sample"))
     table = _setting_table(rs, groups)
     ok = [r for r in rs if r["returned"]]
     z_all = np.array([r[f"z_{a}"] for r in ok for a in _AXES], dtype=float)
@@ -423,6 +510,18 @@ def section_image(records: list[Record]) -> Any:
         "case (1500 m above ground, nadir, blur 0.5 px, noise 2 DN, approximate pose 30-60 m "
         "and 2-3 degrees off, 60 landmarks); the default run has the hardest level of each, "
         "--full every level and more trials. Success: within 5 m and 0.5 degrees.",
+        *(
+            [
+                "Photos of "
+                + ", ".join(shared)
+                + " (../shared/data, rendered and solved the same way against the real "
+                "orthophoto tile and SRTM in their own CRSs; the same camera, base case in a "
+                "default run, with --full every level of the factors that keep the footprint "
+                "on the tile) are the rows named after their scene."
+            ]
+            if shared
+            else []
+        ),
         f"Sigma coverage over all returned poses: |error / sigma| <= 1.96 for {kz}/{z_all.size} "
         f"axis values ({(kz / z_all.size if z_all.size else math.nan):.2f}, Wilson 95 % "
         f"{lo_z:.2f}-{hi_z:.2f}; nominal 0.95); the 6-dof 95 % region of the covariance holds "

@@ -167,9 +167,16 @@ SUITES: dict[str, Suite] = {
         ),
         Suite(
             "image",
-            "Beyond the paper: image-level suites on rendered photos of the sample scene",
+            "Beyond the paper: image-level suites on rendered photos of the sample scene "
+            "(and of ../shared/data when present)",
             "image",
-            {"levels": "hardest", "size_px": (600, 400), "supersample": 2},
+            {
+                "levels": "hardest",
+                "size_px": (600, 400),
+                "supersample": 2,
+                "shared": True,
+                "shared_levels": "base",
+            },
             trials=1,
             quick=1,
             full=3,
@@ -178,16 +185,17 @@ SUITES: dict[str, Suite] = {
 }
 
 #: Quick runs use a smaller breakdown grid (the full grid is minutes), a shorter danger-cylinder
-#: grid and the image suite's base case only.
+#: grid and the image suite's base case on the bundled scene only.
 QUICK_PARAMS: dict[str, dict[str, Any]] = {
     "breakdown": {"ms": (30, 100), "ws": (0.9, 0.5, 0.2)},
     "danger": {"ratios": (0.0, 0.9, 0.99, 1.0, 1.01, 1.1, 2.0), "circle_ratios": (0.0, 1.0)},
-    "image": {"levels": "base"},
+    "image": {"levels": "base", "shared": False},
 }
 
-#: Full runs render every level of every image factor (not only the hardest).
+#: Full runs render every level of every image factor (not only the hardest), on the shared
+#: scenes too.
 FULL_PARAMS: dict[str, dict[str, Any]] = {
-    "image": {"levels": "all"},
+    "image": {"levels": "all", "shared_levels": "all"},
 }
 
 #: The paper's Table 1 (Section IV.D): rows of (good correspondences, final consensus set,

@@ -503,6 +503,33 @@ def test_image_suite_base_photo_is_solved_and_scored(quick_report: Path):
     assert all(abs(r[f"z_{a}"]) < 4.0 for a in ("x", "y", "z", "heading", "pitch", "roll"))
 
 
+@pytest.mark.shared_data
+def test_image_suite_renders_the_shared_scene_when_present(tmp_path: Path):
+    """With ../shared/data present the image suite also renders its Swellendam scene (the NGI
+    tile in EPSG:4326 over SRTM in UTM 33S, solved in UTM 34S) and scores the photo against
+    the pose it was rendered from; the bundled scene's records are unchanged by it."""
+    from georeg import regress_image as ri
+
+    if ri.shared_data_dir() is None:
+        pytest.skip("../shared/data not present")
+    kw = {"levels": "base", "size_px": (600, 400), "supersample": 2}
+    recs = ri.run_image(1, 0, shared=True, **kw)
+    assert [r["group"] for r in recs] == ["base: base", "swellendam base: base"]
+    sample = ri.run_image(1, 0, shared=False, **kw)
+    strip = ("runtime_s", "render_s")
+    assert [{k: v for k, v in r.items() if k not in strip} for r in sample] == [
+        {k: v for k, v in recs[0].items() if k not in strip}
+    ]
+    r = recs[1]
+    assert r["scene"] == "swellendam" and r["valid_fraction"] > 0.99
+    assert r["returned"] and r["success"], r["error"]
+    # Within the reported uncertainty (4 sigma: one photo, six axes).
+    assert all(abs(r[f"z_{a}"]) < 4.0 for a in ("x", "y", "z", "heading", "pitch", "roll"))
+    # Its section names the scene.
+    sec = ri.section_image(recs)
+    assert any("swellendam" in t for t in sec.text)
+
+
 def test_docs_page_plots_and_screenshot_exist():
     """docs/regress.md shows the report's plots and a Chromium screenshot of report.html; every
     image it links is there, a PNG, and the screenshot stays small (< 500 kB)."""
