@@ -34,9 +34,12 @@ from typing import Any
 
 import numpy as np
 
+from ._options import merge_options
+
 __all__ = [
     "LEVELS",
     "BASE",
+    "ImageOptions",
     "SHARED_SCENES",
     "run_image",
     "section_image",
@@ -210,7 +213,12 @@ def _load_scene(size_px: tuple[int, int], name: str = "sample") -> _Scene:
     left, bottom, right, top = ortho.bounds
     to_w = Transformer.from_crs(ortho.crs, world, always_xy=True)
     xs, ys = to_w.transform([left, left, right, right], [bottom, top, bottom, top])
-    bounds = (max(xs[0], xs[1]), max(ys[0], ys[2]), min(xs[2], xs[3]), min(ys[1], ys[3]))
+    bounds = (
+        float(max(xs[0], xs[1])),
+        float(max(ys[0], ys[2])),
+        float(min(xs[2], xs[3])),
+        float(min(ys[1], ys[3])),
+    )
     return _Scene(
         name,
         ortho_path,
@@ -222,7 +230,7 @@ def _load_scene(size_px: tuple[int, int], name: str = "sample") -> _Scene:
         ortho,
         dem,
         ir.Terrain(dem, world),
-        tuple(float(b) for b in bounds),  # type: ignore[arg-type]
+        bounds,
     )
 
 
@@ -391,35 +399,60 @@ def _solve_photo(rec: Record, sc: _Scene, img: Any, approx: Any, n_landmarks: in
     return res
 
 
+@dataclass(frozen=True)
+class ImageOptions:
+    """Settings of :func:`run_image`; the defaults are the suite's parameters
+    (:data:`georeg.regression_suites.SUITES`).
+
+    Attributes
+    ----------
+    levels : {"base", "hardest", "all"}
+        Settings on the bundled scene: the base case only, also the hardest level of each
+        factor, or every level.
+    size_px : (int, int)
+        Photo size (width, height); the bundled camera is scaled to it.
+    supersample : int
+        Renderer samples per pixel side.
+    shared : bool
+        Also the scenes of ``../shared/data`` when present.
+    shared_levels : {"base", "hardest", "all"}
+        Settings on those scenes (the factors that move the footprint left out).
+    """
+
+    levels: str = "hardest"
+    size_px: tuple[int, int] = (600, 400)
+    supersample: int = 2
+    shared: bool = True
+    shared_levels: str = "base"
+
+
 def run_image(
     trials: int,
     seed: int,
+    options: ImageOptions | None = None,
     *,
-    levels: str,
-    size_px: tuple[int, int],
-    supersample: int,
-    shared: bool = True,
-    shared_levels: str = "base",
     progress: Any = None,
     start: int = 0,
+    **shortcuts: Any,
 ) -> list[Record]:
     """Render, solve and score ``trials`` photos per setting, trials ``start`` to
     ``start + trials - 1`` (see the module docstring): on the bundled scene at ``levels``,
     then, when ``shared`` and ``../shared/data`` is present, on its scenes at
-    ``shared_levels`` (the footprint-moving factors left out)."""
-    data = shared_data_dir() if shared else None
+    ``shared_levels``. Settings: :class:`ImageOptions` (or its fields as keywords)."""
+    opt = merge_options(ImageOptions, options, shortcuts, "run_image")
+    data = shared_data_dir() if opt.shared else None
     names = [n for n in SHARED_SCENES if data is not None and _shared_available(data, n)]
-    plan = [("sample", _settings(levels))]
-    plan += [(n, _settings(shared_levels, geometric=False)) for n in names]
+    plan = [("sample", _settings(opt.levels))]
+    plan += [(n, _settings(opt.shared_levels, geometric=False)) for n in names]
     total = trials * sum(len(st) for _, st in plan)
     out: list[Record] = []
     done = 0
     for j, (name, settings) in enumerate(plan):
-        sc = _load_scene(size_px, name)
+        sc = _load_scene(opt.size_px, name)
         for k, (factor, label, prm) in enumerate(settings):
             for i in range(start, start + trials):
                 s = seed + 100_000 * j + 1000 * k + i
-                out.append(_photo_trial(sc, (factor, label, prm), i, s, supersample))
+                out.append(_photo_trial(sc, (factor, label, prm), i, s, opt.supersample))
                 done += 1
                 if progress:
                     progress("image", done, total)

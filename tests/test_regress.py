@@ -503,6 +503,14 @@ def test_image_suite_base_photo_is_solved_and_scored(quick_report: Path):
     assert all(abs(r[f"z_{a}"]) < 4.0 for a in ("x", "y", "z", "heading", "pitch", "roll"))
 
 
+def test_image_options_defaults_are_the_suites_parameters():
+    from dataclasses import asdict
+
+    from georeg.regress_image import ImageOptions
+
+    assert asdict(ImageOptions()) == SUITES["image"].params
+
+
 @pytest.mark.shared_data
 def test_image_suite_renders_the_shared_scene_when_present(tmp_path: Path):
     """With ../shared/data present the image suite also renders its Swellendam scene (the NGI
