@@ -5,6 +5,7 @@ and a run of the same code with another seed are not)."""
 from __future__ import annotations
 
 import csv
+import html
 import json
 import math
 import re
@@ -78,6 +79,32 @@ def test_ls_pruning_deletes_nothing_on_clean_data():
     assert pr.deletions == 0 and pr.kept.all()
 
 
+def test_pose_coverage_is_the_chi_square_region_of_the_covariance():
+    """The one helper both the solver-level and the image-level suites score with: d' C^-1 d
+    against chi-square(6). Errors drawn from N(0, C) fall in the 95 % region at a rate within
+    3.5 binomial standard errors of 0.95, and their cdf values are uniform."""
+    from scipy.stats import chi2, kstest
+
+    assert regress._CHI2_95_6 == chi2.ppf(0.95, 6)
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(6, 6))
+    cov = a @ a.T + 0.1 * np.eye(6)  # correlated, well conditioned
+    chol = np.linalg.cholesky(cov)
+    n = 4000
+    scores = [regress.pose_coverage(chol @ rng.normal(size=6), cov) for _ in range(n)]
+    k = sum(bool(s["covered95"]) for s in scores)
+    assert abs(k / n - 0.95) < 3.5 * math.sqrt(0.95 * 0.05 / n)
+    assert kstest([s["pose_cdf"] for s in scores], "uniform").pvalue > 1e-3
+    # On the boundary's either side, and a singular covariance covers nothing.
+    d = chol @ np.ones(6)
+    q = float(d @ np.linalg.solve(cov, d))
+    for f, inside in ((0.999, True), (1.001, False)):
+        s = regress.pose_coverage(d * math.sqrt(f * regress._CHI2_95_6 / q), cov)
+        assert s["covered95"] is inside and s["chi2_pose"] == pytest.approx(f * regress._CHI2_95_6)
+    s = regress.pose_coverage(d, np.zeros((6, 6)))
+    assert s["chi2_pose"] == math.inf and s["covered95"] is False
+
+
 # -- the report --------------------------------------------------------------------------------
 
 
@@ -149,8 +176,8 @@ def _chromium() -> str | None:
     return None
 
 
-def _images_loaded(browser: str, page: Path) -> tuple[int, int]:
-    """(decoded, total) images of ``page`` as headless Chromium reports them."""
+def _dom(browser: str, page: Path) -> str:
+    """The DOM of ``page`` after headless Chromium loaded it and ran its script."""
     cmd = [
         browser,
         "--headless",
@@ -160,7 +187,12 @@ def _images_loaded(browser: str, page: Path) -> tuple[int, int]:
         "--dump-dom",
         page.resolve().as_uri(),
     ]
-    dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True).stdout
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True).stdout
+
+
+def _images_loaded(browser: str, page: Path) -> tuple[int, int]:
+    """(decoded, total) images of ``page`` as headless Chromium reports them."""
+    dom = _dom(browser, page)
     m = re.search(r'data-images-loaded="(\d+)/(\d+)"', dom)
     assert m, "the page did not finish loading (no data-images-loaded on <body>)"
     return int(m.group(1)), int(m.group(2))
@@ -177,6 +209,18 @@ def test_html_report_renders_in_headless_chromium(quick_report: Path, tmp_path: 
     ok, total = _images_loaded(browser, page)
     assert total == text.count("<img") == N_PLOTS
     assert ok == total
+    # Chromium parsed every section (one <h2> per suite) and every table of the Markdown
+    # report into the page.
+    md = (quick_report / "report.md").read_text()
+    sections = re.findall(r"^## (.+)$", md, flags=re.M)
+    dom = _dom(browser, page)
+    h2 = [html.unescape(h) for h in re.findall(r"<h2>(.*?)</h2>", dom)]
+    assert h2 == sections and len(h2) == len(SUITES)
+    assert dom.count("<table>") == md.count("\n|---") > len(SUITES)
+    # A page cut short (a report written half) loses sections and fails this check.
+    cut = tmp_path / "cut.html"
+    cut.write_text(text[: text.index("<h2>", text.index("<h2>") + 1)])
+    assert len(re.findall(r"<h2>(.*?)</h2>", _dom(browser, cut))) == 1
     # The check catches a broken page: one image with a corrupt payload does not decode.
     broken = tmp_path / "broken.html"
     broken.write_text(text.replace("data:image/png;base64,iVBOR", "data:image/png;base64,AAAA", 1))
@@ -336,6 +380,11 @@ def test_first_all_good_triple_follows_the_stopping_theory(w: float):
     # E(k) / q, with the spread of the paper's count (a geometric of rate w^3 q) for its error.
     b = w**3 * q
     assert abs(np.mean(seq) - ek / q) < 3.5 * math.sqrt(1 - b) / b / math.sqrt(n)
+    # The paper's printed triples (single problems, Table 1) lie within that law's spread:
+    # none is beyond its 99.5 % quantile, P(k >= k_paper) = (1 - b)^(k_paper - 1) > 0.005.
+    for good, consensus, triples, positions in PAPER_TABLE1[w]:
+        assert consensus <= good and positions >= triples >= 1
+        assert (1 - b) ** (triples - 1) > 0.005, (w, triples, b)
 
 
 def test_table1_report_puts_theory_beside_the_counts(quick_report: Path):
@@ -348,6 +397,55 @@ def test_table1_report_puts_theory_beside_the_counts(quick_report: Path):
     for w in (0.8, 0.6):
         tw = [r["triples"] for r in t1 if r["w"] == w]
         assert np.median(tw) == regress.resect_rule_trials(w)
+
+
+# -- Section IV.E: the paper's standard deviations, and calibration ----------------------------
+
+
+@pytest.fixture(scope="module")
+def ive_default() -> list[dict]:
+    """The IV.E suite of a default run (its 500 seeded problems, seed 0)."""
+    n = SUITES["ive"].trials
+    assert n >= 500
+    return regress.run(["ive"], mode="default")["records"]
+
+
+def test_ive_std_within_a_factor_of_2_of_the_papers(ive_default: list[dict]):
+    """The issue's target: where the geometry matches, our median reported std is within a
+    factor of 2 of the paper's final std. X is left out: the paper's X std (0.1 ft) is 64
+    times smaller than its Y std, which a camera looking straight down at landmarks spread
+    over the photo cannot give (X and Y are symmetric there, as our std are: within 10 %)."""
+    from georeg.regression_suites import FEET
+
+    assert all(r["returned"] for r in ive_default)
+    med = {ax: float(np.median([r[f"std_{ax}"] for r in ive_default])) for ax in PAPER_IVE_STD}
+    for ax in ("x", "y", "z"):
+        med[ax] /= FEET  # ours in metres, the paper's in feet
+    for ax, paper in PAPER_IVE_STD.items():
+        if ax != "x":
+            assert 0.5 <= med[ax] / paper <= 2.0, (ax, med[ax], paper)
+    assert abs(med["x"] / med["y"] - 1.0) < 0.1
+
+
+def test_ive_sigmas_are_calibrated_over_500_trials(ive_default: list[dict]):
+    """Coverage of the 95 % region of the reported 6x6 covariance in 93-97 % (the issue's
+    range, about 2 binomial standard errors at n = 500), and error over sigma of unit spread
+    per axis: resect scales its covariance by max(sigma0^2, 1), so the expected std of z is
+    sqrt(E[1 / max(chi2_nu / nu, 1)]) (nu = 2 n_inliers - 6), within 3.5 standard errors
+    (1 / sqrt(2 n) relative) of it."""
+    from scipy.integrate import quad
+    from scipy.stats import chi2
+
+    n = len(ive_default)
+    cov = sum(bool(r["covered95"]) for r in ive_default) / n
+    assert 0.93 <= cov <= 0.97, cov
+    nus = [2 * r["n_good"] - 6 for r in ive_default]
+    e = {nu: quad(lambda x, nu=nu: chi2.pdf(x, nu) / max(x / nu, 1.0), 0, 10 * nu, points=[nu])[0]
+         for nu in set(nus)}  # fmt: skip
+    expected = math.sqrt(np.mean([e[nu] for nu in nus]))
+    for ax in PAPER_IVE_STD:
+        sd = float(np.std([r[f"z_{ax}"] for r in ive_default]))
+        assert abs(sd - expected) < 3.5 * expected / math.sqrt(2 * n), (ax, sd, expected)
 
 
 # -- the danger cylinder ------------------------------------------------------------------------
@@ -403,6 +501,41 @@ def test_image_suite_base_photo_is_solved_and_scored(quick_report: Path):
     # The truth is the rendered pose; the error must be within the reported uncertainty
     # (4 sigma: one photo, six axes).
     assert all(abs(r[f"z_{a}"]) < 4.0 for a in ("x", "y", "z", "heading", "pitch", "roll"))
+
+
+def test_image_options_defaults_are_the_suites_parameters():
+    from dataclasses import asdict
+
+    from georeg.regress_image import ImageOptions
+
+    assert asdict(ImageOptions()) == SUITES["image"].params
+
+
+@pytest.mark.shared_data
+def test_image_suite_renders_the_shared_scene_when_present(tmp_path: Path):
+    """With ../shared/data present the image suite also renders its Swellendam scene (the NGI
+    tile in EPSG:4326 over SRTM in UTM 33S, solved in UTM 34S) and scores the photo against
+    the pose it was rendered from; the bundled scene's records are unchanged by it."""
+    from georeg import regress_image as ri
+
+    if ri.shared_data_dir() is None:
+        pytest.skip("../shared/data not present")
+    kw = {"levels": "base", "size_px": (600, 400), "supersample": 2}
+    recs = ri.run_image(1, 0, shared=True, **kw)
+    assert [r["group"] for r in recs] == ["base: base", "swellendam base: base"]
+    sample = ri.run_image(1, 0, shared=False, **kw)
+    strip = ("runtime_s", "render_s")
+    assert [{k: v for k, v in r.items() if k not in strip} for r in sample] == [
+        {k: v for k, v in recs[0].items() if k not in strip}
+    ]
+    r = recs[1]
+    assert r["scene"] == "swellendam" and r["valid_fraction"] > 0.99
+    assert r["returned"] and r["success"], r["error"]
+    # Within the reported uncertainty (4 sigma: one photo, six axes).
+    assert all(abs(r[f"z_{a}"]) < 4.0 for a in ("x", "y", "z", "heading", "pitch", "roll"))
+    # Its section names the scene.
+    sec = ri.section_image(recs)
+    assert any("swellendam" in t for t in sec.text)
 
 
 def test_docs_page_plots_and_screenshot_exist():
