@@ -186,17 +186,18 @@ def _write_correspondences(path: Path, n: int, seed: int = 0) -> Path:
     return path
 
 
-def test_100k_correspondences_read_in_linear_time(tmp_path: Path) -> None:
-    """100,000 rows: the quadratic duplicate check took ~70 s; linear is ~1 s (a 10 s bound
-    leaves room for a loaded CI machine). The rows come back in order, with their sigma."""
+def test_100k_correspondences_are_read_whole_and_in_order(tmp_path: Path) -> None:
+    """100,000 rows (the quadratic duplicate check took ~70 s on them): the rows come back in
+    order, with their values and sigma. The read time (target under 2 s, linear in the rows)
+    is measured by ``bench/bench_readers.py``, not here."""
+    prob = aerial_problem(100_000, 0.7, seed=0)
     p = _write_correspondences(tmp_path / "big.csv", 100_000)
-    t0 = time.perf_counter()
     c = read_correspondences(p)
-    dt = time.perf_counter() - t0
-    assert dt < 10.0, f"{dt:.1f} s for 100,000 rows"
     assert len(c.ids) == 100_000 and c.ids[0] == "L0" and c.ids[-1] == "L99999"
     assert c.world.shape == (100_000, 3) and c.image.shape == (100_000, 2)
     assert c.sigma_px is not None and np.all(c.sigma_px == 1.0)
+    np.testing.assert_allclose(c.world, prob.world, atol=5e-5)  # written with 4 decimals
+    np.testing.assert_allclose(c.image, prob.image, atol=5e-5)
 
 
 def test_duplicate_id_late_in_a_big_file_names_both_lines(
@@ -228,10 +229,10 @@ def test_a_field_beyond_the_csv_limit_is_an_input_error(
     _one_line_error(code, err, "wide.csv", "line 12", "not readable as CSV", "field limit")
 
 
-def test_landmark_and_approx_readers_scale_linearly(tmp_path: Path) -> None:
-    """The other tabular readers: 50,000 landmarks, 20,000 photos' approximate poses (each
-    row's position is checked through pyproj: a cached transformer keeps that to a fraction
-    of a millisecond)."""
+def test_large_landmark_and_approx_files_are_read_whole(tmp_path: Path) -> None:
+    """The other tabular readers on large files: 50,000 landmarks, 20,000 photos' approximate
+    poses, every row back in order. Their time per row (flat across sizes) is measured by
+    ``bench/bench_readers.py``, not here."""
     from georeg.approx import read_approx_csv
     from georeg.features.landmarks import read_landmarks
 
@@ -246,12 +247,15 @@ def test_landmark_and_approx_readers_scale_linearly(tmp_path: Path) -> None:
         "filename,x,y,z,heading,pitch,roll\n"
         + "".join(f"p{i}.jpg,{331600 + i},{6229000 + i},1000,0,0,0\n" for i in range(m))
     )
-    t0 = time.perf_counter()
-    assert len(read_landmarks(lm)) == n
-    t1 = time.perf_counter()
-    assert len(read_approx_csv(ap, crs="EPSG:32734")) == m
-    t2 = time.perf_counter()
-    assert t1 - t0 < 10.0 and t2 - t1 < 60.0, (t1 - t0, t2 - t1)
+    lms = read_landmarks(lm)
+    assert [x.id for x in lms] == [f"L{i}" for i in range(n)]
+    assert [(x.x, x.y, x.z) for x in lms[-2:]] == [
+        (331600 + i, 6229000 + i, i % 50) for i in (n - 2, n - 1)
+    ]
+    rows = read_approx_csv(ap, crs="EPSG:32734")
+    assert [r.name for r in rows] == [f"p{i}.jpg" for i in range(m)]
+    last = rows[-1].pose
+    assert (last.x, last.y, last.z) == (331600 + m - 1, 6229000 + m - 1, 1000)
 
 
 # ---------------------------------------------------------------------------------------------
