@@ -41,6 +41,7 @@ __all__ = [
     "RADIAL_ERROR_FRACTION",
     "TANGENTIAL_WARN_FRACTION",
     "TANGENTIAL_ERROR_FRACTION",
+    "POINTS_EXTENT_QUANTILE",
 ]
 
 _DIST_KEYS = ("k1", "k2", "k3", "p1", "p2")
@@ -74,6 +75,11 @@ RADIAL_WARN_FRACTION = 0.3
 RADIAL_ERROR_FRACTION = 0.5
 TANGENTIAL_WARN_FRACTION = 0.05
 TANGENTIAL_ERROR_FRACTION = 0.2
+
+# A camera without a size is checked over the image its observed points imply
+# (Camera.check_over_points): the box holding this quantile of them per axis (the rest may be
+# gross errors placed anywhere).
+POINTS_EXTENT_QUANTILE = 0.98
 
 
 class PrincipalPointWarning(UserWarning):
@@ -603,6 +609,56 @@ class Camera:
             & (uv[..., 1] >= -0.5 + margin)
             & (uv[..., 1] <= h - 0.5 - margin)
         )
+
+    def check_over_points(self, uv: ArrayLike) -> None:
+        """Check a camera without ``size`` for plausibility over the image its observed points
+        imply (a camera with ``size`` was checked when it was made).
+
+        The principal point must not be left of or above the image (u or v < -0.5: outside
+        any image). Every image that holds the principal point and the points holds the box
+        from (-0.5, -0.5) to the principal point and the :data:`POINTS_EXTENT_QUANTILE`
+        quantile of the points (one of the points, not interpolated: those beyond it may be
+        gross errors anywhere), so the field of view and the distortion are checked as for a
+        camera of that box's size: a model that folds, or moves that box's corner
+        implausibly far, does so in the real image too. Warnings are not given (the box is
+        not the image). A principal point beyond the right or bottom edge cannot be told.
+
+        Parameters
+        ----------
+        uv : (n, 2) array_like
+            Observed image points (pixels); non-finite rows are ignored.
+
+        Raises
+        ------
+        InputError
+            Naming the principal point or the distortion, and the box it was checked over.
+        """
+        if self.size is not None:
+            return
+        cx, cy = self.pp
+        if cx < -0.5 or cy < -0.5:
+            raise InputError(
+                f"principal_point ({cx:g}, {cy:g}) is outside any image: pixel (0, 0) is the "
+                "centre of the top-left pixel, so the image starts at -0.5; is it an offset "
+                "from the centre, in mm, or another camera's?"
+            )
+        pts = np.asarray(uv, dtype=float).reshape(-1, 2)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if pts.size == 0:
+            return
+        qu, qv = np.quantile(pts, POINTS_EXTENT_QUANTILE, axis=0, method="lower")
+        w = max(1, math.ceil(max(float(qu), cx) + 0.5))
+        h = max(1, math.ceil(max(float(qv), cy) + 0.5))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                Camera(self.focal_px, self.principal_point, (w, h), self.distortion)
+        except InputError as e:
+            raise InputError(
+                f"{e} (the camera gives no size: checked over the {w} x {h} pixels that hold "
+                f"its principal point and {100 * POINTS_EXTENT_QUANTILE:g} % of the image "
+                "points)"
+            ) from None
 
 
 @dataclass(frozen=True)

@@ -533,6 +533,34 @@ def test_camera_validator(focal: Any, pp: Any, size: Any, dist: Any) -> None:
     assert cam.fx > 0 and cam.fy > 0
 
 
+finite = st.floats(allow_nan=False, allow_infinity=False) | st.sampled_from([-0.5, 1e-300, 1e300])
+
+
+@FUZZ
+@given(
+    focal=st.floats(1e-3, 1e9),
+    pp=st.tuples(finite, finite),
+    dist=st.lists(finite | st.floats(-1.0, 1.0), min_size=5, max_size=5),
+    uv=st.lists(st.tuples(st.floats(), st.floats()) | st.tuples(finite, finite), max_size=20),
+)
+def test_sizeless_camera_check_over_points(
+    focal: float, pp: tuple[float, float], dist: list[float], uv: list[tuple[float, float]]
+) -> None:
+    """``Camera.check_over_points`` (a camera without size, checked over its image points) on
+    any finite camera and any points: it returns or raises an InputError."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            cam = Camera(focal, principal_point=pp, distortion=dist)
+        except InputError:
+            return
+        pts = np.array(uv, dtype=float).reshape(-1, 2)
+        try:
+            cam.check_over_points(pts)
+        except InputError as e:
+            assert str(e) and "\n" not in str(e)
+
+
 @FUZZ
 @given(
     R=st.one_of(

@@ -486,6 +486,71 @@ def test_implausible_camera_resect_exit_2(
     assert not out.exists()
 
 
+def _correspondence_file(path: Path, world: Any, image: Any) -> Path:
+    rows = [
+        ",".join([f"L{i}", *(repr(float(v)) for v in (*X, *uv))])
+        for i, (X, uv) in enumerate(zip(world, image, strict=True))
+    ]
+    path.write_text("id,X,Y,Z,x,y\n" + "\n".join(rows) + "\n")
+    return path
+
+
+#: Cameras without ``size`` (the paper's problem needs none): checked over the image the
+#: correspondences imply.
+BAD_SIZELESS_CAMERAS = {
+    "pp-left-of-image": (
+        {"principal_point": [-300.0, 499.5]},
+        ["principal_point (-300, 499.5)", "outside any image"],
+    ),
+    "k1=10": ({"k1": 10.0}, ["distortion k1=10", "% of its radius", "gives no size"]),
+    "k1=-10-folds": ({"k1": -10.0}, ["distortion k1=-10", "folds back", "gives no size"]),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_SIZELESS_CAMERAS), ids=list(BAD_SIZELESS_CAMERAS))
+def test_implausible_camera_without_size_resect_exit_2(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Without ``size`` the camera is checked over the pixels that hold its principal point
+    and the image points: the same mistakes are refused (they were exit 0, with poses 110 m
+    (k1 = 10) and 2 km (principal point at u = -3000) off on a 300-point problem)."""
+    changes, words = BAD_SIZELESS_CAMERAS[case]
+    cam = _camera_file(tmp_path, **changes)
+    d = json.loads(cam.read_text())
+    del d["size"]
+    cam.write_text(json.dumps(d))
+    prob = aerial_problem(30, 0.7, seed=1, size=(1500, 1000), focal_px=1451.0)
+    corr = _correspondence_file(tmp_path / "corr.csv", prob.world, prob.image)
+    out = tmp_path / "R.json"
+    code, _, err = _run(["resect", corr, "--camera", cam, "--out", out], capsys)
+    _one_line_error(code, err, "camera.json", *words)
+    assert not out.exists()
+
+
+def test_strong_real_distortion_without_size_resects(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A wide drone lens (-25 % at the corner, as the ODM camera of ../shared/data) without
+    ``size``, on exact projections through it and one gross error typed far off the image
+    (the box the camera is checked over leaves it out): accepted, and the pose is the true
+    one."""
+    dist = {"k1": -0.25, "k2": 0.1, "k3": -0.025, "p1": 7e-4, "p2": 2.6e-4}
+    camera = Camera(1451.0, principal_point=(749.5, 499.5), distortion=dist)
+    prob = aerial_problem(40, 1.0, seed=2, size=(1500, 1000), focal_px=1451.0)
+    image = prob.pose.project(prob.world, camera)
+    assert Camera(1451.0, size=(1500, 1000), distortion=dist).contains(image).all()
+    image[7] = (1.5e6, 1.0e6)  # over which this lens would fold
+    corr = _correspondence_file(tmp_path / "corr.csv", prob.world, image)
+    cam = tmp_path / "camera.json"
+    cam.write_text(json.dumps(camera.to_dict()))
+    out = tmp_path / "R.json"
+    code, _, err = _run(["resect", corr, "--camera", cam, "--out", out], capsys)
+    assert code == 0, err
+    c = json.loads(out.read_text())["center"]
+    err_m = np.linalg.norm(np.array([c["x"], c["y"], c["z"]]) - prob.pose.center)
+    assert err_m < 1e-3, err_m  # exact projections: the pose to numerical precision
+
+
 @pytest.mark.parametrize("case", ["pp-left-of-image", "k1=10"])
 def test_implausible_camera_solve_exit_2(
     case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]

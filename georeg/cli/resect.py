@@ -104,6 +104,10 @@ def resect_command(
     crs_option(crs, "--crs")
     corr = read_correspondences(correspondences)
     camera = read_camera(camera_path)
+    try:
+        camera.check_over_points(corr.image)  # a camera without size: over the points' image
+    except InputError as e:
+        raise InputError(f"{camera_path}: {e}") from None
     sig = corr.sigma_px if corr.sigma_px is not None else np.full(len(corr.ids), sigma_px)
     try:
         res = resect(
