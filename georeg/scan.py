@@ -62,6 +62,10 @@ MIN_MARK_NCC = 0.5
 
 #: Rows of the frame image resampled at a time (bounds the remap's coordinate maps).
 RESAMPLE_ROWS = 1024
+#: The finest frame pixel, as a fraction of the scan pixel: a frame image finer than half the
+#: scan pixel holds no more detail, only up to 4 times the scan's memory (and far more: a
+#: frame_pixel_mm in the wrong unit asked for terabytes).
+MIN_FRAME_PIXEL_FRACTION = 0.5
 
 _SHAPES = ("dot", "cross", "ring")
 
@@ -189,8 +193,18 @@ class FilmCamera:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be a positive number (mm), got {v!r}")
-        if self.frame_pixel_mm is not None and not self.frame_pixel_mm > 0:
-            raise InputError(f"frame_pixel_mm must be positive, got {self.frame_pixel_mm!r}")
+        fp = self.frame_pixel_mm
+        if fp is not None and not (isinstance(fp, int | float) and math.isfinite(fp) and fp > 0):
+            raise InputError(f"frame_pixel_mm must be positive, got {fp!r}")
+        if fp is not None and fp < MIN_FRAME_PIXEL_FRACTION * self.scan_pixel_mm:
+            # Sized before anything is allocated: finer than the scan adds no detail, only
+            # memory (the frame image is built whole).
+            raise InputError(
+                f"frame_pixel_mm {fp:g} is finer than {MIN_FRAME_PIXEL_FRACTION:g} of the scan "
+                f"pixel (scan_pixel_mm {self.scan_pixel_mm:g}): the frame image would have "
+                f"{(self.scan_pixel_mm / fp) ** 2:.3g} times the scan's pixels and no more "
+                "detail; is it in another unit? (default: the scan pixel)"
+            )
         if len(self.fiducials_mm) < 3:
             raise InputError(
                 f"fiducials_mm needs at least 3 fiducials (an affine has 6 unknowns), got "

@@ -319,6 +319,8 @@ def test_read_camera_refuses_a_film_camera_and_says_what_to_do(tmp_path: Path) -
         ({"fiducials_mm": {"1": [0, 1], "2": "x", "3": [1, 1]}}, "fiducials_mm.2"),
         ({"fiducial_mark": {"shape": "dot", "colour": "red"}}, "fiducial_mark.colour"),
         ({"focal": 153.0}, "unknown field 'focal'"),
+        # 0.02 mm scan pixel, frame pixel in metres: 1.6e7 times the scan's pixels (12 TB).
+        ({"frame_pixel_mm": 5e-6}, r"frame_pixel_mm 5e-06 is finer than 0.5 of the scan pixel"),
     ],
 )
 def test_a_bad_film_camera_is_named_in_one_line(
