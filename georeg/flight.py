@@ -761,6 +761,7 @@ def flight(
     """
     from .camera_formats import read_camera
     from .formats import created_utc
+    from .geo.raster import check_raster
 
     created_utc()  # a malformed SOURCE_DATE_EPOCH fails before the flight, not after
     camera_path = None if isinstance(camera, Camera) else Path(camera)
@@ -768,6 +769,7 @@ def flight(
     for what, path in (("ortho", ortho), ("dem", dem)):
         if not Path(path).is_file():
             raise InputError(f"{path}: no such {what} file")
+        check_raster(path)  # a reference every photo would fail on stops the flight here
     opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
     jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem))
     return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]

@@ -151,6 +151,29 @@ def test_local_cs_raster_is_named_exit_2(
     assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
 
 
+@pytest.mark.parametrize("which", ["ortho", "dem"])
+def test_local_cs_reference_stops_a_flight_before_any_photo(
+    which: str,
+    local_rasters: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``georeg flight``: a reference no photo can use is exit 2 naming it, before any photo
+    is tried and before the output folder is made (it was every photo failed, exit 3)."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for name in (f"{PHOTO}.jpg", f"{PHOTO}.approx.json"):
+        (photos / name).write_bytes((SAMPLE / name).read_bytes())
+    ortho = local_rasters["ortho"] if which == "ortho" else SAMPLE / "ortho.tif"
+    dem = local_rasters["dem"] if which == "dem" else SAMPLE / "dem.tif"
+    out = tmp_path / "out"
+    args = ["flight", photos, "--ortho", ortho, "--dem", dem, "--camera", SAMPLE / "camera.json"]
+    code, _, err = _run([*args, "--out", out, "--workers", "1"], capsys)
+    bad = (ortho if which == "ortho" else dem).name
+    _one_line_error(code, err, bad, "'arbitrary'", "cannot be placed on the Earth")
+    assert not out.exists()
+
+
 def test_require_earth_crs_kinds() -> None:
     for ok in (
         "EPSG:32734",

@@ -40,6 +40,7 @@ __all__ = [
     "Raster",
     "read_ortho",
     "read_dem",
+    "check_raster",
     "write_geotiff",
     "GeoTiffOptions",
     "geotiff_profile",
@@ -191,6 +192,19 @@ def _open(path: str | Path) -> Any:
                 f"is not in degrees, yet the CRS ({ds.crs}) is geographic; is the CRS tag right?"
             )
     return ds
+
+
+def check_raster(path: str | Path) -> None:
+    """Check ``path`` as :func:`read_ortho` and :func:`read_dem` open it (a readable GeoTIFF,
+    its CRS placed on the Earth, georeferenced, a geographic extent in degrees), reading only
+    its header: a batch checks its references once, before any photo.
+
+    Raises
+    ------
+    InputError
+        Naming the file and what is wrong with it.
+    """
+    _open(path).close()
 
 
 def _target_grid(
