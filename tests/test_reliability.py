@@ -151,6 +151,29 @@ def test_local_cs_raster_is_named_exit_2(
     assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
 
 
+@pytest.mark.parametrize("which", ["ortho", "dem"])
+def test_local_cs_reference_stops_a_flight_before_any_photo(
+    which: str,
+    local_rasters: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``georeg flight``: a reference no photo can use is exit 2 naming it, before any photo
+    is tried and before the output folder is made (it was every photo failed, exit 3)."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for name in (f"{PHOTO}.jpg", f"{PHOTO}.approx.json"):
+        (photos / name).write_bytes((SAMPLE / name).read_bytes())
+    ortho = local_rasters["ortho"] if which == "ortho" else SAMPLE / "ortho.tif"
+    dem = local_rasters["dem"] if which == "dem" else SAMPLE / "dem.tif"
+    out = tmp_path / "out"
+    args = ["flight", photos, "--ortho", ortho, "--dem", dem, "--camera", SAMPLE / "camera.json"]
+    code, _, err = _run([*args, "--out", out, "--workers", "1"], capsys)
+    bad = (ortho if which == "ortho" else dem).name
+    _one_line_error(code, err, bad, "'arbitrary'", "cannot be placed on the Earth")
+    assert not out.exists()
+
+
 def test_require_earth_crs_kinds() -> None:
     for ok in (
         "EPSG:32734",
@@ -186,17 +209,18 @@ def _write_correspondences(path: Path, n: int, seed: int = 0) -> Path:
     return path
 
 
-def test_100k_correspondences_read_in_linear_time(tmp_path: Path) -> None:
-    """100,000 rows: the quadratic duplicate check took ~70 s; linear is ~1 s (a 10 s bound
-    leaves room for a loaded CI machine). The rows come back in order, with their sigma."""
+def test_100k_correspondences_are_read_whole_and_in_order(tmp_path: Path) -> None:
+    """100,000 rows (the quadratic duplicate check took ~70 s on them): the rows come back in
+    order, with their values and sigma. The read time (target under 2 s, linear in the rows)
+    is measured by ``bench/bench_readers.py``, not here."""
+    prob = aerial_problem(100_000, 0.7, seed=0)
     p = _write_correspondences(tmp_path / "big.csv", 100_000)
-    t0 = time.perf_counter()
     c = read_correspondences(p)
-    dt = time.perf_counter() - t0
-    assert dt < 10.0, f"{dt:.1f} s for 100,000 rows"
     assert len(c.ids) == 100_000 and c.ids[0] == "L0" and c.ids[-1] == "L99999"
     assert c.world.shape == (100_000, 3) and c.image.shape == (100_000, 2)
     assert c.sigma_px is not None and np.all(c.sigma_px == 1.0)
+    np.testing.assert_allclose(c.world, prob.world, atol=5e-5)  # written with 4 decimals
+    np.testing.assert_allclose(c.image, prob.image, atol=5e-5)
 
 
 def test_duplicate_id_late_in_a_big_file_names_both_lines(
@@ -228,10 +252,10 @@ def test_a_field_beyond_the_csv_limit_is_an_input_error(
     _one_line_error(code, err, "wide.csv", "line 12", "not readable as CSV", "field limit")
 
 
-def test_landmark_and_approx_readers_scale_linearly(tmp_path: Path) -> None:
-    """The other tabular readers: 50,000 landmarks, 20,000 photos' approximate poses (each
-    row's position is checked through pyproj: a cached transformer keeps that to a fraction
-    of a millisecond)."""
+def test_large_landmark_and_approx_files_are_read_whole(tmp_path: Path) -> None:
+    """The other tabular readers on large files: 50,000 landmarks, 20,000 photos' approximate
+    poses, every row back in order. Their time per row (flat across sizes) is measured by
+    ``bench/bench_readers.py``, not here."""
     from georeg.approx import read_approx_csv
     from georeg.features.landmarks import read_landmarks
 
@@ -246,12 +270,15 @@ def test_landmark_and_approx_readers_scale_linearly(tmp_path: Path) -> None:
         "filename,x,y,z,heading,pitch,roll\n"
         + "".join(f"p{i}.jpg,{331600 + i},{6229000 + i},1000,0,0,0\n" for i in range(m))
     )
-    t0 = time.perf_counter()
-    assert len(read_landmarks(lm)) == n
-    t1 = time.perf_counter()
-    assert len(read_approx_csv(ap, crs="EPSG:32734")) == m
-    t2 = time.perf_counter()
-    assert t1 - t0 < 10.0 and t2 - t1 < 60.0, (t1 - t0, t2 - t1)
+    lms = read_landmarks(lm)
+    assert [x.id for x in lms] == [f"L{i}" for i in range(n)]
+    assert [(x.x, x.y, x.z) for x in lms[-2:]] == [
+        (331600 + i, 6229000 + i, i % 50) for i in (n - 2, n - 1)
+    ]
+    rows = read_approx_csv(ap, crs="EPSG:32734")
+    assert [r.name for r in rows] == [f"p{i}.jpg" for i in range(m)]
+    last = rows[-1].pose
+    assert (last.x, last.y, last.z) == (331600 + m - 1, 6229000 + m - 1, 1000)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -480,6 +507,71 @@ def test_implausible_camera_resect_exit_2(
     code, _, err = _run(["resect", corr, "--camera", cam, "--out", out], capsys)
     _one_line_error(code, err, "camera.json", *words)
     assert not out.exists()
+
+
+def _correspondence_file(path: Path, world: Any, image: Any) -> Path:
+    rows = [
+        ",".join([f"L{i}", *(repr(float(v)) for v in (*X, *uv))])
+        for i, (X, uv) in enumerate(zip(world, image, strict=True))
+    ]
+    path.write_text("id,X,Y,Z,x,y\n" + "\n".join(rows) + "\n")
+    return path
+
+
+#: Cameras without ``size`` (the paper's problem needs none): checked over the image the
+#: correspondences imply.
+BAD_SIZELESS_CAMERAS = {
+    "pp-left-of-image": (
+        {"principal_point": [-300.0, 499.5]},
+        ["principal_point (-300, 499.5)", "outside any image"],
+    ),
+    "k1=10": ({"k1": 10.0}, ["distortion k1=10", "% of its radius", "gives no size"]),
+    "k1=-10-folds": ({"k1": -10.0}, ["distortion k1=-10", "folds back", "gives no size"]),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_SIZELESS_CAMERAS), ids=list(BAD_SIZELESS_CAMERAS))
+def test_implausible_camera_without_size_resect_exit_2(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Without ``size`` the camera is checked over the pixels that hold its principal point
+    and the image points: the same mistakes are refused (they were exit 0, with poses 110 m
+    (k1 = 10) and 2 km (principal point at u = -3000) off on a 300-point problem)."""
+    changes, words = BAD_SIZELESS_CAMERAS[case]
+    cam = _camera_file(tmp_path, **changes)
+    d = json.loads(cam.read_text())
+    del d["size"]
+    cam.write_text(json.dumps(d))
+    prob = aerial_problem(30, 0.7, seed=1, size=(1500, 1000), focal_px=1451.0)
+    corr = _correspondence_file(tmp_path / "corr.csv", prob.world, prob.image)
+    out = tmp_path / "R.json"
+    code, _, err = _run(["resect", corr, "--camera", cam, "--out", out], capsys)
+    _one_line_error(code, err, "camera.json", *words)
+    assert not out.exists()
+
+
+def test_strong_real_distortion_without_size_resects(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A wide drone lens (-25 % at the corner, as the ODM camera of ../shared/data) without
+    ``size``, on exact projections through it and one gross error typed far off the image
+    (the box the camera is checked over leaves it out): accepted, and the pose is the true
+    one."""
+    dist = {"k1": -0.25, "k2": 0.1, "k3": -0.025, "p1": 7e-4, "p2": 2.6e-4}
+    camera = Camera(1451.0, principal_point=(749.5, 499.5), distortion=dist)
+    prob = aerial_problem(40, 1.0, seed=2, size=(1500, 1000), focal_px=1451.0)
+    image = prob.pose.project(prob.world, camera)
+    assert Camera(1451.0, size=(1500, 1000), distortion=dist).contains(image).all()
+    image[7] = (1.5e6, 1.0e6)  # over which this lens would fold
+    corr = _correspondence_file(tmp_path / "corr.csv", prob.world, image)
+    cam = tmp_path / "camera.json"
+    cam.write_text(json.dumps(camera.to_dict()))
+    out = tmp_path / "R.json"
+    code, _, err = _run(["resect", corr, "--camera", cam, "--out", out], capsys)
+    assert code == 0, err
+    c = json.loads(out.read_text())["center"]
+    err_m = np.linalg.norm(np.array([c["x"], c["y"], c["z"]]) - prob.pose.center)
+    assert err_m < 1e-3, err_m  # exact projections: the pose to numerical precision
 
 
 @pytest.mark.parametrize("case", ["pp-left-of-image", "k1=10"])
