@@ -258,6 +258,14 @@ def format_result(r: GeoregResult) -> str:
     help="With a film camera: write the scan resampled into its frame image (the image the "
     "pose and RESULT.json's image coordinates refer to) here, .tif or .png.",
 )
+@click.option(
+    "--report",
+    "report_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Write the photo's report here (index.html and PNG figures: landmarks, residuals, "
+    "correlation surfaces, footprint; needs matplotlib).",
+)
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--quiet", is_flag=True, help="No progress output.")
 @click.option(
@@ -292,6 +300,7 @@ def solve_command(
     prediction: str,
     out_path: Path | None,
     frame_image: Path | None,
+    report_dir: Path | None,
     seed: int,
     quiet: bool,
 ) -> None:
@@ -301,6 +310,12 @@ def solve_command(
         raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
     if frame_image is not None and not frame_image.parent.is_dir():
         raise InputError(f"{frame_image}: directory {frame_image.parent} does not exist")
+    if report_dir is not None:
+        from ..photo_report import _pyplot
+
+        if not report_dir.parent.is_dir():
+            raise InputError(f"{report_dir}: directory {report_dir.parent} does not exist")
+        _pyplot()  # matplotlib missing: said before the solve
     created_utc()  # likewise a malformed SOURCE_DATE_EPOCH (the result's time stamp)
     given = [
         o
@@ -373,7 +388,7 @@ def solve_command(
         click.echo(format_result(result))
         if out_path is not None:
             # --verbose (the stage times) does not change the result: not recorded.
-            exclude = NOT_RESULT_OPTIONS | {"verbose", "frame_image"}
+            exclude = NOT_RESULT_OPTIONS | {"verbose", "frame_image", "report_dir"}
             inputs = command_inputs(click.get_current_context(), exclude=exclude)
             d = georeg_result_to_dict(result, camera=camera, command="solve", inputs=inputs)
             if scan is not None:
@@ -382,6 +397,17 @@ def solve_command(
             click.echo(f"wrote {out_path}")
         if scan is not None and frame_image is not None:
             click.echo(f"wrote {scan.write(frame_image)}")
+    if report_dir is not None:
+        from ..photo_report import write_photo_report
+        from ..pipeline import photo_camera
+
+        with stage("report"):
+            image = photo if scan is None else scan.image
+            page = write_photo_report(
+                report_dir, image, result, photo_camera(image, camera), ortho, dem,
+                title=photo.name,
+            )  # fmt: skip
+        click.echo(f"wrote {page}")
 
 
 def _rectified_scan(photo: Path, camera_path: Path) -> RectifiedScan:
