@@ -14,7 +14,8 @@ The flight files are rebuilt from the per-photo results as they arrive (at most 
 ``orthority_ext_param.csv`` (the solved photos as Orthority exterior parameters), both with a
 ``.prj``, and ``orthority_int_param.yaml`` (the camera as Orthority interior parameters: ``oty
 frame --int-param orthority_int_param.yaml --ext-param orthority_ext_param.csv``);
-``footprints.geojson``; ``colmap/`` (``cameras.txt``, ``images.txt``, ``points3D.txt``) and
+``footprints.geojson``; ``results.jsonl`` (every photo's RESULT.json, one per line: JSON Lines);
+``colmap/`` (``cameras.txt``, ``images.txt``, ``points3D.txt``) and
 ``gcp_list.txt`` (OpenDroneMap) (:mod:`georeg.exports`); and
 ``flight_summary.json`` (every photo with its status, reason, inliers and std: the state of
 the flight, byte-identical for the same results whatever the run that made them) and
@@ -71,10 +72,12 @@ FOOTPRINTS = "footprints.geojson"
 SUMMARY = "flight_summary.json"
 TIMINGS = "flight_timings.json"
 REPORT = "flight_report.html"
+RESULTS_JSONL = "results.jsonl"
 COLMAP_DIR = "colmap"
 GCP_LIST = "gcp_list.txt"
 RESULT_SUFFIX = ".result.json"
 FOOTPRINT_SUFFIX = ".footprint.geojson"
+REPORT_DIR_SUFFIX = ".report"
 
 #: Exit statuses of ``georeg flight``: every photo done; bad input or usage; some photo failed
 #: (or had no approximate pose).
@@ -293,6 +296,7 @@ def run_job(
     camera: dict[str, Any],
     out_dir: str,
     shared: dict[str, Any] | None = None,
+    products: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Georegister one photo and write its files; never raises for the photo's problems.
 
@@ -306,6 +310,13 @@ def run_job(
     out_dir : str
     shared : dict, optional
         As :func:`job_inputs`.
+    products : dict, optional
+        What else to write for a solved photo: ``ortho_dir`` (its orthophoto as a COG,
+        :func:`georeg.flight_ortho.write_photo_cog`), ``ortho_resolution`` (its cell size,
+        default the photo's GSD), ``photo_reports`` (its report,
+        :func:`georeg.photo_report.write_photo_report`, in ``<stem>.report/``). Written before
+        the result file; one that cannot be written is a warning in the result (the pose is
+        kept) and the photo is solved again by the next run.
 
     Returns
     -------
@@ -337,10 +348,74 @@ def run_job(
         reason = str(e) if isinstance(e, GeoregError) else f"{type(e).__name__}: {_one_line(e)}"
         write_failure(out, job, reason, inputs)
         return _outcome(job, "failed", reason, t0)
+    d["warnings"] = [*d["warnings"], *_write_products(job, result, d, cam, ortho, dem, out,
+                                                       products or {})]  # fmt: skip
     # The footprint first, the result last: the result file marks the photo done.
     write_json(out / (job.stem + FOOTPRINT_SUFFIX), footprints_geojson([(job.name, result)]))
     write_json(out / (job.stem + RESULT_SUFFIX), d)
     return _outcome(job, "done", "", t0)
+
+
+def _write_products(
+    job: Job,
+    result: Any,
+    d: dict[str, Any],
+    cam: Camera,
+    ortho: str,
+    dem: str,
+    out: Path,
+    products: dict[str, Any],
+) -> list[str]:
+    """The orthophoto and report of a solved photo (:func:`run_job`'s ``products``); the
+    warnings of those that could not be written."""
+    from .pipeline import photo_camera
+
+    notes = []
+    if products.get("ortho_dir"):
+        from .camera import Pose
+        from .flight_ortho import write_photo_cog
+
+        try:
+            # The pose as RESULT.json gives it, so the orthophoto is `georeg ortho
+            # --pose-json`'s.
+            c = d["center"]
+            pose = Pose.from_heading_pitch_roll(
+                np.array([c["x"], c["y"], c["z"]], dtype=float),
+                d["heading_deg"], d["pitch_deg"], d["roll_deg"],
+            )  # fmt: skip
+            write_photo_cog(
+                _ortho_path(products, job), job.photo, photo_camera(job.photo, cam), pose,
+                result.crs, dem, products.get("ortho_resolution"),
+            )  # fmt: skip
+        except Exception as e:  # the pose stands; the next run tries again
+            notes.append(f"orthophoto not written: {type(e).__name__}: {_one_line(e)}")
+    if products.get("photo_reports"):
+        from .photo_report import write_photo_report
+
+        try:
+            write_photo_report(
+                out / (job.stem + REPORT_DIR_SUFFIX), job.photo, result,
+                photo_camera(job.photo, cam), ortho, dem, back_link="../" + REPORT,
+            )  # fmt: skip
+        except Exception as e:
+            notes.append(f"photo report not written: {type(e).__name__}: {_one_line(e)}")
+    return notes
+
+
+def _ortho_path(products: dict[str, Any], job: Job) -> Path:
+    from .flight_ortho import ORTHO_SUFFIX
+
+    return Path(products["ortho_dir"]) / (job.stem + ORTHO_SUFFIX)
+
+
+def _products_present(out: Path, job: Job, products: dict[str, Any]) -> bool:
+    """Whether the orthophoto and report asked for are there for a done photo."""
+    from .photo_report import REPORT_PAGE
+
+    if products.get("ortho_dir") and not _ortho_path(products, job).is_file():
+        return False
+    page = out / (job.stem + REPORT_DIR_SUFFIX) / REPORT_PAGE
+    return not (products.get("photo_reports") and not page.is_file())
 
 
 def write_failure(out: Path, job: Job, reason: str, inputs: dict[str, Any] | None = None) -> None:
@@ -394,12 +469,30 @@ def _read_record(out: Path, job: Job) -> _Record:
     return _Record(job.name, "failed", str(d.get("error", "")), record=d)
 
 
-def _remove_stale_temporaries(out: Path) -> None:
-    """Remove the temporary files a killed run (SIGKILL, power cut) may have left in ``out``
-    (one flight runs per output folder at a time)."""
+def _products(opts: RunOptions) -> dict[str, Any]:
+    """:func:`run_job`'s ``products`` of a run (its folders created, matplotlib checked)."""
+    if opts.photo_reports:
+        from .photo_report import _pyplot
+
+        _pyplot()  # no matplotlib: bad input before any photo, not a warning per photo
+    if opts.ortho_dir is not None:
+        Path(opts.ortho_dir).mkdir(parents=True, exist_ok=True)
+    return {
+        "ortho_dir": None if opts.ortho_dir is None else str(opts.ortho_dir),
+        "ortho_resolution": opts.ortho_resolution,
+        "photo_reports": bool(opts.photo_reports),
+    }
+
+
+def _remove_stale_temporaries(out: Path, ortho_dir: str | Path | None = None) -> None:
+    """Remove the temporary files a killed run (SIGKILL, power cut) may have left in ``out``,
+    its photo reports and ``ortho_dir`` (one flight runs per output folder at a time)."""
     from ._atomic import is_temporary
 
-    for folder in (out, out / COLMAP_DIR):
+    folders = [out, out / COLMAP_DIR, *out.glob("*" + REPORT_DIR_SUFFIX)]
+    if ortho_dir is not None:
+        folders.append(Path(ortho_dir))
+    for folder in folders:
         if folder.is_dir():
             for f in folder.iterdir():
                 if is_temporary(f):
@@ -429,7 +522,9 @@ def _result_view(d: dict[str, Any]) -> Any:
     )
 
 
-def write_flight_files(out: Path, records: list[_Record], camera: Camera) -> list[dict[str, Any]]:
+def write_flight_files(
+    out: Path, records: list[_Record], camera: Camera, ortho_dir: str | Path | None = None
+) -> list[dict[str, Any]]:
     """(Re)write the flight's files from the per-photo records, each atomically.
 
     Parameters
@@ -438,6 +533,8 @@ def write_flight_files(out: Path, records: list[_Record], camera: Camera) -> lis
     records : list of _Record
         In photo order; ``pending`` ones are left out.
     camera : Camera
+    ortho_dir : str or Path, optional
+        The flight's orthophotos: ``mosaic.vrt`` there is rebuilt from the solved photos'.
 
     Returns
     -------
@@ -474,9 +571,31 @@ def write_flight_files(out: Path, records: list[_Record], camera: Camera) -> lis
         (out / COLMAP_DIR).mkdir(exist_ok=True)
         write_colmap(out / COLMAP_DIR, solved, camera)
         write_odm_gcp_list(out / GCP_LIST, solved)
+    write_json_lines(out / RESULTS_JSONL, [r.result if r.status == "done" else r.record
+                                           for r in records if r.status != "pending"])  # fmt: skip
     write_json(out / SUMMARY, flight_state(records))
     _write_report(out, records)
+    if ortho_dir is not None:
+        from .flight_ortho import MOSAIC, ORTHO_SUFFIX, write_mosaic_vrt
+
+        tifs = [Path(ortho_dir) / (Path(r.photo).stem + ORTHO_SUFFIX) for r in done]
+        write_mosaic_vrt(Path(ortho_dir) / MOSAIC, [t for t in tifs if t.is_file()])
     return rows
+
+
+def write_json_lines(path: Path, objects: list[dict[str, Any] | None]) -> None:
+    """``results.jsonl``: one photo's RESULT.json per line (compact, UTF-8, in flight order),
+    written atomically; the JSON Lines format (``jq``, ``pandas.read_json(lines=True)``,
+    DuckDB's ``read_json``)."""
+    from .formats import atomic_write, json_ready
+
+    with atomic_write(path, "wb") as fh:
+        for d in objects:
+            if d is not None:
+                line = json.dumps(
+                    json_ready(d), ensure_ascii=False, allow_nan=False, separators=(",", ":")
+                )
+                fh.write(line.encode("utf-8") + b"\n")
 
 
 def _status(r: _Record) -> str:
@@ -527,6 +646,16 @@ def _approx_lonlat(d: dict[str, Any] | None) -> tuple[float, float] | None:
         return None
 
 
+def _link(out: Path, stem: str) -> str | None:
+    """The page a photo's row links to: its report when written, else its RESULT.json."""
+    from .photo_report import REPORT_PAGE
+
+    page = f"{stem}{REPORT_DIR_SUFFIX}/{REPORT_PAGE}"
+    if (out / page).is_file():
+        return page
+    return (stem + RESULT_SUFFIX) if (out / (stem + RESULT_SUFFIX)).is_file() else None
+
+
 def _write_report(out: Path, records: list[_Record]) -> None:
     from .flight_report import ReportPhoto, write_flight_report
 
@@ -541,7 +670,7 @@ def _write_report(out: Path, records: list[_Record]) -> None:
                 r.result if r.status == "done" else None,
                 r.features if r.status == "done" else [],
                 _approx_lonlat(r.record) if r.status == "failed" else None,
-                (stem + RESULT_SUFFIX) if (out / (stem + RESULT_SUFFIX)).is_file() else None,
+                _link(out, stem),
             )
         )
     write_flight_report(out / REPORT, photos)
@@ -589,8 +718,10 @@ class FlightSummary:
 
 
 class _Progress:
-    """A live count line on stderr (rewritten in place on a terminal, else a line at most
-    every ``interval_s``); per-photo lines when verbose."""
+    """Progress on stderr: on a terminal a tqdm bar (photos finished of those to run, with
+    done / failed / skipped / remaining and photos per minute), elsewhere (a log file) the
+    same counts as a line at most every ``interval_s``; per-photo lines when verbose. The
+    count line is printed once more at the end in both cases."""
 
     def __init__(self, total: int, stream: TextIO | None, verbose: bool, interval_s: float = 10.0):
         self.total, self.verbose, self.interval_s = total, verbose, interval_s
@@ -599,17 +730,45 @@ class _Progress:
         self.done = self.failed = self.skipped = 0
         self.t0 = time.monotonic()
         self._last = -math.inf
+        self._bar: Any = None
+
+    def _rate(self) -> float:
+        finished = self.done + self.failed
+        dt = time.monotonic() - self.t0
+        return finished / dt * 60.0 if dt > 0 and finished else 0.0
+
+    def counts(self) -> str:
+        left = self.total - self.done - self.failed - self.skipped
+        return (
+            f"{self.done} done, {self.failed} failed, {self.skipped} skipped, {left} remaining; "
+            f"{self._rate():.1f} photos/min"
+        )
 
     def line(self) -> str:
-        finished = self.done + self.failed
-        left = self.total - finished - self.skipped
-        dt = time.monotonic() - self.t0
-        rate = finished / dt * 60.0 if dt > 0 and finished else 0.0
+        left = self.total - self.done - self.failed - self.skipped
+        rate = self._rate()
         eta = f"{left / rate:.1f} min" if rate > 0 else "?"
-        return (
-            f"flight: {self.done} done, {self.failed} failed, {self.skipped} skipped, "
-            f"{left} remaining; {rate:.1f} photos/min, ETA {eta}"
+        return f"flight: {self.counts()}, ETA {eta}"
+
+    def start(self) -> None:
+        """Show the bar now (on a terminal), before the first photo finishes."""
+        if self.tty and self.stream is not None and self._bar is None:
+            self._start_bar()
+
+    def _start_bar(self) -> None:
+        from tqdm import tqdm
+
+        self._bar = tqdm(
+            total=self.total - self.skipped,
+            unit="photo",
+            desc="flight",
+            file=self.stream,
+            dynamic_ncols=True,
+            leave=False,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} [{elapsed}<{remaining}] "
+            "{postfix}",
         )
+        self._bar.set_postfix_str(self.counts(), refresh=True)
 
     def update(self, outcome: dict[str, Any] | None = None, final: bool = False) -> None:
         if outcome is not None:
@@ -619,16 +778,32 @@ class _Progress:
                 self.failed += 1
         if self.stream is None:
             return
+        if self.tty:
+            self._update_bar(outcome, final)
+            return
         if self.verbose and outcome is not None:
             msg = f"{outcome['photo']}: {outcome['status']} {outcome.get('reason', '')}".rstrip()
-            print(("\r\033[K" if self.tty else "") + msg, file=self.stream)
+            print(msg, file=self.stream)
         now = time.monotonic()
-        if not final and (now - self._last < (0.2 if self.tty else self.interval_s)):
+        if not final and now - self._last < self.interval_s:
             return
         self._last = now
-        end = "\n" if final or not self.tty else ""
-        print(("\r\033[K" if self.tty else "") + self.line(), end=end, file=self.stream)
+        print(self.line(), file=self.stream)
         self.stream.flush()
+
+    def _update_bar(self, outcome: dict[str, Any] | None, final: bool) -> None:
+        if self._bar is None:
+            self._start_bar()
+        if outcome is not None:
+            if self.verbose:
+                msg = f"{outcome['photo']}: {outcome['status']} {outcome.get('reason', '')}"
+                self._bar.write(msg.rstrip(), file=self.stream)
+            self._bar.set_postfix_str(self.counts(), refresh=False)
+            self._bar.update(1)
+        if final and self.stream is not None:
+            self._bar.close()
+            print(self.line(), file=self.stream)
+            self.stream.flush()
 
 
 def _executor(
@@ -684,6 +859,14 @@ class RunOptions:
         Also one line per finished photo.
     rewrite_every_s : float
         Rewrite the flight files at most this often while results arrive (and at the end).
+    ortho_dir : str or Path, optional
+        Write each solved photo's orthophoto here as a COG (``<stem>.ortho.tif``, the grid of
+        ``georeg ortho``) and ``mosaic.vrt`` of them all (:mod:`georeg.flight_ortho`).
+    ortho_resolution : float, optional
+        Cell size of those orthophotos (default: each photo's GSD).
+    photo_reports : bool
+        Write each solved photo's report (:mod:`georeg.photo_report`) in
+        ``<stem>.report/``, linked from ``flight_report.html`` (needs matplotlib).
     """
 
     workers: int = 1
@@ -693,6 +876,9 @@ class RunOptions:
     progress: TextIO | None = None
     verbose: bool = False
     rewrite_every_s: float = 5.0
+    ortho_dir: str | Path | None = None
+    ortho_resolution: float | None = None
+    photo_reports: bool = False
 
 
 @dataclass(frozen=True)
@@ -836,20 +1022,23 @@ def _run(
         shared["files"]["camera"] = file_record(camera_path)
     else:
         shared["options"] = {"camera": cam.to_dict()}
-    args = (str(ortho), str(dem), cam.to_dict(), str(out), shared)
+    products = _products(opts)
+    args = (str(ortho), str(dem), cam.to_dict(), str(out), shared, products)
 
-    _remove_stale_temporaries(out)
+    _remove_stale_temporaries(out, opts.ortho_dir)
     records = {j.name: _read_record(out, j) for j in jobs}
     entries: dict[str, dict[str, Any]] = {}
     todo = []
     for j in jobs:
-        if records[j.name].status == "done" and not opts.redo:
+        done = records[j.name].status == "done" and _products_present(out, j, products)
+        if done and not opts.redo:
             entries[j.name] = {"photo": j.name, "status": "skipped", "reason": "",
                                "seconds": None}  # fmt: skip
         else:
             todo.append(j)
     bar = _Progress(len(jobs), opts.progress, opts.verbose)
     bar.skipped = len(jobs) - len(todo)
+    bar.start()
     by_name = {j.name: j for j in jobs}
     last_write, write_cost = time.monotonic(), 0.0
     for job, got in _executor(todo, args, opts.workers, opts.scheduler, opts.processes):
@@ -868,13 +1057,13 @@ def _run(
         # Rewriting never takes more than a sixth of the time: at least 5x its own cost apart.
         if time.monotonic() - last_write >= max(opts.rewrite_every_s, 5.0 * write_cost):
             t_write = time.monotonic()
-            write_flight_files(out, [records[j.name] for j in jobs], cam)
+            write_flight_files(out, [records[j.name] for j in jobs], cam, opts.ortho_dir)
             last_write = time.monotonic()
             write_cost = last_write - t_write
-    rows = write_flight_files(out, [records[j.name] for j in jobs], cam)
+    rows = write_flight_files(out, [records[j.name] for j in jobs], cam, opts.ortho_dir)
     # Every writer of this run is done: what a process killed mid-write left (e.g. a worker of
     # a killed earlier run that outlived it by a moment) goes now.
-    _remove_stale_temporaries(out)
+    _remove_stale_temporaries(out, opts.ortho_dir)
     bar.update(final=True)
 
     photos_out = []

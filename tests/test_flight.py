@@ -86,6 +86,31 @@ def test_flight_from_csv_writes_eo_csv_and_footprints(tmp_path):
     assert 18 < lon < 24 and -35 < lat < -33  # RFC 7946: longitude, latitude
     # A near-nadir camera stands above its own footprint.
     assert _point_in_polygon((lon, lat), ring)
+    _check_json_lines(out, ["nadir.jpg", "oblique45.jpg", "noise.png"])
+
+
+def _check_json_lines(out, names):
+    """results.jsonl: one line per photo, each that photo's RESULT.json (read by jq, a JSON
+    Lines consumer, when it is installed; line by line by Python's json in any case)."""
+    lines = (out / "results.jsonl").read_text(encoding="utf-8").split("\n")
+    assert lines[-1] == "" and all(lines[:-1])  # one object per line, newline-terminated
+    recs = [json.loads(line) for line in lines[:-1]]
+    assert [Path(r["inputs"]["files"]["photo"]["path"]).name for r in recs] == names
+    for r, name in zip(recs, names, strict=True):
+        assert r == json.loads((out / f"{Path(name).stem}.result.json").read_text())
+    jq = shutil.which("jq")
+    if jq is None:
+        return
+    import subprocess
+
+    p = subprocess.run(
+        [jq, "-r", "[(.inputs.files.photo.path | split(\"/\") | last), .status] | @tsv",
+         str(out / "results.jsonl")],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert [tuple(t.split("\t")) for t in p.stdout.splitlines()] == [
+        (name, r["status"]) for name, r in zip(names, recs, strict=True)
+    ]
 
 
 def test_flight_needs_approx_crs_with_a_csv(tmp_path):
@@ -94,3 +119,52 @@ def test_flight_needs_approx_crs_with_a_csv(tmp_path):
     (tmp_path / "f.csv").write_text("photo,x,y,z,heading,pitch,roll\n")
     with pytest.raises(InputError, match="--approx-crs"):
         find_jobs(tmp_path, tmp_path / "f.csv", None, 0)
+
+
+def test_progress_on_a_terminal_is_a_tqdm_bar_with_the_counts(tmp_path):
+    """On a terminal (a pseudo-terminal here) stderr gets a tqdm bar of the photos to run with
+    done / failed / skipped / remaining and photos per minute, then the count line."""
+    import os
+    import pty
+    import re
+    import subprocess
+    import sys
+
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    (photos / "broken.jpg").write_bytes(b"not a JPEG\n")
+    shutil.copy(SAMPLE / "nadir.approx.json", photos / "broken.approx.json")
+    shutil.copy(SAMPLE / "nadir.jpg", photos / "no_pose.jpg")  # no APPROX.json, no GPS tags
+    georeg = Path(sys.executable).with_name("georeg")
+    master, slave = pty.openpty()
+    import fcntl
+    import struct
+    import termios
+
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 160, 0, 0))  # 160 columns
+    proc = subprocess.Popen(
+        [str(georeg), "flight", str(photos), "--ortho", str(SAMPLE / "ortho.tif"),
+         "--dem", str(SAMPLE / "dem.tif"), "--camera", str(SAMPLE / "camera.json"),
+         "--out", str(tmp_path / "out")],
+        stdout=subprocess.PIPE, stderr=slave, stdin=subprocess.DEVNULL,
+    )  # fmt: skip
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    stdout = proc.stdout.read().decode() if proc.stdout else ""
+    assert proc.wait(timeout=300) == 3, stdout
+    tty = b"".join(chunks).decode(errors="replace")
+    # tqdm's bar: percentage, bar, n/total, and georeg's counts as its postfix.
+    assert re.search(r"flight: +0%\|[^|]*\| 0/2 \[", tty), tty
+    assert re.search(r"flight: 100%\|[^|]*\| 2/2 \[.*0 done, 2 failed, 0 skipped, 0 remaining", tty)
+    assert "flight: 0 done, 2 failed, 0 skipped, 0 remaining; 0.0 photos/min" not in tty
+    assert re.search(r"flight: 0 done, 2 failed, 0 skipped, 0 remaining; [0-9.]+ photos/min", tty)
+    assert "broken.jpg: failed" in stdout and "no_pose.jpg: no approximate pose" in stdout

@@ -48,6 +48,27 @@ Exit status:
     is_flag=True,
     help="Only rebuild the flight files of --out from its result files.",
 )
+@click.option(
+    "--ortho-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Also write each solved photo's orthophoto here as a Cloud Optimized GeoTIFF "
+    "(<stem>.ortho.tif: tiled, DEFLATE, overviews, nodata 0; georeg ortho's grid) and "
+    "mosaic.vrt of them all.",
+)
+@click.option(
+    "--ortho-resolution",
+    type=click.FloatRange(min=0.0, min_open=True),
+    default=None,
+    help="Cell size of the --ortho-dir orthophotos (default: each photo's GSD).",
+)
+@click.option(
+    "--photo-reports",
+    is_flag=True,
+    help="Also write each solved photo's report (<stem>.report/index.html: landmarks, "
+    "residuals, correlation surfaces, footprint), linked from flight_report.html "
+    "(needs matplotlib).",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the first photo.")
 @click.option("-v", "--verbose", is_flag=True, help="One line per finished photo.")
 @handle_errors
@@ -63,6 +84,9 @@ def flight_command(
     scheduler: str | None,
     redo: bool,
     collect_only: bool,
+    ortho_dir: Path | None,
+    ortho_resolution: float | None,
+    photo_reports: bool,
     seed: int,
     verbose: bool,
 ) -> None:
@@ -72,8 +96,9 @@ def flight_command(
     approximate pose (else <stem>.approx.json beside each photo, else its GPS EXIF and DJI
     gimbal XMP tags). Resumable, and safe to kill: a rerun skips the photos already done and
     retries the failed ones; the flight files (EO CSV, Orthority CSV and camera YAML, GeoJSON
-    footprints, COLMAP model, ODM gcp_list.txt, flight_summary.json, flight_report.html) are
-    rewritten as results arrive; run times go to flight_timings.json.
+    footprints, results.jsonl, COLMAP model, ODM gcp_list.txt, flight_summary.json,
+    flight_report.html) are rewritten as results arrive; run times go to
+    flight_timings.json.
     """
     if collect_only:
         rows = collect(out_dir, camera_path)
@@ -92,6 +117,9 @@ def flight_command(
         workers=workers,
         scheduler=scheduler,
         redo=redo,
+        ortho_dir=ortho_dir,
+        ortho_resolution=ortho_resolution,
+        photo_reports=photo_reports,
         seed=seed,
         progress=sys.stderr,
         verbose=verbose,
