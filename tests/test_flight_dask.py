@@ -246,3 +246,69 @@ def test_sigkill_mid_flight_then_rerun_completes(tmp_path):
     assert results == ["broken.result.json", "nadir.result.json", "oblique30.result.json"]
     for f in results:
         json.loads((out / f).read_text())  # complete JSON
+
+
+def test_a_worker_killed_mid_photo_is_an_error_record_and_the_batch_goes_on(tmp_path):
+    """A worker process SIGKILLed while it solves a photo (a real LocalCluster of 2 worker
+    processes; the scheduler told to give up on a task at its first lost worker): that photo
+    gets a failure record 'worker lost: KilledWorker ...', the flight runs to its end and
+    writes every photo's record and the flight files."""
+    import os
+    import signal
+    import threading
+    import time
+
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    from georeg.sample_flight import make_sample_flight
+
+    f = make_sample_flight(tmp_path / "photos", 3, scale=0.5, seed=17, sample_dir=SAMPLE)
+    out = tmp_path / "out"
+    got: dict = {}
+    with (
+        dask.config.set({"distributed.scheduler.allowed-failures": 0}),
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                     dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):  # fmt: skip
+
+        def run() -> None:
+            try:
+                got["summary"] = flight(tmp_path / "photos", f["ortho"], f["dem"], f["camera"],
+                                        out, scheduler=cluster.scheduler_address)  # fmt: skip
+            except BaseException as e:  # seen by the assertions below
+                got["error"] = e
+
+        t = threading.Thread(target=run)
+        t.start()
+        victim = None
+        deadline = time.monotonic() + 600
+        while victim is None and time.monotonic() < deadline and t.is_alive():
+            for addr, keys in client.processing().items():
+                if any("photo_000" in str(k) for k in keys):
+                    victim = addr
+            time.sleep(0.05)
+        assert victim is not None, "photo_000 never started"
+        time.sleep(1.0)  # inside the solve
+        pid = client.run(os.getpid, workers=[victim])[victim]
+        os.kill(pid, signal.SIGKILL)
+        t.join(timeout=900)
+        assert not t.is_alive()
+    assert "error" not in got, got.get("error")
+    s = got["summary"]
+    st = {p["photo"]: p for p in s.photos}
+    assert set(st) == {"photo_000.jpg", "photo_001.jpg", "photo_002.jpg"}
+    assert st["photo_000.jpg"]["status"] == "failed"
+    assert st["photo_000.jpg"]["reason"].startswith("worker lost: KilledWorker")
+    assert s.exit_status == 3
+    rec = json.loads((out / "photo_000.result.json").read_text())
+    assert rec["status"] == "failed" and rec["error"] == st["photo_000.jpg"]["reason"]
+    # The photos not on the killed worker were solved; every photo has its record.
+    assert any(p["status"] == "done" for p in s.photos)
+    for p in s.photos:
+        d = json.loads((out / f"{Path(p['photo']).stem}.result.json").read_text())
+        assert d["status"] == ("ok" if p["status"] == "done" else "failed")
+    with open(out / "exterior_orientations.csv") as fh:
+        assert {r["photo"] for r in csv.DictReader(fh)} == set(st)
+    assert not [x for x in out.rglob("*") if is_temporary(x)]
