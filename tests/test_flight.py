@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from georeg import Camera
+from georeg import Camera, InputError
 from georeg.synth import load_truth_pose, write_image
 from pipelines.flight import find_jobs, flight
 
@@ -114,8 +114,6 @@ def _check_json_lines(out, names):
 
 
 def test_flight_needs_approx_crs_with_a_csv(tmp_path):
-    from georeg import InputError
-
     (tmp_path / "f.csv").write_text("photo,x,y,z,heading,pitch,roll\n")
     with pytest.raises(InputError, match="--approx-crs"):
         find_jobs(tmp_path, tmp_path / "f.csv", None, 0)
@@ -168,3 +166,36 @@ def test_progress_on_a_terminal_is_a_tqdm_bar_with_the_counts(tmp_path):
     assert "flight: 0 done, 2 failed, 0 skipped, 0 remaining; 0.0 photos/min" not in tty
     assert re.search(r"flight: 0 done, 2 failed, 0 skipped, 0 remaining; [0-9.]+ photos/min", tty)
     assert "broken.jpg: failed" in stdout and "no_pose.jpg: no approximate pose" in stdout
+
+
+def test_photos_as_a_glob_pattern_and_as_a_manifest_csv(tmp_path):
+    """PHOTOS as a quoted glob pattern (only the matching photos, each with its APPROX.json)
+    and as a manifest CSV (only the photos it lists, in its row order, with its poses)."""
+    for name in ("nadir", "oblique30", "oblique45"):
+        shutil.copy(SAMPLE / f"{name}.jpg", tmp_path / f"{name}.jpg")
+        shutil.copy(SAMPLE / f"{name}.approx.json", tmp_path / f"{name}.approx.json")
+    jobs = find_jobs(str(tmp_path / "obl*.jpg"))
+    assert [j.name for j in jobs] == ["oblique30.jpg", "oblique45.jpg"]
+    assert [j.approx for j in jobs] == [
+        {"file": str(tmp_path / f"{n}.approx.json")} for n in ("oblique30", "oblique45")
+    ]
+    a = {n: json.loads((SAMPLE / f"{n}.approx.json").read_text()) for n in ("nadir", "oblique45")}
+    manifest = tmp_path / "manifest.csv"
+    with open(manifest, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["photo", "x", "y", "z", "heading", "pitch", "roll", "crs"])
+        for n in ("oblique45", "nadir"):
+            w.writerow([f"{n}.jpg", *(a[n][k] for k in ("x", "y", "z", "heading", "pitch",
+                                                          "roll")), a[n]["crs"]])  # fmt: skip
+    jobs = find_jobs(manifest, seed=4)
+    assert [(j.name, j.seed, j.approx_source) for j in jobs] == [
+        ("oblique45.jpg", 4, str(manifest)),
+        ("nadir.jpg", 5, str(manifest)),
+    ]
+    for j, n in zip(jobs, ("oblique45", "nadir"), strict=True):
+        assert j.approx is not None
+        assert [j.approx[k] for k in ("x", "y", "z", "heading", "pitch", "roll")] == [
+            pytest.approx(float(a[n][k])) for k in ("x", "y", "z", "heading", "pitch", "roll")
+        ]
+    with pytest.raises(InputError, match="drop --approx"):
+        find_jobs(manifest, approx_csv=manifest)
