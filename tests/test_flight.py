@@ -199,3 +199,27 @@ def test_photos_as_a_glob_pattern_and_as_a_manifest_csv(tmp_path):
         ]
     with pytest.raises(InputError, match="drop --approx"):
         find_jobs(manifest, approx_csv=manifest)
+
+
+def test_an_exception_in_one_photo_is_its_record_and_the_batch_goes_on(tmp_path):
+    """A photo whose solve raises (an approximate height of 1e308 m: today OpenCV's own
+    assertion, not a georeg error) becomes a failure record with the exception's type and
+    message on one line; the photo after it still runs."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    shutil.copy(SAMPLE / "nadir.jpg", photos / "a_far.jpg")
+    (photos / "a_far.approx.json").write_text(json.dumps({**a, "z": 1e308}))
+    (photos / "b_broken.jpg").write_bytes(b"not a JPEG\n")
+    shutil.copy(SAMPLE / "nadir.approx.json", photos / "b_broken.approx.json")
+    out = tmp_path / "out"
+    s = flight(photos, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", SAMPLE / "camera.json", out)
+    assert [p["photo"] for p in s.photos] == ["a_far.jpg", "b_broken.jpg"]
+    assert [p["status"] for p in s.photos] == ["failed", "failed"]
+    assert s.exit_status == 3
+    for p in s.photos:
+        d = json.loads((out / f"{Path(p['photo']).stem}.result.json").read_text())
+        assert d["status"] == "failed" and d["error"] == p["reason"]
+        assert p["reason"] and "\n" not in p["reason"]
+    with open(out / "exterior_orientations.csv") as fh:
+        assert [r["status"] for r in csv.DictReader(fh)] == ["failed", "failed"]
