@@ -75,7 +75,7 @@ def installed(tmp_path_factory):
     )
     (site / "_georeg_test_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     pip = [str(py), "-m", "pip", "install", "--no-deps", "-q", str(src)]
-    run = dict(capture_output=True, text=True, timeout=600, cwd=base)
+    run = dict(capture_output=True, text=True, timeout=600, cwd=base, env=_clean_env())
     # Offline with the build backend at hand; a setuptools that cannot build wheels by itself
     # (< 70.1 without the 'wheel' package, as venv's bundled one) builds in pip's isolated
     # environment instead, from the package index (as `pip install .` does).
@@ -92,6 +92,7 @@ def installed(tmp_path_factory):
         text=True,
         cwd=base,
         check=True,
+        env=_clean_env(),
     ).stdout.strip()
     assert Path(where).is_relative_to(venv), where  # the installed copy, not the checkout's
     georeg = venv / "bin" / "georeg"
@@ -102,8 +103,14 @@ def installed(tmp_path_factory):
     return base, venv, georeg, flight
 
 
+def _clean_env() -> dict[str, str]:
+    """The environment without PYTHONPATH: a fresh install must not see the checkout (a
+    developer's PYTHONPATH pointing at a worktree would shadow the installed copy)."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+
+
 def _run_flight(georeg: Path, flight: dict, out: Path, *extra: str, cwd: Path):
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}
+    env = _clean_env()
     cmd = [
         str(georeg),
         "flight",
@@ -182,6 +189,7 @@ def test_installed_georeg_flight_on_a_local_cluster_by_address(installed):
         stderr=subprocess.PIPE,
         text=True,
         cwd=base,
+        env=_clean_env(),
     )
     try:
         address = cluster.stdout.readline().strip()
