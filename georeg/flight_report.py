@@ -47,7 +47,7 @@ class ReportPhoto:
     approx_lonlat : (float, float) or None
         Approximate position of a photo that was not solved, when known.
     link : str or None
-        Relative link to the photo's result file.
+        Relative link to the photo's report page, or its result file.
     """
 
     def __init__(
@@ -293,7 +293,8 @@ def flight_report_html(photos: list[ReportPhoto], title: str = "georeg flight re
         "</tbody></table>",
         '<p class="notes">Positions in the results\' CRS (metres), angles in degrees '
         "(heading, pitch, roll: docs/conventions.md), σ the reported standard deviations; "
-        "maps in WGS 84, north up. Each photo links to its RESULT.json.</p>",
+        "maps in WGS 84, north up. Each photo links to its report page (georeg flight "
+        "--photo-reports), else to its RESULT.json.</p>",
         "</body></html>",
         "",
     ]
