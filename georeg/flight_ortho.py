@@ -55,10 +55,9 @@ def write_photo_cog(
     import rasterio.shutil
 
     from ._atomic import TEMP_MARK, atomic_path
-    from .cli.ortho import dem_decimation  # the DEM read as `georeg ortho` reads it
     from .geo.crs import horizontal_crs, parse_crs
     from .geo.raster import read_dem
-    from .ortho import ortho_grid, orthorectify_to_file
+    from .ortho import dem_decimation, ortho_grid, orthorectify_to_file
     from .photo import read_colour_photo
     from .pipeline import ApproxPose, _file_crs, _footprint_bounds
 

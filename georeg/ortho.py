@@ -45,6 +45,7 @@ __all__ = [
     "OrthoFileOptions",
     "ortho_grid",
     "gsd_resolution",
+    "dem_decimation",
     "orthorectify",
     "orthorectify_to_file",
     "write_orthophoto",
@@ -730,3 +731,38 @@ def orthorectify_to_file(
             block = _file_block(data, valid, dt, alpha=alpha, nodata=nd)
             dst.write(block, window=Window(c0, r0, c1 - c0, r1 - r0))
     return grid, seen / float(w * h)
+
+
+def dem_decimation(
+    dem: Path,
+    frame: CRS,
+    bounds: tuple[float, float, float, float],
+    pose: Pose,
+    camera: Camera,
+    resolution_m: float | None,
+    dem_nodata: float | None,
+) -> int:
+    """Whole factor by which to decimate a DEM much finer than the orthophoto needs: its
+    cells may grow up to the finer of the photo's finest GSD (the camera over the highest
+    ground of ``bounds``, from a coarse read) and the output cell ``resolution_m`` (as in
+    the solve's scene, :func:`georeg.geo.scene.open_scene`), so that a 10 cm DSM under a
+    metre of GSD is not read whole at 10 cm. 1 when the DEM is not that fine."""
+    from .geo.crs import parse_crs
+    from .geo.raster import _open, read_dem
+    from .geo.scene import _pixel_metres, _window
+
+    span = max(bounds[2] - bounds[0], bounds[3] - bounds[1])
+    res = max(span / 400.0, 1e-6)  # about 400 cells a side, as the solve's lowest ground
+    coarse = read_dem(dem, dst_crs=frame, bounds=bounds, nodata=dem_nodata, resolution=res)
+    if not coarse.valid.any():
+        return 1
+    top = float(np.max(coarse.data[coarse.valid]))
+    nearest = max(float(pose.center[2]) - top, 0.1 * abs(float(pose.center[2])), 1.0)
+    need = nearest / camera.f
+    if resolution_m is not None:
+        need = min(need, resolution_m)
+    with _open(dem) as ds:
+        win = _window(ds, bounds, frame, pad_px=0)
+        col, row = win.col_off + 0.5 * win.width, win.row_off + 0.5 * win.height
+        cell = _pixel_metres(ds.transform, parse_crs(ds.crs.to_wkt()), frame, col, row)
+    return max(1, int(math.floor(need / cell + 1e-9)))
