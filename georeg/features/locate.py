@@ -336,9 +336,15 @@ def match_rendered(
         return res.matches()
     idx = np.array(live)
     if opt.search:
-        pred, shifts, found_info = _searched(img, scene, pose, camera, uv_pred, idx, half, res, opt)
+        pred, shifts, searched = _searched(img, scene, pose, camera, uv_pred[idx], half[idx], opt)
     else:
-        pred, shifts, found_info = _unsearched(scene, pose, camera, uv_pred, idx, res, opt)
+        pred, shifts, searched = _unsearched(scene, pose, camera, uv_pred[idx], opt)
+    found_info: dict[int, tuple[float, float, bool]] = {}
+    for k, got in searched.items():
+        if isinstance(got, str):
+            res.fail(idx[k], got)
+        else:
+            found_info[k] = got
     fits = _refine(img, scene, pose, camera, pred, shifts, list(found_info), opt)
     for k, i in enumerate(idx):
         if k not in found_info:
@@ -357,7 +363,8 @@ def match_rendered(
     return res.matches()
 
 
-_Found = dict[int, tuple[float, float, bool]]
+#: Per template: (score, ratio, on the window's edge) when found, else why not.
+_Found = dict[int, tuple[float, float, bool] | str]
 
 
 def _searched(
@@ -365,29 +372,27 @@ def _searched(
     scene: Scene,
     pose: Pose,
     camera: Camera,
-    uv_pred: NDArray[np.float64],
-    idx: NDArray[np.intp],
+    uv: NDArray[np.float64],
     half: NDArray[np.float64],
-    res: _Outcomes,
     opt: MatchOptions,
 ) -> tuple[Prediction, NDArray[np.float64], _Found]:
-    """The templates rendered at their predictions and searched for by NCC in their
-    windows: (prediction, shift of each found template from its prediction, (score, ratio,
-    on the window's edge) of each found one); the others fail in ``res``."""
+    """The templates rendered at their predicted centres ``uv`` (n, 2) and searched for by
+    NCC within ``half`` (n, 2) px: (prediction, shift of each found template from its
+    prediction, what each search gave)."""
     th = tw = int(opt.template_px)
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
-    pred = render_templates(scene, pose, camera, uv_pred[idx] - [cx, cy], (th, tw))
+    pred = render_templates(scene, pose, camera, uv - [cx, cy], (th, tw))
     max_level = max(int(np.floor(np.log2(tw / 16.0))), 0)
     pyr = _LazyPyramid(img)
     # Integer search: top-left positions of the template in the photo.
-    shifts = np.full((len(idx), 2), np.nan)
+    shifts = np.full((len(uv), 2), np.nan)
     found_info: _Found = {}
-    for k, i in enumerate(idx):
-        found = _find_template(img, pyr, pred, k, half[i], max_level, opt)
+    for k in range(len(uv)):
+        found = _find_template(img, pyr, pred, k, half[k], max_level, opt)
         if isinstance(found, str):
-            res.fail(i, found)
-            continue
-        shifts[k], found_info[k] = found
+            found_info[k] = found
+        else:
+            shifts[k], found_info[k] = found
     return pred, shifts, found_info
 
 
@@ -395,9 +400,7 @@ def _unsearched(
     scene: Scene,
     pose: Pose,
     camera: Camera,
-    uv_pred: NDArray[np.float64],
-    idx: NDArray[np.intp],
-    res: _Outcomes,
+    uv: NDArray[np.float64],
     opt: MatchOptions,
 ) -> tuple[Prediction, NDArray[np.float64], _Found]:
     """The fit's start without a search: every template at its prediction (shift 0), with
@@ -406,15 +409,15 @@ def _unsearched(
     this render (see :func:`_refine`)."""
     th = tw = int(opt.template_px)
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
-    pred = render_templates(scene, pose, camera, np.round(uv_pred[idx] - [cx, cy]), (th, tw))
-    shifts = np.zeros((len(idx), 2))
+    pred = render_templates(scene, pose, camera, np.round(uv - [cx, cy]), (th, tw))
+    shifts = np.zeros((len(uv), 2))
     found_info: _Found = {}
-    for k, i in enumerate(idx):
+    for k in range(len(uv)):
         frac = float(pred.masks[k].mean())
         if frac < opt.min_valid:
-            res.fail(i, f"on nodata: template {100 * frac:.0f}% valid")
+            found_info[k] = f"on nodata: template {100 * frac:.0f}% valid"
         elif not _textured(pred.templates[k][pred.masks[k]]):
-            res.fail(i, "no texture in the template")
+            found_info[k] = "no texture in the template"
         else:
             found_info[k] = (np.nan, np.nan, False)
     return pred, shifts, found_info
