@@ -544,7 +544,7 @@ class _Solve:
         sig: tuple[float, float, float],
         legacy: tuple[Raster, Raster] | None,
         note: str,
-        search: bool = True,
+        aligned: bool = False,
         fit_steps: int | None = None,
     ) -> list[Match]:
         cb = _stage_progress(self.opt.progress, note)
@@ -559,7 +559,7 @@ class _Solve:
             template_px=self.template_px,
             legacy=legacy,
             min_sigma_px=o.min_sigma_px,
-            search=search,
+            aligned=aligned,
             fit_steps=fit_steps,
             progress=cb,
         )
@@ -715,9 +715,9 @@ class _Solve:
         wide = replace(self, template_px=tp)
         try:
             label = f"matching round {r.iterations + 1} (wider templates)"
-            # At the converged pose every prediction is good to a fraction of a pixel: the
-            # fit starts there, without a search of the windows.
-            matches = wide.match(r.pose, scene, r.lms, r.sig, legacy, label, search=False)
+            # At the converged pose every prediction is good to a fraction of a pixel: each
+            # fit starts at the whole-pixel peak, and its first render is the prediction.
+            matches = wide.match(r.pose, scene, r.lms, r.sig, legacy, label, aligned=True)
             good, res = wide.resect(matches)
             adj_w = adjust_pose(res, good, self.camera, scene)
         except (ResectionError, DegenerateInputError):
@@ -1050,9 +1050,9 @@ class MatchRoundOptions:
         rendered prediction.
     min_sigma_px : float
         Floor of a match's sigma for the plane matcher (pixels).
-    search : bool
-        Search each window by NCC before the sub-pixel fit (rendered prediction only; see
-        :class:`~georeg.features.locate.MatchOptions`). False for a pose already good to a
+    aligned : bool
+        Whole-pixel predictions and fit starts (rendered prediction only; see
+        :class:`~georeg.features.locate.MatchOptions`), for a pose already good to a
         fraction of a pixel.
     fit_steps : int, optional
         Re-rendering Gauss-Newton steps of each sub-pixel fit (rendered prediction only;
@@ -1064,7 +1064,7 @@ class MatchRoundOptions:
     template_px: int | None = None
     legacy: tuple[Raster, Raster] | None = None
     min_sigma_px: float = 0.3
-    search: bool = True
+    aligned: bool = False
     fit_steps: int | None = None
     progress: Callable[[int, int], None] | None = None
 
@@ -1137,7 +1137,7 @@ def _match(
             sigma_min_px=min_sigma_px,
             progress=progress,
         )
-    mo = MatchOptions(template_px=template_px, search=opt.search)
+    mo = MatchOptions(template_px=template_px, aligned=opt.aligned)
     if opt.fit_steps is not None:
         mo = replace(mo, max_iterations=opt.fit_steps)
     return match_rendered(

@@ -76,12 +76,12 @@ class MatchOptions:
         with ``sigma_angle_deg`` it sets the search windows. Required (None: not given).
     sigma_angle_deg : float
         Uncertainty of each attitude angle (degrees, one sigma). Required.
-    search : bool
-        Search the window by NCC before the sub-pixel fit (the default). False starts the
-        fit at the prediction: for a pose already good to a fraction of a pixel (the
-        wider-template round at the converged pose), where the search only repeats what
-        the fit finds; the post-fit correlation then stands in for the peak score, and no
-        second-peak ratio is measured.
+    aligned : bool
+        Render the prediction at whole photo pixels and start each sub-pixel fit at the
+        whole-pixel correlation peak, not at its parabola: the fit's first step then takes
+        the prediction as its render (one render fewer per template), starting up to half
+        a pixel off. For a pose already good to a fraction of a pixel (the wider-template
+        round at the converged pose). The search and its gates are the same.
     progress : callable(i, n), optional
         Called after each matched landmark.
     """
@@ -96,7 +96,7 @@ class MatchOptions:
     sigma_xy_m: float | None = None
     sigma_z_m: float | None = None
     sigma_angle_deg: float | None = None
-    search: bool = True
+    aligned: bool = False
     progress: Callable[[int, int], None] | None = None
 
 
@@ -252,8 +252,6 @@ def _fitted_match(
 ) -> Match:
     """The match of a converged sub-pixel fit, gated."""
     score, ratio, on_edge = found
-    if not np.isfinite(score):  # no search: the fit's correlation is the score
-        score = fit.rho
     sigma = float(np.sqrt(max(np.trace(fit.cov), 0.0) / 2.0))
     quality = max(fit.rho, score) if np.isfinite(fit.rho) else score
     m = Match(
@@ -335,10 +333,7 @@ def match_rendered(
     if not live:
         return res.matches()
     idx = np.array(live)
-    if opt.search:
-        pred, shifts, searched = _searched(img, scene, pose, camera, uv_pred[idx], half[idx], opt)
-    else:
-        pred, shifts, searched = _unsearched(scene, pose, camera, uv_pred[idx], opt)
+    pred, shifts, searched = _searched(img, scene, pose, camera, uv_pred[idx], half[idx], opt)
     found_info: dict[int, tuple[float, float, bool]] = {}
     for k, got in searched.items():
         if isinstance(got, str):
@@ -376,12 +371,17 @@ def _searched(
     half: NDArray[np.float64],
     opt: MatchOptions,
 ) -> tuple[Prediction, NDArray[np.float64], _Found]:
-    """The templates rendered at their predicted centres ``uv`` (n, 2) and searched for by
-    NCC within ``half`` (n, 2) px: (prediction, shift of each found template from its
-    prediction, what each search gave)."""
+    """The templates rendered at their predicted centres ``uv`` (n, 2) (at the nearest
+    whole pixels with ``opt.aligned``) and searched for by NCC within ``half`` (n, 2) px:
+    (prediction, shift of each found template from its prediction, what each search
+    gave). With ``opt.aligned`` the shifts are whole pixels, so the fit's first render is
+    the prediction (see :func:`_refine`)."""
     th = tw = int(opt.template_px)
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
-    pred = render_templates(scene, pose, camera, uv - [cx, cy], (th, tw))
+    origins = uv - [cx, cy]
+    if opt.aligned:
+        origins = np.round(origins)
+    pred = render_templates(scene, pose, camera, origins, (th, tw))
     max_level = max(int(np.floor(np.log2(tw / 16.0))), 0)
     pyr = _LazyPyramid(img)
     # Integer search: top-left positions of the template in the photo.
@@ -393,33 +393,8 @@ def _searched(
             found_info[k] = found
         else:
             shifts[k], found_info[k] = found
-    return pred, shifts, found_info
-
-
-def _unsearched(
-    scene: Scene,
-    pose: Pose,
-    camera: Camera,
-    uv: NDArray[np.float64],
-    opt: MatchOptions,
-) -> tuple[Prediction, NDArray[np.float64], _Found]:
-    """The fit's start without a search: every template at its prediction (shift 0), with
-    the same validity and texture checks as the search. Rendered at the whole-pixel
-    positions of the photo patches, which is what the fit's first step renders: it takes
-    this render (see :func:`_refine`)."""
-    th = tw = int(opt.template_px)
-    cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
-    pred = render_templates(scene, pose, camera, np.round(uv - [cx, cy]), (th, tw))
-    shifts = np.zeros((len(uv), 2))
-    found_info: _Found = {}
-    for k in range(len(uv)):
-        frac = float(pred.masks[k].mean())
-        if frac < opt.min_valid:
-            found_info[k] = f"on nodata: template {100 * frac:.0f}% valid"
-        elif not _textured(pred.templates[k][pred.masks[k]]):
-            found_info[k] = "no texture in the template"
-        else:
-            found_info[k] = (np.nan, np.nan, False)
+    if opt.aligned:
+        shifts = np.round(shifts)
     return pred, shifts, found_info
 
 
@@ -455,7 +430,10 @@ def _refine(
     active = np.zeros(len(d), bool)
     active[which] = True
     done: dict[int, _Fit] = {}
-    for it in range(opt.max_iterations):
+    # An aligned start is up to half a pixel off, and its first step costs no render: it
+    # gets one step more.
+    steps = opt.max_iterations + (1 if opt.aligned else 0)
+    for it in range(steps):
         ks = np.nonzero(active)[0]
         if ks.size == 0:
             break
@@ -489,7 +467,7 @@ def _refine(
             d[k] = d[k] + delta
             size = float(np.hypot(*delta))
             small = size < opt.tolerance_px
-            if small or it == opt.max_iterations - 1:
+            if small or it == steps - 1:
                 _, coloured = shift_covariance(J, e, np.abs(J).sum(axis=2) > 0)
                 # The ground point of this render's centre ray, at (q0 - d_old) + (cx, cy),
                 # shows in the photo at that position + d_new = q0 + (cx, cy) + delta.

@@ -123,11 +123,12 @@ def test_white_noise_bound_matches_monte_carlo_and_coloured_noise_is_widened() -
         assert np.all((ratio > 0.75) & (ratio < 1.33)), (blur, ratio)
 
 
-def test_fit_without_search_at_the_true_pose_finds_what_the_search_finds() -> None:
+def test_aligned_fit_start_at_the_true_pose_finds_what_the_parabola_start_finds() -> None:
     # A photo of the bundled scene by the independent renderer; the landmarks matched at
-    # the true pose with and without the window search. Without it the fit starts at the
-    # prediction: the same landmarks are found, and both sets sit where the true pose
-    # projects their ground points within what their covariances say.
+    # the true pose with the fit started at the parabola peak and, aligned, at the
+    # whole-pixel peak (reusing the prediction as the first render): the same landmarks are
+    # found, and both sets sit where the true pose projects their ground points within what
+    # their covariances say.
     from pathlib import Path
 
     import rasterio
@@ -177,13 +178,13 @@ def test_fit_without_search_at_the_true_pose_finds_what_the_search_finds() -> No
     ids = [str(i) for i in range(len(xyz))]
     kw = dict(sigma_xy_m=0.5, sigma_z_m=0.5, sigma_angle_deg=0.01, template_px=32)
     out = {
-        s: match_rendered(photo, camera, pose, scene, xyz, ids, search=s, **kw)
-        for s in (True, False)
+        a: match_rendered(photo, camera, pose, scene, xyz, ids, aligned=a, **kw)
+        for a in (False, True)
     }
-    found = {s: {m.landmark_id: m for m in ms if m.ok} for s, ms in out.items()}
-    assert len(found[True]) >= 30
-    assert len(set(found[True]) - set(found[False])) <= 1
-    for s, ms in found.items():
+    found = {a: {m.landmark_id: m for m in ms if m.ok} for a, ms in out.items()}
+    assert len(found[False]) >= 30
+    assert len(set(found[False]) - set(found[True])) <= 1
+    for a, ms in found.items():
         z = []
         for m in ms.values():
             u, v = cam.project(ir.world_to_camera_hpr(*hpr), C, m.xyz[None])
@@ -191,8 +192,8 @@ def test_fit_without_search_at_the_true_pose_finds_what_the_search_finds() -> No
             z.append(float(d @ np.linalg.solve(m.cov, d)))
         # Squared Mahalanobis errors: chi-square with 2 dof has mean 2; allow the spread of
         # a mean of ~30 of them (sd ~0.5) and the bias of a covariance estimated per chip.
-        assert np.mean(z) < 4.0, (s, np.mean(z))
-    assert all(np.isnan(m.ratio) for m in found[False].values())
+        assert np.mean(z) < 4.0, (a, np.mean(z))
+    assert all(np.isfinite(m.ratio) for m in found[True].values())  # the same gates
 
 
 def test_compiled_gn_step_equals_the_numpy_formulation() -> None:
