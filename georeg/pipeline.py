@@ -545,7 +545,6 @@ class _Solve:
         legacy: tuple[Raster, Raster] | None,
         note: str,
         aligned: bool = False,
-        fit_steps: int | None = None,
     ) -> list[Match]:
         cb = _stage_progress(self.opt.progress, note)
         o = self.opt
@@ -560,7 +559,6 @@ class _Solve:
             legacy=legacy,
             min_sigma_px=o.min_sigma_px,
             aligned=aligned,
-            fit_steps=fit_steps,
             progress=cb,
         )
 
@@ -602,9 +600,7 @@ class _Solve:
         )
         sig = (a.sigma_xy_m, a.sigma_z_m, a.sigma_angle_deg)
         label = "matching round 1" + (f" ({note})" if note else "")
-        # This round's pose only has to be good to about a GSD (the next rounds match again
-        # through it): one Gauss-Newton step from the correlation peak is plenty.
-        matches = self.match(p0, sc, lms, sig, legacy, label, fit_steps=1)
+        matches = self.match(p0, sc, lms, sig, legacy, label)
         try:
             good, res = self.resect(matches)
         except (ResectionError, DegenerateInputError) as e:
@@ -1054,9 +1050,6 @@ class MatchRoundOptions:
         Whole-pixel predictions and fit starts (rendered prediction only; see
         :class:`~georeg.features.locate.MatchOptions`), for a pose already good to a
         fraction of a pixel.
-    fit_steps : int, optional
-        Re-rendering Gauss-Newton steps of each sub-pixel fit (rendered prediction only;
-        default that of :class:`~georeg.features.locate.MatchOptions`).
     progress : callable(i, n), optional
         Called per matched landmark; ends with ``i == n``.
     """
@@ -1065,7 +1058,6 @@ class MatchRoundOptions:
     legacy: tuple[Raster, Raster] | None = None
     min_sigma_px: float = 0.3
     aligned: bool = False
-    fit_steps: int | None = None
     progress: Callable[[int, int], None] | None = None
 
 
@@ -1138,8 +1130,6 @@ def _match(
             progress=progress,
         )
     mo = MatchOptions(template_px=template_px, aligned=opt.aligned)
-    if opt.fit_steps is not None:
-        mo = replace(mo, max_iterations=opt.fit_steps)
     return match_rendered(
         img,
         camera,
