@@ -14,12 +14,6 @@ cache lacks a kernel the command uses (so a cold run says so within its first se
 at the first compile that happens anyway (a new argument type, a CPU the cache was not built
 for). A warm run prints nothing.
 
-Importing a command's modules (numpy, OpenCV, rasterio, numba and the kernels) takes seconds
-of CPU before :func:`cache_state` can ask numba anything, so the command line first calls
-:func:`announce_if_surely_cold`: without importing numba, it looks for numba's index files
-(``_kernels.*.nbi``) where numba would read them, and announces at once when a kernel module
-has none at all (certainly cold); otherwise the precise check decides, as above.
-
 The cache is inspected through numba internals (``Dispatcher._cache``); when they change, the
 state is "unknown" and only the compile event (numba's public event API) is used.
 """
@@ -27,8 +21,6 @@ state is "unknown" and only the compile event (numba's public event API) is used
 from __future__ import annotations
 
 import functools
-import glob
-import hashlib
 import importlib
 import os
 import sys
@@ -44,8 +36,6 @@ __all__ = [
     "kernels",
     "cache_state",
     "announce_compiles",
-    "announce_if_surely_cold",
-    "surely_cold",
     "with_compile_notice",
 ]
 
@@ -299,99 +289,6 @@ def announce_compiles(
         if state.cold:
             _WATCH.announce(state.where, stream)
     return _WATCH
-
-
-def _kernel_source(name: str) -> str | None:
-    """The source file of kernel module ``name`` (``georeg.pnp._kernels``), found from the
-    imported top-level package without importing the module (or its parents)."""
-    top, *rest = name.split(".")
-    base = getattr(sys.modules.get(top), "__file__", None)
-    if base is None or not rest:
-        return None
-    return os.path.join(os.path.dirname(os.path.abspath(base)), *rest) + ".py"
-
-
-def _cache_subpath(py_file: str) -> str:
-    """numba's sub-directory for ``py_file`` in NUMBA_CACHE_DIR or its user-wide cache
-    (``numba.core.caching._CacheLocator.get_suitable_cache_subpath``)."""
-    d = os.path.dirname(os.path.abspath(py_file))
-    return "_".join([os.path.basename(d), hashlib.sha1(d.encode()).hexdigest()])
-
-
-def _user_wide_cache() -> str | None:
-    """numba's user-wide cache directory (appdirs' user cache dir of "numba"), where known."""
-    if sys.platform.startswith("linux"):
-        xdg = os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")
-        return os.path.join(xdg, "numba")
-    if sys.platform == "darwin":
-        return os.path.expanduser("~/Library/Caches/numba")
-    return None
-
-
-def surely_cold(modules: Iterable[str] = KERNEL_MODULES) -> str | None:
-    """Whether some kernel of ``modules`` will certainly be compiled, decided without
-    importing numba or the modules: one of them has no numba index file (``<stem>.*.nbi``)
-    in any directory numba reads its cache from (NUMBA_CACHE_DIR when set; else the
-    ``__pycache__`` beside it and the user-wide cache).
-
-    Parameters
-    ----------
-    modules : iterable of str
-        Kernel modules (default: all of georeg's).
-
-    Returns
-    -------
-    str or None
-        Where numba will cache them (for the notice) when certainly cold; None when every
-        module has an index somewhere (maybe stale: :func:`cache_state` decides) or numba is
-        configured in a way this check does not follow (NUMBA_DISABLE_JIT, a locator
-        override, a ``.numba_config.yaml``, an unknown platform).
-    """
-    env = os.environ
-    if (
-        env.get("NUMBA_DISABLE_JIT", "0").strip() not in ("", "0")
-        or env.get("NUMBA_CACHE_LOCATOR_CLASSES")
-        or os.path.exists(".numba_config.yaml")
-    ):
-        return None
-    user_dir = env.get("NUMBA_CACHE_DIR") or None
-    wide = _user_wide_cache()
-    cold = False
-    chosen: list[str] = []
-    for name in modules:
-        py = _kernel_source(name)
-        if py is None or not os.path.isfile(py):
-            return None
-        if user_dir is not None:
-            places = [os.path.join(user_dir, _cache_subpath(py))]
-        elif wide is None:
-            return None
-        else:
-            places = [os.path.join(os.path.dirname(py), "__pycache__")]
-            places.append(os.path.join(wide, _cache_subpath(py)))
-        stem = os.path.splitext(os.path.basename(py))[0]
-        if not any(glob.glob(os.path.join(glob.escape(d), f"{stem}.*.nbi")) for d in places):
-            cold = True
-        # numba writes beside the source when it can, else in the user-wide cache.
-        writable = user_dir is not None or os.access(os.path.dirname(py), os.W_OK)
-        d = places[0] if writable else places[-1]
-        if d not in chosen:
-            chosen.append(d)
-    return _describe(chosen) if cold else None
-
-
-def announce_if_surely_cold(
-    modules: Iterable[str] = KERNEL_MODULES, *, quiet: bool = False
-) -> bool:
-    """Print :data:`NOTICE` now when :func:`surely_cold` says so (and not ``quiet``): the
-    first thing a command does, before its imports. Returns whether it was printed."""
-    if quiet or _WATCH.announced:
-        return False
-    where = surely_cold(modules)
-    if where is None:
-        return False
-    _WATCH.announce(where)
-    return True
 
 
 def with_compile_notice(modules: Iterable[str] = KERNEL_MODULES, check: bool = True) -> Any:

@@ -212,27 +212,6 @@ class LazyGroup(click.Group):
             self.add_command(self._load(cmd_name), cmd_name)
         return super().get_command(ctx, cmd_name)
 
-    def resolve_command(
-        self, ctx: click.Context, args: list[str]
-    ) -> tuple[str | None, click.Command | None, list[str]]:
-        # The command's own arguments are known here, before get_command imports it.
-        if args and args[0] in self.lazy_commands and args[0] not in self.commands:
-            self._early_notice(args[0], [str(a) for a in args[1:]])
-        return super().resolve_command(ctx, args)
-
-    def _early_notice(self, name: str, args: list[str]) -> None:
-        """The compile notice of a command that checks the cache at its start, printed before
-        its modules are imported (seconds of CPU) when the cache is certainly cold; not for
-        ``--help`` or ``--quiet``."""
-        spec = self.lazy_commands[name]
-        if spec.notice is None or not spec.notice[1]:
-            return
-        if {"--help", "-h", "--quiet"} & set(args):
-            return
-        from .._jit import KERNEL_MODULES, announce_if_surely_cold
-
-        announce_if_surely_cold(spec.notice[0] or KERNEL_MODULES)
-
     def _load(self, name: str) -> click.Command:
         import importlib
         import time
