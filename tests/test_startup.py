@@ -185,8 +185,15 @@ def test_selftest_warms_every_kernel(capsys: pytest.CaptureFixture[str]) -> None
 
 def test_cold_flight_says_so_before_its_workers_compile(tmp_path: Path) -> None:
     # flight's workers compile in their own processes; the command says so at its start.
-    args = ["flight", str(tmp_path / "no-photos"), "--out", str(tmp_path / "o")]
-    lines = _python(EARLY.format(args=args), tmp_path / "numba-cache")
-    errs = [ln for ln in lines if ln.startswith("ERR ")]
-    assert lines[-1] == "CODE 2", lines
-    assert errs[0] == f"ERR False {_notice(str(tmp_path / 'numba-cache'))}", lines
+    sample = ROOT / "sample_imagery"
+    (tmp_path / "photos").mkdir()
+    cache = tmp_path / "numba-cache"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    args = ["flight", str(tmp_path / "photos"), "--ortho", str(sample / "ortho.tif")]
+    args += ["--dem", str(sample / "dem.tif"), "--camera", str(sample / "camera.json")]
+    args += ["--out", str(tmp_path / "o")]
+    code = "import sys; from georeg.cli import main; sys.exit(main(sys.argv[1:]))"
+    r = subprocess.run([sys.executable, "-c", code, *args], env=env, capture_output=True, text=True)
+    err = r.stderr.splitlines()
+    assert err and err[0] == _notice(str(cache)), r.stderr
