@@ -801,6 +801,9 @@ class _Progress:
             self._bar.set_postfix_str(self.counts(), refresh=False)
             self._bar.update(1)
         if final and self.stream is not None:
+            # tqdm draws at most every mininterval: the last photos can finish inside it, and
+            # the bar would be cleared without ever showing its final count.
+            self._bar.refresh()
             self._bar.close()
             print(self.line(), file=self.stream)
             self.stream.flush()
