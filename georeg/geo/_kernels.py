@@ -22,6 +22,38 @@ _jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 
 @_jit
+def _corner(h: int, w: int, r: float, c: float) -> tuple[bool, int, int, int, int, float, float]:
+    """The bilinear cell of (row, col) in an (h, w) grid: (inside, r0, c0, r1, c1, fr, fc).
+    Outside means a NaN position or one beyond the outer cell centres (1e-9 px of slack)."""
+    if (
+        not (math.isfinite(r) and math.isfinite(c))
+        or r < -1e-9
+        or c < -1e-9
+        or r > h - 1 + 1e-9
+        or c > w - 1 + 1e-9
+    ):
+        return False, 0, 0, 0, 0, 0.0, 0.0
+    r0 = min(max(int(math.floor(r)), 0), max(h - 2, 0))
+    c0 = min(max(int(math.floor(c)), 0), max(w - 2, 0))
+    r1 = r0 + 1 if h > 1 else r0
+    c1 = c0 + 1 if w > 1 else c0
+    return True, r0, c0, r1, c1, r - r0, c - c0
+
+
+@_jit
+def _cell(
+    z: NDArray[np.float32], r0: int, c0: int, r1: int, c1: int, fr: float, fc: float
+) -> float:
+    z00 = float(z[r0, c0])
+    z01 = float(z[r0, c1])
+    z10 = float(z[r1, c0])
+    z11 = float(z[r1, c1])
+    top = z00 + (z01 - z00) * fc
+    bot = z10 + (z11 - z10) * fc
+    return top + (bot - top) * fr
+
+
+@_jit
 def _sample(
     z: NDArray[np.float32],
     coef: NDArray[np.float64],
@@ -48,41 +80,8 @@ def _sample(
                 pr = pr * v + coef[base + j, 1]
             col = col * u + pc
             row = row * u + pr
-        if (
-            not (math.isfinite(row) and math.isfinite(col))
-            or row < -1e-9
-            or col < -1e-9
-            or row > h - 1 + 1e-9
-            or col > w - 1 + 1e-9
-        ):
-            out[n] = np.nan
-            continue
-        r0 = min(max(int(math.floor(row)), 0), max(h - 2, 0))
-        c0 = min(max(int(math.floor(col)), 0), max(w - 2, 0))
-        fr = row - r0
-        fc = col - c0
-        r1 = r0 + 1 if h > 1 else r0
-        c1 = c0 + 1 if w > 1 else c0
-        z00 = float(z[r0, c0])
-        z01 = float(z[r0, c1])
-        z10 = float(z[r1, c0])
-        z11 = float(z[r1, c1])
-        top = z00 + (z01 - z00) * fc
-        bot = z10 + (z11 - z10) * fc
-        out[n] = top + (bot - top) * fr
-
-
-@_jit
-def _cell(
-    z: NDArray[np.float32], r0: int, c0: int, r1: int, c1: int, fr: float, fc: float
-) -> float:
-    z00 = float(z[r0, c0])
-    z01 = float(z[r0, c1])
-    z10 = float(z[r1, c0])
-    z11 = float(z[r1, c1])
-    top = z00 + (z01 - z00) * fc
-    bot = z10 + (z11 - z10) * fc
-    return top + (bot - top) * fr
+        ok, r0, c0, r1, c1, fr, fc = _corner(h, w, row, col)
+        out[n] = _cell(z, r0, c0, r1, c1, fr, fc) if ok else np.nan
 
 
 @_jit
@@ -96,26 +95,13 @@ def _bilinear_pair(
 ) -> None:
     h, w = a.shape
     for n in range(row.size):
-        r = row[n]
-        c = col[n]
-        if (
-            not (math.isfinite(r) and math.isfinite(c))
-            or r < -1e-9
-            or c < -1e-9
-            or r > h - 1 + 1e-9
-            or c > w - 1 + 1e-9
-        ):
+        ok, r0, c0, r1, c1, fr, fc = _corner(h, w, row[n], col[n])
+        if ok:
+            out_a[n] = _cell(a, r0, c0, r1, c1, fr, fc)
+            out_b[n] = _cell(b, r0, c0, r1, c1, fr, fc)
+        else:
             out_a[n] = np.nan
             out_b[n] = np.nan
-            continue
-        r0 = min(max(int(math.floor(r)), 0), max(h - 2, 0))
-        c0 = min(max(int(math.floor(c)), 0), max(w - 2, 0))
-        fr = r - r0
-        fc = c - c0
-        r1 = r0 + 1 if h > 1 else r0
-        c1 = c0 + 1 if w > 1 else c0
-        out_a[n] = _cell(a, r0, c0, r1, c1, fr, fc)
-        out_b[n] = _cell(b, r0, c0, r1, c1, fr, fc)
 
 
 def bilinear_pair(
