@@ -66,37 +66,20 @@ class Prediction:
 
 def _newton(
     dem: HeightGrid,
-    O: NDArray[np.float64],
+    origin: NDArray[np.float64],
     D: NDArray[np.float64],
     t0: NDArray[np.float64],
     iterations: int = 8,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Converge ``f(t) = O_z + t D_z - h(O + t D) = 0`` from ``t0`` (unit directions).
+    """Converge ``f(t) = O_z + t D_z - h(O + t D) = 0`` from ``t0`` (unit directions ``D``
+    from the one ``origin``): a chord-Newton iteration per ray, one surface lookup a step
+    (compiled, :func:`georeg.geo._kernels.newton_along_rays`)."""
+    from ..geo._kernels import newton_along_rays
 
-    Each step costs one surface lookup."""
-    t = t0.copy()
     g = dem.gridmap
-    ok = np.isfinite(t)
-    fp = None
-    for _ in range(iterations):
-        x = O[:, 0] + t * D[:, 0]
-        y = O[:, 1] + t * D[:, 1]
-        h = g.sample(dem.z, x, y)
-        f = O[:, 2] + t * D[:, 2] - h
-        if fp is None:
-            # The slope along the ray, taken once (a chord method): it hardly changes over
-            # the fraction of a cell the iteration moves.
-            dt = 0.5
-            fp = D[:, 2] - (g.sample(dem.z, x + dt * D[:, 0], y + dt * D[:, 1]) - h) / dt
-        with np.errstate(invalid="ignore", divide="ignore"):
-            step = np.where(fp < -1e-9, f / fp, np.nan)
-        t = t - step
-        ok &= np.isfinite(t)
-        if np.all(~ok | (np.abs(np.nan_to_num(step)) < _NEWTON_TOL_M)):
-            break
-    f = O[:, 2] + t * D[:, 2] - g.sample(dem.z, O[:, 0] + t * D[:, 0], O[:, 1] + t * D[:, 1])
-    ok &= np.isfinite(f) & (np.abs(f) < 1e-3) & (t > 0)
-    return t, ok
+    return newton_along_rays(
+        dem.z, g.coef, g.x0, g.y0, g.scale, g.degree, origin, D, t0, iterations, _NEWTON_TOL_M
+    )
 
 
 def cast_rays(
@@ -192,8 +175,7 @@ def _converge(
     Df = D.reshape(-1, 3)
     sm = smooth.reshape(-1)
     if sm.any():
-        Os = np.broadcast_to(center, (int(sm.sum()), 3))
-        tn, okn = _newton(dem, Os, Df[sm], t0.reshape(-1)[sm])
+        tn, okn = _newton(dem, np.asarray(center, dtype=float), Df[sm], t0.reshape(-1)[sm])
         t.reshape(-1)[sm] = np.where(okn, tn, np.nan)
         ok.reshape(-1)[sm] = okn
     near = sm & ~ok.reshape(-1)

@@ -1,11 +1,14 @@
-"""Compiled (numba) kernel of the hottest lookup of rendering: a working-frame point mapped
-into a raster's own grid (:class:`~georeg.geo.gridmap.GridMap`) and sampled bilinearly there.
+"""Compiled (numba) kernels of the hottest lookups of rendering: a working-frame point mapped
+into a raster's own grid (:class:`~georeg.geo.gridmap.GridMap`) and sampled bilinearly there,
+two grids sampled at the same pixel positions, and the chord-Newton iteration of a ray onto
+the DEM surface made of such lookups.
 
-It is a scalar transcription of ``GridMap.__call__`` followed by
+The lookup is a scalar transcription of ``GridMap.__call__`` followed by
 :func:`georeg.geo.raster._bilinear_exact` (same Horner order, same clipping and NaN rules), so
-results agree with that numpy path to rounding (``tests/geo/test_gridmap.py``). It exists
-because the reference spends its time allocating a dozen temporaries per call, not in
-arithmetic. Compiled on first use and cached on disk; IEEE semantics (no fastmath).
+results agree with that numpy path to rounding (``tests/geo/test_gridmap.py``). They exist
+because the numpy formulations spend their time allocating temporaries per call (a dozen per
+lookup, several per Newton step of 10^5 rays), not in arithmetic. Compiled on first use and
+cached on disk; IEEE semantics (no fastmath).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["bilinear_pair", "sample_mapped"]
+__all__ = ["bilinear_pair", "newton_along_rays", "sample_mapped"]
 
 _jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
@@ -54,6 +57,35 @@ def _cell(
 
 
 @_jit
+def _mapped_value(
+    z: NDArray[np.float32],
+    coef: NDArray[np.float64],
+    x0: float,
+    y0: float,
+    scale: float,
+    degree: int,
+    x: float,
+    y: float,
+) -> float:
+    h, w = z.shape
+    u = (x - x0) / scale
+    v = (y - y0) / scale
+    col = 0.0
+    row = 0.0
+    for i in range(degree, -1, -1):
+        base = i * (degree + 1) - (i * (i - 1)) // 2
+        pc = 0.0
+        pr = 0.0
+        for j in range(degree - i, -1, -1):
+            pc = pc * v + coef[base + j, 0]
+            pr = pr * v + coef[base + j, 1]
+        col = col * u + pc
+        row = row * u + pr
+    ok, r0, c0, r1, c1, fr, fc = _corner(h, w, row, col)
+    return _cell(z, r0, c0, r1, c1, fr, fc) if ok else np.nan
+
+
+@_jit
 def _sample(
     z: NDArray[np.float32],
     coef: NDArray[np.float64],
@@ -65,23 +97,56 @@ def _sample(
     y: NDArray[np.float64],
     out: NDArray[np.float64],
 ) -> None:
-    h, w = z.shape
     for n in range(x.size):
-        u = (x[n] - x0) / scale
-        v = (y[n] - y0) / scale
-        col = 0.0
-        row = 0.0
-        for i in range(degree, -1, -1):
-            base = i * (degree + 1) - (i * (i - 1)) // 2
-            pc = 0.0
-            pr = 0.0
-            for j in range(degree - i, -1, -1):
-                pc = pc * v + coef[base + j, 0]
-                pr = pr * v + coef[base + j, 1]
-            col = col * u + pc
-            row = row * u + pr
-        ok, r0, c0, r1, c1, fr, fc = _corner(h, w, row, col)
-        out[n] = _cell(z, r0, c0, r1, c1, fr, fc) if ok else np.nan
+        out[n] = _mapped_value(z, coef, x0, y0, scale, degree, x[n], y[n])
+
+
+@_jit
+def _newton(
+    z: NDArray[np.float32],
+    coef: NDArray[np.float64],
+    x0: float,
+    y0: float,
+    scale: float,
+    degree: int,
+    o: NDArray[np.float64],
+    d: NDArray[np.float64],
+    t: NDArray[np.float64],
+    ok: NDArray[np.bool_],
+    iterations: int,
+    tol: float,
+) -> None:
+    for n in range(t.size):
+        tn = t[n]
+        if not math.isfinite(tn):
+            ok[n] = False
+            continue
+        dx, dy, dz = d[n, 0], d[n, 1], d[n, 2]
+        fp = np.nan
+        good = True
+        for it in range(iterations):
+            x = o[0] + tn * dx
+            y = o[1] + tn * dy
+            hh = _mapped_value(z, coef, x0, y0, scale, degree, x, y)
+            f = o[2] + tn * dz - hh
+            if it == 0:
+                # The slope along the ray, taken once (a chord method): it hardly changes
+                # over the fraction of a cell the iteration moves.
+                h2 = _mapped_value(z, coef, x0, y0, scale, degree, x + 0.5 * dx, y + 0.5 * dy)
+                fp = dz - (h2 - hh) / 0.5
+            step = f / fp if fp < -1e-9 else np.nan
+            tn = tn - step
+            if not math.isfinite(tn):
+                good = False
+                break
+            if abs(step) < tol:
+                break
+        if good:
+            hh = _mapped_value(z, coef, x0, y0, scale, degree, o[0] + tn * dx, o[1] + tn * dy)
+            f = o[2] + tn * dz - hh
+            good = math.isfinite(f) and abs(f) < 1e-3 and tn > 0
+        t[n] = tn
+        ok[n] = good
 
 
 @_jit
@@ -155,3 +220,41 @@ def sample_mapped(
         out.reshape(-1),
     )
     return out
+
+
+def newton_along_rays(
+    z: NDArray[np.float32],
+    coef: NDArray[np.float64],
+    x0: float,
+    y0: float,
+    scale: float,
+    degree: int,
+    origin: NDArray[np.float64],
+    directions: NDArray[np.float64],
+    t0: NDArray[np.float64],
+    iterations: int,
+    tol: float,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Ranges ``t`` where rays ``origin + t d`` (unit ``directions``, (n, 3)) meet the
+    bilinear surface of ``z`` through the polynomial map, by a chord-Newton iteration from
+    ``t0`` (n,), each ray until its step is below ``tol`` (m) or ``iterations`` steps; ``ok``
+    where it converged in front of the origin (|residual| < 1 mm). One ray at a time, no
+    temporaries; the same steps as ``georeg.features.prediction``'s numpy formulation kept
+    in ``tests/features/test_prediction.py``."""
+    t = np.array(t0, dtype=np.float64, copy=True).reshape(-1)
+    ok = np.empty(t.shape, dtype=np.bool_)
+    _newton(
+        np.ascontiguousarray(z, dtype=np.float32),
+        np.ascontiguousarray(coef, dtype=np.float64),
+        float(x0),
+        float(y0),
+        float(scale),
+        int(degree),
+        np.ascontiguousarray(origin, dtype=np.float64).reshape(3),
+        np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3),
+        t,
+        ok,
+        int(iterations),
+        float(tol),
+    )
+    return t, ok
