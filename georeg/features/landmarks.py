@@ -18,6 +18,7 @@ from typing import Any, Protocol
 
 import cv2
 import numpy as np
+from affine import Affine
 from numpy.typing import ArrayLike, NDArray
 
 from .._jsonfile import parse_json
@@ -84,10 +85,9 @@ class Landmark:
 # automatic selection
 
 
-def _region_mask(ortho: Raster, region: Any, step: int = 1) -> NDArray[np.bool_]:
-    """Ortho-pixel mask of a polygon ((k, 2) map vertices) or bbox (left, bottom, right, top),
-    at every ``step``-th pixel of each axis."""
-    h, w = ortho.shape
+def _region_polygon(region: Any) -> NDArray[np.float64]:
+    """A region given as a polygon ((k, 2) map vertices) or a bbox (left, bottom, right,
+    top), as (k, 2) vertices; checked."""
     arr = np.asarray(region, dtype=float)
     if arr.ndim == 1 and arr.size == 4:
         left, bottom, right, top = arr
@@ -96,6 +96,41 @@ def _region_mask(ortho: Raster, region: Any, step: int = 1) -> NDArray[np.bool_]
         arr = np.array([[left, bottom], [right, bottom], [right, top], [left, top]])
     if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 3 or not np.all(np.isfinite(arr)):
         raise InputError("region must be a bbox (left, bottom, right, top) or (k>=3, 2) polygon")
+    return arr
+
+
+def _cropped(ortho: Raster, region: Any, f: int, chip: int, rad: int) -> Raster:
+    """The ortho cut to ``region``'s bounding box plus all that selection reads around it
+    (a chip, its search radius and the filters' support), so that the filters run over the
+    region rather than a window widened by the prior's uncertainty (7x the region's area for
+    a wide prior). The cut starts on multiples of the reduction and of the half-chip bins
+    :func:`_corner_peaks` uses, so the selection is the same as on the whole window."""
+    h, w = ortho.shape
+    arr = _region_polygon(region)
+    row, col = ortho.map_to_pixel(arr[:, 0], arr[:, 1])
+    c_px = max(chip // f, 8)
+    margin = (c_px // 2 + max(rad // f, 2) + c_px + 2) * f
+    step = f * max(c_px // 2, 1)
+    r0 = max(int(math.floor(float(row.min()))) - margin, 0) // step * step
+    c0 = max(int(math.floor(float(col.min()))) - margin, 0) // step * step
+    r1 = min(int(math.ceil(float(row.max()))) + margin + 1, h)
+    c1 = min(int(math.ceil(float(col.max()))) + margin + 1, w)
+    if r1 - r0 <= 0 or c1 - c0 <= 0 or (r0, c0, r1, c1) == (0, 0, h, w):
+        return ortho
+    return replace(
+        ortho,
+        data=ortho.data[r0:r1, c0:c1],
+        valid=ortho.valid[r0:r1, c0:c1],
+        transform=ortho.transform * Affine.translation(c0, r0),
+        bands=None,
+    )
+
+
+def _region_mask(ortho: Raster, region: Any, step: int = 1) -> NDArray[np.bool_]:
+    """Ortho-pixel mask of a polygon ((k, 2) map vertices) or bbox (left, bottom, right, top),
+    at every ``step``-th pixel of each axis."""
+    h, w = ortho.shape
+    arr = _region_polygon(region)
     row, col = ortho.map_to_pixel(arr[:, 0], arr[:, 1])
     mask = np.zeros((h, w), np.uint8)
     pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)  # 4 fractional bits
@@ -218,14 +253,18 @@ def _chip_sides(ortho: Raster, opt: LandmarkOptions) -> tuple[int, int]:
     return chip, rad
 
 
-def _selection_grid(ortho: Raster, chip: int, rad: int) -> tuple[_Grid, NDArray[np.bool_]]:
-    """The ortho reduced as far as selection allows, and its validity."""
-    h, w = ortho.shape
+def _reduction(shape: tuple[int, int], chip: int) -> int:
+    """The factor selection reduces an ortho window of ``shape`` by, for ``chip`` px chips."""
+    h, w = shape
     # Very large chips: work on a reduced ortho so the filters stay cheap (chip ~ 48 px).
     f = max(1, chip // 48)
     # A large window (a fine ortho under a wide prior) is reduced too, so that the filters'
     # window-sized temporaries (~32 bytes a pixel) stay bounded; chips keep >= 8 pixels.
-    f = max(f, min(math.ceil(math.sqrt(h * w / SELECT_MAX_PX)), max(1, chip // 8)))
+    return max(f, min(math.ceil(math.sqrt(h * w / SELECT_MAX_PX)), max(1, chip // 8)))
+
+
+def _selection_grid(ortho: Raster, chip: int, rad: int, f: int) -> tuple[_Grid, NDArray[np.bool_]]:
+    """The ortho reduced by ``f`` (:func:`_reduction`), and its validity."""
     if f > 1:
         # Reduced strip by strip: no full-resolution copy of a (possibly large) window.
         img, valid = _reduced(ortho, f)
@@ -406,7 +445,10 @@ def select_landmarks(
     if n <= 0:
         raise InputError(f"n must be positive, got {n}")
     chip, rad = _chip_sides(ortho, opt)
-    grid, valid = _selection_grid(ortho, chip, rad)
+    f = _reduction(ortho.shape, chip)
+    if region is not None:
+        ortho = _cropped(ortho, region, f, chip, rad)
+    grid, valid = _selection_grid(ortho, chip, rad, f)
     usable = _usable(ortho, grid, valid, region)
     if not usable.any():
         return []

@@ -109,6 +109,24 @@ def test_selection_respects_region_and_is_deterministic(scene):
         select_landmarks(ortho, dem, 5, region=(1, 2, 0, 3))
 
 
+@pytest.mark.parametrize("chip_px", [32, 160])  # 160: a reduced grid (factor 3)
+def test_selection_in_a_region_is_the_same_on_the_window_cut_to_it(scene, monkeypatch, chip_px):
+    # The ortho is cut to the region (plus margins) before the filters run; the landmarks
+    # must be those of the whole window. The region is off the grid's bins on purpose.
+    import georeg.features.landmarks as lmod
+
+    ortho, dem = scene
+    region = np.array(
+        [[X0 + 433.0, Y0 - 411.0], [X0 + 797.0, Y0 - 470.0], [X0 + 611.0, Y0 - 793.0]]
+    )
+    f = lmod._reduction(ortho.shape, chip_px)
+    assert lmod._cropped(ortho, region, f, chip_px, 32).data.size < 0.7 * ortho.data.size  # a cut
+    cut = select_landmarks(ortho, dem, 25, region=region, chip_px=chip_px, seed=2)
+    monkeypatch.setattr(lmod, "_cropped", lambda o, *a: o)
+    whole = select_landmarks(ortho, dem, 25, region=region, chip_px=chip_px, seed=2)
+    assert cut == whole and len(cut) > 0
+
+
 def test_selection_on_featureless_ortho_returns_nothing():
     ortho = Raster(
         np.full((300, 300), 50.0, np.float32),
