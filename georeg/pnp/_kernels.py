@@ -26,6 +26,7 @@ __all__ = [
     "lambda_twist",
     "p3p_covariances",
     "mahalanobis",
+    "deleted_mahalanobis",
     "gauss_newton_shared",
     "hpr_jacobian_analytic",
     "duplicate_rows",
@@ -743,6 +744,64 @@ def _mahalanobis(
 
 
 # ---------------------------------------------------------------------------------------------
+# Leave-one-out gating  (reference: georeg.pnp.resect._deleted_mahalanobis)
+# ---------------------------------------------------------------------------------------------
+@_jit
+def _deleted_mahalanobis(P: F64, X: F64, xy: F64, var: F64, index: NDArray[np.intp]) -> F64:
+    k = index.shape[0]
+    d = np.empty(k)
+    J0 = np.empty(6)
+    J1 = np.empty(6)
+    rc0 = P[0] * P[9] + P[1] * P[10] + P[2] * P[11]
+    rc1 = P[3] * P[9] + P[4] * P[10] + P[5] * P[11]
+    rc2 = P[6] * P[9] + P[7] * P[10] + P[8] * P[11]
+    for ii in range(k):
+        i = index[ii]
+        X0, X1, X2 = X[i, 0], X[i, 1], X[i, 2]
+        xc = (X0 * P[0] + X1 * P[1] + X2 * P[2]) - rc0
+        yc = (X0 * P[3] + X1 * P[4] + X2 * P[5]) - rc1
+        z = (X0 * P[6] + X1 * P[7] + X2 * P[8]) - rc2
+        zs = 1e-12 if abs(z) < 1e-12 else z
+        u = xc / zs
+        v = yc / zs
+        e0 = xy[i, 0] - u
+        e1 = xy[i, 1] - v
+        iz = 1.0 / zs
+        for c in range(3):
+            J0[c] = -(P[c] - u * P[6 + c]) * iz
+            J1[c] = -(P[3 + c] - v * P[6 + c]) * iz
+        J0[3] = -u * v
+        J0[4] = 1.0 + u * u
+        J0[5] = -v
+        J1[3] = -(1.0 + v * v)
+        J1[4] = u * v
+        J1[5] = u
+        s00 = 0.0
+        s01 = 0.0
+        s11 = 0.0
+        for a in range(6):
+            c0 = 0.0
+            c1 = 0.0
+            for b in range(6):
+                cab = P[12 + 6 * a + b]
+                c0 += cab * J0[b]
+                c1 += cab * J1[b]
+            s00 += J0[a] * c0
+            s01 += J0[a] * c1
+            s11 += J1[a] * c1
+        s00 = var[i] - s00
+        s11 = var[i] - s11
+        s01 = -s01
+        det = s00 * s11 - s01 * s01
+        if not (det > 0.0 and s00 > 0.0):
+            d[ii] = 0.0
+            continue
+        qf = (s11 * e0 * e0 - 2 * s01 * e0 * e1 + s00 * e1 * e1) / det
+        d[ii] = np.sqrt(qf if qf > 0.0 else 0.0) if qf == qf else np.nan
+    return d
+
+
+# ---------------------------------------------------------------------------------------------
 # Gauss-Newton on one shared point set  (reference: georeg.pnp.refine.gauss_newton)
 # ---------------------------------------------------------------------------------------------
 @_jit
@@ -1038,6 +1097,18 @@ def mahalanobis(
     idx = np.ascontiguousarray(index, dtype=np.intp) if index is not None else _NO_INDEX
     return _mahalanobis(
         np.ascontiguousarray(params, dtype=np.float64), X, xy, var, cap, idx, use, float(gate)
+    )
+
+
+def deleted_mahalanobis(params: F64, X: F64, xy: F64, var: F64, index: NDArray[np.intp]) -> F64:
+    """Compiled ``georeg.pnp.resect._deleted_mahalanobis`` for one packed least-squares pose
+    ``params`` (48,) and the data ``index`` it was fitted to -> (len(index),) distances."""
+    return _deleted_mahalanobis(
+        np.ascontiguousarray(params, dtype=np.float64).reshape(-1),
+        X,
+        xy,
+        var,
+        np.ascontiguousarray(index, dtype=np.intp),
     )
 
 

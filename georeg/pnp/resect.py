@@ -203,6 +203,20 @@ class LocationModel:
             np.atleast_2d(params), data.X, data.xy, data.var, data.cap, self.gate, index
         )
 
+    def deleted_residuals(
+        self, params: NDArray, data: _LDData, inliers: NDArray[np.bool_]
+    ) -> NDArray[np.float64]:
+        """Mahalanobis distance of every member of ``inliers`` from the pose of the others.
+
+        ``params`` must be the least-squares pose of exactly ``inliers`` (a fixed point of
+        the consensus), whose covariance is the inverse normal matrix; non-members get 0.
+        Compiled transcription of :func:`_deleted_mahalanobis`.
+        """
+        idx = np.flatnonzero(inliers)
+        out = np.zeros(len(data))
+        out[idx] = _kernels.deleted_mahalanobis(params, data.X, data.xy, data.var, idx)
+        return out
+
     def fit(self, data: _LDData, inliers: NDArray[np.bool_], init: NDArray | None = None) -> Any:
         if init is None or inliers.sum() < 4:
             return None
@@ -303,6 +317,38 @@ def _mahalanobis(
         det = s00 * s11 - s01 * s01
         d[hi, mi] = np.sqrt(np.maximum((s11 * a * a - 2 * s01 * a * b + s00 * b * b) / det, 0.0))
     return d
+
+
+def _deleted_mahalanobis(
+    R: NDArray, C: NDArray, cov: NDArray, X: NDArray, xy: NDArray, var: NDArray
+) -> NDArray[np.float64]:
+    """Leave-one-out Mahalanobis distances (k,) of the data a least-squares pose was fitted to.
+
+    Numpy reference of :func:`georeg.pnp._kernels.deleted_mahalanobis`, which
+    :meth:`LocationModel.deleted_residuals` uses. ``R``, ``C`` is the least-squares pose of
+    the k points ``X``, ``xy`` (image variances ``var``) and ``cov`` the inverse of its normal
+    matrix. To first order the residual ``e_i`` of datum i has covariance
+    ``var_i I - J_i cov J_i^T`` (its own observation pulls the fit towards it), and the
+    residual it would have against the fit of the other k - 1 data is
+    ``(I - H_ii)^-1 e_i`` with ``H_ii = J_i cov J_i^T / var_i``. The Mahalanobis distance of
+    that prediction error under its covariance ``var_i (I - H_ii)^-1`` is
+
+        ``d_i^2 = e_i^T (var_i I - J_i cov J_i^T)^-1 e_i``,
+
+    the same gate test :func:`_mahalanobis` applies to a datum outside the fit (there
+    ``var_i I + J cov J^T``), without refitting. A datum the others cannot predict
+    (``H_ii`` singular to rounding) cannot be tested and gets 0.
+    """
+    xy_hat, _, J = projection_jacobian(R, C, X)
+    e = xy - xy_hat
+    S = var[:, None, None] * np.eye(2) - J @ cov @ np.swapaxes(J, 1, 2)
+    s00, s01, s11 = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+    det = s00 * s11 - s01 * s01
+    a, b = e[:, 0], e[:, 1]
+    ok = (det > 0) & (s00 > 0)
+    with np.errstate(all="ignore"):
+        d2 = (s11 * a * a - 2 * s01 * a * b + s00 * b * b) / np.where(ok, det, 1.0)
+    return np.where(ok, np.sqrt(np.maximum(d2, 0.0)), 0.0)
 
 
 # -- input checking ----------------------------------------------------------------------

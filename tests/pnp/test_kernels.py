@@ -96,6 +96,26 @@ def test_p3p_covariances_and_mahalanobis_match_reference() -> None:
     np.testing.assert_array_equal(K.mahalanobis(params, X, xy, var, cap, gate, idx), d[:, idx])
 
 
+def test_deleted_mahalanobis_matches_reference() -> None:
+    X, xy, _, var, _ = _ld_problem(120, 0.6, 7)
+    prob = aerial_problem(120, 0.6, view="oblique", seed=7)
+    inl = prob.inlier
+    R0 = np.asarray(prob.pose.R)
+    C0 = np.asarray(prob.pose.center) - prob.world.mean(axis=0)
+    R, C, N = gauss_newton(R0, C0, X[inl], xy[inl], 1.0 / var[inl], iterations=20, tol=1e-12)
+    cov = np.linalg.inv(N)
+    params = resect_mod._pack(R[None], C[None], cov[None])[0]
+    idx = np.flatnonzero(inl)
+    d = K.deleted_mahalanobis(params, X, xy, var, idx)
+    d0 = resect_mod._deleted_mahalanobis(R, C, cov, X[idx], xy[idx], var[idx])
+    np.testing.assert_allclose(d, d0, rtol=1e-9, atol=1e-12)
+    # A datum the others cannot predict (its leave-one-out covariance is not positive) gets 0
+    # in both: a covariance as large as the image variance leaves nothing to test it against.
+    big = resect_mod._pack(R[None], C[None], (cov * 1e9)[None])[0]
+    assert np.all(K.deleted_mahalanobis(big, X, xy, var, idx) == 0.0)
+    assert np.all(resect_mod._deleted_mahalanobis(R, C, cov * 1e9, X[idx], xy[idx], var[idx]) == 0)
+
+
 def test_gauss_newton_fast_path_matches_numpy_path() -> None:
     X, xy, bear, var, _ = _ld_problem(60, 1.0, 5)
     rng = np.random.default_rng(6)

@@ -137,3 +137,46 @@ def test_near_planar_ambiguity_is_reported():
     errs = [prob.pose_error(p)[0] for p in (res.pose, alt.pose)]
     assert min(errs) < 4.0 * np.sqrt(res.std["x"] ** 2 + res.std["y"] ** 2 + res.std["z"] ** 2)
     assert isinstance(alt.pose, Pose)
+
+
+def test_deleted_residuals_are_the_leave_one_out_gate_test():
+    """The distance of a member from the pose of the other members, without refitting: equal
+    to first order to refitting without it and measuring it as a non-member, with that refit's
+    ellipse. On the good landmarks dropping one moves the pose by a fraction of its 1 px
+    image noise, so the first-order formula holds to a few parts in 10^4; a fitted gross error is
+    the member furthest outside its gate."""
+    import importlib
+
+    from georeg.pnp.refine import gauss_newton
+    from georeg.regress import ivc_problem
+
+    rs = importlib.import_module("georeg.pnp.resect")
+    # Section IV.C's problem: gross errors 10 to 40 px off, 1 px noise on the good ones.
+    prob = ivc_problem(20, 5, 4, "independent", 10.0)
+    data, _, _, _ = rs._ld_data(prob.world, prob.image, prob.sigma_px, prob.camera)
+    model = rs.LocationModel(rs.gate_radius(0.99, len(data)))
+    R0 = np.asarray(prob.pose.R)
+    C0 = np.asarray(prob.pose.center) - prob.world.mean(axis=0)
+
+    def fit(mask):  # type: ignore[no-untyped-def]
+        R, C, N = gauss_newton(
+            R0, C0, data.X[mask], data.xy[mask], 1.0 / data.var[mask], iterations=30, tol=1e-12
+        )
+        return rs._pack(R[None], C[None], np.linalg.inv(N)[None])
+
+    good = prob.inlier
+    d = model.deleted_residuals(fit(good)[0], data, good)
+    assert np.all(d[~good] == 0.0)
+    cap = data.cap.copy()
+    data.cap[:] = np.inf  # no cap on the model-induced ellipse: the refits are well determined
+    for i in np.flatnonzero(good):
+        out = good.copy()
+        out[i] = False
+        assert d[i] == pytest.approx(model.residuals(fit(out), data)[0, i], rel=1e-3)
+    data.cap[:] = cap
+    # One gross error inside the fitted set: it is the member the others predict worst.
+    for g in np.flatnonzero(~good):
+        inl = good.copy()
+        inl[g] = True
+        d = model.deleted_residuals(fit(inl)[0], data, inl)
+        assert int(np.argmax(d)) == g and d[g] > model.gate
