@@ -4,8 +4,11 @@ The engine draws minimal subsets in batches, instantiates every hypothesis of a 
 scores all hypotheses on all data with one residual call, keeps the best, and stops when the
 consensus reaches the threshold ``t`` or when enough subsets have been drawn for the requested
 confidence (Section II.B). It then refits on the consensus and extends it until stable (the
-paper's second improvement). It knows nothing about what the data or the parameters mean: see
-:class:`RansacModel` for the contract a model must fulfil.
+paper's second improvement). With local optimisation (the default) that refit happens during
+the search: hypotheses are compared by the key of their refined model, a least-squares fit of
+exactly the consensus it selects, and the stopping rule's ``w`` comes from that consensus.
+The engine knows nothing about what the data or the parameters mean: see :class:`RansacModel`
+for the contract a model must fulfil.
 
 Scoring
 -------
@@ -63,6 +66,12 @@ class RansacModel(Protocol):
       :meth:`fit_minimal` (e.g. collinear triples).
     - ``validate_data(data) -> data``: called once on entry; should raise
       :class:`~georeg.errors.InputError` on unusable data and may return a converted object.
+    - ``deleted_residuals(params, data, inliers) -> (m,) float``: for ``params`` the
+      least-squares fit of exactly ``inliers``, the residual of every member against the fit
+      of the other members (first order suffices; non-members: any value), in the units of
+      :meth:`residuals`. Local optimisation then drops members the others do not predict
+      (:func:`_local_optimize`): a least-squares fit pulls towards a gross error it includes,
+      which can then sit inside its own gate.
 
     Attributes
     ----------
@@ -158,6 +167,8 @@ class RansacResult:
         ``"consensus"`` (t reached), ``"confidence"``, ``"max_trials"`` or ``"exhausted"``.
     min_consensus : int or None
         The threshold ``t`` used (None: no t-based early stop).
+    fixed_point : bool
+        Whether ``params`` is the least-squares fit (``model.fit``) of exactly ``inliers``.
     """
 
     params: np.ndarray | None
@@ -171,6 +182,7 @@ class RansacResult:
     alternatives: list[tuple[np.ndarray, int]] = field(default_factory=list)
     stopped_by: str = ""
     min_consensus: int | None = None
+    fixed_point: bool = False
 
 
 class _Scorer:
@@ -260,9 +272,18 @@ class RansacOptions:
     scoring : {"ransac", "msac"}
         Hypothesis score (module docstring).
     local_optimization : bool
-        LO-RANSAC: whenever a new best hypothesis appears, iterate least squares on its inliers
-        and re-selection of inliers (at most ``lo_iterations`` times) and keep the result if it
-        scores better (default True).
+        LO-RANSAC (default True): a hypothesis is refined by least squares on its consensus and
+        re-selection of the consensus, repeated until the set is stable (at most
+        ``lo_iterations`` fits), then cleared of members the others do not predict when the
+        model has ``deleted_residuals`` (see :class:`RansacModel`). Hypotheses are ranked by
+        the key of their refined model; which ones are refined is ``lo_candidates``.
+    lo_candidates : {"best", "all"}
+        ``"best"`` (default): the batch's hypothesis with the best key, when that key beats the
+        best refined key so far (the classic LO-RANSAC rule, right when a hypothesis scores
+        like its refit). ``"all"``: every hypothesis whose consensus has ``min_inliers``
+        members, each distinct consensus set once; for models whose residuals carry the
+        hypothesis's own uncertainty, where a hypothesis's key says little about its
+        refit's (:func:`_score_batch`).
     min_separation : float, optional
         Minimum member distance for spread samples, in the units of ``spread`` (default 10 %
         of the extent's diagonal).
@@ -287,8 +308,9 @@ class RansacOptions:
         Maximum Jaccard overlap (a fraction in [0, 1]) of an alternative's consensus with the
         winner's and with the other alternatives' (default 0.5).
     lo_iterations, final_iterations : int
-        Iteration caps of local optimisation (default 5) and of the final refit/extension
-        (default 10).
+        Caps on the least-squares fits of one local optimisation's fixed point (default 10; a
+        set that has not settled by then keeps its last refit) and of the final
+        refit/extension (default 10).
     """
 
     confidence: float = 0.99
@@ -298,6 +320,7 @@ class RansacOptions:
     seed: int | np.random.Generator | None = None
     scoring: Literal["ransac", "msac"] = "ransac"
     local_optimization: bool = True
+    lo_candidates: Literal["best", "all"] = "best"
     min_separation: float | None = None
     batch_size: int | None = None
     preview: int | None = None
@@ -305,7 +328,7 @@ class RansacOptions:
     min_inliers: int | None = None
     n_alternatives: int = 3
     alternative_overlap: float = 0.5
-    lo_iterations: int = 5
+    lo_iterations: int = 10
     final_iterations: int = 10
 
 
@@ -334,6 +357,8 @@ def _checked(opt: RansacOptions, threshold: float, n: int) -> tuple[float, _Limi
         raise InputError(f"inlier_ratio must be in (0, 1], got {opt.inlier_ratio!r}")
     if opt.scoring not in ("ransac", "msac"):
         raise InputError(f"scoring must be 'ransac' or 'msac', got {opt.scoring!r}")
+    if opt.lo_candidates not in ("best", "all"):
+        raise InputError(f"lo_candidates must be 'best' or 'all', got {opt.lo_candidates!r}")
     max_trials = (
         10_000 if opt.max_trials is None else _check_positive_int("max_trials", opt.max_trials)
     )
@@ -451,6 +476,10 @@ class _Run:
         return inl[0], int(count[0]), float(cost[0]), float(key[0])
 
 
+#: A refitted model, the consensus it selects and its key.
+_Refit = tuple[np.ndarray, BoolArray, float]
+
+
 @dataclass
 class _Search:
     """What the search has found so far: the best hypothesis, the runners-up, the counters."""
@@ -462,6 +491,8 @@ class _Search:
     best_key: float = -math.inf
     trials: int = 0
     hypotheses: int = 0
+    refined: set[bytes] = field(default_factory=set)  # hypothesis consensus sets refined (LO)
+    fits: dict[bytes, _Refit | None] = field(default_factory=dict)  # least squares of a set
 
 
 def _budget(run: _Run, st: _Search) -> int | float:
@@ -525,39 +556,143 @@ def _hypotheses(run: _Run, st: _Search, k: int) -> np.ndarray | None:
     return params
 
 
-def _local_optimize(
-    run: _Run, p: np.ndarray, inl: BoolArray, key: float
-) -> tuple[np.ndarray, BoolArray, float]:
-    """LO-RANSAC: refit on the inliers and re-select them while the score improves."""
-    for _ in range(run.lim.lo_iterations):
-        q = run.model.fit(run.data, inl, init=p)
-        if q is None:
-            break
+def _refit(run: _Run, st: _Search, p: np.ndarray, inl: BoolArray) -> _Refit | None:
+    """Least squares on ``inl`` from ``p``, with the consensus and key it gives (None: failed).
+
+    The least-squares model of a set does not depend on where its iterations start (they
+    converge to the same minimum), so each set is fitted once per search: hypotheses of
+    the same data often lead to the same sets.
+    """
+    tag = np.packbits(inl).tobytes()
+    if tag in st.fits:
+        return st.fits[tag]
+    q = run.model.fit(run.data, inl, init=p)
+    out: _Refit | None = None
+    if q is not None:
         q = np.asarray(q, dtype=np.float64)
         q_inl, _, _, q_key = run.score_one(q)
-        if not q_key > key:
+        out = (q, q_inl, q_key)
+    st.fits[tag] = out
+    return out
+
+
+def _fixed_point(
+    run: _Run, st: _Search, p: np.ndarray, inl: BoolArray
+) -> tuple[_Refit | None, bool]:
+    """Least squares on a consensus and re-selection of it, repeated until the set is stable.
+
+    Returns the last refit (the model, the consensus it selects and its key; None when the
+    first refit fails) and whether it is a fixed point: the least-squares fit of exactly the
+    set it selects. Fixed points are scored under the same rules and can be compared. A refit
+    is taken even when it scores worse than the model it started from: that model's residuals
+    may carry its own uncertainty (a vague minimal-sample model has wide gates, and a loose
+    consensus inside them scores better than the sharper refit of the same data), so a "keep
+    the refit only if it scores better" rule would keep exactly the vague models that admit
+    gross errors.
+    """
+    out: _Refit | None = None
+    for _ in range(run.lim.lo_iterations):
+        if int(inl.sum()) < run.n:
             break
-        same = np.array_equal(q_inl, inl)
-        p, inl, key = q, q_inl, q_key
-        if same:
+        r = _refit(run, st, p, inl)
+        if r is None:
             break
-    return p, inl, key
+        out = r
+        p, q_inl, _ = r
+        if np.array_equal(q_inl, inl):
+            return out, True
+        inl = q_inl
+    return out, False
+
+
+def _local_optimize(run: _Run, st: _Search, p: np.ndarray, inl: BoolArray) -> _Refit | None:
+    """LO-RANSAC: the fixed point of a hypothesis's consensus, cleared of masked gross errors.
+
+    A least-squares fit absorbs part of a gross error it includes, so a gross error can sit
+    inside the gate of a fit it has pulled towards itself, and the fixed point keeps it
+    (several gross errors displaced alike, as a repetitive pattern causes, do so easily).
+    When the model provides ``deleted_residuals`` (each member's residual against the fit of
+    the other members, the same gate test a non-member gets), the member furthest outside the
+    gate is dropped and the fixed point recomputed from the rest; the move is kept only when the
+    new fixed point scores better, so the loop ends (the key rises strictly, among finitely
+    many sets) and never trades a better consensus for a worse one.
+
+    Returns
+    -------
+    (params, inliers, key) or None
+        None when the hypothesis cannot be refitted at all.
+    """
+    out, settled = _fixed_point(run, st, p, inl)
+    deleted = getattr(run.model, "deleted_residuals", None)
+    # Deleted residuals need the fit of exactly the set tested: only a fixed point is pruned.
+    while out is not None and settled and deleted is not None:
+        p, inl, key = out
+        if int(inl.sum()) <= run.n:
+            break
+        d = np.where(inl, np.asarray(deleted(p, run.data, inl), dtype=float), -np.inf)
+        j = int(np.argmax(d))
+        if not d[j] > run.threshold:
+            break
+        trial = inl.copy()
+        trial[j] = False
+        cand, cand_settled = _fixed_point(run, st, p, trial)
+        if cand is None or not cand[2] > key:
+            break
+        out, settled = cand, cand_settled
+    return out
+
+
+def _set_best(st: _Search, p: np.ndarray, inl: BoolArray, key: float) -> None:
+    """Make ``p`` (consensus ``inl``, key ``key``) the search's best model."""
+    st.best_params, st.best_inl, st.best_key = p, inl, key
+    st.best_count = int(inl.sum())
 
 
 def _score_batch(run: _Run, st: _Search, params: np.ndarray) -> None:
-    """Score a batch on all data, add it to the runners-up and keep its best if it is a new best."""
+    """Score a batch on all data, add it to the runners-up and keep its best if it is a new best.
+
+    With local optimisation the best is the best *refined* model (:func:`_local_optimize`),
+    and a hypothesis replaces it when its refined key is higher. With ``lo_candidates="all"``
+    every hypothesis whose consensus could make a success (``min_inliers`` members) is refined:
+    when the residuals carry the hypothesis's own uncertainty, its key is no guide to its
+    refit's in either direction. A vague minimal-sample model's wide gates hold gross errors
+    and score well, then refine to a contaminated set; a correct but imprecise one can score
+    worse than that set and still refine to the right one. Refining only the batch's top
+    hypothesis, or only those whose own key beats the best refined key, then returns the
+    contaminated set. A consensus set already refined is not refined again.
+    """
     inl, count, _cost, key = run.scorer(np.asarray(run.model.residuals(params, run.data)))
     if run.pool_cap:
         st.pool = _merge_pool(
             st.pool, (params, inl, key, count), run.pool_cap, run.opt.alternative_overlap
         )
-    i = int(np.argmax(key))
-    if key[i] > st.best_key:
-        p, p_inl, p_key = params[i], inl[i], float(key[i])
-        if run.opt.local_optimization:
-            p, p_inl, p_key = _local_optimize(run, p, p_inl, p_key)
-        st.best_params, st.best_inl, st.best_key = p, p_inl, p_key
-        st.best_count = int(p_inl.sum())
+    order = np.argsort(-key, kind="stable")
+    if not run.opt.local_optimization:
+        if key[order[0]] > st.best_key:
+            _set_best(st, params[order[0]], inl[order[0]], float(key[order[0]]))
+        return
+    floor = max(run.n, run.lim.min_inliers)
+    small = order[count[order] < floor]
+    if small.size and st.best_count < floor and key[small[0]] > st.best_key:
+        # Nothing to refine into a success: the best such hypothesis stands in only while no
+        # refinable one has been found (and names the failure then).
+        _set_best(st, params[small[0]], inl[small[0]], float(key[small[0]]))
+    if run.opt.lo_candidates == "all":
+        candidates = order[count[order] >= floor]
+    elif count[order[0]] >= floor and key[order[0]] > st.best_key:
+        candidates = order[:1]
+    else:
+        return
+    for i in candidates:
+        tag = np.packbits(inl[i]).tobytes()
+        if tag in st.refined:
+            continue
+        st.refined.add(tag)
+        lo = _local_optimize(run, st, params[i], inl[i])
+        # A set the model cannot refit keeps its hypothesis and that hypothesis's key.
+        p, p_inl, p_key = lo if lo is not None else (params[i], inl[i], float(key[i]))
+        if p_key > st.best_key or st.best_count < floor <= int(p_inl.sum()):
+            _set_best(st, p, p_inl, p_key)
 
 
 def _search(run: _Run) -> tuple[_Search, str]:
@@ -583,33 +718,35 @@ def _search(run: _Run) -> tuple[_Search, str]:
         _score_batch(run, st, params)
 
 
-def _final_refit(run: _Run, st: _Search) -> tuple[np.ndarray, BoolArray]:
-    """Least squares on the best consensus, extended until stable (Section II)."""
+def _final_refit(run: _Run, st: _Search) -> tuple[np.ndarray, BoolArray, bool]:
+    """Least squares on the best consensus, extended until stable (Section II).
+
+    Returns the model, its consensus, and whether the model is the least-squares fit of
+    exactly that consensus (a fixed point). After local optimisation the best already is one,
+    and the fits come from the search's cache.
+    """
     assert st.best_params is not None
     params_f, inl_f = st.best_params, st.best_inl
     n, best_count = run.n, st.best_count
-    q = run.model.fit(run.data, inl_f, init=params_f) if inl_f.sum() >= n else None
-    if q is None:
-        return params_f, inl_f
-    q = np.asarray(q, dtype=np.float64)
-    q_inl, q_count, _, _ = run.score_one(q)
+    r = _refit(run, st, params_f, inl_f) if inl_f.sum() >= n else None
+    if r is None:
+        return params_f, inl_f, False
+    q, q_inl, _ = r
     # Accept the smoothed model unless it lost most of the consensus (a broken refit).
-    if q_count < min(best_count, max(n, best_count // 2)):
-        return params_f, inl_f
+    if int(q_inl.sum()) < min(best_count, max(n, best_count // 2)):
+        return params_f, inl_f, False
+    converged = np.array_equal(q_inl, inl_f)
     params_f, inl_f = q, q_inl
-    for _ in range(run.lim.final_iterations):
-        q = run.model.fit(run.data, inl_f, init=params_f)
-        if q is None:
+    for _ in range(0 if converged else run.lim.final_iterations):
+        r = _refit(run, st, params_f, inl_f)
+        if r is None or int(r[1].sum()) < int(inl_f.sum()):
             break
-        q = np.asarray(q, dtype=np.float64)
-        q_inl, q_count, _, _ = run.score_one(q)
-        if q_count < int(inl_f.sum()):
-            break
-        same = np.array_equal(q_inl, inl_f)
+        q, q_inl, _ = r
+        converged = np.array_equal(q_inl, inl_f)
         params_f, inl_f = q, q_inl
-        if same:
+        if converged:
             break
-    return params_f, inl_f
+    return params_f, inl_f, converged
 
 
 def _pick_alternatives(run: _Run, st: _Search, inl_f: BoolArray) -> list[tuple[np.ndarray, int]]:
@@ -748,7 +885,7 @@ def ransac(
             st.trials,
             st.hypotheses,
         )
-    params_f, inl_f = _final_refit(run, st)
+    params_f, inl_f, converged = _final_refit(run, st)
     _, n_final, cost_final, _ = run.score_one(params_f)
     score = cost_final if opt.scoring == "msac" else float(n_final)
     return RansacResult(
@@ -763,4 +900,5 @@ def ransac(
         alternatives=_pick_alternatives(run, st, inl_f),
         stopped_by=stopped_by,
         min_consensus=lim.min_consensus,
+        fixed_point=converged,
     )

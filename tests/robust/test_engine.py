@@ -210,6 +210,8 @@ def test_input_validation() -> None:
         ransac(FIG1[:, :1], Line2D(), 0.8)
     with pytest.raises(InputError):
         ransac(FIG1, Line2D(), 0.8, quality=np.ones(3))
+    with pytest.raises(InputError, match="lo_candidates"):
+        ransac(FIG1, Line2D(), 0.8, lo_candidates="every")
 
 
 def _line_error(params: np.ndarray, normal: np.ndarray, offset: float) -> float:
@@ -328,3 +330,45 @@ def test_models_follow_the_protocol_and_are_public() -> None:
 
     assert georeg.Line2D is Line2D and georeg.Circle2D is Circle2D
     assert isinstance(Line2D(), RansacModel) and isinstance(Circle2D(), RansacModel)
+
+
+class _Mean1D:
+    """A location with unit noise: one datum is a hypothesis, the fit is the mean."""
+
+    sample_size = 1
+
+    def fit_minimal(self, data, samples):  # type: ignore[no-untyped-def]
+        return data[samples[:, 0]][:, None], np.arange(samples.shape[0])
+
+    def residuals(self, params, data, index=None):  # type: ignore[no-untyped-def]
+        x = data if index is None else data[index]
+        return np.abs(x[None, :] - params[:, :1])
+
+    def fit(self, data, inliers, init=None):  # type: ignore[no-untyped-def]
+        return np.array([data[inliers].mean()]) if inliers.any() else None
+
+
+class _Mean1DLeaveOneOut(_Mean1D):
+    def deleted_residuals(self, params, data, inliers):  # type: ignore[no-untyped-def]
+        # The mean of the k - 1 others predicts a member with variance 1 / (k - 1), its own
+        # datum has variance 1: the distance is the gap over sqrt(1 + 1 / (k - 1)).
+        k = int(inliers.sum())
+        others = (data[inliers].sum() - data) / (k - 1)
+        return np.where(inliers, np.abs(data - others) / np.sqrt(1.0 + 1.0 / (k - 1)), 0.0)
+
+
+def test_local_optimization_drops_a_gross_error_its_fit_has_absorbed() -> None:
+    """Six unit-noise data around 0 and a gross error at 3.4, tolerance 3 (3 sigma). The mean
+    of all seven, 0.49, holds the gross error within 3 of it (a fixed point of least squares
+    on the consensus), but the mean of the other six predicts it 3.4 off, 3.15 sigma once the
+    prediction's own variance 1/6 is counted: the leave-one-out test drops it, and the clean
+    fixed point has the lower truncated cost (2.5 + 9 against 12.4)."""
+    data = np.array([0.5, -1.0, -0.5, 0.0, 0.0, 1.0, 3.4])
+    kw = dict(sampler="exhaustive", max_trials=1, scoring="msac", seed=0)
+    # The only hypothesis, 0.5, holds all seven; its refit keeps them.
+    plain = ransac(data, _Mean1D(), 3.0, **kw)
+    assert plain.inliers.all() and plain.params[0] == pytest.approx(data.mean())
+    pruned = ransac(data, _Mean1DLeaveOneOut(), 3.0, **kw)
+    np.testing.assert_array_equal(pruned.inliers, np.arange(7) < 6)
+    assert pruned.params[0] == pytest.approx(0.0, abs=1e-12)
+    assert pruned.fixed_point and pruned.score == pytest.approx(2.5 + 3.0**2)
