@@ -183,3 +183,63 @@ def test_normalized_error_uses_the_distorted_pixel_jacobian():
     assert regress._left_out_error(fit, p.world[0], img[0], cam, 1.0) == pytest.approx(
         want, rel=1e-3
     )
+
+
+@pytest.mark.parametrize("layout", regress.IVC_LAYOUTS)
+def test_resect_removes_every_gross_error(layout: str):
+    """RANSAC/LD on a seeded block of IV.C problems returns exactly the true inlier set, and so
+    the least-squares pose of the true inliers.
+
+    The premise, checked first on every problem: the consensus of the least-squares pose of
+    the true inliers, with resect's own gates, is the true inlier set. It follows from the
+    setting: the gates hold every good landmark with probability >= G = 0.99 (Bonferroni over
+    the 20), and a gross error 10 to 40 px off lies far outside a gate of ~3.9 sigma around a
+    prediction whose own spread is a fraction of a pixel. resect ranks consensus sets by the
+    truncated quadratic cost of their least-squares pose: dropping a good landmark adds
+    gate^2 to it, and keeping a gross error adds the misfit it spreads over the others, so it
+    must return that set. Seeds 0-99 hold the
+    problems on which resect used to keep 1-3 gross errors (seed 48 of the independent layout;
+    1, 28, 42, 45, 64, 67, 76, 79, 91 of the shifted one, whose five gross errors share one
+    displacement and so move the least-squares pose together).
+    """
+    import importlib
+
+    from scipy.stats import chi2
+
+    from georeg.pnp.resect import resect
+
+    rs = importlib.import_module("georeg.pnp.resect")
+    seeds = range(100)
+    for seed in seeds:
+        p = regress.ivc_problem(M, N_GROSS, seed, layout, MIN_GROSS)
+        good = p.inlier
+        ls = refine(
+            p.pose,
+            p.world[good],
+            p.image[good],
+            p.camera,
+            sigma_px=p.sigma_px[good],
+            variance="a-priori",
+        )
+        data, origin, _, _ = rs._ld_data(p.world, p.image, p.sigma_px, p.camera)
+        gate = rs.gate_radius(0.99, M)
+        params = rs._pack(
+            np.asarray(ls.pose.R)[None],
+            (np.asarray(ls.pose.center) - origin)[None],
+            np.asarray(ls.covariance_native)[None],
+        )
+        d = rs.LocationModel(gate).residuals(params, data)[0]
+        np.testing.assert_array_equal(d <= gate, good, err_msg=f"premise, seed {seed}")
+
+        res = resect(p.world, p.image, p.camera, sigma_px=p.sigma_px, seed=seed)
+        assert not np.any(res.inliers & ~good), f"gross error kept, seed {seed}"
+        np.testing.assert_array_equal(res.inliers, good, err_msg=f"seed {seed}")
+        # The same least-squares problem: only the convergence tolerance separates the poses.
+        sd_c = float(np.sqrt(ls.std["x"] ** 2 + ls.std["y"] ** 2 + ls.std["z"] ** 2))
+        assert np.linalg.norm(res.pose.center - ls.pose.center) < 0.01 * sd_c, seed
+        # ... and the pose error is that of least squares under 1 px noise: its centre error,
+        # normalized by the reported covariance, is chi-square with 3 degrees of freedom
+        # (bound at 1 % over the whole block, Bonferroni).
+        e = np.asarray(res.pose.center) - np.asarray(p.pose.center)
+        q = float(e @ np.linalg.solve(res.covariance[:3, :3], e))
+        assert q < chi2.ppf(1.0 - 0.01 / (2 * len(seeds)), 3), (seed, q)

@@ -16,11 +16,16 @@ The algorithm, as the paper states it and as implemented here:
    from the confidence number G: the probability that *every* good landmark of the ``m`` lies
    inside its ellipse is at least G (per landmark ``1 - (1 - G) / m``, Bonferroni), so that the
    consensus set is exact with probability G rather than missing ``(1 - G) m`` good landmarks.
-5. The consensus set is refined by least squares, extended with every landmark consistent
-   with the refined pose, and refined again, until it is stable.
+5. Every consensus set of six or more is refined by least squares, re-selected with the refined
+   pose's ellipses and refined again, until it is stable; a member that lies outside the
+   ellipse of the pose fitted to the other members (a gross error the fit has pulled inside its
+   own ellipse) is then dropped while that lowers the fit's cost. Consensus sets compete by
+   the truncated quadratic cost (MSAC) of their refined pose, never by the P3P pose's own
+   score: a P3P pose's ellipses are wide, and a loose consensus with gross errors inside them
+   scores better than the correct consensus does under its sharp least-squares ellipses.
 6. The trial count follows ``k = ceil(log(1 - G) / log(1 - w^3))`` (with ``w`` re-estimated
-   from the best consensus so far when not given); a consensus with fewer than six members
-   (the paper's rule) or one that chance could explain is a failure, never a pose.
+   from the best refined consensus so far when not given); a consensus with fewer than six
+   members (the paper's rule) or one that chance could explain is a failure, never a pose.
 """
 
 from __future__ import annotations
@@ -479,6 +484,10 @@ def _consensus_search(
         seed=opt.seed,
         scoring="msac",
         local_optimization=True,
+        # The LD residuals carry each hypothesis's own uncertainty (its error ellipses), so a
+        # P3P pose's score says little about its least-squares refit's: every consensus that
+        # could make a pose is refined, and consensus sets compete by their refined fit.
+        lo_candidates="all",
         quality=None if quality is None else np.asarray(quality, dtype=float),
         spread=uv,
         min_inliers=MIN_CONSENSUS,
@@ -576,7 +585,8 @@ def resect(
     trials = int(result.trials)
     considered = int(result.hypotheses)
 
-    pose, inl, cov_native = _final_least_squares(data, result.params, gate)
+    fitted = result.inliers if result.fixed_point else None
+    pose, inl, cov_native = _final_least_squares(data, result.params, gate, fitted)
     k = int(inl.sum())
     if k < MIN_CONSENSUS:
         raise ResectionError(
@@ -627,17 +637,21 @@ def _LD_distances(params: NDArray, data: _LDData, gate: float) -> NDArray[np.flo
 
 
 def _final_least_squares(
-    data: _LDData, params: NDArray, gate: float, max_rounds: int = 10
+    data: _LDData,
+    params: NDArray,
+    gate: float,
+    fitted: NDArray[np.bool_] | None = None,
+    max_rounds: int = 10,
 ) -> tuple[tuple[NDArray, NDArray], NDArray[np.bool_], NDArray]:
     """Least squares on the consensus, extended with every consistent datum, until stable.
 
-    ``params`` is the engine's result (already a least-squares fit of its consensus); the loop
-    ends when the consensus recomputed against the current least-squares pose is the set that
-    pose was fitted to, so the returned inlier set belongs to the returned pose.
+    ``params`` is the engine's result, the least-squares fit of the set ``fitted`` when the
+    engine reports one (then nothing is refitted if that set is its consensus); the loop ends
+    when the consensus recomputed against the current least-squares pose is the set that pose
+    was fitted to, so the returned inlier set belongs to the returned pose.
     """
     R, C, cov = _unpack(params)
     R, C, cov = R[0], C[0], cov[0]
-    fitted: NDArray[np.bool_] | None = None
     for _ in range(max_rounds):
         inl = _LD_distances(_pack(R[None], C[None], cov[None]), data, gate) <= gate
         if fitted is not None and np.array_equal(inl, fitted):
