@@ -281,9 +281,8 @@ class RansacOptions:
         ``"best"`` (default): the batch's hypothesis with the best key, when that key beats the
         best refined key so far (the classic LO-RANSAC rule, right when a hypothesis scores
         like its refit). ``"all"``: every hypothesis whose consensus has ``min_inliers``
-        members, each distinct consensus set once; for models whose residuals carry the
-        hypothesis's own uncertainty, where a hypothesis's key says little about its
-        refit's (:func:`_score_batch`).
+        members; for models whose residuals carry the hypothesis's own uncertainty, where a
+        hypothesis's key says little about its refit's (:func:`_score_batch`).
     min_separation : float, optional
         Minimum member distance for spread samples, in the units of ``spread`` (default 10 %
         of the extent's diagonal).
@@ -491,8 +490,8 @@ class _Search:
     best_key: float = -math.inf
     trials: int = 0
     hypotheses: int = 0
-    refined: set[bytes] = field(default_factory=set)  # hypothesis consensus sets refined (LO)
-    fits: dict[bytes, _Refit | None] = field(default_factory=dict)  # least squares of a set
+    refined: set[bytes] = field(default_factory=set)  # consensus sets of refined hypotheses
+    best_settled: bool = False  # best_params is the least-squares fit of exactly best_inl
 
 
 def _budget(run: _Run, st: _Search) -> int | float:
@@ -556,28 +555,23 @@ def _hypotheses(run: _Run, st: _Search, k: int) -> np.ndarray | None:
     return params
 
 
-def _refit(run: _Run, st: _Search, p: np.ndarray, inl: BoolArray) -> _Refit | None:
+def _refit(run: _Run, p: np.ndarray, inl: BoolArray) -> _Refit | None:
     """Least squares on ``inl`` from ``p``, with the consensus and key it gives (None: failed).
 
-    The least-squares model of a set does not depend on where its iterations start (they
-    converge to the same minimum), so each set is fitted once per search: hypotheses of
-    the same data often lead to the same sets.
+    Nothing is cached by set: with an ambiguous geometry (the two-fold ambiguity of
+    near-planar landmarks) the least squares of one set has several minima, and which one a
+    fit reaches depends on where it starts.
     """
-    tag = np.packbits(inl).tobytes()
-    if tag in st.fits:
-        return st.fits[tag]
     q = run.model.fit(run.data, inl, init=p)
-    out: _Refit | None = None
-    if q is not None:
-        q = np.asarray(q, dtype=np.float64)
-        q_inl, _, _, q_key = run.score_one(q)
-        out = (q, q_inl, q_key)
-    st.fits[tag] = out
-    return out
+    if q is None:
+        return None
+    q = np.asarray(q, dtype=np.float64)
+    q_inl, _, _, q_key = run.score_one(q)
+    return q, q_inl, q_key
 
 
 def _fixed_point(
-    run: _Run, st: _Search, p: np.ndarray, inl: BoolArray
+    run: _Run, p: np.ndarray, inl: BoolArray, first: _Refit | None = None
 ) -> tuple[_Refit | None, bool]:
     """Least squares on a consensus and re-selection of it, repeated until the set is stable.
 
@@ -588,13 +582,13 @@ def _fixed_point(
     may carry its own uncertainty (a vague minimal-sample model has wide gates, and a loose
     consensus inside them scores better than the sharper refit of the same data), so a "keep
     the refit only if it scores better" rule would keep exactly the vague models that admit
-    gross errors.
+    gross errors. ``first``, when given, is the refit of ``inl`` already made.
     """
     out: _Refit | None = None
     for _ in range(run.lim.lo_iterations):
         if int(inl.sum()) < run.n:
             break
-        r = _refit(run, st, p, inl)
+        r, first = (first, None) if first is not None else (_refit(run, p, inl), None)
         if r is None:
             break
         out = r
@@ -605,7 +599,9 @@ def _fixed_point(
     return out, False
 
 
-def _local_optimize(run: _Run, st: _Search, p: np.ndarray, inl: BoolArray) -> _Refit | None:
+def _local_optimize(
+    run: _Run, p: np.ndarray, inl: BoolArray, first: _Refit | None = None
+) -> tuple[_Refit | None, bool]:
     """LO-RANSAC: the fixed point of a hypothesis's consensus, cleared of masked gross errors.
 
     A least-squares fit absorbs part of a gross error it includes, so a gross error can sit
@@ -617,12 +613,20 @@ def _local_optimize(run: _Run, st: _Search, p: np.ndarray, inl: BoolArray) -> _R
     new fixed point scores better, so the loop ends (the key rises strictly, among finitely
     many sets) and never trades a better consensus for a worse one.
 
+    It runs from every fixed point, not only from a new best: several gross errors displaced
+    alike mask each other (dropping one lets the fit pull it back), and the clean set is then
+    often reached from a worse-scoring fixed point that holds fewer of them.
+
+    ``first`` is as for :func:`_fixed_point`.
+
     Returns
     -------
     (params, inliers, key) or None
         None when the hypothesis cannot be refitted at all.
+    settled : bool
+        Whether it is a fixed point (``params`` the fit of exactly ``inliers``).
     """
-    out, settled = _fixed_point(run, st, p, inl)
+    out, settled = _fixed_point(run, p, inl, first)
     deleted = getattr(run.model, "deleted_residuals", None)
     # Deleted residuals need the fit of exactly the set tested: only a fixed point is pruned.
     while out is not None and settled and deleted is not None:
@@ -635,17 +639,20 @@ def _local_optimize(run: _Run, st: _Search, p: np.ndarray, inl: BoolArray) -> _R
             break
         trial = inl.copy()
         trial[j] = False
-        cand, cand_settled = _fixed_point(run, st, p, trial)
+        cand, cand_settled = _fixed_point(run, p, trial)
         if cand is None or not cand[2] > key:
             break
         out, settled = cand, cand_settled
-    return out
+    return out, settled
 
 
-def _set_best(st: _Search, p: np.ndarray, inl: BoolArray, key: float) -> None:
-    """Make ``p`` (consensus ``inl``, key ``key``) the search's best model."""
+def _set_best(
+    st: _Search, p: np.ndarray, inl: BoolArray, key: float, settled: bool = False
+) -> None:
+    """Make ``p`` (consensus ``inl``, key ``key``; ``settled``: a fixed point) the best model."""
     st.best_params, st.best_inl, st.best_key = p, inl, key
     st.best_count = int(inl.sum())
+    st.best_settled = settled
 
 
 def _score_batch(run: _Run, st: _Search, params: np.ndarray) -> None:
@@ -659,7 +666,10 @@ def _score_batch(run: _Run, st: _Search, params: np.ndarray) -> None:
     and score well, then refine to a contaminated set; a correct but imprecise one can score
     worse than that set and still refine to the right one. Refining only the batch's top
     hypothesis, or only those whose own key beats the best refined key, then returns the
-    contaminated set. A consensus set already refined is not refined again.
+    contaminated set. A hypothesis whose consensus is a set already refined is not refined
+    again: it selects the same data, so it is the same pose to within the ellipses (a
+    near-planar set's second least-squares minimum is what :func:`georeg.resect` reports as an
+    alternative).
     """
     inl, count, _cost, key = run.scorer(np.asarray(run.model.residuals(params, run.data)))
     if run.pool_cap:
@@ -688,11 +698,20 @@ def _score_batch(run: _Run, st: _Search, params: np.ndarray) -> None:
         if tag in st.refined:
             continue
         st.refined.add(tag)
-        lo = _local_optimize(run, st, params[i], inl[i])
+        start, first = params[i], None
+        if st.best_settled and st.best_params is not None and not np.any(inl[i] & ~st.best_inl):
+            # A consensus inside the leading fixed point's: its least squares starts from the
+            # leader's (the nearest estimate, a few steps away), and if it selects the leader's
+            # set again its fixed point is the leader itself, nothing to compare.
+            start = st.best_params
+            first = _refit(run, start, inl[i])
+            if first is not None and np.array_equal(first[1], st.best_inl):
+                continue
+        lo, settled = _local_optimize(run, start, inl[i], first)
         # A set the model cannot refit keeps its hypothesis and that hypothesis's key.
         p, p_inl, p_key = lo if lo is not None else (params[i], inl[i], float(key[i]))
         if p_key > st.best_key or st.best_count < floor <= int(p_inl.sum()):
-            _set_best(st, p, p_inl, p_key)
+            _set_best(st, p, p_inl, p_key, settled and lo is not None)
 
 
 def _search(run: _Run) -> tuple[_Search, str]:
@@ -722,13 +741,15 @@ def _final_refit(run: _Run, st: _Search) -> tuple[np.ndarray, BoolArray, bool]:
     """Least squares on the best consensus, extended until stable (Section II).
 
     Returns the model, its consensus, and whether the model is the least-squares fit of
-    exactly that consensus (a fixed point). After local optimisation the best already is one,
-    and the fits come from the search's cache.
+    exactly that consensus (a fixed point). This runs even after local optimisation: its fits
+    start at the previous fit of the same set, so they finish an iteration that a fit from a
+    distant start left unconverged (slow valleys of a weak geometry, e.g. landmarks on one
+    circle), which a stable set alone does not reveal.
     """
     assert st.best_params is not None
     params_f, inl_f = st.best_params, st.best_inl
     n, best_count = run.n, st.best_count
-    r = _refit(run, st, params_f, inl_f) if inl_f.sum() >= n else None
+    r = _refit(run, params_f, inl_f) if inl_f.sum() >= n else None
     if r is None:
         return params_f, inl_f, False
     q, q_inl, _ = r
@@ -738,7 +759,7 @@ def _final_refit(run: _Run, st: _Search) -> tuple[np.ndarray, BoolArray, bool]:
     converged = np.array_equal(q_inl, inl_f)
     params_f, inl_f = q, q_inl
     for _ in range(0 if converged else run.lim.final_iterations):
-        r = _refit(run, st, params_f, inl_f)
+        r = _refit(run, params_f, inl_f)
         if r is None or int(r[1].sum()) < int(inl_f.sum()):
             break
         q, q_inl, _ = r
