@@ -32,8 +32,6 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import yaml
-
 from ._jsonfile import parse_json
 from .camera import Camera, Distortion, _check_json_types, _is_number, _shown
 from .errors import InputError
@@ -140,6 +138,8 @@ def _read(p: Path, name: str | None) -> Camera:
     colmap = _colmap_lines(text, p)
     if colmap is not None:
         return _colmap_camera(colmap, p, name)
+    import yaml  # here: most camera files are JSON, and PyYAML's import is ~50 ms
+
     try:
         data = yaml.safe_load(text)
     except RecursionError:
@@ -157,6 +157,8 @@ def _read(p: Path, name: str | None) -> Camera:
 
 
 def _yaml_or_none(text: str) -> Any:
+    import yaml
+
     try:
         return yaml.safe_load(text)
     except (yaml.YAMLError, RecursionError, ValueError):

@@ -20,14 +20,16 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ._atomic import atomic_path
 from .errors import InputError
-from .pnp.resect import Resection
+
+if TYPE_CHECKING:  # importing it loads numba and scipy: seconds a light command need not pay
+    from .pnp.resect import Resection
 
 __all__ = [
     "RESULT_SCHEMA",
