@@ -14,29 +14,39 @@ cache lacks a kernel the command uses (so a cold run says so within its first se
 at the first compile that happens anyway (a new argument type, a CPU the cache was not built
 for). A warm run prints nothing.
 
+Importing numba and the kernel modules takes seconds of CPU before :func:`cache_state` can
+ask numba anything, so :func:`announce_cold_cache` first looks for numba's index files
+(``_kernels.*.nbi``) where numba would read them, without importing numba: a kernel module
+with none at all is certainly cold and is announced at once; otherwise the precise check
+decides, as above. A command calls it once its own input checks have passed (an input error
+is then the only line on stderr) and before importing the modules that use the kernels.
+
 The cache is inspected through numba internals (``Dispatcher._cache``); when they change, the
 state is "unknown" and only the compile event (numba's public event API) is used.
 """
 
 from __future__ import annotations
 
-import functools
+import glob
+import hashlib
 import importlib
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, TextIO, TypeVar
+from typing import Any, TextIO
 
 __all__ = [
     "KERNEL_MODULES",
+    "RESECTION_KERNELS",
     "CacheState",
     "CompileWatch",
     "kernels",
     "cache_state",
     "announce_compiles",
-    "with_compile_notice",
+    "announce_cold_cache",
+    "surely_cold",
 ]
 
 #: Every module with numba kernels (all use ``cache=True``).
@@ -47,10 +57,11 @@ KERNEL_MODULES: tuple[str, ...] = (
     "georeg.geo._kernels",
 )
 
+#: The kernels of a resection (RANSAC/LD): ``georeg resect`` and the regression suites.
+RESECTION_KERNELS: tuple[str, ...] = ("georeg.pnp._kernels", "georeg.robust._kernels")
+
 #: The line printed before the first compile; ``{where}`` is the cache location.
 NOTICE = "georeg: compiling numerical kernels on first use (once, ~20 s; cached in {where})"
-
-F = TypeVar("F", bound=Callable[..., Any])
 
 
 def kernels(modules: Iterable[str] = KERNEL_MODULES) -> list[Any]:
@@ -291,30 +302,114 @@ def announce_compiles(
     return _WATCH
 
 
-def with_compile_notice(modules: Iterable[str] = KERNEL_MODULES, check: bool = True) -> Any:
-    """Decorate a click command callback so that a cold kernel cache is announced.
+def _kernel_source(name: str) -> str | None:
+    """The source file of kernel module ``name`` (``georeg.pnp._kernels``), found from the
+    imported top-level package without importing the module (or its parents)."""
+    top, *rest = name.split(".")
+    base = getattr(sys.modules.get(top), "__file__", None)
+    if base is None or not rest:
+        return None
+    return os.path.join(os.path.dirname(os.path.abspath(base)), *rest) + ".py"
+
+
+def _cache_subpath(py_file: str) -> str:
+    """numba's sub-directory for ``py_file`` in NUMBA_CACHE_DIR or its user-wide cache
+    (``numba.core.caching._CacheLocator.get_suitable_cache_subpath``)."""
+    d = os.path.dirname(os.path.abspath(py_file))
+    return "_".join([os.path.basename(d), hashlib.sha1(d.encode()).hexdigest()])
+
+
+def _user_wide_cache() -> str | None:
+    """numba's user-wide cache directory (appdirs' user cache dir of "numba"), where known."""
+    if sys.platform.startswith("linux"):
+        xdg = os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache")
+        return os.path.join(xdg, "numba")
+    if sys.platform == "darwin":
+        return os.path.expanduser("~/Library/Caches/numba")
+    return None
+
+
+def surely_cold(modules: Iterable[str] = KERNEL_MODULES) -> str | None:
+    """Whether some kernel of ``modules`` will certainly be compiled, decided without
+    importing numba or the modules: one of them has no numba index file (``<stem>.*.nbi``)
+    in any directory numba reads its cache from (NUMBA_CACHE_DIR when set; else the
+    ``__pycache__`` beside it and the user-wide cache).
 
     Parameters
     ----------
     modules : iterable of str
-        The kernel modules the command uses.
-    check : bool
-        As in :func:`announce_compiles`: announce at the start when the cache is cold (for
-        commands whose first compile comes late), or only at the first compile.
+        Kernel modules (default: all of georeg's).
 
     Returns
     -------
-    decorator
-        The callback's ``quiet`` keyword argument, when it has one, silences the notice.
+    str or None
+        Where numba will cache them (for the notice) when certainly cold; None when every
+        module has an index somewhere (maybe stale: :func:`cache_state` decides) or numba is
+        configured in a way this check does not follow (NUMBA_DISABLE_JIT, a locator
+        override, a ``.numba_config.yaml``, an unknown platform).
+    """
+    env = os.environ
+    if (
+        env.get("NUMBA_DISABLE_JIT", "0").strip() not in ("", "0")
+        or env.get("NUMBA_CACHE_LOCATOR_CLASSES")
+        or os.path.exists(".numba_config.yaml")
+    ):
+        return None
+    user_dir = env.get("NUMBA_CACHE_DIR") or None
+    wide = _user_wide_cache()
+    cold = False
+    chosen: list[str] = []
+    for name in modules:
+        py = _kernel_source(name)
+        if py is None or not os.path.isfile(py):
+            return None
+        if user_dir is not None:
+            places = [os.path.join(user_dir, _cache_subpath(py))]
+        elif wide is None:
+            return None
+        else:
+            places = [os.path.join(os.path.dirname(py), "__pycache__")]
+            places.append(os.path.join(wide, _cache_subpath(py)))
+        stem = os.path.splitext(os.path.basename(py))[0]
+        if not any(glob.glob(os.path.join(glob.escape(d), f"{stem}.*.nbi")) for d in places):
+            cold = True
+        # numba writes beside the source when it can, else in the user-wide cache.
+        writable = user_dir is not None or os.access(os.path.dirname(py), os.W_OK)
+        d = places[0] if writable else places[-1]
+        if d not in chosen:
+            chosen.append(d)
+    return _describe(chosen) if cold else None
+
+
+def announce_cold_cache(
+    modules: Iterable[str] = KERNEL_MODULES, *, check: bool = True, quiet: bool = False
+) -> CompileWatch:
+    """Say on stderr that ``modules``' kernels are about to be compiled, as early as that is
+    known: at once when :func:`surely_cold` says so (numba not imported yet), else as
+    :func:`announce_compiles` does (the precise check, then the first compile).
+
+    Call it in a command once its own input checks have passed, and before it imports the
+    modules that use the kernels (seconds of CPU on a first run): a bad input is then
+    reported alone, and a cold first run says so within its first second.
+
+    Parameters
+    ----------
+    modules : iterable of str
+        The kernel modules the command uses (default: all of georeg's).
+    check : bool
+        As in :func:`announce_compiles`; False for a command whose first compile comes at
+        once (its own notice then), whose library checks may still refuse the input.
+    quiet : bool
+        Print nothing (the command's ``--quiet``).
+
+    Returns
+    -------
+    CompileWatch
+        The process's watch (compile count and time).
     """
     mods = tuple(modules)
-
-    def deco(fn: F) -> F:
-        @functools.wraps(fn)
-        def wrapper(*args: Any, **kwargs: Any) -> Any:
-            announce_compiles(mods, check=check, quiet=bool(kwargs.get("quiet", False)))
-            return fn(*args, **kwargs)
-
-        return wrapper  # type: ignore[return-value]
-
-    return deco
+    if check and not quiet and not _WATCH.announced:
+        where = surely_cold(mods)
+        if where is not None:
+            _WATCH.announce(where)
+    return announce_compiles(mods, check=check, quiet=quiet)

@@ -34,7 +34,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import SimpleNamespace
@@ -870,6 +870,9 @@ class RunOptions:
     photo_reports : bool
         Write each solved photo's report (:mod:`georeg.photo_report`) in
         ``<stem>.report/``, linked from ``flight_report.html`` (needs matplotlib).
+    on_start : callable, optional
+        Called once the inputs are checked, before the first photo is solved (not when
+        every photo is done already); ``georeg flight`` announces a cold kernel cache there.
     """
 
     workers: int = 1
@@ -882,6 +885,7 @@ class RunOptions:
     ortho_dir: str | Path | None = None
     ortho_resolution: float | None = None
     photo_reports: bool = False
+    on_start: Callable[[], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -1041,6 +1045,8 @@ def _run(
                                "seconds": None}  # fmt: skip
         else:
             todo.append(j)
+    if todo and opts.on_start is not None:
+        opts.on_start()
     bar = _Progress(len(jobs), opts.progress, opts.verbose)
     bar.skipped = len(jobs) - len(todo)
     bar.start()

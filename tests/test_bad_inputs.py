@@ -762,12 +762,12 @@ def test_unexpected_error_is_one_line_internal_error(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    import georeg.cli.resect as cli_resect
+    import georeg.formats
 
     def boom(path: Any) -> Any:
         raise ZeroDivisionError("division by zero\nsecond line")
 
-    monkeypatch.setattr(cli_resect, "read_correspondences", boom)
+    monkeypatch.setattr(georeg.formats, "read_correspondences", boom)
     code, so, se = _run(["resect", resect_files["csv"], "--camera", resect_files["camera"]], capsys)
     assert code == 1
     assert "Traceback" not in so + se and len(se.strip().splitlines()) == 1
@@ -791,7 +791,10 @@ def test_real_process_exit_status_and_stderr(
     args: list[str], words: list[str], tmp_path: Path
 ) -> None:
     cmd = [sys.executable, "-m", "georeg.cli", *(a.format(d=tmp_path) for a in args)]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    # A cold kernel cache, as in a fresh clone: its notice must not come before the error.
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60, cwd=tmp_path, env=env)
     _assert_one_line_error(r.returncode, r.stdout, r.stderr, *words)
 
 

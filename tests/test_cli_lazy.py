@@ -114,16 +114,14 @@ def test_lazy_summaries_are_the_commands_own() -> None:
     assert main(["nonesuch"]) == 2
 
 
-def test_kernel_commands_announce_compiles_once() -> None:
-    """The compile-notice wrapper is put on the callbacks that use kernels, once."""
-    ctx = click.Context(cli)
-    for name, spec in COMMANDS.items():
-        cb = cli.get_command(ctx, name).callback  # type: ignore[union-attr]
-        wrapped = 0
-        while cb is not None:
-            wrapped += cb.__code__.co_qualname.startswith("with_compile_notice.")
-            cb = getattr(cb, "__wrapped__", None)
-        assert wrapped == (spec.notice is not None), name
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_command_modules_import_no_numerical_library(name: str) -> None:
+    """A command that compiles kernels checks its inputs and announces a cold cache before
+    it imports numpy, numba or the pipeline (tests/test_startup.py): its module imports
+    click and the standard library only. synth and ortho compile nothing and may."""
+    module = COMMANDS[name].target.split(":")[0]
+    heavy = _imported_by(f"import georeg.cli{module}")
+    assert heavy == [] or name in ("synth", "ortho"), heavy
 
 
 def test_stage_times_are_exclusive_and_add_up() -> None:
@@ -208,12 +206,12 @@ class _Interrupt(Exception):
 def test_keyboard_interrupt_is_one_line_and_status_130(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import georeg.cli.solve as solve_mod
+    import georeg.pipeline
 
     def interrupted(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(solve_mod, "georegister", interrupted)
+    monkeypatch.setattr(georeg.pipeline, "georegister", interrupted)
     assert main(_solve_args("--quiet")) == EXIT_INTERRUPTED == 130
     err = capsys.readouterr().err
     assert err.strip() == "georeg: interrupted" and "Traceback" not in err

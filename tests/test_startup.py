@@ -7,12 +7,14 @@ not pay the ~20 s of compiling everything; ``bench/bench_startup.py`` measures t
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -183,17 +185,217 @@ def test_selftest_warms_every_kernel(capsys: pytest.CaptureFixture[str]) -> None
     assert capsys.readouterr().err == ""
 
 
-def test_cold_flight_says_so_before_its_workers_compile(tmp_path: Path) -> None:
-    # flight's workers compile in their own processes; the command says so at its start.
-    sample = ROOT / "sample_imagery"
-    (tmp_path / "photos").mkdir()
-    cache = tmp_path / "numba-cache"
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+# ---------------------------------------------------------------------------------------------
+# The commands on a cold cache: the notice first, before the heavy imports; a bad input alone.
+
+SAMPLE = ROOT / "sample_imagery"
+_SCENE = ["--ortho", str(SAMPLE / "ortho.tif"), "--dem", str(SAMPLE / "dem.tif")]
+_CAMERA = ["--camera", str(SAMPLE / "camera.json")]
+
+# ``georeg ARGS`` as a user starts it, each stderr line recorded as it is written, with
+# whether numba had been imported by then; the process ends when it starts to import the
+# pipeline (the compiles that follow are not waited for), or when the command does.
+EARLY = textwrap.dedent(
+    """
+    import os, sys
+    from georeg.cli import main
+
+    class Err:
+        def write(self, s):
+            s = s.decode() if isinstance(s, bytes) else s  # click.echo may write bytes
+            for line in s.splitlines():
+                if line.strip():
+                    print("ERR", "numba" in sys.modules, line.strip(), flush=True)
+            return len(s)
+
+        def flush(self):
+            pass
+
+    class StopAtThePipeline:
+        def find_spec(self, name, path=None, target=None):
+            if name == "georeg.pipeline":
+                print("PIPELINE", flush=True)
+                os._exit(0)
+
+    sys.stderr = Err()
+    sys.meta_path.insert(0, StopAtThePipeline())
+    print("CODE", main(sys.argv[1:]), flush=True)
+    """
+)
+
+
+def _cold_env(cache: Path) -> dict[str, str]:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONUNBUFFERED="1")
     env.pop("NUMBA_DISABLE_JIT", None)
-    args = ["flight", str(tmp_path / "photos"), "--ortho", str(sample / "ortho.tif")]
-    args += ["--dem", str(sample / "dem.tif"), "--camera", str(sample / "camera.json")]
-    args += ["--out", str(tmp_path / "o")]
+    return env
+
+
+def _early(args: list[str], cache: Path, cwd: Path = ROOT) -> list[str]:
+    r = subprocess.run(
+        [sys.executable, "-c", EARLY, *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=_cold_env(cache),
+        cwd=cwd,
+    )
+    assert r.returncode == 0, r.stderr
+    return [ln for ln in r.stdout.splitlines() if ln.startswith(("ERR ", "CODE ", "PIPELINE"))]
+
+
+def _first_stderr_line(args: list[str], cache: Path, cwd: Path) -> str:
+    """The first line a real ``georeg`` process writes on stderr; the process is then ended
+    (a cold run would go on compiling for a minute)."""
     code = "import sys; from georeg.cli import main; sys.exit(main(sys.argv[1:]))"
-    r = subprocess.run([sys.executable, "-c", code, *args], env=env, capture_output=True, text=True)
-    err = r.stderr.splitlines()
-    assert err and err[0] == _notice(str(cache)), r.stderr
+    p = subprocess.Popen(
+        [sys.executable, "-c", code, *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_cold_env(cache),
+        cwd=cwd,
+    )
+    try:
+        assert p.stderr is not None
+        return p.stderr.readline().rstrip("\n")
+    finally:
+        p.kill()
+        p.wait()
+
+
+@pytest.mark.parametrize("quiet", [False, True], ids=["plain", "quiet"])
+@pytest.mark.parametrize("name", ["demo", "solve"])
+def test_cold_demo_and_solve_say_so_before_importing_numba(
+    name: str, quiet: bool, tmp_path: Path
+) -> None:
+    cache = tmp_path / "numba-cache"
+    args = ["demo", "--out", str(tmp_path / "demo")]
+    if name == "solve":
+        args = ["solve", str(SAMPLE / "nadir.jpg"), *_SCENE, *_CAMERA]
+        args += ["--approx", str(SAMPLE / "nadir.approx.json")]
+    lines = _early(args + ["--quiet"] * quiet, cache)
+    if quiet:
+        assert lines == ["PIPELINE"]
+    else:
+        # The first line, once the inputs are read, and before numba is imported (within a
+        # second of the start, not the seconds numba, scipy and the pipeline take).
+        assert lines == [f"ERR False {_notice(str(cache))}", "PIPELINE"]
+
+
+def _bad_camera(tmp: Path) -> list[str]:
+    (tmp / "cam.json").write_text('{"focal_px": "2000"}')
+    return ["--camera", str(tmp / "cam.json")]
+
+
+def _not_a_geotiff(tmp: Path) -> str:
+    (tmp / "dem.tif").write_text("not a raster\n")
+    return str(tmp / "dem.tif")
+
+
+def _no_scene(tmp: Path) -> str:
+    (tmp / "empty").mkdir()
+    return str(tmp / "empty")
+
+
+# Bad input found before any compile, each in a process of its own on a cold cache, without
+# --quiet: the error is the only line (the notice, if any, comes once the inputs are good).
+_PHOTO = str(SAMPLE / "nadir.jpg")
+_APPROX = ["--approx", str(SAMPLE / "nadir.approx.json")]
+BAD_COLD: dict[str, Any] = {
+    "demo-unknown-option": lambda t: (["demo", "--nonsense"], "--nonsense"),
+    "demo-data-not-a-scene": lambda t: (["demo", "--data", _no_scene(t)], "not a sample scene"),
+    "solve-missing-option": lambda t: (["solve", _PHOTO, "--ortho", "o.tif"], "--dem"),
+    "solve-bad-seed": lambda t: (["solve", _PHOTO, *_SCENE, *_CAMERA, "--seed", "-1"], "--seed"),
+    "solve-out-dir-missing": lambda t: (
+        ["solve", _PHOTO, *_SCENE, *_CAMERA, *_APPROX, "--out", str(t / "no" / "R.json")],
+        "does not exist",
+    ),
+    "solve-bad-camera": lambda t: (["solve", _PHOTO, *_SCENE, *_bad_camera(t)], "focal_px"),
+    "solve-dem-not-a-geotiff": lambda t: (
+        ["solve", _PHOTO, *_SCENE[:2], "--dem", _not_a_geotiff(t), *_CAMERA, *_APPROX],
+        "dem.tif",
+    ),
+    "solve-photo-size": lambda t: (
+        ["solve", str(SAMPLE / "ortho.tif"), *_SCENE, *_CAMERA, *_APPROX],
+        "does not match the camera size",
+    ),
+    "solve-approx-crs": lambda t: (
+        ["solve", _PHOTO, *_SCENE, *_CAMERA, "--approx-xyzhpr", "1,2,3,4,5,6"]
+        + ["--approx-crs", "garbage"],
+        "--approx-crs",
+    ),
+    "flight-no-photo": lambda t: (
+        ["flight", _no_scene(t), *_SCENE, *_CAMERA, "--out", str(t / "o")],
+        "no photo found",
+    ),
+    "resect-bad-csv": lambda t: (["resect", _not_a_geotiff(t), *_CAMERA], "header"),
+    "selftest-data-not-a-scene": lambda t: (
+        ["selftest", "--data", _no_scene(t)],
+        "not a sample scene",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_COLD))
+def test_bad_input_on_a_cold_cache_is_one_line(case: str, tmp_path: Path) -> None:
+    args, word = BAD_COLD[case](tmp_path)
+    cmd = [sys.executable, "-m", "georeg.cli", *args]
+    env = _cold_env(tmp_path / "numba-cache")
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert lines[0].startswith("georeg: error: ") and word in lines[0], lines
+    assert not (tmp_path / "numba-cache").exists() or not any(
+        (tmp_path / "numba-cache").rglob("*.nbi")
+    )  # nothing compiled: the error came first
+
+
+def _flight_folder(tmp: Path) -> Path:
+    photos = tmp / "photos"
+    photos.mkdir()
+    for f in ("nadir.jpg", "nadir.approx.json"):
+        os.symlink(SAMPLE / f, photos / f)
+    return photos
+
+
+# Good input on a cold cache: the notice is the first line on stderr (before the progress,
+# and before the workers of a flight compile in their own processes, silently). resect and
+# regress say so at their first compile, which comes at once.
+GOOD_COLD: dict[str, Any] = {
+    "demo": lambda t: ["demo", "--out", str(t / "demo")],
+    "solve": lambda t: ["solve", _PHOTO, *_SCENE, *_CAMERA, *_APPROX],
+    "flight": lambda t: (
+        ["flight", str(_flight_folder(t)), *_SCENE, *_CAMERA] + ["--out", str(t / "o")]
+    ),
+    "selftest": lambda t: ["selftest", "--no-solve"],
+    "resect": lambda t: ["resect", *_correspondences(t)],
+}
+
+
+def _correspondences(tmp: Path) -> list[str]:
+    from georeg.problems import aerial_problem
+
+    prob = aerial_problem(20, 1.0, seed=0)
+    rows = ["id,X,Y,Z,x,y"] + [
+        f"L{i},{X[0]:.4f},{X[1]:.4f},{X[2]:.4f},{uv[0]:.4f},{uv[1]:.4f}"
+        for i, (X, uv) in enumerate(zip(prob.world, prob.image, strict=True))
+    ]
+    (tmp / "c.csv").write_text("\n".join(rows) + "\n")
+    (tmp / "camera.json").write_text(json.dumps(prob.camera.to_dict()))
+    return [str(tmp / "c.csv"), "--camera", str(tmp / "camera.json")]
+
+
+@pytest.mark.parametrize("name", sorted(GOOD_COLD))
+def test_cold_command_starts_with_the_notice(name: str, tmp_path: Path) -> None:
+    cache = tmp_path / "numba-cache"
+    first = _first_stderr_line(GOOD_COLD[name](tmp_path), cache, ROOT)
+    assert first == _notice(str(cache))
+
+
+def test_flight_epilog_names_the_libraries_exit_status() -> None:
+    import importlib
+
+    from georeg.cli.flight import EXIT_SOME_FAILED
+
+    # import_module: ``georeg.flight`` is also the function's name.
+    assert importlib.import_module("georeg.flight").EXIT_SOME_FAILED == EXIT_SOME_FAILED

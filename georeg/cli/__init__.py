@@ -185,8 +185,6 @@ class LazyCommand(NamedTuple):
 
     target: str  #: ``"module:attribute"`` of the click command (module relative to georeg.cli)
     summary: str  #: the first paragraph of its help, for ``georeg --help``
-    #: The compile notice: kernel modules (None: all of them) and ``check``; None: no notice.
-    notice: tuple[tuple[str, ...] | None, bool] | None = None
 
 
 class LazyGroup(click.Group):
@@ -194,8 +192,11 @@ class LazyGroup(click.Group):
     pattern): ``georeg --help`` lists them from :attr:`lazy_commands` without importing
     numpy, OpenCV, rasterio or numba, and ``georeg CMD`` imports CMD's module alone.
 
-    A command whose callback uses numba kernels gets the first-compile notice
-    (:func:`georeg._jit.with_compile_notice`) when it is loaded.
+    A command that uses numba kernels imports only click and the standard library with its
+    module; its callback checks its own inputs, announces a cold kernel cache
+    (:func:`georeg._jit.announce_cold_cache`) and only then imports the modules that use the
+    kernels, so that a cold first run says so within its first second and a bad input is
+    still the only line on stderr.
     """
 
     def __init__(self, *args: Any, lazy_commands: dict[str, LazyCommand], **kwargs: Any):
@@ -223,12 +224,6 @@ class LazyGroup(click.Group):
         self.load_seconds[name] = time.perf_counter() - t0
         if not isinstance(cmd, click.Command):
             raise TypeError(f"{spec.target} is not a click command")
-        if spec.notice is not None and cmd.callback is not None:
-            from .._jit import KERNEL_MODULES, with_compile_notice
-
-            modules, check = spec.notice
-            notice = with_compile_notice(modules or KERNEL_MODULES, check=check)
-            cmd.callback = notice(cmd.callback)
         return cmd
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
@@ -252,30 +247,20 @@ class LazyGroup(click.Group):
                 formatter.write_dl([(n, short_help(n, limit)) for n in names])
 
 
-# A cold numba cache costs ~20 s of compiling: solve, demo and flight say so at once (their
-# first compile comes seconds in, flight's in each worker), resect and regress at their
-# first compile (which comes at once); selftest reports it itself. synth and ortho use no
-# kernels.
-_ALL_KERNELS: tuple[tuple[str, ...] | None, bool] = (None, True)  # georeg._jit.KERNEL_MODULES
-_RESECT_KERNELS = (("georeg.pnp._kernels", "georeg.robust._kernels"), False)
-
 #: The commands: name -> where it is and its one-line summary (tests/test_cli_lazy.py checks
 #: that each summary is its command's own).
 COMMANDS: dict[str, LazyCommand] = {
     "resect": LazyCommand(
         ".resect:resect_command",
         "Locate the camera from CORRESPONDENCES (CSV: id,X,Y,Z,x,y[,sigma_px]).",
-        _RESECT_KERNELS,
     ),
     "solve": LazyCommand(
         ".solve:solve_command",
         "Find where PHOTO was taken from, using ORTHO and DEM.",
-        _ALL_KERNELS,
     ),
     "demo": LazyCommand(
         ".solve:demo_command",
         "Run the whole pipeline on the bundled sample scene and compare with the truth.",
-        _ALL_KERNELS,
     ),
     "synth": LazyCommand(
         ".synth:synth_command",
@@ -285,9 +270,7 @@ COMMANDS: dict[str, LazyCommand] = {
         ".ortho:ortho_command",
         "Orthorectify PHOTO onto the DEM with a known pose, write a GeoTIFF.",
     ),
-    "flight": LazyCommand(
-        ".flight:flight_command", "Georegister every photo of a flight.", _ALL_KERNELS
-    ),
+    "flight": LazyCommand(".flight:flight_command", "Georegister every photo of a flight."),
     "selftest": LazyCommand(
         ".selftest:selftest_command",
         "Compile every numerical kernel (once; cached) and solve a sample photo.",
@@ -295,7 +278,6 @@ COMMANDS: dict[str, LazyCommand] = {
     "regress": LazyCommand(
         ".regress:regress_command",
         "Run the regression suites and write a report folder.",
-        _RESECT_KERNELS,
     ),
 }
 

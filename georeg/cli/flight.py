@@ -7,15 +7,26 @@ from pathlib import Path
 
 import click
 
-from ..flight import EXIT_BAD_INPUT, EXIT_OK, EXIT_SOME_FAILED, collect, flight, print_summary
-from . import camera_option, dask_options, dem_option, handle_errors, ortho_option
+from . import (
+    EXIT_INTERNAL,
+    EXIT_USAGE,
+    camera_option,
+    dask_options,
+    dem_option,
+    handle_errors,
+    ortho_option,
+)
+
+# georeg.flight (numpy, pyproj, the photo readers) is imported when the command runs.
+#: Some photo failed or had no approximate pose (``georeg.flight.EXIT_SOME_FAILED``).
+EXIT_SOME_FAILED = 3
 
 _EPILOG = f"""\b
 Exit status:
-  {EXIT_OK}  every photo georegistered (now or by an earlier run)
+  0  every photo georegistered (now or by an earlier run)
   {EXIT_SOME_FAILED}  some photo failed or had no approximate pose (the summary says why)
-  {EXIT_BAD_INPUT}  bad input or usage (nothing run)
-  1  internal error
+  {EXIT_USAGE}  bad input or usage (nothing run)
+  {EXIT_INTERNAL}  internal error
 """
 
 
@@ -100,6 +111,9 @@ def flight_command(
     flight_report.html) are rewritten as results arrive; run times go to
     flight_timings.json.
     """
+    from .. import _jit
+    from ..flight import EXIT_OK, collect, flight, print_summary
+
     if collect_only:
         rows = collect(out_dir, camera_path)
         click.echo(f"{len(rows)} results collected into the flight files of {out_dir}/")
@@ -123,6 +137,8 @@ def flight_command(
         seed=seed,
         progress=sys.stderr,
         verbose=verbose,
+        # The inputs are checked then: the workers compile in their own processes, silently.
+        on_start=_jit.announce_cold_cache,
     )
     print_summary(summary)
     if summary.exit_status != EXIT_OK:

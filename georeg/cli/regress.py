@@ -87,17 +87,20 @@ def regress_command(
     """
     if quick and full:
         raise InputError("--quick and --full exclude each other")
-    from .. import regress
+    overrides_d = _parse_set(overrides)
+    from .. import _jit, regress
 
     regress._plt()  # fail early, with the install hint, when matplotlib is missing
     old = regress.load(compare_dir) if compare_dir is not None else None
+    # Said at the first compile: a suite's first trial runs the resection at once.
+    _jit.announce_cold_cache(_jit.RESECTION_KERNELS, check=False)
     t0 = time.perf_counter()
     result = regress.run(
         suites or None,
         trials=trials,
         seed=seed,
         mode="quick" if quick else "full" if full else "default",
-        overrides=_parse_set(overrides),
+        overrides=overrides_d,
         progress=None if no_progress else regress.stderr_progress,
         workers=workers,
         scheduler=scheduler,

@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
-import numpy as np
 
-from ..camera_formats import read_camera
+from .. import _jit
 from ..errors import InputError
-from ..formats import command_inputs, read_correspondences, resection_to_dict, write_json
-from ..pnp.resect import Resection, resect
 from . import camera_option, crs_option, handle_errors
+
+# The resection (numba, scipy) is imported once the inputs are read: a bad file is reported
+# without waiting for it.
+if TYPE_CHECKING:
+    from ..pnp.resect import Resection
 
 
 def format_summary(res: Resection, ids: list[str]) -> str:
@@ -98,17 +101,27 @@ def resect_command(
     crs: str | None,
 ) -> None:
     """Locate the camera from CORRESPONDENCES (CSV: id,X,Y,Z,x,y[,sigma_px])."""
+    import numpy as np
+
+    from .. import formats
+    from ..camera_formats import read_camera
+
     # Options first: a bad value must not cost a run, nor be found only when writing.
     if not (math.isfinite(sigma_px) and sigma_px > 0):
         raise InputError(f"--sigma must be a finite number > 0, got {sigma_px!r}")
     crs_option(crs, "--crs")
-    corr = read_correspondences(correspondences)
+    corr = formats.read_correspondences(correspondences)
     camera = read_camera(camera_path)
     try:
         camera.check_over_points(corr.image)  # a camera without size: over the points' image
     except InputError as e:
         raise InputError(f"{camera_path}: {e}") from None
     sig = corr.sigma_px if corr.sigma_px is not None else np.full(len(corr.ids), sigma_px)
+    # Not checked up front: resect() refuses degenerate point sets before it compiles
+    # anything, and its first compile comes at once, announced then.
+    _jit.announce_cold_cache(_jit.RESECTION_KERNELS, check=False)
+    from ..pnp.resect import resect
+
     try:
         res = resect(
             corr.world,
@@ -125,9 +138,9 @@ def resect_command(
         raise InputError(f"{correspondences}: {e}") from None
     click.echo(format_summary(res, corr.ids))
     if out_path is not None:
-        inputs = command_inputs(click.get_current_context())
-        write_json(
+        inputs = formats.command_inputs(click.get_current_context())
+        formats.write_json(
             out_path,
-            resection_to_dict(res, corr.ids, crs=crs, command="resect", inputs=inputs),
+            formats.resection_to_dict(res, corr.ids, crs=crs, command="resect", inputs=inputs),
         )
         click.echo(f"wrote {out_path}")

@@ -13,7 +13,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import click
-import numpy as np
 
 from .. import _jit
 from . import EXIT_INTERNAL, fail, handle_errors
@@ -33,6 +32,8 @@ def _warm_resect() -> None:
 
 def _warm_correlation() -> None:
     """The coloured-noise covariance of a match on a tiny template."""
+    import numpy as np
+
     from ..features._kernels import coloured_products
 
     rng = np.random.default_rng(0)
@@ -43,6 +44,7 @@ def _warm_correlation() -> None:
 
 def _warm_sampling() -> None:
     """A DEM sampled through an affine grid map, as rendering does."""
+    import numpy as np
     from affine import Affine
 
     from ..geo.gridmap import GridMap
@@ -65,11 +67,9 @@ WARMERS: tuple[tuple[str, tuple[str, ...], Callable[[], None]], ...] = (
 _MAX_ERROR_M = 2.0
 
 
-def _sample_scene(data: Path | None, tmp: Path) -> tuple[Path, bool]:
-    """The bundled sample scene, else a small one synthesized into ``tmp``."""
-    from .solve import _find_sample_imagery
-
-    scene = _find_sample_imagery(data)
+def _sample_scene(scene: Path, tmp: Path) -> tuple[Path, bool]:
+    """The sample scene found (:func:`_find_sample_imagery`), else a small one synthesized
+    into ``tmp``."""
     if scene != Path():
         return scene, False
     from ..sample_scene import make_sample_scene
@@ -80,6 +80,8 @@ def _sample_scene(data: Path | None, tmp: Path) -> tuple[Path, bool]:
 
 def _solve_sample(scene: Path) -> str:
     """Solve the sample's oblique45 photo; the line to print (raises when it is off)."""
+    import numpy as np
+
     from .. import ApproxPose, Camera, georegister
     from ..rotation import rotation_angle_deg
     from ..synth import load_truth_pose
@@ -121,14 +123,18 @@ def _solve_sample(scene: Path) -> str:
 @handle_errors
 def selftest_command(data: Path | None, no_solve: bool) -> None:
     """Compile every numerical kernel (once; cached) and solve a sample photo."""
-    import numba
+    from .solve import _find_sample_imagery
 
     t_all = time.perf_counter()
+    # A bad --data is said before the compiling, not after it.
+    found = Path() if no_solve else _find_sample_imagery(data)
+    watch = _jit.announce_cold_cache()
+    import numba
+
     before = _jit.cache_state()
     click.echo(f"numba {numba.__version__}, kernel cache: {before.where}")
     if before.known:
         click.echo(f"cached before    = {before.total - len(before.missing)} of {before.total}")
-    watch = _jit.announce_compiles(check=True)
     for step, _modules, warm in WARMERS:
         n0 = watch.compiles
         t0 = time.perf_counter()
@@ -137,7 +143,7 @@ def selftest_command(data: Path | None, no_solve: bool) -> None:
         click.echo(f"{step:<16s} = {time.perf_counter() - t0:6.2f} s ({how})")
     if not no_solve:
         with tempfile.TemporaryDirectory(prefix="georeg-selftest-") as tmp:
-            scene, made = _sample_scene(data, Path(tmp))
+            scene, made = _sample_scene(found, Path(tmp))
             t0 = time.perf_counter()
             line = _solve_sample(scene)
             what = "synthesized scene" if made else "sample solve"

@@ -11,21 +11,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
 import click
-import numpy as np
 
+from .. import _jit
 from .._timing import collect, process_seconds, stage
-from ..approx import read_approx
-from ..camera_formats import is_film_camera, read_camera, read_film_camera
 from ..errors import InputError
-from ..formats import (
-    NOT_RESULT_OPTIONS,
-    command_inputs,
-    created_utc,
-    georeg_result_to_dict,
-    result_inputs,
-    write_json,
-)
-from ..pipeline import ApproxPose, GeoregResult, georegister
 from . import (
     camera_option,
     crs_option,
@@ -35,7 +24,15 @@ from . import (
     ortho_option,
 )
 
+# Only click and the standard library at import time: the commands check their inputs and
+# print the compile notice of a cold kernel cache before importing numpy, rasterio, numba and
+# the pipeline (seconds of CPU on a first run).
 if TYPE_CHECKING:
+    from pyproj import CRS
+
+    from ..approx import ApproxPose
+    from ..camera import Camera
+    from ..pipeline import GeoregResult
     from ..scan import InteriorOrientation, RectifiedScan
 
 
@@ -305,6 +302,14 @@ def solve_command(
     quiet: bool,
 ) -> None:
     """Find where PHOTO was taken from, using ORTHO and DEM."""
+    from ..formats import (
+        NOT_RESULT_OPTIONS,
+        command_inputs,
+        created_utc,
+        georeg_result_to_dict,
+        write_json,
+    )
+
     if out_path is not None and not out_path.parent.is_dir():
         # Checked first: a long solve must not end in "cannot write".
         raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
@@ -331,30 +336,25 @@ def solve_command(
             "give one of --approx, --approx-xyzhpr, --approx-opk, "
             f"not both {given[0]} and {given[1]}"
         )
+    level = _level(photo_level)
+    area = _numbers(search_area, 4, "--search-area")
+    heights = _numbers(height_range, 2, "--height-range")
     with stage("inputs (camera, approx)"):
+        from ..geo.raster import check_raster
+
         out_crs = crs_option(crs, "--crs")
         a_crs = crs_option(approx_crs, "--approx-crs")
-        scan = None
-        if is_film_camera(camera_path):
-            scan = _rectified_scan(photo, camera_path)
-            camera = scan.camera
-        else:
-            if frame_image is not None:
-                raise InputError(
-                    f"--frame-image needs a film camera (fiducials_mm); {camera_path} is not one"
-                )
-            camera = read_camera(camera_path)
-        approx = None
-        from ..pipeline import _file_crs
-
-        if approx_path is not None:
-            approx = read_approx(
-                approx_path, photo, crs=a_crs, default_crs=lambda: _file_crs(ortho)
-            )
-        elif approx_xyzhpr is not None:
-            approx = ApproxPose.from_string(approx_xyzhpr, a_crs or _file_crs(ortho))
-        elif approx_opk is not None:
-            approx = ApproxPose.from_string(approx_opk, a_crs or _file_crs(ortho), angles="opk")
+        for path in (ortho, dem):
+            # The headers only (the pipeline reads them again): a bad raster is then said
+            # before the compile notice.
+            check_raster(path)
+        scan, camera = _camera(photo, camera_path, frame_image)
+        approx = _approx(photo, ortho, a_crs, approx_path, approx_xyzhpr, approx_opk)
+    # Every input the command reads itself is good: a cold cache is announced now, before
+    # the pipeline's imports (its own findings in the rasters may still follow the notice).
+    _jit.announce_cold_cache(quiet=quiet)
+    with stage("imports (pipeline, numba, scipy)"):
+        from ..pipeline import georegister
     progress = _progress(quiet)
     try:
         result = georegister(
@@ -367,7 +367,7 @@ def solve_command(
             crs=out_crs,
             n_landmarks=landmark_count,
             template_px=template_px,
-            photo_level=_level(photo_level),
+            photo_level=level,
             refine_template_scale=refine_template_scale,
             dem_nodata=dem_nodata,
             seed=seed,
@@ -375,9 +375,9 @@ def solve_command(
             ortho_sigma_m=ortho_sigma,
             dem_sigma_m=dem_sigma,
             progress=progress,
-            search_area=_numbers(search_area, 4, "--search-area"),
+            search_area=area,
             search_crs=a_crs,
-            height_range=_numbers(height_range, 2, "--height-range"),
+            height_range=heights,
         )
     finally:
         if progress is not None:
@@ -410,8 +410,60 @@ def solve_command(
         click.echo(f"wrote {page}")
 
 
+def _camera(
+    photo: Path, camera_path: Path, frame_image: Path | None
+) -> tuple[RectifiedScan | None, Camera]:
+    """(scan, camera): a film camera's scan resampled into its frame image, or the camera
+    file's camera, checked against the photo's header."""
+    from ..camera_formats import is_film_camera, read_camera
+    from ..photo import check_photo_size
+
+    if is_film_camera(camera_path):
+        scan = _rectified_scan(photo, camera_path)
+        return scan, scan.camera
+    if frame_image is not None:
+        raise InputError(
+            f"--frame-image needs a film camera (fiducials_mm); {camera_path} is not one"
+        )
+    camera = read_camera(camera_path)
+    check_photo_size(photo, camera)  # as the pipeline does first, before the compile notice
+    return None, camera
+
+
+def _approx(
+    photo: Path,
+    ortho: Path,
+    a_crs: CRS | None,
+    approx_path: Path | None,
+    approx_xyzhpr: str | None,
+    approx_opk: str | None,
+) -> ApproxPose | None:
+    """The approximate pose given by one of --approx, --approx-xyzhpr, --approx-opk (in
+    --approx-crs, else the ortho's CRS), or None."""
+    from ..approx import ApproxPose, read_approx
+
+    if approx_path is not None:
+        return read_approx(approx_path, photo, crs=a_crs, default_crs=lambda: _raster_crs(ortho))
+    if approx_xyzhpr is not None:
+        return ApproxPose.from_string(approx_xyzhpr, a_crs or _raster_crs(ortho))
+    if approx_opk is not None:
+        return ApproxPose.from_string(approx_opk, a_crs or _raster_crs(ortho), angles="opk")
+    return None
+
+
+def _raster_crs(path: Path) -> CRS:
+    """A raster's CRS from its header (``georeg.pipeline._file_crs``, which would import the
+    pipeline before the compile notice)."""
+    from ..geo.crs import parse_crs
+    from ..geo.raster import _open
+
+    with _open(path) as ds:
+        return parse_crs(ds.crs.to_wkt())
+
+
 def _rectified_scan(photo: Path, camera_path: Path) -> RectifiedScan:
     """The scan measured by its fiducials and resampled into its frame image."""
+    from ..camera_formats import read_film_camera
     from ..photo import read_photo
     from ..scan import rectify_scan
 
@@ -480,7 +532,8 @@ def _find_sample_imagery(data: Path | None) -> Path:
 @handle_errors
 def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
     """Run the whole pipeline on the bundled sample scene and compare with the truth."""
-    from ..rotation import rotation_angle_deg
+    from ..approx import ApproxPose
+    from ..camera_formats import read_camera
     from ..synth import load_truth_pose
 
     scene_dir = _find_sample_imagery(data)
@@ -492,17 +545,26 @@ def demo_command(data: Path | None, out_dir: Path, quiet: bool) -> None:
         click.echo(f"no sample_imagery/ found: synthesizing the sample scene into {scene_dir}")
         sample_scene(scene_dir)
     camera = read_camera(scene_dir / "camera.json")
-    rows = []
+    cases = []
     for approx_path in sorted(scene_dir.glob("*.approx.json")):
         name = approx_path.name.removesuffix(".approx.json")
         photo = next(iter(sorted(scene_dir.glob(f"{name}.*[gf]"))), None)  # .jpg/.png/.tif
-        if photo is None:
-            continue
+        if photo is not None:
+            # Read before any solve: a broken file must not cost a run.
+            approx = ApproxPose.from_json(approx_path)
+            truth = load_truth_pose(scene_dir / f"{name}.truth.json")
+            cases.append((name, photo, approx_path, approx, truth))
+    _jit.announce_cold_cache(quiet=quiet)
+    import numpy as np
+
+    from ..formats import georeg_result_to_dict, result_inputs, write_json
+    from ..pipeline import georegister
+    from ..rotation import rotation_angle_deg
+
+    rows = []
+    for name, photo, approx_path, approx, truth in cases:
         click.echo(f"\n== {name}: {photo.name}")
         t0 = time.perf_counter()
-        approx = ApproxPose.from_json(approx_path)
-        # Read before the solve: a broken truth file must not cost a run.
-        truth = load_truth_pose(scene_dir / f"{name}.truth.json")
         progress = _progress(quiet)
         try:
             result = georegister(
