@@ -92,7 +92,12 @@ def ortho_option(help: str = "Reference orthophoto GeoTIFF (any CRS).") -> Any:
     return _file_option("--ortho", None, help)
 
 
-def dem_option(help: str = "DEM GeoTIFF (heights in metres).") -> Any:
+def dem_option(
+    help: str = (
+        "DEM GeoTIFF. Heights in metres, or in feet or US survey feet when the file says so "
+        "(band unit tag, or the vertical CRS of a compound CRS such as EPSG:6360)."
+    ),
+) -> Any:
     return _file_option("--dem", None, help)
 
 
