@@ -83,9 +83,10 @@ def _progress(quiet: bool) -> _Progress | None:
 def _verbose_timings(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Take the command's ``verbose`` flag; when set, time the stages of the call
     (:mod:`georeg._timing`) and print them on stderr afterwards, failed or not, after the
-    process's start-up: the interpreter and click, then the import of this command's modules
-    (numpy, OpenCV, rasterio, numba, scipy and georeg's own). Kernels loaded from numba's
-    cache count in the stage that first calls them."""
+    process's start-up: the interpreter and click, then the import of this command's module
+    (click and the standard library; numpy, OpenCV, rasterio and pyproj count in the inputs
+    stage, numba, scipy and the pipeline in their own). Kernels loaded from numba's cache
+    count in the stage that first calls them."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, verbose: bool = False, **kwargs: Any) -> Any:
@@ -350,10 +351,10 @@ def solve_command(
             check_raster(path)
         scan, camera = _camera(photo, camera_path, frame_image)
         approx = _approx(photo, ortho, a_crs, approx_path, approx_xyzhpr, approx_opk)
-    # Every input the command reads itself is good: a cold cache is announced now, before
-    # the pipeline's imports (its own findings in the rasters may still follow the notice).
-    _jit.announce_cold_cache(quiet=quiet)
     with stage("imports (pipeline, numba, scipy)"):
+        # Every input the command reads itself is good: a cold cache is announced now, before
+        # numba's import (the pipeline's own findings in the rasters may still follow it).
+        _jit.announce_cold_cache(quiet=quiet)
         from ..pipeline import georegister
     progress = _progress(quiet)
     try:
