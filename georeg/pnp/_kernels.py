@@ -666,6 +666,38 @@ def _p3p_covariances(R: F64, C: F64, X: F64, var: F64) -> tuple[F64, NDArray[np.
 # Mahalanobis gating  (reference: georeg.pnp.resect._mahalanobis)
 # ---------------------------------------------------------------------------------------------
 @_jit
+def _pose_image_cov(
+    P: F64, u: float, v: float, iz: float, J0: F64, J1: F64
+) -> tuple[float, float, float]:
+    """(s00, s01, s11) of ``J C J^T``: the image covariance (ideal units) that the pose
+    covariance ``C`` (``P[12:48]``, row-major 6x6) gives the projection (u, v) of a point at
+    inverse depth ``iz``; ``J0``, ``J1`` (6,) are scratch rows of its Jacobian."""
+    for k in range(3):
+        J0[k] = -(P[k] - u * P[6 + k]) * iz
+        J1[k] = -(P[3 + k] - v * P[6 + k]) * iz
+    J0[3] = -u * v
+    J0[4] = 1.0 + u * u
+    J0[5] = -v
+    J1[3] = -(1.0 + v * v)
+    J1[4] = u * v
+    J1[5] = u
+    s00 = 0.0
+    s01 = 0.0
+    s11 = 0.0
+    for a in range(6):
+        c0 = 0.0
+        c1 = 0.0
+        for b in range(6):
+            cab = P[12 + 6 * a + b]
+            c0 += cab * J0[b]
+            c1 += cab * J1[b]
+        s00 += J0[a] * c0
+        s01 += J0[a] * c1
+        s11 += J1[a] * c1
+    return s00, s01, s11
+
+
+@_jit
 def _mahalanobis(
     params: F64,
     X: F64,
@@ -707,29 +739,7 @@ def _mahalanobis(
             if not e2 <= g2 * wide:
                 d[t, ii] = np.sqrt(e2 / wide)
                 continue
-            iz = 1.0 / zs
-            for k in range(3):
-                J0[k] = -(P[k] - u * P[6 + k]) * iz
-                J1[k] = -(P[3 + k] - v * P[6 + k]) * iz
-            J0[3] = -u * v
-            J0[4] = 1.0 + u * u
-            J0[5] = -v
-            J1[3] = -(1.0 + v * v)
-            J1[4] = u * v
-            J1[5] = u
-            s00 = 0.0
-            s01 = 0.0
-            s11 = 0.0
-            for a in range(6):
-                c0 = 0.0
-                c1 = 0.0
-                for b in range(6):
-                    cab = P[12 + 6 * a + b]
-                    c0 += cab * J0[b]
-                    c1 += cab * J1[b]
-                s00 += J0[a] * c0
-                s01 += J0[a] * c1
-                s11 += J1[a] * c1
+            s00, s01, s11 = _pose_image_cov(P, u, v, 1.0 / zs, J0, J1)
             tr = s00 + s11
             ck = cap[i]
             scale = ck / (tr if tr > 0 else 1.0) if tr > ck else 1.0
@@ -766,29 +776,7 @@ def _deleted_mahalanobis(P: F64, X: F64, xy: F64, var: F64, index: NDArray[np.in
         v = yc / zs
         e0 = xy[i, 0] - u
         e1 = xy[i, 1] - v
-        iz = 1.0 / zs
-        for c in range(3):
-            J0[c] = -(P[c] - u * P[6 + c]) * iz
-            J1[c] = -(P[3 + c] - v * P[6 + c]) * iz
-        J0[3] = -u * v
-        J0[4] = 1.0 + u * u
-        J0[5] = -v
-        J1[3] = -(1.0 + v * v)
-        J1[4] = u * v
-        J1[5] = u
-        s00 = 0.0
-        s01 = 0.0
-        s11 = 0.0
-        for a in range(6):
-            c0 = 0.0
-            c1 = 0.0
-            for b in range(6):
-                cab = P[12 + 6 * a + b]
-                c0 += cab * J0[b]
-                c1 += cab * J1[b]
-            s00 += J0[a] * c0
-            s01 += J0[a] * c1
-            s11 += J1[a] * c1
+        s00, s01, s11 = _pose_image_cov(P, u, v, 1.0 / zs, J0, J1)
         s00 = var[i] - s00
         s11 = var[i] - s11
         s01 = -s01
