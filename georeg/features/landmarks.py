@@ -99,6 +99,11 @@ def _region_polygon(region: Any) -> NDArray[np.float64]:
     return arr
 
 
+def _grid_sides(chip: int, rad: int, f: int) -> tuple[int, int]:
+    """Chip side and search radius in pixels of a grid reduced by ``f`` (at least 8 and 2)."""
+    return max(chip // f, 8), max(rad // f, 2)
+
+
 def _cropped(ortho: Raster, region: Any, f: int, chip: int, rad: int) -> Raster:
     """The ortho cut to ``region``'s bounding box plus all that selection reads around it
     (a chip, its search radius and the filters' support), so that the filters run over the
@@ -108,8 +113,8 @@ def _cropped(ortho: Raster, region: Any, f: int, chip: int, rad: int) -> Raster:
     h, w = ortho.shape
     arr = _region_polygon(region)
     row, col = ortho.map_to_pixel(arr[:, 0], arr[:, 1])
-    c_px = max(chip // f, 8)
-    margin = (c_px // 2 + max(rad // f, 2) + c_px + 2) * f
+    c_px, r_px = _grid_sides(chip, rad, f)
+    margin = (c_px // 2 + r_px + c_px + 2) * f
     step = f * max(c_px // 2, 1)
     r0 = max(int(math.floor(float(row.min()))) - margin, 0) // step * step
     c0 = max(int(math.floor(float(col.min()))) - margin, 0) // step * step
@@ -271,7 +276,7 @@ def _selection_grid(ortho: Raster, chip: int, rad: int, f: int) -> tuple[_Grid, 
     else:
         img = np.where(ortho.valid, ortho.data, np.float32(0)).astype(np.float32, copy=False)
         valid = ortho.valid.copy()
-    return _Grid(img, f, chip, max(chip // f, 8), max(rad // f, 2)), valid
+    return _Grid(img, f, chip, *_grid_sides(chip, rad, f)), valid
 
 
 def _usable(
