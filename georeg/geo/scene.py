@@ -68,7 +68,8 @@ class ReferenceAccuracy:
         Vertical error of a DEM height.
     frame_correlation : float
         Share (0..1) of those variances that is common to the whole photo footprint (a
-        georeferencing shift of the tile, a datum offset): it moves the camera with the
+        georeferencing shift of the tile, a datum offset, with the rotation and scale that
+        go with it: :func:`georeg.pnp.adjust.adjust`): it moves the camera with the
         landmarks and cannot average out over many landmarks. The rest is independent from
         landmark to landmark.
     source : str

@@ -12,20 +12,28 @@ uncertainty):
   from the DEM, trees, lens residuals); it is zero when the residuals are explained;
 * the landmark's ground covariance (the reference's independent error) propagated into the
   image through the projection Jacobian;
-* and, after the fit, the part of the reference error common to the whole footprint: a
+* and, after the fit, the part of the reference error common to the whole footprint. A
+  reference is georeferenced as a whole, so under one photo its pieces share a similarity: a
   common shift of every ground point by ``delta`` moves the camera by ``delta`` and leaves its
-  attitude, so its covariance adds to the position covariance as it is.
+  attitude; a common rotation about the vertical and a common scale (taken of the size that
+  moves the landmarks at their rms radius by the shift's sigma) move the camera with the
+  ground and turn its heading. None of these leaves a trace in the residuals, so they are
+  added to the pose covariance from the stated accuracy alone.
 
 Errors are rarely white across a frame: a reference mosaic whose parts are slightly off, a
 band-to-band misregistration, relief the DEM smooths out, all displace neighbouring matches
 alike. With enough matches the residuals say how much: the model error is split into a white
-part and a spatially correlated part ``s_c^2 exp(-d / L)`` (``d`` the image distance of two
-matches), both estimated by restricted maximum likelihood (REML, which accounts for what the
-pose fit itself absorbs), with the correlation length ``L`` chosen among a few fractions of
-the image diagonal by the same likelihood. The pose stays the block-diagonal GLS estimate;
-its covariance is the sandwich ``N^-1 J^T W Sigma W J N^-1`` with the full ``Sigma``, so the
-part of a correlated error that looks like a pose change, invisible in the residuals but
-implied by the estimated field, is in the reported std.
+part and a spatially correlated part ``s_c^2 k(d / L)`` (``d`` the image distance of two
+matches, ``k`` an exponential or a Gaussian correlation function), both estimated by
+restricted maximum likelihood (REML, which accounts for what the pose fit itself absorbs),
+with the function and the length ``L`` (a few fractions of the image diagonal) chosen by the
+same likelihood. The correlated part is kept only when a likelihood-ratio test against the
+white-only model finds it (5 %, Bonferroni over the candidates): fitted to white noise the
+clamped estimate is biased up, and a spurious field widens the std through the sandwich.
+The pose stays the block-diagonal GLS estimate; its covariance is the sandwich
+``N^-1 J^T W Sigma W J N^-1`` with the full ``Sigma``, so the part of a correlated error that
+looks like a pose change, invisible in the residuals but implied by the estimated field, is
+in the reported std.
 
 The Cramér-Rao bound of the pose from the matches alone (no model error, no reference error,
 no variance factor) is returned beside it: the yardstick of the matcher's efficiency.
@@ -35,6 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from statistics import NormalDist
 from typing import Any
 
 import numpy as np
@@ -98,6 +107,12 @@ MIN_CORRELATED_POINTS = 20
 #: Candidate correlation lengths, fractions of the image diagonal.
 CORRELATION_LENGTHS = (0.05, 0.1, 0.2, 0.4)
 
+#: Candidate correlation functions of the correlated part (see :func:`correlated_error`).
+CORRELATION_KERNELS = ("exponential", "gaussian")
+
+#: Significance level of the likelihood-ratio test that adds the correlated part.
+CORRELATION_TEST_LEVEL = 0.05
+
 
 def _blocks(S: NDArray[np.float64]) -> NDArray[np.float64]:
     """(n, 2, 2) blocks -> the (2n, 2n) block-diagonal matrix (point-major order)."""
@@ -132,14 +147,19 @@ def _reml(
     The tolerance is relative: a variance component estimated from ``m`` residuals is only
     known to ``sqrt(2 / m)`` anyway.
     """
+    from scipy.linalg import lapack
+
     th = np.asarray(start, dtype=float).copy()
     floor = 1e-6 * max(float(np.trace(S0)) / len(r), 1e-300)
     ll = -math.inf
     for it in range(iterations + 1):
         Sig = S0 + sum(t * v for t, v in zip(th, V, strict=True))
         L = np.linalg.cholesky(Sig)
-        Li = np.linalg.inv(L)
-        Si = Li.T @ Li
+        # Sigma^-1 from its Cholesky factor (LAPACK potri): a third of a general inverse.
+        Si, info = lapack.dpotri(L, lower=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"potri failed ({info})")
+        Si = np.tril(Si) + np.tril(Si, -1).T
         SiJ = Si @ J
         A = J.T @ SiJ
         P = Si - SiJ @ np.linalg.solve(A, SiJ.T)
@@ -161,6 +181,27 @@ def _reml(
     return th, ll
 
 
+def _kernel(name: str, d: NDArray[np.float64], length: float) -> NDArray[np.float64]:
+    """Correlation matrix of a stationary field at distances ``d`` (same units as ``length``)."""
+    if name == "exponential":
+        return np.exp(-d / length)
+    if name == "gaussian":
+        return np.exp(-0.5 * (d / length) ** 2)
+    raise ValueError(f"unknown correlation kernel {name!r}")
+
+
+def _boundary_lrt_critical(level: float, candidates: int) -> float:
+    """Critical value of the likelihood-ratio statistic for one variance component.
+
+    Under the null the component sits on the boundary (zero), where the statistic follows
+    the mixture 1/2 chi2_0 + 1/2 chi2_1 (Self & Liang 1987); the largest of ``candidates``
+    such statistics (kernels x lengths) is tested at ``level`` with Bonferroni's bound, so
+    ``P(chi2_1 > c) = 2 level / candidates``, i.e. ``c = z^2`` at ``1 - level / candidates``.
+    """
+    z = NormalDist().inv_cdf(1.0 - level / max(candidates, 1))
+    return z * z
+
+
 def correlated_error(
     r: NDArray[np.float64],
     J: NDArray[np.float64],
@@ -168,8 +209,16 @@ def correlated_error(
     uv: NDArray[np.float64],
     size: tuple[int, int] | None,
     lengths: tuple[float, ...] = CORRELATION_LENGTHS,
+    kernels: tuple[str, ...] = CORRELATION_KERNELS,
+    level: float = CORRELATION_TEST_LEVEL,
 ) -> tuple[float, float, float, NDArray[np.float64]] | None:
     """White and spatially correlated model-error variances from the residuals (REML).
+
+    The white-only model is fitted first. Each correlated field (a kernel at a length) is
+    fitted beside it; the fields are kept, averaged by their restricted likelihood, only when
+    the likelihood-ratio test of the best against the white-only model rejects it at
+    ``level``: a component fitted to noise is biased up (it is clamped at zero), and through
+    the sandwich a spurious field widens the pose std far more than the residuals warrant.
 
     Parameters
     ----------
@@ -185,12 +234,20 @@ def correlated_error(
         Image size (pixels); the distances are in units of its diagonal.
     lengths : tuple of float
         Candidate correlation lengths (fractions of the diagonal).
+    kernels : tuple of str
+        Candidate correlation functions: ``"exponential"`` ``exp(-d / L)`` (rough fields) and
+        ``"gaussian"`` ``exp(-d^2 / 2 L^2)`` (smooth ones, e.g. a warp of the reference).
+    level : float
+        Significance level of the test for the correlated part.
 
     Returns
     -------
     (s2_white, s2_correlated, length_px, K) or None
-        Variances (ideal normalised units^2), the chosen length in pixels and the (n, n)
-        correlation matrix ``exp(-d / L)``; None when the likelihood cannot be evaluated.
+        Variances (ideal normalised units^2), the most likely length in pixels and the
+        (n, n) correlation matrix, each averaged over the candidate fields with weights
+        proportional to their restricted likelihood; ``s2_correlated = 0``, a NaN length and a
+        zero ``K`` when the correlated part is not significant. None when the likelihood
+        cannot be evaluated.
     """
     n = len(r)
     d = np.linalg.norm(uv[:, None, :] - uv[None, :, :], axis=-1)
@@ -199,21 +256,41 @@ def correlated_error(
         return None
     rf, Jf, S0f = r.reshape(-1), J.reshape(-1, 6), _blocks(S0)
     eye = np.eye(2 * n)
-    level = float(np.trace(S0f)) / (2 * n)
-    start = np.array([0.1 * level, 0.1 * level])
-    best: tuple[float, float, float, float, NDArray] | None = None
-    for frac in lengths:
-        K = np.exp(-d / (frac * diag))
-        try:
-            th, ll = _reml(rf, Jf, S0f, [eye, np.kron(K, np.eye(2))], start)
-        except np.linalg.LinAlgError:
-            continue
-        start = np.maximum(th, 0.01 * level)
-        if best is None or ll > best[0]:
-            best = (ll, float(th[0]), float(th[1]), frac * diag, K)
-    if best is None:
+    scale = float(np.trace(S0f)) / (2 * n)
+    try:
+        th_w, ll_w = _reml(rf, Jf, S0f, [eye], np.array([0.1 * scale]))
+    except np.linalg.LinAlgError:
         return None
-    return best[1], best[2], best[3], best[4]
+    start = np.array([max(float(th_w[0]), 0.01 * scale), 0.1 * scale])
+    fits: list[tuple[float, float, float, float, NDArray]] = []
+    for name in kernels:
+        for frac in lengths:
+            K = _kernel(name, d, frac * diag)
+            try:
+                V = np.kron(K, np.eye(2)).astype(np.float64)
+                th, ll = _reml(rf, Jf, S0f, [eye, V], start)
+            except np.linalg.LinAlgError:
+                continue
+            fits.append((ll, float(th[0]), float(th[1]), frac * diag, K))
+    crit = _boundary_lrt_critical(level, len(kernels) * len(lengths))
+    if not fits:
+        return None
+    ll_best = max(f[0] for f in fits)
+    if 2.0 * (ll_best - ll_w) <= crit:
+        return float(th_w[0]), 0.0, math.nan, np.zeros((n, n))
+    # The likelihood tells the fields apart by their short-range structure, but the pose
+    # absorbs their long-range part, where the candidates differ most: average the
+    # candidates' covariances by their likelihood (equal priors, equal parameter counts)
+    # rather than betting on the best one.
+    w = np.array([math.exp(f[0] - ll_best) for f in fits])
+    w /= w.sum()
+    s2_w = float(sum(wi * f[1] for wi, f in zip(w, fits, strict=True)))
+    field_cov = sum(wi * f[2] * f[4] for wi, f in zip(w, fits, strict=True))
+    s2_c = float(sum(wi * f[2] for wi, f in zip(w, fits, strict=True)))
+    if not s2_c > 0.0:
+        return float(th_w[0]), 0.0, math.nan, np.zeros((n, n))
+    length = max(fits, key=lambda f: f[0])[3]
+    return s2_w, s2_c, length, np.asarray(field_cov) / s2_c
 
 
 def _ideal_cov(camera: Camera, xy: NDArray[np.float64], cov_px: NDArray[np.float64]) -> NDArray:
@@ -235,7 +312,8 @@ class AdjustOptions:
     Attributes
     ----------
     common_cov : (3, 3) array, optional
-        Ground covariance shared by all points (m^2), added to the position covariance.
+        Covariance of the ground shift shared by all points (m^2): added to the position
+        covariance, with the rotation and scale of the same size (see ``_common_cov``).
     iterations : int
         Gauss-Newton iterations.
     estimate_model_error : bool
@@ -377,6 +455,30 @@ def _terms_white(
     return _CovTerms(cov_native, cov_white, np.zeros((6, 6)), cov_ground, vf, s2_m, 0.0, math.nan)
 
 
+def _common_cov(R: NDArray, C: NDArray, Xr: NDArray, common: NDArray) -> NDArray[np.float64]:
+    """Pose covariance (6 x 6, native) of the reference error common to the footprint.
+
+    A reference is georeferenced as a whole, so what its pieces share under one photo is a
+    similarity, not only a shift: the shift ``common`` (m^2) plus a rotation about the vertical
+    and a scale, each of the size that moves the landmarks at their rms horizontal radius
+    ``rho`` by the shift's horizontal sigma (``sigma_rot = sigma_scale = sigma_xy / rho``).
+    The camera follows the ground: a rotation ``w`` about the vertical through the landmarks'
+    centroid ``X0`` moves it by ``w e_z x (C - X0)`` and turns the world-to-camera rotation
+    by ``-w R e_z``; a scale ``s`` moves it by ``s (C - X0)``.
+    """
+    cov = np.zeros((6, 6))
+    cov[:3, :3] = common
+    sxy = math.sqrt(max(0.5 * (common[0, 0] + common[1, 1]), 0.0))
+    c0 = C - Xr.mean(axis=0)
+    rho = math.sqrt(float(np.mean(np.sum((Xr[:, :2] - Xr[:, :2].mean(axis=0)) ** 2, axis=1))))
+    if sxy > 0.0 and rho > 0.0:
+        ez = np.array([0.0, 0.0, 1.0])
+        a_rot = np.concatenate([np.cross(ez, c0), -R @ ez])
+        a_scale = np.concatenate([c0, np.zeros(3)])
+        cov += (sxy / rho) ** 2 * (np.outer(a_rot, a_rot) + np.outer(a_scale, a_scale))
+    return cov
+
+
 def _to_std(R: NDArray, cov: NDArray) -> dict[str, float]:
     """Standard deviations (x, y, z [m], heading, pitch, roll [deg]) of a native covariance."""
     c = covariance_hpr(R, cov)
@@ -489,7 +591,7 @@ def adjust(
     cov_crb = np.linalg.inv(N_crb)
     cov_common = np.zeros((6, 6))
     if opt.common_cov is not None:
-        cov_common[:3, :3] = np.asarray(opt.common_cov, dtype=float)
+        cov_common = _common_cov(R, C, Xr, np.asarray(opt.common_cov, dtype=float))
     final = Pose(R, C + origin)
     _, _, J = projection_jacobian(R, C, Xr)
     if corr is not None:

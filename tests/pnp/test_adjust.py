@@ -60,8 +60,21 @@ def _errors(adj: object, truth: Pose) -> dict[str, float]:
     return e
 
 
+def _field(uv: np.ndarray, kernel: str, sigma_px: float, length_frac: float) -> np.ndarray:
+    """Covariance (n, n) of a stationary field over the pixels, written here independently."""
+    d = np.linalg.norm(uv[:, None] - uv[None], axis=-1) / (length_frac * np.hypot(W, H))
+    if kernel == "exponential":
+        return sigma_px**2 * np.exp(-d)
+    return sigma_px**2 * np.exp(-0.5 * d**2)
+
+
 def _trials(
-    n_trials: int, n: int, white_px: float, corr_px: float, length_frac: float
+    n_trials: int,
+    n: int,
+    white_px: float,
+    corr_px: float,
+    length_frac: float,
+    kernel: str = "exponential",
 ) -> tuple[np.ndarray, list[float]]:
     z_all, corr_est = [], []
     for seed in range(n_trials):
@@ -70,9 +83,8 @@ def _trials(
         np.testing.assert_allclose(_project(truth, X), uv_true, atol=1e-6)
         noise = rng.normal(0.0, white_px, (n, 2))
         if corr_px > 0:
-            d = np.linalg.norm(uv_true[:, None] - uv_true[None], axis=-1)
-            K = corr_px**2 * np.exp(-d / (length_frac * np.hypot(W, H)))
-            Lc = np.linalg.cholesky(K + 1e-12 * np.eye(n))
+            K = _field(uv_true, kernel, corr_px, length_frac)
+            Lc = np.linalg.cholesky(K + 1e-9 * corr_px**2 * np.eye(n))
             noise += Lc @ rng.normal(size=(n, 2))
         cov = np.broadcast_to(np.eye(2) * white_px**2, (n, 2, 2))
         start = Pose.from_heading_pitch_roll(
@@ -88,12 +100,12 @@ def _trials(
 def test_white_noise_std_is_calibrated_and_finds_no_correlation() -> None:
     z, corr = _trials(120, 60, 0.5, 0.0, 0.2)
     # 720 z-values: the binomial 99.9 % band around 68.3 % / 95.4 % is about +-6 / +-2.6 %.
-    # The REML estimate of the correlated variance is clamped at zero, so on pure white noise
-    # it is biased up: the std comes out about 8 % wide (rms z 0.84-0.97), hence 0.80.
-    assert 0.62 <= np.mean(z <= 1) <= 0.80
+    assert 0.62 <= np.mean(z <= 1) <= 0.75
     assert np.mean(z <= 2) >= 0.92
-    # No field was added: the estimated correlated std stays well below the white 0.5 px.
-    assert np.median(corr) < 0.1
+    # No field was added: the likelihood-ratio test (5 %) keeps none in about 95 % of the
+    # trials (a binomial 99.9 % floor of ~88 % over 120), so the clamped REML estimate's
+    # upward bias does not widen the std.
+    assert np.mean(np.array(corr) == 0.0) >= 0.88
 
 
 def test_correlated_noise_std_covers_the_error() -> None:
@@ -102,6 +114,60 @@ def test_correlated_noise_std_covers_the_error() -> None:
     assert np.mean(z <= 2) >= 0.92
     # The estimated field's std is near the simulated 0.6 px (REML from ~120 residuals).
     assert 0.3 < np.median(corr) < 1.0
+
+
+def test_smooth_correlated_noise_std_covers_the_error() -> None:
+    """A smooth (Gaussian-covariance) field, as a warped reference gives: the candidates'
+    likelihood-weighted covariance still covers it."""
+    z, corr = _trials(120, 60, 0.3, 0.6, 0.2, kernel="gaussian")
+    assert 0.60 <= np.mean(z <= 1) <= 0.78
+    assert np.mean(z <= 2) >= 0.92
+    assert 0.3 < np.median(corr) < 1.0
+
+
+def test_boundary_likelihood_ratio_critical_value() -> None:
+    # 1/2 chi2_0 + 1/2 chi2_1 at 5 %: P(chi2_1 > c) = 10 %, c = 2.7055 (chi-square tables).
+    assert adjust_mod._boundary_lrt_critical(0.05, 1) == pytest.approx(2.7055, abs=1e-4)
+    # Bonferroni over 8 candidates: P(chi2_1 > c) = 1.25 %, c = 6.2385.
+    assert adjust_mod._boundary_lrt_critical(0.05, 8) == pytest.approx(6.2385, abs=1e-3)
+
+
+def _similar_ground(X: np.ndarray, angle_rad: float, scale: float) -> np.ndarray:
+    """The ground points turned about the vertical through their centroid and scaled."""
+    c = X.mean(axis=0)
+    ca, sa = np.cos(angle_rad), np.sin(angle_rad)
+    Rz = np.array([[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]])
+    return c + (1.0 + scale) * (X - c) @ Rz.T
+
+
+def test_common_reference_error_is_a_similarity() -> None:
+    """The common reference term: a shift, and a rotation and a scale of the size that moves
+    the landmarks at their rms radius by the shift's sigma. Its pose std is checked against
+    re-solving on a reference actually turned (scaled) by one sigma, noise free."""
+    rng = np.random.default_rng(7)
+    truth, X, uv, cam = _scene(rng, 80)
+    cov = np.broadcast_to(np.eye(2) * 0.01, (80, 2, 2))
+    s_xy, s_z = 2.0, 3.0
+    common = np.diag([s_xy**2, s_xy**2, s_z**2])
+    adj = adjust_mod.adjust(truth, X, uv, cov, cam, common_cov=common)
+    terms = adj.std_terms["reference_common"]
+    rho = np.sqrt(np.mean(np.sum((X[:, :2] - X[:, :2].mean(axis=0)) ** 2, axis=1)))
+    step = s_xy / rho  # one sigma of the rotation (rad) and of the scale
+    turned = adjust_mod.adjust(truth, _similar_ground(X, step, 0.0), uv, cov, cam)
+    scaled = adjust_mod.adjust(truth, _similar_ground(X, 0.0, step), uv, cov, cam)
+    e_rot, e_scale = _errors(turned, truth), _errors(scaled, truth)
+    # Noise-free data: the re-solved pose follows the ground exactly (to Gauss-Newton's end).
+    assert abs(e_rot["heading"]) == pytest.approx(np.degrees(step), rel=1e-6)
+    assert abs(e_rot["pitch"]) < 1e-9 and abs(e_rot["roll"]) < 1e-9
+    assert e_rot["z"] == pytest.approx(0.0, abs=1e-6)
+    assert terms["heading"] == pytest.approx(abs(e_rot["heading"]), rel=1e-6)
+    # The std is linear in the rotation; a finite turn by `step` differs from it in the
+    # second order (cos(step) - 1 ~ step^2 / 2 of the lever arm): relative `step`.
+    for k, s in (("x", s_xy), ("y", s_xy), ("z", s_z)):
+        want = np.sqrt(s**2 + e_rot[k] ** 2 + e_scale[k] ** 2)
+        assert terms[k] == pytest.approx(want, rel=step)
+    for k in ("pitch", "roll"):
+        assert terms[k] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_white_model_alone_does_not_cover_correlated_noise(monkeypatch: pytest.MonkeyPatch) -> None:
