@@ -32,9 +32,21 @@ Negative controls, per suite: a photo of another place (Swellendam: rendered fro
 searched on 3420B away from their overlap; Zion: a Swellendam photo searched over a Zion area)
 and a photo of pure noise. They must be refused: a pose returned for any of them is a FAIL.
 
-The GSD of the 320 x 320 photos follows from the area factor: the largest for which the area
-plus 0.6 footprint each side fits the reference's narrow side (factor 10: Swellendam
-0.64-0.70 m, Zion 8.7-9.4 m); ``--area-factor`` trades the factor for larger footprints.
+The photos are 320 x 320 px with a 60 deg field of view (f = 277 px), within the 40-75 deg
+of aerial frame cameras: the field of view is what lets a solve tell a tilt from a shift (a
+narrow, telephoto-like view makes them nearly the same image motion, and no solver then
+meets the attitude tolerance). Their GSD follows from the area factor:
+the largest for which the area plus 0.6 footprint each side fits the reference's narrow side
+(factor 10: Swellendam 0.64-0.70 m, footprints 205-223 m; Zion 8.7-9.4 m, 2.8-3.0 km).
+That is a limit of the data, printed in the header: at factor 10 a footprint holds only
+about 85 (Swellendam, 2.5 m pixels) or 95 (Landsat, 30 m) reference pixels across, where
+the accuracy suites' photos see 500-750, and the guided solve's own Cramer-Rao std (printed
+per photo) is above the tolerance on every photo it poses (measured: 15 of 50, 6-8 inliers
+each), so no solve meets the tolerance there; ``--area-factor`` trades the factor for larger
+footprints (3: ~230 reference pixels, every photo posed by the guided solve). The guided
+control's approximate pose is the truth moved by 5-10 % of the footprint, 2-4 % of the
+height and 1-2 deg per angle (sigmas 6 %, 3 %, 1 deg): a GNSS/INS-grade prior scaled to the
+photo.
 
 Prints Markdown (a table per suite, the controls, a summary with PASS/FAIL lines) and the
 wall time; progress goes to stderr. ``--quick``: 4 photos (2 per suite) and the controls.
@@ -62,9 +74,26 @@ import accuracy_cases as ac  # noqa: E402
 
 ir = ac.ir
 
-#: Photo size (px, square) and focal length (px) of every photo.
+#: Photo size (px, square) and field of view (deg, across a side) of every photo: 60 deg,
+#: within the 40-75 deg of aerial frame cameras (e.g. 55-70 deg across track for the large
+#: digital frames, 74 deg for a 153 mm lens on a 230 mm film frame). The field of view, not
+#: the pixel count, sets how well the solve separates a tilt from a shift (a rotation moves
+#: the image by f dt (1 + (u/f)^2), a shift by f dx / H: they differ by the (u/f)^2 term,
+#: 0.33 at the edge of 60 deg, 0.025 at 18 deg; measured at area factor 3, the guided
+#: solve's Cramer-Rao attitude std halves from 50 to 70 deg); the footprint is set by the
+#: area factor and the reference (:func:`gsd_range`), so more pixels would only make the
+#: GSD, and with it the tolerance in metres, finer than the reference can hold.
 PHOTO_PX = 320
-FOCAL_PX = 1000.0
+FOV_DEG = 60.0
+FOCAL_PX = 0.5 * PHOTO_PX / math.tan(math.radians(0.5 * FOV_DEG))
+#: The guided control's approximate pose: the truth moved by a seeded offset of this size
+#: (horizontal: fraction of the footprint; vertical: fraction of the height; angles: deg),
+#: with these sigmas -- a GNSS/INS-grade prior scaled to the photo (accuracy_cases' own
+#: 30-60 m and 2-3 deg are sized for its 1.2-16 km footprints, more than these photos see).
+GUIDED_XY = (0.05, 0.1)
+GUIDED_Z = (0.02, 0.04)
+GUIDED_DEG = (1.0, 2.0)
+GUIDED_SIGMAS = (0.06, 0.03, 1.0)
 #: Search area side / footprint side (the issue's; ``--area-factor`` changes it).
 AREA_FACTOR = 10.0
 #: Margin between the search area and the reference's edge, in footprints, each side: the
@@ -127,6 +156,16 @@ def gsd_range(scene: Scene, factor: float) -> Scene:
     b = scene.bounds
     hi = min(b[2] - b[0], b[3] - b[1]) / ((factor + 2 * EDGE_MARGIN) * PHOTO_PX)
     return replace(scene, area_factor=factor, gsd=(GSD_LOW * hi, hi))
+
+
+def reference_pixel_m(scene: Scene) -> float:
+    """The reference's pixel size in the world frame (metres; geometric mean of the axes)."""
+    import rasterio
+    from rasterio.warp import transform_bounds
+
+    with rasterio.open(scene.ref_path) as src:
+        l, b, r, t = transform_bounds(src.crs, scene.world, *src.bounds)
+        return math.sqrt((r - l) / src.width * (t - b) / src.height)
 
 
 def _inner_bounds(ortho: Any, world: Any) -> tuple[float, float, float, float]:
@@ -293,7 +332,15 @@ def make_photo(
     ground_z = float(ir.Terrain(scene.dem, scene.world).height(np.array([t.x]), np.array([t.y]))[0])
     h_true = t.z - ground_z
     lo = h_true * float(rng.uniform(1.0 / HEIGHT_SPAN, 1.0))
-    return Photo(case, fp, area, factor, h_true, (lo, lo * HEIGHT_SPAN))
+    approx = ac._perturb(
+        t,
+        rng,
+        xy_m=(GUIDED_XY[0] * fp, GUIDED_XY[1] * fp),
+        z_m=(GUIDED_Z[0] * h_true, GUIDED_Z[1] * h_true),
+        ang_deg=GUIDED_DEG,
+        sigmas=(GUIDED_SIGMAS[0] * fp, GUIDED_SIGMAS[1] * h_true, GUIDED_SIGMAS[2]),
+    )
+    return Photo(replace(case, approx=approx), fp, area, factor, h_true, (lo, lo * HEIGHT_SPAN))
 
 
 # -- solving and scoring ----------------------------------------------------------------------
@@ -422,15 +469,16 @@ def suite_table(suite: str, rows: list[dict[str, Any]]) -> None:
     print(f"\n### {TITLES[suite]}\n")
     print(
         f"Tolerance: horizontal <= {cfg['tol_gsd']:g} GSD, attitude <= {cfg['tol_deg']:g} deg; "
-        f"photo {PHOTO_PX}x{PHOTO_PX} px, f = {FOCAL_PX:g} px.\n"
+        f"photo {PHOTO_PX}x{PHOTO_PX} px, f = {FOCAL_PX:.1f} px ({FOV_DEG:g} deg).\n"
     )
     print(
         "| suite | seed | heading (deg) | GSD (m) | footprint (m) | area factor | height range (m) "
         "| result | horiz (GSD) | att (deg) | time global (s) | guided result | guided horiz (GSD) "
-        "| guided att (deg) | time guided (s) | global - guided (GSD) "
+        "| guided att (deg) | guided CRB horiz (GSD) / att (deg) | time guided (s) "
+        "| global - guided (GSD) "
         "| search peak: off (m) / heading err (deg) / height ratio / z |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {suite} | {r['seed']} | {r['heading']:.1f} | {f(r['gsd_m'], 3)} | "
@@ -438,7 +486,8 @@ def suite_table(suite: str, rows: list[dict[str, Any]]) -> None:
             f"{r['height_range'][0]:.0f}-{r['height_range'][1]:.0f} (true {r['h_true']:.0f}) | "
             f"{r['result']} | {f(r['horiz_gsd'], 4)} | {f(r['att_deg'], 5)} | "
             f"{f(r['time_global'], 1)} | {r['guided_result']} | {f(r['guided_horiz_gsd'], 4)} | "
-            f"{f(r['guided_att_deg'], 5)} | {f(r['time_guided'], 1)} | "
+            f"{f(r['guided_att_deg'], 5)} | {f(r['guided_crb_horiz_gsd'], 4)} / "
+            f"{f(r['guided_crb_att_deg'], 5)} | {f(r['time_guided'], 1)} | "
             f"{f(r['vs_guided_gsd'], 4)} | {peak_cell(r['search_peak'])} |"
         )
     notes = [r for r in rows if r["result"] not in ("found",) and r["error"]]
@@ -484,6 +533,10 @@ def photo_row(
         "guided_att_deg": q.attitude_deg if q.ok else None,
         "time_guided": q.seconds,
         "guided_error": q.error,
+        # The guided solve's Cramér-Rao bound (its matches' own covariances, 1 sigma): a
+        # tolerance below it cannot be met reliably by any solve from these matches.
+        "guided_crb_horiz_gsd": _crb(q, ("x", "y"), c.gsd_m),
+        "guided_crb_att_deg": _crb(q, ("heading", "pitch", "roll"), None),
         # Global pose minus guided pose (both solved): tells the search from the solve.
         "vs_guided_gsd": (
             math.hypot(g.err["x"] - q.err["x"], g.err["y"] - q.err["y"]) / c.gsd_m
@@ -491,6 +544,24 @@ def photo_row(
             else None
         ),
     }
+
+
+def _crb(q: Any, axes: tuple[str, ...], gsd: float | None) -> float | None:
+    """The guided solve's CRB std: root sum of squares of the horizontal axes over ``gsd``,
+    or the largest angle's (deg); None without a pose."""
+    crb = q.crb_std if q.ok else None
+    if not crb:
+        return None
+    v = [float(crb[a]) for a in axes]
+    return math.hypot(*v) / gsd if gsd is not None else max(v)
+
+
+def crb_above_tol(r: dict[str, Any]) -> bool:
+    """The photo's tolerance is below its guided solve's 1-sigma CRB (horizontal or
+    attitude)."""
+    cfg = SUITES[r["suite"]]
+    h, a = r["guided_crb_horiz_gsd"], r["guided_crb_att_deg"]
+    return h is not None and a is not None and (h > cfg["tol_gsd"] or a > cfg["tol_deg"])
 
 
 # -- controls ---------------------------------------------------------------------------------
@@ -610,7 +681,8 @@ def main() -> None:
     per = {"swellendam": (n + 1) // 2, "zion": n // 2}
     print(f"# georeg global-search benchmark ({'quick' if a.quick else 'full'}, {n} photos)\n")
     print(
-        f"Photos {PHOTO_PX}x{PHOTO_PX} px, f = {FOCAL_PX:g} px, pitch and roll within "
+        f"Photos {PHOTO_PX}x{PHOTO_PX} px, f = {FOCAL_PX:.1f} px ({FOV_DEG:g} deg field of view, "
+        "as aerial frame cameras' 40-75 deg), pitch and roll within "
         f"+-{TILT_DEG:g} deg, heading 0-360 deg; search area {a.area_factor:g} x the footprint "
         f"per side; height range a factor {HEIGHT_SPAN:.3f} wide around the truth."
     )
@@ -620,10 +692,12 @@ def main() -> None:
         else:
             g0, g1 = scenes[s].gsd
             bb = scenes[s].bounds
+            rp = reference_pixel_m(scenes[s])
             print(
                 f"{s}: GSD {g0:.3f}-{g1:.3f} m (footprint ~{g0 * PHOTO_PX:.0f}-"
-                f"{g1 * PHOTO_PX:.0f} m; reference {scenes[s].ref_path.name}, narrow side "
-                f"{min(bb[2] - bb[0], bb[3] - bb[1]):.0f} m)."
+                f"{g1 * PHOTO_PX:.0f} m = {g0 * PHOTO_PX / rp:.0f}-{g1 * PHOTO_PX / rp:.0f} "
+                f"reference pixels of {rp:.1f} m; reference {scenes[s].ref_path.name}, narrow "
+                f"side {min(bb[2] - bb[0], bb[3] - bb[1]):.0f} m)."
             )
     # Interleaved, so that a partial run is balanced.
     order = [
@@ -671,18 +745,25 @@ def main() -> None:
         "found: within the tolerance; inaccurate: a pose within "
         f"{INACCURATE_GSD:g} GSD and {INACCURATE_DEG:g} deg; wrong: a pose further off; "
         "refused: 'not found in the search area'; failed: any other exception (no pose). "
-        "same pose as guided: global and guided positions within 0.1 GSD. search peak (the "
+        "same pose as guided: global and guided positions within 0.1 GSD. tolerance below "
+        "guided CRB: the guided solve's own Cramer-Rao std (its matches' covariances, 1 "
+        "sigma; horizontal or largest angle) exceeds the tolerance, which no solve from "
+        "those matches then meets reliably (counted over the photos the guided solve "
+        "posed). search peak (the "
         "search alone, significant or not): distance of its best peak from the camera, "
         "heading error, height / true height, robust z; at the photo: within 0.25 "
         "footprint and 10 deg (the search assumes a nadir view: a tilt t moves the peak by "
-        "about height x tan t, 0.16 footprint at 3 deg here).\n"
+        "about height x tan t, "
+        f"{math.tan(math.radians(TILT_DEG)) / (2 * math.tan(math.radians(FOV_DEG / 2))):.2f} "
+        f"footprint at {TILT_DEG:g} deg here).\n"
     )
     print(
         "| suite | photos | found | inaccurate | wrong | refused | failed | guided found "
-        "| same pose as guided | search peak at the photo | area factor min | median global (s) "
+        "| same pose as guided | tolerance below guided CRB | search peak at the photo "
+        "| area factor min | median global (s) "
         "| median guided (s) | ratio |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     summary: dict[str, Any] = {}
     for label, rs in [(s, rows.get(s, [])) for s in SUITES] + [("all", allr)]:
         if not rs:
@@ -691,6 +772,7 @@ def main() -> None:
         gf = sum(1 for r in rs if r["guided_result"] == "found")
         same = sum(1 for r in rs if r["vs_guided_gsd"] is not None and r["vs_guided_gsd"] <= 0.1)
         loc = sum(1 for r in rs if located(r["search_peak"]))
+        below = sum(1 for r in rs if crb_above_tol(r))
         tg = med([r["time_global"] for r in rs])
         tq = med([r["time_guided"] for r in rs])
         ratio = tg / tq if tg is not None and tq else None
@@ -700,6 +782,7 @@ def main() -> None:
             n=len(rs),
             guided_found=gf,
             same_as_guided=same,
+            tolerance_below_guided_crb=below,
             search_peak_at_photo=None if a.no_diagnose else loc,
             median_global_s=tg,
             median_guided_s=tq,
@@ -709,7 +792,7 @@ def main() -> None:
         print(
             f"| {label} | {len(rs)} | "
             + " | ".join(pct(k[c], len(rs)) for c in CLASSES)
-            + f" | {pct(gf, len(rs))} | {pct(same, len(rs))} | "
+            + f" | {pct(gf, len(rs))} | {pct(same, len(rs))} | {pct(below, len(rs))} | "
             + (pct(loc, len(rs)) if not a.no_diagnose else "-")
             + f" | {amin:.2f} | "
             + f"{f(tg, 1)} | {f(tq, 1)} | {f(ratio, 2)} |"
@@ -745,6 +828,19 @@ def main() -> None:
                 "-",
             )
         )
+        # A failed solve is quick: the medians over the photos both solves posed compare
+        # like with like.
+        both = [r for r in allr if r["horiz_gsd"] is not None and r["guided_horiz_gsd"] is not None]
+        if both:
+            tg, tq = med([r["time_global"] for r in both]), med([r["time_guided"] for r in both])
+            assert tg is not None and tq is not None
+            lines.append(
+                (
+                    f"median time, global vs guided, the {len(both)} photos both posed",
+                    f"{tg:.1f} s vs {tq:.1f} s ({tg / tq:.2f}x)",
+                    "-",
+                )
+            )
     print("\n| target | measured | verdict |")
     print("|---|---|---|")
     for t, m, v in lines:
@@ -763,6 +859,7 @@ def main() -> None:
                     "settings": {
                         "photo_px": PHOTO_PX,
                         "focal_px": FOCAL_PX,
+                        "fov_deg": FOV_DEG,
                         "area_factor": a.area_factor,
                         "gsd_m": {k: list(v.gsd) for k, v in scenes.items()},
                         "height_span": HEIGHT_SPAN,

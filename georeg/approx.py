@@ -22,7 +22,7 @@ import csv
 import io
 import math
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +84,12 @@ class ApproxPose:
     sigma_xy_m, sigma_z_m, sigma_angle_deg : float
         One-sigma uncertainty of the position (horizontal, vertical; metres) and angles
         (degrees).
+    pose_cov : (6, 6) array, optional
+        A full covariance of the pose perturbation in the working frame (camera centre in
+        metres, small rotation in the camera frame in radians), used for the first round's
+        search windows instead of the sigmas: the global search's image-anchored prior
+        (:func:`georeg.features.matching.anchored_pose_cov`). The sigmas still size the
+        reference window and the retries.
     """
 
     crs: CRS
@@ -96,6 +102,7 @@ class ApproxPose:
     sigma_xy_m: float = 100.0
     sigma_z_m: float = 50.0
     sigma_angle_deg: float = 5.0
+    pose_cov: Any = field(default=None, compare=False, repr=False)
 
     @classmethod
     def from_dict(

@@ -18,10 +18,17 @@ from pyproj import CRS
 from .approx import ApproxPose
 from .camera import Camera
 from .errors import InputError
+from .features.matching import anchored_pose_cov
 from .geo.crs import is_metric_projected, parse_crs, working_crs
-from .search import SearchOptions, SearchResult, global_search
+from .search import SearchCandidate, SearchOptions, SearchResult, global_search
 
-__all__ = ["DEFAULT_HEIGHT_RANGE_M", "search_frame", "search_approx"]
+__all__ = [
+    "DEFAULT_HEIGHT_RANGE_M",
+    "SEARCH_TILT_SIGMA_DEG",
+    "anchored_prior",
+    "search_frame",
+    "search_approx",
+]
 
 #: Camera heights above the ground searched when none are given (metres): from low drone or
 #: helicopter surveys to high-altitude mapping flights.
@@ -173,18 +180,82 @@ def search_approx(
             # Only peaks close to the best one in score are worth a guided solve.
             if c is not top and c.score < 0.8 * top.score:
                 continue
-            priors.append(
-                ApproxPose(
-                    crs=wcrs,
-                    x=c.x,
-                    y=c.y,
-                    z=ground + c.height_m,
-                    heading=c.heading_deg,
-                    pitch=0.0,
-                    roll=0.0,
-                    sigma_xy_m=max(3.0 * result.resolution_m, 0.02 * c.height_m),
-                    sigma_z_m=max(2.0 * result.height_step * c.height_m, 10.0),
-                    sigma_angle_deg=max(result.heading_step_deg, 5.0),
-                )
-            )
+            gz = _height_at(heights, box, c.x, c.y, ground)
+            priors.append(anchored_prior(c, result, wcrs, gz))
     return priors, result, wcrs
+
+
+#: Tilt from nadir (degrees, one sigma, about each image axis) the global search's prior
+#: admits: the search assumes a vertical view, and its 3-sigma windows then cover photos up
+#: to about 9 degrees off nadir (the correlation finds those within ~5-10, ``georeg.search``).
+SEARCH_TILT_SIGMA_DEG = 3.0
+
+
+def anchored_prior(
+    c: SearchCandidate, result: SearchResult, crs: CRS, ground_z: float
+) -> ApproxPose:
+    """The approximate pose of a search candidate, anchored on the ground point it pins.
+
+    The candidate says where the photo's centre sees the ground (G, at ``ground_z``), the
+    range to it and the heading; it says nothing of the tilt, which moves the camera by
+    about ``-range tilt`` without moving G in the image. The prior is the vertical camera
+    above G with :func:`~georeg.features.matching.anchored_pose_cov` as its window
+    covariance: G within 2 search cells (the peak's grid; each coordinate one sigma), the
+    range within one relative height step, the tilt within :data:`SEARCH_TILT_SIGMA_DEG`,
+    the heading within half a heading step (the refined sweep's step). The scalar sigmas are
+    the marginal ones of that covariance (the reference window and the retries use them).
+
+    Parameters
+    ----------
+    c : SearchCandidate
+    result : SearchResult
+        Its search (steps and resolution).
+    crs : CRS
+        The search's working frame (that of ``c``).
+    ground_z : float
+        Terrain height at (c.x, c.y) (metres).
+
+    Returns
+    -------
+    ApproxPose
+    """
+    from .camera import Pose
+
+    H = c.height_m
+    s_g = 2.0 * result.resolution_m
+    s_r = result.height_step * H
+    s_t = SEARCH_TILT_SIGMA_DEG
+    s_h = 0.5 * result.heading_step_deg
+    pose = Pose.from_heading_pitch_roll([c.x, c.y, ground_z + H], c.heading_deg, 0.0, 0.0)
+    cov = anchored_pose_cov(
+        pose, H, sigma_ground_m=s_g, sigma_range_m=s_r, sigma_tilt_deg=s_t, sigma_roll_deg=s_h
+    )
+    return ApproxPose(
+        crs=crs,
+        x=c.x,
+        y=c.y,
+        z=ground_z + H,
+        heading=c.heading_deg,
+        pitch=0.0,
+        roll=0.0,
+        sigma_xy_m=float(math.sqrt(0.5 * (cov[0, 0] + cov[1, 1]))),
+        sigma_z_m=float(max(math.sqrt(cov[2, 2]), 10.0)),
+        sigma_angle_deg=max(s_t, s_h),
+        pose_cov=cov,
+    )
+
+
+def _height_at(
+    heights: NDArray[np.float32],
+    box: tuple[float, float, float, float],
+    x: float,
+    y: float,
+    default: float,
+) -> float:
+    """The DEM grid ``heights`` (north-up over ``box``) at (x, y), nearest cell; ``default``
+    where it has none."""
+    h, w = heights.shape
+    col = int(min(max((x - box[0]) / (box[2] - box[0]) * w, 0), w - 1))
+    row = int(min(max((box[3] - y) / (box[3] - box[1]) * h, 0), h - 1))
+    v = float(heights[row, col])
+    return v if math.isfinite(v) else default

@@ -342,7 +342,8 @@ def georegister(
         Approximate pose and its uncertainty: it guides the correlation. Without one, and
         with ``search_area`` and/or ``height_range`` given, the coarse global search
         (:mod:`georeg.search`, experimental) finds candidates for near-vertical photos, and
-        the guided solve from each decides (the most inliers win; ``warnings`` say so).
+        the guided solve from each decides (the consensus least likely by chance wins;
+        ``warnings`` say so, with the runners-up).
     landmarks : path or list of Landmark, optional
         A landmark list (CSV or GeoJSON, coordinates in the ortho's CRS) instead of automatic
         selection.
@@ -420,8 +421,8 @@ def _search_and_solve(
     landmarks: str | Path | list[Landmark] | None,
     opt: SolveOptions,
 ) -> GeoregResult:
-    """No approximate pose: the global search's candidates, each solved guided; the one with
-    the most inliers wins."""
+    """No approximate pose: the global search's candidates (image-anchored priors), each
+    solved guided; the consensus least likely by chance wins."""
     if opt.search_area is None and opt.height_range is None:
         raise InputError(
             "an approximate pose is needed to guide the correlation: give an APPROX.json "
@@ -442,7 +443,7 @@ def _search_and_solve(
     top = found.candidates[0]
     peaks = (
         f"best peak: correlation {top.score:.2f}, z {top.z:.1f} (needs "
-        f"{found.significance_z:g}), margin {found.margin:.2f} over the best elsewhere"
+        f"{found.significance_z:.1f}), margin {found.margin:.2f} over the best elsewhere"
     )
     if not cands:
         raise ResectionError(
@@ -451,7 +452,10 @@ def _search_and_solve(
             "approximate pose (--approx)"
         )
     guided = replace(opt, search_area=None, search_crs=None, height_range=None)
-    best: tuple[int, GeoregResult] | None = None
+    # Every candidate is solved, best peak first; the winner is the consensus least likely
+    # by chance (resect's a-contrario count of wrong hypotheses with as large a consensus,
+    # which weighs the inliers against the matches tried and the gate), not the largest.
+    solved: list[tuple[float, int, GeoregResult]] = []
     cand_errors: list[str] = []
     for k, cand in enumerate(cands):
         try:
@@ -459,19 +463,32 @@ def _search_and_solve(
         except ResectionError as e:
             cand_errors.append(f"candidate {k + 1}: {e}")
             continue
-        if best is None or r.resection.n_inliers > best[1].resection.n_inliers:
-            best = (k, r)
-    if best is None:
+        solved.append((_chance(r), k, r))
+    if not solved:
         raise ResectionError(
             f"no approximate pose given; the global search's {len(cands)} candidate(s) "
             f"gave no consensus ({peaks}): " + "; ".join(cand_errors)[:400]
         )
-    k, r = best
+    solved.sort(key=lambda t: (t[0], -t[2].resection.n_inliers, t[1]))
+    nfa, k, r = solved[0]
+    others = ", ".join(
+        f"candidate {j + 1}: {o.resection.n_inliers} inliers, chance {c:.2g}"
+        for c, j, o in solved[1:]
+    )
+    failed = f"; {len(cand_errors)} gave no consensus" if cand_errors else ""
     r.warnings.append(
         f"no approximate pose: found by the global search (candidate {k + 1} of "
-        f"{len(cands)}, {peaks}; {found.hypotheses} heading/height hypotheses)"
+        f"{len(cands)}: {r.resection.n_inliers} inliers, chance consensus {nfa:.2g}"
+        + (f"; runners-up {others}" if others else "")
+        + f"{failed}; {peaks}; {found.hypotheses} heading/height hypotheses)"
     )
     return r
+
+
+def _chance(r: GeoregResult) -> float:
+    """The final consensus's expected count of chance hypotheses as good (resect's)."""
+    v = r.resection.extra.get("chance_consensus") if r.resection.extra else None
+    return float(v) if v is not None else math.inf
 
 
 @dataclass(frozen=True)
@@ -545,6 +562,7 @@ class _Solve:
         legacy: tuple[Raster, Raster] | None,
         note: str,
         aligned: bool = False,
+        pose_cov: NDArray[np.float64] | None = None,
     ) -> list[Match]:
         cb = _stage_progress(self.opt.progress, note)
         o = self.opt
@@ -560,6 +578,7 @@ class _Solve:
             min_sigma_px=o.min_sigma_px,
             aligned=aligned,
             progress=cb,
+            pose_cov=pose_cov,
         )
 
     def resect(self, matches: list[Match]) -> tuple[list[Match], Resection]:
@@ -600,7 +619,7 @@ class _Solve:
         )
         sig = (a.sigma_xy_m, a.sigma_z_m, a.sigma_angle_deg)
         label = "matching round 1" + (f" ({note})" if note else "")
-        matches = self.match(p0, sc, lms, sig, legacy, label)
+        matches = self.match(p0, sc, lms, sig, legacy, label, pose_cov=a.pose_cov)
         try:
             good, res = self.resect(matches)
         except (ResectionError, DegenerateInputError) as e:
@@ -1052,6 +1071,9 @@ class MatchRoundOptions:
         fraction of a pixel.
     progress : callable(i, n), optional
         Called per matched landmark; ends with ``i == n``.
+    pose_cov : (6, 6) array, optional
+        Full pose covariance for the search windows, replacing ``sigmas`` there (an
+        image-anchored prior from the global search, :attr:`ApproxPose.pose_cov`).
     """
 
     template_px: int | None = None
@@ -1059,6 +1081,7 @@ class MatchRoundOptions:
     min_sigma_px: float = 0.3
     aligned: bool = False
     progress: Callable[[int, int], None] | None = None
+    pose_cov: NDArray[np.float64] | None = None
 
 
 @stage("matching (render + NCC)")
@@ -1128,8 +1151,9 @@ def _match(
             template_px=template_px,
             sigma_min_px=min_sigma_px,
             progress=progress,
+            pose_cov=opt.pose_cov,
         )
-    mo = MatchOptions(template_px=template_px, aligned=opt.aligned)
+    mo = MatchOptions(template_px=template_px, aligned=opt.aligned, pose_cov=opt.pose_cov)
     return match_rendered(
         img,
         camera,
@@ -1323,8 +1347,10 @@ def _priors(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
     """The approximate pose as given, then what a first round that finds nothing retries:
     the position's sigma widened by :data:`WIDER_PRIOR`, then the heading flipped by 180
     degrees (a flight line flown the other way); with a description of each."""
-    wide = replace(approx, sigma_xy_m=WIDER_PRIOR * approx.sigma_xy_m)
-    flipped = replace(approx, heading=(approx.heading + 180.0) % 360.0)
+    # A full covariance (an image-anchored prior) belongs to the pose as given: the retries
+    # fall back to the sigmas.
+    wide = replace(approx, sigma_xy_m=WIDER_PRIOR * approx.sigma_xy_m, pose_cov=None)
+    flipped = replace(approx, heading=(approx.heading + 180.0) % 360.0, pose_cov=None)
     return [
         (approx, "as given"),
         (wide, f"with sigma_xy_m widened to {wide.sigma_xy_m:g}"),

@@ -9,11 +9,12 @@ correlates it with the downsampled reference over the whole search area at once
 (normalised cross-correlation, computed by OpenCV through the FFT for large images). The cost
 is the number of hypotheses times the search area at the coarse resolution, a few seconds.
 
-The best peaks become approximate poses with an uncertainty of the search's own step, ready
-for the guided matching and RANSAC/LD of :func:`georeg.georegister`, which decides between
-them by their consensus. Significance: the best peak's robust z-score against the peaks found
-elsewhere in the search area (a photo of another place or of noise has no peak that stands
-out).
+The best peaks become approximate poses anchored on the ground point the photo's centre
+sees, with an uncertainty of the search's own steps (:func:`georeg.find_pose.anchored_prior`),
+ready for the guided matching and RANSAC/LD of :func:`georeg.georegister`, which decides
+between them by their consensus's chance (resect's a-contrario count). Significance: the best
+peak's robust z-score against the peaks found elsewhere in the search area (a photo of
+another place or of noise has no peak that stands out).
 
 Oblique photos are not modelled (the warp assumes a nadir view); photos up to about 5-10
 degrees from nadir are found because correlation tolerates the resulting small distortion.
@@ -30,7 +31,7 @@ from numpy.typing import NDArray
 from .camera import Camera, Pose
 from .errors import InputError
 
-__all__ = ["SearchOptions", "SearchCandidate", "SearchResult", "global_search"]
+__all__ = ["SearchOptions", "SearchCandidate", "SearchResult", "global_search", "z_threshold"]
 
 #: Width (pixels) of the photo's central square at the coarse level of the sweep.
 COARSE_TEMPLATE_PX = 20
@@ -56,8 +57,15 @@ class SearchOptions:
         Smallest side (pixels at the coarse resolution) of the photo's central square.
     n_candidates : int
         Candidates returned (distinct positions, best first).
-    min_z : float
-        Robust z-score the best peak needs to be significant.
+    false_alarms : float
+        Expected number of positions of a photo that is not there whose score would pass
+        (a-contrario, as resect's ``significance``): the best peak is significant when its
+        robust z-score reaches ``Phi^-1(1 - false_alarms / N)``, N the distinct positions of
+        the search (the best score at every distinct position); 3.5-4.0 for N = 50-400. The
+        null is close to Gaussian: photos of another place and of noise reach z 1.1-2.8
+        against N ~ 80-400, at or below the average maximum of N standard normals (2.4-2.9).
+    min_z : float, optional
+        A fixed z-score threshold instead (None: from ``false_alarms``).
     """
 
     heading_step_deg: float = 6.0
@@ -65,7 +73,8 @@ class SearchOptions:
     max_search_px: int = 640
     min_template_px: int = 40
     n_candidates: int = 3
-    min_z: float = 4.0
+    false_alarms: float = 0.01
+    min_z: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.heading_step_deg <= 45.0:
@@ -74,6 +83,10 @@ class SearchOptions:
             raise InputError(f"height_step must be in [0.01, 0.5], got {self.height_step}")
         if self.max_search_px < 64 or self.min_template_px < 16 or self.n_candidates < 1:
             raise InputError("max_search_px >= 64, min_template_px >= 16, n_candidates >= 1")
+        if not 0.0 < self.false_alarms < 1.0:
+            raise InputError(f"false_alarms must be in (0, 1), got {self.false_alarms}")
+        if self.min_z is not None and not self.min_z > 0.0:
+            raise InputError(f"min_z must be positive, got {self.min_z}")
 
 
 @dataclass(frozen=True)
@@ -115,13 +128,14 @@ class SearchResult:
     heading_step_deg, height_step : float
         The steps of the sweep (the candidates' attitude and height uncertainty).
     significant : bool
-        The best peak's z-score reached ``min_z``.
+        The best peak's z-score reached ``significance_z``.
     margin : float
         Best score minus the best score at another position.
     hypotheses : int
         Heading x height hypotheses correlated.
     significance_z : float
-        The z-score a peak needed (``SearchOptions.min_z``).
+        The z-score a peak needed (:attr:`SearchOptions.false_alarms` over the null's
+        positions, or ``SearchOptions.min_z``).
     """
 
     candidates: tuple[SearchCandidate, ...]
@@ -277,16 +291,41 @@ def global_search(
     found.sort(key=lambda p: -p[0])
     cands, _ = _distinct(found, radius, opt.n_candidates)
     out, margin = _scored(cands, found1, rest1, radius)
+    # Under the null (the photo is not there) every distinct position's best score, the best
+    # one included, is a draw from it: the best must beat len(rest1) of them.
+    n_null = len(rest1) - 1
+    z_needed = opt.min_z if opt.min_z is not None else z_threshold(opt.false_alarms, len(rest1))
     return SearchResult(
         candidates=out,
         resolution_m=plan.r,
         heading_step_deg=opt.heading_step_deg,
         height_step=opt.height_step,
-        significant=out[0].z >= opt.min_z,
+        # Without other positions (fewer than 2) there is no null to stand out from.
+        significant=n_null >= 2 and out[0].z >= z_needed,
         margin=margin,
         hypotheses=n_hyp + n_refined,
-        significance_z=opt.min_z,
+        significance_z=z_needed,
     )
+
+
+def z_threshold(false_alarms: float, n_positions: int) -> float:
+    """The robust z-score a best peak needs: ``Phi^-1(1 - false_alarms / n_positions)``.
+
+    Parameters
+    ----------
+    false_alarms : float
+        Expected number of null positions above the threshold (dimensionless).
+    n_positions : int
+        Distinct positions searched (at least 1 is assumed).
+
+    Returns
+    -------
+    float
+        The threshold (standard deviations).
+    """
+    from scipy.special import ndtri
+
+    return float(ndtri(1.0 - false_alarms / max(n_positions, 1)))
 
 
 _Peak = tuple[float, float, float, float, float]  # (score, x, y, height, heading)

@@ -150,3 +150,13 @@ def test_georegister_without_approximate_pose(ortho: np.ndarray, tmp_path) -> No
     d = georeg_result_to_dict(r, camera=CAM, command="solve")
     assert_valid(d)
     assert any("global search" in w for w in d["warnings"])
+
+
+@pytest.mark.parametrize("n", [1, 10, 100, 1000])
+def test_z_threshold_is_the_gaussian_tail_for_the_false_alarms(n: int) -> None:
+    """``n`` standard normals exceed the threshold ``false_alarms`` times on average (the
+    tail from math.erfc, not the inverse the code uses)."""
+    from georeg.search import z_threshold
+
+    z = z_threshold(0.01, n)
+    assert n * 0.5 * math.erfc(z / math.sqrt(2.0)) == pytest.approx(0.01, rel=1e-9)

@@ -84,6 +84,9 @@ class MatchOptions:
         round at the converged pose). The search and its gates are the same.
     progress : callable(i, n), optional
         Called after each matched landmark.
+    pose_cov : (6, 6) array, optional
+        Full pose covariance for the windows (:func:`~georeg.features.matching.search_ellipses`),
+        e.g. an image-anchored prior; replaces the three sigmas there (still required).
     """
 
     template_px: int = 32
@@ -98,6 +101,7 @@ class MatchOptions:
     sigma_angle_deg: float | None = None
     aligned: bool = False
     progress: Callable[[int, int], None] | None = None
+    pose_cov: NDArray[np.float64] | None = None
 
 
 def shift_covariance(
@@ -324,7 +328,13 @@ def match_rendered(
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
     xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
     uv_pred, cov, front = search_ellipses(
-        camera, pose, xyz, sigma_xy_m=sig_xy, sigma_z_m=sig_z, sigma_angle_deg=sig_a
+        camera,
+        pose,
+        xyz,
+        sigma_xy_m=sig_xy,
+        sigma_z_m=sig_z,
+        sigma_angle_deg=sig_a,
+        pose_cov=opt.pose_cov,
     )
     half = opt.n_sigma * np.sqrt(np.maximum(np.stack([cov[:, 0, 0], cov[:, 1, 1]], -1), 0))
     half = np.maximum(half, 4.0)

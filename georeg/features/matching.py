@@ -27,7 +27,14 @@ from ..pnp._geometry import projection_jacobian
 from .subpixel import lsm_refine, parabola_peak, peak_curvature
 from .warp import LocalPlane, WarpedTemplate, fit_local_planes, warp_template
 
-__all__ = ["LandmarkMatchOptions", "Match", "match_landmarks", "search_ellipses", "second_peak"]
+__all__ = [
+    "LandmarkMatchOptions",
+    "Match",
+    "anchored_pose_cov",
+    "match_landmarks",
+    "search_ellipses",
+    "second_peak",
+]
 
 
 class _LandmarkLike(Protocol):
@@ -124,6 +131,7 @@ def search_ellipses(
     sigma_xy_m: float,
     sigma_z_m: float,
     sigma_angle_deg: float,
+    pose_cov: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
     """Predicted pixels and their covariance from the pose uncertainty.
 
@@ -136,6 +144,10 @@ def search_ellipses(
         Standard deviations of the camera centre, horizontal and vertical (metres).
     sigma_angle_deg : float
         Standard deviation of each attitude angle (degrees, isotropic).
+    pose_cov : (6, 6) array, optional
+        Full covariance of the pose perturbation (camera centre in metres, then the small
+        rotation in the camera frame in radians: :func:`~georeg.pnp._geometry.projection_jacobian`'s
+        parameters), e.g. :func:`anchored_pose_cov`; replaces the three sigmas' diagonal.
 
     Returns
     -------
@@ -146,10 +158,73 @@ def search_ellipses(
     uv = pose.project(xyz, camera)
     _, z, J = projection_jacobian(pose.R, pose.center, xyz)
     Jp = J * np.array([camera.fx, camera.fy])[:, None]
-    sa = np.radians(sigma_angle_deg)
-    P = np.diag([sigma_xy_m**2, sigma_xy_m**2, sigma_z_m**2, sa**2, sa**2, sa**2])
+    if pose_cov is None:
+        sa = np.radians(sigma_angle_deg)
+        P = np.diag([sigma_xy_m**2, sigma_xy_m**2, sigma_z_m**2, sa**2, sa**2, sa**2])
+    else:
+        P = np.asarray(pose_cov, dtype=float)
     cov = Jp @ P @ np.swapaxes(Jp, -1, -2)
     return uv, cov, z > 0
+
+
+def anchored_pose_cov(
+    pose: Pose,
+    range_m: float,
+    *,
+    sigma_ground_m: float,
+    sigma_range_m: float,
+    sigma_tilt_deg: float,
+    sigma_roll_deg: float,
+) -> NDArray[np.float64]:
+    """Covariance of a pose known through the ground point its principal ray meets.
+
+    An image-to-ortho correlation of a near-vertical photo (:mod:`georeg.search`) pins where
+    the photo's centre sees the ground, not where the camera is: a tilt dt of the camera
+    moves its centre by about ``-range dt`` with the same image there. Independent sigmas on
+    position and angles would let the two add up and widen every search window by
+    ``f sigma_tilt``; here the pose is parametrised by the ground point G, the range along the
+    principal ray and the rotation, independent, and mapped to the pose perturbation that
+    :func:`search_ellipses` takes: C = G - range d, d = R^T e3, so to first order
+
+        dC = dG - d drange - range R^T [e3]x dtheta,   dtheta = dtheta,
+
+    with dtheta the small rotation in the camera frame (``R' = (I + [dtheta]x) R``). The
+    projection of G is then independent of the range and the rotation; a landmark at
+    normalised image offset (x, y) on flat ground at the range moves by about
+    ``f dt (x^2, x y)`` for a tilt about the camera's y axis, not ``f dt``.
+
+    Parameters
+    ----------
+    pose : Pose
+        The pose at the anchor (camera centre at G - range d).
+    range_m : float
+        Distance from the camera centre to G along the principal ray (metres).
+    sigma_ground_m : float
+        Standard deviation of each horizontal coordinate of G (metres).
+    sigma_range_m : float
+        Standard deviation of the range (metres).
+    sigma_tilt_deg : float
+        Standard deviation of the rotation about the camera's x and y axes (degrees).
+    sigma_roll_deg : float
+        Standard deviation of the rotation about the optical axis (degrees; the heading of a
+        near-vertical photo).
+
+    Returns
+    -------
+    (6, 6) array
+        Covariance of (dC_x, dC_y, dC_z [m], dtheta_x, dtheta_y, dtheta_z [rad]).
+    """
+    R = np.asarray(pose.R, dtype=float)
+    d = R[2]  # the principal ray in the world frame: R^T e3
+    e3x = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # [e3]x
+    A = np.zeros((6, 6))
+    A[0, 0] = A[1, 1] = 1.0  # dG: horizontal, on the ground
+    A[:3, 2] = -d
+    A[:3, 3:] = -range_m * R.T @ e3x
+    A[3:, 3:] = np.eye(3)
+    st, sr = np.radians(sigma_tilt_deg), np.radians(sigma_roll_deg)
+    S = np.diag([sigma_ground_m**2, sigma_ground_m**2, sigma_range_m**2, st**2, st**2, sr**2])
+    return np.asarray(A @ S @ A.T)
 
 
 def _down(a: NDArray[np.float32], levels: int) -> NDArray[np.float32]:
@@ -196,6 +271,9 @@ class LandmarkMatchOptions:
         Least-squares sub-pixel refinement (else the parabola only).
     progress : callable(i, n), optional
         Called after each landmark.
+    pose_cov : (6, 6) array, optional
+        Full pose covariance for the windows (:func:`search_ellipses`), e.g. an image-anchored
+        prior (:func:`anchored_pose_cov`); replaces the three sigmas there.
     """
 
     sigma_xy_m: float = 100.0
@@ -211,6 +289,7 @@ class LandmarkMatchOptions:
     sigma_min_px: float = 0.05
     refine: bool = True
     progress: Callable[[int, int], None] | None = None
+    pose_cov: NDArray[np.float64] | None = None
 
 
 @dataclass(frozen=True)
@@ -357,6 +436,7 @@ def _targets(
         sigma_xy_m=opt.sigma_xy_m,
         sigma_z_m=opt.sigma_z_m,
         sigma_angle_deg=opt.sigma_angle_deg,
+        pose_cov=opt.pose_cov,
     )
     half = _half_windows(cov, len(landmarks), opt)
     depth = pose.to_camera(xyz_safe)[:, 2]
