@@ -26,6 +26,7 @@ import rasterio
 import rasterio.errors
 import rasterio.warp
 from affine import Affine
+from correspondence_files import write_correspondences
 
 from georeg.cli import main
 from georeg.problems import aerial_problem
@@ -63,14 +64,10 @@ def _assert_one_line_error(code: int, out: str, err: str, *words: str) -> str:
 @pytest.fixture(scope="module")
 def resect_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("resect")
-    prob = aerial_problem(20, 1.0, seed=0)
-    rows = ["id,X,Y,Z,x,y,sigma_px"] + [
-        f"L{i},{X[0]:.4f},{X[1]:.4f},{X[2]:.4f},{uv[0]:.4f},{uv[1]:.4f},1.0"
-        for i, (X, uv) in enumerate(zip(prob.world, prob.image, strict=True))
-    ]
-    (d / "good.csv").write_text("\n".join(rows) + "\n")
-    (d / "camera.json").write_text(json.dumps(prob.camera.to_dict()))
-    return {"dir": d, "csv": d / "good.csv", "camera": d / "camera.json"}
+    csv, cam = write_correspondences(
+        d, aerial_problem(20, 1.0, seed=0), sigma_px=1.0, name="good.csv"
+    )
+    return {"dir": d, "csv": csv, "camera": cam}
 
 
 _HEADER = "id,X,Y,Z,x,y,sigma_px"

@@ -4,21 +4,14 @@ import json
 
 import numpy as np
 import pytest
+from correspondence_files import write_correspondences
 
 from georeg.cli import main
 from georeg.problems import aerial_problem
 
 
 def _write_problem(tmp_path, prob, sigma=True):
-    lines = ["id,X,Y,Z,x,y" + (",sigma_px" if sigma else "")]
-    for i, (X, uv) in enumerate(zip(prob.world, prob.image, strict=True)):
-        row = f"L{i:03d},{X[0]:.4f},{X[1]:.4f},{X[2]:.4f},{uv[0]:.4f},{uv[1]:.4f}"
-        lines.append(row + (",1.0" if sigma else ""))
-    corr = tmp_path / "corr.csv"
-    corr.write_text("\n".join(lines) + "\n")
-    cam = tmp_path / "camera.json"
-    cam.write_text(json.dumps(prob.camera.to_dict()))
-    return corr, cam
+    return write_correspondences(tmp_path, prob, sigma_px=1.0 if sigma else None)
 
 
 def test_resect_writes_result_json(tmp_path, capsys):

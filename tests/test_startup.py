@@ -7,7 +7,6 @@ not pay the ~20 s of compiling everything; ``bench/bench_startup.py`` measures t
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import subprocess
@@ -17,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from correspondence_files import write_correspondences
 
 from georeg import _jit
 from georeg.cli import main
@@ -375,14 +375,8 @@ GOOD_COLD: dict[str, Any] = {
 def _correspondences(tmp: Path) -> list[str]:
     from georeg.problems import aerial_problem
 
-    prob = aerial_problem(20, 1.0, seed=0)
-    rows = ["id,X,Y,Z,x,y"] + [
-        f"L{i},{X[0]:.4f},{X[1]:.4f},{X[2]:.4f},{uv[0]:.4f},{uv[1]:.4f}"
-        for i, (X, uv) in enumerate(zip(prob.world, prob.image, strict=True))
-    ]
-    (tmp / "c.csv").write_text("\n".join(rows) + "\n")
-    (tmp / "camera.json").write_text(json.dumps(prob.camera.to_dict()))
-    return [str(tmp / "c.csv"), "--camera", str(tmp / "camera.json")]
+    csv, cam = write_correspondences(tmp, aerial_problem(20, 1.0, seed=0), name="c.csv")
+    return [str(csv), "--camera", str(cam)]
 
 
 @pytest.mark.parametrize("name", sorted(GOOD_COLD))
