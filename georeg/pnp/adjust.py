@@ -135,25 +135,34 @@ def _reml(
     r: NDArray[np.float64],
     J: NDArray[np.float64],
     S0: NDArray[np.float64],
-    V: list[NDArray[np.float64]],
+    K: NDArray[np.float64] | None,
     start: NDArray[np.float64],
     iterations: int = 12,
     rtol: float = 0.05,
 ) -> tuple[NDArray[np.float64], float]:
-    """REML variance components ``theta >= 0`` of ``Sigma = S0 + sum theta_k V_k``.
+    """REML variance components ``theta >= 0`` of ``Sigma = S0 + theta_0 I`` (``K`` None)
+    or ``Sigma = S0 + theta_0 I + theta_1 kron(K, I_2)`` (``K`` the (n, n) correlation of
+    the points, ``Sigma`` point-major).
 
     Fisher scoring on the restricted likelihood of the residual contrasts (fixed effects
     ``J``) from ``start``; returns the components and the restricted log-likelihood at them.
-    The tolerance is relative: a variance component estimated from ``m`` residuals is only
-    known to ``sqrt(2 / m)`` anyway.
+    An iteration costs a Cholesky factor, its inverse and one product ``P kron(K, I_2)``
+    (as two products with ``K``). The tolerance is relative: a variance component estimated
+    from ``m`` residuals is only known to ``sqrt(2 / m)`` anyway.
     """
     from scipy.linalg import lapack
 
+    m = len(r)
     th = np.asarray(start, dtype=float).copy()
-    floor = 1e-6 * max(float(np.trace(S0)) / len(r), 1e-300)
+    floor = 1e-6 * max(float(np.trace(S0)) / m, 1e-300)
+    V = None if K is None else np.kron(K, np.eye(2))
+    diag = np.diag_indices(m)
     ll = -math.inf
     for it in range(iterations + 1):
-        Sig = S0 + sum(t * v for t, v in zip(th, V, strict=True))
+        Sig = S0.copy()
+        Sig[diag] += th[0]
+        if V is not None:
+            Sig += th[1] * V
         L = np.linalg.cholesky(Sig)
         # Sigma^-1 from its Cholesky factor (LAPACK potri): a third of a general inverse.
         Si, info = lapack.dpotri(L, lower=1)
@@ -168,11 +177,16 @@ def _reml(
         ll = -0.5 * (logdet + float(np.linalg.slogdet(A)[1]) + float(r @ Pr))
         if it == iterations:
             break
-        PV = [P @ v for v in V]
-        score = np.array(
-            [-0.5 * np.trace(pv) + 0.5 * Pr @ v @ Pr for pv, v in zip(PV, V, strict=True)]
-        )
-        F = np.array([[0.5 * np.sum(a * b.T) for b in PV] for a in PV])
+        # Score and expected information; P is symmetric, so tr(A B) = sum(A * B^T).
+        if V is None or K is None:
+            score = np.array([-0.5 * np.trace(P) + 0.5 * Pr @ Pr])
+            F = np.array([[0.5 * np.sum(P * P)]])
+        else:
+            P3 = P.reshape(m, -1, 2)
+            PV = np.stack([P3[:, :, 0] @ K, P3[:, :, 1] @ K], axis=-1).reshape(m, m)
+            score = 0.5 * np.array([-np.trace(P) + Pr @ Pr, -np.trace(PV) + Pr @ (V @ Pr)])
+            f01 = np.sum(P * PV.T)
+            F = 0.5 * np.array([[np.sum(P * P), f01], [f01, np.sum(PV * PV.T)]])
         new = np.maximum(th + np.linalg.lstsq(F, score, rcond=None)[0], 0.0)
         done = bool(np.all(np.abs(new - th) <= rtol * np.maximum(new, floor)))
         th = new
@@ -255,23 +269,24 @@ def correlated_error(
     if not diag > 0:
         return None
     rf, Jf, S0f = r.reshape(-1), J.reshape(-1, 6), _blocks(S0)
-    eye = np.eye(2 * n)
     scale = float(np.trace(S0f)) / (2 * n)
     try:
-        th_w, ll_w = _reml(rf, Jf, S0f, [eye], np.array([0.1 * scale]))
+        th_w, ll_w = _reml(rf, Jf, S0f, None, np.array([0.1 * scale]))
     except np.linalg.LinAlgError:
         return None
-    start = np.array([max(float(th_w[0]), 0.01 * scale), 0.1 * scale])
+    start0 = np.array([max(float(th_w[0]), 0.01 * scale), 0.1 * scale])
     fits: list[tuple[float, float, float, float, NDArray]] = []
     for name in kernels:
+        # Neighbouring lengths give similar components: each fit starts from the last.
+        start = start0
         for frac in lengths:
             K = _kernel(name, d, frac * diag)
             try:
-                V = np.kron(K, np.eye(2)).astype(np.float64)
-                th, ll = _reml(rf, Jf, S0f, [eye, V], start)
+                th, ll = _reml(rf, Jf, S0f, K, start)
             except np.linalg.LinAlgError:
                 continue
             fits.append((ll, float(th[0]), float(th[1]), frac * diag, K))
+            start = np.maximum(th, 0.01 * start0)
     crit = _boundary_lrt_critical(level, len(kernels) * len(lengths))
     if not fits:
         return None
