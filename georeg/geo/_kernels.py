@@ -1,7 +1,8 @@
 """Compiled (numba) kernels of the hottest lookups of rendering: a working-frame point mapped
 into a raster's own grid (:class:`~georeg.geo.gridmap.GridMap`) and sampled bilinearly there,
-two grids sampled at the same pixel positions, and the chord-Newton iteration of a ray onto
-the DEM surface made of such lookups.
+two grids sampled at the same pixel positions, and the two ray casts made of such lookups: the
+chord-Newton iteration of a ray onto the DEM surface from a nearby start, and the first-hit
+march (sphere tracing, then Illinois false position) from the camera.
 
 The lookup is a scalar transcription of ``GridMap.__call__`` followed by
 :func:`georeg.geo.raster._bilinear_exact` (same Horner order, same clipping and NaN rules), so
@@ -19,7 +20,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["bilinear_pair", "newton_along_rays", "sample_mapped"]
+__all__ = ["bilinear_pair", "march_rays", "newton_along_rays", "sample_mapped"]
 
 _jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
@@ -258,3 +259,129 @@ def newton_along_rays(
         float(tol),
     )
     return t, ok
+
+
+@_jit
+def _height_over(
+    z: NDArray[np.float32],
+    coef: NDArray[np.float64],
+    x0: float,
+    y0: float,
+    scale: float,
+    degree: int,
+    o: NDArray[np.float64],
+    d: NDArray[np.float64],
+    n: int,
+    t: float,
+) -> float:
+    """Height of ray ``n`` at distance ``t`` over the bilinear terrain (NaN on nodata)."""
+    hh = _mapped_value(z, coef, x0, y0, scale, degree, o[n, 0] + t * d[n, 0], o[n, 1] + t * d[n, 1])
+    return o[n, 2] + t * d[n, 2] - hh
+
+
+@_jit
+def _march(
+    z: NDArray[np.float32],
+    coef: NDArray[np.float64],
+    x0: float,
+    y0: float,
+    scale: float,
+    degree: int,
+    o: NDArray[np.float64],
+    d: NDArray[np.float64],
+    t_lo: NDArray[np.float64],
+    t_hi: NDArray[np.float64],
+    lip: NDArray[np.float64],
+    min_step: NDArray[np.float64],
+    max_iter: int,
+    t_out: NDArray[np.float64],
+) -> None:
+    for n in range(t_lo.size):
+        t_out[n] = np.nan
+        t = t_lo[n]
+        f = _height_over(z, coef, x0, y0, scale, degree, o, d, n, t)
+        # Starting under the surface (entering the DEM box through its side below ground,
+        # or an origin below the terrain) is not a surface hit; nor is a nodata start.
+        if not (math.isfinite(f) and f > 0.0):
+            continue
+        a = b = fa = fb = np.nan
+        found = False
+        for _ in range(max_iter):
+            tn = min(t + max(f / lip[n], min_step[n]), t_hi[n])
+            fn = _height_over(z, coef, x0, y0, scale, degree, o, d, n, tn)
+            if not math.isfinite(fn):
+                break
+            if fn <= 0.0:
+                a, b, fa, fb = t, tn, f, fn
+                found = True
+                break
+            if tn >= t_hi[n]:
+                break
+            t, f = tn, fn
+        if not found:
+            continue
+        # Illinois false position on f(a) > 0 >= f(b); NaN where nodata lies inside.
+        side = 0
+        res = 0.5 * (a + b)
+        for _ in range(60):
+            denom = fa - fb
+            tm = (a * (-fb) + b * fa) / denom if denom > 0 else 0.5 * (a + b)
+            fm = _height_over(z, coef, x0, y0, scale, degree, o, d, n, tm)
+            if not math.isfinite(fm):
+                res = np.nan
+                break
+            if abs(fm) < 1e-6 or (b - a) < 1e-6:
+                res = tm
+                break
+            if fm > 0:
+                if side == 1:
+                    fb *= 0.5
+                a, fa, side = tm, fm, 1
+            else:
+                if side == -1:
+                    fa *= 0.5
+                b, fb, side = tm, fm, -1
+            res = 0.5 * (a + b)
+        t_out[n] = res
+
+
+def march_rays(
+    z: NDArray[np.float32],
+    coef: NDArray[np.float64],
+    x0: float,
+    y0: float,
+    scale: float,
+    degree: int,
+    origins: NDArray[np.float64],
+    directions: NDArray[np.float64],
+    t_lo: NDArray[np.float64],
+    t_hi: NDArray[np.float64],
+    lip: NDArray[np.float64],
+    min_step: NDArray[np.float64],
+    max_iter: int,
+) -> NDArray[np.float64]:
+    """First hit of rays ``origins + t directions`` (unit, (n, 3)) on the bilinear surface of
+    ``z`` through the polynomial map: from ``t_lo``, conservative steps of ``f / lip`` (``f``
+    the ray's height over the terrain, ``lip`` a Lipschitz bound of it), at least
+    ``min_step``, up to ``t_hi``, to the first ``f <= 0``; then Illinois false position on
+    that bracket to ``|f| < 1e-6`` m or a bracket under 1e-6 m. Ranges (n,), NaN where the
+    ray starts under the surface or on nodata, leaves at ``t_hi``, or meets nodata first.
+    Every height is the exact bilinear value; one ray at a time, no temporaries."""
+    t = np.empty(np.shape(t_lo), dtype=np.float64)
+    _march(
+        np.ascontiguousarray(z, dtype=np.float32),
+        np.ascontiguousarray(coef, dtype=np.float64),
+        float(x0),
+        float(y0),
+        float(scale),
+        int(degree),
+        np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3),
+        np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3),
+        np.ascontiguousarray(t_lo, dtype=np.float64).reshape(-1),
+        np.ascontiguousarray(t_hi, dtype=np.float64).reshape(-1),
+        np.ascontiguousarray(lip, dtype=np.float64).reshape(-1),
+        np.ascontiguousarray(min_step, dtype=np.float64).reshape(-1),
+        int(max_iter),
+        t.reshape(-1),
+    )
+    return t

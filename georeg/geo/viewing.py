@@ -18,14 +18,13 @@ import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..camera import Camera, Pose
 from .gridmap import GridMap
-from .raster import Raster, _bilinear_exact, remap_bilinear
+from .raster import Raster
 
 __all__ = [
     "HeightGrid",
@@ -198,89 +197,27 @@ _RAY_CHUNK = 1 << 17
 
 @dataclass(frozen=True)
 class _ChunkRays:
-    """One chunk's unit rays in the DEM's pixel space, and each ray's height over the terrain.
+    """One chunk's unit rays in the DEM's pixel space: (row, col) at the origin and their
+    rates per metre along the ray, exact for an affine grid map and linearised at the origin
+    otherwise (they bound the box and the steps; heights are always taken at the exactly
+    mapped position)."""
 
-    (row, col) are affine in t for an affine grid map; otherwise they are linearised at the
-    origin for the box and the step bounds, and the heights are always taken at the exactly
-    mapped position.
-    """
-
-    zgrid: NDArray[np.float32]
-    gmap: GridMap
-    affine: bool
     r0: NDArray[np.float64]
     c0: NDArray[np.float64]
     dr: NDArray[np.float64]
     dc: NDArray[np.float64]
     z0: NDArray[np.float64]
     dz: NDArray[np.float64]
-    O: NDArray[np.float64]
-    D: NDArray[np.float64]
+    affine: bool
 
     @classmethod
-    def make(
-        cls,
-        zgrid: NDArray[np.float32],
-        gmap: GridMap,
-        O: NDArray[np.float64],
-        D: NDArray[np.float64],
-    ) -> _ChunkRays:
+    def make(cls, gmap: GridMap, O: NDArray[np.float64], D: NDArray[np.float64]) -> _ChunkRays:
         """Rays from origins ``O`` along unit directions ``D`` (n, 3)."""
         r0, c0 = gmap(O[:, 0], O[:, 1])
         J = gmap.jacobian(O[:, 0], O[:, 1]) if gmap.degree > 1 else gmap.jacobian(0.0, 0.0)
         dc = J[..., 0, 0] * D[:, 0] + J[..., 0, 1] * D[:, 1]
         dr = J[..., 1, 0] * D[:, 0] + J[..., 1, 1] * D[:, 1]
-        return cls(zgrid, gmap, gmap.degree == 1, r0, c0, dr, dc, O[:, 2], D[:, 2], O, D)
-
-    def pix(
-        self, ii: NDArray[np.int64], tt: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Fractional (row, col) of rays ``ii`` at distances ``tt``."""
-        if self.affine:
-            return self.r0[ii] + tt * self.dr[ii], self.c0[ii] + tt * self.dc[ii]
-        O, D = self.O, self.D
-        return self.gmap(O[ii, 0] + tt * D[ii, 0], O[ii, 1] + tt * D[ii, 1])
-
-    def f_exact(self, ii: NDArray[np.int64], tt: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Ray height minus the exact bilinear terrain (NaN on nodata)."""
-        if self.affine:
-            rr, cc = self.pix(ii, tt)
-            zz = _bilinear_exact(self.zgrid, rr, cc)
-        else:
-            O, D = self.O, self.D
-            zz = self.gmap.sample(self.zgrid, O[ii, 0] + tt * D[ii, 0], O[ii, 1] + tt * D[ii, 1])
-        return self.z0[ii] + tt * self.dz[ii] - zz
-
-    def f_fast(self, ii: NDArray[np.int64], tt: NDArray[np.float64]) -> NDArray[np.float64]:
-        """:meth:`f_exact` by cv2's quantised lookup (to within ``eps``) for an affine map."""
-        if not self.affine:
-            # The compiled exact lookup is as cheap as cv2's quantised one here.
-            return self.f_exact(ii, tt)
-        rr, cc = self.pix(ii, tt)
-        zz = remap_bilinear(self.zgrid, rr, cc, replicate=True)
-        return self.z0[ii] + tt * self.dz[ii] - zz.astype(np.float64)
-
-
-class _Front(NamedTuple):
-    """The rays still marching: index, distance, end of the box, Lipschitz bound, least step
-    and ray-height-over-terrain at ``t``."""
-
-    idx: NDArray[np.int64]
-    t: NDArray[np.float64]
-    tend: NDArray[np.float64]
-    lip: NDArray[np.float64]
-    min_step: NDArray[np.float64]
-    f: NDArray[np.float64]
-
-
-class _Brackets(NamedTuple):
-    """Rays whose march crossed the surface: index and the bracket, f(a) > 0 >= f(b)."""
-
-    i: NDArray[np.int64]
-    a: NDArray[np.float64]
-    b: NDArray[np.float64]
-    fa: NDArray[np.float64]
-    fb: NDArray[np.float64]
+        return cls(r0, c0, dr, dc, O[:, 2], D[:, 2], gmap.degree == 1)
 
 
 def _entry_interval(
@@ -310,128 +247,6 @@ def _entry_interval(
     return t_lo, t_hi
 
 
-def _start_front(
-    rays: _ChunkRays,
-    idx: NDArray[np.int64],
-    t_lo: NDArray[np.float64],
-    t_hi: NDArray[np.float64],
-    gx: float,
-    gy: float,
-    eps: float,
-) -> _Front:
-    """The candidate rays ``idx`` at their entry, with their step bounds; those that start
-    under the surface or on nodata dropped."""
-    dz, dc, dr = rays.dz, rays.dc, rays.dr
-    t = t_lo[idx]
-    tend = t_hi[idx]
-    # A curved map changes its Jacobian by ~1e-3 over a photo's reach: 5 % is ample.
-    slack = 1.0 if rays.affine else 1.05
-    lip = np.abs(dz[idx]) + slack * (gx * np.abs(dc[idx]) + gy * np.abs(dr[idx])) + 1e-12
-    hspeed = np.maximum(np.abs(dc[idx]), np.abs(dr[idx]))
-    min_step = 0.5 / np.maximum(hspeed, 1e-12)
-
-    f = rays.f_fast(idx, t)
-    near = ~(f > eps)  # NaN or close to / under the surface: decide on the exact value
-    if near.any():
-        f[near] = rays.f_exact(idx[near], t[near])
-    # Starting under the surface (entering the DEM box through its side below ground, or an
-    # origin below the terrain) is not a surface hit; nor is a nodata start.
-    start_ok = np.isfinite(f) & (f > 0)
-    return _Front(
-        idx[start_ok],
-        t[start_ok],
-        tend[start_ok],
-        lip[start_ok],
-        min_step[start_ok],
-        f[start_ok],
-    )
-
-
-def _march(rays: _ChunkRays, front: _Front, eps: float, max_iter: int) -> _Brackets | None:
-    """Sphere-trace the front to the first sign change of each ray (None: no ray crossed)."""
-    idx, t, tend, lip, min_step, f = front
-    br_i: list[NDArray[np.int64]] = []
-    br_a: list[NDArray[np.float64]] = []
-    br_b: list[NDArray[np.float64]] = []
-    br_fa: list[NDArray[np.float64]] = []
-    br_fb: list[NDArray[np.float64]] = []
-    it = 0
-    while idx.size and it < max_iter:
-        it += 1
-        step = np.maximum(f / lip, min_step)
-        tn = np.minimum(t + step, tend)
-        fn = rays.f_fast(idx, tn)
-        nodata = ~np.isfinite(fn)
-        crossing = ~nodata & (fn <= eps)
-        if crossing.any():
-            ci = np.nonzero(crossing)[0]
-            fe = rays.f_exact(idx[ci], tn[ci])
-            hit = np.isfinite(fe) & (fe <= 0)
-            hi_ = ci[hit]
-            br_i.append(idx[hi_])
-            br_a.append(t[hi_])
-            br_b.append(tn[hi_])
-            br_fa.append(f[hi_])
-            br_fb.append(fe[hit])
-            # Near misses keep marching with the exact value.
-            fn = fn.copy()
-            fn[ci[~hit]] = np.where(np.isfinite(fe[~hit]), fe[~hit], np.nan)
-            crossing[ci[~hit]] = False
-            nodata[ci[~hit]] = ~np.isfinite(fe[~hit])
-        done = crossing | nodata | (tn >= tend)
-        keep = ~done
-        idx, t, tend, lip, min_step = idx[keep], tn[keep], tend[keep], lip[keep], min_step[keep]
-        f = fn[keep]
-    if not br_i:
-        return None
-    return _Brackets(
-        np.concatenate(br_i),
-        np.concatenate(br_a),
-        np.concatenate(br_b),
-        np.concatenate(br_fa),
-        np.concatenate(br_fb),
-    )
-
-
-def _illinois(rays: _ChunkRays, br: _Brackets) -> NDArray[np.float64]:
-    """Illinois false position on the exact surface, f(a) > 0 >= f(b): each bracket's root
-    (NaN where nodata lies inside it); converged rays drop out."""
-    bi, a, b, fa, fb = br
-    t_fin = np.full(bi.size, np.nan)
-    act = np.arange(bi.size)
-    side = np.zeros(bi.size, dtype=np.int8)
-    for _ in range(60):
-        denom = fa - fb
-        tm = np.where(
-            denom > 0, (a * (-fb) + b * fa) / np.where(denom > 0, denom, 1.0), 0.5 * (a + b)
-        )
-        fm = rays.f_exact(bi[act], tm)
-        lost = ~np.isfinite(fm)  # nodata inside the bracket (only for long vertical steps)
-        conv = lost | (np.abs(fm) < 1e-6) | ((b - a) < 1e-6)
-        t_fin[act[conv & ~lost]] = tm[conv & ~lost]
-        keep = ~conv
-        if not keep.any():
-            break
-        pos = fm > 0
-        # Replace the endpoint with the same sign; halve the other's f when a side repeats.
-        a_n = np.where(pos, tm, a)
-        fa_n = np.where(pos, fm, np.where(side == -1, fa * 0.5, fa))
-        b_n = np.where(pos, b, tm)
-        fb_n = np.where(pos, np.where(side == 1, fb * 0.5, fb), fm)
-        side_n = np.where(pos, 1, -1).astype(np.int8)
-        act, a, fa, b, fb, side = (
-            act[keep],
-            a_n[keep],
-            fa_n[keep],
-            b_n[keep],
-            fb_n[keep],
-            side_n[keep],
-        )
-    else:
-        t_fin[act] = 0.5 * (a + b)
-    return t_fin
-
-
 def _ray_chunk(
     zgrid: NDArray[np.float32],
     gmap: GridMap,
@@ -440,29 +255,32 @@ def _ray_chunk(
     D: NDArray[np.float64],
     max_iter: int,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """:func:`ray_dem_distance` for one chunk of rays."""
+    """:func:`ray_dem_distance` for one chunk of rays: the box, the step bounds, then the
+    compiled march (:func:`georeg.geo._kernels.march_rays`)."""
+    from ._kernels import march_rays
+
     h, w = zgrid.shape
     zmin, zmax, gx, gy = stats
     n = D.shape[0]
     norm = np.linalg.norm(D, axis=1)
     bad = ~(np.isfinite(norm) & (norm > 0) & np.isfinite(O).all(axis=1))
     D = D / np.where(bad, 1.0, norm)[:, None]
-    t_out_all = np.full(n, np.nan)
-    ok_all = np.zeros(n, dtype=bool)
-    rays = _ChunkRays.make(zgrid, gmap, O, D)
+    t_out = np.full(n, np.nan)
+    rays = _ChunkRays.make(gmap, O, D)
     t_lo, t_hi = _entry_interval(rays, h, w, zmin, zmax)
-    cand = ~bad & (t_lo <= t_hi) & np.isfinite(t_lo) & np.isfinite(t_hi)
-    # cv2.remap quantizes positions to 1/32 px; allow for that (plus float32 rounding).
-    eps = (gx + gy) / 32.0 + 1e-6 * max(abs(zmin), abs(zmax), 1.0)
-    front = _start_front(rays, np.nonzero(cand)[0], t_lo, t_hi, gx, gy, eps)
-    br = _march(rays, front, eps, max_iter)
-    if br is None:
-        return t_out_all, ok_all
-    t_fin = _illinois(rays, br)
-    good = np.isfinite(t_fin)
-    t_out_all[br.i[good]] = t_fin[good]
-    ok_all[br.i[good]] = True
-    return t_out_all, ok_all
+    idx = np.nonzero(~bad & (t_lo <= t_hi) & np.isfinite(t_lo) & np.isfinite(t_hi))[0]
+    if idx.size:
+        dc, dr = np.abs(rays.dc[idx]), np.abs(rays.dr[idx])
+        # A curved map changes its Jacobian by ~1e-3 over a photo's reach: 5 % is ample.
+        slack = 1.0 if rays.affine else 1.05
+        lip = np.abs(rays.dz[idx]) + slack * (gx * dc + gy * dr) + 1e-12
+        min_step = 0.5 / np.maximum(np.maximum(dc, dr), 1e-12)
+        g = gmap
+        t_out[idx] = march_rays(
+            zgrid, g.coef, g.x0, g.y0, g.scale, g.degree, O[idx], D[idx],
+            t_lo[idx], t_hi[idx], lip, min_step, max_iter,
+        )  # fmt: skip
+    return t_out, np.isfinite(t_out)
 
 
 def ray_dem_intersection(

@@ -310,3 +310,51 @@ def test_shared_ngi_ortho_and_srtm_into_utm() -> None:
     assert dem.valid.all()
     # SOURCE.md: SRTM heights inside the 3320D footprint are 189..1074 m.
     assert 150 < float(dem.data.min()) and float(dem.data.max()) < 1100
+
+
+def test_ray_first_hit_on_rough_terrain_matches_dense_stepping() -> None:
+    # Rough random relief (hills that hide each other) under grazing and steep rays: the
+    # march's range is checked against the first crossing found by stepping every ray at
+    # 1 cm against the exact bilinear surface (numpy, no march).
+    res = 5.0
+    tr = Affine(res, 0, 1000.0, 0, -res, 2000.0)
+    rng = np.random.default_rng(7)
+    z = np.cumsum(np.cumsum(rng.normal(0, 1.0, (200, 200)), 0), 1)
+    z = (60.0 * (z - z.min()) / (z.max() - z.min())).astype(np.float32)
+    dem = Raster(z, np.ones_like(z, bool), tr, UTM34S)
+    n = 300
+    O = np.column_stack(
+        [rng.uniform(1200, 1800, n), rng.uniform(1200, 1800, n), rng.uniform(70, 400, n)]
+    )
+    az = rng.uniform(0, 2 * np.pi, n)
+    dip = rng.uniform(0.02, 1.5, n)  # 1 to 86 degrees below the horizon
+    D = np.column_stack([np.cos(az) * np.cos(dip), np.sin(az) * np.cos(dip), -np.sin(dip)])
+    t, ok = ray_dem_distance(dem, O, D)
+
+    zz64 = z.astype(np.float64)
+    steps = np.arange(0.0, 3000.0, 0.01)
+    expected = np.full(n, np.nan)
+    for i in range(n):
+        P = O[i] + steps[:, None] * D[i]
+        col = (P[:, 0] - 1000.0) / res - 0.5
+        row = (2000.0 - P[:, 1]) / res - 0.5
+        inside = (col >= 0) & (row >= 0) & (col <= 199) & (row <= 199)
+        c0 = np.clip(np.floor(col).astype(int), 0, 198)
+        r0 = np.clip(np.floor(row).astype(int), 0, 198)
+        fc, fr = col - c0, row - r0
+        top = zz64[r0, c0] * (1 - fc) + zz64[r0, c0 + 1] * fc
+        bot = zz64[r0 + 1, c0] * (1 - fc) + zz64[r0 + 1, c0 + 1] * fc
+        f = np.where(inside, P[:, 2] - (top * (1 - fr) + bot * fr), np.nan)
+        # The first step at or under the surface, reached from above without leaving the DEM.
+        under = np.flatnonzero(inside & (f <= 0))
+        if under.size == 0:
+            continue
+        k = under[0]
+        entered = np.flatnonzero(inside[:k])
+        if k > 0 and entered.size and np.all(inside[entered[0] : k]) and f[k - 1] > 0:
+            expected[i] = steps[k - 1]
+    hit = np.isfinite(expected)
+    assert hit.sum() > 150 and (~hit).sum() > 20  # hits, and rays that leave the DEM
+    assert np.array_equal(ok, hit)
+    # The dense search brackets the root within its 1 cm step.
+    assert np.all((t[hit] >= expected[hit] - 1e-6) & (t[hit] <= expected[hit] + 0.01 + 1e-6))
