@@ -392,7 +392,7 @@ def _searched(
     if opt.aligned:
         origins = np.round(origins)
     pred = render_templates(scene, pose, camera, origins, (th, tw))
-    max_level = max(int(np.floor(np.log2(tw / 16.0))), 0)
+    max_level = max(int(np.floor(np.log2(tw / 12.0))), 0)
     pyr = _LazyPyramid(img)
     # Integer search: top-left positions of the template in the photo.
     shifts = np.full((len(uv), 2), np.nan)
