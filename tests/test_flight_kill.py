@@ -25,8 +25,10 @@ SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
 
 GEOREG = Path(sys.executable).with_name("georeg")
 N_KILLS = 5
-#: Enough photos that the flight is still at work at every kill, even on an idle machine.
-N_PHOTOS = 10
+#: Enough photos that the flight is still at work at every kill, even on an idle machine
+#: (10 were not once a photo of this flight took about a second: every run ended before
+#: its kill).
+N_PHOTOS = 24
 
 
 def _check_consistent(out: Path, names: list[str], final: bool) -> None:
