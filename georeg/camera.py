@@ -128,24 +128,42 @@ class Distortion:
         return np.stack([np.stack([dxx, dxy], -1), np.stack([dyx, dyy], -1)], -2)
 
     def remove(self, xy_d: ArrayLike, iterations: int = 20) -> NDArray[np.float64]:
-        """Undistort normalized coordinates (n, 2) by Newton's method on :meth:`apply`."""
+        """Undistort normalized coordinates (n, 2) by Newton's method on :meth:`apply`.
+
+        Each point iterates until its step is below 1e-14 (normalised units: 1e-11 px at a
+        1000 px focal length) or ``iterations`` steps; only the points still moving are
+        computed, and the 2 x 2 Jacobian and its solve are written out (a stacked Jacobian
+        and a batched LAPACK call per iteration cost far more)."""
         xy_d = np.asarray(xy_d, dtype=float)
         if self.is_zero:
             return xy_d.copy()
-        xy = xy_d.copy()
+        k1, k2, k3, p1, p2 = self.k1, self.k2, self.k3, self.p1, self.p2
+        xd = np.ascontiguousarray(xy_d[..., 0]).reshape(-1)
+        yd = np.ascontiguousarray(xy_d[..., 1]).reshape(-1)
+        x, y = xd.copy(), yd.copy()
+        idx = np.arange(x.size)
         for _ in range(iterations):
-            r = self.apply(xy) - xy_d
-            if np.all(np.abs(r) < 1e-14):
+            xa, ya = x[idx], y[idx]
+            xx, yy, xy = xa * xa, ya * ya, xa * ya
+            r2 = xx + yy
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+            rx = xa * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * xx) - xd[idx]
+            ry = ya * radial + p1 * (r2 + 2.0 * yy) + 2.0 * p2 * xy - yd[idx]
+            a = radial + 2.0 * xx * dradial + 2.0 * p1 * ya + 6.0 * p2 * xa
+            b = 2.0 * xy * dradial + 2.0 * p1 * xa + 2.0 * p2 * ya  # both off-diagonals
+            d = radial + 2.0 * yy * dradial + 6.0 * p1 * ya + 2.0 * p2 * xa
+            det = a * d - b * b
+            sx = (d * rx - b * ry) / det
+            sy = (a * ry - b * rx) / det
+            x[idx] = xa - sx
+            y[idx] = ya - sy
+            # NaN steps (a NaN input, a singular Jacobian) stop too: the point stays NaN.
+            moving = (np.abs(sx) > 1e-14) | (np.abs(sy) > 1e-14)
+            idx = idx[moving]
+            if idx.size == 0:
                 break
-            J = self._jacobian(xy)
-            # Closed-form 2 x 2 solve: a batched LAPACK call per iteration costs far more.
-            a, b, c, d = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
-            det = a * d - b * c
-            step = np.stack([d * r[..., 0] - b * r[..., 1], a * r[..., 1] - c * r[..., 0]], -1)
-            xy = xy - step / det[..., None]
-            if np.all(np.abs(step) < 1e-15 * np.abs(det[..., None])):
-                break
-        return xy
+        return np.stack([x, y], axis=-1).reshape(xy_d.shape)
 
 
 def _shown(v: Any, limit: int = 80) -> str:

@@ -2,7 +2,8 @@
 into a raster's own grid (:class:`~georeg.geo.gridmap.GridMap`) and sampled bilinearly there,
 two grids sampled at the same pixel positions, and the two ray casts made of such lookups: the
 chord-Newton iteration of a ray onto the DEM surface from a nearby start, and the first-hit
-march (sphere tracing, then Illinois false position) from the camera.
+march (sphere tracing, then Illinois false position) from the camera; and the rays of photo
+pixels themselves (lens distortion removed by Newton, as :meth:`georeg.camera.Distortion.remove`).
 
 The lookup is a scalar transcription of ``GridMap.__call__`` followed by
 :func:`georeg.geo.raster._bilinear_exact` (same Horner order, same clipping and NaN rules), so
@@ -20,7 +21,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["bilinear_pair", "march_rays", "newton_along_rays", "sample_mapped"]
+__all__ = ["bilinear_pair", "march_rays", "newton_along_rays", "pixel_directions", "sample_mapped"]
 
 _jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
@@ -385,3 +386,74 @@ def march_rays(
         t.reshape(-1),
     )
     return t
+
+
+@_jit
+def _pixel_directions(
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    k: NDArray[np.float64],
+    R: NDArray[np.float64],
+    uv: NDArray[np.float64],
+    iterations: int,
+    out: NDArray[np.float64],
+) -> None:
+    k1, k2, k3, p1, p2 = k[0], k[1], k[2], k[3], k[4]
+    distorted = k1 != 0.0 or k2 != 0.0 or k3 != 0.0 or p1 != 0.0 or p2 != 0.0
+    for n in range(uv.shape[0]):
+        xd = (uv[n, 0] - cx) / fx
+        yd = (uv[n, 1] - cy) / fy
+        x, y = xd, yd
+        if distorted:
+            for _ in range(iterations):
+                xx, yy, xy = x * x, y * y, x * y
+                r2 = xx + yy
+                radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+                rx = x * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * xx) - xd
+                ry = y * radial + p1 * (r2 + 2.0 * yy) + 2.0 * p2 * xy - yd
+                a = radial + 2.0 * xx * dradial + 2.0 * p1 * y + 6.0 * p2 * x
+                b = 2.0 * xy * dradial + 2.0 * p1 * x + 2.0 * p2 * y
+                d = radial + 2.0 * yy * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+                det = a * d - b * b
+                sx = (d * rx - b * ry) / det
+                sy = (a * ry - b * rx) / det
+                x -= sx
+                y -= sy
+                if not (abs(sx) > 1e-14 or abs(sy) > 1e-14):
+                    break
+        norm = math.sqrt(x * x + y * y + 1.0)
+        bx, by, bz = x / norm, y / norm, 1.0 / norm
+        for j in range(3):
+            out[n, j] = bx * R[0, j] + by * R[1, j] + bz * R[2, j]
+
+
+def pixel_directions(
+    focal: tuple[float, float],
+    principal_point: tuple[float, float],
+    distortion: tuple[float, float, float, float, float],
+    R: NDArray[np.float64],
+    uv: NDArray[np.float64],
+    iterations: int = 20,
+) -> NDArray[np.float64]:
+    """Unit map-frame directions ``b R`` (n, 3) of the rays through pixels ``uv`` (n, 2):
+    ``b`` the camera-frame bearing of the undistorted normalised point, the Brown-Conrady
+    ``distortion`` (k1, k2, k3, p1, p2) removed per point by the Newton iteration of
+    :meth:`georeg.camera.Distortion.remove` (same steps, same stopping rule), one point at a
+    time without temporaries."""
+    pts = np.ascontiguousarray(uv, dtype=np.float64).reshape(-1, 2)
+    out = np.empty((len(pts), 3), dtype=np.float64)
+    _pixel_directions(
+        float(focal[0]),
+        float(focal[1]),
+        float(principal_point[0]),
+        float(principal_point[1]),
+        np.asarray(distortion, dtype=np.float64),
+        np.ascontiguousarray(R, dtype=np.float64),
+        pts,
+        int(iterations),
+        out,
+    )
+    return out

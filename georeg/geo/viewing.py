@@ -73,10 +73,23 @@ def _as_grid(dem: Raster | HeightGrid) -> HeightGrid:
     return dem if isinstance(dem, HeightGrid) else HeightGrid.from_raster(dem)
 
 
+#: From this many pixels on, :func:`pixel_rays` runs compiled (rendering's chips); fewer go
+#: through :meth:`Camera.bearings` (no numba for a few rays, e.g. before a command's imports).
+_COMPILED_RAYS = 4096
+
+
 def pixel_rays(pose: Pose, camera: Camera, uv: ArrayLike) -> NDArray[np.float64]:
     """Map-frame directions (n, 3) of the rays through photo pixels ``uv`` (n, 2), distorted
     pixel coordinates as recorded; unit length."""
-    return camera.bearings(np.asarray(uv, dtype=float).reshape(-1, 2)) @ pose.R
+    pts = np.asarray(uv, dtype=float).reshape(-1, 2)
+    if len(pts) < _COMPILED_RAYS:
+        return camera.bearings(pts) @ pose.R
+    from ._kernels import pixel_directions
+
+    d = camera.dist
+    return pixel_directions(
+        (camera.fx, camera.fy), camera.pp, (d.k1, d.k2, d.k3, d.p1, d.p2), pose.R, pts
+    )
 
 
 def ground_points(

@@ -20,7 +20,7 @@ from georeg.geo.raster import (
     read_ortho,
     write_geotiff,
 )
-from georeg.geo.viewing import ray_dem_distance, ray_dem_intersection
+from georeg.geo.viewing import pixel_rays, ray_dem_distance, ray_dem_intersection
 
 UTM34S = CRS.from_epsg(32734)
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
@@ -358,3 +358,30 @@ def test_ray_first_hit_on_rough_terrain_matches_dense_stepping() -> None:
     assert np.array_equal(ok, hit)
     # The dense search brackets the root within its 1 cm step.
     assert np.all((t[hit] >= expected[hit] - 1e-6) & (t[hit] <= expected[hit] + 0.01 + 1e-6))
+
+
+@pytest.mark.parametrize(
+    "dist",
+    [
+        None,
+        {"k1": -0.26, "k2": 0.11, "k3": -0.02, "p1": 0.0012, "p2": -0.0009},  # wide drone lens
+        {"k1": 0.05, "k2": -0.01, "k3": 0.0, "p1": 0.0, "p2": 0.0},
+    ],
+)
+def test_compiled_pixel_rays_agree_with_camera_bearings(dist: dict[str, float] | None) -> None:
+    # The compiled path (many pixels: rendering's chips) and Camera.bearings (few pixels) are
+    # two transcriptions of one Newton undistortion: they agree to rounding over the frame.
+    from georeg.camera import Camera, Pose
+
+    cam = Camera((1180.0, 1178.0), (690.2, 452.7), (1368, 912), dist)
+    pose = Pose.from_heading_pitch_roll([0.0, 0.0, 100.0], 37.0, 28.0, -3.0)
+    u, v = np.meshgrid(np.linspace(-0.5, 1367.5, 120), np.linspace(-0.5, 911.5, 80))
+    uv = np.column_stack([u.ravel(), v.ravel()])
+    assert len(uv) >= 4096  # the compiled path
+    d = pixel_rays(pose, cam, uv)
+    ref = cam.bearings(uv) @ pose.R
+    assert np.abs(d - ref).max() < 1e-13
+    assert np.allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-14)
+    # Re-projected through the camera, the rays give back their pixels.
+    back = cam.pixels(d @ pose.R.T[:, :2] / (d @ pose.R.T[:, 2:3]))
+    assert np.abs(back - uv).max() < 1e-8
