@@ -12,8 +12,9 @@ the rendered pixel integrates about the ground a photo pixel sees.
 
 Ray casting cost: a full march (:func:`georeg.geo.viewing.ray_dem_distance`) is made on a
 coarse sub-grid of each chip; the other pixels start from the interpolated range and converge
-by Newton's method on the same bilinear surface, falling back to a full march wherever the
-coarse ranges jump (an occlusion edge) or Newton does not converge.
+by Newton's method on the same bilinear surface. Wherever the coarse ranges jump (an occlusion
+edge) or Newton does not converge, the march starts a little before the nearest coarse range
+around the pixel, and from the camera only where that finds nothing.
 """
 
 from __future__ import annotations
@@ -111,8 +112,8 @@ def cast_rays(
     n, th, tw = shape
     D = directions.reshape(n, th, tw, 3)
     if start is not None:
-        t0, smooth = _smooth_start(start)
-        return _converge(dem, center, D, t0, smooth)
+        t0, smooth, nearest = _smooth_start(start)
+        return _converge(dem, center, D, t0, smooth, nearest)
     s = _COARSE_STRIDE
     rr = np.unique(np.r_[np.arange(0, th, s), th - 1])
     cc = np.unique(np.r_[np.arange(0, tw, s), tw - 1])
@@ -134,21 +135,23 @@ def cast_rays(
     d = tc[:, r1][:, :, c1]
     t0 = (a * (1 - fc) + b * fc) * (1 - fr) + (c * (1 - fc) + d * fc) * fr
     # A jump between neighbouring coarse ranges is an occlusion edge (or a miss): there
-    # the interpolated start may sit on hidden ground, so those pixels get a full march.
+    # the interpolated start may sit on hidden ground, so those pixels are marched.
     # fmax/fmin skip NaN like nanmax/nanmin, without their warning where all four miss.
     hi = np.fmax(np.fmax(a, b), np.fmax(c, d))
     lo = np.fmin(np.fmin(a, b), np.fmin(c, d))
     finite = np.isfinite(a) & np.isfinite(b) & np.isfinite(c) & np.isfinite(d)
     with np.errstate(invalid="ignore"):
         smooth = finite & (hi - lo < 0.02 * lo)
-    return _converge(dem, center, D, t0, smooth)
+    # lo, the nearest of the four corner ranges (NaN corners skipped), starts the march.
+    return _converge(dem, center, D, t0, smooth, lo)
 
 
 def _smooth_start(
     start: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Start ranges and where they are trustworthy: finite, and no jump (an occlusion edge)
-    to any 8-neighbour."""
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:
+    """Start ranges, where they are trustworthy (finite, and no jump, an occlusion edge, to
+    any 8-neighbour) and the nearest finite range among each pixel and its 8 neighbours
+    (inf where there is none)."""
     from scipy.ndimage import maximum_filter, minimum_filter
 
     filled = np.where(np.isfinite(start), start, np.inf)
@@ -156,7 +159,7 @@ def _smooth_start(
     lo = minimum_filter(filled, size=(1, 3, 3))
     with np.errstate(invalid="ignore"):
         smooth = np.isfinite(hi) & np.isfinite(lo) & (hi - lo < 0.02 * lo)
-    return start, smooth
+    return start, smooth, lo
 
 
 def _converge(
@@ -165,10 +168,13 @@ def _converge(
     D: NDArray[np.float64],
     t0: NDArray[np.float64],
     smooth: NDArray[np.bool_],
+    nearest: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Newton from ``t0`` where ``smooth``; where Newton fails there, a march that starts a
-    little before ``t0`` (no neighbour's range jumps, so nothing nearer hides the ground);
-    a full march from the camera everywhere else."""
+    """Newton from ``t0`` where ``smooth``; where it fails, or at an occlusion edge, a march
+    that starts a little before ``nearest`` (the nearest range of the pixel's neighbours in
+    the start: a ray between neighbouring rays meets nothing nearer than they do, short of
+    a feature smaller than a pixel, which no render resolves anyway); a full march from the
+    camera where there is no such range or that march finds nothing."""
     n, th, tw = t0.shape
     t = np.full((n, th, tw), np.nan)
     ok = np.zeros((n, th, tw), dtype=bool)
@@ -178,10 +184,10 @@ def _converge(
         tn, okn = _newton(dem, np.asarray(center, dtype=float), Df[sm], t0.reshape(-1)[sm])
         t.reshape(-1)[sm] = np.where(okn, tn, np.nan)
         ok.reshape(-1)[sm] = okn
-    near = sm & ~ok.reshape(-1)
+    near = ~ok.reshape(-1) & np.isfinite(nearest.reshape(-1))
     if near.any():
         # 5 % of the range is more than the 2 % neighbour spread a smooth start allows.
-        back = 0.95 * t0.reshape(-1)[near]
+        back = 0.95 * nearest.reshape(-1)[near]
         Dn = Df[near]
         tn, okn = ray_dem_distance(dem, center + Dn * back[:, None], Dn)
         t.reshape(-1)[near] = np.where(okn, back + tn, np.nan)

@@ -90,3 +90,50 @@ def test_compiled_newton_equals_the_numpy_formulation_on_a_curved_map() -> None:
     assert (ok_new == ok_ref).mean() > 0.999
     both = ok_new & ok_ref
     np.testing.assert_allclose(t_new[both], t_ref[both], atol=10 * _NEWTON_TOL_M)
+
+
+def test_chip_rays_find_the_first_hit_at_occlusion_edges() -> None:
+    # Flat ground with a block 25 m high and 30 m wide seen obliquely: chips straddle the
+    # block's near and far edges, where the range jumps (the roof hides the ground behind).
+    # Every pixel's range, from a first render (coarse march + Newton) and from a re-render
+    # half a pixel away started from the first, is the exact first hit of its own ray
+    # (ray_dem_distance from the camera, itself checked against dense stepping).
+    from georeg.features.prediction import cast_rays
+    from georeg.geo.viewing import ray_dem_distance
+
+    res = 1.0
+    tr = Affine(res, 0, 0.0, 0, -res, 400.0)
+    z = np.zeros((400, 400), np.float32)
+    z[185:215, 150:250] = 25.0  # rows = north-south, the block runs east-west
+    dem = HeightGrid(z, GridMap.affine(tr))
+    center = np.array([200.0, 100.0, 120.0])  # south of the block, looking north
+    f = 400.0
+    n, th, tw = 6, 24, 24
+    rng = np.random.default_rng(3)
+    # Chip centres along the line of sight over the block, a few pixels apart.
+    v0 = rng.uniform(-60, 60, n)
+    u0 = rng.uniform(-40, 40, n)
+
+    def dirs(shift: float) -> np.ndarray:
+        c, r = np.meshgrid(np.arange(tw) - tw / 2 + shift, np.arange(th) - th / 2 + shift)
+        uu = (u0[:, None, None] + c[None]).reshape(-1)
+        vv = (v0[:, None, None] + r[None]).reshape(-1)
+        # Camera looking north, 40 degrees below the horizon: image u east, v down.
+        tilt = np.radians(40.0)
+        fwd = np.array([0.0, np.cos(tilt), -np.sin(tilt)])
+        down = np.array([0.0, -np.sin(tilt), -np.cos(tilt)])
+        east = np.array([1.0, 0.0, 0.0])
+        d = f * fwd + uu[:, None] * east + vv[:, None] * down
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    first = None
+    for shift in (0.0, 0.5):
+        D = dirs(shift)
+        t, ok = cast_rays(dem, center, D, (n, th, tw), start=first)
+        te, oke = ray_dem_distance(dem, np.broadcast_to(center, D.shape), D)
+        te = te.reshape(n, th, tw)
+        assert np.array_equal(ok, oke.reshape(n, th, tw))
+        jumps = np.abs(np.diff(te, axis=1)) > 5.0
+        assert jumps.sum() >= tw  # the chips do straddle occlusion edges
+        assert np.nanmax(np.abs(t - te)) < 1e-3
+        first = t
