@@ -131,6 +131,34 @@ def _sandwich(Ni: NDArray, B: NDArray, Sigma: NDArray) -> NDArray[np.float64]:
     return Ni @ (Bf.T @ Sigma @ Bf) @ Ni
 
 
+def _restricted(
+    r: NDArray[np.float64], J: NDArray[np.float64], Sig: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """The REML projector ``P = Sigma^-1 - Sigma^-1 J (J^T Sigma^-1 J)^-1 J^T Sigma^-1``,
+    ``P r`` and the restricted log-likelihood of residuals ``r`` under covariance ``Sig``."""
+    from scipy.linalg import lapack
+
+    L = np.linalg.cholesky(Sig)
+    # Sigma^-1 from its Cholesky factor (LAPACK potri): a third of a general inverse.
+    Si, info = lapack.dpotri(L, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"potri failed ({info})")
+    Si = np.tril(Si) + np.tril(Si, -1).T
+    SiJ = Si @ J
+    A = J.T @ SiJ
+    P = Si - SiJ @ np.linalg.solve(A, SiJ.T)
+    Pr = P @ r
+    logdet = 2.0 * float(np.sum(np.log(np.diag(L))))
+    return P, Pr, -0.5 * (logdet + float(np.linalg.slogdet(A)[1]) + float(r @ Pr))
+
+
+def _times_kron(P: NDArray[np.float64], K: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``P kron(K, I_2)`` for a (2n, 2n) ``P`` (point-major) as two products with ``K``."""
+    m = len(P)
+    P3 = P.reshape(m, -1, 2)
+    return np.stack([P3[:, :, 0] @ K, P3[:, :, 1] @ K], axis=-1).reshape(m, m)
+
+
 def _reml(
     r: NDArray[np.float64],
     J: NDArray[np.float64],
@@ -146,12 +174,10 @@ def _reml(
 
     Fisher scoring on the restricted likelihood of the residual contrasts (fixed effects
     ``J``) from ``start``; returns the components and the restricted log-likelihood at them.
-    An iteration costs a Cholesky factor, its inverse and one product ``P kron(K, I_2)``
-    (as two products with ``K``). The tolerance is relative: a variance component estimated
-    from ``m`` residuals is only known to ``sqrt(2 / m)`` anyway.
+    An iteration costs a Cholesky factor, its inverse and one product ``P kron(K, I_2)``.
+    The tolerance is relative: a variance component estimated from ``m`` residuals is only
+    known to ``sqrt(2 / m)`` anyway.
     """
-    from scipy.linalg import lapack
-
     m = len(r)
     th = np.asarray(start, dtype=float).copy()
     floor = 1e-6 * max(float(np.trace(S0)) / m, 1e-300)
@@ -163,18 +189,7 @@ def _reml(
         Sig[diag] += th[0]
         if V is not None:
             Sig += th[1] * V
-        L = np.linalg.cholesky(Sig)
-        # Sigma^-1 from its Cholesky factor (LAPACK potri): a third of a general inverse.
-        Si, info = lapack.dpotri(L, lower=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"potri failed ({info})")
-        Si = np.tril(Si) + np.tril(Si, -1).T
-        SiJ = Si @ J
-        A = J.T @ SiJ
-        P = Si - SiJ @ np.linalg.solve(A, SiJ.T)
-        Pr = P @ r
-        logdet = 2.0 * float(np.sum(np.log(np.diag(L))))
-        ll = -0.5 * (logdet + float(np.linalg.slogdet(A)[1]) + float(r @ Pr))
+        P, Pr, ll = _restricted(r, J, Sig)
         if it == iterations:
             break
         # Score and expected information; P is symmetric, so tr(A B) = sum(A * B^T).
@@ -182,8 +197,7 @@ def _reml(
             score = np.array([-0.5 * np.trace(P) + 0.5 * Pr @ Pr])
             F = np.array([[0.5 * np.sum(P * P)]])
         else:
-            P3 = P.reshape(m, -1, 2)
-            PV = np.stack([P3[:, :, 0] @ K, P3[:, :, 1] @ K], axis=-1).reshape(m, m)
+            PV = _times_kron(P, K)
             score = 0.5 * np.array([-np.trace(P) + Pr @ Pr, -np.trace(PV) + Pr @ (V @ Pr)])
             f01 = np.sum(P * PV.T)
             F = 0.5 * np.array([[np.sum(P * P), f01], [f01, np.sum(PV * PV.T)]])
@@ -193,6 +207,25 @@ def _reml(
         if done:
             iterations = it + 1  # one more pass for the likelihood at the final theta
     return th, ll
+
+
+def _score_statistic(
+    P: NDArray[np.float64], Pr: NDArray[np.float64], K: NDArray[np.float64], white: bool
+) -> float:
+    """Rao's score statistic for adding ``theta_c kron(K, I_2)`` at ``theta_c = 0``, from the
+    white-only fit's projector ``P`` and ``P r``: ``U^2 / I`` where ``U > 0`` (else 0, the
+    component cannot be negative), ``I`` the information of ``theta_c`` net of the white
+    component's when that one was estimated inside its range (``white``)."""
+    PV = _times_kron(P, K)
+    w = (K @ Pr.reshape(-1, 2)).reshape(-1)
+    U = 0.5 * (float(Pr @ w) - float(np.trace(PV)))
+    if not U > 0:
+        return 0.0
+    info = 0.5 * float(np.sum(PV * PV.T))
+    if white:
+        i_cw = 0.5 * float(np.sum(P * PV.T))
+        info -= i_cw * i_cw / (0.5 * float(np.sum(P * P)))
+    return U * U / info if info > 0 else math.inf
 
 
 def _kernel(name: str, d: NDArray[np.float64], length: float) -> NDArray[np.float64]:
@@ -272,27 +305,38 @@ def correlated_error(
     scale = float(np.trace(S0f)) / (2 * n)
     try:
         th_w, ll_w = _reml(rf, Jf, S0f, None, np.array([0.1 * scale]))
+        Sig_w = S0f.copy()
+        Sig_w[np.diag_indices_from(Sig_w)] += th_w[0]
+        P_w, Pr_w, _ = _restricted(rf, Jf, Sig_w)
     except np.linalg.LinAlgError:
         return None
+    white_only = (float(th_w[0]), 0.0, math.nan, np.zeros((n, n)))
+    crit = _boundary_lrt_critical(level, len(kernels) * len(lengths))
+    cands = [(name, frac, _kernel(name, d, frac * diag)) for name in kernels for frac in lengths]
+    # Screen first (Rao's score test at the white-only fit, the same asymptotic null as the
+    # likelihood ratio): no candidate significant there, no field. It costs one product
+    # per candidate where the fits cost several iterations each, and residuals without a
+    # field are the common case. A field is kept only when both tests find it.
+    if max(_score_statistic(P_w, Pr_w, K, th_w[0] > 0) for _, _, K in cands) <= crit:
+        return white_only
     start0 = np.array([max(float(th_w[0]), 0.01 * scale), 0.1 * scale])
     fits: list[tuple[float, float, float, float, NDArray]] = []
-    for name in kernels:
+    start = start0
+    for k, (name, frac, K) in enumerate(cands):
         # Neighbouring lengths give similar components: each fit starts from the last.
-        start = start0
-        for frac in lengths:
-            K = _kernel(name, d, frac * diag)
-            try:
-                th, ll = _reml(rf, Jf, S0f, K, start)
-            except np.linalg.LinAlgError:
-                continue
-            fits.append((ll, float(th[0]), float(th[1]), frac * diag, K))
-            start = np.maximum(th, 0.01 * start0)
-    crit = _boundary_lrt_critical(level, len(kernels) * len(lengths))
+        if k == 0 or name != cands[k - 1][0]:
+            start = start0
+        try:
+            th, ll = _reml(rf, Jf, S0f, K, start)
+        except np.linalg.LinAlgError:
+            continue
+        fits.append((ll, float(th[0]), float(th[1]), frac * diag, K))
+        start = np.maximum(th, 0.01 * start0)
     if not fits:
         return None
     ll_best = max(f[0] for f in fits)
     if 2.0 * (ll_best - ll_w) <= crit:
-        return float(th_w[0]), 0.0, math.nan, np.zeros((n, n))
+        return white_only
     # The likelihood tells the fields apart by their short-range structure, but the pose
     # absorbs their long-range part, where the candidates differ most: average the
     # candidates' covariances by their likelihood (equal priors, equal parameter counts)
@@ -303,7 +347,7 @@ def correlated_error(
     field_cov = sum(wi * f[2] * f[4] for wi, f in zip(w, fits, strict=True))
     s2_c = float(sum(wi * f[2] for wi, f in zip(w, fits, strict=True)))
     if not s2_c > 0.0:
-        return float(th_w[0]), 0.0, math.nan, np.zeros((n, n))
+        return white_only
     length = max(fits, key=lambda f: f[0])[3]
     return s2_w, s2_c, length, np.asarray(field_cov) / s2_c
 
