@@ -7,7 +7,8 @@ Suites (``tests/accuracy_cases.py``): Swellendam renders (NGI ortho + SRTM, nadi
 cross-band Landsat renders (Zion; band 3 photo, band 4 reference), NGI frames against a mosaic
 of the other three (AT truth) and ODM drone frames against a mosaic of the other three (SfM
 truth). Each photo is solved with ``prediction="render"`` and ``prediction="plane"`` in the
-same run (when georegister takes ``prediction``; else once with today's default).
+same run (when georegister takes ``prediction``; else once with today's default), the first
+case once untimed first, so that neither side's time includes loading numba's kernels.
 
 Prints Markdown: a table per suite, a summary with PASS/FAIL against the targets, a coverage
 table (fraction of solves with |error / std| <= 1 and <= 2 per axis) and the peak memory of a
@@ -481,6 +482,12 @@ def main() -> None:
             log(f"[{suite}] build failed: {e}")
             continue
         tb = time.perf_counter() - t0
+        if not results:
+            # Untimed: the first solve of a process loads numba's cached kernels (about half
+            # a second), which would count against whichever side ran first.
+            ac.solve(case, "render" if has_plane else None)
+            if has_plane:
+                ac.solve(case, "plane")
         r = ac.solve(case, "render" if has_plane else None)
         p = ac.solve(case, "plane") if has_plane else None
         results.setdefault(suite, []).append((r, p))
