@@ -28,8 +28,9 @@ matches, ``k`` an exponential or a Gaussian correlation function), both estimate
 restricted maximum likelihood (REML, which accounts for what the pose fit itself absorbs),
 with the function and the length ``L`` (a few fractions of the image diagonal) chosen by the
 same likelihood. The correlated part is kept only when a likelihood-ratio test against the
-white-only model finds it (5 %, Bonferroni over the candidates): fitted to white noise the
-clamped estimate is biased up, and a spurious field widens the std through the sandwich.
+white-only model finds it (5 %, Bonferroni over the candidates), screened first by Rao's score
+test at the white-only fit: fitted to white noise the clamped estimate is biased up, and a
+spurious field widens the std through the sandwich.
 The pose stays the block-diagonal GLS estimate; its covariance is the sandwich
 ``N^-1 J^T W Sigma W J N^-1`` with the full ``Sigma``, so the part of a correlated error that
 looks like a pose change, invisible in the residuals but implied by the estimated field, is
@@ -261,9 +262,10 @@ def correlated_error(
 ) -> tuple[float, float, float, NDArray[np.float64]] | None:
     """White and spatially correlated model-error variances from the residuals (REML).
 
-    The white-only model is fitted first. Each correlated field (a kernel at a length) is
-    fitted beside it; the fields are kept, averaged by their restricted likelihood, only when
-    the likelihood-ratio test of the best against the white-only model rejects it at
+    The white-only model is fitted first, and Rao's score test there screens the candidate
+    fields (a kernel at a length). When one passes, each is fitted beside the white part;
+    the fields are kept, averaged by their restricted likelihood, only when the
+    likelihood-ratio test of the best against the white-only model also rejects it at
     ``level``: a component fitted to noise is biased up (it is clamped at zero), and through
     the sandwich a spurious field widens the pose std far more than the residuals warrant.
 
