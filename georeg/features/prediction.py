@@ -173,8 +173,9 @@ def _converge(
     """Newton from ``t0`` where ``smooth``; where it fails, or at an occlusion edge, a march
     that starts a little before ``nearest`` (the nearest range of the pixel's neighbours in
     the start: a ray between neighbouring rays meets nothing nearer than they do, short of
-    a feature smaller than a pixel, which no render resolves anyway); a full march from the
-    camera where there is no such range or that march finds nothing."""
+    a feature narrower than their spacing, a pixel in a re-render and the coarse stride in a
+    first render, where the Newton start assumes as much); a full march from the camera
+    where there is no such range or that march finds nothing."""
     n, th, tw = t0.shape
     t = np.full((n, th, tw), np.nan)
     ok = np.zeros((n, th, tw), dtype=bool)
