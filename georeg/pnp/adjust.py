@@ -168,16 +168,17 @@ def _reml(
     start: NDArray[np.float64],
     iterations: int = 12,
     rtol: float = 0.05,
-) -> tuple[NDArray[np.float64], float]:
+) -> tuple[NDArray[np.float64], float, NDArray[np.float64], NDArray[np.float64]]:
     """REML variance components ``theta >= 0`` of ``Sigma = S0 + theta_0 I`` (``K`` None)
     or ``Sigma = S0 + theta_0 I + theta_1 kron(K, I_2)`` (``K`` the (n, n) correlation of
     the points, ``Sigma`` point-major).
 
     Fisher scoring on the restricted likelihood of the residual contrasts (fixed effects
-    ``J``) from ``start``; returns the components and the restricted log-likelihood at them.
-    An iteration costs a Cholesky factor, its inverse and one product ``P kron(K, I_2)``.
-    The tolerance is relative: a variance component estimated from ``m`` residuals is only
-    known to ``sqrt(2 / m)`` anyway.
+    ``J``) from ``start``; returns the components, the restricted log-likelihood at them and
+    the projector ``P`` and ``P r`` there (:func:`_restricted`). An iteration costs a
+    Cholesky factor, its inverse and one product ``P kron(K, I_2)``. The tolerance is
+    relative: a variance component estimated from ``m`` residuals is only known to
+    ``sqrt(2 / m)`` anyway.
     """
     m = len(r)
     th = np.asarray(start, dtype=float).copy()
@@ -207,7 +208,7 @@ def _reml(
         th = new
         if done:
             iterations = it + 1  # one more pass for the likelihood at the final theta
-    return th, ll
+    return th, ll, P, Pr
 
 
 def _score_statistic(
@@ -306,10 +307,7 @@ def correlated_error(
     rf, Jf, S0f = r.reshape(-1), J.reshape(-1, 6), _blocks(S0)
     scale = float(np.trace(S0f)) / (2 * n)
     try:
-        th_w, ll_w = _reml(rf, Jf, S0f, None, np.array([0.1 * scale]))
-        Sig_w = S0f.copy()
-        Sig_w[np.diag_indices_from(Sig_w)] += th_w[0]
-        P_w, Pr_w, _ = _restricted(rf, Jf, Sig_w)
+        th_w, ll_w, P_w, Pr_w = _reml(rf, Jf, S0f, None, np.array([0.1 * scale]))
     except np.linalg.LinAlgError:
         return None
     white_only = (float(th_w[0]), 0.0, math.nan, np.zeros((n, n)))
@@ -329,7 +327,7 @@ def correlated_error(
         if k == 0 or name != cands[k - 1][0]:
             start = start0
         try:
-            th, ll = _reml(rf, Jf, S0f, K, start)
+            th, ll, _, _ = _reml(rf, Jf, S0f, K, start)
         except np.linalg.LinAlgError:
             continue
         fits.append((ll, float(th[0]), float(th[1]), frac * diag, K))
