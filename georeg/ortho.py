@@ -36,7 +36,7 @@ from .camera import Camera, Pose
 from .errors import InputError
 from .geo.crs import horizontal_crs, parse_crs, transform_points
 from .geo.raster import Raster, geotiff_profile, geotiff_writer, remap_bilinear
-from .geo.viewing import ray_dem_distance, ray_dem_intersection
+from .geo.viewing import ground_points, ray_dem_distance
 
 __all__ = [
     "OrthoImage",
@@ -122,13 +122,6 @@ def _image_grid(camera: Camera, n: int) -> NDArray[np.float64]:
     return np.stack([u.ravel(), v.ravel()], axis=1)
 
 
-def _ground(
-    pose: Pose, camera: Camera, dem: Raster, uv: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    rays = camera.bearings(uv) @ pose.R  # camera -> map: R^T b, row-wise
-    return ray_dem_intersection(dem, np.broadcast_to(pose.center, rays.shape), rays)
-
-
 def photo_gsd(pose: Pose, camera: Camera, dem: Raster) -> float:
     """Ground sample distance (metres per pixel) at the image centre: the distance from the
     camera to the ground seen there, divided by the focal length in pixels.
@@ -141,7 +134,7 @@ def photo_gsd(pose: Pose, camera: Camera, dem: Raster) -> float:
     if camera.size is None:
         raise InputError("camera.size is required")
     w, h = camera.size
-    P, ok = _ground(pose, camera, dem, np.array([[(w - 1) / 2.0, (h - 1) / 2.0]]))
+    P, ok = ground_points(pose, camera, dem, np.array([[(w - 1) / 2.0, (h - 1) / 2.0]]))
     if not ok[0]:
         raise InputError(
             "the ray through the image centre misses the DEM: give the output resolution"
@@ -158,7 +151,7 @@ def photo_footprint(pose: Pose, camera: Camera, dem: Raster, n: int = 21) -> NDA
     """
     if camera.size is None:
         raise InputError("camera.size is required")
-    P, ok = _ground(pose, camera, dem, _image_grid(camera, n))
+    P, ok = ground_points(pose, camera, dem, _image_grid(camera, n))
     return P[ok, :2]
 
 
