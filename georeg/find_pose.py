@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from pyproj import CRS
 
 from .approx import ApproxPose
-from .camera import Camera
+from .camera import Camera, Pose
 from .errors import InputError
 from .features.matching import anchored_pose_cov
 from .geo.crs import is_metric_projected, parse_crs, working_crs
@@ -219,8 +219,6 @@ def anchored_prior(
     -------
     ApproxPose
     """
-    from .camera import Pose
-
     H = c.height_m
     s_g = 2.0 * result.resolution_m
     s_r = result.height_step * H

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
 from numpy.typing import NDArray
@@ -323,9 +324,7 @@ def z_threshold(false_alarms: float, n_positions: int) -> float:
     float
         The threshold (standard deviations).
     """
-    from scipy.special import ndtri
-
-    return float(ndtri(1.0 - false_alarms / max(n_positions, 1)))
+    return NormalDist().inv_cdf(1.0 - false_alarms / max(n_positions, 1))
 
 
 _Peak = tuple[float, float, float, float, float]  # (score, x, y, height, heading)
