@@ -47,6 +47,7 @@ from .matching import (
     search_ellipses,
 )
 from .prediction import Prediction, render_templates
+from .radiometry import GainField, fit_gain_field
 from .subpixel import parabola_peak
 
 __all__ = ["MatchOptions", "match_rendered", "shift_covariance"]
@@ -88,6 +89,10 @@ class MatchOptions:
     pose_cov : (6, 6) array, optional
         Full pose covariance for the windows (:func:`~georeg.features.matching.search_ellipses`),
         e.g. an image-anchored prior; replaces the three sigmas there (still required).
+    gain_field : bool
+        Divide the photo by its smooth gain field against the reference (vignetting,
+        illumination fall-off; :func:`georeg.features.radiometry.fit_gain_field`), fitted to
+        the found templates, before the sub-pixel fit. Only a significant field is used.
     """
 
     template_px: int = 32
@@ -103,6 +108,7 @@ class MatchOptions:
     aligned: bool = False
     progress: Callable[[int, int], None] | None = None
     pose_cov: NDArray[np.float64] | None = None
+    gain_field: bool = True
 
 
 def shift_covariance(
@@ -351,7 +357,8 @@ def match_rendered(
             res.fail(idx[k], got)
         else:
             found_info[k] = got
-    fits = _refine(img, scene, pose, camera, pred, shifts, list(found_info), opt)
+    field = _gain_field(img, camera, pred, shifts, list(found_info)) if opt.gain_field else None
+    fits = _refine(img, scene, pose, camera, pred, shifts, list(found_info), opt, field)
     for k, i in enumerate(idx):
         if k not in found_info:
             continue
@@ -421,6 +428,29 @@ def _taken(pred: Prediction, ks: NDArray[np.intp]) -> Prediction:
     )
 
 
+def _gain_field(
+    img: NDArray[np.float32],
+    camera: Camera,
+    pred: Prediction,
+    shifts: NDArray[np.float64],
+    which: list[int],
+) -> GainField | None:
+    """The photo's gain field (:func:`georeg.features.radiometry.fit_gain_field`) from the
+    found templates, each against the photo patch at its integer-search position."""
+    h, w = img.shape
+    th, tw = pred.templates.shape[1:]
+    uv, mp, mt = [], [], []
+    for k in which:
+        u0, v0 = (int(a) for a in np.round(pred.origins[k] + shifts[k]))
+        if not (0 <= u0 <= w - tw and 0 <= v0 <= h - th):
+            continue
+        m = pred.masks[k]
+        uv.append((u0 + (tw - 1) / 2.0, v0 + (th - 1) / 2.0))
+        mp.append(float(img[v0 : v0 + th, u0 : u0 + tw][m].mean()))
+        mt.append(float(pred.templates[k][m].mean()))
+    return fit_gain_field(uv, mp, mt, camera.pp, (w, h))
+
+
 def _refine(
     img: NDArray[np.float32],
     scene: Scene,
@@ -430,9 +460,10 @@ def _refine(
     shifts: NDArray[np.float64],
     which: list[int],
     opt: MatchOptions,
+    field: GainField | None = None,
 ) -> dict[int, _Fit]:
     """Re-rendering Gauss-Newton on the shift of every template in ``which`` (batched: one
-    render per iteration for all of them)."""
+    render per iteration for all of them), on the photo divided by its gain ``field``."""
     h, w = img.shape
     th, tw = pred.templates.shape[1:]
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
@@ -465,6 +496,8 @@ def _refine(
         for j, k in enumerate(ks):
             u0, v0 = int(q0[j, 0]), int(q0[j, 1])
             P = img[v0 : v0 + th, u0 : u0 + tw].astype(np.float64)
+            if field is not None:
+                P /= field(np.arange(u0, u0 + tw)[None, :], np.arange(v0, v0 + th)[:, None])
             T = rp.templates[j].astype(np.float64)
             m = rp.masks[j]
             step = _gn_step(P, T, m)
