@@ -33,10 +33,10 @@ from .features.landmarks import Landmark, read_landmarks, select_landmarks
 from .features.locate import MatchOptions, match_rendered
 from .features.matching import Match, match_landmarks
 from .geo.crs import (
-    grid_heading,
     horizontal_crs,
     is_metric_projected,
     parse_crs,
+    transfer_pose,
     transform_points,
     true_heading,
     vertical_datum_name,
@@ -80,25 +80,6 @@ __all__ = [
     "read_photo",
     "transfer_pose",
 ]
-
-
-# -- inputs ------------------------------------------------------------------------------------
-
-
-def transfer_pose(
-    center: NDArray[np.float64], hpr: tuple[float, float, float], src: CRS, dst: CRS
-) -> tuple[NDArray[np.float64], tuple[float, float, float]]:
-    """Express a camera centre and attitude given in ``src`` in ``dst``.
-
-    The local level frame is built on each CRS's grid north, so only the heading changes: by
-    the difference of the two meridian convergences at the point. Heights are carried as given.
-    """
-    if src.equals(dst):
-        return np.asarray(center, dtype=float), hpr
-    x, y, z = transform_points(src, dst, [center[0]], [center[1]], [center[2]])
-    t = true_heading(hpr[0], src, center[0], center[1])
-    h = grid_heading(t, dst, float(x[0]), float(y[0]))
-    return np.array([x[0], y[0], z[0]], dtype=float), (float(h), hpr[1], hpr[2])
 
 
 # -- result ------------------------------------------------------------------------------------

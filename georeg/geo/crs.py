@@ -41,6 +41,7 @@ __all__ = [
     "meridian_convergence",
     "true_heading",
     "grid_heading",
+    "transfer_pose",
     "transform_points",
     "vertical_datum_name",
     "crs_to_dict",
@@ -303,6 +304,39 @@ def grid_heading(true_heading_deg: ArrayLike, crs: Any, x: ArrayLike, y: ArrayLi
     g = np.asarray(true_heading_deg, dtype=float) - meridian_convergence(crs, x, y)
     g = np.mod(g, 360.0)
     return float(g) if np.ndim(g) == 0 else g
+
+
+def transfer_pose(
+    center: ArrayLike, hpr: tuple[float, float, float], src: Any, dst: Any
+) -> tuple[NDArray[np.float64], tuple[float, float, float]]:
+    """Express a camera centre and attitude given in ``src`` in ``dst``.
+
+    The centre is transformed by pyproj (heights carried as given). The local level frame
+    is built on each CRS's grid north, so only the heading changes: by the difference of the
+    two meridian convergences at the point (:func:`meridian_convergence`; zero for a
+    geographic CRS, whose grid north is true north). Exact between conformal frames; poses
+    are solved in one (:func:`working_crs`).
+
+    Parameters
+    ----------
+    center : (3,) array
+        x, y, z in ``src``.
+    hpr : (heading, pitch, roll)
+        Degrees, heading relative to the grid north of ``src``.
+    src, dst : anything :func:`parse_crs` accepts
+
+    Returns
+    -------
+    (center (3,) in ``dst``, (heading, pitch, roll) relative to the grid north of ``dst``)
+    """
+    c = np.asarray(center, dtype=float)
+    s, d = parse_crs(src), parse_crs(dst)
+    if s.equals(d):
+        return c.copy(), hpr
+    x, y, z = transform_points(s, d, [c[0]], [c[1]], [c[2]])
+    t = true_heading(hpr[0], s, c[0], c[1])
+    h = grid_heading(t, d, float(x[0]), float(y[0]))
+    return np.array([x[0], y[0], z[0]], dtype=float), (float(h), hpr[1], hpr[2])
 
 
 def vertical_datum_name(crs: Any) -> str | None:
