@@ -259,27 +259,37 @@ def dem_looks_like_ortho(
 
 
 def camera_below_terrain(
-    z: float, terrain: float, dem: str, under_camera: bool = True
+    z: float,
+    terrain: float,
+    dem: str,
+    under_camera: bool = True,
+    *,
+    what: str = "the approximate camera height",
+    where_z: str = "APPROX.json 'z', --approx-xyzhpr",
 ) -> str | None:
-    """Cause when the approximate camera height is at or below the terrain.
+    """Cause when the (approximate) camera height is at or below the terrain.
 
     Parameters
     ----------
     z : float
-        Approximate camera height (m, the approximate pose's vertical datum).
+        Camera height (m, the pose's vertical datum).
     terrain : float
         DEM height (m) under the camera, or the lowest in the photo's region when the camera
         is off the DEM (``under_camera`` False).
     dem : str
         The DEM, for the message.
+    what : str
+        What ``z`` is, for the message (``"the camera height"`` for a known pose).
+    where_z : str
+        Where the user gives ``z`` (the option or field), for the message.
     """
     if not (math.isfinite(z) and math.isfinite(terrain)) or z - terrain >= 1.0:
         return None
     where = "under the camera" if under_camera else "lowest in the photo's region"
     return (
-        f"the approximate camera height z={z:.1f} m is below the terrain ({terrain:.1f} m "
+        f"{what} z={z:.1f} m is below the terrain ({terrain:.1f} m "
         f"{where} in {dem}): is z height above ground? give it in the DEM's vertical datum "
-        "(APPROX.json 'z', --approx-xyzhpr)"
+        f"({where_z})"
     )
 
 

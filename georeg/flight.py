@@ -385,7 +385,7 @@ def _write_products(
             )  # fmt: skip
             write_photo_cog(
                 _ortho_path(products, job), job.photo, photo_camera(job.photo, cam), pose,
-                result.crs, dem, products.get("ortho_resolution"),
+                result.crs, dem, products.get("ortho_resolution"), result.working_crs,
             )  # fmt: skip
         except Exception as e:  # the pose stands; the next run tries again
             notes.append(f"orthophoto not written: {type(e).__name__}: {_one_line(e)}")

@@ -31,9 +31,10 @@ def write_photo_cog(
     crs: Any,
     dem: str | Path,
     resolution: float | None = None,
+    working: Any = None,
 ) -> Path:
-    """Orthorectify ``photo`` at ``pose`` (in ``crs``, metric projected) onto ``georeg
-    ortho``'s grid and write it as a COG, atomically.
+    """Orthorectify ``photo`` at ``pose`` (in ``crs``) onto ``georeg ortho``'s grid and write
+    it as a COG in ``crs``, atomically.
 
     Parameters
     ----------
@@ -43,9 +44,14 @@ def write_photo_cog(
     pose : Pose
         In ``crs``.
     crs : CRS-like
+        The pose's CRS (projected or geographic) and the orthophoto's.
     dem : path of the DEM
     resolution : float, optional
         Cell size in ``crs`` units (default: the photo's GSD, as ``georeg ortho``).
+    working : CRS-like, optional
+        The metric frame the pose was solved in (RESULT.json's ``working_crs``): the photo is
+        rectified in it (:func:`georeg.ortho.pose_in_frame`; default the working frame at the
+        camera).
 
     Returns
     -------
@@ -55,28 +61,22 @@ def write_photo_cog(
     import rasterio.shutil
 
     from ._atomic import TEMP_MARK, atomic_path
-    from .geo.crs import horizontal_crs, parse_crs
-    from .geo.raster import read_dem
-    from .ortho import dem_decimation, ortho_grid, orthorectify_to_file
+    from .geo.crs import horizontal_crs, is_metric_projected
+    from .ortho import ortho_grid, orthorectify_to_file, pose_in_frame, read_photo_dem
     from .photo import read_colour_photo
-    from .pipeline import ApproxPose, _file_crs, _footprint_bounds
 
-    frame = parse_crs(crs)
     img = read_colour_photo(photo, camera)
-    h, p, r = pose.heading_pitch_roll()
-    x, y, z = (float(v) for v in pose.center)
-    near = ApproxPose(frame, x, y, z, h, p, r, 1.0, 1.0, 0.5)
-    bounds = _footprint_bounds(pose, camera, near, dem, frame, None)
-    same = horizontal_crs(frame).equals(horizontal_crs(_file_crs(dem)))
-    k = dem_decimation(Path(dem), frame, bounds, pose, camera, resolution, None)
-    dem_r = read_dem(dem, dst_crs=None if same else frame, bounds=bounds, decimate=k)
-    grid = ortho_grid(camera, pose, dem_r, resolution=resolution)
+    pose_w, frame = pose_in_frame(pose, crs, working)
+    out_crs = horizontal_crs(crs)
+    res_m = resolution if is_metric_projected(out_crs) else None
+    dem_r = read_photo_dem(dem, camera, pose_w, frame, resolution_m=res_m)
+    grid = ortho_grid(camera, pose_w, dem_r, resolution=resolution, crs=out_crs)
     out = Path(path)
     # The plain GeoTIFF is an intermediate under a temporary name (hidden and marked, so that
     # one a kill leaves is removed like any temporary), copied into the COG.
     plain = out.parent / f".{out.name}{TEMP_MARK}plain.tif"
     try:
-        orthorectify_to_file(plain, img, camera, pose, dem_r, grid=grid)
+        orthorectify_to_file(plain, img, camera, pose_w, dem_r, grid=grid)
         with atomic_path(out, suffix=".tif") as tmp:
             rasterio.shutil.copy(plain, tmp, driver="COG", **COG_OPTIONS)
             with rasterio.open(tmp) as ds:  # what GDAL wrote is a COG, or nothing is kept

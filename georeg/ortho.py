@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,14 @@ from rasterio.windows import Window
 from ._options import merge_options
 from .camera import Camera, Pose
 from .errors import InputError
-from .geo.crs import horizontal_crs, parse_crs, transform_points
+from .geo.crs import (
+    horizontal_crs,
+    parse_crs,
+    require_earth_crs,
+    transfer_pose,
+    transform_points,
+    working_crs,
+)
 from .geo.raster import Raster, geotiff_profile, geotiff_writer, remap_bilinear
 from .geo.viewing import ground_points, ray_dem_distance
 
@@ -46,6 +53,8 @@ __all__ = [
     "ortho_grid",
     "gsd_resolution",
     "dem_decimation",
+    "pose_in_frame",
+    "read_photo_dem",
     "orthorectify",
     "orthorectify_to_file",
     "write_orthophoto",
@@ -237,6 +246,13 @@ def _check_photo(photo: ArrayLike, camera: Camera) -> tuple[NDArray[Any], Camera
     if camera.size is None:
         camera = Camera(camera.focal_px, camera.principal_point, (w_img, h_img), camera.dist)
     elif tuple(camera.size) != (w_img, h_img):
+        cw, ch = camera.size
+        if img.ndim == 3 and img.shape[0] <= 4 and tuple(img.shape[1:]) == (ch, cw):
+            raise InputError(
+                f"photo shape {img.shape} is channels-first (bands, h, w); orthorectify "
+                f"takes (h, w) or (h, w, c) photos: give ({ch}, {cw}, {img.shape[0]}), e.g. "
+                "np.moveaxis(photo, 0, -1)"
+            )
         raise InputError(
             f"photo size {w_img}x{h_img} does not match the camera size "
             f"{camera.size[0]}x{camera.size[1]}"
@@ -300,8 +316,9 @@ def ortho_grid(
     if camera.size is None:
         raise InputError("camera.size is required")
     dem_crs = dem.crs
-    out_crs = dem_crs if crs is None else parse_crs(crs)
-    # A compound DEM CRS (projected + vertical) and its horizontal part share the grid.
+    # A compound DEM CRS (projected + vertical) and its horizontal part share the grid; an
+    # orthophoto has no heights, so its CRS is the horizontal part.
+    out_crs = horizontal_crs(dem_crs) if crs is None else parse_crs(crs)
     h_dem, h_out = horizontal_crs(dem_crs), horizontal_crs(out_crs)
     same = h_out.equals(h_dem)
     if bounds is None or resolution is None:
@@ -734,12 +751,14 @@ def dem_decimation(
     camera: Camera,
     resolution_m: float | None,
     dem_nodata: float | None,
+    z_scale: float = 1.0,
 ) -> int:
     """Whole factor by which to decimate a DEM much finer than the orthophoto needs: its
     cells may grow up to the finer of the photo's finest GSD (the camera over the highest
     ground of ``bounds``, from a coarse read) and the output cell ``resolution_m`` (as in
     the solve's scene, :func:`georeg.geo.scene.open_scene`), so that a 10 cm DSM under a
-    metre of GSD is not read whole at 10 cm. 1 when the DEM is not that fine."""
+    metre of GSD is not read whole at 10 cm. 1 when the DEM is not that fine. ``z_scale``:
+    metres per DEM height unit."""
     from .geo.crs import parse_crs
     from .geo.raster import _open, read_dem
     from .geo.scene import _pixel_metres, _window
@@ -749,7 +768,7 @@ def dem_decimation(
     coarse = read_dem(dem, dst_crs=frame, bounds=bounds, nodata=dem_nodata, resolution=res)
     if not coarse.valid.any():
         return 1
-    top = float(np.max(coarse.data[coarse.valid]))
+    top = float(np.max(coarse.data[coarse.valid])) * z_scale
     nearest = max(float(pose.center[2]) - top, 0.1 * abs(float(pose.center[2])), 1.0)
     need = nearest / camera.f
     if resolution_m is not None:
@@ -759,3 +778,113 @@ def dem_decimation(
         col, row = win.col_off + 0.5 * win.width, win.row_off + 0.5 * win.height
         cell = _pixel_metres(ds.transform, parse_crs(ds.crs.to_wkt()), frame, col, row)
     return max(1, int(math.floor(need / cell + 1e-9)))
+
+
+# -- a photo's pose and DEM from files (georeg ortho, georeg flight --ortho-dir) ---------------
+
+
+def pose_in_frame(pose: Pose, crs: Any, frame: Any = None) -> tuple[Pose, CRS]:
+    """The pose in the frame to orthorectify in, and that frame.
+
+    Orthorectification projects map coordinates and heights through the camera as one
+    Cartesian frame, so it runs in a frame that is metric, conformal and true to scale at
+    the photo (``docs/conventions.md``, frames): ``frame`` when given (a RESULT.json's
+    ``working_crs``), else :func:`georeg.geo.crs.working_crs` at the camera (``crs`` itself
+    when it is such a frame, else the UTM zone: a Web Mercator pose would be 1/cos(latitude)
+    too large, a geographic one is not metric at all). The centre is transformed by pyproj,
+    the attitude turned by the meridian convergences (:func:`georeg.geo.crs.transfer_pose`).
+
+    Parameters
+    ----------
+    pose : Pose
+        In ``crs`` (heading relative to its grid north).
+    crs : CRS-like
+        The pose's CRS (projected or geographic).
+    frame : CRS-like, optional
+        The frame to work in.
+
+    Returns
+    -------
+    (Pose, pyproj.CRS)
+        The pose in the frame and the frame (horizontal).
+
+    Raises
+    ------
+    InputError
+        A CRS that cannot be placed on the Earth.
+    """
+    src = horizontal_crs(require_earth_crs(crs, "the pose's CRS"))
+    c = np.asarray(pose.center, dtype=float)
+    if frame is None:
+        dst = horizontal_crs(working_crs(src, float(c[0]), float(c[1])))
+    else:
+        dst = horizontal_crs(require_earth_crs(frame, "the pose's working CRS"))
+    if dst.equals(src):
+        return pose, src
+    center, hpr = transfer_pose(c, pose.heading_pitch_roll(), src, dst)
+    return Pose.from_heading_pitch_roll(center, *hpr), dst
+
+
+def read_photo_dem(
+    dem: str | Path,
+    camera: Camera,
+    pose: Pose,
+    frame: Any,
+    *,
+    resolution_m: float | None = None,
+    dem_nodata: float | None = None,
+) -> Raster:
+    """The DEM under a photo, as :func:`orthorectify` takes it: heights in metres, in
+    ``frame`` (on the file's own grid when its horizontal CRS is the frame's), checked.
+
+    Reads the window that a pose known to about a metre and 0.5 degrees sees (the solve's
+    :func:`georeg.pipeline._footprint_bounds`), decimated when the DEM is much finer than
+    the output needs (:func:`dem_decimation`). Heights are converted from the unit the file
+    states (band unit tag or compound CRS, :func:`georeg.geo.scene.dem_height_unit`, as
+    ``georeg solve`` reads them).
+
+    Parameters
+    ----------
+    dem : path of the DEM
+    camera : Camera
+        With its size.
+    pose : Pose
+        In ``frame`` (:func:`pose_in_frame`).
+    frame : CRS-like
+        Metric, conformal and true to scale at the photo.
+    resolution_m : float, optional
+        The output cell (metres), when given.
+    dem_nodata : float, optional
+        Extra DEM nodata value.
+
+    Returns
+    -------
+    Raster
+
+    Raises
+    ------
+    InputError
+        A DEM that holds an image (``--ortho`` and ``--dem`` swapped?), a camera at or below
+        the terrain, or unreadable, conflicting or missing heights.
+    """
+    from .geo.raster import read_dem
+    from .geo.scene import check_camera_height, check_dem_raster, dem_height_unit
+    from .pipeline import ApproxPose, _file_crs, _footprint_bounds
+
+    wcrs = parse_crs(frame)
+    unit = dem_height_unit(dem)
+    h, p, r = pose.heading_pitch_roll()
+    x, y, z = (float(v) for v in pose.center)
+    near = ApproxPose(wcrs, x, y, z, h, p, r, 1.0, 1.0, 0.5)
+    bounds = _footprint_bounds(pose, camera, near, dem, wcrs, dem_nodata, unit.metres)
+    # No resampling when the frame is the DEM's CRS (or its horizontal part).
+    same = horizontal_crs(wcrs).equals(horizontal_crs(_file_crs(dem)))
+    k = dem_decimation(Path(dem), wcrs, bounds, pose, camera, resolution_m, dem_nodata,
+                       unit.metres)  # fmt: skip
+    raw = read_dem(
+        dem, dst_crs=None if same else wcrs, bounds=bounds, nodata=dem_nodata, decimate=k
+    )
+    check_dem_raster(dem, raw)
+    out = raw if unit.metres == 1.0 else replace(raw, data=raw.data * np.float32(unit.metres))
+    check_camera_height(pose.center, out, str(dem), "the pose's z")
+    return out

@@ -332,3 +332,149 @@ def test_cli_errors_are_one_line(tmp_path: Path) -> None:
         [*base[:1], "--dem", str(tmp_path / "none.tif"), *base[3:], "--pose", "0,0,0,0,0,0"],
     )
     assert r.exit_code == 2 and "none.tif" in r.output
+
+
+# -- frames and height units (the pose's CRS, the DEM's unit) ------------------------------------
+
+
+def _result_in(crs: str, working: bool = True) -> dict:
+    """The nadir truth pose (UTM 34S) as a RESULT.json in ``crs``, converted independently of
+    georeg: the centre by pyproj, the heading as the true azimuth (pyproj's Geod) of a step
+    along the UTM grid heading -- Web Mercator's and a geographic CRS's grid north is true
+    north -- pitch and roll unchanged (the local level frame is built on grid north)."""
+    from pyproj import Geod, Transformer
+
+    pose = load_truth_pose(SAMPLE / "nadir.truth.json")
+    h, p, r = pose.heading_pitch_roll()
+    utm = CRS.from_epsg(32734)
+    x, y, z = (float(v) for v in pose.center)
+    if crs == "EPSG:32734":
+        c, heading = (x, y), h
+    else:
+        to_ll = Transformer.from_crs(utm, CRS.from_epsg(4326), always_xy=True)
+        step = 10.0 * np.array([np.sin(np.radians(h)), np.cos(np.radians(h))])
+        (lo0, lo1), (la0, la1) = to_ll.transform([x, x + step[0]], [y, y + step[1]])
+        heading = float(Geod(ellps="WGS84").inv(lo0, la0, lo1, la1)[0]) % 360.0
+        c = Transformer.from_crs(utm, CRS.from_user_input(crs), always_xy=True).transform(x, y)
+    d = {
+        "crs": crs_to_dict(CRS.from_user_input(crs)),
+        "center": {"x": float(c[0]), "y": float(c[1]), "z": z},
+        "heading_deg": heading,
+        "pitch_deg": p,
+        "roll_deg": r,
+    }
+    if working:
+        d["working_crs"] = crs_to_dict(utm)
+    return d
+
+
+def _ortho_cli(tmp_path: Path, name: str, *args: str) -> tuple[np.ndarray, rasterio.Affine, CRS]:
+    """Run ``georeg ortho`` on the nadir photo; (data, transform, crs) of the file."""
+    runner = CliRunner()
+    out = tmp_path / f"{name}.tif"
+    cmd = [str(SAMPLE / "nadir.jpg"), "--camera", str(SAMPLE / "camera.json"), *args]
+    r = runner.invoke(ortho_command, [*cmd, "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    with rasterio.open(out) as ds:
+        return ds.read(), ds.transform, CRS.from_wkt(ds.crs.to_wkt())
+
+
+def _write_result(tmp_path: Path, crs: str, working: bool = True) -> str:
+    p = tmp_path / f"result_{crs.replace(':', '')}_{int(working)}.json"
+    p.write_text(json.dumps(_result_in(crs, working)))
+    return str(p)
+
+
+@pytest.mark.parametrize("crs", ["EPSG:3857", "EPSG:4326"])
+@pytest.mark.parametrize("working", [True, False])
+def test_cli_pose_in_web_mercator_or_geographic_gives_the_utm_orthophoto(
+    tmp_path: Path, crs: str, working: bool
+) -> None:
+    """A pose in Web Mercator (1.2x too large here) or in degrees is orthorectified in a
+    true-to-scale frame: the file's working_crs, else the UTM zone. On UTM's grid the
+    orthophoto is the UTM pose's; by default it is written in the pose's CRS and holds the
+    same ground (GDAL warps it onto the UTM orthophoto's grid)."""
+    from rasterio.warp import Resampling, reproject
+
+    dem = ["--dem", str(SAMPLE / "dem.tif")]
+    utm = _write_result(tmp_path, "EPSG:32734")
+    other = _write_result(tmp_path, crs, working)
+    on_utm = ["--crs", "EPSG:32734", "--resolution", "3"]
+    ref, tr, _ = _ortho_cli(tmp_path, "utm", *dem, "--pose-json", utm, *on_utm)
+    got, tr2, _ = _ortho_cli(tmp_path, "other_utm", *dem, "--pose-json", other, *on_utm)
+    assert tr2 == tr and got.shape == ref.shape
+    seen = (ref > 0).all(axis=0) & (got > 0).all(axis=0)
+    assert seen.mean() > 0.5
+    # Same ground in the same cells: only the pose's rounding-free transfer differs.
+    diff = np.abs(got.astype(float) - ref.astype(float))[:, seen]
+    assert diff.max() <= 2 and diff.mean() < 0.05, (diff.max(), diff.mean())
+    # Default: written in the pose's CRS.
+    native, tr3, out_crs = _ortho_cli(tmp_path, "other", *dem, "--pose-json", other)
+    assert out_crs.equals(CRS.from_user_input(crs))
+    warped = np.zeros(ref.shape, np.float32)
+    reproject(native.astype(np.float32), warped, src_transform=tr3, src_crs=crs,
+              dst_transform=tr, dst_crs="EPSG:32734", src_nodata=0, dst_nodata=0,
+              resampling=Resampling.bilinear)  # fmt: skip
+    both = seen & (warped > 0).all(axis=0)
+    assert both.mean() > 0.5
+    a, b = ref[0][both].astype(float), warped[0][both].astype(float)
+    a, b = a - a.mean(), b - b.mean()
+    assert (a * b).sum() / np.sqrt((a * a).sum() * (b * b).sum()) > 0.99
+
+
+def _dem_copy(path: Path, scale: float, unit: str | None = None, crs: str | None = None) -> str:
+    """The sample DEM with heights divided by ``scale`` (metres per unit), tagged ``unit``
+    (band unit) and/or georeferenced in ``crs``."""
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        profile, z = ds.profile.copy(), ds.read(1).astype(np.float32)
+    profile.update(dtype="float32")
+    if crs is not None:
+        profile["crs"] = rasterio.crs.CRS.from_wkt(CRS.from_user_input(crs).to_wkt())
+    with rasterio.open(path, "w", **profile) as dst:
+        dst.write(z / np.float32(scale), 1)
+        if unit is not None:
+            dst.set_band_unit(1, unit)
+    return str(path)
+
+
+def test_cli_dem_in_feet_is_converted_and_the_ortho_is_in_the_horizontal_crs(
+    tmp_path: Path,
+) -> None:
+    utm = _write_result(tmp_path, "EPSG:32734")
+    common = ["--pose-json", utm, "--resolution", "3"]
+    ref, tr, _ = _ortho_cli(tmp_path, "m", "--dem", str(SAMPLE / "dem.tif"), *common)
+    ft = _dem_copy(tmp_path / "dem_ft.tif", 0.3048, unit="ft")
+    us = _dem_copy(tmp_path / "dem_usft.tif", 1200.0 / 3937.0, crs="EPSG:32734+6360")
+    for name, dem in (("ft", ft), ("usft", us)):
+        got, tr2, crs = _ortho_cli(tmp_path, name, "--dem", dem, *common)
+        assert tr2 == tr and crs.equals(CRS.from_epsg(32734)), (name, crs.name)
+        seen = (ref > 0).all(axis=0)
+        assert seen.mean() > 0.5
+        assert np.abs(got.astype(float) - ref.astype(float))[:, seen].max() <= 1, name
+
+
+def test_cli_swapped_dem_and_camera_under_the_ground_are_named(tmp_path: Path) -> None:
+    runner = CliRunner()
+    base = [str(SAMPLE / "nadir.jpg"), "--camera", str(SAMPLE / "camera.json")]
+    base += ["--out", str(tmp_path / "o.tif")]
+    swapped = ["--dem", str(SAMPLE / "ortho.tif")]
+    r = runner.invoke(
+        ortho_command, [*base, *swapped, "--pose-json", _write_result(tmp_path, "EPSG:32734")]
+    )
+    assert r.exit_code == 2 and "--ortho and --dem swapped?" in r.output, r.output
+    assert r.output.count("\n") == 1
+    pose = load_truth_pose(SAMPLE / "nadir.truth.json")
+    low = f"{pose.center[0]},{pose.center[1]},50,0,0,0"  # z as height above a ~250 m terrain
+    r = runner.invoke(ortho_command, [*base, "--dem", str(SAMPLE / "dem.tif"), "--pose", low])
+    assert r.exit_code == 2 and r.output.count("\n") == 1
+    assert "z=50.0 m is below the terrain" in r.output and "height above ground?" in r.output
+    assert not (tmp_path / "o.tif").exists()
+
+
+def test_channels_first_photo_is_named() -> None:
+    camera = _camera()
+    w, h = camera.size  # type: ignore[misc]
+    pose = load_truth_pose(SAMPLE / "nadir.truth.json")
+    dem = read_dem(SAMPLE / "dem.tif")
+    with pytest.raises(InputError, match=rf"channels-first.*\({h}, {w}, 3\)"):
+        orthorectify(np.zeros((3, h, w), np.uint8), camera, pose, dem)

@@ -42,7 +42,15 @@ _READABLE_SCHEMAS = (None, "georeg-result/2")
 
 
 def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
-    """Pose and its CRS from a RESULT.json of ``georeg solve`` or ``resect``.
+    """Pose and its CRS from a RESULT.json of ``georeg solve`` or ``resect``
+    (:func:`pose_frames_from_result_json` without the working CRS)."""
+    pose, crs, _ = pose_frames_from_result_json(path)
+    return pose, crs
+
+
+def pose_frames_from_result_json(path: Path) -> tuple[Pose, CRS, CRS | None]:
+    """Pose, its CRS and the CRS it was solved in from a RESULT.json of ``georeg solve`` or
+    ``resect``.
 
     Reads ``crs``, ``center`` and ``heading_deg``, ``pitch_deg``, ``roll_deg`` (heading
     relative to the CRS's grid north) of the schema ``georeg-result/2``
@@ -56,7 +64,8 @@ def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
 
     Returns
     -------
-    (Pose, pyproj.CRS)
+    (Pose, pyproj.CRS, pyproj.CRS or None)
+        The pose in ``crs``, ``crs``, and ``working_crs`` (None when the file has none).
 
     Raises
     ------
@@ -91,6 +100,13 @@ def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
         crs = parse_crs(c.get("wkt") or c.get("epsg") if isinstance(c, dict) else c)
     except InputError as e:
         raise InputError(f"{path}: {e}") from None
+    wc = d.get("working_crs")
+    working = None
+    if wc is not None:
+        try:
+            working = parse_crs(wc.get("wkt") or wc.get("epsg") if isinstance(wc, dict) else wc)
+        except InputError as e:
+            raise InputError(f"{path}: working_crs: {e}") from None
     try:
         if "pose" in d and isinstance(d["pose"], dict) and "R" in d["pose"]:
             pose = Pose(np.asarray(d["pose"]["R"], float), np.asarray(d["pose"]["center"], float))
@@ -103,12 +119,16 @@ def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
         raise InputError(f"{path}: field {e} is required") from None
     except (TypeError, ValueError, OverflowError) as e:
         raise InputError(f"{path}: invalid pose field ({e})") from None
-    return pose, crs
+    return pose, crs, working
 
 
 @click.command("ortho")
 @click.argument("photo", type=click.Path(dir_okay=False, path_type=Path))
-@dem_option("DEM GeoTIFF (heights in metres, same vertical datum as the camera height).")
+@dem_option(
+    "DEM GeoTIFF, in the camera height's vertical datum. Heights in metres, or in feet or US "
+    "survey feet when the file says so (band unit tag, or the vertical CRS of a compound CRS "
+    "such as EPSG:6360)."
+)
 @camera_option()
 @click.option(
     "--pose-json",
@@ -119,9 +139,20 @@ def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
 )
 @click.option("--pose", "pose_text", default=None, help="Pose as x,y,z,heading,pitch,roll.")
 @click.option(
-    "--pose-crs", default=None, help="CRS of --pose (default: the DEM's CRS; metric projected)."
+    "--pose-crs",
+    "pose_crs_text",
+    default=None,
+    help="CRS of --pose (default: the DEM's CRS; projected or geographic).",
 )
-@click.option("--crs", default=None, help="CRS of the orthophoto (default: the pose's CRS).")
+@click.option(
+    "--crs",
+    default=None,
+    help=(
+        "CRS of the orthophoto (default: the pose's CRS, its horizontal part). The photo is "
+        "rectified in a metric frame true to scale at the photo (the result's working_crs, "
+        "else the UTM zone when the pose's CRS is not one, e.g. Web Mercator or degrees)."
+    ),
+)
 @click.option(
     "--resolution",
     type=float,
@@ -144,7 +175,7 @@ def ortho_command(
     camera_path: Path,
     pose_json: Path | None,
     pose_text: str | None,
-    pose_crs: str | None,
+    pose_crs_text: str | None,
     crs: str | None,
     resolution: float | None,
     dem_nodata: float | None,
@@ -159,9 +190,8 @@ def ortho_command(
     larger than --max-size; the file is then written block by block (tiled GeoTIFF), so
     memory is bounded by a block, not by the output.
     """
-    from ..geo.raster import read_dem
-    from ..ortho import dem_decimation, ortho_grid, orthorectify_to_file
-    from ..pipeline import ApproxPose, _file_crs, _footprint_bounds
+    from ..ortho import ortho_grid, orthorectify_to_file, pose_in_frame, read_photo_dem
+    from ..pipeline import _file_crs
 
     if not out_path.parent.is_dir():
         raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
@@ -173,31 +203,21 @@ def ortho_command(
     # The photo's size is checked against the camera from its header, before the decode (a
     # 12000 x 9000 photo takes seconds and gigabytes to decode).
     img = read_colour_photo(photo, camera)
-    dem_crs = _file_crs(dem)
+    working = None
     if pose_json is not None:
-        pose, frame = pose_from_result_json(pose_json)
+        pose_in, pose_crs, working = pose_frames_from_result_json(pose_json)
     else:
         assert pose_text is not None
-        frame = crs_option(pose_crs, "--pose-crs") or dem_crs
-        pose = parse_pose(pose_text)
-    if not is_metric_projected(frame):
-        raise InputError(f"the pose's CRS must be projected in metres, got {frame.name!r}")
-    # Only the DEM under the photo is read (reprojected into the pose's frame when needed);
-    # the bounds are those the pipeline uses for a pose known to about a metre and 0.5 deg.
-    h, p, r = pose.heading_pitch_roll()
-    x, y, z = (float(v) for v in pose.center)
-    near = ApproxPose(frame, x, y, z, h, p, r, 1.0, 1.0, 0.5)
-    bounds = _footprint_bounds(pose, camera, near, dem, frame, dem_nodata)
-    # No resampling when the pose's frame is the DEM's (or its horizontal part).
-    same = horizontal_crs(frame).equals(horizontal_crs(dem_crs))
-    out_crs = crs_option(crs, "--crs")
-    out_res_m = resolution if out_crs is None or is_metric_projected(out_crs) else None
-    k = dem_decimation(dem, frame, bounds, pose, camera, out_res_m, dem_nodata)
-    dem_r = read_dem(
-        dem, dst_crs=None if same else frame, bounds=bounds, nodata=dem_nodata, decimate=k
-    )
+        pose_crs = crs_option(pose_crs_text, "--pose-crs") or _file_crs(dem)
+        pose_in = parse_pose(pose_text)
+    # Rectified in a metric, conformal frame true to scale at the photo (the solve's working
+    # frame); written in --crs, else the pose's CRS (its horizontal part).
+    pose, frame = pose_in_frame(pose_in, pose_crs, working)
+    out_crs = crs_option(crs, "--crs") or horizontal_crs(pose_crs)
+    out_res_m = resolution if is_metric_projected(out_crs) else None
     if camera.size is None:
         camera = replace(camera, size=(int(img.shape[1]), int(img.shape[0])))
+    dem_r = read_photo_dem(dem, camera, pose, frame, resolution_m=out_res_m, dem_nodata=dem_nodata)
     grid = ortho_grid(camera, pose, dem_r, resolution=resolution, crs=out_crs)
     bands = (img.shape[2] if img.ndim == 3 else 1) + (1 if alpha else 0)
     _check_size(grid, bands, img.dtype, max_size_gb, resolution, pose, camera, dem_r)

@@ -46,6 +46,9 @@ __all__ = [
     "SceneOptions",
     "raster_accuracy_tags",
     "dem_height_unit",
+    "check_ortho_raster",
+    "check_dem_raster",
+    "check_camera_height",
 ]
 
 Bounds = tuple[float, float, float, float]
@@ -153,6 +156,78 @@ def _bands(path: str | Path) -> tuple[int, str, tuple[str, ...], str]:
     with _open(path) as ds:
         unit = ds.units[0] if ds.units and ds.units[0] else "m"
         return int(ds.count), str(ds.dtypes[0]), tuple(c.name for c in ds.colorinterp), unit
+
+
+def check_ortho_raster(path: str | Path, ortho: Raster) -> None:
+    """Refuse an orthophoto file that holds heights (``--ortho`` and ``--dem`` swapped,
+    :func:`georeg.diagnose.ortho_looks_like_dem`), from its bands and the window read of it
+    (``ortho``: grey level and validity).
+
+    Raises
+    ------
+    InputError
+        ``"... looks like a DEM ...; --ortho and --dem swapped?"``.
+    """
+    n, dtype, _, band_unit = _bands(path)
+    cause = diagnose.ortho_looks_like_dem(str(path), n, dtype, ortho.data, ortho.valid, band_unit)
+    if cause is not None:
+        raise InputError(cause)
+
+
+def check_dem_raster(path: str | Path, dem: Raster) -> None:
+    """Refuse a DEM file that holds an image (``--ortho`` and ``--dem`` swapped,
+    :func:`georeg.diagnose.dem_looks_like_ortho`), from its bands and the window read of
+    band 1 (``dem``).
+
+    Raises
+    ------
+    InputError
+        ``"... looks like an orthophoto ...; --ortho and --dem swapped?"``.
+    """
+    n, dtype, colours, _ = _bands(path)
+    cause = diagnose.dem_looks_like_ortho(str(path), n, dtype, colours, dem.data, dem.valid)
+    if cause is not None:
+        raise InputError(cause)
+
+
+def check_camera_height(
+    center: ArrayLike, dem: Raster, name: str, where_z: str, what: str = "the camera height"
+) -> None:
+    """Refuse a camera at or below the terrain (:func:`georeg.diagnose.camera_below_terrain`):
+    ``dem`` (heights in metres, in the frame of ``center``) under the camera, or its lowest
+    height when the camera is off it.
+
+    Parameters
+    ----------
+    center : (3,) array
+        The camera centre.
+    dem : Raster
+        Heights in metres around the photo, in the centre's horizontal frame.
+    name : str
+        The DEM file, for the message.
+    where_z : str
+        Where the user gives ``z``, for the message.
+    what : str
+        What ``z`` is, for the message.
+
+    Raises
+    ------
+    InputError
+        ``"... z=... m is below the terrain ...: is z height above ground? ..."``.
+    """
+    c = np.asarray(center, dtype=float)
+    z, ok = dem.sample(np.array([c[0]]), np.array([c[1]]))
+    if ok[0]:
+        terrain = float(z[0])
+    elif dem.valid.any():
+        terrain = float(np.min(dem.data[dem.valid]))
+    else:
+        return
+    cause = diagnose.camera_below_terrain(
+        float(c[2]), terrain, name, bool(ok[0]), what=what, where_z=where_z
+    )
+    if cause is not None:
+        raise InputError(cause)
 
 
 @dataclass(frozen=True)
@@ -666,13 +741,8 @@ def open_scene(
     if not d_r.valid.any():
         raise InputError(f"{dem}: the DEM has only nodata in the photo's region")
     unit = opt.dem_unit if opt.dem_unit is not None else dem_height_unit(dem)
-    n, dtype, _, band_unit = _bands(ortho)
-    cause = diagnose.ortho_looks_like_dem(str(ortho), n, dtype, o_r.data, o_r.valid, band_unit)
-    if cause is None:
-        n, dtype, colours, _ = _bands(dem)
-        cause = diagnose.dem_looks_like_ortho(str(dem), n, dtype, colours, d_r.data, d_r.valid)
-    if cause is not None:
-        raise InputError(cause)
+    check_ortho_raster(ortho, o_r)
+    check_dem_raster(dem, d_r)
     o_map = _gridmap(wcrs, o_r, bounds, str(ortho))
     d_map = _gridmap(wcrs, d_r, bounds, str(dem))
     o_res = _pixel_metres(o_r.transform, o_r.crs, wcrs, 0.5 * o_r.shape[1], 0.5 * o_r.shape[0])
