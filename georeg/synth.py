@@ -40,6 +40,7 @@ from .geo.raster import (
     read_ortho,
     remap_bilinear,
 )
+from .geo.scene import check_camera_height, check_dem_raster, check_ortho_raster
 from .geo.viewing import ray_dem_distance, ray_dem_intersection
 
 __all__ = [
@@ -631,6 +632,10 @@ def synthesize(
         nodata=opt.dem_nodata,
         bounds=_dem_region(dem_path, camera, pose, wcrs, opt.dem_nodata),
     )
+    # As georeg solve: swapped rasters and a camera under the ground are named, not rendered
+    # into junk or "sees none of the DEM".
+    check_dem_raster(dem_path, dem)
+    check_camera_height(pose.center, dem, str(dem_path), "--pose's z")
     bounds = _footprint_bounds(dem, camera, pose)
     if bounds is None:
         raise InputError(
@@ -641,6 +646,7 @@ def synthesize(
     if ortho_resolution is None:
         ortho_resolution = _ortho_read_resolution(ortho_path, wcrs, bounds)
     ortho = read_ortho(ortho_path, dst_crs=wcrs, bounds=bounds, resolution=ortho_resolution)
+    check_ortho_raster(ortho_path, ortho)
     image, valid = render_photo(ortho, dem, camera, pose, **render)
     truth: dict[str, Any] = {
         "photo": Path(out_photo).name,

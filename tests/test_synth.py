@@ -297,6 +297,32 @@ def test_cli(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "nope.tif" in res.output and "Traceback" not in res.output
 
 
+def test_cli_swapped_rasters_and_camera_under_the_ground_are_named(tmp_path: Path) -> None:
+    """As georeg solve: exit 2 with its one-line causes, nothing written (the sample scene's
+    DEM has relief, unlike the plane above, so that it looks like one)."""
+    sample = Path(__file__).resolve().parents[1] / "sample_imagery"
+    ortho, dem = str(sample / "ortho.tif"), str(sample / "dem.tif")
+    (tmp_path / "cam.json").write_text(json.dumps({"focal_px": 800, "size": [160, 120]}))
+    x, y = 331500.0, 6228500.0  # the scene's centre; terrain about 230 m
+    runner = CliRunner()
+
+    def run(o: str, d: str, z: float) -> str:
+        args = ["--ortho", o, "--dem", d, "--camera", str(tmp_path / "cam.json"),
+                "--pose", f"{x},{y},{z},0,0,0", "--out", str(tmp_path / "o.png")]  # fmt: skip
+        res = runner.invoke(synth_command, args)
+        assert res.exit_code == 2 and res.output.count("\n") == 1, res.output
+        assert not (tmp_path / "o.png").exists()
+        return res.output
+
+    out = run(dem, ortho, 2000.0)
+    assert "ortho.tif looks like an orthophoto" in out and "--ortho and --dem swapped?" in out
+    out = run(dem, dem, 2000.0)
+    assert "dem.tif looks like a DEM" in out and "--ortho and --dem swapped?" in out
+    out = run(ortho, dem, 50.0)
+    assert "z=50.0 m is below the terrain" in out and "is z height above ground?" in out
+    assert "--pose" in out
+
+
 @pytest.mark.shared_data
 @pytest.mark.skipif(not SHARED.exists(), reason="shared data absent")
 def test_shared_ngi_ortho_srtm_render(tmp_path: Path) -> None:

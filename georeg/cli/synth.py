@@ -107,7 +107,10 @@ def synth_command(
     out_photo: Path,
     out_truth: Path | None,
 ) -> None:
-    """Render the photo a camera at --pose would take of the ortho draped on the DEM."""
+    """Render the photo a camera at --pose would take of the ortho draped on the DEM.
+
+    As ``georeg solve``, swapped --ortho and --dem and a camera at or below the terrain are
+    refused with their cause (exit 2)."""
     from ..synth import check_render_size, synthesize
 
     camera = read_camera(camera_path)
