@@ -507,12 +507,14 @@ def _result_view(d: dict[str, Any]) -> Any:
     c = d["center"]
     return SimpleNamespace(
         crs=crs_from_wkt(d["crs"]["wkt"]),
+    opk = tuple(d.get(k) for k in ("omega_deg", "phi_deg", "kappa_deg"))
         center=np.array([c["x"], c["y"], c["z"]], dtype=float),
         heading_deg=float(d["heading_deg"]),
         pitch_deg=float(d["pitch_deg"]),
         roll_deg=float(d["roll_deg"]),
         true_heading_deg=float(d["true_heading_deg"]),
         adjustment=None,
+        omega_phi_kappa_deg=None if None in opk else tuple(float(v) for v in opk if v is not None),
         std=d["std"],
         resection=SimpleNamespace(
             covariance=np.asarray(d["covariance"], dtype=float),
@@ -541,7 +543,7 @@ def write_flight_files(
     list of dict
         The rows of the EO CSV.
     """
-    from .exports import crs_from_wkt, write_colmap, write_odm_gcp_list
+    from .exports import cartesian_frame, crs_from_wkt, write_colmap, write_odm_gcp_list
     from .formats import (
         eo_record,
         write_eo_csv,

@@ -848,7 +848,7 @@ def eo_record(
     crs : optional
         CRS of the row's ``x, y, z`` and grid attitude (default the result's own): a flight
         CSV has one CRS (its ``.prj``), so a photo solved in another one is transferred
-        (:func:`georeg.pipeline.transfer_pose`; standard deviations are kept, they are metric).
+        (:func:`georeg.geo.crs.transfer_pose`; standard deviations are kept, they are metric).
 
     Returns
     -------
@@ -857,21 +857,25 @@ def eo_record(
     """
     if result is None:
         return {"photo": photo, "status": "failed", "reason": reason}
-    from .geo.crs import parse_crs, true_heading
-    from .pipeline import transfer_pose
-    from .rotation import opk_from_hpr
+    from .geo.crs import parse_crs, transfer_pose, true_heading
+    from .rotation import opk_from_rotation, rotation_from_hpr
 
     c: Any = np.asarray(result.center, dtype=float)
     hpr = (result.heading_deg, result.pitch_deg, result.roll_deg)
     th = result.true_heading_deg
     out_crs = result.crs
+    # A RESULT.json read back gives its omega, phi, kappa: copied, so that the row agrees
+    # with the file to the last digit.
+    opk = getattr(result, "omega_phi_kappa_deg", None)
     if crs is not None and not parse_crs(crs).equals(result.crs):
         out_crs = parse_crs(crs)
         c, hpr = transfer_pose(c, hpr, result.crs, out_crs)
         th = true_heading(hpr[0], out_crs, c[0], c[1])
+        opk = None
     adj = result.adjustment
     d = _digits(adj.covariance if adj is not None else result.resection.covariance, out_crs)
-    o, p, k = opk_from_hpr(*hpr)
+    # As RESULT.json computes them (_pose_fields), from the unrounded attitude.
+    o, p, k = opk if opk is not None else opk_from_rotation(rotation_from_hpr(*hpr))
     sd = result.std
     return {
         "photo": photo,

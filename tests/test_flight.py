@@ -223,3 +223,31 @@ def test_an_exception_in_one_photo_is_its_record_and_the_batch_goes_on(tmp_path)
         assert p["reason"] and "\n" not in p["reason"]
     with open(out / "exterior_orientations.csv") as fh:
         assert [r["status"] for r in csv.DictReader(fh)] == ["failed", "failed"]
+
+
+def test_eo_rows_copy_result_json_s_angles_to_the_last_digit():
+    """The flight's EO and Orthority rows are built from RESULT.json records: their omega,
+    phi, kappa are the file's (recomputed from its rounded heading, pitch and roll, one in
+    about three differed in the last digit), and so are heading, pitch and roll."""
+    from pyproj import CRS
+
+    from georeg.flight import _result_view
+    from georeg.formats import _digits, _pose_fields, eo_record
+    from georeg.geo.crs import crs_to_dict
+
+    crs = CRS.from_epsg(32734)
+    cov = np.diag([0.25, 0.25, 0.09, 1e-8, 1e-8, 1e-8])  # 1e-4 deg: angles to 5 decimals
+    std = dict(zip(("x", "y", "z", "heading", "pitch", "roll"), np.sqrt(np.diag(cov)), strict=True))
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        hpr = (rng.uniform(0, 360), rng.uniform(-5, 5), rng.uniform(-5, 5))
+        d = {
+            "crs": crs_to_dict(crs),
+            **_pose_fields([331500.0, 6228500.0, 2000.0], hpr, cov, std, _digits(cov, crs)),
+            "true_heading_deg": hpr[0],
+            "rmse_px": 0.1,
+            "n_inliers": 50,
+        }
+        row = eo_record("p.jpg", _result_view(d), crs=crs)
+        for col in ("omega", "phi", "kappa", "heading", "pitch", "roll"):
+            assert row[col] == d[f"{col}_deg"], (col, row[col], d[f"{col}_deg"])
