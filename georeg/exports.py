@@ -2,15 +2,20 @@
 ``gcp_list.txt``.
 
 Both are built from RESULT.json records (``docs/result.schema.json``), so they can be
-rebuilt from a flight's result files at any time. One CRS serves the whole export: the first
-photo's; photos solved in another CRS are transferred to it
-(:func:`georeg.pipeline.transfer_pose`).
+rebuilt from a flight's result files at any time. One CRS serves the whole export; photos
+solved in another CRS are transferred to it (:func:`georeg.geo.crs.transfer_pose`).
 
 COLMAP (``cameras.txt``, ``images.txt``, ``points3D.txt``; https://colmap.github.io/format.html)
-    World coordinates are the CRS's x, y, z (metres). Each image has its world-to-camera
-    rotation as the quaternion ``QW QX QY QZ`` (Hamilton, ``QW >= 0``) and translation
-    ``t = -R C``, so that ``x_cam = R X + t``: georeg's and COLMAP's camera frames agree (x
-    right, y down, z forward). One camera for the flight: ``PINHOLE`` without distortion,
+    COLMAP's world is Cartesian: x, y, z in one unit, projected through each camera as they
+    are. So the world frame is the first photo's CRS only when that is metric, conformal and
+    true to scale at the photo (:func:`georeg.geo.crs.working_crs`: UTM, state plane,
+    national grids), else the frame the photos were solved in (RESULT.json's
+    ``working_crs``, the UTM zone; :func:`cartesian_frame`); ``images.txt``'s header names
+    it. (In Web Mercator the model would be 1/cos(latitude) too large horizontally but not
+    vertically.) World coordinates are the frame's x, y, z (metres). Each image has its
+    world-to-camera rotation as the quaternion ``QW QX QY QZ`` (Hamilton, ``QW >= 0``) and
+    translation ``t = -R C``, so that ``x_cam = R X + t``: georeg's and COLMAP's camera frames
+    agree (x right, y down, z forward). One camera for the flight: ``PINHOLE`` without distortion,
     ``OPENCV`` (k1, k2, p1, p2) or ``FULL_OPENCV`` (k3 as well; k4..k6 = 0), whose radial and
     tangential terms are georeg's (:class:`georeg.Distortion`). COLMAP's pixel origin is the
     corner of the image, georeg's the centre of the first pixel: the principal point (and
@@ -41,6 +46,7 @@ from .formats import atomic_write
 
 __all__ = [
     "crs_from_wkt",
+    "cartesian_frame",
     "colmap_camera",
     "colmap_quaternion",
     "write_colmap",
@@ -92,15 +98,48 @@ def colmap_quaternion(R: NDArray[np.float64]) -> NDArray[np.float64]:
     return -q if q[0] < 0 else q
 
 
+def cartesian_frame(results: Sequence[tuple[str, dict[str, Any]]]) -> Any:
+    """The CRS in which a flight's poses can be used as a Cartesian frame (COLMAP's world,
+    Orthority's exterior parameters): the first photo's CRS when it is metric, conformal
+    and true to scale at the photo (:func:`georeg.geo.crs.working_crs`), else the frame it
+    was solved in (its ``working_crs``; the UTM zone of the photo for a file without one).
+
+    Parameters
+    ----------
+    results : sequence of (photo name, RESULT.json dict)
+        Solved photos.
+
+    Returns
+    -------
+    pyproj.CRS
+    """
+    from .geo.crs import working_crs
+
+    if not results:
+        raise InputError("no solved photo to export")
+    d = results[0][1]
+    crs = crs_from_wkt(d["crs"]["wkt"])
+    c = d["center"]
+    frame = working_crs(crs, float(c["x"]), float(c["y"]))
+    if frame.equals(crs):
+        return crs
+    w = d.get("working_crs")
+    if isinstance(w, dict) and w.get("wkt"):
+        return crs_from_wkt(w["wkt"])
+    return frame
+
+
 def poses(
-    results: Sequence[tuple[str, dict[str, Any]]],
+    results: Sequence[tuple[str, dict[str, Any]]], crs: Any = None
 ) -> tuple[Any, list[tuple[str, Pose, NDArray[np.float64], NDArray[np.float64], list[str]]]]:
-    """Each solved photo's pose and inlier landmarks in one CRS (the first photo's).
+    """Each solved photo's pose and inlier landmarks in one CRS (default the first photo's).
 
     Parameters
     ----------
     results : sequence of (photo name, RESULT.json dict)
         Solved photos (``status: "ok"``).
+    crs : CRS-like, optional
+        The CRS to give them in (e.g. :func:`cartesian_frame`).
 
     Returns
     -------
@@ -108,13 +147,12 @@ def poses(
     items : list of (photo, Pose, X (n, 3), uv (n, 2), landmark ids)
         ``Pose`` maps the CRS's x, y, z to the camera; ``uv`` in georeg's pixels.
     """
-    from .geo.crs import transform_points
-    from .pipeline import transfer_pose
+    from .geo.crs import parse_crs, transfer_pose, transform_points
     from .rotation import rotation_from_hpr
 
     if not results:
         raise InputError("no solved photo to export")
-    crs = crs_from_wkt(results[0][1]["crs"]["wkt"])
+    crs = crs_from_wkt(results[0][1]["crs"]["wkt"]) if crs is None else parse_crs(crs)
     items = []
     for photo, d in results:
         src = crs_from_wkt(d["crs"]["wkt"])
@@ -149,7 +187,9 @@ def write_colmap(
     """
     out = Path(out_dir)
     model, w, h, params = colmap_camera(camera)
-    _, items = poses(results)
+    frame, items = poses(results, cartesian_frame(results))
+    code = frame.to_epsg()
+    frame_name = f"{frame.name} (EPSG:{code})" if code is not None else str(frame.name)
     cams = (
         "# Camera list with one line of data per camera:\n"
         "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
@@ -160,7 +200,8 @@ def write_colmap(
         "# Image list with two lines of data per image:",
         "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
         "#   POINTS2D[] as (X, Y, POINT3D_ID)",
-        f"# Number of images: {len(items)}, written by georeg (world = the CRS's x, y, z)",
+        f"# Number of images: {len(items)}, written by georeg",
+        f"# World frame: {frame_name}, x, y, z in metres (conformal, true to scale)",
     ]
     for i, (photo, pose, _, uv, _ids) in enumerate(items, start=1):
         if any(ch.isspace() for ch in photo):

@@ -501,20 +501,22 @@ def _remove_stale_temporaries(out: Path, ortho_dir: str | Path | None = None) ->
 
 def _result_view(d: dict[str, Any]) -> Any:
     """Duck-typed :class:`georeg.GeoregResult` from a RESULT.json, as much as
-    :func:`georeg.formats.eo_record` reads."""
+    :func:`georeg.formats.eo_record` reads; with the file's omega, phi, kappa, which
+    ``eo_record`` copies (recomputed from the rounded heading, pitch and roll they could
+    differ in the last digit)."""
     from .exports import crs_from_wkt
 
     c = d["center"]
+    opk = tuple(d.get(k) for k in ("omega_deg", "phi_deg", "kappa_deg"))
     return SimpleNamespace(
         crs=crs_from_wkt(d["crs"]["wkt"]),
-    opk = tuple(d.get(k) for k in ("omega_deg", "phi_deg", "kappa_deg"))
         center=np.array([c["x"], c["y"], c["z"]], dtype=float),
         heading_deg=float(d["heading_deg"]),
         pitch_deg=float(d["pitch_deg"]),
         roll_deg=float(d["roll_deg"]),
+        omega_phi_kappa_deg=None if None in opk else tuple(float(v) for v in opk if v is not None),
         true_heading_deg=float(d["true_heading_deg"]),
         adjustment=None,
-        omega_phi_kappa_deg=None if None in opk else tuple(float(v) for v in opk if v is not None),
         std=d["std"],
         resection=SimpleNamespace(
             covariance=np.asarray(d["covariance"], dtype=float),
@@ -561,14 +563,20 @@ def write_flight_files(
         elif r.status == "failed":
             rows.append(eo_record(r.photo, None, r.reason))
     write_eo_csv(out / EO_CSV, rows, crs)
-    write_orthority_csv(out / ORTHORITY_CSV, rows, crs)
+    # Orthority projects its world coordinates as a Cartesian frame: its exterior parameters
+    # are in the photos' working frame when the flight's CRS is not one (Web Mercator, ...).
+    solved = [(r.photo, r.result) for r in done if r.result is not None]
+    frame = cartesian_frame(solved) if solved else crs
+    oty_rows = rows
+    if frame is not None and crs is not None and not frame.equals(crs):
+        oty_rows = [eo_record(p, _result_view(d), crs=frame) for p, d in solved]
+    write_orthority_csv(out / ORTHORITY_CSV, oty_rows, frame)
     if camera.size is not None:
         write_orthority_int_param(out / ORTHORITY_INT, camera)
     write_json(
         out / FOOTPRINTS,
         {"type": "FeatureCollection", "features": [f for r in done for f in r.features]},
     )
-    solved = [(r.photo, r.result) for r in done if r.result is not None]
     if solved and camera.size is not None:
         (out / COLMAP_DIR).mkdir(exist_ok=True)
         write_colmap(out / COLMAP_DIR, solved, camera)

@@ -146,3 +146,65 @@ def test_odm_header_of_a_crs_without_epsg_code_is_a_quiet_proj_string():
             header = odm_crs_header(crs)
         assert header.startswith("+proj=tmerc"), header
         assert CRS.from_user_input(header).equals(lo25), header
+
+
+def _in_web_mercator(d: dict, working: bool) -> dict:
+    """A UTM RESULT.json of :func:`_result` as the solve writes it with ``--crs EPSG:3857``,
+    converted independently of georeg: positions by pyproj, the heading as the true azimuth
+    (pyproj's Geod) of a step along the UTM grid heading (Web Mercator's grid north is true
+    north); with ``working_crs`` (the UTM zone) when ``working``."""
+    from pyproj import Geod, Transformer
+
+    utm, merc = CRS.from_user_input(d["crs"]["wkt"]), CRS.from_epsg(3857)
+    to_m = Transformer.from_crs(utm, merc, always_xy=True)
+    to_ll = Transformer.from_crs(utm, CRS.from_epsg(4326), always_xy=True)
+    c, h = d["center"], np.radians(d["heading_deg"])
+    (lo0, lo1), (la0, la1) = to_ll.transform(
+        [c["x"], c["x"] + 10 * np.sin(h)], [c["y"], c["y"] + 10 * np.cos(h)]
+    )
+    x, y = to_m.transform(c["x"], c["y"])
+    lms = []
+    for m in d["landmarks"]:
+        mx, my = to_m.transform(m["x"], m["y"])
+        lms.append({**m, "x": float(mx), "y": float(my)})
+    out = {
+        **d,
+        "crs": {"wkt": merc.to_wkt()},
+        "center": {"x": float(x), "y": float(y), "z": c["z"]},
+        "heading_deg": float(Geod(ellps="WGS84").inv(lo0, la0, lo1, la1)[0]) % 360.0,
+        "landmarks": lms,
+    }
+    if working:
+        out["working_crs"] = {"wkt": utm.to_wkt()}
+    return out
+
+
+@pytest.mark.parametrize("working", [True, False])
+def test_colmap_model_of_a_web_mercator_flight_is_in_its_true_to_scale_frame(tmp_path, working):
+    """COLMAP's world is Cartesian: a flight in Web Mercator (1.2x too large here) is
+    exported in the UTM zone it was solved in, named in images.txt's header, so that its
+    inlier landmarks (taken to UTM by pyproj) project through pycolmap's reading of the
+    model onto their pixels; in Web Mercator they missed by ~100 px."""
+    camera = Camera.from_json(SAMPLE / "camera.json")
+    rng = np.random.default_rng(3)
+    results = [
+        (f"{p}.jpg", _in_web_mercator(_result(p, camera, rng), working))
+        for p in ("nadir", "oblique30")
+    ]
+    write_colmap(tmp_path, results, camera)
+    header = (tmp_path / "images.txt").read_text().splitlines()[:6]
+    assert any("World frame: WGS 84 / UTM zone 34S (EPSG:32734)" in ln for ln in header), header
+    rec = pycolmap.Reconstruction(str(tmp_path))
+    cam = rec.cameras[1]
+    by_name = {im.name: im for im in rec.images.values()}
+    from pyproj import Transformer
+
+    to_utm = Transformer.from_crs(3857, 32734, always_xy=True)
+    for photo, d in results:
+        im = by_name[photo]
+        inl = [m for m in d["landmarks"] if m["inlier"]]
+        x, y = to_utm.transform([m["x"] for m in inl], [m["y"] for m in inl])
+        X = np.stack([x, y, [m["z"] for m in inl]], axis=1)
+        uv = cam.img_from_cam(np.array([im.cam_from_world() * p for p in X])) - 0.5
+        want = np.array([[m["u_px"], m["v_px"]] for m in inl])
+        assert np.abs(uv - want).max() < 0.01, np.abs(uv - want).max()
