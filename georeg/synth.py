@@ -19,7 +19,7 @@ import math
 import os
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,8 +40,14 @@ from .geo.raster import (
     read_ortho,
     remap_bilinear,
 )
-from .geo.scene import check_camera_height, check_dem_raster, check_ortho_raster
-from .geo.viewing import ray_dem_distance, ray_dem_intersection
+from .geo.scene import (
+    check_camera_height,
+    check_dem_raster,
+    check_ortho_raster,
+    dem_height_unit,
+    open_heights,
+)
+from .geo.viewing import HeightGrid, ray_dem_distance, ray_dem_intersection
 
 __all__ = [
     "RenderOptions",
@@ -172,7 +178,7 @@ class RenderOptions:
 
 def render_photo(
     ortho: Raster,
-    dem: Raster,
+    dem: Raster | HeightGrid,
     camera: Camera,
     pose: Pose,
     options: RenderOptions | None = None,
@@ -184,8 +190,9 @@ def render_photo(
     ----------
     ortho : Raster
         Orthophoto (grey ``data``; ``bands`` (3, h, w) for ``colour=True``), same CRS as ``dem``.
-    dem : Raster
-        Heights in metres.
+    dem : Raster or HeightGrid
+        Heights in metres: a raster in the pose's CRS, or a DEM on its own grid
+        (:func:`georeg.geo.scene.open_heights`).
     camera : Camera
         With ``size``; distortion is honoured.
     pose : Pose
@@ -232,7 +239,7 @@ def render_photo(
 
 
 def _cast_rays(
-    dem: Raster, camera: Camera, pose: Pose
+    dem: Raster | HeightGrid, camera: Camera, pose: Pose
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float32]]:
     """Each photo pixel's ray cast into the DEM, row-major: ground points (n, 3), hit (n,),
     and cos^2 of the ideal ray's angle off the optical axis (n,), for the vignetting."""
@@ -582,7 +589,8 @@ def synthesize(
 
     Parameters
     ----------
-    ortho_path, dem_path : GeoTIFFs (any CRS; reprojected bilinearly to the working CRS)
+    ortho_path, dem_path : rasters in any CRS (the ortho reprojected to the working CRS; the
+        DEM sampled on its own grid, as georeg solve does, heights in the unit it states)
     camera, pose : the photo's camera and its pose in the working CRS
     out_photo : .png / .tif / .jpg output
     out_truth : JSON output, optional: camera, pose, crs, options, seed
@@ -626,12 +634,14 @@ def synthesize(
         # true to scale, so that a photo rendered here solves to the pose it was rendered at.
         wcrs = working_crs(ocrs, 0.5 * (b.left + b.right), 0.5 * (b.bottom + b.top))
     check_render_size(camera, bool(render.get("colour", False)), opt.max_bytes)
+    # Reprojected, for the checks and the footprint only; heights in metres, as solve reads them.
     dem = read_dem(
         dem_path,
         dst_crs=wcrs,
         nodata=opt.dem_nodata,
         bounds=_dem_region(dem_path, camera, pose, wcrs, opt.dem_nodata),
     )
+    dem = replace(dem, data=dem.data * np.float32(dem_height_unit(dem_path).metres))
     # As georeg solve: swapped rasters and a camera under the ground are named, not rendered
     # into junk or "sees none of the DEM".
     check_dem_raster(dem_path, dem)
@@ -647,7 +657,11 @@ def synthesize(
         ortho_resolution = _ortho_read_resolution(ortho_path, wcrs, bounds)
     ortho = read_ortho(ortho_path, dst_crs=wcrs, bounds=bounds, resolution=ortho_resolution)
     check_ortho_raster(ortho_path, ortho)
-    image, valid = render_photo(ortho, dem, camera, pose, **render)
+    # The rays meet the DEM as georeg solve samples it (on its own grid, bilinear in its own
+    # cells), so that the photo solves to the pose it was rendered at: a DEM reprojected into
+    # the working frame is another surface (metres apart on SRTM relief).
+    heights = open_heights(dem_path, wcrs, bounds, nodata=opt.dem_nodata)
+    image, valid = render_photo(ortho, heights, camera, pose, **render)
     truth: dict[str, Any] = {
         "photo": Path(out_photo).name,
         "camera": camera.to_dict(),

@@ -360,3 +360,37 @@ def test_shared_ngi_ortho_srtm_render(tmp_path: Path) -> None:
     ref = patch.reshape(3, -1).mean(axis=1)
     got = img[149:152, 199:202, ::-1].reshape(-1, 3).mean(axis=0)
     assert np.abs(got - ref).max() < 25
+
+
+@pytest.mark.shared_data
+@pytest.mark.skipif(not SHARED.exists(), reason="shared data absent")
+def test_a_dem_in_another_crs_is_sampled_as_the_solve_samples_it(tmp_path: Path) -> None:
+    # SRTM in UTM 33S under a photo posed in UTM 34S: synth's rays meet the DEM on its own
+    # grid (as georeg solve and the independent renderer sample it), not a copy reprojected
+    # into 34S, which is another surface (heights metres apart on this relief; the photo's
+    # local shifts against the independent render were 0.36 px median, 1.2 px at the 90th
+    # percentile). Both renders see the same ground within what their different sampling
+    # (supersampled rays, synth's bilinear copy of the 4326 ortho) leaves to phase
+    # correlation on 64 px windows: about 0.1 px.
+    from georeg.testing import render as ir
+
+    base = SHARED / "swellendam_ngi_ortho_srtm"
+    ortho, dem = base / "3320D_2010_315_RGB_LATLNG.tif", base / "srtm_41_19.tif"
+    cam = Camera(1000.0, size=(400, 300))
+    pose = Pose.from_heading_pitch_roll([454982.0, 6239178.0, 3500.0], 20.0, 15.0, 0.0)
+    synthesize(ortho, dem, cam, pose, tmp_path / "a.png", dem_nodata=0, noise_std=0, blur_sigma=0)
+    a = cv2.imread(str(tmp_path / "a.png"), cv2.IMREAD_GRAYSCALE).astype(np.float64)
+    pc = ir.PinholeCamera(fx=1000.0, fy=1000.0, cx=199.5, cy=149.5, width=400, height=300)
+    b = ir.render(
+        ir.Ortho(ortho), ir.Dem(dem, extra_nodata=0), "EPSG:32734", pc, pose.R, pose.center
+    ).image.astype(np.float64)
+    win = np.outer(np.hanning(64), np.hanning(64))
+    shifts = []
+    for r in range(10, 300 - 74, 32):
+        for c in range(10, 400 - 74, 32):
+            (dx, dy), _ = cv2.phaseCorrelate(
+                a[r : r + 64, c : c + 64], b[r : r + 64, c : c + 64], win
+            )
+            shifts.append(math.hypot(dx, dy))
+    assert np.median(shifts) < 0.15
+    assert np.percentile(shifts, 90) < 0.35

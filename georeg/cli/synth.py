@@ -25,7 +25,7 @@ __all__ = ["synth_command"]
 
 @click.command("synth")
 @ortho_option("Orthophoto GeoTIFF (any CRS).")
-@dem_option("DEM GeoTIFF (heights read as metres: a unit tag in feet is not converted).")
+@dem_option("DEM raster (any CRS; heights in the unit it states, as georeg solve reads them).")
 @camera_option("Camera JSON (with size).")
 @click.option(
     "--pose",

@@ -49,6 +49,7 @@ __all__ = [
     "check_ortho_raster",
     "check_dem_raster",
     "check_camera_height",
+    "open_heights",
 ]
 
 Bounds = tuple[float, float, float, float]
@@ -768,6 +769,41 @@ def open_scene(
         dem_path=str(dem),
         dem_unit=unit,
     )
+
+
+def open_heights(
+    dem: str | Path, crs: CRS, bounds: Bounds, *, nodata: float | None = None
+) -> HeightGrid:
+    """The DEM over a working-frame region as the solve samples it: on its own grid (bilinear
+    in its own cells, reached through the grid map), heights converted to metres from the
+    unit the file states (:func:`dem_height_unit`).
+
+    Parameters
+    ----------
+    dem : path
+        DEM raster (any CRS, any grid).
+    crs : pyproj.CRS
+        The working frame (metric projected).
+    bounds : (left, bottom, right, top)
+        Region of the working frame (metres).
+    nodata : float, optional
+        Extra nodata value (in the file's unit).
+
+    Returns
+    -------
+    HeightGrid
+
+    Raises
+    ------
+    InputError
+        Unreadable window, or only nodata in the region.
+    """
+    wcrs = parse_crs(crs)
+    d_r, _ = _read(dem, bounds, wcrs, kind="dem", nodata=nodata, max_resolution_m=None)
+    if not d_r.valid.any():
+        raise InputError(f"{dem}: the DEM has only nodata in the photo's region")
+    z = (np.where(d_r.valid, d_r.data, np.nan) * dem_height_unit(dem).metres).astype(np.float32)
+    return HeightGrid(z, _gridmap(wcrs, d_r, bounds, str(dem)), str(dem))
 
 
 def _gridmap(wcrs: CRS, r: Raster, bounds: Bounds, name: str) -> GridMap:
