@@ -394,3 +394,27 @@ def test_a_dem_in_another_crs_is_sampled_as_the_solve_samples_it(tmp_path: Path)
             shifts.append(math.hypot(dx, dy))
     assert np.median(shifts) < 0.15
     assert np.percentile(shifts, 90) < 0.35
+
+
+def test_a_dem_in_feet_renders_as_the_same_dem_in_metres(tmp_path: Path) -> None:
+    # The unit tag is honoured as georeg solve honours it (docs/conventions.md): the same
+    # heights in feet give the same photo.
+    import rasterio
+
+    sample = Path(__file__).resolve().parents[1] / "sample_imagery"
+    with rasterio.open(sample / "dem.tif") as ds:
+        z = ds.read(1).astype(np.float32)
+        profile = ds.profile
+    profile.update(dtype="float32", nodata=None)
+    feet = tmp_path / "dem_ft.tif"
+    with rasterio.open(feet, "w", **profile) as ds:
+        ds.write(z / np.float32(0.3048), 1)
+        ds.set_band_unit(1, "ft")
+    cam = Camera(800.0, size=(160, 120))
+    pose = Pose.from_heading_pitch_roll([331500.0, 6228500.0, 1500.0], 10.0, 5.0, 0.0)
+    kw = dict(noise_std=0, blur_sigma=0)
+    synthesize(sample / "ortho.tif", sample / "dem.tif", cam, pose, tmp_path / "m.png", **kw)
+    synthesize(sample / "ortho.tif", feet, cam, pose, tmp_path / "ft.png", **kw)
+    a = cv2.imread(str(tmp_path / "m.png"), cv2.IMREAD_GRAYSCALE).astype(int)
+    b = cv2.imread(str(tmp_path / "ft.png"), cv2.IMREAD_GRAYSCALE).astype(int)
+    assert np.abs(a - b).max() <= 1  # float32 rounding of the heights, nothing more
