@@ -25,6 +25,7 @@ import pytest
 import rasterio
 import rasterio.errors
 import rasterio.warp
+import rasterio.windows
 from affine import Affine
 from correspondence_files import write_correspondences
 
@@ -667,6 +668,85 @@ def test_unusual_but_valid_solve_inputs(
     code, _, err = _run(_unusual(case, tmp_path) + ["--out", out], capsys)
     assert code == 0, err
     _check_solution(out)
+
+
+def _equivalent(case: str, tmp: Path) -> list[Any]:
+    """The sample's reference rasters in another form holding the same cells."""
+    if case in ("ortho-vrt-mosaic", "ortho-vrt-handwritten"):
+        from georeg.flight_ortho import write_mosaic_vrt
+
+        with rasterio.open(SAMPLE / "ortho.tif") as ds:
+            prof = dict(ds.profile)
+            h, w = ds.height, ds.width
+            tiles = []
+            for i, (r0, c0) in enumerate([(0, 0), (0, w // 2), (h // 2, 0), (h // 2, w // 2)]):
+                win = rasterio.windows.Window(c0, r0, w // 2 if c0 == 0 else w - c0,
+                                              h // 2 if r0 == 0 else h - r0)  # fmt: skip
+                # Lossless tiles (the original is JPEG-compressed: recompressing would change it).
+                prof.update(width=win.width, height=win.height, transform=ds.window_transform(win),
+                            compress="deflate", photometric="rgb")  # fmt: skip
+                tiles.append(tmp / f"tile{i}.tif")
+                with rasterio.open(tiles[-1], "w", **prof) as out:
+                    out.write(ds.read(window=win))
+            if case == "ortho-vrt-mosaic":  # as georeg flight --ortho-dir writes mosaic.vrt
+                vrt = write_mosaic_vrt(tmp / "mosaic.vrt", tiles)
+            else:
+                vrt = tmp / "hand.vrt"
+                bands = []
+                for b in (1, 2, 3):
+                    srcs = "".join(
+                        f"<SimpleSource><SourceFilename relativeToVRT='1'>{t.name}"
+                        f"</SourceFilename><SourceBand>{b}</SourceBand>"
+                        f"<SrcRect xOff='0' yOff='0' xSize='{ww}' ySize='{hh}'/>"
+                        f"<DstRect xOff='{c0}' yOff='{r0}' xSize='{ww}' ySize='{hh}'/>"
+                        "</SimpleSource>"
+                        for t, (r0, c0, hh, ww) in zip(
+                            tiles,
+                            [
+                                (0, 0, h // 2, w // 2),
+                                (0, w // 2, h // 2, w - w // 2),
+                                (h // 2, 0, h - h // 2, w // 2),
+                                (h // 2, w // 2, h - h // 2, w - w // 2),
+                            ],  # fmt: skip
+                            strict=True,
+                        )
+                    )
+                    bands.append(f"<VRTRasterBand dataType='Byte' band='{b}'>{srcs}")
+                    bands.append("</VRTRasterBand>")
+                vrt.write_text(
+                    f"<VRTDataset rasterXSize='{w}' rasterYSize='{h}'><SRS>EPSG:32734</SRS>"
+                    f"<GeoTransform>330000, 1, 0, 6230000, 0, -1</GeoTransform>{''.join(bands)}"
+                    "</VRTDataset>\n"
+                )
+            return _solve_args(ortho=vrt)
+    raise AssertionError(case)
+
+
+@pytest.fixture(scope="module")
+def reference_solution(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    out = tmp_path_factory.mktemp("reference") / "R.json"
+    assert main([str(a) for a in _solve_args() + ["--out", out]]) == 0
+    return dict(json.loads(out.read_text()))
+
+
+@pytest.mark.parametrize("case", ["ortho-vrt-mosaic", "ortho-vrt-handwritten"])
+def test_equivalent_rasters_solve_like_the_originals(
+    case: str,
+    reference_solution: dict[str, Any],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A VRT mosaic of the ortho's tiles (the flight's own mosaic.vrt, a hand-written one) and
+    a south-up DEM (positive y pixel size) hold the same cells: the same pose."""
+    out = tmp_path / "R.json"
+    code, _, err = _run(_equivalent(case, tmp_path) + ["--out", out], capsys)
+    assert code == 0, err
+    d, ref = json.loads(out.read_text()), reference_solution
+    for k in "xyz":
+        assert abs(d["center"][k] - ref["center"][k]) < 1e-3, (k, d["center"], ref["center"])
+    for k in ("heading_deg", "pitch_deg", "roll_deg"):
+        assert abs(d[k] - ref[k]) < 1e-4, (k, d[k], ref[k])
+    assert d["n_inliers"] == ref["n_inliers"]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -152,7 +152,23 @@ class Raster:
 # ---------------------------------------------------------------------------------------------
 # Reading
 # ---------------------------------------------------------------------------------------------
-_GEOTIFF_DRIVERS = {"GTiff", "COG"}
+#: GDAL drivers of the reference rasters georeg reads: GeoTIFF (and COG), VRT (a mosaic of
+#: any of these, e.g. the ``mosaic.vrt`` of ``georeg flight --ortho-dir``), JPEG 2000 and
+#: ERDAS IMAGINE (.img), the formats orthophotos and DEMs are delivered in. Each must carry
+#: its georeferencing (a CRS and a geotransform, checked by :func:`_open`); other formats
+#: (a PNG or JPEG with a world file, say) are refused naming these.
+RASTER_DRIVERS: dict[str, str] = {
+    "GTiff": "GeoTIFF",
+    "COG": "GeoTIFF",
+    "VRT": "VRT",
+    "JP2OpenJPEG": "JPEG 2000 file",
+    "JP2KAK": "JPEG 2000 file",
+    "JP2ECW": "JPEG 2000 file",
+    "JP2MrSID": "JPEG 2000 file",
+    "JPEG2000": "JPEG 2000 file",
+    "HFA": "ERDAS IMAGINE file",
+}
+_SUPPORTED = "GeoTIFF/COG, VRT, JPEG 2000 or ERDAS IMAGINE (.img)"
 Bounds = tuple[float, float, float, float]
 
 
@@ -166,13 +182,22 @@ def _open(path: str | Path) -> Any:
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             ds = rasterio.open(p)
     except RasterioIOError as e:
-        raise InputError(f"{p}: not a readable GeoTIFF ({e})") from None
-    if ds.driver not in _GEOTIFF_DRIVERS:
+        raise InputError(f"{p}: not a readable GeoTIFF or other raster ({e})") from None
+    if ds.driver not in RASTER_DRIVERS:
         ds.close()
-        raise InputError(f"{p}: not a GeoTIFF (GDAL driver {ds.driver})")
+        raise InputError(
+            f"{p}: not a GeoTIFF or other supported raster (GDAL driver {ds.driver}); "
+            f"give a georeferenced {_SUPPORTED}"
+        )
+    kind = RASTER_DRIVERS[ds.driver]
+    if ds.driver == "VRT":
+        missing = [f for f in ds.files[1:] if not os.path.exists(f)]
+        if missing:
+            ds.close()
+            raise InputError(f"{p}: the VRT's source {missing[0]} does not exist")
     if ds.crs is None:
         ds.close()
-        raise InputError(f"{p}: the GeoTIFF has no coordinate reference system")
+        raise InputError(f"{p}: the {kind} has no coordinate reference system")
     try:
         require_earth_crs(ds.crs, p)
     except InputError:
@@ -180,7 +205,7 @@ def _open(path: str | Path) -> Any:
         raise
     if ds.transform.is_identity:
         ds.close()
-        raise InputError(f"{p}: the GeoTIFF has no georeferencing (identity geotransform)")
+        raise InputError(f"{p}: the {kind} has no georeferencing (identity geotransform)")
     if ds.crs.is_geographic:
         # Degrees can only span the globe (a little more for pixel edges): larger numbers are
         # metres under a wrong CRS tag, which would otherwise surface as an infinite extent.
@@ -195,9 +220,9 @@ def _open(path: str | Path) -> Any:
 
 
 def check_raster(path: str | Path) -> None:
-    """Check ``path`` as :func:`read_ortho` and :func:`read_dem` open it (a readable GeoTIFF,
-    its CRS placed on the Earth, georeferenced, a geographic extent in degrees), reading only
-    its header: a batch checks its references once, before any photo.
+    """Check ``path`` as :func:`read_ortho` and :func:`read_dem` open it (a readable raster of
+    :data:`RASTER_DRIVERS`, its CRS placed on the Earth, georeferenced, a geographic extent in
+    degrees), reading only its header: a batch checks its references once, before any photo.
 
     Raises
     ------

@@ -207,6 +207,126 @@ def test_errors(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
+# Formats other than GeoTIFF: VRT mosaics, JPEG 2000, ERDAS IMAGINE
+# ---------------------------------------------------------------------------------------------
+def _tiles(tmp_path: Path, data: np.ndarray, tr: Affine) -> list[Path]:
+    """``data`` cut into 2 x 2 GeoTIFF tiles (uneven halves)."""
+    h, w = data.shape[-2:]
+    tiles = []
+    for i, (r0, r1, c0, c1) in enumerate(
+        [
+            (0, h // 2, 0, w // 3),
+            (0, h // 2, w // 3, w),
+            (h // 2, h, 0, w // 3),
+            (h // 2, h, w // 3, w),
+        ]
+    ):
+        t = tr @ Affine.translation(c0, r0)
+        tiles.append(write_geotiff(tmp_path / f"tile{i}.tif", data[..., r0:r1, c0:c1], t, UTM34S))
+    return tiles
+
+
+def _handwritten_vrt(path: Path, tiles: list[Path], shape: tuple[int, int], tr: Affine) -> Path:
+    """A VRT as a user writes it by hand: SimpleSources, absolute tile paths, no nodata."""
+    h, w = shape
+    srcs = []
+    for t in tiles:
+        with rasterio.open(t) as ds:
+            x_off = round((ds.transform.c - tr.c) / tr.a)
+            y_off = round((ds.transform.f - tr.f) / tr.e)
+            srcs.append(
+                f"<SimpleSource><SourceFilename>{t}</SourceFilename><SourceBand>1</SourceBand>"
+                f'<SrcRect xOff="0" yOff="0" xSize="{ds.width}" ySize="{ds.height}"/>'
+                f'<DstRect xOff="{x_off}" yOff="{y_off}" xSize="{ds.width}" ySize="{ds.height}"/>'
+                "</SimpleSource>"
+            )
+    path.write_text(
+        f'<VRTDataset rasterXSize="{w}" rasterYSize="{h}">\n'
+        f"  <SRS>EPSG:32734</SRS>\n"
+        f"  <GeoTransform>{tr.c}, {tr.a}, 0, {tr.f}, 0, {tr.e}</GeoTransform>\n"
+        f'  <VRTRasterBand dataType="Float32" band="1">{"".join(srcs)}</VRTRasterBand>\n'
+        "</VRTDataset>\n"
+    )
+    return path
+
+
+def test_vrt_mosaic_reads_like_the_raster_it_tiles(tmp_path: Path) -> None:
+    from georeg.flight_ortho import write_mosaic_vrt
+
+    rng = np.random.default_rng(3)
+    data = (rng.random((41, 67)) * 250).astype(np.float32)
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    whole = write_geotiff(tmp_path / "whole.tif", data, tr, UTM34S)
+    tiles = _tiles(tmp_path, data, tr)
+    mosaic = write_mosaic_vrt(tmp_path / "mosaic.vrt", tiles)  # as georeg flight writes it
+    assert mosaic is not None
+    hand = _handwritten_vrt(tmp_path / "hand.vrt", tiles, data.shape, tr)
+    b = (330000.0 + 20.0, 6230000.0 - 60.0, 330000.0 + 100.0, 6230000.0 - 10.0)
+    for vrt in (mosaic, hand):
+        for read in (read_ortho, read_dem):
+            ref, got = read(whole), read(vrt)
+            assert np.array_equal(got.data, ref.data) and got.valid.all()
+            assert got.transform == ref.transform and got.crs == ref.crs
+            assert np.array_equal(read(vrt, bounds=b).data, read(whole, bounds=b).data)
+        r = read_dem(vrt, dst_crs=3857)
+        assert np.allclose(r.data[r.valid], read_dem(whole, dst_crs=3857).data[r.valid])
+
+
+def test_vrt_with_a_missing_tile_names_it(tmp_path: Path) -> None:
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    data = np.ones((20, 30), np.float32)
+    tiles = _tiles(tmp_path, data, tr)
+    vrt = _handwritten_vrt(tmp_path / "hand.vrt", tiles, data.shape, tr)
+    tiles[2].unlink()
+    with pytest.raises(InputError, match=r"hand.vrt: the VRT's source .*tile2.tif does not exist"):
+        read_ortho(vrt)
+
+
+@pytest.mark.parametrize(
+    "driver, ext, kind, creation",
+    [
+        ("JP2OpenJPEG", "jp2", "JPEG 2000 file", {"QUALITY": "100", "REVERSIBLE": "YES"}),
+        ("HFA", "img", "ERDAS IMAGINE file", {}),
+    ],
+)
+def test_jpeg2000_and_erdas_imagine_need_their_georeferencing(
+    tmp_path: Path, driver: str, ext: str, kind: str, creation: dict[str, str]
+) -> None:
+    data = (np.arange(48 * 64).reshape(48, 64) % 251).astype(np.uint8)
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    prof = dict(driver=driver, width=64, height=48, count=1, dtype="uint8", **creation)
+    good = tmp_path / f"good.{ext}"
+    with rasterio.open(good, "w", crs="EPSG:32734", transform=tr, **prof) as ds:
+        ds.write(data, 1)
+    o = read_ortho(good)
+    assert o.transform == tr and o.crs == UTM34S and np.array_equal(o.data, data)
+    assert np.array_equal(read_dem(good).data, data)
+    nocrs = tmp_path / f"nocrs.{ext}"
+    with pytest.warns(rasterio.errors.NotGeoreferencedWarning):
+        with rasterio.open(nocrs, "w", **prof) as ds:
+            ds.write(data, 1)
+    with pytest.raises(InputError, match=f"nocrs.{ext}: the {kind} has no coordinate reference"):
+        read_ortho(nocrs)
+    ident = tmp_path / f"ident.{ext}"
+    with pytest.warns(rasterio.errors.NotGeoreferencedWarning):
+        with rasterio.open(ident, "w", crs="EPSG:32734", **prof) as ds:
+            ds.write(data, 1)
+    with pytest.raises(InputError, match=f"ident.{ext}: the {kind} has no georeferencing"):
+        read_dem(ident)
+
+
+def test_an_unsupported_format_names_the_supported_ones(tmp_path: Path) -> None:
+    png = tmp_path / "x.png"
+    cv2.imwrite(str(png), np.zeros((8, 8), np.uint8))
+    (tmp_path / "x.pgw").write_text("1\n0\n0\n-1\n330000\n6230000\n")  # a world file
+    with pytest.raises(InputError) as e:
+        read_ortho(png)
+    msg = str(e.value)
+    assert "x.png: not a GeoTIFF" in msg and "GDAL driver PNG" in msg
+    assert "GeoTIFF/COG, VRT, JPEG 2000 or ERDAS IMAGINE (.img)" in msg
+
+
+# ---------------------------------------------------------------------------------------------
 # Reprojection
 # ---------------------------------------------------------------------------------------------
 def test_reprojection_4326_to_utm_preserves_positions(tmp_path: Path) -> None:
