@@ -40,13 +40,16 @@ def search_frame(ortho: str | Path) -> tuple[CRS, tuple[float, float, float, flo
     centre: its CRS when metric projected and true to scale there, else the UTM zone) and the
     ortho's bounds in it."""
     import rasterio
+    import rasterio.coords
     from rasterio.warp import transform_bounds
+
+    from .geo.raster import dataset_bounds
 
     with rasterio.open(ortho) as src:
         if src.crs is None:
             raise InputError(f"{ortho}: no CRS; the search needs a georeferenced ortho")
         ocrs = parse_crs(src.crs.to_wkt())
-        b = src.bounds
+        b = rasterio.coords.BoundingBox(*dataset_bounds(src))
     wcrs = working_crs(ocrs, 0.5 * (b.left + b.right), 0.5 * (b.bottom + b.top))
     if wcrs.equals(ocrs):
         return ocrs, (b.left, b.bottom, b.right, b.top)

@@ -1599,10 +1599,10 @@ def _check_overlap(
     approximate centre) must overlap the raster's extent."""
     from rasterio.warp import transform_bounds
 
-    from .geo.raster import _open
+    from .geo.raster import _open, dataset_bounds
 
     with _open(path) as ds:
-        fb = transform_bounds(ds.crs, wcrs, *ds.bounds, densify_pts=21)
+        fb = transform_bounds(ds.crs, wcrs, *dataset_bounds(ds), densify_pts=21)
     if bounds is None:
         bounds = _square(pose.center, 10.0 * max(abs(pose.center[2]), 100.0))
     if bounds[0] > fb[2] or bounds[2] < fb[0] or bounds[1] > fb[3] or bounds[3] < fb[1]:
@@ -1685,10 +1685,12 @@ def _extent(path: str | Path, wcrs: CRS, pad: float = 0.0) -> tuple[float, float
     """A raster's extent in ``wcrs``, widened by ``pad`` times its size on each side."""
     from rasterio.warp import transform_bounds
 
-    from .geo.raster import _open
+    from .geo.raster import _open, dataset_bounds
 
     with _open(path) as ds:
-        left, bottom, right, top = transform_bounds(ds.crs, wcrs, *ds.bounds, densify_pts=21)
+        left, bottom, right, top = transform_bounds(
+            ds.crs, wcrs, *dataset_bounds(ds), densify_pts=21
+        )
     dx, dy = pad * (right - left), pad * (top - bottom)
     return (left - dx, bottom - dy, right + dx, top + dy)
 

@@ -719,6 +719,14 @@ def _equivalent(case: str, tmp: Path) -> list[Any]:
                     "</VRTDataset>\n"
                 )
             return _solve_args(ortho=vrt)
+    if case == "dem-south-up":
+        z, prof = _dem_profile()
+        t = prof["transform"]
+        prof["transform"] = Affine(t.a, 0.0, t.c, 0.0, -t.e, t.f + t.e * z.shape[0])
+        p = tmp / "dem_south.tif"
+        with rasterio.open(p, "w", **prof) as ds:
+            ds.write(z[::-1], 1)
+        return _solve_args(dem=p)
     raise AssertionError(case)
 
 
@@ -729,7 +737,7 @@ def reference_solution(tmp_path_factory: pytest.TempPathFactory) -> dict[str, An
     return dict(json.loads(out.read_text()))
 
 
-@pytest.mark.parametrize("case", ["ortho-vrt-mosaic", "ortho-vrt-handwritten"])
+@pytest.mark.parametrize("case", ["ortho-vrt-mosaic", "ortho-vrt-handwritten", "dem-south-up"])
 def test_equivalent_rasters_solve_like_the_originals(
     case: str,
     reference_solution: dict[str, Any],

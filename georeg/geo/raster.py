@@ -23,6 +23,7 @@ from typing import Any
 import cv2
 import numpy as np
 import rasterio
+import rasterio.coords
 import rasterio.warp
 import rasterio.windows
 from affine import Affine
@@ -41,6 +42,8 @@ __all__ = [
     "read_ortho",
     "read_dem",
     "check_raster",
+    "dataset_bounds",
+    "window_from_bounds",
     "write_geotiff",
     "GeoTiffOptions",
     "geotiff_profile",
@@ -209,7 +212,7 @@ def _open(path: str | Path) -> Any:
     if ds.crs.is_geographic:
         # Degrees can only span the globe (a little more for pixel edges): larger numbers are
         # metres under a wrong CRS tag, which would otherwise surface as an infinite extent.
-        b = ds.bounds
+        b = rasterio.coords.BoundingBox(*dataset_bounds(ds))
         if not (-361.0 <= b.left <= b.right <= 361.0 and -91.0 <= b.bottom <= b.top <= 91.0):
             ds.close()
             raise InputError(
@@ -217,6 +220,30 @@ def _open(path: str | Path) -> Any:
                 f"is not in degrees, yet the CRS ({ds.crs}) is geographic; is the CRS tag right?"
             )
     return ds
+
+
+def dataset_bounds(ds: Any) -> Bounds:
+    """(left, bottom, right, top) of an open rasterio dataset's outer edges, whatever way its
+    rows run: rasterio's ``ds.bounds`` of a south-up raster (positive y pixel size) has
+    ``bottom > top``, which GDAL's warper and ``transform_bounds`` take for an empty box."""
+    t = ds.transform
+    xs = [t.c, t.c + t.a * ds.width, t.c + t.b * ds.height, t.c + t.a * ds.width + t.b * ds.height]
+    ys = [t.f, t.f + t.d * ds.width, t.f + t.e * ds.height, t.f + t.d * ds.width + t.e * ds.height]
+    return (min(xs), min(ys), max(xs), max(ys))
+
+
+def window_from_bounds(bounds: Bounds, transform: Affine) -> Any:
+    """The fractional pixel window covering map ``bounds`` (left, bottom, right, top) under
+    ``transform``: the box of the four corners' pixel positions, so that north-up, south-up
+    (positive y pixel size, refused by ``rasterio.windows.from_bounds``) and mirrored grids
+    all work."""
+    left, bottom, right, top = (float(b) for b in bounds)
+    inv = ~transform
+    corners = [(x, y) for x in (left, right) for y in (bottom, top)]
+    cols = [inv.a * x + inv.b * y + inv.c for x, y in corners]
+    rows = [inv.d * x + inv.e * y + inv.f for x, y in corners]
+    c0, r0 = min(cols), min(rows)
+    return rasterio.windows.Window(c0, r0, max(cols) - c0, max(rows) - r0)
 
 
 def check_raster(path: str | Path) -> None:
@@ -251,7 +278,7 @@ def _target_grid(
     if bounds is None:
         kw: dict[str, Any] = {} if res is None else {"resolution": res}
         tr, w, h = rasterio.warp.calculate_default_transform(
-            ds.crs, rdst, ds.width, ds.height, *ds.bounds, **kw
+            ds.crs, rdst, ds.width, ds.height, *dataset_bounds(ds), **kw
         )
         return tr, int(w), int(h)
     left, bottom, right, top = (float(b) for b in bounds)
@@ -259,7 +286,7 @@ def _target_grid(
         raise InputError(f"bounds must be (left, bottom, right, top), got {bounds!r}")
     if res is None:
         tr0, _, _ = rasterio.warp.calculate_default_transform(
-            ds.crs, rdst, ds.width, ds.height, *ds.bounds
+            ds.crs, rdst, ds.width, ds.height, *dataset_bounds(ds)
         )
         res = (abs(tr0.a), abs(tr0.e))
     w = max(1, math.ceil((right - left) / res[0] - 1e-9))
@@ -284,7 +311,7 @@ def _source_window(ds: Any, dst_crs: CRS, tr: Affine, w: int, h: int) -> Any:
         )
     except RasterioError as e:
         raise InputError(f"{ds.name}: cannot transform the requested bounds ({e})") from None
-    win = rasterio.windows.from_bounds(*sb, transform=ds.transform)
+    win = window_from_bounds(sb, ds.transform)
     # Pad by a few source pixels so the bilinear (or downsampling) kernel sees its neighbours:
     # two destination cells, measured in source pixels (the window's pixels per cell, so the
     # two CRSs' units never mix: degrees against metres would pad by the whole raster).
@@ -330,7 +357,7 @@ def _read_bands(
                 if bounds is None:
                     win = rasterio.windows.Window(0, 0, ds.width, ds.height)
                 else:
-                    fw = rasterio.windows.from_bounds(*bounds, transform=ds.transform)
+                    fw = window_from_bounds(bounds, ds.transform)
                     c0 = max(0, math.floor(fw.col_off + 1e-6))
                     r0 = max(0, math.floor(fw.row_off + 1e-6))
                     c1 = min(ds.width, math.ceil(fw.col_off + fw.width - 1e-6))
@@ -354,7 +381,7 @@ def _read_bands(
             if decimate > 1:
                 rdst = rasterio.crs.CRS.from_wkt(dcrs.to_wkt())
                 tr0, _, _ = rasterio.warp.calculate_default_transform(
-                    ds.crs, rdst, ds.width, ds.height, *ds.bounds
+                    ds.crs, rdst, ds.width, ds.height, *dataset_bounds(ds)
                 )
                 resolution = (abs(tr0.a) * decimate, abs(tr0.e) * decimate)
             tr, w, h = _target_grid(ds, dcrs, resolution, bounds)

@@ -327,6 +327,34 @@ def test_an_unsupported_format_names_the_supported_ones(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
+# South-up rasters (positive y pixel size)
+# ---------------------------------------------------------------------------------------------
+def test_south_up_dem_reads_like_north_up(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    z = (1000.0 + rng.random((30, 40)) * 50).astype(np.float32)
+    tr = Affine(5.0, 0, 330000.0, 0, -5.0, 6230000.0)
+    north = write_geotiff(tmp_path / "north.tif", z, tr, UTM34S)
+    south_tr = Affine(5.0, 0, 330000.0, 0, 5.0, 6230000.0 - 5.0 * 30)
+    south = write_geotiff(tmp_path / "south.tif", z[::-1], south_tr, UTM34S)
+    n, s = read_dem(north), read_dem(south)
+    assert s.transform == south_tr and s.bounds == n.bounds
+    x = 330000.0 + rng.random(200) * 200.0
+    y = 6230000.0 - rng.random(200) * 150.0
+    assert np.allclose(s.sample(x, y)[0], n.sample(x, y)[0], equal_nan=True)
+    # A window (bounds) on the file's own grid, and a reprojection into another CRS.
+    b = (330000.0 + 20.0, 6230000.0 - 60.0, 330000.0 + 100.0, 6230000.0 - 10.0)
+    sb, nb = read_dem(south, bounds=b), read_dem(north, bounds=b)
+    assert sb.bounds == nb.bounds == b and np.array_equal(sb.data[::-1], nb.data)
+    sr, nr = read_dem(south, dst_crs=3857), read_dem(north, dst_crs=3857)
+    assert sr.transform == nr.transform and np.array_equal(sr.valid, nr.valid)
+    assert np.allclose(sr.data[sr.valid], nr.data[nr.valid], atol=1e-3)
+    sd = read_dem(south, dst_crs=32733, resolution=10.0, decimate=2)
+    nd = read_dem(north, dst_crs=32733, resolution=10.0, decimate=2)
+    assert np.allclose(sd.data[sd.valid], nd.data[sd.valid], atol=1e-3)
+    assert read_dem(south, decimate=2).bounds == read_dem(north, decimate=2).bounds
+
+
+# ---------------------------------------------------------------------------------------------
 # Reprojection
 # ---------------------------------------------------------------------------------------------
 def test_reprojection_4326_to_utm_preserves_positions(tmp_path: Path) -> None:
