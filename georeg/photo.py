@@ -18,6 +18,11 @@ every photo before:
 
 The grey image of :func:`read_photo` is the mean of the colour bands, in float32.
 
+A photo whose header reads but whose data ends early or is damaged (a partial download or
+copy) is refused as "truncated or corrupt", with the decoder's message: libjpeg only warns
+("Premature end of JPEG file", on the process's stderr) and fills the missing rows with grey,
+so its messages are captured during the decode (file descriptor 2) and read here.
+
 The size of a photo is read from its header alone, before anything is decoded
 (:func:`photo_size`: rasterio for TIFF, Pillow's lazy ``Image.open`` for JPEG, PNG and the
 other formats it knows), so that a photo that does not fit the camera (:func:`check_photo_size`,
@@ -34,7 +39,12 @@ multi-band TIFF without an RGB photometric tag, which OpenCV misread, now gives 
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -102,36 +112,106 @@ def _read_tiff(p: Path) -> NDArray[Any]:
         with warnings.catch_warnings():
             # A plain camera TIFF has no georeferencing; that is what a photo is.
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
-            with rasterio.open(p) as ds:
-                bands, palette = _colour_bands(ds, p)
-                if palette:
-                    index = ds.read(bands[0])
-                    table = ds.colormap(bands[0])
-                    lut = np.zeros((max(max(table, default=0), int(index.max())) + 1, 3), np.uint8)
-                    for k, rgba in table.items():
-                        lut[k] = rgba[:3]
-                    return np.ascontiguousarray(lut[index])
-                data = ds.read(bands)
+            ds = rasterio.open(p)
     except RasterioError:
         raise _unreadable(p) from None
+    try:
+        with ds:
+            bands, palette = _colour_bands(ds, p)
+            if palette:
+                index = ds.read(bands[0])
+                table = ds.colormap(bands[0])
+                lut = np.zeros((max(max(table, default=0), int(index.max())) + 1, 3), np.uint8)
+                for k, rgba in table.items():
+                    lut[k] = rgba[:3]
+                return np.ascontiguousarray(lut[index])
+            data = ds.read(bands)
+    except RasterioError as e:  # the header was read: the image data is cut or damaged
+        raise _corrupt(p, e) from None
     if data.shape[0] == 1:
         return np.ascontiguousarray(data[0])
     return np.ascontiguousarray(np.moveaxis(data, 0, -1))
+
+
+@contextmanager
+def _stderr_captured() -> Iterator[list[str]]:
+    """Capture what C libraries write to file descriptor 2 (libjpeg's warnings, which bypass
+    Python and OpenCV's logging) while the block runs; the list gets the text at the end."""
+    out: list[str] = []
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr to capture
+        yield out
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            out.append(tmp.read().decode("utf-8", "replace"))
+
+
+#: libjpeg warnings that mean the data ends or breaks before the last row (libjpeg then fills
+#: the rest with grey and OpenCV returns the image as if it were whole). "N extraneous bytes
+#: before marker" is not one: such files decode whole.
+_JPEG_BROKEN = ("premature end", "corrupt jpeg data")
+_JPEG_HARMLESS = ("extraneous bytes",)
+
+
+def _imread(p: Path, flags: int) -> NDArray[Any] | None:
+    """``cv2.imread`` with the codecs' messages kept off stderr; a JPEG that libjpeg finds
+    truncated or corrupt is refused (other C-level messages are passed on to stderr)."""
+    import cv2
+
+    # Image codecs may log warnings on stderr; decoding problems surface as None.
+    log = cv2.utils.logging
+    level = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_ERROR)
+    try:
+        with _stderr_captured() as captured:
+            img = cv2.imread(str(p), flags)
+    finally:
+        log.setLogLevel(level)
+    text = "".join(captured)
+    broken = [
+        line.strip()
+        for line in text.splitlines()
+        if any(k in line.lower() for k in _JPEG_BROKEN)
+        and not any(k in line.lower() for k in _JPEG_HARMLESS)
+    ]
+    if broken:
+        raise InputError(f"{p}: truncated or corrupt image (libjpeg: {broken[0]})")
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    if img is None and lines:  # the codec knew the format, then failed (libpng's "Read Error")
+        raise InputError(f"{p}: truncated or corrupt image ({lines[0]})")
+    if text:
+        sys.stderr.write(text)
+    return None if img is None else np.asarray(img)
+
+
+def _corrupt(p: Path, e: Exception) -> InputError:
+    """A TIFF whose header GDAL read but whose data it could not: GDAL's own message (the
+    cause rasterio's "Read failed" wraps), without the path it repeats."""
+    msg = " ".join(str(e.__cause__ or e).split()).removeprefix(f"{p}, ")
+    return InputError(f"{p}: truncated or corrupt image (GDAL: {msg})")
 
 
 def _read_opencv(p: Path) -> NDArray[Any]:
     """(h, w) or (h, w, 3) R, G, B of a JPEG, PNG, ... through OpenCV, dtype kept."""
     import cv2
 
-    # Image codecs may log warnings on stderr; decoding problems surface as None below.
-    log = cv2.utils.logging
-    level = log.getLogLevel()
-    log.setLogLevel(log.LOG_LEVEL_ERROR)
-    try:
-        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH)
-    finally:
-        log.setLogLevel(level)
+    img = _imread(p, cv2.IMREAD_UNCHANGED | cv2.IMREAD_ANYDEPTH)
     if img is None:
+        try:
+            header = photo_size(p) is not None
+        except InputError:
+            header = False
+        if header:  # a JPEG or PNG whose header reads and whose data does not decode
+            raise InputError(f"{p}: truncated or corrupt image (the header reads, the data not)")
         raise _unreadable(p)
     img = np.asarray(img)
     if img.ndim == 3:
@@ -285,8 +365,9 @@ def read_colour_photo(path: str | Path, camera: Camera | None = None) -> NDArray
     Raises
     ------
     InputError
-        ``"<path>: photo not found"``, ``"<path>: not a readable image (TIFF, JPEG or PNG)"``
-        or, with ``camera``, a size that does not match it.
+        ``"<path>: photo not found"``, ``"<path>: not a readable image (TIFF, JPEG or PNG)"``,
+        ``"<path>: truncated or corrupt image (...)"`` (the decoder's message: a JPEG that
+        ends early, a damaged PNG or TIFF) or, with ``camera``, a size that does not match it.
     """
     p, head = _existing(path)
     if camera is not None:
@@ -375,13 +456,7 @@ def _jpeg_level(p: Path, level: int) -> NDArray[np.float32] | None:
     reduced = (cv2.IMREAD_REDUCED_COLOR_2, cv2.IMREAD_REDUCED_COLOR_4, cv2.IMREAD_REDUCED_COLOR_8)
     # As at full resolution, the stored orientation: EXIF rotation is not applied.
     flags = reduced[k - 1] | cv2.IMREAD_IGNORE_ORIENTATION
-    log = cv2.utils.logging
-    old = log.getLogLevel()
-    log.setLogLevel(log.LOG_LEVEL_ERROR)
-    try:
-        img = cv2.imread(str(p), flags)
-    finally:
-        log.setLogLevel(old)
+    img = _imread(p, flags)
     if img is None:
         return None
     return decimate(_grey(np.asarray(img)), level - k)
@@ -399,21 +474,25 @@ def _tiff_level(p: Path, level: int) -> NDArray[np.float32] | None:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
-            with rasterio.open(p) as ds:
-                bands, palette = _colour_bands(ds, p)
-                if palette:
-                    return None
-                w, h = ds.width // s, ds.height // s
-                out = np.empty((h, w), np.float32)
-                # About 16 MB of full-resolution samples per read, whole level rows.
-                rows = max(1, (1 << 24) // max(ds.width * s * len(bands), 1))
-                for r0 in range(0, h, rows):
-                    r1 = min(h, r0 + rows)
-                    win = Window(0, r0 * s, w * s, (r1 - r0) * s)
-                    data = ds.read(bands, window=win)
-                    out[r0:r1] = decimate(data.mean(axis=0, dtype=np.float32), level)
+            ds = rasterio.open(p)
     except RasterioError:
         raise _unreadable(p) from None
+    try:
+        with ds:
+            bands, palette = _colour_bands(ds, p)
+            if palette:
+                return None
+            w, h = ds.width // s, ds.height // s
+            out = np.empty((h, w), np.float32)
+            # About 16 MB of full-resolution samples per read, whole level rows.
+            rows = max(1, (1 << 24) // max(ds.width * s * len(bands), 1))
+            for r0 in range(0, h, rows):
+                r1 = min(h, r0 + rows)
+                win = Window(0, r0 * s, w * s, (r1 - r0) * s)
+                data = ds.read(bands, window=win)
+                out[r0:r1] = decimate(data.mean(axis=0, dtype=np.float32), level)
+    except RasterioError as e:  # the header was read: the image data is cut or damaged
+        raise _corrupt(p, e) from None
     return out
 
 

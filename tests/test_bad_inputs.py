@@ -342,6 +342,9 @@ def _case_photo(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         return _solve_args(photo=p), ["photo.jpg", "not a readable image"]
     if case == "directory":
         return _solve_args(photo=tmp), ["PHOTO", "is a directory"]
+    if case == "truncated-jpeg":  # a partial download: the first 5000 bytes
+        p.write_bytes((SAMPLE / f"{PHOTO}.jpg").read_bytes()[:5000])
+        return _solve_args(photo=p), ["photo.jpg", "truncated or corrupt image", "Premature end"]
     if case == "1x1":
         p = tmp / "one.png"
         cv2.imwrite(str(p), np.zeros((1, 1), np.uint8))
@@ -508,7 +511,7 @@ def _case_options(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
 
 
 _SOLVE_CASES = (
-    [("photo", c) for c in ("zero-bytes", "text-as-jpg", "directory", "1x1")]
+    [("photo", c) for c in ("zero-bytes", "text-as-jpg", "directory", "truncated-jpeg", "1x1")]
     + [
         ("raster", c)
         for c in (
@@ -594,6 +597,19 @@ def test_bad_solve_input(
     _assert_one_line_error(code, so, se, *words)
     assert out.read_text() == "earlier result\n"
     assert not list(tmp_path.glob(".RESULT.json*"))  # no temporary left behind
+
+
+def test_truncated_photo_is_one_line_on_the_process_stderr(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """libjpeg's own "Premature end of JPEG file" (written to file descriptor 2, past Python)
+    is not printed: the error line is all."""
+    args, _ = _case_photo("truncated-jpeg", tmp_path)
+    capfd.readouterr()
+    code = main([str(a) for a in args + ["--out", tmp_path / "R.json"]])
+    cap = capfd.readouterr()
+    _assert_one_line_error(code, cap.out, cap.err, "photo.jpg: truncated or corrupt image")
+    assert not (tmp_path / "R.json").exists()
 
 
 # -- valid but unusual inputs -----------------------------------------------------------------

@@ -257,3 +257,50 @@ def test_old_import_paths_still_work() -> None:
 
     assert pipeline_reader is georeg.photo.read_photo
     assert ortho_reader is georeg.photo.read_colour_photo
+
+
+# ---------------------------------------------------------------------------------------------
+# Truncated and corrupt photos: refused at read time, naming the file, nothing on stderr
+
+
+def _truncated(src: Path, dst: Path, keep: int) -> Path:
+    dst.write_bytes(src.read_bytes()[:keep])
+    return dst
+
+
+def test_truncated_jpeg_is_refused_and_libjpeg_stays_quiet(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """libjpeg only warns ("Premature end of JPEG file", on fd 2) and OpenCV returns the
+    photo with grey rows: the reader must say the file is cut, at every pyramid level."""
+    from georeg.photo import read_photo_level
+
+    sample = Path(__file__).resolve().parents[1] / "sample_imagery" / "nadir.jpg"
+    p = _truncated(sample, tmp_path / "cut.jpg", 5000)
+    capfd.readouterr()
+    for read in (read_photo, read_colour_photo, lambda q: read_photo_level(q, 2)):
+        with pytest.raises(InputError) as e:
+            read(p)
+        assert str(e.value) == (
+            f"{p}: truncated or corrupt image (libjpeg: Premature end of JPEG file)"
+        )
+    assert capfd.readouterr().err == ""
+    # The whole file still reads, quietly.
+    assert read_photo(sample).shape == (1000, 1500)
+    assert capfd.readouterr().err == ""
+
+
+def test_truncated_png_and_tiff_are_refused(tmp_path: Path) -> None:
+    from georeg.photo import read_photo_level
+
+    img = _rgb()
+    png = tmp_path / "full.png"
+    cv2.imwrite(str(png), np.moveaxis(img, 0, -1))
+    cut_png = _truncated(png, tmp_path / "cut.png", png.stat().st_size // 2)
+    with pytest.raises(InputError, match=r"cut\.png: truncated or corrupt image \("):
+        read_photo(cut_png)
+    tif = _write(tmp_path / "full.tif", img)  # GDAL writes the directory first
+    cut_tif = _truncated(tif, tmp_path / "cut.tif", tif.stat().st_size // 2)
+    for read in (read_photo, lambda q: read_photo_level(q, 1)):
+        with pytest.raises(InputError, match=r"cut\.tif: truncated or corrupt image \(GDAL: "):
+            read(cut_tif)
