@@ -35,7 +35,7 @@ from typing import Any
 
 from .errors import InputError
 
-__all__ = ["atomic_path", "is_temporary", "TEMP_MARK", "CLEANED_SIGNALS"]
+__all__ = ["atomic_path", "is_temporary", "check_creatable", "TEMP_MARK", "CLEANED_SIGNALS"]
 
 #: Marks georeg's temporary files: ``.<name>.georeg-tmp-<random><suffix>``.
 TEMP_MARK = ".georeg-tmp-"
@@ -157,6 +157,61 @@ def _create(parent: Path, name: str, suffix: str, mine: list[str]) -> str:
         return tmp
 
 
+def _probe(directory: Path) -> None:
+    """Create and remove a temporary file in ``directory`` (OSError when it cannot be)."""
+    mine: list[str] = []
+    _enter()
+    try:
+        tmp = _create(directory, "probe", ".tmp", mine)
+        os.unlink(tmp)
+    finally:
+        _leave(mine)
+
+
+def check_creatable(path: str | Path, *, directory: bool = False) -> None:
+    """Check, before any work, that ``path`` can be written: a file (replaced atomically
+    beside itself) or, with ``directory``, a folder to create or to write into. The check
+    creates and removes a hidden temporary file where the output will go (permission bits
+    alone do not tell: root may write anywhere, yet not into ``/proc`` or a read-only mount).
+
+    Parameters
+    ----------
+    path : str or Path
+        The output file or folder.
+    directory : bool
+        Whether ``path`` is a folder (created with its missing parents when it does not exist).
+
+    Raises
+    ------
+    InputError
+        Naming ``path``, the folder and why: it does not exist, it is not a folder, or a file
+        cannot be created there (the system's reason).
+    """
+    p = Path(path)
+    if directory:
+        if p.exists() and not p.is_dir():
+            raise InputError(f"{p}: exists and is not a folder")
+        where = p
+        while not where.exists():  # the folder's nearest existing ancestor is where it is made
+            if where.parent == where:
+                break
+            where = where.parent
+        if not where.is_dir():
+            raise InputError(f"{p}: {where} is not a folder")
+        what = "a file" if where == p else "the folder"
+    else:
+        if p.is_dir():
+            raise InputError(f"{p}: is a directory")
+        where = p.parent if str(p.parent) else Path(".")
+        if not where.is_dir():
+            raise InputError(f"{p}: directory {where} does not exist")
+        what = "the file"
+    try:
+        _probe(where)
+    except OSError as e:
+        raise InputError(f"{p}: cannot create {what} in {where} ({e.strerror or e})") from None
+
+
 @contextmanager
 def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[str]:
     """Yield a temporary file name beside ``path``; rename it over ``path`` on success.
@@ -177,7 +232,10 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[str]:
     Raises
     ------
     InputError
-        When the directory of ``path`` does not exist.
+        When the directory of ``path`` does not exist, or the temporary file cannot be
+        created there or renamed over ``path`` (naming ``path``, not the temporary file).
+    OSError
+        From the writer; one about the temporary file is raised again naming ``path``.
     """
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")
@@ -186,19 +244,37 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[str]:
     mine: list[str] = []
     _enter()
     try:
-        tmp = _create(parent, p.name, p.suffix if suffix is None else suffix, mine)
+        try:
+            tmp = _create(parent, p.name, p.suffix if suffix is None else suffix, mine)
+        except OSError as e:
+            raise InputError(
+                f"{p}: cannot create the file in {parent} ({e.strerror or e})"
+            ) from None
         yield tmp
         # The temporary file is mode 0600; give the file the mode a plain open() would.
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, p)
-    except BaseException:
+        try:
+            os.replace(tmp, p)
+        except OSError as e:
+            raise InputError(f"{p}: cannot replace the file ({e.strerror or e})") from None
+    except BaseException as e:
         for name in mine:
             try:
                 os.unlink(name)
             except FileNotFoundError:
                 pass
+        if isinstance(e, OSError) and e.filename is not None and _names_one_of(e.filename, mine):
+            # The writer's error about the temporary file is an error about the target.
+            raise OSError(e.errno, e.strerror, str(p)) from None
         raise
     finally:
         _leave(mine)
+
+
+def _names_one_of(filename: Any, names: list[str]) -> bool:
+    try:
+        return os.path.abspath(os.fsdecode(filename)) in {os.path.abspath(n) for n in names}
+    except (TypeError, ValueError):
+        return False

@@ -612,6 +612,69 @@ def test_truncated_photo_is_one_line_on_the_process_stderr(
     assert not (tmp_path / "R.json").exists()
 
 
+#: A folder that exists and in which no file can be created, whoever runs the test (root too).
+UNWRITABLE = Path("/proc")
+
+
+def _out_cases(tmp: Path, cam: Path, csv: Path) -> list[tuple[list[Any], str, str]]:
+    """(arguments, option, output path) of every command's outputs, each in UNWRITABLE."""
+    u = UNWRITABLE
+    syn = ["synth", "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+           "--camera", SAMPLE / "camera.json", "--pose", "331600,6229000,2000,0,0,0"]  # fmt: skip
+    refs = ["--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", SAMPLE / "camera.json"]  # fmt: skip
+    return [
+        (_solve_args() + ["--out", u / "R.json"], "--out", f"{u}/R.json"),
+        (_solve_args() + ["--report", u / "rep"], "--report", f"{u}/rep"),
+        (["resect", csv, "--camera", cam, "--out", u / "r.json"], "--out", f"{u}/r.json"),
+        (syn + ["--out", u / "p.png"], "--out", f"{u}/p.png"),
+        (syn + ["--out", tmp / "p.png", "--truth", u / "t.json"], "--truth", f"{u}/t.json"),
+        (
+            [
+                "ortho",
+                SAMPLE / f"{PHOTO}.jpg",
+                "--dem",
+                SAMPLE / "dem.tif",
+                "--camera",
+                SAMPLE / "camera.json",
+                "--pose",
+                "331600,6229000,2000,0,0,0",
+                "--out",
+                u / "o.tif",
+            ],
+            "--out",
+            f"{u}/o.tif",
+        ),  # fmt: skip
+        (["flight", SAMPLE, *refs, "--out", u / "fl"], "--out", f"{u}/fl"),
+        (
+            ["flight", SAMPLE, *refs, "--out", tmp / "fl", "--ortho-dir", u / "orthos"],
+            "--ortho-dir",
+            f"{u}/orthos",
+        ),  # fmt: skip
+        (["regress", "--out", u / "rg", "--suite", "ivc", "--trials", "2"], "--out", f"{u}/rg"),
+        (["demo", "--out", u / "demo"], "--out", f"{u}/demo"),
+    ]
+
+
+@pytest.mark.skipif(not UNWRITABLE.is_dir(), reason="needs Linux's /proc")
+def test_unwritable_outputs_are_refused_before_any_work(
+    resect_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An output where no file can be created is refused at once, naming the option and the
+    path, not after the whole run naming an internal temporary file."""
+    import time
+
+    from georeg._atomic import TEMP_MARK
+
+    for args, option, path in _out_cases(tmp_path, resect_files["camera"], resect_files["csv"]):
+        t0 = time.perf_counter()
+        code, so, se = _run(args, capsys)
+        line = _assert_one_line_error(code, so, se, f"{option} {path}: cannot create", "/proc")
+        assert TEMP_MARK not in line, line
+        assert time.perf_counter() - t0 < 2.0, (args, "checked only after the work")
+    assert sorted(q.name for q in tmp_path.iterdir()) == []  # nothing made elsewhere either
+
+
 # -- valid but unusual inputs -----------------------------------------------------------------
 
 

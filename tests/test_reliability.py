@@ -282,6 +282,42 @@ def test_large_landmark_and_approx_files_are_read_whole(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
+# Errors of the atomic writer name the target, never its temporary file
+
+
+def test_atomic_errors_name_the_target_not_the_temporary_file(tmp_path: Path) -> None:
+    from georeg._atomic import atomic_path, check_creatable
+    from georeg.errors import InputError
+
+    if Path("/proc").is_dir():  # a folder where nothing can be created, even by root
+        with pytest.raises(InputError) as e:
+            with atomic_path("/proc/x.json"):
+                pass
+        assert str(e.value).startswith("/proc/x.json: cannot create the file in /proc (")
+        assert TEMP_MARK not in str(e.value)
+        with pytest.raises(InputError, match=r"^/proc/x.json: cannot create the file in /proc"):
+            check_creatable("/proc/x.json")
+        with pytest.raises(InputError, match=r"^/proc/a/b: cannot create the folder in /proc"):
+            check_creatable("/proc/a/b", directory=True)
+    with pytest.raises(InputError, match=r"no/x.json: directory .*no does not exist"):
+        check_creatable(tmp_path / "no" / "x.json")
+    check_creatable(tmp_path / "x.json")
+    check_creatable(tmp_path / "new" / "deeper", directory=True)
+    (tmp_path / "f").write_text("a file")
+    with pytest.raises(InputError, match=r"f: exists and is not a folder"):
+        check_creatable(tmp_path / "f", directory=True)
+    with pytest.raises(InputError, match=r"is not a folder"):
+        check_creatable(tmp_path / "f" / "sub", directory=True)
+    # A writer's OSError about the temporary file is raised again naming the target.
+    out = tmp_path / "r.json"
+    with pytest.raises(OSError) as err:
+        with atomic_path(out) as tmp:
+            raise OSError(28, "No space left on device", tmp)
+    assert err.value.filename == str(out) and err.value.strerror == "No space left on device"
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["f"]  # no probe or temporary left
+
+
+# ---------------------------------------------------------------------------------------------
 # 3. signals while a result is being written
 
 _CHILD = textwrap.dedent(

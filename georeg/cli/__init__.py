@@ -27,6 +27,9 @@ __all__ = [
     "dem_option",
     "camera_option",
     "dem_nodata_option",
+    "out_file_option",
+    "writable_file",
+    "writable_dir",
 ]
 
 EXIT_USAGE = 2
@@ -134,9 +137,43 @@ def max_size_option(default: float, help: str) -> Any:
     )
 
 
+def _check_output(ctx: click.Context, param: click.Parameter, value: Any, directory: bool) -> Any:
+    if value is None or ctx.resilient_parsing:
+        return value
+    from .._atomic import check_creatable
+
+    try:
+        check_creatable(value, directory=directory)
+    except InputError as e:
+        fail(f"{param.opts[0]} {e}")
+    return value
+
+
+def writable_file(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+    """Click callback of an output file option (``--out FILE``, ``--truth``, ...): before the
+    command runs, its directory must exist and take a new file
+    (:func:`georeg._atomic.check_creatable`), so that a long run never ends in "cannot
+    write"; else one line naming the option, the path and the reason, exit status 2."""
+    return _check_output(ctx, param, value, directory=False)
+
+
+def writable_dir(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+    """Click callback of an output folder option (``--out DIR``, ``--report``, ...): the folder
+    must be writable, or creatable where its nearest existing ancestor is; as
+    :func:`writable_file`."""
+    return _check_output(ctx, param, value, directory=True)
+
+
 def out_file_option(dest: str, help: str) -> Any:
-    """``--out FILE``, required: the command's output file."""
-    return _file_option("--out", dest, help)
+    """``--out FILE``, required: the command's output file, checked writable first."""
+    return click.option(
+        "--out",
+        dest,
+        required=True,
+        type=click.Path(dir_okay=False, path_type=Path),
+        callback=writable_file,
+        help=help,
+    )
 
 
 def dask_options(fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -15,6 +15,7 @@ from . import (
     dem_option,
     handle_errors,
     ortho_option,
+    writable_dir,
 )
 
 # georeg.flight (numpy, pyproj, the photo readers) is imported when the command runs.
@@ -40,6 +41,7 @@ Exit status:
     "out_dir",
     required=True,
     type=click.Path(file_okay=False, path_type=Path),
+    callback=writable_dir,
     help="Output folder: one <stem>.result.json per photo and the flight files.",
 )
 @click.option(
@@ -63,6 +65,7 @@ Exit status:
     "--ortho-dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
+    callback=writable_dir,
     help="Also write each solved photo's orthophoto here as a Cloud Optimized GeoTIFF "
     "(<stem>.ortho.tif: tiled, DEFLATE, overviews, nodata 0; georeg ortho's grid) and "
     "mosaic.vrt of them all.",

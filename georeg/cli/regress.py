@@ -13,7 +13,11 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
-from . import dask_options, handle_errors
+from . import (
+    dask_options,
+    handle_errors,
+    writable_dir,
+)
 
 __all__ = ["regress_command"]
 
@@ -54,6 +58,7 @@ def _parse_set(values: tuple[str, ...]) -> dict[str, str]:
     "--out",
     required=True,
     type=click.Path(file_okay=False, path_type=Path),
+    callback=writable_dir,
     help="Report folder (report.html, report.md, records.csv, records.json, PNG plots).",
 )
 @click.option(

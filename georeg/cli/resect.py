@@ -10,7 +10,12 @@ import click
 
 from .. import _jit
 from ..errors import InputError
-from . import camera_option, crs_option, handle_errors
+from . import (
+    camera_option,
+    crs_option,
+    handle_errors,
+    writable_file,
+)
 
 # The resection (numba, scipy) is imported once the inputs are read: a bad file is reported
 # without waiting for it.
@@ -85,6 +90,7 @@ def format_summary(res: Resection, ids: list[str]) -> str:
     "out_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
+    callback=writable_file,
     help="Write the result JSON here.",
 )
 @click.option("--crs", default=None, help="CRS of the map coordinates (recorded in the JSON).")

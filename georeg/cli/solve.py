@@ -22,6 +22,8 @@ from . import (
     dem_option,
     handle_errors,
     ortho_option,
+    writable_dir,
+    writable_file,
 )
 
 # Only click and the standard library at import time: the commands check their inputs and
@@ -246,6 +248,7 @@ def format_result(r: GeoregResult) -> str:
     "out_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
+    callback=writable_file,
     help="Write RESULT.json here.",
 )
 @click.option(
@@ -253,6 +256,7 @@ def format_result(r: GeoregResult) -> str:
     "frame_image",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
+    callback=writable_file,
     help="With a film camera: write the scan resampled into its frame image (the image the "
     "pose and RESULT.json's image coordinates refer to) here, .tif or .png.",
 )
@@ -261,6 +265,7 @@ def format_result(r: GeoregResult) -> str:
     "report_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
+    callback=writable_dir,
     help="Write the photo's report here (index.html and PNG figures: landmarks, residuals, "
     "correlation surfaces, footprint; needs matplotlib).",
 )
@@ -311,11 +316,6 @@ def solve_command(
         write_json,
     )
 
-    if out_path is not None and not out_path.parent.is_dir():
-        # Checked first: a long solve must not end in "cannot write".
-        raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
-    if frame_image is not None and not frame_image.parent.is_dir():
-        raise InputError(f"{frame_image}: directory {frame_image.parent} does not exist")
     if report_dir is not None:
         from ..photo_report import _pyplot
 
@@ -526,6 +526,7 @@ def _find_sample_imagery(data: Path | None) -> Path:
     "out_dir",
     type=click.Path(file_okay=False, path_type=Path),
     default=Path("georeg-demo-out"),
+    callback=writable_dir,
     show_default=True,
     help="Output folder.",
 )

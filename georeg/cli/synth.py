@@ -18,6 +18,7 @@ from . import (
     ortho_option,
     out_file_option,
     parse_pose,
+    writable_file,
 )
 
 __all__ = ["synth_command"]
@@ -86,6 +87,7 @@ __all__ = ["synth_command"]
     "out_truth",
     default=None,
     type=click.Path(dir_okay=False, path_type=Path),
+    callback=writable_file,
     help="Output truth JSON.",
 )
 @handle_errors
