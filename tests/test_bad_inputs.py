@@ -675,6 +675,44 @@ def test_unwritable_outputs_are_refused_before_any_work(
     assert sorted(q.name for q in tmp_path.iterdir()) == []  # nothing made elsewhere either
 
 
+# -- camera-check warnings: one clean line each -----------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "change, category, words",
+    [
+        ({"focal_px": 420.0}, "FieldOfView", ["focal_px 420", "field of view"]),
+        ({"distortion": {"k1": 2.0}}, "Distortion", ["distortion k1=2", "corner"]),
+        ({"principal_point": [1200.0, 499.5]}, "PrincipalPoint", ["principal_point (1200"]),
+    ],
+    ids=["wide-field", "strong-distortion", "principal-point"],
+)
+def test_camera_warnings_are_one_clean_line(
+    change: dict[str, Any],
+    category: str,
+    words: list[str],
+    resect_files: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A camera check's warning is ``WARNING: <message>`` on stderr, as solve's result warnings
+    read: no source path and line number, no code line, no warning class."""
+    cam = json.loads((SAMPLE / "camera.json").read_text())
+    cam.update(change)
+    p = tmp_path / "cam.json"
+    p.write_text(json.dumps(cam))
+    # resect (no size check against a photo) and solve both read the camera at once.
+    for args in (
+        ["resect", resect_files["csv"], "--camera", p],
+        _solve_args(camera=p, photo=tmp_path / "missing.jpg"),
+    ):
+        _, _, err = _run(args, capsys)
+        warned = [ln for ln in err.splitlines() if ln.startswith("WARNING: ")]
+        assert len(warned) == 1, err
+        assert all(w in warned[0] for w in ["cam.json", *words]), warned
+        assert ".py:" not in err and category not in err and "read_camera(" not in err, err
+
+
 # -- valid but unusual inputs -----------------------------------------------------------------
 
 

@@ -193,35 +193,62 @@ def dask_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     )(fn)
 
 
+def show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """``warnings.showwarning`` of the commands: one line on stderr, ``WARNING: message``, as
+    solve's result warnings read (no source path, no code line). georeg's own warnings (the
+    camera checks' FieldOfViewWarning, DistortionWarning, PrincipalPointWarning, ...) are
+    addressed to the user; another library's also name their category."""
+    text = " ".join(str(message).split())
+    if not category.__module__.startswith("georeg"):
+        text = f"{text} ({category.__name__})"
+    click.echo(f"WARNING: {text}", err=True)
+
+
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn georeg's own errors (bad input, no consensus) into one-line messages.
+    """Turn georeg's own errors (bad input, no consensus) into one-line messages, and
+    warnings into one-line ``WARNING:`` lines (:func:`show_warning`).
 
     Anything else is a bug, not bad input (the readers validate what they read): it is still
     reported on one line, as an internal error naming the exception type, exit status 1.
     """
     import functools
+    import warnings
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return fn(*args, **kwargs)
-        except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
-            raise  # click's own: usage errors are reported by main()
-        except GeoregError as e:
-            fail(str(e))
-        except OSError as e:
-            fail(f"{e.filename or ''}: {e.strerror or e}".lstrip(": "))
-        except Exception as e:  # last resort: no traceback for the user
-            if os.environ.get("GEOREG_DEBUG"):
-                raise
-            msg = " ".join(str(e).split()) or "(no message)"
-            fail(
-                f"internal error ({type(e).__name__}: {msg}); please report it "
-                "(GEOREG_DEBUG=1 shows the traceback)",
-                EXIT_INTERNAL,
-            )
+        with warnings.catch_warnings():
+            warnings.showwarning = show_warning
+            return _run_reporting_errors(fn, args, kwargs)
 
     return wrapper
+
+
+def _run_reporting_errors(fn: Callable[..., Any], args: Any, kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` with errors reported as :func:`handle_errors` says."""
+    try:
+        return fn(*args, **kwargs)
+    except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+        raise  # click's own: usage errors are reported by main()
+    except GeoregError as e:
+        fail(str(e))
+    except OSError as e:
+        fail(f"{e.filename or ''}: {e.strerror or e}".lstrip(": "))
+    except Exception as e:  # last resort: no traceback for the user
+        if os.environ.get("GEOREG_DEBUG"):
+            raise
+        msg = " ".join(str(e).split()) or "(no message)"
+        fail(
+            f"internal error ({type(e).__name__}: {msg}); please report it "
+            "(GEOREG_DEBUG=1 shows the traceback)",
+            EXIT_INTERNAL,
+        )
 
 
 class LazyCommand(NamedTuple):
