@@ -963,22 +963,80 @@ RUNNERS: dict[str, Callable[..., list[Record]]] = {
 }
 
 
-def _coerce(value: str, like: Any) -> Any:
-    """Parse ``--set`` text ``value`` as the type of the default ``like``."""
-    if value.lower() in ("none", "null"):
+def _coerce(value: str, like: Any, key: str = "value") -> Any:
+    """Parse ``--set`` text ``value`` as the type of the default ``like``.
+
+    Raises
+    ------
+    InputError
+        ``"--set KEY: not a number: 'abc'"``, ``"--set KEY must be a whole number, got
+        '2.5'"`` or ``"--set KEY: not true or false: ..."``, for the whole value or one item
+        of a comma-separated list.
+    """
+    text = value.strip()
+    if text.lower() in ("none", "null"):
         return None
     if isinstance(like, bool):
-        return value.lower() in ("1", "true", "yes", "on")
+        if text.lower() in ("1", "true", "yes", "on"):
+            return True
+        if text.lower() in ("0", "false", "no", "off"):
+            return False
+        raise InputError(f"--set {key}: not true or false: {value!r}")
     if isinstance(like, tuple):
-        return tuple(_coerce(v, like[0] if like else 0.0) for v in value.split(","))
+        item = like[0] if like else 0.0
+        return tuple(_coerce(v, item, key) for v in text.split(","))
     if isinstance(like, int):
-        return int(value)
+        try:
+            return int(text)
+        except ValueError:
+            pass
+        try:
+            float(text)
+        except ValueError:
+            raise InputError(f"--set {key}: not a number: {value!r}") from None
+        raise InputError(f"--set {key} must be a whole number, got {value!r}")
     if isinstance(like, float) or like is None:
         try:
-            return int(value) if like is None else float(value)
+            return int(text) if like is None else float(text)
         except ValueError:
-            return float(value)
-    return value
+            pass
+        try:
+            v = float(text)
+        except ValueError:
+            raise InputError(f"--set {key}: not a number: {value!r}") from None
+        if not math.isfinite(v):
+            raise InputError(f"--set {key}: not a finite number: {value!r}")
+        return v
+    return text
+
+
+def _check_params(suite: str, params: dict[str, Any], overrides: dict[str, str]) -> None:
+    """Refuse parameters that make no problem, naming the ``--set`` that caused it: a gross
+    error count larger than the landmark count, negative counts or noise."""
+
+    def given(*keys: str) -> str:
+        set_ = [f"{k}={overrides[k]}" for k in keys if k in overrides]
+        return f" (--set {', '.join(set_)})" if set_ else ""
+
+    m, n_gross = params.get("m"), params.get("n_gross")
+    if isinstance(m, int) and m < 1:
+        raise InputError(f"{suite}: m must be >= 1 landmark, got {m}{given('m')}")
+    if isinstance(n_gross, int) and n_gross < 0:
+        raise InputError(f"{suite}: n_gross must be >= 0, got {n_gross}{given('n_gross')}")
+    if isinstance(m, int) and isinstance(n_gross, int) and m < n_gross:
+        raise InputError(
+            f"{suite}: m = {m} landmarks is fewer than the n_gross = {n_gross} gross errors "
+            f"among them{given('m', 'n_gross')}; give m >= n_gross (the suite's m is "
+            f"{SUITES[suite].params.get('m')})"
+        )
+    for k in ("noise_px", "min_gross_px"):
+        v = params.get(k)
+        if isinstance(v, float) and v < 0:
+            raise InputError(f"{suite}: {k} must be >= 0, got {v:g}{given(k)}")
+    for k in ("ws",):
+        for v in params.get(k) or ():
+            if isinstance(v, float) and not 0.0 <= v <= 1.0:
+                raise InputError(f"{suite}: each of {k} must be in [0, 1], got {v:g}{given(k)}")
 
 
 def _chunks(n: int, size: int) -> list[tuple[int, int]]:
@@ -1174,7 +1232,8 @@ def _plan(names: list[str], opt: RegressOptions, overrides: dict[str, str]) -> _
             params.update(FULL_PARAMS.get(name, {}))
         for k, v in overrides.items():
             if k in params:
-                params[k] = _coerce(v, params[k])
+                params[k] = _coerce(v, params[k], k)
+        _check_params(name, params, overrides)
         n = (
             opt.trials
             if opt.trials is not None

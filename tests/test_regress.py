@@ -291,6 +291,46 @@ def test_bad_options_are_usage_errors(tmp_path: Path, capsys):
     assert main(["regress", "--out", str(tmp_path / "y"), "--compare", str(tmp_path)]) == 2
 
 
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ("noise_px=abc", "--set noise_px: not a number: 'abc'"),
+        ("m=abc", "--set m: not a number: 'abc'"),
+        ("m=2.5", "--set m must be a whole number, got '2.5'"),
+        ("ws=0.8,x", "--set ws: not a number: 'x'"),
+        ("ws=0.8,1.5", "each of ws must be in [0, 1], got 1.5 (--set ws=0.8,1.5)"),
+        ("peers=maybe", "--set peers: not true or false: 'maybe'"),
+        ("noise_px=-1", "noise_px must be >= 0, got -1 (--set noise_px=-1)"),
+        (
+            "m=3",
+            "ivc: m = 3 landmarks is fewer than the n_gross = 5 gross errors among them "
+            "(--set m=3); give m >= n_gross",
+        ),
+    ],
+)
+def test_bad_set_values_are_one_line_errors(
+    setting: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A --set value that is not of the parameter's type, or makes no problem, is bad input
+    (exit 2, one line naming the key and value), found before any trial runs."""
+    suites = ["--suite", "ivc", "--suite", "table1", "--suite", "breakdown", "--trials", "2"]
+    code = _run(tmp_path / "rg", *suites, "--set", setting)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("georeg: error: "), err
+    assert message in err, err
+    assert "internal error" not in err and not (tmp_path / "rg").exists()
+
+
+def test_set_values_of_the_right_type_are_parsed():
+    assert regress._coerce("2", 1.0, "noise_px") == 2.0
+    assert regress._coerce("3", 20, "m") == 3
+    assert regress._coerce("0.5,0.25", (0.8, 0.6), "ws") == (0.5, 0.25)
+    assert regress._coerce("none", None, "max_trials") is None
+    assert regress._coerce("7", None, "max_trials") == 7
+    assert regress._coerce("off", True, "peers") is False
+
+
 # -- the CI subset against the committed baseline ---------------------------------------------
 
 
