@@ -74,7 +74,9 @@ def read_correspondences(path: str | Path) -> Correspondences:
     """Read a correspondence CSV ``id,X,Y,Z,x,y[,sigma_px]`` with a header line.
 
     Upper-case X, Y, Z are map coordinates (metres), lower-case x, y image pixels; the header
-    may also name the image columns ``u, v``. Errors name the file, line and field.
+    may also name the image columns ``u, v``. Fields are separated by commas, semicolons or
+    tabs, as the header line is (:func:`_delimiter`: a spreadsheet's export in a locale with a
+    decimal comma uses semicolons). Errors name the file, line and field.
     """
     p = Path(path)
     try:
@@ -83,12 +85,13 @@ def read_correspondences(path: str | Path) -> Correspondences:
         raise InputError(f"{p}: cannot read ({e.strerror})") from None
     except UnicodeDecodeError:
         raise InputError(f"{p}: not a text CSV file") from None
-    rows = _csv_records(p, text)
+    delimiter = _delimiter(text)
+    rows = _csv_records(p, text, delimiter)
     if not rows:
         raise InputError(f"{p}: empty file")
     header_line, header_row = rows[0]
     header = [h.strip() for h in header_row]
-    cols = _map_header(header, p, header_line)
+    cols = _map_header(header, p, header_line, delimiter)
     has_sigma = "sigma_px" in cols
     keys = ("x", "y", "z", "u", "v") + (("sigma_px",) if has_sigma else ())
     data = rows[1:]
@@ -148,8 +151,9 @@ def _correspondence_rows(
             try:
                 v = float(raw)
             except ValueError:
+                hint = " (a decimal comma? write a point)" if "," in raw else ""
                 raise InputError(
-                    f"{p}, line {lineno}, field '{header[cols[key]]}': not a number: {raw!r}"
+                    f"{p}, line {lineno}, field '{header[cols[key]]}': not a number: {raw!r}" + hint
                 ) from None
             if not math.isfinite(v):
                 raise InputError(
@@ -174,13 +178,26 @@ def _correspondence_rows(
     return ids, np.asarray(vals, dtype=float).reshape(len(vals), len(keys))
 
 
-def _csv_records(p: Path, text: str) -> list[tuple[int, list[str]]]:
+#: Field separators of a correspondence CSV, in the order they are looked for in its header.
+_DELIMITERS = (",", ";", "\t")
+
+
+def _delimiter(text: str) -> str:
+    """The field separator of a CSV table with a header line: the first of comma, semicolon
+    and tab found in its first non-blank line (the header names no field with one of them),
+    else a comma. The header decides, not a guess over the data (``csv.Sniffer``), whose
+    quoted ids and decimal commas could mislead it."""
+    first = next((ln for ln in text.splitlines() if ln.strip()), "")
+    return next((d for d in _DELIMITERS if d in first), ",")
+
+
+def _csv_records(p: Path, text: str, delimiter: str = ",") -> list[tuple[int, list[str]]]:
     """The non-blank CSV records of ``text`` with the line each starts on (1-based).
 
     One pass (linear in the size of the file); a record the ``csv`` module cannot read (e.g. a
     field beyond its 128 KiB limit) is an :class:`InputError` naming the line.
     """
-    reader = csv.reader(io.StringIO(text, newline=""))
+    reader = csv.reader(io.StringIO(text, newline=""), delimiter=delimiter)
     out: list[tuple[int, list[str]]] = []
     start = 1
     try:
@@ -194,7 +211,7 @@ def _csv_records(p: Path, text: str) -> list[tuple[int, list[str]]]:
     return out
 
 
-def _map_header(header: list[str], p: Path, line: int = 1) -> dict[str, int]:
+def _map_header(header: list[str], p: Path, line: int = 1, delimiter: str = ",") -> dict[str, int]:
     cols: dict[str, int] = {}
     for i, h in enumerate(header):
         key = _ALIASES.get(h, h)
@@ -213,9 +230,18 @@ def _map_header(header: list[str], p: Path, line: int = 1) -> dict[str, int]:
             )
         cols[key] = i
     missing = [k for k in _REQUIRED if k not in cols]
-    if missing:
+    if missing and len(header) == 1:
         raise InputError(
-            f"{p}, line {line}: header must name id,X,Y,Z,x,y[,sigma_px]; missing {missing}"
+            f"{p}, line {line}: header must name id,X,Y,Z,x,y[,sigma_px], separated by commas, "
+            f"semicolons or tabs; found one field {header[0][:60]!r} (another separator?)"
+        )
+    if missing:
+        # Named as the header names them: map X, Y, Z and image x, y (or u, v).
+        names = {"x": "X", "y": "Y", "z": "Z", "u": "x (or u)", "v": "y (or v)"}
+        sep = {",": "", ";": " (separated by semicolons)", "\t": " (separated by tabs)"}
+        raise InputError(
+            f"{p}, line {line}: header must name id,X,Y,Z,x,y[,sigma_px]; missing "
+            f"{', '.join(names.get(k, k) for k in missing)}{sep.get(delimiter, '')}"
         )
     return cols
 

@@ -81,8 +81,10 @@ _HEADER = "id,X,Y,Z,x,y,sigma_px"
         (_HEADER.encode() + b"\n", ["no correspondences"]),
         (b"id,X,Y,Z,x,y\nA\xe9,1,2,3,4,5\n", ["not a text CSV"]),  # Latin-1
         (bytes(range(256)) * 4, ["not a text CSV"]),  # binary
-        (b"id;X;Y;Z;x;y\nA;1;2;3;4;5\n", ["line 1", "header"]),  # semicolons
-        (b"id\tX\tY\tZ\tx\ty\nA\t1\t2\t3\t4\t5\n", ["line 1", "header"]),
+        # Semicolons and tabs are read (test_unusual_but_valid_csv); another separator is not.
+        (b"id|X|Y|Z|x|y\nA|1|2|3|4|5\n", ["line 1", "header", "commas, semicolons or tabs"]),
+        (b"id;X;Y;Z;x\nA;1;2;3;4\n", ["line 1", "header", "missing y (or v)", "semicolons"]),
+        (b"id;X;Y;Z;x;y\nA;1,5;2;3;4;5\n", ["line 2", "'X'", "'1,5'", "decimal comma"]),
         (_HEADER.encode() + b"\nA,nan,2,3,4,5,1\n", ["line 2", "'X'", "not finite"]),
         (_HEADER.encode() + b"\nA,1,inf,3,4,5,1\n", ["line 2", "'Y'", "not finite"]),
         (_HEADER.encode() + b"\nA,1,2,1e400,4,5,1\n", ["line 2", "'Z'", "not finite"]),
@@ -105,8 +107,9 @@ _HEADER = "id,X,Y,Z,x,y,sigma_px"
         "header-only",
         "latin1",
         "binary",
-        "semicolons",
-        "tabs",
+        "pipes",
+        "semicolons-missing-column",
+        "semicolons-decimal-comma",
         "nan",
         "inf",
         "1e400",
@@ -141,8 +144,20 @@ def test_bad_correspondence_csv(
         lambda t: t.replace("\n", "\r\n"),  # Windows line ends
         lambda t: t.replace(",", ", "),  # spaces after commas
         lambda t: "\n".join(ln + "," for ln in t.splitlines()) + "\n",  # trailing commas
+        lambda t: t.replace(",", ";"),  # semicolons (a spreadsheet in a decimal-comma locale)
+        lambda t: t.replace(",", "\t"),  # tabs
+        lambda t: t.replace(",", "; "),  # semicolons and spaces
     ],
-    ids=["bom", "blank-lines", "crlf", "spaces", "trailing-commas"],
+    ids=[
+        "bom",
+        "blank-lines",
+        "crlf",
+        "spaces",
+        "trailing-commas",
+        "semicolons",
+        "tabs",
+        "semicolons-spaces",
+    ],
 )
 def test_unusual_but_valid_csv(
     transform: Any,
