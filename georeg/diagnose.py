@@ -33,6 +33,9 @@ __all__ = [
     "feet_could_explain",
     "dem_in_untagged_feet",
     "nothing_matched",
+    "photo_size_mismatch",
+    "FEW_LANDMARKS",
+    "SCALE_TOLERANCE",
 ]
 
 FOOT_M = 0.3048  #: metres per international foot
@@ -306,6 +309,42 @@ def dem_in_untagged_feet(dem: str, z: float, terrain: float, good: int, n: int) 
     )
 
 
+#: Landmarks asked for below which a failed solve blames their number: with so few, the
+#: handful that do not match (occluded, changed, ambiguous) leave fewer than the six-member
+#: rule needs, however good the prior.
+FEW_LANDMARKS = 20
+
+#: Relative error of the approximate height above the ground (the photo's scale, which the
+#: predicted chips are rendered at) that matching follows: the sample nadir photo solves from
+#: a height 16 % low and fails from 27 % low.
+SCALE_TOLERANCE = 0.2
+
+
+def photo_size_mismatch(size: tuple[int, int], camera_size: tuple[int, int]) -> str:
+    """The likely cause of a photo whose (width, height) ``size`` is not the camera's.
+
+    A difference of a few pixels on a side is a crop or an off-by-one in the camera file,
+    not a resize (which changes both sides in proportion): it is said first.
+    """
+    (w, h), (cw, ch) = size, camera_size
+    sx, sy = w / cw, h / ch
+    few = max(8, round(0.01 * max(cw, ch)))
+    if (w, h) == (ch, cw):
+        return "the photo is rotated (portrait vs landscape)"
+    if abs(w - cw) <= few and abs(h - ch) <= few:
+        words = ((w - cw, ("narrower", "wider")), (h - ch, ("shorter", "taller")))
+        sides = [f"{abs(d)} px {word[d > 0]}" for d, word in words if d]
+        return (
+            f"the photo is {' and '.join(sides)} than the camera's image: cropped, or the "
+            "camera's size is off by that much (a resized image would differ in proportion)"
+        )
+    if abs(sx - sy) <= 0.01 * max(sx, sy):
+        return f"the photo is the camera's image scaled by {sx:.3g} (a preview or resized export?)"
+    if w * h * 100 < cw * ch:
+        return "the photo is far too small for this camera (a thumbnail or preview?)"
+    return "the photo was resized or cropped, or the camera file is another camera's"
+
+
 @dataclass(frozen=True)
 class Attempt:
     """One first matching round that found no pose.
@@ -328,14 +367,31 @@ class Attempt:
     reasons: str
 
 
-def nothing_matched(attempts: Sequence[Attempt], widest_sigma_xy_m: float) -> str:
+def nothing_matched(
+    attempts: Sequence[Attempt],
+    widest_sigma_xy_m: float,
+    *,
+    above_ground_m: float | None = None,
+    sigma_z_m: float | None = None,
+    requested: int | None = None,
+) -> str:
     """The cause when every first round failed, with the best attempt's match statistics.
 
-    Some good matches in one attempt (at least :data:`PARTIAL_MATCHES`) but no pose mean the
-    photo shows the reference, only not where the prior says: the position is off by more
-    than the widest search (3 sigma). Fewer in every attempt is what a photo of another place
-    gives -- and also a position off by far more than the search, which matching alone cannot
-    tell apart, so that message names both.
+    In this order:
+
+    * Fewer than :data:`FEW_LANDMARKS` landmarks in the attempts: their number (asked for
+      with ``requested``, given by the user when ``requested`` is None, or all the footprint
+      offered) leaves nothing to spare for the six-member rule.
+    * An approximate height whose ``sigma_z_m`` allows more than :data:`SCALE_TOLERANCE` of the
+      height ``above_ground_m`` (3 sigma): the chips are rendered at the approximate height,
+      and matching does not follow a scale that far off, whatever sigma_xy_m.
+    * Some good matches in one attempt (at least :data:`PARTIAL_MATCHES`) but no pose mean the
+      photo shows the reference, only not where the prior says: the position is off by more
+      than the widest search (3 sigma) -- or the height by more than the scale matching
+      follows, which the message names with the height when it is known.
+    * Fewer in every attempt is what a photo of another place gives -- and also a position
+      off by far more than the search, which matching alone cannot tell apart, so that
+      message names both.
     """
     best = max(attempts, key=lambda a: a.matched)
     tried = ", ".join(a.prior for a in attempts)
@@ -343,13 +399,43 @@ def nothing_matched(attempts: Sequence[Attempt], widest_sigma_xy_m: float) -> st
         f"tried the prior {tried}; best {best.prior}: {best.matched} of "
         f"{count(best.landmarks, 'landmark')} matched; most common reasons: {best.reasons}"
     )
+    n = max(a.landmarks for a in attempts)
+    if 0 < n < FEW_LANDMARKS:
+        if requested is not None and requested < FEW_LANDMARKS:
+            few = f"only {count(requested, 'landmark')} were asked for (--landmark-count)"
+        elif requested is None:
+            few = f"only {count(n, 'landmark')} were given (--landmarks)"
+        else:
+            few = f"only {count(n, 'landmark')} could be chosen in the footprint (little texture?)"
+        return (
+            f"{few}: too few for a pose once some fail to match (a pose needs 6 in its "
+            f"consensus); use at least {FEW_LANDMARKS} ({stats})"
+        )
+    height = above_ground_m is not None and math.isfinite(above_ground_m) and above_ground_m > 0
+    if height and sigma_z_m is not None and 3.0 * sigma_z_m > SCALE_TOLERANCE * above_ground_m:
+        assert above_ground_m is not None
+        share = 300.0 * sigma_z_m / above_ground_m
+        return (
+            f"the approximate height may be too far off to match: z is {above_ground_m:.0f} m "
+            f"above the terrain and sigma_z_m {sigma_z_m:g} allows {share:.0f} % of that "
+            "(3 sigma), but the photo's scale follows the height and matching copes with "
+            f"about {100 * SCALE_TOLERANCE:.0f} % only; give z within about "
+            f"{SCALE_TOLERANCE * above_ground_m / 3.0:.0f} m (1 sigma), in the DEM's vertical "
+            f"datum ({stats})"
+        )
     off = f"more than 3 sigma_xy_m ({3.0 * widest_sigma_xy_m:g} m)"
+    z_too = (
+        f"; or z may be off by more than about {100 * SCALE_TOLERANCE:.0f} % of its "
+        f"{above_ground_m:.0f} m above the terrain"
+        if height and above_ground_m is not None
+        else ""
+    )
     if best.matched >= PARTIAL_MATCHES:
         return (
-            f"the approximate position may be off by {off}; raise sigma_xy_m (some landmarks "
-            f"matched, too few for a pose: {stats})"
+            f"the approximate position may be off by {off}; raise sigma_xy_m{z_too} (some "
+            f"landmarks matched, too few for a pose: {stats})"
         )
     return (
         "no part of the photo matched the reference: is it the right photo / area? (if it "
-        f"is, the approximate position may be off by {off}; raise sigma_xy_m) ({stats})"
+        f"is, the approximate position may be off by {off}; raise sigma_xy_m{z_too}) ({stats})"
     )

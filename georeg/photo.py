@@ -330,16 +330,10 @@ def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None
     size = photo_size(path)
     if size is None or camera.size is None or tuple(camera.size) == size:
         return size
+    from .diagnose import photo_size_mismatch
+
     (w, h), (cw, ch) = size, camera.size
-    sx, sy = w / cw, h / ch
-    if (w, h) == (ch, cw):
-        why = "the photo is rotated (portrait vs landscape)"
-    elif abs(sx - sy) <= 0.01 * max(sx, sy):
-        why = f"the photo is the camera's image scaled by {sx:.3g} (a preview or resized export?)"
-    elif w * h * 100 < cw * ch:
-        why = "the photo is far too small for this camera (a thumbnail or preview?)"
-    else:
-        why = "the photo was resized or cropped, or the camera file is another camera's"
+    why = photo_size_mismatch((w, h), (cw, ch))
     raise InputError(
         f"{path}: size {w}x{h} does not match the camera size {cw}x{ch} (found from the "
         f"file's header, before decoding): {why}"

@@ -691,7 +691,16 @@ class _Solve:
                     raise
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
         widest = max(a.sigma_xy_m for a, _ in priors)
-        raise ResectionError(diagnose.nothing_matched(failed, widest))
+        terrain, _ = _terrain_under(scene, pose0)
+        raise ResectionError(
+            diagnose.nothing_matched(
+                failed,
+                widest,
+                above_ground_m=float(pose0.center[2]) - terrain,
+                sigma_z_m=approx.sigma_z_m,
+                requested=self.opt.n_landmarks if self.landmarks is None else None,
+            )
+        )
 
     def iterate(self, first: _FirstRound) -> _Rounds:
         """Rounds of re-prediction through the improved pose and matching in tight windows

@@ -34,6 +34,7 @@ from georeg.diagnose import (
     Attempt,
     nothing_matched,
     ortho_looks_like_dem,
+    photo_size_mismatch,
 )
 from georeg.errors import InputError
 from georeg.geo.raster import read_dem
@@ -361,3 +362,71 @@ def test_no_pose_after_the_retries_names_the_likelier_cause() -> None:
     msg = nothing_matched([given, replace(wide, matched=1)], 500.0)
     assert msg.startswith("no part of the photo matched the reference")
     assert "best with sigma_xy_m widened to 500: 1 of 40 landmarks matched" in msg
+
+
+def test_few_landmarks_are_named_before_the_prior() -> None:
+    """5 of 6 landmarks matched is the landmark count's fault, not the prior's."""
+    tries = [Attempt("as given", 6, 5, "sub-pixel fit did not converge (1)")]
+    msg = nothing_matched(tries, 500.0, above_ground_m=1800.0, sigma_z_m=50.0, requested=6)
+    assert msg.startswith("only 6 landmarks were asked for (--landmark-count): too few")
+    assert "use at least 20" in msg and "5 of 6 landmarks matched" in msg
+    assert "sigma_xy_m" not in msg.split("(tried")[0]
+    msg = nothing_matched(tries, 500.0, requested=None)
+    assert msg.startswith("only 6 landmarks were given (--landmarks)")
+    msg = nothing_matched([replace(tries[0], landmarks=9)], 500.0, requested=150)
+    assert msg.startswith("only 9 landmarks could be chosen in the footprint")
+
+
+def test_a_height_sigma_beyond_the_matching_scale_is_named() -> None:
+    tries = [Attempt("as given", 150, 5, "ambiguous (108)")]
+    msg = nothing_matched(tries, 500.0, above_ground_m=1264.0, sigma_z_m=500.0, requested=150)
+    assert msg.startswith("the approximate height may be too far off to match: z is 1264 m")
+    assert "sigma_z_m 500 allows 119 % of that" in msg and "give z within about 84 m" in msg
+    # A tight sigma_z: the position is the likelier cause, the height is still mentioned.
+    msg = nothing_matched(tries, 500.0, above_ground_m=1427.0, sigma_z_m=50.0, requested=150)
+    assert msg.startswith("the approximate position may be off by more than 3 sigma_xy_m")
+    assert "or z may be off by more than about 20 % of its 1427 m above the terrain" in msg
+
+
+def test_photo_size_a_few_pixels_off_is_a_crop_not_a_resize() -> None:
+    msg = photo_size_mismatch((1499, 1000), (1500, 1000))
+    assert msg.startswith("the photo is 1 px narrower than the camera's image: cropped")
+    assert "scaled" not in msg
+    assert "2 px wider and 3 px shorter" in photo_size_mismatch((1502, 997), (1500, 1000))
+    assert "scaled by 0.5 " in photo_size_mismatch((750, 500), (1500, 1000))
+    assert "rotated" in photo_size_mismatch((1000, 1500), (1500, 1000))
+    assert "thumbnail" in photo_size_mismatch((100, 60), (1500, 1000))
+
+
+def test_small_landmark_count_is_named(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["solve", SAMPLE / "nadir.jpg", "--ortho", SAMPLE / "ortho.tif", "--dem",
+            SAMPLE / "dem.tif", "--camera", SAMPLE / "camera.json", "--approx",
+            SAMPLE / "nadir.approx.json", "--landmark-count", "6", "--quiet"]  # fmt: skip
+    code = main([str(a) for a in args])
+    line = _error(code, capsys.readouterr().err)
+    assert "only 6 landmarks were asked for (--landmark-count): too few" in line
+    assert "raise sigma_xy_m" not in line
+
+
+def test_height_500_m_low_with_a_wide_sigma_z_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """z 500 m too low (x, y 57 m off, as the sample's approximate pose is) with sigma_z_m
+    500: the height, not sigma_xy_m, is what to fix."""
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    approx = _approx(tmp_path, "nadir", z=a["z"] - 500.0, sigma_z_m=500.0)
+    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", approx)
+    line = _error(code, err)
+    assert "the approximate height may be too far off to match" in line, line
+    assert "sigma_z_m 500" in line and "raise sigma_xy_m" not in line
+
+
+def test_photo_cropped_by_one_pixel_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    photo = tmp_path / "crop.jpg"
+    cv2.imwrite(str(photo), cv2.imread(str(SAMPLE / "nadir.jpg"))[:, :1499])
+    code, _, err = _solve(capsys, photo, SAMPLE / "nadir.approx.json")
+    line = _error(code, err)
+    assert "size 1499x1000 does not match the camera size 1500x1000" in line
+    assert "1 px narrower than the camera's image: cropped" in line
