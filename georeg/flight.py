@@ -719,33 +719,37 @@ class FlightSummary:
 
 class _Progress:
     """Progress on stderr: on a terminal a tqdm bar (photos finished of those to run, with
-    done / failed / skipped / remaining and photos per minute), elsewhere (a log file) the
-    same counts as a line at most every ``interval_s``; per-photo lines when verbose. The
-    count line is printed once more at the end in both cases."""
+    done / failed / without an approximate pose / skipped / remaining and photos per minute,
+    counted as the summary on stdout counts them), elsewhere (a log file) the same counts as a
+    line at most every ``interval_s``; per-photo lines when verbose. The count line is printed
+    once more at the end in both cases."""
 
     def __init__(self, total: int, stream: TextIO | None, verbose: bool, interval_s: float = 10.0):
         self.total, self.verbose, self.interval_s = total, verbose, interval_s
         self.stream = stream
         self.tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
-        self.done = self.failed = self.skipped = 0
+        self.done = self.failed = self.no_approx = self.skipped = 0
         self.t0 = time.monotonic()
         self._last = -math.inf
         self._bar: Any = None
 
+    def _left(self) -> int:
+        return self.total - self.done - self.failed - self.no_approx - self.skipped
+
     def _rate(self) -> float:
-        finished = self.done + self.failed
+        finished = self.done + self.failed + self.no_approx
         dt = time.monotonic() - self.t0
         return finished / dt * 60.0 if dt > 0 and finished else 0.0
 
     def counts(self) -> str:
-        left = self.total - self.done - self.failed - self.skipped
         return (
-            f"{self.done} done, {self.failed} failed, {self.skipped} skipped, {left} remaining; "
+            f"{self.done} done, {self.failed} failed, {self.no_approx} without an approximate "
+            f"pose, {self.skipped} skipped, {self._left()} remaining; "
             f"{self._rate():.1f} photos/min"
         )
 
     def line(self) -> str:
-        left = self.total - self.done - self.failed - self.skipped
+        left = self._left()
         rate = self._rate()
         eta = f"{left / rate:.1f} min" if rate > 0 else "?"
         return f"flight: {self.counts()}, ETA {eta}"
@@ -774,6 +778,8 @@ class _Progress:
         if outcome is not None:
             if outcome["status"] == "done":
                 self.done += 1
+            elif outcome.get("reason") == NO_APPROX:  # as print_summary counts it
+                self.no_approx += 1
             else:
                 self.failed += 1
         if self.stream is None:

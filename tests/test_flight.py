@@ -162,10 +162,33 @@ def test_progress_on_a_terminal_is_a_tqdm_bar_with_the_counts(tmp_path):
     tty = b"".join(chunks).decode(errors="replace")
     # tqdm's bar: percentage, bar, n/total, and georeg's counts as its postfix.
     assert re.search(r"flight: +0%\|[^|]*\| 0/2 \[", tty), tty
-    assert re.search(r"flight: 100%\|[^|]*\| 2/2 \[.*0 done, 2 failed, 0 skipped, 0 remaining", tty)
-    assert "flight: 0 done, 2 failed, 0 skipped, 0 remaining; 0.0 photos/min" not in tty
-    assert re.search(r"flight: 0 done, 2 failed, 0 skipped, 0 remaining; [0-9.]+ photos/min", tty)
+    # The counts as stdout's summary gives them: no_pose.jpg is not a failure but a photo
+    # without an approximate pose.
+    counts = "0 done, 1 failed, 1 without an approximate pose, 0 skipped, 0 remaining"
+    assert re.search(rf"flight: 100%\|[^|]*\| 2/2 \[.*{counts}", tty), tty
+    assert f"flight: {counts}; 0.0 photos/min" not in tty
+    assert re.search(rf"flight: {counts}; [0-9.]+ photos/min", tty), tty
     assert "broken.jpg: failed" in stdout and "no_pose.jpg: no approximate pose" in stdout
+    assert "1 failed, 1 without an approximate pose;" in stdout
+
+
+def test_progress_counts_photos_without_an_approximate_pose_as_the_summary_does():
+    """The stderr count line and stdout's summary agree: a photo without an approximate pose
+    is not a failure."""
+    import io
+
+    from georeg.flight import NO_APPROX, _Progress
+
+    log = io.StringIO()
+    p = _Progress(3, log, verbose=False, interval_s=0.0)
+    p.update({"photo": "a.jpg", "status": "done"})
+    p.update({"photo": "b.jpg", "status": "failed", "reason": NO_APPROX})
+    p.update({"photo": "c.jpg", "status": "failed", "reason": "not a readable image"})
+    p.update(final=True)
+    last = log.getvalue().splitlines()[-1]
+    assert last.startswith(
+        "flight: 1 done, 1 failed, 1 without an approximate pose, 0 skipped, 0 remaining; "
+    ), last
 
 
 def test_photos_as_a_glob_pattern_and_as_a_manifest_csv(tmp_path):

@@ -62,7 +62,7 @@ def test_cli_on_local_cluster_reports_every_photo_and_exits_3(flown):
     assert len(broken) == 1 and len(broken[0]) > len("broken.jpg: failed: ")
     assert lines[-1].startswith("1 of 3 photos georegistered")
     # Progress is a count line, not a line per photo.
-    assert "1 done, 2 failed, 0 skipped, 0 remaining" in proc.stderr
+    assert "1 done, 1 failed, 1 without an approximate pose, 0 skipped, 0 remaining" in proc.stderr
     assert "nadir.jpg" not in proc.stderr
     summary = json.loads((out / "flight_summary.json").read_text())
     st = {p["photo"]: p for p in summary["photos"]}
