@@ -411,23 +411,24 @@ def nothing_matched(
             f"{few}: too few for a pose once some fail to match (a pose needs 6 in its "
             f"consensus); use at least {FEW_LANDMARKS} ({stats})"
         )
-    height = above_ground_m is not None and math.isfinite(above_ground_m) and above_ground_m > 0
-    if height and sigma_z_m is not None and 3.0 * sigma_z_m > SCALE_TOLERANCE * above_ground_m:
-        assert above_ground_m is not None
-        share = 300.0 * sigma_z_m / above_ground_m
+    h = above_ground_m
+    if h is not None and not (math.isfinite(h) and h > 0):
+        h = None
+    if h is not None and sigma_z_m is not None and 3.0 * sigma_z_m > SCALE_TOLERANCE * h:
+        share = 300.0 * sigma_z_m / h
         return (
-            f"the approximate height may be too far off to match: z is {above_ground_m:.0f} m "
+            f"the approximate height may be too far off to match: z is {h:.0f} m "
             f"above the terrain and sigma_z_m {sigma_z_m:g} allows {share:.0f} % of that "
             "(3 sigma), but the photo's scale follows the height and matching copes with "
             f"about {100 * SCALE_TOLERANCE:.0f} % only; give z within about "
-            f"{SCALE_TOLERANCE * above_ground_m / 3.0:.0f} m (1 sigma), in the DEM's vertical "
+            f"{SCALE_TOLERANCE * h / 3.0:.0f} m (1 sigma), in the DEM's vertical "
             f"datum ({stats})"
         )
     off = f"more than 3 sigma_xy_m ({3.0 * widest_sigma_xy_m:g} m)"
     z_too = (
         f"; or z may be off by more than about {100 * SCALE_TOLERANCE:.0f} % of its "
-        f"{above_ground_m:.0f} m above the terrain"
-        if height and above_ground_m is not None
+        f"{h:.0f} m above the terrain"
+        if h is not None
         else ""
     )
     if best.matched >= PARTIAL_MATCHES:
