@@ -193,6 +193,17 @@ def dask_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     )(fn)
 
 
+def _for_the_user(category: type[Warning], filename: str) -> bool:
+    """Whether a warning is georeg's word to the user: one of georeg's own categories (the
+    camera checks' FieldOfViewWarning, DistortionWarning, PrincipalPointWarning, ...) or a
+    UserWarning issued from georeg's code; not a library's deprecation or runtime warning."""
+    if category.__module__.split(".")[0] == "georeg":
+        return True
+    package = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    here = os.path.abspath(filename).startswith(package + os.sep)
+    return issubclass(category, UserWarning) and here
+
+
 def show_warning(
     message: Warning | str,
     category: type[Warning],
@@ -201,19 +212,16 @@ def show_warning(
     file: Any = None,
     line: str | None = None,
 ) -> None:
-    """``warnings.showwarning`` of the commands: one line on stderr, ``WARNING: message``, as
-    solve's result warnings read (no source path, no code line). georeg's own warnings (the
-    camera checks' FieldOfViewWarning, DistortionWarning, PrincipalPointWarning, ...) are
-    addressed to the user; another library's also name their category."""
-    text = " ".join(str(message).split())
-    if not category.__module__.startswith("georeg"):
-        text = f"{text} ({category.__name__})"
-    click.echo(f"WARNING: {text}", err=True)
+    """``warnings.showwarning`` of the commands for georeg's warnings to the user
+    (:func:`_for_the_user`): one line on stderr, ``WARNING: message``, as solve's result
+    warnings read, without Python's source path and code line."""
+    click.echo(f"WARNING: {' '.join(str(message).split())}", err=True)
 
 
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn georeg's own errors (bad input, no consensus) into one-line messages, and
-    warnings into one-line ``WARNING:`` lines (:func:`show_warning`).
+    """Turn georeg's own errors (bad input, no consensus) into one-line messages, and its
+    warnings into one-line ``WARNING:`` lines (:func:`show_warning`; other warnings are
+    shown as before).
 
     Anything else is a bug, not bad input (the readers validate what they read): it is still
     reported on one line, as an internal error naming the exception type, exit status 1.
@@ -224,7 +232,22 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         with warnings.catch_warnings():
-            warnings.showwarning = show_warning
+            previous = warnings.showwarning
+
+            def show(
+                message: Warning | str,
+                category: type[Warning],
+                filename: str,
+                lineno: int,
+                file: Any = None,
+                line: str | None = None,
+            ) -> None:
+                mine = _for_the_user(category, filename)
+                (show_warning if mine else previous)(
+                    message, category, filename, lineno, file, line
+                )
+
+            warnings.showwarning = show
             return _run_reporting_errors(fn, args, kwargs)
 
     return wrapper
