@@ -672,7 +672,16 @@ class _Solve:
                     raise
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
         widest = max(a.sigma_xy_m for a, _ in priors)
-        raise ResectionError(diagnose.nothing_matched(failed, widest))
+        terrain, _ = _terrain_under(scene, pose0)
+        raise ResectionError(
+            diagnose.nothing_matched(
+                failed,
+                widest,
+                above_ground_m=float(pose0.center[2]) - terrain,
+                sigma_z_m=approx.sigma_z_m,
+                requested=self.opt.n_landmarks if self.landmarks is None else None,
+            )
+        )
 
     def iterate(self, first: _FirstRound) -> _Rounds:
         """Rounds of re-prediction through the improved pose and matching in tight windows
@@ -1580,10 +1589,10 @@ def _check_overlap(
     approximate centre) must overlap the raster's extent."""
     from rasterio.warp import transform_bounds
 
-    from .geo.raster import _open
+    from .geo.raster import _open, dataset_bounds
 
     with _open(path) as ds:
-        fb = transform_bounds(ds.crs, wcrs, *ds.bounds, densify_pts=21)
+        fb = transform_bounds(ds.crs, wcrs, *dataset_bounds(ds), densify_pts=21)
     if bounds is None:
         bounds = _square(pose.center, 10.0 * max(abs(pose.center[2]), 100.0))
     if bounds[0] > fb[2] or bounds[2] < fb[0] or bounds[1] > fb[3] or bounds[3] < fb[1]:
@@ -1666,10 +1675,12 @@ def _extent(path: str | Path, wcrs: CRS, pad: float = 0.0) -> tuple[float, float
     """A raster's extent in ``wcrs``, widened by ``pad`` times its size on each side."""
     from rasterio.warp import transform_bounds
 
-    from .geo.raster import _open
+    from .geo.raster import _open, dataset_bounds
 
     with _open(path) as ds:
-        left, bottom, right, top = transform_bounds(ds.crs, wcrs, *ds.bounds, densify_pts=21)
+        left, bottom, right, top = transform_bounds(
+            ds.crs, wcrs, *dataset_bounds(ds), densify_pts=21
+        )
     dx, dy = pad * (right - left), pad * (top - bottom)
     return (left - dx, bottom - dy, right + dx, top + dy)
 

@@ -25,6 +25,7 @@ import pytest
 import rasterio
 import rasterio.errors
 import rasterio.warp
+import rasterio.windows
 from affine import Affine
 from correspondence_files import write_correspondences
 
@@ -80,8 +81,10 @@ _HEADER = "id,X,Y,Z,x,y,sigma_px"
         (_HEADER.encode() + b"\n", ["no correspondences"]),
         (b"id,X,Y,Z,x,y\nA\xe9,1,2,3,4,5\n", ["not a text CSV"]),  # Latin-1
         (bytes(range(256)) * 4, ["not a text CSV"]),  # binary
-        (b"id;X;Y;Z;x;y\nA;1;2;3;4;5\n", ["line 1", "header"]),  # semicolons
-        (b"id\tX\tY\tZ\tx\ty\nA\t1\t2\t3\t4\t5\n", ["line 1", "header"]),
+        # Semicolons and tabs are read (test_unusual_but_valid_csv); another separator is not.
+        (b"id|X|Y|Z|x|y\nA|1|2|3|4|5\n", ["line 1", "header", "commas, semicolons or tabs"]),
+        (b"id;X;Y;Z;x\nA;1;2;3;4\n", ["line 1", "header", "missing y (or v)", "semicolons"]),
+        (b"id;X;Y;Z;x;y\nA;1,5;2;3;4;5\n", ["line 2", "'X'", "'1,5'", "decimal comma"]),
         (_HEADER.encode() + b"\nA,nan,2,3,4,5,1\n", ["line 2", "'X'", "not finite"]),
         (_HEADER.encode() + b"\nA,1,inf,3,4,5,1\n", ["line 2", "'Y'", "not finite"]),
         (_HEADER.encode() + b"\nA,1,2,1e400,4,5,1\n", ["line 2", "'Z'", "not finite"]),
@@ -104,8 +107,9 @@ _HEADER = "id,X,Y,Z,x,y,sigma_px"
         "header-only",
         "latin1",
         "binary",
-        "semicolons",
-        "tabs",
+        "pipes",
+        "semicolons-missing-column",
+        "semicolons-decimal-comma",
         "nan",
         "inf",
         "1e400",
@@ -140,8 +144,20 @@ def test_bad_correspondence_csv(
         lambda t: t.replace("\n", "\r\n"),  # Windows line ends
         lambda t: t.replace(",", ", "),  # spaces after commas
         lambda t: "\n".join(ln + "," for ln in t.splitlines()) + "\n",  # trailing commas
+        lambda t: t.replace(",", ";"),  # semicolons (a spreadsheet in a decimal-comma locale)
+        lambda t: t.replace(",", "\t"),  # tabs
+        lambda t: t.replace(",", "; "),  # semicolons and spaces
     ],
-    ids=["bom", "blank-lines", "crlf", "spaces", "trailing-commas"],
+    ids=[
+        "bom",
+        "blank-lines",
+        "crlf",
+        "spaces",
+        "trailing-commas",
+        "semicolons",
+        "tabs",
+        "semicolons-spaces",
+    ],
 )
 def test_unusual_but_valid_csv(
     transform: Any,
@@ -341,6 +357,9 @@ def _case_photo(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         return _solve_args(photo=p), ["photo.jpg", "not a readable image"]
     if case == "directory":
         return _solve_args(photo=tmp), ["PHOTO", "is a directory"]
+    if case == "truncated-jpeg":  # a partial download: the first 5000 bytes
+        p.write_bytes((SAMPLE / f"{PHOTO}.jpg").read_bytes()[:5000])
+        return _solve_args(photo=p), ["photo.jpg", "truncated or corrupt image", "Premature end"]
     if case == "1x1":
         p = tmp / "one.png"
         cv2.imwrite(str(p), np.zeros((1, 1), np.uint8))
@@ -507,7 +526,7 @@ def _case_options(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
 
 
 _SOLVE_CASES = (
-    [("photo", c) for c in ("zero-bytes", "text-as-jpg", "directory", "1x1")]
+    [("photo", c) for c in ("zero-bytes", "text-as-jpg", "directory", "truncated-jpeg", "1x1")]
     + [
         ("raster", c)
         for c in (
@@ -595,6 +614,120 @@ def test_bad_solve_input(
     assert not list(tmp_path.glob(".RESULT.json*"))  # no temporary left behind
 
 
+def test_truncated_photo_is_one_line_on_the_process_stderr(
+    tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    """libjpeg's own "Premature end of JPEG file" (written to file descriptor 2, past Python)
+    is not printed: the error line is all."""
+    args, _ = _case_photo("truncated-jpeg", tmp_path)
+    capfd.readouterr()
+    code = main([str(a) for a in args + ["--out", tmp_path / "R.json"]])
+    cap = capfd.readouterr()
+    _assert_one_line_error(code, cap.out, cap.err, "photo.jpg: truncated or corrupt image")
+    assert not (tmp_path / "R.json").exists()
+
+
+#: A folder that exists and in which no file can be created, whoever runs the test (root too).
+UNWRITABLE = Path("/proc")
+
+
+def _out_cases(tmp: Path, cam: Path, csv: Path) -> list[tuple[list[Any], str, str]]:
+    """(arguments, option, output path) of every command's outputs, each in UNWRITABLE."""
+    u = UNWRITABLE
+    syn = ["synth", "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+           "--camera", SAMPLE / "camera.json", "--pose", "331600,6229000,2000,0,0,0"]  # fmt: skip
+    refs = ["--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", SAMPLE / "camera.json"]  # fmt: skip
+    return [
+        (_solve_args() + ["--out", u / "R.json"], "--out", f"{u}/R.json"),
+        (_solve_args() + ["--report", u / "rep"], "--report", f"{u}/rep"),
+        (["resect", csv, "--camera", cam, "--out", u / "r.json"], "--out", f"{u}/r.json"),
+        (syn + ["--out", u / "p.png"], "--out", f"{u}/p.png"),
+        (syn + ["--out", tmp / "p.png", "--truth", u / "t.json"], "--truth", f"{u}/t.json"),
+        (
+            [
+                "ortho",
+                SAMPLE / f"{PHOTO}.jpg",
+                "--dem",
+                SAMPLE / "dem.tif",
+                "--camera",
+                SAMPLE / "camera.json",
+                "--pose",
+                "331600,6229000,2000,0,0,0",
+                "--out",
+                u / "o.tif",
+            ],
+            "--out",
+            f"{u}/o.tif",
+        ),  # fmt: skip
+        (["flight", SAMPLE, *refs, "--out", u / "fl"], "--out", f"{u}/fl"),
+        (
+            ["flight", SAMPLE, *refs, "--out", tmp / "fl", "--ortho-dir", u / "orthos"],
+            "--ortho-dir",
+            f"{u}/orthos",
+        ),  # fmt: skip
+        (["regress", "--out", u / "rg", "--suite", "ivc", "--trials", "2"], "--out", f"{u}/rg"),
+        (["demo", "--out", u / "demo"], "--out", f"{u}/demo"),
+    ]
+
+
+@pytest.mark.skipif(not UNWRITABLE.is_dir(), reason="needs Linux's /proc")
+def test_unwritable_outputs_are_refused_before_any_work(
+    resect_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An output where no file can be created is refused at once, naming the option and the
+    path, not after the whole run naming an internal temporary file."""
+    import time
+
+    from georeg._atomic import TEMP_MARK
+
+    for args, option, path in _out_cases(tmp_path, resect_files["camera"], resect_files["csv"]):
+        t0 = time.perf_counter()
+        code, so, se = _run(args, capsys)
+        line = _assert_one_line_error(code, so, se, f"{option} {path}: cannot create", "/proc")
+        assert TEMP_MARK not in line, line
+        assert time.perf_counter() - t0 < 2.0, (args, "checked only after the work")
+    assert sorted(q.name for q in tmp_path.iterdir()) == []  # nothing made elsewhere either
+
+
+# -- camera-check warnings: one clean line each -----------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "change, category, words",
+    [
+        ({"focal_px": 420.0}, "FieldOfView", ["focal_px 420", "field of view"]),
+        ({"distortion": {"k1": 2.0}}, "Distortion", ["distortion k1=2", "corner"]),
+        ({"principal_point": [1200.0, 499.5]}, "PrincipalPoint", ["principal_point (1200"]),
+    ],
+    ids=["wide-field", "strong-distortion", "principal-point"],
+)
+def test_camera_warnings_are_one_clean_line(
+    change: dict[str, Any],
+    category: str,
+    words: list[str],
+    resect_files: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A camera check's warning is ``WARNING: <message>`` on stderr, as solve's result warnings
+    read: no source path and line number, no code line, no warning class."""
+    cam = json.loads((SAMPLE / "camera.json").read_text())
+    cam.update(change)
+    p = tmp_path / "cam.json"
+    p.write_text(json.dumps(cam))
+    # resect (no size check against a photo) and solve both read the camera at once.
+    for args in (
+        ["resect", resect_files["csv"], "--camera", p],
+        _solve_args(camera=p, photo=tmp_path / "missing.jpg"),
+    ):
+        _, _, err = _run(args, capsys)
+        warned = [ln for ln in err.splitlines() if ln.startswith("WARNING: ")]
+        assert len(warned) == 1, err
+        assert all(w in warned[0] for w in ["cam.json", *words]), warned
+        assert ".py:" not in err and category not in err and "read_camera(" not in err, err
+
+
 # -- valid but unusual inputs -----------------------------------------------------------------
 
 
@@ -667,6 +800,93 @@ def test_unusual_but_valid_solve_inputs(
     code, _, err = _run(_unusual(case, tmp_path) + ["--out", out], capsys)
     assert code == 0, err
     _check_solution(out)
+
+
+def _equivalent(case: str, tmp: Path) -> list[Any]:
+    """The sample's reference rasters in another form holding the same cells."""
+    if case in ("ortho-vrt-mosaic", "ortho-vrt-handwritten"):
+        from georeg.flight_ortho import write_mosaic_vrt
+
+        with rasterio.open(SAMPLE / "ortho.tif") as ds:
+            prof = dict(ds.profile)
+            h, w = ds.height, ds.width
+            tiles = []
+            for i, (r0, c0) in enumerate([(0, 0), (0, w // 2), (h // 2, 0), (h // 2, w // 2)]):
+                win = rasterio.windows.Window(c0, r0, w // 2 if c0 == 0 else w - c0,
+                                              h // 2 if r0 == 0 else h - r0)  # fmt: skip
+                # Lossless tiles (the original is JPEG-compressed: recompressing would change it).
+                prof.update(width=win.width, height=win.height, transform=ds.window_transform(win),
+                            compress="deflate", photometric="rgb")  # fmt: skip
+                tiles.append(tmp / f"tile{i}.tif")
+                with rasterio.open(tiles[-1], "w", **prof) as out:
+                    out.write(ds.read(window=win))
+            if case == "ortho-vrt-mosaic":  # as georeg flight --ortho-dir writes mosaic.vrt
+                vrt = write_mosaic_vrt(tmp / "mosaic.vrt", tiles)
+            else:
+                vrt = tmp / "hand.vrt"
+                bands = []
+                for b in (1, 2, 3):
+                    srcs = "".join(
+                        f"<SimpleSource><SourceFilename relativeToVRT='1'>{t.name}"
+                        f"</SourceFilename><SourceBand>{b}</SourceBand>"
+                        f"<SrcRect xOff='0' yOff='0' xSize='{ww}' ySize='{hh}'/>"
+                        f"<DstRect xOff='{c0}' yOff='{r0}' xSize='{ww}' ySize='{hh}'/>"
+                        "</SimpleSource>"
+                        for t, (r0, c0, hh, ww) in zip(
+                            tiles,
+                            [
+                                (0, 0, h // 2, w // 2),
+                                (0, w // 2, h // 2, w - w // 2),
+                                (h // 2, 0, h - h // 2, w // 2),
+                                (h // 2, w // 2, h - h // 2, w - w // 2),
+                            ],  # fmt: skip
+                            strict=True,
+                        )
+                    )
+                    bands.append(f"<VRTRasterBand dataType='Byte' band='{b}'>{srcs}")
+                    bands.append("</VRTRasterBand>")
+                vrt.write_text(
+                    f"<VRTDataset rasterXSize='{w}' rasterYSize='{h}'><SRS>EPSG:32734</SRS>"
+                    f"<GeoTransform>330000, 1, 0, 6230000, 0, -1</GeoTransform>{''.join(bands)}"
+                    "</VRTDataset>\n"
+                )
+            return _solve_args(ortho=vrt)
+    if case == "dem-south-up":
+        z, prof = _dem_profile()
+        t = prof["transform"]
+        prof["transform"] = Affine(t.a, 0.0, t.c, 0.0, -t.e, t.f + t.e * z.shape[0])
+        p = tmp / "dem_south.tif"
+        with rasterio.open(p, "w", **prof) as ds:
+            ds.write(z[::-1], 1)
+        return _solve_args(dem=p)
+    raise AssertionError(case)
+
+
+@pytest.fixture(scope="module")
+def reference_solution(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    out = tmp_path_factory.mktemp("reference") / "R.json"
+    assert main([str(a) for a in _solve_args() + ["--out", out]]) == 0
+    return dict(json.loads(out.read_text()))
+
+
+@pytest.mark.parametrize("case", ["ortho-vrt-mosaic", "ortho-vrt-handwritten", "dem-south-up"])
+def test_equivalent_rasters_solve_like_the_originals(
+    case: str,
+    reference_solution: dict[str, Any],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A VRT mosaic of the ortho's tiles (the flight's own mosaic.vrt, a hand-written one) and
+    a south-up DEM (positive y pixel size) hold the same cells: the same pose."""
+    out = tmp_path / "R.json"
+    code, _, err = _run(_equivalent(case, tmp_path) + ["--out", out], capsys)
+    assert code == 0, err
+    d, ref = json.loads(out.read_text()), reference_solution
+    for k in "xyz":
+        assert abs(d["center"][k] - ref["center"][k]) < 1e-3, (k, d["center"], ref["center"])
+    for k in ("heading_deg", "pitch_deg", "roll_deg"):
+        assert abs(d[k] - ref[k]) < 1e-4, (k, d[k], ref[k])
+    assert d["n_inliers"] == ref["n_inliers"]
 
 
 # ---------------------------------------------------------------------------------------------

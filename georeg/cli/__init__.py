@@ -27,6 +27,9 @@ __all__ = [
     "dem_option",
     "camera_option",
     "dem_nodata_option",
+    "out_file_option",
+    "writable_file",
+    "writable_dir",
 ]
 
 EXIT_USAGE = 2
@@ -88,7 +91,9 @@ def _file_option(name: str, dest: str | None, help: str, required: bool = True) 
 
 
 # Options shared by several commands (one declaration each, as rasterio's ``rio`` does).
-def ortho_option(help: str = "Reference orthophoto GeoTIFF (any CRS).") -> Any:
+def ortho_option(
+    help: str = "Reference orthophoto: GeoTIFF/COG, VRT, JPEG 2000 or ERDAS .img (any CRS).",
+) -> Any:
     return _file_option("--ortho", None, help)
 
 
@@ -132,9 +137,43 @@ def max_size_option(default: float, help: str) -> Any:
     )
 
 
+def _check_output(ctx: click.Context, param: click.Parameter, value: Any, directory: bool) -> Any:
+    if value is None or ctx.resilient_parsing:
+        return value
+    from .._atomic import check_creatable
+
+    try:
+        check_creatable(value, directory=directory)
+    except InputError as e:
+        fail(f"{param.opts[0]} {e}")
+    return value
+
+
+def writable_file(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+    """Click callback of an output file option (``--out FILE``, ``--truth``, ...): before the
+    command runs, its directory must exist and take a new file
+    (:func:`georeg._atomic.check_creatable`), so that a long run never ends in "cannot
+    write"; else one line naming the option, the path and the reason, exit status 2."""
+    return _check_output(ctx, param, value, directory=False)
+
+
+def writable_dir(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+    """Click callback of an output folder option (``--out DIR``, ``--report``, ...): the folder
+    must be writable, or creatable where its nearest existing ancestor is; as
+    :func:`writable_file`."""
+    return _check_output(ctx, param, value, directory=True)
+
+
 def out_file_option(dest: str, help: str) -> Any:
-    """``--out FILE``, required: the command's output file."""
-    return _file_option("--out", dest, help)
+    """``--out FILE``, required: the command's output file, checked writable first."""
+    return click.option(
+        "--out",
+        dest,
+        required=True,
+        type=click.Path(dir_okay=False, path_type=Path),
+        callback=writable_file,
+        help=help,
+    )
 
 
 def dask_options(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -154,35 +193,85 @@ def dask_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     )(fn)
 
 
+def _for_the_user(category: type[Warning], filename: str) -> bool:
+    """Whether a warning is georeg's word to the user: one of georeg's own categories (the
+    camera checks' FieldOfViewWarning, DistortionWarning, PrincipalPointWarning, ...) or a
+    UserWarning issued from georeg's code; not a library's deprecation or runtime warning."""
+    if category.__module__.split(".")[0] == "georeg":
+        return True
+    package = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    here = os.path.abspath(filename).startswith(package + os.sep)
+    return issubclass(category, UserWarning) and here
+
+
+def show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """``warnings.showwarning`` of the commands for georeg's warnings to the user
+    (:func:`_for_the_user`): one line on stderr, ``WARNING: message``, as solve's result
+    warnings read, without Python's source path and code line."""
+    click.echo(f"WARNING: {' '.join(str(message).split())}", err=True)
+
+
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn georeg's own errors (bad input, no consensus) into one-line messages.
+    """Turn georeg's own errors (bad input, no consensus) into one-line messages, and its
+    warnings into one-line ``WARNING:`` lines (:func:`show_warning`; other warnings are
+    shown as before).
 
     Anything else is a bug, not bad input (the readers validate what they read): it is still
     reported on one line, as an internal error naming the exception type, exit status 1.
     """
     import functools
+    import warnings
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return fn(*args, **kwargs)
-        except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
-            raise  # click's own: usage errors are reported by main()
-        except GeoregError as e:
-            fail(str(e))
-        except OSError as e:
-            fail(f"{e.filename or ''}: {e.strerror or e}".lstrip(": "))
-        except Exception as e:  # last resort: no traceback for the user
-            if os.environ.get("GEOREG_DEBUG"):
-                raise
-            msg = " ".join(str(e).split()) or "(no message)"
-            fail(
-                f"internal error ({type(e).__name__}: {msg}); please report it "
-                "(GEOREG_DEBUG=1 shows the traceback)",
-                EXIT_INTERNAL,
-            )
+        with warnings.catch_warnings():
+            previous = warnings.showwarning
+
+            def show(
+                message: Warning | str,
+                category: type[Warning],
+                filename: str,
+                lineno: int,
+                file: Any = None,
+                line: str | None = None,
+            ) -> None:
+                mine = _for_the_user(category, filename)
+                (show_warning if mine else previous)(
+                    message, category, filename, lineno, file, line
+                )
+
+            warnings.showwarning = show
+            return _run_reporting_errors(fn, args, kwargs)
 
     return wrapper
+
+
+def _run_reporting_errors(fn: Callable[..., Any], args: Any, kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` with errors reported as :func:`handle_errors` says."""
+    try:
+        return fn(*args, **kwargs)
+    except (click.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+        raise  # click's own: usage errors are reported by main()
+    except GeoregError as e:
+        fail(str(e))
+    except OSError as e:
+        fail(f"{e.filename or ''}: {e.strerror or e}".lstrip(": "))
+    except Exception as e:  # last resort: no traceback for the user
+        if os.environ.get("GEOREG_DEBUG"):
+            raise
+        msg = " ".join(str(e).split()) or "(no message)"
+        fail(
+            f"internal error ({type(e).__name__}: {msg}); please report it "
+            "(GEOREG_DEBUG=1 shows the traceback)",
+            EXIT_INTERNAL,
+        )
 
 
 class LazyCommand(NamedTuple):
