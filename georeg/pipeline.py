@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from pyproj import CRS
 
 from . import diagnose
+from ._checks import TEMPLATE_PX_RANGE, check_int, check_real, check_seed
 from ._options import merge_options
 from ._threads import single_threaded_blas
 from ._timing import stage
@@ -294,6 +295,7 @@ class SolveOptions:
         lv = self.photo_level
         if not (lv == "auto" or (isinstance(lv, int) and not isinstance(lv, bool) and lv >= 0)):
             raise InputError(f"photo_level must be 'auto' or a level >= 0, got {lv!r}")
+        _check_solve_numbers(self)
 
     @classmethod
     def merged(cls, options: SolveOptions | None, shortcuts: dict[str, Any]) -> SolveOptions:
@@ -309,6 +311,56 @@ class SolveOptions:
             "dem_sigma_m": self.dem_sigma_m,
             "frame_correlation": self.frame_correlation,
         }
+
+
+def _check_solve_numbers(o: SolveOptions) -> None:
+    """Refuse a numeric field of ``o`` out of range or of the wrong type (InputError naming
+    the field and the value); the limits shared with ``georeg solve`` are in
+    :mod:`georeg._checks`."""
+    check_int("n_landmarks", o.n_landmarks, MIN_CONSENSUS, why="the six-member rule")
+    if o.template_px is not None:
+        check_int("template_px", o.template_px, *TEMPLATE_PX_RANGE)
+    check_int("max_iterations", o.max_iterations, 1)
+    check_real("confidence", o.confidence, minimum=0.0, maximum=1.0, min_open=True, max_open=True)
+    check_real("max_sigma0", o.max_sigma0, minimum=0.0, min_open=True)
+    lo = check_real("min_sigma_px", o.min_sigma_px, minimum=0.0, min_open=True)
+    hi = check_real("max_sigma_px", o.max_sigma_px, minimum=0.0, min_open=True)
+    if lo is not None and hi is not None and lo > hi:
+        raise InputError(
+            f"min_sigma_px must be <= max_sigma_px, got min_sigma_px={o.min_sigma_px!r} > "
+            f"max_sigma_px={o.max_sigma_px!r}"
+        )
+    check_seed("seed", o.seed)
+    check_real("dem_nodata", o.dem_nodata, optional=True)
+    check_real("ortho_sigma_m", o.ortho_sigma_m, minimum=0.0, optional=True)
+    check_real("dem_sigma_m", o.dem_sigma_m, minimum=0.0, optional=True)
+    check_real("frame_correlation", o.frame_correlation, minimum=0.0, maximum=1.0)
+    check_real("refine_template_scale", o.refine_template_scale, minimum=1.0, optional=True)
+    for name, value, n in (("search_area", o.search_area, 4), ("height_range", o.height_range, 2)):
+        if value is None:
+            continue
+        try:
+            vals = [float(v) for v in value]
+        except (TypeError, ValueError):
+            vals = []
+        if len(vals) != n or not all(map(math.isfinite, vals)):
+            raise InputError(f"{name} must be {n} finite numbers or None, got {value!r}")
+    if o.search_area is not None:
+        x0, y0, x1, y1 = (float(v) for v in o.search_area)
+        if not (x1 > x0 and y1 > y0):
+            raise InputError(
+                f"search_area must be (minx, miny, maxx, maxy) with minx < maxx and "
+                f"miny < maxy, got {o.search_area!r}"
+            )
+    if o.height_range is not None:
+        h0, h1 = (float(v) for v in o.height_range)
+        if not 0.0 < h0 <= h1:
+            raise InputError(
+                f"height_range must be (min, max) metres with 0 < min <= max, got "
+                f"{o.height_range!r}"
+            )
+    if o.progress is not None and not callable(o.progress):
+        raise InputError(f"progress must be a callable(stage, i, n) or None, got {o.progress!r}")
 
 
 @single_threaded_blas

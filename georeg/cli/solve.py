@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 import click
 
 from .. import _jit
+from .._checks import MIN_CONSENSUS, TEMPLATE_PX_RANGE
 from .._timing import collect, process_seconds, stage
 from ..errors import InputError
 from . import (
@@ -191,14 +192,14 @@ def format_result(r: GeoregResult) -> str:
 @dem_nodata_option()
 @click.option(
     "--landmark-count",
-    type=click.IntRange(6),
+    type=click.IntRange(MIN_CONSENSUS),
     default=150,
     show_default=True,
     help="Landmarks to select automatically.",
 )
 @click.option(
     "--template-px",
-    type=click.IntRange(8, 256),
+    type=click.IntRange(*TEMPLATE_PX_RANGE),
     default=None,
     help="Correlation template side in pixels of the pyramid level matched (default: from "
     "that level's size, 24-48).",

@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import bdtrc
 
+from .._checks import MIN_CONSENSUS
 from .._options import merge_options
 from ..camera import Camera, Pose
 from ..errors import DegenerateInputError, InputError, ResectionError
@@ -49,8 +50,8 @@ from .refine import covariance_hpr, gauss_newton
 
 __all__ = ["Resection", "Alternative", "ResectOptions", "resect", "gate_radius", "MIN_CONSENSUS"]
 
-#: The paper's six-member rule: fewer consistent landmarks than this is a failure.
-MIN_CONSENSUS = 6
+# The paper's six-member rule, MIN_CONSENSUS (in georeg._checks, shared with the command line's
+# --landmark-count): fewer consistent landmarks than this is a failure.
 #: Largest model-induced standard deviation of a predicted image position admitted in a gate,
 #: in image sigmas (per axis); see :func:`_mahalanobis`.
 _CAP_SIGMAS = 5.0
