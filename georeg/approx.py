@@ -23,6 +23,7 @@ import io
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +105,20 @@ class ApproxPose:
     sigma_angle_deg: float = 5.0
     pose_cov: Any = field(default=None, compare=False, repr=False)
 
+    def __post_init__(self) -> None:
+        # Every constructor comes here: the CRS parsed (an EPSG code, "EPSG:xxxx", WKT, PROJ
+        # or a pyproj CRS; stored as a pyproj CRS), the numbers finite, the sigmas positive.
+        try:
+            crs = _position_crs(self.crs)
+        except InputError as e:
+            raise InputError(f"ApproxPose: {e}") from None
+        object.__setattr__(self, "crs", crs)
+        for name in ("x", "y", "z", "heading", "pitch", "roll"):
+            value = _finite(getattr(self, name), f"ApproxPose: {name}", json_number=True)
+            object.__setattr__(self, name, value)
+        for name in _SIGMAS:
+            object.__setattr__(self, name, _sigma(getattr(self, name), f"ApproxPose: {name}"))
+
     @classmethod
     def from_dict(
         cls,
@@ -152,13 +167,9 @@ class ApproxPose:
             raise InputError(f"{source}: field 'crs' is required (EPSG code, WKT or PROJ)")
         pos = [_finite(d[k], f"{source}: field '{k}'", json_numbers) for k in _POSITIONS[pos_kind]]
         att = [_finite(d[k], f"{source}: field '{k}'", json_numbers) for k in _ATTITUDES[att_kind]]
-        sigmas: dict[str, float] = {}
-        for key in _SIGMAS:
-            if key in d:
-                v = _finite(d[key], f"{source}: field '{key}'", json_numbers)
-                if v <= 0:
-                    raise InputError(f"{source}: field '{key}' must be > 0, got {v}")
-                sigmas[key] = v
+        sigmas = {
+            k: _sigma(d[k], f"{source}: field '{k}'", json_numbers) for k in _SIGMAS if k in d
+        }
         return _make(cls, pos_kind, pos, att_kind, att, world, source, sigmas)
 
     @classmethod
@@ -184,18 +195,31 @@ class ApproxPose:
         angles : {"hpr", "opk"}
             Which attitude the last three numbers are.
         **sigmas : float
-            ``sigma_xy_m``, ``sigma_z_m`` (metres), ``sigma_angle_deg`` (degrees).
+            ``sigma_xy_m``, ``sigma_z_m`` (metres), ``sigma_angle_deg`` (degrees), > 0.
+
+        Raises
+        ------
+        InputError
+            Not six numbers, an unknown keyword or ``angles``, a sigma <= 0, or a CRS that
+            cannot hold the pose.
         """
         if angles not in ("hpr", "opk"):
-            raise ValueError(f"angles must be 'hpr' or 'opk', got {angles!r}")
+            raise InputError(f"angles must be 'hpr' or 'opk', got {angles!r}")
+        unknown = sorted(set(sigmas) - set(_SIGMAS))
+        if unknown:
+            raise InputError(
+                f"ApproxPose.from_string: unknown keyword {unknown[0]!r} (the keywords are "
+                f"angles, {', '.join(_SIGMAS)})"
+            )
         option = "--approx-xyzhpr" if angles == "hpr" else "--approx-opk"
+        checked = {k: _sigma(v, f"{option}: {k}") for k, v in sigmas.items()}
         parts = [s.strip() for s in text.split(",")]
         if len(parts) != 6:
             names = ",".join(("x", "y", "z", *_ATTITUDES[angles]))
             raise InputError(f"{option} needs 6 comma-separated numbers ({names}), got {text!r}")
         v = [_finite(s, f"{option} value {s!r}") for s in parts]
         c = _position_crs(crs)
-        return _make(cls, "xyz", v[:3], angles, v[3:], c, option, dict(sigmas))
+        return _make(cls, "xyz", v[:3], angles, v[3:], c, option, checked)
 
     def to_dict(self) -> dict[str, Any]:
         """The APPROX.json record (``crs`` as WKT; heading, pitch, roll); JSON-ready."""
@@ -300,7 +324,7 @@ def _require_projected(crs: CRS, source: str) -> None:
 def _finite(v: Any, what: str, json_number: bool = False) -> float:
     """``v`` as a finite float; with ``json_number`` only a JSON number will do (a string
     "12.5" or ``true`` in a JSON file is a mistake, not a number)."""
-    if json_number and (isinstance(v, bool) or not isinstance(v, int | float)):
+    if json_number and (isinstance(v, bool) or not isinstance(v, Real)):
         raise InputError(f"{what}: must be a number, got {v!r}")
     try:
         f = float(v)
@@ -310,6 +334,14 @@ def _finite(v: Any, what: str, json_number: bool = False) -> float:
         raise InputError(f"{what}: not finite: a number of {len(str(v))} digits") from None
     if not math.isfinite(f):
         raise InputError(f"{what}: not finite: {v!r}")
+    return f
+
+
+def _sigma(v: Any, what: str, json_number: bool = False) -> float:
+    """A one-sigma uncertainty: a finite number > 0 (every constructor's one check)."""
+    f = _finite(v, what, json_number)
+    if f <= 0:
+        raise InputError(f"{what} must be > 0, got {f!r}")
     return f
 
 

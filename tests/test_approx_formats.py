@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -456,6 +457,55 @@ def test_approx_json_errors(d: dict, words: list[str], tmp_path: Path) -> None:
     assert "\n" not in msg and msg.startswith(str(p))
     for w in words:
         assert w in msg, (w, msg)
+
+
+_NADIR = (331460.9, 6228459.24, 1997.89, 10.551, -4.198, -3.121)
+
+
+@pytest.mark.parametrize("crs", ["EPSG:32734", 32734, "32734", CRS.from_epsg(32734)])
+def test_approx_pose_parses_its_crs(crs: Any) -> None:
+    from georeg.pipeline import start_pose
+
+    a = ApproxPose(crs, *_NADIR)
+    assert isinstance(a.crs, CRS) and a.crs.to_epsg() == 32734
+    assert a == ApproxPose(CRS.from_epsg(32734), *_NADIR)
+    # The solve's first stage took the string for a CRS (AttributeError: no 'equals').
+    wcrs, pose = start_pose(SAMPLE / "ortho.tif", a)
+    assert np.allclose(pose.center, [a.x, a.y, a.z], atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("args", "kw", "message"),
+    [
+        (("EPSG:0", *_NADIR), {}, "ApproxPose: crs: cannot parse 'EPSG:0'"),
+        ((None, *_NADIR), {}, "ApproxPose: crs: not a coordinate reference system: None"),
+        ((32734, math.nan, *_NADIR[1:]), {}, "ApproxPose: x: not finite: nan"),
+        ((32734, *_NADIR[:2], math.inf, *_NADIR[3:]), {}, "ApproxPose: z: not finite: inf"),
+        ((32734, *_NADIR[:3], "10.5", *_NADIR[4:]), {}, "ApproxPose: heading: must be a number"),
+        ((32734, *_NADIR), {"sigma_xy_m": -100.0}, "ApproxPose: sigma_xy_m must be > 0, got -100"),
+        ((32734, *_NADIR), {"sigma_z_m": 0}, "ApproxPose: sigma_z_m must be > 0, got 0"),
+        (
+            (32734, *_NADIR),
+            {"sigma_angle_deg": math.nan},
+            "ApproxPose: sigma_angle_deg: not finite: nan",
+        ),
+    ],
+    ids=["crs-unknown", "crs-none", "x-nan", "z-inf", "heading-str", "sxy", "sz", "sangle"],
+)
+def test_approx_pose_refuses_bad_fields(args: tuple, kw: dict, message: str) -> None:
+    with pytest.raises(InputError, match=re.escape(message)):
+        ApproxPose(*args, **kw)
+
+
+def test_approx_from_string_checks_sigmas_and_keywords() -> None:
+    text = ",".join(str(v) for v in _NADIR)
+    assert ApproxPose.from_string(text, 32734, sigma_xy_m=20).sigma_xy_m == 20.0
+    with pytest.raises(InputError, match=re.escape("sigma_xy_m must be > 0, got -5.0")):
+        ApproxPose.from_string(text, "EPSG:32734", sigma_xy_m=-5)
+    with pytest.raises(InputError, match=r"unknown keyword 'sigma_z' \(the keywords are angles, "):
+        ApproxPose.from_string(text, "EPSG:32734", sigma_z=5)
+    with pytest.raises(InputError, match="angles must be 'hpr' or 'opk', got 'ypr'"):
+        ApproxPose.from_string(text, "EPSG:32734", angles="ypr")
 
 
 def test_photo_not_in_the_csv(tmp_path: Path) -> None:
