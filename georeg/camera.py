@@ -186,6 +186,16 @@ def _floats(v: Any, what: str, want: str) -> NDArray[np.float64]:
     return a
 
 
+def _metric_numbers(v: Any, what: str, want: str) -> NDArray[np.float64]:
+    """``v`` (a number or a sequence of them) as a flat float array; a string, a bool or
+    anything else that is not a number is an InputError naming ``what`` (as the camera JSON
+    refuses ``"100.5"``)."""
+    items = np.atleast_1d(np.asarray(v, dtype=object)).ravel()
+    if not items.size or not all(_is_number(x) or isinstance(x, np.number) for x in items):
+        raise InputError(f"{what} must be {want}, got {_shown(v)}")
+    return _floats(items.tolist(), what, want)
+
+
 def _angles(v: tuple[Any, Any, Any], what: str) -> tuple[float, float, float]:
     """Three finite angles (degrees) as floats; anything else is an InputError naming them."""
     a = _floats(list(v), what, "three numbers (degrees)")
@@ -217,7 +227,7 @@ def _check_json_types(d: Mapping[str, Any], source: str) -> None:
             continue
         if _is_number(v) and 0 in lengths:
             continue
-        if isinstance(v, list) and len(v) in lengths and all(_is_number(x) for x in v):
+        if isinstance(v, list | tuple) and len(v) in lengths and all(_is_number(x) for x in v):
             continue
         want = " or ".join("a number" if n == 0 else f"a list of {n} numbers" for n in lengths)
         raise InputError(f"{source}: field '{key}' must be {want}, got {v!r}")
@@ -228,7 +238,7 @@ def _check_json_types(d: Mapping[str, Any], source: str) -> None:
         for k, v in dist.items():
             if not _is_number(v):
                 raise InputError(f"{source}: field 'distortion.{k}' must be a number, got {v!r}")
-    elif not (isinstance(dist, list) and all(_is_number(x) for x in dist)):
+    elif not (isinstance(dist, list | tuple) and all(_is_number(x) for x in dist)):
         raise InputError(
             f"{source}: field 'distortion' must be an object {{k1, k2, k3, p1, p2}}, got {dist!r}"
         )
@@ -461,14 +471,20 @@ class Camera:
         principal_point: tuple[float, float] | None = None,
         distortion: Distortion | Mapping[str, float] | Sequence[float] | None = None,
     ) -> Camera:
-        """Camera from a metric focal length (mm), pixel pitch (mm, one or (x, y)) and size."""
-        p = np.atleast_1d(np.asarray(pixel_mm, dtype=float)).ravel()
+        """Camera from a metric focal length (mm), pixel pitch (mm, one or (x, y)) and size.
+
+        The numbers must be numbers, as in the camera JSON (:func:`georeg.read_camera`): a
+        string such as ``"100.5"`` is refused with an InputError naming the field.
+        """
+        p = _metric_numbers(pixel_mm, "pixel_mm", "a positive number or (px, py), mm")
         if p.size == 1:
             p = np.repeat(p, 2)
         if p.size != 2 or np.any(p <= 0) or not np.all(np.isfinite(p)):
-            raise InputError(f"pixel_mm must be positive, got {pixel_mm!r}")
-        if not (math.isfinite(focal_mm) and focal_mm > 0):
-            raise InputError(f"focal_mm must be positive, got {focal_mm!r}")
+            raise InputError(f"pixel_mm must be positive, got {_shown(pixel_mm)}")
+        f = _metric_numbers(focal_mm, "focal_mm", "a positive number, mm")
+        if f.size != 1 or not (math.isfinite(f[0]) and f[0] > 0):
+            raise InputError(f"focal_mm must be positive, got {_shown(focal_mm)}")
+        focal_mm = float(f[0])
         return cls(
             (focal_mm / p[0], focal_mm / p[1]),
             principal_point=principal_point,
@@ -478,24 +494,23 @@ class Camera:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "camera") -> Camera:
-        """Camera from the JSON schema of ``docs/formats.md`` (``source`` names it in errors)."""
-        if not isinstance(d, Mapping):
-            raise InputError(f"{source}: expected a JSON object")
-        try:
-            size = d.get("size")
-            dist = d.get("distortion")
-            pp = d.get("principal_point")
-            if "focal_px" in d:
-                return cls(d["focal_px"], principal_point=pp, size=size, distortion=dist)
-            if "focal_mm" in d and "pixel_mm" in d:
-                if size is None:
-                    raise InputError("size is required with focal_mm/pixel_mm")
-                return cls.from_metric(d["focal_mm"], d["pixel_mm"], size, pp, dist)
-        except InputError as e:
-            raise InputError(f"{source}: {e}") from None
-        except (TypeError, ValueError, OverflowError) as e:
-            raise InputError(f"{source}: invalid camera field ({e})") from None
-        raise InputError(f"{source}: needs 'focal_px' (or 'focal_mm' and 'pixel_mm')")
+        """Camera from georeg's camera JSON schema (``docs/formats.md``, "georeg camera
+        JSON"): ``focal_px``, or ``focal_mm`` with ``pixel_size_mm`` (alias ``pixel_mm``) or
+        ``sensor_size_mm``; ``principal_point``, ``size``, ``distortion``.
+
+        The same implementation as :func:`georeg.read_camera`'s for such a file
+        (:func:`georeg.camera_formats.camera_from_dict`), so the two accept and refuse the
+        same objects; ``source`` names the object in the errors.
+
+        Raises
+        ------
+        InputError
+            A missing, invalid or inconsistent field (fields stating the same quantity twice
+            must agree to 0.5 %).
+        """
+        from .camera_formats import camera_from_dict
+
+        return camera_from_dict(d, source)
 
     @classmethod
     def from_json(cls, path: str | Path) -> Camera:

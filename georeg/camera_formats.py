@@ -39,7 +39,13 @@ from .errors import InputError
 if TYPE_CHECKING:
     from .scan import FilmCamera
 
-__all__ = ["read_camera", "read_film_camera", "is_film_camera", "ACCEPTED_FORMATS"]
+__all__ = [
+    "read_camera",
+    "read_film_camera",
+    "is_film_camera",
+    "camera_from_dict",
+    "ACCEPTED_FORMATS",
+]
 
 ACCEPTED_FORMATS = (
     "georeg camera JSON",
@@ -201,15 +207,8 @@ def _from_data(data: Any, p: Path, name: str | None) -> Camera:
         # Orthority's legacy single-camera layout: the parameters at the top level.
         cam_id = str(data.get("name", "unknown"))
         return _orthority_camera({cam_id: data}, p, name)
-    if "fiducials_mm" in keys:
-        raise InputError(
-            f"{p}: a film camera (it has fiducials_mm): its photo is a scan, whose interior "
-            "orientation 'georeg solve' measures first (from Python: read_film_camera and "
-            "georeg.scan.rectify_scan)"
-        )
-    if keys & _GEOREG_KEYS:
-        _check_json_types(data, str(p))
-        return _build(str(p), lambda: _georeg_camera(data))
+    if "fiducials_mm" in keys or keys & _GEOREG_KEYS:
+        return camera_from_dict(data, str(p))
     cams = data.get("cameras")
     if isinstance(cams, Mapping) and all(
         isinstance(v, Mapping) and "projection_type" in v for v in cams.values()
@@ -336,6 +335,37 @@ def _snap(xy: tuple[float, float]) -> tuple[float, float]:
 # -- 1. georeg camera JSON --------------------------------------------------------------------
 
 
+def camera_from_dict(d: Mapping[str, Any], source: str = "camera") -> Camera:
+    """A camera from georeg's camera JSON object (``docs/formats.md``): the one reading of
+    that schema, behind :func:`read_camera` and :meth:`georeg.Camera.from_dict`.
+
+    Parameters
+    ----------
+    d : mapping
+        The object: ``focal_px``, or ``focal_mm`` with ``pixel_size_mm`` (alias ``pixel_mm``)
+        or ``sensor_size_mm``; ``principal_point``, ``size``, ``distortion``. Numbers must be
+        numbers (a string ``"1000"`` is refused); lists may be tuples from Python.
+    source : str
+        Names the object (a file) at the start of every error.
+
+    Raises
+    ------
+    InputError
+        ``"<source>: ..."`` naming the field: a missing, invalid or inconsistent field, or a
+        film camera (``fiducials_mm``: :func:`read_film_camera`).
+    """
+    if not isinstance(d, Mapping):
+        raise InputError(f"{source}: expected a JSON object")
+    if "fiducials_mm" in d:
+        raise InputError(
+            f"{source}: a film camera (it has fiducials_mm): its photo is a scan, whose "
+            "interior orientation 'georeg solve' measures first (from Python: read_film_camera "
+            "and georeg.scan.rectify_scan)"
+        )
+    _check_json_types(d, source)
+    return _build(source, lambda: _georeg_camera(d))
+
+
 def _georeg_camera(d: Mapping[str, Any]) -> Camera:
     """georeg's camera JSON (``docs/formats.md``, "CAMERA.json").
 
@@ -348,7 +378,7 @@ def _georeg_camera(d: Mapping[str, Any]) -> Camera:
     for key, n in (("pixel_size_mm", (0, 2)), ("sensor_size_mm", (2,))):
         v = d.get(key)
         ok = v is None or (_is_number(v) and 0 in n)
-        ok = ok or (isinstance(v, list) and len(v) in n and all(_is_number(x) for x in v))
+        ok = ok or (isinstance(v, list | tuple) and len(v) in n and all(_is_number(x) for x in v))
         if not ok:
             want = "a number or a list of 2 numbers" if 0 in n else "a list of 2 numbers [w, h]"
             raise InputError(f"field '{key}' must be {want}, got {v!r}")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -134,6 +135,70 @@ def test_georeg_json_metric_errors(tmp_path: Path, fields: dict, words: list[str
     assert str(p) in msg and "\n" not in msg
     for w in words:
         assert w in msg, (w, msg)
+
+
+_SAME_SCHEMA = [
+    {"focal_mm": 100.5, "pixel_size_mm": 0.06927, "size": [1500, 1000]},
+    {"focal_mm": 100.5, "pixel_mm": 0.06927, "size": [1500, 1000]},
+    {"focal_mm": 100.5, "sensor_size_mm": [103.9, 69.27], "size": [1500, 1000]},
+    {"focal_px": 1000, "focal_mm": 100.5, "pixel_mm": 0.06927, "size": [1500, 1000]},
+    {"focal_px": 1000, "focal_mm": 100.5, "size": [1500, 1000]},  # focal_mm: information
+    {"focal_px": [1000, 1001], "principal_point": [750, 499.5], "size": [1500, 1000]},
+    {"focal_px": 1000, "size": [1500, 1000], "distortion": {"k1": -0.01}},
+    {"focal_px": "1000", "size": [1500, 1000]},
+    {"focal_mm": "100.5", "pixel_size_mm": 0.06927, "size": [1500, 1000]},
+    {"focal_mm": 100.5, "pixel_size_mm": 0.06927},
+    {"focal_mm": 100.5, "size": [1500, 1000]},
+    {"focal_px": 1000, "fiducials_mm": [[0, 0]]},
+]
+
+
+@pytest.mark.parametrize("d", _SAME_SCHEMA, ids=[str(i) for i in range(len(_SAME_SCHEMA))])
+def test_from_dict_and_read_camera_share_the_schema(tmp_path: Path, d: dict) -> None:
+    """Camera.from_dict and read_camera of the same georeg camera JSON give the same camera,
+    or the same error (Camera.from_dict did not know pixel_size_mm nor sensor_size_mm, and
+    took focal_px where read_camera found it disagree with focal_mm / pixel_mm)."""
+    p = _write(tmp_path, "cam.json", json.dumps(d))
+    try:
+        from_file: Camera | str = read_camera(p)
+    except InputError as e:
+        from_file = str(e).replace(str(p), "SOURCE")
+    try:
+        from_dict: Camera | str = Camera.from_dict(d, source="SOURCE")
+    except InputError as e:
+        from_dict = str(e)
+    assert from_dict == from_file
+
+
+def test_from_dict_metric_schema_and_disagreement() -> None:
+    cam = Camera.from_dict({"focal_mm": 100.5, "pixel_size_mm": 0.06927, "size": [1500, 1000]})
+    assert cam.fx == pytest.approx(100.5 / 0.06927, rel=1e-12) and cam.size == (1500, 1000)
+    cam = Camera.from_dict(
+        {"focal_mm": 100.5, "sensor_size_mm": [103.9, 69.27], "size": (1500, 1000)}
+    )
+    assert cam.fy == pytest.approx(100.5 / (69.27 / 1000), rel=1e-12)
+    with pytest.raises(InputError, match=r"^camera: focal_px 1000 and focal_mm / pixel_mm = "):
+        Camera.from_dict(
+            {"focal_px": 1000, "focal_mm": 100.5, "pixel_mm": 0.06927, "size": [1500, 1000]}
+        )
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("100.5", 0.06927), "focal_mm must be a positive number, mm, got '100.5'"),
+        ((100.5, "0.06927"), "pixel_mm must be a positive number or (px, py), mm, got '0.06927'"),
+        ((True, 0.06927), "focal_mm must be a positive number, mm, got True"),
+        ((100.5, None), "pixel_mm must be a positive number or (px, py), mm, got None"),
+        ((-1.0, 0.06927), "focal_mm must be positive, got -1.0"),
+    ],
+)
+def test_from_metric_refuses_what_the_json_reader_refuses(args: tuple, message: str) -> None:
+    with pytest.raises(InputError, match=re.escape(message)):
+        Camera.from_metric(*args, (1500, 1000))
+    # numpy numbers and pairs are numbers
+    cam = Camera.from_metric(np.float32(100.5), np.array([0.06927, 0.06927]), (1500, 1000))
+    assert cam.fx == pytest.approx(100.5 / 0.06927, rel=1e-6)
 
 
 # ---------------------------------------------------------------------------------------------
