@@ -42,6 +42,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from ._checks import MIN_WORKERS, check_int, check_real
 from ._options import merge_options
 from .approx import ApproxRow, name_match, read_approx_csv
 from .camera import Camera
@@ -887,6 +888,13 @@ class RunOptions:
     photo_reports: bool = False
     on_start: Callable[[], None] | None = None
 
+    def __post_init__(self) -> None:
+        check_int("workers", self.workers, MIN_WORKERS, why="1 runs in this process")
+        check_real("rewrite_every_s", self.rewrite_every_s, minimum=0.0)
+        check_real(
+            "ortho_resolution", self.ortho_resolution, minimum=0.0, min_open=True, optional=True
+        )
+
 
 @dataclass(frozen=True)
 class FlightOptions(RunOptions):
@@ -904,6 +912,10 @@ class FlightOptions(RunOptions):
 
     approx_crs: str | None = None
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_int("seed", self.seed, 0)
 
 
 def flight(
@@ -957,13 +969,13 @@ def flight(
     from .geo.raster import check_raster
 
     created_utc()  # a malformed SOURCE_DATE_EPOCH fails before the flight, not after
+    opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
     camera_path = None if isinstance(camera, Camera) else Path(camera)
     cam = camera if isinstance(camera, Camera) else read_camera(camera_path)  # type: ignore[arg-type]
     for what, path in (("ortho", ortho), ("dem", dem)):
         if not Path(path).is_file():
             raise InputError(f"{path}: no such {what} file")
         check_raster(path)  # a reference every photo would fail on stops the flight here
-    opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
     jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem))
     return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
 

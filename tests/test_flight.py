@@ -119,6 +119,39 @@ def test_flight_needs_approx_crs_with_a_csv(tmp_path):
         find_jobs(tmp_path, tmp_path / "f.csv", None, 0)
 
 
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        ({"workers": 0}, "workers must be an integer >= 1 (1 runs in this process), got 0"),
+        ({"workers": -2}, "workers must be an integer >= 1 (1 runs in this process), got -2"),
+        ({"workers": 2.0}, "workers must be an integer >= 1 (1 runs in this process), got 2.0"),
+        ({"seed": "x"}, "seed must be an integer >= 0, got 'x' (a str)"),
+        ({"seed": -1}, "seed must be an integer >= 0, got -1"),
+        ({"rewrite_every_s": float("nan")}, "rewrite_every_s must be a finite number >= 0"),
+        ({"ortho_resolution": 0}, "ortho_resolution must be a finite number > 0 or None, got 0"),
+    ],
+)
+def test_flight_refuses_bad_options_before_any_photo(tmp_path, kw, message):
+    import re
+
+    from georeg.flight import FlightOptions
+
+    out = tmp_path / "out"
+    with pytest.raises(InputError, match=re.escape(message)):
+        flight(SAMPLE, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", SAMPLE / "camera.json", out, **kw)
+    assert not out.exists()
+    with pytest.raises(InputError, match=re.escape(message)):
+        FlightOptions(**kw)
+
+
+def test_cli_workers_limit_is_the_options_limit():
+    from georeg._checks import MIN_WORKERS
+    from georeg.cli.flight import flight_command
+
+    (opt,) = [p for p in flight_command.params if p.name == "workers"]
+    assert opt.type.min == MIN_WORKERS
+
+
 def test_progress_on_a_terminal_is_a_tqdm_bar_with_the_counts(tmp_path):
     """On a terminal (a pseudo-terminal here) stderr gets a tqdm bar of the photos to run with
     done / failed / skipped / remaining and photos per minute, then the count line."""

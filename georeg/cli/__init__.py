@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 
 import click
 
+from .._checks import MIN_WORKERS
 from ..errors import GeoregError, InputError
 
 __all__ = [
@@ -147,7 +148,7 @@ def dask_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     )(fn)
     return click.option(
         "--workers",
-        type=click.IntRange(1),
+        type=click.IntRange(MIN_WORKERS),
         default=1,
         show_default=True,
         help="Worker processes of a local Dask cluster (1: in this process, no Dask needed).",

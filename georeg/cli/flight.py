@@ -80,7 +80,9 @@ Exit status:
     "residuals, correlation surfaces, footprint), linked from flight_report.html "
     "(needs matplotlib).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the first photo.")
+@click.option(
+    "--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of the first photo."
+)
 @click.option("-v", "--verbose", is_flag=True, help="One line per finished photo.")
 @handle_errors
 def flight_command(
