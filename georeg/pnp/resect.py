@@ -38,9 +38,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import bdtrc
 
-from .._checks import MIN_CONSENSUS
+from .._checks import MIN_CONSENSUS, check_int, check_real, check_seed
 from .._options import merge_options
-from ..camera import Camera, Pose
+from ..camera import Camera, Pose, _shown
 from ..errors import DegenerateInputError, InputError, ResectionError
 from ..robust import ransac
 from . import _kernels
@@ -360,6 +360,33 @@ def _deleted_mahalanobis(
 # -- input checking ----------------------------------------------------------------------
 
 
+def _checked_sigma(sigma_px: ArrayLike, n: int) -> NDArray[np.float64]:
+    """``sigma_px`` as (n,) floats: one number for all, or one per correspondence."""
+    want = f"sigma_px must be a number or an array of shape ({n},), one per correspondence"
+    try:
+        s = np.asarray(sigma_px, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{want}, got {_shown(sigma_px)}") from None
+    if s.ndim > 1 or (s.ndim == 1 and s.shape not in ((n,), (1,))):
+        raise InputError(f"{want}, got shape {s.shape}")
+    return np.broadcast_to(s.reshape(-1), (n,)).copy()
+
+
+def _check_options(opt: ResectOptions) -> None:
+    """Refuse a setting out of range or of the wrong type, naming it and its value."""
+    check_real("confidence", opt.confidence, minimum=0.0, maximum=1.0, min_open=True, max_open=True)
+    check_real(
+        "outlier_prob", opt.outlier_prob, minimum=0.0, maximum=1.0, max_open=True, optional=True
+    )
+    check_real("significance", opt.significance, minimum=0.0, min_open=True)
+    if opt.min_consensus is not None:
+        check_int("min_consensus", opt.min_consensus, 1)
+    if opt.max_trials is not None:
+        check_int("max_trials", opt.max_trials, 1)
+    if not isinstance(opt.seed, np.random.Generator):  # a Generator passes on to the engine
+        check_seed("seed", opt.seed)
+
+
 def _check_inputs(
     world: ArrayLike, image: ArrayLike, sigma_px: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -370,7 +397,7 @@ def _check_inputs(
     if uv.ndim != 2 or uv.shape[1] != 2 or uv.shape[0] != X.shape[0]:
         raise InputError(f"image_points must have shape ({X.shape[0]}, 2), got {uv.shape}")
     n = X.shape[0]
-    sig = np.broadcast_to(np.asarray(sigma_px, dtype=float), (n,)).copy()
+    sig = _checked_sigma(sigma_px, n)
     for name, a in (("world_points", X), ("image_points", uv), ("sigma_px", sig)):
         bad = ~np.all(np.isfinite(a.reshape(n, -1)), axis=1)
         if bad.any():
@@ -575,10 +602,7 @@ def resect(
         For a keyword that is not a field of :class:`ResectOptions`.
     """
     opt = merge_options(ResectOptions, options, shortcuts, "resect")
-    if not 0.0 < opt.confidence < 1.0:
-        raise InputError(f"confidence must be in (0, 1), got {opt.confidence}")
-    if opt.outlier_prob is not None and not 0.0 <= opt.outlier_prob < 1.0:
-        raise InputError(f"outlier_prob must be in [0, 1), got {opt.outlier_prob}")
+    _check_options(opt)
     data, origin, uv, sig = _ld_data(world_points, image_points, sigma_px, camera)
     n = len(data)
     gate = gate_radius(opt.confidence, n)

@@ -1,5 +1,7 @@
 """RANSAC/LD (Section IV.A) on synthetic aerial problems with known truth."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -114,6 +116,35 @@ def test_std_matches_scatter_of_repeated_noise():
 def test_degenerate_input_is_rejected(world, image, err):
     with pytest.raises(err):
         resect(world, image, Camera(1000.0, size=(1000, 1000)))
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        (
+            {"sigma_px": np.full(29, 1.0)},
+            "sigma_px must be a number or an array of shape (30,), one per correspondence, "
+            "got shape (29,)",
+        ),
+        ({"sigma_px": np.ones((30, 1))}, "sigma_px must be a number or an array of shape (30,)"),
+        ({"sigma_px": "a"}, "sigma_px must be a number or an array of shape (30,), one per "),
+        ({"seed": "a"}, "seed must be an integer >= 0 or None, got 'a' (a str)"),
+        ({"seed": -1}, "seed must be an integer >= 0 or None, got -1"),
+        ({"confidence": "0.9"}, "confidence must be a finite number > 0 and < 1, got '0.9'"),
+        ({"max_trials": 0}, "max_trials must be an integer >= 1, got 0"),
+    ],
+)
+def test_bad_sigma_and_options_name_the_field(kw, message):
+    prob = aerial_problem(30, 1.0, seed=0)
+    with pytest.raises(InputError, match=re.escape(message)):
+        resect(prob.world, prob.image, prob.camera, **kw)
+
+
+def test_sigma_per_point_or_one_and_numpy_seeds_are_accepted():
+    prob = aerial_problem(30, 1.0, seed=0)
+    a = resect(prob.world, prob.image, prob.camera, sigma_px=np.full(30, 1.0), seed=np.int64(2))
+    b = resect(prob.world, prob.image, prob.camera, sigma_px=[1.0], seed=2)
+    assert (a.pose.center == b.pose.center).all()
 
 
 def test_duplicate_error_names_rows():
