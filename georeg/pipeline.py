@@ -11,6 +11,7 @@ moving. Only this module and the CLI see every stage.
 from __future__ import annotations
 
 import math
+import os
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -834,6 +835,11 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
     """The camera with the photo's size, read from the file's header (nothing decoded) or
     the array's shape; checks that the two agree."""
     if isinstance(photo, np.ndarray):
+        if photo.dtype.kind not in "biuf":
+            raise InputError(
+                f"photo: a {photo.dtype} array is not an image (give real grey values, integer "
+                "or float)"
+            )
         if photo.ndim != 2:
             raise InputError(f"photo must be a grey (h, w) image, got shape {photo.shape}")
         h, w = photo.shape
@@ -843,8 +849,13 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
                 f"{camera.size[0]}x{camera.size[1]}"
             )
         size: tuple[int, int] | None = (int(w), int(h))
-    else:
+    elif isinstance(photo, str | os.PathLike):
         size = check_photo_size(photo, camera)
+    else:
+        raise InputError(
+            "photo must be a path (str or Path) to an image file or a grey (h, w) numpy array, "
+            f"got a {type(photo).__name__}"
+        )
     if camera.size is None and size is not None:
         camera = replace(camera, size=size)
     return camera
@@ -966,7 +977,23 @@ def load_photo(
         )
     if camera.size is None:
         camera = replace(camera, size=(w_img, h_img))
+    _check_texture(img, name)
     return img, camera, int(template_px)
+
+
+def _check_texture(img: NDArray[np.float32], name: Any) -> None:
+    """Refuse a photo with nothing to correlate: no finite pixel, or one value throughout
+    (the solve would end in "no part of the photo matched", blaming the approximate pose)."""
+    finite = np.isfinite(img)
+    if not finite.any():
+        raise InputError(f"{name}: no valid pixels (every value is NaN or inf)")
+    lo = float(np.min(img, where=finite, initial=np.inf))
+    hi = float(np.max(img, where=finite, initial=-np.inf))
+    if lo == hi:
+        raise InputError(
+            f"{name}: no texture, every valid pixel is {lo:g} (a blank, lens-capped or "
+            "saturated photo?)"
+        )
 
 
 @stage("scene/rasters")

@@ -345,6 +345,10 @@ def _case_photo(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         p = tmp / "one.png"
         cv2.imwrite(str(p), np.zeros((1, 1), np.uint8))
         return _solve_args(photo=p), ["one.png", "1x1", "too small"]
+    if case == "blank":
+        p = tmp / "blank.png"
+        cv2.imwrite(str(p), np.full((1000, 1500), 128, np.uint8))  # the sample camera's size
+        return _solve_args(photo=p), ["blank.png", "no texture", "every valid pixel is 128"]
     raise AssertionError(case)
 
 
@@ -507,7 +511,7 @@ def _case_options(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
 
 
 _SOLVE_CASES = (
-    [("photo", c) for c in ("zero-bytes", "text-as-jpg", "directory", "1x1")]
+    [("photo", c) for c in ("zero-bytes", "text-as-jpg", "directory", "1x1", "blank")]
     + [
         ("raster", c)
         for c in (

@@ -11,6 +11,8 @@ against where the *true* pose puts it.
 from __future__ import annotations
 
 import math
+import re
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -299,6 +301,38 @@ def test_photo_of_noise_gives_no_pose(sample_camera: Camera) -> None:
     approx = ApproxPose.from_json(SAMPLE / "nadir.approx.json")
     with pytest.raises(ResectionError):
         georegister(noise, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", sample_camera, approx)
+
+
+@pytest.mark.parametrize(
+    ("photo", "message"),
+    [
+        (np.full((1000, 1500), np.nan, np.float32), "photo: no valid pixels (every value is NaN"),
+        (np.full((1000, 1500), 7.0, np.float32), "photo: no texture, every valid pixel is 7 ("),
+        (np.full((1000, 1500), 255, np.uint8), "photo: no texture, every valid pixel is 255 ("),
+        (
+            np.where(np.eye(1000, 1500) > 0, np.nan, 3.0).astype(np.float32),
+            "photo: no texture, every valid pixel is 3 (",
+        ),
+        (
+            [[1.0, 2.0], [3.0, 4.0]],
+            "photo must be a path (str or Path) to an image file or a grey (h, w) numpy array, "
+            "got a list",
+        ),
+        (np.zeros((1000, 1500), complex), "photo: a complex128 array is not an image"),
+    ],
+    ids=["all-nan", "constant", "constant-uint8", "constant-and-nan", "list", "complex"],
+)
+def test_photo_without_content_is_refused_as_input(
+    sample_camera: Camera, photo: object, message: str
+) -> None:
+    """Nothing to correlate is the photo's fault, said before any matching (it was "no part
+    of the photo matched the reference ... raise sigma_xy_m", a TypeError for a list and a
+    ComplexWarning for a complex array)."""
+    approx = ApproxPose.from_json(SAMPLE / "nadir.approx.json")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", np.exceptions.ComplexWarning)
+        with pytest.raises(InputError, match=re.escape(message)):
+            georegister(photo, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", sample_camera, approx)  # type: ignore[arg-type]
 
 
 def test_photo_of_another_place_gives_no_pose(sample_camera: Camera) -> None:
