@@ -42,6 +42,7 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
+import threading
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -138,21 +139,27 @@ def _stderr_captured() -> Iterator[list[str]]:
     """Capture what C libraries write to file descriptor 2 (libjpeg's warnings, which bypass
     Python and OpenCV's logging) while the block runs; the list gets the text at the end."""
     out: list[str] = []
-    sys.stderr.flush()
-    try:
-        saved = os.dup(2)
-    except OSError:  # no stderr to capture
-        yield out
-        return
-    with tempfile.TemporaryFile() as tmp:
-        os.dup2(tmp.fileno(), 2)
+    # One redirection at a time: two threads (a flight's photos decoded in a thread pool)
+    # that each saved and restored descriptor 2 could leave it pointing at a closed capture.
+    with _STDERR_LOCK:
+        sys.stderr.flush()
         try:
+            saved = os.dup(2)
+        except OSError:  # no stderr to capture
             yield out
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            tmp.seek(0)
-            out.append(tmp.read().decode("utf-8", "replace"))
+            return
+        with tempfile.TemporaryFile() as tmp:
+            os.dup2(tmp.fileno(), 2)
+            try:
+                yield out
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+                tmp.seek(0)
+                out.append(tmp.read().decode("utf-8", "replace"))
+
+
+_STDERR_LOCK = threading.Lock()
 
 
 #: libjpeg warnings that mean the data ends or breaks before the last row (libjpeg then fills

@@ -304,3 +304,23 @@ def test_truncated_png_and_tiff_are_refused(tmp_path: Path) -> None:
     for read in (read_photo, lambda q: read_photo_level(q, 1)):
         with pytest.raises(InputError, match=r"cut\.tif: truncated or corrupt image \(GDAL: "):
             read(cut_tif)
+
+
+def test_photos_decoded_in_threads_leave_stderr_working() -> None:
+    # The decode captures file descriptor 2 (libjpeg's warnings); threads that captured it at
+    # the same time restored each other's captures, and the process's stderr went nowhere.
+    import subprocess
+    import sys
+
+    code = (
+        "import os, threading\n"
+        "from georeg.photo import read_photo\n"
+        f"p = {str(Path(__file__).resolve().parents[1] / 'sample_imagery' / 'nadir.jpg')!r}\n"
+        "ts = [threading.Thread(target=lambda: [read_photo(p) for _ in range(10)])"
+        " for _ in range(4)]\n"
+        "[t.start() for t in ts]; [t.join() for t in ts]\n"
+        "os.write(2, b'stderr still works')\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "stderr still works" in r.stderr
