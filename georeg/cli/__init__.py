@@ -205,17 +205,10 @@ def _for_the_user(category: type[Warning], filename: str) -> bool:
     return issubclass(category, UserWarning) and here
 
 
-def show_warning(
-    message: Warning | str,
-    category: type[Warning],
-    filename: str,
-    lineno: int,
-    file: Any = None,
-    line: str | None = None,
-) -> None:
-    """``warnings.showwarning`` of the commands for georeg's warnings to the user
-    (:func:`_for_the_user`): one line on stderr, ``WARNING: message``, as solve's result
-    warnings read, without Python's source path and code line."""
+def show_warning(message: Warning | str) -> None:
+    """One of georeg's warnings to the user (:func:`_for_the_user`) as the commands show it:
+    one line on stderr, ``WARNING: message``, as solve's result warnings read, without
+    Python's source path and code line."""
     click.echo(f"WARNING: {' '.join(str(message).split())}", err=True)
 
 
@@ -243,10 +236,10 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
                 file: Any = None,
                 line: str | None = None,
             ) -> None:
-                mine = _for_the_user(category, filename)
-                (show_warning if mine else previous)(
-                    message, category, filename, lineno, file, line
-                )
+                if _for_the_user(category, filename):
+                    show_warning(message)
+                else:
+                    previous(message, category, filename, lineno, file, line)
 
             warnings.showwarning = show
             return _run_reporting_errors(fn, args, kwargs)
