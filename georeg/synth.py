@@ -641,7 +641,8 @@ def synthesize(
         nodata=opt.dem_nodata,
         bounds=_dem_region(dem_path, camera, pose, wcrs, opt.dem_nodata),
     )
-    dem = replace(dem, data=dem.data * np.float32(dem_height_unit(dem_path).metres))
+    unit = dem_height_unit(dem_path)
+    dem = replace(dem, data=dem.data * np.float32(unit.metres))
     # As georeg solve: swapped rasters and a camera under the ground are named, not rendered
     # into junk or "sees none of the DEM".
     check_dem_raster(dem_path, dem)
@@ -660,7 +661,7 @@ def synthesize(
     # The rays meet the DEM as georeg solve samples it (on its own grid, bilinear in its own
     # cells), so that the photo solves to the pose it was rendered at: a DEM reprojected into
     # the working frame is another surface (metres apart on SRTM relief).
-    heights = open_heights(dem_path, wcrs, bounds, nodata=opt.dem_nodata)
+    heights = open_heights(dem_path, wcrs, bounds, nodata=opt.dem_nodata, unit=unit)
     image, valid = render_photo(ortho, heights, camera, pose, **render)
     truth: dict[str, Any] = {
         "photo": Path(out_photo).name,

@@ -736,16 +736,11 @@ def open_scene(
         raise InputError(f"{ortho}: no valid pixels (all nodata/masked) in the photo's region")
     if dem_resolution_m is None and ortho_resolution_m is not None:
         dem_resolution_m = 2.0 * ortho_resolution_m
-    d_r, kd = _read(
-        dem, bounds, wcrs, kind="dem", nodata=opt.dem_nodata, max_resolution_m=dem_resolution_m
-    )
-    if not d_r.valid.any():
-        raise InputError(f"{dem}: the DEM has only nodata in the photo's region")
+    d_r, kd = _dem_window(dem, bounds, wcrs, opt.dem_nodata, dem_resolution_m)
     unit = opt.dem_unit if opt.dem_unit is not None else dem_height_unit(dem)
     check_ortho_raster(ortho, o_r)
     check_dem_raster(dem, d_r)
     o_map = _gridmap(wcrs, o_r, bounds, str(ortho))
-    d_map = _gridmap(wcrs, d_r, bounds, str(dem))
     o_res = _pixel_metres(o_r.transform, o_r.crs, wcrs, 0.5 * o_r.shape[1], 0.5 * o_r.shape[0])
     d_res = _pixel_metres(d_r.transform, d_r.crs, wcrs, 0.5 * d_r.shape[1], 0.5 * d_r.shape[0])
     tag_h, _ = raster_accuracy_tags(ortho)
@@ -758,11 +753,10 @@ def open_scene(
         dem_sigma_m = tag_v if tag_v is not None else max(0.1 * d_res / kd, 0.1)  # file cell
         source = "metadata" if tag_v is not None and source == "default" else source
     acc = ReferenceAccuracy(float(ortho_sigma_m), float(dem_sigma_m), opt.frame_correlation, source)
-    z = (np.where(d_r.valid, d_r.data, np.nan) * unit.metres).astype(np.float32)
     return Scene(
         crs=wcrs,
         ortho=OrthoLayer(o_r, o_map, o_res, k),
-        dem=HeightGrid(z, d_map, str(dem)),
+        dem=_height_grid(dem, d_r, unit, wcrs, bounds),
         accuracy=acc,
         bounds=tuple(float(b) for b in bounds),  # type: ignore[arg-type]
         ortho_path=str(ortho),
@@ -772,11 +766,16 @@ def open_scene(
 
 
 def open_heights(
-    dem: str | Path, crs: CRS, bounds: Bounds, *, nodata: float | None = None
+    dem: str | Path,
+    crs: CRS,
+    bounds: Bounds,
+    *,
+    nodata: float | None = None,
+    unit: HeightUnit | None = None,
 ) -> HeightGrid:
-    """The DEM over a working-frame region as the solve samples it: on its own grid (bilinear
-    in its own cells, reached through the grid map), heights converted to metres from the
-    unit the file states (:func:`dem_height_unit`).
+    """The DEM over a working-frame region as the solve samples it (the DEM half of
+    :func:`open_scene`): on its own grid (bilinear in its own cells, reached through the grid
+    map), heights converted to metres.
 
     Parameters
     ----------
@@ -788,6 +787,8 @@ def open_heights(
         Region of the working frame (metres).
     nodata : float, optional
         Extra nodata value (in the file's unit).
+    unit : HeightUnit, optional
+        The heights' unit; default the one the file states (:func:`dem_height_unit`).
 
     Returns
     -------
@@ -799,10 +800,31 @@ def open_heights(
         Unreadable window, or only nodata in the region.
     """
     wcrs = parse_crs(crs)
-    d_r, _ = _read(dem, bounds, wcrs, kind="dem", nodata=nodata, max_resolution_m=None)
+    d_r, _ = _dem_window(dem, bounds, wcrs, nodata, None)
+    return _height_grid(dem, d_r, unit if unit is not None else dem_height_unit(dem), wcrs, bounds)
+
+
+def _dem_window(
+    dem: str | Path,
+    bounds: Bounds,
+    wcrs: CRS,
+    nodata: float | None,
+    max_resolution_m: float | None,
+) -> tuple[Raster, int]:
+    """The DEM's window over ``bounds`` on its own grid (:func:`_read`) and its decimation;
+    refused when it holds only nodata."""
+    d_r, k = _read(dem, bounds, wcrs, kind="dem", nodata=nodata, max_resolution_m=max_resolution_m)
     if not d_r.valid.any():
         raise InputError(f"{dem}: the DEM has only nodata in the photo's region")
-    z = (np.where(d_r.valid, d_r.data, np.nan) * dem_height_unit(dem).metres).astype(np.float32)
+    return d_r, k
+
+
+def _height_grid(
+    dem: str | Path, d_r: Raster, unit: HeightUnit, wcrs: CRS, bounds: Bounds
+) -> HeightGrid:
+    """The heights of a DEM window in metres (NaN off its valid cells), reached from the
+    working frame."""
+    z = (np.where(d_r.valid, d_r.data, np.nan) * unit.metres).astype(np.float32)
     return HeightGrid(z, _gridmap(wcrs, d_r, bounds, str(dem)), str(dem))
 
 
