@@ -3,6 +3,7 @@ and its compiled lag products against a numpy transcription."""
 
 import cv2
 import numpy as np
+from _feature_scenes import SAMPLE, sample_view
 from numpy.typing import NDArray
 
 from georeg.features._kernels import coloured_products, gn_step
@@ -129,53 +130,11 @@ def test_aligned_fit_start_at_the_true_pose_finds_what_the_parabola_start_finds(
     # whole-pixel peak (reusing the prediction as the first render): the same landmarks are
     # found, and both sets sit where the true pose projects their ground points within what
     # their covariances say.
-    from pathlib import Path
-
-    import rasterio
-    from pyproj import CRS
-
-    from georeg.camera import Camera, Pose
     from georeg.features.locate import match_rendered
-    from georeg.geo.scene import open_scene
-    from georeg.testing import render as ir
 
-    sample = Path(__file__).resolve().parents[2] / "sample_imagery"
-    w = h = 400
-    f = 0.9 * w
-    with rasterio.open(sample / "dem.tif") as ds:
-        zg = float(next(ds.sample([(331500.0, 6228500.0)]))[0])
-    C = np.array([331500.0, 6228500.0, zg + 2.0 * f])  # GSD 2 m over a 1 m ortho
-    hpr = (30.0, 3.0, -2.0)
-    cam = ir.PinholeCamera(fx=f, fy=f, cx=(w - 1) / 2, cy=(h - 1) / 2, width=w, height=h)
-    photo = ir.render(
-        ir.Ortho(sample / "ortho.tif"),
-        ir.Dem(sample / "dem.tif"),
-        "EPSG:32734",
-        cam,
-        ir.world_to_camera_hpr(*hpr),
-        C,
-        photometric=ir.Photometric(noise_sigma=2.0, blur_sigma_px=0.5),
-        seed=7,
-    ).image
-    camera = Camera(f, size=(w, h))
-    pose = Pose.from_heading_pitch_roll(C, *hpr)
-    half = 0.6 * 2.0 * w
-    scene = open_scene(
-        sample / "ortho.tif",
-        sample / "dem.tif",
-        CRS("EPSG:32734"),
-        (C[0] - half, C[1] - half, C[0] + half, C[1] + half),
-    )
-    # Ground points on a grid over the inner photo, on the DEM.
-    g = np.linspace(60, w - 60, 6)
-    uu, vv = np.meshgrid(g, g)
-    from georeg.features.prediction import cast_rays
-    from georeg.geo.viewing import pixel_rays
-
-    dirs = pixel_rays(pose, camera, np.column_stack([uu.ravel(), vv.ravel()]))
-    t, ok = cast_rays(scene.dem, pose.center, dirs, (len(dirs), 1, 1))
-    xyz = pose.center + dirs * t.reshape(-1, 1)
-    ids = [str(i) for i in range(len(xyz))]
+    view = sample_view(SAMPLE / "ortho.tif", 60, 6)  # a grid over the inner photo
+    photo = view.photo(SAMPLE / "ortho.tif", noise_sigma=2.0, blur_sigma_px=0.5)
+    camera, pose, scene, xyz, ids = view.camera, view.pose, view.scene, view.xyz, view.ids
     kw = dict(sigma_xy_m=0.5, sigma_z_m=0.5, sigma_angle_deg=0.01, template_px=32)
     out = {
         a: match_rendered(photo, camera, pose, scene, xyz, ids, aligned=a, **kw)
@@ -187,8 +146,7 @@ def test_aligned_fit_start_at_the_true_pose_finds_what_the_parabola_start_finds(
     for a, ms in found.items():
         z = []
         for m in ms.values():
-            u, v = cam.project(ir.world_to_camera_hpr(*hpr), C, m.xyz[None])
-            d = m.uv - np.array([u[0], v[0]])
+            d = m.uv - view.projected(m.xyz)[0]
             z.append(float(d @ np.linalg.solve(m.cov, d)))
         # Squared Mahalanobis errors: chi-square with 2 dof has mean 2; allow the spread of
         # a mean of ~30 of them (sd ~0.5) and the bias of a covariance estimated per chip.

@@ -5,10 +5,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _feature_scenes import SAMPLE, sample_view
 
 from georeg.features.radiometry import fit_gain_field
-
-SAMPLE = Path(__file__).resolve().parents[2] / "sample_imagery"
 
 
 def _patch_means(
@@ -63,14 +62,8 @@ def test_the_field_removed_before_the_fit_restores_the_match_precision(tmp_path:
     # direction in which a fall-off would pull the matches) stays within its standard error.
     import cv2
     import rasterio
-    from pyproj import CRS
 
-    from georeg.camera import Camera, Pose
     from georeg.features.locate import match_rendered
-    from georeg.features.prediction import cast_rays
-    from georeg.geo.scene import open_scene
-    from georeg.geo.viewing import pixel_rays
-    from georeg.testing import render as ir
 
     with rasterio.open(SAMPLE / "ortho.tif") as ds:
         bands = ds.read().astype(np.float32)
@@ -89,51 +82,24 @@ def test_the_field_removed_before_the_fit_restores_the_match_precision(tmp_path:
         ds.write(
             np.stack([cv2.GaussianBlur(b, (0, 0), 2.5) for b in bands]).round().astype(np.uint8)
         )
-    with rasterio.open(SAMPLE / "dem.tif") as ds:
-        zg = float(next(ds.sample([(331500.0, 6228500.0)]))[0])
-    w = h = 400
-    f = 0.9 * w
-    C = np.array([331500.0, 6228500.0, zg + 2.0 * f])
-    hpr = (30.0, 3.0, -2.0)
-    cam = ir.PinholeCamera(fx=f, fy=f, cx=(w - 1) / 2, cy=(h - 1) / 2, width=w, height=h)
-    camera = Camera(f, size=(w, h))
-    pose = Pose.from_heading_pitch_roll(C, *hpr)
-    half = 1.2 * w
-    scene = open_scene(
-        smooth,
-        SAMPLE / "dem.tif",
-        CRS("EPSG:32734"),
-        (C[0] - half, C[1] - half, C[0] + half, C[1] + half),
-    )
-    g = np.linspace(24, w - 24, 10)
-    uu, vv = np.meshgrid(g, g)
-    dirs = pixel_rays(pose, camera, np.column_stack([uu.ravel(), vv.ravel()]))
-    t, _ = cast_rays(scene.dem, pose.center, dirs, (len(dirs), 1, 1))
-    xyz = pose.center + dirs * t.reshape(-1, 1)
-    ids = [str(i) for i in range(len(xyz))]
+    view = sample_view(smooth, 24, 10)
+    w, h = view.camera.size
     kw = dict(sigma_xy_m=0.5, sigma_z_m=0.5, sigma_angle_deg=0.01, template_px=32)
 
     def matched(vignetting: float, gain_field: bool) -> tuple[float, float, float]:
-        photo = ir.render(
-            ir.Ortho(smooth),
-            ir.Dem(SAMPLE / "dem.tif"),
-            "EPSG:32734",
-            cam,
-            ir.world_to_camera_hpr(*hpr),
-            C,
-            photometric=ir.Photometric(noise_sigma=2.0, blur_sigma_px=0.5, vignetting=vignetting),
-            seed=7,
-        ).image
-        ms = match_rendered(photo, camera, pose, scene, xyz, ids, gain_field=gain_field, **kw)
+        photo = view.photo(smooth, noise_sigma=2.0, blur_sigma_px=0.5, vignetting=vignetting)
+        ms = match_rendered(
+            photo, view.camera, view.pose, view.scene, view.xyz, view.ids,
+            gain_field=gain_field, **kw,
+        )  # fmt: skip
         ms = [m for m in ms if m.ok]
         assert len(ms) >= 80
         radial, var = [], []
         for m in ms:
-            u, v = cam.project(ir.world_to_camera_hpr(*hpr), C, m.xyz[None])
             r = m.uv - [(w - 1) / 2, (h - 1) / 2]
             if np.hypot(*r) > 50:
                 e = r / np.hypot(*r)
-                radial.append(float((m.uv - [u[0], v[0]]) @ e))
+                radial.append(float((m.uv - view.projected(m.xyz)[0]) @ e))
                 var.append(float(e @ m.cov @ e))
         sigma = float(np.median([np.sqrt(np.trace(m.cov) / 2) for m in ms]))
         return sigma, float(np.mean(radial)), float(np.sqrt(np.sum(var)) / len(var))
