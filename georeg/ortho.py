@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -868,7 +868,12 @@ def read_photo_dem(
         the terrain, or unreadable, conflicting or missing heights.
     """
     from .geo.raster import read_dem
-    from .geo.scene import check_camera_height, check_dem_raster, dem_height_unit
+    from .geo.scene import (
+        check_camera_height,
+        check_dem_raster,
+        dem_height_unit,
+        dem_in_metres,
+    )
     from .pipeline import ApproxPose, _file_crs, _footprint_bounds
 
     wcrs = parse_crs(frame)
@@ -885,6 +890,6 @@ def read_photo_dem(
         dem, dst_crs=None if same else wcrs, bounds=bounds, nodata=dem_nodata, decimate=k
     )
     check_dem_raster(dem, raw)
-    out = raw if unit.metres == 1.0 else replace(raw, data=raw.data * np.float32(unit.metres))
+    out = dem_in_metres(raw, unit)
     check_camera_height(pose.center, out, str(dem), "the pose's z")
     return out

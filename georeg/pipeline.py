@@ -45,7 +45,7 @@ from .geo.crs import (
     working_crs,
 )
 from .geo.raster import Raster, read_dem, read_ortho
-from .geo.scene import ReferenceAccuracy, Scene, dem_height_unit, open_scene
+from .geo.scene import ReferenceAccuracy, Scene, dem_height_unit, dem_in_metres, open_scene
 from .geo.viewing import (
     HeightGrid,
     footprint,
@@ -1601,7 +1601,7 @@ def _legacy_rasters(
     again at full resolution)."""
     b = scene.bounds
     d = read_dem(dem, dst_crs=scene.crs, bounds=b, nodata=dem_nodata)
-    d.data = (d.data * np.float32(scene.dem_unit.metres)).astype(np.float32)
+    d = dem_in_metres(d, scene.dem_unit)
     res = scene.ortho.resolution_m if scene.ortho.decimation > 1 else None
     return read_ortho(ortho, dst_crs=scene.crs, bounds=b, resolution=res), d
 

@@ -19,7 +19,7 @@ import math
 import os
 from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +45,7 @@ from .geo.scene import (
     check_dem_raster,
     check_ortho_raster,
     dem_height_unit,
+    dem_in_metres,
     open_heights,
 )
 from .geo.viewing import HeightGrid, ray_dem_distance, ray_dem_intersection
@@ -642,7 +643,7 @@ def synthesize(
         bounds=_dem_region(dem_path, camera, pose, wcrs, opt.dem_nodata),
     )
     unit = dem_height_unit(dem_path)
-    dem = replace(dem, data=dem.data * np.float32(unit.metres))
+    dem = dem_in_metres(dem, unit)
     # As georeg solve: swapped rasters and a camera under the ground are named, not rendered
     # into junk or "sees none of the DEM".
     check_dem_raster(dem_path, dem)

@@ -16,7 +16,7 @@ each landmark's ground covariance and part of the reported pose standard deviati
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +50,7 @@ __all__ = [
     "check_dem_raster",
     "check_camera_height",
     "open_heights",
+    "dem_in_metres",
 ]
 
 Bounds = tuple[float, float, float, float]
@@ -149,6 +150,14 @@ def dem_height_unit(path: str | Path) -> HeightUnit:
     if cause is not None:
         raise InputError(cause)
     return diagnose.height_unit(band, vertical)
+
+
+def dem_in_metres(dem: Raster, unit: HeightUnit) -> Raster:
+    """``dem`` (a raster read as stored) with its heights in metres, from ``unit`` (as
+    :func:`dem_height_unit` gives it); the same raster when they are metres already."""
+    if unit.metres == 1.0:
+        return dem
+    return replace(dem, data=(dem.data * np.float32(unit.metres)).astype(np.float32))
 
 
 def _bands(path: str | Path) -> tuple[int, str, tuple[str, ...], str]:
