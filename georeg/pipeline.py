@@ -1368,13 +1368,19 @@ def _screen(matches: list[Match], max_sigma_px: float) -> list[Match]:
 
 
 def _next_windows(res: Resection, gsd: float, camera: Camera) -> tuple[float, float, float]:
-    """Tight windows around an improved pose: a few standard deviations, floored so that
-    the search still covers the matches' own errors."""
+    """The pose sigmas that size the next round's search windows: the improved pose's
+    standard deviations (the matcher makes windows of ``n_sigma`` of them), floored so that a
+    window still spans 2 GSD and 2 px of rotation, to cover the matches' own errors.
+
+    They are sigmas, not windows: multiplying them by a few standard deviations here as well
+    made the windows 9 sigma wide, wide enough to take in the next repeat of a periodic texture
+    (crop rows, roof tiles) and refuse its landmark as ambiguous."""
     sd = res.std
+    n = MatchOptions.n_sigma
     return (
-        max(3.0 * math.hypot(sd["x"], sd["y"]), 2.0 * gsd),
-        max(3.0 * sd["z"], 2.0 * gsd),
-        max(3.0 * max(sd["heading"], sd["pitch"], sd["roll"]), math.degrees(2.0 / camera.f)),
+        max(math.hypot(sd["x"], sd["y"]), 2.0 * gsd / n),
+        max(sd["z"], 2.0 * gsd / n),
+        max(max(sd["heading"], sd["pitch"], sd["roll"]), math.degrees(2.0 / camera.f) / n),
     )
 
 

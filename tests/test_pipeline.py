@@ -364,3 +364,25 @@ def test_prior_5km_away_gives_no_pose(tmp_path: Path) -> None:
     approx = replace(perturbed(truth, UTM34S, 0.0, 0.0, (0, 0, 0)), y=truth.center[1] + 5000.0)
     with pytest.raises(ResectionError):
         georegister(photo, REAL_ORTHO, dem_path, camera, approx)
+
+
+def test_next_round_windows_are_n_sigma_of_the_pose_std() -> None:
+    """The rounds after the first search within the matcher's n_sigma (3) standard deviations
+    of the improved pose, not 3 x 3: the windows were 9 sigma wide, and took in the next
+    repeat of periodic texture (crop rows), refusing its landmarks as ambiguous. Floors: a
+    window of 2 GSD and 2 px of rotation."""
+    from types import SimpleNamespace
+
+    from georeg.features.locate import MatchOptions
+    from georeg.pipeline import _next_windows
+
+    n = MatchOptions().n_sigma
+    cam = Camera(1000.0, size=(1000, 800))
+    sd = {"x": 0.3, "y": 0.4, "z": 0.6, "heading": 0.05, "pitch": 0.2, "roll": 0.1}
+    xy, z, ang = _next_windows(SimpleNamespace(std=sd), 0.1, cam)  # type: ignore[arg-type]
+    # sigmas: the horizontal std (hypot of x, y), z, the largest angle
+    assert (xy, z, ang) == pytest.approx((0.5, 0.6, 0.2))
+    tiny = dict.fromkeys(sd, 1e-6)
+    xy, z, ang = _next_windows(SimpleNamespace(std=tiny), 0.1, cam)  # type: ignore[arg-type]
+    assert n * xy == pytest.approx(2 * 0.1) and n * z == pytest.approx(2 * 0.1)
+    assert math.radians(n * ang) * cam.f == pytest.approx(2.0)
