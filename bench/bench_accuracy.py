@@ -10,11 +10,13 @@ truth). Each photo is solved with ``prediction="render"`` and ``prediction="plan
 same run (when georegister takes ``prediction``; else once with today's default), the first
 case once untimed first, so that neither side's time includes loading numba's kernels.
 
-Prints Markdown: a table per suite, a summary with PASS/FAIL against the targets, a coverage
-table (fraction of solves with |error / std| <= 1 and <= 2 per axis) and the peak memory of a
-solve on the normal reference next to one on a ~10x larger (upsampled) reference. Failures are
-counted and shown, never dropped. Numbers georeg does not report yet are printed as "-".
-Progress goes to stderr. Needs ``../shared/data``; writes only to a temporary directory.
+Prints Markdown: a table per suite (for the leave-one-out suites also the share of each
+photo that the mosaic of the other frames covers), a summary with PASS/FAIL against the
+targets, a coverage table (fraction of solves with |error / std| <= 1 and <= 2 per axis) and
+the peak memory of a solve on the normal reference next to one on a ~10x larger (upsampled)
+reference. Failures are counted and shown, never dropped. Numbers georeg does not report yet
+are printed as "-". Progress goes to stderr. Needs ``../shared/data``; writes only to a
+temporary directory.
 """
 
 from __future__ import annotations
@@ -170,6 +172,16 @@ def suite_table(
         f"err/CRB median {f(med(crb), 2)}"
         + ("" if has_plane else "; local-plane comparison not run (--no-plane)")
     )
+    covers: dict[str, float] = {}
+    for r, _ in rows:
+        if "reference_cover" in r.case.info:
+            covers[r.case.name.split(" s")[0]] = r.case.info["reference_cover"]
+    if covers:
+        print(
+            "reference mosaic covers "
+            + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(covers.items()))
+            + " of the photo (at the true pose): the matches lie in that part only"
+        )
     if has_plane:
         pok = [p for _, p in rows if p is not None and p.ok]
         ratios = [r.seconds / p.seconds for r, p in rows if p and r.ok and p.ok]

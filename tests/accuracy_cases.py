@@ -408,6 +408,30 @@ def _footprint(
     return (C + t[ok, None] * d[ok])[:, :2]
 
 
+def _reference_cover(
+    cam: ir.PinholeCamera,
+    R: NDArray[np.float64],
+    C: NDArray[np.float64],
+    terrain: ir.Terrain,
+    ref: Path,
+) -> float:
+    """Share of the photo (a 40 x 30 grid of pixels, at the true pose) whose ground the
+    reference mosaic holds: a leave-one-out reference covers only the overlap with the
+    other frames, often one corner, which weakens the geometry the matches give."""
+    u, v = np.meshgrid(np.linspace(0, cam.width - 1, 40), np.linspace(0, cam.height - 1, 30))
+    d = ir._camera_rays_world(cam, R, u.ravel(), v.ravel())
+    t, ok = ir.intersect_rays(C, d, terrain, tol=1e-2)
+    g = C + np.where(ok, t, 0.0)[:, None] * d
+    with rasterio.open(ref) as ds:
+        band = ds.read(1)
+        rows, cols = rasterio.transform.rowcol(ds.transform, g[:, 0], g[:, 1])
+    rows, cols = np.asarray(rows), np.asarray(cols)
+    inside = ok & (rows >= 0) & (rows < band.shape[0]) & (cols >= 0) & (cols < band.shape[1])
+    held = np.zeros_like(inside)
+    held[inside] = np.isfinite(band[rows[inside], cols[inside]])
+    return float(held.mean())
+
+
 def _mosaic(
     frames: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]],
     keys: list[str],
@@ -484,7 +508,8 @@ def ngi_case(target: str, seed: int, tmpdir: Path, res: float = 6.0) -> Accuracy
         _mosaic(frames, others, photos, cam, world, dem, res, ref, dem_wkt)
     R, C = frames[target]
     truth = TruePose(world, *(float(c) for c in C), *ir.hpr_from_matrix(R))
-    gsd = ir.gsd_at_centre(cam, R, C, ir.Terrain(dem, world))
+    terrain = ir.Terrain(dem, world)
+    gsd = ir.gsd_at_centre(cam, R, C, terrain)
     photo = _read_rgb(photos[target]).mean(axis=2).astype(np.float32)
     return AccuracyCase(
         "ngi",
@@ -500,7 +525,10 @@ def ngi_case(target: str, seed: int, tmpdir: Path, res: float = 6.0) -> Accuracy
         NGI_ORTHO_SIGMA_M,
         NGI_DEM_SIGMA_M,
         seed,
-        {"reference": "+".join(others)},
+        {
+            "reference": "+".join(others),
+            "reference_cover": _reference_cover(cam, R, C, terrain, ref),
+        },
     )
 
 
@@ -547,7 +575,8 @@ def odm_case(target: str, seed: int, tmpdir: Path, res: float = 0.2) -> Accuracy
         _mosaic(frames, others, photos, cam, world, dem, res, ref, "EPSG:32651")
     R, C = frames[target]
     truth = TruePose(world, *(float(c) for c in C), *ir.hpr_from_matrix(R))
-    gsd = ir.gsd_at_centre(cam, R, C, ir.Terrain(dem, world))
+    terrain = ir.Terrain(dem, world)
+    gsd = ir.gsd_at_centre(cam, R, C, terrain)
     photo = _read_rgb(photos[target]).mean(axis=2).astype(np.float32)
     approx = _perturb(
         truth, rng, xy_m=(5.0, 9.0), z_m=(2.0, 4.0), ang_deg=(3.0, 5.0), sigmas=(10.0, 5.0, 5.0)
@@ -566,7 +595,10 @@ def odm_case(target: str, seed: int, tmpdir: Path, res: float = 0.2) -> Accuracy
         ODM_ORTHO_SIGMA_M,
         ODM_DEM_SIGMA_M,
         seed,
-        {"reference": "+".join(k[-4:] for k in others)},
+        {
+            "reference": "+".join(k[-4:] for k in others),
+            "reference_cover": _reference_cover(cam, R, C, terrain, ref),
+        },
     )
 
 
