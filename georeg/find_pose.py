@@ -67,6 +67,8 @@ def _read_warped(
     from rasterio.transform import from_origin
     from rasterio.vrt import WarpedVRT
 
+    from .geo.raster import apply_scaling
+
     width = max(int(math.ceil((box[2] - box[0]) / res)), 1)
     height = max(int(math.ceil((box[3] - box[1]) / res)), 1)
     if width * height > 16_000_000:
@@ -84,8 +86,9 @@ def _read_warped(
             height=height,
             resampling=Resampling.average,
         ) as vrt:
-            data = vrt.read(idx, masked=True).astype(np.float32)
-    return np.ma.filled(data, np.nan)
+            data = np.ma.filled(vrt.read(idx, masked=True).astype(np.float32), np.nan)
+        apply_scaling(src, idx, data)
+    return data
 
 
 def search_approx(

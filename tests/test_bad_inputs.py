@@ -783,6 +783,15 @@ def _unusual(case: str, tmp: Path) -> list[Any]:
         p = tmp / "dem3857.tif"
         _warp(SAMPLE / "dem.tif", p, "EPSG:3857")
         return _solve_args(dem=p)
+    if case == "dem-int16-scale-offset":
+        # Heights kept as int16 decimetres above 100 m, stated by GDAL's scale/offset tags.
+        z, prof = _dem_profile()
+        prof.update(dtype="int16")
+        p = tmp / "dem_dm.tif"
+        with rasterio.open(p, "w", **prof) as ds:
+            ds.write(np.round((z - 100.0) / 0.1).astype(np.int16), 1)
+            ds.scales, ds.offsets = (0.1,), (100.0,)
+        return _solve_args(dem=p)
     if case == "ortho-grey16-nodata":
         with rasterio.open(SAMPLE / "ortho.tif") as ds:
             rgb = ds.read().astype(np.float32)
@@ -798,7 +807,14 @@ def _unusual(case: str, tmp: Path) -> list[Any]:
 
 
 @pytest.mark.parametrize(
-    "case", ["photo-16bit-tiff", "photo-rgba-png", "dem-in-web-mercator", "ortho-grey16-nodata"]
+    "case",
+    [
+        "photo-16bit-tiff",
+        "photo-rgba-png",
+        "dem-in-web-mercator",
+        "ortho-grey16-nodata",
+        "dem-int16-scale-offset",
+    ],
 )
 def test_unusual_but_valid_solve_inputs(
     case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]

@@ -477,6 +477,28 @@ def _read_decimated(
     return out, ds.window_transform(win) * Affine.scale(k)
 
 
+def band_scaling(ds: Any, bands: Sequence[int]) -> tuple[NDArray[np.float32], ...] | None:
+    """(scales, offsets) of ``bands``, one value each, from the file's scale/offset metadata
+    (GDAL ``SetScale``/``SetOffset``, rasterio ``ds.scales``/``ds.offsets``: the value is
+    ``stored * scale + offset``, e.g. heights kept as int16 decimetres); None when every band
+    has scale 1 and offset 0."""
+    scales = [ds.scales[b - 1] if ds.scales[b - 1] is not None else 1.0 for b in bands]
+    offsets = [ds.offsets[b - 1] if ds.offsets[b - 1] is not None else 0.0 for b in bands]
+    if all(s == 1.0 for s in scales) and all(o == 0.0 for o in offsets):
+        return None
+    return np.asarray(scales, dtype=np.float32), np.asarray(offsets, dtype=np.float32)
+
+
+def apply_scaling(ds: Any, bands: Sequence[int], arr: NDArray[np.float32]) -> None:
+    """Turn ``arr`` ((len(bands), h, w) float32, as stored) into the values the file's
+    scale/offset metadata gives (:func:`band_scaling`), in place; masks and nodata are
+    decided on the stored values before."""
+    sc = band_scaling(ds, bands)
+    if sc is not None:
+        arr *= sc[0][:, None, None]
+        arr += sc[1][:, None, None]
+
+
 def _read_window(
     ds: Any,
     bands: Sequence[int],
@@ -498,6 +520,7 @@ def _read_window(
     if nodata is not None:
         mask &= ~(arr == np.float32(nodata)).any(axis=0)
     mask &= np.isfinite(arr).all(axis=0)
+    apply_scaling(ds, bands, arr)
     return arr, mask
 
 

@@ -35,7 +35,14 @@ from ..diagnose import METRES, HeightUnit
 from ..errors import InputError
 from .crs import horizontal_crs, parse_crs, transform_points
 from .gridmap import GridMap
-from .raster import Raster, _open, _ortho_bands, block_cache_bytes, gdal_masks_apply
+from .raster import (
+    Raster,
+    _open,
+    _ortho_bands,
+    apply_scaling,
+    block_cache_bytes,
+    gdal_masks_apply,
+)
 from .viewing import HeightGrid
 
 __all__ = [
@@ -590,6 +597,7 @@ def _read_strips(
         if nodata is not None:
             # Only DEMs take an extra nodata value; decimated, they are read exactly.
             m &= (arr != np.float32(nodata)).all(axis=0)
+        apply_scaling(ds, bands, arr)  # linear: averaged blocks scale as their pixels
         for band in arr:  # in band order, as a sum of whole-window bands would be
             g += np.where(np.isfinite(band), band, np.float32(0))
         if alpha is not None:
@@ -624,6 +632,7 @@ def _read_strips_exact(
         arr = ds.read(bands, window=sw, out_dtype=np.float32)
         m = (ds.read_masks(bands, window=sw) > 0).all(axis=0)
         m &= np.isfinite(arr).all(axis=0) & (arr != np.float32(nodata)).all(axis=0)
+        apply_scaling(ds, bands, arr)
         g = np.where(m, arr.sum(axis=0, dtype=np.float32) / np.float32(nb), np.float32(0))
         blocks = g.reshape(n, k, out_w, k).mean(axis=(1, 3), dtype=np.float64)
         ok = m.reshape(n, k, out_w, k).all(axis=(1, 3))

@@ -354,6 +354,43 @@ def test_south_up_dem_reads_like_north_up(tmp_path: Path) -> None:
     assert read_dem(south, decimate=2).bounds == read_dem(north, decimate=2).bounds
 
 
+def test_dem_scale_and_offset_tags_give_heights(tmp_path: Path) -> None:
+    """A DEM stored as int16 quarter metres above 500 m (scale 0.25, offset 500: GDAL's
+    ``stored * scale + offset``) reads as its heights in every reader: on its grid, decimated,
+    reprojected, the solve's window (decimated too) and the global search's warped grid.
+    Before, the stored numbers were taken as metres (-1300 m for 175 m)."""
+    from georeg.find_pose import _read_warped
+    from georeg.geo.scene import _read, open_heights
+
+    rng = np.random.default_rng(3)
+    z = (100.0 + 0.25 * np.round(rng.random((40, 60)) * 800)).astype(np.float32)  # 100-300 m
+    stored = np.round((z - 500.0) / 0.25).astype(np.int16)
+    stored[:4, :4] = -32768  # nodata, in stored units
+    z[:4, :4] = np.nan
+    tr = Affine(5.0, 0, 330000.0, 0, -5.0, 6230000.0)
+    p = write_geotiff(tmp_path / "dem.tif", stored, tr, UTM34S, nodata=-32768)
+    with rasterio.open(p, "r+") as ds:
+        ds.scales, ds.offsets = (0.25,), (500.0,)
+    full = read_dem(p)
+    assert np.array_equal(full.valid, np.isfinite(z))
+    assert np.array_equal(full.data[full.valid], z[np.isfinite(z)])
+    blocks = z.reshape(20, 2, 30, 2).mean(axis=(1, 3))
+    dec = read_dem(p, decimate=2)
+    assert np.allclose(dec.data[dec.valid], blocks[np.isfinite(blocks)], atol=1e-3)
+    warped = read_dem(p, dst_crs=3857)
+    assert 99.0 < warped.data[warped.valid].min() and warped.data[warped.valid].max() < 301.0
+    bounds = (330000.0, 6230000.0 - 200.0, 330300.0, 6230000.0)
+    r, k = _read(p, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=10.0)
+    # GDAL's average of int16 cells is rounded to a stored unit (a quarter metre here).
+    assert k == 2 and np.allclose(r.data[r.valid], blocks[np.isfinite(blocks)], atol=0.126)
+    x, y = _grid(40, 60, tr)
+    ok = np.isfinite(z)
+    h, hv = open_heights(p, UTM34S, bounds).sample(x[ok], y[ok])
+    assert hv.all() and np.allclose(h, z[ok], atol=1e-3)
+    g = _read_warped(p, UTM34S, (330020.0, 6229800.0, 330300.0, 6229980.0), 10.0, 1)[0]
+    assert 99.0 < np.nanmin(g) and np.nanmax(g) < 301.0
+
+
 # ---------------------------------------------------------------------------------------------
 # Reprojection
 # ---------------------------------------------------------------------------------------------
