@@ -199,6 +199,32 @@ def test_errors(tmp_path: Path) -> None:
         ds.write(np.zeros((1, 4, 4), np.uint8))
     with pytest.raises(InputError, match="nocrs.tif.*coordinate reference system"):
         read_ortho(nocrs)
+    # Georeferenced by GCPs or RPCs only: GDAL gives neither a CRS nor a geotransform.
+    from rasterio.control import GroundControlPoint
+    from rasterio.rpc import RPC
+
+    gcps = [GroundControlPoint(r, c, 330000.0 + c, 6230000.0 - r) for r in (0, 4) for c in (0, 4)]
+    rpc = RPC(
+        height_off=0, height_scale=1, lat_off=-34, lat_scale=0.01, long_off=21,
+        long_scale=0.01, line_off=2, line_scale=2, samp_off=2, samp_scale=2,
+        line_num_coeff=[0, 0, 1] + [0] * 17, line_den_coeff=[1] + [0] * 19,
+        samp_num_coeff=[0, 1] + [0] * 18, samp_den_coeff=[1] + [0] * 19,
+    )  # fmt: skip
+    for name, georef, words in [
+        ("gcp.tif", "gcps", "georeferenced by 4 ground control points only.*gdalwarp"),
+        ("rpc.tif", "rpcs", "georeferenced by RPCs only.*gdalwarp .*-rpc"),
+    ]:
+        with rasterio.open(
+            tmp_path / name, "w", driver="GTiff", width=4, height=4, count=1, dtype="uint8"
+        ) as ds:
+            ds.write(np.zeros((1, 4, 4), np.uint8))
+            if georef == "gcps":
+                ds.gcps = (gcps, rasterio.crs.CRS.from_epsg(32734))
+            else:
+                ds.rpcs = rpc
+        for read in (read_ortho, read_dem):
+            with pytest.raises(InputError, match=f"{name}: the GeoTIFF is {words}"):
+                read(tmp_path / name)
     allnd = write_geotiff(
         tmp_path / "nd.tif", np.zeros((5, 5), np.int16), Affine(1, 0, 0, 0, -1, 0), UTM34S
     )
