@@ -67,7 +67,7 @@ def _read_warped(
     from rasterio.transform import from_origin
     from rasterio.vrt import WarpedVRT
 
-    from .geo.raster import apply_scaling
+    from .geo.raster import apply_scaling, palette_rgb
 
     width = max(int(math.ceil((box[2] - box[0]) / res)), 1)
     height = max(int(math.ceil((box[3] - box[1]) / res)), 1)
@@ -76,7 +76,10 @@ def _read_warped(
             f"{path}: the search grid would be {width}x{height} cells; give a smaller "
             "--search-area or a higher --height-range minimum"
         )
-    with rasterio.open(path) as src:
+    with rasterio.open(path) as first:
+        expand = bands > 1 and palette_rgb(first, [1]) is not None and first.count == 1
+    # A palette ortho through GDAL's expansion (3.7+), so that the colours are averaged.
+    with rasterio.open(f"vrt://{path}?expand=rgb" if expand else path) as src:
         idx = list(range(1, min(bands, src.count) + 1))
         with WarpedVRT(
             src,

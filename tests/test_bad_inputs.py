@@ -792,6 +792,22 @@ def _unusual(case: str, tmp: Path) -> list[Any]:
             ds.write(np.round((z - 100.0) / 0.1).astype(np.int16), 1)
             ds.scales, ds.offsets = (0.1,), (100.0,)
         return _solve_args(dem=p)
+    if case == "ortho-palette":
+        # The ortho as 256 colours and a colour table (GIF-like exports, old scanned maps).
+        from PIL import Image
+
+        with rasterio.open(SAMPLE / "ortho.tif") as ds:
+            rgb = ds.read()
+            prof = dict(ds.profile)
+        im = Image.fromarray(np.ascontiguousarray(np.moveaxis(rgb, 0, -1))).quantize(256)
+        table = np.asarray(im.getpalette(), dtype=int).reshape(-1, 3)
+        prof.update(count=1, compress="deflate")
+        del prof["photometric"]
+        p = tmp / "ortho_palette.tif"
+        with rasterio.open(p, "w", **prof) as ds:
+            ds.write(np.asarray(im), 1)
+            ds.write_colormap(1, {i: (*map(int, c), 255) for i, c in enumerate(table)})
+        return _solve_args(ortho=p)
     if case == "ortho-grey16-nodata":
         with rasterio.open(SAMPLE / "ortho.tif") as ds:
             rgb = ds.read().astype(np.float32)
@@ -814,6 +830,7 @@ def _unusual(case: str, tmp: Path) -> list[Any]:
         "dem-in-web-mercator",
         "ortho-grey16-nodata",
         "dem-int16-scale-offset",
+        "ortho-palette",
     ],
 )
 def test_unusual_but_valid_solve_inputs(

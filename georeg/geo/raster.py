@@ -343,19 +343,22 @@ def _read_bands(
     bounds: Bounds | None,
     nodata: float | None,
     decimate: int = 1,
+    palette: bool = False,
 ) -> tuple[NDArray[np.float32], Affine, CRS, int]:
     """Read bands as float32 (b, h, w) with NaN where invalid, optionally warped.
 
-    ``band_sel(ds) -> (band indexes, alpha band index or None)``. ``decimate`` > 1 (with no
-    ``resolution``): the file's pixels averaged in whole ``decimate`` x ``decimate`` blocks
-    (:func:`_read_decimated`, strip by strip), or, when warped, GDAL's default resolution
-    times ``decimate``.
+    ``band_sel(ds) -> (band indexes, alpha band index or None)``; ``palette``: a one-band
+    palette raster gives the R, G, B of its colour table (:func:`palette_rgb`). ``decimate``
+    > 1 (with no ``resolution``): the file's pixels averaged in whole ``decimate`` x
+    ``decimate`` blocks (:func:`_read_decimated`, strip by strip), or, when warped, GDAL's
+    default resolution times ``decimate``.
     """
     if decimate < 1 or int(decimate) != decimate:
         raise ValueError(f"decimate must be a whole number >= 1, got {decimate!r}")
     decimate = int(decimate) if resolution is None else 1
     with _open(path) as ds:
         bands, alpha = band_sel(ds)
+        lut = palette_rgb(ds, bands) if palette else None
         src_crs = parse_crs(ds.crs.to_wkt())
         dcrs = src_crs if dst_crs is None else parse_crs(dst_crs)
         same = dcrs == src_crs
@@ -381,9 +384,9 @@ def _read_bands(
                     rh = min(-(-int(win.height) // k) * k, (ds.height - int(win.row_off)) // k * k)
                     if cw >= k and rh >= k:
                         win = rasterio.windows.Window(win.col_off, win.row_off, cw, rh)
-                        arr, tr = _read_decimated(ds, bands, alpha, win, nodata, k)
+                        arr, tr = _read_decimated(ds, bands, alpha, win, nodata, k, lut)
                         return arr, tr, dcrs, ds.count
-                arr, mask = _read_window(ds, bands, alpha, win, nodata)
+                arr, mask = _read_window(ds, bands, alpha, win, nodata, lut=lut)
                 tr = ds.window_transform(win)
                 arr[:, ~mask] = np.nan
                 return arr, tr, dcrs, ds.count
@@ -399,9 +402,9 @@ def _read_bands(
             if k > 1:
                 # A coarse grid over a large window (e.g. the lowest ground of a wide region
                 # of a fine DEM): the source is read decimated, strip by strip.
-                arr, src_tr = _read_decimated(ds, bands, alpha, win, nodata, k)
+                arr, src_tr = _read_decimated(ds, bands, alpha, win, nodata, k, lut)
             else:
-                arr, mask = _read_window(ds, bands, alpha, win, nodata)
+                arr, mask = _read_window(ds, bands, alpha, win, nodata, lut=lut)
                 arr[:, ~mask] = np.nan
                 src_tr = ds.window_transform(win)
             out = np.full((arr.shape[0], h, w), np.nan, dtype=np.float32)
@@ -464,15 +467,17 @@ def _read_decimated(
     win: Any,
     nodata: float | None,
     k: int,
+    lut: NDArray[np.float32] | None = None,
 ) -> tuple[NDArray[np.float32], Affine]:
     """Bands of ``win`` decimated by ``k`` (means of whole ``k`` x ``k`` blocks, NaN where any
     pixel of the block is invalid, the extra ``nodata`` included), read in strips of full
-    resolution rows; and the decimated grid's transform."""
+    resolution rows; and the decimated grid's transform. ``lut``: as :func:`_read_window`'s
+    (the colours are averaged, not the indexes)."""
     win = rasterio.windows.Window(
         int(win.col_off), int(win.row_off), int(win.width) // k * k, int(win.height) // k * k
     )
     out_h, out_w = int(win.height) // k, int(win.width) // k
-    nb = len(bands)
+    nb = len(bands) if lut is None else 3
     out = np.empty((nb, out_h, out_w), dtype=np.float32)
     rows = max(1, _STRIP_PX // (int(win.width) * k))  # output rows per strip
     use_masks = gdal_masks_apply(ds, alpha)  # once, not per strip (it may read a probe)
@@ -480,7 +485,7 @@ def _read_decimated(
         for s0 in range(0, out_h, rows):
             n = min(rows, out_h - s0)
             sw = rasterio.windows.Window(win.col_off, win.row_off + s0 * k, win.width, n * k)
-            arr, mask = _read_window(ds, bands, alpha, sw, nodata, use_masks)
+            arr, mask = _read_window(ds, bands, alpha, sw, nodata, use_masks, lut)
             arr[:, ~mask] = np.nan
             out[:, s0 : s0 + n] = arr.reshape(nb, n, k, out_w, k).mean(axis=(2, 4))
     return out, ds.window_transform(win) * Affine.scale(k)
@@ -515,9 +520,11 @@ def _read_window(
     win: Any,
     nodata: float | None,
     use_masks: bool | None = None,
+    lut: NDArray[np.float32] | None = None,
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """``bands`` of ``win`` as float32 and their validity; ``use_masks``:
-    :func:`gdal_masks_apply` when already known (None: found here)."""
+    :func:`gdal_masks_apply` when already known (None: found here); ``lut``: the colour table
+    of a one-band palette raster (:func:`palette_rgb`), whose R, G, B are returned."""
     arr = ds.read(list(bands), window=win, out_dtype=np.float32)
     # GDAL's mask already merges the nodata value, an internal/external mask and a tagged alpha.
     mask = np.ones(arr.shape[1:], dtype=bool)
@@ -529,8 +536,36 @@ def _read_window(
     if nodata is not None:
         mask &= ~(arr == np.float32(nodata)).any(axis=0)
     mask &= np.isfinite(arr).all(axis=0)
+    if lut is not None:
+        return expand_palette(arr[0], lut, mask)
     apply_scaling(ds, bands, arr)
     return arr, mask
+
+
+def palette_rgb(ds: Any, bands: Sequence[int]) -> NDArray[np.float32] | None:
+    """The colour table of a one-band palette raster (colour interpretation ``palette``) as a
+    (256 or more, 4) float32 R, G, B, A table by index (indexes the table lacks: transparent);
+    None for any other band selection."""
+    if len(bands) != 1 or ds.colorinterp[bands[0] - 1] != ColorInterp.palette:
+        return None
+    try:
+        cmap = ds.colormap(bands[0])
+    except ValueError:  # tagged palette without a table
+        return None
+    lut = np.zeros((max(256, max(cmap) + 1), 4), dtype=np.float32)
+    for i, rgba in cmap.items():
+        lut[i] = rgba
+    return lut
+
+
+def expand_palette(
+    index: NDArray[Any], lut: NDArray[np.float32], valid: NDArray[np.bool_]
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """(3, h, w) R, G, B of palette ``index`` (h, w) through ``lut`` (:func:`palette_rgb`), and
+    ``valid`` without the pixels whose colour is transparent (alpha 0)."""
+    i = np.clip(np.where(valid, index, 0), 0, lut.shape[0] - 1).astype(np.intp)
+    rgba = lut[i]
+    return np.ascontiguousarray(np.moveaxis(rgba[..., :3], -1, 0)), valid & (rgba[..., 3] > 0)
 
 
 #: Side (pixels) of the central window whose values tell an alpha band from an image band.
@@ -587,7 +622,9 @@ def read_ortho(
     ----------
     path : str or Path
         GeoTIFF with 1 (grey), 2 (grey + alpha), 3 (RGB) or 4 (RGB + alpha) bands, 8- or
-        16-bit or float. Nodata values, internal masks and alpha are honoured (the last band
+        16-bit or float; one palette band is read as the colours of its colour table (the
+        colours, not the indexes, averaged and resampled). Nodata values, internal masks and
+        alpha are honoured (the last band
         of a 2- or 4-band file is alpha even without the alpha colour tag, when it holds a
         mask: at most two values at the file's centre; otherwise, as the near-infrared band
         of an RGBN ortho, tagged alpha or not, it is an image band and is not used).
@@ -606,7 +643,9 @@ def read_ortho(
         ``data`` = mean of R, G, B (or the single band) in the file's digital numbers,
         ``valid`` = all bands valid, ``bands`` = the (3, h, w) colour bands when RGB.
     """
-    arr, tr, crs, _ = _read_bands(path, _ortho_bands, dst_crs, resolution, bounds, nodata)
+    arr, tr, crs, _ = _read_bands(
+        path, _ortho_bands, dst_crs, resolution, bounds, nodata, palette=True
+    )
     valid = np.asarray(np.isfinite(arr).all(axis=0), dtype=bool)
     if not valid.any():
         raise InputError(f"{path}: no valid pixels (all nodata/masked) in the requested area")

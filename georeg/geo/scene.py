@@ -41,7 +41,9 @@ from .raster import (
     _ortho_bands,
     apply_scaling,
     block_cache_bytes,
+    expand_palette,
     gdal_masks_apply,
+    palette_rgb,
 )
 from .viewing import HeightGrid
 
@@ -527,6 +529,8 @@ def _read(
             bands, alpha = _ortho_bands(ds)
         else:
             bands, alpha = [1], None
+        # A palette ortho's colours are averaged here, not its indexes by GDAL.
+        lut = palette_rgb(ds, bands) if kind == "ortho" else None
         win = _window(ds, bounds, wcrs, pad_px=4)
         src = parse_crs(ds.crs.to_wkt())
         k = 1
@@ -547,9 +551,9 @@ def _read(
         strip_h, cache = _strip_plan(ds, win, k)
         try:
             with rasterio.Env(GDAL_CACHEMAX=cache):
-                if k > 1 and nodata is not None:
+                if lut is not None or (k > 1 and nodata is not None):
                     strip_h = max(1, _EXACT_STRIP_PX // (int(win.width) * k))
-                    grey, mask = _read_strips_exact(ds, win, k, strip_h, bands, nodata)
+                    grey, mask = _read_strips_exact(ds, win, k, strip_h, bands, nodata, lut)
                 else:
                     grey, mask = _read_strips(ds, win, k, strip_h, bands, alpha, nodata)
         except (RasterioError, MemoryError) as e:
@@ -618,12 +622,15 @@ def _read_strips_exact(
     k: int,
     strip_h: int,
     bands: list[int],
-    nodata: float,
+    nodata: float | None,
+    lut: NDArray[np.float32] | None = None,
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """As :func:`_read_strips` for ``k > 1``, with an extra ``nodata`` value: each strip is
     read at full resolution and its whole ``k`` x ``k`` blocks averaged here, a block valid
     only where every pixel is valid and none holds ``nodata`` (GDAL's average would mix the
-    value into the heights). Memory: the output grid and one strip of ``strip_h * k`` rows."""
+    value into the heights). Memory: the output grid and one strip of ``strip_h * k`` rows.
+    With ``lut`` (a palette band's colour table, :func:`~georeg.geo.raster.palette_rgb`) the
+    blocks average the colours of the indexes, at any ``k``."""
     out_h, out_w = int(win.height) // k, int(win.width) // k
     grey = np.zeros((out_h, out_w), dtype=np.float32)
     mask = np.ones((out_h, out_w), dtype=bool)
@@ -631,8 +638,14 @@ def _read_strips_exact(
     for s0, sw, n in _strips(win, k, strip_h, out_h):
         arr = ds.read(bands, window=sw, out_dtype=np.float32)
         m = (ds.read_masks(bands, window=sw) > 0).all(axis=0)
-        m &= np.isfinite(arr).all(axis=0) & (arr != np.float32(nodata)).all(axis=0)
-        apply_scaling(ds, bands, arr)
+        m &= np.isfinite(arr).all(axis=0)
+        if nodata is not None:
+            m &= (arr != np.float32(nodata)).all(axis=0)
+        if lut is not None:
+            arr, m = expand_palette(arr[0], lut, m)
+            nb = 3
+        else:
+            apply_scaling(ds, bands, arr)
         g = np.where(m, arr.sum(axis=0, dtype=np.float32) / np.float32(nb), np.float32(0))
         blocks = g.reshape(n, k, out_w, k).mean(axis=(1, 3), dtype=np.float64)
         ok = m.reshape(n, k, out_w, k).all(axis=(1, 3))

@@ -380,6 +380,49 @@ def test_south_up_dem_reads_like_north_up(tmp_path: Path) -> None:
     assert read_dem(south, decimate=2).bounds == read_dem(north, decimate=2).bounds
 
 
+def test_palette_ortho_reads_as_its_colours(tmp_path: Path) -> None:
+    """A one-band palette (colour-table) ortho reads as the colours of its table, by hand here
+    and as the same image written as RGB reads: on its grid, reprojected, in the solve's
+    window (decimated: colours averaged, not indexes) and the global search's grid. The
+    nodata index is not valid. Before, the indexes were read as grey levels."""
+    from georeg.find_pose import _read_warped
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(4)
+    table = rng.integers(0, 256, (256, 3))
+    index = rng.integers(0, 256, (40, 60)).astype(np.uint8)
+    index[index == 7] = 8
+    index[:2, :2] = 7  # nodata
+    tr = Affine(1.0, 0, 330000.0, 0, -1.0, 6230000.0)
+    prof = dict(driver="GTiff", width=60, height=40, crs="EPSG:32734", transform=tr)
+    pal = tmp_path / "pal.tif"
+    with rasterio.open(pal, "w", count=1, dtype="uint8", nodata=7, **prof) as ds:
+        ds.write(index, 1)
+        ds.write_colormap(1, {i: (*map(int, table[i]), 255) for i in range(256)})
+    rgb_arr = np.moveaxis(table[index], -1, 0).astype(np.uint8)
+    rgb = tmp_path / "rgb.tif"
+    with rasterio.open(rgb, "w", count=3, dtype="uint8", photometric="rgb", **prof) as ds:
+        ds.write(rgb_arr)
+    grey = rgb_arr.astype(np.float32).mean(axis=0)
+    ok = index != 7
+    r = read_ortho(pal)
+    assert r.bands is not None and np.array_equal(r.bands[:, ok], rgb_arr[:, ok])
+    assert np.array_equal(r.valid, ok) and np.allclose(r.data[ok], grey[ok], atol=1e-4)
+    a, b = read_ortho(pal, dst_crs=3857), read_ortho(rgb, dst_crs=3857)
+    both = a.valid & b.valid
+    both[:5, :5] = False  # next to the nodata corner the RGB file lacks
+    assert both.sum() > 0.9 * b.valid.sum() and np.allclose(a.data[both], b.data[both], atol=1e-3)
+    bounds = (330000.0, 6230000.0 - 40.0, 330060.0, 6230000.0)
+    d, k = _read(pal, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=2.0)
+    assert k == 2
+    blocks = grey.reshape(20, 2, 30, 2).mean(axis=(1, 3))
+    assert not d.valid[0, 0] and np.allclose(d.data[d.valid], blocks[d.valid], atol=1e-3)
+    box = (330000.0, 6230000.0 - 40.0, 330060.0, 6230000.0)
+    gp, gr = _read_warped(pal, UTM34S, box, 4.0, 3), _read_warped(rgb, UTM34S, box, 4.0, 3)
+    assert gp.shape == gr.shape == (3, 10, 15)
+    assert np.allclose(gp[:, 1:, 1:], gr[:, 1:, 1:], atol=0.5)
+
+
 def test_dem_scale_and_offset_tags_give_heights(tmp_path: Path) -> None:
     """A DEM stored as int16 quarter metres above 500 m (scale 0.25, offset 500: GDAL's
     ``stored * scale + offset``) reads as its heights in every reader: on its grid, decimated,
