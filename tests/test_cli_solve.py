@@ -141,6 +141,37 @@ def test_approx_xyzhpr_and_quiet(capsys: pytest.CaptureFixture[str], tmp_path: P
     _check_close_to_truth(read_valid(out))
 
 
+_FT_TM = (
+    "+proj=tmerc +lat_0=-34 +lon_0=20.5 +k=0.9999 +x_0=200000 +y_0=0 +ellps=WGS84 "
+    "+units=us-ft +no_defs"
+)
+
+
+@pytest.mark.parametrize(
+    "crs, unit, tol", [("EPSG:4326", "°", 2e-5), (_FT_TM, " ftUS", 8.0)], ids=["degrees", "feet"]
+)
+def test_summary_gives_the_centre_in_the_units_of_its_crs(
+    crs: str, unit: str, tol: float, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With ``--crs`` in degrees or US survey feet, the printed x, y are in that unit (with the
+    digits a degree needs) and the std in metres, not "19.18 m (sd 1.66)"; the values are
+    pyproj's of the truth."""
+    from pyproj import Transformer
+
+    _, truth = _gsd_and_truth()
+    c = truth.center  # type: ignore[attr-defined]
+    tx, ty = Transformer.from_crs("EPSG:32734", crs, always_xy=True).transform(c[0], c[1])
+    code = main(_args(_files(), "--crs", crs, "--landmark-count", "40", "--quiet"))
+    out = capsys.readouterr().out
+    assert code == 0
+    lines = {ln.split("=")[0].split()[-1]: ln.split("=", 1)[1] for ln in out.splitlines()[1:4]}
+    for axis, want in (("x", tx), ("y", ty)):
+        value, rest = lines[axis].split(unit + " (sd ")
+        assert abs(float(value) - want) < tol, (axis, lines[axis], want)
+        assert rest.endswith(" m)"), lines[axis]
+    assert abs(float(lines["z"].split(" m (sd ")[0]) - c[2]) < 1.0, lines["z"]
+
+
 def _landmark_list(n: int = 40) -> list[tuple[str, float, float, float]]:
     _, truth = _gsd_and_truth()
     cam = Camera.from_json(SAMPLE / "camera.json")

@@ -114,15 +114,31 @@ def _verbose_timings(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
+def _centre_lines(r: GeoregResult) -> list[str]:
+    """x, y in the result CRS's axis unit (degrees with enough digits for a centimetre, feet),
+    z in metres; the standard deviations are metres of the working frame."""
+    from ..geo.units import axis_symbol
+
+    c, s = r.center, r.std
+    unit = axis_symbol(r.crs)
+    if unit == " m":
+        xy = [f"{c[0]:.2f} m (sd {s['x']:.2f})", f"{c[1]:.2f} m (sd {s['y']:.2f})"]
+    else:
+        digits = 8 if unit == "°" else 2
+        xy = [f"{v:.{digits}f}{unit} (sd {s[k]:.2f} m)" for v, k in zip(c[:2], "xy", strict=True)]
+    return [
+        f"camera centre     x = {xy[0]}",
+        f"                  y = {xy[1]}",
+        f"                  z = {c[2]:.2f} m (sd {s['z']:.2f})",
+    ]
+
+
 def format_result(r: GeoregResult) -> str:
     res = r.resection
     s = r.std
-    c = r.center
     lines = [
         f"crs               = {r.crs.name}",
-        f"camera centre     x = {c[0]:.2f} m (sd {s['x']:.2f})",
-        f"                  y = {c[1]:.2f} m (sd {s['y']:.2f})",
-        f"                  z = {c[2]:.2f} m (sd {s['z']:.2f})",
+        *_centre_lines(r),
         f"heading           = {r.heading_deg:.4f} deg grid, {r.true_heading_deg:.4f} true "
         f"(sd {s['heading']:.4f})",
         f"pitch, roll       = {r.pitch_deg:.4f}, {r.roll_deg:.4f} deg "

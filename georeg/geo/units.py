@@ -13,7 +13,7 @@ from typing import Any
 
 from .crs import horizontal_crs
 
-__all__ = ["axis_unit", "format_cell_size"]
+__all__ = ["axis_unit", "axis_symbol", "format_cell_size"]
 
 #: Short symbols of the axis units pyproj names (lower case); others are written out.
 _SYMBOLS = {
@@ -43,6 +43,13 @@ def axis_unit(crs: Any) -> str:
     """
     h = horizontal_crs(crs)
     return str(h.axis_info[0].unit_name) if h.axis_info else "unknown"
+
+
+def axis_symbol(crs: Any) -> str:
+    """The short symbol of :func:`axis_unit` as messages write it after a number: ``" m"``,
+    ``"°"``, ``" ftUS"``, ``" ft"``; a unit without one is written out (``" chain"``)."""
+    name = axis_unit(crs)
+    return _SYMBOLS.get(name.lower(), f" {name}")
 
 
 def _g(v: float) -> str:
