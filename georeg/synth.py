@@ -552,7 +552,10 @@ class SynthOptions:
     Attributes
     ----------
     crs : CRS-like, optional
-        Working CRS of ``pose`` (default: the ortho's CRS if metric, else its UTM zone).
+        CRS of ``pose``, projected in metres (default: the ortho's CRS if metric and true to
+        scale, else its UTM zone). Where it is not a true-to-scale conformal frame at the
+        camera (Web Mercator), the pose is transferred to the UTM zone, the working CRS of
+        the render and of the truth (with a warning).
     dem_nodata : float, optional
         Extra DEM nodata value (metres; e.g. 0 for SRTM fill).
     ortho_resolution : float, optional
@@ -625,6 +628,7 @@ def synthesize(
                 f"crs: the working CRS must be projected in metres (the pose is in metres), "
                 f"got {wcrs.name!r}"
             )
+        wcrs, pose = _pose_in_working_frame(wcrs, pose)
     else:
         from .geo.raster import _open
 
@@ -682,6 +686,33 @@ def synthesize(
         if out_truth is not None:
             write_json(out_truth, truth)
     return truth
+
+
+def _pose_in_working_frame(crs: Any, pose: Pose) -> tuple[Any, Pose]:
+    """The working frame of a pose given in the metric ``crs`` and the pose in it: ``crs``
+    itself where it is conformal and true to scale at the camera, else (Web Mercator, an
+    equal-area grid, a zone far from the camera) the UTM zone, the pose transferred into it,
+    as ``georeg solve`` does with an approximate pose (docs/conventions.md, frames). Rendered
+    in ``crs`` as a Cartesian frame, the photo would be that of a camera k times nearer the
+    ground (k = 1.21 in Web Mercator at 34 degrees), and would not solve to its pose."""
+    import warnings
+
+    from .geo.crs import frame_distortion, transfer_pose, transform_points
+
+    c = pose.center
+    wcrs = working_crs(crs, float(c[0]), float(c[1]))
+    if wcrs.equals(crs):
+        return crs, pose
+    center, hpr = transfer_pose(c, pose.heading_pitch_roll(), crs, wcrs)
+    lon, lat = transform_points(crs, "EPSG:4326", [c[0]], [c[1]])
+    scale, skew = frame_distortion(crs, float(lon[0]), float(lat[0]))
+    warnings.warn(
+        f"--crs {crs.name!r} is not a true-to-scale frame at the pose (scale error "
+        f"{100 * scale:.3g} %, angles {skew:.2g} deg): the pose is transferred to "
+        f"{wcrs.name!r}, where the photo is rendered and the truth written",
+        stacklevel=3,
+    )
+    return wcrs, Pose.from_heading_pitch_roll(center, *hpr)
 
 
 def _gb(n: float) -> str:

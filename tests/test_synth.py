@@ -418,3 +418,32 @@ def test_a_dem_in_feet_renders_as_the_same_dem_in_metres(tmp_path: Path) -> None
     a = cv2.imread(str(tmp_path / "m.png"), cv2.IMREAD_GRAYSCALE).astype(int)
     b = cv2.imread(str(tmp_path / "ft.png"), cv2.IMREAD_GRAYSCALE).astype(int)
     assert np.abs(a - b).max() <= 1  # float32 rounding of the heights, nothing more
+
+
+def test_a_pose_in_web_mercator_renders_the_camera_it_names(tmp_path: Path) -> None:
+    """``--crs EPSG:3857`` with the pose pyproj gives in it renders the photo of the same camera
+    as the pose in UTM (the truth written in UTM, with a warning saying so), not that of a
+    camera 1.21 times nearer the ground (before: the footprint 29 px off in a 300 px photo)."""
+    from pyproj import Transformer
+
+    from georeg.geo.crs import meridian_convergence
+
+    sample = Path(__file__).resolve().parents[1] / "sample_imagery"
+    cam = Camera(290.2, size=(300, 200))
+    pose = Pose.from_heading_pitch_roll([331600.0, 6229000.0, 2000.0], 30.0, 10.0, 0.0)
+    x, y = Transformer.from_crs(32734, 3857, always_xy=True).transform(331600.0, 6229000.0)
+    # Grid heading in 3857 = true heading - its convergence; true = UTM grid + UTM convergence.
+    true = 30.0 + meridian_convergence(CRS.from_epsg(32734), 331600.0, 6229000.0)
+    heading = true - meridian_convergence(CRS.from_epsg(3857), x, y)
+    merc = Pose.from_heading_pitch_roll([x, y, 2000.0], heading, 10.0, 0.0)
+    kw = dict(noise_std=0, blur_sigma=0)
+    o, d = sample / "ortho.tif", sample / "dem.tif"
+    synthesize(o, d, cam, pose, tmp_path / "utm.png", **kw)
+    with pytest.warns(UserWarning, match="Pseudo-Mercator.*scale error 21.*UTM zone 34S"):
+        t = synthesize(o, d, cam, merc, tmp_path / "merc.png", crs=3857, **kw)
+    a = cv2.imread(str(tmp_path / "utm.png"), cv2.IMREAD_GRAYSCALE).astype(int)
+    b = cv2.imread(str(tmp_path / "merc.png"), cv2.IMREAD_GRAYSCALE).astype(int)
+    assert np.abs(a - b).mean() < 0.5, np.abs(a - b).mean()
+    assert t["crs"]["epsg"] == 32734
+    assert np.allclose(t["pose"]["center"], pose.center, atol=1e-4)
+    assert t["pose"]["heading"] == pytest.approx(30.0, abs=1e-6)

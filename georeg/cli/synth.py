@@ -38,8 +38,10 @@ __all__ = ["synth_command"]
     "--crs",
     default=None,
     help=(
-        "Working CRS of --pose (default: the ortho's when projected in metres and true to "
-        "scale at its centre, else its UTM zone, e.g. for a geographic or Web Mercator ortho)."
+        "CRS of --pose, projected in metres (default: the ortho's when true to scale at its "
+        "centre, else its UTM zone, e.g. for a geographic or Web Mercator ortho). A pose in "
+        "a CRS not true to scale at the camera (Web Mercator) is transferred to the UTM "
+        "zone, where the photo is rendered and the truth written (a warning says so)."
     ),
 )
 @dem_nodata_option()
