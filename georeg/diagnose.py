@@ -30,6 +30,7 @@ __all__ = [
     "ortho_looks_like_dem",
     "dem_looks_like_ortho",
     "camera_below_terrain",
+    "undeclared_dem_nodata",
     "feet_could_explain",
     "dem_in_untagged_feet",
     "nothing_matched",
@@ -258,6 +259,51 @@ def dem_looks_like_ortho(
     return (
         f"{dem} looks like an orthophoto ({what}, values {lo:.0f}-{hi:.0f}); "
         "--ortho and --dem swapped?"
+    )
+
+
+#: A DEM's lowest value is a nodata value the file does not declare when it is at most this
+#: (in the DEM's unit: -9999, -32768, -3.4e38 are the usual ones) and at least
+#: :data:`NODATA_GAP` below every other value of the window: heights are continuous.
+NODATA_AT_MOST = -999.0
+NODATA_GAP = 1000.0
+
+
+def undeclared_dem_nodata(
+    dem: str, values: NDArray[np.floating], valid: NDArray[np.bool_], nodata_given: bool
+) -> str | None:
+    """Cause when a DEM window's lowest value, held by some cells, is far below all its other
+    values (:data:`NODATA_AT_MOST`, :data:`NODATA_GAP`): a nodata value (SRTM's -32768, -9999,
+    float32's lowest) the file does not declare, which would be read as heights and put the
+    ground kilometres down under part of the photo (a footprint "outside the raster").
+
+    Parameters
+    ----------
+    dem : str
+        The DEM file, for the message.
+    values, valid : arrays
+        Its cells in the photo's region as stored, and their validity (declared nodata and
+        ``--dem-nodata`` already out).
+    nodata_given : bool
+        Whether ``--dem-nodata`` was given (then only declaring it in the file helps).
+    """
+    v = values[valid]
+    if v.size < 2:
+        return None
+    low = float(v.min())
+    rest = v[v != low]
+    if low > NODATA_AT_MOST or rest.size == 0 or float(rest.min()) - low < NODATA_GAP:
+        return None
+    n = int(v.size - rest.size)
+    # Exactly, so that the value given back matches the stored one (float32's lowest).
+    text = f"{low:g}" if float(f"{low:g}") == low else repr(low)
+    fix = f"declare it (gdal_edit -a_nodata {text} {dem})"
+    if not nodata_given:
+        fix += f" or give --dem-nodata {text}"
+    return (
+        f"{dem}: {n} cell(s) in the photo's region hold {text}, far below every other "
+        f"height (the lowest {float(rest.min()):g}): a nodata value the file does not "
+        f"declare? {fix}"
     )
 
 

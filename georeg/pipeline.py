@@ -45,7 +45,14 @@ from .geo.crs import (
     working_crs,
 )
 from .geo.raster import Raster, read_dem, read_ortho
-from .geo.scene import ReferenceAccuracy, Scene, dem_height_unit, dem_in_metres, open_scene
+from .geo.scene import (
+    ReferenceAccuracy,
+    Scene,
+    check_dem_nodata,
+    dem_height_unit,
+    dem_in_metres,
+    open_scene,
+)
 from .geo.viewing import (
     HeightGrid,
     footprint,
@@ -1720,6 +1727,9 @@ def _footprint_bounds(
     # Rays are traced no flatter than 10 degrees below the horizon: about 6 flying heights.
     reach_max = 6.0 * max(abs(pose.center[2]), 100.0) + 3.0 * approx.sigma_xy_m
     region = _intersect(_square(pose.center, reach_max), _extent(dem, wcrs, pad=0.01))
+    # An undeclared nodata value there (-32768) is named, not taken as ground kilometres down
+    # (solve, ortho and synth all come here).
+    check_dem_nodata(dem, wcrs, region, dem_nodata)
     z_ground = _lowest_ground(dem, wcrs, region, dem_nodata) * z_scale
     dirs = pixel_rays(pose, camera, image_border(camera))
     # Widen: tilt every ray outward by 3 sigma of angle (about the pose's own axes).

@@ -42,6 +42,7 @@ from .geo.raster import (
 )
 from .geo.scene import (
     check_camera_height,
+    check_dem_nodata,
     check_dem_raster,
     check_ortho_raster,
     dem_height_unit,
@@ -658,6 +659,7 @@ def synthesize(
             f"the photo at {[round(float(v), 3) for v in pose.center]} sees none of the DEM "
             f"{dem_path} (check the pose and its CRS)"
         )
+    check_dem_nodata(dem_path, wcrs, bounds, opt.dem_nodata)  # -32768 would render as pits
     ortho_resolution = opt.ortho_resolution
     if ortho_resolution is None:
         ortho_resolution = _ortho_read_resolution(ortho_path, wcrs, bounds)

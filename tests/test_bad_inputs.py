@@ -397,6 +397,21 @@ def _case_raster(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         with rasterio.open(p, "w", **prof) as ds:
             ds.write(z[:20, :20], 1)
         return _solve_args(dem=p), ["raster.tif", "footprint", "outside the raster"]
+    if case in ("dem-undeclared-nodata", "dem-undeclared-float-nodata"):
+        # SRTM voids (-32768) or float32's lowest, under part of the footprint, undeclared.
+        value = -32768.0 if case == "dem-undeclared-nodata" else float(np.finfo(np.float32).min)
+        z = z.copy()
+        z[250:330, 250:330] = value
+        with rasterio.open(p, "w", **prof) as ds:
+            ds.write(z, 1)
+        text = "-32768" if case == "dem-undeclared-nodata" else repr(value)
+        return _solve_args(dem=p), [
+            "raster.tif",
+            f"6400 cell(s) in the photo's region hold {text}",
+            "nodata value the file does not declare",
+            f"gdal_edit -a_nodata {text} ",
+            f"--dem-nodata {text}",
+        ]
     if case == "ortho-all-nodata":
         with rasterio.open(SAMPLE / "ortho.tif") as ds:
             op = dict(ds.profile)
@@ -542,6 +557,8 @@ _SOLVE_CASES = (
             "identity-transform",
             "degrees-tag-on-metres",
             "dem-off-the-footprint",
+            "dem-undeclared-nodata",
+            "dem-undeclared-float-nodata",
             "ortho-all-nodata",
             "ortho-featureless",
         )
@@ -982,6 +999,44 @@ def test_bad_synth_input_keeps_old_photo(
     _assert_one_line_error(code, so, se, *words)
     assert out.read_bytes() == b"earlier photo"
     assert sorted(q.name for q in tmp_path.iterdir()) == ["p.png"]
+
+
+def test_undeclared_dem_nodata_is_named_by_synth_and_ortho(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """-32768 voids the DEM does not declare: synth rendered those under the photo as pits
+    (100 % of pixels seen), ortho said "the requested bounds do not overlap the raster" even
+    for voids beside the photo; both name the value, and with --dem-nodata ortho reads it."""
+    z, prof = _dem_profile()
+    dems = {}
+    for name, rows, cols in [("under", slice(250, 330), slice(250, 330)),
+                             ("beside", slice(0, 80), slice(0, 80))]:  # fmt: skip
+        v = z.copy()
+        v[rows, cols] = -32768.0
+        dems[name] = tmp_path / f"voids_{name}.tif"
+        with rasterio.open(dems[name], "w", **prof) as ds:
+            ds.write(v, 1)
+    truth = json.loads((SAMPLE / f"{PHOTO}.truth.json").read_text())["pose"]
+    hpr = [truth["heading"], truth["pitch"], truth["roll"]]
+    cam = tmp_path / "cam.json"
+    cam.write_text(json.dumps({"focal_px": 145.1, "size": [150, 100]}))
+    synth = ["synth", "--ortho", SAMPLE / "ortho.tif", "--dem", dems["under"], "--camera", cam,
+             "--pose", ",".join(str(v) for v in [*truth["center"], *hpr]),
+             "--out", tmp_path / "p.png"]  # fmt: skip
+    words = ["hold -32768", "nodata value the file does not declare", "--dem-nodata -32768"]
+    _assert_one_line_error(*_run(synth, capsys), "voids_under.tif", *words)
+    result = tmp_path / "R.json"
+    result.write_text(json.dumps({"crs": "EPSG:32734", "center": dict(zip("xyz", truth["center"],
+                                  strict=True)), "heading_deg": hpr[0], "pitch_deg": hpr[1],
+                                  "roll_deg": hpr[2]}))  # fmt: skip
+    for name in ("under", "beside"):
+        ortho = ["ortho", SAMPLE / f"{PHOTO}.jpg", "--dem", dems[name],
+                 "--camera", SAMPLE / "camera.json", "--pose-json", result,
+                 "--out", tmp_path / "o.tif"]  # fmt: skip
+        _assert_one_line_error(*_run(ortho, capsys), f"voids_{name}.tif", *words)
+    assert not (tmp_path / "p.png").exists() and not (tmp_path / "o.tif").exists()
+    code, _, err = _run(ortho + ["--dem-nodata", "-32768"], capsys)
+    assert code == 0, err
 
 
 def test_synth_missing_truth_dir_writes_no_photo(

@@ -177,6 +177,25 @@ def test_dem_in_untagged_feet_is_named(tmp_path: Path, capsys: pytest.CaptureFix
     assert f"gdal_edit -units ft {dem}" in line
 
 
+def test_undeclared_nodata_is_told_from_deep_terrain() -> None:
+    """The lowest value is taken for an undeclared nodata value only when it is <= -999 and
+    1000 below every other value: sea-floor depths (continuous) and a low valley are not."""
+    from georeg.diagnose import undeclared_dem_nodata
+
+    ok = np.ones((50, 50), bool)
+    sea = np.linspace(-5000.0, 300.0, 2500).reshape(50, 50)  # continuous down to -5000
+    assert undeclared_dem_nodata("d.tif", sea, ok, False) is None
+    valley = np.full((50, 50), 200.0)
+    valley[:5] = -420.0  # the Dead Sea shore, 620 m below the rest
+    assert undeclared_dem_nodata("d.tif", valley, ok, False) is None
+    void = np.full((50, 50), 200.0)
+    void[:2, :3] = -9999.0
+    cause = undeclared_dem_nodata("d.tif", void, ok, True)
+    assert cause is not None and "6 cell(s)" in cause and "hold -9999" in cause
+    assert "gdal_edit -a_nodata -9999 d.tif" in cause and "--dem-nodata" not in cause
+    assert undeclared_dem_nodata("d.tif", void, ok & (void != -9999.0), True) is None
+
+
 # -- 2. a prior 1 km off ------------------------------------------------------------------------
 
 

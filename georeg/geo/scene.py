@@ -209,6 +209,39 @@ def check_dem_raster(path: str | Path, dem: Raster) -> None:
         raise InputError(cause)
 
 
+#: Side (cells) of the nearest-neighbour read :func:`check_dem_nodata` looks at.
+_NODATA_PROBE_PX = 1024
+
+
+def check_dem_nodata(dem: str | Path, wcrs: CRS, bounds: Bounds, nodata: float | None) -> None:
+    """Refuse a DEM whose window over working-frame ``bounds`` holds a nodata value it does not
+    declare (:func:`georeg.diagnose.undeclared_dem_nodata`), from a nearest-neighbour read of
+    at most about 1024 cells a side (exact stored values; averaging would blend the value into
+    the heights around it).
+
+    Raises
+    ------
+    InputError
+        ``"<dem>: N cell(s) in the photo's region hold -32768, far below every other height
+        ...: a nodata value the file does not declare? ..."``.
+    """
+    with _open(dem) as ds:
+        try:
+            win = _window(ds, bounds, wcrs, pad_px=0)
+        except InputError:
+            return  # no overlap: the readers name it
+        k = max(1, math.ceil(max(win.width, win.height) / _NODATA_PROBE_PX))
+        shape = (max(1, int(win.height) // k), max(1, int(win.width) // k))
+        kw: dict[str, Any] = dict(window=win, out_shape=shape, resampling=Resampling.nearest)
+        z = ds.read(1, out_dtype=np.float64, **kw)
+        ok = (ds.read_masks(1, **kw) > 0) & np.isfinite(z)
+    if nodata is not None:
+        ok &= z != nodata
+    cause = diagnose.undeclared_dem_nodata(str(dem), z, ok, nodata is not None)
+    if cause is not None:
+        raise InputError(cause)
+
+
 def check_camera_height(
     center: ArrayLike, dem: Raster, name: str, where_z: str, what: str = "the camera height"
 ) -> None:
