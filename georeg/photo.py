@@ -312,6 +312,30 @@ def photo_size(path: str | Path) -> tuple[int, int] | None:
     return _pillow_size(p, head)
 
 
+#: EXIF Orientation values that turn the image by 90 degrees, as viewers apply them.
+_TURNED = {
+    5: "transposed",
+    6: "90 degrees clockwise",
+    7: "transversed",
+    8: "90 degrees anticlockwise",
+}
+
+
+def _exif_orientation(p: Path) -> int | None:
+    """The EXIF Orientation tag (1-8) of a photo from its header (Pillow), None when it has
+    none or it cannot be read. georeg uses the stored pixels whatever the tag says."""
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with Image.open(p) as im:
+                value = im.getexif().get(0x0112)
+    except Exception:  # noqa: BLE001 - only a hint for a message
+        return None
+    return int(value) if isinstance(value, int) else None
+
+
 def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None:
     """Check, from the header only, that the photo has the camera's size.
 
@@ -341,6 +365,14 @@ def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None
 
     (w, h), (cw, ch) = size, camera.size
     why = photo_size_mismatch((w, h), (cw, ch))
+    turn = _exif_orientation(Path(path))
+    if (w, h) == (ch, cw) and turn in _TURNED:
+        why += (
+            f"; its EXIF Orientation {turn} tells viewers to show it turned ({_TURNED[turn]}), "
+            "which georeg does not do: apply it to the pixels (exiftran -a, jpegtran) if the "
+            f"camera was calibrated on the turned image, else give the camera of the {w}x{h} "
+            "stored pixels"
+        )
     raise InputError(
         f"{path}: size {w}x{h} does not match the camera size {cw}x{ch} (found from the "
         f"file's header, before decoding): {why}"

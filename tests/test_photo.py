@@ -324,3 +324,36 @@ def test_photos_decoded_in_threads_leave_stderr_working() -> None:
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "stderr still works" in r.stderr
+
+
+@pytest.mark.parametrize("orientation", [6, 8])
+def test_exif_orientation_is_not_applied_and_named_when_the_sides_swap(
+    orientation: int, tmp_path: Path
+) -> None:
+    """A JPEG with EXIF Orientation 6 or 8 (shown turned 90 degrees by viewers) is read as its
+    stored pixels, at every pyramid level, as libjpeg stores them (OpenCV with the tag
+    ignored). A camera of the turned size is refused naming the tag and what to do, where
+    before the error said only 'rotated (portrait vs landscape)'."""
+    from PIL import Image
+
+    from georeg.camera import Camera
+    from georeg.photo import read_photo_level
+
+    rng = np.random.default_rng(0)
+    img = (rng.random((64, 96)) * 255).astype(np.uint8)
+    p = tmp_path / "turned.jpg"
+    im = Image.fromarray(img)
+    exif = im.getexif()
+    exif[0x0112] = orientation
+    im.save(p, exif=exif, quality=95)
+    stored = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
+    assert stored.shape == (64, 96)
+    got = read_photo(p, Camera(100.0, size=(96, 64)))
+    assert got.shape == (64, 96) and np.array_equal(got, stored.astype(np.float32))
+    assert read_photo_level(p, 1).shape == (32, 48)
+    with pytest.raises(InputError) as e:
+        read_photo(p, Camera(100.0, size=(64, 96)))
+    msg = str(e.value)
+    assert "turned.jpg: size 96x64 does not match the camera size 64x96" in msg
+    assert f"EXIF Orientation {orientation} tells viewers to show it turned" in msg
+    assert "exiftran -a" in msg and "the camera of the 96x64 stored pixels" in msg
