@@ -40,6 +40,7 @@ from .geo.crs import (
     require_earth_crs,
     transfer_pose,
     transform_points,
+    vertical_unit,
     working_crs,
 )
 from .geo.raster import Raster, geotiff_profile, geotiff_writer, remap_bilinear
@@ -792,7 +793,8 @@ def pose_in_frame(pose: Pose, crs: Any, frame: Any = None) -> tuple[Pose, CRS]:
     ``working_crs``), else :func:`georeg.geo.crs.working_crs` at the camera (``crs`` itself
     when it is such a frame, else the UTM zone: a Web Mercator pose would be 1/cos(latitude)
     too large, a geographic one is not metric at all). The centre is transformed by pyproj,
-    the attitude turned by the meridian convergences (:func:`georeg.geo.crs.transfer_pose`).
+    the attitude turned by the meridian convergences (:func:`georeg.geo.crs.transfer_pose`);
+    a height in the unit of a compound CRS's vertical axis (feet) is converted to metres.
 
     Parameters
     ----------
@@ -813,8 +815,13 @@ def pose_in_frame(pose: Pose, crs: Any, frame: Any = None) -> tuple[Pose, CRS]:
     InputError
         A CRS that cannot be placed on the Earth.
     """
-    src = horizontal_crs(require_earth_crs(crs, "the pose's CRS"))
+    given = require_earth_crs(crs, "the pose's CRS")
+    src = horizontal_crs(given)
     c = np.asarray(pose.center, dtype=float)
+    z_m = vertical_unit(given)[1]  # a compound CRS's heights in feet: metres here
+    if z_m != 1.0:
+        c = np.array([c[0], c[1], c[2] * z_m])
+        pose = Pose(pose.R, c)
     if frame is None:
         dst = horizontal_crs(working_crs(src, float(c[0]), float(c[1])))
     else:

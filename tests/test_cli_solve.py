@@ -172,6 +172,44 @@ def test_summary_gives_the_centre_in_the_units_of_its_crs(
     assert abs(float(lines["z"].split(" m (sd ")[0]) - c[2]) < 1.0, lines["z"]
 
 
+def test_heights_in_feet_of_a_compound_crs_in_and_out(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """APPROX.json in EPSG:32734+6360 (NAVD88 height in US survey feet) with z in those feet
+    solves (before: read as metres, 3.28 times too high, "no part of the photo matched");
+    ``--crs EPSG:32734+6360`` writes z in ftUS (the truth's metres / (1200/3937)), and
+    ``georeg ortho`` reads that RESULT.json back as the UTM one."""
+    ftus = 1200.0 / 3937.0
+    _, truth = _gsd_and_truth()
+    c = truth.center  # type: ignore[attr-defined]
+    a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+    a.update(crs="EPSG:32734+6360", z=a["z"] / ftus)
+    approx = tmp_path / "a.json"
+    approx.write_text(json.dumps(a))
+    f = dict(_files(), approx=str(approx))
+    out = tmp_path / "R.json"
+    fast = ["--landmark-count", "40", "--quiet"]
+    code = main(_args(f, *fast, "--crs", "EPSG:32734+6360", "--out", str(out)))
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    d = json.loads(out.read_text())
+    assert abs(d["center"]["z"] - c[2] / ftus) < 1.0 / ftus, (d["center"], c)
+    assert abs(d["center"]["x"] - c[0]) < 1.0 and abs(d["center"]["y"] - c[1]) < 1.0
+    assert " ftUS (sd " in cap.out
+    # The same pose written in UTM orthorectifies to the same grid.
+    utm = tmp_path / "utm.json"
+    assert main(_args(_files(), *fast, "--out", str(utm))) == 0
+    grids = []
+    for pose_json in (out, utm):
+        o = tmp_path / f"{pose_json.stem}.tif"
+        ortho = ["ortho", f["photo"], "--dem", f["dem"], "--camera", f["camera"],
+                 "--pose-json", str(pose_json), "--out", str(o)]  # fmt: skip
+        assert main(ortho) == 0, capsys.readouterr().err
+        with rasterio.open(o) as ds:
+            grids.append((ds.crs.to_epsg(), ds.width, ds.height, ds.transform))
+    assert grids[0] == grids[1]
+
+
 def _landmark_list(n: int = 40) -> list[tuple[str, float, float, float]]:
     _, truth = _gsd_and_truth()
     cam = Camera.from_json(SAMPLE / "camera.json")

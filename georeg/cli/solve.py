@@ -117,10 +117,12 @@ def _verbose_timings(fn: Callable[..., Any]) -> Callable[..., Any]:
 def _centre_lines(r: GeoregResult) -> list[str]:
     """x, y in the result CRS's axis unit (degrees with enough digits for a centimetre, feet),
     z in metres; the standard deviations are metres of the working frame."""
-    from ..geo.units import axis_symbol
+    from ..geo.crs import vertical_unit
+    from ..geo.units import axis_symbol, unit_symbol
 
     c, s = r.center, r.std
     unit = axis_symbol(r.crs)
+    zunit = unit_symbol(vertical_unit(r.crs)[0])
     if unit == " m":
         xy = [f"{c[0]:.2f} m (sd {s['x']:.2f})", f"{c[1]:.2f} m (sd {s['y']:.2f})"]
     else:
@@ -129,7 +131,9 @@ def _centre_lines(r: GeoregResult) -> list[str]:
     return [
         f"camera centre     x = {xy[0]}",
         f"                  y = {xy[1]}",
-        f"                  z = {c[2]:.2f} m (sd {s['z']:.2f})",
+        f"                  z = {c[2]:.2f} m (sd {s['z']:.2f})"
+        if zunit == " m"
+        else f"                  z = {c[2]:.2f}{zunit} (sd {s['z']:.2f} m)",
     ]
 
 

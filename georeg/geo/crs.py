@@ -13,8 +13,9 @@ measured from grid north converts to true north as ``true = grid + gamma``
 on the sphere: positive east of the central meridian in the northern hemisphere, where the
 meridians lean toward the central meridian (true north is left of grid north).
 
-Vertical datum: heights are never transformed; ``z`` is passed through as given and
-:func:`vertical_datum_name` reports the datum of a compound CRS so it can be written out.
+Vertical datum: heights are never transformed between datums; ``z`` is passed through as given
+(:func:`transfer_pose` converts its unit between the CRSs' vertical axes, :func:`vertical_unit`)
+and :func:`vertical_datum_name` reports the datum of a compound CRS so it can be written out.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ __all__ = [
     "transfer_pose",
     "transform_points",
     "vertical_datum_name",
+    "vertical_unit",
     "crs_to_dict",
 ]
 
@@ -311,7 +313,10 @@ def transfer_pose(
 ) -> tuple[NDArray[np.float64], tuple[float, float, float]]:
     """Express a camera centre and attitude given in ``src`` in ``dst``.
 
-    The centre is transformed by pyproj (heights carried as given). The local level frame
+    The centre is transformed by pyproj; heights keep their datum (no vertical datum
+    transformation) and are converted between the units of the two CRSs' vertical axes
+    (:func:`vertical_unit`: metres unless a compound CRS says otherwise, e.g.
+    ``EPSG:32734+6360``, NAVD88 height in US survey feet). The local level frame
     is built on each CRS's grid north, so only the heading changes: by the difference of the
     two meridian convergences at the point (:func:`meridian_convergence`; zero for a
     geographic CRS, whose grid north is true north). Exact between conformal frames; poses
@@ -334,6 +339,8 @@ def transfer_pose(
     if s.equals(d):
         return c.copy(), hpr
     x, y, z = transform_points(s, d, [c[0]], [c[1]], [c[2]])
+    # The datum is kept; the unit is that of each CRS's vertical axis (metres without one).
+    z = z * (vertical_unit(s)[1] / vertical_unit(d)[1])
     t = true_heading(hpr[0], s, c[0], c[1])
     h = grid_heading(t, d, float(x[0]), float(y[0]))
     return np.array([x[0], y[0], z[0]], dtype=float), (float(h), hpr[1], hpr[2])
@@ -349,6 +356,25 @@ def vertical_datum_name(crs: Any) -> str | None:
         if sub.is_vertical:
             return sub.datum.name if sub.datum is not None else sub.name
     return None
+
+
+def vertical_unit(crs: Any) -> tuple[str, float]:
+    """(name, metres per unit) of the heights of ``crs``: its vertical axis's unit (the
+    vertical part of a compound CRS, a vertical CRS, the height of a 3-D geographic CRS),
+    else ("metre", 1.0), the unit of heights wherever a CRS states none."""
+    c = parse_crs(crs)
+    subs = c.sub_crs_list if c.is_compound else [c]
+    for sub in subs:
+        if sub.is_vertical and sub.axis_info:
+            ax = sub.axis_info[0]
+        elif sub.is_geographic and len(sub.axis_info) == 3:
+            ax = sub.axis_info[2]
+        else:
+            continue
+        f = float(ax.unit_conversion_factor)
+        if math.isfinite(f) and f > 0:
+            return str(ax.unit_name), f
+    return "metre", 1.0
 
 
 def crs_to_dict(crs: Any) -> dict[str, Any]:

@@ -13,7 +13,7 @@ from typing import Any
 
 from .crs import horizontal_crs
 
-__all__ = ["axis_unit", "axis_symbol", "format_cell_size"]
+__all__ = ["axis_unit", "axis_symbol", "unit_symbol", "format_cell_size"]
 
 #: Short symbols of the axis units pyproj names (lower case); others are written out.
 _SYMBOLS = {
@@ -48,7 +48,12 @@ def axis_unit(crs: Any) -> str:
 def axis_symbol(crs: Any) -> str:
     """The short symbol of :func:`axis_unit` as messages write it after a number: ``" m"``,
     ``"°"``, ``" ftUS"``, ``" ft"``; a unit without one is written out (``" chain"``)."""
-    name = axis_unit(crs)
+    return unit_symbol(axis_unit(crs))
+
+
+def unit_symbol(name: str) -> str:
+    """The short symbol of a unit pyproj names (``"US survey foot"`` -> ``" ftUS"``), as
+    :func:`axis_symbol` writes it."""
     return _SYMBOLS.get(name.lower(), f" {name}")
 
 

@@ -177,3 +177,23 @@ def test_vertical_datum() -> None:
     # Heights are kept as given when transforming from a compound CRS.
     x, y, z = transform_points(comp, 4326, [300000.0], [6200000.0], [123.4])
     assert z[0] == 123.4
+
+
+def test_transfer_pose_converts_heights_between_vertical_units() -> None:
+    """A pose written in (or read from) a compound CRS whose heights are US survey feet
+    (EPSG:32734+6360, NAVD88 height (ftUS)) has z in those feet: 1000 m is 3280.833 ftUS
+    (1 ftUS = 1200/3937 m); the datum is kept. Before, 1000 was written as 1000 "ftUS"."""
+    from georeg.geo.crs import transfer_pose, vertical_unit
+
+    assert vertical_unit("EPSG:32734+6360") == ("US survey foot", pytest.approx(1200 / 3937))
+    assert vertical_unit("EPSG:32734+5773") == ("metre", 1.0)
+    assert vertical_unit(32734) == ("metre", 1.0)
+    assert vertical_unit(4979)[1] == 1.0  # ellipsoidal height, metres
+    hpr = (30.0, 5.0, -2.0)
+    c, h = transfer_pose([331600.0, 6229000.0, 1000.0], hpr, 32734, "EPSG:32734+6360")
+    assert c[:2].tolist() == [331600.0, 6229000.0] and h == pytest.approx(hpr)
+    assert c[2] == pytest.approx(1000.0 * 3937 / 1200, abs=1e-9)
+    back, _ = transfer_pose(c, h, "EPSG:32734+6360", 4326)
+    assert back[2] == pytest.approx(1000.0, abs=1e-9)
+    same, _ = transfer_pose([331600.0, 6229000.0, 1000.0], hpr, "EPSG:32734+5773", 32734)
+    assert same[2] == 1000.0
