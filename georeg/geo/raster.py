@@ -200,12 +200,13 @@ def _open(path: str | Path) -> Any:
             raise InputError(f"{p}: the VRT's source {missing[0]} does not exist")
     if ds.transform.is_identity and (ds.gcps[0] or ds.rpcs is not None):
         # GDAL gives such a file neither a CRS nor a geotransform: "no CRS" would mislead.
-        how = f"{len(ds.gcps[0])} ground control points" if ds.gcps[0] else "RPCs"
+        parts = [f"{len(ds.gcps[0])} ground control points"] if ds.gcps[0] else []
+        parts += ["RPCs"] if ds.rpcs is not None else []
         ds.close()
         raise InputError(
-            f"{p}: the {kind} is georeferenced by {how} only, with no map grid "
+            f"{p}: the {kind} is georeferenced by {' and '.join(parts)} only, with no map grid "
             "(geotransform); warp it onto one first (gdalwarp -t_srs EPSG:... "
-            f"{'-rpc ' if how == 'RPCs' else ''}in.tif out.tif)"
+            f"{'-rpc ' if parts[-1] == 'RPCs' else ''}in.tif out.tif)"
         )
     if ds.crs is None:
         ds.close()

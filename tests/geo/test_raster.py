@@ -213,14 +213,15 @@ def test_errors(tmp_path: Path) -> None:
     for name, georef, words in [
         ("gcp.tif", "gcps", "georeferenced by 4 ground control points only.*gdalwarp"),
         ("rpc.tif", "rpcs", "georeferenced by RPCs only.*gdalwarp .*-rpc"),
+        ("both.tif", "both", "georeferenced by 4 ground control points and RPCs only.*-rpc"),
     ]:
         with rasterio.open(
             tmp_path / name, "w", driver="GTiff", width=4, height=4, count=1, dtype="uint8"
         ) as ds:
             ds.write(np.zeros((1, 4, 4), np.uint8))
-            if georef == "gcps":
+            if georef in ("gcps", "both"):
                 ds.gcps = (gcps, rasterio.crs.CRS.from_epsg(32734))
-            else:
+            if georef in ("rpcs", "both"):
                 ds.rpcs = rpc
         for read in (read_ortho, read_dem):
             with pytest.raises(InputError, match=f"{name}: the GeoTIFF is {words}"):
