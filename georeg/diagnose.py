@@ -33,6 +33,7 @@ __all__ = [
     "undeclared_dem_nodata",
     "feet_could_explain",
     "dem_in_untagged_feet",
+    "dem_heights_in_crs_feet",
     "nothing_matched",
     "photo_size_mismatch",
     "FEW_LANDMARKS",
@@ -362,6 +363,20 @@ def dem_in_untagged_feet(dem: str, z: float, terrain: float, good: int, n: int) 
         f"the terrain under it ({terrain:.1f}), {z - FOOT_M * terrain:.0f} m above it with "
         f"the heights read as feet, and then {good} of {count(n, 'landmark')} match; tag the "
         f"band unit (gdal_edit -units ft {dem}) or convert the DEM to metres"
+    )
+
+
+def dem_heights_in_crs_feet(dem: str, unit: str, good: int, n: int) -> str:
+    """The cause when nothing matched with a DEM's untagged heights read as metres, its
+    horizontal CRS is in feet (``unit``), and the photo matches (``good`` of ``n`` landmarks)
+    with the heights read in that unit."""
+    tag = "ftUS" if length_unit_m(unit) == US_SURVEY_FOOT_M else "ft"
+    feet = unit.replace("foot", "feet")
+    return (
+        f"{dem}: the heights look like {feet}, the unit of its CRS's axes: nothing matched "
+        f"with them read as metres (the file states no unit), {good} of "
+        f"{count(n, 'landmark')} with them read as {feet}; tag the band unit (gdal_edit "
+        f"-units {tag} {dem}) or convert the DEM to metres"
     )
 
 

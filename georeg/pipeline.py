@@ -731,6 +731,7 @@ class _Solve:
                 if k == 0:
                     raise
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
+        self.feet_crs_diagnosis(approx, scene, pose0)
         widest = max(a.sigma_xy_m for a, _ in priors)
         terrain, _ = _terrain_under(scene, pose0)
         raise ResectionError(
@@ -741,6 +742,39 @@ class _Solve:
                 sigma_z_m=approx.sigma_z_m,
                 requested=self.opt.n_landmarks if self.landmarks is None else None,
             )
+        )
+
+    def feet_crs_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
+        """When nothing matched and the DEM's heights state no unit while its horizontal CRS
+        is in feet (a state plane's: its heights are usually feet too), one round with the
+        heights read in that foot decides: a pose means they are feet, said as an error (the
+        heights are not guessed at). Nothing otherwise."""
+        from .geo.crs import horizontal_crs
+
+        if scene.dem_unit.stated:
+            return
+        axis = horizontal_crs(_file_crs(self.dem)).axis_info[0]
+        unit = diagnose.length_unit_m(axis.unit_name)
+        if unit is None or unit == 1.0:
+            return
+        name = str(axis.unit_name)
+        how = f"with the DEM's heights read in {name}"
+        try:
+            sc = open_reference(
+                self.ortho,
+                self.dem,
+                self.camera,
+                approx,
+                self.wcrs,
+                pose0,
+                dem_unit=diagnose.HeightUnit(unit, name, "assumed"),
+                **self.opt.reference,
+            )
+            r = self.first_round(approx, how, sc, f"diagnosis {how}")
+        except GeoregError:
+            return
+        raise InputError(
+            diagnose.dem_heights_in_crs_feet(str(self.dem), name, len(r.good), len(r.matches))
         )
 
     def iterate(self, first: _FirstRound) -> _Rounds:

@@ -177,6 +177,46 @@ def test_dem_in_untagged_feet_is_named(tmp_path: Path, capsys: pytest.CaptureFix
     assert f"gdal_edit -units ft {dem}" in line
 
 
+def test_untagged_dem_in_a_feet_crs_is_named_when_nothing_matches(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The sample rasters in a transverse Mercator in US survey feet (a state plane's kind),
+    the DEM's heights in those feet without a unit tag: read as metres nothing matches (the
+    camera stays above the terrain, so the below-terrain diagnosis does not fire; before,
+    'no part of the photo matched'); read as the CRS's feet it solves, and the error says so."""
+    import rasterio.warp
+
+    ftus = "+proj=tmerc +lat_0=-34 +lon_0=20.5 +k=0.9999 +x_0=200000 +units=us-ft +ellps=WGS84"
+    out = {}
+    for name, scale in (("ortho", None), ("dem", 3937.0 / 1200.0)):
+        with rasterio.open(SAMPLE / f"{name}.tif") as ds:
+            tr, w, h = rasterio.warp.calculate_default_transform(
+                ds.crs, ftus, ds.width, ds.height, *ds.bounds
+            )
+            prof = dict(ds.profile, crs=ftus, transform=tr, width=w, height=h)
+            prof.update(compress="deflate", photometric="rgb" if name == "ortho" else None)
+            data = np.zeros((ds.count, h, w), np.float32)
+            rasterio.warp.reproject(ds.read().astype(np.float32), data, src_transform=ds.transform,
+                                    src_crs=ds.crs, dst_transform=tr, dst_crs=ftus)  # fmt: skip
+        if scale is not None:
+            data *= np.float32(scale)
+        out[name] = tmp_path / f"{name}_ftus.tif"
+        with rasterio.open(out[name], "w", **{k: v for k, v in prof.items() if v is not None}) as o:
+            o.write(data.astype(prof["dtype"]))
+    # The nadir photo (z 1998 m) stays above the heights in feet read as metres (< 1400).
+    code, _, err = _solve(
+        capsys,
+        SAMPLE / "nadir.jpg",
+        SAMPLE / "nadir.approx.json",
+        dem=out["dem"],
+        ortho=out["ortho"],
+    )
+    line = _error(code, err)
+    assert f"{out['dem']}: the heights look like US survey feet" in line
+    assert "nothing matched with them read as metres" in line
+    assert f"gdal_edit -units ftUS {out['dem']}" in line
+
+
 def test_undeclared_nodata_is_told_from_deep_terrain() -> None:
     """The lowest value is taken for an undeclared nodata value only when it is <= -999 and
     1000 below every other value: sea-floor depths (continuous) and a low valley are not."""
