@@ -64,6 +64,7 @@ def _read_warped(
     ``wcrs``: (bands, h, w) float32, NaN where it has no data."""
     import rasterio
     from rasterio.enums import Resampling
+    from rasterio.errors import RasterioIOError
     from rasterio.transform import from_origin
     from rasterio.vrt import WarpedVRT
 
@@ -76,10 +77,17 @@ def _read_warped(
             f"{path}: the search grid would be {width}x{height} cells; give a smaller "
             "--search-area or a higher --height-range minimum"
         )
+    source: str | Path = path
     with rasterio.open(path) as first:
-        expand = bands > 1 and palette_rgb(first, [1]) is not None and first.count == 1
-    # A palette ortho through GDAL's expansion (3.7+), so that the colours are averaged.
-    with rasterio.open(f"vrt://{path}?expand=rgb" if expand else path) as src:
+        if bands > 1 and palette_rgb(first, [1]) is not None and first.count == 1:
+            # A palette ortho through GDAL's expansion, so that the colours are averaged; a
+            # GDAL before 3.7 (no expand option) averages the indexes.
+            try:
+                with rasterio.open(f"vrt://{path}?expand=rgb"):
+                    source = f"vrt://{path}?expand=rgb"
+            except RasterioIOError:
+                pass
+    with rasterio.open(source) as src:
         idx = list(range(1, min(bands, src.count) + 1))
         with WarpedVRT(
             src,
