@@ -702,7 +702,7 @@ def georeg_result_to_dict(
     dict
         Schema in ``docs/result.schema.json``.
     """
-    from .geo.crs import crs_to_dict, transform_points
+    from .geo.crs import crs_to_dict, transform_points, vertical_unit
 
     res = result.resection
     good = [m for m in result.matches if m.ok]
@@ -721,11 +721,13 @@ def georeg_result_to_dict(
     # Landmark coordinates to the millimetre (they come from the reference rasters).
     lm_digits = _Digits(xy=_mm_decimals(result.crs), z=_MIN_DECIMALS_M) if d.enabled else d
     records: list[dict[str, Any]] = []
+    # Heights in the unit of the CRS's vertical axis, as the centre's (transfer_pose).
+    z_per_m = 1.0 if same else 1.0 / vertical_unit(result.crs)[1]
     for m in result.matches:
         X = np.asarray(m.xyz, dtype=float)
         if not same:
             xo, yo = transform_points(result.working_crs, result.crs, [X[0]], [X[1]])
-            X = np.array([xo[0], yo[0], X[2]])
+            X = np.array([xo[0], yo[0], X[2] * z_per_m])
         rec: dict[str, Any] = {
             "id": m.landmark_id,
             **_center(X, lm_digits),

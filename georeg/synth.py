@@ -699,13 +699,15 @@ def _pose_in_working_frame(crs: Any, pose: Pose) -> tuple[Any, Pose]:
     ground (k = 1.21 in Web Mercator at 34 degrees), and would not solve to its pose."""
     import warnings
 
-    from .geo.crs import frame_distortion, transfer_pose, transform_points
+    from .geo.crs import frame_distortion, horizontal_crs, transfer_pose, transform_points
 
     c = pose.center
     wcrs = working_crs(crs, float(c[0]), float(c[1]))
     if wcrs.equals(crs):
         return crs, pose
     center, hpr = transfer_pose(c, pose.heading_pitch_roll(), crs, wcrs)
+    if wcrs.equals(horizontal_crs(crs)):  # heights in feet: only z changes, to metres
+        return wcrs, Pose.from_heading_pitch_roll(center, *hpr)
     lon, lat = transform_points(crs, "EPSG:4326", [c[0]], [c[1]])
     scale, skew = frame_distortion(crs, float(lon[0]), float(lat[0]))
     warnings.warn(

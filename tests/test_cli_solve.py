@@ -210,6 +210,40 @@ def test_heights_in_feet_of_a_compound_crs_in_and_out(
     assert grids[0] == grids[1]
 
 
+def test_an_ortho_in_a_compound_crs_in_feet_takes_and_gives_heights_in_feet(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The ortho in EPSG:32734+6360 (UTM, NAVD88 height in ftUS): a prior without a CRS is in
+    it, z in ftUS, and the result is written in it, z and the landmarks' heights in ftUS. The
+    working frame is its horizontal part, in metres. Before, the frame was the compound CRS
+    itself, so z in feet was taken as metres ('no part of the photo matched'), and z in metres
+    was written as feet."""
+    ftus = 1200.0 / 3937.0
+    _, truth = _gsd_and_truth()
+    c = truth.center  # type: ignore[attr-defined]
+    with rasterio.open(SAMPLE / "ortho.tif") as ds:
+        prof = dict(ds.profile, crs="EPSG:32734+6360")
+        data = ds.read()
+    ortho = tmp_path / "ortho_6360.tif"
+    with rasterio.open(ortho, "w", **prof) as ds:
+        ds.write(data)
+    a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+    xyzhpr = [a["x"], a["y"], a["z"] / ftus, a["heading"], a["pitch"], a["roll"]]
+    f = dict(_files(), ortho=str(ortho))
+    out = tmp_path / "R.json"
+    args = ["--approx-xyzhpr", ",".join(map(str, xyzhpr)), "--landmark-count", "40", "--quiet"]
+    code = main(_args(f, *args, "--out", str(out), approx=False))
+    assert code == 0, capsys.readouterr().err
+    d = json.loads(out.read_text())
+    assert d["crs"]["name"].endswith("NAVD88 height (ftUS)")
+    assert d["working_crs"]["epsg"] == 32734
+    assert abs(d["center"]["z"] - c[2] / ftus) < 1.0 / ftus, (d["center"], c)
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        lm = d["landmarks"][0]
+        z_m = next(ds.sample([(lm["x"], lm["y"])]))[0]
+    assert abs(lm["z"] * ftus - z_m) < 2.0, (lm, z_m)
+
+
 def _landmark_list(n: int = 40) -> list[tuple[str, float, float, float]]:
     _, truth = _gsd_and_truth()
     cam = Camera.from_json(SAMPLE / "camera.json")

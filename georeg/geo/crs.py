@@ -202,6 +202,8 @@ def working_crs(crs: Any, x: float, y: float) -> CRS:
     ``crs`` itself when it is projected in metres and, at the point, true to scale within
     :data:`MAX_FRAME_SCALE_ERROR` and conformal within
     :data:`MAX_FRAME_ANGULAR_DISTORTION_DEG`; otherwise the UTM zone containing the point.
+    A frame's heights are metres: of a compound CRS whose heights are in another unit
+    (``EPSG:32734+6360``, feet) the frame is the horizontal part.
     """
     crs = parse_crs(crs)
     lon, lat = transform_points(crs, _WGS84, [x], [y])
@@ -209,7 +211,7 @@ def working_crs(crs: Any, x: float, y: float) -> CRS:
     if is_metric_projected(crs):
         scale, skew = frame_distortion(crs, lo, la)
         if scale <= MAX_FRAME_SCALE_ERROR and skew <= MAX_FRAME_ANGULAR_DISTORTION_DEG:
-            return crs
+            return crs if vertical_unit(crs)[1] == 1.0 else horizontal_crs(crs)
     return utm_crs(lo, la)
 
 

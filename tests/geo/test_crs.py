@@ -197,3 +197,10 @@ def test_transfer_pose_converts_heights_between_vertical_units() -> None:
     assert back[2] == pytest.approx(1000.0, abs=1e-9)
     same, _ = transfer_pose([331600.0, 6229000.0, 1000.0], hpr, "EPSG:32734+5773", 32734)
     assert same[2] == 1000.0
+
+
+def test_working_frame_of_a_compound_crs_has_heights_in_metres() -> None:
+    # Heights in feet: the frame is the horizontal part; in metres: the compound CRS itself.
+    assert working_crs("EPSG:32734+6360", 331600.0, 6229000.0).equals(CRS.from_epsg(32734))
+    comp = parse_crs("EPSG:32734+5773")
+    assert working_crs(comp, 331600.0, 6229000.0).equals(comp)
