@@ -30,8 +30,10 @@ __all__ = [
     "ortho_looks_like_dem",
     "dem_looks_like_ortho",
     "camera_below_terrain",
+    "undeclared_dem_nodata",
     "feet_could_explain",
     "dem_in_untagged_feet",
+    "dem_heights_in_crs_feet",
     "nothing_matched",
     "photo_size_mismatch",
     "FEW_LANDMARKS",
@@ -261,6 +263,51 @@ def dem_looks_like_ortho(
     )
 
 
+#: A DEM's lowest value is a nodata value the file does not declare when it is at most this
+#: (in the DEM's unit: -9999, -32768, -3.4e38 are the usual ones) and at least
+#: :data:`NODATA_GAP` below every other value of the window: heights are continuous.
+NODATA_AT_MOST = -999.0
+NODATA_GAP = 1000.0
+
+
+def undeclared_dem_nodata(
+    dem: str, values: NDArray[np.floating], valid: NDArray[np.bool_], nodata_given: bool
+) -> str | None:
+    """Cause when a DEM window's lowest value, held by some cells, is far below all its other
+    values (:data:`NODATA_AT_MOST`, :data:`NODATA_GAP`): a nodata value (SRTM's -32768, -9999,
+    float32's lowest) the file does not declare, which would be read as heights and put the
+    ground kilometres down under part of the photo (a footprint "outside the raster").
+
+    Parameters
+    ----------
+    dem : str
+        The DEM file, for the message.
+    values, valid : arrays
+        Its cells in the photo's region as stored, and their validity (declared nodata and
+        ``--dem-nodata`` already out).
+    nodata_given : bool
+        Whether ``--dem-nodata`` was given (then only declaring it in the file helps).
+    """
+    v = values[valid]
+    if v.size < 2:
+        return None
+    low = float(v.min())
+    rest = v[v != low]
+    if low > NODATA_AT_MOST or rest.size == 0 or float(rest.min()) - low < NODATA_GAP:
+        return None
+    n = int(v.size - rest.size)
+    # Exactly, so that the value given back matches the stored one (float32's lowest).
+    text = f"{low:g}" if float(f"{low:g}") == low else repr(low)
+    fix = f"declare it (gdal_edit -a_nodata {text} {dem})"
+    if not nodata_given:
+        fix += f" or give --dem-nodata {text}"
+    return (
+        f"{dem}: {n} cell(s) in the photo's region hold {text}, far below every other "
+        f"height (the lowest {float(rest.min()):g}): a nodata value the file does not "
+        f"declare? {fix}"
+    )
+
+
 def camera_below_terrain(
     z: float,
     terrain: float,
@@ -316,6 +363,20 @@ def dem_in_untagged_feet(dem: str, z: float, terrain: float, good: int, n: int) 
         f"the terrain under it ({terrain:.1f}), {z - FOOT_M * terrain:.0f} m above it with "
         f"the heights read as feet, and then {good} of {count(n, 'landmark')} match; tag the "
         f"band unit (gdal_edit -units ft {dem}) or convert the DEM to metres"
+    )
+
+
+def dem_heights_in_crs_feet(dem: str, unit: str, good: int, n: int) -> str:
+    """The cause when nothing matched with a DEM's untagged heights read as metres, its
+    horizontal CRS is in feet (``unit``), and the photo matches (``good`` of ``n`` landmarks)
+    with the heights read in that unit."""
+    tag = "ftUS" if length_unit_m(unit) == US_SURVEY_FOOT_M else "ft"
+    feet = unit.replace("foot", "feet")
+    return (
+        f"{dem}: the heights look like {feet}, the unit of its CRS's axes: nothing matched "
+        f"with them read as metres (the file states no unit), {good} of "
+        f"{count(n, 'landmark')} with them read as {feet}; tag the band unit (gdal_edit "
+        f"-units {tag} {dem}) or convert the DEM to metres"
     )
 
 

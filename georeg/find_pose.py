@@ -64,8 +64,11 @@ def _read_warped(
     ``wcrs``: (bands, h, w) float32, NaN where it has no data."""
     import rasterio
     from rasterio.enums import Resampling
+    from rasterio.errors import RasterioIOError
     from rasterio.transform import from_origin
     from rasterio.vrt import WarpedVRT
+
+    from .geo.raster import apply_scaling, palette_rgb
 
     width = max(int(math.ceil((box[2] - box[0]) / res)), 1)
     height = max(int(math.ceil((box[3] - box[1]) / res)), 1)
@@ -74,7 +77,17 @@ def _read_warped(
             f"{path}: the search grid would be {width}x{height} cells; give a smaller "
             "--search-area or a higher --height-range minimum"
         )
-    with rasterio.open(path) as src:
+    source: str | Path = path
+    with rasterio.open(path) as first:
+        if bands > 1 and palette_rgb(first, [1]) is not None and first.count == 1:
+            # A palette ortho through GDAL's expansion, so that the colours are averaged; a
+            # GDAL before 3.7 (no expand option) averages the indexes.
+            try:
+                with rasterio.open(f"vrt://{path}?expand=rgb"):
+                    source = f"vrt://{path}?expand=rgb"
+            except RasterioIOError:
+                pass
+    with rasterio.open(source) as src:
         idx = list(range(1, min(bands, src.count) + 1))
         with WarpedVRT(
             src,
@@ -84,8 +97,9 @@ def _read_warped(
             height=height,
             resampling=Resampling.average,
         ) as vrt:
-            data = vrt.read(idx, masked=True).astype(np.float32)
-    return np.ma.filled(data, np.nan)
+            data = np.ma.filled(vrt.read(idx, masked=True).astype(np.float32), np.nan)
+        apply_scaling(src, idx, data)
+    return data
 
 
 def search_approx(

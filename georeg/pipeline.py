@@ -45,7 +45,14 @@ from .geo.crs import (
     working_crs,
 )
 from .geo.raster import Raster, read_dem, read_ortho
-from .geo.scene import ReferenceAccuracy, Scene, dem_height_unit, dem_in_metres, open_scene
+from .geo.scene import (
+    ReferenceAccuracy,
+    Scene,
+    check_dem_nodata,
+    dem_height_unit,
+    dem_in_metres,
+    open_scene,
+)
 from .geo.viewing import (
     HeightGrid,
     footprint,
@@ -724,6 +731,7 @@ class _Solve:
                 if k == 0:
                     raise
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
+        self.feet_crs_diagnosis(approx, scene, pose0)
         widest = max(a.sigma_xy_m for a, _ in priors)
         terrain, _ = _terrain_under(scene, pose0)
         raise ResectionError(
@@ -734,6 +742,39 @@ class _Solve:
                 sigma_z_m=approx.sigma_z_m,
                 requested=self.opt.n_landmarks if self.landmarks is None else None,
             )
+        )
+
+    def feet_crs_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
+        """When nothing matched and the DEM's heights state no unit while its horizontal CRS
+        is in feet (a state plane's: its heights are usually feet too), one round with the
+        heights read in that foot decides: a pose means they are feet, said as an error (the
+        heights are not guessed at). Nothing otherwise."""
+        from .geo.crs import horizontal_crs
+
+        if scene.dem_unit.stated:
+            return
+        axis = horizontal_crs(_file_crs(self.dem)).axis_info[0]
+        unit = diagnose.length_unit_m(axis.unit_name)
+        if unit is None or unit == 1.0:
+            return
+        name = str(axis.unit_name)
+        how = f"with the DEM's heights read in {name}"
+        try:
+            sc = open_reference(
+                self.ortho,
+                self.dem,
+                self.camera,
+                approx,
+                self.wcrs,
+                pose0,
+                dem_unit=diagnose.HeightUnit(unit, name, "assumed"),
+                **self.opt.reference,
+            )
+            r = self.first_round(approx, how, sc, f"diagnosis {how}")
+        except GeoregError:
+            return
+        raise InputError(
+            diagnose.dem_heights_in_crs_feet(str(self.dem), name, len(r.good), len(r.matches))
         )
 
     def iterate(self, first: _FirstRound) -> _Rounds:
@@ -1726,6 +1767,9 @@ def _footprint_bounds(
     # Rays are traced no flatter than 10 degrees below the horizon: about 6 flying heights.
     reach_max = 6.0 * max(abs(pose.center[2]), 100.0) + 3.0 * approx.sigma_xy_m
     region = _intersect(_square(pose.center, reach_max), _extent(dem, wcrs, pad=0.01))
+    # An undeclared nodata value there (-32768) is named, not taken as ground kilometres down
+    # (solve, ortho and synth all come here).
+    check_dem_nodata(dem, wcrs, region, dem_nodata)
     z_ground = _lowest_ground(dem, wcrs, region, dem_nodata) * z_scale
     dirs = pixel_rays(pose, camera, image_border(camera))
     # Widen: tilt every ray outward by 3 sigma of angle (about the pose's own axes).

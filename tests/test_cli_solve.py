@@ -141,6 +141,109 @@ def test_approx_xyzhpr_and_quiet(capsys: pytest.CaptureFixture[str], tmp_path: P
     _check_close_to_truth(read_valid(out))
 
 
+_FT_TM = (
+    "+proj=tmerc +lat_0=-34 +lon_0=20.5 +k=0.9999 +x_0=200000 +y_0=0 +ellps=WGS84 "
+    "+units=us-ft +no_defs"
+)
+
+
+@pytest.mark.parametrize(
+    "crs, unit, tol", [("EPSG:4326", "°", 2e-5), (_FT_TM, " ftUS", 8.0)], ids=["degrees", "feet"]
+)
+def test_summary_gives_the_centre_in_the_units_of_its_crs(
+    crs: str, unit: str, tol: float, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With ``--crs`` in degrees or US survey feet, the printed x, y are in that unit (with the
+    digits a degree needs) and the std in metres, not "19.18 m (sd 1.66)"; the values are
+    pyproj's of the truth."""
+    from pyproj import Transformer
+
+    _, truth = _gsd_and_truth()
+    c = truth.center  # type: ignore[attr-defined]
+    tx, ty = Transformer.from_crs("EPSG:32734", crs, always_xy=True).transform(c[0], c[1])
+    code = main(_args(_files(), "--crs", crs, "--landmark-count", "40", "--quiet"))
+    out = capsys.readouterr().out
+    assert code == 0
+    lines = {ln.split("=")[0].split()[-1]: ln.split("=", 1)[1] for ln in out.splitlines()[1:4]}
+    for axis, want in (("x", tx), ("y", ty)):
+        value, rest = lines[axis].split(unit + " (sd ")
+        assert abs(float(value) - want) < tol, (axis, lines[axis], want)
+        assert rest.endswith(" m)"), lines[axis]
+    assert abs(float(lines["z"].split(" m (sd ")[0]) - c[2]) < 1.0, lines["z"]
+
+
+def test_heights_in_feet_of_a_compound_crs_in_and_out(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """APPROX.json in EPSG:32734+6360 (NAVD88 height in US survey feet) with z in those feet
+    solves (before: read as metres, 3.28 times too high, "no part of the photo matched");
+    ``--crs EPSG:32734+6360`` writes z in ftUS (the truth's metres / (1200/3937)), and
+    ``georeg ortho`` reads that RESULT.json back as the UTM one."""
+    ftus = 1200.0 / 3937.0
+    _, truth = _gsd_and_truth()
+    c = truth.center  # type: ignore[attr-defined]
+    a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+    a.update(crs="EPSG:32734+6360", z=a["z"] / ftus)
+    approx = tmp_path / "a.json"
+    approx.write_text(json.dumps(a))
+    f = dict(_files(), approx=str(approx))
+    out = tmp_path / "R.json"
+    fast = ["--landmark-count", "40", "--quiet"]
+    code = main(_args(f, *fast, "--crs", "EPSG:32734+6360", "--out", str(out)))
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    d = json.loads(out.read_text())
+    assert abs(d["center"]["z"] - c[2] / ftus) < 1.0 / ftus, (d["center"], c)
+    assert abs(d["center"]["x"] - c[0]) < 1.0 and abs(d["center"]["y"] - c[1]) < 1.0
+    assert " ftUS (sd " in cap.out
+    # The same pose written in UTM orthorectifies to the same grid.
+    utm = tmp_path / "utm.json"
+    assert main(_args(_files(), *fast, "--out", str(utm))) == 0
+    grids = []
+    for pose_json in (out, utm):
+        o = tmp_path / f"{pose_json.stem}.tif"
+        ortho = ["ortho", f["photo"], "--dem", f["dem"], "--camera", f["camera"],
+                 "--pose-json", str(pose_json), "--out", str(o)]  # fmt: skip
+        assert main(ortho) == 0, capsys.readouterr().err
+        with rasterio.open(o) as ds:
+            grids.append((ds.crs.to_epsg(), ds.width, ds.height, ds.transform))
+    assert grids[0] == grids[1]
+
+
+def test_an_ortho_in_a_compound_crs_in_feet_takes_and_gives_heights_in_feet(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The ortho in EPSG:32734+6360 (UTM, NAVD88 height in ftUS): a prior without a CRS is in
+    it, z in ftUS, and the result is written in it, z and the landmarks' heights in ftUS. The
+    working frame is its horizontal part, in metres. Before, the frame was the compound CRS
+    itself, so z in feet was taken as metres ('no part of the photo matched'), and z in metres
+    was written as feet."""
+    ftus = 1200.0 / 3937.0
+    _, truth = _gsd_and_truth()
+    c = truth.center  # type: ignore[attr-defined]
+    with rasterio.open(SAMPLE / "ortho.tif") as ds:
+        prof = dict(ds.profile, crs="EPSG:32734+6360")
+        data = ds.read()
+    ortho = tmp_path / "ortho_6360.tif"
+    with rasterio.open(ortho, "w", **prof) as ds:
+        ds.write(data)
+    a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+    xyzhpr = [a["x"], a["y"], a["z"] / ftus, a["heading"], a["pitch"], a["roll"]]
+    f = dict(_files(), ortho=str(ortho))
+    out = tmp_path / "R.json"
+    args = ["--approx-xyzhpr", ",".join(map(str, xyzhpr)), "--landmark-count", "40", "--quiet"]
+    code = main(_args(f, *args, "--out", str(out), approx=False))
+    assert code == 0, capsys.readouterr().err
+    d = json.loads(out.read_text())
+    assert d["crs"]["name"].endswith("NAVD88 height (ftUS)")
+    assert d["working_crs"]["epsg"] == 32734
+    assert abs(d["center"]["z"] - c[2] / ftus) < 1.0 / ftus, (d["center"], c)
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        lm = d["landmarks"][0]
+        z_m = next(ds.sample([(lm["x"], lm["y"])]))[0]
+    assert abs(lm["z"] * ftus - z_m) < 2.0, (lm, z_m)
+
+
 def _landmark_list(n: int = 40) -> list[tuple[str, float, float, float]]:
     _, truth = _gsd_and_truth()
     cam = Camera.from_json(SAMPLE / "camera.json")

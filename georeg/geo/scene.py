@@ -35,7 +35,16 @@ from ..diagnose import METRES, HeightUnit
 from ..errors import InputError
 from .crs import horizontal_crs, parse_crs, transform_points
 from .gridmap import GridMap
-from .raster import Raster, _open, _ortho_bands, block_cache_bytes, gdal_masks_apply
+from .raster import (
+    Raster,
+    _open,
+    _ortho_bands,
+    apply_scaling,
+    block_cache_bytes,
+    expand_palette,
+    gdal_masks_apply,
+    palette_rgb,
+)
 from .viewing import HeightGrid
 
 __all__ = [
@@ -196,6 +205,39 @@ def check_dem_raster(path: str | Path, dem: Raster) -> None:
     """
     n, dtype, colours, _ = _bands(path)
     cause = diagnose.dem_looks_like_ortho(str(path), n, dtype, colours, dem.data, dem.valid)
+    if cause is not None:
+        raise InputError(cause)
+
+
+#: Side (cells) of the nearest-neighbour read :func:`check_dem_nodata` looks at.
+_NODATA_PROBE_PX = 1024
+
+
+def check_dem_nodata(dem: str | Path, wcrs: CRS, bounds: Bounds, nodata: float | None) -> None:
+    """Refuse a DEM whose window over working-frame ``bounds`` holds a nodata value it does not
+    declare (:func:`georeg.diagnose.undeclared_dem_nodata`), from a nearest-neighbour read of
+    at most about 1024 cells a side (exact stored values; averaging would blend the value into
+    the heights around it).
+
+    Raises
+    ------
+    InputError
+        ``"<dem>: N cell(s) in the photo's region hold -32768, far below every other height
+        ...: a nodata value the file does not declare? ..."``.
+    """
+    with _open(dem) as ds:
+        try:
+            win = _window(ds, bounds, wcrs, pad_px=0)
+        except InputError:
+            return  # no overlap: the readers name it
+        k = max(1, math.ceil(max(win.width, win.height) / _NODATA_PROBE_PX))
+        shape = (max(1, int(win.height) // k), max(1, int(win.width) // k))
+        kw: dict[str, Any] = dict(window=win, out_shape=shape, resampling=Resampling.nearest)
+        z = ds.read(1, out_dtype=np.float64, **kw)
+        ok = (ds.read_masks(1, **kw) > 0) & np.isfinite(z)
+    if nodata is not None:
+        ok &= z != nodata
+    cause = diagnose.undeclared_dem_nodata(str(dem), z, ok, nodata is not None)
     if cause is not None:
         raise InputError(cause)
 
@@ -520,6 +562,8 @@ def _read(
             bands, alpha = _ortho_bands(ds)
         else:
             bands, alpha = [1], None
+        # A palette ortho's colours are averaged here, not its indexes by GDAL.
+        lut = palette_rgb(ds, bands) if kind == "ortho" else None
         win = _window(ds, bounds, wcrs, pad_px=4)
         src = parse_crs(ds.crs.to_wkt())
         k = 1
@@ -540,9 +584,9 @@ def _read(
         strip_h, cache = _strip_plan(ds, win, k)
         try:
             with rasterio.Env(GDAL_CACHEMAX=cache):
-                if k > 1 and nodata is not None:
+                if lut is not None or (k > 1 and nodata is not None):
                     strip_h = max(1, _EXACT_STRIP_PX // (int(win.width) * k))
-                    grey, mask = _read_strips_exact(ds, win, k, strip_h, bands, nodata)
+                    grey, mask = _read_strips_exact(ds, win, k, strip_h, bands, nodata, lut)
                 else:
                     grey, mask = _read_strips(ds, win, k, strip_h, bands, alpha, nodata)
         except (RasterioError, MemoryError) as e:
@@ -590,6 +634,7 @@ def _read_strips(
         if nodata is not None:
             # Only DEMs take an extra nodata value; decimated, they are read exactly.
             m &= (arr != np.float32(nodata)).all(axis=0)
+        apply_scaling(ds, bands, arr)  # linear: averaged blocks scale as their pixels
         for band in arr:  # in band order, as a sum of whole-window bands would be
             g += np.where(np.isfinite(band), band, np.float32(0))
         if alpha is not None:
@@ -610,12 +655,15 @@ def _read_strips_exact(
     k: int,
     strip_h: int,
     bands: list[int],
-    nodata: float,
+    nodata: float | None,
+    lut: NDArray[np.float32] | None = None,
 ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
     """As :func:`_read_strips` for ``k > 1``, with an extra ``nodata`` value: each strip is
     read at full resolution and its whole ``k`` x ``k`` blocks averaged here, a block valid
     only where every pixel is valid and none holds ``nodata`` (GDAL's average would mix the
-    value into the heights). Memory: the output grid and one strip of ``strip_h * k`` rows."""
+    value into the heights). Memory: the output grid and one strip of ``strip_h * k`` rows.
+    With ``lut`` (a palette band's colour table, :func:`~georeg.geo.raster.palette_rgb`) the
+    blocks average the colours of the indexes, at any ``k``."""
     out_h, out_w = int(win.height) // k, int(win.width) // k
     grey = np.zeros((out_h, out_w), dtype=np.float32)
     mask = np.ones((out_h, out_w), dtype=bool)
@@ -623,7 +671,14 @@ def _read_strips_exact(
     for s0, sw, n in _strips(win, k, strip_h, out_h):
         arr = ds.read(bands, window=sw, out_dtype=np.float32)
         m = (ds.read_masks(bands, window=sw) > 0).all(axis=0)
-        m &= np.isfinite(arr).all(axis=0) & (arr != np.float32(nodata)).all(axis=0)
+        m &= np.isfinite(arr).all(axis=0)
+        if nodata is not None:
+            m &= (arr != np.float32(nodata)).all(axis=0)
+        if lut is not None:
+            arr, m = expand_palette(arr[0], lut, m)
+            nb = 3
+        else:
+            apply_scaling(ds, bands, arr)
         g = np.where(m, arr.sum(axis=0, dtype=np.float32) / np.float32(nb), np.float32(0))
         blocks = g.reshape(n, k, out_w, k).mean(axis=(1, 3), dtype=np.float64)
         ok = m.reshape(n, k, out_w, k).all(axis=(1, 3))

@@ -199,6 +199,33 @@ def test_errors(tmp_path: Path) -> None:
         ds.write(np.zeros((1, 4, 4), np.uint8))
     with pytest.raises(InputError, match="nocrs.tif.*coordinate reference system"):
         read_ortho(nocrs)
+    # Georeferenced by GCPs or RPCs only: GDAL gives neither a CRS nor a geotransform.
+    from rasterio.control import GroundControlPoint
+    from rasterio.rpc import RPC
+
+    gcps = [GroundControlPoint(r, c, 330000.0 + c, 6230000.0 - r) for r in (0, 4) for c in (0, 4)]
+    rpc = RPC(
+        height_off=0, height_scale=1, lat_off=-34, lat_scale=0.01, long_off=21,
+        long_scale=0.01, line_off=2, line_scale=2, samp_off=2, samp_scale=2,
+        line_num_coeff=[0, 0, 1] + [0] * 17, line_den_coeff=[1] + [0] * 19,
+        samp_num_coeff=[0, 1] + [0] * 18, samp_den_coeff=[1] + [0] * 19,
+    )  # fmt: skip
+    for name, georef, words in [
+        ("gcp.tif", "gcps", "georeferenced by 4 ground control points only.*gdalwarp"),
+        ("rpc.tif", "rpcs", "georeferenced by RPCs only.*gdalwarp .*-rpc"),
+        ("both.tif", "both", "georeferenced by 4 ground control points and RPCs only.*-rpc"),
+    ]:
+        with rasterio.open(
+            tmp_path / name, "w", driver="GTiff", width=4, height=4, count=1, dtype="uint8"
+        ) as ds:
+            ds.write(np.zeros((1, 4, 4), np.uint8))
+            if georef in ("gcps", "both"):
+                ds.gcps = (gcps, rasterio.crs.CRS.from_epsg(32734))
+            if georef in ("rpcs", "both"):
+                ds.rpcs = rpc
+        for read in (read_ortho, read_dem):
+            with pytest.raises(InputError, match=f"{name}: the GeoTIFF is {words}"):
+                read(tmp_path / name)
     allnd = write_geotiff(
         tmp_path / "nd.tif", np.zeros((5, 5), np.int16), Affine(1, 0, 0, 0, -1, 0), UTM34S
     )
@@ -352,6 +379,86 @@ def test_south_up_dem_reads_like_north_up(tmp_path: Path) -> None:
     nd = read_dem(north, dst_crs=32733, resolution=10.0, decimate=2)
     assert np.allclose(sd.data[sd.valid], nd.data[sd.valid], atol=1e-3)
     assert read_dem(south, decimate=2).bounds == read_dem(north, decimate=2).bounds
+
+
+def test_palette_ortho_reads_as_its_colours(tmp_path: Path) -> None:
+    """A one-band palette (colour-table) ortho reads as the colours of its table, by hand here
+    and as the same image written as RGB reads: on its grid, reprojected, in the solve's
+    window (decimated: colours averaged, not indexes) and the global search's grid. The
+    nodata index is not valid. Before, the indexes were read as grey levels."""
+    from georeg.find_pose import _read_warped
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(4)
+    table = rng.integers(0, 256, (256, 3))
+    index = rng.integers(0, 256, (40, 60)).astype(np.uint8)
+    index[index == 7] = 8
+    index[:2, :2] = 7  # nodata
+    tr = Affine(1.0, 0, 330000.0, 0, -1.0, 6230000.0)
+    prof = dict(driver="GTiff", width=60, height=40, crs="EPSG:32734", transform=tr)
+    pal = tmp_path / "pal.tif"
+    with rasterio.open(pal, "w", count=1, dtype="uint8", nodata=7, **prof) as ds:
+        ds.write(index, 1)
+        ds.write_colormap(1, {i: (*map(int, table[i]), 255) for i in range(256)})
+    rgb_arr = np.moveaxis(table[index], -1, 0).astype(np.uint8)
+    rgb = tmp_path / "rgb.tif"
+    with rasterio.open(rgb, "w", count=3, dtype="uint8", photometric="rgb", **prof) as ds:
+        ds.write(rgb_arr)
+    grey = rgb_arr.astype(np.float32).mean(axis=0)
+    ok = index != 7
+    r = read_ortho(pal)
+    assert r.bands is not None and np.array_equal(r.bands[:, ok], rgb_arr[:, ok])
+    assert np.array_equal(r.valid, ok) and np.allclose(r.data[ok], grey[ok], atol=1e-4)
+    a, b = read_ortho(pal, dst_crs=3857), read_ortho(rgb, dst_crs=3857)
+    both = a.valid & b.valid
+    both[:5, :5] = False  # next to the nodata corner the RGB file lacks
+    assert both.sum() > 0.9 * b.valid.sum() and np.allclose(a.data[both], b.data[both], atol=1e-3)
+    bounds = (330000.0, 6230000.0 - 40.0, 330060.0, 6230000.0)
+    d, k = _read(pal, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=2.0)
+    assert k == 2
+    blocks = grey.reshape(20, 2, 30, 2).mean(axis=(1, 3))
+    assert not d.valid[0, 0] and np.allclose(d.data[d.valid], blocks[d.valid], atol=1e-3)
+    box = (330000.0, 6230000.0 - 40.0, 330060.0, 6230000.0)
+    gp, gr = _read_warped(pal, UTM34S, box, 4.0, 3), _read_warped(rgb, UTM34S, box, 4.0, 3)
+    assert gp.shape == gr.shape == (3, 10, 15)
+    assert np.allclose(gp[:, 1:, 1:], gr[:, 1:, 1:], atol=0.5)
+
+
+def test_dem_scale_and_offset_tags_give_heights(tmp_path: Path) -> None:
+    """A DEM stored as int16 quarter metres above 500 m (scale 0.25, offset 500: GDAL's
+    ``stored * scale + offset``) reads as its heights in every reader: on its grid, decimated,
+    reprojected, the solve's window (decimated too) and the global search's warped grid.
+    Before, the stored numbers were taken as metres (-1300 m for 175 m)."""
+    from georeg.find_pose import _read_warped
+    from georeg.geo.scene import _read, open_heights
+
+    rng = np.random.default_rng(3)
+    z = (100.0 + 0.25 * np.round(rng.random((40, 60)) * 800)).astype(np.float32)  # 100-300 m
+    stored = np.round((z - 500.0) / 0.25).astype(np.int16)
+    stored[:4, :4] = -32768  # nodata, in stored units
+    z[:4, :4] = np.nan
+    tr = Affine(5.0, 0, 330000.0, 0, -5.0, 6230000.0)
+    p = write_geotiff(tmp_path / "dem.tif", stored, tr, UTM34S, nodata=-32768)
+    with rasterio.open(p, "r+") as ds:
+        ds.scales, ds.offsets = (0.25,), (500.0,)
+    full = read_dem(p)
+    assert np.array_equal(full.valid, np.isfinite(z))
+    assert np.array_equal(full.data[full.valid], z[np.isfinite(z)])
+    blocks = z.reshape(20, 2, 30, 2).mean(axis=(1, 3))
+    dec = read_dem(p, decimate=2)
+    assert np.allclose(dec.data[dec.valid], blocks[np.isfinite(blocks)], atol=1e-3)
+    warped = read_dem(p, dst_crs=3857)
+    assert 99.0 < warped.data[warped.valid].min() and warped.data[warped.valid].max() < 301.0
+    bounds = (330000.0, 6230000.0 - 200.0, 330300.0, 6230000.0)
+    r, k = _read(p, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=10.0)
+    # GDAL's average of int16 cells is rounded to a stored unit (a quarter metre here).
+    assert k == 2 and np.allclose(r.data[r.valid], blocks[np.isfinite(blocks)], atol=0.126)
+    x, y = _grid(40, 60, tr)
+    ok = np.isfinite(z)
+    h, hv = open_heights(p, UTM34S, bounds).sample(x[ok], y[ok])
+    assert hv.all() and np.allclose(h, z[ok], atol=1e-3)
+    g = _read_warped(p, UTM34S, (330020.0, 6229800.0, 330300.0, 6229980.0), 10.0, 1)[0]
+    assert 99.0 < np.nanmin(g) and np.nanmax(g) < 301.0
 
 
 # ---------------------------------------------------------------------------------------------
