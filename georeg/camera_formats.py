@@ -362,8 +362,58 @@ def camera_from_dict(d: Mapping[str, Any], source: str = "camera") -> Camera:
             "interior orientation 'georeg solve' measures first (from Python: read_film_camera "
             "and georeg.scan.rectify_scan)"
         )
+    _check_unknown_fields(d, source)
     _check_json_types(d, source)
     return _build(source, lambda: _georeg_camera(d))
+
+
+#: Fields of other schemas that people put in a georeg camera JSON, and georeg's for them.
+_GEOREG_FOR = {
+    "focal": "focal_px",
+    "focal_length": "focal_px (pixels) or focal_mm",
+    "focal_len": "focal_px (pixels) or focal_mm",
+    "f": "focal_px",
+    "fx": "focal_px",
+    "fy": "focal_px",
+    "cx": "principal_point",
+    "cy": "principal_point",
+    "pp": "principal_point",
+    "width": "size",
+    "height": "size",
+    "im_size": "size",
+    "image_size": "size",
+    "sensor_size": "sensor_size_mm",
+    "pixel_size": "pixel_size_mm",
+    "k1": "distortion",
+    "k2": "distortion",
+    "k3": "distortion",
+    "p1": "distortion",
+    "p2": "distortion",
+}
+
+
+def _check_unknown_fields(d: Mapping[str, Any], source: str) -> None:
+    """A field georeg's camera JSON does not have: an error when it is a misspelling of one
+    (``principle_point``) or another schema's name for one (``focal_length``, ``cx``), since
+    the field it stands for would otherwise be left at its default; else a warning that it is
+    not read (a ``name`` or ``notes`` of the user's own)."""
+    import difflib
+
+    known = sorted(_GEOREG_KEYS)
+    for key in sorted(map(str, set(d) - _GEOREG_KEYS)):
+        close = difflib.get_close_matches(key.lower(), known, n=1, cutoff=0.8)
+        instead = _GEOREG_FOR.get(key.lower()) or (close[0] if close else None)
+        if instead is not None:
+            raise InputError(
+                f"{source}: unknown field '{key}' (did you mean {instead}? a georeg camera "
+                f"JSON has {', '.join(known)}; docs/formats.md)"
+            )
+        warnings.warn(
+            f"{source}: field '{key}' is not a georeg camera field and is not read "
+            f"(fields: {', '.join(known)})",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 def _georeg_camera(d: Mapping[str, Any]) -> Camera:

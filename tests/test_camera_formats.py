@@ -184,6 +184,45 @@ def test_from_dict_metric_schema_and_disagreement() -> None:
 
 
 @pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        ({"principle_point": [10.0, 20.0]}, ["'principle_point'", "did you mean principal_point"]),
+        ({"Distortion": {"k1": -0.2}}, ["'Distortion'", "did you mean distortion"]),
+        ({"focal_length": 8.8}, ["'focal_length'", "focal_px (pixels) or focal_mm"]),
+        ({"cx": 3.0, "cy": -2.0}, ["'cx'", "did you mean principal_point"]),
+        ({"k1": -0.2}, ["'k1'", "did you mean distortion"]),
+    ],
+    ids=["misspelled-pp", "capitalised", "other-schema-focal", "cx-cy", "k1-top-level"],
+)
+def test_georeg_json_misspelled_field_is_refused(
+    tmp_path: Path, extra: dict[str, object], words: list[str]
+) -> None:
+    """A misspelled field was ignored: the principal point (or distortion) stayed at its
+    default, and the pose was solved with another camera than the file meant."""
+    d = {**json.loads((SAMPLE / "camera.json").read_text()), **extra}
+    p = _write(tmp_path, "cam.json", json.dumps(d))
+    with pytest.raises(InputError) as e:
+        read_camera(p)
+    msg = str(e.value)
+    assert msg.startswith(f"{p}: unknown field ") and "\n" not in msg
+    for w in words:
+        assert w in msg, (w, msg)
+    with pytest.raises(InputError, match="^camera: unknown field "):
+        Camera.from_dict(d)
+
+
+def test_georeg_json_other_field_is_a_warning(tmp_path: Path) -> None:
+    raw = json.loads((SAMPLE / "camera.json").read_text())
+    p = _write(tmp_path, "cam.json", json.dumps({**raw, "name": "DJI FC6310", "notes": "lab"}))
+    with pytest.warns(
+        UserWarning, match=r"field '(name|notes)' is not a georeg camera field"
+    ) as rec:
+        cam = read_camera(p)
+    assert cam == read_camera(SAMPLE / "camera.json")
+    assert [str(w.message).startswith(str(p)) for w in rec] == [True, True]
+
+
+@pytest.mark.parametrize(
     ("args", "message"),
     [
         (("100.5", 0.06927), "focal_mm must be a positive number, mm, got '100.5'"),
