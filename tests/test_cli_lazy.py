@@ -61,6 +61,20 @@ def test_start_up_imports_no_numerical_library(code: str) -> None:
     assert _imported_by(code) == []
 
 
+@pytest.mark.parametrize("module", ["georeg", "georeg.cli"])
+def test_python_dash_m_runs_the_command_line(module: str) -> None:
+    """``python -m georeg`` was 'No module named georeg.__main__'."""
+    r = subprocess.run(
+        [sys.executable, "-m", module, "solve", "--ortho"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+    assert r.returncode == 2 and r.stderr.startswith("georeg: error: "), r.stderr
+    assert "--ortho" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_a_command_imports_what_it_uses_only() -> None:
     """``georeg regress --help`` loads the regress command, not solve's pipeline."""
     assert "numba" not in _imported_by("from georeg.cli import main\nmain(['regress', '-h'])")
