@@ -34,6 +34,7 @@ __all__ = [
     "dem_in_untagged_feet",
     "nothing_matched",
     "photo_size_mismatch",
+    "position_mix_up",
     "FEW_LANDMARKS",
     "SCALE_TOLERANCE",
 ]
@@ -450,3 +451,28 @@ def nothing_matched(
         "no part of the photo matched the reference: is it the right photo / area? (if it "
         f"is, the approximate position may be off by {off}; raise sigma_xy_m{z_too}) ({stats})"
     )
+
+
+def position_mix_up(
+    x: float, y: float, projected: bool, extent: tuple[float, float, float, float]
+) -> str:
+    """The likely mistake behind an approximate position ``x, y`` off a raster whose
+    ``extent`` (left, bottom, right, top) is in the position's CRS, or "" for none seen:
+    longitude and latitude given in a ``projected`` CRS, or x and y swapped (northing
+    first, the axis order of many national grids' own definitions) when ``y, x`` is on it.
+    """
+    left, bottom, right, top = extent
+    if projected and abs(x) <= 180.0 and abs(y) <= 90.0:
+        return (
+            f"x={x:g}, y={y:g} look like longitude and latitude in degrees, but the CRS is "
+            "projected (metres): give the CRS as EPSG:4326, or the fields longitude and "
+            "latitude; check the approximate pose and its CRS"
+        )
+    if left <= y <= right and bottom <= x <= top:
+        return (
+            "x and y look swapped (northing or latitude given first?): x is the easting or "
+            "longitude, y the northing or latitude, whatever the CRS's axis order, and "
+            f"x={y:.10g}, y={x:.10g} is on the raster; "
+            "check the approximate pose and its CRS"
+        )
+    return ""

@@ -1051,11 +1051,11 @@ def open_reference(
     opt = merge_options(ReferenceOptions, options, shortcuts, "open_reference")
     dem_nodata = opt.dem_nodata
     for path in (dem, ortho):
-        _check_overlap(path, pose0, wcrs)
+        _check_overlap(path, pose0, wcrs, approx=approx)
     unit = opt.dem_unit if opt.dem_unit is not None else dem_height_unit(dem)
     bounds = _footprint_bounds(pose0, camera, approx, dem, wcrs, dem_nodata, unit.metres)
     for path in (dem, ortho):
-        _check_overlap(path, pose0, wcrs, bounds)
+        _check_overlap(path, pose0, wcrs, bounds, approx=approx)
     # Only where the DEM is can rays land: a wide prior (large sigma_xy_m) must not make the
     # windows larger than the DEM itself.
     bounds = _intersect(bounds, _extent(dem, wcrs, pad=0.01))
@@ -1662,25 +1662,39 @@ def _check_overlap(
     pose: Pose,
     wcrs: CRS,
     bounds: tuple[float, float, float, float] | None = None,
+    approx: ApproxPose | None = None,
 ) -> None:
     """Fail early, naming the file, when the photo's region cannot be on the raster: the
     search ``bounds`` (or, before they are known, a disc of ten flying heights around the
-    approximate centre) must overlap the raster's extent."""
+    approximate centre) must overlap the raster's extent. With ``approx``, the message gives
+    its position and the extent in its own CRS, and names the likely mix-up (degrees in a
+    projected CRS, x and y swapped: :func:`georeg.diagnose.position_mix_up`)."""
     from rasterio.warp import transform_bounds
 
     from .geo.raster import _open, dataset_bounds
 
     with _open(path) as ds:
         fb = transform_bounds(ds.crs, wcrs, *dataset_bounds(ds), densify_pts=21)
+        given = fb
+        if approx is not None and not approx.crs.equals(wcrs):
+            try:
+                given = transform_bounds(ds.crs, approx.crs, *dataset_bounds(ds), densify_pts=21)
+            except Exception:  # an extent the approx's CRS cannot hold: say it in wcrs
+                approx = None
     if bounds is None:
         bounds = _square(pose.center, 10.0 * max(abs(pose.center[2]), 100.0))
     if bounds[0] > fb[2] or bounds[2] < fb[0] or bounds[1] > fb[3] or bounds[3] < fb[1]:
-        c = pose.center
+        x, y, where, hint = float(pose.center[0]), float(pose.center[1]), wcrs, ""
+        if approx is not None:
+            x, y, where = approx.x, approx.y, approx.crs
+            hint = diagnose.position_mix_up(x, y, where.is_projected, given)
+        d = 1 if where.is_projected else 6  # decimals: 0.1 m, or about 0.1 m in degrees
         raise InputError(
-            f"{path}: the photo's footprint (from the approximate pose at x={c[0]:.1f}, "
-            f"y={c[1]:.1f} in {wcrs.name}) lies outside the raster (extent x "
-            f"{fb[0]:.1f}..{fb[2]:.1f}, y {fb[1]:.1f}..{fb[3]:.1f}); check the approximate "
-            "pose and its CRS"
+            f"{path}: the photo's footprint (from the approximate pose at x={x:.{d}f}, "
+            f"y={y:.{d}f} in {where.name}) lies outside the raster (extent x "
+            f"{given[0]:.{d}f}..{given[2]:.{d}f}, y {given[1]:.{d}f}..{given[3]:.{d}f}"
+            f"{' in that CRS' if approx is not None else ''}); "
+            f"{hint or 'check the approximate pose and its CRS'}"
         )
 
 

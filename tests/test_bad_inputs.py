@@ -429,7 +429,29 @@ def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
             ["x=21.1, y=100", "longitude, latitude"],
         ),
         # Degrees in a projected CRS: the footprint is nowhere near the rasters.
-        "lonlat-in-utm": (_approx(x=21.1, y=-33.95), ["footprint", "check the approximate"]),
+        "lonlat-in-utm": (
+            _approx(x=21.1, y=-33.95),
+            ["footprint", "x=21.1, y=-33.95 look like longitude and latitude", "EPSG:4326"],
+        ),
+        # Northing first: the message named the UTM zone 49S the swapped point fell in, and
+        # the raster's extent there (x -7030287.9..-7024766.4).
+        "xy-swapped": (
+            _approx(x=6229319.57, y=331650.84),
+            [
+                "at x=6229319.6, y=331650.8 in WGS 84 / UTM zone 34S",
+                "extent x 330000.0..",
+                "x and y look swapped",
+                "x=331650.84, y=6229319.57 is on",
+            ],
+        ),
+        "latlon-swapped": (
+            _approx(crs="EPSG:4326", x=-34.0788, y=19.169),
+            ["x=-34.078800, y=19.169000 in WGS 84", "x and y look swapped", "x=19.169, y=-34.0788"],
+        ),
+        "outside-the-rasters": (
+            _approx(x=351650.84),
+            ["footprint", "outside the raster", "check the approximate pose and its CRS"],
+        ),
         "below-terrain": (_approx(z=100.0), ["camera height z=100.0", "terrain"]),
         "looking-up": (_approx(pitch=200.0), ["horizon"]),
         "list": ([], ["expected a JSON object"]),
@@ -437,7 +459,8 @@ def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
     if case in bad:
         doc, words = bad[case]
         p.write_text(json.dumps(doc))
-        named = [] if case in ("lonlat-in-utm", "below-terrain", "looking-up") else ["approx.json"]
+        off = ("lonlat-in-utm", "xy-swapped", "latlon-swapped", "outside-the-rasters")
+        named = [] if case in (*off, "below-terrain", "looking-up") else ["approx.json"]
         return _solve_args(approx=p), named + words
     if case == "nan":
         p.write_text(json.dumps(_approx(x=math.nan)))  # json writes NaN, which JSON lacks
@@ -559,6 +582,9 @@ _SOLVE_CASES = (
             "sigma-string",
             "latitude-100",
             "lonlat-in-utm",
+            "xy-swapped",
+            "latlon-swapped",
+            "outside-the-rasters",
             "below-terrain",
             "looking-up",
             "list",
