@@ -35,6 +35,7 @@ __all__ = [
     "nothing_matched",
     "photo_size_mismatch",
     "position_mix_up",
+    "angles_in_radians",
     "FEW_LANDMARKS",
     "SCALE_TOLERANCE",
 ]
@@ -476,3 +477,21 @@ def position_mix_up(
             "check the approximate pose and its CRS"
         )
     return ""
+
+
+def angles_in_radians(angles: Sequence[float], sigma_angle_deg: float) -> str:
+    """A hint for a prior that found no pose, or "": ``angles`` (heading, pitch, roll,
+    degrees) all within +-2 pi, so that they may be radians, and read as radians they would
+    move the attitude by more than ``sigma_angle_deg``. Degrees that small are a legitimate
+    nadir photo flown near grid north too, so this is never an error of its own."""
+    a = [float(v) for v in angles]
+    if not all(abs(v) <= 2.0 * math.pi for v in a):
+        return ""
+    if max(abs(math.degrees(v) - v) for v in a) <= sigma_angle_deg:
+        return ""
+    given = ", ".join(f"{v:g}" for v in a)
+    meant = ", ".join(f"{math.degrees(v):.1f}" for v in a)
+    return (
+        f"; heading, pitch, roll {given} are all within +-2 pi: if they are radians, give "
+        f"them in degrees ({meant})"
+    )

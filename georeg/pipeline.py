@@ -734,6 +734,9 @@ class _Solve:
                 sigma_z_m=approx.sigma_z_m,
                 requested=self.opt.n_landmarks if self.landmarks is None else None,
             )
+            + diagnose.angles_in_radians(
+                (approx.heading, approx.pitch, approx.roll), approx.sigma_angle_deg
+            )
         )
 
     def iterate(self, first: _FirstRound) -> _Rounds:

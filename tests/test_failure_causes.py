@@ -32,6 +32,7 @@ from georeg.diagnose import (
     FOOT_M,
     US_SURVEY_FOOT_M,
     Attempt,
+    angles_in_radians,
     nothing_matched,
     ortho_looks_like_dem,
     photo_size_mismatch,
@@ -238,6 +239,25 @@ def test_z_as_height_above_ground_is_named(
     # Feet could have put the camera above this terrain too: the diagnosis ruled them out.
     assert "(diagnosis with the DEM's heights read as feet)" in err
     assert "feet" not in line
+
+
+def test_angles_in_radians_are_hinted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The nadir photo's heading, pitch, roll in radians: the error named only the position
+    # and the height, never the angles.
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    rad = {k: math.radians(a[k]) for k in ("heading", "pitch", "roll")}
+    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", _approx(tmp_path, "nadir", **rad))
+    line = _error(code, err)
+    assert line.endswith(
+        "; heading, pitch, roll 0.18415, -0.0732689, -0.0544717 are all within +-2 pi: if "
+        "they are radians, give them in degrees (10.6, -4.2, -3.1)"
+    ), line
+
+
+def test_angles_in_radians_hint_only_when_radians_would_change_them() -> None:
+    assert angles_in_radians((200.0, 45.0, 1.5), 5.0) == ""  # degrees beyond 2 pi
+    assert angles_in_radians((0.05, 0.02, -0.01), 5.0) == ""  # as radians within 1 sigma
+    assert "(-171.9, 0.0, 0.0)" in angles_in_radians((-3.0, 0.0, 0.0), 5.0)
 
 
 # -- 5. a photo of another place ----------------------------------------------------------------
