@@ -154,7 +154,7 @@ def _rows_for(rows: list[ApproxRow], files: list[Path], where: str) -> dict[Path
         hits = [f for s, f in scored if s == best]
         at = f"{where}, line {row.line}"
         if best == 0:
-            raise InputError(f"{at}: photo {row.name!r} not found")
+            raise InputError(f"{at}: photo {row.name!r} not found{_case_hint(row.name, files)}")
         if len(hits) > 1:
             raise InputError(
                 f"{at}: photo {row.name!r} matches {hits[0].name!r} and {hits[1].name!r}; "
@@ -166,6 +166,18 @@ def _rows_for(rows: list[ApproxRow], files: list[Path], where: str) -> dict[Path
             )
         out[hits[0]] = row
     return out
+
+
+def _case_hint(listed: str, files: list[Path]) -> str:
+    """For a table's photo name that matches no photo: the photo it names but for the letter
+    case (a table written on Windows or macOS, whose file systems ignore it), or ""."""
+    near = [f.name for f in files if name_match(listed.lower(), f.name.lower())]
+    if not near:
+        return ""
+    return (
+        f" (photo {near[0]!r} differs only in letter case; names are matched as they are "
+        "written: correct the table or rename the photo)"
+    )
 
 
 def find_jobs(

@@ -119,6 +119,24 @@ def test_flight_needs_approx_crs_with_a_csv(tmp_path):
         find_jobs(tmp_path, tmp_path / "f.csv", None, 0)
 
 
+def test_a_table_row_naming_a_photo_in_another_letter_case_says_so(tmp_path):
+    """A table written where file names ignore case: the error named the row only."""
+    for name in ("DJI_0001.JPG", "DJI_0002.JPG"):
+        (tmp_path / name).write_bytes(b"")
+    head, pose = "photo,x,y,z,heading,pitch,roll\n", ",331500,6228500,2000,0,0,0\n"
+    (tmp_path / "f.csv").write_text(head + "DJI_0001.JPG" + pose + "dji_0002.jpg" + pose)
+    with pytest.raises(InputError) as e:
+        find_jobs(tmp_path, tmp_path / "f.csv", "EPSG:32734", 0)
+    assert str(e.value) == (
+        f"{tmp_path / 'f.csv'}, line 3: photo 'dji_0002.jpg' not found (photo 'DJI_0002.JPG' "
+        "differs only in letter case; names are matched as they are written: correct the "
+        "table or rename the photo)"
+    )
+    (tmp_path / "f.csv").write_text(head + "DJI_0001.jpg" + pose + "GONE.JPG" + pose)
+    with pytest.raises(InputError, match=r", line 3: photo 'GONE.JPG' not found$"):
+        find_jobs(tmp_path, tmp_path / "f.csv", "EPSG:32734", 0)
+
+
 @pytest.mark.parametrize(
     ("kw", "message"),
     [
