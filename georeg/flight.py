@@ -192,9 +192,9 @@ def find_jobs(
     Parameters
     ----------
     photos : str or Path
-        A folder of photos, a glob pattern (``"flight/*.JPG"``), or a manifest CSV with a row
-        per photo and its approximate pose (read as ``approx_csv``; photo names relative to
-        the CSV's folder).
+        A folder of photos, a glob pattern (``"flight/*.JPG"``) or one photo, or a manifest
+        CSV with a row per photo and its approximate pose (read as ``approx_csv``; photo
+        names relative to the CSV's folder).
     approx_csv : str or Path, optional
         A table with a row per photo, read by its header (:func:`georeg.approx.read_approx_csv`:
         georeg's flight CSV or Orthority's exterior CSV). A row names its photo by file name,
@@ -226,7 +226,9 @@ def find_jobs(
     rows = None
     if approx_csv is not None:  # a malformed table is reported before any photo is looked at
         rows = read_approx_csv(approx_csv, crs=approx_crs)
-    if p.is_file():  # a manifest CSV
+    if p.is_file() and _is_photo(p):  # one photo: a pattern that matches it alone
+        files = [p]
+    elif p.is_file():  # a manifest CSV
         if approx_csv is not None:
             raise InputError(f"{p}: a manifest CSV already gives the poses; drop --approx")
         approx_csv = p

@@ -119,6 +119,17 @@ def test_flight_needs_approx_crs_with_a_csv(tmp_path):
         find_jobs(tmp_path, tmp_path / "f.csv", None, 0)
 
 
+def test_one_photo_is_a_flight_of_one(tmp_path):
+    """``georeg flight photo.jpg`` was read as a manifest CSV: 'not a UTF-8 text file'."""
+    shutil.copy(SAMPLE / "nadir.jpg", tmp_path / "nadir.jpg")
+    shutil.copy(SAMPLE / "nadir.approx.json", tmp_path / "nadir.approx.json")
+    shutil.copy(SAMPLE / "oblique30.jpg", tmp_path / "oblique30.jpg")
+    jobs = find_jobs(tmp_path / "nadir.jpg", None, None, 0)
+    assert [(Path(j.photo).name, j.approx) for j in jobs] == [
+        ("nadir.jpg", {"file": str(tmp_path / "nadir.approx.json")})
+    ]
+
+
 def test_a_table_row_naming_a_photo_in_another_letter_case_says_so(tmp_path):
     """A table written where file names ignore case: the error named the row only."""
     for name in ("DJI_0001.JPG", "DJI_0002.JPG"):

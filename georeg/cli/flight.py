@@ -108,7 +108,7 @@ def flight_command(
 ) -> None:
     """Georegister every photo of a flight.
 
-    PHOTOS is a folder, a glob pattern (quoted) or a manifest CSV with each photo's
+    PHOTOS is a folder, a glob pattern (quoted), one photo, or a manifest CSV with each photo's
     approximate pose (else <stem>.approx.json beside each photo, else its GPS EXIF and DJI
     gimbal XMP tags). Resumable, and safe to kill: a rerun skips the photos already done and
     retries the failed ones; the flight files (EO CSV, Orthority CSV and camera YAML, GeoJSON
