@@ -455,26 +455,31 @@ def nothing_matched(
 
 
 def position_mix_up(
-    x: float, y: float, projected: bool, extent: tuple[float, float, float, float]
+    x: float,
+    y: float,
+    projected: bool,
+    extent: tuple[float, float, float, float],
+    what: str = "the approximate pose",
 ) -> str:
     """The likely mistake behind an approximate position ``x, y`` off a raster whose
     ``extent`` (left, bottom, right, top) is in the position's CRS, or "" for none seen:
     longitude and latitude given in a ``projected`` CRS, or x and y swapped (northing
     first, the axis order of many national grids' own definitions) when ``y, x`` is on it.
+    ``what`` names the pose in the advice that ends the hint.
     """
     left, bottom, right, top = extent
     if projected and abs(x) <= 180.0 and abs(y) <= 90.0:
         return (
             f"x={x:g}, y={y:g} look like longitude and latitude in degrees, but the CRS is "
             "projected (metres): give the CRS as EPSG:4326, or the fields longitude and "
-            "latitude; check the approximate pose and its CRS"
+            f"latitude; check {what} and its CRS"
         )
     if left <= y <= right and bottom <= x <= top:
         return (
             "x and y look swapped (northing or latitude given first?): x is the easting or "
             "longitude, y the northing or latitude, whatever the CRS's axis order, and "
             f"x={y:.10g}, y={x:.10g} is on the raster; "
-            "check the approximate pose and its CRS"
+            f"check {what} and its CRS"
         )
     return ""
 

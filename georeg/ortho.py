@@ -881,7 +881,7 @@ def read_photo_dem(
     h, p, r = pose.heading_pitch_roll()
     x, y, z = (float(v) for v in pose.center)
     near = ApproxPose(wcrs, x, y, z, h, p, r, 1.0, 1.0, 0.5)
-    bounds = _footprint_bounds(pose, camera, near, dem, wcrs, dem_nodata, unit.metres)
+    bounds = _footprint_bounds(pose, camera, near, dem, wcrs, dem_nodata, unit.metres, "the pose")
     # No resampling when the frame is the DEM's CRS (or its horizontal part).
     same = horizontal_crs(wcrs).equals(horizontal_crs(_file_crs(dem)))
     k = dem_decimation(Path(dem), wcrs, bounds, pose, camera, resolution_m, dem_nodata,

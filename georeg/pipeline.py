@@ -1666,12 +1666,14 @@ def _check_overlap(
     wcrs: CRS,
     bounds: tuple[float, float, float, float] | None = None,
     approx: ApproxPose | None = None,
+    what: str = "the approximate pose",
 ) -> None:
     """Fail early, naming the file, when the photo's region cannot be on the raster: the
     search ``bounds`` (or, before they are known, a disc of ten flying heights around the
     approximate centre) must overlap the raster's extent. With ``approx``, the message gives
     its position and the extent in its own CRS, and names the likely mix-up (degrees in a
-    projected CRS, x and y swapped: :func:`georeg.diagnose.position_mix_up`)."""
+    projected CRS, x and y swapped: :func:`georeg.diagnose.position_mix_up`); ``what`` names
+    the pose (``georeg ortho``'s is not approximate)."""
     from rasterio.warp import transform_bounds
 
     from .geo.raster import _open, dataset_bounds
@@ -1690,14 +1692,14 @@ def _check_overlap(
         x, y, where, hint = float(pose.center[0]), float(pose.center[1]), wcrs, ""
         if approx is not None:
             x, y, where = approx.x, approx.y, approx.crs
-            hint = diagnose.position_mix_up(x, y, where.is_projected, given)
+            hint = diagnose.position_mix_up(x, y, where.is_projected, given, what)
         d = 1 if where.is_projected else 6  # decimals: 0.1 m, or about 0.1 m in degrees
         raise InputError(
-            f"{path}: the photo's footprint (from the approximate pose at x={x:.{d}f}, "
+            f"{path}: the photo's footprint (from {what} at x={x:.{d}f}, "
             f"y={y:.{d}f} in {where.name}) lies outside the raster (extent x "
             f"{given[0]:.{d}f}..{given[2]:.{d}f}, y {given[1]:.{d}f}..{given[3]:.{d}f}"
             f"{' in that CRS' if approx is not None else ''}); "
-            f"{hint or 'check the approximate pose and its CRS'}"
+            f"{hint or f'check {what} and its CRS'}"
         )
 
 
@@ -1729,13 +1731,15 @@ def _footprint_bounds(
     wcrs: CRS,
     dem_nodata: float | None,
     z_scale: float = 1.0,
+    what: str = "the approximate pose",
 ) -> tuple[float, float, float, float]:
     """Map bounds that cover the photo's footprint for any pose within the approximate pose's
     uncertainty: the border rays, widened by 3 sigma of angle, cut a horizontal plane at the
     lowest terrain height near the nadir point, plus 3 sigma of position. ``z_scale``:
-    metres per DEM height unit."""
+    metres per DEM height unit. A DEM out of the rays' reach is an error naming ``what``."""
     # Rays are traced no flatter than 10 degrees below the horizon: about 6 flying heights.
     reach_max = 6.0 * max(abs(pose.center[2]), 100.0) + 3.0 * approx.sigma_xy_m
+    _check_overlap(dem, pose, wcrs, _square(pose.center, reach_max), what=what)
     region = _intersect(_square(pose.center, reach_max), _extent(dem, wcrs, pad=0.01))
     z_ground = _lowest_ground(dem, wcrs, region, dem_nodata) * z_scale
     dirs = pixel_rays(pose, camera, image_border(camera))

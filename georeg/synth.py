@@ -704,7 +704,7 @@ def _dem_region(
     h, p, r = pose.heading_pitch_roll()
     x, y, z = (float(v) for v in pose.center)
     near = ApproxPose(parse_crs(wcrs), x, y, z, h, p, r, 1.0, 1.0, 0.5)
-    return _footprint_bounds(pose, camera, near, dem_path, parse_crs(wcrs), nodata)
+    return _footprint_bounds(pose, camera, near, dem_path, parse_crs(wcrs), nodata, what="the pose")
 
 
 def _ortho_read_resolution(

@@ -334,6 +334,55 @@ def test_cli_errors_are_one_line(tmp_path: Path) -> None:
     assert r.exit_code == 2 and "none.tif" in r.output
 
 
+@pytest.mark.parametrize(
+    ("pose", "words"),
+    [
+        # x + 20 km: the DEM read said only "the requested bounds do not overlap the raster".
+        (
+            ["--pose", "351460,6228459,1997,10,0,0"],
+            [
+                "dem.tif: the photo's footprint (from the pose at x=351460.0, y=6228459.0",
+                "check the pose and its CRS",
+            ],
+        ),
+        (
+            ["--pose", "6228459,331460,1997,10,0,0"],
+            [
+                "from the pose at x=6228459.0, y=331460.0 in WGS 84 / UTM zone 34S",
+                "x and y look swapped",
+                "x=331460, y=6228459 is on the raster",
+            ],
+        ),
+        (
+            ["--pose", "19.1689,-34.0706,1997,10,0,0"],
+            ["look like longitude and latitude", "EPSG:4326"],
+        ),
+        # The approximate pose given for the solved one: "field 'center' is required".
+        (
+            ["--pose-json", str(SAMPLE / "nadir.approx.json")],
+            [
+                "nadir.approx.json: field 'center' is required (this looks like an APPROX.json",
+                "georeg solve",
+            ],
+        ),
+        (
+            ["--pose-json", str(SAMPLE / "camera.json")],
+            ["camera.json: field 'crs' is required (this looks like a camera file"],
+        ),
+    ],
+    ids=["off-the-dem", "xy-swapped", "degrees-in-utm", "approx-json", "camera-json"],
+)
+def test_cli_pose_mistakes_are_named(tmp_path: Path, pose: list[str], words: list[str]) -> None:
+    base = [str(SAMPLE / "nadir.jpg"), "--dem", str(SAMPLE / "dem.tif")]
+    base += ["--camera", str(SAMPLE / "camera.json"), "--out", str(tmp_path / "o.tif")]
+    r = CliRunner().invoke(ortho_command, [*base, *pose])
+    assert r.exit_code == 2 and r.output.count("\n") == 1, r.output
+    assert r.output.startswith("georeg: error: ") and "Traceback" not in r.output
+    for w in words:
+        assert w in r.output, (w, r.output)
+    assert not (tmp_path / "o.tif").exists()
+
+
 # -- frames and height units (the pose's CRS, the DEM's unit) ------------------------------------
 
 

@@ -48,6 +48,19 @@ def pose_from_result_json(path: Path) -> tuple[Pose, CRS]:
     return pose, crs
 
 
+def _not_a_result(d: dict[str, Any]) -> str:
+    """What a JSON without a RESULT.json's fields looks like instead, for the error: an
+    APPROX.json (its prior, not a solved pose) or a camera file; else ""."""
+    if {"x", "y", "z"} <= set(d) or {"latitude", "longitude"} <= set(d):
+        return (
+            " (this looks like an APPROX.json, the approximate pose: solve the photo first, "
+            "georeg solve ... --out RESULT.json, or give a known pose with --pose)"
+        )
+    if {"focal_px", "focal_mm", "focal_len", "im_size"} & set(d):
+        return " (this looks like a camera file: give it as --camera)"
+    return ""
+
+
 def pose_frames_from_result_json(path: Path) -> tuple[Pose, CRS, CRS | None]:
     """Pose, its CRS and the CRS it was solved in from a RESULT.json of ``georeg solve`` or
     ``resect``.
@@ -89,7 +102,7 @@ def pose_frames_from_result_json(path: Path) -> tuple[Pose, CRS, CRS | None]:
             f"{d.get('error', 'no reason given')}"
         )
     if "crs" not in d:
-        raise InputError(f"{path}: field 'crs' is required")
+        raise InputError(f"{path}: field 'crs' is required{_not_a_result(d)}")
     c = d["crs"]
     if c is None:
         raise InputError(
@@ -116,7 +129,7 @@ def pose_frames_from_result_json(path: Path) -> tuple[Pose, CRS, CRS | None]:
             hpr = (float(d["heading_deg"]), float(d["pitch_deg"]), float(d["roll_deg"]))
             pose = Pose.from_heading_pitch_roll(center, *hpr)
     except KeyError as e:
-        raise InputError(f"{path}: field {e} is required") from None
+        raise InputError(f"{path}: field {e} is required{_not_a_result(d)}") from None
     except (TypeError, ValueError, OverflowError) as e:
         raise InputError(f"{path}: invalid pose field ({e})") from None
     return pose, crs, working
@@ -213,6 +226,7 @@ def ortho_command(
     # Rectified in a metric, conformal frame true to scale at the photo (the solve's working
     # frame); written in --crs, else the pose's CRS (its horizontal part).
     pose, frame = pose_in_frame(pose_in, pose_crs, working)
+    _check_pose_on_dem(dem, pose_in, pose_crs, pose, frame)
     out_crs = crs_option(crs, "--crs") or horizontal_crs(pose_crs)
     out_res_m = resolution if is_metric_projected(out_crs) else None
     if camera.size is None:
@@ -229,6 +243,18 @@ def ortho_command(
     centre = (left + grid.transform.a * w_o / 2, top + grid.transform.e * h_o / 2)
     cell = format_cell_size(grid.resolution, grid.crs, at=centre)  # degrees for EPSG:4326
     click.echo(f"wrote {out_path}: {w_o} x {h_o} cells of {cell}, {100.0 * seen:.1f} % seen")
+
+
+def _check_pose_on_dem(dem: Path, pose_in: Pose, pose_crs: CRS, pose: Pose, frame: CRS) -> None:
+    """Refuse a pose whose view (ten heights around it) misses the DEM, naming the pose as
+    given, the DEM's extent in its CRS and the likely mix-up (x and y swapped, degrees in a
+    projected CRS), as the solve does; the DEM read said only 'the requested bounds do not
+    overlap the raster'."""
+    from ..pipeline import ApproxPose, _check_overlap
+
+    x, y, z = (float(v) for v in pose_in.center)
+    given = ApproxPose(pose_crs, x, y, z, *pose_in.heading_pitch_roll())
+    _check_overlap(dem, pose, frame, approx=given, what="the pose")
 
 
 def _check_size(
