@@ -36,6 +36,8 @@ __all__ = [
     "photo_size_mismatch",
     "position_mix_up",
     "angles_in_radians",
+    "points_outside_image",
+    "looking_up_from_below",
     "FEW_LANDMARKS",
     "SCALE_TOLERANCE",
 ]
@@ -499,4 +501,35 @@ def angles_in_radians(angles: Sequence[float], sigma_angle_deg: float) -> str:
     return (
         f"; heading, pitch, roll {given} are all within +-2 pi: if they are radians, give "
         f"them in degrees ({meant})"
+    )
+
+
+def points_outside_image(
+    uv: NDArray[np.floating], ids: Sequence[str], size: tuple[int, int]
+) -> tuple[int, str]:
+    """How many image points ``uv`` (n, 2) lie outside an image of ``size`` (w, h) (u in
+    [-0.5, w - 0.5], v in [-0.5, h - 0.5]), and the first few of them by id, e.g.
+    ``"L003 at (-520.1, 310.0)"``; (0, "") when none do."""
+    w, h = size
+    u, v = uv[:, 0], uv[:, 1]
+    out = ~((u >= -0.5) & (u <= w - 0.5) & (v >= -0.5) & (v <= h - 0.5))
+    idx = np.flatnonzero(out)
+    shown = ", ".join(f"{ids[i]} at ({u[i]:.1f}, {v[i]:.1f})" for i in idx[:3])
+    return int(idx.size), shown + (", ..." if idx.size > 3 else "")
+
+
+def looking_up_from_below(
+    R: NDArray[np.floating], center: NDArray[np.floating], z: NDArray[np.floating]
+) -> str:
+    """A warning for a pose (``R`` world -> camera, ``center``) below every landmark height
+    ``z`` with its optical axis pointing up, or "": what a mirrored frame gives an aerial
+    photo's resection (X and Y swapped, x and y swapped, or y counted up), since a mirror
+    image of the landmarks is seen from under the ground."""
+    if z.size == 0 or not (float(center[2]) < float(np.min(z)) and float(R[2, 2]) > 0.0):
+        return ""
+    return (
+        f"the camera is below all {count(int(z.size), 'landmark')} of its consensus (z = "
+        f"{float(center[2]):.1f} m, lowest landmark {float(np.min(z)):.1f} m) and looks up at "
+        "them: for an aerial photo a frame is mirrored: X and Y swapped (northing first), x "
+        "and y swapped, or y counted up from the bottom (georeg's y grows down)"
     )

@@ -281,6 +281,67 @@ def test_bad_resect_options(
     assert out.read_text() == "earlier\n"
 
 
+def _rewrite_rows(src: Path, dst: Path, change: Any) -> Path:
+    """``src``'s correspondence CSV with each row's fields (a list of str) passed through
+    ``change``."""
+    head, *rows = src.read_text().splitlines()
+    dst.write_text("\n".join([head, *(",".join(change(r.split(","))) for r in rows)]) + "\n")
+    return dst
+
+
+def test_image_points_from_the_image_centre_are_refused(
+    resect_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """x, y from the image centre with y up: a pose under the ground was written, exit 0."""
+    cam = json.loads(resect_files["camera"].read_text())
+    cx, cy = cam["principal_point"]
+    csv = _rewrite_rows(
+        resect_files["csv"],
+        tmp_path / "centred.csv",
+        lambda f: [*f[:4], f"{float(f[4]) - cx:.4f}", f"{cy - float(f[5]):.4f}", *f[6:]],
+    )
+    out = tmp_path / "R.json"
+    code, so, se = _run(["resect", csv, "--camera", resect_files["camera"], "--out", out], capsys)
+    _assert_one_line_error(
+        code,
+        so,
+        se,
+        "centred.csv: 12 of 20 correspondences have x, y outside the 2000 x 2000",
+        "L000 at (779.6, -869.4)",
+        "from the image centre, y up",
+    )
+    assert not out.exists()
+    # One point off the image is a gross error: a warning, and the pose as before.
+    csv = _rewrite_rows(
+        resect_files["csv"],
+        tmp_path / "one_off.csv",
+        lambda f: [*f[:4], "-40.0", *f[5:]] if f[0] == "L007" else f,
+    )
+    code, so, se = _run(["resect", csv, "--camera", resect_files["camera"]], capsys)
+    assert code == 0 and se.startswith("WARNING: ") and se.count("\n") == 1, se
+    assert "1 of 20 correspondences have x, y outside" in se and "L007 at (-40.0," in se
+
+
+@pytest.mark.parametrize("mirror", ["X-Y", "x-y", "y-up"])
+def test_a_mirrored_frame_is_warned_of(
+    resect_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], mirror: str
+) -> None:
+    """A mirrored frame solves, from under the ground looking up; it was written silently."""
+    height = json.loads(resect_files["camera"].read_text())["size"][1]
+    change = {
+        "X-Y": lambda f: [f[0], f[2], f[1], *f[3:]],
+        "x-y": lambda f: [*f[:4], f[5], f[4], *f[6:]],
+        "y-up": lambda f: [*f[:5], f"{height - 1 - float(f[5]):.4f}", *f[6:]],
+    }[mirror]
+    csv = _rewrite_rows(resect_files["csv"], tmp_path / "m.csv", change)
+    code, so, se = _run(["resect", csv, "--camera", resect_files["camera"]], capsys)
+    assert code == 0 and se.count("\n") == 1, se
+    assert se.startswith(f"WARNING: {csv}: the camera is below all 16 landmarks of its consensus")
+    assert "X and Y swapped (northing first), x and y swapped, or y counted up" in se
+    code, so, se = _run(["resect", resect_files["csv"], "--camera", resect_files["camera"]], capsys)
+    assert code == 0 and se == ""
+
+
 def test_directories_and_missing_dirs_as_files(
     resect_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

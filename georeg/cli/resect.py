@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -107,9 +107,11 @@ def resect_command(
     crs: str | None,
 ) -> None:
     """Locate the camera from CORRESPONDENCES (CSV: id,X,Y,Z,x,y[,sigma_px])."""
+    import warnings
+
     import numpy as np
 
-    from .. import formats
+    from .. import diagnose, formats
     from ..camera_formats import read_camera
 
     # Options first: a bad value must not cost a run, nor be found only when writing.
@@ -122,6 +124,7 @@ def resect_command(
         camera.check_over_points(corr.image)  # a camera without size: over the points' image
     except InputError as e:
         raise InputError(f"{camera_path}: {e}") from None
+    _check_image_points(corr, camera, correspondences)
     sig = corr.sigma_px if corr.sigma_px is not None else np.full(len(corr.ids), sigma_px)
     # Not checked up front: resect() refuses degenerate point sets before it compiles
     # anything, and its first compile comes at once, announced then.
@@ -142,6 +145,11 @@ def resect_command(
     except InputError as e:
         # Too few, duplicate or degenerate correspondences: a property of the file.
         raise InputError(f"{correspondences}: {e}") from None
+    looks_up = diagnose.looking_up_from_below(
+        res.pose.R, res.pose.center, corr.world[np.asarray(res.inliers, bool), 2]
+    )
+    if looks_up:
+        warnings.warn(f"{correspondences}: {looks_up}", UserWarning, stacklevel=2)
     click.echo(format_summary(res, corr.ids))
     if out_path is not None:
         inputs = formats.command_inputs(click.get_current_context())
@@ -150,3 +158,26 @@ def resect_command(
             formats.resection_to_dict(res, corr.ids, crs=crs, command="resect", inputs=inputs),
         )
         click.echo(f"wrote {out_path}")
+
+
+def _check_image_points(corr: Any, camera: Any, path: Path) -> None:
+    """Image points outside the camera's image: most of them is a convention mistake (pixels
+    from the image centre, y up, mm), refused; a few are gross errors, a warning."""
+    import warnings
+
+    from .. import diagnose
+
+    if camera.size is None:
+        return
+    n, shown = diagnose.points_outside_image(corr.image, list(corr.ids), camera.size)
+    if n == 0:
+        return
+    w, h = camera.size
+    what = f"{n} of {len(corr.ids)} correspondences have x, y outside the {w} x {h} image"
+    if 2 * n > len(corr.ids):
+        raise InputError(
+            f"{path}: {what} ({shown}): x, y are pixels from the centre of the top-left pixel, "
+            "x right and y down; are they from the image centre, y up, in mm, or of another "
+            "camera?"
+        )
+    warnings.warn(f"{path}: {what} ({shown}): gross errors?", UserWarning, stacklevel=2)
