@@ -366,8 +366,9 @@ def georegister(
 
     Parameters
     ----------
-    photo : path or (h, w) array
-        The photograph (plain image; its size must match ``camera.size`` when given).
+    photo : path or (h, w) array, or colour (h, w, 3 or 4) or (3 or 4, h, w) array
+        The photograph (plain image; its size must match ``camera.size`` when given). Colour
+        is matched as the mean of its bands (alpha dropped), as a colour file is.
     ortho, dem : path
         Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and resolution).
     camera : Camera
@@ -406,6 +407,8 @@ def georegister(
     """
     opt = SolveOptions.merged(options, shortcuts)
     full_camera = photo_camera(photo, camera)
+    if isinstance(photo, np.ndarray):
+        photo = _grey_array(photo)  # colour as the mean of its bands, once for every stage
     if approx is None:
         return _search_and_solve(photo, ortho, dem, full_camera, landmarks, opt)
     wcrs, pose0 = start_pose(ortho, approx)
@@ -833,9 +836,7 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
                 f"photo: a {photo.dtype} array is not an image (give real grey values, integer "
                 "or float)"
             )
-        if photo.ndim != 2:
-            raise InputError(f"photo must be a grey (h, w) image, got shape {photo.shape}")
-        h, w = photo.shape
+        h, w = _array_size(photo)
         if camera.size is not None and tuple(camera.size) != (w, h):
             raise InputError(
                 f"photo: size {w}x{h} does not match the camera size "
@@ -846,7 +847,7 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
         size = check_photo_size(photo, camera)
     else:
         raise InputError(
-            "photo must be a path (str or Path) to an image file or a grey (h, w) numpy array, "
+            "photo must be a path (str or Path) to an image file or an image numpy array, "
             f"got a {type(photo).__name__}"
         )
     if camera.size is None and size is not None:
@@ -943,7 +944,8 @@ def load_photo(
     """Read and check the photo at pyramid level ``level``: (grey image, the level's camera
     with its size, template size in the level's pixels)."""
     if isinstance(photo, np.ndarray):
-        img = decimate(photo, level) if level else photo.astype(np.float32)
+        grey = _grey_array(photo)
+        img = decimate(grey, level) if level else grey
     else:
         img = read_photo_level(photo, level, camera) if level else read_photo(photo, camera)
     name = photo if not isinstance(photo, np.ndarray) else "photo"
@@ -972,6 +974,39 @@ def load_photo(
         camera = replace(camera, size=(w_img, h_img))
     _check_texture(img, name)
     return img, camera, int(template_px)
+
+
+def _band_axis(photo: NDArray[Any]) -> int | None:
+    """The axis of a photo array's colour bands: None for a grey (h, w) image, 2 for
+    (h, w, c) (OpenCV, Pillow, imageio), 0 for rasterio's (c, h, w), c 1, 3 or 4."""
+    if photo.ndim == 2:
+        return None
+    if photo.ndim == 3 and photo.shape[2] in (1, 3, 4):
+        return 2
+    if photo.ndim == 3 and photo.shape[0] in (1, 3, 4):
+        return 0
+    raise InputError(
+        "photo must be a grey (h, w) image or colour (h, w, 3 or 4) or (3 or 4, h, w), got "
+        f"shape {photo.shape}"
+    )
+
+
+def _array_size(photo: NDArray[Any]) -> tuple[int, int]:
+    """(h, w) of a photo array (:func:`_band_axis`)."""
+    axis = _band_axis(photo)
+    shape = photo.shape if axis is None else np.delete(np.array(photo.shape), axis)
+    return int(shape[0]), int(shape[1])
+
+
+def _grey_array(photo: NDArray[Any]) -> NDArray[np.float32]:
+    """A photo given as an array, as grey float32 (h, w): a grey image as it is; colour
+    (:func:`_band_axis`), the mean of its colour bands with a fourth (alpha) dropped, as a
+    photo file is read (:func:`georeg.photo.read_photo`)."""
+    axis = _band_axis(photo)
+    if axis is None:
+        return np.ascontiguousarray(photo, dtype=np.float32)
+    bands = np.moveaxis(photo, axis, 0)[:3].astype(np.float32)
+    return np.ascontiguousarray(bands.mean(axis=0))
 
 
 def _check_texture(img: NDArray[np.float32], name: Any) -> None:

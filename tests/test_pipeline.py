@@ -296,6 +296,24 @@ def test_photo_size_disagrees_with_camera(sample_camera: Camera, tmp_path: Path)
     assert str(small) in msg and "1400x900" in msg and "1500x1000" in msg
 
 
+def test_colour_array_solves_as_the_colour_file(sample_camera: Camera) -> None:
+    """A colour array was refused ('photo must be a grey (h, w) image') although the same
+    photo as a file solves: it is matched as the mean of its bands, as the file is."""
+    approx = ApproxPose.from_json(SAMPLE / "oblique45.approx.json")
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    kw = {"seed": 0, "n_landmarks": 40}
+    from_file = georegister(SAMPLE / "oblique45.jpg", *refs, sample_camera, approx, **kw)
+    rgb = cv2.cvtColor(cv2.imread(str(SAMPLE / "oblique45.jpg")), cv2.COLOR_BGR2RGB)
+    rgba = np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)])
+    for photo in (rgb, rgba, np.moveaxis(rgb, 2, 0)):  # OpenCV/Pillow, with alpha, rasterio
+        r = georegister(photo, *refs, sample_camera, approx, **kw)
+        np.testing.assert_allclose(r.center, from_file.center, atol=1e-6)
+    with pytest.raises(
+        InputError, match=r"grey \(h, w\) image or colour .* got shape \(1000, 1500, 2\)"
+    ):
+        georegister(rgb[..., :2], *refs, sample_camera, approx, **kw)
+
+
 def test_photo_of_noise_gives_no_pose(sample_camera: Camera) -> None:
     noise = np.random.default_rng(5).normal(128.0, 40.0, (1000, 1500)).astype(np.float32)
     approx = ApproxPose.from_json(SAMPLE / "nadir.approx.json")
@@ -315,7 +333,7 @@ def test_photo_of_noise_gives_no_pose(sample_camera: Camera) -> None:
         ),
         (
             [[1.0, 2.0], [3.0, 4.0]],
-            "photo must be a path (str or Path) to an image file or a grey (h, w) numpy array, "
+            "photo must be a path (str or Path) to an image file or an image numpy array, "
             "got a list",
         ),
         (np.zeros((1000, 1500), complex), "photo: a complex128 array is not an image"),
