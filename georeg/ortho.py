@@ -525,7 +525,9 @@ def orthorectify(
     pose : Pose
         Exterior orientation in the DEM's CRS (metres; ``x_cam = R @ (X - center)``).
     dem : Raster
-        Heights in metres, in the pose's frame; bilinear between cell centres.
+        Heights in metres, in the pose's frame; bilinear between cell centres. For a
+        :class:`georeg.GeoregResult` ``r``: ``read_photo_dem(path, camera, r.pose,
+        r.working_crs)`` (:func:`read_photo_dem`, heights converted from the file's unit).
     options : OrthoOptions, optional
         The output grid (``resolution``, ``bounds``, ``crs``) and the occlusion test
         (``occlusion``, ``occlusion_tol_m``); default ``OrthoOptions()``.

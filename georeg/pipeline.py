@@ -133,6 +133,17 @@ class GeoregResult:
         quantity above is in full-resolution pixels all the same.
     template_px : int
         Side of the correlation templates of the final matches, in pixels of that level.
+
+    Notes
+    -----
+    ``pose`` (property) is the same pose in ``working_crs``, not in ``crs``: with ``crs``
+    geographic or Web Mercator its ``center`` differs from ``center`` above. It is what
+    :func:`georeg.ortho.read_photo_dem` and :func:`georeg.orthorectify` take, with
+    ``working_crs`` as the frame. ``std`` (property): one-sigma ``x, y, z`` (metres, along
+    the axes of ``working_crs``) and ``heading, pitch, roll`` (degrees). To write the
+    result's files: :func:`georeg.formats.georeg_result_to_dict` and
+    :func:`~georeg.formats.write_json` (RESULT.json), :func:`~georeg.formats.eo_record` and
+    :func:`~georeg.formats.write_eo_csv` (EO CSV), :func:`~georeg.formats.footprints_geojson`.
     """
 
     resection: Resection
@@ -158,7 +169,8 @@ class GeoregResult:
 
     @property
     def pose(self) -> Pose:
-        """The pose in the working frame."""
+        """The pose in the working frame (``working_crs``; ``center`` and ``heading_deg``
+        are in ``crs``)."""
         return self.adjustment.pose if self.adjustment is not None else self.resection.pose
 
     @property

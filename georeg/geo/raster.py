@@ -594,7 +594,12 @@ def read_dem(
     nodata: float | None = None,
     decimate: int = 1,
 ) -> Raster:
-    """Read a DEM GeoTIFF (band 1, heights in metres) as float32, optionally reprojected.
+    """Read a DEM GeoTIFF (band 1) as float32, optionally reprojected.
+
+    Heights are returned as stored, in the file's unit: a DEM in feet stays in feet
+    (:func:`georeg.geo.scene.dem_height_unit` reads the unit the file states and
+    :func:`georeg.geo.scene.dem_in_metres` converts; :func:`georeg.ortho.read_photo_dem`
+    does both for :func:`georeg.orthorectify`).
 
     Parameters are as in :func:`read_ortho`; ``nodata`` overrides/extends the file's nodata
     (e.g. ``nodata=0`` for SRTM tiles whose border fill of 0 carries no nodata tag). Nodata
