@@ -38,5 +38,9 @@ def merge_options(cls: type[T], options: T | None, shortcuts: dict[str, Any], ca
     names = {f.name for f in fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(shortcuts) - names)
     if unknown:
-        raise TypeError(f"{caller}() got an unexpected keyword argument {unknown[0]!r}")
+        import difflib
+
+        close = difflib.get_close_matches(unknown[0], sorted(names), n=1, cutoff=0.6)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise TypeError(f"{caller}() got an unexpected keyword argument {unknown[0]!r}{hint}")
     return replace(base, **shortcuts)  # type: ignore[type-var]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -362,8 +362,8 @@ def georegister(
     photo: str | Path | NDArray[Any],
     ortho: str | Path,
     dem: str | Path,
-    camera: Camera,
-    approx: ApproxPose | None = None,
+    camera: Camera | str | Path,
+    approx: ApproxPose | str | Path | Mapping[str, Any] | None = None,
     *,
     landmarks: str | Path | list[Landmark] | None = None,
     options: SolveOptions | None = None,
@@ -383,10 +383,12 @@ def georegister(
         is matched as the mean of its bands (alpha dropped), as a colour file is.
     ortho, dem : path
         Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and resolution).
-    camera : Camera
-        Interior orientation.
-    approx : ApproxPose, optional
-        Approximate pose and its uncertainty: it guides the correlation. Without one, and
+    camera : Camera, or path of a camera file
+        Interior orientation (a path is read by :func:`georeg.read_camera`).
+    approx : ApproxPose, or path of an APPROX.json or CSV table, or APPROX.json mapping; optional
+        Approximate pose and its uncertainty: it guides the correlation. A path is read as
+        ``georeg solve --approx`` reads it (a table's row by the photo's name; the ortho's
+        CRS when the file names none), a mapping by :meth:`ApproxPose.from_dict`. Without one, and
         with ``search_area`` and/or ``height_range`` given, the coarse global search
         (:mod:`georeg.search`, experimental) finds candidates for near-vertical photos, and
         the guided solve from each decides (the consensus least likely by chance wins;
@@ -418,6 +420,7 @@ def georegister(
         flipped, before that (``docs/conventions.md``, "When a solve fails").
     """
     opt = SolveOptions.merged(options, shortcuts)
+    camera, approx = _camera_and_approx(camera, approx, photo, ortho)
     full_camera = photo_camera(photo, camera)
     if isinstance(photo, np.ndarray):
         photo = _grey_array(photo)  # colour as the mean of its bands, once for every stage
@@ -837,6 +840,35 @@ class _Solve:
 
 
 # -- stages ------------------------------------------------------------------------------------
+
+
+def _camera_and_approx(
+    camera: Any, approx: Any, photo: Any, ortho: str | Path
+) -> tuple[Camera, ApproxPose | None]:
+    """:func:`georegister`'s camera and approximate pose given as objects, files or (the
+    pose) a mapping, as objects; anything else is an InputError naming the argument (it was
+    an AttributeError deep in a stage)."""
+    from .approx import read_approx
+    from .camera_formats import read_camera
+
+    if isinstance(camera, str | os.PathLike):
+        camera = read_camera(Path(os.fspath(camera)))
+    if not isinstance(camera, Camera):
+        raise InputError(
+            f"camera must be a georeg.Camera or the path of a camera file, got a "
+            f"{type(camera).__name__}"
+        )
+    if isinstance(approx, str | os.PathLike):
+        name = Path(os.fspath(photo)) if isinstance(photo, str | os.PathLike) else None
+        approx = read_approx(Path(os.fspath(approx)), name, default_crs=lambda: _file_crs(ortho))
+    elif isinstance(approx, Mapping):
+        approx = ApproxPose.from_dict(approx, source="approx", json_numbers=True)
+    if approx is not None and not isinstance(approx, ApproxPose):
+        raise InputError(
+            "approx must be a georeg.ApproxPose, the path of an APPROX.json or CSV table, an "
+            f"APPROX.json mapping or None, got a {type(approx).__name__}"
+        )
+    return camera, approx
 
 
 def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:

@@ -10,6 +10,7 @@ against where the *true* pose puts it.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import warnings
@@ -312,6 +313,41 @@ def test_colour_array_solves_as_the_colour_file(sample_camera: Camera) -> None:
         InputError, match=r"grey \(h, w\) image or colour .* got shape \(1000, 1500, 2\)"
     ):
         georegister(rgb[..., :2], *refs, sample_camera, approx, **kw)
+
+
+def test_camera_and_approx_as_files_or_a_mapping(sample_camera: Camera, tmp_path: Path) -> None:
+    """A camera file's path, an APPROX.json's path or its dict, as ``georeg solve`` takes
+    them, were an AttributeError ('str' object has no attribute 'size' / 'crs')."""
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    kw = {"seed": 0, "n_landmarks": 40}
+    photo, approx_path = SAMPLE / "oblique45.jpg", SAMPLE / "oblique45.approx.json"
+    ref = georegister(photo, *refs, sample_camera, ApproxPose.from_json(approx_path), **kw)
+    table = tmp_path / "flight.csv"  # a CSV row with no CRS: the ortho's, as solve reads it
+    a = json.loads(approx_path.read_text())
+    table.write_text(
+        "photo,x,y,z,heading,pitch,roll\n"
+        + ",".join(
+            str(v) for v in ["oblique45.jpg", *(a[k] for k in "x y z heading pitch roll".split())]
+        )
+        + "\n"
+    )
+    for camera, approx in [
+        (str(SAMPLE / "camera.json"), approx_path),
+        (SAMPLE / "camera.json", str(approx_path)),
+        (sample_camera, a),
+        (sample_camera, table),
+    ]:
+        r = georegister(str(photo), *refs, camera, approx, **kw)  # type: ignore[arg-type]
+        np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
+    with pytest.raises(
+        InputError,
+        match="^camera must be a georeg.Camera or the path of a camera file, got a dict$",
+    ):
+        georegister(photo, *refs, sample_camera.to_dict(), a)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="^approx must be a georeg.ApproxPose, .* got a list$"):
+        georegister(photo, *refs, sample_camera, [1, 2, 3])  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="^approx: field 'z' is required"):
+        georegister(photo, *refs, sample_camera, {k: v for k, v in a.items() if k != "z"})
 
 
 def test_photo_of_noise_gives_no_pose(sample_camera: Camera) -> None:

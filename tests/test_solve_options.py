@@ -132,5 +132,8 @@ def test_georegister_takes_options_and_shortcuts_alike() -> None:
     b = georeg.georegister(*files, cam, approx, n_landmarks=40, seed=2)
     assert len(a.landmarks) == len(b.landmarks) <= 40
     assert (a.center == b.center).all() and a.heading_deg == b.heading_deg
-    with pytest.raises(TypeError, match="unexpected keyword argument 'landmark_count'"):
+    with pytest.raises(
+        TypeError,
+        match=r"unexpected keyword argument 'landmark_count' \(did you mean 'n_landmarks'\?\)$",
+    ):
         georeg.georegister(*files, cam, approx, landmark_count=40)
