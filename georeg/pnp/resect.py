@@ -603,6 +603,11 @@ def resect(
     """
     opt = merge_options(ResectOptions, options, shortcuts, "resect")
     _check_options(opt)
+    if not isinstance(camera, Camera):  # a file's path was an AttributeError in the kernels
+        raise InputError(
+            f"camera must be a georeg.Camera, got a {type(camera).__name__} (read a camera "
+            "file with georeg.read_camera)"
+        )
     data, origin, uv, sig = _ld_data(world_points, image_points, sigma_px, camera)
     n = len(data)
     gate = gate_radius(opt.confidence, n)

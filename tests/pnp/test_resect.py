@@ -211,3 +211,9 @@ def test_deleted_residuals_are_the_leave_one_out_gate_test():
         inl[g] = True
         d = model.deleted_residuals(fit(inl)[0], data, inl)
         assert int(np.argmax(d)) == g and d[g] > model.gate
+
+
+def test_a_camera_file_path_is_named_not_an_attribute_error():
+    prob = aerial_problem(20, 1.0, seed=0)
+    with pytest.raises(InputError, match=r"^camera must be a georeg.Camera, got a str \(read a"):
+        resect(prob.world, prob.image, "camera.json")
