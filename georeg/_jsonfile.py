@@ -17,9 +17,11 @@ def parse_json(text: str, source: str | Path) -> Any:
     Raises
     ------
     InputError
-        Not valid JSON (with the line of the error), nested too deeply for the parser, or an
-        integer longer than Python converts (4300 digits).
+        Empty, not valid JSON (with the line of the error), nested too deeply for the parser,
+        or an integer longer than Python converts (4300 digits).
     """
+    if not text.strip():  # a zero-byte file (a failed copy or download): say so
+        raise InputError(f"{source}: empty file (no JSON in it)")
     try:
         return json.loads(text)
     except json.JSONDecodeError as e:

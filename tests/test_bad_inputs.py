@@ -523,6 +523,9 @@ def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         off = ("lonlat-in-utm", "xy-swapped", "latlon-swapped", "outside-the-rasters")
         named = [] if case in (*off, "below-terrain", "looking-up") else ["approx.json"]
         return _solve_args(approx=p), named + words
+    if case == "zero-bytes":  # was "not valid JSON (line 1: Expecting value)"
+        p.write_bytes(b"")
+        return _solve_args(approx=p), ["approx.json: empty file (no JSON in it)"]
     if case == "nan":
         p.write_text(json.dumps(_approx(x=math.nan)))  # json writes NaN, which JSON lacks
         return _solve_args(approx=p), ["approx.json", "'x'", "not finite"]
@@ -649,6 +652,7 @@ _SOLVE_CASES = (
             "below-terrain",
             "looking-up",
             "list",
+            "zero-bytes",
             "nan",
             "xyzhpr-letters",
             "xyzhpr-5",
