@@ -265,8 +265,35 @@ def _kind(
             if found
             else f"give {', '.join(sets[kind])}{others}"
         )
+        other = [str(k) for k in d if str(k).lower() in _ALIASES]
+        if other:
+            olds = ", ".join(f"'{k}'" for k in other)
+            news = ", ".join(f"'{_ALIASES[k.lower()]}'" for k in other)
+            one = len(other) == 1
+            hint += (
+                f"; {olds} {'is' if one else 'are'} not read: name {'it' if one else 'them'} {news}"
+            )
         raise InputError(f"{source}: field '{missing[0]}' is required ({hint})")
     return kind
+
+
+#: Other tools' names of the fields, named in the error when a field is missing.
+_ALIASES = {
+    "lat": "latitude",
+    "lon": "longitude",
+    "lng": "longitude",
+    "long": "longitude",
+    "alt": "altitude",
+    "easting": "x",
+    "northing": "y",
+    "east": "x",
+    "north": "y",
+    "height": "z",
+    "elevation": "z",
+    "elev": "z",
+    "azimuth": "heading",
+    "tilt": "pitch",
+}
 
 
 def _make(
@@ -456,8 +483,9 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
         for fields in group.values():
             known.update(fields)
     cols = {n: i for i, n in enumerate(header) if n in known}
-    pos_kind = _kind(cols, _POSITIONS, _POSITION_MARKS, where, "position")
-    att_kind = _kind(cols, _ATTITUDES, _ATTITUDE_MARKS, where, "attitude")
+    named = {**cols, **{n: i for i, n in enumerate(header) if n in _ALIASES}}  # for the errors
+    pos_kind = _kind(named, _POSITIONS, _POSITION_MARKS, where, "position")
+    att_kind = _kind(named, _ATTITUDES, _ATTITUDE_MARKS, where, "attitude")
     needs_world = pos_kind == "xyz" or att_kind == "opk"
 
     prj = p.with_suffix(".prj")

@@ -393,6 +393,23 @@ ROW = "p1,331460.9,6228459.24,1997.89,1.0,2.0,3.0\n"
         ),
         (HDR, "EPSG:32734", {}, ["no rows"]),
         ("", None, {}, ["empty"]),
+        # Other tools' column names: the error named only the missing 'x'.
+        (
+            "photo,lat,lon,alt,heading,pitch,roll\np,-34.07,19.17,1997,10,0,0\n",
+            None,
+            {},
+            [
+                "line 1",
+                "field 'x' is required",
+                "'lat', 'lon', 'alt' are not read: name them 'latitude', 'longitude', 'altitude'",
+            ],
+        ),
+        (
+            "photo,easting,northing,z,heading,pitch,roll\np,331460,6228459,1997,10,0,0\n",
+            None,
+            {},
+            ["field 'x' is required", "'easting', 'northing' are not read: name them 'x', 'y'"],
+        ),
     ],
     ids=[
         "not-a-number",
@@ -414,6 +431,8 @@ ROW = "p1,331460.9,6228459.24,1997.89,1.0,2.0,3.0\n"
         "latitude-95",
         "no-rows",
         "empty-file",
+        "lat-lon-alt",
+        "easting-northing",
     ],
 )
 def test_csv_errors_are_one_line_and_name_file_line_field(
@@ -445,8 +464,20 @@ def test_csv_errors_are_one_line_and_name_file_line_field(
             {"omega": 1, "phi": 2, "kappa": 3, "crs": "EPSG:4326", "x": 21.1, "y": -33.9},
             ["projected", "'WGS 84'"],
         ),
+        (
+            {"azimuth": 10, "pitch": 0, "roll": 0},
+            ["'heading'", "'azimuth' is not read: name it 'heading'"],
+        ),
     ],
-    ids=["both", "partial", "pitch-roll-only", "heading-and-yaw", "string", "geographic"],
+    ids=[
+        "both",
+        "partial",
+        "pitch-roll-only",
+        "heading-and-yaw",
+        "string",
+        "geographic",
+        "azimuth",
+    ],
 )
 def test_approx_json_errors(d: dict, words: list[str], tmp_path: Path) -> None:
     full = {"crs": "EPSG:32734", "x": 331460.9, "y": 6228459.24, "z": 1997.89, **d}
