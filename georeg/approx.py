@@ -153,6 +153,8 @@ class ApproxPose:
         """
         if not isinstance(d, Mapping):
             raise InputError(f"{source}: expected a JSON object")
+        if json_numbers:
+            _check_unknown_fields(d, source)
         pos_kind = _kind(d, _POSITIONS, _POSITION_MARKS, source, "position")
         att_kind = _kind(d, _ATTITUDES, _ATTITUDE_MARKS, source, "attitude")
         world: CRS | None = None
@@ -275,6 +277,48 @@ def _kind(
             )
         raise InputError(f"{source}: field '{missing[0]}' is required ({hint})")
     return kind
+
+
+def _known_fields() -> list[str]:
+    names = {"crs", *_SIGMAS}
+    for group in (_POSITIONS, _ATTITUDES):
+        for fields in group.values():
+            names.update(fields)
+    return sorted(names)
+
+
+def _misspelt(key: str, known: list[str]) -> str | None:
+    """The field ``key`` stands for when it is a misspelling or another letter case of one
+    (``sigma_xy`` for ``sigma_xy_m``, ``Heading``), else None."""
+    import difflib
+
+    if key.lower() in known:
+        return key.lower()
+    close = difflib.get_close_matches(key.lower(), known, n=1, cutoff=0.8)
+    return close[0] if close else None
+
+
+def _check_unknown_fields(d: Mapping[str, Any], source: str) -> None:
+    """An APPROX.json field that is not one: an error when it looks like a misspelling of one
+    (the field it stands for would silently keep its default, or be reported missing); any
+    other (``photo``, ``notes``) is a warning that it is not read."""
+    import warnings
+
+    known = _known_fields()
+    for key in (str(k) for k in d if str(k) not in known):
+        meant = _misspelt(key, known)
+        if meant is not None:
+            raise InputError(
+                f"{source}: unknown field '{key}' (did you mean '{meant}'? docs/formats.md, "
+                "APPROX.json)"
+            )
+        alias = _ALIASES.get(key.lower())
+        if alias is None or alias in d:  # else named in the error of the missing field
+            warnings.warn(
+                f"{source}: field '{key}' is not an APPROX.json field and is not read",
+                UserWarning,
+                stacklevel=4,
+            )
 
 
 #: Other tools' names of the fields, named in the error when a field is missing.
@@ -483,6 +527,10 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
         for fields in group.values():
             known.update(fields)
     cols = {n: i for i, n in enumerate(header) if n in known}
+    for n in header:  # other columns are ignored (Orthority's camera), not misspelt ones
+        meant = _misspelt(n, _known_fields()) if n not in known else None
+        if meant is not None:
+            raise InputError(f"{where}: unknown column '{n}' (did you mean '{meant}'?)")
     named = {**cols, **{n: i for i, n in enumerate(header) if n in _ALIASES}}  # for the errors
     pos_kind = _kind(named, _POSITIONS, _POSITION_MARKS, where, "position")
     att_kind = _kind(named, _ATTITUDES, _ATTITUDE_MARKS, where, "attitude")

@@ -391,6 +391,12 @@ ROW = "p1,331460.9,6228459.24,1997.89,1.0,2.0,3.0\n"
             {},
             ["line 2", "latitude=95"],
         ),
+        (
+            "photo,x,y,z,heading,pitch,roll,sigma_xy,camera\np,331460,6228459,1997,10,0,0,500,c\n",
+            None,
+            {},
+            ["line 1", "unknown column 'sigma_xy' (did you mean 'sigma_xy_m'?)"],
+        ),
         (HDR, "EPSG:32734", {}, ["no rows"]),
         ("", None, {}, ["empty"]),
         # Other tools' column names: the error named only the missing 'x'.
@@ -429,6 +435,7 @@ ROW = "p1,331460.9,6228459.24,1997.89,1.0,2.0,3.0\n"
         "crs-conflict",
         "crs-column-garbage",
         "latitude-95",
+        "sigma-misspelt",
         "no-rows",
         "empty-file",
         "lat-lon-alt",
@@ -468,6 +475,15 @@ def test_csv_errors_are_one_line_and_name_file_line_field(
             {"azimuth": 10, "pitch": 0, "roll": 0},
             ["'heading'", "'azimuth' is not read: name it 'heading'"],
         ),
+        # Misspelt fields were ignored: the sigma kept its default, the heading was "required".
+        (
+            {"heading": 1, "pitch": 2, "roll": 3, "sigma_xy": 500},
+            ["unknown field 'sigma_xy' (did you mean 'sigma_xy_m'?"],
+        ),
+        (
+            {"Heading": 1, "pitch": 2, "roll": 3},
+            ["unknown field 'Heading' (did you mean 'heading'?"],
+        ),
     ],
     ids=[
         "both",
@@ -477,6 +493,8 @@ def test_csv_errors_are_one_line_and_name_file_line_field(
         "string",
         "geographic",
         "azimuth",
+        "sigma-misspelt",
+        "capitalised",
     ],
 )
 def test_approx_json_errors(d: dict, words: list[str], tmp_path: Path) -> None:
@@ -669,3 +687,12 @@ def test_flight_over_an_orthority_csv(tmp_path: Path) -> None:
     truth = load_truth_pose(SAMPLE / f"{PHOTO}.truth.json")
     r = rows[0]
     assert math.hypot(float(r["x"]) - truth.center[0], float(r["y"]) - truth.center[1]) < 1.0
+
+
+def test_approx_json_other_field_is_a_warning(tmp_path: Path) -> None:
+    d = {"crs": "EPSG:32734", "x": 331460.9, "y": 6228459.24, "z": 1997.89}
+    d |= {"heading": 1, "pitch": 2, "roll": 3, "photo": "IMG_1.JPG"}
+    p = _write(tmp_path / "a.json", json.dumps(d))
+    with pytest.warns(UserWarning, match=r"a\.json: field 'photo' is not an APPROX.json field"):
+        a = ApproxPose.from_json(p)
+    assert (a.x, a.heading) == (331460.9, 1.0)
