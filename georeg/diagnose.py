@@ -344,7 +344,10 @@ def photo_size_mismatch(size: tuple[int, int], camera_size: tuple[int, int]) -> 
     sx, sy = w / cw, h / ch
     few = max(8, round(0.01 * max(cw, ch)))
     if (w, h) == (ch, cw):
-        return "the photo is rotated (portrait vs landscape)"
+        return (
+            "the photo is rotated (portrait vs landscape), or the camera's size is given as "
+            "[height, width] (it is [width, height])"
+        )
     if abs(w - cw) <= few and abs(h - ch) <= few:
         words = ((w - cw, ("narrower", "wider")), (h - ch, ("shorter", "taller")))
         sides = [f"{abs(d)} px {word[d > 0]}" for d, word in words if d]

@@ -415,6 +415,10 @@ def test_photo_size_a_few_pixels_off_is_a_crop_not_a_resize() -> None:
     assert "2 px wider and 3 px shorter" in photo_size_mismatch((1502, 997), (1500, 1000))
     assert "scaled by 0.5 " in photo_size_mismatch((750, 500), (1500, 1000))
     assert "rotated" in photo_size_mismatch((1000, 1500), (1500, 1000))
+    # ... or the camera file's size in the other order (it said "rotated" only)
+    assert "or the camera's size is given as [height, width] (it is [width, height])" in (
+        photo_size_mismatch((1000, 1500), (1500, 1000))
+    )
     assert "thumbnail" in photo_size_mismatch((100, 60), (1500, 1000))
 
 
