@@ -470,7 +470,22 @@ def _georeg_camera(d: Mapping[str, Any]) -> Camera:
                 f"{key0} {list(pitch)} and {key} {[round(x, 9) for x in other]} disagree "
                 "(mm per pixel); give one"
             )
-    metric = Camera.from_metric(focal_mm, pitch, size, principal_point=pp, distortion=dist)
+    try:
+        metric = Camera.from_metric(focal_mm, pitch, size, principal_point=pp, distortion=dist)
+    except InputError as e:
+        if "field of view" not in str(e):
+            raise
+        # The focal length in pixels came from these fields: "give focal_mm" is no advice.
+        fov = str(e).split(", more than")[0].removeprefix("focal_px ")
+        unit = (
+            "sensor_size_mm in pixels or another unit (a sensor is about 5-100 mm wide)"
+            if key0.startswith("sensor")
+            else f"{key0} in micrometres (a pixel is about 0.002-0.02 mm)"
+        )
+        raise InputError(
+            f"focal_mm {focal_mm:g} / {key0} {[round(x, 9) for x in pitch]} mm = focal_px "
+            f"{fov}, more than any frame camera: is {unit}, or focal_mm in another unit?"
+        ) from None
     if focal_px is not None:
         fpx = Camera(focal_px, principal_point=metric.pp)
         if not (_agree(fpx.fx, metric.fx) and _agree(fpx.fy, metric.fy)):

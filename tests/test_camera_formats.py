@@ -211,6 +211,36 @@ def test_georeg_json_misspelled_field_is_refused(
         Camera.from_dict(d)
 
 
+@pytest.mark.parametrize(
+    ("fields", "words"),
+    [
+        (
+            {"focal_mm": 14.51, "pixel_size_mm": 10.0},
+            [
+                "focal_mm 14.51 / pixel_size_mm [10.0, 10.0] mm = focal_px 1.451 gives a 180",
+                "is pixel_size_mm in micrometres",
+            ],
+        ),
+        (
+            {"focal_mm": 14.51, "sensor_size_mm": [1500, 1000]},
+            ["sensor_size_mm / size [1.0, 1.0] mm", "is sensor_size_mm in pixels"],
+        ),
+    ],
+    ids=["pixel-size-in-um", "sensor-size-in-px"],
+)
+def test_metric_fields_in_the_wrong_unit_are_named(
+    tmp_path: Path, fields: dict[str, object], words: list[str]
+) -> None:
+    """The error advised 'is it in mm? give focal_mm and pixel_size_mm', which it had."""
+    p = _write(tmp_path, "cam.json", json.dumps({**fields, "size": [1500, 1000]}))
+    with pytest.raises(InputError) as e:
+        read_camera(p)
+    msg = str(e.value)
+    assert msg.startswith(f"{p}: ") and "give focal_mm" not in msg
+    for w in words:
+        assert w in msg, (w, msg)
+
+
 def test_georeg_json_other_field_is_a_warning(tmp_path: Path) -> None:
     raw = json.loads((SAMPLE / "camera.json").read_text())
     p = _write(tmp_path, "cam.json", json.dumps({**raw, "name": "DJI FC6310", "notes": "lab"}))
