@@ -258,6 +258,9 @@ class Camera:
     size : (int, int), optional
         Image (width, height) in pixels.
     distortion : Distortion or mapping or sequence (k1, k2, k3, p1, p2), optional
+        A sequence is in this order, not OpenCV's ``distCoeffs`` order (k1, k2, p1, p2, k3):
+        give OpenCV's coefficients by name (a mapping or :class:`Distortion`); an OpenCV
+        (1, n) or (n, 1) array is refused.
     """
 
     focal_px: float | tuple[float, float]
@@ -308,9 +311,23 @@ class Camera:
         elif not isinstance(d, Distortion):
             if isinstance(d, str | bytes):
                 raise InputError(f"distortion must be (k1, k2, k3, p1, p2), got {_shown(d)}")
+            opencv = (
+                "; OpenCV's distCoeffs are in another order, (k1, k2, p1, p2[, k3[, k4, k5, "
+                "k6]]): give them by name, Distortion(k1=..., k2=..., p1=..., p2=..., k3=...) "
+                "or a mapping"
+            )
+            shape = np.shape(d)
+            if len(shape) == 2 and 1 in shape:  # OpenCV's (1, n) or (n, 1) array
+                raise InputError(
+                    f"distortion of shape {shape} looks like OpenCV's distCoeffs; a sequence "
+                    f"is georeg's (k1, k2, k3, p1, p2){opencv}"
+                )
             vals = _floats(d, "distortion", "(k1, k2, k3, p1, p2)")
             if vals.shape != (5,):
-                raise InputError(f"distortion must be (k1, k2, k3, p1, p2), got {_shown(d)}")
+                raise InputError(
+                    f"distortion must be (k1, k2, k3, p1, p2), got {_shown(d)}"
+                    f"{opencv if vals.ndim == 1 and vals.size in (4, 8, 12, 14) else ''}"
+                )
             d = Distortion(*vals.tolist())
         coef = [getattr(d, k) for k in _DIST_KEYS]
         if not all(math.isfinite(c) for c in coef):

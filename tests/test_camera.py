@@ -70,3 +70,20 @@ def test_pose_validates_and_reports_behind_camera_as_nan():
     pose = Pose(np.eye(3), np.zeros(3))
     uv = pose.project([[0, 0, -1.0], [0, 0, 1.0]], Camera(100.0, (0.0, 0.0)))
     assert np.all(np.isnan(uv[0])) and np.allclose(uv[1], 0)
+
+
+def test_opencv_distcoeffs_array_is_refused_not_misread() -> None:
+    """OpenCV's (1, 5) distCoeffs (k1, k2, p1, p2, k3) were flattened and read as georeg's
+    order (k1, k2, k3, p1, p2): p1 became k3 and k3 became p2, silently."""
+    dist = np.array([[-0.1, 0.02, 1e-3, -5e-4, 0.001]])
+    for d in (dist, dist.T):
+        with pytest.raises(InputError, match=r"looks like OpenCV's distCoeffs.*\(k1, k2, p1, p2"):
+            Camera(1000.0, size=(1000, 800), distortion=d)
+    with pytest.raises(InputError, match=r"OpenCV's distCoeffs are in another order"):
+        Camera(1000.0, size=(1000, 800), distortion=dist.ravel()[:4])
+    by_name = Camera(
+        1000.0,
+        size=(1000, 800),
+        distortion=dict(zip(("k1", "k2", "p1", "p2", "k3"), dist.ravel(), strict=True)),
+    )
+    assert (by_name.dist.p1, by_name.dist.k3) == (1e-3, 0.001)
