@@ -34,6 +34,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -592,10 +593,11 @@ def write_flight_files(
         out / FOOTPRINTS,
         {"type": "FeatureCollection", "features": [f for r in done for f in r.features]},
     )
-    if solved and camera.size is not None:
+    named = [(p, d) for p, d in solved if _exportable(p)]  # the flight warned of the others
+    if named and camera.size is not None:
         (out / COLMAP_DIR).mkdir(exist_ok=True)
-        write_colmap(out / COLMAP_DIR, solved, camera)
-        write_odm_gcp_list(out / GCP_LIST, solved)
+        write_colmap(out / COLMAP_DIR, named, camera)
+        write_odm_gcp_list(out / GCP_LIST, named)
     write_json_lines(out / RESULTS_JSONL, [r.result if r.status == "done" else r.record
                                            for r in records if r.status != "pending"])  # fmt: skip
     write_json(out / SUMMARY, flight_state(records))
@@ -606,6 +608,12 @@ def write_flight_files(
         tifs = [Path(ortho_dir) / (Path(r.photo).stem + ORTHO_SUFFIX) for r in done]
         write_mosaic_vrt(Path(ortho_dir) / MOSAIC, [t for t in tifs if t.is_file()])
     return rows
+
+
+def _exportable(photo: str) -> bool:
+    """Whether a photo's name fits the COLMAP model and ODM's gcp_list.txt (no white space:
+    their fields are separated by it); the flight's other files hold any name."""
+    return not any(ch.isspace() for ch in photo)
 
 
 def write_json_lines(path: Path, objects: list[dict[str, Any] | None]) -> None:
@@ -1007,6 +1015,15 @@ def flight(
             raise InputError(f"{path}: no such {what} file")
         check_raster(path)  # a reference every photo would fail on stops the flight here
     jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem))
+    spaced = [j.name for j in jobs if not _exportable(j.name)]
+    if spaced:
+        more = f" and {len(spaced) - 1} more" if len(spaced) > 1 else ""
+        warnings.warn(
+            f"{spaced[0]!r}{more}: left out of the COLMAP model and gcp_list.txt, whose "
+            "formats cannot hold a name with spaces (rename the photos to have them there)",
+            UserWarning,
+            stacklevel=2,
+        )
     return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
 
 

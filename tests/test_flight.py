@@ -336,3 +336,24 @@ def test_eo_rows_copy_result_json_s_angles_to_the_last_digit():
         row = eo_record("p.jpg", _result_view(d), crs=crs)
         for col in ("omega", "phi", "kappa", "heading", "pitch", "roll"):
             assert row[col] == d[f"{col}_deg"], (col, row[col], d[f"{col}_deg"])
+
+
+def test_a_photo_name_with_a_space_is_left_out_of_colmap_and_odm_only(tmp_path):
+    """'my photo.jpg' ended the flight after solving it ("COLMAP image names cannot contain
+    spaces"): no summary, report, results.jsonl nor gcp_list.txt for any photo."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for src, dst in (("nadir", "my photo"), ("oblique30", "oblique30")):
+        shutil.copy(SAMPLE / f"{src}.jpg", photos / f"{dst}.jpg")
+        shutil.copy(SAMPLE / f"{src}.approx.json", photos / f"{dst}.approx.json")
+    out = tmp_path / "out"
+    with pytest.warns(UserWarning, match=r"^'my photo.jpg': left out of the COLMAP model and"):
+        s = flight(photos, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", SAMPLE / "camera.json", out)
+    assert [p["status"] for p in s.photos] == ["done", "done"]
+    for name in ("flight_summary.json", "flight_report.html", "results.jsonl"):
+        assert (out / name).is_file(), name
+    rows = (out / "gcp_list.txt").read_text().splitlines()[1:]
+    assert rows and {r.split("\t")[5] for r in rows} == {"oblique30.jpg"}
+    assert "my photo" not in (out / "colmap" / "images.txt").read_text()
+    with open(out / "exterior_orientations.csv", newline="") as f:
+        assert [r["photo"] for r in csv.DictReader(f)] == ["my photo.jpg", "oblique30.jpg"]
