@@ -257,9 +257,11 @@ def find_jobs(
     stems: dict[str, Path] = {}
     for f in files:
         if f.stem in stems:
+            other = stems[f.stem]
+            but = "" if f.name == other.name else " but for the extension"  # another folder
             raise InputError(
-                f"{f}: same name as {stems[f.stem]} but for the extension; their results "
-                "would share one file: put them in separate flights"
+                f"{f}: same name as {other}{but}; their results would share one file: put "
+                "them in separate flights"
             )
         stems[f.stem] = f
     jobs = []

@@ -357,3 +357,23 @@ def test_a_photo_name_with_a_space_is_left_out_of_colmap_and_odm_only(tmp_path):
     assert "my photo" not in (out / "colmap" / "images.txt").read_text()
     with open(out / "exterior_orientations.csv", newline="") as f:
         assert [r["photo"] for r in csv.DictReader(f)] == ["my photo.jpg", "oblique30.jpg"]
+
+
+def test_two_photos_of_one_name_in_two_folders_are_named_as_such(tmp_path):
+    """A glob over folders: the error said 'same name ... but for the extension'."""
+    for sub, name in (
+        ("a", "IMG_1.JPG"),
+        ("b", "IMG_1.JPG"),
+        ("a", "IMG_2.jpg"),
+        ("a", "IMG_2.JPG"),
+    ):
+        (tmp_path / sub).mkdir(exist_ok=True)
+        (tmp_path / sub / name).write_bytes(b"")
+    with pytest.raises(InputError) as e:
+        find_jobs(str(tmp_path / "*" / "IMG_1.JPG"), None, None, 0)
+    assert str(e.value) == (
+        f"{tmp_path / 'b' / 'IMG_1.JPG'}: same name as {tmp_path / 'a' / 'IMG_1.JPG'}; their "
+        "results would share one file: put them in separate flights"
+    )
+    with pytest.raises(InputError, match=r"IMG_2.JPG but for the extension; their results"):
+        find_jobs(tmp_path / "a", None, None, 0)
