@@ -20,6 +20,7 @@ it ("double mapping"), as in a classic orthorectification without a true-ortho s
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -236,7 +237,26 @@ class OrthoGrid:
         return self.width * self.height * int(bands) * np.dtype(dtype).itemsize
 
 
+def _check_arguments(camera: Any, pose: Any, dem: Any) -> None:
+    """The objects :func:`orthorectify` takes, each named when it is something else (a
+    file's path was an AttributeError deep inside)."""
+    for name, value, kind, hint in (
+        ("camera", camera, Camera, "read a camera file with georeg.read_camera"),
+        ("pose", pose, Pose, "a GeoregResult's is result.pose"),
+        ("dem", dem, Raster, "read it with georeg.ortho.read_photo_dem(path, camera, pose, crs)"),
+    ):
+        if not isinstance(value, kind):
+            raise InputError(
+                f"{name} must be a georeg.{kind.__name__}, got a {type(value).__name__} ({hint})"
+            )
+
+
 def _check_photo(photo: ArrayLike, camera: Camera) -> tuple[NDArray[Any], Camera]:
+    if isinstance(photo, str | os.PathLike):
+        raise InputError(
+            f"photo must be an image array, got the path {str(photo)!r} (read it with "
+            "georeg.photo.read_colour_photo)"
+        )
     img = np.asarray(photo)
     if img.ndim not in (2, 3) or img.shape[0] < 1 or img.shape[1] < 1:
         raise InputError(f"photo must be (h, w) or (h, w, c), got shape {img.shape}")
@@ -545,6 +565,7 @@ def orthorectify(
         Photo/camera size mismatch, bad resolution or bounds, or a footprint off the DEM.
     """
     opt = merge_options(OrthoOptions, options, shortcuts, "orthorectify")
+    _check_arguments(camera, pose, dem)
     img, camera = _check_photo(photo, camera)
     grid = _options_grid(camera, pose, dem, opt)
     rect = _Rectifier(img, camera, pose, dem, grid, opt.occlusion, opt.occlusion_tol_m)
@@ -726,6 +747,7 @@ def orthorectify_to_file(
     """
     opt = merge_options(OrthoFileOptions, options, shortcuts, "orthorectify_to_file")
     alpha = opt.alpha
+    _check_arguments(camera, pose, dem)
     img, camera = _check_photo(photo, camera)
     if grid is None:
         grid = _options_grid(camera, pose, dem, opt)

@@ -11,6 +11,7 @@ shadow of the occlusion test is computed by hand for a straight wall.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import cv2
@@ -27,7 +28,13 @@ from georeg.cli.ortho import ortho_command
 from georeg.errors import InputError
 from georeg.geo.crs import crs_to_dict
 from georeg.geo.raster import Raster, read_dem, read_ortho
-from georeg.ortho import OrthoImage, orthorectify, photo_gsd, write_orthophoto
+from georeg.ortho import (
+    OrthoImage,
+    orthorectify,
+    orthorectify_to_file,
+    photo_gsd,
+    write_orthophoto,
+)
 from georeg.synth import load_truth_pose, photo_ground_points, render_photo
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -527,3 +534,25 @@ def test_channels_first_photo_is_named() -> None:
     dem = read_dem(SAMPLE / "dem.tif")
     with pytest.raises(InputError, match=rf"channels-first.*\({h}, {w}, 3\)"):
         orthorectify(np.zeros((3, h, w), np.uint8), camera, pose, dem)
+
+
+def test_api_arguments_of_another_kind_are_named(tmp_path: Path) -> None:
+    """A path for the DEM, camera or photo, a tuple for the pose: AttributeErrors inside."""
+    camera = Camera.from_json(SAMPLE / "camera.json")
+    pose = Pose.from_heading_pitch_roll([331460.9, 6228459.24, 1997.89], 10.5, -4.2, -3.1)
+    dem = read_dem(SAMPLE / "dem.tif")
+    img = np.zeros((1000, 1500), np.uint8)
+    for args, message in [
+        ((img, camera, pose, str(SAMPLE / "dem.tif")), "dem must be a georeg.Raster, got a str"),
+        (
+            (img, str(SAMPLE / "camera.json"), pose, dem),
+            "camera must be a georeg.Camera, got a str",
+        ),
+        ((img, camera, (pose.R, pose.center), dem), "pose must be a georeg.Pose, got a tuple"),
+        ((SAMPLE / "nadir.jpg", camera, pose, dem), "photo must be an image array, got the path"),
+    ]:
+        with pytest.raises(InputError, match="^" + re.escape(message)):
+            orthorectify(*args)  # type: ignore[arg-type]
+        with pytest.raises(InputError, match="^" + re.escape(message)):
+            orthorectify_to_file(tmp_path / "o.tif", *args)  # type: ignore[arg-type]
+    assert not (tmp_path / "o.tif").exists()
