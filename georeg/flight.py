@@ -1206,8 +1206,11 @@ def collect(out_dir: str | Path, camera: Camera | str | Path) -> list[dict[str, 
     return [{"photo": r.photo, "status": r.status, "reason": r.reason} for r in records]
 
 
-def print_summary(summary: FlightSummary, stream: TextIO = sys.stdout) -> None:
-    """Every photo with its status, then the counts."""
+def print_summary(summary: FlightSummary, stream: TextIO | None = None) -> None:
+    """Every photo with its status, then the counts, on ``stream`` (default: the current
+    ``sys.stdout``; a default bound when the module was imported printed to whatever
+    stdout was then, closed since under a redirection or a test's capture)."""
+    stream = sys.stdout if stream is None else stream
     for p in summary.photos:
         status = {
             "done": "done",

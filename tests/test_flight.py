@@ -377,3 +377,20 @@ def test_two_photos_of_one_name_in_two_folders_are_named_as_such(tmp_path):
     )
     with pytest.raises(InputError, match=r"IMG_2.JPG but for the extension; their results"):
         find_jobs(tmp_path / "a", None, None, 0)
+
+
+def test_print_summary_writes_to_the_stdout_of_the_call(tmp_path):
+    """Its default stream was the sys.stdout of the module's import: a later redirection
+    (a test's capture since closed) was an internal error, 'I/O operation on closed file'."""
+    import contextlib
+    import io
+
+    from georeg.flight import FlightSummary, print_summary
+
+    s = FlightSummary(
+        photos=[{"photo": "a.jpg", "status": "done", "reason": ""}], out_dir=tmp_path, seconds=1.0
+    )
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        print_summary(s)
+    assert buf.getvalue().startswith("a.jpg: done\n1 of 1 photos georegistered")
