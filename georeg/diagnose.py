@@ -293,6 +293,13 @@ def camera_below_terrain(
     if not (math.isfinite(z) and math.isfinite(terrain)) or z - terrain >= 1.0:
         return None
     where = "under the camera" if under_camera else "lowest in the photo's region"
+    if terrain > _HIGHEST_M:  # no terrain is that high: the DEM's unit, not the camera's z
+        return (
+            f"{what} z={z:.1f} m is below the terrain ({terrain:.1f} m {where} in {dem}), "
+            f"higher than any terrain on Earth: are the DEM's heights in centimetres or "
+            "another unit? georeg reads metres, or feet when the file says so (band unit "
+            "tag or vertical CRS)"
+        )
     return (
         f"{what} z={z:.1f} m is below the terrain ({terrain:.1f} m "
         f"{where} in {dem}): is z height above ground? give it in the DEM's vertical datum "

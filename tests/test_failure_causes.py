@@ -241,6 +241,17 @@ def test_z_as_height_above_ground_is_named(
     assert "feet" not in line
 
 
+def test_dem_in_centimetres_is_named_not_z_above_ground(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Heights no terrain has: the error asked whether z was height above ground.
+    dem = _dem(tmp_path, _sample_heights() * 100.0)
+    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem)
+    line = _error(code, err)
+    assert "higher than any terrain on Earth: are the DEM's heights in centimetres" in line
+    assert "height above ground" not in line
+
+
 def test_angles_in_radians_are_hinted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # The nadir photo's heading, pitch, roll in radians: the error named only the position
     # and the height, never the angles.
