@@ -153,6 +153,8 @@ class ApproxPose:
         """
         if not isinstance(d, Mapping):
             raise InputError(f"{source}: expected a JSON object")
+        if json_numbers:
+            _check_unknown_fields(d, source)
         pos_kind = _kind(d, _POSITIONS, _POSITION_MARKS, source, "position")
         att_kind = _kind(d, _ATTITUDES, _ATTITUDE_MARKS, source, "attitude")
         world: CRS | None = None
@@ -265,8 +267,77 @@ def _kind(
             if found
             else f"give {', '.join(sets[kind])}{others}"
         )
+        other = [str(k) for k in d if str(k).lower() in _ALIASES]
+        if other:
+            olds = ", ".join(f"'{k}'" for k in other)
+            news = ", ".join(f"'{_ALIASES[k.lower()]}'" for k in other)
+            one = len(other) == 1
+            hint += (
+                f"; {olds} {'is' if one else 'are'} not read: name {'it' if one else 'them'} {news}"
+            )
         raise InputError(f"{source}: field '{missing[0]}' is required ({hint})")
     return kind
+
+
+def _known_fields() -> list[str]:
+    names = {"crs", *_SIGMAS}
+    for group in (_POSITIONS, _ATTITUDES):
+        for fields in group.values():
+            names.update(fields)
+    return sorted(names)
+
+
+def _misspelt(key: str, known: list[str]) -> str | None:
+    """The field ``key`` stands for when it is a misspelling or another letter case of one
+    (``sigma_xy`` for ``sigma_xy_m``, ``Heading``), else None."""
+    import difflib
+
+    if key.lower() in known:
+        return key.lower()
+    close = difflib.get_close_matches(key.lower(), known, n=1, cutoff=0.8)
+    return close[0] if close else None
+
+
+def _check_unknown_fields(d: Mapping[str, Any], source: str) -> None:
+    """An APPROX.json field that is not one: an error when it looks like a misspelling of one
+    (the field it stands for would silently keep its default, or be reported missing); any
+    other (``photo``, ``notes``) is a warning that it is not read."""
+    import warnings
+
+    known = _known_fields()
+    for key in (str(k) for k in d if str(k) not in known):
+        meant = _misspelt(key, known)
+        if meant is not None:
+            raise InputError(
+                f"{source}: unknown field '{key}' (did you mean '{meant}'? docs/formats.md, "
+                "APPROX.json)"
+            )
+        alias = _ALIASES.get(key.lower())
+        if alias is None or alias in d:  # else named in the error of the missing field
+            warnings.warn(
+                f"{source}: field '{key}' is not an APPROX.json field and is not read",
+                UserWarning,
+                stacklevel=4,
+            )
+
+
+#: Other tools' names of the fields, named in the error when a field is missing.
+_ALIASES = {
+    "lat": "latitude",
+    "lon": "longitude",
+    "lng": "longitude",
+    "long": "longitude",
+    "alt": "altitude",
+    "easting": "x",
+    "northing": "y",
+    "east": "x",
+    "north": "y",
+    "height": "z",
+    "elevation": "z",
+    "elev": "z",
+    "azimuth": "heading",
+    "tilt": "pitch",
+}
 
 
 def _make(
@@ -456,8 +527,13 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
         for fields in group.values():
             known.update(fields)
     cols = {n: i for i, n in enumerate(header) if n in known}
-    pos_kind = _kind(cols, _POSITIONS, _POSITION_MARKS, where, "position")
-    att_kind = _kind(cols, _ATTITUDES, _ATTITUDE_MARKS, where, "attitude")
+    for n in header:  # other columns are ignored (Orthority's camera), not misspelt ones
+        meant = _misspelt(n, _known_fields()) if n not in known else None
+        if meant is not None:
+            raise InputError(f"{where}: unknown column '{n}' (did you mean '{meant}'?)")
+    named = {**cols, **{n: i for i, n in enumerate(header) if n in _ALIASES}}  # for the errors
+    pos_kind = _kind(named, _POSITIONS, _POSITION_MARKS, where, "position")
+    att_kind = _kind(named, _ATTITUDES, _ATTITUDE_MARKS, where, "attitude")
     needs_world = pos_kind == "xyz" or att_kind == "opk"
 
     prj = p.with_suffix(".prj")

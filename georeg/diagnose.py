@@ -36,6 +36,10 @@ __all__ = [
     "dem_heights_in_crs_feet",
     "nothing_matched",
     "photo_size_mismatch",
+    "position_mix_up",
+    "angles_in_radians",
+    "points_outside_image",
+    "looking_up_from_below",
     "FEW_LANDMARKS",
     "SCALE_TOLERANCE",
 ]
@@ -336,6 +340,13 @@ def camera_below_terrain(
     if not (math.isfinite(z) and math.isfinite(terrain)) or z - terrain >= 1.0:
         return None
     where = "under the camera" if under_camera else "lowest in the photo's region"
+    if terrain > _HIGHEST_M:  # no terrain is that high: the DEM's unit, not the camera's z
+        return (
+            f"{what} z={z:.1f} m is below the terrain ({terrain:.1f} m {where} in {dem}), "
+            f"higher than any terrain on Earth: are the DEM's heights in centimetres or "
+            "another unit? georeg reads metres, or feet when the file says so (band unit "
+            "tag or vertical CRS)"
+        )
     return (
         f"{what} z={z:.1f} m is below the terrain ({terrain:.1f} m "
         f"{where} in {dem}): is z height above ground? give it in the DEM's vertical datum "
@@ -401,7 +412,10 @@ def photo_size_mismatch(size: tuple[int, int], camera_size: tuple[int, int]) -> 
     sx, sy = w / cw, h / ch
     few = max(8, round(0.01 * max(cw, ch)))
     if (w, h) == (ch, cw):
-        return "the photo is rotated (portrait vs landscape)"
+        return (
+            "the photo is rotated (portrait vs landscape), or the camera's size is given as "
+            "[height, width] (it is [width, height])"
+        )
     if abs(w - cw) <= few and abs(h - ch) <= few:
         words = ((w - cw, ("narrower", "wider")), (h - ch, ("shorter", "taller")))
         sides = [f"{abs(d)} px {word[d > 0]}" for d, word in words if d]
@@ -510,4 +524,83 @@ def nothing_matched(
     return (
         "no part of the photo matched the reference: is it the right photo / area? (if it "
         f"is, the approximate position may be off by {off}; raise sigma_xy_m{z_too}) ({stats})"
+    )
+
+
+def position_mix_up(
+    x: float,
+    y: float,
+    projected: bool,
+    extent: tuple[float, float, float, float],
+    what: str = "the approximate pose",
+) -> str:
+    """The likely mistake behind an approximate position ``x, y`` off a raster whose
+    ``extent`` (left, bottom, right, top) is in the position's CRS, or "" for none seen:
+    longitude and latitude given in a ``projected`` CRS, or x and y swapped (northing
+    first, the axis order of many national grids' own definitions) when ``y, x`` is on it.
+    ``what`` names the pose in the advice that ends the hint.
+    """
+    left, bottom, right, top = extent
+    if projected and abs(x) <= 180.0 and abs(y) <= 90.0:
+        return (
+            f"x={x:g}, y={y:g} look like longitude and latitude in degrees, but the CRS is "
+            "projected (metres): give the CRS as EPSG:4326, or the fields longitude and "
+            f"latitude; check {what} and its CRS"
+        )
+    if left <= y <= right and bottom <= x <= top:
+        return (
+            "x and y look swapped (northing or latitude given first?): x is the easting or "
+            "longitude, y the northing or latitude, whatever the CRS's axis order, and "
+            f"x={y:.10g}, y={x:.10g} is on the raster; "
+            f"check {what} and its CRS"
+        )
+    return ""
+
+
+def angles_in_radians(angles: Sequence[float], sigma_angle_deg: float) -> str:
+    """A hint for a prior that found no pose, or "": ``angles`` (heading, pitch, roll,
+    degrees) all within +-2 pi, so that they may be radians, and read as radians they would
+    move the attitude by more than ``sigma_angle_deg``. Degrees that small are a legitimate
+    nadir photo flown near grid north too, so this is never an error of its own."""
+    a = [float(v) for v in angles]
+    if not all(abs(v) <= 2.0 * math.pi for v in a):
+        return ""
+    if max(abs(math.degrees(v) - v) for v in a) <= sigma_angle_deg:
+        return ""
+    given = ", ".join(f"{v:g}" for v in a)
+    meant = ", ".join(f"{math.degrees(v):.1f}" for v in a)
+    return (
+        f"; heading, pitch, roll {given} are all within +-2 pi: if they are radians, give "
+        f"them in degrees ({meant})"
+    )
+
+
+def points_outside_image(
+    uv: NDArray[np.floating], ids: Sequence[str], size: tuple[int, int]
+) -> tuple[int, str]:
+    """How many image points ``uv`` (n, 2) lie outside an image of ``size`` (w, h) (u in
+    [-0.5, w - 0.5], v in [-0.5, h - 0.5]), and the first few of them by id, e.g.
+    ``"L003 at (-520.1, 310.0)"``; (0, "") when none do."""
+    w, h = size
+    u, v = uv[:, 0], uv[:, 1]
+    out = ~((u >= -0.5) & (u <= w - 0.5) & (v >= -0.5) & (v <= h - 0.5))
+    idx = np.flatnonzero(out)
+    shown = ", ".join(f"{ids[i]} at ({u[i]:.1f}, {v[i]:.1f})" for i in idx[:3])
+    return int(idx.size), shown + (", ..." if idx.size > 3 else "")
+
+
+def looking_up_from_below(
+    R: NDArray[np.floating], center: NDArray[np.floating], z: NDArray[np.floating]
+) -> str:
+    """A warning for a pose (``R`` world -> camera, ``center``) below every landmark height
+    ``z`` with its optical axis pointing up, or "": what a mirrored frame gives an aerial
+    photo's resection (X and Y swapped, x and y swapped, or y counted up), since a mirror
+    image of the landmarks is seen from under the ground."""
+    if z.size == 0 or not (float(center[2]) < float(np.min(z)) and float(R[2, 2]) > 0.0):
+        return ""
+    return (
+        f"the camera is below all {count(int(z.size), 'landmark')} of its consensus (z = "
+        f"{float(center[2]):.1f} m, lowest landmark {float(np.min(z)):.1f} m) and looks up at "
+        "them: for an aerial photo a frame is mirrored: X and Y swapped (northing first), x "
+        "and y swapped, or y counted up from the bottom (georeg's y grows down)"
     )

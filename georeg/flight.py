@@ -34,6 +34,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -154,7 +155,7 @@ def _rows_for(rows: list[ApproxRow], files: list[Path], where: str) -> dict[Path
         hits = [f for s, f in scored if s == best]
         at = f"{where}, line {row.line}"
         if best == 0:
-            raise InputError(f"{at}: photo {row.name!r} not found")
+            raise InputError(f"{at}: photo {row.name!r} not found{_case_hint(row.name, files)}")
         if len(hits) > 1:
             raise InputError(
                 f"{at}: photo {row.name!r} matches {hits[0].name!r} and {hits[1].name!r}; "
@@ -166,6 +167,18 @@ def _rows_for(rows: list[ApproxRow], files: list[Path], where: str) -> dict[Path
             )
         out[hits[0]] = row
     return out
+
+
+def _case_hint(listed: str, files: list[Path]) -> str:
+    """For a table's photo name that matches no photo: the photo it names but for the letter
+    case (a table written on Windows or macOS, whose file systems ignore it), or ""."""
+    near = [f.name for f in files if name_match(listed.lower(), f.name.lower())]
+    if not near:
+        return ""
+    return (
+        f" (photo {near[0]!r} differs only in letter case; names are matched as they are "
+        "written: correct the table or rename the photo)"
+    )
 
 
 def find_jobs(
@@ -180,9 +193,9 @@ def find_jobs(
     Parameters
     ----------
     photos : str or Path
-        A folder of photos, a glob pattern (``"flight/*.JPG"``), or a manifest CSV with a row
-        per photo and its approximate pose (read as ``approx_csv``; photo names relative to
-        the CSV's folder).
+        A folder of photos, a glob pattern (``"flight/*.JPG"``) or one photo, or a manifest
+        CSV with a row per photo and its approximate pose (read as ``approx_csv``; photo
+        names relative to the CSV's folder).
     approx_csv : str or Path, optional
         A table with a row per photo, read by its header (:func:`georeg.approx.read_approx_csv`:
         georeg's flight CSV or Orthority's exterior CSV). A row names its photo by file name,
@@ -214,7 +227,9 @@ def find_jobs(
     rows = None
     if approx_csv is not None:  # a malformed table is reported before any photo is looked at
         rows = read_approx_csv(approx_csv, crs=approx_crs)
-    if p.is_file():  # a manifest CSV
+    if p.is_file() and _is_photo(p):  # one photo: a pattern that matches it alone
+        files = [p]
+    elif p.is_file():  # a manifest CSV
         if approx_csv is not None:
             raise InputError(f"{p}: a manifest CSV already gives the poses; drop --approx")
         approx_csv = p
@@ -242,9 +257,11 @@ def find_jobs(
     stems: dict[str, Path] = {}
     for f in files:
         if f.stem in stems:
+            other = stems[f.stem]
+            but = "" if f.name == other.name else " but for the extension"  # another folder
             raise InputError(
-                f"{f}: same name as {stems[f.stem]} but for the extension; their results "
-                "would share one file: put them in separate flights"
+                f"{f}: same name as {other}{but}; their results would share one file: put "
+                "them in separate flights"
             )
         stems[f.stem] = f
     jobs = []
@@ -578,10 +595,11 @@ def write_flight_files(
         out / FOOTPRINTS,
         {"type": "FeatureCollection", "features": [f for r in done for f in r.features]},
     )
-    if solved and camera.size is not None:
+    named = [(p, d) for p, d in solved if _exportable(p)]  # the flight warned of the others
+    if named and camera.size is not None:
         (out / COLMAP_DIR).mkdir(exist_ok=True)
-        write_colmap(out / COLMAP_DIR, solved, camera)
-        write_odm_gcp_list(out / GCP_LIST, solved)
+        write_colmap(out / COLMAP_DIR, named, camera)
+        write_odm_gcp_list(out / GCP_LIST, named)
     write_json_lines(out / RESULTS_JSONL, [r.result if r.status == "done" else r.record
                                            for r in records if r.status != "pending"])  # fmt: skip
     write_json(out / SUMMARY, flight_state(records))
@@ -592,6 +610,12 @@ def write_flight_files(
         tifs = [Path(ortho_dir) / (Path(r.photo).stem + ORTHO_SUFFIX) for r in done]
         write_mosaic_vrt(Path(ortho_dir) / MOSAIC, [t for t in tifs if t.is_file()])
     return rows
+
+
+def _exportable(photo: str) -> bool:
+    """Whether a photo's name fits the COLMAP model and ODM's gcp_list.txt (no white space:
+    their fields are separated by it); the flight's other files hold any name."""
+    return not any(ch.isspace() for ch in photo)
 
 
 def write_json_lines(path: Path, objects: list[dict[str, Any] | None]) -> None:
@@ -993,6 +1017,15 @@ def flight(
             raise InputError(f"{path}: no such {what} file")
         check_raster(path)  # a reference every photo would fail on stops the flight here
     jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem))
+    spaced = [j.name for j in jobs if not _exportable(j.name)]
+    if spaced:
+        more = f" and {len(spaced) - 1} more" if len(spaced) > 1 else ""
+        warnings.warn(
+            f"{spaced[0]!r}{more}: left out of the COLMAP model and gcp_list.txt, whose "
+            "formats cannot hold a name with spaces (rename the photos to have them there)",
+            UserWarning,
+            stacklevel=2,
+        )
     return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
 
 
@@ -1173,8 +1206,11 @@ def collect(out_dir: str | Path, camera: Camera | str | Path) -> list[dict[str, 
     return [{"photo": r.photo, "status": r.status, "reason": r.reason} for r in records]
 
 
-def print_summary(summary: FlightSummary, stream: TextIO = sys.stdout) -> None:
-    """Every photo with its status, then the counts."""
+def print_summary(summary: FlightSummary, stream: TextIO | None = None) -> None:
+    """Every photo with its status, then the counts, on ``stream`` (default: the current
+    ``sys.stdout``; a default bound when the module was imported printed to whatever
+    stdout was then, closed since under a redirection or a test's capture)."""
+    stream = sys.stdout if stream is None else stream
     for p in summary.photos:
         status = {
             "done": "done",

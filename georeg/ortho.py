@@ -20,6 +20,7 @@ it ("double mapping"), as in a classic orthorectification without a true-ortho s
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -237,7 +238,26 @@ class OrthoGrid:
         return self.width * self.height * int(bands) * np.dtype(dtype).itemsize
 
 
+def _check_arguments(camera: Any, pose: Any, dem: Any) -> None:
+    """The objects :func:`orthorectify` takes, each named when it is something else (a
+    file's path was an AttributeError deep inside)."""
+    for name, value, kind, hint in (
+        ("camera", camera, Camera, "read a camera file with georeg.read_camera"),
+        ("pose", pose, Pose, "a GeoregResult's is result.pose"),
+        ("dem", dem, Raster, "read it with georeg.ortho.read_photo_dem(path, camera, pose, crs)"),
+    ):
+        if not isinstance(value, kind):
+            raise InputError(
+                f"{name} must be a georeg.{kind.__name__}, got a {type(value).__name__} ({hint})"
+            )
+
+
 def _check_photo(photo: ArrayLike, camera: Camera) -> tuple[NDArray[Any], Camera]:
+    if isinstance(photo, str | os.PathLike):
+        raise InputError(
+            f"photo must be an image array, got the path {str(photo)!r} (read it with "
+            "georeg.photo.read_colour_photo)"
+        )
     img = np.asarray(photo)
     if img.ndim not in (2, 3) or img.shape[0] < 1 or img.shape[1] < 1:
         raise InputError(f"photo must be (h, w) or (h, w, c), got shape {img.shape}")
@@ -526,7 +546,9 @@ def orthorectify(
     pose : Pose
         Exterior orientation in the DEM's CRS (metres; ``x_cam = R @ (X - center)``).
     dem : Raster
-        Heights in metres, in the pose's frame; bilinear between cell centres.
+        Heights in metres, in the pose's frame; bilinear between cell centres. For a
+        :class:`georeg.GeoregResult` ``r``: ``read_photo_dem(path, camera, r.pose,
+        r.working_crs)`` (:func:`read_photo_dem`, heights converted from the file's unit).
     options : OrthoOptions, optional
         The output grid (``resolution``, ``bounds``, ``crs``) and the occlusion test
         (``occlusion``, ``occlusion_tol_m``); default ``OrthoOptions()``.
@@ -544,6 +566,7 @@ def orthorectify(
         Photo/camera size mismatch, bad resolution or bounds, or a footprint off the DEM.
     """
     opt = merge_options(OrthoOptions, options, shortcuts, "orthorectify")
+    _check_arguments(camera, pose, dem)
     img, camera = _check_photo(photo, camera)
     grid = _options_grid(camera, pose, dem, opt)
     rect = _Rectifier(img, camera, pose, dem, grid, opt.occlusion, opt.occlusion_tol_m)
@@ -725,6 +748,7 @@ def orthorectify_to_file(
     """
     opt = merge_options(OrthoFileOptions, options, shortcuts, "orthorectify_to_file")
     alpha = opt.alpha
+    _check_arguments(camera, pose, dem)
     img, camera = _check_photo(photo, camera)
     if grid is None:
         grid = _options_grid(camera, pose, dem, opt)
@@ -888,7 +912,7 @@ def read_photo_dem(
     h, p, r = pose.heading_pitch_roll()
     x, y, z = (float(v) for v in pose.center)
     near = ApproxPose(wcrs, x, y, z, h, p, r, 1.0, 1.0, 0.5)
-    bounds = _footprint_bounds(pose, camera, near, dem, wcrs, dem_nodata, unit.metres)
+    bounds = _footprint_bounds(pose, camera, near, dem, wcrs, dem_nodata, unit.metres, "the pose")
     # No resampling when the frame is the DEM's CRS (or its horizontal part).
     same = horizontal_crs(wcrs).equals(horizontal_crs(_file_crs(dem)))
     k = dem_decimation(Path(dem), wcrs, bounds, pose, camera, resolution_m, dem_nodata,

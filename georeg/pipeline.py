@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -140,6 +140,17 @@ class GeoregResult:
         quantity above is in full-resolution pixels all the same.
     template_px : int
         Side of the correlation templates of the final matches, in pixels of that level.
+
+    Notes
+    -----
+    ``pose`` (property) is the same pose in ``working_crs``, not in ``crs``: with ``crs``
+    geographic or Web Mercator its ``center`` differs from ``center`` above. It is what
+    :func:`georeg.ortho.read_photo_dem` and :func:`georeg.orthorectify` take, with
+    ``working_crs`` as the frame. ``std`` (property): one-sigma ``x, y, z`` (metres, along
+    the axes of ``working_crs``) and ``heading, pitch, roll`` (degrees). To write the
+    result's files: :func:`georeg.formats.georeg_result_to_dict` and
+    :func:`~georeg.formats.write_json` (RESULT.json), :func:`~georeg.formats.eo_record` and
+    :func:`~georeg.formats.write_eo_csv` (EO CSV), :func:`~georeg.formats.footprints_geojson`.
     """
 
     resection: Resection
@@ -165,7 +176,8 @@ class GeoregResult:
 
     @property
     def pose(self) -> Pose:
-        """The pose in the working frame."""
+        """The pose in the working frame (``working_crs``; ``center`` and ``heading_deg``
+        are in ``crs``)."""
         return self.adjustment.pose if self.adjustment is not None else self.resection.pose
 
     @property
@@ -357,8 +369,8 @@ def georegister(
     photo: str | Path | NDArray[Any],
     ortho: str | Path,
     dem: str | Path,
-    camera: Camera,
-    approx: ApproxPose | None = None,
+    camera: Camera | str | Path,
+    approx: ApproxPose | str | Path | Mapping[str, Any] | None = None,
     *,
     landmarks: str | Path | list[Landmark] | None = None,
     options: SolveOptions | None = None,
@@ -373,14 +385,17 @@ def georegister(
 
     Parameters
     ----------
-    photo : path or (h, w) array
-        The photograph (plain image; its size must match ``camera.size`` when given).
+    photo : path or (h, w) array, or colour (h, w, 3 or 4) or (3 or 4, h, w) array
+        The photograph (plain image; its size must match ``camera.size`` when given). Colour
+        is matched as the mean of its bands (alpha dropped), as a colour file is.
     ortho, dem : path
         Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and resolution).
-    camera : Camera
-        Interior orientation.
-    approx : ApproxPose, optional
-        Approximate pose and its uncertainty: it guides the correlation. Without one, and
+    camera : Camera, or path of a camera file
+        Interior orientation (a path is read by :func:`georeg.read_camera`).
+    approx : ApproxPose, or path of an APPROX.json or CSV table, or APPROX.json mapping; optional
+        Approximate pose and its uncertainty: it guides the correlation. A path is read as
+        ``georeg solve --approx`` reads it (a table's row by the photo's name; the ortho's
+        CRS when the file names none), a mapping by :meth:`ApproxPose.from_dict`. Without one, and
         with ``search_area`` and/or ``height_range`` given, the coarse global search
         (:mod:`georeg.search`, experimental) finds candidates for near-vertical photos, and
         the guided solve from each decides (the consensus least likely by chance wins;
@@ -412,7 +427,10 @@ def georegister(
         flipped, before that (``docs/conventions.md``, "When a solve fails").
     """
     opt = SolveOptions.merged(options, shortcuts)
+    camera, approx = _camera_and_approx(camera, approx, photo, ortho)
     full_camera = photo_camera(photo, camera)
+    if isinstance(photo, np.ndarray):
+        photo = _grey_array(photo)  # colour as the mean of its bands, once for every stage
     if approx is None:
         return _search_and_solve(photo, ortho, dem, full_camera, landmarks, opt)
     wcrs, pose0 = start_pose(ortho, approx)
@@ -742,6 +760,9 @@ class _Solve:
                 sigma_z_m=approx.sigma_z_m,
                 requested=self.opt.n_landmarks if self.landmarks is None else None,
             )
+            + diagnose.angles_in_radians(
+                (approx.heading, approx.pitch, approx.roll), approx.sigma_angle_deg
+            )
         )
 
     def feet_crs_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
@@ -862,6 +883,35 @@ class _Solve:
 # -- stages ------------------------------------------------------------------------------------
 
 
+def _camera_and_approx(
+    camera: Any, approx: Any, photo: Any, ortho: str | Path
+) -> tuple[Camera, ApproxPose | None]:
+    """:func:`georegister`'s camera and approximate pose given as objects, files or (the
+    pose) a mapping, as objects; anything else is an InputError naming the argument (it was
+    an AttributeError deep in a stage)."""
+    from .approx import read_approx
+    from .camera_formats import read_camera
+
+    if isinstance(camera, str | os.PathLike):
+        camera = read_camera(Path(os.fspath(camera)))
+    if not isinstance(camera, Camera):
+        raise InputError(
+            f"camera must be a georeg.Camera or the path of a camera file, got a "
+            f"{type(camera).__name__}"
+        )
+    if isinstance(approx, str | os.PathLike):
+        name = Path(os.fspath(photo)) if isinstance(photo, str | os.PathLike) else None
+        approx = read_approx(Path(os.fspath(approx)), name, default_crs=lambda: _file_crs(ortho))
+    elif isinstance(approx, Mapping):
+        approx = ApproxPose.from_dict(approx, source="approx", json_numbers=True)
+    if approx is not None and not isinstance(approx, ApproxPose):
+        raise InputError(
+            "approx must be a georeg.ApproxPose, the path of an APPROX.json or CSV table, an "
+            f"APPROX.json mapping or None, got a {type(approx).__name__}"
+        )
+    return camera, approx
+
+
 def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
     """The camera with the photo's size, read from the file's header (nothing decoded) or
     the array's shape; checks that the two agree."""
@@ -871,9 +921,7 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
                 f"photo: a {photo.dtype} array is not an image (give real grey values, integer "
                 "or float)"
             )
-        if photo.ndim != 2:
-            raise InputError(f"photo must be a grey (h, w) image, got shape {photo.shape}")
-        h, w = photo.shape
+        h, w = _array_size(photo)
         if camera.size is not None and tuple(camera.size) != (w, h):
             raise InputError(
                 f"photo: size {w}x{h} does not match the camera size "
@@ -884,7 +932,7 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
         size = check_photo_size(photo, camera)
     else:
         raise InputError(
-            "photo must be a path (str or Path) to an image file or a grey (h, w) numpy array, "
+            "photo must be a path (str or Path) to an image file or an image numpy array, "
             f"got a {type(photo).__name__}"
         )
     if camera.size is None and size is not None:
@@ -981,7 +1029,8 @@ def load_photo(
     """Read and check the photo at pyramid level ``level``: (grey image, the level's camera
     with its size, template size in the level's pixels)."""
     if isinstance(photo, np.ndarray):
-        img = decimate(photo, level) if level else photo.astype(np.float32)
+        grey = _grey_array(photo)
+        img = decimate(grey, level) if level else grey
     else:
         img = read_photo_level(photo, level, camera) if level else read_photo(photo, camera)
     name = photo if not isinstance(photo, np.ndarray) else "photo"
@@ -1010,6 +1059,39 @@ def load_photo(
         camera = replace(camera, size=(w_img, h_img))
     _check_texture(img, name)
     return img, camera, int(template_px)
+
+
+def _band_axis(photo: NDArray[Any]) -> int | None:
+    """The axis of a photo array's colour bands: None for a grey (h, w) image, 2 for
+    (h, w, c) (OpenCV, Pillow, imageio), 0 for rasterio's (c, h, w), c 1, 3 or 4."""
+    if photo.ndim == 2:
+        return None
+    if photo.ndim == 3 and photo.shape[2] in (1, 3, 4):
+        return 2
+    if photo.ndim == 3 and photo.shape[0] in (1, 3, 4):
+        return 0
+    raise InputError(
+        "photo must be a grey (h, w) image or colour (h, w, 3 or 4) or (3 or 4, h, w), got "
+        f"shape {photo.shape}"
+    )
+
+
+def _array_size(photo: NDArray[Any]) -> tuple[int, int]:
+    """(h, w) of a photo array (:func:`_band_axis`)."""
+    axis = _band_axis(photo)
+    shape = photo.shape if axis is None else np.delete(np.array(photo.shape), axis)
+    return int(shape[0]), int(shape[1])
+
+
+def _grey_array(photo: NDArray[Any]) -> NDArray[np.float32]:
+    """A photo given as an array, as grey float32 (h, w): a grey image as it is; colour
+    (:func:`_band_axis`), the mean of its colour bands with a fourth (alpha) dropped, as a
+    photo file is read (:func:`georeg.photo.read_photo`)."""
+    axis = _band_axis(photo)
+    if axis is None:
+        return np.ascontiguousarray(photo, dtype=np.float32)
+    bands = np.moveaxis(photo, axis, 0)[:3].astype(np.float32)
+    return np.ascontiguousarray(bands.mean(axis=0))
 
 
 def _check_texture(img: NDArray[np.float32], name: Any) -> None:
@@ -1092,11 +1174,11 @@ def open_reference(
     opt = merge_options(ReferenceOptions, options, shortcuts, "open_reference")
     dem_nodata = opt.dem_nodata
     for path in (dem, ortho):
-        _check_overlap(path, pose0, wcrs)
+        _check_overlap(path, pose0, wcrs, approx=approx)
     unit = opt.dem_unit if opt.dem_unit is not None else dem_height_unit(dem)
     bounds = _footprint_bounds(pose0, camera, approx, dem, wcrs, dem_nodata, unit.metres)
     for path in (dem, ortho):
-        _check_overlap(path, pose0, wcrs, bounds)
+        _check_overlap(path, pose0, wcrs, bounds, approx=approx)
     # Only where the DEM is can rays land: a wide prior (large sigma_xy_m) must not make the
     # windows larger than the DEM itself.
     bounds = _intersect(bounds, _extent(dem, wcrs, pad=0.01))
@@ -1709,25 +1791,41 @@ def _check_overlap(
     pose: Pose,
     wcrs: CRS,
     bounds: tuple[float, float, float, float] | None = None,
+    approx: ApproxPose | None = None,
+    what: str = "the approximate pose",
 ) -> None:
     """Fail early, naming the file, when the photo's region cannot be on the raster: the
     search ``bounds`` (or, before they are known, a disc of ten flying heights around the
-    approximate centre) must overlap the raster's extent."""
+    approximate centre) must overlap the raster's extent. With ``approx``, the message gives
+    its position and the extent in its own CRS, and names the likely mix-up (degrees in a
+    projected CRS, x and y swapped: :func:`georeg.diagnose.position_mix_up`); ``what`` names
+    the pose (``georeg ortho``'s is not approximate)."""
     from rasterio.warp import transform_bounds
 
     from .geo.raster import _open, dataset_bounds
 
     with _open(path) as ds:
         fb = transform_bounds(ds.crs, wcrs, *dataset_bounds(ds), densify_pts=21)
+        given = fb
+        if approx is not None and not approx.crs.equals(wcrs):
+            try:
+                given = transform_bounds(ds.crs, approx.crs, *dataset_bounds(ds), densify_pts=21)
+            except Exception:  # an extent the approx's CRS cannot hold: say it in wcrs
+                approx = None
     if bounds is None:
         bounds = _square(pose.center, 10.0 * max(abs(pose.center[2]), 100.0))
     if bounds[0] > fb[2] or bounds[2] < fb[0] or bounds[1] > fb[3] or bounds[3] < fb[1]:
-        c = pose.center
+        x, y, where, hint = float(pose.center[0]), float(pose.center[1]), wcrs, ""
+        if approx is not None:
+            x, y, where = approx.x, approx.y, approx.crs
+            hint = diagnose.position_mix_up(x, y, where.is_projected, given, what)
+        d = 1 if where.is_projected else 6  # decimals: 0.1 m, or about 0.1 m in degrees
         raise InputError(
-            f"{path}: the photo's footprint (from the approximate pose at x={c[0]:.1f}, "
-            f"y={c[1]:.1f} in {wcrs.name}) lies outside the raster (extent x "
-            f"{fb[0]:.1f}..{fb[2]:.1f}, y {fb[1]:.1f}..{fb[3]:.1f}); check the approximate "
-            "pose and its CRS"
+            f"{path}: the photo's footprint (from {what} at x={x:.{d}f}, "
+            f"y={y:.{d}f} in {where.name}) lies outside the raster (extent x "
+            f"{given[0]:.{d}f}..{given[2]:.{d}f}, y {given[1]:.{d}f}..{given[3]:.{d}f}"
+            f"{' in that CRS' if approx is not None else ''}); "
+            f"{hint or f'check {what} and its CRS'}"
         )
 
 
@@ -1759,13 +1857,15 @@ def _footprint_bounds(
     wcrs: CRS,
     dem_nodata: float | None,
     z_scale: float = 1.0,
+    what: str = "the approximate pose",
 ) -> tuple[float, float, float, float]:
     """Map bounds that cover the photo's footprint for any pose within the approximate pose's
     uncertainty: the border rays, widened by 3 sigma of angle, cut a horizontal plane at the
     lowest terrain height near the nadir point, plus 3 sigma of position. ``z_scale``:
-    metres per DEM height unit."""
+    metres per DEM height unit. A DEM out of the rays' reach is an error naming ``what``."""
     # Rays are traced no flatter than 10 degrees below the horizon: about 6 flying heights.
     reach_max = 6.0 * max(abs(pose.center[2]), 100.0) + 3.0 * approx.sigma_xy_m
+    _check_overlap(dem, pose, wcrs, _square(pose.center, reach_max), what=what)
     region = _intersect(_square(pose.center, reach_max), _extent(dem, wcrs, pad=0.01))
     # An undeclared nodata value there (-32768) is named, not taken as ground kilometres down
     # (solve, ortho and synth all come here).

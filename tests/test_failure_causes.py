@@ -32,6 +32,7 @@ from georeg.diagnose import (
     FOOT_M,
     US_SURVEY_FOOT_M,
     Attempt,
+    angles_in_radians,
     nothing_matched,
     ortho_looks_like_dem,
     photo_size_mismatch,
@@ -299,6 +300,36 @@ def test_z_as_height_above_ground_is_named(
     assert "feet" not in line
 
 
+def test_dem_in_centimetres_is_named_not_z_above_ground(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Heights no terrain has: the error asked whether z was height above ground.
+    dem = _dem(tmp_path, _sample_heights() * 100.0)
+    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem)
+    line = _error(code, err)
+    assert "higher than any terrain on Earth: are the DEM's heights in centimetres" in line
+    assert "height above ground" not in line
+
+
+def test_angles_in_radians_are_hinted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The nadir photo's heading, pitch, roll in radians: the error named only the position
+    # and the height, never the angles.
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    rad = {k: math.radians(a[k]) for k in ("heading", "pitch", "roll")}
+    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", _approx(tmp_path, "nadir", **rad))
+    line = _error(code, err)
+    assert line.endswith(
+        "; heading, pitch, roll 0.18415, -0.0732689, -0.0544717 are all within +-2 pi: if "
+        "they are radians, give them in degrees (10.6, -4.2, -3.1)"
+    ), line
+
+
+def test_angles_in_radians_hint_only_when_radians_would_change_them() -> None:
+    assert angles_in_radians((200.0, 45.0, 1.5), 5.0) == ""  # degrees beyond 2 pi
+    assert angles_in_radians((0.05, 0.02, -0.01), 5.0) == ""  # as radians within 1 sigma
+    assert "(-171.9, 0.0, 0.0)" in angles_in_radians((-3.0, 0.0, 0.0), 5.0)
+
+
 # -- 5. a photo of another place ----------------------------------------------------------------
 
 
@@ -454,6 +485,10 @@ def test_photo_size_a_few_pixels_off_is_a_crop_not_a_resize() -> None:
     assert "2 px wider and 3 px shorter" in photo_size_mismatch((1502, 997), (1500, 1000))
     assert "scaled by 0.5 " in photo_size_mismatch((750, 500), (1500, 1000))
     assert "rotated" in photo_size_mismatch((1000, 1500), (1500, 1000))
+    # ... or the camera file's size in the other order (it said "rotated" only)
+    assert "or the camera's size is given as [height, width] (it is [width, height])" in (
+        photo_size_mismatch((1000, 1500), (1500, 1000))
+    )
     assert "thumbnail" in photo_size_mismatch((100, 60), (1500, 1000))
 
 

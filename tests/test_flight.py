@@ -119,6 +119,35 @@ def test_flight_needs_approx_crs_with_a_csv(tmp_path):
         find_jobs(tmp_path, tmp_path / "f.csv", None, 0)
 
 
+def test_one_photo_is_a_flight_of_one(tmp_path):
+    """``georeg flight photo.jpg`` was read as a manifest CSV: 'not a UTF-8 text file'."""
+    shutil.copy(SAMPLE / "nadir.jpg", tmp_path / "nadir.jpg")
+    shutil.copy(SAMPLE / "nadir.approx.json", tmp_path / "nadir.approx.json")
+    shutil.copy(SAMPLE / "oblique30.jpg", tmp_path / "oblique30.jpg")
+    jobs = find_jobs(tmp_path / "nadir.jpg", None, None, 0)
+    assert [(Path(j.photo).name, j.approx) for j in jobs] == [
+        ("nadir.jpg", {"file": str(tmp_path / "nadir.approx.json")})
+    ]
+
+
+def test_a_table_row_naming_a_photo_in_another_letter_case_says_so(tmp_path):
+    """A table written where file names ignore case: the error named the row only."""
+    for name in ("DJI_0001.JPG", "DJI_0002.JPG"):
+        (tmp_path / name).write_bytes(b"")
+    head, pose = "photo,x,y,z,heading,pitch,roll\n", ",331500,6228500,2000,0,0,0\n"
+    (tmp_path / "f.csv").write_text(head + "DJI_0001.JPG" + pose + "dji_0002.jpg" + pose)
+    with pytest.raises(InputError) as e:
+        find_jobs(tmp_path, tmp_path / "f.csv", "EPSG:32734", 0)
+    assert str(e.value) == (
+        f"{tmp_path / 'f.csv'}, line 3: photo 'dji_0002.jpg' not found (photo 'DJI_0002.JPG' "
+        "differs only in letter case; names are matched as they are written: correct the "
+        "table or rename the photo)"
+    )
+    (tmp_path / "f.csv").write_text(head + "DJI_0001.jpg" + pose + "GONE.JPG" + pose)
+    with pytest.raises(InputError, match=r", line 3: photo 'GONE.JPG' not found$"):
+        find_jobs(tmp_path, tmp_path / "f.csv", "EPSG:32734", 0)
+
+
 @pytest.mark.parametrize(
     ("kw", "message"),
     [
@@ -307,3 +336,61 @@ def test_eo_rows_copy_result_json_s_angles_to_the_last_digit():
         row = eo_record("p.jpg", _result_view(d), crs=crs)
         for col in ("omega", "phi", "kappa", "heading", "pitch", "roll"):
             assert row[col] == d[f"{col}_deg"], (col, row[col], d[f"{col}_deg"])
+
+
+def test_a_photo_name_with_a_space_is_left_out_of_colmap_and_odm_only(tmp_path):
+    """'my photo.jpg' ended the flight after solving it ("COLMAP image names cannot contain
+    spaces"): no summary, report, results.jsonl nor gcp_list.txt for any photo."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for src, dst in (("nadir", "my photo"), ("oblique30", "oblique30")):
+        shutil.copy(SAMPLE / f"{src}.jpg", photos / f"{dst}.jpg")
+        shutil.copy(SAMPLE / f"{src}.approx.json", photos / f"{dst}.approx.json")
+    out = tmp_path / "out"
+    with pytest.warns(UserWarning, match=r"^'my photo.jpg': left out of the COLMAP model and"):
+        s = flight(photos, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", SAMPLE / "camera.json", out)
+    assert [p["status"] for p in s.photos] == ["done", "done"]
+    for name in ("flight_summary.json", "flight_report.html", "results.jsonl"):
+        assert (out / name).is_file(), name
+    rows = (out / "gcp_list.txt").read_text().splitlines()[1:]
+    assert rows and {r.split("\t")[5] for r in rows} == {"oblique30.jpg"}
+    assert "my photo" not in (out / "colmap" / "images.txt").read_text()
+    with open(out / "exterior_orientations.csv", newline="") as f:
+        assert [r["photo"] for r in csv.DictReader(f)] == ["my photo.jpg", "oblique30.jpg"]
+
+
+def test_two_photos_of_one_name_in_two_folders_are_named_as_such(tmp_path):
+    """A glob over folders: the error said 'same name ... but for the extension'."""
+    for sub, name in (
+        ("a", "IMG_1.JPG"),
+        ("b", "IMG_1.JPG"),
+        ("a", "IMG_2.jpg"),
+        ("a", "IMG_2.JPG"),
+    ):
+        (tmp_path / sub).mkdir(exist_ok=True)
+        (tmp_path / sub / name).write_bytes(b"")
+    with pytest.raises(InputError) as e:
+        find_jobs(str(tmp_path / "*" / "IMG_1.JPG"), None, None, 0)
+    assert str(e.value) == (
+        f"{tmp_path / 'b' / 'IMG_1.JPG'}: same name as {tmp_path / 'a' / 'IMG_1.JPG'}; their "
+        "results would share one file: put them in separate flights"
+    )
+    with pytest.raises(InputError, match=r"IMG_2.JPG but for the extension; their results"):
+        find_jobs(tmp_path / "a", None, None, 0)
+
+
+def test_print_summary_writes_to_the_stdout_of_the_call(tmp_path):
+    """Its default stream was the sys.stdout of the module's import: a later redirection
+    (a test's capture since closed) was an internal error, 'I/O operation on closed file'."""
+    import contextlib
+    import io
+
+    from georeg.flight import FlightSummary, print_summary
+
+    s = FlightSummary(
+        photos=[{"photo": "a.jpg", "status": "done", "reason": ""}], out_dir=tmp_path, seconds=1.0
+    )
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        print_summary(s)
+    assert buf.getvalue().startswith("a.jpg: done\n1 of 1 photos georegistered")
