@@ -720,20 +720,8 @@ class _Solve:
             pose0,
             approx,
             self.dem,
-            lambda: self.first_round(
-                approx,
-                "with the DEM's heights read as feet",
-                open_reference(
-                    self.ortho,
-                    self.dem,
-                    self.camera,
-                    approx,
-                    self.wcrs,
-                    pose0,
-                    dem_unit=diagnose.FEET,
-                    **self.opt.reference,
-                ),
-                "diagnosis with the DEM's heights read as feet",
+            lambda: self.round_in_unit(
+                approx, pose0, diagnose.FEET, "with the DEM's heights read as feet"
             ),
         )
         priors = _priors(approx)
@@ -765,6 +753,24 @@ class _Solve:
             )
         )
 
+    def round_in_unit(
+        self, approx: ApproxPose, pose0: Pose, unit: diagnose.HeightUnit, how: str
+    ) -> _FirstRound:
+        """A first round on a reference opened with the DEM's heights read in ``unit`` (the
+        height-unit diagnoses); ``how`` names the reading, as the prior and on the progress
+        line."""
+        scene = open_reference(
+            self.ortho,
+            self.dem,
+            self.camera,
+            approx,
+            self.wcrs,
+            pose0,
+            dem_unit=unit,
+            **self.opt.reference,
+        )
+        return self.first_round(approx, how, scene, f"diagnosis {how}")
+
     def feet_crs_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
         """When nothing matched and the DEM's heights state no unit while its horizontal CRS
         is in feet (a state plane's: its heights are usually feet too), one round with the
@@ -779,19 +785,13 @@ class _Solve:
         if unit is None or unit == 1.0:
             return
         name = str(axis.unit_name)
-        how = f"with the DEM's heights read in {name}"
         try:
-            sc = open_reference(
-                self.ortho,
-                self.dem,
-                self.camera,
+            r = self.round_in_unit(
                 approx,
-                self.wcrs,
                 pose0,
-                dem_unit=diagnose.HeightUnit(unit, name, "assumed"),
-                **self.opt.reference,
+                diagnose.HeightUnit(unit, name, "assumed"),
+                f"with the DEM's heights read in {name}",
             )
-            r = self.first_round(approx, how, sc, f"diagnosis {how}")
         except GeoregError:
             return
         raise InputError(
