@@ -269,3 +269,25 @@ def test_a_footprint_of_few_corners_is_filled_with_textured_chips(scene, monkeyp
     assert (xy[:, 0] >= region[0] - 1).all() and (xy[:, 0] <= region[2] + 1).all()
     assert (xy[:, 1] >= region[1] - 1).all() and (xy[:, 1] <= region[3] + 1).all()
     assert all(lm.distinctiveness >= 0.25 for lm in filled)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_strongest_per_bin_is_the_first_strongest_pixel_of_each_bin(seed):
+    """Brute force: per bin (row-major), the strongest candidate, ties to the first in
+    row-major order (quantised strengths make ties common, as on a plateau)."""
+    from georeg.features.landmarks import _strongest_per_bin
+
+    rng = np.random.default_rng(seed)
+    h, w = (int(v) for v in rng.integers(20, 120, 2))
+    b = int(rng.integers(1, 13))
+    nb = w // b + 1
+    strength = np.round(rng.random((h, w)) * 4).astype(np.float32)
+    pr, pc = np.nonzero(rng.random((h, w)) < rng.uniform(0.05, 0.9))
+    want: dict[tuple[int, int], tuple[int, int]] = {}
+    for r, c in zip(pr.tolist(), pc.tolist(), strict=True):  # row-major already
+        key = (r // b, c // b)
+        if key not in want or strength[r, c] > strength[want[key]]:
+            want[key] = (r, c)
+    got_r, got_c = _strongest_per_bin(pr, pc, strength, b, nb)
+    expect = [want[k] for k in sorted(want)]
+    assert list(zip(got_r.tolist(), got_c.tolist(), strict=True)) == expect
