@@ -607,8 +607,17 @@ WIDER_TEMPLATE_CONSISTENCY = 1.5
 #: rendered templates then differ from the next round's by a sub-pixel shift, which the
 #: re-rendering fit absorbs, and a further round only confirms. Measured on Swellendam and
 #: NGI cases: second rounds that moved 0.17-0.2 GSD were followed by third rounds that moved
-#: 0.000-0.009 m (under 0.002 GSD).
-CONVERGED_PX = 0.5
+#: 0.000-0.009 m (under 0.002 GSD). A pose off by a pixel distorts a 28 px template by about
+#: 28 / f of a pixel (0.03 px at f = 800 px), and the wider-template round renders at the
+#: newest pose anyway: at 1 px, 15 cases of all four suites (``bench/bench_accuracy.py``'s
+#: seeds) gave the same errors as at 0.5 px, one with a round fewer.
+CONVERGED_PX = 1.0
+
+#: Re-rendering Gauss-Newton steps of each sub-pixel fit in the first matching round (the
+#: later rounds take :attr:`MatchOptions.max_iterations <georeg.features.locate.MatchOptions>`):
+#: a second step moves a fit by a median 0.015 px (Swellendam and Zion renders), which the
+#: next round, predicted from this round's pose, does not need.
+FIRST_ROUND_FIT_STEPS = 1
 
 
 def _matching_std_m(adj: Adjustment) -> float:
@@ -645,6 +654,7 @@ class _Solve:
         note: str,
         aligned: bool = False,
         pose_cov: NDArray[np.float64] | None = None,
+        fit_steps: int | None = None,
     ) -> list[Match]:
         cb = _stage_progress(self.opt.progress, note)
         o = self.opt
@@ -661,6 +671,7 @@ class _Solve:
             aligned=aligned,
             progress=cb,
             pose_cov=pose_cov,
+            fit_steps=fit_steps,
         )
 
     def resect(self, matches: list[Match]) -> tuple[list[Match], Resection]:
@@ -701,7 +712,11 @@ class _Solve:
         )
         sig = (a.sigma_xy_m, a.sigma_z_m, a.sigma_angle_deg)
         label = "matching round 1" + (f" ({note})" if note else "")
-        matches = self.match(p0, sc, lms, sig, legacy, label, pose_cov=a.pose_cov)
+        # Round 1 only predicts round 2 (its matches reach the result only when it is the
+        # last round): one fit step is good to a few hundredths of a pixel, far inside the
+        # next round's windows, and saves the renders of the further steps.
+        steps = FIRST_ROUND_FIT_STEPS if o.max_iterations > 1 else None
+        matches = self.match(p0, sc, lms, sig, legacy, label, pose_cov=a.pose_cov, fit_steps=steps)
         try:
             good, res = self.resect(matches)
         except (ResectionError, DegenerateInputError) as e:
@@ -1286,6 +1301,9 @@ class MatchRoundOptions:
     pose_cov : (6, 6) array, optional
         Full pose covariance for the search windows, replacing ``sigmas`` there (an
         image-anchored prior from the global search, :attr:`ApproxPose.pose_cov`).
+    fit_steps : int, optional
+        Re-rendering Gauss-Newton steps of each sub-pixel fit (rendered prediction only;
+        None: :attr:`MatchOptions.max_iterations <georeg.features.locate.MatchOptions>`).
     """
 
     template_px: int | None = None
@@ -1294,6 +1312,7 @@ class MatchRoundOptions:
     aligned: bool = False
     progress: Callable[[int, int], None] | None = None
     pose_cov: NDArray[np.float64] | None = None
+    fit_steps: int | None = None
 
 
 @stage("matching (render + NCC)")
@@ -1366,6 +1385,8 @@ def _match(
             pose_cov=opt.pose_cov,
         )
     mo = MatchOptions(template_px=template_px, aligned=opt.aligned, pose_cov=opt.pose_cov)
+    if opt.fit_steps is not None:
+        mo = replace(mo, max_iterations=opt.fit_steps)
     return match_rendered(
         img,
         camera,

@@ -29,32 +29,50 @@ def _products(
     J: NDArray[np.float64], e: NDArray[np.float64], m: NDArray[np.bool_], max_lag: int
 ) -> NDArray[np.float64]:
     th, tw = e.shape
+    # Masked copies make the pair sums branch-free (a masked pixel contributes zeros), so the
+    # inner loops vectorise; the pair count is the same sum over the mask.
+    w = np.zeros((th, tw))
+    em = np.zeros((th, tw))
+    J0 = np.zeros((th, tw))
+    J1 = np.zeros((th, tw))
+    for r in range(th):
+        for c in range(tw):
+            if m[r, c]:
+                w[r, c] = 1.0
+                em[r, c] = e[r, c]
+                J0[r, c] = J[r, c, 0]
+                J1[r, c] = J[r, c, 1]
     M = np.zeros((2, 2))
     for dy in range(0, max_lag + 1):
         for dx in range(-max_lag, max_lag + 1):
             if dy == 0 and dx < 0:
                 continue
             ee = 0.0
-            npairs = 0
-            jj = np.zeros((2, 2))
+            npairs = 0.0
+            j00 = j01 = j10 = j11 = 0.0
+            c0, c1 = max(0, -dx), tw - max(0, dx)
             for r in range(max(0, -dy), th - max(0, dy)):
-                for c in range(max(0, -dx), tw - max(0, dx)):
-                    if not (m[r, c] and m[r + dy, c + dx]):
-                        continue
-                    npairs += 1
-                    ee += e[r, c] * e[r + dy, c + dx]
-                    for a in range(2):
-                        for b in range(2):
-                            jj[a, b] += J[r, c, a] * J[r + dy, c + dx, b]
-            if npairs < 8:
+                for c in range(c0, c1):
+                    r2, cc2 = r + dy, c + dx
+                    npairs += w[r, c] * w[r2, cc2]
+                    ee += em[r, c] * em[r2, cc2]
+                    j00 += J0[r, c] * J0[r2, cc2]
+                    j01 += J0[r, c] * J1[r2, cc2]
+                    j10 += J1[r, c] * J0[r2, cc2]
+                    j11 += J1[r, c] * J1[r2, cc2]
+            if npairs < 7.5:
                 continue
             cf = ee / npairs
-            for a in range(2):
-                for b in range(2):
-                    if dy == 0 and dx == 0:
-                        M[a, b] += cf * jj[a, b]
-                    else:
-                        M[a, b] += cf * (jj[a, b] + jj[b, a])
+            if dy == 0 and dx == 0:
+                M[0, 0] += cf * j00
+                M[0, 1] += cf * j01
+                M[1, 0] += cf * j10
+                M[1, 1] += cf * j11
+            else:
+                M[0, 0] += cf * 2.0 * j00
+                M[0, 1] += cf * (j01 + j10)
+                M[1, 0] += cf * (j10 + j01)
+                M[1, 1] += cf * 2.0 * j11
     return M
 
 
