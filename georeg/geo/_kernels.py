@@ -21,7 +21,14 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["bilinear_pair", "march_rays", "newton_along_rays", "pixel_directions", "sample_mapped"]
+__all__ = [
+    "bilinear_pair",
+    "march_rays",
+    "newton_along_rays",
+    "pixel_directions",
+    "sample_mapped",
+    "sample_mapped_masked",
+]
 
 _jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
@@ -59,6 +66,20 @@ def _cell(
 
 
 @_jit
+def _cell_mask(
+    m: NDArray[np.bool_], r0: int, c0: int, r1: int, c1: int, fr: float, fc: float
+) -> float:
+    """:func:`_cell` of a boolean grid read as 0/1."""
+    z00 = 1.0 if m[r0, c0] else 0.0
+    z01 = 1.0 if m[r0, c1] else 0.0
+    z10 = 1.0 if m[r1, c0] else 0.0
+    z11 = 1.0 if m[r1, c1] else 0.0
+    top = z00 + (z01 - z00) * fc
+    bot = z10 + (z11 - z10) * fc
+    return top + (bot - top) * fr
+
+
+@_jit
 def _mapped_value(
     z: NDArray[np.float32],
     coef: NDArray[np.float64],
@@ -85,6 +106,78 @@ def _mapped_value(
         row = row * u + pr
     ok, r0, c0, r1, c1, fr, fc = _corner(h, w, row, col)
     return _cell(z, r0, c0, r1, c1, fr, fc) if ok else np.nan
+
+
+@_jit
+def _mapped_pair(
+    z: NDArray[np.float32],
+    m: NDArray[np.bool_],
+    coef: NDArray[np.float64],
+    x0: float,
+    y0: float,
+    scale: float,
+    degree: int,
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    out_z: NDArray[np.float64],
+    out_m: NDArray[np.float64],
+) -> None:
+    h, w = z.shape
+    for n in range(x.size):
+        u = (x[n] - x0) / scale
+        v = (y[n] - y0) / scale
+        col = 0.0
+        row = 0.0
+        for i in range(degree, -1, -1):
+            base = i * (degree + 1) - (i * (i - 1)) // 2
+            pc = 0.0
+            pr = 0.0
+            for j in range(degree - i, -1, -1):
+                pc = pc * v + coef[base + j, 0]
+                pr = pr * v + coef[base + j, 1]
+            col = col * u + pc
+            row = row * u + pr
+        ok, r0, c0, r1, c1, fr, fc = _corner(h, w, row, col)
+        if ok:
+            out_z[n] = _cell(z, r0, c0, r1, c1, fr, fc)
+            out_m[n] = _cell_mask(m, r0, c0, r1, c1, fr, fc)
+        else:
+            out_z[n] = np.nan
+            out_m[n] = np.nan
+
+
+def sample_mapped_masked(
+    z: NDArray[np.float32],
+    m: NDArray[np.bool_],
+    coef: NDArray[np.float64],
+    x0: float,
+    y0: float,
+    scale: float,
+    degree: int,
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Bilinear values of ``z`` and of the mask ``m`` (as 0/1) at working-frame (x, y) through
+    the polynomial map, the position mapped once for both (:func:`sample_mapped`'s rules).
+    Shape of ``x``."""
+    xa = np.ascontiguousarray(x, dtype=np.float64)
+    ya = np.ascontiguousarray(np.broadcast_to(y, xa.shape), dtype=np.float64)
+    out_z = np.empty(xa.shape, dtype=np.float64)
+    out_m = np.empty(xa.shape, dtype=np.float64)
+    _mapped_pair(
+        np.ascontiguousarray(z, dtype=np.float32),
+        np.ascontiguousarray(m, dtype=np.bool_),
+        np.ascontiguousarray(coef, dtype=np.float64),
+        float(x0),
+        float(y0),
+        float(scale),
+        int(degree),
+        xa.reshape(-1),
+        ya.reshape(-1),
+        out_z.reshape(-1),
+        out_m.reshape(-1),
+    )
+    return out_z, out_m
 
 
 @_jit
@@ -126,6 +219,7 @@ def _newton(
         dx, dy, dz = d[n, 0], d[n, 1], d[n, 2]
         fp = np.nan
         good = True
+        settled = False
         for it in range(iterations):
             x = o[0] + tn * dx
             y = o[1] + tn * dy
@@ -142,8 +236,11 @@ def _newton(
                 good = False
                 break
             if abs(step) < tol:
+                # The residual before this last step was already under a millimetre, and
+                # the step only shrinks it: no lookup to confirm (a fifth of the lookups).
+                settled = abs(f) < 1e-3 and tn > 0
                 break
-        if good:
+        if good and not settled:
             hh = _mapped_value(z, coef, x0, y0, scale, degree, o[0] + tn * dx, o[1] + tn * dy)
             f = o[2] + tn * dz - hh
             good = math.isfinite(f) and abs(f) < 1e-3 and tn > 0

@@ -357,7 +357,7 @@ class OrthoLayer:
         """
         import cv2
 
-        from ._kernels import bilinear_pair
+        from ._kernels import bilinear_pair, sample_mapped_masked
 
         xa = np.asarray(x, dtype=float)
         ya = np.broadcast_to(np.asarray(y, dtype=float), xa.shape)
@@ -371,6 +371,13 @@ class OrthoLayer:
         # cv2's float kernel reaches round(8 sigma + 1) // 2 pixels; one more for bilinear.
         reach = (int(round(8.0 * key + 1.0)) | 1) // 2 + 2 if key > 0 else 1
         fill = self._fill() if key > 0 else None
+        if key == 0:
+            # Nothing to blur: every group at once on the window itself (the same values as
+            # on crops of it), each point mapped and sampled in one compiled pass.
+            g = self.gridmap
+            return sample_mapped_masked(
+                r.data, r.valid, g.coef, g.x0, g.y0, g.scale, g.degree, xa, ya
+            )
         rows, cols = self.gridmap(xa, ya)
         for i in range(xa.shape[0]):
             ri, ci = rows[i], cols[i]
