@@ -14,7 +14,9 @@ every photo before:
   (R, G, B), one with one or two uses the first;
 * a palette TIFF (including 1-bit) is expanded through its colour table, as OpenCV's libtiff
   path does;
-* only the first image of a multi-page TIFF is read.
+* only the first image of a multi-page TIFF is read;
+* a MinIsWhite TIFF (photometric 0 = white, from some scanners) is read as shown, ``max -
+  stored`` (GDAL returns the stored negative; OpenCV and Pillow invert it too).
 
 The grey image of :func:`read_photo` is the mean of the colour bands, in float32.
 
@@ -109,6 +111,8 @@ def _read_tiff(p: Path) -> NDArray[Any]:
     import rasterio
     from rasterio.errors import NotGeoreferencedWarning, RasterioError
 
+    from .geo.raster import white_is_zero
+
     try:
         with warnings.catch_warnings():
             # A plain camera TIFF has no georeferencing; that is what a photo is.
@@ -127,8 +131,11 @@ def _read_tiff(p: Path) -> NDArray[Any]:
                     lut[k] = rgba[:3]
                 return np.ascontiguousarray(lut[index])
             data = ds.read(bands)
+            white = white_is_zero(ds)
     except RasterioError as e:  # the header was read: the image data is cut or damaged
         raise _corrupt(p, e) from None
+    if white is not None:  # a MinIsWhite scan: GDAL gives the stored negative
+        data = (white - data).astype(data.dtype, copy=False)
     if data.shape[0] == 1:
         return np.ascontiguousarray(data[0])
     return np.ascontiguousarray(np.moveaxis(data, 0, -1))
@@ -503,6 +510,8 @@ def _tiff_level(p: Path, level: int) -> NDArray[np.float32] | None:
     from rasterio.errors import NotGeoreferencedWarning, RasterioError
     from rasterio.windows import Window
 
+    from .geo.raster import white_is_zero
+
     s = 1 << level
     try:
         with warnings.catch_warnings():
@@ -524,6 +533,9 @@ def _tiff_level(p: Path, level: int) -> NDArray[np.float32] | None:
                 win = Window(0, r0 * s, w * s, (r1 - r0) * s)
                 data = ds.read(bands, window=win)
                 out[r0:r1] = decimate(data.mean(axis=0, dtype=np.float32), level)
+            white = white_is_zero(ds)
+            if white is not None:  # a MinIsWhite scan, as _read_tiff reads it
+                np.subtract(np.float32(white), out, out=out)
     except RasterioError as e:  # the header was read: the image data is cut or damaged
         raise _corrupt(p, e) from None
     return out

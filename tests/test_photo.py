@@ -154,6 +154,25 @@ def test_grey_and_grey_alpha_tiffs(tmp_path: Path) -> None:
     np.testing.assert_array_equal(read_photo(p1), _cv2_grey(p1))
 
 
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_min_is_white_tiff_reads_as_shown(dtype: Any, tmp_path: Path) -> None:
+    """A grey scan stored MinIsWhite (0 is white) reads as viewers show it, max - stored, at
+    full resolution and at a pyramid level (8-bit: as OpenCV and Pillow read it). GDAL gives
+    the stored negative, which the photo stage matched before (correlation -1)."""
+    from georeg.photo import read_photo_level
+
+    top = int(np.iinfo(dtype).max)
+    g = RNG.integers(0, top + 1, size=(1, H, W)).astype(dtype)
+    p = _write(tmp_path / "white.tif", (top - g).astype(dtype), photometric="MINISWHITE")
+    colour = read_colour_photo(p)
+    assert colour.dtype == dtype
+    np.testing.assert_array_equal(colour, g[0])
+    if dtype == np.uint8:
+        np.testing.assert_array_equal(read_photo(p), _cv2_grey(p))
+    black = _write(tmp_path / "black.tif", g)
+    np.testing.assert_allclose(read_photo_level(p, 1), read_photo_level(black, 1), atol=1e-2)
+
+
 def test_palette_tiff_is_expanded_as_opencv_does(tmp_path: Path) -> None:
     idx = RNG.integers(0, 4, size=(1, H, W)).astype(np.uint8)
     table = {0: (10, 20, 30, 255), 1: (200, 0, 0, 255), 2: (0, 200, 0, 255), 3: (5, 5, 250, 255)}

@@ -492,13 +492,33 @@ def _read_decimated(
     return out, ds.window_transform(win) * Affine.scale(k)
 
 
+def white_is_zero(ds: Any) -> int | None:
+    """The largest stored value of an integer TIFF whose photometric interpretation is
+    MinIsWhite (0 is white: what a scanner or fax driver may write for grey and 1-bit
+    images), None for any other raster. Viewers, Pillow and OpenCV show a stored ``v`` as
+    ``max - v``; GDAL returns ``v`` as stored, the negative image, which correlates with the
+    scene at -1."""
+    if ds.tags(ns="IMAGE_STRUCTURE").get("MINISWHITE", "").upper() != "YES":
+        return None
+    dtype = np.dtype(ds.dtypes[0])
+    if dtype.kind not in "ui":
+        return None  # no "white" for float samples
+    nbits = ds.tags(1, ns="IMAGE_STRUCTURE").get("NBITS")
+    return (1 << int(nbits)) - 1 if nbits else int(np.iinfo(dtype).max)
+
+
 def band_scaling(ds: Any, bands: Sequence[int]) -> tuple[NDArray[np.float32], ...] | None:
     """(scales, offsets) of ``bands``, one value each, from the file's scale/offset metadata
     (GDAL ``SetScale``/``SetOffset``, rasterio ``ds.scales``/``ds.offsets``: the value is
-    ``stored * scale + offset``, e.g. heights kept as int16 decimetres); None when every band
-    has scale 1 and offset 0."""
+    ``stored * scale + offset``, e.g. heights kept as int16 decimetres), and for a MinIsWhite
+    TIFF the inversion ``max - stored`` (:func:`white_is_zero`); None when every band has
+    scale 1 and offset 0."""
     scales = [ds.scales[b - 1] if ds.scales[b - 1] is not None else 1.0 for b in bands]
     offsets = [ds.offsets[b - 1] if ds.offsets[b - 1] is not None else 0.0 for b in bands]
+    white = white_is_zero(ds)
+    if white is not None:  # (max - v) * scale + offset
+        offsets = [o + white * s for s, o in zip(scales, offsets, strict=True)]
+        scales = [-s for s in scales]
     if all(s == 1.0 for s in scales) and all(o == 0.0 for o in offsets):
         return None
     return np.asarray(scales, dtype=np.float32), np.asarray(offsets, dtype=np.float32)

@@ -424,6 +424,38 @@ def test_palette_ortho_reads_as_its_colours(tmp_path: Path) -> None:
     assert np.allclose(gp[:, 1:, 1:], gr[:, 1:, 1:], atol=0.5)
 
 
+def test_min_is_white_ortho_reads_as_shown(tmp_path: Path) -> None:
+    """A grey ortho whose TIFF says MinIsWhite (0 is white) reads as viewers show it, 255 -
+    stored, in every reader, as the same image stored MinIsBlack does: on its grid,
+    reprojected, the solve's window (decimated) and the global search's grid. Before, GDAL's
+    stored negative was matched (correlation -1: 'no part of the photo matched')."""
+    from georeg.find_pose import _read_warped
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(5)
+    grey = rng.integers(0, 256, (40, 60)).astype(np.uint8)
+    tr = Affine(1.0, 0, 330000.0, 0, -1.0, 6230000.0)
+    prof = dict(driver="GTiff", width=60, height=40, count=1, dtype="uint8", crs="EPSG:32734")
+    white, black = tmp_path / "white.tif", tmp_path / "black.tif"
+    with rasterio.open(white, "w", transform=tr, photometric="miniswhite", **prof) as ds:
+        ds.write(255 - grey, 1)
+    with rasterio.open(black, "w", transform=tr, **prof) as ds:
+        ds.write(grey, 1)
+    a, b = read_ortho(white), read_ortho(black)
+    assert np.array_equal(a.data, grey.astype(np.float32)) and np.array_equal(a.valid, b.valid)
+    a, b = read_ortho(white, dst_crs=3857), read_ortho(black, dst_crs=3857)
+    assert np.array_equal(a.valid, b.valid) and np.allclose(a.data, b.data, atol=1e-3)
+    bounds = (330000.0, 6230000.0 - 40.0, 330060.0, 6230000.0)
+    (d, k), (e, _) = (
+        _read(f, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=2.0)
+        for f in (white, black)
+    )
+    assert k == 2 and np.allclose(d.data, e.data, atol=1e-3)
+    gw, gb = (_read_warped(f, UTM34S, bounds, 4.0, 1) for f in (white, black))
+    # GDAL averages the stored bytes to a byte: the negative's mean rounds the other way.
+    assert np.allclose(gw, gb, atol=1.0, equal_nan=True)
+
+
 def test_dem_scale_and_offset_tags_give_heights(tmp_path: Path) -> None:
     """A DEM stored as int16 quarter metres above 500 m (scale 0.25, offset 500: GDAL's
     ``stored * scale + offset``) reads as its heights in every reader: on its grid, decimated,
