@@ -43,9 +43,9 @@ def search_frame(ortho: str | Path) -> tuple[CRS, tuple[float, float, float, flo
     import rasterio.coords
     from rasterio.warp import transform_bounds
 
-    from .geo.raster import dataset_bounds
+    from .geo.raster import dataset_bounds, gdal_name
 
-    with rasterio.open(ortho) as src:
+    with rasterio.open(gdal_name(ortho)) as src:
         if src.crs is None:
             raise InputError(f"{ortho}: no CRS; the search needs a georeferenced ortho")
         ocrs = parse_crs(src.crs.to_wkt())
@@ -68,7 +68,7 @@ def _read_warped(
     from rasterio.transform import from_origin
     from rasterio.vrt import WarpedVRT
 
-    from .geo.raster import apply_scaling, palette_rgb
+    from .geo.raster import apply_scaling, gdal_name, palette_rgb
 
     width = max(int(math.ceil((box[2] - box[0]) / res)), 1)
     height = max(int(math.ceil((box[3] - box[1]) / res)), 1)
@@ -77,14 +77,15 @@ def _read_warped(
             f"{path}: the search grid would be {width}x{height} cells; give a smaller "
             "--search-area or a higher --height-range minimum"
         )
-    source: str | Path = path
-    with rasterio.open(path) as first:
+    source = gdal_name(path)
+    with rasterio.open(source) as first:
         if bands > 1 and palette_rgb(first, [1]) is not None and first.count == 1:
             # A palette ortho through GDAL's expansion, so that the colours are averaged; a
             # GDAL before 3.7 (no expand option) averages the indexes.
+            expand = f"{source}&expand=rgb" if "?" in source else f"vrt://{path}?expand=rgb"
             try:
-                with rasterio.open(f"vrt://{path}?expand=rgb"):
-                    source = f"vrt://{path}?expand=rgb"
+                with rasterio.open(expand):
+                    source = expand
             except RasterioIOError:
                 pass
     with rasterio.open(source) as src:
@@ -147,7 +148,9 @@ def search_approx(
         if src is None:
             import rasterio
 
-            with rasterio.open(ortho) as ds:
+            from .geo.raster import gdal_name
+
+            with rasterio.open(gdal_name(ortho)) as ds:
                 src = parse_crs(ds.crs.to_wkt())
         x0, y0, x1, y1 = (float(v) for v in search_area)
         if not (x1 > x0 and y1 > y0):

@@ -208,6 +208,8 @@ def _figure_footprint(plt: Any, result: Any, ortho: str | Path, path: Path) -> N
     from rasterio.transform import Affine
     from rasterio.vrt import WarpedVRT
 
+    from .geo.raster import gdal_name
+
     fp = np.asarray(result.footprint, dtype=float) if result.footprint is not None else None
     cx, cy = float(result.center[0]), float(result.center[1])
     pts = np.vstack([fp, [[cx, cy]]]) if fp is not None else np.array([[cx, cy]])
@@ -220,7 +222,7 @@ def _figure_footprint(plt: Any, result: Any, ortho: str | Path, path: Path) -> N
     cell = max(b[2] - b[0], b[3] - b[1]) / 900.0
     w, h = max(1, int(round((b[2] - b[0]) / cell))), max(1, int(round((b[3] - b[1]) / cell)))
     grid = Affine(cell, 0.0, b[0], 0.0, -cell, b[3])
-    with rasterio.open(ortho) as src, WarpedVRT(
+    with rasterio.open(gdal_name(ortho)) as src, WarpedVRT(
         src, crs=result.crs.to_wkt(), transform=grid, width=w, height=h,
         resampling=Resampling.average, src_nodata=src.nodata, nodata=0,
     ) as vrt:  # fmt: skip

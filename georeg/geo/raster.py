@@ -175,6 +175,53 @@ _SUPPORTED = "GeoTIFF/COG, VRT, JPEG 2000 or ERDAS IMAGINE (.img)"
 Bounds = tuple[float, float, float, float]
 
 
+def _prj_sidecar(path: str) -> Path | None:
+    """The ESRI ``.prj`` beside a raster (``NAME.prj``, else ``NAME.tif.prj``), if any."""
+    p = Path(path)
+    for side in (p.with_suffix(".prj"), p.with_name(p.name + ".prj")):
+        if side.is_file():
+            return side
+    return None
+
+
+def gdal_name(path: str | Path) -> str:
+    """The name to open a reference raster by in GDAL: its path, or for a TIFF whose CRS is
+    only in an ESRI ``.prj`` beside it (a plain TIFF + ``.tfw`` world file + ``.prj``, as
+    ArcGIS and many portals hand orthos over), a ``vrt://`` of it with that CRS assigned.
+
+    GDAL reads the world file of a TIFF (the geotransform) but not its ``.prj``; the file
+    is not changed.
+
+    Raises
+    ------
+    InputError
+        A ``.prj`` that is not a CRS pyproj reads, naming it.
+    """
+    p = str(path)
+    if p.startswith("vrt://") or not os.path.isfile(p):
+        return p
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NotGeoreferencedWarning)
+            with rasterio.open(p) as ds:
+                if ds.driver != "GTiff" or ds.crs is not None or ds.transform.is_identity:
+                    return p
+    except RasterioIOError:
+        return p  # _open names it
+    side = _prj_sidecar(p)
+    if side is None:
+        return p
+    from pyproj.exceptions import CRSError
+
+    try:
+        crs = CRS.from_user_input(side.read_text(encoding="utf-8", errors="replace").strip())
+    except CRSError as e:
+        raise InputError(f"{side}: not a CRS that can be read (a WKT .prj): {e}") from None
+    # WKT1 has no free-text area or scope, so no "&" to end the vrt:// option early.
+    wkt = crs.to_wkt("WKT1_GDAL") or crs.to_wkt()
+    return p if "&" in wkt else f"vrt://{p}?a_srs={wkt}"
+
+
 def _open(path: str | Path) -> Any:
     p = str(path)
     if not os.path.exists(p):
@@ -183,7 +230,7 @@ def _open(path: str | Path) -> Any:
         with warnings.catch_warnings():
             # A plain image opens with a warning; we report "not a GeoTIFF" ourselves.
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
-            ds = rasterio.open(p)
+            ds = rasterio.open(gdal_name(p))
     except RasterioIOError as e:
         raise InputError(f"{p}: not a readable GeoTIFF or other raster ({e})") from None
     if ds.driver not in RASTER_DRIVERS:
@@ -193,7 +240,9 @@ def _open(path: str | Path) -> Any:
             f"give a georeferenced {_SUPPORTED}"
         )
     kind = RASTER_DRIVERS[ds.driver]
-    if ds.driver == "VRT":
+    if ds.driver == "VRT" and ds.name.startswith("vrt://"):
+        kind = "GeoTIFF"  # with its .prj's CRS (gdal_name)
+    elif ds.driver == "VRT":
         missing = [f for f in ds.files[1:] if not os.path.exists(f)]
         if missing:
             ds.close()
@@ -210,7 +259,10 @@ def _open(path: str | Path) -> Any:
         )
     if ds.crs is None:
         ds.close()
-        raise InputError(f"{p}: the {kind} has no coordinate reference system")
+        how = "gdal_edit -a_srs EPSG:... FILE"
+        if not ds.transform.is_identity and ds.driver == "GTiff":
+            how += " (or a .prj with its WKT beside it, as beside a TIFF with a world file)"
+        raise InputError(f"{p}: the {kind} has no coordinate reference system; give it one: {how}")
     try:
         require_earth_crs(ds.crs, p)
     except InputError:

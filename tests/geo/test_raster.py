@@ -353,6 +353,50 @@ def test_an_unsupported_format_names_the_supported_ones(tmp_path: Path) -> None:
     assert "GeoTIFF/COG, VRT, JPEG 2000 or ERDAS IMAGINE (.img)" in msg
 
 
+def test_tiff_with_world_file_and_prj_reads_like_the_geotiff(tmp_path: Path) -> None:
+    """A plain TIFF + .tfw world file + ESRI .prj (ArcGIS's hand-over) reads as the GeoTIFF of
+    the same grid, CRS and nodata does: on its grid, in the solve's window and the global
+    search's grid and frame. GDAL reads the .tfw but not the .prj: it was refused as 'has no
+    coordinate reference system'. Without the .prj, the error says how to give one; a .prj
+    that is not a CRS is named."""
+    from georeg.find_pose import _read_warped, search_frame
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(6)
+    img = rng.integers(1, 65535, (1, 40, 60)).astype(np.uint16)
+    img[0, :3, :3] = 0  # nodata
+    tr = Affine(1.0, 0, 330000.0, 0, -1.0, 6230000.0)
+    prof = dict(driver="GTiff", width=60, height=40, count=1, dtype="uint16", nodata=0)
+    geo = tmp_path / "geo.tif"
+    with rasterio.open(geo, "w", crs="EPSG:32734", transform=tr, **prof) as ds:
+        ds.write(img)
+    plain = tmp_path / "plain.tif"
+    with pytest.warns(rasterio.errors.NotGeoreferencedWarning):
+        with rasterio.open(plain, "w", **prof) as ds:
+            ds.write(img)
+    # The world file's origin is the centre of the top-left pixel.
+    (tmp_path / "plain.tfw").write_text("1.0\n0.0\n0.0\n-1.0\n330000.5\n6229999.5\n")
+    with pytest.raises(InputError, match="plain.tif: the GeoTIFF has no coordinate.*gdal_edit"):
+        read_ortho(plain)
+    (tmp_path / "plain.prj").write_text("not a crs")
+    with pytest.raises(InputError, match="plain.prj: not a CRS"):
+        read_ortho(plain)
+    (tmp_path / "plain.prj").write_text(UTM34S.to_wkt("WKT1_ESRI"))
+    a, b = read_ortho(plain), read_ortho(geo)
+    assert a.crs.equals(UTM34S) and a.transform == b.transform
+    assert np.array_equal(a.valid, b.valid) and np.array_equal(a.data, b.data)
+    assert not a.valid[0, 0]
+    bounds = (330000.0, 6230000.0 - 40.0, 330060.0, 6230000.0)
+    (d, k), (e, _) = (
+        _read(f, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=2.0)
+        for f in (plain, geo)
+    )
+    assert k == 2 and np.array_equal(d.valid, e.valid) and np.array_equal(d.data, e.data)
+    assert search_frame(plain)[1] == search_frame(geo)[1]
+    gp, gg = (_read_warped(f, UTM34S, bounds, 4.0, 1) for f in (plain, geo))
+    assert np.array_equal(gp, gg, equal_nan=True)
+
+
 # ---------------------------------------------------------------------------------------------
 # South-up rasters (positive y pixel size)
 # ---------------------------------------------------------------------------------------------
