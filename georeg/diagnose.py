@@ -67,6 +67,10 @@ _US_FEET_NAMES = {
     "us_survey_foot",
 }
 _METRE_NAMES = {"m", "metre", "meter", "metres", "meters"}
+#: Decimal multiples of the metre a DEM's band unit may state (an int32 DEM in centimetres or
+#: millimetres keeps a LiDAR height's precision), by prefix.
+_METRE_MULTIPLES = {"milli": 0.001, "centi": 0.01, "deci": 0.1, "kilo": 1000.0}
+_METRE_SYMBOLS = {"mm": 0.001, "cm": 0.01, "dm": 0.1, "km": 1000.0}
 
 
 @dataclass(frozen=True)
@@ -105,14 +109,20 @@ def count(n: int, noun: str) -> str:
 
 
 def length_unit_m(name: str | None) -> float | None:
-    """Metres per unit of a length unit's name (a GDAL band unit such as ``"ft"``, or a pyproj
-    axis unit such as ``"US survey foot"``); None for no name or one that is not a length
-    georeg knows (metre, foot, US survey foot)."""
+    """Metres per unit of a length unit's name (a GDAL band unit such as ``"ft"`` or
+    ``"cm"``, or a pyproj axis unit such as ``"US survey foot"``); None for no name or one that
+    is not a length georeg knows (metre and its decimal multiples mm, cm, dm, km, foot, US
+    survey foot)."""
     if name is None:
         return None
     key = " ".join(str(name).strip().lower().split())
     if key in _METRE_NAMES:
         return 1.0
+    if key in _METRE_SYMBOLS:
+        return _METRE_SYMBOLS[key]
+    for prefix, factor in _METRE_MULTIPLES.items():
+        if key.startswith(prefix) and key[len(prefix) :] in _METRE_NAMES:
+            return factor
     if key in _FEET_NAMES:
         return FOOT_M
     if key in _US_FEET_NAMES:
@@ -344,8 +354,8 @@ def camera_below_terrain(
         return (
             f"{what} z={z:.1f} m is below the terrain ({terrain:.1f} m {where} in {dem}), "
             f"higher than any terrain on Earth: are the DEM's heights in centimetres or "
-            "another unit? georeg reads metres, or feet when the file says so (band unit "
-            "tag or vertical CRS)"
+            "another unit? georeg reads metres, or the unit the file states (a band unit "
+            "tag such as cm or ft: gdal_edit -units cm; or a vertical CRS)"
         )
     return (
         f"{what} z={z:.1f} m is below the terrain ({terrain:.1f} m "

@@ -782,8 +782,8 @@ class _Solve:
             return
         axis = horizontal_crs(_file_crs(self.dem)).axis_info[0]
         unit = diagnose.length_unit_m(axis.unit_name)
-        if unit is None or unit == 1.0:
-            return
+        if unit not in (diagnose.FOOT_M, diagnose.US_SURVEY_FOOT_M):
+            return  # metres, or a unit no state plane's heights are in
         name = str(axis.unit_name)
         try:
             r = self.round_in_unit(

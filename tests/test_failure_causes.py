@@ -137,17 +137,20 @@ def _check_pose(out: Path, truth: Pose, max_xy_m: float) -> None:
 # -- 1. a DEM in feet ---------------------------------------------------------------------------
 
 
+# A DEM in centimetres (a LiDAR DEM as int32 cm) said so by its band unit was read as metres
+# before: the camera 'below the terrain ... are the heights in centimetres?'.
+@pytest.mark.parametrize(("unit", "metres"), [("ft", FOOT_M), ("cm", 0.01)])
 def test_dem_in_feet_tagged_is_converted(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    unit: str, metres: float, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    dem = _dem(tmp_path, _sample_heights() / FOOT_M, unit="ft")
+    dem = _dem(tmp_path, _sample_heights() / metres, unit=unit)
     out = tmp_path / "R.json"
     code, stdout, err = _solve(
         capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem, out=out
     )
     assert code == 0, err
     # Solved, and the conversion is said on stdout and in RESULT.json.
-    said = f"{dem}: heights in ft (band unit), converted to metres"
+    said = f"{dem}: heights in {unit} (band unit), converted to metres"
     assert f"WARNING: {said}" in stdout
     assert said in json.loads(out.read_text())["warnings"]
     # The nadir photo's GSD is about 1.2 m; z comes out in metres, not feet.
@@ -159,6 +162,8 @@ def test_dem_height_unit_from_band_unit_or_vertical_crs(tmp_path: Path) -> None:
     assert dem_height_unit(SAMPLE / "dem.tif").metres == 1.0  # unstated: metres
     assert not dem_height_unit(SAMPLE / "dem.tif").stated
     assert dem_height_unit(_dem(tmp_path, z, unit="ft")).metres == FOOT_M
+    for unit, metres in [("cm", 0.01), ("Millimetres", 0.001), ("decimeter", 0.1), ("km", 1e3)]:
+        assert dem_height_unit(_dem(tmp_path, z, unit=unit)).metres == metres
     # NAVD88 height (ftUS): the vertical part of a compound CRS.
     u = dem_height_unit(_dem(tmp_path, z, crs="EPSG:32734+6360"))
     assert u.stated and u.metres == pytest.approx(US_SURVEY_FOOT_M)
