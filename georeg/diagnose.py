@@ -35,6 +35,7 @@ __all__ = [
     "dem_in_untagged_feet",
     "dem_heights_in_crs_feet",
     "nothing_matched",
+    "footprint_uncovered",
     "photo_size_mismatch",
     "position_mix_up",
     "angles_in_radians",
@@ -462,6 +463,36 @@ class Attempt:
     reasons: str
 
 
+#: Share of the photo's footprint below which the reference rasters' holes, not the pose,
+#: are the likely cause of a failed solve: most landmarks then fall on nodata.
+MIN_COVER = 0.5
+
+
+def footprint_uncovered(dem_share: float, ortho_share: float, dem: str, ortho: str) -> str | None:
+    """The cause when the DEM or the ortho has data under less than :data:`MIN_COVER` of the
+    photo's footprint (at the approximate pose), else None.
+
+    Parameters
+    ----------
+    dem_share, ortho_share : float
+        The shares (0-1) of the footprint where the DEM has a height, the ortho a valid pixel.
+    dem, ortho : str
+        The files, for the message.
+    """
+    parts = []
+    if dem_share < MIN_COVER:
+        parts.append(f"{dem} has heights under only {100 * dem_share:.0f} % of it")
+    if ortho_share < MIN_COVER:
+        parts.append(f"{ortho} has valid pixels under only {100 * ortho_share:.0f} %")
+    if not parts:
+        return None
+    return (
+        f"the reference covers too little of the photo's footprint at the approximate pose: "
+        f"{'; '.join(parts)} (nodata holes, or a raster that ends there); fill the DEM's voids "
+        "(gdal_fillnodata) or give rasters that cover the photo"
+    )
+
+
 def nothing_matched(
     attempts: Sequence[Attempt],
     widest_sigma_xy_m: float,
@@ -469,10 +500,14 @@ def nothing_matched(
     above_ground_m: float | None = None,
     sigma_z_m: float | None = None,
     requested: int | None = None,
+    uncovered: str | None = None,
 ) -> str:
     """The cause when every first round failed, with the best attempt's match statistics.
 
     In this order:
+
+    * ``uncovered`` (:func:`footprint_uncovered`): the DEM or ortho has no data under most
+      of the footprint, so most landmarks fall on nodata whatever the pose.
 
     * Fewer than :data:`FEW_LANDMARKS` landmarks in the attempts: their number (asked for
       with ``requested``, given by the user when ``requested`` is None, or all the footprint
@@ -494,6 +529,8 @@ def nothing_matched(
         f"tried the prior {tried}; best {best.prior}: {best.matched} of "
         f"{count(best.landmarks, 'landmark')} matched; most common reasons: {best.reasons}"
     )
+    if uncovered is not None:
+        return f"{uncovered} ({stats})"
     n = max(a.landmarks for a in attempts)
     if 0 < n < FEW_LANDMARKS:
         if requested is not None and requested < FEW_LANDMARKS:

@@ -747,6 +747,9 @@ class _Solve:
                 above_ground_m=float(pose0.center[2]) - terrain,
                 sigma_z_m=approx.sigma_z_m,
                 requested=self.opt.n_landmarks if self.landmarks is None else None,
+                uncovered=diagnose.footprint_uncovered(
+                    *_footprint_cover(pose0, self.camera, scene), str(self.dem), str(self.ortho)
+                ),
             )
             + diagnose.angles_in_radians(
                 (approx.heading, approx.pitch, approx.roll), approx.sigma_angle_deg
@@ -1679,6 +1682,25 @@ def _search_region(
     keep = ok | (steep & (t > 0))
     pts = np.where(ok[:, None], P[:, :2], pose.center[:2] + t[:, None] * d[:, :2])[keep]
     return _clip_to_box(pts, scene.bounds)
+
+
+def _footprint_cover(pose: Pose, camera: Camera, scene: Scene) -> tuple[float, float]:
+    """Shares (0-1) of the photo's footprint where the DEM has a height and where the ortho
+    has a valid pixel: a grid of the photo's pixels taken to the plane of the window's median
+    height (not to the DEM, whose holes are in question). Points off the windows count as
+    not covered; rays flatter than 5 degrees below the horizon are left out."""
+    assert camera.size is not None
+    w, h = camera.size
+    u, v = np.meshgrid(np.linspace(0.0, w - 1.0, 16), np.linspace(0.0, h - 1.0, 12))
+    d = pixel_rays(pose, camera, np.column_stack([u.ravel(), v.ravel()]))
+    d = d[d[:, 2] < -math.sin(math.radians(5.0))]
+    if len(d) == 0:
+        return 1.0, 1.0  # nothing to tell
+    t = (float(np.nanmedian(scene.dem.z)) - pose.center[2]) / d[:, 2]
+    xy = pose.center[:2] + t[:, None] * d[:, :2]
+    dem_ok = scene.heights(xy[:, 0], xy[:, 1])[1]
+    ortho_ok = scene.ortho.sample(xy[:, 0], xy[:, 1])[1]
+    return float(np.mean(dem_ok)), float(np.mean(ortho_ok))
 
 
 def _clip_to_box(

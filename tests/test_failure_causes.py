@@ -33,6 +33,7 @@ from georeg.diagnose import (
     US_SURVEY_FOOT_M,
     Attempt,
     angles_in_radians,
+    footprint_uncovered,
     nothing_matched,
     ortho_looks_like_dem,
     photo_size_mismatch,
@@ -354,6 +355,37 @@ def test_photo_of_another_place_is_named(
     assert "of 40 landmarks matched; most common reasons: " in line
     for retry in ("sigma_xy_m widened to 500", "the heading flipped to"):
         assert f"matching round 1 (retry with {retry}" in err
+
+
+def test_dem_with_a_hole_under_most_of_the_photo_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A DEM with a nodata void under most of the nadir photo: the error names the DEM and
+    how little of the footprint it covers, not 'is it the right photo / area?' (most
+    landmarks fell on nodata, whatever the prior)."""
+    z = _sample_heights().astype(np.float32)
+    z[150:450, 150:450] = np.nan  # 1.5 km square under the camera, of a ~2 km footprint
+    dem = _dem(tmp_path, z)
+    with rasterio.open(dem, "r+") as ds:
+        ds.nodata = float("nan")
+    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem)
+    line = _error(code, err)
+    assert re.search(
+        r"the reference covers too little of the photo's footprint at the approximate pose: "
+        rf"{re.escape(str(dem))} has heights under only \d+ % of it",
+        line,
+    ), line
+    assert "gdal_fillnodata" in line and "right photo" not in line
+    assert "on nodata" in line
+
+
+def test_footprint_uncovered_names_the_raster_short_of_data() -> None:
+    assert footprint_uncovered(0.9, 0.6, "dem.tif", "ortho.tif") is None
+    msg = footprint_uncovered(0.9, 0.3, "dem.tif", "ortho.tif")
+    assert msg is not None and "ortho.tif has valid pixels under only 30 %" in msg
+    assert "dem.tif" not in msg
+    given = Attempt("as given", 40, 0, "on nodata (30)")
+    assert nothing_matched([given], 500.0, uncovered=msg).startswith(msg + " (tried the prior")
 
 
 # -- 6. --ortho and --dem swapped ---------------------------------------------------------------
