@@ -20,6 +20,10 @@ every photo before:
 
 The grey image of :func:`read_photo` is the mean of the colour bands, in float32.
 
+A camera raw file (``.NEF``, ``.CR2``, ``.DNG``, ... by extension: TIFF inside, whose first
+image is a small preview over an undeveloped sensor mosaic) and a HEIF/AVIF image (by its
+``ftyp`` brand) are refused as such, saying how to get a photo georeg reads.
+
 A photo whose header reads but whose data ends early or is damaged (a partial download or
 copy) is refused as "truncated or corrupt", with the decoder's message: libjpeg only warns
 ("Premature end of JPEG file", on the process's stderr) and fills the missing rows with grey,
@@ -238,16 +242,40 @@ _JPEG_MAGIC = b"\xff\xd8\xff"
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
+#: Camera raw formats, by extension. Many are TIFF inside, whose first image is a small
+#: preview (read, it is "the camera's image scaled by 0.1"); the sensor data is a colour
+#: filter mosaic that needs developing.
+_RAW_SUFFIXES = frozenset(
+    ".dng .nef .nrw .cr2 .cr3 .crw .arw .srf .sr2 .orf .rw2 .raf .pef .srw .iiq .3fr .fff "
+    ".erf .kdc .mos .mrw .x3f .rwl".split()
+)
+#: Brands of the HEIF/AVIF containers (phones, recent drones) at bytes 8-12 after ``ftyp``,
+#: which neither OpenCV nor Pillow decode without plugins.
+_HEIF_BRANDS = frozenset({b"heic", b"heix", b"hevc", b"heim", b"heis", b"mif1", b"msf1", b"avif"})
+
+
 def _existing(path: str | Path) -> tuple[Path, bytes]:
     """The photo's path and first bytes; errors as :func:`read_colour_photo`'s."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: photo not found")
+    suffix = p.suffix.lower()
+    if suffix in _RAW_SUFFIXES:
+        raise InputError(
+            f"{p}: a camera raw file ({p.suffix}), which georeg does not develop; give the "
+            "developed photo as TIFF or JPEG, without lens correction, crop or resize so that "
+            "the camera calibration still holds (e.g. dcraw -T, rawtherapee-cli -t)"
+        )
     try:
         with open(p, "rb") as f:
-            head = f.read(8)
+            head = f.read(12)
     except OSError:
         raise _unreadable(p) from None
+    if head[4:8] == b"ftyp" and head[8:12] in _HEIF_BRANDS:
+        raise InputError(
+            f"{p}: a HEIF/AVIF image, which georeg cannot decode; convert it to JPEG or TIFF "
+            "at full size first (e.g. heif-convert)"
+        )
     return p, head
 
 

@@ -262,6 +262,25 @@ def test_errors_name_the_file(tmp_path: Path) -> None:
         read_colour_photo(empty)
 
 
+def test_camera_raw_and_heif_are_named_as_such(tmp_path: Path) -> None:
+    """A camera raw file (TIFF inside, its first image a small preview) is refused as raw
+    before its preview is read as 'the camera's image scaled by 0.1'; a HEIF photo (by its
+    ftyp brand, whatever its name) as HEIF, not 'not a readable image'."""
+    from georeg.camera import Camera
+    from georeg.photo import photo_size, read_photo_level
+
+    camera = Camera(focal_px=1000.0, size=(10 * W, 10 * H))
+    for name in ("DSC_0001.NEF", "IMG_0001.dng", "x.CR2"):
+        raw = _write(tmp_path / name, _rgb(), photometric="RGB")  # the preview
+        for read in (lambda q: read_photo(q, camera), photo_size, lambda q: read_photo_level(q, 1)):
+            with pytest.raises(InputError, match=rf"{name}: a camera raw file .*dcraw -T"):
+                read(raw)
+    heif = tmp_path / "DJI_0001.jpg"
+    heif.write_bytes(b"\x00\x00\x00\x18ftypheic\x00\x00\x00\x00mif1heic" + b"\x00" * 64)
+    with pytest.raises(InputError, match=r"DJI_0001\.jpg: a HEIF/AVIF image.*heif-convert"):
+        read_colour_photo(heif)
+
+
 def test_tiff_detected_by_content_not_name(tmp_path: Path) -> None:
     bands = _rgb()
     p = _write(tmp_path / "photo.jpg", bands)  # a TIFF named .jpg
