@@ -156,8 +156,9 @@ class Raster:
 # Reading
 # ---------------------------------------------------------------------------------------------
 #: GDAL drivers of the reference rasters georeg reads: GeoTIFF (and COG), VRT (a mosaic of
-#: any of these, e.g. the ``mosaic.vrt`` of ``georeg flight --ortho-dir``), JPEG 2000 and
-#: ERDAS IMAGINE (.img), the formats orthophotos and DEMs are delivered in. Each must carry
+#: any of these, e.g. the ``mosaic.vrt`` of ``georeg flight --ortho-dir``), JPEG 2000, ERDAS
+#: IMAGINE (.img), GeoPackage and ESRI ASCII grids, the formats orthophotos and DEMs are
+#: delivered in. Each must carry
 #: its georeferencing (a CRS and a geotransform, checked by :func:`_open`); other formats
 #: (a PNG or JPEG with a world file, say) are refused naming these.
 RASTER_DRIVERS: dict[str, str] = {
@@ -170,8 +171,14 @@ RASTER_DRIVERS: dict[str, str] = {
     "JP2MrSID": "JPEG 2000 file",
     "JPEG2000": "JPEG 2000 file",
     "HFA": "ERDAS IMAGINE file",
+    # QGIS's raster export; tiled, each tile a PNG or JPEG, so windows read only their tiles.
+    "GPKG": "GeoPackage",
+    # The DEM tiles of many LiDAR deliveries (.asc + .prj); GDAL indexes the lines once.
+    "AAIGrid": "ESRI ASCII grid",
 }
-_SUPPORTED = "GeoTIFF/COG, VRT, JPEG 2000 or ERDAS IMAGINE (.img)"
+_SUPPORTED = (
+    "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage or ESRI ASCII grid (.asc)"
+)
 Bounds = tuple[float, float, float, float]
 
 
@@ -260,8 +267,8 @@ def _open(path: str | Path) -> Any:
     if ds.crs is None:
         ds.close()
         how = "gdal_edit -a_srs EPSG:... FILE"
-        if not ds.transform.is_identity and ds.driver == "GTiff":
-            how += " (or a .prj with its WKT beside it, as beside a TIFF with a world file)"
+        if not ds.transform.is_identity and ds.driver in ("GTiff", "AAIGrid"):
+            how += " (or a .prj with its WKT beside it, as beside a grid with a world file)"
         raise InputError(f"{p}: the {kind} has no coordinate reference system; give it one: {how}")
     try:
         require_earth_crs(ds.crs, p)

@@ -350,7 +350,48 @@ def test_an_unsupported_format_names_the_supported_ones(tmp_path: Path) -> None:
         read_ortho(png)
     msg = str(e.value)
     assert "x.png: not a GeoTIFF" in msg and "GDAL driver PNG" in msg
-    assert "GeoTIFF/COG, VRT, JPEG 2000 or ERDAS IMAGINE (.img)" in msg
+    assert "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage or ESRI ASCII" in msg
+
+
+def test_geopackage_ortho_and_ascii_grid_dem_read_like_the_geotiff(tmp_path: Path) -> None:
+    """QGIS's GeoPackage raster (PNG tiles) as the ortho, an ESRI ASCII grid with its .prj and
+    a NODATA_value (LiDAR DEM tiles) as the DEM: each reads as the GeoTIFF it was made from,
+    on its grid and in the solve's window. Both were refused as 'not a GeoTIFF or other
+    supported raster'. An ASCII grid without its .prj has no CRS, which the error says."""
+    from rasterio.shutil import copy as copy_raster
+
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(7)
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    img = rng.integers(0, 256, (3, 48, 64)).astype(np.uint8)
+    tif = tmp_path / "ortho.tif"
+    prof = dict(driver="GTiff", width=64, height=48, crs="EPSG:32734", transform=tr)
+    with rasterio.open(tif, "w", count=3, dtype="uint8", photometric="rgb", **prof) as ds:
+        ds.write(img)
+    gpkg = tmp_path / "ortho.gpkg"
+    copy_raster(tif, gpkg, driver="GPKG", TILE_FORMAT="PNG")
+    a, b = read_ortho(gpkg), read_ortho(tif)
+    assert a.transform == b.transform and a.crs == b.crs and np.array_equal(a.data, b.data)
+    z = (100.0 + rng.random((48, 64)) * 50.0).astype(np.float32)
+    z[:2, :2] = -9999.0
+    dem_tif = write_geotiff(tmp_path / "dem.tif", z, tr, UTM34S, nodata=-9999.0)
+    asc = tmp_path / "dem.asc"
+    copy_raster(dem_tif, asc, driver="AAIGrid")
+    assert (tmp_path / "dem.prj").is_file()
+    a, b = read_dem(asc), read_dem(dem_tif)
+    assert a.transform == b.transform and a.crs.equals(b.crs)
+    assert np.array_equal(a.valid, b.valid) and np.allclose(a.data[a.valid], b.data[b.valid])
+    bounds = (330000.0, 6230000.0 - 96.0, 330128.0, 6230000.0)
+    (d, _), (e, _) = (
+        _read(f, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=2.0)
+        for f in (asc, dem_tif)
+    )
+    assert np.array_equal(d.valid, e.valid) and np.allclose(d.data[d.valid], e.data[e.valid])
+    (tmp_path / "dem.prj").unlink()
+    (tmp_path / "dem.asc.aux.xml").unlink(missing_ok=True)
+    with pytest.raises(InputError, match="dem.asc: the ESRI ASCII grid has no coordinate.*.prj"):
+        read_dem(asc)
 
 
 def test_tiff_with_world_file_and_prj_reads_like_the_geotiff(tmp_path: Path) -> None:
