@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
+import zipfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -191,10 +192,43 @@ def _prj_sidecar(path: str) -> Path | None:
     return None
 
 
+#: Extensions of the rasters :func:`_zip_member` looks for in a ZIP archive.
+_RASTER_SUFFIXES = (".tif", ".tiff", ".vrt", ".jp2", ".img", ".gpkg", ".asc")
+
+
+def _zip_member(path: str) -> str:
+    """GDAL's name (``/vsizip/``) of the one raster in a ZIP archive (an ortho or DEM as a
+    portal delivers it, read without unpacking); sidecars (.tfw, .prj, .aux.xml) beside it
+    in the archive are read by GDAL as beside a file.
+
+    Raises
+    ------
+    InputError
+        An archive with no raster, or several (naming them).
+    """
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = [n for n in z.namelist() if n.lower().endswith(_RASTER_SUFFIXES)]
+    except (zipfile.BadZipFile, OSError) as e:
+        raise InputError(f"{path}: a damaged ZIP archive ({e})") from None
+    if len(names) == 1:
+        return f"/vsizip/{os.path.abspath(path)}/{names[0]}"
+    if not names:
+        raise InputError(
+            f"{path}: a ZIP archive with no raster ({', '.join(_RASTER_SUFFIXES)}) in it"
+        )
+    listed = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+    raise InputError(
+        f"{path}: a ZIP archive of {len(names)} rasters ({listed}); unzip it and give one, "
+        "or a VRT mosaic of them (gdalbuildvrt mosaic.vrt *.tif)"
+    )
+
+
 def gdal_name(path: str | Path) -> str:
     """The name to open a reference raster by in GDAL: its path, or for a TIFF whose CRS is
     only in an ESRI ``.prj`` beside it (a plain TIFF + ``.tfw`` world file + ``.prj``, as
-    ArcGIS and many portals hand orthos over), a ``vrt://`` of it with that CRS assigned.
+    ArcGIS and many portals hand orthos over), a ``vrt://`` of it with that CRS assigned; for
+    a ZIP archive, the raster in it (:func:`_zip_member`).
 
     GDAL reads the world file of a TIFF (the geotransform) but not its ``.prj``; the file
     is not changed.
@@ -207,6 +241,8 @@ def gdal_name(path: str | Path) -> str:
     p = str(path)
     if p.startswith("vrt://") or not os.path.isfile(p):
         return p
+    if zipfile.is_zipfile(p):
+        return _zip_member(p)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
@@ -232,6 +268,8 @@ def gdal_name(path: str | Path) -> str:
 def _open(path: str | Path) -> Any:
     p = str(path)
     if not os.path.exists(p):
+        if p.split(":", 1)[0].lower() in ("http", "https", "s3", "gs") or p.startswith("/vsi"):
+            raise InputError(f"{p}: not a local file; georeg reads local files: download it")
         raise InputError(f"{p}: file not found")
     try:
         with warnings.catch_warnings():

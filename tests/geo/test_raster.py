@@ -353,6 +353,49 @@ def test_an_unsupported_format_names_the_supported_ones(tmp_path: Path) -> None:
     assert "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage or ESRI ASCII" in msg
 
 
+def test_a_zip_of_one_raster_reads_as_that_raster(tmp_path: Path) -> None:
+    """An ortho or DEM delivered as a ZIP archive (a portal's download) is read from inside
+    it, on its grid, in the solve's window and the global search's grid; it was 'not
+    recognized as being in a supported file format'. A ZIP of several rasters or of none is
+    refused naming what it holds; a URL is named as not a local file."""
+    import zipfile
+
+    from georeg.find_pose import _read_warped
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(8)
+    z = (100.0 + rng.random((40, 60)) * 50.0).astype(np.float32)
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    tif = write_geotiff(tmp_path / "dem.tif", z, tr, UTM34S)
+    one = tmp_path / "one.zip"
+    with zipfile.ZipFile(one, "w") as zf:
+        zf.write(tif, "folder/dem.tif")
+        zf.writestr("folder/readme.txt", "licence")
+    a, b = read_dem(one), read_dem(tif)
+    assert a.transform == b.transform and np.array_equal(a.data, b.data)
+    bounds = (330000.0, 6230000.0 - 80.0, 330120.0, 6230000.0)
+    (d, _), (e, _) = (
+        _read(f, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=2.0) for f in (one, tif)
+    )
+    assert np.array_equal(d.data, e.data)
+    assert np.array_equal(
+        _read_warped(one, UTM34S, bounds, 4.0, 1), _read_warped(tif, UTM34S, bounds, 4.0, 1)
+    )
+    two = tmp_path / "two.zip"
+    with zipfile.ZipFile(two, "w") as zf:
+        zf.write(tif, "a.tif")
+        zf.write(tif, "b.TIF")
+    with pytest.raises(InputError, match=r"two.zip: a ZIP archive of 2 rasters \(a.tif, b.TIF\)"):
+        read_ortho(two)
+    none = tmp_path / "none.zip"
+    with zipfile.ZipFile(none, "w") as zf:
+        zf.writestr("readme.txt", "licence")
+    with pytest.raises(InputError, match="none.zip: a ZIP archive with no raster"):
+        read_ortho(none)
+    with pytest.raises(InputError, match="https://example.com/o.tif: not a local file"):
+        read_ortho("https://example.com/o.tif")
+
+
 def test_geopackage_ortho_and_ascii_grid_dem_read_like_the_geotiff(tmp_path: Path) -> None:
     """QGIS's GeoPackage raster (PNG tiles) as the ortho, an ESRI ASCII grid with its .prj and
     a NODATA_value (LiDAR DEM tiles) as the DEM: each reads as the GeoTIFF it was made from,
