@@ -31,7 +31,7 @@ from .approx import ApproxPose, _position_crs
 from .camera import Camera, Pose
 from .diagnose import HeightUnit
 from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
-from .features.landmarks import Landmark, read_landmarks, select_landmarks
+from .features.landmarks import Landmark, landmarks_crs, read_landmarks, select_landmarks
 from .features.locate import MatchOptions, match_rendered
 from .features.matching import Match, match_landmarks
 from .geo.crs import (
@@ -1239,8 +1239,13 @@ def user_landmarks(
 ) -> tuple[list[Landmark], list[tuple[str, str]]]:
     """A user's landmark list (coordinates in the ortho's CRS) in the working frame; heights
     from the DEM where not given. Returns the usable ones and (id, reason) for the rest."""
-    given = read_landmarks(landmarks) if not isinstance(landmarks, list) else landmarks
-    lms = _landmarks_to(given, scene.ortho.raster.crs, scene.crs)
+    file_crs = scene.ortho.raster.crs
+    if isinstance(landmarks, list):
+        given = landmarks
+    else:
+        given = read_landmarks(landmarks)
+        file_crs = landmarks_crs(landmarks, given, file_crs)  # a GeoJSON's, or RFC 7946's
+    lms = _landmarks_to(given, file_crs, scene.crs)
     out: list[Landmark] = []
     dropped: list[tuple[str, str]] = []
     if lms:

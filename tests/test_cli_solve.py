@@ -9,6 +9,7 @@ import json
 import math
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -278,10 +279,19 @@ def test_too_few_usable_landmarks_in_the_right_number(
     assert f"{path}: only {n_inside} of {n_inside + 3} landmarks {verb} usable" in err, err
 
 
-@pytest.mark.parametrize("kind", ["csv", "geojson"])
+# A GeoJSON in longitude, latitude (RFC 7946, QGIS's default export) or with a crs member
+# (GDAL's and QGIS's for another CRS) was read as metres in the ortho's CRS: 'only 0 of 40
+# landmarks are usable'.
+@pytest.mark.parametrize("kind", ["csv", "geojson", "geojson-lonlat", "geojson-3857"])
 def test_landmark_files(kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from pyproj import Transformer
+
     lms = _landmark_list()
-    path = tmp_path / f"gcp.{kind}"
+    if kind != "csv" and kind != "geojson":
+        to = "EPSG:4326" if kind == "geojson-lonlat" else "EPSG:3857"
+        t = Transformer.from_crs("EPSG:32734", to, always_xy=True)
+        lms = [(i, *t.transform(x, y), z) for i, x, y, z in lms]
+    path = tmp_path / f"gcp.{kind.split('-')[0]}"
     if kind == "csv":
         # Upper-case header, heights given for half of them (the rest from the DEM).
         rows = ["ID,X,Y,Z"] + [
@@ -299,7 +309,10 @@ def test_landmark_files(kind: str, tmp_path: Path, capsys: pytest.CaptureFixture
             }
             for k, (i, x, y, z) in enumerate(lms)
         ]
-        path.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+        doc: dict[str, Any] = {"type": "FeatureCollection", "features": feats}
+        if kind == "geojson-3857":
+            doc["crs"] = {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::3857"}}
+        path.write_text(json.dumps(doc))
     out = tmp_path / "r.json"
     code = main(_args(_files(), "--landmarks", str(path), "--quiet", "--out", str(out)))
     cap = capsys.readouterr()

@@ -208,7 +208,11 @@ def format_result(r: GeoregResult) -> str:
     "landmarks_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Landmark list (CSV id,x,y[,z] or GeoJSON points).",
+    help=(
+        "Landmark list: CSV id,x,y[,z] in the ortho's CRS, or GeoJSON points (in its crs "
+        "member's CRS, else longitude/latitude when the coordinates are degrees, else the "
+        "ortho's CRS)."
+    ),
 )
 @click.option("--crs", default=None, help="CRS of the result (default: ortho's or its UTM zone).")
 @dem_nodata_option()

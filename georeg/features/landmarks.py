@@ -634,14 +634,64 @@ def _read_geojson(p: Path, text: str) -> list[Landmark]:
     return out
 
 
+def landmarks_crs(path: str | Path, landmarks: Sequence[Landmark], default: Any) -> Any:
+    """The CRS of a landmark file's coordinates.
+
+    A GeoJSON's ``crs`` member (GeoJSON 2008; GDAL and QGIS write one for a layer that is not
+    in WGS 84) names it. A GeoJSON without one whose coordinates all lie within longitude and
+    latitude ranges while ``default`` is projected is in WGS 84 longitude, latitude: RFC 7946's
+    only CRS, what QGIS exports by default. Otherwise (a CSV; a GeoJSON in map units) it is
+    ``default``, the ortho's CRS.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file :func:`read_landmarks` read ``landmarks`` from.
+    landmarks : sequence of Landmark
+        Its landmarks.
+    default : pyproj.CRS
+        The ortho's CRS.
+
+    Returns
+    -------
+    pyproj.CRS
+
+    Raises
+    ------
+    InputError
+        A ``crs`` member that names no CRS pyproj knows.
+    """
+    from ..geo.crs import parse_crs
+
+    p = Path(path)
+    text = p.read_text(encoding="utf-8-sig")
+    if not (p.suffix.lower() in (".geojson", ".json") or text.lstrip().startswith("{")):
+        return default
+    doc = parse_json(text, p)
+    member = doc.get("crs") if isinstance(doc, dict) else None
+    if isinstance(member, dict):
+        props = member.get("properties")
+        name = props.get("name") if isinstance(props, dict) else None
+        try:
+            return parse_crs(str(name))
+        except InputError:
+            raise InputError(f"{p}: the GeoJSON's crs {name!r} is not a CRS pyproj knows") from None
+    lon_lat = all(abs(lm.x) <= 180.0 and abs(lm.y) <= 90.0 for lm in landmarks)
+    if lon_lat and parse_crs(default).is_projected:
+        return parse_crs("OGC:CRS84")
+    return default
+
+
 def read_landmarks(path: str | Path) -> list[Landmark]:
     """Read landmarks from a CSV or GeoJSON file.
 
     CSV: a header with columns ``id, x, y`` and optionally ``z`` (any order, case-insensitive,
     extra columns ignored; empty z = unknown; lines starting with ``#`` are skipped).
     GeoJSON: a FeatureCollection of Points; id from the feature ``id`` or ``properties.id``;
-    z from the third coordinate or ``properties.z``. Coordinates are map metres in the
-    ortho/DEM CRS. Unknown heights are NaN (see :func:`fill_heights`).
+    z from the third coordinate or ``properties.z``. Coordinates are as in the file: map
+    metres in the ortho's CRS, or for a GeoJSON in the CRS :func:`landmarks_crs` finds (its
+    ``crs`` member, else WGS 84 longitude, latitude when they are degrees). Unknown heights
+    are NaN (see :func:`fill_heights`).
 
     Raises
     ------

@@ -12,7 +12,13 @@ from affine import Affine
 from pyproj import CRS
 
 from georeg.errors import InputError
-from georeg.features.landmarks import Landmark, fill_heights, read_landmarks, select_landmarks
+from georeg.features.landmarks import (
+    Landmark,
+    fill_heights,
+    landmarks_crs,
+    read_landmarks,
+    select_landmarks,
+)
 from georeg.geo.raster import Raster
 
 X0, Y0 = 300000.0, 5000000.0
@@ -223,6 +229,32 @@ def test_unreadable_files(tmp_path):
     p.write_text(json.dumps({"type": "Feature"}))
     with pytest.raises(InputError, match="FeatureCollection"):
         read_landmarks(p)
+
+
+def test_landmarks_crs_of_a_file(tmp_path):
+    """A CSV and a GeoJSON in map units are in the ortho's CRS; a GeoJSON of degrees under a
+    projected ortho is RFC 7946's longitude, latitude; a GeoJSON's crs member wins."""
+    utm = CRS.from_epsg(32734)
+    csv_ = tmp_path / "g.csv"
+    csv_.write_text("id,x,y\na,19.2,-34.1\n")
+    assert landmarks_crs(csv_, read_landmarks(csv_), utm) is utm
+
+    def geojson(name, xy, crs=None):
+        doc = {"type": "FeatureCollection", "features": [
+            {"type": "Feature", "id": "a", "geometry": {"type": "Point", "coordinates": xy}}
+        ]}  # fmt: skip
+        if crs is not None:
+            doc["crs"] = {"type": "name", "properties": {"name": crs}}
+        p = tmp_path / name
+        p.write_text(json.dumps(doc))
+        return landmarks_crs(p, read_landmarks(p), utm)
+
+    assert geojson("m.geojson", [331500.0, 6228500.0]) is utm
+    assert geojson("deg.geojson", [19.2, -34.1]).equals(CRS.from_user_input("OGC:CRS84"))
+    assert geojson("deg.geojson", [19.2, -34.1], "EPSG:4326").to_epsg() == 4326
+    assert geojson("c.geojson", [1e6, 2e6], "urn:ogc:def:crs:EPSG::3857").to_epsg() == 3857
+    with pytest.raises(InputError, match="bad.geojson: the GeoJSON's crs 'EPSG:nope'"):
+        geojson("bad.geojson", [1.0, 2.0], "EPSG:nope")
 
 
 def test_fill_heights_from_dem():
