@@ -129,6 +129,23 @@ def _is_photo(p: Path) -> bool:
     return not p.name.startswith(".") and p.suffix.lower() in PHOTO_SUFFIXES and p.is_file()
 
 
+def _undecodable_hint(listed: list[Path]) -> str:
+    """For a flight of no photo: the camera raw and HEIF files among ``listed``, which are
+    photos georeg does not decode (by name), with what to do; empty when there are none."""
+    from collections import Counter
+
+    from .photo import undecodable_kind
+
+    kinds = Counter(k for f in listed if not f.name.startswith(".") and (k := undecodable_kind(f)))
+    if not kinds:
+        return ""
+    held = " and ".join(f"{n} {kind} file{'s' if n > 1 else ''}" for kind, n in kinds.items())
+    return (
+        f"; it holds {held}, which georeg does not decode: develop or convert them to TIFF or "
+        "JPEG at full size first"
+    )
+
+
 def _not_excluded(files: list[Path], exclude: tuple[str | Path, ...]) -> list[Path]:
     """``files`` without the ``exclude`` files (the reference rasters when they sit among the
     photos), compared as the same file on disk."""
@@ -233,17 +250,22 @@ def find_jobs(
         if approx_csv is not None:
             raise InputError(f"{p}: a manifest CSV already gives the poses; drop --approx")
         approx_csv = p
-        files = sorted(f for f in p.parent.iterdir() if _is_photo(f))
+        listed = list(p.parent.iterdir())
+        files = sorted(f for f in listed if _is_photo(f))
         rows = read_approx_csv(p, crs=approx_crs)
     elif p.is_dir():
-        files = sorted(f for f in p.iterdir() if _is_photo(f))
+        listed = list(p.iterdir())
+        files = sorted(f for f in listed if _is_photo(f))
     else:
-        files = sorted(Path(f) for f in glob.glob(str(p)) if _is_photo(Path(f)))
+        listed = [Path(f) for f in glob.glob(str(p))]
+        files = sorted(f for f in listed if _is_photo(f))
         if not files and not any(c in str(p) for c in "*?["):
             raise InputError(f"{p}: no such folder, file or pattern")
     files = _not_excluded(files, exclude)
     if not files:
-        raise InputError(f"{p}: no photo found ({', '.join(PHOTO_SUFFIXES)})")
+        raise InputError(
+            f"{p}: no photo found ({', '.join(PHOTO_SUFFIXES)})" + _undecodable_hint(listed)
+        )
     table: dict[Path, ApproxRow] = {}
     source = None
     if approx_csv is not None:

@@ -254,6 +254,15 @@ _RAW_SUFFIXES = frozenset(
 _HEIF_BRANDS = frozenset({b"heic", b"heix", b"hevc", b"heim", b"heis", b"mif1", b"msf1", b"avif"})
 
 
+def undecodable_kind(path: str | Path) -> str | None:
+    """``"camera raw"`` or ``"HEIF"`` for a file named as a photo georeg does not decode
+    (:data:`_RAW_SUFFIXES`; .heic, .heif, .avif), else None; by its name only."""
+    suffix = Path(path).suffix.lower()
+    if suffix in _RAW_SUFFIXES:
+        return "camera raw"
+    return "HEIF" if suffix in (".heic", ".heif", ".hif", ".avif") else None
+
+
 def _existing(path: str | Path) -> tuple[Path, bytes]:
     """The photo's path and first bytes; errors as :func:`read_colour_photo`'s."""
     p = Path(path)

@@ -882,6 +882,22 @@ def test_flight_discovery_skips_hidden_non_photo_and_reference_files(tmp_path: P
         find_jobs(str(d / ".*.jpg"))
 
 
+def test_flight_of_raw_and_heif_files_names_them(tmp_path: Path) -> None:
+    """A folder of camera raw (.NEF, .DNG) and HEIF files has no photo georeg reads; the
+    error says what it holds and what to do (it said only 'no photo found (.jpg, ...)')."""
+    from georeg.flight import find_jobs
+
+    d = tmp_path / "raw"
+    d.mkdir()
+    for name in ("DSC_0001.NEF", "DSC_0002.dng", "IMG_0003.HEIC", "._DSC_0004.NEF", "notes.txt"):
+        (d / name).write_bytes(b"\0" * 16)
+    with pytest.raises(InputError) as e:
+        find_jobs(d)
+    msg = str(e.value)
+    assert msg.startswith(f"{d}: no photo found (.jpg")
+    assert "it holds 2 camera raw files and 1 HEIF file, which georeg does not decode" in msg
+
+
 def test_flight_of_a_folder_with_only_hidden_and_reference_files_is_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
