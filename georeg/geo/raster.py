@@ -243,6 +243,9 @@ def gdal_name(path: str | Path) -> str:
         return p
     if zipfile.is_zipfile(p):
         return _zip_member(p)
+    side = _prj_sidecar(p)  # a stat or two: most rasters have none, and are not opened here
+    if side is None:
+        return p
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
@@ -251,9 +254,6 @@ def gdal_name(path: str | Path) -> str:
                     return p
     except RasterioIOError:
         return p  # _open names it
-    side = _prj_sidecar(p)
-    if side is None:
-        return p
     from pyproj.exceptions import CRSError
 
     try:
