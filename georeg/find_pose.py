@@ -82,7 +82,7 @@ def _read_warped(
         if bands > 1 and palette_rgb(first, [1]) is not None and first.count == 1:
             # A palette ortho through GDAL's expansion, so that the colours are averaged; a
             # GDAL before 3.7 (no expand option) averages the indexes.
-            expand = f"{source}&expand=rgb" if "?" in source else f"vrt://{path}?expand=rgb"
+            expand = f"{source}&expand=rgb" if "?" in source else f"vrt://{source}?expand=rgb"
             try:
                 with rasterio.open(expand):
                     source = expand
