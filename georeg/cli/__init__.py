@@ -94,7 +94,8 @@ def _file_option(name: str, dest: str | None, help: str, required: bool = True) 
 # Options shared by several commands (one declaration each, as rasterio's ``rio`` does).
 def ortho_option(
     help: str = (
-        "Reference orthophoto: GeoTIFF/COG, VRT, JPEG 2000, ERDAS .img or GeoPackage (any CRS)."
+        "Reference orthophoto: GeoTIFF/COG, VRT, JPEG 2000, ERDAS .img, GeoPackage, or JPEG/PNG "
+        "with a world file and .prj (any CRS)."
     ),
 ) -> Any:
     return _file_option("--ortho", None, help)

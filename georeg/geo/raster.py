@@ -158,10 +158,10 @@ class Raster:
 # ---------------------------------------------------------------------------------------------
 #: GDAL drivers of the reference rasters georeg reads: GeoTIFF (and COG), VRT (a mosaic of
 #: any of these, e.g. the ``mosaic.vrt`` of ``georeg flight --ortho-dir``), JPEG 2000, ERDAS
-#: IMAGINE (.img), GeoPackage and ESRI ASCII grids, the formats orthophotos and DEMs are
-#: delivered in. Each must carry
-#: its georeferencing (a CRS and a geotransform, checked by :func:`_open`); other formats
-#: (a PNG or JPEG with a world file, say) are refused naming these.
+#: IMAGINE (.img), GeoPackage, ESRI ASCII grids and JPEG or PNG with a world file, the
+#: formats orthophotos and DEMs are delivered in. Each must carry its georeferencing (a CRS
+#: and a geotransform, checked by :func:`_open`); other formats (a BMP or GIF, say) are
+#: refused naming these.
 RASTER_DRIVERS: dict[str, str] = {
     "GTiff": "GeoTIFF",
     "COG": "GeoTIFF",
@@ -176,11 +176,27 @@ RASTER_DRIVERS: dict[str, str] = {
     "GPKG": "GeoPackage",
     # The DEM tiles of many LiDAR deliveries (.asc + .prj); GDAL indexes the lines once.
     "AAIGrid": "ESRI ASCII grid",
+    # Georeferenced by a world file (.jgw, .pgw, .wld) and a .prj or .aux.xml beside them,
+    # as portals and Esri's "JPEG with world file" export hand orthos over. Not tiled: GDAL
+    # decodes a window's rows from the top, which the few window reads of a solve afford.
+    "JPEG": "JPEG file",
+    "PNG": "PNG file",
 }
 _SUPPORTED = (
-    "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage or ESRI ASCII grid (.asc)"
+    "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage, ESRI ASCII grid (.asc), "
+    "or JPEG/PNG with a world file"
 )
+#: Drivers whose files take their geotransform from a world file and their CRS from a
+#: ``.prj`` beside it, which GDAL reads for none of them (:func:`gdal_name`).
+_WORLD_FILE_DRIVERS = ("GTiff", "JPEG", "PNG")
 Bounds = tuple[float, float, float, float]
+
+
+def _world_suffix(path: str) -> str:
+    """The usual world file suffix of a raster: first and last letter of its extension and
+    ``w`` (``.jgw``, ``.pgw``, ``.tfw``)."""
+    ext = Path(path).suffix.lower()
+    return f".{ext[1]}{ext[-1]}w" if len(ext) >= 3 else ".wld"
 
 
 def _prj_sidecar(path: str) -> Path | None:
@@ -250,7 +266,11 @@ def gdal_name(path: str | Path) -> str:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             with rasterio.open(p) as ds:
-                if ds.driver != "GTiff" or ds.crs is not None or ds.transform.is_identity:
+                if (
+                    ds.driver not in _WORLD_FILE_DRIVERS
+                    or ds.crs is not None
+                    or ds.transform.is_identity
+                ):
                     return p
     except RasterioIOError:
         return p  # _open names it
@@ -286,7 +306,7 @@ def _open(path: str | Path) -> Any:
         )
     kind = RASTER_DRIVERS[ds.driver]
     if ds.driver == "VRT" and ds.name.startswith("vrt://"):
-        kind = "GeoTIFF"  # with its .prj's CRS (gdal_name)
+        kind = "raster"  # with its .prj's CRS (gdal_name)
     elif ds.driver == "VRT":
         missing = [f for f in ds.files[1:] if not os.path.exists(f)]
         if missing:
@@ -302,10 +322,17 @@ def _open(path: str | Path) -> Any:
             "(geotransform); warp it onto one first (gdalwarp -t_srs EPSG:... "
             f"{'-rpc ' if parts[-1] == 'RPCs' else ''}in.tif out.tif)"
         )
+    if ds.driver in ("JPEG", "PNG") and ds.transform.is_identity:
+        ds.close()
+        raise InputError(
+            f"{p}: the {kind} has no georeferencing: give it a world file and a .prj beside "
+            f"it (for {Path(p).name}: {Path(p).stem}{_world_suffix(p)} and {Path(p).stem}.prj), "
+            "or make a GeoTIFF of it (gdal_translate -a_srs EPSG:... -a_ullr ...)"
+        )
     if ds.crs is None:
         ds.close()
         how = "gdal_edit -a_srs EPSG:... FILE"
-        if not ds.transform.is_identity and ds.driver in ("GTiff", "AAIGrid"):
+        if not ds.transform.is_identity and ds.driver in (*_WORLD_FILE_DRIVERS, "AAIGrid"):
             how += " (or a .prj with its WKT beside it, as beside a grid with a world file)"
         raise InputError(f"{p}: the {kind} has no coordinate reference system; give it one: {how}")
     try:

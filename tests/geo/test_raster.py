@@ -179,7 +179,7 @@ def test_errors(tmp_path: Path) -> None:
         read_ortho(tmp_path / "missing.tif")
     png = tmp_path / "x.png"
     cv2.imwrite(str(png), np.zeros((8, 8), np.uint8))
-    with pytest.raises(InputError, match="x.png.*not a GeoTIFF"):
+    with pytest.raises(InputError, match=r"x.png: the PNG file has no georeferencing.*x\.pgw"):
         read_ortho(png)
     txt = tmp_path / "t.tif"
     txt.write_text("hello")
@@ -343,14 +343,44 @@ def test_jpeg2000_and_erdas_imagine_need_their_georeferencing(
 
 
 def test_an_unsupported_format_names_the_supported_ones(tmp_path: Path) -> None:
-    png = tmp_path / "x.png"
-    cv2.imwrite(str(png), np.zeros((8, 8), np.uint8))
-    (tmp_path / "x.pgw").write_text("1\n0\n0\n-1\n330000\n6230000\n")  # a world file
+    bmp = tmp_path / "x.bmp"
+    cv2.imwrite(str(bmp), np.zeros((8, 8), np.uint8))
+    (tmp_path / "x.bpw").write_text("1\n0\n0\n-1\n330000\n6230000\n")  # a world file
     with pytest.raises(InputError) as e:
-        read_ortho(png)
+        read_ortho(bmp)
     msg = str(e.value)
-    assert "x.png: not a GeoTIFF" in msg and "GDAL driver PNG" in msg
-    assert "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage or ESRI ASCII" in msg
+    assert "x.bmp: not a GeoTIFF" in msg and "GDAL driver BMP" in msg
+    assert "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage, ESRI ASCII" in msg
+    assert "JPEG/PNG with a world file" in msg
+
+
+@pytest.mark.parametrize("ext", ["jpg", "png"])
+def test_jpeg_or_png_with_world_file_and_prj_reads_like_the_geotiff(
+    tmp_path: Path, ext: str
+) -> None:
+    """An ortho as a JPEG or PNG with a world file and a .prj (a portal's, Esri's 'JPEG with
+    world file') reads on the grid and in the CRS of the GeoTIFF it was made from, and in
+    the solve's window. Both were refused as 'not a GeoTIFF or other supported raster'."""
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(9)
+    img = (rng.random((48, 64)) * 255).astype(np.uint8)
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    tif = write_geotiff(tmp_path / "ortho.tif", img, tr, UTM34S)
+    pic = tmp_path / f"ortho.{ext}"
+    cv2.imwrite(str(pic), img, [cv2.IMWRITE_JPEG_QUALITY, 100] if ext == "jpg" else [])
+    world = f"{ext[0]}{ext[-1]}w"
+    (tmp_path / f"ortho.{world}").write_text("2.0\n0.0\n0.0\n-2.0\n330001.0\n6229999.0\n")
+    with pytest.raises(InputError, match=f"ortho.{ext}: the .* file has no coordinate.*prj"):
+        read_ortho(pic)
+    (tmp_path / "ortho.prj").write_text(UTM34S.to_wkt("WKT1_ESRI"))
+    a, b = read_ortho(pic), read_ortho(tif)
+    assert a.transform == b.transform and a.crs.equals(UTM34S)
+    assert np.allclose(a.data, b.data, atol=3.0 if ext == "jpg" else 0.0)
+    bounds = (330000.0, 6230000.0 - 96.0, 330128.0, 6230000.0)
+    d, _ = _read(pic, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=4.0)
+    e, _ = _read(tif, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=4.0)
+    assert d.data.shape == e.data.shape and np.allclose(d.data, e.data, atol=3.0)
 
 
 def test_a_zip_of_one_raster_reads_as_that_raster(tmp_path: Path) -> None:
