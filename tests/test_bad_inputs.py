@@ -438,7 +438,7 @@ def _case_raster(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
     if case == "png-renamed":
         cv2.imwrite(str(tmp / "x.png"), _photo_grey()[:200, :200])
         (tmp / "x.png").rename(p)
-        return _solve_args(dem=p), ["raster.tif", "the PNG file has no georeferencing"]
+        return _solve_args(dem=p), ["raster.tif: a PNG file named .tif, not a GeoTIFF"]
     if case == "empty-tif":
         p.write_bytes(b"")
         return _solve_args(ortho=p), ["raster.tif", "not a readable GeoTIFF"]

@@ -324,6 +324,11 @@ def _open(path: str | Path) -> Any:
         )
     if ds.driver in ("JPEG", "PNG") and ds.transform.is_identity:
         ds.close()
+        if Path(p).suffix.lower() in (".tif", ".tiff"):  # a photo renamed, say
+            raise InputError(
+                f"{p}: a {kind} named {Path(p).suffix}, not a GeoTIFF, and with no "
+                "georeferencing; give the georeferenced ortho or DEM"
+            )
         raise InputError(
             f"{p}: the {kind} has no georeferencing: give it a world file and a .prj beside "
             f"it (for {Path(p).name}: {Path(p).stem}{_world_suffix(p)} and {Path(p).stem}.prj), "
