@@ -192,6 +192,28 @@ _WORLD_FILE_DRIVERS = ("GTiff", "JPEG", "PNG")
 Bounds = tuple[float, float, float, float]
 
 
+def _source_missing(path: str) -> bool:
+    """Whether a VRT's source file is missing: a local path that does not exist, or a
+    ``/vsizip/`` member whose archive or member does not; other GDAL virtual paths (network)
+    are left to GDAL, which names them when it reads."""
+    if not path.startswith("/vsi"):
+        return not os.path.exists(path)
+    if not path.startswith("/vsizip/"):
+        return False
+    inner = path[len("/vsizip/") :]
+    cut = inner.lower().find(".zip")
+    if cut < 0:
+        return False
+    archive, member = inner[: cut + 4], inner[cut + 4 :].lstrip("/")
+    if not os.path.isfile(archive):
+        return True
+    try:
+        with zipfile.ZipFile(archive) as z:
+            return bool(member) and member not in z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        return True
+
+
 def _world_suffix(path: str) -> str:
     """The usual world file suffix of a raster: first and last letter of its extension and
     ``w`` (``.jgw``, ``.pgw``, ``.tfw``)."""
@@ -308,7 +330,7 @@ def _open(path: str | Path) -> Any:
     if ds.driver == "VRT" and ds.name.startswith("vrt://"):
         kind = "raster"  # with its .prj's CRS (gdal_name)
     elif ds.driver == "VRT":
-        missing = [f for f in ds.files[1:] if not os.path.exists(f)]
+        missing = [f for f in ds.files[1:] if _source_missing(f)]
         if missing:
             ds.close()
             raise InputError(f"{p}: the VRT's source {missing[0]} does not exist")

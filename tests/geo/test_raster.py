@@ -309,6 +309,33 @@ def test_vrt_with_a_missing_tile_names_it(tmp_path: Path) -> None:
         read_ortho(vrt)
 
 
+def test_vrt_over_zipped_tiles_reads_and_names_a_missing_one(tmp_path: Path) -> None:
+    """A VRT whose sources are members of a ZIP (/vsizip/, gdalbuildvrt over zipped tiles)
+    reads as the raster it tiles; it was refused as 'the VRT's source ... does not exist'
+    (os.path knows no /vsizip/). A member that is not in the archive is still named."""
+    import zipfile
+
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    data = (np.arange(20 * 30).reshape(20, 30) % 97).astype(np.float32)
+    whole = write_geotiff(tmp_path / "whole.tif", data, tr, UTM34S)
+    tiles = _tiles(tmp_path, data, tr)
+    archive = tmp_path / "tiles.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        for t in tiles:
+            zf.write(t, t.name)
+    text = _handwritten_vrt(tmp_path / "plain.vrt", tiles, data.shape, tr).read_text()
+    for t in tiles:
+        text = text.replace(f">{t}<", f">/vsizip/{archive}/{t.name}<")
+        t.unlink()
+    vrt = tmp_path / "zip.vrt"
+    vrt.write_text(text)
+    assert np.array_equal(read_ortho(vrt).data, read_ortho(whole).data)
+    bad = tmp_path / "bad.vrt"
+    bad.write_text(text.replace(f"/{tiles[3].name}<", "/x.tif<"))
+    with pytest.raises(InputError, match=r"bad.vrt: the VRT's source /vsizip/.*x.tif does not"):
+        read_ortho(bad)
+
+
 @pytest.mark.parametrize(
     "driver, ext, kind, creation",
     [
