@@ -1035,7 +1035,7 @@ def flight(
     camera_path = None if isinstance(camera, Camera) else Path(camera)
     cam = camera if isinstance(camera, Camera) else read_camera(camera_path)  # type: ignore[arg-type]
     for what, path in (("ortho", ortho), ("dem", dem)):
-        if not Path(path).is_file():
+        if not Path(path).is_file() and not Path(path).is_dir():  # a folder: check_raster
             raise InputError(f"{path}: no such {what} file")
         check_raster(path)  # a reference every photo would fail on stops the flight here
     jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem))

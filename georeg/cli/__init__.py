@@ -84,10 +84,12 @@ def parse_pose(text: str, option: str = "--pose") -> Any:
     return Pose.from_heading_pitch_roll(v[:3], *v[3:])
 
 
-def _file_option(name: str, dest: str | None, help: str, required: bool = True) -> Any:
+def _file_option(
+    name: str, dest: str | None, help: str, required: bool = True, dir_okay: bool = False
+) -> Any:
     decls = (name,) if dest is None else (name, dest)
     return click.option(
-        *decls, required=required, type=click.Path(dir_okay=False, path_type=Path), help=help
+        *decls, required=required, type=click.Path(dir_okay=dir_okay, path_type=Path), help=help
     )
 
 
@@ -98,7 +100,8 @@ def ortho_option(
         "with a world file and .prj (any CRS)."
     ),
 ) -> Any:
-    return _file_option("--ortho", None, help)
+    # A folder (of tiles) is named by the raster reader, with the VRT that mosaics them.
+    return _file_option("--ortho", None, help, dir_okay=True)
 
 
 def dem_option(
@@ -107,7 +110,7 @@ def dem_option(
         "(band unit tag, or the vertical CRS of a compound CRS such as EPSG:6360)."
     ),
 ) -> Any:
-    return _file_option("--dem", None, help)
+    return _file_option("--dem", None, help, dir_okay=True)
 
 
 def camera_option(

@@ -192,6 +192,24 @@ _WORLD_FILE_DRIVERS = ("GTiff", "JPEG", "PNG")
 Bounds = tuple[float, float, float, float]
 
 
+def _folder_of_rasters(path: str) -> str:
+    """The error for a folder given as a raster (an ortho delivered as a folder of tiles)."""
+    names = sorted(
+        f.name
+        for f in Path(path).iterdir()
+        if f.suffix.lower() in _RASTER_SUFFIXES and not f.name.startswith(".")
+    )
+    if not names:
+        return f"{path}: a folder, not a raster file"
+    ext = Path(names[0]).suffix
+    listed = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+    return (
+        f"{path}: a folder of {len(names)} raster{'s' if len(names) > 1 else ''} ({listed}), "
+        f"not a raster file; give one, or a VRT mosaic of them (gdalbuildvrt mosaic.vrt "
+        f"{os.path.join(path, '*' + ext)})"
+    )
+
+
 def _source_missing(path: str) -> bool:
     """Whether a VRT's source file is missing: a local path that does not exist, or a
     ``/vsizip/`` member whose archive or member does not; other GDAL virtual paths (network)
@@ -313,6 +331,8 @@ def _open(path: str | Path) -> Any:
         if p.split(":", 1)[0].lower() in ("http", "https", "s3", "gs") or p.startswith("/vsi"):
             raise InputError(f"{p}: not a local file; georeg reads local files: download it")
         raise InputError(f"{p}: file not found")
+    if os.path.isdir(p):
+        raise InputError(_folder_of_rasters(p))
     try:
         with warnings.catch_warnings():
             # A plain image opens with a warning; we report "not a GeoTIFF" ourselves.

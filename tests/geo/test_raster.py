@@ -369,6 +369,32 @@ def test_jpeg2000_and_erdas_imagine_need_their_georeferencing(
         read_dem(ident)
 
 
+def test_a_folder_of_tiles_is_named_with_the_vrt_that_mosaics_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A folder given as the ortho (tiles as delivered) says how many rasters it holds and
+    the gdalbuildvrt that makes one of them, from Python and on the command line (click
+    said "File '...' is a directory"); an empty folder is 'a folder, not a raster file'."""
+    from georeg.cli import main
+
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    tiles = tmp_path / "tiles"
+    tiles.mkdir()
+    _tiles(tiles, np.ones((20, 30), np.float32), tr)
+    with pytest.raises(InputError, match=r"tiles: a folder of 4 rasters \(tile0.tif, tile1.tif, "):
+        read_ortho(tiles)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="empty: a folder, not a raster file"):
+        read_dem(tmp_path / "empty")
+    sample = Path(__file__).resolve().parents[2] / "sample_imagery"
+    args = ["solve", str(sample / "nadir.jpg"), "--ortho", str(tiles), "--dem", str(tiles)]
+    args += ["--camera", str(sample / "camera.json"), "--approx", str(sample / "nadir.approx.json")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a folder of 4 rasters" in err
+    assert f"gdalbuildvrt mosaic.vrt {tiles / '*.tif'}" in err
+
+
 def test_an_unsupported_format_names_the_supported_ones(tmp_path: Path) -> None:
     bmp = tmp_path / "x.bmp"
     cv2.imwrite(str(bmp), np.zeros((8, 8), np.uint8))
