@@ -380,6 +380,27 @@ def _exif_orientation(p: Path) -> int | None:
     return int(value) if isinstance(value, int) else None
 
 
+def _tiff_page_of_size(p: Path, size: tuple[int, int]) -> tuple[int, int] | None:
+    """(page, pages) of the first later page (1-based) of a multi-page TIFF that has ``size``,
+    None when it is not a TIFF or none has (for a message only: any failure is None)."""
+    import rasterio
+
+    try:
+        if not is_tiff(p):
+            return None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with rasterio.open(p) as ds:
+                pages = list(ds.subdatasets)
+            for n, name in enumerate(pages[1:], start=2):
+                with rasterio.open(name) as page:
+                    if (int(page.width), int(page.height)) == tuple(size):
+                        return n, len(pages)
+    except Exception:  # noqa: BLE001 - only a hint for a message
+        return None
+    return None
+
+
 def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None:
     """Check, from the header only, that the photo has the camera's size.
 
@@ -409,6 +430,14 @@ def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None
 
     (w, h), (cw, ch) = size, camera.size
     why = photo_size_mismatch((w, h), (cw, ch))
+    page = _tiff_page_of_size(Path(path), (cw, ch))
+    if page is not None:
+        n, pages = page
+        why = (
+            f"page {n} of {pages} of the TIFF is {cw}x{ch}, the camera's size, but georeg reads "
+            f"the first ({w}x{h}, a preview?): extract page {n} first (gdal_translate "
+            f"GTIFF_DIR:{n}:{path} photo.tif, or tiffsplit)"
+        )
     turn = _exif_orientation(Path(path))
     if (w, h) == (ch, cw) and turn in _TURNED:
         why += (

@@ -281,6 +281,25 @@ def test_camera_raw_and_heif_are_named_as_such(tmp_path: Path) -> None:
         read_colour_photo(heif)
 
 
+def test_multipage_tiff_with_a_preview_first_names_the_page_of_the_camera(tmp_path: Path) -> None:
+    """A TIFF whose first page is a small preview and whose second is the photo: georeg reads
+    the first page, so the size error names the page of the camera's size and how to extract
+    it (it said 'the camera's image scaled by 0.5 (a preview or resized export?)')."""
+    from PIL import Image
+
+    from georeg.camera import Camera
+
+    full = Image.fromarray(np.moveaxis(_rgb(), 0, -1))
+    p = tmp_path / "scan.tif"
+    full.resize((W // 2, H // 2)).save(p, save_all=True, append_images=[full])
+    camera = Camera(focal_px=1000.0, size=(W, H))
+    with pytest.raises(InputError) as e:
+        read_photo(p, camera)
+    msg = str(e.value)
+    assert f"page 2 of 2 of the TIFF is {W}x{H}, the camera's size" in msg
+    assert f"GTIFF_DIR:2:{p}" in msg
+
+
 def test_tiff_detected_by_content_not_name(tmp_path: Path) -> None:
     bands = _rgb()
     p = _write(tmp_path / "photo.jpg", bands)  # a TIFF named .jpg
