@@ -297,7 +297,14 @@ def gdal_name(path: str | Path) -> str:
     p = str(path)
     if p.startswith("vrt://") or not os.path.isfile(p):
         return p
-    if zipfile.is_zipfile(p):
+    # A ZIP by its first bytes: zipfile.is_zipfile looks for an end record anywhere in the
+    # last 64 kB, which a compressed TIFF may hold by chance.
+    try:
+        with open(p, "rb") as f:
+            head = f.read(4)
+    except OSError:
+        return p  # _open names it
+    if head in (b"PK\x03\x04", b"PK\x05\x06"):
         return _zip_member(p)
     side = _prj_sidecar(p)  # a stat or two: most rasters have none, and are not opened here
     if side is None:
