@@ -264,7 +264,14 @@ def _zip_member(path: str) -> str:
     """
     try:
         with zipfile.ZipFile(path) as z:
-            names = [n for n in z.namelist() if n.lower().endswith(_RASTER_SUFFIXES)]
+            # Not macOS's AppleDouble copies (__MACOSX/._ortho.tif) of a zip made on a Mac.
+            names = [
+                n
+                for n in z.namelist()
+                if n.lower().endswith(_RASTER_SUFFIXES)
+                and not n.startswith("__MACOSX/")
+                and not Path(n).name.startswith(".")
+            ]
     except (zipfile.BadZipFile, OSError) as e:
         raise InputError(f"{path}: a damaged ZIP archive ({e})") from None
     if len(names) == 1:

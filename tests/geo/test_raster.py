@@ -454,6 +454,7 @@ def test_a_zip_of_one_raster_reads_as_that_raster(tmp_path: Path) -> None:
     with zipfile.ZipFile(one, "w") as zf:
         zf.write(tif, "folder/dem.tif")
         zf.writestr("folder/readme.txt", "licence")
+        zf.writestr("__MACOSX/folder/._dem.tif", "AppleDouble")  # zipped on a Mac
     a, b = read_dem(one), read_dem(tif)
     assert a.transform == b.transform and np.array_equal(a.data, b.data)
     bounds = (330000.0, 6230000.0 - 80.0, 330120.0, 6230000.0)
