@@ -331,7 +331,7 @@ def gdal_name(path: str | Path) -> str:
     from pyproj.exceptions import CRSError
 
     try:
-        crs = CRS.from_user_input(side.read_text(encoding="utf-8", errors="replace").strip())
+        crs = CRS.from_user_input(side.read_text(encoding="utf-8-sig", errors="replace").strip())
     except CRSError as e:
         raise InputError(f"{side}: not a CRS that can be read (a WKT .prj): {e}") from None
     # WKT1 has no free-text area or scope, so no "&" to end the vrt:// option early.

@@ -549,7 +549,8 @@ def test_tiff_with_world_file_and_prj_reads_like_the_geotiff(tmp_path: Path) -> 
     (tmp_path / "plain.prj").write_text("not a crs")
     with pytest.raises(InputError, match="plain.prj: not a CRS"):
         read_ortho(plain)
-    (tmp_path / "plain.prj").write_text(UTM34S.to_wkt("WKT1_ESRI"))
+    # As a Windows tool may write it: with a byte-order mark.
+    (tmp_path / "plain.prj").write_text(UTM34S.to_wkt("WKT1_ESRI"), encoding="utf-8-sig")
     a, b = read_ortho(plain), read_ortho(geo)
     assert a.crs.equals(UTM34S) and a.transform == b.transform
     assert np.array_equal(a.valid, b.valid) and np.array_equal(a.data, b.data)
