@@ -288,13 +288,13 @@ def _zip_member(path: str) -> str:
 
 
 def gdal_name(path: str | Path) -> str:
-    """The name to open a reference raster by in GDAL: its path, or for a TIFF whose CRS is
-    only in an ESRI ``.prj`` beside it (a plain TIFF + ``.tfw`` world file + ``.prj``, as
-    ArcGIS and many portals hand orthos over), a ``vrt://`` of it with that CRS assigned; for
-    a ZIP archive, the raster in it (:func:`_zip_member`).
+    """The name to open a reference raster by in GDAL: its path, or for a TIFF, JPEG or PNG
+    whose CRS is only in an ESRI ``.prj`` beside it (a plain TIFF + ``.tfw`` world file +
+    ``.prj``, as ArcGIS and many portals hand orthos over), a ``vrt://`` of it with that CRS
+    assigned; for a ZIP archive, the raster in it (:func:`_zip_member`).
 
-    GDAL reads the world file of a TIFF (the geotransform) but not its ``.prj``; the file
-    is not changed.
+    GDAL reads the world file of such a file (the geotransform) but not its ``.prj``; the
+    file is not changed.
 
     Raises
     ------
