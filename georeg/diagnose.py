@@ -508,7 +508,6 @@ def nothing_matched(
 
     * ``uncovered`` (:func:`footprint_uncovered`): the DEM or ortho has no data under most
       of the footprint, so most landmarks fall on nodata whatever the pose.
-
     * Fewer than :data:`FEW_LANDMARKS` landmarks in the attempts: their number (asked for
       with ``requested``, given by the user when ``requested`` is None, or all the footprint
       offered) leaves nothing to spare for the six-member rule.
