@@ -89,7 +89,11 @@ def _file_option(
 ) -> Any:
     decls = (name,) if dest is None else (name, dest)
     return click.option(
-        *decls, required=required, type=click.Path(dir_okay=dir_okay, path_type=Path), help=help
+        *decls,
+        required=required,
+        type=click.Path(dir_okay=dir_okay, path_type=Path),
+        metavar="FILE",
+        help=help,
     )
 
 
@@ -106,8 +110,9 @@ def ortho_option(
 
 def dem_option(
     help: str = (
-        "DEM GeoTIFF. Heights in metres, or in feet or US survey feet when the file says so "
-        "(band unit tag, or the vertical CRS of a compound CRS such as EPSG:6360)."
+        "DEM: GeoTIFF/COG, VRT, ESRI ASCII grid (.asc) or another reference raster format. "
+        "Heights in metres, or in the unit the file states (band unit tag: ft, US survey ft, "
+        "cm, ...; or the vertical CRS of a compound CRS such as EPSG:6360)."
     ),
 ) -> Any:
     return _file_option("--dem", None, help, dir_okay=True)

@@ -138,9 +138,9 @@ def pose_frames_from_result_json(path: Path) -> tuple[Pose, CRS, CRS | None]:
 @click.command("ortho")
 @click.argument("photo", type=click.Path(dir_okay=False, path_type=Path))
 @dem_option(
-    "DEM GeoTIFF, in the camera height's vertical datum. Heights in metres, or in feet or US "
-    "survey feet when the file says so (band unit tag, or the vertical CRS of a compound CRS "
-    "such as EPSG:6360)."
+    "DEM (GeoTIFF/COG, VRT, .asc, ...), in the camera height's vertical datum. Heights in "
+    "metres, or in the unit the file states (band unit tag: ft, US survey ft, cm, ...; or the "
+    "vertical CRS of a compound CRS such as EPSG:6360)."
 )
 @camera_option()
 @click.option(
