@@ -35,6 +35,7 @@ __all__ = [
     "dem_in_untagged_feet",
     "dem_heights_in_crs_feet",
     "nothing_matched",
+    "footprint_uncovered",
     "photo_size_mismatch",
     "position_mix_up",
     "angles_in_radians",
@@ -67,6 +68,10 @@ _US_FEET_NAMES = {
     "us_survey_foot",
 }
 _METRE_NAMES = {"m", "metre", "meter", "metres", "meters"}
+#: Decimal multiples of the metre a DEM's band unit may state (an int32 DEM in centimetres or
+#: millimetres keeps a LiDAR height's precision), by prefix.
+_METRE_MULTIPLES = {"milli": 0.001, "centi": 0.01, "deci": 0.1, "kilo": 1000.0}
+_METRE_SYMBOLS = {"mm": 0.001, "cm": 0.01, "dm": 0.1, "km": 1000.0}
 
 
 @dataclass(frozen=True)
@@ -105,14 +110,20 @@ def count(n: int, noun: str) -> str:
 
 
 def length_unit_m(name: str | None) -> float | None:
-    """Metres per unit of a length unit's name (a GDAL band unit such as ``"ft"``, or a pyproj
-    axis unit such as ``"US survey foot"``); None for no name or one that is not a length
-    georeg knows (metre, foot, US survey foot)."""
+    """Metres per unit of a length unit's name (a GDAL band unit such as ``"ft"`` or
+    ``"cm"``, or a pyproj axis unit such as ``"US survey foot"``); None for no name or one that
+    is not a length georeg knows (metre and its decimal multiples mm, cm, dm, km, foot, US
+    survey foot)."""
     if name is None:
         return None
     key = " ".join(str(name).strip().lower().split())
     if key in _METRE_NAMES:
         return 1.0
+    if key in _METRE_SYMBOLS:
+        return _METRE_SYMBOLS[key]
+    for prefix, factor in _METRE_MULTIPLES.items():
+        if key.startswith(prefix) and key[len(prefix) :] in _METRE_NAMES:
+            return factor
     if key in _FEET_NAMES:
         return FOOT_M
     if key in _US_FEET_NAMES:
@@ -344,8 +355,8 @@ def camera_below_terrain(
         return (
             f"{what} z={z:.1f} m is below the terrain ({terrain:.1f} m {where} in {dem}), "
             f"higher than any terrain on Earth: are the DEM's heights in centimetres or "
-            "another unit? georeg reads metres, or feet when the file says so (band unit "
-            "tag or vertical CRS)"
+            "another unit? georeg reads metres, or the unit the file states (a band unit "
+            "tag such as cm or ft: gdal_edit -units cm; or a vertical CRS)"
         )
     return (
         f"{what} z={z:.1f} m is below the terrain ({terrain:.1f} m "
@@ -452,6 +463,36 @@ class Attempt:
     reasons: str
 
 
+#: Share of the photo's footprint below which the reference rasters' holes, not the pose,
+#: are the likely cause of a failed solve: most landmarks then fall on nodata.
+MIN_COVER = 0.5
+
+
+def footprint_uncovered(dem_share: float, ortho_share: float, dem: str, ortho: str) -> str | None:
+    """The cause when the DEM or the ortho has data under less than :data:`MIN_COVER` of the
+    photo's footprint (at the approximate pose), else None.
+
+    Parameters
+    ----------
+    dem_share, ortho_share : float
+        The shares (0-1) of the footprint where the DEM has a height, the ortho a valid pixel.
+    dem, ortho : str
+        The files, for the message.
+    """
+    parts = []
+    if dem_share < MIN_COVER:
+        parts.append(f"{dem} has heights under only {100 * dem_share:.0f} % of it")
+    if ortho_share < MIN_COVER:
+        parts.append(f"{ortho} has valid pixels under only {100 * ortho_share:.0f} %")
+    if not parts:
+        return None
+    return (
+        f"the reference covers too little of the photo's footprint at the approximate pose: "
+        f"{'; '.join(parts)} (nodata holes, or a raster that ends there); fill the DEM's voids "
+        "(gdal_fillnodata) or give rasters that cover the photo"
+    )
+
+
 def nothing_matched(
     attempts: Sequence[Attempt],
     widest_sigma_xy_m: float,
@@ -459,11 +500,14 @@ def nothing_matched(
     above_ground_m: float | None = None,
     sigma_z_m: float | None = None,
     requested: int | None = None,
+    uncovered: str | None = None,
 ) -> str:
     """The cause when every first round failed, with the best attempt's match statistics.
 
     In this order:
 
+    * ``uncovered`` (:func:`footprint_uncovered`): the DEM or ortho has no data under most
+      of the footprint, so most landmarks fall on nodata whatever the pose.
     * Fewer than :data:`FEW_LANDMARKS` landmarks in the attempts: their number (asked for
       with ``requested``, given by the user when ``requested`` is None, or all the footprint
       offered) leaves nothing to spare for the six-member rule.
@@ -484,6 +528,8 @@ def nothing_matched(
         f"tried the prior {tried}; best {best.prior}: {best.matched} of "
         f"{count(best.landmarks, 'landmark')} matched; most common reasons: {best.reasons}"
     )
+    if uncovered is not None:
+        return f"{uncovered} ({stats})"
     n = max(a.landmarks for a in attempts)
     if 0 < n < FEW_LANDMARKS:
         if requested is not None and requested < FEW_LANDMARKS:

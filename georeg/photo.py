@@ -14,9 +14,15 @@ every photo before:
   (R, G, B), one with one or two uses the first;
 * a palette TIFF (including 1-bit) is expanded through its colour table, as OpenCV's libtiff
   path does;
-* only the first image of a multi-page TIFF is read.
+* only the first image of a multi-page TIFF is read;
+* a MinIsWhite TIFF (photometric 0 = white, from some scanners) is read as shown, ``max -
+  stored`` (GDAL returns the stored negative; OpenCV and Pillow invert it too).
 
 The grey image of :func:`read_photo` is the mean of the colour bands, in float32.
+
+A camera raw file (``.NEF``, ``.CR2``, ``.DNG``, ... by extension: TIFF inside, whose first
+image is a small preview over an undeveloped sensor mosaic) and a HEIF/AVIF image (by its
+``ftyp`` brand) are refused as such, saying how to get a photo georeg reads.
 
 A photo whose header reads but whose data ends early or is damaged (a partial download or
 copy) is refused as "truncated or corrupt", with the decoder's message: libjpeg only warns
@@ -109,6 +115,8 @@ def _read_tiff(p: Path) -> NDArray[Any]:
     import rasterio
     from rasterio.errors import NotGeoreferencedWarning, RasterioError
 
+    from .geo.raster import white_is_zero
+
     try:
         with warnings.catch_warnings():
             # A plain camera TIFF has no georeferencing; that is what a photo is.
@@ -127,8 +135,11 @@ def _read_tiff(p: Path) -> NDArray[Any]:
                     lut[k] = rgba[:3]
                 return np.ascontiguousarray(lut[index])
             data = ds.read(bands)
+            white = white_is_zero(ds)
     except RasterioError as e:  # the header was read: the image data is cut or damaged
         raise _corrupt(p, e) from None
+    if white is not None:  # a MinIsWhite scan: GDAL gives the stored negative
+        data = (white - data).astype(data.dtype, copy=False)
     if data.shape[0] == 1:
         return np.ascontiguousarray(data[0])
     return np.ascontiguousarray(np.moveaxis(data, 0, -1))
@@ -231,16 +242,49 @@ _JPEG_MAGIC = b"\xff\xd8\xff"
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
+#: Camera raw formats, by extension. Many are TIFF inside, whose first image is a small
+#: preview (read, it is "the camera's image scaled by 0.1"); the sensor data is a colour
+#: filter mosaic that needs developing.
+_RAW_SUFFIXES = frozenset(
+    ".dng .nef .nrw .cr2 .cr3 .crw .arw .srf .sr2 .orf .rw2 .raf .pef .srw .iiq .3fr .fff "
+    ".erf .kdc .mos .mrw .x3f .rwl".split()
+)
+#: Brands of the HEIF/AVIF containers (phones, recent drones) at bytes 8-12 after ``ftyp``,
+#: which neither OpenCV nor Pillow decode without plugins.
+_HEIF_BRANDS = frozenset({b"heic", b"heix", b"hevc", b"heim", b"heis", b"mif1", b"msf1", b"avif"})
+
+
+def undecodable_kind(path: str | Path) -> str | None:
+    """``"camera raw"`` or ``"HEIF"`` for a file named as a photo georeg does not decode
+    (:data:`_RAW_SUFFIXES`; .heic, .heif, .avif), else None; by its name only."""
+    suffix = Path(path).suffix.lower()
+    if suffix in _RAW_SUFFIXES:
+        return "camera raw"
+    return "HEIF" if suffix in (".heic", ".heif", ".hif", ".avif") else None
+
+
 def _existing(path: str | Path) -> tuple[Path, bytes]:
     """The photo's path and first bytes; errors as :func:`read_colour_photo`'s."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: photo not found")
+    suffix = p.suffix.lower()
+    if suffix in _RAW_SUFFIXES:
+        raise InputError(
+            f"{p}: a camera raw file ({p.suffix}), which georeg does not develop; give the "
+            "developed photo as TIFF or JPEG, without lens correction, crop or resize so that "
+            "the camera calibration still holds (e.g. dcraw -T, rawtherapee-cli -t)"
+        )
     try:
         with open(p, "rb") as f:
-            head = f.read(8)
+            head = f.read(12)
     except OSError:
         raise _unreadable(p) from None
+    if head[4:8] == b"ftyp" and head[8:12] in _HEIF_BRANDS:
+        raise InputError(
+            f"{p}: a HEIF/AVIF image, which georeg cannot decode; convert it to JPEG or TIFF "
+            "at full size first (e.g. heif-convert)"
+        )
     return p, head
 
 
@@ -336,6 +380,27 @@ def _exif_orientation(p: Path) -> int | None:
     return int(value) if isinstance(value, int) else None
 
 
+def _tiff_page_of_size(p: Path, size: tuple[int, int]) -> tuple[int, int] | None:
+    """(page, pages) of the first later page (1-based) of a multi-page TIFF that has ``size``,
+    None when it is not a TIFF or none has (for a message only: any failure is None)."""
+    import rasterio
+
+    try:
+        if not is_tiff(p):
+            return None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with rasterio.open(p) as ds:
+                pages = list(ds.subdatasets)
+            for n, name in enumerate(pages[1:], start=2):
+                with rasterio.open(name) as page:
+                    if (int(page.width), int(page.height)) == tuple(size):
+                        return n, len(pages)
+    except Exception:  # noqa: BLE001 - only a hint for a message
+        return None
+    return None
+
+
 def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None:
     """Check, from the header only, that the photo has the camera's size.
 
@@ -365,6 +430,14 @@ def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None
 
     (w, h), (cw, ch) = size, camera.size
     why = photo_size_mismatch((w, h), (cw, ch))
+    page = _tiff_page_of_size(Path(path), (cw, ch))
+    if page is not None:
+        n, pages = page
+        why = (
+            f"page {n} of {pages} of the TIFF is {cw}x{ch}, the camera's size, but georeg reads "
+            f"the first ({w}x{h}, a preview?): extract page {n} first (gdal_translate "
+            f"GTIFF_DIR:{n}:{path} photo.tif, or tiffsplit)"
+        )
     turn = _exif_orientation(Path(path))
     if (w, h) == (ch, cw) and turn in _TURNED:
         why += (
@@ -503,6 +576,8 @@ def _tiff_level(p: Path, level: int) -> NDArray[np.float32] | None:
     from rasterio.errors import NotGeoreferencedWarning, RasterioError
     from rasterio.windows import Window
 
+    from .geo.raster import white_is_zero
+
     s = 1 << level
     try:
         with warnings.catch_warnings():
@@ -524,6 +599,9 @@ def _tiff_level(p: Path, level: int) -> NDArray[np.float32] | None:
                 win = Window(0, r0 * s, w * s, (r1 - r0) * s)
                 data = ds.read(bands, window=win)
                 out[r0:r1] = decimate(data.mean(axis=0, dtype=np.float32), level)
+            white = white_is_zero(ds)
+            if white is not None:  # a MinIsWhite scan, as _read_tiff reads it
+                np.subtract(np.float32(white), out, out=out)
     except RasterioError as e:  # the header was read: the image data is cut or damaged
         raise _corrupt(p, e) from None
     return out

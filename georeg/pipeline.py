@@ -31,7 +31,7 @@ from .approx import ApproxPose, _position_crs
 from .camera import Camera, Pose
 from .diagnose import HeightUnit
 from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
-from .features.landmarks import Landmark, read_landmarks, select_landmarks
+from .features.landmarks import Landmark, landmarks_crs, read_landmarks, select_landmarks
 from .features.locate import MatchOptions, match_rendered
 from .features.matching import Match, match_landmarks
 from .geo.crs import (
@@ -762,6 +762,9 @@ class _Solve:
                 above_ground_m=float(pose0.center[2]) - terrain,
                 sigma_z_m=approx.sigma_z_m,
                 requested=self.opt.n_landmarks if self.landmarks is None else None,
+                uncovered=diagnose.footprint_uncovered(
+                    *_footprint_cover(pose0, self.camera, scene), str(self.dem), str(self.ortho)
+                ),
             )
             + diagnose.angles_in_radians(
                 (approx.heading, approx.pitch, approx.roll), approx.sigma_angle_deg
@@ -797,8 +800,8 @@ class _Solve:
             return
         axis = horizontal_crs(_file_crs(self.dem)).axis_info[0]
         unit = diagnose.length_unit_m(axis.unit_name)
-        if unit is None or unit == 1.0:
-            return
+        if unit not in (diagnose.FOOT_M, diagnose.US_SURVEY_FOOT_M):
+            return  # metres, or a unit no state plane's heights are in
         name = str(axis.unit_name)
         try:
             r = self.round_in_unit(
@@ -1251,8 +1254,13 @@ def user_landmarks(
 ) -> tuple[list[Landmark], list[tuple[str, str]]]:
     """A user's landmark list (coordinates in the ortho's CRS) in the working frame; heights
     from the DEM where not given. Returns the usable ones and (id, reason) for the rest."""
-    given = read_landmarks(landmarks) if not isinstance(landmarks, list) else landmarks
-    lms = _landmarks_to(given, scene.ortho.raster.crs, scene.crs)
+    file_crs = scene.ortho.raster.crs
+    if isinstance(landmarks, list):
+        given = landmarks
+    else:
+        given = read_landmarks(landmarks)
+        file_crs = landmarks_crs(landmarks, given, file_crs)  # a GeoJSON's, or RFC 7946's
+    lms = _landmarks_to(given, file_crs, scene.crs)
     out: list[Landmark] = []
     dropped: list[tuple[str, str]] = []
     if lms:
@@ -1700,6 +1708,25 @@ def _search_region(
     keep = ok | (steep & (t > 0))
     pts = np.where(ok[:, None], P[:, :2], pose.center[:2] + t[:, None] * d[:, :2])[keep]
     return _clip_to_box(pts, scene.bounds)
+
+
+def _footprint_cover(pose: Pose, camera: Camera, scene: Scene) -> tuple[float, float]:
+    """Shares (0-1) of the photo's footprint where the DEM has a height and where the ortho
+    has a valid pixel: a grid of the photo's pixels taken to the plane of the window's median
+    height (not to the DEM, whose holes are in question). Points off the windows count as
+    not covered; rays flatter than 5 degrees below the horizon are left out."""
+    assert camera.size is not None
+    w, h = camera.size
+    u, v = np.meshgrid(np.linspace(0.0, w - 1.0, 16), np.linspace(0.0, h - 1.0, 12))
+    d = pixel_rays(pose, camera, np.column_stack([u.ravel(), v.ravel()]))
+    d = d[d[:, 2] < -math.sin(math.radians(5.0))]
+    if len(d) == 0:
+        return 1.0, 1.0  # nothing to tell
+    t = (float(np.nanmedian(scene.dem.z)) - pose.center[2]) / d[:, 2]
+    xy = pose.center[:2] + t[:, None] * d[:, :2]
+    dem_ok = scene.heights(xy[:, 0], xy[:, 1])[1]
+    ortho_ok = scene.ortho.sample(xy[:, 0], xy[:, 1])[1]
+    return float(np.mean(dem_ok)), float(np.mean(ortho_ok))
 
 
 def _clip_to_box(

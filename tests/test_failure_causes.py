@@ -33,6 +33,7 @@ from georeg.diagnose import (
     US_SURVEY_FOOT_M,
     Attempt,
     angles_in_radians,
+    footprint_uncovered,
     nothing_matched,
     ortho_looks_like_dem,
     photo_size_mismatch,
@@ -137,17 +138,20 @@ def _check_pose(out: Path, truth: Pose, max_xy_m: float) -> None:
 # -- 1. a DEM in feet ---------------------------------------------------------------------------
 
 
+# A DEM in centimetres (a LiDAR DEM as int32 cm) said so by its band unit was read as metres
+# before: the camera 'below the terrain ... are the heights in centimetres?'.
+@pytest.mark.parametrize(("unit", "metres"), [("ft", FOOT_M), ("cm", 0.01)])
 def test_dem_in_feet_tagged_is_converted(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    unit: str, metres: float, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    dem = _dem(tmp_path, _sample_heights() / FOOT_M, unit="ft")
+    dem = _dem(tmp_path, _sample_heights() / metres, unit=unit)
     out = tmp_path / "R.json"
     code, stdout, err = _solve(
         capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem, out=out
     )
     assert code == 0, err
     # Solved, and the conversion is said on stdout and in RESULT.json.
-    said = f"{dem}: heights in ft (band unit), converted to metres"
+    said = f"{dem}: heights in {unit} (band unit), converted to metres"
     assert f"WARNING: {said}" in stdout
     assert said in json.loads(out.read_text())["warnings"]
     # The nadir photo's GSD is about 1.2 m; z comes out in metres, not feet.
@@ -159,6 +163,8 @@ def test_dem_height_unit_from_band_unit_or_vertical_crs(tmp_path: Path) -> None:
     assert dem_height_unit(SAMPLE / "dem.tif").metres == 1.0  # unstated: metres
     assert not dem_height_unit(SAMPLE / "dem.tif").stated
     assert dem_height_unit(_dem(tmp_path, z, unit="ft")).metres == FOOT_M
+    for unit, metres in [("cm", 0.01), ("Millimetres", 0.001), ("decimeter", 0.1), ("km", 1e3)]:
+        assert dem_height_unit(_dem(tmp_path, z, unit=unit)).metres == metres
     # NAVD88 height (ftUS): the vertical part of a compound CRS.
     u = dem_height_unit(_dem(tmp_path, z, crs="EPSG:32734+6360"))
     assert u.stated and u.metres == pytest.approx(US_SURVEY_FOOT_M)
@@ -349,6 +355,37 @@ def test_photo_of_another_place_is_named(
     assert "of 40 landmarks matched; most common reasons: " in line
     for retry in ("sigma_xy_m widened to 500", "the heading flipped to"):
         assert f"matching round 1 (retry with {retry}" in err
+
+
+def test_dem_with_a_hole_under_most_of_the_photo_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A DEM with a nodata void under most of the nadir photo: the error names the DEM and
+    how little of the footprint it covers, not 'is it the right photo / area?' (most
+    landmarks fell on nodata, whatever the prior)."""
+    z = _sample_heights().astype(np.float32)
+    z[150:450, 150:450] = np.nan  # 1.5 km square under the camera, of a ~2 km footprint
+    dem = _dem(tmp_path, z)
+    with rasterio.open(dem, "r+") as ds:
+        ds.nodata = float("nan")
+    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem)
+    line = _error(code, err)
+    assert re.search(
+        r"the reference covers too little of the photo's footprint at the approximate pose: "
+        rf"{re.escape(str(dem))} has heights under only \d+ % of it",
+        line,
+    ), line
+    assert "gdal_fillnodata" in line and "right photo" not in line
+    assert "on nodata" in line
+
+
+def test_footprint_uncovered_names_the_raster_short_of_data() -> None:
+    assert footprint_uncovered(0.9, 0.6, "dem.tif", "ortho.tif") is None
+    msg = footprint_uncovered(0.9, 0.3, "dem.tif", "ortho.tif")
+    assert msg is not None and "ortho.tif has valid pixels under only 30 %" in msg
+    assert "dem.tif" not in msg
+    given = Attempt("as given", 40, 0, "on nodata (30)")
+    assert nothing_matched([given], 500.0, uncovered=msg).startswith(msg + " (tried the prior")
 
 
 # -- 6. --ortho and --dem swapped ---------------------------------------------------------------

@@ -154,6 +154,25 @@ def test_grey_and_grey_alpha_tiffs(tmp_path: Path) -> None:
     np.testing.assert_array_equal(read_photo(p1), _cv2_grey(p1))
 
 
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_min_is_white_tiff_reads_as_shown(dtype: Any, tmp_path: Path) -> None:
+    """A grey scan stored MinIsWhite (0 is white) reads as viewers show it, max - stored, at
+    full resolution and at a pyramid level (8-bit: as OpenCV and Pillow read it). GDAL gives
+    the stored negative, which the photo stage matched before (correlation -1)."""
+    from georeg.photo import read_photo_level
+
+    top = int(np.iinfo(dtype).max)
+    g = RNG.integers(0, top + 1, size=(1, H, W)).astype(dtype)
+    p = _write(tmp_path / "white.tif", (top - g).astype(dtype), photometric="MINISWHITE")
+    colour = read_colour_photo(p)
+    assert colour.dtype == dtype
+    np.testing.assert_array_equal(colour, g[0])
+    if dtype == np.uint8:
+        np.testing.assert_array_equal(read_photo(p), _cv2_grey(p))
+    black = _write(tmp_path / "black.tif", g)
+    np.testing.assert_allclose(read_photo_level(p, 1), read_photo_level(black, 1), atol=1e-2)
+
+
 def test_palette_tiff_is_expanded_as_opencv_does(tmp_path: Path) -> None:
     idx = RNG.integers(0, 4, size=(1, H, W)).astype(np.uint8)
     table = {0: (10, 20, 30, 255), 1: (200, 0, 0, 255), 2: (0, 200, 0, 255), 3: (5, 5, 250, 255)}
@@ -241,6 +260,44 @@ def test_errors_name_the_file(tmp_path: Path) -> None:
     empty.write_bytes(b"")
     with pytest.raises(InputError, match="not a readable image"):
         read_colour_photo(empty)
+
+
+def test_camera_raw_and_heif_are_named_as_such(tmp_path: Path) -> None:
+    """A camera raw file (TIFF inside, its first image a small preview) is refused as raw
+    before its preview is read as 'the camera's image scaled by 0.1'; a HEIF photo (by its
+    ftyp brand, whatever its name) as HEIF, not 'not a readable image'."""
+    from georeg.camera import Camera
+    from georeg.photo import photo_size, read_photo_level
+
+    camera = Camera(focal_px=1000.0, size=(10 * W, 10 * H))
+    for name in ("DSC_0001.NEF", "IMG_0001.dng", "x.CR2"):
+        raw = _write(tmp_path / name, _rgb(), photometric="RGB")  # the preview
+        for read in (lambda q: read_photo(q, camera), photo_size, lambda q: read_photo_level(q, 1)):
+            with pytest.raises(InputError, match=rf"{name}: a camera raw file .*dcraw -T"):
+                read(raw)
+    heif = tmp_path / "DJI_0001.jpg"
+    heif.write_bytes(b"\x00\x00\x00\x18ftypheic\x00\x00\x00\x00mif1heic" + b"\x00" * 64)
+    with pytest.raises(InputError, match=r"DJI_0001\.jpg: a HEIF/AVIF image.*heif-convert"):
+        read_colour_photo(heif)
+
+
+def test_multipage_tiff_with_a_preview_first_names_the_page_of_the_camera(tmp_path: Path) -> None:
+    """A TIFF whose first page is a small preview and whose second is the photo: georeg reads
+    the first page, so the size error names the page of the camera's size and how to extract
+    it (it said 'the camera's image scaled by 0.5 (a preview or resized export?)')."""
+    from PIL import Image
+
+    from georeg.camera import Camera
+
+    full = Image.fromarray(np.moveaxis(_rgb(), 0, -1))
+    p = tmp_path / "scan.tif"
+    full.resize((W // 2, H // 2)).save(p, save_all=True, append_images=[full])
+    camera = Camera(focal_px=1000.0, size=(W, H))
+    with pytest.raises(InputError) as e:
+        read_photo(p, camera)
+    msg = str(e.value)
+    assert f"page 2 of 2 of the TIFF is {W}x{H}, the camera's size" in msg
+    assert f"GTIFF_DIR:2:{p}" in msg
 
 
 def test_tiff_detected_by_content_not_name(tmp_path: Path) -> None:

@@ -84,27 +84,38 @@ def parse_pose(text: str, option: str = "--pose") -> Any:
     return Pose.from_heading_pitch_roll(v[:3], *v[3:])
 
 
-def _file_option(name: str, dest: str | None, help: str, required: bool = True) -> Any:
+def _file_option(
+    name: str, dest: str | None, help: str, required: bool = True, dir_okay: bool = False
+) -> Any:
     decls = (name,) if dest is None else (name, dest)
     return click.option(
-        *decls, required=required, type=click.Path(dir_okay=False, path_type=Path), help=help
+        *decls,
+        required=required,
+        type=click.Path(dir_okay=dir_okay, path_type=Path),
+        metavar="FILE",
+        help=help,
     )
 
 
 # Options shared by several commands (one declaration each, as rasterio's ``rio`` does).
 def ortho_option(
-    help: str = "Reference orthophoto: GeoTIFF/COG, VRT, JPEG 2000 or ERDAS .img (any CRS).",
+    help: str = (
+        "Reference orthophoto: GeoTIFF/COG, VRT, JPEG 2000, ERDAS .img, GeoPackage, or JPEG/PNG "
+        "with a world file and .prj (any CRS)."
+    ),
 ) -> Any:
-    return _file_option("--ortho", None, help)
+    # A folder (of tiles) is named by the raster reader, with the VRT that mosaics them.
+    return _file_option("--ortho", None, help, dir_okay=True)
 
 
 def dem_option(
     help: str = (
-        "DEM GeoTIFF. Heights in metres, or in feet or US survey feet when the file says so "
-        "(band unit tag, or the vertical CRS of a compound CRS such as EPSG:6360)."
+        "DEM: GeoTIFF/COG, VRT, ESRI ASCII grid (.asc) or another reference raster format. "
+        "Heights in metres, or in the unit the file states (band unit tag: ft, US survey ft, "
+        "cm, ...; or the vertical CRS of a compound CRS such as EPSG:6360)."
     ),
 ) -> Any:
-    return _file_option("--dem", None, help)
+    return _file_option("--dem", None, help, dir_okay=True)
 
 
 def camera_option(

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import warnings
+import zipfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -156,10 +157,11 @@ class Raster:
 # Reading
 # ---------------------------------------------------------------------------------------------
 #: GDAL drivers of the reference rasters georeg reads: GeoTIFF (and COG), VRT (a mosaic of
-#: any of these, e.g. the ``mosaic.vrt`` of ``georeg flight --ortho-dir``), JPEG 2000 and
-#: ERDAS IMAGINE (.img), the formats orthophotos and DEMs are delivered in. Each must carry
-#: its georeferencing (a CRS and a geotransform, checked by :func:`_open`); other formats
-#: (a PNG or JPEG with a world file, say) are refused naming these.
+#: any of these, e.g. the ``mosaic.vrt`` of ``georeg flight --ortho-dir``), JPEG 2000, ERDAS
+#: IMAGINE (.img), GeoPackage, ESRI ASCII grids and JPEG or PNG with a world file, the
+#: formats orthophotos and DEMs are delivered in. Each must carry its georeferencing (a CRS
+#: and a geotransform, checked by :func:`_open`); other formats (a BMP or GIF, say) are
+#: refused naming these.
 RASTER_DRIVERS: dict[str, str] = {
     "GTiff": "GeoTIFF",
     "COG": "GeoTIFF",
@@ -170,20 +172,186 @@ RASTER_DRIVERS: dict[str, str] = {
     "JP2MrSID": "JPEG 2000 file",
     "JPEG2000": "JPEG 2000 file",
     "HFA": "ERDAS IMAGINE file",
+    # QGIS's raster export; tiled, each tile a PNG or JPEG, so windows read only their tiles.
+    "GPKG": "GeoPackage",
+    # The DEM tiles of many LiDAR deliveries (.asc + .prj); GDAL indexes the lines once.
+    "AAIGrid": "ESRI ASCII grid",
+    # Georeferenced by a world file (.jgw, .pgw, .wld) and a .prj or .aux.xml beside them,
+    # as portals and Esri's "JPEG with world file" export hand orthos over. Not tiled: GDAL
+    # decodes a window's rows from the top, which the few window reads of a solve afford.
+    "JPEG": "JPEG file",
+    "PNG": "PNG file",
 }
-_SUPPORTED = "GeoTIFF/COG, VRT, JPEG 2000 or ERDAS IMAGINE (.img)"
+_SUPPORTED = (
+    "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage, ESRI ASCII grid (.asc), "
+    "or JPEG/PNG with a world file"
+)
+#: Drivers whose files take their geotransform from a world file and their CRS from a
+#: ``.prj`` beside it, which GDAL reads for none of them (:func:`gdal_name`).
+_WORLD_FILE_DRIVERS = ("GTiff", "JPEG", "PNG")
 Bounds = tuple[float, float, float, float]
+
+
+def _folder_of_rasters(path: str) -> str:
+    """The error for a folder given as a raster (an ortho delivered as a folder of tiles)."""
+    names = sorted(
+        f.name
+        for f in Path(path).iterdir()
+        if f.suffix.lower() in _RASTER_SUFFIXES and not f.name.startswith(".")
+    )
+    if not names:
+        return f"{path}: a folder, not a raster file"
+    ext = Path(names[0]).suffix
+    listed = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+    return (
+        f"{path}: a folder of {len(names)} raster{'s' if len(names) > 1 else ''} ({listed}), "
+        f"not a raster file; give one, or a VRT mosaic of them (gdalbuildvrt mosaic.vrt "
+        f"{os.path.join(path, '*' + ext)})"
+    )
+
+
+def _source_missing(path: str) -> bool:
+    """Whether a VRT's source file is missing: a local path that does not exist, or a
+    ``/vsizip/`` member whose archive or member does not; other GDAL virtual paths (network)
+    are left to GDAL, which names them when it reads."""
+    if not path.startswith("/vsi"):
+        return not os.path.exists(path)
+    if not path.startswith("/vsizip/"):
+        return False
+    inner = path[len("/vsizip/") :]
+    cut = inner.lower().find(".zip")
+    if cut < 0:
+        return False
+    archive, member = inner[: cut + 4], inner[cut + 4 :].lstrip("/")
+    if not os.path.isfile(archive):
+        return True
+    try:
+        with zipfile.ZipFile(archive) as z:
+            return bool(member) and member not in z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        return True
+
+
+def _world_suffix(path: str) -> str:
+    """The usual world file suffix of a raster: first and last letter of its extension and
+    ``w`` (``.jgw``, ``.pgw``, ``.tfw``)."""
+    ext = Path(path).suffix.lower()
+    return f".{ext[1]}{ext[-1]}w" if len(ext) >= 3 else ".wld"
+
+
+def _prj_sidecar(path: str) -> Path | None:
+    """The ESRI ``.prj`` beside a raster (``NAME.prj``, else ``NAME.tif.prj``), if any."""
+    p = Path(path)
+    for side in (p.with_suffix(".prj"), p.with_name(p.name + ".prj")):
+        if side.is_file():
+            return side
+    return None
+
+
+#: Extensions of the rasters :func:`_zip_member` looks for in a ZIP archive.
+_RASTER_SUFFIXES = (".tif", ".tiff", ".vrt", ".jp2", ".img", ".gpkg", ".asc")
+
+
+def _zip_member(path: str) -> str:
+    """GDAL's name (``/vsizip/``) of the one raster in a ZIP archive (an ortho or DEM as a
+    portal delivers it, read without unpacking); sidecars (.tfw, .prj, .aux.xml) beside it
+    in the archive are read by GDAL as beside a file.
+
+    Raises
+    ------
+    InputError
+        An archive with no raster, or several (naming them).
+    """
+    try:
+        with zipfile.ZipFile(path) as z:
+            # Not macOS's AppleDouble copies (__MACOSX/._ortho.tif) of a zip made on a Mac.
+            names = [
+                n
+                for n in z.namelist()
+                if n.lower().endswith(_RASTER_SUFFIXES)
+                and not n.startswith("__MACOSX/")
+                and not Path(n).name.startswith(".")
+            ]
+    except (zipfile.BadZipFile, OSError) as e:
+        raise InputError(f"{path}: a damaged ZIP archive ({e})") from None
+    if len(names) == 1:
+        return f"/vsizip/{os.path.abspath(path)}/{names[0]}"
+    if not names:
+        raise InputError(
+            f"{path}: a ZIP archive with no raster ({', '.join(_RASTER_SUFFIXES)}) in it"
+        )
+    listed = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+    raise InputError(
+        f"{path}: a ZIP archive of {len(names)} rasters ({listed}); unzip it and give one, "
+        "or a VRT mosaic of them (gdalbuildvrt mosaic.vrt *.tif)"
+    )
+
+
+def gdal_name(path: str | Path) -> str:
+    """The name to open a reference raster by in GDAL: its path, or for a TIFF, JPEG or PNG
+    whose CRS is only in an ESRI ``.prj`` beside it (a plain TIFF + ``.tfw`` world file +
+    ``.prj``, as ArcGIS and many portals hand orthos over), a ``vrt://`` of it with that CRS
+    assigned; for a ZIP archive, the raster in it (:func:`_zip_member`).
+
+    GDAL reads the world file of such a file (the geotransform) but not its ``.prj``; the
+    file is not changed.
+
+    Raises
+    ------
+    InputError
+        A ``.prj`` that is not a CRS pyproj reads, naming it.
+    """
+    p = str(path)
+    if p.startswith("vrt://") or not os.path.isfile(p):
+        return p
+    # A ZIP by its first bytes: zipfile.is_zipfile looks for an end record anywhere in the
+    # last 64 kB, which a compressed TIFF may hold by chance.
+    try:
+        with open(p, "rb") as f:
+            head = f.read(4)
+    except OSError:
+        return p  # _open names it
+    if head in (b"PK\x03\x04", b"PK\x05\x06"):
+        return _zip_member(p)
+    side = _prj_sidecar(p)  # a stat or two: most rasters have none, and are not opened here
+    if side is None:
+        return p
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NotGeoreferencedWarning)
+            with rasterio.open(p) as ds:
+                if (
+                    ds.driver not in _WORLD_FILE_DRIVERS
+                    or ds.crs is not None
+                    or ds.transform.is_identity
+                ):
+                    return p
+    except RasterioIOError:
+        return p  # _open names it
+    from pyproj.exceptions import CRSError
+
+    try:
+        crs = CRS.from_user_input(side.read_text(encoding="utf-8-sig", errors="replace").strip())
+    except CRSError as e:
+        raise InputError(f"{side}: not a CRS that can be read (a WKT .prj): {e}") from None
+    # WKT1 has no free-text area or scope, so no "&" to end the vrt:// option early.
+    wkt = crs.to_wkt("WKT1_GDAL") or crs.to_wkt()
+    return p if "&" in wkt else f"vrt://{p}?a_srs={wkt}"
 
 
 def _open(path: str | Path) -> Any:
     p = str(path)
     if not os.path.exists(p):
+        if p.split(":", 1)[0].lower() in ("http", "https", "s3", "gs") or p.startswith("/vsi"):
+            raise InputError(f"{p}: not a local file; georeg reads local files: download it")
         raise InputError(f"{p}: file not found")
+    if os.path.isdir(p):
+        raise InputError(_folder_of_rasters(p))
     try:
         with warnings.catch_warnings():
             # A plain image opens with a warning; we report "not a GeoTIFF" ourselves.
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
-            ds = rasterio.open(p)
+            ds = rasterio.open(gdal_name(p))
     except RasterioIOError as e:
         raise InputError(f"{p}: not a readable GeoTIFF or other raster ({e})") from None
     if ds.driver not in RASTER_DRIVERS:
@@ -193,8 +361,10 @@ def _open(path: str | Path) -> Any:
             f"give a georeferenced {_SUPPORTED}"
         )
     kind = RASTER_DRIVERS[ds.driver]
-    if ds.driver == "VRT":
-        missing = [f for f in ds.files[1:] if not os.path.exists(f)]
+    if ds.driver == "VRT" and ds.name.startswith("vrt://"):
+        kind = "raster"  # with its .prj's CRS (gdal_name)
+    elif ds.driver == "VRT":
+        missing = [f for f in ds.files[1:] if _source_missing(f)]
         if missing:
             ds.close()
             raise InputError(f"{p}: the VRT's source {missing[0]} does not exist")
@@ -208,9 +378,24 @@ def _open(path: str | Path) -> Any:
             "(geotransform); warp it onto one first (gdalwarp -t_srs EPSG:... "
             f"{'-rpc ' if parts[-1] == 'RPCs' else ''}in.tif out.tif)"
         )
+    if ds.driver in ("JPEG", "PNG") and ds.transform.is_identity:
+        ds.close()
+        if Path(p).suffix.lower() in (".tif", ".tiff"):  # a photo renamed, say
+            raise InputError(
+                f"{p}: a {kind} named {Path(p).suffix}, not a GeoTIFF, and with no "
+                "georeferencing; give the georeferenced ortho or DEM"
+            )
+        raise InputError(
+            f"{p}: the {kind} has no georeferencing: give it a world file and a .prj beside "
+            f"it (for {Path(p).name}: {Path(p).stem}{_world_suffix(p)} and {Path(p).stem}.prj), "
+            "or make a GeoTIFF of it (gdal_translate -a_srs EPSG:... -a_ullr ...)"
+        )
     if ds.crs is None:
         ds.close()
-        raise InputError(f"{p}: the {kind} has no coordinate reference system")
+        how = "gdal_edit -a_srs EPSG:... FILE"
+        if not ds.transform.is_identity and ds.driver in (*_WORLD_FILE_DRIVERS, "AAIGrid"):
+            how += " (or a .prj with its WKT beside it, as beside a grid with a world file)"
+        raise InputError(f"{p}: the {kind} has no coordinate reference system; give it one: {how}")
     try:
         require_earth_crs(ds.crs, p)
     except InputError:
@@ -492,13 +677,33 @@ def _read_decimated(
     return out, ds.window_transform(win) * Affine.scale(k)
 
 
+def white_is_zero(ds: Any) -> int | None:
+    """The largest stored value of an integer TIFF whose photometric interpretation is
+    MinIsWhite (0 is white: what a scanner or fax driver may write for grey and 1-bit
+    images), None for any other raster. Viewers, Pillow and OpenCV show a stored ``v`` as
+    ``max - v``; GDAL returns ``v`` as stored, the negative image, which correlates with the
+    scene at -1."""
+    if ds.tags(ns="IMAGE_STRUCTURE").get("MINISWHITE", "").upper() != "YES":
+        return None
+    dtype = np.dtype(ds.dtypes[0])
+    if dtype.kind not in "ui":
+        return None  # no "white" for float samples
+    nbits = ds.tags(1, ns="IMAGE_STRUCTURE").get("NBITS")
+    return (1 << int(nbits)) - 1 if nbits else int(np.iinfo(dtype).max)
+
+
 def band_scaling(ds: Any, bands: Sequence[int]) -> tuple[NDArray[np.float32], ...] | None:
     """(scales, offsets) of ``bands``, one value each, from the file's scale/offset metadata
     (GDAL ``SetScale``/``SetOffset``, rasterio ``ds.scales``/``ds.offsets``: the value is
-    ``stored * scale + offset``, e.g. heights kept as int16 decimetres); None when every band
-    has scale 1 and offset 0."""
+    ``stored * scale + offset``, e.g. heights kept as int16 decimetres), and for a MinIsWhite
+    TIFF the inversion ``max - stored`` (:func:`white_is_zero`); None when every band has
+    scale 1 and offset 0."""
     scales = [ds.scales[b - 1] if ds.scales[b - 1] is not None else 1.0 for b in bands]
     offsets = [ds.offsets[b - 1] if ds.offsets[b - 1] is not None else 0.0 for b in bands]
+    white = white_is_zero(ds)
+    if white is not None:  # (max - v) * scale + offset
+        offsets = [o + white * s for s, o in zip(scales, offsets, strict=True)]
+        scales = [-s for s in scales]
     if all(s == 1.0 for s in scales) and all(o == 0.0 for o in offsets):
         return None
     return np.asarray(scales, dtype=np.float32), np.asarray(offsets, dtype=np.float32)

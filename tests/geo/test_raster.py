@@ -179,7 +179,7 @@ def test_errors(tmp_path: Path) -> None:
         read_ortho(tmp_path / "missing.tif")
     png = tmp_path / "x.png"
     cv2.imwrite(str(png), np.zeros((8, 8), np.uint8))
-    with pytest.raises(InputError, match="x.png.*not a GeoTIFF"):
+    with pytest.raises(InputError, match=r"x.png: the PNG file has no georeferencing.*x\.pgw"):
         read_ortho(png)
     txt = tmp_path / "t.tif"
     txt.write_text("hello")
@@ -309,6 +309,33 @@ def test_vrt_with_a_missing_tile_names_it(tmp_path: Path) -> None:
         read_ortho(vrt)
 
 
+def test_vrt_over_zipped_tiles_reads_and_names_a_missing_one(tmp_path: Path) -> None:
+    """A VRT whose sources are members of a ZIP (/vsizip/, gdalbuildvrt over zipped tiles)
+    reads as the raster it tiles; it was refused as 'the VRT's source ... does not exist'
+    (os.path knows no /vsizip/). A member that is not in the archive is still named."""
+    import zipfile
+
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    data = (np.arange(20 * 30).reshape(20, 30) % 97).astype(np.float32)
+    whole = write_geotiff(tmp_path / "whole.tif", data, tr, UTM34S)
+    tiles = _tiles(tmp_path, data, tr)
+    archive = tmp_path / "tiles.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        for t in tiles:
+            zf.write(t, t.name)
+    text = _handwritten_vrt(tmp_path / "plain.vrt", tiles, data.shape, tr).read_text()
+    for t in tiles:
+        text = text.replace(f">{t}<", f">/vsizip/{archive}/{t.name}<")
+        t.unlink()
+    vrt = tmp_path / "zip.vrt"
+    vrt.write_text(text)
+    assert np.array_equal(read_ortho(vrt).data, read_ortho(whole).data)
+    bad = tmp_path / "bad.vrt"
+    bad.write_text(text.replace(f"/{tiles[3].name}<", "/x.tif<"))
+    with pytest.raises(InputError, match=r"bad.vrt: the VRT's source /vsizip/.*x.tif does not"):
+        read_ortho(bad)
+
+
 @pytest.mark.parametrize(
     "driver, ext, kind, creation",
     [
@@ -342,15 +369,201 @@ def test_jpeg2000_and_erdas_imagine_need_their_georeferencing(
         read_dem(ident)
 
 
+def test_a_folder_of_tiles_is_named_with_the_vrt_that_mosaics_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A folder given as the ortho (tiles as delivered) says how many rasters it holds and
+    the gdalbuildvrt that makes one of them, from Python and on the command line (click
+    said "File '...' is a directory"); an empty folder is 'a folder, not a raster file'."""
+    from georeg.cli import main
+
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    tiles = tmp_path / "tiles"
+    tiles.mkdir()
+    _tiles(tiles, np.ones((20, 30), np.float32), tr)
+    with pytest.raises(InputError, match=r"tiles: a folder of 4 rasters \(tile0.tif, tile1.tif, "):
+        read_ortho(tiles)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="empty: a folder, not a raster file"):
+        read_dem(tmp_path / "empty")
+    sample = Path(__file__).resolve().parents[2] / "sample_imagery"
+    args = ["solve", str(sample / "nadir.jpg"), "--ortho", str(tiles), "--dem", str(tiles)]
+    args += ["--camera", str(sample / "camera.json"), "--approx", str(sample / "nadir.approx.json")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a folder of 4 rasters" in err
+    assert f"gdalbuildvrt mosaic.vrt {tiles / '*.tif'}" in err
+
+
 def test_an_unsupported_format_names_the_supported_ones(tmp_path: Path) -> None:
-    png = tmp_path / "x.png"
-    cv2.imwrite(str(png), np.zeros((8, 8), np.uint8))
-    (tmp_path / "x.pgw").write_text("1\n0\n0\n-1\n330000\n6230000\n")  # a world file
+    bmp = tmp_path / "x.bmp"
+    cv2.imwrite(str(bmp), np.zeros((8, 8), np.uint8))
+    (tmp_path / "x.bpw").write_text("1\n0\n0\n-1\n330000\n6230000\n")  # a world file
     with pytest.raises(InputError) as e:
-        read_ortho(png)
+        read_ortho(bmp)
     msg = str(e.value)
-    assert "x.png: not a GeoTIFF" in msg and "GDAL driver PNG" in msg
-    assert "GeoTIFF/COG, VRT, JPEG 2000 or ERDAS IMAGINE (.img)" in msg
+    assert "x.bmp: not a GeoTIFF" in msg and "GDAL driver BMP" in msg
+    assert "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage, ESRI ASCII" in msg
+    assert "JPEG/PNG with a world file" in msg
+
+
+@pytest.mark.parametrize("ext", ["jpg", "png"])
+def test_jpeg_or_png_with_world_file_and_prj_reads_like_the_geotiff(
+    tmp_path: Path, ext: str
+) -> None:
+    """An ortho as a JPEG or PNG with a world file and a .prj (a portal's, Esri's 'JPEG with
+    world file') reads on the grid and in the CRS of the GeoTIFF it was made from, and in
+    the solve's window. Both were refused as 'not a GeoTIFF or other supported raster'."""
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(9)
+    img = (rng.random((48, 64)) * 255).astype(np.uint8)
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    tif = write_geotiff(tmp_path / "ortho.tif", img, tr, UTM34S)
+    pic = tmp_path / f"ortho.{ext}"
+    cv2.imwrite(str(pic), img, [cv2.IMWRITE_JPEG_QUALITY, 100] if ext == "jpg" else [])
+    world = f"{ext[0]}{ext[-1]}w"
+    (tmp_path / f"ortho.{world}").write_text("2.0\n0.0\n0.0\n-2.0\n330001.0\n6229999.0\n")
+    with pytest.raises(InputError, match=f"ortho.{ext}: the .* file has no coordinate.*prj"):
+        read_ortho(pic)
+    (tmp_path / "ortho.prj").write_text(UTM34S.to_wkt("WKT1_ESRI"))
+    a, b = read_ortho(pic), read_ortho(tif)
+    assert a.transform == b.transform and a.crs.equals(UTM34S)
+    assert np.allclose(a.data, b.data, atol=3.0 if ext == "jpg" else 0.0)
+    bounds = (330000.0, 6230000.0 - 96.0, 330128.0, 6230000.0)
+    d, _ = _read(pic, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=4.0)
+    e, _ = _read(tif, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=4.0)
+    assert d.data.shape == e.data.shape and np.allclose(d.data, e.data, atol=3.0)
+
+
+def test_a_zip_of_one_raster_reads_as_that_raster(tmp_path: Path) -> None:
+    """An ortho or DEM delivered as a ZIP archive (a portal's download) is read from inside
+    it, on its grid, in the solve's window and the global search's grid; it was 'not
+    recognized as being in a supported file format'. A ZIP of several rasters or of none is
+    refused naming what it holds; a URL is named as not a local file."""
+    import zipfile
+
+    from georeg.find_pose import _read_warped
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(8)
+    z = (100.0 + rng.random((40, 60)) * 50.0).astype(np.float32)
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    tif = write_geotiff(tmp_path / "dem.tif", z, tr, UTM34S)
+    one = tmp_path / "one.zip"
+    with zipfile.ZipFile(one, "w") as zf:
+        zf.write(tif, "folder/dem.tif")
+        zf.writestr("folder/readme.txt", "licence")
+        zf.writestr("__MACOSX/folder/._dem.tif", "AppleDouble")  # zipped on a Mac
+    a, b = read_dem(one), read_dem(tif)
+    assert a.transform == b.transform and np.array_equal(a.data, b.data)
+    bounds = (330000.0, 6230000.0 - 80.0, 330120.0, 6230000.0)
+    (d, _), (e, _) = (
+        _read(f, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=2.0) for f in (one, tif)
+    )
+    assert np.array_equal(d.data, e.data)
+    assert np.array_equal(
+        _read_warped(one, UTM34S, bounds, 4.0, 1), _read_warped(tif, UTM34S, bounds, 4.0, 1)
+    )
+    two = tmp_path / "two.zip"
+    with zipfile.ZipFile(two, "w") as zf:
+        zf.write(tif, "a.tif")
+        zf.write(tif, "b.TIF")
+    with pytest.raises(InputError, match=r"two.zip: a ZIP archive of 2 rasters \(a.tif, b.TIF\)"):
+        read_ortho(two)
+    none = tmp_path / "none.zip"
+    with zipfile.ZipFile(none, "w") as zf:
+        zf.writestr("readme.txt", "licence")
+    with pytest.raises(InputError, match="none.zip: a ZIP archive with no raster"):
+        read_ortho(none)
+    with pytest.raises(InputError, match="https://example.com/o.tif: not a local file"):
+        read_ortho("https://example.com/o.tif")
+
+
+def test_geopackage_ortho_and_ascii_grid_dem_read_like_the_geotiff(tmp_path: Path) -> None:
+    """QGIS's GeoPackage raster (PNG tiles) as the ortho, an ESRI ASCII grid with its .prj and
+    a NODATA_value (LiDAR DEM tiles) as the DEM: each reads as the GeoTIFF it was made from,
+    on its grid and in the solve's window. Both were refused as 'not a GeoTIFF or other
+    supported raster'. An ASCII grid without its .prj has no CRS, which the error says."""
+    from rasterio.shutil import copy as copy_raster
+
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(7)
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    img = rng.integers(0, 256, (3, 48, 64)).astype(np.uint8)
+    tif = tmp_path / "ortho.tif"
+    prof = dict(driver="GTiff", width=64, height=48, crs="EPSG:32734", transform=tr)
+    with rasterio.open(tif, "w", count=3, dtype="uint8", photometric="rgb", **prof) as ds:
+        ds.write(img)
+    gpkg = tmp_path / "ortho.gpkg"
+    copy_raster(tif, gpkg, driver="GPKG", TILE_FORMAT="PNG")
+    a, b = read_ortho(gpkg), read_ortho(tif)
+    assert a.transform == b.transform and a.crs == b.crs and np.array_equal(a.data, b.data)
+    z = (100.0 + rng.random((48, 64)) * 50.0).astype(np.float32)
+    z[:2, :2] = -9999.0
+    dem_tif = write_geotiff(tmp_path / "dem.tif", z, tr, UTM34S, nodata=-9999.0)
+    asc = tmp_path / "dem.asc"
+    copy_raster(dem_tif, asc, driver="AAIGrid")
+    assert (tmp_path / "dem.prj").is_file()
+    a, b = read_dem(asc), read_dem(dem_tif)
+    assert a.transform == b.transform and a.crs.equals(b.crs)
+    assert np.array_equal(a.valid, b.valid) and np.allclose(a.data[a.valid], b.data[b.valid])
+    bounds = (330000.0, 6230000.0 - 96.0, 330128.0, 6230000.0)
+    (d, _), (e, _) = (
+        _read(f, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=2.0)
+        for f in (asc, dem_tif)
+    )
+    assert np.array_equal(d.valid, e.valid) and np.allclose(d.data[d.valid], e.data[e.valid])
+    (tmp_path / "dem.prj").unlink()
+    (tmp_path / "dem.asc.aux.xml").unlink(missing_ok=True)
+    with pytest.raises(InputError, match="dem.asc: the ESRI ASCII grid has no coordinate.*.prj"):
+        read_dem(asc)
+
+
+def test_tiff_with_world_file_and_prj_reads_like_the_geotiff(tmp_path: Path) -> None:
+    """A plain TIFF + .tfw world file + ESRI .prj (ArcGIS's hand-over) reads as the GeoTIFF of
+    the same grid, CRS and nodata does: on its grid, in the solve's window and the global
+    search's grid and frame. GDAL reads the .tfw but not the .prj: it was refused as 'has no
+    coordinate reference system'. Without the .prj, the error says how to give one; a .prj
+    that is not a CRS is named."""
+    from georeg.find_pose import _read_warped, search_frame
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(6)
+    img = rng.integers(1, 65535, (1, 40, 60)).astype(np.uint16)
+    img[0, :3, :3] = 0  # nodata
+    tr = Affine(1.0, 0, 330000.0, 0, -1.0, 6230000.0)
+    prof = dict(driver="GTiff", width=60, height=40, count=1, dtype="uint16", nodata=0)
+    geo = tmp_path / "geo.tif"
+    with rasterio.open(geo, "w", crs="EPSG:32734", transform=tr, **prof) as ds:
+        ds.write(img)
+    plain = tmp_path / "plain.tif"
+    with pytest.warns(rasterio.errors.NotGeoreferencedWarning):
+        with rasterio.open(plain, "w", **prof) as ds:
+            ds.write(img)
+    # The world file's origin is the centre of the top-left pixel.
+    (tmp_path / "plain.tfw").write_text("1.0\n0.0\n0.0\n-1.0\n330000.5\n6229999.5\n")
+    with pytest.raises(InputError, match="plain.tif: the GeoTIFF has no coordinate.*gdal_edit"):
+        read_ortho(plain)
+    (tmp_path / "plain.prj").write_text("not a crs")
+    with pytest.raises(InputError, match="plain.prj: not a CRS"):
+        read_ortho(plain)
+    # As a Windows tool may write it: with a byte-order mark.
+    (tmp_path / "plain.prj").write_text(UTM34S.to_wkt("WKT1_ESRI"), encoding="utf-8-sig")
+    a, b = read_ortho(plain), read_ortho(geo)
+    assert a.crs.equals(UTM34S) and a.transform == b.transform
+    assert np.array_equal(a.valid, b.valid) and np.array_equal(a.data, b.data)
+    assert not a.valid[0, 0]
+    bounds = (330000.0, 6230000.0 - 40.0, 330060.0, 6230000.0)
+    (d, k), (e, _) = (
+        _read(f, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=2.0)
+        for f in (plain, geo)
+    )
+    assert k == 2 and np.array_equal(d.valid, e.valid) and np.array_equal(d.data, e.data)
+    assert search_frame(plain)[1] == search_frame(geo)[1]
+    gp, gg = (_read_warped(f, UTM34S, bounds, 4.0, 1) for f in (plain, geo))
+    assert np.array_equal(gp, gg, equal_nan=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -422,6 +635,38 @@ def test_palette_ortho_reads_as_its_colours(tmp_path: Path) -> None:
     gp, gr = _read_warped(pal, UTM34S, box, 4.0, 3), _read_warped(rgb, UTM34S, box, 4.0, 3)
     assert gp.shape == gr.shape == (3, 10, 15)
     assert np.allclose(gp[:, 1:, 1:], gr[:, 1:, 1:], atol=0.5)
+
+
+def test_min_is_white_ortho_reads_as_shown(tmp_path: Path) -> None:
+    """A grey ortho whose TIFF says MinIsWhite (0 is white) reads as viewers show it, 255 -
+    stored, in every reader, as the same image stored MinIsBlack does: on its grid,
+    reprojected, the solve's window (decimated) and the global search's grid. Before, GDAL's
+    stored negative was matched (correlation -1: 'no part of the photo matched')."""
+    from georeg.find_pose import _read_warped
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(5)
+    grey = rng.integers(0, 256, (40, 60)).astype(np.uint8)
+    tr = Affine(1.0, 0, 330000.0, 0, -1.0, 6230000.0)
+    prof = dict(driver="GTiff", width=60, height=40, count=1, dtype="uint8", crs="EPSG:32734")
+    white, black = tmp_path / "white.tif", tmp_path / "black.tif"
+    with rasterio.open(white, "w", transform=tr, photometric="miniswhite", **prof) as ds:
+        ds.write(255 - grey, 1)
+    with rasterio.open(black, "w", transform=tr, **prof) as ds:
+        ds.write(grey, 1)
+    a, b = read_ortho(white), read_ortho(black)
+    assert np.array_equal(a.data, grey.astype(np.float32)) and np.array_equal(a.valid, b.valid)
+    a, b = read_ortho(white, dst_crs=3857), read_ortho(black, dst_crs=3857)
+    assert np.array_equal(a.valid, b.valid) and np.allclose(a.data, b.data, atol=1e-3)
+    bounds = (330000.0, 6230000.0 - 40.0, 330060.0, 6230000.0)
+    (d, k), (e, _) = (
+        _read(f, bounds, UTM34S, kind="ortho", nodata=None, max_resolution_m=2.0)
+        for f in (white, black)
+    )
+    assert k == 2 and np.allclose(d.data, e.data, atol=1e-3)
+    gw, gb = (_read_warped(f, UTM34S, bounds, 4.0, 1) for f in (white, black))
+    # GDAL averages the stored bytes to a byte: the negative's mean rounds the other way.
+    assert np.allclose(gw, gb, atol=1.0, equal_nan=True)
 
 
 def test_dem_scale_and_offset_tags_give_heights(tmp_path: Path) -> None:
