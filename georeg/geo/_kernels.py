@@ -1,6 +1,7 @@
 """Compiled (numba) kernels of the hottest lookups of rendering: a working-frame point mapped
-into a raster's own grid (:class:`~georeg.geo.gridmap.GridMap`) and sampled bilinearly there,
-two grids sampled at the same pixel positions, and the two ray casts made of such lookups: the
+into a raster's own grid (:class:`~georeg.geo.gridmap.GridMap`) and sampled bilinearly there
+(alone, or with the raster's validity mask as 0/1), two grids sampled at the same pixel
+positions, and the two ray casts made of such lookups: the
 chord-Newton iteration of a ray onto the DEM surface from a nearby start, and the first-hit
 march (sphere tracing, then Illinois false position) from the camera; and the rays of photo
 pixels themselves (lens distortion removed by Newton, as :meth:`georeg.camera.Distortion.remove`).
