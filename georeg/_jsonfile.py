@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ._textfile import read_text
 from .errors import InputError
 
 __all__ = ["read_json", "parse_json"]
@@ -40,13 +41,8 @@ def read_json(path: str | Path, what: str = "file") -> Any:
     Raises
     ------
     InputError
-        Unreadable, not UTF-8 text, or not valid JSON (with the line of the error).
+        Unreadable, not UTF-8 text (a UTF-8 BOM and UTF-16 are read), or not valid JSON
+        (with the line of the error).
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError(f"{p}: cannot read {what} ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{p}: not a UTF-8 JSON text file") from None
-    return parse_json(text, p)
+    return parse_json(read_text(p, what), p)

@@ -31,6 +31,7 @@ import numpy as np
 from pyproj import CRS
 
 from ._jsonfile import read_json
+from ._textfile import read_text
 from .errors import InputError
 from .geo.crs import grid_heading, horizontal_crs, parse_crs, transform_points
 from .rotation import hpr_from_opk
@@ -665,16 +666,12 @@ def _starts_with_brace(p: Path) -> bool:
             head = fh.read(64)
     except OSError:
         return False  # the reader reports it
-    return head.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"{")
+    # UTF-8 or UTF-16 (a BOM, then "{" and a zero byte) as the readers decode them
+    return head.lstrip(b"\xef\xbb\xbf\xff\xfe \t\r\n\x00").startswith(b"{")
 
 
 def _read_text(p: Path) -> str:
-    try:
-        return p.read_text(encoding="utf-8-sig")
-    except OSError as e:
-        raise InputError(f"{p}: cannot read approximate pose table ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{p}: not a UTF-8 text file (expected a CSV table)") from None
+    return read_text(p, "approximate pose table (CSV)")
 
 
 def _records(p: Path, text: str) -> Iterator[tuple[int, list[str]]]:

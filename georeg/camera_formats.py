@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ._jsonfile import parse_json
+from ._textfile import read_text
 from .camera import Camera, Distortion, _check_json_types, _is_number, _shown
 from .errors import InputError
 
@@ -116,15 +117,14 @@ def read_camera(path: str | Path, name: str | int | None = None) -> Camera:
 
 def _read(p: Path, name: str | None) -> Camera:
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError(f"{p}: cannot read camera file ({e.strerror or e})") from None
-    except UnicodeDecodeError:
+        text = read_text(p, "camera file")
+    except InputError as e:
+        if "binary" not in str(e):
+            raise
         raise InputError(
-            f"{p}: not a UTF-8 text file (COLMAP's binary cameras.bin is not read: convert it "
-            f"with 'colmap model_converter --output_type TXT'); {_ACCEPTED}"
+            f"{e} (COLMAP's binary cameras.bin is not read: convert it with 'colmap "
+            f"model_converter --output_type TXT'); {_ACCEPTED}"
         ) from None
-    text = text.removeprefix("\ufeff")
     body = text.strip()
     if not body:
         raise InputError(

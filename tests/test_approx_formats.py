@@ -696,3 +696,27 @@ def test_approx_json_other_field_is_a_warning(tmp_path: Path) -> None:
     with pytest.warns(UserWarning, match=r"a\.json: field 'photo' is not an APPROX.json field"):
         a = ApproxPose.from_json(p)
     assert (a.x, a.heading) == (331460.9, 1.0)
+
+
+@pytest.mark.parametrize("encoding", ["utf-8-sig", "utf-16"])
+def test_approx_json_and_csv_saved_by_windows_editors(encoding: str, tmp_path: Path) -> None:
+    """Notepad's "UTF-8 with BOM" and "Unicode" (UTF-16): an APPROX.json with a BOM was 'not
+    valid JSON (Unexpected UTF-8 BOM)', UTF-16 'not a UTF-8 JSON text file'."""
+    d = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    p = tmp_path / "APPROX.json"
+    p.write_text(json.dumps(d, indent=1), encoding=encoding)
+    assert read_approx(p).x == d["x"]
+    t = tmp_path / "flight.csv"
+    t.write_text(
+        "photo\tx\ty\tz\theading\tpitch\troll\r\n"
+        f"nadir.jpg\t{d['x']}\t{d['y']}\t{d['z']}\t10\t0\t0\r\n",
+        encoding=encoding,
+    )
+    assert read_approx(t, "nadir.jpg", default_crs="EPSG:32734").y == d["y"]
+
+
+def test_approx_json_in_windows_1252_is_named(tmp_path: Path) -> None:
+    p = tmp_path / "APPROX.json"
+    p.write_bytes(b'{"crs": "EPSG:32734", "notes": "Fl\xfcg 3"}')
+    with pytest.raises(InputError, match=r"APPROX.json: not UTF-8 text \(byte 0xfc on line 1"):
+        read_approx(p)

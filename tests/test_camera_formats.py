@@ -738,3 +738,19 @@ def test_cli_resect_reads_orthority_and_colmap_cameras(
 
 def test_read_camera_is_exported() -> None:
     assert georeg.read_camera is read_camera and "read_camera" in georeg.__all__
+
+
+def test_camera_files_saved_by_windows_editors(tmp_path: Path) -> None:
+    """UTF-16 ("Unicode" in Notepad) is read; a Windows-1252 accent was 'not a UTF-8 text file
+    (COLMAP's binary cameras.bin is not read ...)', which sent the user the wrong way."""
+    d = json.loads((SAMPLE / "camera.json").read_text())
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps(d), encoding="utf-16")
+    assert read_camera(p).focal_px == (d["focal_px"], d["focal_px"])
+    p.write_text("1 PINHOLE 1500 1000 1451 1451 750 500\r\n", encoding="utf-16")
+    assert read_camera(p).size == (1500, 1000)
+    p.write_bytes(b'{"focal_px": 1451, "size": [1500, 1000], "name": "Kamera \xe4"}')
+    with pytest.raises(InputError) as e:
+        read_camera(p)
+    assert "not UTF-8 text (byte 0xe4 on line 1" in str(e.value)
+    assert "cameras.bin" not in str(e.value)
