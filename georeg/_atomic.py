@@ -204,12 +204,20 @@ def check_creatable(path: str | Path, *, directory: bool = False) -> None:
             raise InputError(f"{p}: is a directory")
         where = p.parent if str(p.parent) else Path(".")
         if not where.is_dir():
-            raise InputError(f"{p}: directory {where} does not exist")
+            raise InputError(_no_folder(p, where))
         what = "the file"
     try:
         _probe(where)
     except OSError as e:
         raise InputError(f"{p}: cannot create {what} in {where} ({e.strerror or e})") from None
+
+
+def _no_folder(p: Path, parent: Path) -> str:
+    """Why ``p`` cannot be written: its folder is missing, or is a file (``--out
+    RESULT.json/x.json``, or a file of the folder's name): "does not exist" misled then."""
+    if parent.exists() or parent.is_symlink():
+        return f"{p}: {parent} is a file, not a folder"
+    return f"{p}: directory {parent} does not exist"
 
 
 @contextmanager
@@ -240,7 +248,7 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[str]:
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
-        raise InputError(f"{p}: directory {parent} does not exist")
+        raise InputError(_no_folder(p, parent))
     mine: list[str] = []
     _enter()
     try:

@@ -628,6 +628,12 @@ def _case_options(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         return _solve_args(extra=["--out", tmp]), ["--out", "is a directory"]
     if case == "out-missing-dir":
         return _solve_args(extra=["--out", tmp / "no" / "R.json"]), ["does not exist"]
+    if case == "out-under-a-file":
+        # It said 'directory ... does not exist' of the file there.
+        (tmp / "results").write_text("a file\n")
+        return _solve_args(extra=["--out", tmp / "results" / "R.json"]), [
+            "results is a file, not a folder"
+        ]
     raise AssertionError(case)
 
 
@@ -702,6 +708,7 @@ _SOLVE_CASES = (
             "landmark-count-2",
             "out-directory",
             "out-missing-dir",
+            "out-under-a-file",
         )
     ]
 )
