@@ -433,6 +433,13 @@ def georegister(
         photo = _grey_array(photo)  # colour as the mean of its bands, once for every stage
     if approx is None:
         return _search_and_solve(photo, ortho, dem, full_camera, landmarks, opt)
+    if opt.search_area is not None or opt.height_range is not None:
+        # The guided solve would ignore them: a user who meant to bound the search by them
+        # would not learn that the prior alone decided.
+        raise InputError(
+            "search_area and height_range run the global search, which is for a photo "
+            "without an approximate pose: give them or approx, not both"
+        )
     wcrs, pose0 = start_pose(ortho, approx)
     out_crs = _result_crs(opt.crs, ortho, wcrs)
     scene = open_reference(ortho, dem, full_camera, approx, wcrs, pose0, **opt.reference)

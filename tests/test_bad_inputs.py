@@ -559,6 +559,10 @@ def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         return _solve_args(extra=extra, use_approx=False), ["--approx-crs", "garbage"]
     if case == "both":
         return _solve_args(extra=["--approx-xyzhpr", "1,2,3,4,5,6"]), ["not both"]
+    if case == "and-search-area":
+        # The search area was ignored silently: the prior alone decided.
+        area = ["--search-area", "331000,6228000,332000,6229000"]
+        return _solve_args(extra=area), ["--search-area", "--approx", "not both"]
     raise AssertionError(case)
 
 
@@ -681,6 +685,7 @@ _SOLVE_CASES = (
             "xyzhpr-5",
             "approx-crs-garbage",
             "both",
+            "and-search-area",
         )
     ]
     + [

@@ -111,6 +111,14 @@ def test_georegister_refuses_zero_rounds_before_reading_anything() -> None:
             georeg.georegister("missing.jpg", "o.tif", "d.tif", cam, None, max_iterations=n)
 
 
+def test_georegister_refuses_a_search_area_beside_an_approximate_pose() -> None:
+    """The guided solve ignored search_area and height_range: the prior alone decided."""
+    files = (SAMPLE / "nadir.jpg", SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    for kw in ({"search_area": (331000, 6228000, 332000, 6229000)}, {"height_range": (1, 9)}):
+        with pytest.raises(InputError, match="give them or approx, not both"):
+            georeg.georegister(*files, SAMPLE / "camera.json", SAMPLE / "nadir.approx.json", **kw)
+
+
 def test_cli_template_limits_are_the_options_limits() -> None:
     from georeg._checks import TEMPLATE_PX_RANGE
     from georeg.cli.solve import solve_command

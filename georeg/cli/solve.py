@@ -358,6 +358,14 @@ def solve_command(
             "give one of --approx, --approx-xyzhpr, --approx-opk, "
             f"not both {given[0]} and {given[1]}"
         )
+    searched = [
+        n for n, v in (("--search-area", search_area), ("--height-range", height_range)) if v
+    ]
+    if given and searched:
+        raise InputError(
+            f"{searched[0]} runs the global search, for a photo without an approximate pose: "
+            f"give it or {given[0]}, not both"
+        )
     level = _level(photo_level)
     area = _numbers(search_area, 4, "--search-area")
     heights = _numbers(height_range, 2, "--height-range")
