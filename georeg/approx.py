@@ -224,6 +224,15 @@ class ApproxPose:
         c = _position_crs(crs)
         return _make(cls, "xyz", v[:3], angles, v[3:], c, option, checked)
 
+    def __repr__(self) -> str:
+        from .geo.crs import crs_label
+
+        values = ", ".join(
+            f"{k}={getattr(self, k)!r}"
+            for k in ("x", "y", "z", "heading", "pitch", "roll", *_SIGMAS)
+        )
+        return f"ApproxPose(crs={crs_label(self.crs)!r}, {values})"
+
     def to_dict(self) -> dict[str, Any]:
         """The APPROX.json record (``crs`` as WKT; heading, pitch, roll); JSON-ready."""
         return {

@@ -195,6 +195,39 @@ class GeoregResult:
     def std_terms(self) -> dict[str, Any]:
         return dict(self.adjustment.std_terms) if self.adjustment is not None else {}
 
+    def __repr__(self) -> str:
+        # The dataclass's printed every landmark and match: 100 kB for one photo.
+        from .geo.crs import crs_label
+        from .pnp.resect import _short, _xyz
+
+        n_matched = sum(1 for m in self.matches if m.ok)
+        return (
+            f"GeoregResult(crs={crs_label(self.crs)!r}, "
+            f"center={_xyz(self.center, self.crs.is_geographic)}, "
+            f"heading_deg={self.heading_deg:.4f}, pitch_deg={self.pitch_deg:.4f}, "
+            f"roll_deg={self.roll_deg:.4f}, std={_short(self.std)}, "
+            f"n_inliers={self.resection.n_inliers} of {n_matched} matched "
+            f"({len(self.landmarks)} landmarks), rmse_px={self.resection.rmse_px:.3f}, "
+            f"warnings={len(self.warnings)})"
+        )
+
+    def to_dict(self, camera: Camera | None = None, *, rounding: bool = True) -> dict[str, Any]:
+        """The RESULT.json record of this result (:func:`georeg.formats.georeg_result_to_dict`,
+        ``"command": "solve"``, no ``inputs.files``), JSON-ready.
+
+        Parameters
+        ----------
+        camera : Camera, optional
+            The camera of the solve: residuals and ``rmse_px`` are then the adjusted pose's
+            (as ``georeg solve`` writes them), else the RANSAC/LD pose's.
+        rounding : bool
+            Round to what the standard deviations justify (RESULT.json); False keeps full
+            precision.
+        """
+        from .formats import georeg_result_to_dict
+
+        return georeg_result_to_dict(self, camera=camera, rounding=rounding)
+
 
 # -- the pipeline ------------------------------------------------------------------------------
 

@@ -440,3 +440,24 @@ def test_next_round_windows_are_n_sigma_of_the_pose_std() -> None:
     xy, z, ang = _next_windows(SimpleNamespace(std=tiny), 0.1, cam)  # type: ignore[arg-type]
     assert n * xy == pytest.approx(2 * 0.1) and n * z == pytest.approx(2 * 0.1)
     assert math.radians(n * ang) * cam.f == pytest.approx(2.0)
+
+
+def test_result_repr_pickle_and_dict(sample_camera: Camera) -> None:
+    """For a pipeline (Dask, logs): the repr was 100 kB (every landmark and match), there was
+    no to_dict; the result pickles and its dict is RESULT.json's and JSON-ready."""
+    import pickle
+
+    approx = ApproxPose.from_json(SAMPLE / "nadir.approx.json")
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    r = georegister(SAMPLE / "nadir.jpg", *refs, sample_camera, approx, seed=0, n_landmarks=40)
+    text = repr(r)
+    assert len(text) < 500 and "\n" not in text, text
+    assert text.startswith("GeoregResult(crs='EPSG:32734', center=(331") and "n_inliers=" in text
+    assert len(repr(r.resection)) < 400 and len(repr(approx)) < 300
+    assert repr(approx).startswith("ApproxPose(crs='EPSG:32734', x=331460.9")
+    back = pickle.loads(pickle.dumps(r))
+    np.testing.assert_array_equal(back.center, r.center)
+    d = json.loads(json.dumps(r.to_dict(sample_camera)))
+    assert d["schema"] == "georeg-result/2" and d["n_inliers"] == r.resection.n_inliers
+    assert abs(d["center"]["x"] - r.center[0]) < 1e-3
+

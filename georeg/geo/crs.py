@@ -47,6 +47,7 @@ __all__ = [
     "vertical_datum_name",
     "vertical_unit",
     "crs_to_dict",
+    "crs_label",
 ]
 
 _WGS84 = CRS.from_epsg(4326)
@@ -377,6 +378,14 @@ def vertical_unit(crs: Any) -> tuple[str, float]:
         if math.isfinite(f) and f > 0:
             return str(ax.unit_name), f
     return "metre", 1.0
+
+
+def crs_label(crs: Any) -> str:
+    """A one-line name of ``crs`` for a ``repr``: ``"EPSG:32734"``, else its name (pyproj's
+    own repr is a dozen lines of axes and area of use)."""
+    c = parse_crs(crs)
+    code = c.to_epsg(min_confidence=100)
+    return f"EPSG:{code}" if code is not None else c.name
 
 
 def crs_to_dict(crs: Any) -> dict[str, Any]:

@@ -31,6 +31,7 @@ The algorithm, as the paper states it and as implemented here:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -78,6 +79,17 @@ class Alternative:
     n_inliers: int
     rmse_px: float
     cost_ratio: float  # weighted SSR of this pose / SSR of the returned one, on the same set
+
+
+def _xyz(v: Any, degrees: bool = False) -> str:
+    """A position for a ``repr``, no array syntax: millimetres, or x, y to 1e-8 degrees."""
+    places = (8, 8, 3) if degrees else (3, 3, 3)
+    return "(" + ", ".join(f"{float(c):.{n}f}" for c, n in zip(v, places, strict=True)) + ")"
+
+
+def _short(std: Mapping[str, float]) -> str:
+    """Standard deviations for a ``repr``: 4 significant digits."""
+    return "{" + ", ".join(f"{k}: {float(v):.4g}" for k, v in std.items()) + "}"
 
 
 @dataclass(frozen=True)
@@ -130,6 +142,16 @@ class Resection:
     @property
     def center(self) -> NDArray[np.float64]:
         return self.pose.center
+
+    def __repr__(self) -> str:
+        # The dataclass's would print every residual and the covariance: pages for a result.
+        return (
+            f"Resection(center={_xyz(self.center)}, heading_deg={self.heading_deg:.4f}, "
+            f"pitch_deg={self.pitch_deg:.4f}, roll_deg={self.roll_deg:.4f}, "
+            f"std={_short(self.std)}, n_inliers={self.n_inliers} of {len(self.inliers)}, "
+            f"rmse_px={self.rmse_px:.3f}, sigma0={self.sigma0:.3f}, "
+            f"alternatives={len(self.alternatives)})"
+        )
 
     @property
     def heading_deg(self) -> float:
