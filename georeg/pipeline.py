@@ -421,8 +421,10 @@ def georegister(
     photo : path or (h, w) array, or colour (h, w, 3 or 4) or (3 or 4, h, w) array
         The photograph (plain image; its size must match ``camera.size`` when given). Colour
         is matched as the mean of its bands (alpha dropped), as a colour file is.
-    ortho, dem : path
-        Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and resolution).
+    ortho, dem : path, or an open rasterio dataset
+        Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and
+        resolution). A dataset is read again by its ``name`` (the solve reads windows of its
+        own), which may be a GDAL ``/vsi...`` path such as a ``rasterio.MemoryFile``'s.
     camera : Camera, or path of a camera file
         Interior orientation (a path is read by :func:`georeg.read_camera`).
     approx : ApproxPose, or path of an APPROX.json or CSV table, or APPROX.json mapping; optional
@@ -460,6 +462,7 @@ def georegister(
         flipped, before that (``docs/conventions.md``, "When a solve fails").
     """
     opt = SolveOptions.merged(options, shortcuts)
+    ortho, dem = _reference(ortho, "ortho"), _reference(dem, "dem")
     camera, approx = _camera_and_approx(camera, approx, photo, ortho)
     full_camera = photo_camera(photo, camera)
     if isinstance(photo, np.ndarray):
@@ -921,6 +924,25 @@ class _Solve:
 
 
 # -- stages ------------------------------------------------------------------------------------
+
+
+def _reference(value: Any, role: str) -> str | Path:
+    """:func:`georegister`'s ``ortho`` or ``dem`` as a path: an open rasterio dataset (what a
+    pipeline that already opened the file has) by its name; anything else is an InputError
+    naming the argument (a dataset was 'file not found' under its repr)."""
+    if isinstance(value, str | os.PathLike):
+        return value if isinstance(value, str) else Path(os.fspath(value))
+    name = getattr(value, "name", None)
+    if isinstance(name, str) and hasattr(value, "crs") and hasattr(value, "transform"):
+        return name
+    # A raster read into memory (an array, georeg's Raster) may have been changed there;
+    # reading its file again would ignore that, so it is refused, not taken by its path.
+    in_memory = hasattr(value, "shape") or hasattr(value, "data")
+    hint = " (the solve reads windows of the file: give the file's path)" if in_memory else ""
+    raise InputError(
+        f"{role} must be the path of a raster file or an open rasterio dataset, got a "
+        f"{type(value).__name__}{hint}"
+    )
 
 
 def _camera_and_approx(

@@ -461,3 +461,23 @@ def test_result_repr_pickle_and_dict(sample_camera: Camera) -> None:
     assert d["schema"] == "georeg-result/2" and d["n_inliers"] == r.resection.n_inliers
     assert abs(d["center"]["x"] - r.center[0]) < 1e-3
 
+
+def test_references_as_rasterio_datasets(sample_camera: Camera, tmp_path: Path) -> None:
+    """An open rasterio dataset (a pipeline's) was 'file not found' under its repr; it is
+    read by its name, a MemoryFile's /vsimem/ one too. An array is refused naming the role."""
+    import rasterio
+
+    approx = ApproxPose.from_json(SAMPLE / "nadir.approx.json")
+    kw = {"seed": 0, "n_landmarks": 40}
+    ref = georegister(
+        SAMPLE / "nadir.jpg", SAMPLE / "ortho.tif", SAMPLE / "dem.tif", sample_camera, approx, **kw
+    )
+    with (
+        rasterio.open(SAMPLE / "ortho.tif") as ortho,
+        rasterio.MemoryFile((SAMPLE / "dem.tif").read_bytes()) as mem,
+        mem.open() as dem,
+    ):
+        r = georegister(SAMPLE / "nadir.jpg", ortho, dem, sample_camera, approx, **kw)
+        np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
+        with pytest.raises(InputError, match="^dem must be the path of a raster file or an"):
+            georegister(SAMPLE / "nadir.jpg", ortho, dem.read(1), sample_camera, approx)

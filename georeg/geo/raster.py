@@ -177,7 +177,8 @@ Bounds = tuple[float, float, float, float]
 
 def _open(path: str | Path) -> Any:
     p = str(path)
-    if not os.path.exists(p):
+    # GDAL's virtual file systems (/vsimem/ of a rasterio MemoryFile, /vsicurl/) are not on disk.
+    if not p.startswith("/vsi") and not os.path.exists(p):
         raise InputError(f"{p}: file not found")
     try:
         with warnings.catch_warnings():
