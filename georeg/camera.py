@@ -65,6 +65,11 @@ class FieldOfViewWarning(UserWarning):
 # rig) camera within about 20 %. Far off, the value is often in another convention (offset
 # from the centre, millimetres, normalised) or another camera's.
 PP_OFFSET_WARN_FRACTION = 0.25
+# A principal point this close (fraction of the width and of the height) to the top-left
+# corner is an offset from the centre (Agisoft's cx, cy in pixels; mm; a normalised one)
+# given as georeg's: no camera's axis meets its image in the corner pixel, and the solve
+# would fail on the approximate pose instead.
+PP_CORNER_FRACTION = 0.01
 
 # Plausibility of the Brown-Conrady distortion over the image (Camera._check_distortion): the
 # radial displacement of the image corner as a fraction of its ideal radius (rectilinear
@@ -340,16 +345,19 @@ class Camera:
 
     def _check_principal_point(self) -> None:
         """Refuse a principal point outside the image (u in [-0.5, w - 0.5], v in
-        [-0.5, h - 0.5]); warn (:class:`PrincipalPointWarning`) when it is more than
-        :data:`PP_OFFSET_WARN_FRACTION` of the width (height) from the centre. No check
-        without ``size``."""
+        [-0.5, h - 0.5]) or in its top-left corner (:data:`PP_CORNER_FRACTION`); warn
+        (:class:`PrincipalPointWarning`) when it is more than :data:`PP_OFFSET_WARN_FRACTION`
+        of the width (height) from the centre. No check without ``size``."""
         if self.size is None:
             return
         w, h = self.size
         cx, cy = self.pp
-        if not (-0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5):
+        inside = -0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5
+        corner = cx + 0.5 <= PP_CORNER_FRACTION * w and cy + 0.5 <= PP_CORNER_FRACTION * h
+        if not inside or corner:
+            where = "outside" if not inside else "in the top-left corner of"
             raise InputError(
-                f"principal_point ({cx:g}, {cy:g}) is outside the {w} x {h} image: it is in "
+                f"principal_point ({cx:g}, {cy:g}) is {where} the {w} x {h} image: it is in "
                 "pixels from the centre of the top-left pixel (the image centre is "
                 f"({(w - 1) / 2:g}, {(h - 1) / 2:g})); is it an offset from the centre, in mm, "
                 "or another camera's?"

@@ -754,3 +754,27 @@ def test_camera_files_saved_by_windows_editors(tmp_path: Path) -> None:
         read_camera(p)
     assert "not UTF-8 text (byte 0xe4 on line 1" in str(e.value)
     assert "cameras.bin" not in str(e.value)
+
+
+@pytest.mark.parametrize("pp", [[0.012, -0.034], [3.2, 5.1], [-0.5, -0.5]])
+def test_principal_point_given_as_an_offset_from_the_centre(
+    pp: list[float], tmp_path: Path
+) -> None:
+    """Agisoft's cx, cy (pixels from the centre) or millimetres copied into principal_point:
+    inside the image, it was a warning, and the solve then failed blaming the approximate
+    position ('raise sigma_xy_m')."""
+    d = json.loads((SAMPLE / "camera.json").read_text())
+    d["principal_point"] = pp
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(
+        InputError,
+        match=r"in the top-left corner of the 1500 x 1000 image.*"
+        r"image centre is \(749.5, 499.5\)\); is it an offset from the centre",
+    ):
+        read_camera(p)
+    with pytest.raises(InputError, match="top-left corner"):
+        Camera(1451.0, tuple(pp), (1500, 1000))  # type: ignore[arg-type]
+    with warnings.catch_warnings():  # off-centre beyond the corner: still a warning only
+        warnings.simplefilter("ignore")
+        Camera(1451.0, (20.0, 15.0), (1500, 1000))
