@@ -1626,16 +1626,36 @@ class _NothingMatched(ResectionError):
 def _priors(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
     """The approximate pose as given, then what a first round that finds nothing retries:
     the position's sigma widened by :data:`WIDER_PRIOR`, then the heading flipped by 180
-    degrees (a flight line flown the other way); with a description of each."""
+    degrees (a flight line flown the other way), then the heading's sense reversed (-heading);
+    with a description of each."""
     # A full covariance (an image-anchored prior) belongs to the pose as given: the retries
     # fall back to the sigmas.
     wide = replace(approx, sigma_xy_m=WIDER_PRIOR * approx.sigma_xy_m, pose_cov=None)
     flipped = replace(approx, heading=(approx.heading + 180.0) % 360.0, pose_cov=None)
-    return [
+    out = [
         (approx, "as given"),
         (wide, f"with sigma_xy_m widened to {wide.sigma_xy_m:g}"),
         (flipped, f"with the heading flipped to {flipped.heading:g}"),
     ]
+    # A kappa (about -heading for a near-vertical photo) or a yaw counted counter-clockwise
+    # given as the heading: the heading's sense reversed, unless that is (nearly) the
+    # heading as given or flipped, which were tried.
+    reversed_ = replace(approx, heading=(-approx.heading) % 360.0, pose_cov=None)
+    near = 3.0 * approx.sigma_angle_deg
+    if all(_angle_apart(reversed_.heading, a.heading) > near for a in (approx, flipped)):
+        out.append(
+            (
+                reversed_,
+                f"with the heading's sense reversed to {reversed_.heading:g} (a kappa or a "
+                "counter-clockwise yaw given as heading?)",
+            )
+        )
+    return out
+
+
+def _angle_apart(a: float, b: float) -> float:
+    """How far apart two headings are, degrees in [0, 180]."""
+    return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
 @stage("resection")

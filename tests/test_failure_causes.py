@@ -279,6 +279,21 @@ def test_heading_flipped_solves_with_the_flipped_retry(
     _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 1.0)
 
 
+def test_kappa_given_as_heading_solves_with_the_reversed_retry(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The nadir photo's kappa (about -heading) given as its heading, 21 degrees off: it
+    ended as 'the approximate position may be off by more than 3 sigma_xy_m'."""
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    approx = _approx(tmp_path, "nadir", heading=-a["heading"])
+    out = tmp_path / "R.json"
+    code, stdout, err = _solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    assert code == 0, err
+    assert f"(retry with the heading's sense reversed to {a['heading']:g} (a kappa" in err
+    assert "a kappa or a counter-clockwise yaw given as heading?" in stdout
+    _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 1.0)
+
+
 # -- 4. z given as height above ground ----------------------------------------------------------
 
 
