@@ -21,6 +21,7 @@ and :func:`vertical_datum_name` reports the datum of a compound CRS so it can be
 from __future__ import annotations
 
 import math
+import re
 import threading
 from typing import Any
 
@@ -69,15 +70,41 @@ def parse_crs(value: Any) -> CRS:
     v: Any = value
     if isinstance(value, str):
         v = value.strip()
+        code = _EPSG_SPELLING.fullmatch(v)
         if v.isdigit():
             v = int(v)
+        elif code:  # "EPSG 32734", "EPSG::32734", "epsg_32734": one code however spelt
+            v = int(code.group(1))
     elif hasattr(value, "to_wkt"):  # rasterio.crs.CRS and friends
         v = value.to_wkt()
     try:
         return CRS.from_user_input(v)
     except (CRSError, TypeError, ValueError) as e:
         shown = value if len(str(value)) < 120 else str(value)[:117] + "..."
-        raise InputError(f"crs: cannot parse {shown!r} ({e})") from None
+        hint = _utm_hint(str(value))
+        raise InputError(f"crs: cannot parse {shown!r} ({hint or e})") from None
+
+
+# An EPSG code with another separator than PROJ's "EPSG:" (or none).
+_EPSG_SPELLING = re.compile(r"(?i)epsg\s*[:_ ]*\s*(\d{4,6})")
+# A UTM zone by its number and hemisphere ("UTM 34S", "utm34s", "UTM zone 34 south"), which
+# PROJ does not read as a CRS name: the datum is not said, so it is named, not guessed.
+_UTM_SPELLING = re.compile(
+    r"(?i)\s*(?:wgs\s*-?\s*84\s*[/,]?\s*)?utm\s*(?:zone)?\s*(\d{1,2})\s*([NS]|north|south)\s*"
+)
+
+
+def _utm_hint(text: str) -> str:
+    """For a UTM zone given as "UTM 34S": the EPSG code of that zone on WGS 84, as a hint."""
+    m = _UTM_SPELLING.fullmatch(text)
+    if m is None or not 1 <= int(m.group(1)) <= 60:
+        return ""
+    zone, south = int(m.group(1)), m.group(2)[0].upper() == "S"
+    code = (32700 if south else 32600) + zone
+    return (
+        f"a UTM zone is given by its EPSG code: WGS 84 / UTM zone {zone}{'S' if south else 'N'} "
+        f"is EPSG:{code} (another datum's zone has another code)"
+    )
 
 
 def horizontal_crs(crs: Any) -> CRS:

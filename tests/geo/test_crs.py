@@ -204,3 +204,18 @@ def test_working_frame_of_a_compound_crs_has_heights_in_metres() -> None:
     assert working_crs("EPSG:32734+6360", 331600.0, 6229000.0).equals(CRS.from_epsg(32734))
     comp = parse_crs("EPSG:32734+5773")
     assert working_crs(comp, 331600.0, 6229000.0).equals(comp)
+
+
+@pytest.mark.parametrize("text", ["EPSG 32734", "EPSG::32734", "epsg_32734", " epsg:32734"])
+def test_an_epsg_code_with_another_separator_is_read(text: str) -> None:
+    """'EPSG 32734' (--crs, an APPROX.json's crs) was 'cannot parse ... unknown name'."""
+    assert parse_crs(text).to_epsg() == 32734
+
+
+@pytest.mark.parametrize(
+    "text, code",
+    [("UTM 34S", "EPSG:32734"), ("utm33n", "EPSG:32633"), ("UTM zone 5 south", "EPSG:32705")],
+)
+def test_a_utm_zone_by_name_is_refused_naming_its_epsg_code(text: str, code: str) -> None:
+    with pytest.raises(InputError, match=f"cannot parse '{text}' .*is {code} \\(another datum"):
+        parse_crs(text)
