@@ -658,11 +658,22 @@ def read_approx(
 
     A ``.json`` file, or one whose text starts with ``{``, is APPROX.json; anything else is
     read as a CSV table (:func:`read_approx_csv`) and the row of ``photo`` is picked by its
-    name or stem (:func:`approx_for_photo`). ``crs`` and ``default_crs`` serve the CSV only.
+    name or stem (:func:`approx_for_photo`). ``crs`` (``--approx-crs``) is the CRS of a file
+    that names none, and must put the camera where the file's own does; ``default_crs``
+    serves the CSV only.
     """
     p = Path(path)
     if p.suffix.lower() == ".json" or _starts_with_brace(p):
-        return ApproxPose.from_json(p)
+        user = _resolve(crs)
+        if user is None:
+            return ApproxPose.from_json(p)
+        # --approx-crs with an APPROX.json: the CRS of a file without one; beside the file's
+        # own, the two must agree (as for a table's .prj), else one would be ignored silently.
+        d = read_json(p, "approximate pose file")
+        pose = ApproxPose.from_dict(d, source=str(p), json_numbers=True, crs=user)
+        if isinstance(d, Mapping) and "crs" in d:
+            _check_same_place(pose, user, str(p), "its 'crs' field")
+        return pose
     if photo is None:
         raise InputError(f"{p}: a CSV table of photos; name the photo to pick its row")
     rows = read_approx_csv(p, crs=crs, default_crs=default_crs)

@@ -646,8 +646,12 @@ def test_solve_approx_orthority_csv_picks_the_photos_row(
             ["--approx-opk", "projected"],
         ),
         (["--approx", "TABLE"], ["eo.csv", "no row for photo 'oblique45.jpg'"]),
+        (  # the file's CRS won silently over the option
+            ["--approx", str(SAMPLE / f"{PHOTO}.approx.json"), "--approx-crs", "EPSG:4326"],
+            [f"{PHOTO}.approx.json: the CRS in its 'crs' field", "--approx-crs (WGS 84)"],
+        ),
     ],
-    ids=["count", "two-priors", "geographic", "photo-not-listed"],
+    ids=["count", "two-priors", "geographic", "photo-not-listed", "json-crs-and-approx-crs"],
 )
 def test_solve_approx_errors(
     extra: list[str], words: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -720,3 +724,15 @@ def test_approx_json_in_windows_1252_is_named(tmp_path: Path) -> None:
     p.write_bytes(b'{"crs": "EPSG:32734", "notes": "Fl\xfcg 3"}')
     with pytest.raises(InputError, match=r"APPROX.json: not UTF-8 text \(byte 0xfc on line 1"):
         read_approx(p)
+
+
+def test_approx_json_without_crs_takes_approx_crs(tmp_path: Path) -> None:
+    """--approx-crs was ignored for an APPROX.json: one without 'crs' was refused for it."""
+    d = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    p = tmp_path / "APPROX.json"
+    p.write_text(json.dumps({k: v for k, v in d.items() if k != "crs"}))
+    with pytest.raises(InputError, match="field 'crs' is required"):
+        read_approx(p)
+    a = read_approx(p, crs="EPSG:32734")
+    assert a.crs.to_epsg() == 32734 and a.x == d["x"]
+    assert read_approx(SAMPLE / "nadir.approx.json", crs="EPSG:32734").x == d["x"]  # agree
