@@ -129,6 +129,23 @@ def _is_photo(p: Path) -> bool:
     return not p.name.startswith(".") and p.suffix.lower() in PHOTO_SUFFIXES and p.is_file()
 
 
+def _listed_photos(photos: list[Any] | tuple[Any, ...]) -> list[Path]:
+    """The photos of a list (:func:`find_jobs`), each an existing photo file."""
+    files = []
+    for f in photos:
+        if not isinstance(f, str | os.PathLike):
+            raise InputError(f"photos: {f!r} is not a path (a {type(f).__name__})")
+        path = Path(f)
+        if not path.is_file():
+            raise InputError(f"{path}: no such photo")
+        if not _is_photo(path):
+            raise InputError(f"{path}: not a photo name ({', '.join(PHOTO_SUFFIXES)})")
+        files.append(path)
+    if not files:
+        raise InputError("photos: the list is empty")
+    return files
+
+
 def _not_excluded(files: list[Path], exclude: tuple[str | Path, ...]) -> list[Path]:
     """``files`` without the ``exclude`` files (the reference rasters when they sit among the
     photos), compared as the same file on disk."""
@@ -182,7 +199,7 @@ def _case_hint(listed: str, files: list[Path]) -> str:
 
 
 def find_jobs(
-    photos: str | Path,
+    photos: str | Path | list[str | Path] | tuple[str | Path, ...],
     approx_csv: str | Path | None = None,
     approx_crs: str | None = None,
     seed: int = 0,
@@ -192,10 +209,10 @@ def find_jobs(
 
     Parameters
     ----------
-    photos : str or Path
+    photos : str or Path, or list of them
         A folder of photos, a glob pattern (``"flight/*.JPG"``) or one photo, or a manifest
         CSV with a row per photo and its approximate pose (read as ``approx_csv``; photo
-        names relative to the CSV's folder).
+        names relative to the CSV's folder); or a list of photo files, flown in its order.
     approx_csv : str or Path, optional
         A table with a row per photo, read by its header (:func:`georeg.approx.read_approx_csv`:
         georeg's flight CSV or Orthority's exterior CSV). A row names its photo by file name,
@@ -213,7 +230,8 @@ def find_jobs(
     Returns
     -------
     list of Job
-        In file-name order (with a table: the photos it lists, in its row order); a photo
+        In file-name order (with a table: the photos it lists, in its row order; with a list:
+        its order); a photo
         without an approximate pose has ``approx=None``.
 
     Raises
@@ -222,12 +240,20 @@ def find_jobs(
         No photo found, a table row naming no photo found (or one twice), two photos with the
         same stem (their result files would collide), or a malformed table.
     """
-    p = Path(photos)
     files: list[Path]
     rows = None
     if approx_csv is not None:  # a malformed table is reported before any photo is looked at
         rows = read_approx_csv(approx_csv, crs=approx_crs)
-    if p.is_file() and _is_photo(p):  # one photo: a pattern that matches it alone
+    given = Path(photos) if isinstance(photos, str | os.PathLike) else None
+    if isinstance(photos, list | tuple):  # a pipeline's own selection, in its order
+        files = _listed_photos(photos)
+        p = files[0].parent
+    elif given is None:
+        raise InputError(
+            "photos must be a folder, a glob pattern, a photo, a manifest CSV or a list of "
+            f"photos, got a {type(photos).__name__}"
+        )
+    elif (p := given).is_file() and _is_photo(p):  # one photo: a pattern that matches it alone
         files = [p]
     elif p.is_file():  # a manifest CSV
         if approx_csv is not None:
@@ -959,7 +985,7 @@ class FlightOptions(RunOptions):
 
 
 def flight(
-    photos: str | Path,
+    photos: str | Path | list[str | Path] | tuple[str | Path, ...],
     ortho: str | Path,
     dem: str | Path,
     camera: Camera | str | Path,
@@ -973,8 +999,9 @@ def flight(
 
     Parameters
     ----------
-    photos : str or Path
-        Folder, glob pattern or manifest CSV (:func:`find_jobs`).
+    photos : str or Path, or list of them
+        Folder, glob pattern, one photo or manifest CSV, or a list of photo files
+        (:func:`find_jobs`).
     ortho, dem : str or Path
         Reference orthophoto and DEM (paths: every worker opens them itself).
     camera : Camera or path

@@ -130,6 +130,26 @@ def test_one_photo_is_a_flight_of_one(tmp_path):
     ]
 
 
+def test_a_list_of_photos_is_flown_in_its_order(tmp_path):
+    """A pipeline's own selection of photos (a list) was a TypeError ('expected str, bytes
+    or os.PathLike object, not list')."""
+    for name in ("nadir", "oblique30", "oblique45"):
+        shutil.copy(SAMPLE / f"{name}.jpg", tmp_path / f"{name}.jpg")
+        shutil.copy(SAMPLE / f"{name}.approx.json", tmp_path / f"{name}.approx.json")
+    jobs = find_jobs([tmp_path / "oblique45.jpg", str(tmp_path / "nadir.jpg")], None, None, 7)
+    assert [(Path(j.photo).name, j.seed) for j in jobs] == [("oblique45.jpg", 7), ("nadir.jpg", 8)]
+    assert jobs[1].approx == {"file": str(tmp_path / "nadir.approx.json")}
+    for photos, message in [
+        ([tmp_path / "none.jpg"], "none.jpg: no such photo"),
+        ([tmp_path / "nadir.approx.json"], "nadir.approx.json: not a photo name"),
+        ([], "the list is empty"),
+        ([tmp_path / "nadir.jpg", 3], "photos: 3 is not a path"),
+        ({"a": 1}, "photos must be a folder, .* got a dict"),
+    ]:
+        with pytest.raises(InputError, match=message):
+            find_jobs(photos, None, None, 0)
+
+
 def test_a_table_row_naming_a_photo_in_another_letter_case_says_so(tmp_path):
     """A table written where file names ignore case: the error named the row only."""
     for name in ("DJI_0001.JPG", "DJI_0002.JPG"):
