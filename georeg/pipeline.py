@@ -420,7 +420,8 @@ def georegister(
     ----------
     photo : path or (h, w) array, or colour (h, w, 3 or 4) or (3 or 4, h, w) array
         The photograph (plain image; its size must match ``camera.size`` when given). Colour
-        is matched as the mean of its bands (alpha dropped), as a colour file is.
+        is matched as the mean of its bands (alpha dropped), as a colour file is. An array-like
+        (a PIL image, an xarray or dask array) is taken as ``numpy.asarray`` of it.
     ortho, dem : path, or an open rasterio dataset
         Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and
         resolution). A dataset is read again by its ``name`` (the solve reads windows of its
@@ -463,6 +464,12 @@ def georegister(
     """
     opt = SolveOptions.merged(options, shortcuts)
     ortho, dem = _reference(ortho, "ortho"), _reference(dem, "dem")
+    if not isinstance(photo, str | os.PathLike | np.ndarray) and (
+        hasattr(photo, "__array_interface__") or hasattr(photo, "__array__")
+    ):
+        # A PIL image, an xarray / dask array: the pixels as numpy, as every stage takes them
+        # (a PIL image was 'photo must be a path ... or an image numpy array').
+        photo = np.asarray(photo)
     camera, approx = _camera_and_approx(camera, approx, photo, ortho)
     full_camera = photo_camera(photo, camera)
     if isinstance(photo, np.ndarray):

@@ -481,3 +481,19 @@ def test_references_as_rasterio_datasets(sample_camera: Camera, tmp_path: Path) 
         np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
         with pytest.raises(InputError, match="^dem must be the path of a raster file or an"):
             georegister(SAMPLE / "nadir.jpg", ortho, dem.read(1), sample_camera, approx)
+
+
+def test_photo_as_a_pil_image(sample_camera: Camera) -> None:
+    """A PIL image (what a pipeline that opened the photo has) was refused: 'photo must be a
+    path (str or Path) to an image file or an image numpy array, got a JpegImageFile'."""
+    from PIL import Image
+
+    approx = ApproxPose.from_json(SAMPLE / "nadir.approx.json")
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    kw = {"seed": 0, "n_landmarks": 40}
+    ref = georegister(
+        np.asarray(Image.open(SAMPLE / "nadir.jpg")), *refs, sample_camera, approx, **kw
+    )
+    with Image.open(SAMPLE / "nadir.jpg") as im:
+        r = georegister(im, *refs, sample_camera, approx, **kw)  # type: ignore[arg-type]
+    np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
