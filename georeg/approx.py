@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from numbers import Real
@@ -410,7 +411,9 @@ def _finite(v: Any, what: str, json_number: bool = False) -> float:
     try:
         f = float(v)
     except (TypeError, ValueError):
-        raise InputError(f"{what}: not a number: {v!r}") from None
+        comma = isinstance(v, str) and re.fullmatch(r"\s*[-+]?\d+,\d+\s*", v) is not None
+        hint = " (a decimal comma? write numbers with a decimal point)" if comma else ""
+        raise InputError(f"{what}: not a number: {v!r}{hint}") from None
     except OverflowError:  # an int beyond float range
         raise InputError(f"{what}: not finite: a number of {len(str(v))} digits") from None
     if not math.isfinite(f):
@@ -511,12 +514,12 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
         a value that is not a number, a photo listed twice, no CRS for x, y, z.
     """
     p = Path(path)
-    text = _read_text(p)
+    text = _without_leading_comments(_read_text(p))
     lines = list(_records(p, text))
     if not lines:
         raise InputError(f"{p}: empty (expected a header line such as filename,x,y,z,...)")
     first_line, first = lines[0]
-    names = [c.strip().lower() for c in first]
+    names = [_column_name(c, f"{p}, line {first_line}") for c in first]
     if any(n in _NAME_COLUMNS for n in names):
         header, header_line, data = names, first_line, lines[1:]
     elif _looks_legacy(first):
@@ -600,6 +603,49 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
     return rows
 
 
+def _without_leading_comments(text: str) -> str:
+    """``text`` with the ``#`` comment lines before the header blanked (kept as empty lines,
+    so that line numbers stay the file's): they would also decide the sniffed delimiter."""
+    lines = text.split("\n")
+    for i, line in enumerate(lines):
+        if line.lstrip().startswith("#"):
+            lines[i] = ""
+        elif line.strip():
+            break
+    return "\n".join(lines)
+
+
+# A header's unit suffix ("x [m]", "heading (deg)"), and the units georeg reads each column in.
+_UNIT_SUFFIX = re.compile(r"\s*[\[(]\s*([^\])]*?)\s*[\])]\s*$")
+_METRES = frozenset({"m", "metre", "metres", "meter", "meters"})
+_DEGREES = frozenset({"deg", "degree", "degrees", "°", "dd"})
+_LENGTH_COLUMNS = frozenset({"x", "y", "z", "altitude", "sigma_xy_m", "sigma_z_m"})
+
+
+def _column_name(header: str, where: str) -> str:
+    """A header cell as the column it names: case-insensitive, a unit suffix in brackets
+    dropped when it is the unit georeg reads the column in (``x [m]``, ``heading (deg)``;
+    x, y may be degrees of a geographic CRS); another unit (``z [ft]``) is refused, since
+    its values would be read in georeg's."""
+    n = header.strip().lower()
+    m = _UNIT_SUFFIX.search(n)
+    if m is None or not n[: m.start()]:
+        return n
+    name, unit = n[: m.start()].strip(), m.group(1)
+    if name not in _known_fields() or name == "crs":
+        return n  # another column ("notes (free text)"): ignored as it is
+    accepted = _METRES if name in _LENGTH_COLUMNS else _DEGREES
+    if name in ("x", "y"):
+        accepted = _METRES | _DEGREES
+    if unit in accepted:
+        return name
+    want = "metres" if name in _LENGTH_COLUMNS else "degrees"
+    raise InputError(
+        f"{where}: column {header.strip()!r}: {name} is read in {want}, not {unit!r}; convert "
+        f"the values and name the column {name!r}"
+    )
+
+
 def name_match(listed: str, photo_name: str) -> int:
     """How well a photo name from a CSV matches a photo's file name.
 
@@ -608,9 +654,11 @@ def name_match(listed: str, photo_name: str) -> int:
     int
         3: the same name; 2: ``listed`` is the photo's stem (Orthority's ``filename`` may omit
         the extension); 1: the same stem with another extension; 0: no match. A folder in
-        ``listed`` is ignored.
+        ``listed`` is ignored (``/`` or Windows' ``\\``).
     """
-    n = Path(listed).name
+    # A table written on Windows names its photos with backslashes (C:\\flight\\IMG_1.JPG),
+    # which a POSIX path does not split.
+    n = Path(listed.replace("\\", "/")).name
     photo = Path(photo_name)
     if n == photo.name:
         return 3

@@ -736,3 +736,46 @@ def test_approx_json_without_crs_takes_approx_crs(tmp_path: Path) -> None:
     a = read_approx(p, crs="EPSG:32734")
     assert a.crs.to_epsg() == 32734 and a.x == d["x"]
     assert read_approx(SAMPLE / "nadir.approx.json", crs="EPSG:32734").x == d["x"]  # agree
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        # units in the header, as spreadsheets label them (the columns were 'required')
+        "photo,x [m],y [m],Z (M),heading (deg),pitch [°],roll(deg),sigma_xy_m [m],notes (free)\n"
+        "nadir.jpg,331460.9,6228459.24,1997.89,10.5,0,0,30,a\n",
+        # comment lines before the header (they also made ' ' the sniffed delimiter)
+        "# flight 3, exported 2024-05-01\n#\nphoto,x,y,z,heading,pitch,roll,sigma_xy_m\n"
+        "nadir.jpg,331460.9,6228459.24,1997.89,10.5,0,0,30\n",
+        # a table written on Windows: 'no row for photo' (the backslashes did not split)
+        "photo,x,y,z,heading,pitch,roll,sigma_xy_m\n"
+        "D:\\flights\\3\\nadir.jpg,331460.9,6228459.24,1997.89,10.5,0,0,30\n",
+    ],
+    ids=["units", "comments", "windows-path"],
+)
+def test_csv_tables_as_users_write_them(text: str, tmp_path: Path) -> None:
+    t = _write(tmp_path / "flight.csv", text)
+    a = read_approx(t, "nadir.jpg", default_crs="EPSG:32734")
+    assert (a.x, a.y, a.z, a.heading, a.sigma_xy_m) == (331460.9, 6228459.24, 1997.89, 10.5, 30)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            "photo,x,y,z [ft],heading,pitch,roll\nnadir.jpg,1,2,3,4,5,6\n",
+            r"line 1: column 'z \[ft\]': z is read in metres, not 'ft'",
+        ),
+        (
+            "photo;x;y;z;heading;pitch;roll\nnadir.jpg;331460,9;6228459;1997;10;0;0\n",
+            r"line 2: field 'x': not a number: '331460,9' \(a decimal comma\?",
+        ),
+    ],
+    ids=["other-unit", "decimal-comma"],
+)
+def test_csv_table_units_and_decimal_commas_are_named(
+    text: str, message: str, tmp_path: Path
+) -> None:
+    t = _write(tmp_path / "flight.csv", text)
+    with pytest.raises(InputError, match=message):
+        read_approx(t, "nadir.jpg", default_crs="EPSG:32734")
