@@ -416,6 +416,22 @@ def _check_unknown_fields(d: Mapping[str, Any], source: str) -> None:
         )
 
 
+def _named_distortion(v: Any) -> Any:
+    """A camera JSON's ``distortion``: an object of named coefficients. A list is taken only
+    when it reads the same in georeg's order (k1, k2, k3, p1, p2) and in OpenCV's (k1, k2,
+    p1, p2, k3), e.g. ``[k1, k2, 0, 0, 0]``: OpenCV's ``dist`` array copied into the file
+    would otherwise have its p1 read as k3 silently."""
+    if not isinstance(v, list) or len(v) != 5 or not all(_is_number(x) for x in v):
+        return v  # Camera names whatever else is wrong
+    if v[2] == v[3] == v[4]:
+        return v
+    raise InputError(
+        f"field 'distortion' is a list {v}: in OpenCV's order (k1, k2, p1, p2, k3) and in "
+        "georeg's (k1, k2, k3, p1, p2) it means two different lenses; give the coefficients "
+        'by name: {"k1": ..., "k2": ..., "k3": ..., "p1": ..., "p2": ...}'
+    )
+
+
 def _georeg_camera(d: Mapping[str, Any]) -> Camera:
     """georeg's camera JSON (``docs/formats.md``, "CAMERA.json").
 
@@ -434,7 +450,7 @@ def _georeg_camera(d: Mapping[str, Any]) -> Camera:
             raise InputError(f"field '{key}' must be {want}, got {v!r}")
     size = d.get("size")
     pp = d.get("principal_point")
-    dist = d.get("distortion")
+    dist = _named_distortion(d.get("distortion"))
     focal_px = d.get("focal_px")
     has_pitch = any(d.get(k) is not None for k in ("pixel_size_mm", "pixel_mm", "sensor_size_mm"))
     if "focal_mm" not in d or (focal_px is not None and not has_pitch):

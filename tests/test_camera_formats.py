@@ -778,3 +778,15 @@ def test_principal_point_given_as_an_offset_from_the_centre(
     with warnings.catch_warnings():  # off-centre beyond the corner: still a warning only
         warnings.simplefilter("ignore")
         Camera(1451.0, (20.0, 15.0), (1500, 1000))
+
+
+def test_distortion_list_in_a_camera_json(tmp_path: Path) -> None:
+    """OpenCV's dist array (k1, k2, p1, p2, k3) copied into the file was read in georeg's
+    order (k1, k2, k3, p1, p2): p1 became k3 silently."""
+    p = tmp_path / "camera.json"
+    base = {"focal_px": 1451.0, "size": [1500, 1000]}
+    p.write_text(json.dumps({**base, "distortion": [-0.05, 0.01, 0.001, -0.0005, 0.002]}))
+    with pytest.raises(InputError, match=r"'distortion' is a list .* two different lenses; give"):
+        read_camera(p)
+    p.write_text(json.dumps({**base, "distortion": [-0.05, 0.01, 0, 0, 0]}))  # the same in both
+    assert read_camera(p).distortion == georeg.Distortion(k1=-0.05, k2=0.01)
