@@ -632,6 +632,12 @@ def _case_options(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         return _solve_args(extra=["--out", tmp]), ["--out", "is a directory"]
     if case == "out-missing-dir":
         return _solve_args(extra=["--out", tmp / "no" / "R.json"]), ["does not exist"]
+    if case == "out-trailing-slash":
+        # A folder that does not exist yet: the result was written as a file of its name.
+        return _solve_args(extra=["--out", f"{tmp / 'results'}/"]), [
+            "--out",
+            "ends with '/', a folder",
+        ]
     if case == "out-under-a-file":
         # It said 'directory ... does not exist' of the file there.
         (tmp / "results").write_text("a file\n")
@@ -714,6 +720,7 @@ _SOLVE_CASES = (
             "out-directory",
             "out-missing-dir",
             "out-under-a-file",
+            "out-trailing-slash",
         )
     ]
 )

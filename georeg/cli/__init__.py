@@ -29,6 +29,7 @@ __all__ = [
     "camera_option",
     "dem_nodata_option",
     "out_file_option",
+    "OutFile",
     "writable_file",
     "writable_dir",
 ]
@@ -165,13 +166,33 @@ def writable_dir(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
     return _check_output(ctx, param, value, directory=True)
 
 
+class OutFile(click.Path):
+    """An output file's path: a file, never a folder. A name ending in ``/`` means a folder
+    (``--out results/``) and is refused before ``pathlib`` drops the slash and the result is
+    written as a file named ``results``."""
+
+    name = "file"
+
+    def __init__(self) -> None:
+        super().__init__(dir_okay=False, path_type=Path)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and value.endswith(("/", os.sep)):
+            self.fail(
+                f"{value!r} ends with {value[-1]!r}, a folder: give the path of the file in it",
+                param,
+                ctx,
+            )
+        return super().convert(value, param, ctx)
+
+
 def out_file_option(dest: str, help: str) -> Any:
     """``--out FILE``, required: the command's output file, checked writable first."""
     return click.option(
         "--out",
         dest,
         required=True,
-        type=click.Path(dir_okay=False, path_type=Path),
+        type=OutFile(),
         callback=writable_file,
         help=help,
     )

@@ -11,6 +11,7 @@ import click
 from .. import _jit
 from ..errors import InputError
 from . import (
+    OutFile,
     camera_option,
     crs_option,
     handle_errors,
@@ -88,7 +89,7 @@ def format_summary(res: Resection, ids: list[str]) -> str:
 @click.option(
     "--out",
     "out_path",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutFile(),
     default=None,
     callback=writable_file,
     help="Write the result JSON here.",

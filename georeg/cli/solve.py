@@ -17,6 +17,7 @@ from .._checks import MIN_CONSENSUS, TEMPLATE_PX_RANGE
 from .._timing import collect, process_seconds, stage
 from ..errors import InputError
 from . import (
+    OutFile,
     camera_option,
     crs_option,
     dem_nodata_option,
@@ -267,7 +268,7 @@ def format_result(r: GeoregResult) -> str:
 @click.option(
     "--out",
     "out_path",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutFile(),
     default=None,
     callback=writable_file,
     help="Write RESULT.json here.",
@@ -275,7 +276,7 @@ def format_result(r: GeoregResult) -> str:
 @click.option(
     "--frame-image",
     "frame_image",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutFile(),
     default=None,
     callback=writable_file,
     help="With a film camera: write the scan resampled into its frame image (the image the "

@@ -9,6 +9,7 @@ import click
 
 from ..camera_formats import read_camera
 from . import (
+    OutFile,
     camera_option,
     dem_nodata_option,
     dem_option,
@@ -88,7 +89,7 @@ __all__ = ["synth_command"]
     "--truth",
     "out_truth",
     default=None,
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutFile(),
     callback=writable_file,
     help="Output truth JSON.",
 )
