@@ -9,7 +9,7 @@ from typing import Any
 from ._textfile import read_text
 from .errors import InputError
 
-__all__ = ["read_json", "parse_json"]
+__all__ = ["read_json", "parse_json", "json_kind"]
 
 
 def parse_json(text: str, source: str | Path) -> Any:
@@ -46,3 +46,22 @@ def read_json(path: str | Path, what: str = "file") -> Any:
     """
     p = Path(path)
     return parse_json(read_text(p, what), p)
+
+
+def json_kind(d: Any) -> str | None:
+    """Which of georeg's JSON files ``d`` (a parsed file) is, by its fields: ``"result"``
+    (a RESULT.json), ``"truth"`` (a truth file of ``georeg synth``), ``"approx"`` (an
+    APPROX.json), ``"camera"`` (a camera file), or None. For the errors of a file given to
+    the wrong option, which would otherwise name a missing field."""
+    if not isinstance(d, dict):
+        return None
+    keys = set(d)
+    if str(d.get("schema", "")).startswith("georeg-result") or {"center", "heading_deg"} <= keys:
+        return "result"
+    if {"pose", "camera"} <= keys:
+        return "truth"
+    if {"x", "y", "z"} <= keys or {"latitude", "longitude"} <= keys:
+        return "approx"
+    if keys & {"focal_px", "focal_mm", "fiducials_mm"}:
+        return "camera"
+    return None

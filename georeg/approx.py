@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from pyproj import CRS
 
-from ._jsonfile import read_json
+from ._jsonfile import json_kind, read_json
 from ._textfile import read_text
 from .errors import InputError
 from .geo.crs import grid_heading, horizontal_crs, parse_crs, transform_points
@@ -178,8 +178,21 @@ class ApproxPose:
 
     @classmethod
     def from_json(cls, path: str | Path) -> ApproxPose:
-        """Read APPROX.json (``docs/formats.md``); errors name ``path`` and the field."""
+        """Read APPROX.json (``docs/formats.md``); errors name ``path`` and the field.
+
+        A RESULT.json of an earlier solve is read as its pose (``crs``, ``center``, grid
+        heading, pitch, roll) with the default sigmas: re-solving a photo, or one beside it,
+        from it is a legitimate prior."""
         d = read_json(path, "approximate pose file")
+        kind = json_kind(d)
+        if kind == "result":
+            return _from_result(cls, d, str(path))
+        if kind in ("camera", "truth"):
+            what = "a camera file" if kind == "camera" else "a truth file of georeg synth"
+            raise InputError(
+                f"{path}: this is {what}, not an approximate pose (APPROX.json: crs, x, y, z, "
+                "heading, pitch, roll)"
+            )
         return cls.from_dict(d, source=str(path), json_numbers=True)
 
     @classmethod
@@ -248,6 +261,30 @@ class ApproxPose:
             "sigma_z_m": self.sigma_z_m,
             "sigma_angle_deg": self.sigma_angle_deg,
         }
+
+
+def _from_result(cls: type[ApproxPose], d: Mapping[str, Any], source: str) -> ApproxPose:
+    """A RESULT.json's pose as an approximate pose with the default sigmas."""
+    if d.get("status", "ok") != "ok":
+        raise InputError(
+            f"{source}: a failed result (status {d.get('status')!r}) has no pose to start from"
+        )
+    c = d.get("crs")
+    if c is None:
+        raise InputError(
+            f"{source}: a RESULT.json without a CRS ('crs' null: georeg resect without --crs) "
+            "cannot be an approximate pose"
+        )
+    c = c.get("wkt") or c.get("epsg") if isinstance(c, Mapping) else c
+    center = d.get("center")
+    if not isinstance(center, Mapping):
+        raise InputError(f"{source}: RESULT.json field 'center' must be an object {{x, y, z}}")
+    fields = {
+        "crs": c,
+        **{k: center.get(k) for k in ("x", "y", "z")},
+        **{k: d.get(f"{k}_deg") for k in ("heading", "pitch", "roll")},
+    }
+    return cls.from_dict(fields, source=f"{source} (a RESULT.json)", json_numbers=True)
 
 
 _POSITION_MARKS: dict[str, frozenset[str]] = {

@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ._jsonfile import parse_json
+from ._jsonfile import json_kind, parse_json
 from ._textfile import read_text
 from .camera import Camera, Distortion, _check_json_types, _is_number, _shown
 from .errors import InputError
@@ -231,6 +231,13 @@ def _from_data(data: Any, p: Path, name: str | None) -> Camera:
             bad = [str(k) for k, v in data.items() if not set(v) & _ORTHORITY_MARKERS]
             raise InputError(f"{p}: camera(s) {bad} have no 'type' or 'im_size' (Orthority)")
     shown = ", ".join(repr(str(k)) for k in list(data)[:8])
+    other = {
+        "result": "a RESULT.json",
+        "approx": "an APPROX.json (the approximate pose: --approx)",
+        "truth": "a truth file of georeg synth (its 'camera' is the camera JSON)",
+    }.get(json_kind(data) or "")
+    if other:
+        raise InputError(f"{p}: this is {other}, not a camera file; {_ACCEPTED}")
     raise InputError(f"{p}: not a recognised camera file (top-level keys {shown}); {_ACCEPTED}")
 
 

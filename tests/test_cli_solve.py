@@ -415,3 +415,32 @@ def test_bad_input_one_line_error(
     else:
         assert not out.exists()
     assert not list(tmp_path.glob(".RESULT.json*"))  # no temporary left behind
+
+
+def test_a_result_json_as_approx_and_files_given_to_the_wrong_option(
+    solved: tuple[dict, str, str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An earlier RESULT.json as --approx was 'field x is required': it is read as its pose
+    with the default sigmas. A camera file as --approx, an APPROX.json or RESULT.json as
+    --camera were named by their missing fields ('not a recognised camera file')."""
+    from georeg.approx import ApproxPose
+
+    d, _, _ = solved
+    result = tmp_path / "RESULT.json"
+    result.write_text(json.dumps(d))
+    a = ApproxPose.from_json(result)
+    assert (a.x, a.y, a.z) == (d["center"]["x"], d["center"]["y"], d["center"]["z"])
+    assert (a.heading, a.sigma_xy_m) == (d["heading_deg"], 100.0)
+    out = tmp_path / "again.json"
+    f = {**_files(), "approx": str(result)}
+    assert main(_args(f, "--out", str(out), "--landmark-count", "40")) == 0
+    assert abs(json.loads(out.read_text())["center"]["x"] - d["center"]["x"]) < 1.0
+    capsys.readouterr()
+    for option, given, words in [
+        ("approx", _files()["camera"], "camera.json: this is a camera file, not an approximate"),
+        ("camera", _files()["approx"], "approx.json: this is an APPROX.json (the approximate"),
+        ("camera", str(result), "RESULT.json: this is a RESULT.json, not a camera file"),
+    ]:
+        code = main(_args({**_files(), option: given}, "--out", str(tmp_path / "x.json")))
+        err = capsys.readouterr().err
+        assert code == 2 and len(err.strip().splitlines()) == 1 and words in err, err
