@@ -24,10 +24,11 @@ from pyproj import CRS
 
 from . import diagnose
 from ._checks import TEMPLATE_PX_RANGE, check_int, check_real, check_seed
+from ._jsonfile import json_kind
 from ._options import merge_options
 from ._threads import single_threaded_blas
 from ._timing import stage
-from .approx import ApproxPose, _position_crs
+from .approx import ApproxPose, _from_result, _position_crs
 from .camera import Camera, Pose
 from .diagnose import HeightUnit
 from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
@@ -428,13 +429,14 @@ def georegister(
         own), which may be a GDAL ``/vsi...`` path such as a ``rasterio.MemoryFile``'s.
     camera : Camera, or path of a camera file
         Interior orientation (a path is read by :func:`georeg.read_camera`).
-    approx : ApproxPose, or path of an APPROX.json or CSV table, or APPROX.json mapping; optional
+    approx : ApproxPose, APPROX.json or CSV path, APPROX.json mapping or GeoregResult; optional
         Approximate pose and its uncertainty: it guides the correlation. A path is read as
         ``georeg solve --approx`` reads it (a table's row by the photo's name; the ortho's
-        CRS when the file names none), a mapping by :meth:`ApproxPose.from_dict`. Without one, and
-        with ``search_area`` and/or ``height_range`` given, the coarse global search
-        (:mod:`georeg.search`, experimental) finds candidates for near-vertical photos, and
-        the guided solve from each decides (the consensus least likely by chance wins;
+        CRS when the file names none), a mapping by :meth:`ApproxPose.from_dict`; an earlier
+        result (or its :meth:`GeoregResult.to_dict`) is its pose with the default sigmas.
+        Without one, and with ``search_area`` and/or ``height_range`` given, the coarse global
+        search (:mod:`georeg.search`, experimental) finds candidates for near-vertical
+        photos, and the guided solve from each decides (the consensus least likely by chance wins;
         ``warnings`` say so, with the runners-up).
     landmarks : path or list of Landmark, optional
         A landmark list (CSV or GeoJSON, coordinates in the ortho's CRS) instead of automatic
@@ -971,12 +973,19 @@ def _camera_and_approx(
     if isinstance(approx, str | os.PathLike):
         name = Path(os.fspath(photo)) if isinstance(photo, str | os.PathLike) else None
         approx = read_approx(Path(os.fspath(approx)), name, default_crs=lambda: _file_crs(ortho))
+    elif isinstance(approx, GeoregResult):  # an earlier solve's (this photo's, a neighbour's)
+        x, y, z = (float(v) for v in approx.center)
+        approx = ApproxPose(
+            approx.crs, x, y, z, approx.heading_deg, approx.pitch_deg, approx.roll_deg
+        )
+    elif isinstance(approx, Mapping) and json_kind(dict(approx)) == "result":
+        approx = _from_result(ApproxPose, approx, "approx")  # GeoregResult.to_dict()'s
     elif isinstance(approx, Mapping):
         approx = ApproxPose.from_dict(approx, source="approx", json_numbers=True)
     if approx is not None and not isinstance(approx, ApproxPose):
         raise InputError(
             "approx must be a georeg.ApproxPose, the path of an APPROX.json or CSV table, an "
-            f"APPROX.json mapping or None, got a {type(approx).__name__}"
+            f"APPROX.json mapping, a GeoregResult or None, got a {type(approx).__name__}"
         )
     return camera, approx
 

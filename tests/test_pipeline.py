@@ -497,3 +497,16 @@ def test_photo_as_a_pil_image(sample_camera: Camera) -> None:
     with Image.open(SAMPLE / "nadir.jpg") as im:
         r = georegister(im, *refs, sample_camera, approx, **kw)  # type: ignore[arg-type]
     np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
+
+
+def test_an_earlier_result_as_the_approximate_pose(sample_camera: Camera) -> None:
+    """A GeoregResult or its to_dict() as approx (a pipeline re-solving, or starting the next
+    photo from the last): 'approx must be a georeg.ApproxPose ...' / 'field x is required'."""
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    kw = {"seed": 0, "n_landmarks": 40}
+    first = georegister(
+        SAMPLE / "nadir.jpg", *refs, sample_camera, SAMPLE / "nadir.approx.json", **kw
+    )
+    for prior in (first, first.to_dict(sample_camera)):
+        r = georegister(SAMPLE / "nadir.jpg", *refs, sample_camera, prior, **kw)  # type: ignore[arg-type]
+        np.testing.assert_allclose(r.center, first.center, atol=0.5)
