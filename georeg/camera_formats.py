@@ -64,7 +64,9 @@ _ORTHORITY_NORMALISED_FOCAL_WARN = 5.0
 _CONSISTENCY_RTOL = 5e-3
 
 
-def read_camera(path: str | Path, name: str | int | None = None) -> Camera:
+def read_camera(
+    path: str | Path, name: str | int | None = None, *, size: tuple[int, int] | None = None
+) -> Camera:
     """Read a camera file in any accepted format, detected by content.
 
     Parameters
@@ -77,6 +79,9 @@ def read_camera(path: str | Path, name: str | int | None = None) -> Camera:
         Which camera of a file holding several (the Orthority / OpenSfM camera id, the COLMAP
         ``CAMERA_ID``); OpenSfM ids match with or without their ``"v2 "`` prefix. Not needed
         when the file holds one camera; ignored for georeg camera JSON (one unnamed camera).
+    size : (int, int), optional
+        The photo's (width, height): without ``name``, a file of several cameras gives the
+        one camera of that image size (a rig's or a project's cameras differ in size).
 
     Returns
     -------
@@ -106,10 +111,35 @@ def read_camera(path: str | Path, name: str | int | None = None) -> Camera:
     p = Path(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        camera = _read(p, None if name is None else str(name))
+        try:
+            camera = _read(p, None if name is None else str(name))
+        except _SeveralCameras as e:
+            if size is None:
+                raise
+            camera = _of_size(p, e.ids, (int(size[0]), int(size[1])), str(e))
     for w in caught:
         warnings.warn(w.message, w.category, stacklevel=2)
     return camera
+
+
+class _SeveralCameras(InputError):
+    """A multi-camera file read without a name (``ids``: its cameras)."""
+
+    def __init__(self, message: str, ids: list[str]) -> None:
+        super().__init__(message)
+        self.ids = ids
+
+
+def _of_size(p: Path, ids: list[str], size: tuple[int, int], several: str) -> Camera:
+    """The one camera of ``ids`` whose image is ``size`` (the photo's), else the error of
+    ``several`` saying how many have that size."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the camera taken warns again below, alone
+        fits = [i for i in ids if _read(p, i).size == size]
+    if len(fits) == 1:
+        return _read(p, fits[0])
+    how = "none" if not fits else f"{len(fits)} ({', '.join(map(repr, fits))})"
+    raise InputError(f"{several}; {how} of them has the photo's size {size[0]} x {size[1]}")
 
 
 # -- reading and detection ----------------------------------------------------------------
@@ -271,9 +301,10 @@ def _select(
     if not ids:
         raise InputError(f"{p}: the file holds no camera")
     if len(ids) > 1:
-        raise InputError(
-            f"{p}: {len(ids)} cameras ({shown}): choose one with read_camera(path, name=...) "
-            "or keep only that camera in the file"
+        raise _SeveralCameras(
+            f"{p}: {len(ids)} cameras ({shown}): keep only the photo's camera in the file "
+            "(from Python: read_camera(path, name=...))",
+            [str(i) for i in ids],
         )
     return ids[0]
 

@@ -964,7 +964,16 @@ def _camera_and_approx(
     from .camera_formats import read_camera
 
     if isinstance(camera, str | os.PathLike):
-        camera = read_camera(Path(os.fspath(camera)))
+        # Of a file's several cameras, the one of the photo's size.
+        size = None
+        if isinstance(photo, str | os.PathLike):
+            from .photo import photo_size
+
+            size = photo_size(Path(os.fspath(photo)))
+        elif isinstance(photo, np.ndarray) and photo.ndim >= 2:
+            h, w = _array_size(photo)
+            size = (int(w), int(h))
+        camera = read_camera(Path(os.fspath(camera)), size=size)
     if not isinstance(camera, Camera):
         raise InputError(
             f"camera must be a georeg.Camera or the path of a camera file, got a "

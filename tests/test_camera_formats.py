@@ -790,3 +790,23 @@ def test_distortion_list_in_a_camera_json(tmp_path: Path) -> None:
         read_camera(p)
     p.write_text(json.dumps({**base, "distortion": [-0.05, 0.01, 0, 0, 0]}))  # the same in both
     assert read_camera(p).distortion == georeg.Distortion(k1=-0.05, k2=0.01)
+
+
+def test_several_cameras_give_the_one_of_the_photos_size(tmp_path: Path) -> None:
+    """A project's cameras.txt with two cameras: 'choose one with read_camera(path, name=...)'
+    even where only one has the photo's size; georeg solve had no way to choose."""
+    p = tmp_path / "cameras.txt"
+    p.write_text(
+        "# Camera list\n1 PINHOLE 4000 3000 3000 3000 2000 1500\n"
+        "2 SIMPLE_RADIAL 1500 1000 1451 750 500 -0.005\n"
+    )
+    assert read_camera(p, size=(1500, 1000)).focal_px == (1451.0, 1451.0)
+    with pytest.raises(InputError, match=r"2 cameras \('1', '2'\): keep only"):
+        read_camera(p)
+    with pytest.raises(InputError, match="none of them has the photo's size 640 x 480"):
+        read_camera(p, size=(640, 480))
+    out = tmp_path / "R.json"
+    args = ["solve", str(SAMPLE / "nadir.jpg"), "--ortho", str(SAMPLE / "ortho.tif"), "--dem"]
+    args += [str(SAMPLE / "dem.tif"), "--camera", str(p), "--approx"]
+    args += [str(SAMPLE / "nadir.approx.json"), "--landmark-count", "40", "--out", str(out)]
+    assert main(args) == 0 and json.loads(out.read_text())["n_inliers"] >= 6

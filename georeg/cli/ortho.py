@@ -212,7 +212,9 @@ def ortho_command(
         raise InputError("give exactly one of --pose-json RESULT.json or --pose x,y,z,h,p,r")
     if resolution is not None and not (math.isfinite(resolution) and resolution > 0):
         raise InputError(f"--resolution must be > 0, got {resolution}")
-    camera = read_camera(camera_path)
+    from ..photo import photo_size
+
+    camera = read_camera(camera_path, size=photo_size(photo))  # of several, the photo's
     # The photo's size is checked against the camera from its header, before the decode (a
     # 12000 x 9000 photo takes seconds and gigabytes to decode).
     img = read_colour_photo(photo, camera)

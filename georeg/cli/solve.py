@@ -456,7 +456,10 @@ def _camera(
         raise InputError(
             f"--frame-image needs a film camera (fiducials_mm); {camera_path} is not one"
         )
-    camera = read_camera(camera_path)
+    from ..photo import photo_size
+
+    # A file of several cameras gives the one of the photo's size.
+    camera = read_camera(camera_path, size=photo_size(photo))
     check_photo_size(photo, camera)  # as the pipeline does first, before the compile notice
     return None, camera
 
