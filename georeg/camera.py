@@ -756,6 +756,13 @@ class Pose:
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "center", C)
 
+    def __repr__(self) -> str:
+        # numpy's repr put the centre in e-notation to 7 digits (3.315000e+05: metres lost)
+        # and R over three lines; the angles say more than R to a reader.
+        x, y, z = (f"{float(v):.3f}" for v in self.center)
+        h, p, r = (f"{v:.5f}" for v in self.heading_pitch_roll())
+        return f"Pose(center=({x}, {y}, {z}), heading={h}, pitch={p}, roll={r})"
+
     # -- construction -------------------------------------------------------------------
     @classmethod
     def from_heading_pitch_roll(

@@ -454,6 +454,11 @@ def test_result_repr_pickle_and_dict(sample_camera: Camera) -> None:
     assert len(text) < 500 and "\n" not in text, text
     assert text.startswith("GeoregResult(crs='EPSG:32734', center=(331") and "n_inliers=" in text
     assert len(repr(r.resection)) < 400 and len(repr(approx)) < 300
+    assert re.fullmatch(
+        r"Pose\(center=\(331\d{3}\.\d{3}, 6228\d{3}\.\d{3}, 20\d\d\.\d{3}\), "
+        r"heading=1\d\.\d{5}, pitch=-?\d\.\d{5}, roll=-?\d\.\d{5}\)",
+        repr(r.pose),
+    )
     assert repr(approx).startswith("ApproxPose(crs='EPSG:32734', x=331460.9")
     back = pickle.loads(pickle.dumps(r))
     np.testing.assert_array_equal(back.center, r.center)
