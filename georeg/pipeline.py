@@ -1010,9 +1010,13 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
             )
         h, w = _array_size(photo)
         if camera.size is not None and tuple(camera.size) != (w, h):
+            cw, ch = camera.size
+            why = diagnose.photo_size_mismatch((w, h), (cw, ch))
+            if (w, h) == (ch, cw):  # an array's own mix-up: rows and columns
+                why += "; or the array is transposed (numpy's shape is (height, width))"
             raise InputError(
-                f"photo: size {w}x{h} does not match the camera size "
-                f"{camera.size[0]}x{camera.size[1]}"
+                f"photo: size {w}x{h} (array shape {photo.shape}) does not match the camera "
+                f"size {cw}x{ch}: {why}"
             )
         size: tuple[int, int] | None = (int(w), int(h))
     elif isinstance(photo, str | os.PathLike):

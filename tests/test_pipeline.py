@@ -515,3 +515,14 @@ def test_an_earlier_result_as_the_approximate_pose(sample_camera: Camera) -> Non
     for prior in (first, first.to_dict(sample_camera)):
         r = georegister(SAMPLE / "nadir.jpg", *refs, sample_camera, prior, **kw)  # type: ignore[arg-type]
         np.testing.assert_allclose(r.center, first.center, atol=0.5)
+
+
+def test_photo_array_of_another_size_names_the_cause(sample_camera: Camera) -> None:
+    """An array's size mismatch said only the two sizes; a file's named the cause."""
+    img = cv2.imread(str(SAMPLE / "nadir.jpg"), cv2.IMREAD_GRAYSCALE)
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    approx = SAMPLE / "nadir.approx.json"
+    with pytest.raises(InputError, match=r"array shape \(1500, 1000\).*rotated .*transposed"):
+        georegister(img.T, *refs, sample_camera, approx)
+    with pytest.raises(InputError, match=r"scaled by 0\.5 \(a preview"):
+        georegister(img[::2, ::2], *refs, sample_camera, approx)
