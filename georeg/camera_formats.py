@@ -65,7 +65,10 @@ _CONSISTENCY_RTOL = 5e-3
 
 
 def read_camera(
-    path: str | Path, name: str | int | None = None, *, size: tuple[int, int] | None = None
+    path: str | Path,
+    name: str | int | None = None,
+    *,
+    size: tuple[int, int] | Callable[[], tuple[int, int] | None] | None = None,
 ) -> Camera:
     """Read a camera file in any accepted format, detected by content.
 
@@ -79,9 +82,11 @@ def read_camera(
         Which camera of a file holding several (the Orthority / OpenSfM camera id, the COLMAP
         ``CAMERA_ID``); OpenSfM ids match with or without their ``"v2 "`` prefix. Not needed
         when the file holds one camera; ignored for georeg camera JSON (one unnamed camera).
-    size : (int, int), optional
+    size : (int, int), or a callable returning it, optional
         The photo's (width, height): without ``name``, a file of several cameras gives the
-        one camera of that image size (a rig's or a project's cameras differ in size).
+        one camera of that image size (a rig's or a project's cameras differ in size). A
+        callable (reading the photo's header) is called only for such a file, so that the
+        camera's own errors come first.
 
     Returns
     -------
@@ -114,9 +119,10 @@ def read_camera(
         try:
             camera = _read(p, None if name is None else str(name))
         except _SeveralCameras as e:
-            if size is None:
+            wh = size() if callable(size) else size
+            if wh is None:
                 raise
-            camera = _of_size(p, e.ids, (int(size[0]), int(size[1])), str(e))
+            camera = _of_size(p, e.ids, (int(wh[0]), int(wh[1])), str(e))
     for w in caught:
         warnings.warn(w.message, w.category, stacklevel=2)
     return camera

@@ -965,15 +965,7 @@ def _camera_and_approx(
 
     if isinstance(camera, str | os.PathLike):
         # Of a file's several cameras, the one of the photo's size.
-        size = None
-        if isinstance(photo, str | os.PathLike):
-            from .photo import photo_size
-
-            size = photo_size(Path(os.fspath(photo)))
-        elif isinstance(photo, np.ndarray) and photo.ndim >= 2:
-            h, w = _array_size(photo)
-            size = (int(w), int(h))
-        camera = read_camera(Path(os.fspath(camera)), size=size)
+        camera = read_camera(Path(os.fspath(camera)), size=lambda: _photo_size(photo))
     if not isinstance(camera, Camera):
         raise InputError(
             f"camera must be a georeg.Camera or the path of a camera file, got a "
@@ -997,6 +989,18 @@ def _camera_and_approx(
             f"APPROX.json mapping, a GeoregResult or None, got a {type(approx).__name__}"
         )
     return camera, approx
+
+
+def _photo_size(photo: Any) -> tuple[int, int] | None:
+    """The (width, height) of a photo path (its header) or array, else None."""
+    if isinstance(photo, str | os.PathLike):
+        from .photo import photo_size
+
+        return photo_size(Path(os.fspath(photo)))
+    if isinstance(photo, np.ndarray) and photo.ndim >= 2:
+        h, w = _array_size(photo)
+        return (w, h)
+    return None
 
 
 def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:

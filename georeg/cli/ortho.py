@@ -214,7 +214,7 @@ def ortho_command(
         raise InputError(f"--resolution must be > 0, got {resolution}")
     from ..photo import photo_size
 
-    camera = read_camera(camera_path, size=photo_size(photo))  # of several, the photo's
+    camera = read_camera(camera_path, size=lambda: photo_size(photo))  # of several, the photo's
     # The photo's size is checked against the camera from its header, before the decode (a
     # 12000 x 9000 photo takes seconds and gigabytes to decode).
     img = read_colour_photo(photo, camera)

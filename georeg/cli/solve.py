@@ -459,7 +459,7 @@ def _camera(
     from ..photo import photo_size
 
     # A file of several cameras gives the one of the photo's size.
-    camera = read_camera(camera_path, size=photo_size(photo))
+    camera = read_camera(camera_path, size=lambda: photo_size(photo))
     check_photo_size(photo, camera)  # as the pipeline does first, before the compile notice
     return None, camera
 
