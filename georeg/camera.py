@@ -65,6 +65,10 @@ class FieldOfViewWarning(UserWarning):
 # rig) camera within about 20 %. Far off, the value is often in another convention (offset
 # from the centre, millimetres, normalised) or another camera's.
 PP_OFFSET_WARN_FRACTION = 0.25
+# fx / fy (the pixel's aspect ratio) beyond which the two focal lengths are a mistake, most
+# often a sensor size or pixel pitch given as [height, width]: frame cameras have square
+# pixels, digitised video 0.9-1.1; 1.25 leaves room for any of them.
+FOCAL_ASPECT_ERROR = 1.25
 # A principal point this close (fraction of the width and of the height) to the top-left
 # corner is an offset from the centre (Agisoft's cx, cy in pixels; mm; a normalised one)
 # given as georeg's: no camera's axis meets its image in the corner pixel, and the solve
@@ -282,6 +286,14 @@ class Camera:
                 f"focal_px must be one or two positive numbers, got {_shown(self.focal_px)}"
             )
         object.__setattr__(self, "focal_px", (float(f[0]), float(f[1])))
+        aspect = max(f) / min(f)
+        if aspect > FOCAL_ASPECT_ERROR:
+            form = "taller than wide" if f[0] > f[1] else "wider than tall"
+            raise InputError(
+                f"focal_px ({f[0]:g}, {f[1]:g}) makes the pixels {aspect:.3g} times {form}, "
+                "which no frame camera's are: is a [width, height] pair (sensor_size_mm, "
+                "pixel_size_mm, focal_px) given as [height, width]?"
+            )
         if self.size is not None:
             sf = _floats(self.size, "size", "(width, height) in pixels").tolist()
             # int() would quietly truncate 1500.7: only whole pixel counts.

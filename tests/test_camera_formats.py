@@ -810,3 +810,19 @@ def test_several_cameras_give_the_one_of_the_photos_size(tmp_path: Path) -> None
     args += [str(SAMPLE / "dem.tif"), "--camera", str(p), "--approx"]
     args += [str(SAMPLE / "nadir.approx.json"), "--landmark-count", "40", "--out", str(out)]
     assert main(args) == 0 and json.loads(out.read_text())["n_inliers"] >= 6
+
+
+def test_a_sensor_size_given_as_height_width_is_named(tmp_path: Path) -> None:
+    """sensor_size_mm [23.5, 15.6] given as [15.6, 23.5] for a 6000 x 4000 image: focal
+    lengths 13462 and 5957 px (pixels 2.26 times taller than wide) were taken silently."""
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps({"focal_mm": 35, "sensor_size_mm": [15.6, 23.5], "size": [6000, 4000]}))
+    with pytest.raises(
+        InputError, match=r"2\.26 times taller than wide.*given as \[height, width\]"
+    ):
+        read_camera(p)
+    p.write_text(json.dumps({"focal_mm": 35, "sensor_size_mm": [23.5, 15.6], "size": [6000, 4000]}))
+    fx, fy = read_camera(p).focal_px
+    assert abs(fx / fy - 1) < 0.01
+    with pytest.raises(InputError, match="2 times wider than tall"):
+        Camera((1000.0, 2000.0), size=(1500, 1000))
