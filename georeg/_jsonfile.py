@@ -9,7 +9,7 @@ from typing import Any
 from ._textfile import read_text
 from .errors import InputError
 
-__all__ = ["read_json", "parse_json", "json_kind"]
+__all__ = ["read_json", "parse_json", "json_kind", "json_error"]
 
 
 def parse_json(text: str, source: str | Path) -> Any:
@@ -26,13 +26,23 @@ def parse_json(text: str, source: str | Path) -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as e:
-        raise InputError(f"{source}: not valid JSON (line {e.lineno}: {e.msg})") from None
+        raise InputError(f"{source}: {json_error(e, text)}") from None
     except RecursionError:
         raise InputError(
             f"{source}: not usable JSON (lists or objects nested too deeply)"
         ) from None
     except ValueError as e:  # int_max_str_digits: a number of thousands of digits
         raise InputError(f"{source}: not usable JSON ({str(e).split(';')[0]})") from None
+
+
+def json_error(e: json.JSONDecodeError, text: str) -> str:
+    """``not valid JSON (line N: ...)``, with the likely cause when the line is a comment
+    (editors' JSONC, a calibration report's notes): JSON has none, and "Expecting property
+    name" does not say so."""
+    lines = text.splitlines()
+    line = lines[e.lineno - 1].lstrip() if 0 < e.lineno <= len(lines) else ""
+    hint = "; JSON has no comments: remove the line" if line.startswith(("//", "/*")) else ""
+    return f"not valid JSON (line {e.lineno}: {e.msg}{hint})"
 
 
 def read_json(path: str | Path, what: str = "file") -> Any:

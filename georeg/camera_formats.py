@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ._jsonfile import json_kind, parse_json
+from ._jsonfile import json_error, json_kind, parse_json
 from ._textfile import read_text
 from .camera import Camera, Distortion, _check_json_types, _is_number, _shown
 from .errors import InputError
@@ -172,7 +172,7 @@ def _read(p: Path, name: str | None) -> Camera:
         except json.JSONDecodeError as e:
             data = _yaml_or_none(body)  # YAML flow style, e.g. {a: 1}, is not JSON
             if data is None:
-                raise InputError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
+                raise InputError(f"{p}: {json_error(e, body)}") from None
         except (RecursionError, ValueError):  # nested too deeply, a number of 4300+ digits
             parse_json(body, p)  # raises the InputError that says which
             raise

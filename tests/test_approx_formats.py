@@ -779,3 +779,10 @@ def test_csv_table_units_and_decimal_commas_are_named(
     t = _write(tmp_path / "flight.csv", text)
     with pytest.raises(InputError, match=message):
         read_approx(t, "nadir.jpg", default_crs="EPSG:32734")
+
+
+def test_approx_json_comment_is_named(tmp_path: Path) -> None:
+    p = tmp_path / "APPROX.json"
+    p.write_text('{\n  /* GNSS at exposure */\n  "crs": "EPSG:32734"\n}\n')
+    with pytest.raises(InputError, match=r"APPROX.json: not valid JSON \(line 2: .*no comments"):
+        read_approx(p)

@@ -826,3 +826,14 @@ def test_a_sensor_size_given_as_height_width_is_named(tmp_path: Path) -> None:
     assert abs(fx / fy - 1) < 0.01
     with pytest.raises(InputError, match="2 times wider than tall"):
         Camera((1000.0, 2000.0), size=(1500, 1000))
+
+
+def test_a_json_comment_is_named(tmp_path: Path) -> None:
+    """'// from the report' in a camera JSON: 'Expecting property name enclosed in double
+    quotes' did not say that JSON has no comments."""
+    p = tmp_path / "camera.json"
+    p.write_text(
+        '{\n  // from the calibration report\n  "focal_px": 1451, "size": [1500, 1000]\n}\n'
+    )
+    with pytest.raises(InputError, match=r"line 2: .*; JSON has no comments: remove the line\)$"):
+        read_camera(p)
