@@ -444,3 +444,47 @@ def test_a_result_json_as_approx_and_files_given_to_the_wrong_option(
         code = main(_args({**_files(), option: given}, "--out", str(tmp_path / "x.json")))
         err = capsys.readouterr().err
         assert code == 2 and len(err.strip().splitlines()) == 1 and words in err, err
+
+
+def test_a_drone_photo_without_approx_is_posed_by_its_tags(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A drone photo with GPS EXIF and DJI gimbal XMP solved by georeg flight but not by
+    georeg solve ('an approximate pose is needed'): solve reads the same tags."""
+    from PIL import Image
+    from pyproj import CRS
+
+    from georeg.geo.crs import transform_points, true_heading
+
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    crs = CRS.from_user_input(a["crs"])
+    lon, lat = (float(v[0]) for v in transform_points(crs, CRS.from_epsg(4326), [a["x"]], [a["y"]]))
+    yaw = float(true_heading(a["heading"], crs, a["x"], a["y"]))
+
+    def dms(v: float) -> tuple[float, float, float]:
+        d, m = int(abs(v)), int((abs(v) - int(abs(v))) * 60)
+        return (float(d), float(m), round((abs(v) - d - m / 60) * 3600, 4))
+
+    exif = Image.Exif()
+    exif.get_ifd(0x8825).update({1: "S", 2: dms(lat), 3: "E", 4: dms(lon), 5: 0, 6: float(a["z"])})
+    xmp = (
+        '<x:xmpmeta xmlns:x="adobe:ns:meta/"><rdf:RDF '
+        'xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#"><rdf:Description '
+        'xmlns:drone-dji="http://www.dji.com/drone-dji/1.0/" '
+        f'drone-dji:GimbalRollDegree="{a["roll"]:+.2f}" '
+        f'drone-dji:GimbalPitchDegree="{a["pitch"] - 90:+.2f}" '
+        f'drone-dji:GimbalYawDegree="{yaw:+.2f}"/></rdf:RDF></x:xmpmeta>'
+    ).encode()
+    photo = tmp_path / "DJI_0001.jpg"
+    with Image.open(SAMPLE / "nadir.jpg") as im:
+        im.save(photo, quality=95, exif=exif, xmp=xmp)
+    out = tmp_path / "R.json"
+    f = {**_files("nadir"), "photo": str(photo)}
+    code = main(_args(f, "--out", str(out), "--landmark-count", "40", approx=False))
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "WARNING: " in err and "taken from the photo's GPS and gimbal tags" in err
+    d = json.loads(out.read_text())
+    assert "GPS and gimbal tags" in d["warnings"][0]
+    truth = load_truth_pose(SAMPLE / "nadir.truth.json")
+    assert np.hypot(d["center"]["x"] - truth.center[0], d["center"]["y"] - truth.center[1]) < 1

@@ -381,6 +381,9 @@ def solve_command(
             check_raster(path)
         scan, camera = _camera(photo, camera_path, frame_image)
         approx = _approx(photo, ortho, a_crs, approx_path, approx_xyzhpr, approx_opk)
+        from_tags = None
+        if approx is None and not searched and scan is None:
+            approx, from_tags = _approx_from_tags(photo)
     with stage("imports (pipeline, numba, scipy)"):
         # Every input the command reads itself is good: a cold cache is announced now, before
         # numba's import (the pipeline's own findings in the rasters may still follow it).
@@ -413,6 +416,8 @@ def solve_command(
     finally:
         if progress is not None:
             progress.close()
+    if from_tags is not None:
+        result.warnings.insert(0, from_tags)  # RESULT.json says where the prior came from
     with stage("writing"):
         if scan is not None:
             click.echo(format_interior(scan.interior))
@@ -483,6 +488,27 @@ def _approx(
     if approx_opk is not None:
         return ApproxPose.from_string(approx_opk, a_crs or _raster_crs(ortho), angles="opk")
     return None
+
+
+def _approx_from_tags(photo: Path) -> tuple[ApproxPose | None, str | None]:
+    """Without an approximate pose given, a drone photo's own GPS and gimbal tags, as
+    ``georeg flight`` reads them (:func:`georeg.exif_pose.approx_from_tags`), with the note
+    that says so (a warning now and in RESULT.json); (None, None) without such tags."""
+    import warnings
+
+    from ..approx import ApproxPose
+    from ..exif_pose import approx_from_tags
+
+    d = approx_from_tags(photo)
+    if d is None:
+        return None, None
+    note = (
+        f"{photo}: no approximate pose given: taken from the photo's GPS and gimbal tags "
+        f"(sigma {d['sigma_xy_m']:g} m horizontal, {d['sigma_z_m']:g} m vertical, "
+        f"{d['sigma_angle_deg']:g} deg); give --approx to override"
+    )
+    warnings.warn(note, UserWarning, stacklevel=2)
+    return ApproxPose.from_dict(d, source=f"{photo} (GPS and gimbal tags)"), note
 
 
 def _raster_crs(path: Path) -> CRS:
