@@ -530,13 +530,17 @@ def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         ),
         "below-terrain": (_approx(z=100.0), ["camera height z=100.0", "terrain"]),
         "looking-up": (_approx(pitch=200.0), ["horizon"]),
+        # a drone gimbal's pitch (-90 down) given as georeg's (0 down): 'check the pose'
+        "gimbal-pitch": (_approx(pitch=-90.0), ["pitch -90", "horizon", "add 90"]),
         "list": ([], ["expected a JSON object"]),
     }
     if case in bad:
         doc, words = bad[case]
         p.write_text(json.dumps(doc))
         off = ("lonlat-in-utm", "xy-swapped", "latlon-swapped", "outside-the-rasters")
-        named = [] if case in (*off, "below-terrain", "looking-up") else ["approx.json"]
+        named = (
+            [] if case in (*off, "below-terrain", "looking-up", "gimbal-pitch") else ["approx.json"]
+        )
         return _solve_args(approx=p), named + words
     if case == "zero-bytes":  # was "not valid JSON (line 1: Expecting value)"
         p.write_bytes(b"")
@@ -684,6 +688,7 @@ _SOLVE_CASES = (
             "outside-the-rasters",
             "below-terrain",
             "looking-up",
+            "gimbal-pitch",
             "list",
             "zero-bytes",
             "nan",
