@@ -427,8 +427,9 @@ def georegister(
         Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and
         resolution). A dataset is read again by its ``name`` (the solve reads windows of its
         own), which may be a GDAL ``/vsi...`` path such as a ``rasterio.MemoryFile``'s.
-    camera : Camera, or path of a camera file
-        Interior orientation (a path is read by :func:`georeg.read_camera`).
+    camera : Camera, path of a camera file, or camera JSON mapping
+        Interior orientation (a path is read by :func:`georeg.read_camera`, a mapping by
+        :meth:`Camera.from_dict`).
     approx : ApproxPose, APPROX.json or CSV path, APPROX.json mapping or GeoregResult; optional
         Approximate pose and its uncertainty: it guides the correlation. A path is read as
         ``georeg solve --approx`` reads it (a table's row by the photo's name; the ortho's
@@ -966,10 +967,12 @@ def _camera_and_approx(
     if isinstance(camera, str | os.PathLike):
         # Of a file's several cameras, the one of the photo's size.
         camera = read_camera(Path(os.fspath(camera)), size=lambda: _photo_size(photo))
+    elif isinstance(camera, Mapping):  # a camera JSON's object (Camera.to_dict(), a config's)
+        camera = Camera.from_dict(camera)
     if not isinstance(camera, Camera):
         raise InputError(
-            f"camera must be a georeg.Camera or the path of a camera file, got a "
-            f"{type(camera).__name__}"
+            f"camera must be a georeg.Camera, the path of a camera file or a camera JSON "
+            f"mapping, got a {type(camera).__name__}"
         )
     if isinstance(approx, str | os.PathLike):
         name = Path(os.fspath(photo)) if isinstance(photo, str | os.PathLike) else None

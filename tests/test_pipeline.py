@@ -339,11 +339,17 @@ def test_camera_and_approx_as_files_or_a_mapping(sample_camera: Camera, tmp_path
     ]:
         r = georegister(str(photo), *refs, camera, approx, **kw)  # type: ignore[arg-type]
         np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
+    # A camera JSON's mapping (Camera.to_dict()) was refused while an APPROX.json's was read.
+    r = georegister(photo, *refs, sample_camera.to_dict(), a, **kw)  # type: ignore[arg-type]
+    np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
+    with pytest.raises(InputError, match="^camera: field 'focal_px' must be a number"):
+        georegister(photo, *refs, {"focal_px": "1451"}, a)  # type: ignore[arg-type]
     with pytest.raises(
         InputError,
-        match="^camera must be a georeg.Camera or the path of a camera file, got a dict$",
+        match="^camera must be a georeg.Camera, the path of a camera file or a camera JSON "
+        "mapping, got a list$",
     ):
-        georegister(photo, *refs, sample_camera.to_dict(), a)  # type: ignore[arg-type]
+        georegister(photo, *refs, [1451.0], a)  # type: ignore[arg-type]
     with pytest.raises(InputError, match="^approx must be a georeg.ApproxPose, .* got a list$"):
         georegister(photo, *refs, sample_camera, [1, 2, 3])  # type: ignore[arg-type]
     with pytest.raises(InputError, match="^approx: field 'z' is required"):
