@@ -329,6 +329,42 @@ def job_inputs(job: Job, shared: dict[str, Any]) -> dict[str, Any]:
     return {"files": files, "options": options}
 
 
+def _changed_input(result: dict[str, Any] | None, job: Job, shared: dict[str, Any]) -> str | None:
+    """Which input of a photo's earlier result differs from this run's (the ortho, the DEM
+    or the camera by their SHA-256, the approximate pose), or None. A rerun after a fix of
+    the camera file skipped the photos done, keeping their poses from the wrong camera."""
+    inputs = (result or {}).get("inputs") or {}
+    files, options = inputs.get("files") or {}, inputs.get("options") or {}
+    now = shared.get("files", {})
+    for role in ("camera", "ortho", "dem"):
+        old, new = (files.get(role) or {}).get("sha256"), (now.get(role) or {}).get("sha256")
+        if old and new and old != new:
+            return role if role != "camera" else "camera file"
+    cam = shared.get("options", {}).get("camera")
+    if cam is not None and "camera" in options and options["camera"] != cam:
+        return "camera"
+    if job.approx is not None and "file" in job.approx:
+        old = (files.get("approx") or {}).get("sha256")
+        new = _sha256(Path(job.approx["file"]))
+        return "approximate pose file" if old and new and old != new else None
+    if job.approx is not None and "approx" in options:
+        from .formats import json_ready
+
+        if options["approx"] != json_ready(job.approx):
+            return "approximate pose"
+    return None
+
+
+def _sha256(p: Path) -> str | None:
+    """The SHA-256 of a small file (an APPROX.json), None when unreadable."""
+    import hashlib
+
+    try:
+        return hashlib.sha256(p.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
 def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split()) or "(no message)"
 
@@ -1126,13 +1162,27 @@ def _run(
     records = {j.name: _read_record(out, j) for j in jobs}
     entries: dict[str, dict[str, Any]] = {}
     todo = []
+    changed: dict[str, list[str]] = {}
     for j in jobs:
         done = records[j.name].status == "done" and _products_present(out, j, products)
+        what = _changed_input(records[j.name].result, j, shared) if done else None
+        if what is not None:  # solved from other inputs: its result is not this run's
+            changed.setdefault(what, []).append(j.name)
+            done = False
         if done and not opts.redo:
             entries[j.name] = {"photo": j.name, "status": "skipped", "reason": "",
                                "seconds": None}  # fmt: skip
         else:
             todo.append(j)
+    for what, names in changed.items():
+        if opts.redo:
+            break
+        more = f" and {len(names) - 1} more" if len(names) > 1 else ""
+        warnings.warn(
+            f"{names[0]!r}{more}: solved by an earlier run with another {what}; solved again",
+            UserWarning,
+            stacklevel=3,
+        )
     if todo and opts.on_start is not None:
         opts.on_start()
     bar = _Progress(len(jobs), opts.progress, opts.verbose)

@@ -414,3 +414,34 @@ def test_print_summary_writes_to_the_stdout_of_the_call(tmp_path):
     with contextlib.redirect_stdout(buf):
         print_summary(s)
     assert buf.getvalue().startswith("a.jpg: done\n1 of 1 photos georegistered")
+
+
+def test_a_rerun_with_another_camera_or_prior_solves_again(tmp_path):
+    """A rerun after fixing the camera file skipped the photos done, keeping their poses
+    from the wrong camera (and likewise for a changed APPROX.json)."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    shutil.copy(SAMPLE / "nadir.jpg", photos / "nadir.jpg")
+    shutil.copy(SAMPLE / "nadir.approx.json", photos / "nadir.approx.json")
+    cam = tmp_path / "camera.json"
+    d = json.loads((SAMPLE / "camera.json").read_text())
+    cam.write_text(json.dumps({**d, "focal_px": d["focal_px"] * 1.02}))
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    out = tmp_path / "out"
+    first = flight(photos, *refs, cam, out)
+    assert first.count("done") == 1
+    assert flight(photos, *refs, cam, out).count("skipped") == 1  # nothing changed
+    cam.write_text(json.dumps(d))  # the fix
+    with pytest.warns(
+        UserWarning,
+        match="'nadir.jpg': solved by an earlier run with another camera file; solved again",
+    ):
+        again = flight(photos, *refs, cam, out)
+    assert again.count("done") == 1 and again.count("skipped") == 0
+    result = json.loads((out / "nadir.result.json").read_text())
+    truth = load_truth_pose(SAMPLE / "nadir.truth.json")
+    assert abs(result["center"]["z"] - truth.center[2]) < 5.0
+    a = json.loads((photos / "nadir.approx.json").read_text())
+    (photos / "nadir.approx.json").write_text(json.dumps({**a, "sigma_xy_m": 50.0}))
+    with pytest.warns(UserWarning, match="another approximate pose file; solved again"):
+        assert flight(photos, *refs, cam, out).count("done") == 1
