@@ -623,8 +623,11 @@ def test_implausible_camera_solve_exit_2(
 def test_plausible_but_unusual_cameras_warn() -> None:
     with pytest.warns(PrincipalPointWarning, match=r"43 % of the width"):
         Camera(1451.0, principal_point=(1400.0, 499.5), size=(1500, 1000))
-    with pytest.warns(PrincipalPointWarning, match=r"50 % of the width and 50 % of the height"):
-        Camera(1451.0, principal_point=(-0.5, -0.5), size=(1500, 1000))  # the corner: inside
+    with pytest.warns(PrincipalPointWarning, match=r"50 % of the width and 0 % of the height"):
+        Camera(1451.0, principal_point=(-0.5, 499.5), size=(1500, 1000))  # the edge: inside
+    # The top-left corner itself is an offset from the centre given as pixels (35fdd49).
+    with pytest.raises(InputError, match="in the top-left corner of the 1500 x 1000 image"):
+        Camera(1451.0, principal_point=(-0.5, -0.5), size=(1500, 1000))
     with pytest.warns(DistortionWarning, match=r"-35 % \(radial\)"):
         Camera(1451.0, size=(1500, 1000), distortion={"k1": -0.7, "k2": 0.35})
     with pytest.warns(DistortionWarning, match=r"\d+ % \(tangential\)"):
