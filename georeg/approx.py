@@ -168,7 +168,9 @@ class ApproxPose:
         elif crs is not None:
             world = _position_crs(crs)
         elif pos_kind == "xyz" or att_kind == "opk":
-            raise InputError(f"{source}: field 'crs' is required (EPSG code, WKT or PROJ)")
+            raise InputError(
+                f"{source}: field 'crs' is required (EPSG code, WKT or PROJ; or pass --approx-crs)"
+            )
         pos = [_finite(d[k], f"{source}: field '{k}'", json_numbers) for k in _POSITIONS[pos_kind]]
         att = [_finite(d[k], f"{source}: field '{k}'", json_numbers) for k in _ATTITUDES[att_kind]]
         sigmas = {

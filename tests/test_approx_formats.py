@@ -731,7 +731,10 @@ def test_approx_json_without_crs_takes_approx_crs(tmp_path: Path) -> None:
     d = json.loads((SAMPLE / "nadir.approx.json").read_text())
     p = tmp_path / "APPROX.json"
     p.write_text(json.dumps({k: v for k, v in d.items() if k != "crs"}))
-    with pytest.raises(InputError, match="field 'crs' is required"):
+    with pytest.raises(
+        InputError,
+        match=r"field 'crs' is required \(EPSG code, WKT or PROJ; or pass --approx-crs\)",
+    ):
         read_approx(p)
     a = read_approx(p, crs="EPSG:32734")
     assert a.crs.to_epsg() == 32734 and a.x == d["x"]
