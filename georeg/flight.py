@@ -1072,6 +1072,7 @@ def flight(
     from .geo.raster import check_raster
 
     created_utc()  # a malformed SOURCE_DATE_EPOCH fails before the flight, not after
+    _no_solve_options(shortcuts)
     opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
     camera_path = None if isinstance(camera, Camera) else Path(camera)
     cam = camera if isinstance(camera, Camera) else read_camera(camera_path)  # type: ignore[arg-type]
@@ -1090,6 +1091,26 @@ def flight(
             stacklevel=2,
         )
     return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
+
+
+def _no_solve_options(shortcuts: dict[str, Any]) -> None:
+    """A georegister option given to :func:`flight` (``n_landmarks=80``) is named as such:
+    Python's 'unexpected keyword argument' did not say that the flight has no solve options.
+
+    Raises
+    ------
+    TypeError
+        As for any unknown keyword, with the reason.
+    """
+    from .pipeline import SolveOptions
+
+    solve = {f.name for f in fields(SolveOptions)} - {f.name for f in fields(FlightOptions)}
+    given = sorted(set(shortcuts) & solve)
+    if given:
+        raise TypeError(
+            f"flight() got an unexpected keyword argument {given[0]!r} (a georegister "
+            "option: a flight solves every photo with georegister's defaults)"
+        )
 
 
 def _flight_options(options: RunOptions | None) -> FlightOptions | None:

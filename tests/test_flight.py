@@ -445,3 +445,13 @@ def test_a_rerun_with_another_camera_or_prior_solves_again(tmp_path):
     (photos / "nadir.approx.json").write_text(json.dumps({**a, "sigma_xy_m": 50.0}))
     with pytest.warns(UserWarning, match="another approximate pose file; solved again"):
         assert flight(photos, *refs, cam, out).count("done") == 1
+
+
+def test_a_solve_option_given_to_flight_is_named(tmp_path):
+    """flight(..., n_landmarks=80) was Python's bare 'unexpected keyword argument'."""
+    with pytest.raises(TypeError, match="'n_landmarks' \\(a georegister option: a flight"):
+        flight(SAMPLE, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", SAMPLE / "camera.json",
+               tmp_path, n_landmarks=80)  # fmt: skip
+    with pytest.raises(TypeError, match="'worker' \\(did you mean 'workers'\\?\\)"):
+        flight(SAMPLE, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", SAMPLE / "camera.json",
+               tmp_path, worker=2)  # fmt: skip
