@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from numbers import Real
@@ -30,7 +31,8 @@ from typing import Any
 import numpy as np
 from pyproj import CRS
 
-from ._jsonfile import read_json
+from ._jsonfile import json_kind, read_json
+from ._textfile import read_text
 from .errors import InputError
 from .geo.crs import grid_heading, horizontal_crs, parse_crs, transform_points
 from .rotation import hpr_from_opk
@@ -166,7 +168,9 @@ class ApproxPose:
         elif crs is not None:
             world = _position_crs(crs)
         elif pos_kind == "xyz" or att_kind == "opk":
-            raise InputError(f"{source}: field 'crs' is required (EPSG code, WKT or PROJ)")
+            raise InputError(
+                f"{source}: field 'crs' is required (EPSG code, WKT or PROJ; or pass --approx-crs)"
+            )
         pos = [_finite(d[k], f"{source}: field '{k}'", json_numbers) for k in _POSITIONS[pos_kind]]
         att = [_finite(d[k], f"{source}: field '{k}'", json_numbers) for k in _ATTITUDES[att_kind]]
         sigmas = {
@@ -176,8 +180,21 @@ class ApproxPose:
 
     @classmethod
     def from_json(cls, path: str | Path) -> ApproxPose:
-        """Read APPROX.json (``docs/formats.md``); errors name ``path`` and the field."""
+        """Read APPROX.json (``docs/formats.md``); errors name ``path`` and the field.
+
+        A RESULT.json of an earlier solve is read as its pose (``crs``, ``center``, grid
+        heading, pitch, roll) with the default sigmas: re-solving a photo, or one beside it,
+        from it is a legitimate prior."""
         d = read_json(path, "approximate pose file")
+        kind = json_kind(d)
+        if kind == "result":
+            return _from_result(cls, d, str(path))
+        if kind in ("camera", "truth"):
+            what = "a camera file" if kind == "camera" else "a truth file of georeg synth"
+            raise InputError(
+                f"{path}: this is {what}, not an approximate pose (APPROX.json: crs, x, y, z, "
+                "heading, pitch, roll)"
+            )
         return cls.from_dict(d, source=str(path), json_numbers=True)
 
     @classmethod
@@ -223,6 +240,15 @@ class ApproxPose:
         c = _position_crs(crs)
         return _make(cls, "xyz", v[:3], angles, v[3:], c, option, checked)
 
+    def __repr__(self) -> str:
+        from .geo.crs import crs_label
+
+        values = ", ".join(
+            f"{k}={getattr(self, k)!r}"
+            for k in ("x", "y", "z", "heading", "pitch", "roll", *_SIGMAS)
+        )
+        return f"ApproxPose(crs={crs_label(self.crs)!r}, {values})"
+
     def to_dict(self) -> dict[str, Any]:
         """The APPROX.json record (``crs`` as WKT; heading, pitch, roll); JSON-ready."""
         return {
@@ -237,6 +263,30 @@ class ApproxPose:
             "sigma_z_m": self.sigma_z_m,
             "sigma_angle_deg": self.sigma_angle_deg,
         }
+
+
+def _from_result(cls: type[ApproxPose], d: Mapping[str, Any], source: str) -> ApproxPose:
+    """A RESULT.json's pose as an approximate pose with the default sigmas."""
+    if d.get("status", "ok") != "ok":
+        raise InputError(
+            f"{source}: a failed result (status {d.get('status')!r}) has no pose to start from"
+        )
+    c = d.get("crs")
+    if c is None:
+        raise InputError(
+            f"{source}: a RESULT.json without a CRS ('crs' null: georeg resect without --crs) "
+            "cannot be an approximate pose"
+        )
+    c = c.get("wkt") or c.get("epsg") if isinstance(c, Mapping) else c
+    center = d.get("center")
+    if not isinstance(center, Mapping):
+        raise InputError(f"{source}: RESULT.json field 'center' must be an object {{x, y, z}}")
+    fields = {
+        "crs": c,
+        **{k: center.get(k) for k in ("x", "y", "z")},
+        **{k: d.get(f"{k}_deg") for k in ("heading", "pitch", "roll")},
+    }
+    return cls.from_dict(fields, source=f"{source} (a RESULT.json)", json_numbers=True)
 
 
 _POSITION_MARKS: dict[str, frozenset[str]] = {
@@ -400,7 +450,9 @@ def _finite(v: Any, what: str, json_number: bool = False) -> float:
     try:
         f = float(v)
     except (TypeError, ValueError):
-        raise InputError(f"{what}: not a number: {v!r}") from None
+        comma = isinstance(v, str) and re.fullmatch(r"\s*[-+]?\d+,\d+\s*", v) is not None
+        hint = " (a decimal comma? write numbers with a decimal point)" if comma else ""
+        raise InputError(f"{what}: not a number: {v!r}{hint}") from None
     except OverflowError:  # an int beyond float range
         raise InputError(f"{what}: not finite: a number of {len(str(v))} digits") from None
     if not math.isfinite(f):
@@ -501,12 +553,12 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
         a value that is not a number, a photo listed twice, no CRS for x, y, z.
     """
     p = Path(path)
-    text = _read_text(p)
+    text = _without_leading_comments(_read_text(p))
     lines = list(_records(p, text))
     if not lines:
         raise InputError(f"{p}: empty (expected a header line such as filename,x,y,z,...)")
     first_line, first = lines[0]
-    names = [c.strip().lower() for c in first]
+    names = [_column_name(c, f"{p}, line {first_line}") for c in first]
     if any(n in _NAME_COLUMNS for n in names):
         header, header_line, data = names, first_line, lines[1:]
     elif _looks_legacy(first):
@@ -590,6 +642,49 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
     return rows
 
 
+def _without_leading_comments(text: str) -> str:
+    """``text`` with the ``#`` comment lines before the header blanked (kept as empty lines,
+    so that line numbers stay the file's): they would also decide the sniffed delimiter."""
+    lines = text.split("\n")
+    for i, line in enumerate(lines):
+        if line.lstrip().startswith("#"):
+            lines[i] = ""
+        elif line.strip():
+            break
+    return "\n".join(lines)
+
+
+# A header's unit suffix ("x [m]", "heading (deg)"), and the units georeg reads each column in.
+_UNIT_SUFFIX = re.compile(r"\s*[\[(]\s*([^\])]*?)\s*[\])]\s*$")
+_METRES = frozenset({"m", "metre", "metres", "meter", "meters"})
+_DEGREES = frozenset({"deg", "degree", "degrees", "°", "dd"})
+_LENGTH_COLUMNS = frozenset({"x", "y", "z", "altitude", "sigma_xy_m", "sigma_z_m"})
+
+
+def _column_name(header: str, where: str) -> str:
+    """A header cell as the column it names: case-insensitive, a unit suffix in brackets
+    dropped when it is the unit georeg reads the column in (``x [m]``, ``heading (deg)``;
+    x, y may be degrees of a geographic CRS); another unit (``z [ft]``) is refused, since
+    its values would be read in georeg's."""
+    n = header.strip().lower()
+    m = _UNIT_SUFFIX.search(n)
+    if m is None or not n[: m.start()]:
+        return n
+    name, unit = n[: m.start()].strip(), m.group(1)
+    if name not in _known_fields() or name == "crs":
+        return n  # another column ("notes (free text)"): ignored as it is
+    accepted = _METRES if name in _LENGTH_COLUMNS else _DEGREES
+    if name in ("x", "y"):
+        accepted = _METRES | _DEGREES
+    if unit in accepted:
+        return name
+    want = "metres" if name in _LENGTH_COLUMNS else "degrees"
+    raise InputError(
+        f"{where}: column {header.strip()!r}: {name} is read in {want}, not {unit!r}; convert "
+        f"the values and name the column {name!r}"
+    )
+
+
 def name_match(listed: str, photo_name: str) -> int:
     """How well a photo name from a CSV matches a photo's file name.
 
@@ -598,9 +693,11 @@ def name_match(listed: str, photo_name: str) -> int:
     int
         3: the same name; 2: ``listed`` is the photo's stem (Orthority's ``filename`` may omit
         the extension); 1: the same stem with another extension; 0: no match. A folder in
-        ``listed`` is ignored.
+        ``listed`` is ignored (``/`` or Windows' ``\\``).
     """
-    n = Path(listed).name
+    # A table written on Windows names its photos with backslashes (C:\\flight\\IMG_1.JPG),
+    # which a POSIX path does not split.
+    n = Path(listed.replace("\\", "/")).name
     photo = Path(photo_name)
     if n == photo.name:
         return 3
@@ -648,11 +745,22 @@ def read_approx(
 
     A ``.json`` file, or one whose text starts with ``{``, is APPROX.json; anything else is
     read as a CSV table (:func:`read_approx_csv`) and the row of ``photo`` is picked by its
-    name or stem (:func:`approx_for_photo`). ``crs`` and ``default_crs`` serve the CSV only.
+    name or stem (:func:`approx_for_photo`). ``crs`` (``--approx-crs``) is the CRS of a file
+    that names none, and must put the camera where the file's own does; ``default_crs``
+    serves the CSV only.
     """
     p = Path(path)
     if p.suffix.lower() == ".json" or _starts_with_brace(p):
-        return ApproxPose.from_json(p)
+        user = _resolve(crs)
+        if user is None:
+            return ApproxPose.from_json(p)
+        # --approx-crs with an APPROX.json: the CRS of a file without one; beside the file's
+        # own, the two must agree (as for a table's .prj), else one would be ignored silently.
+        d = read_json(p, "approximate pose file")
+        pose = ApproxPose.from_dict(d, source=str(p), json_numbers=True, crs=user)
+        if isinstance(d, Mapping) and "crs" in d:
+            _check_same_place(pose, user, str(p), "its 'crs' field")
+        return pose
     if photo is None:
         raise InputError(f"{p}: a CSV table of photos; name the photo to pick its row")
     rows = read_approx_csv(p, crs=crs, default_crs=default_crs)
@@ -665,16 +773,12 @@ def _starts_with_brace(p: Path) -> bool:
             head = fh.read(64)
     except OSError:
         return False  # the reader reports it
-    return head.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"{")
+    # UTF-8 or UTF-16 (a BOM, then "{" and a zero byte) as the readers decode them
+    return head.lstrip(b"\xef\xbb\xbf\xff\xfe \t\r\n\x00").startswith(b"{")
 
 
 def _read_text(p: Path) -> str:
-    try:
-        return p.read_text(encoding="utf-8-sig")
-    except OSError as e:
-        raise InputError(f"{p}: cannot read approximate pose table ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{p}: not a UTF-8 text file (expected a CSV table)") from None
+    return read_text(p, "approximate pose table (CSV)")
 
 
 def _records(p: Path, text: str) -> Iterator[tuple[int, list[str]]]:

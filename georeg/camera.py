@@ -65,6 +65,15 @@ class FieldOfViewWarning(UserWarning):
 # rig) camera within about 20 %. Far off, the value is often in another convention (offset
 # from the centre, millimetres, normalised) or another camera's.
 PP_OFFSET_WARN_FRACTION = 0.25
+# fx / fy (the pixel's aspect ratio) beyond which the two focal lengths are a mistake, most
+# often a sensor size or pixel pitch given as [height, width]: frame cameras have square
+# pixels, digitised video 0.9-1.1; 1.25 leaves room for any of them.
+FOCAL_ASPECT_ERROR = 1.25
+# A principal point this close (fraction of the width and of the height) to the top-left
+# corner is an offset from the centre (Agisoft's cx, cy in pixels; mm; a normalised one)
+# given as georeg's: no camera's axis meets its image in the corner pixel, and the solve
+# would fail on the approximate pose instead.
+PP_CORNER_FRACTION = 0.01
 
 # Plausibility of the Brown-Conrady distortion over the image (Camera._check_distortion): the
 # radial displacement of the image corner as a fraction of its ideal radius (rectilinear
@@ -277,6 +286,14 @@ class Camera:
                 f"focal_px must be one or two positive numbers, got {_shown(self.focal_px)}"
             )
         object.__setattr__(self, "focal_px", (float(f[0]), float(f[1])))
+        aspect = max(f) / min(f)
+        if aspect > FOCAL_ASPECT_ERROR:
+            form = "taller than wide" if f[0] > f[1] else "wider than tall"
+            raise InputError(
+                f"focal_px ({f[0]:g}, {f[1]:g}) makes the pixels {aspect:.3g} times {form}, "
+                "which no frame camera's are: is a [width, height] pair (sensor_size_mm, "
+                "pixel_size_mm, focal_px) given as [height, width]?"
+            )
         if self.size is not None:
             sf = _floats(self.size, "size", "(width, height) in pixels").tolist()
             # int() would quietly truncate 1500.7: only whole pixel counts.
@@ -340,16 +357,19 @@ class Camera:
 
     def _check_principal_point(self) -> None:
         """Refuse a principal point outside the image (u in [-0.5, w - 0.5], v in
-        [-0.5, h - 0.5]); warn (:class:`PrincipalPointWarning`) when it is more than
-        :data:`PP_OFFSET_WARN_FRACTION` of the width (height) from the centre. No check
-        without ``size``."""
+        [-0.5, h - 0.5]) or in its top-left corner (:data:`PP_CORNER_FRACTION`); warn
+        (:class:`PrincipalPointWarning`) when it is more than :data:`PP_OFFSET_WARN_FRACTION`
+        of the width (height) from the centre. No check without ``size``."""
         if self.size is None:
             return
         w, h = self.size
         cx, cy = self.pp
-        if not (-0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5):
+        inside = -0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5
+        corner = cx + 0.5 <= PP_CORNER_FRACTION * w and cy + 0.5 <= PP_CORNER_FRACTION * h
+        if not inside or corner:
+            where = "outside" if not inside else "in the top-left corner of"
             raise InputError(
-                f"principal_point ({cx:g}, {cy:g}) is outside the {w} x {h} image: it is in "
+                f"principal_point ({cx:g}, {cy:g}) is {where} the {w} x {h} image: it is in "
                 "pixels from the centre of the top-left pixel (the image centre is "
                 f"({(w - 1) / 2:g}, {(h - 1) / 2:g})); is it an offset from the centre, in mm, "
                 "or another camera's?"
@@ -747,6 +767,13 @@ class Pose:
         C.setflags(write=False)
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "center", C)
+
+    def __repr__(self) -> str:
+        # numpy's repr put the centre in e-notation to 7 digits (3.315000e+05: metres lost)
+        # and R over three lines; the angles say more than R to a reader.
+        x, y, z = (f"{float(v):.3f}" for v in self.center)
+        h, p, r = (f"{v:.5f}" for v in self.heading_pitch_roll())
+        return f"Pose(center=({x}, {y}, {z}), heading={h}, pitch={p}, roll={r})"
 
     # -- construction -------------------------------------------------------------------
     @classmethod

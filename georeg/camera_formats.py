@@ -32,7 +32,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ._jsonfile import parse_json
+from ._jsonfile import json_error, json_kind, parse_json
+from ._textfile import read_text
 from .camera import Camera, Distortion, _check_json_types, _is_number, _shown
 from .errors import InputError
 
@@ -63,7 +64,12 @@ _ORTHORITY_NORMALISED_FOCAL_WARN = 5.0
 _CONSISTENCY_RTOL = 5e-3
 
 
-def read_camera(path: str | Path, name: str | int | None = None) -> Camera:
+def read_camera(
+    path: str | Path,
+    name: str | int | None = None,
+    *,
+    size: tuple[int, int] | Callable[[], tuple[int, int] | None] | None = None,
+) -> Camera:
     """Read a camera file in any accepted format, detected by content.
 
     Parameters
@@ -76,6 +82,11 @@ def read_camera(path: str | Path, name: str | int | None = None) -> Camera:
         Which camera of a file holding several (the Orthority / OpenSfM camera id, the COLMAP
         ``CAMERA_ID``); OpenSfM ids match with or without their ``"v2 "`` prefix. Not needed
         when the file holds one camera; ignored for georeg camera JSON (one unnamed camera).
+    size : (int, int), or a callable returning it, optional
+        The photo's (width, height): without ``name``, a file of several cameras gives the
+        one camera of that image size (a rig's or a project's cameras differ in size). A
+        callable (reading the photo's header) is called only for such a file, so that the
+        camera's own errors come first.
 
     Returns
     -------
@@ -105,10 +116,36 @@ def read_camera(path: str | Path, name: str | int | None = None) -> Camera:
     p = Path(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        camera = _read(p, None if name is None else str(name))
+        try:
+            camera = _read(p, None if name is None else str(name))
+        except _SeveralCameras as e:
+            wh = size() if callable(size) else size
+            if wh is None:
+                raise
+            camera = _of_size(p, e.ids, (int(wh[0]), int(wh[1])), str(e))
     for w in caught:
         warnings.warn(w.message, w.category, stacklevel=2)
     return camera
+
+
+class _SeveralCameras(InputError):
+    """A multi-camera file read without a name (``ids``: its cameras)."""
+
+    def __init__(self, message: str, ids: list[str]) -> None:
+        super().__init__(message)
+        self.ids = ids
+
+
+def _of_size(p: Path, ids: list[str], size: tuple[int, int], several: str) -> Camera:
+    """The one camera of ``ids`` whose image is ``size`` (the photo's), else the error of
+    ``several`` saying how many have that size."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the camera taken warns again below, alone
+        fits = [i for i in ids if _read(p, i).size == size]
+    if len(fits) == 1:
+        return _read(p, fits[0])
+    how = "none" if not fits else f"{len(fits)} ({', '.join(map(repr, fits))})"
+    raise InputError(f"{several}; {how} of them has the photo's size {size[0]} x {size[1]}")
 
 
 # -- reading and detection ----------------------------------------------------------------
@@ -116,15 +153,14 @@ def read_camera(path: str | Path, name: str | int | None = None) -> Camera:
 
 def _read(p: Path, name: str | None) -> Camera:
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError(f"{p}: cannot read camera file ({e.strerror or e})") from None
-    except UnicodeDecodeError:
+        text = read_text(p, "camera file")
+    except InputError as e:
+        if "binary" not in str(e):
+            raise
         raise InputError(
-            f"{p}: not a UTF-8 text file (COLMAP's binary cameras.bin is not read: convert it "
-            f"with 'colmap model_converter --output_type TXT'); {_ACCEPTED}"
+            f"{e} (COLMAP's binary cameras.bin is not read: convert it with 'colmap "
+            f"model_converter --output_type TXT'); {_ACCEPTED}"
         ) from None
-    text = text.removeprefix("\ufeff")
     body = text.strip()
     if not body:
         raise InputError(
@@ -136,7 +172,7 @@ def _read(p: Path, name: str | None) -> Camera:
         except json.JSONDecodeError as e:
             data = _yaml_or_none(body)  # YAML flow style, e.g. {a: 1}, is not JSON
             if data is None:
-                raise InputError(f"{p}: not valid JSON (line {e.lineno}: {e.msg})") from None
+                raise InputError(f"{p}: {json_error(e, body)}") from None
         except (RecursionError, ValueError):  # nested too deeply, a number of 4300+ digits
             parse_json(body, p)  # raises the InputError that says which
             raise
@@ -231,6 +267,13 @@ def _from_data(data: Any, p: Path, name: str | None) -> Camera:
             bad = [str(k) for k, v in data.items() if not set(v) & _ORTHORITY_MARKERS]
             raise InputError(f"{p}: camera(s) {bad} have no 'type' or 'im_size' (Orthority)")
     shown = ", ".join(repr(str(k)) for k in list(data)[:8])
+    other = {
+        "result": "a RESULT.json",
+        "approx": "an APPROX.json (the approximate pose: --approx)",
+        "truth": "a truth file of georeg synth (its 'camera' is the camera JSON)",
+    }.get(json_kind(data) or "")
+    if other:
+        raise InputError(f"{p}: this is {other}, not a camera file; {_ACCEPTED}")
     raise InputError(f"{p}: not a recognised camera file (top-level keys {shown}); {_ACCEPTED}")
 
 
@@ -264,9 +307,10 @@ def _select(
     if not ids:
         raise InputError(f"{p}: the file holds no camera")
     if len(ids) > 1:
-        raise InputError(
-            f"{p}: {len(ids)} cameras ({shown}): choose one with read_camera(path, name=...) "
-            "or keep only that camera in the file"
+        raise _SeveralCameras(
+            f"{p}: {len(ids)} cameras ({shown}): keep only the photo's camera in the file "
+            "(from Python: read_camera(path, name=...))",
+            [str(i) for i in ids],
         )
     return ids[0]
 
@@ -416,6 +460,22 @@ def _check_unknown_fields(d: Mapping[str, Any], source: str) -> None:
         )
 
 
+def _named_distortion(v: Any) -> Any:
+    """A camera JSON's ``distortion``: an object of named coefficients. A list is taken only
+    when it reads the same in georeg's order (k1, k2, k3, p1, p2) and in OpenCV's (k1, k2,
+    p1, p2, k3), e.g. ``[k1, k2, 0, 0, 0]``: OpenCV's ``dist`` array copied into the file
+    would otherwise have its p1 read as k3 silently."""
+    if not isinstance(v, list) or len(v) != 5 or not all(_is_number(x) for x in v):
+        return v  # Camera names whatever else is wrong
+    if v[2] == v[3] == v[4]:
+        return v
+    raise InputError(
+        f"field 'distortion' is a list {v}: in OpenCV's order (k1, k2, p1, p2, k3) and in "
+        "georeg's (k1, k2, k3, p1, p2) it means two different lenses; give the coefficients "
+        'by name: {"k1": ..., "k2": ..., "k3": ..., "p1": ..., "p2": ...}'
+    )
+
+
 def _georeg_camera(d: Mapping[str, Any]) -> Camera:
     """georeg's camera JSON (``docs/formats.md``, "CAMERA.json").
 
@@ -434,7 +494,7 @@ def _georeg_camera(d: Mapping[str, Any]) -> Camera:
             raise InputError(f"field '{key}' must be {want}, got {v!r}")
     size = d.get("size")
     pp = d.get("principal_point")
-    dist = d.get("distortion")
+    dist = _named_distortion(d.get("distortion"))
     focal_px = d.get("focal_px")
     has_pitch = any(d.get(k) is not None for k in ("pixel_size_mm", "pixel_mm", "sensor_size_mm"))
     if "focal_mm" not in d or (focal_px is not None and not has_pitch):

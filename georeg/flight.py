@@ -146,6 +146,23 @@ def _undecodable_hint(listed: list[Path]) -> str:
     )
 
 
+def _listed_photos(photos: list[Any] | tuple[Any, ...]) -> list[Path]:
+    """The photos of a list (:func:`find_jobs`), each an existing photo file."""
+    files = []
+    for f in photos:
+        if not isinstance(f, str | os.PathLike):
+            raise InputError(f"photos: {f!r} is not a path (a {type(f).__name__})")
+        path = Path(f)
+        if not path.is_file():
+            raise InputError(f"{path}: no such photo")
+        if not _is_photo(path):
+            raise InputError(f"{path}: not a photo name ({', '.join(PHOTO_SUFFIXES)})")
+        files.append(path)
+    if not files:
+        raise InputError("photos: the list is empty")
+    return files
+
+
 def _not_excluded(files: list[Path], exclude: tuple[str | Path, ...]) -> list[Path]:
     """``files`` without the ``exclude`` files (the reference rasters when they sit among the
     photos), compared as the same file on disk."""
@@ -199,7 +216,7 @@ def _case_hint(listed: str, files: list[Path]) -> str:
 
 
 def find_jobs(
-    photos: str | Path,
+    photos: str | Path | list[str | Path] | tuple[str | Path, ...],
     approx_csv: str | Path | None = None,
     approx_crs: str | None = None,
     seed: int = 0,
@@ -209,10 +226,10 @@ def find_jobs(
 
     Parameters
     ----------
-    photos : str or Path
+    photos : str or Path, or list of them
         A folder of photos, a glob pattern (``"flight/*.JPG"``) or one photo, or a manifest
         CSV with a row per photo and its approximate pose (read as ``approx_csv``; photo
-        names relative to the CSV's folder).
+        names relative to the CSV's folder); or a list of photo files, flown in its order.
     approx_csv : str or Path, optional
         A table with a row per photo, read by its header (:func:`georeg.approx.read_approx_csv`:
         georeg's flight CSV or Orthority's exterior CSV). A row names its photo by file name,
@@ -230,7 +247,8 @@ def find_jobs(
     Returns
     -------
     list of Job
-        In file-name order (with a table: the photos it lists, in its row order); a photo
+        In file-name order (with a table: the photos it lists, in its row order; with a list:
+        its order); a photo
         without an approximate pose has ``approx=None``.
 
     Raises
@@ -239,12 +257,20 @@ def find_jobs(
         No photo found, a table row naming no photo found (or one twice), two photos with the
         same stem (their result files would collide), or a malformed table.
     """
-    p = Path(photos)
     files: list[Path]
     rows = None
     if approx_csv is not None:  # a malformed table is reported before any photo is looked at
         rows = read_approx_csv(approx_csv, crs=approx_crs)
-    if p.is_file() and _is_photo(p):  # one photo: a pattern that matches it alone
+    given = Path(photos) if isinstance(photos, str | os.PathLike) else None
+    if isinstance(photos, list | tuple):  # a pipeline's own selection, in its order
+        files = _listed_photos(photos)
+        p = files[0].parent
+    elif given is None:
+        raise InputError(
+            "photos must be a folder, a glob pattern, a photo, a manifest CSV or a list of "
+            f"photos, got a {type(photos).__name__}"
+        )
+    elif (p := given).is_file() and _is_photo(p):  # one photo: a pattern that matches it alone
         files = [p]
     elif p.is_file():  # a manifest CSV
         if approx_csv is not None:
@@ -323,6 +349,42 @@ def job_inputs(job: Job, shared: dict[str, Any]) -> dict[str, Any]:
             files["approx"] = file_record(job.approx_source)
         options["approx"] = json_ready(job.approx)
     return {"files": files, "options": options}
+
+
+def _changed_input(result: dict[str, Any] | None, job: Job, shared: dict[str, Any]) -> str | None:
+    """Which input of a photo's earlier result differs from this run's (the ortho, the DEM
+    or the camera by their SHA-256, the approximate pose), or None. A rerun after a fix of
+    the camera file skipped the photos done, keeping their poses from the wrong camera."""
+    inputs = (result or {}).get("inputs") or {}
+    files, options = inputs.get("files") or {}, inputs.get("options") or {}
+    now = shared.get("files", {})
+    for role in ("camera", "ortho", "dem"):
+        old, new = (files.get(role) or {}).get("sha256"), (now.get(role) or {}).get("sha256")
+        if old and new and old != new:
+            return role if role != "camera" else "camera file"
+    cam = shared.get("options", {}).get("camera")
+    if cam is not None and "camera" in options and options["camera"] != cam:
+        return "camera"
+    if job.approx is not None and "file" in job.approx:
+        old = (files.get("approx") or {}).get("sha256")
+        new = _sha256(Path(job.approx["file"]))
+        return "approximate pose file" if old and new and old != new else None
+    if job.approx is not None and "approx" in options:
+        from .formats import json_ready
+
+        if options["approx"] != json_ready(job.approx):
+            return "approximate pose"
+    return None
+
+
+def _sha256(p: Path) -> str | None:
+    """The SHA-256 of a small file (an APPROX.json), None when unreadable."""
+    import hashlib
+
+    try:
+        return hashlib.sha256(p.read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
 def _one_line(e: BaseException) -> str:
@@ -981,7 +1043,7 @@ class FlightOptions(RunOptions):
 
 
 def flight(
-    photos: str | Path,
+    photos: str | Path | list[str | Path] | tuple[str | Path, ...],
     ortho: str | Path,
     dem: str | Path,
     camera: Camera | str | Path,
@@ -995,8 +1057,9 @@ def flight(
 
     Parameters
     ----------
-    photos : str or Path
-        Folder, glob pattern or manifest CSV (:func:`find_jobs`).
+    photos : str or Path, or list of them
+        Folder, glob pattern, one photo or manifest CSV, or a list of photo files
+        (:func:`find_jobs`).
     ortho, dem : str or Path
         Reference orthophoto and DEM (paths: every worker opens them itself).
     camera : Camera or path
@@ -1031,6 +1094,7 @@ def flight(
     from .geo.raster import check_raster
 
     created_utc()  # a malformed SOURCE_DATE_EPOCH fails before the flight, not after
+    _no_solve_options(shortcuts)
     opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
     camera_path = None if isinstance(camera, Camera) else Path(camera)
     cam = camera if isinstance(camera, Camera) else read_camera(camera_path)  # type: ignore[arg-type]
@@ -1049,6 +1113,26 @@ def flight(
             stacklevel=2,
         )
     return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
+
+
+def _no_solve_options(shortcuts: dict[str, Any]) -> None:
+    """A georegister option given to :func:`flight` (``n_landmarks=80``) is named as such:
+    Python's 'unexpected keyword argument' did not say that the flight has no solve options.
+
+    Raises
+    ------
+    TypeError
+        As for any unknown keyword, with the reason.
+    """
+    from .pipeline import SolveOptions
+
+    solve = {f.name for f in fields(SolveOptions)} - {f.name for f in fields(FlightOptions)}
+    given = sorted(set(shortcuts) & solve)
+    if given:
+        raise TypeError(
+            f"flight() got an unexpected keyword argument {given[0]!r} (a georegister "
+            "option: a flight solves every photo with georegister's defaults)"
+        )
 
 
 def _flight_options(options: RunOptions | None) -> FlightOptions | None:
@@ -1121,13 +1205,27 @@ def _run(
     records = {j.name: _read_record(out, j) for j in jobs}
     entries: dict[str, dict[str, Any]] = {}
     todo = []
+    changed: dict[str, list[str]] = {}
     for j in jobs:
         done = records[j.name].status == "done" and _products_present(out, j, products)
+        what = _changed_input(records[j.name].result, j, shared) if done else None
+        if what is not None:  # solved from other inputs: its result is not this run's
+            changed.setdefault(what, []).append(j.name)
+            done = False
         if done and not opts.redo:
             entries[j.name] = {"photo": j.name, "status": "skipped", "reason": "",
                                "seconds": None}  # fmt: skip
         else:
             todo.append(j)
+    for what, names in changed.items():
+        if opts.redo:
+            break
+        more = f" and {len(names) - 1} more" if len(names) > 1 else ""
+        warnings.warn(
+            f"{names[0]!r}{more}: solved by an earlier run with another {what}; solved again",
+            UserWarning,
+            stacklevel=3,
+        )
     if todo and opts.on_start is not None:
         opts.on_start()
     bar = _Progress(len(jobs), opts.progress, opts.verbose)

@@ -24,10 +24,11 @@ from pyproj import CRS
 
 from . import diagnose
 from ._checks import TEMPLATE_PX_RANGE, check_int, check_real, check_seed
+from ._jsonfile import json_kind
 from ._options import merge_options
 from ._threads import single_threaded_blas
 from ._timing import stage
-from .approx import ApproxPose, _position_crs
+from .approx import ApproxPose, _from_result, _position_crs
 from .camera import Camera, Pose
 from .diagnose import HeightUnit
 from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
@@ -194,6 +195,39 @@ class GeoregResult:
     @property
     def std_terms(self) -> dict[str, Any]:
         return dict(self.adjustment.std_terms) if self.adjustment is not None else {}
+
+    def __repr__(self) -> str:
+        # The dataclass's printed every landmark and match: 100 kB for one photo.
+        from .geo.crs import crs_label
+        from .pnp.resect import _short, _xyz
+
+        n_matched = sum(1 for m in self.matches if m.ok)
+        return (
+            f"GeoregResult(crs={crs_label(self.crs)!r}, "
+            f"center={_xyz(self.center, self.crs.is_geographic)}, "
+            f"heading_deg={self.heading_deg:.4f}, pitch_deg={self.pitch_deg:.4f}, "
+            f"roll_deg={self.roll_deg:.4f}, std={_short(self.std)}, "
+            f"n_inliers={self.resection.n_inliers} of {n_matched} matched "
+            f"({len(self.landmarks)} landmarks), rmse_px={self.resection.rmse_px:.3f}, "
+            f"warnings={len(self.warnings)})"
+        )
+
+    def to_dict(self, camera: Camera | None = None, *, rounding: bool = True) -> dict[str, Any]:
+        """The RESULT.json record of this result (:func:`georeg.formats.georeg_result_to_dict`,
+        ``"command": "solve"``, no ``inputs.files``), JSON-ready.
+
+        Parameters
+        ----------
+        camera : Camera, optional
+            The camera of the solve: residuals and ``rmse_px`` are then the adjusted pose's
+            (as ``georeg solve`` writes them), else the RANSAC/LD pose's.
+        rounding : bool
+            Round to what the standard deviations justify (RESULT.json); False keeps full
+            precision.
+        """
+        from .formats import georeg_result_to_dict
+
+        return georeg_result_to_dict(self, camera=camera, rounding=rounding)
 
 
 # -- the pipeline ------------------------------------------------------------------------------
@@ -387,18 +421,23 @@ def georegister(
     ----------
     photo : path or (h, w) array, or colour (h, w, 3 or 4) or (3 or 4, h, w) array
         The photograph (plain image; its size must match ``camera.size`` when given). Colour
-        is matched as the mean of its bands (alpha dropped), as a colour file is.
-    ortho, dem : path
-        Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and resolution).
-    camera : Camera, or path of a camera file
-        Interior orientation (a path is read by :func:`georeg.read_camera`).
-    approx : ApproxPose, or path of an APPROX.json or CSV table, or APPROX.json mapping; optional
+        is matched as the mean of its bands (alpha dropped), as a colour file is. An array-like
+        (a PIL image, an xarray or dask array) is taken as ``numpy.asarray`` of it.
+    ortho, dem : path, or an open rasterio dataset
+        Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and
+        resolution). A dataset is read again by its ``name`` (the solve reads windows of its
+        own), which may be a GDAL ``/vsi...`` path such as a ``rasterio.MemoryFile``'s.
+    camera : Camera, path of a camera file, or camera JSON mapping
+        Interior orientation (a path is read by :func:`georeg.read_camera`, a mapping by
+        :meth:`Camera.from_dict`).
+    approx : ApproxPose, APPROX.json or CSV path, APPROX.json mapping or GeoregResult; optional
         Approximate pose and its uncertainty: it guides the correlation. A path is read as
         ``georeg solve --approx`` reads it (a table's row by the photo's name; the ortho's
-        CRS when the file names none), a mapping by :meth:`ApproxPose.from_dict`. Without one, and
-        with ``search_area`` and/or ``height_range`` given, the coarse global search
-        (:mod:`georeg.search`, experimental) finds candidates for near-vertical photos, and
-        the guided solve from each decides (the consensus least likely by chance wins;
+        CRS when the file names none), a mapping by :meth:`ApproxPose.from_dict`; an earlier
+        result (or its :meth:`GeoregResult.to_dict`) is its pose with the default sigmas.
+        Without one, and with ``search_area`` and/or ``height_range`` given, the coarse global
+        search (:mod:`georeg.search`, experimental) finds candidates for near-vertical
+        photos, and the guided solve from each decides (the consensus least likely by chance wins;
         ``warnings`` say so, with the runners-up).
     landmarks : path or list of Landmark, optional
         A landmark list (CSV or GeoJSON, coordinates in the ortho's CRS) instead of automatic
@@ -427,12 +466,26 @@ def georegister(
         flipped, before that (``docs/conventions.md``, "When a solve fails").
     """
     opt = SolveOptions.merged(options, shortcuts)
+    ortho, dem = _reference(ortho, "ortho"), _reference(dem, "dem")
+    if not isinstance(photo, str | os.PathLike | np.ndarray) and (
+        hasattr(photo, "__array_interface__") or hasattr(photo, "__array__")
+    ):
+        # A PIL image, an xarray / dask array: the pixels as numpy, as every stage takes them
+        # (a PIL image was 'photo must be a path ... or an image numpy array').
+        photo = np.asarray(photo)
     camera, approx = _camera_and_approx(camera, approx, photo, ortho)
     full_camera = photo_camera(photo, camera)
     if isinstance(photo, np.ndarray):
         photo = _grey_array(photo)  # colour as the mean of its bands, once for every stage
     if approx is None:
         return _search_and_solve(photo, ortho, dem, full_camera, landmarks, opt)
+    if opt.search_area is not None or opt.height_range is not None:
+        # The guided solve would ignore them: a user who meant to bound the search by them
+        # would not learn that the prior alone decided.
+        raise InputError(
+            "search_area and height_range run the global search, which is for a photo "
+            "without an approximate pose: give them or approx, not both"
+        )
     wcrs, pose0 = start_pose(ortho, approx)
     out_crs = _result_crs(opt.crs, ortho, wcrs)
     scene = open_reference(ortho, dem, full_camera, approx, wcrs, pose0, **opt.reference)
@@ -901,6 +954,25 @@ class _Solve:
 # -- stages ------------------------------------------------------------------------------------
 
 
+def _reference(value: Any, role: str) -> str | Path:
+    """:func:`georegister`'s ``ortho`` or ``dem`` as a path: an open rasterio dataset (what a
+    pipeline that already opened the file has) by its name; anything else is an InputError
+    naming the argument (a dataset was 'file not found' under its repr)."""
+    if isinstance(value, str | os.PathLike):
+        return value if isinstance(value, str) else Path(os.fspath(value))
+    name = getattr(value, "name", None)
+    if isinstance(name, str) and hasattr(value, "crs") and hasattr(value, "transform"):
+        return name
+    # A raster read into memory (an array, georeg's Raster) may have been changed there;
+    # reading its file again would ignore that, so it is refused, not taken by its path.
+    in_memory = hasattr(value, "shape") or hasattr(value, "data")
+    hint = " (the solve reads windows of the file: give the file's path)" if in_memory else ""
+    raise InputError(
+        f"{role} must be the path of a raster file or an open rasterio dataset, got a "
+        f"{type(value).__name__}{hint}"
+    )
+
+
 def _camera_and_approx(
     camera: Any, approx: Any, photo: Any, ortho: str | Path
 ) -> tuple[Camera, ApproxPose | None]:
@@ -911,23 +983,45 @@ def _camera_and_approx(
     from .camera_formats import read_camera
 
     if isinstance(camera, str | os.PathLike):
-        camera = read_camera(Path(os.fspath(camera)))
+        # Of a file's several cameras, the one of the photo's size.
+        camera = read_camera(Path(os.fspath(camera)), size=lambda: _photo_size(photo))
+    elif isinstance(camera, Mapping):  # a camera JSON's object (Camera.to_dict(), a config's)
+        camera = Camera.from_dict(camera)
     if not isinstance(camera, Camera):
         raise InputError(
-            f"camera must be a georeg.Camera or the path of a camera file, got a "
-            f"{type(camera).__name__}"
+            f"camera must be a georeg.Camera, the path of a camera file or a camera JSON "
+            f"mapping, got a {type(camera).__name__}"
         )
     if isinstance(approx, str | os.PathLike):
         name = Path(os.fspath(photo)) if isinstance(photo, str | os.PathLike) else None
         approx = read_approx(Path(os.fspath(approx)), name, default_crs=lambda: _file_crs(ortho))
+    elif isinstance(approx, GeoregResult):  # an earlier solve's (this photo's, a neighbour's)
+        x, y, z = (float(v) for v in approx.center)
+        approx = ApproxPose(
+            approx.crs, x, y, z, approx.heading_deg, approx.pitch_deg, approx.roll_deg
+        )
+    elif isinstance(approx, Mapping) and json_kind(dict(approx)) == "result":
+        approx = _from_result(ApproxPose, approx, "approx")  # GeoregResult.to_dict()'s
     elif isinstance(approx, Mapping):
         approx = ApproxPose.from_dict(approx, source="approx", json_numbers=True)
     if approx is not None and not isinstance(approx, ApproxPose):
         raise InputError(
             "approx must be a georeg.ApproxPose, the path of an APPROX.json or CSV table, an "
-            f"APPROX.json mapping or None, got a {type(approx).__name__}"
+            f"APPROX.json mapping, a GeoregResult or None, got a {type(approx).__name__}"
         )
     return camera, approx
+
+
+def _photo_size(photo: Any) -> tuple[int, int] | None:
+    """The (width, height) of a photo path (its header) or array, else None."""
+    if isinstance(photo, str | os.PathLike):
+        from .photo import photo_size
+
+        return photo_size(Path(os.fspath(photo)))
+    if isinstance(photo, np.ndarray) and photo.ndim >= 2:
+        h, w = _array_size(photo)
+        return (w, h)
+    return None
 
 
 def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
@@ -941,9 +1035,13 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
             )
         h, w = _array_size(photo)
         if camera.size is not None and tuple(camera.size) != (w, h):
+            cw, ch = camera.size
+            why = diagnose.photo_size_mismatch((w, h), (cw, ch))
+            if (w, h) == (ch, cw):  # an array's own mix-up: rows and columns
+                why += "; or the array is transposed (numpy's shape is (height, width))"
             raise InputError(
-                f"photo: size {w}x{h} does not match the camera size "
-                f"{camera.size[0]}x{camera.size[1]}"
+                f"photo: size {w}x{h} (array shape {photo.shape}) does not match the camera "
+                f"size {cw}x{ch}: {why}"
             )
         size: tuple[int, int] | None = (int(w), int(h))
     elif isinstance(photo, str | os.PathLike):
@@ -1554,13 +1652,22 @@ def _no_footprint(pose0: Pose, scene: Scene, ortho: str | Path, dem: str | Path)
             f"the approximate camera height z={pose0.center[2]:.1f} is not above the "
             f"terrain there ({z_here[0]:.1f} in {dem})"
         )
-    elif pose0.optical_axis[2] >= 0:
-        why = "the approximate attitude looks at or above the horizon"
+    elif pose0.optical_axis[2] > -math.sin(math.radians(NEAR_HORIZON_DEG)):
+        _, pitch, roll = pose0.heading_pitch_roll()
+        why = (
+            f"the approximate attitude (pitch {pitch:g}, roll {roll:g}) looks at or near the "
+            "horizon; georeg's pitch and roll are 0 for a nadir photo (a drone gimbal's pitch "
+            "-90 is georeg's 0: add 90 to it)"
+        )
     raise InputError(
         f"{ortho}: the photo's footprint (from the approximate pose) does not intersect "
         f"the DEM / orthophoto: {why}"
     )
 
+
+#: An approximate optical axis less than this far below the horizon (degrees) is named as the
+#: cause of a footprint that misses the rasters: its ground is tens of kilometres away.
+NEAR_HORIZON_DEG = 10.0
 
 #: Factor by which a retry widens the prior's sigma_xy_m when the first round found nothing.
 WIDER_PRIOR = 5.0
@@ -1593,16 +1700,36 @@ class _NothingMatched(ResectionError):
 def _priors(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
     """The approximate pose as given, then what a first round that finds nothing retries:
     the position's sigma widened by :data:`WIDER_PRIOR`, then the heading flipped by 180
-    degrees (a flight line flown the other way); with a description of each."""
+    degrees (a flight line flown the other way), then the heading's sense reversed (-heading);
+    with a description of each."""
     # A full covariance (an image-anchored prior) belongs to the pose as given: the retries
     # fall back to the sigmas.
     wide = replace(approx, sigma_xy_m=WIDER_PRIOR * approx.sigma_xy_m, pose_cov=None)
     flipped = replace(approx, heading=(approx.heading + 180.0) % 360.0, pose_cov=None)
-    return [
+    out = [
         (approx, "as given"),
         (wide, f"with sigma_xy_m widened to {wide.sigma_xy_m:g}"),
         (flipped, f"with the heading flipped to {flipped.heading:g}"),
     ]
+    # A kappa (about -heading for a near-vertical photo) or a yaw counted counter-clockwise
+    # given as the heading: the heading's sense reversed, unless that is (nearly) the
+    # heading as given or flipped, which were tried.
+    reversed_ = replace(approx, heading=(-approx.heading) % 360.0, pose_cov=None)
+    near = 3.0 * approx.sigma_angle_deg
+    if all(_angle_apart(reversed_.heading, a.heading) > near for a in (approx, flipped)):
+        out.append(
+            (
+                reversed_,
+                f"with the heading's sense reversed to {reversed_.heading:g} (a kappa or a "
+                "counter-clockwise yaw given as heading?)",
+            )
+        )
+    return out
+
+
+def _angle_apart(a: float, b: float) -> float:
+    """How far apart two headings are, degrees in [0, 180]."""
+    return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
 @stage("resection")

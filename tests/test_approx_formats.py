@@ -646,8 +646,12 @@ def test_solve_approx_orthority_csv_picks_the_photos_row(
             ["--approx-opk", "projected"],
         ),
         (["--approx", "TABLE"], ["eo.csv", "no row for photo 'oblique45.jpg'"]),
+        (  # the file's CRS won silently over the option
+            ["--approx", str(SAMPLE / f"{PHOTO}.approx.json"), "--approx-crs", "EPSG:4326"],
+            [f"{PHOTO}.approx.json: the CRS in its 'crs' field", "--approx-crs (WGS 84)"],
+        ),
     ],
-    ids=["count", "two-priors", "geographic", "photo-not-listed"],
+    ids=["count", "two-priors", "geographic", "photo-not-listed", "json-crs-and-approx-crs"],
 )
 def test_solve_approx_errors(
     extra: list[str], words: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -696,3 +700,92 @@ def test_approx_json_other_field_is_a_warning(tmp_path: Path) -> None:
     with pytest.warns(UserWarning, match=r"a\.json: field 'photo' is not an APPROX.json field"):
         a = ApproxPose.from_json(p)
     assert (a.x, a.heading) == (331460.9, 1.0)
+
+
+@pytest.mark.parametrize("encoding", ["utf-8-sig", "utf-16"])
+def test_approx_json_and_csv_saved_by_windows_editors(encoding: str, tmp_path: Path) -> None:
+    """Notepad's "UTF-8 with BOM" and "Unicode" (UTF-16): an APPROX.json with a BOM was 'not
+    valid JSON (Unexpected UTF-8 BOM)', UTF-16 'not a UTF-8 JSON text file'."""
+    d = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    p = tmp_path / "APPROX.json"
+    p.write_text(json.dumps(d, indent=1), encoding=encoding)
+    assert read_approx(p).x == d["x"]
+    t = tmp_path / "flight.csv"
+    t.write_text(
+        "photo\tx\ty\tz\theading\tpitch\troll\r\n"
+        f"nadir.jpg\t{d['x']}\t{d['y']}\t{d['z']}\t10\t0\t0\r\n",
+        encoding=encoding,
+    )
+    assert read_approx(t, "nadir.jpg", default_crs="EPSG:32734").y == d["y"]
+
+
+def test_approx_json_in_windows_1252_is_named(tmp_path: Path) -> None:
+    p = tmp_path / "APPROX.json"
+    p.write_bytes(b'{"crs": "EPSG:32734", "notes": "Fl\xfcg 3"}')
+    with pytest.raises(InputError, match=r"APPROX.json: not UTF-8 text \(byte 0xfc on line 1"):
+        read_approx(p)
+
+
+def test_approx_json_without_crs_takes_approx_crs(tmp_path: Path) -> None:
+    """--approx-crs was ignored for an APPROX.json: one without 'crs' was refused for it."""
+    d = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    p = tmp_path / "APPROX.json"
+    p.write_text(json.dumps({k: v for k, v in d.items() if k != "crs"}))
+    with pytest.raises(
+        InputError,
+        match=r"field 'crs' is required \(EPSG code, WKT or PROJ; or pass --approx-crs\)",
+    ):
+        read_approx(p)
+    a = read_approx(p, crs="EPSG:32734")
+    assert a.crs.to_epsg() == 32734 and a.x == d["x"]
+    assert read_approx(SAMPLE / "nadir.approx.json", crs="EPSG:32734").x == d["x"]  # agree
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        # units in the header, as spreadsheets label them (the columns were 'required')
+        "photo,x [m],y [m],Z (M),heading (deg),pitch [°],roll(deg),sigma_xy_m [m],notes (free)\n"
+        "nadir.jpg,331460.9,6228459.24,1997.89,10.5,0,0,30,a\n",
+        # comment lines before the header (they also made ' ' the sniffed delimiter)
+        "# flight 3, exported 2024-05-01\n#\nphoto,x,y,z,heading,pitch,roll,sigma_xy_m\n"
+        "nadir.jpg,331460.9,6228459.24,1997.89,10.5,0,0,30\n",
+        # a table written on Windows: 'no row for photo' (the backslashes did not split)
+        "photo,x,y,z,heading,pitch,roll,sigma_xy_m\n"
+        "D:\\flights\\3\\nadir.jpg,331460.9,6228459.24,1997.89,10.5,0,0,30\n",
+    ],
+    ids=["units", "comments", "windows-path"],
+)
+def test_csv_tables_as_users_write_them(text: str, tmp_path: Path) -> None:
+    t = _write(tmp_path / "flight.csv", text)
+    a = read_approx(t, "nadir.jpg", default_crs="EPSG:32734")
+    assert (a.x, a.y, a.z, a.heading, a.sigma_xy_m) == (331460.9, 6228459.24, 1997.89, 10.5, 30)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            "photo,x,y,z [ft],heading,pitch,roll\nnadir.jpg,1,2,3,4,5,6\n",
+            r"line 1: column 'z \[ft\]': z is read in metres, not 'ft'",
+        ),
+        (
+            "photo;x;y;z;heading;pitch;roll\nnadir.jpg;331460,9;6228459;1997;10;0;0\n",
+            r"line 2: field 'x': not a number: '331460,9' \(a decimal comma\?",
+        ),
+    ],
+    ids=["other-unit", "decimal-comma"],
+)
+def test_csv_table_units_and_decimal_commas_are_named(
+    text: str, message: str, tmp_path: Path
+) -> None:
+    t = _write(tmp_path / "flight.csv", text)
+    with pytest.raises(InputError, match=message):
+        read_approx(t, "nadir.jpg", default_crs="EPSG:32734")
+
+
+def test_approx_json_comment_is_named(tmp_path: Path) -> None:
+    p = tmp_path / "APPROX.json"
+    p.write_text('{\n  /* GNSS at exposure */\n  "crs": "EPSG:32734"\n}\n')
+    with pytest.raises(InputError, match=r"APPROX.json: not valid JSON \(line 2: .*no comments"):
+        read_approx(p)

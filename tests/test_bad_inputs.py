@@ -530,13 +530,17 @@ def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         ),
         "below-terrain": (_approx(z=100.0), ["camera height z=100.0", "terrain"]),
         "looking-up": (_approx(pitch=200.0), ["horizon"]),
+        # a drone gimbal's pitch (-90 down) given as georeg's (0 down): 'check the pose'
+        "gimbal-pitch": (_approx(pitch=-90.0), ["pitch -90", "horizon", "add 90"]),
         "list": ([], ["expected a JSON object"]),
     }
     if case in bad:
         doc, words = bad[case]
         p.write_text(json.dumps(doc))
         off = ("lonlat-in-utm", "xy-swapped", "latlon-swapped", "outside-the-rasters")
-        named = [] if case in (*off, "below-terrain", "looking-up") else ["approx.json"]
+        named = (
+            [] if case in (*off, "below-terrain", "looking-up", "gimbal-pitch") else ["approx.json"]
+        )
         return _solve_args(approx=p), named + words
     if case == "zero-bytes":  # was "not valid JSON (line 1: Expecting value)"
         p.write_bytes(b"")
@@ -559,6 +563,10 @@ def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         return _solve_args(extra=extra, use_approx=False), ["--approx-crs", "garbage"]
     if case == "both":
         return _solve_args(extra=["--approx-xyzhpr", "1,2,3,4,5,6"]), ["not both"]
+    if case == "and-search-area":
+        # The search area was ignored silently: the prior alone decided.
+        area = ["--search-area", "331000,6228000,332000,6229000"]
+        return _solve_args(extra=area), ["--search-area", "--approx", "not both"]
     raise AssertionError(case)
 
 
@@ -628,6 +636,18 @@ def _case_options(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         return _solve_args(extra=["--out", tmp]), ["--out", "is a directory"]
     if case == "out-missing-dir":
         return _solve_args(extra=["--out", tmp / "no" / "R.json"]), ["does not exist"]
+    if case == "out-trailing-slash":
+        # A folder that does not exist yet: the result was written as a file of its name.
+        return _solve_args(extra=["--out", f"{tmp / 'results'}/"]), [
+            "--out",
+            "ends with '/', a folder",
+        ]
+    if case == "out-under-a-file":
+        # It said 'directory ... does not exist' of the file there.
+        (tmp / "results").write_text("a file\n")
+        return _solve_args(extra=["--out", tmp / "results" / "R.json"]), [
+            "results is a file, not a folder"
+        ]
     raise AssertionError(case)
 
 
@@ -668,6 +688,7 @@ _SOLVE_CASES = (
             "outside-the-rasters",
             "below-terrain",
             "looking-up",
+            "gimbal-pitch",
             "list",
             "zero-bytes",
             "nan",
@@ -675,6 +696,7 @@ _SOLVE_CASES = (
             "xyzhpr-5",
             "approx-crs-garbage",
             "both",
+            "and-search-area",
         )
     ]
     + [
@@ -702,6 +724,8 @@ _SOLVE_CASES = (
             "landmark-count-2",
             "out-directory",
             "out-missing-dir",
+            "out-under-a-file",
+            "out-trailing-slash",
         )
     ]
 )

@@ -738,3 +738,102 @@ def test_cli_resect_reads_orthority_and_colmap_cameras(
 
 def test_read_camera_is_exported() -> None:
     assert georeg.read_camera is read_camera and "read_camera" in georeg.__all__
+
+
+def test_camera_files_saved_by_windows_editors(tmp_path: Path) -> None:
+    """UTF-16 ("Unicode" in Notepad) is read; a Windows-1252 accent was 'not a UTF-8 text file
+    (COLMAP's binary cameras.bin is not read ...)', which sent the user the wrong way."""
+    d = json.loads((SAMPLE / "camera.json").read_text())
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps(d), encoding="utf-16")
+    assert read_camera(p).focal_px == (d["focal_px"], d["focal_px"])
+    p.write_text("1 PINHOLE 1500 1000 1451 1451 750 500\r\n", encoding="utf-16")
+    assert read_camera(p).size == (1500, 1000)
+    p.write_bytes(b'{"focal_px": 1451, "size": [1500, 1000], "name": "Kamera \xe4"}')
+    with pytest.raises(InputError) as e:
+        read_camera(p)
+    assert "not UTF-8 text (byte 0xe4 on line 1" in str(e.value)
+    assert "cameras.bin" not in str(e.value)
+
+
+@pytest.mark.parametrize("pp", [[0.012, -0.034], [3.2, 5.1], [-0.5, -0.5]])
+def test_principal_point_given_as_an_offset_from_the_centre(
+    pp: list[float], tmp_path: Path
+) -> None:
+    """Agisoft's cx, cy (pixels from the centre) or millimetres copied into principal_point:
+    inside the image, it was a warning, and the solve then failed blaming the approximate
+    position ('raise sigma_xy_m')."""
+    d = json.loads((SAMPLE / "camera.json").read_text())
+    d["principal_point"] = pp
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(
+        InputError,
+        match=r"in the top-left corner of the 1500 x 1000 image.*"
+        r"image centre is \(749.5, 499.5\)\); is it an offset from the centre",
+    ):
+        read_camera(p)
+    with pytest.raises(InputError, match="top-left corner"):
+        Camera(1451.0, tuple(pp), (1500, 1000))  # type: ignore[arg-type]
+    with warnings.catch_warnings():  # off-centre beyond the corner: still a warning only
+        warnings.simplefilter("ignore")
+        Camera(1451.0, (20.0, 15.0), (1500, 1000))
+
+
+def test_distortion_list_in_a_camera_json(tmp_path: Path) -> None:
+    """OpenCV's dist array (k1, k2, p1, p2, k3) copied into the file was read in georeg's
+    order (k1, k2, k3, p1, p2): p1 became k3 silently."""
+    p = tmp_path / "camera.json"
+    base = {"focal_px": 1451.0, "size": [1500, 1000]}
+    p.write_text(json.dumps({**base, "distortion": [-0.05, 0.01, 0.001, -0.0005, 0.002]}))
+    with pytest.raises(InputError, match=r"'distortion' is a list .* two different lenses; give"):
+        read_camera(p)
+    p.write_text(json.dumps({**base, "distortion": [-0.05, 0.01, 0, 0, 0]}))  # the same in both
+    assert read_camera(p).distortion == georeg.Distortion(k1=-0.05, k2=0.01)
+
+
+def test_several_cameras_give_the_one_of_the_photos_size(tmp_path: Path) -> None:
+    """A project's cameras.txt with two cameras: 'choose one with read_camera(path, name=...)'
+    even where only one has the photo's size; georeg solve had no way to choose."""
+    p = tmp_path / "cameras.txt"
+    p.write_text(
+        "# Camera list\n1 PINHOLE 4000 3000 3000 3000 2000 1500\n"
+        "2 SIMPLE_RADIAL 1500 1000 1451 750 500 -0.005\n"
+    )
+    assert read_camera(p, size=(1500, 1000)).focal_px == (1451.0, 1451.0)
+    with pytest.raises(InputError, match=r"2 cameras \('1', '2'\): keep only"):
+        read_camera(p)
+    with pytest.raises(InputError, match="none of them has the photo's size 640 x 480"):
+        read_camera(p, size=(640, 480))
+    out = tmp_path / "R.json"
+    args = ["solve", str(SAMPLE / "nadir.jpg"), "--ortho", str(SAMPLE / "ortho.tif"), "--dem"]
+    args += [str(SAMPLE / "dem.tif"), "--camera", str(p), "--approx"]
+    args += [str(SAMPLE / "nadir.approx.json"), "--landmark-count", "40", "--out", str(out)]
+    assert main(args) == 0 and json.loads(out.read_text())["n_inliers"] >= 6
+
+
+def test_a_sensor_size_given_as_height_width_is_named(tmp_path: Path) -> None:
+    """sensor_size_mm [23.5, 15.6] given as [15.6, 23.5] for a 6000 x 4000 image: focal
+    lengths 13462 and 5957 px (pixels 2.26 times taller than wide) were taken silently."""
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps({"focal_mm": 35, "sensor_size_mm": [15.6, 23.5], "size": [6000, 4000]}))
+    with pytest.raises(
+        InputError, match=r"2\.26 times taller than wide.*given as \[height, width\]"
+    ):
+        read_camera(p)
+    p.write_text(json.dumps({"focal_mm": 35, "sensor_size_mm": [23.5, 15.6], "size": [6000, 4000]}))
+    fx, fy = read_camera(p).focal_px
+    assert abs(fx / fy - 1) < 0.01
+    with pytest.raises(InputError, match="2 times wider than tall"):
+        Camera((1000.0, 2000.0), size=(1500, 1000))
+
+
+def test_a_json_comment_is_named(tmp_path: Path) -> None:
+    """'// from the report' in a camera JSON: 'Expecting property name enclosed in double
+    quotes' did not say that JSON has no comments."""
+    p = tmp_path / "camera.json"
+    p.write_text(
+        '{\n  // from the calibration report\n  "focal_px": 1451, "size": [1500, 1000]\n}\n'
+    )
+    with pytest.raises(InputError, match=r"line 2: .*; JSON has no comments: remove the line\)$"):
+        read_camera(p)

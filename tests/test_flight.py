@@ -130,6 +130,26 @@ def test_one_photo_is_a_flight_of_one(tmp_path):
     ]
 
 
+def test_a_list_of_photos_is_flown_in_its_order(tmp_path):
+    """A pipeline's own selection of photos (a list) was a TypeError ('expected str, bytes
+    or os.PathLike object, not list')."""
+    for name in ("nadir", "oblique30", "oblique45"):
+        shutil.copy(SAMPLE / f"{name}.jpg", tmp_path / f"{name}.jpg")
+        shutil.copy(SAMPLE / f"{name}.approx.json", tmp_path / f"{name}.approx.json")
+    jobs = find_jobs([tmp_path / "oblique45.jpg", str(tmp_path / "nadir.jpg")], None, None, 7)
+    assert [(Path(j.photo).name, j.seed) for j in jobs] == [("oblique45.jpg", 7), ("nadir.jpg", 8)]
+    assert jobs[1].approx == {"file": str(tmp_path / "nadir.approx.json")}
+    for photos, message in [
+        ([tmp_path / "none.jpg"], "none.jpg: no such photo"),
+        ([tmp_path / "nadir.approx.json"], "nadir.approx.json: not a photo name"),
+        ([], "the list is empty"),
+        ([tmp_path / "nadir.jpg", 3], "photos: 3 is not a path"),
+        ({"a": 1}, "photos must be a folder, .* got a dict"),
+    ]:
+        with pytest.raises(InputError, match=message):
+            find_jobs(photos, None, None, 0)
+
+
 def test_a_table_row_naming_a_photo_in_another_letter_case_says_so(tmp_path):
     """A table written where file names ignore case: the error named the row only."""
     for name in ("DJI_0001.JPG", "DJI_0002.JPG"):
@@ -394,3 +414,44 @@ def test_print_summary_writes_to_the_stdout_of_the_call(tmp_path):
     with contextlib.redirect_stdout(buf):
         print_summary(s)
     assert buf.getvalue().startswith("a.jpg: done\n1 of 1 photos georegistered")
+
+
+def test_a_rerun_with_another_camera_or_prior_solves_again(tmp_path):
+    """A rerun after fixing the camera file skipped the photos done, keeping their poses
+    from the wrong camera (and likewise for a changed APPROX.json)."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    shutil.copy(SAMPLE / "nadir.jpg", photos / "nadir.jpg")
+    shutil.copy(SAMPLE / "nadir.approx.json", photos / "nadir.approx.json")
+    cam = tmp_path / "camera.json"
+    d = json.loads((SAMPLE / "camera.json").read_text())
+    cam.write_text(json.dumps({**d, "focal_px": d["focal_px"] * 1.02}))
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    out = tmp_path / "out"
+    first = flight(photos, *refs, cam, out)
+    assert first.count("done") == 1
+    assert flight(photos, *refs, cam, out).count("skipped") == 1  # nothing changed
+    cam.write_text(json.dumps(d))  # the fix
+    with pytest.warns(
+        UserWarning,
+        match="'nadir.jpg': solved by an earlier run with another camera file; solved again",
+    ):
+        again = flight(photos, *refs, cam, out)
+    assert again.count("done") == 1 and again.count("skipped") == 0
+    result = json.loads((out / "nadir.result.json").read_text())
+    truth = load_truth_pose(SAMPLE / "nadir.truth.json")
+    assert abs(result["center"]["z"] - truth.center[2]) < 5.0
+    a = json.loads((photos / "nadir.approx.json").read_text())
+    (photos / "nadir.approx.json").write_text(json.dumps({**a, "sigma_xy_m": 50.0}))
+    with pytest.warns(UserWarning, match="another approximate pose file; solved again"):
+        assert flight(photos, *refs, cam, out).count("done") == 1
+
+
+def test_a_solve_option_given_to_flight_is_named(tmp_path):
+    """flight(..., n_landmarks=80) was Python's bare 'unexpected keyword argument'."""
+    with pytest.raises(TypeError, match="'n_landmarks' \\(a georegister option: a flight"):
+        flight(SAMPLE, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", SAMPLE / "camera.json",
+               tmp_path, n_landmarks=80)  # fmt: skip
+    with pytest.raises(TypeError, match="'worker' \\(did you mean 'workers'\\?\\)"):
+        flight(SAMPLE, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", SAMPLE / "camera.json",
+               tmp_path, worker=2)  # fmt: skip

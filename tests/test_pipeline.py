@@ -339,11 +339,17 @@ def test_camera_and_approx_as_files_or_a_mapping(sample_camera: Camera, tmp_path
     ]:
         r = georegister(str(photo), *refs, camera, approx, **kw)  # type: ignore[arg-type]
         np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
+    # A camera JSON's mapping (Camera.to_dict()) was refused while an APPROX.json's was read.
+    r = georegister(photo, *refs, sample_camera.to_dict(), a, **kw)  # type: ignore[arg-type]
+    np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
+    with pytest.raises(InputError, match="^camera: field 'focal_px' must be a number"):
+        georegister(photo, *refs, {"focal_px": "1451"}, a)  # type: ignore[arg-type]
     with pytest.raises(
         InputError,
-        match="^camera must be a georeg.Camera or the path of a camera file, got a dict$",
+        match="^camera must be a georeg.Camera, the path of a camera file or a camera JSON "
+        "mapping, got a list$",
     ):
-        georegister(photo, *refs, sample_camera.to_dict(), a)  # type: ignore[arg-type]
+        georegister(photo, *refs, [1451.0], a)  # type: ignore[arg-type]
     with pytest.raises(InputError, match="^approx must be a georeg.ApproxPose, .* got a list$"):
         georegister(photo, *refs, sample_camera, [1, 2, 3])  # type: ignore[arg-type]
     with pytest.raises(InputError, match="^approx: field 'z' is required"):
@@ -440,3 +446,89 @@ def test_next_round_windows_are_n_sigma_of_the_pose_std() -> None:
     xy, z, ang = _next_windows(SimpleNamespace(std=tiny), 0.1, cam)  # type: ignore[arg-type]
     assert n * xy == pytest.approx(2 * 0.1) and n * z == pytest.approx(2 * 0.1)
     assert math.radians(n * ang) * cam.f == pytest.approx(2.0)
+
+
+def test_result_repr_pickle_and_dict(sample_camera: Camera) -> None:
+    """For a pipeline (Dask, logs): the repr was 100 kB (every landmark and match), there was
+    no to_dict; the result pickles and its dict is RESULT.json's and JSON-ready."""
+    import pickle
+
+    approx = ApproxPose.from_json(SAMPLE / "nadir.approx.json")
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    r = georegister(SAMPLE / "nadir.jpg", *refs, sample_camera, approx, seed=0, n_landmarks=40)
+    text = repr(r)
+    assert len(text) < 500 and "\n" not in text, text
+    assert text.startswith("GeoregResult(crs='EPSG:32734', center=(331") and "n_inliers=" in text
+    assert len(repr(r.resection)) < 400 and len(repr(approx)) < 300
+    assert re.fullmatch(
+        r"Pose\(center=\(331\d{3}\.\d{3}, 6228\d{3}\.\d{3}, 20\d\d\.\d{3}\), "
+        r"heading=1\d\.\d{5}, pitch=-?\d\.\d{5}, roll=-?\d\.\d{5}\)",
+        repr(r.pose),
+    )
+    assert repr(approx).startswith("ApproxPose(crs='EPSG:32734', x=331460.9")
+    back = pickle.loads(pickle.dumps(r))
+    np.testing.assert_array_equal(back.center, r.center)
+    d = json.loads(json.dumps(r.to_dict(sample_camera)))
+    assert d["schema"] == "georeg-result/2" and d["n_inliers"] == r.resection.n_inliers
+    assert abs(d["center"]["x"] - r.center[0]) < 1e-3
+
+
+def test_references_as_rasterio_datasets(sample_camera: Camera, tmp_path: Path) -> None:
+    """An open rasterio dataset (a pipeline's) was 'file not found' under its repr; it is
+    read by its name, a MemoryFile's /vsimem/ one too. An array is refused naming the role."""
+    import rasterio
+
+    approx = ApproxPose.from_json(SAMPLE / "nadir.approx.json")
+    kw = {"seed": 0, "n_landmarks": 40}
+    ref = georegister(
+        SAMPLE / "nadir.jpg", SAMPLE / "ortho.tif", SAMPLE / "dem.tif", sample_camera, approx, **kw
+    )
+    with (
+        rasterio.open(SAMPLE / "ortho.tif") as ortho,
+        rasterio.MemoryFile((SAMPLE / "dem.tif").read_bytes()) as mem,
+        mem.open() as dem,
+    ):
+        r = georegister(SAMPLE / "nadir.jpg", ortho, dem, sample_camera, approx, **kw)
+        np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
+        with pytest.raises(InputError, match="^dem must be the path of a raster file or an"):
+            georegister(SAMPLE / "nadir.jpg", ortho, dem.read(1), sample_camera, approx)
+
+
+def test_photo_as_a_pil_image(sample_camera: Camera) -> None:
+    """A PIL image (what a pipeline that opened the photo has) was refused: 'photo must be a
+    path (str or Path) to an image file or an image numpy array, got a JpegImageFile'."""
+    from PIL import Image
+
+    approx = ApproxPose.from_json(SAMPLE / "nadir.approx.json")
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    kw = {"seed": 0, "n_landmarks": 40}
+    ref = georegister(
+        np.asarray(Image.open(SAMPLE / "nadir.jpg")), *refs, sample_camera, approx, **kw
+    )
+    with Image.open(SAMPLE / "nadir.jpg") as im:
+        r = georegister(im, *refs, sample_camera, approx, **kw)  # type: ignore[arg-type]
+    np.testing.assert_allclose(r.center, ref.center, atol=1e-6)
+
+
+def test_an_earlier_result_as_the_approximate_pose(sample_camera: Camera) -> None:
+    """A GeoregResult or its to_dict() as approx (a pipeline re-solving, or starting the next
+    photo from the last): 'approx must be a georeg.ApproxPose ...' / 'field x is required'."""
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    kw = {"seed": 0, "n_landmarks": 40}
+    first = georegister(
+        SAMPLE / "nadir.jpg", *refs, sample_camera, SAMPLE / "nadir.approx.json", **kw
+    )
+    for prior in (first, first.to_dict(sample_camera)):
+        r = georegister(SAMPLE / "nadir.jpg", *refs, sample_camera, prior, **kw)  # type: ignore[arg-type]
+        np.testing.assert_allclose(r.center, first.center, atol=0.5)
+
+
+def test_photo_array_of_another_size_names_the_cause(sample_camera: Camera) -> None:
+    """An array's size mismatch said only the two sizes; a file's named the cause."""
+    img = cv2.imread(str(SAMPLE / "nadir.jpg"), cv2.IMREAD_GRAYSCALE)
+    refs = (SAMPLE / "ortho.tif", SAMPLE / "dem.tif")
+    approx = SAMPLE / "nadir.approx.json"
+    with pytest.raises(InputError, match=r"array shape \(1500, 1000\).*rotated .*transposed"):
+        georegister(img.T, *refs, sample_camera, approx)
+    with pytest.raises(InputError, match=r"scaled by 0\.5 \(a preview"):
+        georegister(img[::2, ::2], *refs, sample_camera, approx)

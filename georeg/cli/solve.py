@@ -17,6 +17,7 @@ from .._checks import MIN_CONSENSUS, TEMPLATE_PX_RANGE
 from .._timing import collect, process_seconds, stage
 from ..errors import InputError
 from . import (
+    OutFile,
     camera_option,
     crs_option,
     dem_nodata_option,
@@ -271,7 +272,7 @@ def format_result(r: GeoregResult) -> str:
 @click.option(
     "--out",
     "out_path",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutFile(),
     default=None,
     callback=writable_file,
     help="Write RESULT.json here.",
@@ -279,7 +280,7 @@ def format_result(r: GeoregResult) -> str:
 @click.option(
     "--frame-image",
     "frame_image",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=OutFile(),
     default=None,
     callback=writable_file,
     help="With a film camera: write the scan resampled into its frame image (the image the "
@@ -362,6 +363,14 @@ def solve_command(
             "give one of --approx, --approx-xyzhpr, --approx-opk, "
             f"not both {given[0]} and {given[1]}"
         )
+    searched = [
+        n for n, v in (("--search-area", search_area), ("--height-range", height_range)) if v
+    ]
+    if given and searched:
+        raise InputError(
+            f"{searched[0]} runs the global search, for a photo without an approximate pose: "
+            f"give it or {given[0]}, not both"
+        )
     level = _level(photo_level)
     area = _numbers(search_area, 4, "--search-area")
     heights = _numbers(height_range, 2, "--height-range")
@@ -376,6 +385,9 @@ def solve_command(
             check_raster(path)
         scan, camera = _camera(photo, camera_path, frame_image)
         approx = _approx(photo, ortho, a_crs, approx_path, approx_xyzhpr, approx_opk)
+        from_tags = None
+        if approx is None and not searched and scan is None:
+            approx, from_tags = _approx_from_tags(photo)
     with stage("imports (pipeline, numba, scipy)"):
         # Every input the command reads itself is good: a cold cache is announced now, before
         # numba's import (the pipeline's own findings in the rasters may still follow it).
@@ -408,6 +420,8 @@ def solve_command(
     finally:
         if progress is not None:
             progress.close()
+    if from_tags is not None:
+        result.warnings.insert(0, from_tags)  # RESULT.json says where the prior came from
     with stage("writing"):
         if scan is not None:
             click.echo(format_interior(scan.interior))
@@ -451,7 +465,10 @@ def _camera(
         raise InputError(
             f"--frame-image needs a film camera (fiducials_mm); {camera_path} is not one"
         )
-    camera = read_camera(camera_path)
+    from ..photo import photo_size
+
+    # A file of several cameras gives the one of the photo's size.
+    camera = read_camera(camera_path, size=lambda: photo_size(photo))
     check_photo_size(photo, camera)  # as the pipeline does first, before the compile notice
     return None, camera
 
@@ -475,6 +492,27 @@ def _approx(
     if approx_opk is not None:
         return ApproxPose.from_string(approx_opk, a_crs or _raster_crs(ortho), angles="opk")
     return None
+
+
+def _approx_from_tags(photo: Path) -> tuple[ApproxPose | None, str | None]:
+    """Without an approximate pose given, a drone photo's own GPS and gimbal tags, as
+    ``georeg flight`` reads them (:func:`georeg.exif_pose.approx_from_tags`), with the note
+    that says so (a warning now and in RESULT.json); (None, None) without such tags."""
+    import warnings
+
+    from ..approx import ApproxPose
+    from ..exif_pose import approx_from_tags
+
+    d = approx_from_tags(photo)
+    if d is None:
+        return None, None
+    note = (
+        f"{photo}: no approximate pose given: taken from the photo's GPS and gimbal tags "
+        f"(sigma {d['sigma_xy_m']:g} m horizontal, {d['sigma_z_m']:g} m vertical, "
+        f"{d['sigma_angle_deg']:g} deg); give --approx to override"
+    )
+    warnings.warn(note, UserWarning, stacklevel=2)
+    return ApproxPose.from_dict(d, source=f"{photo} (GPS and gimbal tags)"), note
 
 
 def _raster_crs(path: Path) -> CRS:

@@ -341,9 +341,14 @@ def gdal_name(path: str | Path) -> str:
 
 def _open(path: str | Path) -> Any:
     p = str(path)
-    if not os.path.exists(p):
-        if p.split(":", 1)[0].lower() in ("http", "https", "s3", "gs") or p.startswith("/vsi"):
-            raise InputError(f"{p}: not a local file; georeg reads local files: download it")
+    # GDAL's in-memory and archive file systems (/vsimem/ of a rasterio MemoryFile, /vsizip/)
+    # are read; network ones and URLs are not.
+    network = p.split(":", 1)[0].lower() in ("http", "https", "s3", "gs") or (
+        p.startswith("/vsi") and not p.startswith(("/vsimem/", "/vsizip/"))
+    )
+    if network:
+        raise InputError(f"{p}: not a local file; georeg reads local files: download it")
+    if not p.startswith("/vsi") and not os.path.exists(p):
         raise InputError(f"{p}: file not found")
     if os.path.isdir(p):
         raise InputError(_folder_of_rasters(p))
