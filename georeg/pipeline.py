@@ -668,9 +668,12 @@ CONVERGED_PX = 1.0
 
 #: Re-rendering Gauss-Newton steps of each sub-pixel fit in the first matching round (the
 #: later rounds take :attr:`MatchOptions.max_iterations <georeg.features.locate.MatchOptions>`):
-#: a second step moves a fit by a median 0.015 px (Swellendam and Zion renders), which the
-#: next round, predicted from this round's pose, does not need.
-FIRST_ROUND_FIT_STEPS = 1
+#: the third step, taken by the 30-40 % of fits not settled after two, moves them by a median
+#: 0.02-0.07 px (Swellendam and Zion renders), which the next round, predicted from this
+#: round's pose, does not need. One step is too few: with it, NGI frame 05_0184 (a mosaic
+#: covering 57 % of it) came out up to 0.3 GSD worse, as the second round's landmarks, chosen
+#: at the first round's pose, changed.
+FIRST_ROUND_FIT_STEPS = 2
 
 
 def _matching_std_m(adj: Adjustment) -> float:
@@ -766,8 +769,7 @@ class _Solve:
         sig = (a.sigma_xy_m, a.sigma_z_m, a.sigma_angle_deg)
         label = "matching round 1" + (f" ({note})" if note else "")
         # Round 1 only predicts round 2 (its matches reach the result only when it is the
-        # last round): one fit step is good to a few hundredths of a pixel, far inside the
-        # next round's windows, and saves the renders of the further steps.
+        # last round): fewer fit steps, and renders, do (FIRST_ROUND_FIT_STEPS).
         steps = FIRST_ROUND_FIT_STEPS if o.max_iterations > 1 else None
         matches = self.match(p0, sc, lms, sig, legacy, label, pose_cov=a.pose_cov, fit_steps=steps)
         try:
