@@ -81,17 +81,11 @@ def _cell_mask(
 
 
 @_jit
-def _mapped_value(
-    z: NDArray[np.float32],
-    coef: NDArray[np.float64],
-    x0: float,
-    y0: float,
-    scale: float,
-    degree: int,
-    x: float,
-    y: float,
-) -> float:
-    h, w = z.shape
+def _map_point(
+    coef: NDArray[np.float64], x0: float, y0: float, scale: float, degree: int, x: float, y: float
+) -> tuple[float, float]:
+    """(row, col) of working-frame (x, y): ``GridMap.__call__``'s Horner in v inside Horner
+    in u, term for term."""
     u = (x - x0) / scale
     v = (y - y0) / scale
     col = 0.0
@@ -105,6 +99,22 @@ def _mapped_value(
             pr = pr * v + coef[base + j, 1]
         col = col * u + pc
         row = row * u + pr
+    return row, col
+
+
+@_jit
+def _mapped_value(
+    z: NDArray[np.float32],
+    coef: NDArray[np.float64],
+    x0: float,
+    y0: float,
+    scale: float,
+    degree: int,
+    x: float,
+    y: float,
+) -> float:
+    h, w = z.shape
+    row, col = _map_point(coef, x0, y0, scale, degree, x, y)
     ok, r0, c0, r1, c1, fr, fc = _corner(h, w, row, col)
     return _cell(z, r0, c0, r1, c1, fr, fc) if ok else np.nan
 
@@ -125,19 +135,7 @@ def _mapped_pair(
 ) -> None:
     h, w = z.shape
     for n in range(x.size):
-        u = (x[n] - x0) / scale
-        v = (y[n] - y0) / scale
-        col = 0.0
-        row = 0.0
-        for i in range(degree, -1, -1):
-            base = i * (degree + 1) - (i * (i - 1)) // 2
-            pc = 0.0
-            pr = 0.0
-            for j in range(degree - i, -1, -1):
-                pc = pc * v + coef[base + j, 0]
-                pr = pr * v + coef[base + j, 1]
-            col = col * u + pc
-            row = row * u + pr
+        row, col = _map_point(coef, x0, y0, scale, degree, x[n], y[n])
         ok, r0, c0, r1, c1, fr, fc = _corner(h, w, row, col)
         if ok:
             out_z[n] = _cell(z, r0, c0, r1, c1, fr, fc)
