@@ -361,23 +361,23 @@ class OrthoLayer:
 
         xa = np.asarray(x, dtype=float)
         ya = np.broadcast_to(np.asarray(y, dtype=float), xa.shape)
-        vals = np.full(xa.shape, np.nan)
-        vok = np.full(xa.shape, np.nan)
-        if xa.size == 0:
-            return vals, vok
         r = self.raster
-        h, w = r.shape
         key = round(float(sigma), 3)
-        # cv2's float kernel reaches round(8 sigma + 1) // 2 pixels; one more for bilinear.
-        reach = (int(round(8.0 * key + 1.0)) | 1) // 2 + 2 if key > 0 else 1
-        fill = self._fill() if key > 0 else None
-        if key == 0:
+        if key <= 0:
             # Nothing to blur: every group at once on the window itself (the same values as
             # on crops of it), each point mapped and sampled in one compiled pass.
             g = self.gridmap
             return sample_mapped_masked(
                 r.data, r.valid, g.coef, g.x0, g.y0, g.scale, g.degree, xa, ya
             )
+        vals = np.full(xa.shape, np.nan)
+        vok = np.full(xa.shape, np.nan)
+        if xa.size == 0:
+            return vals, vok
+        h, w = r.shape
+        # cv2's float kernel reaches round(8 sigma + 1) // 2 pixels; one more for bilinear.
+        reach = (int(round(8.0 * key + 1.0)) | 1) // 2 + 2
+        fill = self._fill()
         rows, cols = self.gridmap(xa, ya)
         for i in range(xa.shape[0]):
             ri, ci = rows[i], cols[i]
@@ -392,12 +392,13 @@ class OrthoLayer:
                 continue  # the whole group lies off the window
             d: NDArray[Any] = r.data[r0:r1, c0:c1].astype(np.float32)
             v: NDArray[Any] = r.valid[r0:r1, c0:c1].astype(np.float32)
-            if key > 0:
-                if fill is not None:
-                    d = np.where(v > 0, d, fill)
-                # One two-channel blur: the kernel runs over each channel alone.
-                dv = cv2.GaussianBlur(np.dstack([d, v]), (0, 0), key, borderType=cv2.BORDER_REFLECT)
-                d, v = dv[..., 0], dv[..., 1]
+            if fill is not None:
+                d = np.where(v > 0, d, fill)
+            # One two-channel blur: the kernel runs over each channel alone.
+            dv: NDArray[Any] = cv2.GaussianBlur(
+                np.dstack([d, v]), (0, 0), key, borderType=cv2.BORDER_REFLECT
+            )
+            d, v = dv[..., 0], dv[..., 1]
             # The grid positions are known already: sample both crops there, once.
             vals[i], vok[i] = bilinear_pair(d, v, ri - r0, ci - c0)
         return vals, vok
