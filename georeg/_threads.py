@@ -25,9 +25,14 @@ _controller: list[ThreadpoolController] = []
 
 
 def _blas() -> ThreadpoolController:
-    # Scanning the loaded libraries costs milliseconds: once per process (numpy's BLAS is
-    # loaded by then, as this module's callers import numpy first).
+    # Scanning the loaded libraries costs milliseconds: once per process. The controller
+    # limits only the libraries loaded when it scans, and scipy ships its own OpenBLAS beside
+    # numpy's: loaded later (the adjustment imports scipy.linalg lazily), it would keep its
+    # spinning threads (a 244 x 244 REML step took 165 ms instead of 10 on a busy machine).
+    # numba's kernels import scipy.linalg anyway, so loading it here first costs nothing.
     if not _controller:
+        import scipy.linalg  # noqa: F401
+
         _controller.append(ThreadpoolController())
     return _controller[0]
 
