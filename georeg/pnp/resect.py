@@ -37,7 +37,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import bdtrc
 
 from .._checks import MIN_CONSENSUS, check_int, check_real, check_seed
 from .._options import merge_options
@@ -747,11 +746,30 @@ def _chance_consensus(
     var_px = float(np.median(data.var)) * camera.f**2
     ellipse = math.pi * gate**2 * var_px * (1.0 + _CAP_SIGMAS**2)
     p = min(ellipse / area_px, 1.0)
-    # Binomial survival function P(N > k - 4), N ~ B(m - 3, p); scipy.special.bdtrc is the
-    # same quantity as scipy.stats.binom.sf without the distribution machinery (~50 us).
-    if k - 4 >= m - 3:
+    # P(N > k - 4), N ~ B(m - 3, p).
+    return float(tests * binomial_tail(k - 4, m - 3, p))
+
+
+def binomial_tail(k: int, n: int, p: float) -> float:
+    """``P(N > k)`` for ``N ~ B(n, p)``: scipy's ``bdtrc(k, n, p)``.
+
+    Summed term by term in logs (at most ``n`` terms), so a tail far below 1e-300 of a large
+    ``n`` underflows to 0 instead of losing digits; written here because importing
+    ``scipy.special`` costs about 0.15 s of every command's start-up.
+    """
+    if k < 0:
+        return 1.0
+    if k >= n or p <= 0.0:
         return 0.0
-    return float(tests * bdtrc(k - 3 - 1, m - 3, p))
+    if p >= 1.0:
+        return 1.0
+    j = np.arange(k + 1, n + 1, dtype=float)
+    # log C(n, j) from log C(n, k + 1), stepping by (n - j) / (j + 1).
+    log_c0 = math.lgamma(n + 1.0) - math.lgamma(k + 2.0) - math.lgamma(n - k)
+    steps = np.log(n - j[:-1]) - np.log(j[:-1] + 1.0)
+    log_c = log_c0 + np.concatenate([[0.0], np.cumsum(steps)])
+    log_pmf = log_c + j * math.log(p) + (n - j) * math.log1p(-p)
+    return float(min(np.exp(log_pmf).sum(), 1.0))
 
 
 def _planar_candidates(

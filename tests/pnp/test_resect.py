@@ -217,3 +217,21 @@ def test_a_camera_file_path_is_named_not_an_attribute_error():
     prob = aerial_problem(20, 1.0, seed=0)
     with pytest.raises(InputError, match=r"^camera must be a georeg.Camera, got a str \(read a"):
         resect(prob.world, prob.image, "camera.json")
+
+
+@pytest.mark.parametrize("n", [1, 4, 37, 400, 3000])
+@pytest.mark.parametrize("p", [0.0, 1e-9, 1e-4, 0.02, 0.3, 0.5, 0.97, 1.0])
+def test_binomial_tail_is_scipys_bdtrc(n, p):
+    """The chance-consensus tail (written out to keep scipy.special off the start-up path)
+    agrees with scipy's binomial survival function wherever that is above underflow."""
+    from scipy.special import bdtrc
+
+    from georeg.pnp.resect import binomial_tail
+
+    for k in range(-1, n + 2, max(1, n // 13)):
+        want = 1.0 if k < 0 else float(bdtrc(k, n, p))
+        got = binomial_tail(k, n, p)
+        if want > 1e-290:
+            assert got == pytest.approx(want, rel=1e-9)
+        else:
+            assert got < 1e-280
