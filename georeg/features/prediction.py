@@ -146,17 +146,28 @@ def cast_rays(
     return _converge(dem, center, D, t0, smooth, lo)
 
 
+def _window3(a: NDArray[np.float64], op: np.ufunc) -> NDArray[np.float64]:
+    """``op`` (np.maximum or np.minimum) over each pixel's 3 x 3 window in every slice of
+    ``a`` (n, h, w), edges repeated: scipy.ndimage's maximum/minimum_filter of size (1, 3, 3),
+    whose "reflect" border gives the same, without importing scipy.ndimage (~0.1 s)."""
+    p = np.pad(a, ((0, 0), (1, 1), (1, 1)), mode="edge")
+    h, w = a.shape[1:]
+    out = p[:, 1 : h + 1, 1 : w + 1].copy()
+    for dr in range(3):
+        for dc in range(3):
+            op(out, p[:, dr : dr + h, dc : dc + w], out=out)
+    return out
+
+
 def _smooth_start(
     start: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64]]:
     """Start ranges, where they are trustworthy (finite, and no jump, an occlusion edge, to
     any 8-neighbour) and the nearest finite range among each pixel and its 8 neighbours
     (inf where there is none)."""
-    from scipy.ndimage import maximum_filter, minimum_filter
-
-    filled = np.where(np.isfinite(start), start, np.inf)
-    hi = maximum_filter(np.where(np.isfinite(start), start, -np.inf), size=(1, 3, 3))
-    lo = minimum_filter(filled, size=(1, 3, 3))
+    finite = np.isfinite(start)
+    hi = _window3(np.where(finite, start, -np.inf), np.maximum)
+    lo = _window3(np.where(finite, start, np.inf), np.minimum)
     with np.errstate(invalid="ignore"):
         smooth = np.isfinite(hi) & np.isfinite(lo) & (hi - lo < 0.02 * lo)
     return start, smooth, lo

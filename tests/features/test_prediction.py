@@ -137,3 +137,19 @@ def test_chip_rays_find_the_first_hit_at_occlusion_edges() -> None:
         assert jumps.sum() >= tw  # the chips do straddle occlusion edges
         assert np.nanmax(np.abs(t - te)) < 1e-3
         first = t
+
+
+def test_window3_is_scipys_3x3_max_and_min_filter():
+    """The occlusion-edge test's 3 x 3 max / min (kept off scipy.ndimage for start-up) is
+    scipy's maximum_filter / minimum_filter of size (1, 3, 3), infinities and edges included."""
+    from scipy.ndimage import maximum_filter, minimum_filter
+
+    from georeg.features.prediction import _window3
+
+    rng = np.random.default_rng(1)
+    for shape in [(1, 1, 1), (2, 1, 5), (3, 4, 1), (2, 7, 9)]:
+        a = rng.normal(size=shape)
+        a[a > 1] = np.inf
+        a[a < -1.2] = -np.inf
+        assert np.array_equal(_window3(a, np.maximum), maximum_filter(a, size=(1, 3, 3)))
+        assert np.array_equal(_window3(a, np.minimum), minimum_filter(a, size=(1, 3, 3)))
