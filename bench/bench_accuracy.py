@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -41,6 +42,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 import accuracy_cases as ac  # noqa: E402
 
 SUITES = ("swellendam", "zion", "ngi", "odm")
+#: Suites whose reference is a mosaic of the other frames (one per frame, whatever the seed).
+LEAVE_ONE_OUT = ("ngi", "odm")
 TITLES = {
     "swellendam": "Swellendam renders (NGI ortho + SRTM)",
     "zion": "Cross-band Landsat renders (Zion, b3 photo vs b4 reference)",
@@ -306,8 +309,27 @@ def targets(
     return out
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval (95 % by default) of a binomial proportion k / n."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    d = 1.0 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def _interval(z: NDArray[np.float64], limit: float) -> str:
+    lo, hi = wilson(int(np.sum(z <= limit)), int(z.size))
+    return f"{lo:.0%}-{hi:.0%}"
+
+
 def coverage(all_ok: list[ac.Outcome]) -> tuple[list[str], bool | None]:
-    lines = ["| axis | n | abs(err/std) <= 1 | abs(err/std) <= 2 |", "|---|---|---|---|"]
+    lines = [
+        "| axis | n | abs(err/std) <= 1 | 95 % interval | abs(err/std) <= 2 | 95 % interval |",
+        "|---|---|---|---|---|---|",
+    ]
     good = True
     for a in ac.AXES:
         z = np.array([abs(r.z_scores()[a]) for r in all_ok])
@@ -315,7 +337,23 @@ def coverage(all_ok: list[ac.Outcome]) -> tuple[list[str], bool | None]:
             return lines, None
         f1, f2 = float(np.mean(z <= 1)), float(np.mean(z <= 2))
         good &= f2 >= 0.95 and 0.60 <= f1 <= 0.75
-        lines.append(f"| {a} | {z.size} | {f1:.0%} | {f2:.0%} |")
+        lines.append(
+            f"| {a} | {z.size} | {f1:.0%} | {_interval(z, 1)} | {f2:.0%} | {_interval(z, 2)} |"
+        )
+    # A leave-one-out frame keeps its reference, and so the reference's error, over every
+    # seed (the seeds change the photometry and the prior): its solves are not independent.
+    refs = {
+        (r.case.suite, r.case.name.rsplit(" s", 1)[0])
+        for r in all_ok
+        if r.case.suite in LEAVE_ONE_OUT
+    }
+    n_loo = sum(r.case.suite in LEAVE_ONE_OUT for r in all_ok)
+    lines.append(
+        f"\nIntervals: Wilson 95 % for the true share, from n solves taken as independent "
+        f"(a correct std puts 68 % within 1 sd; the 60-75 % band spans -1.7 / +1.5 binomial "
+        f"sd at n = 100). They are too narrow: the {n_loo} leave-one-out solves hold only "
+        f"{len(refs)} distinct references, whose errors each frame's seeds share."
+    )
     return lines, good
 
 
