@@ -638,6 +638,21 @@ def horiz_error_m(s: Solve, truth: dict[str, Any]) -> float | None:
     return math.hypot(float(c["x"]) - t[0], float(c["y"]) - t[1])
 
 
+def ref_gsd(metres: float | None, ratio: int) -> float | None:
+    """Metres in pixels of the reference at GSD ratio ``ratio``."""
+    return None if metres is None else metres / (PHOTO_GSD_M * ratio)
+
+
+def crb_horiz_m(s: Solve) -> float | None:
+    """Horizontal Cramer-Rao std of the solve's own matches (RESULT.json ``crb_std``), m: the
+    error a perfect estimator would still make on them, to read the error against."""
+    crb = (s.result or {}).get("crb_std") or {}
+    try:
+        return math.hypot(float(crb["x"]), float(crb["y"]))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 def other_errors(s: Solve, truth: dict[str, Any]) -> str:
     """Vertical error (m) and attitude error (deg, angle of the relative rotation)."""
     if s.result is None:
@@ -761,11 +776,11 @@ def main(argv: list[str] | None = None) -> int:
 
     print("## 1. Full-size frames against a 1 m reference (GSD ratio 10)\n")
     print(
-        "| photo | MP | outcome | horiz err (m) | err (ref GSD) | <= 0.1 | vert err (m) "
-        "| att err (deg) | time (s) | <= 10 s | cpu (s) "
+        "| photo | MP | outcome | horiz err (m) | err (ref GSD) | <= 0.1 | CRB (ref GSD) "
+        "| vert err (m) | att err (deg) | time (s) | <= 10 s | cpu (s) "
         "| max RSS (GB) | <= 1.5 GB | photo level | message |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows1: list[tuple[Inputs, Solve, bool]] = [(small, sweep[10], False)]
     if P77.name in big:
         rows1.append((inputs[P77.name], big[P77.name], True))
@@ -775,12 +790,17 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"| {inp.spec.width}x{inp.spec.height} | {inp.spec.megapixels:.1f} | {s.outcome} "
             f"| {fmt(e)} | {fmt(eg)} | {verdict(eg is not None and eg <= TARGET_ERR_GSD)} "
+            f"| {fmt(ref_gsd(crb_horiz_m(s), 10))} "
             f"| {other_errors(s, inp.truth)} | {fmt(s.seconds, 2)} "
             f"| {verdict(s.seconds <= TARGET_TIME_77_S) if targets else '-'} | {fmt(s.cpu_s, 2)} "
             f"| {fmt(s.rss_gb, 2)} | {verdict(s.rss_gb <= TARGET_RSS_77_GB) if targets else '-'} "
             f"| {photo_level(s)} | {cell(s.message) if s.result is None else ''} |"
         )
-    print("\nThe 1500x1000 row is the ratio-10 solve of table 3.")
+    print(
+        "\nThe 1500x1000 row is the ratio-10 solve of table 3. CRB: the horizontal Cramer-Rao "
+        "std of the solve's own matches (RESULT.json `crb_std`); an error near it is at the "
+        "noise floor of what the photo's footprint on the reference holds."
+    )
     if P77.name in big and big[P77.name].stages:
         print("\n77 MP solve, time per stage (`--verbose`):\n\n```")
         print("\n".join(big[P77.name].stages))
@@ -814,10 +834,10 @@ def main(argv: list[str] | None = None) -> int:
     print("\n## 3. 1500x1000 photo (0.1 m) against references at GSD ratios 1, 3, 10, 30\n")
     print(
         "| ratio | ref GSD (m) | ref size (px) | outcome | horiz err (m) | err (ref GSD) | <= 0.1 "
-        "| vert err (m) | att err (deg) | time (s) | cpu (s) | max RSS (GB) | photo level "
-        "| message |"
+        "| CRB (ref GSD) | vert err (m) | att err (deg) | time (s) | cpu (s) | max RSS (GB) "
+        "| photo level | message |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for k, s in sweep.items():
         with rasterio.open(small.refs[k]) as ds:
             size = f"{ds.width}x{ds.height}"
@@ -831,7 +851,8 @@ def main(argv: list[str] | None = None) -> int:
             v = "FAIL"
         print(
             f"| {k} | {PHOTO_GSD_M * k:g} | {size} | {s.outcome} | {fmt(e)} | {fmt(eg)} | {v} "
-            f"| {other_errors(s, small.truth)} | {fmt(s.seconds, 2)} | {fmt(s.cpu_s, 2)} "
+            f"| {fmt(ref_gsd(crb_horiz_m(s), k))} | {other_errors(s, small.truth)} "
+            f"| {fmt(s.seconds, 2)} | {fmt(s.cpu_s, 2)} "
             f"| {fmt(s.rss_gb, 2)} "
             f"| {photo_level(s)} | {cell(s.message) if s.result is None else ''} |"
         )
