@@ -309,19 +309,11 @@ def targets(
     return out
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval (95 % by default) of a binomial proportion k / n."""
-    if n == 0:
-        return math.nan, math.nan
-    p = k / n
-    d = 1.0 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
-
-
 def _interval(z: NDArray[np.float64], limit: float) -> str:
-    lo, hi = wilson(int(np.sum(z <= limit)), int(z.size))
+    from georeg.regress import _wilson  # the regression report's interval
+
+    lo, hi = _wilson(int(np.sum(z <= limit)), int(z.size))
+    lo, hi = max(lo, 0.0), min(hi, 1.0)
     return f"{lo:.0%}-{hi:.0%}"
 
 
