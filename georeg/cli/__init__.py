@@ -22,6 +22,7 @@ __all__ = [
     "cli",
     "fail",
     "handle_errors",
+    "check_outputs_against_inputs",
     "crs_option",
     "parse_pose",
     "ortho_option",
@@ -245,10 +246,84 @@ def show_warning(message: Warning | str) -> None:
     click.echo(f"WARNING: {' '.join(str(message).split())}", err=True)
 
 
+def _param_name(param: click.Parameter) -> str:
+    """How the user knows a parameter: its option (``--out``), or its argument (``PHOTO``)."""
+    return param.opts[0] if isinstance(param, click.Option) else param.human_readable_name
+
+
+def _real(path: Any) -> str:
+    return os.path.normcase(os.path.realpath(os.fspath(path)))
+
+
+#: The image inputs, which are never one file (the ortho given as the photo, the DEM as the
+#: ortho), and what each is.
+_IMAGE_INPUTS = {
+    "PHOTO": "the aerial photo",
+    "--ortho": "the reference orthophoto",
+    "--dem": "the elevation model",
+}
+
+
+def check_outputs_against_inputs(ctx: click.Context) -> None:
+    """Refuse, before the command runs, an output file that is one of its input files
+    (``--out camera.json``: the result would replace the camera file) or the same file as
+    another output (``--out r.json --truth r.json``: the one written last would win).
+
+    Outputs are the parameters checked by :func:`writable_file` and :func:`writable_dir`;
+    inputs are the other path parameters but folders, and a path-like argument that names an
+    existing file (``georeg flight`` takes a photo or a manifest CSV as PHOTOS). Paths are
+    compared resolved (``./a``, ``a``, a symbolic link to it are one file). PHOTO, --ortho
+    and --dem must be three files.
+
+    Raises
+    ------
+    InputError
+        ``"--out PATH: is the --camera file (an input): writing there would overwrite it;
+        give --out another path"``, ``"--truth PATH: the same path as --out; ..."``, or
+        ``"--ortho PATH: the same file as PHOTO; ..."``.
+    """
+    outputs: list[tuple[str, Any, bool]] = []
+    inputs: list[tuple[str, Any]] = []
+    for param in ctx.command.params:
+        value = ctx.params.get(param.name or "")
+        if value is None or isinstance(value, bool) or not isinstance(value, str | os.PathLike):
+            continue
+        if param.callback in (writable_file, writable_dir):
+            outputs.append((_param_name(param), value, param.callback is writable_dir))
+        elif os.path.isfile(os.fspath(value)) or (
+            isinstance(param.type, click.Path) and not os.path.isdir(os.fspath(value))
+        ):
+            # An input folder is not written over: an output folder may be it (results
+            # beside the photos), an output file there is refused as a folder already.
+            inputs.append((_param_name(param), value))
+    images = [(n, v) for n, v in inputs if n in _IMAGE_INPUTS]
+    for i, (name, path) in enumerate(images):
+        for other, first in images[:i]:
+            if _real(path) == _real(first):
+                raise InputError(
+                    f"{name} {path}: the same file as {other}; they are two files ({other}: "
+                    f"{_IMAGE_INPUTS[other]}, {name}: {_IMAGE_INPUTS[name]})"
+                )
+    for i, (name, out, is_dir) in enumerate(outputs):
+        for other, path in inputs:
+            if _real(out) == _real(path):
+                what = "folder" if is_dir else "file"
+                raise InputError(
+                    f"{name} {out}: is the {other} {what} (an input): writing there would "
+                    f"overwrite it; give {name} another path"
+                )
+        for other, path, _ in outputs[:i]:
+            if _real(out) == _real(path):
+                raise InputError(
+                    f"{name} {out}: the same path as {other}; give each output its own path"
+                )
+
+
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Turn georeg's own errors (bad input, no consensus) into one-line messages, and its
     warnings into one-line ``WARNING:`` lines (:func:`show_warning`; other warnings are
-    shown as before).
+    shown as before). Before the command runs, its outputs are checked against its inputs
+    (:func:`check_outputs_against_inputs`).
 
     Anything else is a bug, not bad input (the readers validate what they read): it is still
     reported on one line, as an internal error naming the exception type, exit status 1.
@@ -275,6 +350,12 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
                     previous(message, category, filename, lineno, file, line)
 
             warnings.showwarning = show
+            ctx = click.get_current_context(silent=True)
+            if ctx is not None:
+                try:
+                    check_outputs_against_inputs(ctx)
+                except InputError as e:
+                    fail(str(e))
             return _run_reporting_errors(fn, args, kwargs)
 
     return wrapper

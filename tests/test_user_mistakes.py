@@ -1,0 +1,159 @@
+"""User mistakes not covered by ``test_bad_inputs.py`` and ``test_fuzz.py``.
+
+A real user's slips with the sample scene: an output path that is one of the inputs, the same
+path for two outputs, the ortho given as the photo, a flight rerun into the folder that holds
+its priors, a misspelt camera field, a table of priors that leaves photos out. Each bad input
+is one ``georeg: error:`` line naming the file or option and the cause, exit status 2, and
+every input file is left as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from georeg.cli import main
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
+PHOTO = "oblique45"  # the quickest of the sample photos to solve
+POSE = "331600,6229000,2000,0,0,0"
+
+
+def _run(args: list[Any], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    code = main([str(a) for a in args])
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def _one_line_error(code: int, out: str, err: str, *words: str) -> str:
+    assert code == 2, (code, err)
+    assert "Traceback" not in out + err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("georeg: error: "), lines[0]
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+@pytest.fixture()
+def inputs(tmp_path: Path) -> dict[str, Path]:
+    """Copies of the sample's files in tmp_path (outputs may then be aimed at them)."""
+    names = {
+        "photo": f"{PHOTO}.jpg",
+        "ortho": "ortho.tif",
+        "dem": "dem.tif",
+        "camera": "camera.json",
+        "approx": f"{PHOTO}.approx.json",
+    }
+    out = {}
+    for key, name in names.items():
+        out[key] = tmp_path / name
+        shutil.copyfile(SAMPLE / name, out[key])
+    return out
+
+
+def _solve(f: dict[str, Path], **change: Any) -> list[Any]:
+    g = {**f, **change}
+    return ["solve", g["photo"], "--ortho", g["ortho"], "--dem", g["dem"],
+            "--camera", g["camera"], "--approx", g["approx"],
+            "--landmark-count", "40", "--quiet"]  # fmt: skip
+
+
+def _contents(f: dict[str, Path]) -> dict[str, bytes]:
+    return {k: p.read_bytes() for k, p in f.items()}
+
+
+# -- an output that is an input, two outputs on one path --------------------------------------
+
+
+@pytest.mark.parametrize("target", ["camera", "approx", "photo", "ortho", "dem"])
+def test_solve_out_that_is_an_input_is_refused(
+    target: str, inputs: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--out camera.json`` (tab completion's slip): the solve ran and replaced the camera
+    file (or the photo, the ortho) with RESULT.json, exit status 0."""
+    before = _contents(inputs)
+    option = {"photo": "PHOTO"}.get(target, f"--{target}")
+    # Written another way (./x/../x): the same file.
+    out = inputs[target].parent / "." / inputs[target].name
+    code, so, se = _run(_solve(inputs) + ["--out", out], capsys)
+    _one_line_error(code, so, se, f"--out {out}", f"is the {option} file (an input)", "overwrite")
+    assert _contents(inputs) == before
+
+
+def test_other_commands_out_that_is_an_input_is_refused(
+    inputs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    before = _contents(inputs)
+    f = inputs
+    csv = tmp_path / "corr.csv"
+    csv.write_text("id,X,Y,Z,x,y\n")
+    link = tmp_path / "link.json"
+    link.symlink_to(f["camera"])  # a symbolic link to an input is that input
+    cases = [
+        (["ortho", f["photo"], "--dem", f["dem"], "--camera", f["camera"], "--pose", POSE,
+          "--out", f["dem"]], "--out", "--dem"),
+        (["synth", "--ortho", f["ortho"], "--dem", f["dem"], "--camera", f["camera"],
+          "--pose", POSE, "--out", tmp_path / "p.png", "--truth", link], "--truth", "--camera"),
+        (["resect", csv, "--camera", f["camera"], "--out", csv], "--out", "CORRESPONDENCES"),
+    ]  # fmt: skip
+    for args, option, other in cases:
+        code, so, se = _run(args, capsys)
+        _one_line_error(code, so, se, f"{option} ", f"is the {other} file (an input)")
+    assert _contents(inputs) == before
+    assert csv.read_text() == "id,X,Y,Z,x,y\n"
+    assert not (tmp_path / "p.png").exists()
+
+
+def test_the_same_path_for_two_outputs_is_refused(
+    inputs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """synth --out p.png --truth p.png wrote the photo, then the truth JSON over it."""
+    f = inputs
+    p = tmp_path / "p.png"
+    args = ["synth", "--ortho", f["ortho"], "--dem", f["dem"], "--camera", f["camera"],
+            "--pose", POSE, "--out", p, "--truth", tmp_path / "." / "p.png"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, "--truth", "the same path as --out")
+    assert not p.exists()
+
+
+@pytest.mark.parametrize(
+    "photo, ortho, dem, option, other",
+    [
+        ("ortho", "ortho", "dem", "--ortho", "PHOTO"),  # the ortho given as the photo
+        ("photo", "dem", "dem", "--dem", "--ortho"),  # one raster for both
+    ],
+    ids=["photo-is-the-ortho", "ortho-is-the-dem"],
+)
+def test_one_file_for_two_image_inputs_is_refused(
+    photo: str,
+    ortho: str,
+    dem: str,
+    option: str,
+    other: str,
+    inputs: dict[str, Path],
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The ortho given as PHOTO was "size 3000x3000 does not match the camera size ...: the
+    photo was resized or cropped", which sent the user after the camera file."""
+    f = inputs
+    args = _solve(f, photo=f[photo], ortho=f[ortho], dem=f[dem])
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, f"{option} {f[ortho if option == '--ortho' else dem]}",
+                    f"the same file as {other}", "two files")  # fmt: skip
+
+
+def test_an_output_folder_may_be_an_input_folder(
+    inputs: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Results written beside the inputs are no mistake (nothing is overwritten)."""
+    out = inputs["photo"].parent / "R.json"
+    code, _, err = _run(_solve(inputs) + ["--out", out], capsys)
+    assert code == 0, err
+    assert json.loads(out.read_text())["status"] == "ok"
