@@ -203,6 +203,23 @@ def _rows_for(rows: list[ApproxRow], files: list[Path], where: str) -> dict[Path
     return out
 
 
+def _warn_unlisted(left: list[Path], table: str) -> None:
+    """Warn of the photos found that a table of priors does not list: they are not flown
+    (the table is the flight), which the summary, counting only the flight's photos, did not
+    say: "1 of 1 photos georegistered" of a folder of 300."""
+    if not left:
+        return
+    names = ", ".join(f.name for f in left[:3]) + (
+        f" and {len(left) - 3} more" if len(left) > 3 else ""
+    )
+    warnings.warn(
+        f"{table}: {len(left)} photo(s) found are not in the table and are left out of the "
+        f"flight: {names}; add rows for them to solve them too",
+        UserWarning,
+        stacklevel=3,
+    )
+
+
 def _case_hint(listed: str, files: list[Path]) -> str:
     """For a table's photo name that matches no photo: the photo it names but for the letter
     case (a table written on Windows or macOS, whose file systems ignore it), or ""."""
@@ -300,6 +317,7 @@ def find_jobs(
         if rows is None:
             rows = read_approx_csv(approx_csv, crs=approx_crs)
         table = _rows_for(rows, files, str(approx_csv))
+        _warn_unlisted([f for f in files if f not in table], str(approx_csv))
         files = sorted(table, key=lambda f: table[f].line)
         source = str(approx_csv)
     stems: dict[str, Path] = {}
@@ -1097,6 +1115,8 @@ def flight(
     _no_solve_options(shortcuts)
     opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
     camera_path = None if isinstance(camera, Camera) else Path(camera)
+    given = {"photos": photos, "approx": approx, "camera": camera_path, "ortho": ortho, "dem": dem}
+    _check_inputs_not_written(given, Path(out_dir), opts.ortho_dir)
     cam = camera if isinstance(camera, Camera) else read_camera(camera_path)  # type: ignore[arg-type]
     for what, path in (("ortho", ortho), ("dem", dem)):
         if not Path(path).is_file() and not Path(path).is_dir():  # a folder: check_raster
@@ -1113,6 +1133,54 @@ def flight(
             stacklevel=2,
         )
     return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
+
+
+#: The files a flight writes in its output folder (besides each photo's ``RESULT_SUFFIX``
+#: and ``FOOTPRINT_SUFFIX`` files, and the ``.prj`` beside each CSV).
+FLIGHT_FILES = (
+    EO_CSV, ORTHORITY_CSV, ORTHORITY_INT, FOOTPRINTS, SUMMARY, TIMINGS, REPORT, RESULTS_JSONL,
+    GCP_LIST,
+)  # fmt: skip
+
+
+def _written_by_flight(path: Path, out: Path, ortho_dir: Path | None) -> str | None:
+    """Which folder of the flight's outputs ``path`` (a file) would be written over in, or None."""
+    from .flight_ortho import MOSAIC, ORTHO_SUFFIX
+
+    real = Path(os.path.realpath(path))
+    names = {*FLIGHT_FILES, *(Path(n).with_suffix(".prj").name for n in (EO_CSV, ORTHORITY_CSV))}
+    if real.parent == Path(os.path.realpath(out)):
+        if real.name in names or real.name.endswith((RESULT_SUFFIX, FOOTPRINT_SUFFIX)):
+            return f"the output folder {out}"
+    if Path(os.path.realpath(out / COLMAP_DIR)) == real.parent:
+        return f"the output folder {out}"
+    if ortho_dir is not None and real.parent == Path(os.path.realpath(ortho_dir)):
+        if real.name == MOSAIC or real.name.endswith(ORTHO_SUFFIX):
+            return f"the --ortho-dir folder {ortho_dir}"
+    return None
+
+
+def _check_inputs_not_written(
+    given: dict[str, Any], out: Path, ortho_dir: str | Path | None
+) -> None:
+    """Refuse an input that the flight would write over: an earlier run's Orthority files or
+    EO CSV given as the camera or the priors of a rerun into the same folder, its mosaic.vrt
+    as the ortho. It was replaced by the new results (the prior lost).
+
+    Raises
+    ------
+    InputError
+        Naming the input, the file and the folder.
+    """
+    for what, path in given.items():
+        if not isinstance(path, str | os.PathLike) or not os.path.isfile(path):
+            continue
+        where = _written_by_flight(Path(path), out, None if ortho_dir is None else Path(ortho_dir))
+        if where is not None:
+            raise InputError(
+                f"{path}: the {what} file is one the flight writes in {where}: it would be "
+                f"overwritten; copy it elsewhere first, or give another output folder"
+            )
 
 
 def _no_solve_options(shortcuts: dict[str, Any]) -> None:

@@ -157,3 +157,69 @@ def test_an_output_folder_may_be_an_input_folder(
     code, _, err = _run(_solve(inputs) + ["--out", out], capsys)
     assert code == 0, err
     assert json.loads(out.read_text())["status"] == "ok"
+
+
+# -- flight: a rerun into the folder of its priors ---------------------------------------------
+
+
+def _flight_folder(tmp_path: Path) -> Path:
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for name in ("nadir", PHOTO):
+        shutil.copyfile(SAMPLE / f"{name}.jpg", photos / f"{name}.jpg")
+    return photos
+
+
+def test_flight_priors_in_the_output_folder_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An earlier run's orthority_ext_param.csv given as --approx of a rerun into the same
+    --out: the flight ran and replaced the priors with its results."""
+    photos = _flight_folder(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+    prior = out / "orthority_ext_param.csv"
+    text = (
+        "filename,x,y,z,heading,pitch,roll,crs\n"
+        f"{PHOTO}.jpg,{a['x']},{a['y']},{a['z']},{a['heading']},{a['pitch']},{a['roll']},"
+        f"{a['crs']}\n"
+    )
+    prior.write_text(text)
+    cam = out / "orthority_int_param.yaml"
+    shutil.copyfile(SAMPLE / "camera.json", out / "camera.json")
+    refs = ["--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif"]
+    for args, file, what in [
+        (["--camera", out / "camera.json", "--approx", prior], prior, "approx"),
+        (["--camera", cam, "--approx", tmp_path / "p.csv"], cam, "camera"),
+    ]:
+        if file == cam:
+            shutil.copyfile(SAMPLE / "camera.json", cam)  # any content: the name is refused
+            shutil.copyfile(prior, tmp_path / "p.csv")
+        code, so, se = _run(["flight", photos, *refs, *args, "--out", out], capsys)
+        _one_line_error(code, so, se, f"{file}: the {what} file is one the flight writes",
+                        f"output folder {out}", "overwritten")  # fmt: skip
+    assert prior.read_text() == text
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["orthority_ext_param.csv", "orthority_int_param.yaml", "camera.json"]
+    )
+
+
+def test_flight_says_which_photos_a_table_leaves_out(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A table of priors missing some photos of the folder: they were left out silently and
+    the summary said "1 of 1 photos georegistered"."""
+    from georeg.flight import find_jobs
+
+    photos = _flight_folder(tmp_path)
+    a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+    prior = tmp_path / "prior.csv"
+    prior.write_text(
+        "filename,x,y,z,heading,pitch,roll,crs\n"
+        f"{PHOTO}.jpg,{a['x']},{a['y']},{a['z']},{a['heading']},{a['pitch']},{a['roll']},"
+        f"{a['crs']}\n"
+    )
+    with pytest.warns(UserWarning, match=r"prior.csv: 1 photo\(s\) found are not in the table"):
+        jobs = find_jobs(photos, prior)
+    assert [Path(j.photo).name for j in jobs] == [f"{PHOTO}.jpg"]
