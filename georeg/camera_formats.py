@@ -534,8 +534,13 @@ def _georeg_camera(d: Mapping[str, Any]) -> Camera:
     if "focal_mm" not in d or (focal_px is not None and not has_pitch):
         # (a focal_mm next to focal_px but without a pixel pitch is information only)
         if focal_px is None:
+            # A misspelt focal field (focal_lenght_px) is too far from any name to be caught
+            # as one; it is the likely cause, so it is named.
+            unknown = sorted(map(str, set(d) - _GEOREG_KEYS))
+            them = ", ".join(f"'{k}'" for k in unknown)
             raise InputError(
                 "needs 'focal_px' (pixels), or 'focal_mm' with 'pixel_size_mm' or 'sensor_size_mm'"
+                + (f"; it has {them}, not a georeg camera field (misspelt?)" if unknown else "")
             )
         return Camera(focal_px, principal_point=pp, size=size, distortion=dist)
 

@@ -223,3 +223,21 @@ def test_flight_says_which_photos_a_table_leaves_out(
     with pytest.warns(UserWarning, match=r"prior.csv: 1 photo\(s\) found are not in the table"):
         jobs = find_jobs(photos, prior)
     assert [Path(j.photo).name for j in jobs] == [f"{PHOTO}.jpg"]
+
+
+# -- camera file -------------------------------------------------------------------------------
+
+
+def test_a_misspelt_focal_field_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``focal_lenght_px`` is too far from any field name to be suggested; the error said only
+    "needs 'focal_px'", and the user's file seemed to have it."""
+    cam = json.loads((SAMPLE / "camera.json").read_text())
+    cam["focal_lenght_px"] = cam.pop("focal_px")
+    p = tmp_path / "cam.json"
+    p.write_text(json.dumps(cam))
+    args = ["ortho", SAMPLE / f"{PHOTO}.jpg", "--dem", SAMPLE / "dem.tif", "--camera", p,
+            "--pose", POSE, "--out", tmp_path / "o.tif"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, "cam.json", "needs 'focal_px'", "'focal_lenght_px'", "misspelt")
