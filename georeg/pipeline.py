@@ -1363,10 +1363,10 @@ def user_landmarks(
     lms = _landmarks_to(given, file_crs, scene.crs)
     out: list[Landmark] = []
     dropped: list[tuple[str, str]] = []
+    on_dem = 0  # landmarks on the DEM, their z given or not
     if lms:
-        xs = np.array([lm.x for lm in lms])
-        ys = np.array([lm.y for lm in lms])
-        z, ok = scene.heights(xs, ys)
+        z, ok = _landmark_heights(scene, lms)
+        on_dem = int(np.count_nonzero(ok))
         for lm, zi, oki in zip(lms, z, ok, strict=True):
             if math.isfinite(lm.z):
                 out.append(lm)
@@ -1374,16 +1374,85 @@ def user_landmarks(
                 out.append(replace(lm, z=float(zi)))
             else:
                 dropped.append((lm.id, "no DEM height at the landmark (outside the DEM or nodata)"))
-    if len(out) < MIN_CONSENSUS:
+    if lms:
+        _check_landmark_heights(landmarks, lms, z, ok)
+    # Landmarks with their own z but off the DEM were usable here: a list in another CRS (or
+    # x and y swapped) then failed as 0 matches blamed on the approximate height.
+    usable = min(len(out), on_dem)
+    if usable < MIN_CONSENSUS:
         src = landmarks if not isinstance(landmarks, list) else "the landmark list"
         raise InputError(
-            f"{src}: only {len(out)} of {len(given)} landmarks "
-            f"{'is' if len(out) == 1 else 'are'} usable (with a height, in the DEM); at least "
+            f"{src}: only {usable} of {len(given)} landmarks "
+            f"{'is' if usable == 1 else 'are'} usable (with a height, in the DEM); at least "
             f"{MIN_CONSENSUS} are needed (the six-member rule); check "
             "that the coordinates are in the orthophoto's CRS"
+            + _landmark_mix_up(scene, given, file_crs)
             + (f" (e.g. {dropped[0][0]}: {dropped[0][1]})" if dropped else "")
         )
     return out, dropped
+
+
+def _check_landmark_heights(
+    src: Any, lms: list[Landmark], dem_z: NDArray[np.float64], ok: NDArray[np.bool_]
+) -> None:
+    """Refuse landmark heights in feet (or the DEM's in feet): the given z are 3.28 times the
+    DEM's under them, and matching then failed, blamed on the approximate height."""
+    given = np.array([lm.z for lm in lms], dtype=float)
+    both = ok & np.isfinite(given) & (np.abs(dem_z) > 1.0)
+    if np.count_nonzero(both) < MIN_CONSENSUS:
+        return
+    ratio = float(np.median(given[both] / dem_z[both]))
+    off = float(np.median(np.abs(given[both] - dem_z[both])))
+    feet = 1.0 / 0.3048
+    for r, what in ((feet, "feet"), (1.0 / feet, "metres where the DEM is in feet")):
+        if abs(ratio / r - 1.0) < 0.02 and off > 10.0:
+            name = src if not isinstance(src, list) else "the landmark list"
+            raise InputError(
+                f"{name}: the landmarks' z look like {what}: they are {ratio:.3f} times the "
+                f"DEM's heights under them (median difference {off:.0f} m); give z in the "
+                "DEM's unit and datum (metres), or leave z empty to take the DEM's"
+            )
+
+
+def _landmark_heights(
+    scene: Scene, lms: list[Landmark]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """DEM heights at working-frame landmarks, and where the DEM has one."""
+    xs = np.array([lm.x for lm in lms], dtype=float)
+    ys = np.array([lm.y for lm in lms], dtype=float)
+    ok_xy = np.isfinite(xs) & np.isfinite(ys)
+    z = np.full(len(lms), np.nan)
+    ok = np.zeros(len(lms), dtype=bool)
+    if ok_xy.any():
+        z[ok_xy], ok[ok_xy] = scene.heights(xs[ok_xy], ys[ok_xy])
+    return z, ok
+
+
+def _landmark_mix_up(scene: Scene, given: list[Landmark], file_crs: CRS) -> str:
+    """The likely mistake of a landmark list off the DEM, or "": degrees in a projected CRS
+    (a CSV's x, y are in the ortho's CRS), or x and y swapped (the swapped list is on it)."""
+    name = file_crs.name
+    xs = [lm.x for lm in given]
+    ys = [lm.y for lm in given]
+    if horizontal_crs(file_crs).is_projected and all(
+        abs(x) <= 180.0 and abs(y) <= 90.0 for x, y in zip(xs, ys, strict=True)
+    ):
+        return (
+            f"; x, y look like degrees (longitude, latitude or latitude, longitude), but "
+            f"they are read in {name} (metres): convert them, or give a GeoJSON in "
+            "longitude, latitude"
+        )
+    try:
+        swapped = _landmarks_to([replace(lm, x=lm.y, y=lm.x) for lm in given], file_crs, scene.crs)
+        _, ok = _landmark_heights(scene, swapped)
+    except Exception:  # noqa: BLE001 - only a hint for the message
+        return ""
+    if np.count_nonzero(ok) >= MIN_CONSENSUS:
+        return (
+            "; x and y look swapped (northing first?): x is the easting, y the northing, and "
+            f"swapped {np.count_nonzero(ok)} of them are on the DEM"
+        )
+    return ""
 
 
 @dataclass(frozen=True)

@@ -241,3 +241,66 @@ def test_a_misspelt_focal_field_is_named(
             "--pose", POSE, "--out", tmp_path / "o.tif"]  # fmt: skip
     code, so, se = _run(args, capsys)
     _one_line_error(code, so, se, "cam.json", "needs 'focal_px'", "'focal_lenght_px'", "misspelt")
+
+
+# -- landmark lists ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def landmark_points(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> list[tuple[str, float, float, float]]:
+    """Landmarks of the photo's footprint with their DEM heights (those of a solve)."""
+    out = tmp_path_factory.mktemp("landmarks") / "R.json"
+    args = ["solve", SAMPLE / f"{PHOTO}.jpg", "--ortho", SAMPLE / "ortho.tif",
+            "--dem", SAMPLE / "dem.tif", "--camera", SAMPLE / "camera.json",
+            "--approx", SAMPLE / f"{PHOTO}.approx.json", "--landmark-count", "40",
+            "--quiet", "--out", out]  # fmt: skip
+    assert main([str(a) for a in args]) == 0
+    lms = json.loads(out.read_text())["landmarks"]
+    return [(d["id"], d["x"], d["y"], d["z"]) for d in lms]
+
+
+def _lonlat(x: float, y: float) -> tuple[float, float]:
+    from pyproj import Transformer
+
+    lon, lat = Transformer.from_crs(32734, 4326, always_xy=True).transform(x, y)
+    return float(lon), float(lat)
+
+
+@pytest.mark.parametrize(
+    "case, words",
+    [
+        ("xy-swapped", ["only 0 of", "x and y look swapped", "on the DEM"]),
+        ("lonlat", ["only 0 of", "look like degrees", "WGS 84 / UTM zone 34S"]),
+        ("latlon", ["only 0 of", "look like degrees"]),
+        ("z-in-feet", ["z look like feet", "3.281 times the DEM's heights"]),
+    ],
+)
+def test_landmarks_in_the_wrong_crs_or_unit_are_named(
+    case: str,
+    words: list[str],
+    landmark_points: list[tuple[str, float, float, float]],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Landmarks with their z given but x, y swapped or in degrees were 'usable' (only those
+    without z were checked against the DEM), and z in feet passed too: the solve then
+    matched none and blamed the approximate height ("z is 635 m above the terrain ...")."""
+    rows = []
+    for i, x, y, z in landmark_points:
+        if case == "xy-swapped":
+            x, y = y, x
+        elif case in ("lonlat", "latlon"):
+            x, y = _lonlat(x, y)
+            x, y = (y, x) if case == "latlon" else (x, y)
+        elif case == "z-in-feet":
+            z = z / 0.3048
+        rows.append(f"{i},{x:.8f},{y:.8f},{z:.2f}\n")
+    p = tmp_path / "gcp.csv"
+    p.write_text("id,x,y,z\n" + "".join(rows))
+    args = ["solve", SAMPLE / f"{PHOTO}.jpg", "--ortho", SAMPLE / "ortho.tif",
+            "--dem", SAMPLE / "dem.tif", "--camera", SAMPLE / "camera.json",
+            "--approx", SAMPLE / f"{PHOTO}.approx.json", "--landmarks", p, "--quiet"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, "gcp.csv", *words)
