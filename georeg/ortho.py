@@ -148,7 +148,9 @@ def photo_gsd(pose: Pose, camera: Camera, dem: Raster) -> float:
     P, ok = ground_points(pose, camera, dem, np.array([[(w - 1) / 2.0, (h - 1) / 2.0]]))
     if not ok[0]:
         raise InputError(
-            "the ray through the image centre misses the DEM: give the output resolution"
+            "the ray through the image centre misses the DEM (it passes above the horizon "
+            "or beyond the DEM's edge): check the pose (its z in metres in the DEM's datum, "
+            "its pitch) and that the DEM covers the view, or give the output resolution"
         )
     return float(np.linalg.norm(P[0] - pose.center)) / camera.f
 

@@ -304,3 +304,28 @@ def test_landmarks_in_the_wrong_crs_or_unit_are_named(
             "--approx", SAMPLE / f"{PHOTO}.approx.json", "--landmarks", p, "--quiet"]  # fmt: skip
     code, so, se = _run(args, capsys)
     _one_line_error(code, so, se, "gcp.csv", *words)
+
+
+# -- ortho ---------------------------------------------------------------------------------------
+
+
+def test_ortho_out_not_a_tiff_name_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--out o.png`` wrote a GeoTIFF named o.png (exit 0), which PNG readers refuse."""
+    truth = json.loads((SAMPLE / f"{PHOTO}.truth.json").read_text())["pose"]
+    pose = ",".join(str(v) for v in [*truth["center"], truth["heading"], truth["pitch"],
+                                     truth["roll"]])  # fmt: skip
+    base = ["ortho", SAMPLE / f"{PHOTO}.jpg", "--dem", SAMPLE / "dem.tif",
+            "--camera", SAMPLE / "camera.json", "--pose", pose]  # fmt: skip
+    for name in ("o.png", "o.jpg"):
+        code, so, se = _run([*base, "--out", tmp_path / name], capsys)
+        _one_line_error(code, so, se, f"--out {tmp_path / name}", "GeoTIFF", ".tif")
+    assert list(tmp_path.iterdir()) == []
+    # The camera 3.3 times higher (z in feet) looking 45 degrees down: the centre ray leaves
+    # the DEM. It said "give the output resolution", as if that were the cause.
+    high = pose.replace(str(truth["center"][2]), str(truth["center"][2] / 0.3048))
+    args = [*base[:-1], high, "--out", tmp_path / "o.tif"]
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, "misses the DEM", "check the pose", "z in metres")
+    assert list(tmp_path.iterdir()) == []

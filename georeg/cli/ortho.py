@@ -208,6 +208,13 @@ def ortho_command(
 
     if not out_path.parent.is_dir():
         raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
+    if out_path.suffix.lower() not in (".tif", ".tiff"):
+        # It was written as a GeoTIFF whatever the name (o.png, o.jpg: a TIFF that viewers,
+        # and GDAL's PNG and JPEG drivers, refuse or misread).
+        raise InputError(
+            f"--out {out_path}: the orthophoto is written as a GeoTIFF: give a .tif name "
+            "(gdal_translate converts it to another format afterwards)"
+        )
     if (pose_json is None) == (pose_text is None):
         raise InputError("give exactly one of --pose-json RESULT.json or --pose x,y,z,h,p,r")
     if resolution is not None and not (math.isfinite(resolution) and resolution > 0):
