@@ -329,3 +329,27 @@ def test_ortho_out_not_a_tiff_name_is_refused(
     code, so, se = _run(args, capsys)
     _one_line_error(code, so, se, "misses the DEM", "check the pose", "z in metres")
     assert list(tmp_path.iterdir()) == []
+
+
+# -- URLs ----------------------------------------------------------------------------------------
+
+
+def test_urls_are_named_as_urls(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A URL pasted as a file: the photo said "https:/example.com/p.jpg: photo not found" and
+    the camera "cannot read camera file" (pathlib folds the '//'); an output URL said
+    "directory s3:/bucket does not exist"."""
+    names = [("photo", f"{PHOTO}.jpg"), ("ortho", "ortho.tif"), ("dem", "dem.tif"),
+             ("camera", "camera.json"), ("approx", f"{PHOTO}.approx.json")]  # fmt: skip
+    s = {k: SAMPLE / v for k, v in names}
+    cases = [
+        (_solve(s, photo="https://example.com/p.jpg"), "PHOTO https://example.com/p.jpg"),
+        (_solve(s, camera="http://host/camera.json"), "--camera http://host/camera.json"),
+        (_solve(s, dem="s3://bucket/dem.tif"), "--dem s3://bucket/dem.tif"),
+        (_solve(s) + ["--out", "s3://bucket/r.json"], "--out s3://bucket/r.json"),
+        (["flight", "https://host/photos", "--ortho", s["ortho"], "--dem", s["dem"],
+          "--camera", s["camera"], "--out", tmp_path / "fl"], "PHOTOS https://host/photos"),
+    ]  # fmt: skip
+    for args, words in cases:
+        code, so, se = _run(args, capsys)
+        _one_line_error(code, so, se, f"{words}: a URL", "local files")
+    assert list(tmp_path.iterdir()) == []

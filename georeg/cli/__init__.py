@@ -7,6 +7,7 @@ for the traceback); Ctrl-C is one line and exit status 130. Commands are importe
 from __future__ import annotations
 
 import os
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -152,11 +153,34 @@ def max_size_option(default: float, help: str) -> Any:
     )
 
 
+#: ``scheme:/rest`` of a URL once :class:`pathlib.Path` has folded its ``//`` (``https://x``
+#: becomes ``https:/x``); a scheme of two letters or more (``C:/`` is a Windows drive).
+_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):/+(.*)$")
+
+
+def as_url(value: Any) -> str | None:
+    """The URL a path option was given (``https://host/photo.jpg``, ``s3://bucket/dem.tif``),
+    restored as typed, or None for a local path (one that exists is local whatever its
+    name)."""
+    text = os.fspath(value) if isinstance(value, str | os.PathLike) else None
+    if not isinstance(text, str) or os.path.exists(text):
+        return None
+    m = _URL.match(text)
+    return None if m is None else f"{m.group(1)}://{m.group(2)}"
+
+
+def _url_error(name: str, url: str) -> str:
+    return f"{name} {url}: a URL; georeg reads and writes local files: download it first"
+
+
 def _check_output(ctx: click.Context, param: click.Parameter, value: Any, directory: bool) -> Any:
     if value is None or ctx.resilient_parsing:
         return value
     from .._atomic import check_creatable
 
+    url = as_url(value)
+    if url is not None:
+        fail(_url_error(param.opts[0], url).replace("download it first", "give a local path"))
     try:
         check_creatable(value, directory=directory)
     except InputError as e:
@@ -288,6 +312,10 @@ def check_outputs_against_inputs(ctx: click.Context) -> None:
         value = ctx.params.get(param.name or "")
         if value is None or isinstance(value, bool) or not isinstance(value, str | os.PathLike):
             continue
+        named = isinstance(param.type, click.Path) or isinstance(param, click.Argument)
+        url = as_url(value) if named else None
+        if url is not None:  # it said "photo not found" of https:/host/photo.jpg
+            raise InputError(_url_error(_param_name(param), url))
         if param.callback in (writable_file, writable_dir):
             outputs.append((_param_name(param), value, param.callback is writable_dir))
         elif os.path.isfile(os.fspath(value)) or (
