@@ -279,8 +279,7 @@ def _real(path: Any) -> str:
     return os.path.normcase(os.path.realpath(os.fspath(path)))
 
 
-#: The image inputs, which are never one file (the ortho given as the photo, the DEM as the
-#: ortho), and what each is.
+#: The image inputs, and what each is: the photo is never the ortho's or the DEM's file.
 _IMAGE_INPUTS = {
     "PHOTO": "the aerial photo",
     "--ortho": "the reference orthophoto",
@@ -296,8 +295,8 @@ def check_outputs_against_inputs(ctx: click.Context) -> None:
     Outputs are the parameters checked by :func:`writable_file` and :func:`writable_dir`;
     inputs are the other path parameters but folders, and a path-like argument that names an
     existing file (``georeg flight`` takes a photo or a manifest CSV as PHOTOS). Paths are
-    compared resolved (``./a``, ``a``, a symbolic link to it are one file). PHOTO, --ortho
-    and --dem must be three files.
+    compared resolved (``./a``, ``a``, a symbolic link to it are one file). PHOTO must be
+    another file than --ortho and --dem.
 
     Raises
     ------
@@ -327,7 +326,9 @@ def check_outputs_against_inputs(ctx: click.Context) -> None:
     images = [(n, v) for n, v in inputs if n in _IMAGE_INPUTS]
     for i, (name, path) in enumerate(images):
         for other, first in images[:i]:
-            if _real(path) == _real(first):
+            # The ortho given as the DEM too is named by its content ("looks like an
+            # orthophoto ...; --ortho and --dem swapped?"), which says more.
+            if "PHOTO" in (name, other) and _real(path) == _real(first):
                 raise InputError(
                     f"{name} {path}: the same file as {other}; they are two files ({other}: "
                     f"{_IMAGE_INPUTS[other]}, {name}: {_IMAGE_INPUTS[name]})"
