@@ -39,6 +39,7 @@ __all__ = [
     "photo_size_mismatch",
     "position_mix_up",
     "angles_in_radians",
+    "height_in_feet",
     "points_outside_image",
     "looking_up_from_below",
     "FEW_LANDMARKS",
@@ -601,6 +602,26 @@ def position_mix_up(
             f"check {what} and its CRS"
         )
     return ""
+
+
+#: Least height above the terrain (m) of a camera height read as feet, for the hint that
+#: it may be feet (lower, and the hint would put the camera on the ground).
+_FEET_HINT_MIN_ABOVE_M = 50.0
+
+
+def height_in_feet(z: float, terrain: float, what: str = "APPROX.json 'z'") -> str:
+    """A hint for a prior that found no pose, or "": the camera height ``z`` read as feet,
+    still at least :data:`_FEET_HINT_MIN_ABOVE_M` above the ``terrain`` under it. A z in feet
+    (a drone's or an aircraft's altimeter) puts the camera 3.28 times as high, the photo's
+    footprint as many times too large: the failure then read as "the reference covers too
+    little of the photo's footprint" or "nothing matched", never naming the unit."""
+    metres = z * FOOT_M
+    if not (math.isfinite(metres) and metres - terrain >= _FEET_HINT_MIN_ABOVE_M):
+        return ""
+    return (
+        f"; z={z:g} m is {z - terrain:.0f} m above the terrain: if it is in feet it is "
+        f"{metres:.1f} m ({metres - terrain:.0f} m above): give {what} in metres"
+    )
 
 
 def angles_in_radians(angles: Sequence[float], sigma_angle_deg: float) -> str:

@@ -810,6 +810,9 @@ class _Solve:
         self.feet_crs_diagnosis(approx, scene, pose0)
         widest = max(a.sigma_xy_m for a, _ in priors)
         terrain, _ = _terrain_under(scene, pose0)
+        uncovered = diagnose.footprint_uncovered(
+            *_footprint_cover(pose0, self.camera, scene), str(self.dem), str(self.ortho)
+        )
         raise ResectionError(
             diagnose.nothing_matched(
                 failed,
@@ -817,12 +820,16 @@ class _Solve:
                 above_ground_m=float(pose0.center[2]) - terrain,
                 sigma_z_m=approx.sigma_z_m,
                 requested=self.opt.n_landmarks if self.landmarks is None else None,
-                uncovered=diagnose.footprint_uncovered(
-                    *_footprint_cover(pose0, self.camera, scene), str(self.dem), str(self.ortho)
-                ),
+                uncovered=uncovered,
             )
             + diagnose.angles_in_radians(
                 (approx.heading, approx.pitch, approx.roll), approx.sigma_angle_deg
+            )
+            # A footprint far larger than the rasters: a z in feet is one cause.
+            + (
+                ""
+                if uncovered is None
+                else diagnose.height_in_feet(float(pose0.center[2]), terrain, "the approximate z")
             )
         )
 

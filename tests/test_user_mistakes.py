@@ -127,11 +127,11 @@ def test_the_same_path_for_two_outputs_is_refused(
     "photo, ortho, dem, option, other",
     [
         ("ortho", "ortho", "dem", "--ortho", "PHOTO"),  # the ortho given as the photo
-        ("photo", "dem", "dem", "--dem", "--ortho"),  # one raster for both
+        ("dem", "ortho", "dem", "--dem", "PHOTO"),
     ],
-    ids=["photo-is-the-ortho", "ortho-is-the-dem"],
+    ids=["photo-is-the-ortho", "photo-is-the-dem"],
 )
-def test_one_file_for_two_image_inputs_is_refused(
+def test_the_photo_given_as_the_ortho_or_dem_is_refused(
     photo: str,
     ortho: str,
     dem: str,
@@ -353,3 +353,21 @@ def test_urls_are_named_as_urls(tmp_path: Path, capsys: pytest.CaptureFixture[st
         code, so, se = _run(args, capsys)
         _one_line_error(code, so, se, f"{words}: a URL", "local files")
     assert list(tmp_path.iterdir()) == []
+
+
+# -- approximate pose ------------------------------------------------------------------------------
+
+
+def test_approx_height_in_feet_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """z in feet (3274.5 for 998.1 m): the footprint was 4.5 times too large and the error
+    named only the rasters' cover ("fill the DEM's voids ..."), not the unit."""
+    a = json.loads((SAMPLE / f"{PHOTO}.approx.json").read_text())
+    z = a["z"]
+    a["z"] = round(z / 0.3048, 2)
+    p = tmp_path / "approx.json"
+    p.write_text(json.dumps(a))
+    args = ["solve", SAMPLE / f"{PHOTO}.jpg", "--ortho", SAMPLE / "ortho.tif",
+            "--dem", SAMPLE / "dem.tif", "--camera", SAMPLE / "camera.json",
+            "--approx", p, "--landmark-count", "40", "--quiet"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, f"z={a['z']:g} m", f"if it is in feet it is {z:.1f} m", "metres")
