@@ -371,3 +371,60 @@ def test_approx_height_in_feet_is_named(tmp_path: Path, capsys: pytest.CaptureFi
             "--approx", p, "--landmark-count", "40", "--quiet"]  # fmt: skip
     code, so, se = _run(args, capsys)
     _one_line_error(code, so, se, f"z={a['z']:g} m", f"if it is in feet it is {z:.1f} m", "metres")
+
+
+# -- truncated rasters -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("which", ["ortho", "dem"])
+def test_truncated_rasters_are_named_as_truncated(
+    which: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A partial download of the ortho or DEM: its header reads, its tiles do not. The DEM
+    said "georeg: error: Read failed. See previous exception for details." (no file, no
+    cause), the ortho "... (Read failed. See previous exception for details.)"."""
+    src = SAMPLE / f"{which}.tif"
+    cut = tmp_path / f"{which}_part.tif"
+    cut.write_bytes(src.read_bytes()[: {"ortho": 1_000_000, "dem": 300_000}[which]])
+    truth = json.loads((SAMPLE / f"{PHOTO}.truth.json").read_text())["pose"]
+    pose = ",".join(str(v) for v in [*truth["center"], truth["heading"], truth["pitch"],
+                                     truth["roll"]])  # fmt: skip
+    refs = {"ortho": SAMPLE / "ortho.tif", "dem": SAMPLE / "dem.tif", which: cut}
+    s = {"photo": SAMPLE / f"{PHOTO}.jpg", "camera": SAMPLE / "camera.json",
+         "approx": SAMPLE / f"{PHOTO}.approx.json", **refs}  # fmt: skip
+    runs = [_solve(s) + ["--out", tmp_path / "R.json"],
+            ["synth", "--ortho", refs["ortho"], "--dem", refs["dem"], "--camera", s["camera"],
+             "--pose", pose, "--out", tmp_path / "p.png"]]  # fmt: skip
+    if which == "dem":
+        runs.append(["ortho", s["photo"], "--dem", cut, "--camera", s["camera"],
+                     "--pose", pose, "--out", tmp_path / "o.tif"])  # fmt: skip
+    for args in runs:
+        code, so, se = _run(args, capsys)
+        line = _one_line_error(code, so, se, f"{cut}: cannot read", "truncated or corrupt",
+                               "got ")  # fmt: skip
+        assert "See previous exception" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == [cut.name]
+
+
+def test_an_unwrapped_rasterio_read_error_names_gdals_reasons(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The last resort for a read no reader wraps: GDAL's reasons down the chain, not
+    rasterio's "See previous exception for details"."""
+    import rasterio.errors
+
+    import georeg.formats
+
+    def cut(path: Any) -> Any:
+        try:
+            raise RuntimeError("x.tif, band 1: IReadBlock failed at X offset 2, Y offset 0")
+        except RuntimeError as e:
+            raise rasterio.errors.RasterioIOError(
+                "Read failed. See previous exception for details."
+            ) from e
+
+    monkeypatch.setattr(georeg.formats, "read_correspondences", cut)
+    csv = tmp_path / "c.csv"
+    csv.write_text("id,X,Y,Z,x,y\n")
+    code, so, se = _run(["resect", csv, "--camera", SAMPLE / "camera.json"], capsys)
+    _one_line_error(code, so, se, "x.tif, band 1: IReadBlock failed", "truncated or corrupt")

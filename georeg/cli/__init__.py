@@ -399,6 +399,12 @@ def _run_reporting_errors(fn: Callable[..., Any], args: Any, kwargs: Any) -> Any
     except GeoregError as e:
         fail(str(e))
     except OSError as e:
+        if e.filename is None and e.__cause__ is not None:
+            # rasterio's "Read failed. See previous exception for details." of a read that
+            # no reader wrapped: GDAL's reasons are down the chain (they name the file).
+            from ..geo.raster import read_failure
+
+            fail(read_failure(e))
         fail(f"{e.filename or ''}: {e.strerror or e}".lstrip(": "))
     except Exception as e:  # last resort: no traceback for the user
         if os.environ.get("GEOREG_DEBUG"):

@@ -50,6 +50,7 @@ __all__ = [
     "geotiff_profile",
     "geotiff_writer",
     "remap_bilinear",
+    "read_failure",
 ]
 
 
@@ -339,6 +340,29 @@ def gdal_name(path: str | Path) -> str:
     return p if "&" in wkt else f"vrt://{p}?a_srs={wkt}"
 
 
+#: GDAL's words for pixel data cut short or damaged (a partial download or copy).
+_CUT = ("got ", "read error", "tiffreadencoded", "ireadblock failed", "premature end",
+        "corrupt", "decompress", "truncated")  # fmt: skip
+
+
+def read_failure(e: BaseException) -> str:
+    """What a failed read of a raster's pixels says, for a message that already names the
+    file: GDAL's own reasons down the exception chain (rasterio's top message is only "Read
+    failed. See previous exception for details."), and, when they say the data is cut or
+    damaged, that the file is truncated or corrupt."""
+    parts: list[str] = []
+    c: BaseException | None = e
+    while c is not None and len(parts) < 8:
+        text = " ".join(str(c).split()).rstrip(".")
+        if text and "see previous exception" not in text.lower() and text not in parts:
+            parts.append(text)
+        c = c.__cause__ or c.__context__
+    why = "; ".join(parts[-2:]) or type(e).__name__
+    if any(w in why.lower() for w in _CUT):
+        why += "; the file is truncated or corrupt (a partial download or copy?): get it again"
+    return why
+
+
 def _open(path: str | Path) -> Any:
     p = str(path)
     # GDAL's in-memory and archive file systems (/vsimem/ of a rasterio MemoryFile, /vsizip/)
@@ -612,7 +636,7 @@ def _read_bands(
             )
             return out, tr, dcrs, ds.count
         except RasterioError as e:
-            raise InputError(f"{path}: cannot read/reproject raster ({e})") from None
+            raise InputError(f"{path}: cannot read/reproject raster ({read_failure(e)})") from None
 
 
 #: Largest source window (pixels) read at full resolution for a reprojection onto a coarser

@@ -44,6 +44,7 @@ from .raster import (
     expand_palette,
     gdal_masks_apply,
     palette_rgb,
+    read_failure,
 )
 from .viewing import HeightGrid
 
@@ -233,8 +234,11 @@ def check_dem_nodata(dem: str | Path, wcrs: CRS, bounds: Bounds, nodata: float |
         k = max(1, math.ceil(max(win.width, win.height) / _NODATA_PROBE_PX))
         shape = (max(1, int(win.height) // k), max(1, int(win.width) // k))
         kw: dict[str, Any] = dict(window=win, out_shape=shape, resampling=Resampling.nearest)
-        z = ds.read(1, out_dtype=np.float64, **kw)
-        ok = (ds.read_masks(1, **kw) > 0) & np.isfinite(z)
+        try:
+            z = ds.read(1, out_dtype=np.float64, **kw)
+            ok = (ds.read_masks(1, **kw) > 0) & np.isfinite(z)
+        except RasterioError as e:  # it said "Read failed. See previous exception ..." alone
+            raise InputError(f"{dem}: cannot read its heights ({read_failure(e)})") from None
     if nodata is not None:
         ok &= z != nodata
     cause = diagnose.undeclared_dem_nodata(str(dem), z, ok, nodata is not None)
@@ -598,7 +602,8 @@ def _read(
                 else:
                     grey, mask = _read_strips(ds, win, k, strip_h, bands, alpha, nodata)
         except (RasterioError, MemoryError) as e:
-            raise InputError(f"{path}: cannot read the window the photo needs ({e})") from None
+            why = read_failure(e) if isinstance(e, RasterioError) else str(e)
+            raise InputError(f"{path}: cannot read the window the photo needs ({why})") from None
         tr = ds.window_transform(win) @ Affine.scale(k, k)
         return Raster(grey, mask, tr, src, str(path)), k
 
