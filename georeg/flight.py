@@ -456,6 +456,10 @@ def run_job(
     inputs = job_inputs(job, shared)
     try:
         if job.approx is None:
+            from .photo import check_readable
+
+            # A file that is no image has no tags either: that is its failure, not the prior.
+            check_readable(job.photo)
             raise InputError(NO_APPROX)
         cam = Camera.from_dict(camera)
         if "file" in job.approx:

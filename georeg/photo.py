@@ -71,6 +71,7 @@ __all__ = [
     "is_tiff",
     "photo_size",
     "check_photo_size",
+    "check_readable",
 ]
 
 #: First four bytes of a TIFF (little/big endian) and of a BigTIFF.
@@ -354,6 +355,24 @@ def photo_size(path: str | Path) -> tuple[int, int] | None:
     if head[:4] in _TIFF_MAGIC:
         return _tiff_size(p)
     return _pillow_size(p, head)
+
+
+def check_readable(path: str | Path) -> None:
+    """Refuse, from its first bytes and header only, a file no photo reader opens (an empty
+    file, text or HTML named .jpg, a broken header).
+
+    Raises
+    ------
+    InputError
+        As :func:`photo_size`, and ``"<path>: not a readable image (TIFF, JPEG or PNG)"``
+        for a file whose format neither Pillow nor OpenCV recognises.
+    """
+    if photo_size(path) is not None:
+        return
+    import cv2
+
+    if not cv2.haveImageReader(str(path)):
+        raise _unreadable(Path(path))
 
 
 #: EXIF Orientation values that turn the image by 90 degrees, as viewers apply them.

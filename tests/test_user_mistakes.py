@@ -428,3 +428,23 @@ def test_an_unwrapped_rasterio_read_error_names_gdals_reasons(
     csv.write_text("id,X,Y,Z,x,y\n")
     code, so, se = _run(["resect", csv, "--camera", SAMPLE / "camera.json"], capsys)
     _one_line_error(code, so, se, "x.tif, band 1: IReadBlock failed", "truncated or corrupt")
+
+
+def test_flight_names_files_that_are_no_images(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A zero-byte or text file named .jpg among the photos (a failed copy) was counted
+    "without an approximate pose", the reason of a photo without tags: it is not an image."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    (photos / "zero.jpg").write_bytes(b"")
+    (photos / "page.jpg").write_text("<html>404 Not Found</html>\n")
+    shutil.copyfile(SAMPLE / "nadir.jpg", photos / "notags.jpg")  # no tags, no approx.json
+    out = tmp_path / "out"
+    args = ["flight", photos, "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", SAMPLE / "camera.json", "--out", out]  # fmt: skip
+    code, so, _ = _run(args, capsys)
+    assert code == 3
+    for name in ("zero.jpg", "page.jpg"):
+        assert f"{name}: failed: {photos / name}: not a readable image" in so, so
+    assert "notags.jpg: no approximate pose" in so, so
