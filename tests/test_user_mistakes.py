@@ -448,3 +448,30 @@ def test_flight_names_files_that_are_no_images(
     for name in ("zero.jpg", "page.jpg"):
         assert f"{name}: failed: {photos / name}: not a readable image" in so, so
     assert "notags.jpg: no approximate pose" in so, so
+
+
+# -- resect ----------------------------------------------------------------------------------------
+
+
+def test_resect_degrees_beside_metres_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """X, Y in degrees (a GPS export) beside Z in metres: "no significant consensus: largest
+    consensus has 3 of 20 data ...", without the file or the cause."""
+    import numpy as np
+
+    from georeg.problems import aerial_problem
+
+    prob = aerial_problem(20, 1.0, seed=0)
+    world = np.array(prob.world, float)
+    world[:, 0] = 21.0 + (world[:, 0] - world[:, 0].mean()) / 1e5
+    world[:, 1] = -34.0 + (world[:, 1] - world[:, 1].mean()) / 1.1e5
+    csv = tmp_path / "corr.csv"
+    rows = [f"L{i},{X[0]:.9f},{X[1]:.9f},{X[2]:.3f},{u[0]:.3f},{u[1]:.3f}"
+            for i, (X, u) in enumerate(zip(world, prob.image, strict=True))]  # fmt: skip
+    csv.write_text("id,X,Y,Z,x,y\n" + "\n".join(rows) + "\n")
+    cam = tmp_path / "camera.json"
+    cam.write_text(json.dumps(prob.camera.to_dict()))
+    code, so, se = _run(["resect", csv, "--camera", cam, "--crs", "EPSG:32734"], capsys)
+    _one_line_error(code, so, se, f"{csv}: ", "look like longitude and latitude in degrees",
+                    "one metric frame")  # fmt: skip

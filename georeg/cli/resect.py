@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from .. import _jit
-from ..errors import InputError
+from ..errors import InputError, ResectionError
 from . import (
     OutFile,
     camera_option,
@@ -146,6 +146,11 @@ def resect_command(
     except InputError as e:
         # Too few, duplicate or degenerate correspondences: a property of the file.
         raise InputError(f"{correspondences}: {e}") from None
+    except ResectionError as e:
+        hint = _degrees_hint(corr.world)
+        if not hint:
+            raise
+        raise ResectionError(f"{correspondences}: {e}{hint}") from None
     looks_up = diagnose.looking_up_from_below(
         res.pose.R, res.pose.center, corr.world[np.asarray(res.inliers, bool), 2]
     )
@@ -159,6 +164,26 @@ def resect_command(
             formats.resection_to_dict(res, corr.ids, crs=crs, command="resect", inputs=inputs),
         )
         click.echo(f"wrote {out_path}")
+
+
+def _degrees_hint(world: Any) -> str:
+    """For a resection that found no consensus: X, Y that look like longitude and latitude
+    (all within +-180, +-90 and spanning less than a degree) beside Z in metres, or "". A
+    pose needs X, Y, Z in one metric frame; in degrees the map points are a 100 000 times
+    too close together and no triple agrees ("no significant consensus", nothing more)."""
+    import numpy as np
+
+    xy = np.asarray(world, float)[:, :2]
+    if not (np.all(np.abs(xy[:, 0]) <= 180.0) and np.all(np.abs(xy[:, 1]) <= 90.0)):
+        return ""
+    span = np.ptp(xy, axis=0)
+    if float(span.max()) >= 1.0:
+        return ""
+    return (
+        f"; X, Y look like longitude and latitude in degrees (they span {span[0]:.4g} x "
+        f"{span[1]:.4g}) beside Z in metres: give X, Y, Z in one metric frame (a projected "
+        "CRS such as the UTM zone)"
+    )
 
 
 def _check_image_points(corr: Any, camera: Any, path: Path) -> None:
