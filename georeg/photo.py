@@ -420,6 +420,31 @@ def _tiff_page_of_size(p: Path, size: tuple[int, int]) -> tuple[int, int] | None
     return None
 
 
+def _georeferenced(p: Path) -> str:
+    """For a photo of the wrong size: that it is a georeferenced raster (a CRS and a
+    geotransform: an ortho or a DEM given as the photo?), else "" (for a message only)."""
+    import rasterio
+
+    try:
+        if not is_tiff(p):
+            return ""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with rasterio.open(p) as ds:
+                if ds.crs is None or ds.transform.is_identity:
+                    return ""
+                name = ds.crs.to_string()
+                unit = "degree" if ds.crs.is_geographic else ds.crs.linear_units
+                cell = f"{abs(ds.transform.a):g} {unit}"
+                kind = f"{ds.count} band(s) of {ds.dtypes[0]}"
+    except Exception:  # noqa: BLE001 - only a hint for a message
+        return ""
+    return (
+        f"it is a georeferenced raster ({name}, cells of {cell}, {kind}): the "
+        "orthophoto or the DEM given as the photo?"
+    )
+
+
 def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None:
     """Check, from the header only, that the photo has the camera's size.
 
@@ -457,6 +482,9 @@ def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None
             f"the first ({w}x{h}, a preview?): extract page {n} first (gdal_translate "
             f"GTIFF_DIR:{n}:{path} photo.tif, or tiffsplit)"
         )
+    ref = _georeferenced(Path(path))
+    if ref:
+        why += f"; {ref}"
     turn = _exif_orientation(Path(path))
     if (w, h) == (ch, cw) and turn in _TURNED:
         why += (

@@ -149,6 +149,20 @@ def test_the_photo_given_as_the_ortho_or_dem_is_refused(
                     f"the same file as {other}", "two files")  # fmt: skip
 
 
+def test_a_copy_of_the_ortho_as_the_photo_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A copy of the ortho (not the --ortho file) given as the photo: the size mismatch sent
+    the user after the camera ("resized or cropped, or ... another camera's") only."""
+    copy = tmp_path / "photo.tif"
+    shutil.copyfile(SAMPLE / "ortho.tif", copy)
+    s = {"photo": copy, "ortho": SAMPLE / "ortho.tif", "dem": SAMPLE / "dem.tif",
+         "camera": SAMPLE / "camera.json", "approx": SAMPLE / f"{PHOTO}.approx.json"}  # fmt: skip
+    code, so, se = _run(_solve(s), capsys)
+    _one_line_error(code, so, se, f"{copy}: size 3000x3000", "a georeferenced raster (EPSG:32734",
+                    "the orthophoto or the DEM given as the photo?")  # fmt: skip
+
+
 def test_an_output_folder_may_be_an_input_folder(
     inputs: dict[str, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
