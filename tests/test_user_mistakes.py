@@ -275,6 +275,21 @@ def landmark_points(
     return [(d["id"], d["x"], d["y"], d["z"]) for d in lms]
 
 
+def test_landmark_csv_in_latitude_longitude_columns_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A GCP list exported as id,lat,lon,z: 'header needs columns id,x,y[,z]' did not say that
+    degrees go in a GeoJSON."""
+    from georeg.errors import InputError
+    from georeg.features.landmarks import read_landmarks
+
+    p = tmp_path / "gcp.csv"
+    p.write_text("id,lat,lon,z\nA,-34.06,21.17,250\n")
+    with pytest.raises(InputError, match=r"gcp.csv, line 1: header .* latitude and longitude "
+                       r"are not read from a CSV .* GeoJSON"):  # fmt: skip
+        read_landmarks(p)
+
+
 def _lonlat(x: float, y: float) -> tuple[float, float]:
     from pyproj import Transformer
 

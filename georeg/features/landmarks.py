@@ -582,7 +582,15 @@ def _read_csv(p: Path, text: str) -> list[Landmark]:
     for need in ("id", "x", "y"):
         if need not in cols:
             shown = repr(header) if len(repr(header)) <= 120 else repr(header)[:117] + "..."
-            raise InputError(f"{p}, line 1: header needs columns id,x,y[,z]; got {shown}")
+            degrees = {"lat", "latitude", "lon", "long", "longitude", "lng"} & set(cols)
+            hint = (
+                "; latitude and longitude are not read from a CSV (its x, y are eastings "
+                "and northings in the ortho's CRS): convert them, or give a GeoJSON of "
+                "Points in longitude, latitude"
+                if degrees
+                else ""
+            )
+            raise InputError(f"{p}, line 1: header needs columns id,x,y[,z]; got {shown}{hint}")
     ii, ix, iy = cols.index("id"), cols.index("x"), cols.index("y")
     iz = cols.index("z") if "z" in cols else None
     out = []
