@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import re
 from collections.abc import Iterator, Mapping
@@ -566,6 +567,22 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
     if metashape_header(raw) is not None:  # its header is a comment: a layout of its own
         return read_metashape(p, raw, crs=crs, default_crs=default_crs)
     text = _without_leading_comments(raw)
+    if text.lstrip().startswith(("{", "[")):
+        # One photo's APPROX.json (or another JSON) as a flight's table: it said "no photo
+        # column ... got '{'".
+        try:
+            kind = json_kind(json.loads(text))
+        except (ValueError, RecursionError):
+            kind = None
+        what = {"approx": "an APPROX.json, one photo's prior", "result": "a RESULT.json",
+                "camera": "a camera file", "truth": "a truth file of georeg synth"}.get(
+            kind or "", "a JSON file"
+        )  # fmt: skip
+        raise InputError(
+            f"{p}: {what}, not a table of priors (a CSV with a row per photo: filename,x,y,z,"
+            "heading,pitch,roll,...); a flight reads each photo's <stem>.approx.json beside "
+            "it when --approx is left out"
+        )
     lines = list(_records(p, text))
     if not lines:
         raise InputError(f"{p}: empty (expected a header line such as filename,x,y,z,...)")

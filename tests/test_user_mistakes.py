@@ -219,6 +219,21 @@ def test_flight_priors_in_the_output_folder_are_refused(
     )
 
 
+def test_flight_approx_that_is_one_photos_json_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One photo's APPROX.json given as the flight's --approx table: "line 1: no photo
+    column: the header needs 'filename' ...; got '{'"."""
+    photos = _flight_folder(tmp_path)
+    args = ["flight", photos, "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", SAMPLE / "camera.json", "--approx", SAMPLE / f"{PHOTO}.approx.json",
+            "--out", tmp_path / "out"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, f"{PHOTO}.approx.json: an APPROX.json, one photo's prior",
+                    "not a table of priors", "<stem>.approx.json beside it")  # fmt: skip
+    assert not (tmp_path / "out").exists()
+
+
 def test_flight_says_which_photos_a_table_leaves_out(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
