@@ -1383,6 +1383,8 @@ def collect(out_dir: str | Path, camera: Camera | str | Path) -> list[dict[str, 
     from .camera_formats import read_camera
 
     out = Path(out_dir)
+    if not isinstance(camera, Camera):  # its orthority_int_param.yaml is rewritten
+        _check_inputs_not_written({"camera": camera}, out, None)
     cam = camera if isinstance(camera, Camera) else read_camera(camera)
     records = []
     for f in sorted(out.glob("*" + RESULT_SUFFIX)):

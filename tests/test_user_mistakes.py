@@ -213,6 +213,9 @@ def test_flight_priors_in_the_output_folder_are_refused(
         code, so, se = _run(["flight", photos, *refs, *args, "--out", out], capsys)
         _one_line_error(code, so, se, f"{file}: the {what} file is one the flight writes",
                         f"output folder {out}", "overwritten")  # fmt: skip
+    args = ["flight", "--collect", *refs, "--camera", cam, "--out", out]
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, f"{cam}: the camera file is one the flight writes")
     assert prior.read_text() == text
     assert sorted(p.name for p in out.iterdir()) == sorted(
         ["orthority_ext_param.csv", "orthority_int_param.yaml", "camera.json"]
