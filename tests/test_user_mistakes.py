@@ -522,3 +522,28 @@ def test_resect_degrees_beside_metres_are_named(
     code, so, se = _run(["resect", csv, "--camera", cam, "--crs", "EPSG:32734"], capsys)
     _one_line_error(code, so, se, f"{csv}: ", "look like longitude and latitude in degrees",
                     "one metric frame")  # fmt: skip
+
+
+# -- an unquoted pattern -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "command, words",
+    [
+        ("flight", ["PHOTOS is one folder, pattern or file", "quote it ('photos/*.jpg')"]),
+        ("solve", ["solve locates one PHOTO", "georeg flight"]),
+    ],
+)
+def test_an_unquoted_pattern_is_named(
+    command: str, words: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``georeg flight photos/*.jpg``: the shell gives every photo, and click said only "Got
+    unexpected extra argument (photos/b.jpg)"."""
+    photos = _flight_folder(tmp_path)
+    names = sorted(photos.iterdir())
+    refs = ["--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", SAMPLE / "camera.json"]  # fmt: skip
+    out = ["--out", tmp_path / "out"] if command == "flight" else []
+    code, so, se = _run([command, *names, *refs, *out], capsys)
+    _one_line_error(code, so, se, "unexpected extra argument", *words)
+    assert not (tmp_path / "out").exists()

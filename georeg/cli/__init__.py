@@ -529,6 +529,26 @@ def cli() -> None:
     """georeg: find where an aerial photo was taken from (RANSAC location determination)."""
 
 
+#: Why a command got more arguments than it takes: an unquoted pattern (``photos/*.jpg``),
+#: which the shell expanded into every photo.
+_EXTRA_ARGUMENTS = {
+    "flight": (
+        ": PHOTOS is one folder, pattern or file, and an unquoted pattern is expanded by the "
+        "shell into every photo; quote it ('photos/*.jpg') or give the folder"
+    ),
+    "solve": ": solve locates one PHOTO (an unquoted pattern expands to every photo); "
+    "georeg flight georegisters several",
+    "ortho": ": ortho rectifies one PHOTO (an unquoted pattern expands to every photo)",
+}
+
+
+def _extra_arguments_hint(e: click.UsageError) -> str:
+    """The likely cause of click's "Got unexpected extra argument(s)", or ""."""
+    if e.ctx is None or "unexpected extra argument" not in e.format_message():
+        return ""
+    return _EXTRA_ARGUMENTS.get(e.ctx.command.name or "", "")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console-script entry point: the exit status (0 ok, 2 bad input/usage, 1 internal,
     130 interrupted)."""
@@ -540,7 +560,8 @@ def main(argv: list[str] | None = None) -> int:
     except click.UsageError as e:
         # One line like every other error, naming the option and value (click's message).
         hint = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
-        click.echo(f"georeg: error: {' '.join(e.format_message().split())}{hint}", err=True)
+        message = " ".join(e.format_message().split()) + _extra_arguments_hint(e)
+        click.echo(f"georeg: error: {message}{hint}", err=True)
         return e.exit_code
     except click.ClickException as e:
         click.echo(f"georeg: error: {' '.join(e.format_message().split())}", err=True)
