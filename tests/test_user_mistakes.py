@@ -547,3 +547,33 @@ def test_an_unquoted_pattern_is_named(
     code, so, se = _run([command, *names, *refs, *out], capsys)
     _one_line_error(code, so, se, "unexpected extra argument", *words)
     assert not (tmp_path / "out").exists()
+
+
+def test_ortho_with_another_photos_result_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``georeg ortho b.jpg --pose-json a.result.json`` (a script's lists one off): b was
+    rectified with a's pose into a plausible, wrong orthophoto, exit 0."""
+    truth = json.loads((SAMPLE / f"{PHOTO}.truth.json").read_text())["pose"]
+    result = {"crs": "EPSG:32734", "center": dict(zip("xyz", truth["center"], strict=True)),
+              "heading_deg": truth["heading"], "pitch_deg": truth["pitch"],
+              "roll_deg": truth["roll"],
+              "inputs": {"files": {"photo": {"path": "photos/a.jpg", "size": 10,
+                                             "sha256": "0" * 64}}}}  # fmt: skip
+    r = tmp_path / "a.result.json"
+    r.write_text(json.dumps(result))
+    photo = tmp_path / "b.jpg"
+    shutil.copyfile(SAMPLE / f"{PHOTO}.jpg", photo)
+    args = ["ortho", photo, "--dem", SAMPLE / "dem.tif", "--camera", SAMPLE / "camera.json",
+            "--pose-json", r, "--out", tmp_path / "o.tif"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, f"--pose-json {r}: the result of another photo (photos/a.jpg)",
+                    f"not of {photo}")  # fmt: skip
+    assert not (tmp_path / "o.tif").exists()
+    # The same name with other content: the photo changed since the solve, a warning.
+    photo = photo.rename(tmp_path / "a.jpg")
+    args[1] = photo
+    code, _, err = _run(args, capsys)
+    assert code == 0, err
+    warned = [ln for ln in err.splitlines() if ln.startswith("WARNING: ")]
+    assert len(warned) == 1 and "had other content when it was solved" in warned[0], err

@@ -228,6 +228,7 @@ def ortho_command(
     working = None
     if pose_json is not None:
         pose_in, pose_crs, working = pose_frames_from_result_json(pose_json)
+        _check_result_of_photo(pose_json, photo)
     else:
         assert pose_text is not None
         pose_crs = crs_option(pose_crs_text, "--pose-crs") or _file_crs(dem)
@@ -252,6 +253,40 @@ def ortho_command(
     centre = (left + grid.transform.a * w_o / 2, top + grid.transform.e * h_o / 2)
     cell = format_cell_size(grid.resolution, grid.crs, at=centre)  # degrees for EPSG:4326
     click.echo(f"wrote {out_path}: {w_o} x {h_o} cells of {cell}, {100.0 * seen:.1f} % seen")
+
+
+def _check_result_of_photo(pose_json: Path, photo: Path) -> None:
+    """Refuse a RESULT.json solved from another photo (by name and content, as its inputs
+    record them): another photo's pose rectifies PHOTO to a plausible, wrong orthophoto
+    (a shifted list of results in a script), silently. The same name with other content
+    (the photo re-saved since) is a warning. Nothing is checked for a result that records
+    no photo, or a film scan's (whose frame image is rectified, not the scan)."""
+    import warnings
+
+    from ..formats import file_record
+
+    d = read_json(pose_json, "pose file")
+    rec = ((d.get("inputs") or {}).get("files") or {}).get("photo") if isinstance(d, dict) else None
+    if not isinstance(rec, dict) or "interior_orientation" in d or not rec.get("sha256"):
+        return
+    solved = str(rec.get("path", ""))
+    same_name = Path(solved).name == photo.name
+    if file_record(photo)["sha256"] == rec["sha256"]:
+        return
+    if same_name:
+        warnings.warn(
+            f"--pose-json {pose_json}: its photo {solved} had other content when it was solved "
+            f"(sha256 {str(rec['sha256'])[:12]}...): {photo} changed since (re-exported, "
+            "edited?); the pose may not fit it",
+            UserWarning,
+            stacklevel=2,
+        )
+        return
+    raise InputError(
+        f"--pose-json {pose_json}: the result of another photo ({solved}), not of {photo} "
+        "(neither its name nor its content match): give the RESULT.json of this photo, or "
+        "the pose with --pose"
+    )
 
 
 def _check_pose_on_dem(dem: Path, pose_in: Pose, pose_crs: CRS, pose: Pose, frame: CRS) -> None:
