@@ -1298,6 +1298,7 @@ def open_reference(
     the reference's accuracy."""
     opt = merge_options(ReferenceOptions, options, shortcuts, "open_reference")
     dem_nodata = opt.dem_nodata
+    _check_rasters_overlap(ortho, dem, wcrs)
     for path in (dem, ortho):
         _check_overlap(path, pose0, wcrs, approx=approx)
     unit = opt.dem_unit if opt.dem_unit is not None else dem_height_unit(dem)
@@ -2151,6 +2152,26 @@ def _footprint_bounds(
     left, bottom = pts_a.min(axis=0) - margin
     right, top = pts_a.max(axis=0) + margin
     return (float(left), float(bottom), float(right), float(top))
+
+
+def _check_rasters_overlap(ortho: str | Path, dem: str | Path, wcrs: CRS) -> None:
+    """Refuse an ortho and a DEM that share no ground: they were blamed on the approximate
+    pose ("the photo's footprint ... lies outside the raster"), whichever the pose."""
+    try:
+        a, b = _extent(ortho, wcrs), _extent(dem, wcrs)
+    except Exception:  # noqa: BLE001 - an extent wcrs cannot hold: the readers name it
+        return
+    if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+        return
+
+    def box(e: tuple[float, float, float, float]) -> str:
+        return f"x {e[0]:.1f}..{e[2]:.1f}, y {e[1]:.1f}..{e[3]:.1f}"
+
+    raise InputError(
+        f"{ortho} and {dem} do not overlap (the ortho covers {box(a)}, the DEM {box(b)} in "
+        f"{wcrs.name}): they are of two places, or one's georeferencing (CRS, geotransform) "
+        "is wrong; give an ortho and a DEM of the photo's area"
+    )
 
 
 def _extent(path: str | Path, wcrs: CRS, pad: float = 0.0) -> tuple[float, float, float, float]:

@@ -577,3 +577,26 @@ def test_ortho_with_another_photos_result_is_refused(
     assert code == 0, err
     warned = [ln for ln in err.splitlines() if ln.startswith("WARNING: ")]
     assert len(warned) == 1 and "had other content when it was solved" in warned[0], err
+
+
+def test_an_ortho_and_dem_of_two_places_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An ortho and a DEM that share no ground (the DEM of the next sheet): the error blamed
+    the approximate pose ("the photo's footprint ... lies outside the raster ...; check the
+    approximate pose and its CRS"), which was not the cause."""
+    import rasterio
+    from affine import Affine
+
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        prof, z = dict(ds.profile), ds.read(1)
+    t = prof["transform"]
+    prof["transform"] = Affine(t.a, t.b, t.c + 10000.0, t.d, t.e, t.f)  # 10 km east
+    dem = tmp_path / "next_sheet.tif"
+    with rasterio.open(dem, "w", **prof) as out:
+        out.write(z, 1)
+    s = {"photo": SAMPLE / f"{PHOTO}.jpg", "ortho": SAMPLE / "ortho.tif", "dem": dem,
+         "camera": SAMPLE / "camera.json", "approx": SAMPLE / f"{PHOTO}.approx.json"}  # fmt: skip
+    code, so, se = _run(_solve(s), capsys)
+    _one_line_error(code, so, se, f"ortho.tif and {dem} do not overlap",
+                    "the DEM x 340000.0..343000.0", "two places")  # fmt: skip
