@@ -103,6 +103,35 @@ def _read_warped(
     return data
 
 
+def _area_off_the_ortho(
+    area: Any, src: CRS, wcrs: CRS, obox: tuple[float, float, float, float], ortho: Any
+) -> str:
+    """The error of a search area that misses the ortho: the ortho's extent in the area's
+    CRS and the likely mix-up (degrees in a projected CRS, x and y swapped), as the
+    approximate pose's (:func:`georeg.diagnose.position_mix_up`)."""
+    from rasterio.warp import transform_bounds
+
+    from . import diagnose
+
+    x0, y0, x1, y1 = (float(v) for v in area)
+    try:
+        e0, e1, e2, e3 = (float(v) for v in transform_bounds(wcrs, src, *obox))
+    except Exception:  # noqa: BLE001 - only for the message
+        return f"--search-area {area} does not overlap the ortho {ortho}"
+    ext = (e0, e1, e2, e3)
+    mid = ((x0 + x1) / 2.0, (y0 + y1) / 2.0)
+    hint = diagnose.position_mix_up(*mid, src.is_projected, ext, "--search-area").replace(
+        "give the CRS as EPSG:4326, or the fields longitude and latitude",
+        "give --approx-crs EPSG:4326",
+    )
+    d = 1 if src.is_projected else 6
+    return (
+        f"--search-area {x0:.10g},{y0:.10g},{x1:.10g},{y1:.10g} does not overlap the ortho {ortho} "
+        f"(extent x {ext[0]:.{d}f}..{ext[2]:.{d}f}, y {ext[1]:.{d}f}..{ext[3]:.{d}f} in "
+        f"{src.name})" + (f"; {hint}" if hint else "; check the area and --approx-crs")
+    )
+
+
 def search_approx(
     photo: NDArray[np.floating],
     ortho: str | Path,
@@ -164,7 +193,7 @@ def search_approx(
             min(box[3], obox[3]),
         )
         if not (box[2] > box[0] and box[3] > box[1]):
-            raise InputError(f"--search-area {search_area} does not overlap the ortho {ortho}")
+            raise InputError(_area_off_the_ortho(search_area, src, wcrs, obox, ortho))
     hr = height_range or DEFAULT_HEIGHT_RANGE_M
     opt = options or SearchOptions()
     h, w = photo.shape

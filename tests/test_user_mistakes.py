@@ -600,3 +600,24 @@ def test_an_ortho_and_dem_of_two_places_are_named(
     code, so, se = _run(_solve(s), capsys)
     _one_line_error(code, so, se, f"ortho.tif and {dem} do not overlap",
                     "the DEM x 340000.0..343000.0", "two places")  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "area, words",
+    [
+        ("21.1,-34.1,21.2,-34.0", ["look like longitude and latitude", "--approx-crs EPSG:4326"]),
+        ("6228000,331000,6229000,332000", ["x and y look swapped", "x=331500, y=6228500"]),
+    ],
+    ids=["degrees", "swapped"],
+)
+def test_a_search_area_off_the_ortho_names_the_mix_up(
+    area: str, words: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It said "--search-area (21.1, -34.1, 21.2, -34.0) does not overlap the ortho ortho.tif",
+    without the ortho's extent or the likely cause."""
+    args = ["solve", SAMPLE / "nadir.jpg", "--ortho", SAMPLE / "ortho.tif",
+            "--dem", SAMPLE / "dem.tif", "--camera", SAMPLE / "camera.json",
+            "--search-area", area, "--quiet"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, f"--search-area {area.replace('-34.0', '-34')} does not "
+                    "overlap", "extent x 330000.0..333000.0", *words)  # fmt: skip
