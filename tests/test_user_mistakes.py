@@ -121,6 +121,15 @@ def test_the_same_path_for_two_outputs_is_refused(
     code, so, se = _run(args, capsys)
     _one_line_error(code, so, se, "--truth", "the same path as --out")
     assert not p.exists()
+    # Two output folders may be one: flight --ortho-dir OUT (its files have their own names).
+    from georeg.cli import check_outputs_against_inputs
+    from georeg.cli.flight import flight_command
+
+    refs = ["--ortho", f["ortho"], "--dem", f["dem"], "--camera", f["camera"]]
+    out = str(tmp_path / "out")
+    args = [str(f["photo"]), *map(str, refs), "--out", out, "--ortho-dir", out]
+    ctx = flight_command.make_context("flight", args)
+    check_outputs_against_inputs(ctx)  # no error
 
 
 @pytest.mark.parametrize(

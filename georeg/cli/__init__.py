@@ -341,8 +341,10 @@ def check_outputs_against_inputs(ctx: click.Context) -> None:
                     f"{name} {out}: is the {other} {what} (an input): writing there would "
                     f"overwrite it; give {name} another path"
                 )
-        for other, path, _ in outputs[:i]:
-            if _real(out) == _real(path):
+        for other, path, other_is_dir in outputs[:i]:
+            # Two output folders may be one (flight --ortho-dir OUT: its files have names
+            # of their own); a file is never another output.
+            if not (is_dir and other_is_dir) and _real(out) == _real(path):
                 raise InputError(
                     f"{name} {out}: the same path as {other}; give each output its own path"
                 )
