@@ -1126,7 +1126,14 @@ def flight(
         if not Path(path).is_file() and not Path(path).is_dir():  # a folder: check_raster
             raise InputError(f"{path}: no such {what} file")
         check_raster(path)  # a reference every photo would fail on stops the flight here
-    jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem))
+    # The flight's own orthophotos are no photos of it (--ortho-dir PHOTOS: a rerun took
+    # <stem>.ortho.tif for a photo "without an approximate pose").
+    own: tuple[Path, ...] = ()
+    if opts.ortho_dir is not None and Path(opts.ortho_dir).is_dir():
+        from .flight_ortho import ORTHO_SUFFIX
+
+        own = tuple(Path(opts.ortho_dir).glob("*" + ORTHO_SUFFIX))
+    jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem, *own))
     spaced = [j.name for j in jobs if not _exportable(j.name)]
     if spaced:
         more = f" and {len(spaced) - 1} more" if len(spaced) > 1 else ""

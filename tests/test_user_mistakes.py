@@ -630,3 +630,22 @@ def test_a_search_area_off_the_ortho_names_the_mix_up(
     code, so, se = _run(args, capsys)
     _one_line_error(code, so, se, f"--search-area {area.replace('-34.0', '-34')} does not "
                     "overlap", "extent x 330000.0..333000.0", *words)  # fmt: skip
+
+
+def test_flight_orthos_written_among_the_photos_are_no_photos(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--ortho-dir PHOTOS: the rerun took the flight's own <stem>.ortho.tif for a photo
+    "without an approximate pose" (exit 3)."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for name in (f"{PHOTO}.jpg", f"{PHOTO}.approx.json"):
+        shutil.copyfile(SAMPLE / name, photos / name)
+    args = ["flight", photos, "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", SAMPLE / "camera.json", "--out", tmp_path / "out",
+            "--ortho-dir", photos]  # fmt: skip
+    for _ in range(2):
+        code, so, err = _run(args, capsys)
+        assert code == 0, so + err
+        assert "1 of 1 photos georegistered" in so, so
+    assert (photos / f"{PHOTO}.ortho.tif").is_file()
