@@ -657,7 +657,7 @@ def synthesize(
     if bounds is None:
         raise InputError(
             f"the photo at {[round(float(v), 3) for v in pose.center]} sees none of the DEM "
-            f"{dem_path} (check the pose and its CRS)"
+            f"{dem_path} ({_pose_mix_up(dem_path, pose, wcrs) or 'check the pose and its CRS'})"
         )
     check_dem_nodata(dem_path, wcrs, bounds, opt.dem_nodata)  # -32768 would render as pits
     ortho_resolution = opt.ortho_resolution
@@ -717,6 +717,28 @@ def _pose_in_working_frame(crs: Any, pose: Pose) -> tuple[Any, Pose]:
         stacklevel=3,
     )
     return wcrs, Pose.from_heading_pitch_roll(center, *hpr)
+
+
+def _pose_mix_up(dem_path: str | Path, pose: Pose, wcrs: Any) -> str:
+    """The likely mix-up of a pose that sees none of the DEM (degrees in a projected CRS, x
+    and y swapped: :func:`georeg.diagnose.position_mix_up`, as solve's), or ""."""
+    from rasterio.warp import transform_bounds
+
+    from . import diagnose
+    from .geo.raster import _open, dataset_bounds
+
+    try:
+        with _open(dem_path) as ds:
+            e = transform_bounds(ds.crs, wcrs, *dataset_bounds(ds), densify_pts=21)
+        ext = (float(e[0]), float(e[1]), float(e[2]), float(e[3]))
+        x, y = float(pose.center[0]), float(pose.center[1])
+        hint = diagnose.position_mix_up(x, y, wcrs.is_projected, ext, "--pose")
+        return hint.replace(
+            "give the CRS as EPSG:4326, or the fields longitude and latitude",
+            "give --crs EPSG:4326",
+        )
+    except Exception:  # noqa: BLE001 - only a hint for a message
+        return ""
 
 
 def _gb(n: float) -> str:

@@ -649,3 +649,26 @@ def test_flight_orthos_written_among_the_photos_are_no_photos(
         assert code == 0, so + err
         assert "1 of 1 photos georegistered" in so, so
     assert (photos / f"{PHOTO}.ortho.tif").is_file()
+
+
+# -- synth -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "pose, words",
+    [
+        ("21.17,-34.06,1000,200,45,1.5", ["look like longitude and latitude", "--crs EPSG:4326"]),
+        ("6229401.8,331623.6,1029,200,45,1.5", ["x and y look swapped"]),
+    ],
+    ids=["degrees", "swapped"],
+)
+def test_synth_pose_off_the_dem_names_the_mix_up(
+    pose: str, words: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It said "sees none of the DEM dem.tif (check the pose and its CRS)" alone."""
+    args = ["synth", "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", SAMPLE / "camera.json", "--pose", pose,
+            "--out", tmp_path / "p.png"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, "sees none of the DEM", *words)
+    assert list(tmp_path.iterdir()) == []
