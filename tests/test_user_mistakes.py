@@ -2,9 +2,12 @@
 
 A real user's slips with the sample scene: an output path that is one of the inputs, the same
 path for two outputs, the ortho given as the photo, a flight rerun into the folder that holds
-its priors, a misspelt camera field, a table of priors that leaves photos out. Each bad input
-is one ``georeg: error:`` line naming the file or option and the cause, exit status 2, and
-every input file is left as it was.
+its priors or with its orthophotos among the photos, a table of priors that leaves photos out,
+a misspelt camera field, landmarks, a search area or a pose in degrees or with x and y swapped,
+heights in feet, an ortho and a DEM of two places, a truncated raster, a URL, an unquoted
+pattern, another photo's RESULT.json. Each bad input is one ``georeg: error:`` line naming
+the file or option and the likely cause, exit status 2, and every input file is left as it
+was.
 """
 
 from __future__ import annotations
