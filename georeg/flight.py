@@ -172,6 +172,21 @@ def _not_excluded(files: list[Path], exclude: tuple[str | Path, ...]) -> list[Pa
     return [f for f in files if not any(_same_file(f, e) for e in skip)]
 
 
+def _own_orthos_dropped(files: list[Path]) -> list[Path]:
+    """``files`` without the orthophotos a flight wrote beside its photos (``--ortho-dir``
+    the photos' folder): ``<stem>.ortho.tif`` next to photo ``<stem>.*`` is no photo."""
+    from .flight_ortho import ORTHO_SUFFIX
+
+    photos = {(f.parent, f.stem) for f in files if not f.name.endswith(ORTHO_SUFFIX)}
+    return [
+        f
+        for f in files
+        if not (
+            f.name.endswith(ORTHO_SUFFIX) and (f.parent, f.name[: -len(ORTHO_SUFFIX)]) in photos
+        )
+    ]
+
+
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return os.path.samefile(a, b)
@@ -304,7 +319,7 @@ def find_jobs(
         files = sorted(f for f in listed if _is_photo(f))
         if not files and not any(c in str(p) for c in "*?["):
             raise InputError(f"{p}: no such folder, file or pattern")
-    files = _not_excluded(files, exclude)
+    files = _own_orthos_dropped(_not_excluded(files, exclude))
     if not files:
         raise InputError(
             f"{p}: no photo found ({', '.join(PHOTO_SUFFIXES)})" + _undecodable_hint(listed)

@@ -652,6 +652,10 @@ def test_flight_orthos_written_among_the_photos_are_no_photos(
         assert code == 0, so + err
         assert "1 of 1 photos georegistered" in so, so
     assert (photos / f"{PHOTO}.ortho.tif").is_file()
+    # A rerun without --ortho-dir: the ortho beside its photo is not a photo either.
+    code, so, err = _run(args[:-2], capsys)
+    assert code == 0, so + err
+    assert "1 of 1 photos georegistered" in so, so
 
 
 # -- synth -------------------------------------------------------------------------------------
