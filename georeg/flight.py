@@ -172,6 +172,21 @@ def _not_excluded(files: list[Path], exclude: tuple[str | Path, ...]) -> list[Pa
     return [f for f in files if not any(_same_file(f, e) for e in skip)]
 
 
+def _own_orthos_dropped(files: list[Path]) -> list[Path]:
+    """``files`` without the orthophotos a flight wrote beside its photos (``--ortho-dir``
+    the photos' folder): ``<stem>.ortho.tif`` next to photo ``<stem>.*`` is no photo."""
+    from .flight_ortho import ORTHO_SUFFIX
+
+    photos = {(f.parent, f.stem) for f in files if not f.name.endswith(ORTHO_SUFFIX)}
+    return [
+        f
+        for f in files
+        if not (
+            f.name.endswith(ORTHO_SUFFIX) and (f.parent, f.name[: -len(ORTHO_SUFFIX)]) in photos
+        )
+    ]
+
+
 def _same_file(a: Path, b: Path) -> bool:
     try:
         return os.path.samefile(a, b)
@@ -201,6 +216,23 @@ def _rows_for(rows: list[ApproxRow], files: list[Path], where: str) -> dict[Path
             )
         out[hits[0]] = row
     return out
+
+
+def _warn_unlisted(left: list[Path], table: str) -> None:
+    """Warn of the photos found that a table of priors does not list: they are not flown
+    (the table is the flight), which the summary, counting only the flight's photos, did not
+    say: "1 of 1 photos georegistered" of a folder of 300."""
+    if not left:
+        return
+    names = ", ".join(f.name for f in left[:3]) + (
+        f" and {len(left) - 3} more" if len(left) > 3 else ""
+    )
+    warnings.warn(
+        f"{table}: {len(left)} photo(s) found are not in the table and are left out of the "
+        f"flight: {names}; add rows for them to solve them too",
+        UserWarning,
+        stacklevel=3,
+    )
 
 
 def _case_hint(listed: str, files: list[Path]) -> str:
@@ -287,7 +319,7 @@ def find_jobs(
         files = sorted(f for f in listed if _is_photo(f))
         if not files and not any(c in str(p) for c in "*?["):
             raise InputError(f"{p}: no such folder, file or pattern")
-    files = _not_excluded(files, exclude)
+    files = _own_orthos_dropped(_not_excluded(files, exclude))
     if not files:
         raise InputError(
             f"{p}: no photo found ({', '.join(PHOTO_SUFFIXES)})" + _undecodable_hint(listed)
@@ -300,6 +332,7 @@ def find_jobs(
         if rows is None:
             rows = read_approx_csv(approx_csv, crs=approx_crs)
         table = _rows_for(rows, files, str(approx_csv))
+        _warn_unlisted([f for f in files if f not in table], str(approx_csv))
         files = sorted(table, key=lambda f: table[f].line)
         source = str(approx_csv)
     stems: dict[str, Path] = {}
@@ -438,6 +471,10 @@ def run_job(
     inputs = job_inputs(job, shared)
     try:
         if job.approx is None:
+            from .photo import check_readable
+
+            # A file that is no image has no tags either: that is its failure, not the prior.
+            check_readable(job.photo)
             raise InputError(NO_APPROX)
         cam = Camera.from_dict(camera)
         if "file" in job.approx:
@@ -1097,12 +1134,21 @@ def flight(
     _no_solve_options(shortcuts)
     opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
     camera_path = None if isinstance(camera, Camera) else Path(camera)
+    given = {"photos": photos, "approx": approx, "camera": camera_path, "ortho": ortho, "dem": dem}
+    _check_inputs_not_written(given, Path(out_dir), opts.ortho_dir)
     cam = camera if isinstance(camera, Camera) else read_camera(camera_path)  # type: ignore[arg-type]
     for what, path in (("ortho", ortho), ("dem", dem)):
         if not Path(path).is_file() and not Path(path).is_dir():  # a folder: check_raster
             raise InputError(f"{path}: no such {what} file")
         check_raster(path)  # a reference every photo would fail on stops the flight here
-    jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem))
+    # The flight's own orthophotos are no photos of it (--ortho-dir PHOTOS: a rerun took
+    # <stem>.ortho.tif for a photo "without an approximate pose").
+    own: tuple[Path, ...] = ()
+    if opts.ortho_dir is not None and Path(opts.ortho_dir).is_dir():
+        from .flight_ortho import ORTHO_SUFFIX
+
+        own = tuple(Path(opts.ortho_dir).glob("*" + ORTHO_SUFFIX))
+    jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem, *own))
     spaced = [j.name for j in jobs if not _exportable(j.name)]
     if spaced:
         more = f" and {len(spaced) - 1} more" if len(spaced) > 1 else ""
@@ -1113,6 +1159,54 @@ def flight(
             stacklevel=2,
         )
     return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
+
+
+#: The files a flight writes in its output folder (besides each photo's ``RESULT_SUFFIX``
+#: and ``FOOTPRINT_SUFFIX`` files, and the ``.prj`` beside each CSV).
+FLIGHT_FILES = (
+    EO_CSV, ORTHORITY_CSV, ORTHORITY_INT, FOOTPRINTS, SUMMARY, TIMINGS, REPORT, RESULTS_JSONL,
+    GCP_LIST,
+)  # fmt: skip
+
+
+def _written_by_flight(path: Path, out: Path, ortho_dir: Path | None) -> str | None:
+    """Which folder of the flight's outputs ``path`` (a file) would be written over in, or None."""
+    from .flight_ortho import MOSAIC, ORTHO_SUFFIX
+
+    real = Path(os.path.realpath(path))
+    names = {*FLIGHT_FILES, *(Path(n).with_suffix(".prj").name for n in (EO_CSV, ORTHORITY_CSV))}
+    if real.parent == Path(os.path.realpath(out)):
+        if real.name in names or real.name.endswith((RESULT_SUFFIX, FOOTPRINT_SUFFIX)):
+            return f"the output folder {out}"
+    if Path(os.path.realpath(out / COLMAP_DIR)) == real.parent:
+        return f"the output folder {out}"
+    if ortho_dir is not None and real.parent == Path(os.path.realpath(ortho_dir)):
+        if real.name == MOSAIC or real.name.endswith(ORTHO_SUFFIX):
+            return f"the --ortho-dir folder {ortho_dir}"
+    return None
+
+
+def _check_inputs_not_written(
+    given: dict[str, Any], out: Path, ortho_dir: str | Path | None
+) -> None:
+    """Refuse an input that the flight would write over: an earlier run's Orthority files or
+    EO CSV given as the camera or the priors of a rerun into the same folder, its mosaic.vrt
+    as the ortho. It was replaced by the new results (the prior lost).
+
+    Raises
+    ------
+    InputError
+        Naming the input, the file and the folder.
+    """
+    for what, path in given.items():
+        if not isinstance(path, str | os.PathLike) or not os.path.isfile(path):
+            continue
+        where = _written_by_flight(Path(path), out, None if ortho_dir is None else Path(ortho_dir))
+        if where is not None:
+            raise InputError(
+                f"{path}: the {what} file is one the flight writes in {where}: it would be "
+                f"overwritten; copy it elsewhere first, or give another output folder"
+            )
 
 
 def _no_solve_options(shortcuts: dict[str, Any]) -> None:
@@ -1311,6 +1405,8 @@ def collect(out_dir: str | Path, camera: Camera | str | Path) -> list[dict[str, 
     from .camera_formats import read_camera
 
     out = Path(out_dir)
+    if not isinstance(camera, Camera):  # its orthority_int_param.yaml is rewritten
+        _check_inputs_not_written({"camera": camera}, out, None)
     cam = camera if isinstance(camera, Camera) else read_camera(camera)
     records = []
     for f in sorted(out.glob("*" + RESULT_SUFFIX)):

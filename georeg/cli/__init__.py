@@ -7,6 +7,7 @@ for the traceback); Ctrl-C is one line and exit status 130. Commands are importe
 from __future__ import annotations
 
 import os
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -22,6 +23,7 @@ __all__ = [
     "cli",
     "fail",
     "handle_errors",
+    "check_outputs_against_inputs",
     "crs_option",
     "parse_pose",
     "ortho_option",
@@ -151,11 +153,34 @@ def max_size_option(default: float, help: str) -> Any:
     )
 
 
+#: ``scheme:/rest`` of a URL once :class:`pathlib.Path` has folded its ``//`` (``https://x``
+#: becomes ``https:/x``); a scheme of two letters or more (``C:/`` is a Windows drive).
+_URL = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):/+(.*)$")
+
+
+def as_url(value: Any) -> str | None:
+    """The URL a path option was given (``https://host/photo.jpg``, ``s3://bucket/dem.tif``),
+    restored as typed, or None for a local path (one that exists is local whatever its
+    name)."""
+    text = os.fspath(value) if isinstance(value, str | os.PathLike) else None
+    if not isinstance(text, str) or os.path.exists(text):
+        return None
+    m = _URL.match(text)
+    return None if m is None else f"{m.group(1)}://{m.group(2)}"
+
+
+def _url_error(name: str, url: str) -> str:
+    return f"{name} {url}: a URL; georeg reads and writes local files: download it first"
+
+
 def _check_output(ctx: click.Context, param: click.Parameter, value: Any, directory: bool) -> Any:
     if value is None or ctx.resilient_parsing:
         return value
     from .._atomic import check_creatable
 
+    url = as_url(value)
+    if url is not None:
+        fail(_url_error(param.opts[0], url).replace("download it first", "give a local path"))
     try:
         check_creatable(value, directory=directory)
     except InputError as e:
@@ -245,10 +270,91 @@ def show_warning(message: Warning | str) -> None:
     click.echo(f"WARNING: {' '.join(str(message).split())}", err=True)
 
 
+def _param_name(param: click.Parameter) -> str:
+    """How the user knows a parameter: its option (``--out``), or its argument (``PHOTO``)."""
+    return param.opts[0] if isinstance(param, click.Option) else param.human_readable_name
+
+
+def _real(path: Any) -> str:
+    return os.path.normcase(os.path.realpath(os.fspath(path)))
+
+
+#: The image inputs, and what each is: the photo is never the ortho's or the DEM's file.
+_IMAGE_INPUTS = {
+    "PHOTO": "the aerial photo",
+    "--ortho": "the reference orthophoto",
+    "--dem": "the elevation model",
+}
+
+
+def check_outputs_against_inputs(ctx: click.Context) -> None:
+    """Refuse, before the command runs, an output file that is one of its input files
+    (``--out camera.json``: the result would replace the camera file) or the same file as
+    another output (``--out r.json --truth r.json``: the one written last would win).
+
+    Outputs are the parameters checked by :func:`writable_file` and :func:`writable_dir`;
+    inputs are the other path parameters but folders, and a path-like argument that names an
+    existing file (``georeg flight`` takes a photo or a manifest CSV as PHOTOS). Paths are
+    compared resolved (``./a``, ``a``, a symbolic link to it are one file). PHOTO must be
+    another file than --ortho and --dem.
+
+    Raises
+    ------
+    InputError
+        ``"--out PATH: is the --camera file (an input): writing there would overwrite it;
+        give --out another path"``, ``"--truth PATH: the same path as --out; ..."``, or
+        ``"--ortho PATH: the same file as PHOTO; ..."``.
+    """
+    outputs: list[tuple[str, Any, bool]] = []
+    inputs: list[tuple[str, Any]] = []
+    for param in ctx.command.params:
+        value = ctx.params.get(param.name or "")
+        if value is None or isinstance(value, bool) or not isinstance(value, str | os.PathLike):
+            continue
+        named = isinstance(param.type, click.Path) or isinstance(param, click.Argument)
+        url = as_url(value) if named else None
+        if url is not None:  # it said "photo not found" of https:/host/photo.jpg
+            raise InputError(_url_error(_param_name(param), url))
+        if param.callback in (writable_file, writable_dir):
+            outputs.append((_param_name(param), value, param.callback is writable_dir))
+        elif os.path.isfile(os.fspath(value)) or (
+            isinstance(param.type, click.Path) and not os.path.isdir(os.fspath(value))
+        ):
+            # An input folder is not written over: an output folder may be it (results
+            # beside the photos), an output file there is refused as a folder already.
+            inputs.append((_param_name(param), value))
+    images = [(n, v) for n, v in inputs if n in _IMAGE_INPUTS]
+    for i, (name, path) in enumerate(images):
+        for other, first in images[:i]:
+            # The ortho given as the DEM too is named by its content ("looks like an
+            # orthophoto ...; --ortho and --dem swapped?"), which says more.
+            if "PHOTO" in (name, other) and _real(path) == _real(first):
+                raise InputError(
+                    f"{name} {path}: the same file as {other}; they are two files ({other}: "
+                    f"{_IMAGE_INPUTS[other]}, {name}: {_IMAGE_INPUTS[name]})"
+                )
+    for i, (name, out, is_dir) in enumerate(outputs):
+        for other, path in inputs:
+            if _real(out) == _real(path):
+                what = "folder" if is_dir else "file"
+                raise InputError(
+                    f"{name} {out}: is the {other} {what} (an input): writing there would "
+                    f"overwrite it; give {name} another path"
+                )
+        for other, path, other_is_dir in outputs[:i]:
+            # Two output folders may be one (flight --ortho-dir OUT: its files have names
+            # of their own); a file is never another output.
+            if not (is_dir and other_is_dir) and _real(out) == _real(path):
+                raise InputError(
+                    f"{name} {out}: the same path as {other}; give each output its own path"
+                )
+
+
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Turn georeg's own errors (bad input, no consensus) into one-line messages, and its
     warnings into one-line ``WARNING:`` lines (:func:`show_warning`; other warnings are
-    shown as before).
+    shown as before). Before the command runs, its outputs are checked against its inputs
+    (:func:`check_outputs_against_inputs`).
 
     Anything else is a bug, not bad input (the readers validate what they read): it is still
     reported on one line, as an internal error naming the exception type, exit status 1.
@@ -275,6 +381,12 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
                     previous(message, category, filename, lineno, file, line)
 
             warnings.showwarning = show
+            ctx = click.get_current_context(silent=True)
+            if ctx is not None:
+                try:
+                    check_outputs_against_inputs(ctx)
+                except InputError as e:
+                    fail(str(e))
             return _run_reporting_errors(fn, args, kwargs)
 
     return wrapper
@@ -289,6 +401,12 @@ def _run_reporting_errors(fn: Callable[..., Any], args: Any, kwargs: Any) -> Any
     except GeoregError as e:
         fail(str(e))
     except OSError as e:
+        if e.filename is None and e.__cause__ is not None:
+            # rasterio's "Read failed. See previous exception for details." of a read that
+            # no reader wrapped: GDAL's reasons are down the chain (they name the file).
+            from ..geo.raster import read_failure
+
+            fail(read_failure(e))
         fail(f"{e.filename or ''}: {e.strerror or e}".lstrip(": "))
     except Exception as e:  # last resort: no traceback for the user
         if os.environ.get("GEOREG_DEBUG"):
@@ -413,6 +531,26 @@ def cli() -> None:
     """georeg: find where an aerial photo was taken from (RANSAC location determination)."""
 
 
+#: Why a command got more arguments than it takes: an unquoted pattern (``photos/*.jpg``),
+#: which the shell expanded into every photo.
+_EXTRA_ARGUMENTS = {
+    "flight": (
+        ": PHOTOS is one folder, pattern or file, and an unquoted pattern is expanded by the "
+        "shell into every photo; quote it ('photos/*.jpg') or give the folder"
+    ),
+    "solve": ": solve locates one PHOTO (an unquoted pattern expands to every photo); "
+    "georeg flight georegisters several",
+    "ortho": ": ortho rectifies one PHOTO (an unquoted pattern expands to every photo)",
+}
+
+
+def _extra_arguments_hint(e: click.UsageError) -> str:
+    """The likely cause of click's "Got unexpected extra argument(s)", or ""."""
+    if e.ctx is None or "unexpected extra argument" not in e.format_message():
+        return ""
+    return _EXTRA_ARGUMENTS.get(e.ctx.command.name or "", "")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console-script entry point: the exit status (0 ok, 2 bad input/usage, 1 internal,
     130 interrupted)."""
@@ -424,7 +562,8 @@ def main(argv: list[str] | None = None) -> int:
     except click.UsageError as e:
         # One line like every other error, naming the option and value (click's message).
         hint = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
-        click.echo(f"georeg: error: {' '.join(e.format_message().split())}{hint}", err=True)
+        message = " ".join(e.format_message().split()) + _extra_arguments_hint(e)
+        click.echo(f"georeg: error: {message}{hint}", err=True)
         return e.exit_code
     except click.ClickException as e:
         click.echo(f"georeg: error: {' '.join(e.format_message().split())}", err=True)
