@@ -616,7 +616,19 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
             raise InputError(f"{where}: unknown column '{n}' (did you mean '{meant}'?)")
     named = {**cols, **{n: i for i, n in enumerate(header) if n in _ALIASES}}  # for the errors
     pos_kind = _kind(named, _POSITIONS, _POSITION_MARKS, where, "position")
-    att_kind = _kind(named, _ATTITUDES, _ATTITUDE_MARKS, where, "attitude")
+    # Both attitudes in full (georeg's own exterior_orientations.csv, other tools' exports):
+    # heading, pitch, roll are read, and each row's omega, phi, kappa must be the same rotation.
+    both = all(k in cols for k in (*_ATTITUDES["hpr"], *_ATTITUDES["opk"]))
+    opk_check = _ATTITUDES["opk"] if both else ()
+    att_kind = _kind(
+        {n: i for n, i in named.items() if n not in opk_check},
+        _ATTITUDES,
+        _ATTITUDE_MARKS,
+        where,
+        "attitude",
+    )
+    # A results table's failed rows (status 'failed', no pose) give no prior.
+    status_col = header.index("status") if "status" in header else None
     needs_world = pos_kind == "xyz" or att_kind == "opk"
 
     prj = p.with_suffix(".prj")
@@ -645,6 +657,8 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
                 f"{src}: {len(rec)} fields where the header has {len(header)} (quote values "
                 "that contain the delimiter)"
             )
+        if status_col is not None and rec[status_col].strip().lower() == "failed":
+            continue
         d: dict[str, Any] = {}
         for n, i in cols.items():
             v = rec[i].strip()
@@ -666,13 +680,36 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
                     f"{src}: field 'crs' is empty, and there is no sidecar {prj.name} or "
                     "--approx-crs"
                 )
+        opk = [_finite(d.pop(k), f"{src}: field '{k}'") for k in opk_check]
         pose = ApproxPose.from_dict(d, source=src, crs=row_crs)
+        if opk:
+            _check_same_rotation(pose, opk, src)
         if user_crs is not None and file_crs is not None and row_crs is file_crs:
             _check_same_place(pose, user_crs, src, prj.name)
         rows.append(ApproxRow(name, line, pose))
     if not rows:
         raise InputError(f"{p}: no rows after the header (one row per photo)")
     return rows
+
+
+#: Largest angle (deg) between a row's heading, pitch, roll and its omega, phi, kappa: beyond
+#: the rounding of written angles (georeg writes 1e-4 deg or finer), far below a mix-up.
+_BOTH_ATTITUDES_TOL_DEG = 0.01
+
+
+def _check_same_rotation(pose: ApproxPose, opk: list[float], src: str) -> None:
+    """A row that gives both attitudes must give one rotation twice."""
+    from .rotation import rotation_angle_deg, rotation_from_hpr, rotation_from_opk
+
+    d = rotation_angle_deg(
+        rotation_from_hpr(pose.heading, pose.pitch, pose.roll), rotation_from_opk(*opk)
+    )
+    if d > _BOTH_ATTITUDES_TOL_DEG:
+        raise InputError(
+            f"{src}: heading, pitch, roll and omega, phi, kappa are {d:.3g} deg apart, not one "
+            "attitude: give one of them (heading is about grid north, omega, phi, kappa about "
+            "the CRS's axes)"
+        )
 
 
 # A drone gimbal's angles (DJI's XMP names, or spelt out: "gimbal_pitch", "Gimbal Pitch [deg]").

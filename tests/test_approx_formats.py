@@ -334,11 +334,12 @@ ROW = "p1,331460.9,6228459.24,1997.89,1.0,2.0,3.0\n"
         (HDR + ROW + "p3,1,2,3,4,5,6,7\n", None, {}, ["line 3", "8 fields", "quote"]),
         (HDR + ROW + "\n" + ROW, None, {}, ["line 4", "'p1'", "twice", "line 2"]),
         ("filename,x,y,z,omega,phi\n" + ROW, None, {}, ["line 1", "'kappa'", "required"]),
+        # Both attitudes are read when each row gives one rotation twice; here they do not.
         (
-            "filename,x,y,z,heading,pitch,roll,omega,phi,kappa\n",
+            "filename,x,y,z,heading,pitch,roll,omega,phi,kappa\np,1,2,3,10,0,0,5,5,5\n",
             None,
             {},
-            ["line 1", "'heading'", "'omega'", "not both"],
+            ["line 2", "heading, pitch, roll and omega, phi, kappa are", "apart"],
         ),
         (
             "filename,x,y,z,latitude,longitude,altitude,heading,pitch,roll\n",
@@ -778,3 +779,46 @@ def test_approx_json_comment_is_named(tmp_path: Path) -> None:
     p.write_text('{\n  /* GNSS at exposure */\n  "crs": "EPSG:32734"\n}\n')
     with pytest.raises(InputError, match=r"APPROX.json: not valid JSON \(line 2: .*no comments"):
         read_approx(p)
+
+
+# -- a results table as the priors of a rerun --------------------------------------------------
+
+
+def _eo_table(tmp_path: Path, kappa_offset: float = 0.0) -> Path:
+    """A flight's exterior_orientations.csv (both attitudes, a failed row), written by
+    georeg.formats.write_eo_csv; omega, phi, kappa by the documented convention by hand."""
+    from georeg.formats import write_eo_csv
+
+    rows = []
+    for name, xyz, hpr in (
+        ("a.jpg", (331500.0, 6228500.0, 2034.3), (15.0, 0.5, 1.0)),
+        ("b.jpg", (331150.0, 6228061.3, 1223.0), (60.0, 29.99944, -2.00022)),
+    ):
+        o, p, k = hand_opk(hand_R_hpr(*hpr))
+        rows.append(
+            {"photo": name, "status": "ok", "x": xyz[0], "y": xyz[1], "z": xyz[2],
+             "omega": o, "phi": p, "kappa": k + kappa_offset, "heading": hpr[0],
+             "pitch": hpr[1], "roll": hpr[2], "true_heading": hpr[0] + 1.02, "std_x": 0.98,
+             "std_y": 1.3, "std_z": 2.1, "std_heading": 0.07, "std_pitch": 0.03,
+             "std_roll": 0.02, "rmse_px": 0.012, "n_inliers": 143, "reason": ""}
+        )  # fmt: skip
+    rows.append({"photo": "c.jpg", "status": "failed", "reason": "0 landmarks matched"})
+    out = tmp_path / "exterior_orientations.csv"
+    write_eo_csv(out, rows, "EPSG:32734")
+    return out
+
+
+def test_a_flights_results_table_is_read_as_the_priors_of_a_rerun(tmp_path: Path) -> None:
+    # It was refused: "give one attitude (heading, pitch, roll or omega, phi, kappa), not both".
+    rows = read_approx_csv(_eo_table(tmp_path))
+    assert [r.name for r in rows] == ["a.jpg", "b.jpg"]  # the failed photo has no prior
+    a, b = rows[0].pose, rows[1].pose
+    assert a.crs.to_epsg() == 32734  # from the .prj
+    assert (a.x, a.y, a.z, a.heading, a.pitch, a.roll) == (331500.0, 6228500.0, 2034.3, 15, 0.5, 1)
+    assert (b.heading, b.pitch, b.roll) == (60.0, 29.99944, -2.00022)
+    assert a.sigma_xy_m == ApproxPose(a.crs, 0, 0, 0, 0, 0, 0).sigma_xy_m  # the default sigmas
+
+
+def test_a_table_whose_two_attitudes_disagree_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match=r"line 2: heading, pitch, roll and omega, phi, kappa"):
+        read_approx_csv(_eo_table(tmp_path, kappa_offset=0.5))
