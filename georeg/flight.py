@@ -1149,6 +1149,7 @@ def flight(
 
         own = tuple(Path(opts.ortho_dir).glob("*" + ORTHO_SUFFIX))
     jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem, *own))
+    _check_camera_fits_some_photo(cam, camera_path, jobs)
     spaced = [j.name for j in jobs if not _exportable(j.name)]
     if spaced:
         more = f" and {len(spaced) - 1} more" if len(spaced) > 1 else ""
@@ -1207,6 +1208,46 @@ def _check_inputs_not_written(
                 f"{path}: the {what} file is one the flight writes in {where}: it would be "
                 f"overwritten; copy it elsewhere first, or give another output folder"
             )
+
+
+def _check_camera_fits_some_photo(cam: Camera, path: Path | None, jobs: list[Job]) -> None:
+    """Refuse a camera whose size is that of none of the photos (their headers only): every
+    photo would fail on it one by one (exit 3) where the flight's input is the mistake.
+    Photos of several sizes, some of the camera's, still fail alone.
+
+    Raises
+    ------
+    InputError
+        Naming the camera file, its size, the photos' sizes and the likely cause.
+    """
+    if cam.size is None or not jobs:
+        return
+    from collections import Counter
+
+    from .diagnose import photo_size_mismatch
+    from .photo import photo_size
+
+    sizes: Counter[tuple[int, int]] = Counter()
+    for job in jobs:
+        try:
+            size = photo_size(job.photo)
+        except InputError:
+            continue  # an unreadable photo is its own failure
+        if size is None:
+            return  # a format whose size is known only once decoded
+        if size == tuple(cam.size):
+            return
+        sizes[size] += 1
+    if not sizes:
+        return
+    (w, h), n = sizes.most_common(1)[0]
+    cw, ch = cam.size
+    shown = f"{w}x{h}" if len(sizes) == 1 else f"{w}x{h} ({n} of them) and {len(sizes) - 1} other"
+    raise InputError(
+        f"{path if path is not None else 'the camera'}: its size {cw}x{ch} is that of none of "
+        f"the {sum(sizes.values())} photos ({shown}): "
+        f"{photo_size_mismatch((w, h), (cw, ch))}"
+    )
 
 
 def _no_solve_options(shortcuts: dict[str, Any]) -> None:

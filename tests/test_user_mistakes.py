@@ -509,6 +509,24 @@ def test_flight_names_files_that_are_no_images(
     assert "notags.jpg: no approximate pose" in so, so
 
 
+def test_flight_camera_that_fits_none_of_the_photos_is_one_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Another flight's camera file: every photo failed on its own ("size 1500x1000 does not
+    match the camera size"), exit 3, where the one input is the mistake."""
+    photos = _flight_folder(tmp_path)
+    for name in ("nadir", PHOTO):
+        shutil.copyfile(SAMPLE / f"{name}.approx.json", photos / f"{name}.approx.json")
+    cam = tmp_path / "other_camera.json"
+    cam.write_text('{"focal_px": 1451.0, "principal_point": [399.5, 399.5], "size": [800, 800]}')
+    out = tmp_path / "out"
+    args = ["flight", photos, "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", cam, "--out", out]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, str(cam), "800x800", "none of the 2 photos (1500x1000)")
+    assert not out.exists()
+
+
 # -- resect ----------------------------------------------------------------------------------------
 
 
