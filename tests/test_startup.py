@@ -292,6 +292,12 @@ def _not_a_geotiff(tmp: Path) -> str:
     return str(tmp / "dem.tif")
 
 
+def _wrong_size_photo(tmp: Path) -> str:
+    # A copy: the ortho itself as PHOTO is refused earlier, as the same file as --ortho.
+    (tmp / "big.tif").write_bytes((SAMPLE / "ortho.tif").read_bytes())
+    return str(tmp / "big.tif")
+
+
 def _no_scene(tmp: Path) -> str:
     (tmp / "empty").mkdir()
     return str(tmp / "empty")
@@ -316,7 +322,7 @@ BAD_COLD: dict[str, Any] = {
         "dem.tif",
     ),
     "solve-photo-size": lambda t: (
-        ["solve", str(SAMPLE / "ortho.tif"), *_SCENE, *_CAMERA, *_APPROX],
+        ["solve", _wrong_size_photo(t), *_SCENE, *_CAMERA, *_APPROX],
         "does not match the camera size",
     ),
     "solve-approx-crs": lambda t: (
