@@ -282,7 +282,25 @@ def dem_looks_like_ortho(
 #: (in the DEM's unit: -9999, -32768, -3.4e38 are the usual ones) and at least
 #: :data:`NODATA_GAP` below every other value of the window: heights are continuous.
 NODATA_AT_MOST = -999.0
+#: Likewise its highest value when it is at least this and :data:`NODATA_GAP` above every
+#: other (9999, 32767, 65535 and float32's largest, 3.4e38, fill some DEMs' voids).
+NODATA_AT_LEAST = 9999.0
 NODATA_GAP = 1000.0
+
+
+def _fill_value(v: NDArray[np.floating]) -> tuple[float, NDArray[np.floating], str] | None:
+    """The lowest or highest value of ``v`` when it stands apart from the others as a fill
+    value does (:data:`NODATA_AT_MOST`, :data:`NODATA_AT_LEAST`, :data:`NODATA_GAP`): (the
+    value, the other values, ``"below"`` or ``"above"``); None when neither does."""
+    low = float(v.min())
+    rest = v[v != low]
+    if low <= NODATA_AT_MOST and rest.size and float(rest.min()) - low >= NODATA_GAP:
+        return low, rest, "below"
+    high = float(v.max())
+    rest = v[v != high]
+    if high >= NODATA_AT_LEAST and rest.size and high - float(rest.max()) >= NODATA_GAP:
+        return high, rest, "above"
+    return None
 
 
 def undeclared_dem_nodata(
@@ -291,7 +309,9 @@ def undeclared_dem_nodata(
     """Cause when a DEM window's lowest value, held by some cells, is far below all its other
     values (:data:`NODATA_AT_MOST`, :data:`NODATA_GAP`): a nodata value (SRTM's -32768, -9999,
     float32's lowest) the file does not declare, which would be read as heights and put the
-    ground kilometres down under part of the photo (a footprint "outside the raster").
+    ground kilometres down under part of the photo (a footprint "outside the raster"); or its
+    highest value far above all others (:data:`NODATA_AT_LEAST`: 32767, 65535, float32's
+    largest), which would put the ground above the camera ("below the terrain").
 
     Parameters
     ----------
@@ -306,20 +326,24 @@ def undeclared_dem_nodata(
     v = values[valid]
     if v.size < 2:
         return None
-    low = float(v.min())
-    rest = v[v != low]
-    if low > NODATA_AT_MOST or rest.size == 0 or float(rest.min()) - low < NODATA_GAP:
+    found = _fill_value(v)
+    if found is None:
         return None
+    fill, rest, side = found
     n = int(v.size - rest.size)
     # Exactly, so that the value given back matches the stored one (float32's lowest).
-    text = f"{low:g}" if float(f"{low:g}") == low else repr(low)
+    text = f"{fill:g}" if float(f"{fill:g}") == fill else repr(fill)
     fix = f"declare it (gdal_edit -a_nodata {text} {dem})"
     if not nodata_given:
         fix += f" or give --dem-nodata {text}"
+    other = (
+        f"the lowest {float(rest.min()):g}"
+        if side == "below"
+        else f"the highest {float(rest.max()):g}"
+    )
     return (
-        f"{dem}: {n} cell(s) in the photo's region hold {text}, far below every other "
-        f"height (the lowest {float(rest.min()):g}): a nodata value the file does not "
-        f"declare? {fix}"
+        f"{dem}: {n} cell(s) in the photo's region hold {text}, far {side} every other "
+        f"height ({other}): a nodata value the file does not declare? {fix}"
     )
 
 

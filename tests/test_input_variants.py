@@ -1,0 +1,118 @@
+"""``georeg solve`` on real but uncommon input files, each built in a tmp dir from the bundled
+sample: what used to fail, mislead or be read wrongly, and a few variants that must keep
+working. A solve must give the sample photo's true pose within its reported std, or one
+``georeg: error:`` line (exit status 2) naming the file and the likely cause.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import rasterio
+
+from georeg.cli import main
+from georeg.diagnose import undeclared_dem_nodata
+from georeg.synth import load_truth_pose
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
+FAST = ["--landmark-count", "40"]
+
+
+def _solve(
+    capsys: pytest.CaptureFixture[str],
+    *,
+    photo: Path = SAMPLE / "nadir.jpg",
+    ortho: Path = SAMPLE / "ortho.tif",
+    dem: Path = SAMPLE / "dem.tif",
+    approx: Path = SAMPLE / "nadir.approx.json",
+    out: Path | None = None,
+    extra: tuple[str, ...] = (),
+) -> tuple[int, str, str]:
+    args = ["solve", photo, "--ortho", ortho, "--dem", dem, "--camera", SAMPLE / "camera.json"]
+    args += ["--approx", approx, *FAST, *extra] + (["--out", out] if out is not None else [])
+    code = main([str(a) for a in args])
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def _error(code: int, err: str) -> str:
+    """The one ``georeg: error:`` line of a failed solve (exit status 2)."""
+    assert code == 2, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("georeg: error: ")]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def _within_std(out: Path) -> dict[str, Any]:
+    """RESULT.json of the nadir photo (in the sample's CRS), its pose within 3 reported std
+    of the truth on every axis; the result."""
+    r = json.loads(out.read_text())
+    assert r["crs"]["epsg"] == 32734
+    truth = load_truth_pose(SAMPLE / "nadir.truth.json")
+    est = dict(zip("xyz", (r["center"][k] for k in "xyz"), strict=True))
+    est.update(heading=r["heading_deg"], pitch=r["pitch_deg"], roll=r["roll_deg"])
+    want = dict(zip("xyz", truth.center, strict=True))
+    want.update(zip(("heading", "pitch", "roll"), truth.heading_pitch_roll(), strict=True))
+    for k, v in want.items():
+        assert abs(est[k] - v) <= 3.0 * r["std"][k] + 1e-6, (k, est[k], v, r["std"][k])
+    return r
+
+
+def _sample_dem(tmp: Path, name: str, z: np.ndarray, unit: str | None = None, **kw: Any) -> Path:
+    """A GeoTIFF on the sample DEM's grid holding ``z`` (band unit ``unit``)."""
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        prof = dict(ds.profile)
+    prof.update(dtype=str(z.dtype), **kw)
+    p = tmp / name
+    with rasterio.open(p, "w", **prof) as ds:
+        ds.write(z, 1)
+        if unit is not None:
+            ds.set_band_unit(1, unit)
+    return p
+
+
+def _heights() -> np.ndarray:
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        return np.asarray(ds.read(1))
+
+
+# -- undeclared nodata above the heights ---------------------------------------------------------
+
+
+def test_undeclared_high_fill_is_told_from_high_heights() -> None:
+    ok = np.ones((50, 50), bool)
+    cm = np.linspace(18000.0, 48800.0, 2500).reshape(50, 50)  # a DEM in cm: continuous
+    assert undeclared_dem_nodata("d.tif", cm, ok, False) is None
+    peak = np.full((50, 50), 4000.0)
+    peak[:3] = 8800.0  # a high peak, 4800 m above the rest, but below 9999
+    assert undeclared_dem_nodata("d.tif", peak, ok, False) is None
+    void = np.full((50, 50), 200.0)
+    void[:2, :2] = 32767.0
+    cause = undeclared_dem_nodata("d.tif", void, ok, False)
+    assert cause is not None and "4 cell(s)" in cause and "hold 32767, far above" in cause
+    assert "(the highest 200)" in cause and "--dem-nodata 32767" in cause
+
+
+def test_undeclared_float_max_fill_is_named_then_solves(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Voids filled with float32's largest value (3.4e38), undeclared, under the camera. It was
+    read as heights: "the approximate camera height z=1997.9 m is below the terrain
+    (340282346638528859811704183484516925440.0 m under the camera ...): are the DEM's
+    heights in centimetres?". Now the fill value is named; given as --dem-nodata it solves."""
+    z = _heights().copy()
+    yy, xx = np.mgrid[: z.shape[0], : z.shape[1]]
+    big = float(np.finfo(np.float32).max)
+    z[(yy - 300) ** 2 + (xx - 300) ** 2 < 30**2] = big
+    dem = _sample_dem(tmp_path, "dem_void.tif", z)
+    line = _error(*_solve(capsys, dem=dem)[::2])
+    assert f"{dem}: " in line and f"hold {big!r}, far above every other height" in line
+    assert f"--dem-nodata {big!r}" in line
+    out = tmp_path / "R.json"
+    code, _, err = _solve(capsys, dem=dem, out=out, extra=("--dem-nodata", repr(big)))
+    assert code == 0, err
+    _within_std(out)
