@@ -10,6 +10,7 @@ files, call these checks and raise the cause as an InputError or a ResectionErro
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -87,7 +88,8 @@ class HeightUnit:
         states none.
     source : str
         Where it is stated: ``"band unit"``, ``"vertical CRS"``, ``"assumed"`` (a diagnosis
-        tries it) or ``"unstated"`` (taken as metres).
+        tries it), ``"unstated"`` (taken as metres) or ``"unknown band unit"`` (a band unit
+        that names no length georeg knows, ``name``; taken as metres, as unstated).
     """
 
     metres: float = 1.0
@@ -113,7 +115,12 @@ def length_unit_m(name: str | None) -> float | None:
     """Metres per unit of a length unit's name (a GDAL band unit such as ``"ft"`` or
     ``"cm"``, or a pyproj axis unit such as ``"US survey foot"``); None for no name or one that
     is not a length georeg knows (metre and its decimal multiples mm, cm, dm, km, foot, US
-    survey foot)."""
+    survey foot).
+
+    Besides the exact names, the unit is read from the words of the name, as writers spell it
+    (:func:`_unit_from_words`): ``"U.S. Feet"``, ``"Feet (US)"``, ``"ft_us"``, ``"US survey
+    ft"`` are the US survey foot, ``"foot_intl"``, ``"intl ft"`` the foot, ``"m asl"``,
+    ``"metres (EGM2008)"`` the metre."""
     if name is None:
         return None
     key = " ".join(str(name).strip().lower().split())
@@ -128,6 +135,43 @@ def length_unit_m(name: str | None) -> float | None:
         return FOOT_M
     if key in _US_FEET_NAMES:
         return US_SURVEY_FOOT_M
+    return _unit_from_words(key)
+
+
+#: Words of a unit name that make a foot the US survey foot, or say it is the international one.
+_US_WORDS = {"us", "survey", "usa"}
+_INTL_WORDS = {"intl", "international", "int", "iso"}
+#: Words that name a foot other than these two (Clarke's, British, Indian, Gold Coast, ...):
+#: such a name is not read as either.
+_OTHER_FOOT_WORDS = {"clarke", "clarkes", "british", "indian", "sears", "benoit", "gold", "coast"}
+_OTHER_FOOT_WORDS |= {"modified", "american", "chain", "link", "yard", "yd", "inch"}
+#: Compact spellings of the US survey foot.
+_US_FOOT_WORDS = {"ftus", "usft", "usfeet", "usfoot", "sft"}
+
+
+def _unit_from_words(key: str) -> float | None:
+    """The unit of a name (lower case) that is not one of the exact names, from its words
+    (dots dropped, so "u.s." is "us"; any other non-alphanumeric character separates words):
+    a foot word with a US or survey word is the US survey foot, without one the foot; a name
+    whose first word is a metre (or mm, cm, dm, km) and that has no foot word is that unit,
+    whatever follows (a datum, "asl"); None otherwise."""
+    words = re.sub(r"[^a-z0-9]+", " ", key.replace(".", "")).split()
+    if not words or _OTHER_FOOT_WORDS & set(words):
+        return None
+    if _US_FOOT_WORDS & set(words):
+        return US_SURVEY_FOOT_M
+    if {"ft", "foot", "feet"} & set(words):
+        if _US_WORDS & set(words):
+            return None if _INTL_WORDS & set(words) else US_SURVEY_FOOT_M
+        return FOOT_M
+    first = words[0]
+    if first in _METRE_NAMES:
+        return 1.0
+    if first in _METRE_SYMBOLS:
+        return _METRE_SYMBOLS[first]
+    for prefix, factor in _METRE_MULTIPLES.items():
+        if first.startswith(prefix) and first[len(prefix) :] in _METRE_NAMES:
+            return factor
     return None
 
 
@@ -146,13 +190,17 @@ def height_unit(band_unit: str | None, vertical: tuple[str, float] | None) -> He
     -------
     HeightUnit
         The band unit when it names a known length, else the vertical CRS's unit, else metres
-        (unstated). :func:`height_unit_conflict` tells when the two disagree.
+        (unstated; ``"unknown band unit"`` when the band unit names no length georeg knows,
+        which the solve's warnings then name). :func:`height_unit_conflict` tells when the two
+        disagree.
     """
     m = length_unit_m(band_unit)
     if m is not None and band_unit is not None:
         return HeightUnit(m, band_unit.strip(), "band unit")
     if vertical is not None and math.isfinite(vertical[1]) and vertical[1] > 0:
         return HeightUnit(float(vertical[1]), vertical[0], "vertical CRS")
+    if band_unit is not None and band_unit.strip():
+        return HeightUnit(1.0, band_unit.strip(), "unknown band unit")
     return METRES
 
 

@@ -1802,7 +1802,8 @@ def _check_camera_height(
 
 def _warnings(first: _FirstRound, res: Resection, scene: Scene, pose0: Pose) -> list[str]:
     """What the solve assumed: a retried first round (and how far off the approximate pose
-    ``pose0`` was), DEM heights converted from feet."""
+    ``pose0`` was), DEM heights converted from feet, or read as metres under a band unit that
+    names no length georeg knows."""
     out = []
     if first.prior != "as given":
         d = float(np.hypot(*(res.pose.center[:2] - pose0.center[:2])))
@@ -1813,7 +1814,12 @@ def _warnings(first: _FirstRound, res: Resection, scene: Scene, pose0: Pose) -> 
             f"approximate pose is {d:.0f} m and {dh:.0f} deg (heading) off; check it"
         )
     u = scene.dem_unit
-    if u.metres != 1.0:
+    if u.source == "unknown band unit":
+        out.append(
+            f"{scene.dem_path}: band unit {u.name!r} names no length unit georeg knows; "
+            "heights read as metres (gdal_edit -units m, ft or ftUS to say which)"
+        )
+    elif u.metres != 1.0:
         out.append(f"{scene.dem_path}: heights in {u.name} ({u.source}), converted to metres")
     return out
 

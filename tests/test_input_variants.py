@@ -15,7 +15,8 @@ import pytest
 import rasterio
 
 from georeg.cli import main
-from georeg.diagnose import undeclared_dem_nodata
+from georeg.diagnose import FOOT_M, US_SURVEY_FOOT_M, length_unit_m, undeclared_dem_nodata
+from georeg.geo.scene import dem_height_unit
 from georeg.synth import load_truth_pose
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
@@ -78,6 +79,65 @@ def _sample_dem(tmp: Path, name: str, z: np.ndarray, unit: str | None = None, **
 def _heights() -> np.ndarray:
     with rasterio.open(SAMPLE / "dem.tif") as ds:
         return np.asarray(ds.read(1))
+
+
+# -- DEM height units as writers spell them -----------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("name", "metres"),
+    [
+        ("U.S. Feet", US_SURVEY_FOOT_M),
+        ("Feet (US)", US_SURVEY_FOOT_M),
+        ("ft (US)", US_SURVEY_FOOT_M),
+        ("US feet", US_SURVEY_FOOT_M),
+        ("US survey ft", US_SURVEY_FOOT_M),
+        ("feet_us", US_SURVEY_FOOT_M),
+        ("survey feet", US_SURVEY_FOOT_M),
+        ("foot_intl", FOOT_M),
+        ("international feet", FOOT_M),
+        ("intl ft", FOOT_M),
+        ("m asl", 1.0),
+        ("metres (EGM2008)", 1.0),
+        ("cm (NAP)", 0.01),
+        ("Clarke's foot", None),  # another foot: not read as either
+        ("British foot (Sears 1922)", None),
+        ("height", None),
+    ],
+)
+def test_length_unit_names_are_read_from_their_words(name: str, metres: float | None) -> None:
+    """Before, only a fixed list of exact spellings was known; any other (``"U.S. Feet"``,
+    ``"foot_intl"``) was taken as metres without a word."""
+    assert length_unit_m(name) == metres
+
+
+def test_dem_band_unit_spelled_feet_us_is_converted(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A DEM in US survey feet whose band unit says "Feet (US)": read as metres before, the
+    solve ended in "the approximate position may be off by more than 3 sigma_xy_m"."""
+    dem = _sample_dem(tmp_path, "dem_ftus.tif", _heights() / US_SURVEY_FOOT_M, unit="Feet (US)")
+    out = tmp_path / "R.json"
+    code, stdout, err = _solve(capsys, dem=dem, out=out)
+    assert code == 0, err
+    r = _within_std(out)
+    said = f"{dem}: heights in Feet (US) (band unit), converted to metres"
+    assert said in r["warnings"] and f"WARNING: {said}" in stdout
+
+
+def test_dem_band_unit_naming_no_length_is_warned(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A band unit that is no length (here "height", heights in metres) is read as metres,
+    as an unstated one, and the result's warnings say so (it passed silently before)."""
+    dem = _sample_dem(tmp_path, "dem_height.tif", _heights(), unit="height")
+    u = dem_height_unit(dem)
+    assert (u.metres, u.name, u.source, u.stated) == (1.0, "height", "unknown band unit", False)
+    out = tmp_path / "R.json"
+    code, _, err = _solve(capsys, dem=dem, out=out)
+    assert code == 0, err
+    r = _within_std(out)
+    assert any("band unit 'height' names no length unit georeg knows" in w for w in r["warnings"])
 
 
 # -- undeclared nodata above the heights ---------------------------------------------------------
