@@ -34,7 +34,7 @@ __all__ = [
     "undeclared_dem_nodata",
     "feet_could_explain",
     "dem_in_untagged_feet",
-    "dem_heights_in_crs_feet",
+    "dem_heights_in_feet",
     "nothing_matched",
     "footprint_uncovered",
     "photo_size_mismatch",
@@ -460,17 +460,31 @@ def dem_in_untagged_feet(dem: str, z: float, terrain: float, good: int, n: int) 
     )
 
 
-def dem_heights_in_crs_feet(dem: str, unit: str, good: int, n: int) -> str:
-    """The cause when nothing matched with a DEM's untagged heights read as metres, its
-    horizontal CRS is in feet (``unit``), and the photo matches (``good`` of ``n`` landmarks)
-    with the heights read in that unit."""
+def dem_heights_in_feet(
+    dem: str,
+    unit: str,
+    good: int,
+    n: int,
+    *,
+    crs_feet: bool = True,
+    band_unit: str | None = None,
+) -> str:
+    """The cause when nothing matched with a DEM's untagged heights read as metres and the
+    photo matches (``good`` of ``n`` landmarks) with them read in ``unit``: the foot of its
+    horizontal CRS (``crs_feet``), or the international foot. ``band_unit``: the band unit the
+    file states when it names no length georeg knows."""
     tag = "ftUS" if length_unit_m(unit) == US_SURVEY_FOOT_M else "ft"
     feet = unit.replace("foot", "feet")
+    why = ", the unit of its CRS's axes" if crs_feet else ""
+    stated = (
+        f"its band unit {band_unit!r} names no length georeg knows"
+        if band_unit
+        else "the file states no unit"
+    )
     return (
-        f"{dem}: the heights look like {feet}, the unit of its CRS's axes: nothing matched "
-        f"with them read as metres (the file states no unit), {good} of "
-        f"{count(n, 'landmark')} with them read as {feet}; tag the band unit (gdal_edit "
-        f"-units {tag} {dem}) or convert the DEM to metres"
+        f"{dem}: the heights look like {feet}{why}: nothing matched with them read as metres "
+        f"({stated}), {good} of {count(n, 'landmark')} with them read as {feet}; tag the "
+        f"band unit (gdal_edit -units {tag} {dem}) or convert the DEM to metres"
     )
 
 

@@ -807,7 +807,7 @@ class _Solve:
                 if k == 0:
                     raise
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
-        self.feet_crs_diagnosis(approx, scene, pose0)
+        self.feet_diagnosis(approx, scene, pose0)
         widest = max(a.sigma_xy_m for a, _ in priors)
         terrain, _ = _terrain_under(scene, pose0)
         raise ResectionError(
@@ -844,20 +844,30 @@ class _Solve:
         )
         return self.first_round(approx, how, scene, f"diagnosis {how}")
 
-    def feet_crs_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
-        """When nothing matched and the DEM's heights state no unit while its horizontal CRS
-        is in feet (a state plane's: its heights are usually feet too), one round with the
-        heights read in that foot decides: a pose means they are feet, said as an error (the
-        heights are not guessed at). Nothing otherwise."""
+    def feet_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
+        """When nothing matched and the DEM's heights state no unit (or one georeg does not
+        know), one round with the heights read as feet decides: a pose means they are feet,
+        said as an error (the heights are not guessed at). The foot is that of the DEM's
+        horizontal CRS when it is in feet (a state plane's: its heights usually are too), else
+        the international foot, tried only where feet and metres put the terrain more than
+        three ``sigma_z_m`` apart (else matching would not tell them apart). Nothing
+        otherwise."""
         from .geo.crs import horizontal_crs
 
         if scene.dem_unit.stated:
             return
         axis = horizontal_crs(_file_crs(self.dem)).axis_info[0]
         unit = diagnose.length_unit_m(axis.unit_name)
-        if unit not in (diagnose.FOOT_M, diagnose.US_SURVEY_FOOT_M):
-            return  # metres, or a unit no state plane's heights are in
-        name = str(axis.unit_name)
+        crs_feet = unit in (diagnose.FOOT_M, diagnose.US_SURVEY_FOOT_M)
+        if crs_feet:
+            assert unit is not None
+            name = str(axis.unit_name)
+        else:
+            terrain, _ = _terrain_under(scene, pose0)
+            unit, name = diagnose.FOOT_M, "foot"
+            z = float(pose0.center[2])
+            if not diagnose.feet_could_explain(z, terrain, scene.dem_unit, approx.sigma_z_m):
+                return
         try:
             r = self.round_in_unit(
                 approx,
@@ -868,7 +878,16 @@ class _Solve:
         except GeoregError:
             return
         raise InputError(
-            diagnose.dem_heights_in_crs_feet(str(self.dem), name, len(r.good), len(r.matches))
+            diagnose.dem_heights_in_feet(
+                str(self.dem),
+                name,
+                len(r.good),
+                len(r.matches),
+                crs_feet=crs_feet,
+                band_unit=scene.dem_unit.name
+                if scene.dem_unit.source == "unknown band unit"
+                else None,
+            )
         )
 
     def iterate(self, first: _FirstRound) -> _Rounds:

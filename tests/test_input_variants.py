@@ -140,6 +140,24 @@ def test_dem_band_unit_naming_no_length_is_warned(
     assert any("band unit 'height' names no length unit georeg knows" in w for w in r["warnings"])
 
 
+@pytest.mark.parametrize("unit", [None, "pies"])
+def test_untagged_feet_dem_in_a_metre_crs_is_named(
+    unit: str | None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The sample DEM's heights in feet, no unit tag (or one naming no length georeg knows),
+    CRS still UTM in metres. The nadir camera stays above the heights read as metres, so the
+    below-terrain diagnosis does not fire; the feet diagnosis ran only for a DEM whose CRS is
+    in feet, and the solve ended in "the approximate position may be off by more than 3
+    sigma_xy_m; raise sigma_xy_m". Now one round with the heights read as feet decides, and
+    the error says so."""
+    dem = _sample_dem(tmp_path, "dem_ft.tif", (_heights() / FOOT_M).astype(np.float32), unit)
+    line = _error(*_solve(capsys, dem=dem)[::2])
+    assert f"{dem}: the heights look like feet: nothing matched with them read as metres" in line
+    stated = "its band unit 'pies' names no length georeg knows" if unit else "the file states"
+    assert f"({stated}" in line
+    assert f"gdal_edit -units ft {dem}" in line
+
+
 # -- undeclared nodata above the heights ---------------------------------------------------------
 
 
