@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 import rasterio
+from PIL import Image
 
 from georeg.cli import main
 from georeg.diagnose import FOOT_M, US_SURVEY_FOOT_M, length_unit_m, undeclared_dem_nodata
@@ -194,3 +195,39 @@ def test_undeclared_float_max_fill_is_named_then_solves(
     code, _, err = _solve(capsys, dem=dem, out=out, extra=("--dem-nodata", repr(big)))
     assert code == 0, err
     _within_std(out)
+
+
+# -- photos whose EXIF Orientation says to turn them ---------------------------------------------
+
+
+def _with_exif_orientation(src: Path, dst: Path, orientation: int) -> Path:
+    """``src`` (a JPEG) with an EXIF APP1 segment holding only ``orientation``, the
+    compressed data untouched (as a camera writes it)."""
+    ex = Image.Exif()
+    ex[0x0112] = orientation
+    b = ex.tobytes()
+    app1 = b"\xff\xe1" + (len(b) + 8).to_bytes(2, "big") + b"Exif\x00\x00" + b
+    data = src.read_bytes()
+    dst.write_bytes(data[:2] + app1 + data[2:])
+    return dst
+
+
+def test_exif_orientation_is_not_applied(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The stored pixels are what the camera calibration describes: Orientation 6 (turn 90
+    degrees clockwise to view) leaves the solve as it was; a photo stored turned, with
+    Orientation 8 to show it upright, is refused by its size, naming the tag."""
+    photo = _with_exif_orientation(SAMPLE / "nadir.jpg", tmp_path / "exif6.jpg", 6)
+    with Image.open(photo) as im:
+        assert im.getexif()[0x0112] == 6
+    out = tmp_path / "R.json"
+    code, _, err = _solve(capsys, photo=photo, out=out)
+    assert code == 0, err
+    _within_std(out)
+    with Image.open(SAMPLE / "nadir.jpg") as im:
+        im.transpose(Image.Transpose.ROTATE_270).save(tmp_path / "turned.jpg", quality=95)
+    turned = _with_exif_orientation(tmp_path / "turned.jpg", tmp_path / "turned8.jpg", 8)
+    line = _error(*_solve(capsys, photo=turned)[::2])
+    assert f"{turned}: size 1000x1500 does not match the camera size 1500x1000" in line
+    assert "EXIF Orientation 8" in line
