@@ -231,3 +231,30 @@ def test_exif_orientation_is_not_applied(
     line = _error(*_solve(capsys, photo=turned)[::2])
     assert f"{turned}: size 1000x1500 does not match the camera size 1500x1000" in line
     assert "EXIF Orientation 8" in line
+
+
+# -- an APPROX.json whose crs is a GeoJSON 2008 crs member -------------------------------------
+
+
+def test_approx_crs_as_a_geojson_crs_member(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``"crs": {"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32734"}}``, as
+    older GDAL and QGIS write a GeoJSON's CRS (copied into an APPROX.json with the position in
+    lon/lat here): it was "field 'crs': cannot parse ... Unsupported value of "type""."""
+    from pyproj import Transformer
+
+    from georeg.geo.crs import parse_crs
+
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    lon, lat = Transformer.from_crs(32734, 4326, always_xy=True).transform(a["x"], a["y"])
+    a.update(
+        x=lon, y=lat, crs={"type": "name", "properties": {"name": "urn:ogc:def:crs:OGC:1.3:CRS84"}}
+    )
+    approx = tmp_path / "approx.json"
+    approx.write_text(json.dumps(a))
+    assert parse_crs({"type": "EPSG", "properties": {"code": 32734}}).to_epsg() == 32734
+    out = tmp_path / "R.json"
+    code, _, err = _solve(capsys, approx=approx, out=out)
+    assert code == 0, err
+    _within_std(out)

@@ -56,7 +56,9 @@ _WGS84 = CRS.from_epsg(4326)
 
 def parse_crs(value: Any) -> CRS:
     """A :class:`pyproj.CRS` from an EPSG code (int or digits), ``"EPSG:xxxx"``, WKT, a PROJ
-    string or an existing CRS.
+    string, PROJJSON, an existing CRS, or the ``crs`` member of a GeoJSON 2008 file
+    (``{"type": "name", "properties": {"name": "urn:ogc:def:crs:EPSG::32734"}}``, or
+    ``{"type": "EPSG", "properties": {"code": 32734}}``), as older GDAL and QGIS write it.
 
     Raises
     ------
@@ -67,6 +69,12 @@ def parse_crs(value: Any) -> CRS:
         return value
     if value is None or isinstance(value, bool):
         raise InputError(f"crs: not a coordinate reference system: {value!r}")
+    named = _geojson_crs_name(value)
+    if named is not None:
+        try:
+            return parse_crs(named)
+        except InputError:
+            raise InputError(f"crs: cannot parse {value!r} (its name {named!r})") from None
     v: Any = value
     if isinstance(value, str):
         v = value.strip()
@@ -83,6 +91,21 @@ def parse_crs(value: Any) -> CRS:
         shown = value if len(str(value)) < 120 else str(value)[:117] + "..."
         hint = _utm_hint(str(value))
         raise InputError(f"crs: cannot parse {shown!r} ({hint or e})") from None
+
+
+def _geojson_crs_name(value: Any) -> str | int | None:
+    """The CRS a GeoJSON 2008 ``crs`` member names (``"type": "name"`` with
+    ``properties.name``, or ``"type": "EPSG"`` with ``properties.code``), None for any other
+    value (PROJJSON, whose ``type`` is a CRS kind, included)."""
+    if not isinstance(value, dict) or not isinstance(value.get("properties"), dict):
+        return None
+    kind = str(value.get("type", "")).lower()
+    props = value["properties"]
+    if kind == "name" and isinstance(props.get("name"), str):
+        return str(props["name"])
+    if kind == "epsg" and isinstance(props.get("code"), (int, str)):
+        return f"EPSG:{props['code']}"
+    return None
 
 
 # An EPSG code with another separator than PROJ's "EPSG:" (or none).
