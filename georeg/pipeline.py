@@ -515,7 +515,7 @@ def georegister(
         res = _resection_to_full(res, level)
         camera = full_camera
         adj = adjust_pose(res, good, camera, scene)
-    notes = _warnings(first, res, scene, pose0)
+    notes = _warnings(first, res, scene, pose0, approx.crs)
     record = SolveRecord(
         rounds.lms, matches, first.dropped, rounds.iterations, rounds.history, notes
     )
@@ -1819,18 +1819,27 @@ def _check_camera_height(
     raise InputError(cause)
 
 
-def _warnings(first: _FirstRound, res: Resection, scene: Scene, pose0: Pose) -> list[str]:
+def _warnings(
+    first: _FirstRound, res: Resection, scene: Scene, pose0: Pose, approx_crs: Any = None
+) -> list[str]:
     """What the solve assumed: a retried first round (and how far off the approximate pose
-    ``pose0`` was), DEM heights converted from feet, or read as metres under a band unit that
-    names no length georeg knows."""
+    ``pose0`` was; a heading flipped in a south-orientated ``approx_crs`` says that it counts
+    from grid south there), DEM heights converted from feet, or read as metres under a band
+    unit that names no length georeg knows."""
     out = []
     if first.prior != "as given":
         d = float(np.hypot(*(res.pose.center[:2] - pose0.center[:2])))
         h0 = pose0.heading_pitch_roll()[0]
         dh = abs((res.pose.heading_pitch_roll()[0] - h0 + 180.0) % 360.0 - 180.0)
+        why = ""
+        if first.prior.startswith("with the heading flipped") and _south_orientated(approx_crs):
+            why = (
+                f" ({approx_crs.name} is south-orientated: a heading in it counts from grid "
+                "south, clockwise, docs/conventions.md)"
+            )
         out.append(
             f"nothing matched with the approximate pose as given; solved {first.prior}: the "
-            f"approximate pose is {d:.0f} m and {dh:.0f} deg (heading) off; check it"
+            f"approximate pose is {d:.0f} m and {dh:.0f} deg (heading) off; check it{why}"
         )
     u = scene.dem_unit
     if u.source == "unknown band unit":
@@ -1841,6 +1850,17 @@ def _warnings(first: _FirstRound, res: Resection, scene: Scene, pose0: Pose) -> 
     elif u.metres != 1.0:
         out.append(f"{scene.dem_path}: heights in {u.name} ({u.source}), converted to metres")
     return out
+
+
+def _south_orientated(crs: Any) -> bool:
+    """Whether a CRS's second horizontal axis points south (the EPSG Lo systems: westing,
+    southing), where georeg's heading counts from grid south; False for None."""
+    if crs is None:
+        return False
+    from .geo.crs import horizontal_crs
+
+    axes = horizontal_crs(crs).axis_info
+    return len(axes) >= 2 and str(axes[1].direction).lower() == "south"
 
 
 def _search_region(

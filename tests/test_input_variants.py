@@ -258,3 +258,26 @@ def test_approx_crs_as_a_geojson_crs_member(
     code, _, err = _solve(capsys, approx=approx, out=out)
     assert code == 0, err
     _within_std(out)
+
+
+def test_prior_in_a_south_orientated_crs_with_a_heading_from_north(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The prior in Hartebeesthoek94 / Lo19 (westing, southing), its heading counted from north
+    as elsewhere. georeg's heading counts from grid south there, so the first round finds
+    nothing and the retry with the heading flipped solves; the warning now says why (it
+    said only "174 deg (heading) off; check it")."""
+    from pyproj import Transformer
+
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    x, y = Transformer.from_crs(32734, 2048, always_xy=True).transform(a["x"], a["y"])
+    a.update(x=x, y=y, crs="EPSG:2048")
+    approx = tmp_path / "approx.json"
+    approx.write_text(json.dumps(a))
+    out = tmp_path / "R.json"
+    code, stdout, err = _solve(capsys, approx=approx, out=out)
+    assert code == 0, err
+    r = _within_std(out)
+    said = "(Hartebeesthoek94 / Lo19 is south-orientated: a heading in it counts from grid south"
+    assert any("solved with the heading flipped" in w and said in w for w in r["warnings"])
+    assert said in stdout
