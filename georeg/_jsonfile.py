@@ -26,6 +26,11 @@ def parse_json(text: str, source: str | Path) -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as e:
+        from ._filekind import what_bytes_are
+
+        what = what_bytes_are(text[:512].encode("utf-8", "replace"))
+        if what is not None:  # a Git LFS pointer, an HTML page
+            raise InputError(f"{source}: not JSON but {what}") from None
         raise InputError(f"{source}: {json_error(e, text)}") from None
     except RecursionError:
         raise InputError(

@@ -190,6 +190,11 @@ def _read(p: Path, name: str | None, size: _Size = None) -> Camera:
         raise InputError(
             f"{p}: empty camera file: not valid JSON, YAML or COLMAP text; {_ACCEPTED}"
         )
+    from ._filekind import what_bytes_are
+
+    what = what_bytes_are(body[:512].encode("utf-8", "replace"))
+    if what is not None:  # a Git LFS pointer, an HTML page
+        raise InputError(f"{p}: not a camera file but {what}")
     if body[0] == "<":
         return _xml_camera(body, p, name, size)
     if body.startswith("%YAML") and (body.startswith("%YAML:") or "!!opencv-" in body):

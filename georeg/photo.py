@@ -94,7 +94,12 @@ def is_tiff(path: str | Path) -> bool:
 
 
 def _unreadable(p: Path) -> InputError:
-    return InputError(f"{p}: not a readable image (TIFF, JPEG or PNG)")
+    from ._filekind import not_an_image
+
+    what = not_an_image(p)  # an empty file, a Git LFS pointer, a .gz, an HTML page
+    return InputError(
+        f"{p}: not a readable image (TIFF, JPEG or PNG)" + (f" but {what}" if what else "")
+    )
 
 
 def _colour_bands(ds: Any, p: Path) -> tuple[list[int], bool]:

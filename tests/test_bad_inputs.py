@@ -443,7 +443,7 @@ def _case_raster(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         return _solve_args(dem=p), ["raster.tif: a PNG file named .tif, not a GeoTIFF"]
     if case == "empty-tif":
         p.write_bytes(b"")
-        return _solve_args(ortho=p), ["raster.tif", "not a readable GeoTIFF"]
+        return _solve_args(ortho=p), ["raster.tif: not a raster but an empty file (0 bytes)"]
     if case == "identity-transform":
         prof["transform"] = Affine.identity()
         with pytest.warns(rasterio.errors.NotGeoreferencedWarning):

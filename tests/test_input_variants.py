@@ -281,3 +281,58 @@ def test_prior_in_a_south_orientated_crs_with_a_heading_from_north(
     said = "(Hartebeesthoek94 / Lo19 is south-orientated: a heading in it counts from grid south"
     assert any("solved with the heading flipped" in w and said in w for w in r["warnings"])
     assert said in stdout
+
+
+# -- files that are not images at all ------------------------------------------------------------
+
+
+def _not_images(tmp: Path) -> dict[str, tuple[Path, str]]:
+    """An empty file, a Git LFS pointer, a gzip file and an HTML page, each with what the
+    error must say."""
+    lfs = b"version https://git-lfs.github.com/spec/v1\noid sha256:" + b"4d" * 32 + b"\nsize 9\n"
+    html = b"<!DOCTYPE html>\n<html><body>Sign in to continue</body></html>\n"
+    import gzip
+
+    files = {
+        "empty": (b"", "an empty file (0 bytes): an interrupted copy or download?"),
+        "lfs": (lfs, "a Git LFS pointer"),
+        "gz": (gzip.compress((SAMPLE / "camera.json").read_bytes()), "gzip-compressed"),
+        "html": (html, "an HTML page (a download that got a login or error page?)"),
+    }
+    out = {}
+    for name, (data, said) in files.items():
+        p = tmp / f"{name}.tif"
+        p.write_bytes(data)
+        out[name] = (p, said)
+    return out
+
+
+def test_files_that_are_not_images_are_named(tmp_path: Path) -> None:
+    """GDAL and OpenCV said only "not recognized as being in a supported file format" (or
+    "not a readable image") for an empty file, a Git LFS pointer left by a clone without Git
+    LFS, a .gz and an HTML page saved by a failed download."""
+    from georeg.camera_formats import read_camera
+    from georeg.errors import InputError
+    from georeg.geo.raster import read_ortho
+    from georeg.photo import read_photo
+
+    for p, said in _not_images(tmp_path).values():
+        with pytest.raises(InputError, match=r"not a raster but ") as e:
+            read_ortho(p)
+        assert str(e.value).startswith(f"{p}: ") and said in str(e.value)
+        with pytest.raises(InputError, match=r"not a readable image \(TIFF, JPEG or PNG\) but "):
+            read_photo(p)
+        if p.stat().st_size and not p.name.startswith("gz"):
+            j = p.with_suffix(".json")
+            j.write_bytes(p.read_bytes())
+            with pytest.raises(InputError, match=r"not a camera file but ") as e:
+                read_camera(j)
+            assert said in str(e.value)
+
+
+def test_git_lfs_pointer_as_dem_is_named_by_solve(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dem, said = _not_images(tmp_path)["lfs"]
+    line = _error(*_solve(capsys, dem=dem)[::2])
+    assert f"{dem}: not a raster but {said}" in line and "git lfs pull" in line

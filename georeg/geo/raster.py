@@ -34,6 +34,7 @@ from rasterio.enums import ColorInterp, MaskFlags, Resampling
 from rasterio.errors import NotGeoreferencedWarning, RasterioError, RasterioIOError
 
 from .._atomic import atomic_path
+from .._filekind import not_an_image
 from .._options import merge_options
 from ..errors import InputError
 from .crs import parse_crs, require_earth_crs
@@ -358,6 +359,9 @@ def _open(path: str | Path) -> Any:
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             ds = rasterio.open(gdal_name(p))
     except RasterioIOError as e:
+        what = None if p.startswith("/vsi") else not_an_image(p)
+        if what is not None:  # an empty file, a Git LFS pointer, a .gz, an HTML page
+            raise InputError(f"{p}: not a raster but {what}") from None
         raise InputError(f"{p}: not a readable GeoTIFF or other raster ({e})") from None
     if ds.driver not in RASTER_DRIVERS:
         ds.close()
