@@ -38,6 +38,7 @@ __all__ = [
     "nothing_matched",
     "footprint_uncovered",
     "photo_size_mismatch",
+    "size_of_centre",
     "position_mix_up",
     "angles_in_radians",
     "points_outside_image",
@@ -525,6 +526,30 @@ def photo_size_mismatch(size: tuple[int, int], camera_size: tuple[int, int]) -> 
     if w * h * 100 < cw * ch:
         return "the photo is far too small for this camera (a thumbnail or preview?)"
     return "the photo was resized or cropped, or the camera file is another camera's"
+
+
+def size_of_centre(
+    principal_point: tuple[float, float], size: tuple[int, int]
+) -> tuple[int, int] | None:
+    """The (width, height) whose image centre is exactly ``principal_point`` (pixel-centre
+    ``((w - 1) / 2, (h - 1) / 2)``, or corner ``(w / 2, h / 2)``) when it is the photo's
+    ``size`` turned (portrait vs landscape) or scaled by a factor at most 0.9 or at least
+    1 / 0.9 on both sides alike; None otherwise. For a camera without a size: its principal
+    point, the nominal centre of the image it was made for, tells that image's size (a
+    calibrated one, a few pixels off the centre, is not exactly a half-integer centre)."""
+    cx, cy = (float(v) for v in principal_point)
+    w, h = size
+    for cw, ch in ((2 * cx + 1, 2 * cy + 1), (2 * cx, 2 * cy)):
+        if cw < 1 or ch < 1 or cw != round(cw) or ch != round(ch):
+            continue
+        c = (int(cw), int(ch))
+        if c == (w, h):
+            return None
+        sx, sy = w / c[0], h / c[1]
+        scaled = abs(sx - sy) <= 0.01 * max(sx, sy) and not 0.9 < sx < 1 / 0.9
+        if (w, h) == (c[1], c[0]) or scaled:
+            return c
+    return None
 
 
 @dataclass(frozen=True)

@@ -1073,6 +1073,21 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
             f"got a {type(photo).__name__}"
         )
     if camera.size is None and size is not None:
+        implied = diagnose.size_of_centre(camera.pp, size)
+        if implied is not None:  # the camera of the photo turned, or at another scale
+            cx, cy = camera.pp
+            why = (
+                "the photo is rotated (portrait vs landscape)"
+                if implied == (size[1], size[0])
+                else diagnose.photo_size_mismatch(size, implied)
+            )
+            raise InputError(
+                f"{'photo' if isinstance(photo, np.ndarray) else photo}: size "
+                f"{size[0]}x{size[1]} does not fit the camera, which gives no size but whose "
+                f"principal point ({cx:g}, {cy:g}) is the centre of a {implied[0]}x"
+                f"{implied[1]} image: {why}; give "
+                "the camera's size, or the camera of this photo"
+            )
         camera = replace(camera, size=size)
     return camera
 

@@ -336,3 +336,46 @@ def test_git_lfs_pointer_as_dem_is_named_by_solve(
     dem, said = _not_images(tmp_path)["lfs"]
     line = _error(*_solve(capsys, dem=dem)[::2])
     assert f"{dem}: not a raster but {said}" in line and "git lfs pull" in line
+
+
+# -- a camera without a size, and a photo turned or scaled from the one it was made for -------
+
+
+def test_size_of_centre() -> None:
+    from georeg.diagnose import size_of_centre
+
+    assert size_of_centre((749.5, 499.5), (1500, 1000)) is None  # the photo's own centre
+    assert size_of_centre((749.5, 499.5), (1000, 1500)) == (1500, 1000)  # turned
+    assert size_of_centre((750.0, 500.0), (1000, 1500)) == (1500, 1000)  # corner convention
+    assert size_of_centre((749.5, 499.5), (750, 500)) == (1500, 1000)  # a half-size export
+    assert size_of_centre((760.5, 505.5), (1500, 1000)) is None  # a calibrated, off-centre pp
+    assert size_of_centre((749.5, 499.5), (1400, 1000)) is None  # not in proportion
+    assert size_of_centre((750.3, 499.1), (1000, 1500)) is None  # not a centre
+
+
+@pytest.mark.parametrize("photo", ["turned", "half"])
+def test_camera_without_size_and_a_turned_or_scaled_photo(
+    photo: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The sample camera without its ``size``: the photo's size was taken for it, so a photo
+    stored turned (1000x1500) or exported at half size got the 1500x1000 camera's focal length
+    and principal point, and the solve ended in "no part of the photo matched the reference:
+    is it the right photo / area?". The principal point, the centre of a 1500x1000 image,
+    tells the size the camera was made for."""
+    cam = json.loads((SAMPLE / "camera.json").read_text())
+    del cam["size"]
+    camera = tmp_path / "camera.json"
+    camera.write_text(json.dumps(cam))
+    with Image.open(SAMPLE / "nadir.jpg") as im:
+        im = im.transpose(Image.Transpose.ROTATE_90) if photo == "turned" else im.resize((750, 500))
+        p = tmp_path / f"{photo}.png"
+        im.save(p)
+    args = ["solve", p, "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif"]
+    args += ["--camera", camera, "--approx", SAMPLE / "nadir.approx.json", *FAST]
+    code = main([str(a) for a in args])
+    line = _error(code, capsys.readouterr().err)
+    size = "1000x1500" if photo == "turned" else "750x500"
+    assert f"{p}: size {size} does not fit the camera, which gives no size" in line
+    assert "principal point (749.5, 499.5) is the centre of a 1500x1000 image" in line
+    why = "rotated (portrait vs landscape)" if photo == "turned" else "scaled by 0.5"
+    assert why in line
