@@ -93,13 +93,19 @@ def is_tiff(path: str | Path) -> bool:
         return f.read(4) in _TIFF_MAGIC
 
 
-def _unreadable(p: Path) -> InputError:
+def _unreadable(p: Path, e: Exception | None = None) -> InputError:
+    """ "not a readable image", saying what the file is instead when it is no image at all
+    (:func:`georeg._filekind.not_an_image`), else GDAL's reason for a TIFF it did not open
+    (``e``: a codec GDAL lacks, such as JPEG XL, a damaged directory)."""
     from ._filekind import not_an_image
 
     what = not_an_image(p)  # an empty file, a Git LFS pointer, a .gz, an HTML page
-    return InputError(
-        f"{p}: not a readable image (TIFF, JPEG or PNG)" + (f" but {what}" if what else "")
-    )
+    if what is not None:
+        return InputError(f"{p}: not a readable image (TIFF, JPEG or PNG) but {what}")
+    if e is not None:
+        msg = " ".join(str(e).split()).removeprefix(f"{p}: ").removeprefix(f"{p.name}: ")
+        return InputError(f"{p}: not a readable image (a TIFF GDAL cannot open: {msg})")
+    return InputError(f"{p}: not a readable image (TIFF, JPEG or PNG)")
 
 
 def _colour_bands(ds: Any, p: Path) -> tuple[list[int], bool]:
@@ -127,8 +133,8 @@ def _read_tiff(p: Path) -> NDArray[Any]:
             # A plain camera TIFF has no georeferencing; that is what a photo is.
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             ds = rasterio.open(p)
-    except RasterioError:
-        raise _unreadable(p) from None
+    except RasterioError as e:
+        raise _unreadable(p, e) from None
     try:
         with ds:
             bands, palette = _colour_bands(ds, p)
@@ -302,8 +308,8 @@ def _tiff_size(p: Path) -> tuple[int, int]:
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             with rasterio.open(p) as ds:  # reads the directory of the first image only
                 return int(ds.width), int(ds.height)
-    except RasterioError:
-        raise _unreadable(p) from None
+    except RasterioError as e:
+        raise _unreadable(p, e) from None
 
 
 def _pillow_size(p: Path, head: bytes) -> tuple[int, int] | None:
@@ -588,8 +594,8 @@ def _tiff_level(p: Path, level: int) -> NDArray[np.float32] | None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             ds = rasterio.open(p)
-    except RasterioError:
-        raise _unreadable(p) from None
+    except RasterioError as e:
+        raise _unreadable(p, e) from None
     try:
         with ds:
             bands, palette = _colour_bands(ds, p)

@@ -379,3 +379,26 @@ def test_camera_without_size_and_a_turned_or_scaled_photo(
     assert "principal point (749.5, 499.5) is the centre of a 1500x1000 image" in line
     why = "rotated (portrait vs landscape)" if photo == "turned" else "scaled by 0.5"
     assert why in line
+
+
+def test_tiff_photo_with_a_codec_gdal_lacks_names_it(tmp_path: Path) -> None:
+    """A TIFF photo compressed with a codec this GDAL lacks (JPEG XL, the compression tag of a
+    deflate TIFF set to 50002 here) was "not a readable image (TIFF, JPEG or PNG)"; GDAL's
+    reason is now given. As an ortho it already was."""
+    import struct
+
+    import tifffile
+
+    from georeg.errors import InputError
+    from georeg.photo import read_photo
+
+    p = tmp_path / "jxl.tif"
+    tifffile.imwrite(p, np.zeros((64, 64, 3), np.uint8), compression="zlib")
+    with tifffile.TiffFile(p) as t:
+        off, order = t.pages[0].tags[259].valueoffset, t.byteorder
+    data = bytearray(p.read_bytes())
+    data[off : off + 2] = struct.pack(order + "H", 50002)
+    p.write_bytes(bytes(data))
+    with pytest.raises(InputError, match=r"jxl\.tif: not a readable image \(a TIFF GDAL ") as e:
+        read_photo(p)
+    assert "missing codec JXL" in str(e.value)
