@@ -402,3 +402,33 @@ def test_tiff_photo_with_a_codec_gdal_lacks_names_it(tmp_path: Path) -> None:
     with pytest.raises(InputError, match=r"jxl\.tif: not a readable image \(a TIFF GDAL ") as e:
         read_photo(p)
     assert "missing codec JXL" in str(e.value)
+
+
+# -- an ortho whose alpha has a feathered edge ---------------------------------------------------
+
+
+def test_feathered_alpha_is_a_mask(tmp_path: Path) -> None:
+    """A mosaic's alpha band with a feathered (blended) edge crossing the file's centre: more
+    than two values there, so it was taken for the near-infrared band of an RGBN ortho and
+    ignored, and the transparent half read as valid black ground. Mostly 0 and 255 with a
+    ramp between, it is a mask; random image values (an NIR band) still are not."""
+    from rasterio.enums import ColorInterp
+
+    from georeg.geo.raster import read_ortho
+
+    with rasterio.open(SAMPLE / "ortho.tif") as ds:
+        win = rasterio.windows.Window(1000, 1000, 1000, 1000)
+        rgb, tr, crs = ds.read(window=win), ds.window_transform(win), ds.crs
+    ramp = np.clip((np.arange(1000) - 500) / 20.0, 0.0, 1.0)  # across the centre
+    alpha = np.broadcast_to(np.round(255 * ramp).astype(np.uint8), rgb.shape[1:])
+    bands = np.concatenate([np.round(rgb * ramp).astype(np.uint8), alpha[None]])
+    p = tmp_path / "feathered.tif"
+    prof = dict(driver="GTiff", width=1000, height=1000, count=4, dtype="uint8", crs=crs)
+    with rasterio.open(p, "w", transform=tr, photometric="RGB", **prof) as ds:
+        ds.write(bands)
+        ds.colorinterp = [ColorInterp.red, ColorInterp.green, ColorInterp.blue, ColorInterp.alpha]
+    assert np.array_equal(read_ortho(p).valid, alpha > 0)
+    nir = np.random.default_rng(0).integers(1, 256, (1000, 1000)).astype(np.uint8)
+    with rasterio.open(p, "r+") as ds:
+        ds.write(nir, 4)
+    assert read_ortho(p).valid.all()

@@ -787,13 +787,24 @@ def expand_palette(
 _ALPHA_PROBE_PX = 512
 
 
+#: Share of a mask's pixels at its two extremes (transparent and opaque) at least: the rest
+#: are a feathered edge (a mosaic's blended seams, a soft cutline).
+_ALPHA_EXTREMES_SHARE = 0.9
+
+
 def _looks_like_alpha(ds: Any, band: int) -> bool:
-    """Whether ``band`` holds a mask (at most two distinct values, e.g. 0 and 255, in a window
-    at the file's centre) rather than an image, such as the near-infrared band of an RGBN
-    ortho (NAIP, 4-band aerial and satellite orthos), which writers often tag as alpha."""
+    """Whether ``band`` holds a mask rather than an image, such as the near-infrared band of an
+    RGBN ortho (NAIP, 4-band aerial and satellite orthos), which writers often tag as alpha:
+    in a window at the file's centre, at most two distinct values (e.g. 0 and 255), or at
+    least :data:`_ALPHA_EXTREMES_SHARE` of the pixels at its lowest or highest value (a mask
+    with a feathered edge, whose few values between are the ramp)."""
     w, h = min(ds.width, _ALPHA_PROBE_PX), min(ds.height, _ALPHA_PROBE_PX)
     win = rasterio.windows.Window((ds.width - w) // 2, (ds.height - h) // 2, w, h)
-    return int(np.unique(ds.read(band, window=win)).size) <= 2
+    v = ds.read(band, window=win)
+    if int(np.unique(v).size) <= 2:
+        return True
+    extremes = np.count_nonzero((v == v.min()) | (v == v.max()))
+    return bool(extremes >= _ALPHA_EXTREMES_SHARE * v.size)
 
 
 def gdal_masks_apply(ds: Any, alpha: int | None) -> bool:
@@ -841,7 +852,8 @@ def read_ortho(
         colours, not the indexes, averaged and resampled). Nodata values, internal masks and
         alpha are honoured (the last band
         of a 2- or 4-band file is alpha even without the alpha colour tag, when it holds a
-        mask: at most two values at the file's centre; otherwise, as the near-infrared band
+        mask: at most two values at the file's centre, or 90 % of them at its lowest or
+        highest, a feathered edge between; otherwise, as the near-infrared band
         of an RGBN ortho, tagged alpha or not, it is an image band and is not used).
     dst_crs : CRS-like, optional
         Reproject (bilinear, ``rasterio.warp``) into this CRS.
