@@ -35,6 +35,7 @@ __all__ = [
     "feet_could_explain",
     "dem_in_untagged_feet",
     "dem_heights_in_feet",
+    "approx_z_in_feet",
     "nothing_matched",
     "footprint_uncovered",
     "photo_size_mismatch",
@@ -486,6 +487,25 @@ def dem_heights_in_feet(
         f"{dem}: the heights look like {feet}{why}: nothing matched with them read as metres "
         f"({stated}), {good} of {count(n, 'landmark')} with them read as {feet}; tag the "
         f"band unit (gdal_edit -units {tag} {dem}) or convert the DEM to metres"
+    )
+
+
+def approx_z_in_feet(
+    crs: str, unit: str, z: float, z_feet: float, terrain: float, good: int, n: int
+) -> str:
+    """The cause when nothing matched with the approximate ``z`` read in metres, and the
+    photo matches (``good`` of ``n`` landmarks) with it read in ``unit``, the foot of the
+    approximate pose's CRS ``crs``."""
+    feet = unit.replace("foot", "feet")
+    named = f" ({crs})" if crs and crs.lower() != "unknown" else ""
+    return (
+        f"the approximate z (APPROX.json 'z', --approx-xyzhpr) looks like {feet}, the unit "
+        f"of its CRS's axes{named}: read as metres "
+        f"(z={z:.1f}, {z - terrain:.0f} m above the terrain) nothing matched, read as {feet} "
+        f"(z={z_feet:.1f} m, {z_feet - terrain:.0f} m above it) {good} of "
+        f"{count(n, 'landmark')} match; z is in metres unless the CRS has a vertical axis in "
+        "feet: give z in metres, or the CRS as a compound one with its vertical CRS in feet "
+        "(e.g. EPSG:2230+6360)"
     )
 
 

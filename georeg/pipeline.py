@@ -808,6 +808,7 @@ class _Solve:
                     raise
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
         self.feet_diagnosis(approx, scene, pose0)
+        self.approx_z_feet_diagnosis(approx, scene, pose0)
         widest = max(a.sigma_xy_m for a, _ in priors)
         terrain, _ = _terrain_under(scene, pose0)
         raise ResectionError(
@@ -887,6 +888,35 @@ class _Solve:
                 band_unit=scene.dem_unit.name
                 if scene.dem_unit.source == "unknown band unit"
                 else None,
+            )
+        )
+
+    def approx_z_feet_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
+        """When nothing matched and the approximate pose's CRS is in feet (a state plane's)
+        with no vertical axis, so that ``z`` was read in metres: one round with ``z`` read in
+        that foot decides (where the two readings are more than three ``sigma_z_m`` apart and
+        the feet reading is above the terrain); a pose means ``z`` was given in feet, said as
+        an error. Nothing otherwise."""
+        crs = approx.crs
+        if crs.is_compound or not crs.axis_info:
+            return
+        axis = crs.axis_info[0]
+        unit = diagnose.length_unit_m(axis.unit_name)
+        if unit not in (diagnose.FOOT_M, diagnose.US_SURVEY_FOOT_M):
+            return
+        assert unit is not None
+        feet = replace(approx, z=approx.z * unit)
+        terrain, _ = _terrain_under(scene, pose0)
+        if feet.z <= terrain or approx.z - feet.z <= 3.0 * approx.sigma_z_m:
+            return
+        name = str(axis.unit_name)
+        try:
+            r = self.first_round(feet, f"with z read in {name}", None, f"diagnosis, z in {name}")
+        except GeoregError:
+            return
+        raise InputError(
+            diagnose.approx_z_in_feet(
+                crs.name, name, approx.z, feet.z, terrain, len(r.good), len(r.matches)
             )
         )
 

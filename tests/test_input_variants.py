@@ -432,3 +432,26 @@ def test_feathered_alpha_is_a_mask(tmp_path: Path) -> None:
     with rasterio.open(p, "r+") as ds:
         ds.write(nir, 4)
     assert read_ortho(p).valid.all()
+
+
+# -- an approximate z in the feet of its CRS -----------------------------------------------------
+
+
+def test_approx_z_in_the_feet_of_its_crs_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The prior in a transverse Mercator in US survey feet (a state plane's kind), z in those
+    feet too, as a US user writes it; z is metres unless the CRS has a vertical axis, so the
+    camera was 6.3 km up and the solve ended in "the reference covers too little of the
+    photo's footprint ... fill the DEM's voids". Now one round with z read in feet decides."""
+    from pyproj import Transformer
+
+    ftus = "+proj=tmerc +lat_0=0 +lon_0=21 +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=us-ft"
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    x, y = Transformer.from_crs(32734, ftus, always_xy=True).transform(a["x"], a["y"])
+    a.update(crs=ftus, x=x, y=y, z=a["z"] / US_SURVEY_FOOT_M)
+    approx = tmp_path / "approx.json"
+    approx.write_text(json.dumps(a))
+    line = _error(*_solve(capsys, approx=approx)[::2])
+    assert "the approximate z (APPROX.json 'z', --approx-xyzhpr) looks like US survey feet" in line
+    assert "read as US survey feet (z=1997.9 m" in line and "EPSG:2230+6360" in line
