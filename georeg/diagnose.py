@@ -332,15 +332,19 @@ def dem_looks_like_ortho(
 #: (in the DEM's unit: -9999, -32768, -3.4e38 are the usual ones) and at least
 #: :data:`NODATA_GAP` below every other value of the window: heights are continuous.
 NODATA_AT_MOST = -999.0
-#: Likewise its highest value when it is at least this and :data:`NODATA_GAP` above every
-#: other (9999, 32767, 65535 and float32's largest, 3.4e38, fill some DEMs' voids).
-NODATA_AT_LEAST = 9999.0
+#: Likewise its highest value when it is :data:`NODATA_GAP` above every other and one of the
+#: fill values some DEMs' voids hold (9999, 32767, 65535, ...) or at least
+#: :data:`NODATA_AT_LEAST` (1e20, 1e30, float32's largest 3.4e38): not any value that high,
+#: since a DSM in centimetres may hold a flat roof that far above the rest.
+NODATA_HIGH_FILLS = frozenset({9999.0, 32767.0, 65535.0, 99999.0, 999999.0, 2147483647.0})
+NODATA_AT_LEAST = 1e15
 NODATA_GAP = 1000.0
 
 
 def _fill_value(v: NDArray[np.floating]) -> tuple[float, NDArray[np.floating], str] | None:
     """The lowest or highest value of ``v`` when it stands apart from the others as a fill
-    value does (:data:`NODATA_AT_MOST`, :data:`NODATA_AT_LEAST`, :data:`NODATA_GAP`): (the
+    value does (:data:`NODATA_AT_MOST`, :data:`NODATA_HIGH_FILLS`, :data:`NODATA_AT_LEAST`,
+    :data:`NODATA_GAP`): (the
     value, the other values, ``"below"`` or ``"above"``); None when neither does."""
     low = float(v.min())
     rest = v[v != low]
@@ -348,7 +352,8 @@ def _fill_value(v: NDArray[np.floating]) -> tuple[float, NDArray[np.floating], s
         return low, rest, "below"
     high = float(v.max())
     rest = v[v != high]
-    if high >= NODATA_AT_LEAST and rest.size and high - float(rest.max()) >= NODATA_GAP:
+    fill = high in NODATA_HIGH_FILLS or high >= NODATA_AT_LEAST
+    if fill and rest.size and high - float(rest.max()) >= NODATA_GAP:
         return high, rest, "above"
     return None
 
@@ -360,8 +365,9 @@ def undeclared_dem_nodata(
     values (:data:`NODATA_AT_MOST`, :data:`NODATA_GAP`): a nodata value (SRTM's -32768, -9999,
     float32's lowest) the file does not declare, which would be read as heights and put the
     ground kilometres down under part of the photo (a footprint "outside the raster"); or its
-    highest value far above all others (:data:`NODATA_AT_LEAST`: 32767, 65535, float32's
-    largest), which would put the ground above the camera ("below the terrain").
+    highest value far above all others and a usual fill value (:data:`NODATA_HIGH_FILLS`:
+    32767, 65535, ...; :data:`NODATA_AT_LEAST`: float32's largest), which would put the ground
+    above the camera ("below the terrain").
 
     Parameters
     ----------

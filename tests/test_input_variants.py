@@ -169,6 +169,9 @@ def test_undeclared_high_fill_is_told_from_high_heights() -> None:
     peak = np.full((50, 50), 4000.0)
     peak[:3] = 8800.0  # a high peak, 4800 m above the rest, but below 9999
     assert undeclared_dem_nodata("d.tif", peak, ok, False) is None
+    roof = np.full((50, 50), 20000.0)  # a DSM in cm: terrain at 200 m
+    roof[:4, :4] = 21500.0  # a flat roof, 15 m up, its cells all alike
+    assert undeclared_dem_nodata("d.tif", roof, ok, False) is None
     void = np.full((50, 50), 200.0)
     void[:2, :2] = 32767.0
     cause = undeclared_dem_nodata("d.tif", void, ok, False)
