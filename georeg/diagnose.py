@@ -10,6 +10,7 @@ files, call these checks and raise the cause as an InputError or a ResectionErro
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -33,10 +34,12 @@ __all__ = [
     "undeclared_dem_nodata",
     "feet_could_explain",
     "dem_in_untagged_feet",
-    "dem_heights_in_crs_feet",
+    "dem_heights_in_feet",
+    "approx_z_in_feet",
     "nothing_matched",
     "footprint_uncovered",
     "photo_size_mismatch",
+    "size_of_centre",
     "position_mix_up",
     "angles_in_radians",
     "height_in_feet",
@@ -88,7 +91,8 @@ class HeightUnit:
         states none.
     source : str
         Where it is stated: ``"band unit"``, ``"vertical CRS"``, ``"assumed"`` (a diagnosis
-        tries it) or ``"unstated"`` (taken as metres).
+        tries it), ``"unstated"`` (taken as metres) or ``"unknown band unit"`` (a band unit
+        that names no length georeg knows, ``name``; taken as metres, as unstated).
     """
 
     metres: float = 1.0
@@ -114,7 +118,12 @@ def length_unit_m(name: str | None) -> float | None:
     """Metres per unit of a length unit's name (a GDAL band unit such as ``"ft"`` or
     ``"cm"``, or a pyproj axis unit such as ``"US survey foot"``); None for no name or one that
     is not a length georeg knows (metre and its decimal multiples mm, cm, dm, km, foot, US
-    survey foot)."""
+    survey foot).
+
+    Besides the exact names, the unit is read from the words of the name, as writers spell it
+    (:func:`_unit_from_words`): ``"U.S. Feet"``, ``"Feet (US)"``, ``"ft_us"``, ``"US survey
+    ft"`` are the US survey foot, ``"foot_intl"``, ``"intl ft"`` the foot, ``"m asl"``,
+    ``"metres (EGM2008)"`` the metre."""
     if name is None:
         return None
     key = " ".join(str(name).strip().lower().split())
@@ -129,6 +138,43 @@ def length_unit_m(name: str | None) -> float | None:
         return FOOT_M
     if key in _US_FEET_NAMES:
         return US_SURVEY_FOOT_M
+    return _unit_from_words(key)
+
+
+#: Words of a unit name that make a foot the US survey foot, or say it is the international one.
+_US_WORDS = {"us", "survey", "usa"}
+_INTL_WORDS = {"intl", "international", "int", "iso"}
+#: Words that name a foot other than these two (Clarke's, British, Indian, Gold Coast, ...):
+#: such a name is not read as either.
+_OTHER_FOOT_WORDS = {"clarke", "clarkes", "british", "indian", "sears", "benoit", "gold", "coast"}
+_OTHER_FOOT_WORDS |= {"modified", "american", "chain", "link", "yard", "yd", "inch"}
+#: Compact spellings of the US survey foot.
+_US_FOOT_WORDS = {"ftus", "usft", "usfeet", "usfoot", "sft"}
+
+
+def _unit_from_words(key: str) -> float | None:
+    """The unit of a name (lower case) that is not one of the exact names, from its words
+    (dots dropped, so "u.s." is "us"; any other non-alphanumeric character separates words):
+    a foot word with a US or survey word is the US survey foot, without one the foot; a name
+    whose first word is a metre (or mm, cm, dm, km) and that has no foot word is that unit,
+    whatever follows (a datum, "asl"); None otherwise."""
+    words = re.sub(r"[^a-z0-9]+", " ", key.replace(".", "")).split()
+    if not words or _OTHER_FOOT_WORDS & set(words):
+        return None
+    if _US_FOOT_WORDS & set(words):
+        return US_SURVEY_FOOT_M
+    if {"ft", "foot", "feet"} & set(words):
+        if _US_WORDS & set(words):
+            return None if _INTL_WORDS & set(words) else US_SURVEY_FOOT_M
+        return FOOT_M
+    first = words[0]
+    if first in _METRE_NAMES:
+        return 1.0
+    if first in _METRE_SYMBOLS:
+        return _METRE_SYMBOLS[first]
+    for prefix, factor in _METRE_MULTIPLES.items():
+        if first.startswith(prefix) and first[len(prefix) :] in _METRE_NAMES:
+            return factor
     return None
 
 
@@ -147,13 +193,17 @@ def height_unit(band_unit: str | None, vertical: tuple[str, float] | None) -> He
     -------
     HeightUnit
         The band unit when it names a known length, else the vertical CRS's unit, else metres
-        (unstated). :func:`height_unit_conflict` tells when the two disagree.
+        (unstated; ``"unknown band unit"`` when the band unit names no length georeg knows,
+        which the solve's warnings then name). :func:`height_unit_conflict` tells when the two
+        disagree.
     """
     m = length_unit_m(band_unit)
     if m is not None and band_unit is not None:
         return HeightUnit(m, band_unit.strip(), "band unit")
     if vertical is not None and math.isfinite(vertical[1]) and vertical[1] > 0:
         return HeightUnit(float(vertical[1]), vertical[0], "vertical CRS")
+    if band_unit is not None and band_unit.strip():
+        return HeightUnit(1.0, band_unit.strip(), "unknown band unit")
     return METRES
 
 
@@ -283,7 +333,30 @@ def dem_looks_like_ortho(
 #: (in the DEM's unit: -9999, -32768, -3.4e38 are the usual ones) and at least
 #: :data:`NODATA_GAP` below every other value of the window: heights are continuous.
 NODATA_AT_MOST = -999.0
+#: Likewise its highest value when it is :data:`NODATA_GAP` above every other and one of the
+#: fill values some DEMs' voids hold (9999, 32767, 65535, ...) or at least
+#: :data:`NODATA_AT_LEAST` (1e20, 1e30, float32's largest 3.4e38): not any value that high,
+#: since a DSM in centimetres may hold a flat roof that far above the rest.
+NODATA_HIGH_FILLS = frozenset({9999.0, 32767.0, 65535.0, 99999.0, 999999.0, 2147483647.0})
+NODATA_AT_LEAST = 1e15
 NODATA_GAP = 1000.0
+
+
+def _fill_value(v: NDArray[np.floating]) -> tuple[float, NDArray[np.floating], str] | None:
+    """The lowest or highest value of ``v`` when it stands apart from the others as a fill
+    value does (:data:`NODATA_AT_MOST`, :data:`NODATA_HIGH_FILLS`, :data:`NODATA_AT_LEAST`,
+    :data:`NODATA_GAP`): (the
+    value, the other values, ``"below"`` or ``"above"``); None when neither does."""
+    low = float(v.min())
+    rest = v[v != low]
+    if low <= NODATA_AT_MOST and rest.size and float(rest.min()) - low >= NODATA_GAP:
+        return low, rest, "below"
+    high = float(v.max())
+    rest = v[v != high]
+    fill = high in NODATA_HIGH_FILLS or high >= NODATA_AT_LEAST
+    if fill and rest.size and high - float(rest.max()) >= NODATA_GAP:
+        return high, rest, "above"
+    return None
 
 
 def undeclared_dem_nodata(
@@ -292,7 +365,10 @@ def undeclared_dem_nodata(
     """Cause when a DEM window's lowest value, held by some cells, is far below all its other
     values (:data:`NODATA_AT_MOST`, :data:`NODATA_GAP`): a nodata value (SRTM's -32768, -9999,
     float32's lowest) the file does not declare, which would be read as heights and put the
-    ground kilometres down under part of the photo (a footprint "outside the raster").
+    ground kilometres down under part of the photo (a footprint "outside the raster"); or its
+    highest value far above all others and a usual fill value (:data:`NODATA_HIGH_FILLS`:
+    32767, 65535, ...; :data:`NODATA_AT_LEAST`: float32's largest), which would put the ground
+    above the camera ("below the terrain").
 
     Parameters
     ----------
@@ -307,20 +383,24 @@ def undeclared_dem_nodata(
     v = values[valid]
     if v.size < 2:
         return None
-    low = float(v.min())
-    rest = v[v != low]
-    if low > NODATA_AT_MOST or rest.size == 0 or float(rest.min()) - low < NODATA_GAP:
+    found = _fill_value(v)
+    if found is None:
         return None
+    fill, rest, side = found
     n = int(v.size - rest.size)
     # Exactly, so that the value given back matches the stored one (float32's lowest).
-    text = f"{low:g}" if float(f"{low:g}") == low else repr(low)
+    text = f"{fill:g}" if float(f"{fill:g}") == fill else repr(fill)
     fix = f"declare it (gdal_edit -a_nodata {text} {dem})"
     if not nodata_given:
         fix += f" or give --dem-nodata {text}"
+    other = (
+        f"the lowest {float(rest.min()):g}"
+        if side == "below"
+        else f"the highest {float(rest.max()):g}"
+    )
     return (
-        f"{dem}: {n} cell(s) in the photo's region hold {text}, far below every other "
-        f"height (the lowest {float(rest.min()):g}): a nodata value the file does not "
-        f"declare? {fix}"
+        f"{dem}: {n} cell(s) in the photo's region hold {text}, far {side} every other "
+        f"height ({other}): a nodata value the file does not declare? {fix}"
     )
 
 
@@ -389,17 +469,50 @@ def dem_in_untagged_feet(dem: str, z: float, terrain: float, good: int, n: int) 
     )
 
 
-def dem_heights_in_crs_feet(dem: str, unit: str, good: int, n: int) -> str:
-    """The cause when nothing matched with a DEM's untagged heights read as metres, its
-    horizontal CRS is in feet (``unit``), and the photo matches (``good`` of ``n`` landmarks)
-    with the heights read in that unit."""
+def dem_heights_in_feet(
+    dem: str,
+    unit: str,
+    good: int,
+    n: int,
+    *,
+    crs_feet: bool = True,
+    band_unit: str | None = None,
+) -> str:
+    """The cause when nothing matched with a DEM's untagged heights read as metres and the
+    photo matches (``good`` of ``n`` landmarks) with them read in ``unit``: the foot of its
+    horizontal CRS (``crs_feet``), or the international foot. ``band_unit``: the band unit the
+    file states when it names no length georeg knows."""
     tag = "ftUS" if length_unit_m(unit) == US_SURVEY_FOOT_M else "ft"
     feet = unit.replace("foot", "feet")
+    why = ", the unit of its CRS's axes" if crs_feet else ""
+    stated = (
+        f"its band unit {band_unit!r} names no length georeg knows"
+        if band_unit
+        else "the file states no unit"
+    )
     return (
-        f"{dem}: the heights look like {feet}, the unit of its CRS's axes: nothing matched "
-        f"with them read as metres (the file states no unit), {good} of "
-        f"{count(n, 'landmark')} with them read as {feet}; tag the band unit (gdal_edit "
-        f"-units {tag} {dem}) or convert the DEM to metres"
+        f"{dem}: the heights look like {feet}{why}: nothing matched with them read as metres "
+        f"({stated}), {good} of {count(n, 'landmark')} with them read as {feet}; tag the "
+        f"band unit (gdal_edit -units {tag} {dem}) or convert the DEM to metres"
+    )
+
+
+def approx_z_in_feet(
+    crs: str, unit: str, z: float, z_feet: float, terrain: float, good: int, n: int
+) -> str:
+    """The cause when nothing matched with the approximate ``z`` read in metres, and the
+    photo matches (``good`` of ``n`` landmarks) with it read in ``unit``, the foot of the
+    approximate pose's CRS ``crs``."""
+    feet = unit.replace("foot", "feet")
+    named = f" ({crs})" if crs and crs.lower() != "unknown" else ""
+    return (
+        f"the approximate z (APPROX.json 'z', --approx-xyzhpr) looks like {feet}, the unit "
+        f"of its CRS's axes{named}: read as metres "
+        f"(z={z:.1f}, {z - terrain:.0f} m above the terrain) nothing matched, read as {feet} "
+        f"(z={z_feet:.1f} m, {z_feet - terrain:.0f} m above it) {good} of "
+        f"{count(n, 'landmark')} match; z is in metres unless the CRS has a vertical axis in "
+        "feet: give z in metres, or the CRS as a compound one with its vertical CRS in feet "
+        "(e.g. EPSG:2230+6360)"
     )
 
 
@@ -440,6 +553,30 @@ def photo_size_mismatch(size: tuple[int, int], camera_size: tuple[int, int]) -> 
     if w * h * 100 < cw * ch:
         return "the photo is far too small for this camera (a thumbnail or preview?)"
     return "the photo was resized or cropped, or the camera file is another camera's"
+
+
+def size_of_centre(
+    principal_point: tuple[float, float], size: tuple[int, int]
+) -> tuple[int, int] | None:
+    """The (width, height) whose image centre is exactly ``principal_point`` (pixel-centre
+    ``((w - 1) / 2, (h - 1) / 2)``, or corner ``(w / 2, h / 2)``) when it is the photo's
+    ``size`` turned (portrait vs landscape) or scaled by a factor at most 0.9 or at least
+    1 / 0.9 on both sides alike; None otherwise. For a camera without a size: its principal
+    point, the nominal centre of the image it was made for, tells that image's size (a
+    calibrated one, a few pixels off the centre, is not exactly a half-integer centre)."""
+    cx, cy = (float(v) for v in principal_point)
+    w, h = size
+    for cw, ch in ((2 * cx + 1, 2 * cy + 1), (2 * cx, 2 * cy)):
+        if cw < 1 or ch < 1 or cw != round(cw) or ch != round(ch):
+            continue
+        c = (int(cw), int(ch))
+        if c == (w, h):
+            return None
+        sx, sy = w / c[0], h / c[1]
+        scaled = abs(sx - sy) <= 0.01 * max(sx, sy) and not 0.9 < sx < 1 / 0.9
+        if (w, h) == (c[1], c[0]) or scaled:
+            return c
+    return None
 
 
 @dataclass(frozen=True)

@@ -515,7 +515,7 @@ def georegister(
         res = _resection_to_full(res, level)
         camera = full_camera
         adj = adjust_pose(res, good, camera, scene)
-    notes = _warnings(first, res, scene, pose0)
+    notes = _warnings(first, res, scene, pose0, approx.crs)
     record = SolveRecord(
         rounds.lms, matches, first.dropped, rounds.iterations, rounds.history, notes
     )
@@ -807,7 +807,8 @@ class _Solve:
                 if k == 0:
                     raise
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
-        self.feet_crs_diagnosis(approx, scene, pose0)
+        self.feet_diagnosis(approx, scene, pose0)
+        self.approx_z_feet_diagnosis(approx, scene, pose0)
         widest = max(a.sigma_xy_m for a, _ in priors)
         terrain, _ = _terrain_under(scene, pose0)
         uncovered = diagnose.footprint_uncovered(
@@ -851,20 +852,30 @@ class _Solve:
         )
         return self.first_round(approx, how, scene, f"diagnosis {how}")
 
-    def feet_crs_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
-        """When nothing matched and the DEM's heights state no unit while its horizontal CRS
-        is in feet (a state plane's: its heights are usually feet too), one round with the
-        heights read in that foot decides: a pose means they are feet, said as an error (the
-        heights are not guessed at). Nothing otherwise."""
+    def feet_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
+        """When nothing matched and the DEM's heights state no unit (or one georeg does not
+        know), one round with the heights read as feet decides: a pose means they are feet,
+        said as an error (the heights are not guessed at). The foot is that of the DEM's
+        horizontal CRS when it is in feet (a state plane's: its heights usually are too), else
+        the international foot, tried only where feet and metres put the terrain more than
+        three ``sigma_z_m`` apart (else matching would not tell them apart). Nothing
+        otherwise."""
         from .geo.crs import horizontal_crs
 
         if scene.dem_unit.stated:
             return
         axis = horizontal_crs(_file_crs(self.dem)).axis_info[0]
         unit = diagnose.length_unit_m(axis.unit_name)
-        if unit not in (diagnose.FOOT_M, diagnose.US_SURVEY_FOOT_M):
-            return  # metres, or a unit no state plane's heights are in
-        name = str(axis.unit_name)
+        crs_feet = unit in (diagnose.FOOT_M, diagnose.US_SURVEY_FOOT_M)
+        if crs_feet:
+            assert unit is not None
+            name = str(axis.unit_name)
+        else:
+            terrain, _ = _terrain_under(scene, pose0)
+            unit, name = diagnose.FOOT_M, "foot"
+            z = float(pose0.center[2])
+            if not diagnose.feet_could_explain(z, terrain, scene.dem_unit, approx.sigma_z_m):
+                return
         try:
             r = self.round_in_unit(
                 approx,
@@ -875,7 +886,45 @@ class _Solve:
         except GeoregError:
             return
         raise InputError(
-            diagnose.dem_heights_in_crs_feet(str(self.dem), name, len(r.good), len(r.matches))
+            diagnose.dem_heights_in_feet(
+                str(self.dem),
+                name,
+                len(r.good),
+                len(r.matches),
+                crs_feet=crs_feet,
+                band_unit=scene.dem_unit.name
+                if scene.dem_unit.source == "unknown band unit"
+                else None,
+            )
+        )
+
+    def approx_z_feet_diagnosis(self, approx: ApproxPose, scene: Scene, pose0: Pose) -> None:
+        """When nothing matched and the approximate pose's CRS is in feet (a state plane's)
+        with no vertical axis, so that ``z`` was read in metres: one round with ``z`` read in
+        that foot decides (where the two readings are more than three ``sigma_z_m`` apart and
+        the feet reading is above the terrain); a pose means ``z`` was given in feet, said as
+        an error. Nothing otherwise."""
+        crs = approx.crs
+        if crs.is_compound or not crs.axis_info:
+            return
+        axis = crs.axis_info[0]
+        unit = diagnose.length_unit_m(axis.unit_name)
+        if unit not in (diagnose.FOOT_M, diagnose.US_SURVEY_FOOT_M):
+            return
+        assert unit is not None
+        feet = replace(approx, z=approx.z * unit)
+        terrain, _ = _terrain_under(scene, pose0)
+        if feet.z <= terrain or approx.z - feet.z <= 3.0 * approx.sigma_z_m:
+            return
+        name = str(axis.unit_name)
+        try:
+            r = self.first_round(feet, f"with z read in {name}", None, f"diagnosis, z in {name}")
+        except GeoregError:
+            return
+        raise InputError(
+            diagnose.approx_z_in_feet(
+                crs.name, name, approx.z, feet.z, terrain, len(r.good), len(r.matches)
+            )
         )
 
     def iterate(self, first: _FirstRound) -> _Rounds:
@@ -1061,6 +1110,21 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
             f"got a {type(photo).__name__}"
         )
     if camera.size is None and size is not None:
+        implied = diagnose.size_of_centre(camera.pp, size)
+        if implied is not None:  # the camera of the photo turned, or at another scale
+            cx, cy = camera.pp
+            why = (
+                "the photo is rotated (portrait vs landscape)"
+                if implied == (size[1], size[0])
+                else diagnose.photo_size_mismatch(size, implied)
+            )
+            raise InputError(
+                f"{'photo' if isinstance(photo, np.ndarray) else photo}: size "
+                f"{size[0]}x{size[1]} does not fit the camera, which gives no size but whose "
+                f"principal point ({cx:g}, {cy:g}) is the centre of a {implied[0]}x"
+                f"{implied[1]} image: {why}; give "
+                "the camera's size, or the camera of this photo"
+            )
         camera = replace(camera, size=size)
     return camera
 
@@ -1877,22 +1941,48 @@ def _check_camera_height(
     raise InputError(cause)
 
 
-def _warnings(first: _FirstRound, res: Resection, scene: Scene, pose0: Pose) -> list[str]:
+def _warnings(
+    first: _FirstRound, res: Resection, scene: Scene, pose0: Pose, approx_crs: Any = None
+) -> list[str]:
     """What the solve assumed: a retried first round (and how far off the approximate pose
-    ``pose0`` was), DEM heights converted from feet."""
+    ``pose0`` was; a heading flipped in a south-orientated ``approx_crs`` says that it counts
+    from grid south there), DEM heights converted from feet, or read as metres under a band
+    unit that names no length georeg knows."""
     out = []
     if first.prior != "as given":
         d = float(np.hypot(*(res.pose.center[:2] - pose0.center[:2])))
         h0 = pose0.heading_pitch_roll()[0]
         dh = abs((res.pose.heading_pitch_roll()[0] - h0 + 180.0) % 360.0 - 180.0)
+        why = ""
+        if first.prior.startswith("with the heading flipped") and _south_orientated(approx_crs):
+            why = (
+                f" ({approx_crs.name} is south-orientated: a heading in it counts from grid "
+                "south, clockwise, docs/conventions.md)"
+            )
         out.append(
             f"nothing matched with the approximate pose as given; solved {first.prior}: the "
-            f"approximate pose is {d:.0f} m and {dh:.0f} deg (heading) off; check it"
+            f"approximate pose is {d:.0f} m and {dh:.0f} deg (heading) off; check it{why}"
         )
     u = scene.dem_unit
-    if u.metres != 1.0:
+    if u.source == "unknown band unit":
+        out.append(
+            f"{scene.dem_path}: band unit {u.name!r} names no length unit georeg knows; "
+            "heights read as metres (gdal_edit -units m, ft or ftUS to say which)"
+        )
+    elif u.metres != 1.0:
         out.append(f"{scene.dem_path}: heights in {u.name} ({u.source}), converted to metres")
     return out
+
+
+def _south_orientated(crs: Any) -> bool:
+    """Whether a CRS's second horizontal axis points south (the EPSG Lo systems: westing,
+    southing), where georeg's heading counts from grid south; False for None."""
+    if crs is None:
+        return False
+    from .geo.crs import horizontal_crs
+
+    axes = horizontal_crs(crs).axis_info
+    return len(axes) >= 2 and str(axes[1].direction).lower() == "south"
 
 
 def _search_region(
