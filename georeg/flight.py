@@ -1242,7 +1242,8 @@ def _check_camera_fits_some_photo(cam: Camera, path: Path | None, jobs: list[Job
         return
     (w, h), n = sizes.most_common(1)[0]
     cw, ch = cam.size
-    shown = f"{w}x{h}" if len(sizes) == 1 else f"{w}x{h} ({n} of them) and {len(sizes) - 1} other"
+    others = len(sizes) - 1
+    shown = f"{w}x{h}" + (f" for {n}, {others} other size{'s' * (others > 1)}" if others else "")
     raise InputError(
         f"{path if path is not None else 'the camera'}: its size {cw}x{ch} is that of none of "
         f"the {sum(sizes.values())} photos ({shown}): "

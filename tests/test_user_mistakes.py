@@ -525,6 +525,13 @@ def test_flight_camera_that_fits_none_of_the_photos_is_one_error(
     code, so, se = _run(args, capsys)
     _one_line_error(code, so, se, str(cam), "800x800", "none of the 2 photos (1500x1000)")
     assert not out.exists()
+    # Of two sizes, the commoner is shown.
+    import cv2
+
+    small = cv2.resize(cv2.imread(str(SAMPLE / "nadir.jpg")), (750, 500))
+    cv2.imwrite(str(photos / "small.jpg"), small)
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, "none of the 3 photos (1500x1000 for 2, 1 other size)")
 
 
 # -- resect ----------------------------------------------------------------------------------------
