@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from axis_rotations import rx, ry, rz
 from orthority_data import DATA, IO, needs_data
 from pyproj import CRS, Transformer
 from scipy.spatial.transform import Rotation
@@ -43,21 +44,6 @@ UTM34S = CRS.from_epsg(32734)
 # -- the published conventions, by hand -----------------------------------------------------------
 
 
-def _rx(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _ry(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rz(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 FLIP = np.diag([1.0, -1.0, -1.0])  # camera x right, y up, z back <-> x right, y down, z ahead
 
 # Metashape.Utils.ypr2mat(Metashape.Vector((30, 91, 0))) as Metashape printed it (Agisoft forum,
@@ -73,7 +59,7 @@ YPR2MAT_30_91_0 = np.array(
 
 def ypr2mat(yaw: float, pitch: float, roll: float) -> np.ndarray:
     """Metashape's yaw, pitch, roll: classic camera (x right, y up, z back) -> local ENU."""
-    return _rz(-yaw) @ _rx(pitch) @ _ry(roll)
+    return rz(-yaw) @ rx(pitch) @ ry(roll)
 
 
 def true_enu_in_grid(world: CRS, x: float, y: float) -> np.ndarray:
@@ -106,7 +92,7 @@ def metashape_ypr(R: np.ndarray, world: CRS, x: float, y: float) -> tuple[float,
 
 def patb_R(o: float, p: float, k: float) -> np.ndarray:
     """World -> camera from PATB camera(x right, y up, z back) -> world Rx(o) Ry(p) Rz(k)."""
-    return FLIP @ (_rx(o) @ _ry(p) @ _rz(k)).T
+    return FLIP @ (rx(o) @ ry(p) @ rz(k)).T
 
 
 def pix4d_rpy_R(rpy: tuple[float, float, float], world: CRS, x: float, y: float) -> np.ndarray:
@@ -116,7 +102,7 @@ def pix4d_rpy_R(rpy: tuple[float, float, float], world: CRS, x: float, y: float)
     enu = true_enu_in_grid(world, x, y)
     ned_in_grid = np.column_stack([enu[:, 1], enu[:, 0], -enu[:, 2]])
     c_bB = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-    return FLIP @ (ned_in_grid @ _rz(yaw) @ _ry(pitch) @ _rx(roll) @ c_bB).T
+    return FLIP @ (ned_in_grid @ rz(yaw) @ ry(pitch) @ rx(roll) @ c_bB).T
 
 
 def hpr_R(h: float, p: float, r: float) -> np.ndarray:
@@ -124,7 +110,7 @@ def hpr_R(h: float, p: float, r: float) -> np.ndarray:
     the active Rz(h) Ry(p) Rx(r); body (forward = image up, right, down) -> camera."""
     map_to_ned = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
     body_to_cam = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    return body_to_cam @ (_rz(h) @ _ry(p) @ _rx(r)).T @ map_to_ned
+    return body_to_cam @ (rz(h) @ ry(p) @ rx(r)).T @ map_to_ned
 
 
 def _R(a: ApproxPose) -> np.ndarray:
@@ -142,7 +128,7 @@ def test_hand_ypr2mat_is_metashapes_printed_matrix() -> None:
     np.testing.assert_allclose(ypr2mat(210.0, 89.0, 180.0), YPR2MAT_30_91_0, atol=1e-15)
     # (y, p, r) and (y + 180, 180 - p, r + 180) are one rotation only with roll about the
     # camera's y axis: roll about its z axis would not give the printed pair.
-    alt = _rz(-210.0) @ _rx(89.0) @ _rz(180.0)
+    alt = rz(-210.0) @ rx(89.0) @ rz(180.0)
     assert np.abs(alt - YPR2MAT_30_91_0).max() > 0.5
     # Metashape's YPR is Pix4D's (Orthority's) roll/pitch/yaw: the same numbers, one rotation.
     for ypr in [(30.0, 0.0, 0.0), (120.0, 35.0, 8.0), (-75.0, 12.0, -20.0)]:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from axis_rotations import rx, ry, rz
 from orthority_data import DATA, IO, needs_data
 from pyproj import CRS, Transformer
 
@@ -41,21 +42,6 @@ PHOTO = "oblique45"  # the quickest sample photo to solve
 # -- the documented conventions, by hand --------------------------------------------------------
 
 
-def _rx(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _ry(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rz(deg: float) -> np.ndarray:
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 FLIP = np.diag([1.0, -1.0, -1.0])
 # conventions.md: map (E, N, U) -> local level (N, E, D); body (forward = image up, right, down =
 # optical axis) -> camera (x right, y down, z optical axis).
@@ -66,12 +52,12 @@ BODY_TO_CAM = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 def hand_R_hpr(h: float, p: float, r: float) -> np.ndarray:
     """World -> camera: body <- NED is Rx(roll) Ry(pitch) Rz(heading) as frame rotations, i.e.
     NED <- body is the active Rz(h) Ry(p) Rx(r)."""
-    return BODY_TO_CAM @ (_rz(h) @ _ry(p) @ _rx(r)).T @ MAP_TO_NED
+    return BODY_TO_CAM @ (rz(h) @ ry(p) @ rx(r)).T @ MAP_TO_NED
 
 
 def hand_R_opk(o: float, p: float, k: float) -> np.ndarray:
     """World -> camera from Orthority's camera(PATB) -> world Rx(o) Ry(p) Rz(k)."""
-    return FLIP @ (_rx(o) @ _ry(p) @ _rz(k)).T
+    return FLIP @ (rx(o) @ ry(p) @ rz(k)).T
 
 
 def hand_opk(R: np.ndarray) -> tuple[float, float, float]:
@@ -91,7 +77,7 @@ def orthority_rpy_to_R(
     y right, z down) -> NED is Rz(yaw) Ry(pitch) Rx(roll); camera(PATB) -> body is
     [[0, 1, 0], [1, 0, 0], [0, 0, -1]]; NED -> world from the grid direction of true north."""
     roll, pitch, yaw = rpy
-    C_nb = _rz(yaw) @ _ry(pitch) @ _rx(roll)
+    C_nb = rz(yaw) @ ry(pitch) @ rx(roll)
     t = Transformer.from_crs(CRS.from_epsg(4979), world, always_xy=True)
     p1 = np.array(t.transform(lon, lat + 1e-7, alt))
     p2 = np.array(t.transform(lon, lat - 1e-7, alt))
