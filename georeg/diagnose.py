@@ -127,13 +127,9 @@ def length_unit_m(name: str | None) -> float | None:
     if name is None:
         return None
     key = " ".join(str(name).strip().lower().split())
-    if key in _METRE_NAMES:
-        return 1.0
-    if key in _METRE_SYMBOLS:
-        return _METRE_SYMBOLS[key]
-    for prefix, factor in _METRE_MULTIPLES.items():
-        if key.startswith(prefix) and key[len(prefix) :] in _METRE_NAMES:
-            return factor
+    metric = _metric_unit(key)
+    if metric is not None:
+        return metric
     if key in _FEET_NAMES:
         return FOOT_M
     if key in _US_FEET_NAMES:
@@ -167,13 +163,18 @@ def _unit_from_words(key: str) -> float | None:
         if _US_WORDS & set(words):
             return None if _INTL_WORDS & set(words) else US_SURVEY_FOOT_M
         return FOOT_M
-    first = words[0]
-    if first in _METRE_NAMES:
+    return _metric_unit(words[0])
+
+
+def _metric_unit(word: str) -> float | None:
+    """Metres per ``word`` (lower case) when it names the metre or a multiple of it
+    ("metre", "m", "cm", "millimeters"); None otherwise."""
+    if word in _METRE_NAMES:
         return 1.0
-    if first in _METRE_SYMBOLS:
-        return _METRE_SYMBOLS[first]
+    if word in _METRE_SYMBOLS:
+        return _METRE_SYMBOLS[word]
     for prefix, factor in _METRE_MULTIPLES.items():
-        if first.startswith(prefix) and first[len(prefix) :] in _METRE_NAMES:
+        if word.startswith(prefix) and word[len(prefix) :] in _METRE_NAMES:
             return factor
     return None
 
