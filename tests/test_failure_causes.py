@@ -25,6 +25,7 @@ import pytest
 import rasterio
 from rasterio.crs import CRS as RioCRS
 from result_schema import read_valid
+from solve_cli import run_solve, solve_error
 
 from georeg.camera import Camera, Pose
 from georeg.cli import main
@@ -45,31 +46,6 @@ from georeg.rotation import rotation_angle_deg
 from georeg.synth import load_truth_pose, synthesize
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
-FAST = ["--landmark-count", "40"]
-
-
-def _solve(
-    capsys: pytest.CaptureFixture[str],
-    photo: Path,
-    approx: Path,
-    *,
-    ortho: Path = SAMPLE / "ortho.tif",
-    dem: Path = SAMPLE / "dem.tif",
-    out: Path | None = None,
-) -> tuple[int, str, str]:
-    args = ["solve", photo, "--ortho", ortho, "--dem", dem, "--camera", SAMPLE / "camera.json"]
-    args += ["--approx", approx, *FAST] + (["--out", out] if out is not None else [])
-    code = main([str(a) for a in args])
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
-
-
-def _error(code: int, err: str) -> str:
-    """The one ``georeg: error:`` line of a failed solve (exit status 2)."""
-    assert code == 2, err
-    lines = [ln for ln in err.splitlines() if ln.startswith("georeg: error: ")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def _prior_off(stdout: str, retry: str) -> tuple[float, float]:
@@ -146,7 +122,7 @@ def test_dem_in_feet_tagged_is_converted(
 ) -> None:
     dem = _dem(tmp_path, _sample_heights() / metres, unit=unit)
     out = tmp_path / "R.json"
-    code, stdout, err = _solve(
+    code, stdout, err = run_solve(
         capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem, out=out
     )
     assert code == 0, err
@@ -175,10 +151,10 @@ def test_dem_height_unit_from_band_unit_or_vertical_crs(tmp_path: Path) -> None:
 def test_dem_in_untagged_feet_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # Read as metres, the feet put the terrain under oblique45's camera (z 998 m) at 1190 m.
     dem = _dem(tmp_path, _sample_heights() / FOOT_M)
-    code, _, err = _solve(
+    code, _, err = run_solve(
         capsys, SAMPLE / "oblique45.jpg", SAMPLE / "oblique45.approx.json", dem=dem
     )
-    line = _error(code, err)
+    line = solve_error(code, err)
     assert f"{dem}: the heights look like feet, not metres" in line
     assert "z=998.1 m) is below the terrain under it (1190.5)" in line
     assert f"gdal_edit -units ft {dem}" in line
@@ -211,14 +187,14 @@ def test_untagged_dem_in_a_feet_crs_is_named_when_nothing_matches(
         with rasterio.open(out[name], "w", **{k: v for k, v in prof.items() if v is not None}) as o:
             o.write(data.astype(prof["dtype"]))
     # The nadir photo (z 1998 m) stays above the heights in feet read as metres (< 1400).
-    code, _, err = _solve(
+    code, _, err = run_solve(
         capsys,
         SAMPLE / "nadir.jpg",
         SAMPLE / "nadir.approx.json",
         dem=out["dem"],
         ortho=out["ortho"],
     )
-    line = _error(code, err)
+    line = solve_error(code, err)
     assert f"{out['dem']}: the heights look like US survey feet" in line
     assert "nothing matched with them read as metres" in line
     assert f"gdal_edit -units ftUS {out['dem']}" in line
@@ -252,7 +228,7 @@ def test_prior_1km_off_solves_with_a_wider_prior(
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     approx = _approx(tmp_path, "nadir", x=a["x"] + 1000.0)  # sigma_xy_m stays 100
     out = tmp_path / "R.json"
-    code, stdout, err = _solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    code, stdout, err = run_solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
     assert code == 0, err
     assert "matching round 1 (retry with sigma_xy_m widened to 500): 40/40 landmarks" in err
     assert "heading flipped" not in err  # the first retry solved it
@@ -274,7 +250,7 @@ def test_heading_flipped_solves_with_the_flipped_retry(
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     approx = _approx(tmp_path, "nadir", heading=a["heading"] + 180.0)
     out = tmp_path / "R.json"
-    code, stdout, err = _solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    code, stdout, err = run_solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
     assert code == 0, err
     assert f"matching round 1 (retry with the heading flipped to {a['heading']:g})" in err
     off_m, off_deg = _prior_off(stdout, f"with the heading flipped to {a['heading']:g}")
@@ -293,7 +269,7 @@ def test_kappa_given_as_heading_solves_with_the_reversed_retry(
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     approx = _approx(tmp_path, "nadir", heading=-a["heading"])
     out = tmp_path / "R.json"
-    code, stdout, err = _solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    code, stdout, err = run_solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
     assert code == 0, err
     assert f"(retry with the heading's sense reversed to {a['heading']:g} (a kappa" in err
     assert "a kappa or a counter-clockwise yaw given as heading?" in stdout
@@ -312,8 +288,10 @@ def test_z_as_height_above_ground_is_named(
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     terrain = float(read_dem(dem).sample([a["x"]], [a["y"]])[0][0])
     agl = a["z"] - (terrain - 2000.0)
-    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", _approx(tmp_path, "nadir", z=agl), dem=dem)
-    line = _error(code, err)
+    code, _, err = run_solve(
+        capsys, SAMPLE / "nadir.jpg", _approx(tmp_path, "nadir", z=agl), dem=dem
+    )
+    line = solve_error(code, err)
     assert f"camera height z={agl:.1f} m is below the terrain ({terrain:.1f} m" in line
     assert "is z height above ground? give it in the DEM's vertical datum" in line
     # Feet could have put the camera above this terrain too: the diagnosis ruled them out.
@@ -326,8 +304,8 @@ def test_dem_in_centimetres_is_named_not_z_above_ground(
 ) -> None:
     # Heights no terrain has: the error asked whether z was height above ground.
     dem = _dem(tmp_path, _sample_heights() * 100.0)
-    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem)
-    line = _error(code, err)
+    code, _, err = run_solve(capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem)
+    line = solve_error(code, err)
     assert "higher than any terrain on Earth: are the DEM's heights in centimetres" in line
     assert "height above ground" not in line
 
@@ -337,8 +315,8 @@ def test_angles_in_radians_are_hinted(tmp_path: Path, capsys: pytest.CaptureFixt
     # and the height, never the angles.
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     rad = {k: math.radians(a[k]) for k in ("heading", "pitch", "roll")}
-    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", _approx(tmp_path, "nadir", **rad))
-    line = _error(code, err)
+    code, _, err = run_solve(capsys, SAMPLE / "nadir.jpg", _approx(tmp_path, "nadir", **rad))
+    line = solve_error(code, err)
     assert line.endswith(
         "; heading, pitch, roll 0.18415, -0.0732689, -0.0544717 are all within +-2 pi: if "
         "they are radians, give them in degrees (10.6, -4.2, -3.1)"
@@ -360,8 +338,8 @@ def test_photo_of_another_place_is_named(
     # The nadir photo mirrored: a landscape that no camera pose can see in the reference.
     photo = tmp_path / "elsewhere.jpg"
     cv2.imwrite(str(photo), cv2.imread(str(SAMPLE / "nadir.jpg"))[:, ::-1])
-    code, _, err = _solve(capsys, photo, SAMPLE / "nadir.approx.json")
-    line = _error(code, err)
+    code, _, err = run_solve(capsys, photo, SAMPLE / "nadir.approx.json")
+    line = solve_error(code, err)
     assert "no part of the photo matched the reference: is it the right photo / area?" in line
     assert (
         "tried the prior as given, with sigma_xy_m widened to 500, with the heading flipped to"
@@ -383,8 +361,8 @@ def test_dem_with_a_hole_under_most_of_the_photo_is_named(
     dem = _dem(tmp_path, z)
     with rasterio.open(dem, "r+") as ds:
         ds.nodata = float("nan")
-    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem)
-    line = _error(code, err)
+    code, _, err = run_solve(capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", dem=dem)
+    line = solve_error(code, err)
     assert re.search(
         r"the reference covers too little of the photo's footprint at the approximate pose: "
         rf"{re.escape(str(dem))} has heights under only \d+ % of it",
@@ -410,10 +388,10 @@ def test_footprint_uncovered_names_the_raster_short_of_data() -> None:
 def test_ortho_and_dem_swapped_is_named(case: str, capsys: pytest.CaptureFixture[str]) -> None:
     ortho, dem = SAMPLE / "ortho.tif", SAMPLE / "dem.tif"
     ortho_arg, dem_arg = (dem, ortho) if case == "swapped" else (ortho, ortho)
-    code, _, err = _solve(
+    code, _, err = run_solve(
         capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", ortho=ortho_arg, dem=dem_arg
     )
-    line = _error(code, err)
+    line = solve_error(code, err)
     if case == "swapped":
         assert f"{dem} looks like a DEM (one float32 band of heights 180-488 m)" in line
     else:
@@ -458,7 +436,7 @@ def test_camera_6km_up_sees_all_of_the_reference(
         )
     )
     out = tmp_path / "R.json"
-    code, _, err = _solve(capsys, photo, approx, out=out)
+    code, _, err = run_solve(capsys, photo, approx, out=out)
     assert code == 0, err
     _check_pose(out, truth, 2.0)  # GSD about 4.2 m
 
@@ -476,8 +454,10 @@ def test_one_landmark_is_singular(tmp_path: Path, capsys: pytest.CaptureFixture[
     ortho = tmp_path / "one_patch.tif"
     with rasterio.open(ortho, "w", **prof) as ds:
         ds.write(rgb)
-    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", ortho=ortho)
-    line = _error(code, err)
+    code, _, err = run_solve(
+        capsys, SAMPLE / "nadir.jpg", SAMPLE / "nadir.approx.json", ortho=ortho
+    )
+    line = solve_error(code, err)
     assert f"{ortho}: only 1 landmark could be selected" in line
 
 
@@ -549,7 +529,7 @@ def test_small_landmark_count_is_named(capsys: pytest.CaptureFixture[str]) -> No
             SAMPLE / "dem.tif", "--camera", SAMPLE / "camera.json", "--approx",
             SAMPLE / "nadir.approx.json", "--landmark-count", "6", "--quiet"]  # fmt: skip
     code = main([str(a) for a in args])
-    line = _error(code, capsys.readouterr().err)
+    line = solve_error(code, capsys.readouterr().err)
     assert "only 6 landmarks were asked for (--landmark-count): too few" in line
     assert "raise sigma_xy_m" not in line
 
@@ -561,8 +541,8 @@ def test_height_500_m_low_with_a_wide_sigma_z_is_named(
     500: the height, not sigma_xy_m, is what to fix."""
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     approx = _approx(tmp_path, "nadir", z=a["z"] - 500.0, sigma_z_m=500.0)
-    code, _, err = _solve(capsys, SAMPLE / "nadir.jpg", approx)
-    line = _error(code, err)
+    code, _, err = run_solve(capsys, SAMPLE / "nadir.jpg", approx)
+    line = solve_error(code, err)
     assert "the approximate height may be too far off to match" in line, line
     assert "sigma_z_m 500" in line and "raise sigma_xy_m" not in line
 
@@ -572,7 +552,7 @@ def test_photo_cropped_by_one_pixel_is_named(
 ) -> None:
     photo = tmp_path / "crop.jpg"
     cv2.imwrite(str(photo), cv2.imread(str(SAMPLE / "nadir.jpg"))[:, :1499])
-    code, _, err = _solve(capsys, photo, SAMPLE / "nadir.approx.json")
-    line = _error(code, err)
+    code, _, err = run_solve(capsys, photo, SAMPLE / "nadir.approx.json")
+    line = solve_error(code, err)
     assert "size 1499x1000 does not match the camera size 1500x1000" in line
     assert "1 px narrower than the camera's image: cropped" in line

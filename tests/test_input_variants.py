@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import rasterio
 from PIL import Image
+from solve_cli import FAST, run_solve, solve_error
 
 from georeg.cli import main
 from georeg.diagnose import FOOT_M, US_SURVEY_FOOT_M, length_unit_m, undeclared_dem_nodata
@@ -21,32 +22,6 @@ from georeg.geo.scene import dem_height_unit
 from georeg.synth import load_truth_pose
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
-FAST = ["--landmark-count", "40"]
-
-
-def _solve(
-    capsys: pytest.CaptureFixture[str],
-    *,
-    photo: Path = SAMPLE / "nadir.jpg",
-    ortho: Path = SAMPLE / "ortho.tif",
-    dem: Path = SAMPLE / "dem.tif",
-    approx: Path = SAMPLE / "nadir.approx.json",
-    out: Path | None = None,
-    extra: tuple[str, ...] = (),
-) -> tuple[int, str, str]:
-    args = ["solve", photo, "--ortho", ortho, "--dem", dem, "--camera", SAMPLE / "camera.json"]
-    args += ["--approx", approx, *FAST, *extra] + (["--out", out] if out is not None else [])
-    code = main([str(a) for a in args])
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
-
-
-def _error(code: int, err: str) -> str:
-    """The one ``georeg: error:`` line of a failed solve (exit status 2)."""
-    assert code == 2, err
-    lines = [ln for ln in err.splitlines() if ln.startswith("georeg: error: ")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def _within_std(out: Path) -> dict[str, Any]:
@@ -119,7 +94,7 @@ def test_dem_band_unit_spelled_feet_us_is_converted(
     solve ended in "the approximate position may be off by more than 3 sigma_xy_m"."""
     dem = _sample_dem(tmp_path, "dem_ftus.tif", _heights() / US_SURVEY_FOOT_M, unit="Feet (US)")
     out = tmp_path / "R.json"
-    code, stdout, err = _solve(capsys, dem=dem, out=out)
+    code, stdout, err = run_solve(capsys, dem=dem, out=out)
     assert code == 0, err
     r = _within_std(out)
     said = f"{dem}: heights in Feet (US) (band unit), converted to metres"
@@ -135,7 +110,7 @@ def test_dem_band_unit_naming_no_length_is_warned(
     u = dem_height_unit(dem)
     assert (u.metres, u.name, u.source, u.stated) == (1.0, "height", "unknown band unit", False)
     out = tmp_path / "R.json"
-    code, _, err = _solve(capsys, dem=dem, out=out)
+    code, _, err = run_solve(capsys, dem=dem, out=out)
     assert code == 0, err
     r = _within_std(out)
     assert any("band unit 'height' names no length unit georeg knows" in w for w in r["warnings"])
@@ -152,7 +127,7 @@ def test_untagged_feet_dem_in_a_metre_crs_is_named(
     sigma_xy_m; raise sigma_xy_m". Now one round with the heights read as feet decides, and
     the error says so."""
     dem = _sample_dem(tmp_path, "dem_ft.tif", (_heights() / FOOT_M).astype(np.float32), unit)
-    line = _error(*_solve(capsys, dem=dem)[::2])
+    line = solve_error(*run_solve(capsys, dem=dem)[::2])
     assert f"{dem}: the heights look like feet: nothing matched with them read as metres" in line
     stated = "its band unit 'pies' names no length georeg knows" if unit else "the file states"
     assert f"({stated}" in line
@@ -191,11 +166,11 @@ def test_undeclared_float_max_fill_is_named_then_solves(
     big = float(np.finfo(np.float32).max)
     z[(yy - 300) ** 2 + (xx - 300) ** 2 < 30**2] = big
     dem = _sample_dem(tmp_path, "dem_void.tif", z)
-    line = _error(*_solve(capsys, dem=dem)[::2])
+    line = solve_error(*run_solve(capsys, dem=dem)[::2])
     assert f"{dem}: " in line and f"hold {big!r}, far above every other height" in line
     assert f"--dem-nodata {big!r}" in line
     out = tmp_path / "R.json"
-    code, _, err = _solve(capsys, dem=dem, out=out, extra=("--dem-nodata", repr(big)))
+    code, _, err = run_solve(capsys, dem=dem, out=out, extra=("--dem-nodata", repr(big)))
     assert code == 0, err
     _within_std(out)
 
@@ -225,13 +200,13 @@ def test_exif_orientation_is_not_applied(
     with Image.open(photo) as im:
         assert im.getexif()[0x0112] == 6
     out = tmp_path / "R.json"
-    code, _, err = _solve(capsys, photo=photo, out=out)
+    code, _, err = run_solve(capsys, photo=photo, out=out)
     assert code == 0, err
     _within_std(out)
     with Image.open(SAMPLE / "nadir.jpg") as im:
         im.transpose(Image.Transpose.ROTATE_270).save(tmp_path / "turned.jpg", quality=95)
     turned = _with_exif_orientation(tmp_path / "turned.jpg", tmp_path / "turned8.jpg", 8)
-    line = _error(*_solve(capsys, photo=turned)[::2])
+    line = solve_error(*run_solve(capsys, photo=turned)[::2])
     assert f"{turned}: size 1000x1500 does not match the camera size 1500x1000" in line
     assert "EXIF Orientation 8" in line
 
@@ -258,7 +233,7 @@ def test_approx_crs_as_a_geojson_crs_member(
     approx.write_text(json.dumps(a))
     assert parse_crs({"type": "EPSG", "properties": {"code": 32734}}).to_epsg() == 32734
     out = tmp_path / "R.json"
-    code, _, err = _solve(capsys, approx=approx, out=out)
+    code, _, err = run_solve(capsys, approx=approx, out=out)
     assert code == 0, err
     _within_std(out)
 
@@ -278,7 +253,7 @@ def test_prior_in_a_south_orientated_crs_with_a_heading_from_north(
     approx = tmp_path / "approx.json"
     approx.write_text(json.dumps(a))
     out = tmp_path / "R.json"
-    code, stdout, err = _solve(capsys, approx=approx, out=out)
+    code, stdout, err = run_solve(capsys, approx=approx, out=out)
     assert code == 0, err
     r = _within_std(out)
     said = "(Hartebeesthoek94 / Lo19 is south-orientated: a heading in it counts from grid south"
@@ -337,7 +312,7 @@ def test_git_lfs_pointer_as_dem_is_named_by_solve(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     dem, said = _not_images(tmp_path)["lfs"]
-    line = _error(*_solve(capsys, dem=dem)[::2])
+    line = solve_error(*run_solve(capsys, dem=dem)[::2])
     assert f"{dem}: not a raster but {said}" in line and "git lfs pull" in line
 
 
@@ -376,7 +351,7 @@ def test_camera_without_size_and_a_turned_or_scaled_photo(
     args = ["solve", p, "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif"]
     args += ["--camera", camera, "--approx", SAMPLE / "nadir.approx.json", *FAST]
     code = main([str(a) for a in args])
-    line = _error(code, capsys.readouterr().err)
+    line = solve_error(code, capsys.readouterr().err)
     size = "1000x1500" if photo == "turned" else "750x500"
     assert f"{p}: size {size} does not fit the camera, which gives no size" in line
     assert "principal point (749.5, 499.5) is the centre of a 1500x1000 image" in line
@@ -455,6 +430,6 @@ def test_approx_z_in_the_feet_of_its_crs_is_named(
     a.update(crs=ftus, x=x, y=y, z=a["z"] / US_SURVEY_FOOT_M)
     approx = tmp_path / "approx.json"
     approx.write_text(json.dumps(a))
-    line = _error(*_solve(capsys, approx=approx)[::2])
+    line = solve_error(*run_solve(capsys, approx=approx)[::2])
     assert "the approximate z (APPROX.json 'z', --approx-xyzhpr) looks like US survey feet" in line
     assert "read as US survey feet (z=1997.9 m" in line and "EPSG:2230+6360" in line
