@@ -48,6 +48,7 @@ from ._options import merge_options
 from .approx import ApproxRow, name_match, read_approx_csv
 from .camera import Camera
 from .errors import GeoregError, InputError
+from .exif_camera import TagCamera
 from .exif_pose import approx_from_tags
 
 __all__ = [
@@ -481,8 +482,18 @@ def run_job(
             approx = ApproxPose.from_json(job.approx["file"])
         else:
             approx = ApproxPose.from_dict(job.approx, source=job.name)
-        result = georegister(job.photo, ortho, dem, cam, approx, seed=job.seed)
+        interior = _interior_sigma(shared)
+        result = georegister(
+            job.photo, ortho, dem, cam, approx, seed=job.seed, interior_sigma=interior
+        )
         d = georeg_result_to_dict(result, camera=cam, command="flight", inputs=inputs)
+        if interior is not None:
+            from .exif_camera import TagCamera, tag_camera_note
+
+            source = str(shared["options"].get("camera_source", "tags"))
+            tc = TagCamera(cam, source.removeprefix("the photos' "), *interior)
+            d["warnings"].insert(0, tag_camera_note(job.name, tc, interior))
+            d["camera"] = camera
     except Exception as e:  # any failure of one photo is that photo's record
         reason = str(e) if isinstance(e, GeoregError) else f"{type(e).__name__}: {_one_line(e)}"
         write_failure(out, job, reason, inputs)
@@ -493,6 +504,12 @@ def run_job(
     write_json(out / (job.stem + FOOTPRINT_SUFFIX), footprints_geojson([(job.name, result)]))
     write_json(out / (job.stem + RESULT_SUFFIX), d)
     return _outcome(job, "done", "", t0)
+
+
+def _interior_sigma(shared: dict[str, Any]) -> tuple[float, float] | None:
+    """The flight's interior sigma (a camera from the photos' tags), else None."""
+    v = shared.get("options", {}).get("interior_sigma")
+    return (float(v[0]), float(v[1])) if v is not None else None
 
 
 def _write_products(
@@ -1083,7 +1100,7 @@ def flight(
     photos: str | Path | list[str | Path] | tuple[str | Path, ...],
     ortho: str | Path,
     dem: str | Path,
-    camera: Camera | str | Path,
+    camera: Camera | str | Path | None,
     out_dir: str | Path,
     *,
     approx: str | Path | None = None,
@@ -1099,9 +1116,11 @@ def flight(
         (:func:`find_jobs`).
     ortho, dem : str or Path
         Reference orthophoto and DEM (paths: every worker opens them itself).
-    camera : Camera or path
+    camera : Camera, path or None
         Interior orientation, or a camera file (:func:`georeg.read_camera`; then hashed into
-        every RESULT.json).
+        every RESULT.json). None takes it from the photos' own tags
+        (:func:`georeg.exif_camera.camera_from_tags`; every photo's must agree), with their
+        uncertainty in the std.
     out_dir : str or Path
         Where the results go (created; shared by the workers on a cluster).
     approx : str or Path, optional
@@ -1133,10 +1152,11 @@ def flight(
     created_utc()  # a malformed SOURCE_DATE_EPOCH fails before the flight, not after
     _no_solve_options(shortcuts)
     opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
-    camera_path = None if isinstance(camera, Camera) else Path(camera)
+    camera_path = None if camera is None or isinstance(camera, Camera) else Path(camera)
     given = {"photos": photos, "approx": approx, "camera": camera_path, "ortho": ortho, "dem": dem}
     _check_inputs_not_written(given, Path(out_dir), opts.ortho_dir)
-    cam = camera if isinstance(camera, Camera) else read_camera(camera_path)  # type: ignore[arg-type]
+    cam = read_camera(camera_path) if camera_path is not None else camera
+    assert cam is None or isinstance(cam, Camera)
     for what, path in (("ortho", ortho), ("dem", dem)):
         if not Path(path).is_file() and not Path(path).is_dir():  # a folder: check_raster
             raise InputError(f"{path}: no such {what} file")
@@ -1149,6 +1169,9 @@ def flight(
 
         own = tuple(Path(opts.ortho_dir).glob("*" + ORTHO_SUFFIX))
     jobs = find_jobs(photos, approx, opts.approx_crs, opts.seed, exclude=(ortho, dem, *own))
+    tagged = None
+    if cam is None:
+        cam, tagged = _camera_from_tags(jobs)
     _check_camera_fits_some_photo(cam, camera_path, jobs)
     spaced = [j.name for j in jobs if not _exportable(j.name)]
     if spaced:
@@ -1159,7 +1182,34 @@ def flight(
             UserWarning,
             stacklevel=2,
         )
-    return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path)[0]
+    return _run(jobs, Path(ortho), Path(dem), cam, Path(out_dir), opts, camera_path, tagged)[0]
+
+
+def _camera_from_tags(jobs: list[Job]) -> tuple[Camera, TagCamera]:
+    """The camera of the flight's photos' own tags (headers only), the same for every photo
+    that has some: a flight is one camera's (its COLMAP and Orthority files hold one)."""
+    from .exif_camera import camera_from_tags
+
+    first: TagCamera | None = None
+    for j in jobs:
+        try:
+            tc = camera_from_tags(j.photo)
+        except InputError:
+            if first is None and j is jobs[-1]:
+                raise
+            continue
+        if first is None:
+            first, name = tc, j.name
+        elif tc.camera != first.camera:
+            a, b = tc.camera, first.camera
+            raise InputError(
+                f"{j.name}: its tags describe another camera than {name}'s (focal "
+                f"{a.fx:.1f} px at {a.size} against {b.fx:.1f} px at {b.size}): a flight is "
+                "solved with one camera; give --camera, or run each camera's photos as a "
+                "flight of its own"
+            )
+    assert first is not None
+    return first.camera, first
 
 
 #: The files a flight writes in its output folder (besides each photo's ``RESULT_SUFFIX``
@@ -1324,6 +1374,7 @@ def _run(
     out: Path,
     opts: RunOptions,
     camera_path: Path | None = None,
+    tagged: TagCamera | None = None,
 ) -> tuple[FlightSummary, list[dict[str, Any]]]:
     from .formats import file_record
 
@@ -1334,6 +1385,14 @@ def _run(
         shared["files"]["camera"] = file_record(camera_path)
     else:
         shared["options"] = {"camera": cam.to_dict()}
+    if tagged is not None:
+        # Recorded with the camera, so that a rerun sees the same inputs, and read by every
+        # worker (run_job).
+        shared["options"]["camera_source"] = f"the photos' {tagged.source}"
+        shared["options"]["interior_sigma"] = [
+            tagged.focal_sigma,
+            tagged.principal_point_sigma_px,
+        ]
     products = _products(opts)
     args = (str(ortho), str(dem), cam.to_dict(), str(out), shared, products)
 
@@ -1430,14 +1489,15 @@ def _write_timings(out: Path, summary: FlightSummary) -> None:
     write_json(out / TIMINGS, {"seconds": summary.seconds, "photos": photos})
 
 
-def collect(out_dir: str | Path, camera: Camera | str | Path) -> list[dict[str, Any]]:
+def collect(out_dir: str | Path, camera: Camera | str | Path | None) -> list[dict[str, Any]]:
     """Rebuild the flight files of ``out_dir`` from its per-photo results alone.
 
     Parameters
     ----------
     out_dir : str or Path
-    camera : Camera or path
-        The flight's camera (for the COLMAP model).
+    camera : Camera, path or None
+        The flight's camera (for the COLMAP model); None: the one its results record (a
+        flight whose camera came from the photos' tags).
 
     Returns
     -------
@@ -1447,9 +1507,13 @@ def collect(out_dir: str | Path, camera: Camera | str | Path) -> list[dict[str, 
     from .camera_formats import read_camera
 
     out = Path(out_dir)
-    if not isinstance(camera, Camera):  # its orthority_int_param.yaml is rewritten
+    if camera is None:
+        cam = _recorded_camera(out)
+    elif not isinstance(camera, Camera):  # its orthority_int_param.yaml is rewritten
         _check_inputs_not_written({"camera": camera}, out, None)
-    cam = camera if isinstance(camera, Camera) else read_camera(camera)
+        cam = read_camera(camera)
+    else:
+        cam = camera
     records = []
     for f in sorted(out.glob("*" + RESULT_SUFFIX)):
         try:
@@ -1462,6 +1526,21 @@ def collect(out_dir: str | Path, camera: Camera | str | Path) -> list[dict[str, 
         records[-1].photo = name
     write_flight_files(out, records, cam)
     return [{"photo": r.photo, "status": r.status, "reason": r.reason} for r in records]
+
+
+def _recorded_camera(out: Path) -> Camera:
+    """The camera recorded in the first of ``out``'s results that holds one (a flight run
+    without a camera file records its parameters)."""
+    for f in sorted(out.glob("*" + RESULT_SUFFIX)):
+        try:
+            d = json.loads(f.read_text())["inputs"]["options"]["camera"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        return Camera.from_dict(d)
+    raise InputError(
+        f"{out}: no result there records its camera (a flight run with --camera records "
+        "only the file): give --camera"
+    )
 
 
 def print_summary(summary: FlightSummary, stream: TextIO | None = None) -> None:

@@ -286,6 +286,11 @@ class SolveOptions:
         tenth of a DEM cell (``docs/conventions.md``).
     frame_correlation : float
         Share of the reference variance common to the whole footprint (0..1).
+    interior_sigma : (float, float), optional
+        1-sigma of the camera's interior orientation, propagated into the pose's std
+        (``std_terms["interior"]``): focal length (relative, 0.01 = 1 %) and principal point
+        (pixels of the full-size photo, per axis). Default: 0 for a camera given, the tags'
+        own (:mod:`georeg.exif_camera`) for a camera taken from the photo's tags.
     refine_template_scale : float, optional
         After the rounds converge, the landmarks are matched once more with templates this
         many times larger, and the larger ones are kept unless the pose std from their matches
@@ -318,6 +323,7 @@ class SolveOptions:
     ortho_sigma_m: float | None = None
     dem_sigma_m: float | None = None
     frame_correlation: float = 0.5
+    interior_sigma: tuple[float, float] | None = None
     refine_template_scale: float | None = 2.0
     search_area: tuple[float, float, float, float] | None = None
     search_crs: Any = None
@@ -371,6 +377,17 @@ def _check_solve_numbers(o: SolveOptions) -> None:
     check_real("dem_sigma_m", o.dem_sigma_m, minimum=0.0, optional=True)
     check_real("frame_correlation", o.frame_correlation, minimum=0.0, maximum=1.0)
     check_real("refine_template_scale", o.refine_template_scale, minimum=1.0, optional=True)
+    if o.interior_sigma is not None:
+        try:
+            iv = [float(v) for v in o.interior_sigma]
+        except (TypeError, ValueError):
+            iv = []
+        if len(iv) != 2 or not all(math.isfinite(v) and v >= 0.0 for v in iv) or iv[0] >= 1.0:
+            raise InputError(
+                "interior_sigma must be (focal, principal point): the focal length's relative "
+                f"sigma (0 <= s < 1; 0.01 = 1 %) and the principal point's (px, >= 0), got "
+                f"{o.interior_sigma!r}"
+            )
     for name, value, n in (("search_area", o.search_area, 4), ("height_range", o.height_range, 2)):
         if value is None:
             continue
@@ -403,7 +420,7 @@ def georegister(
     photo: str | Path | NDArray[Any],
     ortho: str | Path,
     dem: str | Path,
-    camera: Camera | str | Path,
+    camera: Camera | str | Path | None,
     approx: ApproxPose | str | Path | Mapping[str, Any] | None = None,
     *,
     landmarks: str | Path | list[Landmark] | None = None,
@@ -427,9 +444,11 @@ def georegister(
         Reference orthophoto and DEM GeoTIFFs (any CRS; they may differ in CRS and
         resolution). A dataset is read again by its ``name`` (the solve reads windows of its
         own), which may be a GDAL ``/vsi...`` path such as a ``rasterio.MemoryFile``'s.
-    camera : Camera, path of a camera file, or camera JSON mapping
+    camera : Camera, path of a camera file, camera JSON mapping, or None
         Interior orientation (a path is read by :func:`georeg.read_camera`, a mapping by
-        :meth:`Camera.from_dict`).
+        :meth:`Camera.from_dict`). None takes it from the photo file's own tags (DJI's
+        calibration, EXIF focal length: :func:`georeg.exif_camera.camera_from_tags`), with
+        their uncertainty in the std (``interior_sigma``) and a warning that says so.
     approx : ApproxPose, APPROX.json or CSV path, APPROX.json mapping or GeoregResult; optional
         Approximate pose and its uncertainty: it guides the correlation. A path is read as
         ``georeg solve --approx`` reads it (a table's row by the photo's name; the ortho's
@@ -473,6 +492,9 @@ def georegister(
         # A PIL image, an xarray / dask array: the pixels as numpy, as every stage takes them
         # (a PIL image was 'photo must be a path ... or an image numpy array').
         photo = np.asarray(photo)
+    tag_note = None
+    if camera is None:
+        camera, opt, tag_note = _camera_from_tags(photo, opt)
     camera, approx = _camera_and_approx(camera, approx, photo, ortho)
     full_camera = photo_camera(photo, camera)
     if isinstance(photo, np.ndarray):
@@ -495,7 +517,8 @@ def georegister(
         else int(opt.photo_level)
     )
     img, camera, template_px = load_photo(photo, full_camera, opt.template_px, level)
-    solve = _Solve(img, camera, ortho, dem, wcrs, landmarks, template_px, opt)
+    interior = _interior_at(opt.interior_sigma, camera, full_camera)
+    solve = _Solve(img, camera, ortho, dem, wcrs, landmarks, template_px, opt, interior)
     first = solve.first_rounds(approx, scene, pose0)
     scene = first.scene
     rounds = solve.iterate(first)
@@ -514,8 +537,10 @@ def georegister(
         good = [m for m in matches if m.ok]
         res = _resection_to_full(res, level)
         camera = full_camera
-        adj = adjust_pose(res, good, camera, scene)
+        adj = adjust_pose(res, good, camera, scene, opt.interior_sigma)
     notes = _warnings(first, res, scene, pose0, approx.crs)
+    if tag_note is not None:
+        notes.insert(0, tag_note)
     record = SolveRecord(
         rounds.lms, matches, first.dropped, rounds.iterations, rounds.history, notes
     )
@@ -699,6 +724,7 @@ class _Solve:
     landmarks: str | Path | list[Landmark] | None
     template_px: int
     opt: SolveOptions
+    interior_sigma: tuple[float, float] | None = None  # in this camera's pixels
 
     def match(
         self,
@@ -978,7 +1004,7 @@ class _Solve:
         each landmark down better; where the reference and the photo differ in ways the
         prediction does not model (relief the DEM lacks, trees, buildings, another sensor),
         larger templates take in more of that difference, and the residuals show it."""
-        adj = adjust_pose(r.res, r.good, self.camera, scene)
+        adj = adjust_pose(r.res, r.good, self.camera, scene, self.interior_sigma)
         k = self.opt.refine_template_scale
         tp = int(round(self.template_px * k)) if k is not None else self.template_px
         h, w = self.img.shape
@@ -991,7 +1017,7 @@ class _Solve:
             # fit starts at the whole-pixel peak, and its first render is the prediction.
             matches = wide.match(r.pose, scene, r.lms, r.sig, legacy, label, aligned=True)
             good, res = wide.resect(matches)
-            adj_w = adjust_pose(res, good, self.camera, scene)
+            adj_w = adjust_pose(res, good, self.camera, scene, self.interior_sigma)
         except (ResectionError, DegenerateInputError):
             return r, adj
         if res.sigma0 > self.opt.max_sigma0:
@@ -1068,6 +1094,32 @@ def _camera_and_approx(
             f"APPROX.json mapping, a GeoregResult or None, got a {type(approx).__name__}"
         )
     return camera, approx
+
+
+def _camera_from_tags(photo: Any, opt: SolveOptions) -> tuple[Camera, SolveOptions, str]:
+    """No camera given: the photo file's tags' camera, the options with their uncertainty
+    (unless ``interior_sigma`` was given) and the warning that says so."""
+    from .exif_camera import camera_from_tags, tag_camera_note
+
+    if not isinstance(photo, str | os.PathLike):
+        raise InputError(
+            "camera is None, which takes the camera from the photo file's tags, but the photo "
+            "is an array: give a camera"
+        )
+    tc = camera_from_tags(Path(os.fspath(photo)), _photo_size(photo))
+    if opt.interior_sigma is None:
+        opt = replace(opt, interior_sigma=(tc.focal_sigma, tc.principal_point_sigma_px))
+    assert opt.interior_sigma is not None
+    return tc.camera, opt, tag_camera_note(Path(os.fspath(photo)), tc, opt.interior_sigma)
+
+
+def _interior_at(
+    sigma: tuple[float, float] | None, camera: Camera, full: Camera
+) -> tuple[float, float] | None:
+    """``interior_sigma`` (principal point in full-size pixels) in ``camera``'s pixels."""
+    if sigma is None:
+        return None
+    return float(sigma[0]), float(sigma[1]) * camera.fx / full.fx
 
 
 def _photo_size(photo: Any) -> tuple[int, int] | None:
@@ -1652,16 +1704,30 @@ def _match(
 
 
 @stage("refinement")
-def adjust_pose(res: Resection, good: list[Match], camera: Camera, scene: Scene) -> Adjustment:
-    """Refinement: generalised least squares on the consensus with each match's covariance
-    and the reference's accuracy (:func:`georeg.pnp.adjust.adjust`)."""
+def adjust_pose(
+    res: Resection,
+    good: list[Match],
+    camera: Camera,
+    scene: Scene,
+    interior_sigma: tuple[float, float] | None = None,
+) -> Adjustment:
+    """Refinement: generalised least squares on the consensus with each match's covariance,
+    the reference's accuracy and the camera's (``interior_sigma``: focal relative, principal
+    point in ``camera``'s pixels) (:func:`georeg.pnp.adjust.adjust`)."""
     inl = np.nonzero(res.inliers)[0]
     X = np.array([good[i].xyz for i in inl])
     uv = np.array([good[i].uv for i in inl])
     cov = np.array([_match_cov(good[i]) for i in inl])
     acc = scene.accuracy
     return adjust(
-        res.pose, X, uv, cov, camera, ground_cov=acc.random_cov, common_cov=acc.common_cov
+        res.pose,
+        X,
+        uv,
+        cov,
+        camera,
+        ground_cov=acc.random_cov,
+        common_cov=acc.common_cov,
+        interior_sigma=interior_sigma,
     )
 
 

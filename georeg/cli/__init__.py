@@ -128,8 +128,9 @@ def camera_option(
         "cameras.txt, an OpenCV calibration (FileStorage YAML/XML/JSON) or a Metashape "
         "calibration XML (docs/formats.md)."
     ),
+    required: bool = True,
 ) -> Any:
-    return _file_option("--camera", "camera_path", help)
+    return _file_option("--camera", "camera_path", help, required=required)
 
 
 def dem_nodata_option() -> Any:

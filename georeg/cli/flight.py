@@ -35,7 +35,12 @@ Exit status:
 @click.argument("photos", required=False)
 @ortho_option()
 @dem_option()
-@camera_option()
+@camera_option(
+    help="Camera file, format detected by content (as for solve, docs/formats.md). Without "
+    "it, the camera is taken from the photos' own tags (DJI's calibration, else the EXIF "
+    "focal length; the same for every photo), with their uncertainty in the std.",
+    required=False,
+)
 @click.option(
     "--out",
     "out_dir",
@@ -92,7 +97,7 @@ def flight_command(
     photos: str | None,
     ortho: Path,
     dem: Path,
-    camera_path: Path,
+    camera_path: Path | None,
     out_dir: Path,
     approx_csv: Path | None,
     approx_crs: str | None,

@@ -142,7 +142,12 @@ def pose_frames_from_result_json(path: Path) -> tuple[Pose, CRS, CRS | None]:
     "metres, or in the unit the file states (band unit tag: ft, US survey ft, cm, ...; or the "
     "vertical CRS of a compound CRS such as EPSG:6360)."
 )
-@camera_option()
+@camera_option(
+    help="Camera file (as for solve, docs/formats.md). Without it: the camera that "
+    "--pose-json's RESULT.json records (a solve without a camera file), else PHOTO's own "
+    "tags (DJI's calibration, else the EXIF focal length).",
+    required=False,
+)
 @click.option(
     "--pose-json",
     "pose_json",
@@ -185,7 +190,7 @@ def pose_frames_from_result_json(path: Path) -> tuple[Pose, CRS, CRS | None]:
 def ortho_command(
     photo: Path,
     dem: Path,
-    camera_path: Path,
+    camera_path: Path | None,
     pose_json: Path | None,
     pose_text: str | None,
     pose_crs_text: str | None,
@@ -221,7 +226,10 @@ def ortho_command(
         raise InputError(f"--resolution must be > 0, got {resolution}")
     from ..photo import photo_size
 
-    camera = read_camera(camera_path, size=lambda: photo_size(photo))  # of several, the photo's
+    if camera_path is not None:
+        camera = read_camera(camera_path, size=lambda: photo_size(photo))  # of several, the photo's
+    else:
+        camera = _camera_without_file(photo, pose_json)
     # The photo's size is checked against the camera from its header, before the decode (a
     # 12000 x 9000 photo takes seconds and gigabytes to decode).
     img = read_colour_photo(photo, camera)
@@ -253,6 +261,23 @@ def ortho_command(
     centre = (left + grid.transform.a * w_o / 2, top + grid.transform.e * h_o / 2)
     cell = format_cell_size(grid.resolution, grid.crs, at=centre)  # degrees for EPSG:4326
     click.echo(f"wrote {out_path}: {w_o} x {h_o} cells of {cell}, {100.0 * seen:.1f} % seen")
+
+
+def _camera_without_file(photo: Path, pose_json: Path | None) -> Camera:
+    """No --camera: the camera RESULT.json records (a solve that took it from the photo's
+    tags), else the photo's tags' own."""
+    import json
+
+    from ..exif_camera import camera_from_tags
+
+    if pose_json is not None:
+        try:
+            recorded = json.loads(pose_json.read_text()).get("camera")
+        except (OSError, ValueError, AttributeError):
+            recorded = None  # read again, and its errors said, with the pose
+        if isinstance(recorded, dict):
+            return Camera.from_dict(recorded, source=f"{pose_json}: camera")
+    return camera_from_tags(photo).camera
 
 
 def _check_result_of_photo(pose_json: Path, photo: Path) -> None:

@@ -37,6 +37,7 @@ if TYPE_CHECKING:
 
     from ..approx import ApproxPose
     from ..camera import Camera
+    from ..exif_camera import TagCamera
     from ..pipeline import GeoregResult
     from ..scan import InteriorOrientation, RectifiedScan
 
@@ -173,7 +174,14 @@ def format_result(r: GeoregResult) -> str:
 @click.argument("photo", type=click.Path(dir_okay=False, path_type=Path))
 @ortho_option()
 @dem_option()
-@camera_option()
+@camera_option(
+    help="Camera file, format detected by content: georeg camera JSON, Orthority interior "
+    "parameters (YAML/JSON), OpenSfM/ODM cameras.json or reconstruction.json, COLMAP "
+    "cameras.txt, an OpenCV calibration (FileStorage YAML/XML/JSON) or a Metashape "
+    "calibration XML (docs/formats.md). Without it, the camera is taken from PHOTO's own "
+    "tags (DJI's calibration, else the EXIF focal length), with their uncertainty in the std.",
+    required=False,
+)
 @click.option(
     "--approx",
     "approx_path",
@@ -270,6 +278,14 @@ def format_result(r: GeoregResult) -> str:
     "a tenth of a DEM cell).",
 )
 @click.option(
+    "--interior-sigma",
+    default=None,
+    metavar="FOCAL_PCT,PP_PX",
+    help="Accuracy of the camera's interior orientation, one sigma: focal length in percent "
+    "and principal point in pixels, included in the std (default: 0,0 with --camera; the "
+    "tags' own without it, docs/conventions.md).",
+)
+@click.option(
     "--prediction",
     type=click.Choice(["render", "plane"]),
     default="render",
@@ -318,7 +334,7 @@ def solve_command(
     photo: Path,
     ortho: Path,
     dem: Path,
-    camera_path: Path,
+    camera_path: Path | None,
     approx_path: Path | None,
     approx_xyzhpr: str | None,
     approx_opk: str | None,
@@ -334,6 +350,7 @@ def solve_command(
     photo_level: str,
     ortho_sigma: float | None,
     dem_sigma: float | None,
+    interior_sigma: str | None,
     prediction: str,
     out_path: Path | None,
     frame_image: Path | None,
@@ -387,6 +404,7 @@ def solve_command(
     level = _level(photo_level)
     area = _numbers(search_area, 4, "--search-area")
     heights = _numbers(height_range, 2, "--height-range")
+    interior = _interior_sigma(interior_sigma)
     with stage("inputs (camera, approx)"):
         from ..geo.raster import check_raster
 
@@ -396,7 +414,9 @@ def solve_command(
             # The headers only (the pipeline reads them again): a bad raster is then said
             # before the compile notice.
             check_raster(path)
-        scan, camera = _camera(photo, camera_path, frame_image)
+        scan, camera, tagged = _camera(photo, camera_path, frame_image)
+        if tagged is not None and interior is None:
+            interior = (tagged.focal_sigma, tagged.principal_point_sigma_px)
         approx = _approx(photo, ortho, a_crs, approx_path, approx_xyzhpr, approx_opk)
         from_tags = None
         if approx is None and not searched and scan is None:
@@ -425,6 +445,7 @@ def solve_command(
             prediction=prediction,
             ortho_sigma_m=ortho_sigma,
             dem_sigma_m=dem_sigma,
+            interior_sigma=interior,
             progress=progress,
             search_area=area,
             search_crs=a_crs,
@@ -435,6 +456,9 @@ def solve_command(
             progress.close()
     if from_tags is not None:
         result.warnings.insert(0, from_tags)  # RESULT.json says where the prior came from
+    if tagged is not None:
+        assert interior is not None
+        result.warnings.insert(0, _tag_camera_warning(photo, tagged, interior))
     with stage("writing"):
         if scan is not None:
             click.echo(format_interior(scan.interior))
@@ -446,6 +470,8 @@ def solve_command(
             d = georeg_result_to_dict(result, camera=camera, command="solve", inputs=inputs)
             if scan is not None:
                 d["interior_orientation"] = scan.to_dict()
+            if tagged is not None:
+                d["camera"] = camera.to_dict()  # to reuse as --camera (ortho, a rerun)
             write_json(out_path, d)
             click.echo(f"wrote {out_path}")
         if scan is not None and frame_image is not None:
@@ -463,17 +489,39 @@ def solve_command(
         click.echo(f"wrote {page}")
 
 
+def _interior_sigma(text: str | None) -> tuple[float, float] | None:
+    """--interior-sigma FOCAL_PCT,PP_PX as (relative focal sigma, principal point px)."""
+    vals = _numbers(text, 2, "--interior-sigma")
+    if vals is None:
+        return None
+    pct, pp = vals
+    if not (0.0 <= pct < 100.0 and pp >= 0.0):
+        raise InputError(
+            f"--interior-sigma: needs FOCAL_PCT,PP_PX with 0 <= FOCAL_PCT < 100 (percent) and "
+            f"PP_PX >= 0 (pixels), got {text!r}"
+        )
+    return pct / 100.0, pp
+
+
 def _camera(
-    photo: Path, camera_path: Path, frame_image: Path | None
-) -> tuple[RectifiedScan | None, Camera]:
-    """(scan, camera): a film camera's scan resampled into its frame image, or the camera
-    file's camera, checked against the photo's header."""
+    photo: Path, camera_path: Path | None, frame_image: Path | None
+) -> tuple[RectifiedScan | None, Camera, TagCamera | None]:
+    """(scan, camera, tagged): a film camera's scan resampled into its frame image, or the
+    camera file's camera, checked against the photo's header; without a camera file, the
+    photo's tags' camera (``tagged``, with its source and uncertainty)."""
     from ..camera_formats import is_film_camera, read_camera
     from ..photo import check_photo_size
 
+    if camera_path is None:
+        from ..exif_camera import camera_from_tags
+
+        if frame_image is not None:
+            raise InputError("--frame-image needs a film camera (fiducials_mm): give --camera")
+        tc = camera_from_tags(photo)
+        return None, tc.camera, tc
     if is_film_camera(camera_path):
         scan = _rectified_scan(photo, camera_path)
-        return scan, scan.camera
+        return scan, scan.camera, None
     if frame_image is not None:
         raise InputError(
             f"--frame-image needs a film camera (fiducials_mm); {camera_path} is not one"
@@ -483,7 +531,18 @@ def _camera(
     # A file of several cameras gives the one of the photo's size.
     camera = read_camera(camera_path, size=lambda: photo_size(photo))
     check_photo_size(photo, camera)  # as the pipeline does first, before the compile notice
-    return None, camera
+    return None, camera, None
+
+
+def _tag_camera_warning(photo: Path, tc: TagCamera, sigma: tuple[float, float]) -> str:
+    """The camera-from-tags note, also warned now (as the prior-from-tags one is)."""
+    import warnings
+
+    from ..exif_camera import tag_camera_note
+
+    note = tag_camera_note(photo, tc, sigma)
+    warnings.warn(note, UserWarning, stacklevel=2)
+    return note
 
 
 def _approx(

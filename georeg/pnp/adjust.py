@@ -80,8 +80,9 @@ class Adjustment:
         Per axis, the standard deviation each term would give alone: ``matching`` (match
         covariances and white model error), ``correlated`` (the spatially correlated model
         error), ``reference_independent`` (the landmarks' independent ground errors),
-        ``reference_common`` (the footprint-wide reference error); their variances add up to
-        the total. Plus ``model_error_px`` (white), ``correlated_error_px`` and
+        ``reference_common`` (the footprint-wide reference error), ``interior`` (the camera's
+        interior orientation, :attr:`AdjustOptions.interior_sigma`); their variances add up
+        to the total. Plus ``model_error_px`` (white), ``correlated_error_px`` and
         ``correlation_length_px`` (the correlated field's std and length, pixels),
         ``sigma0`` and ``variance_factor_applied`` (1 when the components were estimated).
     residuals_px : (n, 2) array
@@ -377,11 +378,16 @@ class AdjustOptions:
         Gauss-Newton iterations.
     estimate_model_error : bool
         Estimate the isotropic model-error variance from the residuals.
+    interior_sigma : (float, float), optional
+        1-sigma of the camera's interior orientation: its focal length (relative, 0.01 =
+        1 %) and principal point (pixels, per axis). Propagated into the pose covariance
+        (``std_terms["interior"]``); None or zeros for a camera taken as exact.
     """
 
     common_cov: ArrayLike | None = None
     iterations: int = 10
     estimate_model_error: bool = True
+    interior_sigma: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -538,6 +544,36 @@ def _common_cov(R: NDArray, C: NDArray, Xr: NDArray, common: NDArray) -> NDArray
     return cov
 
 
+def _interior_cov(
+    prob: _Problem, R: NDArray, C: NDArray, s2: float, camera: Camera, sigma: tuple[float, float]
+) -> NDArray[np.float64]:
+    """Pose covariance (6 x 6, native) of the interior orientation's error ``sigma`` (focal
+    relative, principal point px): the estimator's linear response to the shift each
+    parameter's 1-sigma error makes in the observations.
+
+    The observations are ideal normalised coordinates, computed with the camera as given. A
+    true focal length ``f (1 + e)`` moves the distorted normalised coordinates ``xd`` by
+    ``-e xd``, a principal point shifted by ``d`` px by ``-d / f``; both pass into ideal
+    coordinates through the distortion's Jacobian. The pose the GLS returns moves by
+    ``N^-1 J^T W dxy``, with the weights it used."""
+    sf, spp = (float(v) for v in sigma)
+    n = len(prob.xy)
+    xd = camera.dist.apply(prob.xy) if not camera.dist.is_zero else prob.xy
+    shifts = [
+        -sf * xd,
+        np.broadcast_to([-spp / camera.fx, 0.0], (n, 2)),
+        np.broadcast_to([0.0, -spp / camera.fy], (n, 2)),
+    ]
+    if not camera.dist.is_zero:
+        Di = np.linalg.inv(camera.dist._jacobian(prob.xy))
+        shifts = [np.einsum("nij,nj->ni", Di, d) for d in shifts]
+    N, _, _, W = prob.system(R, C, s2)
+    _, _, J = projection_jacobian(R, C, prob.Xr)
+    JW = np.einsum("nki,nkl->nil", J, W)  # (n, 6, 2)
+    resp = [np.linalg.solve(N, np.einsum("nil,nl->i", JW, d)) for d in shifts]
+    return np.asarray(sum(np.outer(v, v) for v in resp), dtype=np.float64)
+
+
 def _to_std(R: NDArray, cov: NDArray) -> dict[str, float]:
     """Standard deviations (x, y, z [m], heading, pitch, roll [deg]) of a native covariance."""
     c = covariance_hpr(R, cov)
@@ -545,7 +581,12 @@ def _to_std(R: NDArray, cov: NDArray) -> dict[str, float]:
 
 
 def _std_terms(
-    R: NDArray, t: _CovTerms, cov_common: NDArray, f2: float, sigma0: float
+    R: NDArray,
+    t: _CovTerms,
+    cov_common: NDArray,
+    cov_interior: NDArray,
+    f2: float,
+    sigma0: float,
 ) -> dict[str, object]:
     """Per axis, the standard deviation of each term alone, and the model-error components."""
     s_gls = _to_std(R, t.native)
@@ -560,6 +601,7 @@ def _std_terms(
             k: float(np.sqrt(max(s_white_ground[k] ** 2 - s_white[k] ** 2, 0.0))) for k in _KEYS
         },
         "reference_common": _to_std(R, cov_common),
+        "interior": _to_std(R, cov_interior),
         "model_error_px": float(np.sqrt(t.s2_white * f2)),
         "correlated_error_px": float(np.sqrt(t.s2_correlated * f2)),
         "correlation_length_px": t.length_px,
@@ -657,14 +699,17 @@ def adjust(
         terms = _terms_correlated(prob, N, W, J, corr)
     else:
         terms = _terms_white(prob, R, C, N, s2_m, sigma0, dof)
+    cov_interior = np.zeros((6, 6))
+    if opt.interior_sigma is not None and any(opt.interior_sigma):
+        cov_interior = _interior_cov(prob, R, C, s2_m, camera, opt.interior_sigma)
     f2 = camera.fx * camera.fy
-    total = covariance_hpr(final.R, terms.native + cov_common)
+    total = covariance_hpr(final.R, terms.native + cov_common + cov_interior)
     return Adjustment(
         pose=final,
         covariance=total,
         std={k: float(np.sqrt(max(total[i, i], 0.0))) for i, k in enumerate(_KEYS)},
         crb_std=_to_std(final.R, cov_crb),
-        std_terms=_std_terms(final.R, terms, cov_common, f2, sigma0),
+        std_terms=_std_terms(final.R, terms, cov_common, cov_interior, f2, sigma0),
         residuals_px=r * np.array([camera.fx, camera.fy]),
         sigma0=sigma0,
         model_error_px=float(np.sqrt(terms.s2_white * f2)),
