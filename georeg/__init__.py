@@ -20,6 +20,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see: the eager imports
     from .camera import Camera, Distortion, Pose
     from .camera_formats import read_camera, read_film_camera
     from .errors import DegenerateInputError, GeoregError, InputError, ResectionError
+    from .exif_camera import TagCamera, camera_from_tags
     from .features.landmarks import Landmark
     from .features.matching import Match
     from .flight import FlightOptions, flight
@@ -71,6 +72,7 @@ _SOURCES: dict[str, str] = {
     **dict.fromkeys(
         ("DegenerateInputError", "GeoregError", "InputError", "ResectionError"), ".errors"
     ),
+    **dict.fromkeys(("TagCamera", "camera_from_tags"), ".exif_camera"),
     **dict.fromkeys(("FlightOptions", "flight"), ".flight"),
     **dict.fromkeys(("OrthoImage", "OrthoOptions", "orthorectify", "write_orthophoto"), ".ortho"),
     **dict.fromkeys(("ApproxPose", "GeoregResult", "SolveOptions", "georegister"), ".pipeline"),
@@ -127,6 +129,8 @@ __all__ = [
     "Pose",
     "read_camera",
     "read_film_camera",
+    "camera_from_tags",
+    "TagCamera",
     "FilmCamera",
     "FiducialMark",
     "InteriorOrientation",

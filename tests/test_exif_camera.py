@@ -110,6 +110,12 @@ def test_dji_dewarp_data_on_a_resized_photo(tmp_path: Path) -> None:
     assert tc.principal_point_sigma_px == pytest.approx(0.002 * 1368)
 
 
+def test_public_name() -> None:
+    import georeg
+
+    assert georeg.camera_from_tags is camera_from_tags and "camera_from_tags" in georeg.__all__
+
+
 def test_dji_already_undistorted_and_calibrated_focal_only(tmp_path: Path) -> None:
     xmp = _dji_xmp(DewarpData="d;3657.02,3650.62,0,0,-0.27,0.11,0,0,-0.03", DewarpFlag="1")
     tc = camera_from_tags(_jpeg(tmp_path / "d.jpg", (96, 64), {}, xmp))
