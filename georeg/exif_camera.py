@@ -58,6 +58,11 @@ SIGMA_FACTORY = (0.005, 0.002)
 SIGMA_CALIBRATED_FOCAL = (0.01, 0.005)
 SIGMA_MARKED = (0.03, 0.01)
 
+#: Largest relative difference between the focal lengths of the mm and focal-plane tags and
+#: of the 35 mm equivalent: three times their combined sigma (3 % each, ISO 517), plus an
+#: image cropped to 16:9 on a 3:2 or 4:3 sensor, whose 35 mm figure is the sensor's.
+MARKED_DISAGREEMENT = 0.15
+
 _EXIF_IFD = 0x8769
 _GDAL_METADATA = 42112
 # EXIF tag numbers (EXIF 2.3): IFD0 and the Exif IFD.
@@ -239,14 +244,23 @@ def _from_exif(
     f_mm = _number(tags.get("FocalLength"))
     unit = _UNIT_MM.get(int(_number(tags.get("FocalPlaneResolutionUnit")) or 2))
     rx, ry = _number(tags.get("FocalPlaneXResolution")), _number(tags.get("FocalPlaneYResolution"))
+    f35 = _number(tags.get("FocalLengthIn35mmFilm"))
+    f_35 = f35 * math.hypot(w, h) / FULL_FRAME_DIAGONAL_MM if f35 and f35 > 0 else None
     if f_mm and f_mm > 0 and unit and rx and rx > 0:
         ry = ry if ry and ry > 0 else rx
-        cam = _camera((s * f_mm * rx / unit, s * f_mm * ry / unit), None, size, None, photo)
+        fx, fy = s * f_mm * rx / unit, s * f_mm * ry / unit
+        if f_35 is not None and abs(f_35 / fx - 1.0) > MARKED_DISAGREEMENT:
+            # A focal-plane resolution of the full sensor under a smaller image (some cameras
+            # keep it when saving a reduced size), or a wrong sensor entry in the firmware.
+            raise InputError(
+                f"{photo}: its tags disagree on the focal length: {fx:.0f} px from FocalLength "
+                f"{f_mm:g} mm and FocalPlaneXResolution, {f_35:.0f} px from "
+                f"FocalLengthIn35mmFilm {f35:g} mm; give --camera"
+            )
+        cam = _camera((fx, fy), None, size, None, photo)
         return _tagged(cam, "EXIF focal length and focal-plane resolution", SIGMA_MARKED, size)
-    f35 = _number(tags.get("FocalLengthIn35mmFilm"))
-    if f35 and f35 > 0:
-        f = f35 * math.hypot(w, h) / FULL_FRAME_DIAGONAL_MM
-        cam = _camera(f, None, size, None, photo)
+    if f35 and f_35 is not None:
+        cam = _camera(f_35, None, size, None, photo)
         # The 35 mm figure is a whole number of millimetres: its rounding adds to the marking's.
         rel = math.hypot(SIGMA_MARKED[0], 0.5 / math.sqrt(3.0) / f35)
         return _tagged(cam, "EXIF 35 mm equivalent focal length", (rel, SIGMA_MARKED[1]), size)

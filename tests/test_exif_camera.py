@@ -130,6 +130,19 @@ def test_dji_already_undistorted_and_calibrated_focal_only(tmp_path: Path) -> No
     assert (tc.camera.fx, tc.camera.pp) == (100.0, (47.5, 31.5))
 
 
+def test_focal_tags_that_disagree_are_refused(tmp_path: Path) -> None:
+    # 8.8 mm at 414.5 px/mm is 3648 px; a 35 mm figure of 24 mm on this 96 x 64 image is 64 px.
+    p = _jpeg(
+        tmp_path / "g.jpg", (96, 64), {0x920A: 8.8, 0xA20E: 5472 / 1.32, 0xA210: 3, 0xA405: 24}
+    )
+    with pytest.raises(InputError, match="disagree on the focal length"):
+        camera_from_tags(p)
+    # They agree on a 5472 x 3648 frame's tags resized to 1368 x 912 (24 mm: 3647 px full size).
+    tags = {0x920A: 8.8, 0xA20E: 5472 / 1.32, 0xA210: 3, 0xA405: 24, 0xA002: 5472, 0xA003: 3648}
+    p = _jpeg(tmp_path / "h.jpg", (1368, 912), tags)
+    assert camera_from_tags(p).camera.fx == pytest.approx(3648 / 4)
+
+
 @pytest.mark.parametrize(
     ("size", "why"),
     [((1368, 800), "cropped or resized unevenly"), ((912, 1368), "turned by 90 degrees")],
