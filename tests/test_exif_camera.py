@@ -408,3 +408,11 @@ def test_real_drone_frame_without_a_camera_file_is_covered_by_its_std(tmp_path: 
     # a decimetre or more of height, many times the match-only std of z.
     without = math.sqrt(max(res.std["z"] ** 2 - inter["z"] ** 2, 0.0))
     assert abs(err["z"]) > 3 * without
+
+
+def test_georegister_without_camera_needs_a_photo_file() -> None:
+    import georeg
+
+    img = np.zeros((100, 150), np.float32)
+    with pytest.raises(InputError, match="photo is an array: give a camera"):
+        georeg.georegister(img, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", None, None)
