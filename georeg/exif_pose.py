@@ -17,7 +17,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-__all__ = ["approx_from_tags", "read_tags"]
+__all__ = ["approx_from_tags", "read_tags", "search_from_tags", "search_note"]
 
 DJI = "{http://www.dji.com/drone-dji/1.0/}"
 _GPS_IFD = 0x8825
@@ -140,3 +140,45 @@ def approx_from_tags(photo: str | Path) -> dict[str, Any] | None:
         "sigma_z_m": SIGMA_Z_M,
         "sigma_angle_deg": SIGMA_ANGLE_DEG,
     }
+
+
+def search_from_tags(photo: str | Path) -> dict[str, Any] | None:
+    """For a photo whose tags give a GPS position but no attitude (no DJI gimbal tags: a
+    fixed-wing mapping drone, a camera with a GPS unit), the global search's bounds
+    (:mod:`georeg.search`, near-vertical photos) around that position: within 3 sigma of
+    consumer GNSS horizontally (:data:`SIGMA_XY_M`) and vertically (:data:`SIGMA_Z_M`).
+
+    Parameters
+    ----------
+    photo : str or Path
+
+    Returns
+    -------
+    dict or None
+        ``search_area`` (lon/lat bounds), ``search_crs`` ("EPSG:4326") and
+        ``altitude_range`` (metres), the :class:`georeg.SolveOptions` fields; None without a
+        position in the tags.
+    """
+    t = read_tags(photo)
+    if not all(k in t for k in ("latitude", "longitude", "altitude")):
+        return None
+    lat, lon, alt = float(t["latitude"]), float(t["longitude"]), float(t["altitude"])
+    r = 3.0 * SIGMA_XY_M
+    dlat = r / 111_320.0
+    dlon = r / (111_320.0 * max(math.cos(math.radians(lat)), 1e-6))
+    return {
+        "search_area": (lon - dlon, lat - dlat, lon + dlon, lat + dlat),
+        "search_crs": "EPSG:4326",
+        "altitude_range": (alt - 3.0 * SIGMA_Z_M, alt + 3.0 * SIGMA_Z_M),
+    }
+
+
+def search_note(photo: str | Path) -> str:
+    """The warning of a solve searched for around the tags' position
+    (:func:`search_from_tags`)."""
+    return (
+        f"{photo}: no approximate pose given, and the photo's tags give a position but no "
+        f"attitude: searched for it (the global search, for near-vertical photos) within "
+        f"{3.0 * SIGMA_XY_M:g} m of its GPS position and {3.0 * SIGMA_Z_M:g} m of its altitude; "
+        "give an approximate pose to override"
+    )

@@ -141,6 +141,7 @@ def search_approx(
     area_crs: Any = None,
     height_range: tuple[float, float] | None = None,
     options: SearchOptions | None = None,
+    altitude_range: tuple[float, float] | None = None,
 ) -> tuple[list[ApproxPose], SearchResult, CRS]:
     """Candidate approximate poses of a near-vertical photo from the reference alone.
 
@@ -158,6 +159,10 @@ def search_approx(
     height_range : (min, max), optional
         Camera height above the ground, metres (default :data:`DEFAULT_HEIGHT_RANGE_M`).
     options : SearchOptions, optional
+    altitude_range : (min, max), optional
+        Instead of ``height_range``: the camera's height in the DEM's datum, metres (a GNSS
+        altitude), made heights above the ground with the median terrain height under the
+        search area.
 
     Returns
     -------
@@ -194,15 +199,30 @@ def search_approx(
         )
         if not (box[2] > box[0] and box[3] > box[1]):
             raise InputError(_area_off_the_ortho(search_area, src, wcrs, obox, ortho))
+    # The terrain under the area, on a grid of at most 256 cells a side.
+    heights = _read_warped(dem, wcrs, box, max(box[2] - box[0], box[3] - box[1]) / 256, 1)[0]
+    if not np.isfinite(heights).any():
+        raise InputError(f"{dem}: no heights under the search area")
+    ground = float(np.nanmedian(heights))
     hr = height_range or DEFAULT_HEIGHT_RANGE_M
+    if altitude_range is not None and height_range is None:
+        a0, a1 = (float(v) for v in altitude_range)
+        if a1 - ground <= 1.0:
+            raise InputError(
+                f"the camera's altitude {a0:g}..{a1:g} m is below the terrain under the "
+                f"search area ({ground:.0f} m, {dem}): is it in another vertical datum or unit?"
+            )
+        hr = (max(a0 - ground, 1.0), a1 - ground)
     opt = options or SearchOptions()
     h, w = photo.shape
     short_min = min(w, h) * hr[0] / camera.f
+    pad = 0.5 * max(w, h) * hr[1] / camera.f
+    # An area smaller than the footprint (a GNSS position's few tens of metres) is searched
+    # on the footprint's scale: the grid spans the area and a footprint around it.
     res = min(
-        max(box[2] - box[0], box[3] - box[1]) / opt.max_search_px,
+        max(box[2] - box[0], box[3] - box[1], 2.0 * pad) / opt.max_search_px,
         short_min / (math.sqrt(2.0) * opt.min_template_px),
     )
-    pad = 0.5 * max(w, h) * hr[1] / camera.f
     big = (box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad)
     grey = _read_warped(ortho, wcrs, big, res, 3)
     # The bands' mean where any is valid (NaN elsewhere), without nanmean's warning on the
@@ -211,10 +231,6 @@ def search_approx(
     n = ok.sum(axis=0)
     mean = np.where(ok, grey, 0.0).sum(axis=0) / np.maximum(n, 1)
     grey2 = np.where(n > 0, mean, np.nan).astype(grey.dtype)
-    heights = _read_warped(dem, wcrs, box, max(res, (box[2] - box[0]) / 256), 1)[0]
-    if not np.isfinite(heights).any():
-        raise InputError(f"{dem}: no heights under the search area")
-    ground = float(np.nanmedian(heights))
     result = global_search(
         np.asarray(photo, dtype=np.float32),
         camera,

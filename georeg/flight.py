@@ -49,7 +49,7 @@ from .approx import ApproxRow, name_match, read_approx_csv
 from .camera import Camera
 from .errors import GeoregError, InputError
 from .exif_camera import TagCamera
-from .exif_pose import approx_from_tags
+from .exif_pose import approx_from_tags, search_from_tags, search_note
 
 __all__ = [
     "flight",
@@ -100,8 +100,9 @@ class Job:
     photo : str
         Path of the photo.
     approx : dict or None
-        Its approximate pose (:meth:`georeg.ApproxPose.to_dict`, or ``{"file": APPROX.json}``);
-        None when the flight has none for it.
+        Its approximate pose (:meth:`georeg.ApproxPose.to_dict`, or ``{"file": APPROX.json}``),
+        or ``{"search": ...}``, the global search's bounds around its GPS position
+        (:func:`georeg.exif_pose.search_from_tags`); None when the flight has none for it.
     seed : int
         RANSAC seed of this photo.
     approx_source : str, optional
@@ -353,8 +354,11 @@ def find_jobs(
             approx = table[f].pose.to_dict()
         elif f.with_name(f.stem + ".approx.json").is_file():
             approx = {"file": str(f.with_name(f.stem + ".approx.json"))}
-        else:  # a drone photo's own GPS and gimbal tags
+        else:  # a drone photo's own GPS and gimbal tags, else its GPS position alone
             approx = approx_from_tags(f)
+            if approx is None:
+                search = search_from_tags(f)
+                approx = {"search": search} if search is not None else None
         jobs.append(Job(str(f), approx, seed + i, source if f in table else None))
     return jobs
 
@@ -478,14 +482,20 @@ def run_job(
             check_readable(job.photo)
             raise InputError(NO_APPROX)
         cam = Camera.from_dict(camera)
-        if "file" in job.approx:
+        search = job.approx.get("search")
+        if search is not None:
+            approx = None
+        elif "file" in job.approx:
             approx = ApproxPose.from_json(job.approx["file"])
         else:
             approx = ApproxPose.from_dict(job.approx, source=job.name)
         interior = _interior_sigma(shared)
         result = georegister(
-            job.photo, ortho, dem, cam, approx, seed=job.seed, interior_sigma=interior
-        )
+            job.photo, ortho, dem, cam, approx, seed=job.seed, interior_sigma=interior,
+            **(search or {}),
+        )  # fmt: skip
+        if search is not None:
+            result.warnings.insert(0, search_note(job.name))
         d = georeg_result_to_dict(result, camera=cam, command="flight", inputs=inputs)
         if interior is not None:
             from .exif_camera import TagCamera, tag_camera_note

@@ -304,6 +304,9 @@ class SolveOptions:
     height_range : (min, max), optional
         Without an approximate pose: camera height above the ground, metres (default
         :data:`georeg.find_pose.DEFAULT_HEIGHT_RANGE_M`).
+    altitude_range : (min, max), optional
+        Without an approximate pose, instead of ``height_range``: the camera's height in the
+        DEM's vertical datum, metres (e.g. a GNSS altitude and its uncertainty).
     progress : callable(stage, i, n), optional
         Called while matching (per landmark).
     """
@@ -328,6 +331,7 @@ class SolveOptions:
     search_area: tuple[float, float, float, float] | None = None
     search_crs: Any = None
     height_range: tuple[float, float] | None = None
+    altitude_range: tuple[float, float] | None = None
     progress: ProgressFn | None = None
 
     def __post_init__(self) -> None:
@@ -388,7 +392,12 @@ def _check_solve_numbers(o: SolveOptions) -> None:
                 f"sigma (0 <= s < 1; 0.01 = 1 %) and the principal point's (px, >= 0), got "
                 f"{o.interior_sigma!r}"
             )
-    for name, value, n in (("search_area", o.search_area, 4), ("height_range", o.height_range, 2)):
+    ranges = (
+        ("search_area", o.search_area, 4),
+        ("height_range", o.height_range, 2),
+        ("altitude_range", o.altitude_range, 2),
+    )
+    for name, value, n in ranges:
         if value is None:
             continue
         try:
@@ -411,6 +420,12 @@ def _check_solve_numbers(o: SolveOptions) -> None:
                 f"height_range must be (min, max) metres with 0 < min <= max, got "
                 f"{o.height_range!r}"
             )
+    if o.altitude_range is not None:
+        a0, a1 = (float(v) for v in o.altitude_range)
+        if not a0 <= a1:
+            raise InputError(f"altitude_range must be (min, max) with min <= max, got {a0}, {a1}")
+        if o.height_range is not None:
+            raise InputError("give height_range or altitude_range, not both")
     if o.progress is not None and not callable(o.progress):
         raise InputError(f"progress must be a callable(stage, i, n) or None, got {o.progress!r}")
 
@@ -501,7 +516,7 @@ def georegister(
         photo = _grey_array(photo)  # colour as the mean of its bands, once for every stage
     if approx is None:
         return _search_and_solve(photo, ortho, dem, full_camera, landmarks, opt)
-    if opt.search_area is not None or opt.height_range is not None:
+    if opt.search_area is not None or opt.height_range is not None or opt.altitude_range:
         # The guided solve would ignore them: a user who meant to bound the search by them
         # would not learn that the prior alone decided.
         raise InputError(
@@ -560,7 +575,7 @@ def _search_and_solve(
 ) -> GeoregResult:
     """No approximate pose: the global search's candidates (image-anchored priors), each
     solved guided; the consensus least likely by chance wins."""
-    if opt.search_area is None and opt.height_range is None:
+    if opt.search_area is None and opt.height_range is None and opt.altitude_range is None:
         raise InputError(
             "an approximate pose is needed to guide the correlation: give an APPROX.json "
             "(--approx, fields crs, x, y, z, heading, pitch, roll), --approx-xyzhpr or "
@@ -575,7 +590,14 @@ def _search_and_solve(
     s_level = max(0, math.ceil(math.log2(short / SEARCH_SIDE_PX))) if short else 0
     img, s_camera, _ = load_photo(photo, camera, None, s_level)
     cands, found, _ = search_approx(
-        img, ortho, dem, s_camera, opt.search_area, opt.search_crs, opt.height_range
+        img,
+        ortho,
+        dem,
+        s_camera,
+        opt.search_area,
+        opt.search_crs,
+        opt.height_range,
+        altitude_range=opt.altitude_range,
     )
     top = found.candidates[0]
     peaks = (
@@ -589,7 +611,7 @@ def _search_and_solve(
     )
     if not cands:
         raise ResectionError(not_found.format(""))
-    guided = replace(opt, search_area=None, search_crs=None, height_range=None)
+    guided = replace(opt, search_area=None, search_crs=None, height_range=None, altitude_range=None)
     # Every candidate is solved, best peak first; the winner is the consensus least likely
     # by chance (resect's a-contrario count of wrong hypotheses with as large a consensus,
     # which weighs the inliers against the matches tried and the gate), not the largest.

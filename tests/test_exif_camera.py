@@ -416,3 +416,69 @@ def test_georegister_without_camera_needs_a_photo_file() -> None:
     img = np.zeros((100, 150), np.float32)
     with pytest.raises(InputError, match="photo is an array: give a camera"):
         georeg.georegister(img, SAMPLE / "ortho.tif", SAMPLE / "dem.tif", None, None)
+
+
+def _with_gps(src: Path, dst: Path, xyz: tuple[float, float, float], epsg: int) -> Path:
+    """``src`` saved as ``dst`` with an EXIF GPS block at ``xyz`` (in ``epsg``; altitude
+    above sea level), as a camera with a GPS unit writes it (degrees, minutes, seconds)."""
+    from pyproj import Transformer
+
+    lon, lat = Transformer.from_crs(epsg, 4326, always_xy=True).transform(xyz[0], xyz[1])
+
+    def dms(v: float) -> tuple[float, float, float]:
+        v = abs(v)
+        d, m = int(v), int((v - int(v)) * 60)
+        return (float(d), float(m), (v - d - m / 60.0) * 3600.0)
+
+    with Image.open(src) as im:
+        exif = Image.Exif()
+        gps = exif.get_ifd(0x8825)
+        gps[1], gps[2] = ("S" if lat < 0 else "N"), dms(lat)
+        gps[3], gps[4] = ("W" if lon < 0 else "E"), dms(lon)
+        gps[5], gps[6] = b"\x00", float(xyz[2])
+        im.save(dst, "JPEG", exif=exif, quality=95)
+    return dst
+
+
+def test_solve_from_a_gps_position_without_attitude_searches_around_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A near-vertical photo whose tags give a GPS position (20 m off) but no attitude, and
+    no --approx: the global search around the position finds it, and the pose lies within 3
+    of its std of the truth (the sample's own truth file)."""
+    truth = json.loads((SAMPLE / "nadir.truth.json").read_text())
+    x, y, z = truth["pose"]["center"]
+    photo = _with_gps(
+        SAMPLE / "nadir.jpg", tmp_path / "gps.jpg", (x + 12.0, y - 16.0, z + 25.0), 32734
+    )
+    args = ["solve", str(photo), "--ortho", str(SAMPLE / "ortho.tif"), "--dem"]
+    args += [str(SAMPLE / "dem.tif"), "--camera", str(SAMPLE / "camera.json"), *FAST]
+    code = main([*args, "--out", str(tmp_path / "r.json")])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    d = read_valid(tmp_path / "r.json")
+    assert "position but no attitude" in d["warnings"][0]
+    assert any("global search" in w for w in d["warnings"][1:])
+    for k, v in zip("xyz", (x, y, z), strict=True):
+        assert abs(d["center"][k] - v) <= 3 * d["std"][k], (k, d["center"][k], v, d["std"][k])
+    assert (
+        abs((d["heading_deg"] - truth["pose"]["heading"] + 180) % 360 - 180)
+        <= 3 * d["std"]["heading"]
+    )
+
+
+def test_flight_searches_around_the_gps_position_of_a_photo_without_attitude(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    truth = json.loads((SAMPLE / "nadir.truth.json").read_text())
+    x, y, z = truth["pose"]["center"]
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    _with_gps(SAMPLE / "nadir.jpg", photos / "gps.jpg", (x - 20.0, y + 10.0, z - 30.0), 32734)
+    out = tmp_path / "out"
+    assert _flight(photos, out, "--camera", str(SAMPLE / "camera.json")) == 0, capsys.readouterr()
+    d = read_valid(out / "gps.result.json")
+    assert "position but no attitude" in d["warnings"][0]
+    assert math.hypot(d["center"]["x"] - x, d["center"]["y"] - y) <= 3 * math.hypot(
+        d["std"]["x"], d["std"]["y"]
+    )

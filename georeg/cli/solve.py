@@ -419,8 +419,14 @@ def solve_command(
             interior = (tagged.focal_sigma, tagged.principal_point_sigma_px)
         approx = _approx(photo, ortho, a_crs, approx_path, approx_xyzhpr, approx_opk)
         from_tags = None
+        altitudes = None
+        search_crs = a_crs
         if approx is None and not searched and scan is None:
             approx, from_tags = _approx_from_tags(photo)
+            if approx is None:
+                found = _search_from_tags(photo)
+                if found is not None:
+                    area, search_crs, altitudes, from_tags = found
     with stage("imports (pipeline, numba, scipy)"):
         # Every input the command reads itself is good: a cold cache is announced now, before
         # numba's import (the pipeline's own findings in the rasters may still follow it).
@@ -448,8 +454,9 @@ def solve_command(
             interior_sigma=interior,
             progress=progress,
             search_area=area,
-            search_crs=a_crs,
+            search_crs=search_crs,
             height_range=heights,
+            altitude_range=altitudes,
         )
     finally:
         if progress is not None:
@@ -585,6 +592,24 @@ def _approx_from_tags(photo: Path) -> tuple[ApproxPose | None, str | None]:
     )
     warnings.warn(note, UserWarning, stacklevel=2)
     return ApproxPose.from_dict(d, source=f"{photo} (GPS and gimbal tags)"), note
+
+
+def _search_from_tags(
+    photo: Path,
+) -> tuple[tuple[float, float, float, float], str, tuple[float, float], str] | None:
+    """Without an approximate pose or gimbal tags, but with a GPS position in the photo's
+    tags: (search area, its CRS, altitude range, the note, also warned now), for the global
+    search around it (:func:`georeg.exif_pose.search_from_tags`); None without a position."""
+    import warnings
+
+    from ..exif_pose import search_from_tags, search_note
+
+    found = search_from_tags(photo)
+    if found is None:
+        return None
+    note = search_note(photo)
+    warnings.warn(note, UserWarning, stacklevel=2)
+    return found["search_area"], found["search_crs"], found["altitude_range"], note
 
 
 def _raster_crs(path: Path) -> CRS:
