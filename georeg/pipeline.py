@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from affine import Affine
 from numpy.typing import NDArray
 from pyproj import CRS
 
@@ -2151,6 +2152,7 @@ def _check_overlap(
     with _open(path) as ds:
         fb = transform_bounds(ds.crs, wcrs, *dataset_bounds(ds), densify_pts=21)
         given = fb
+        own, own_crs = dataset_bounds(ds), parse_crs(ds.crs.to_wkt())
         if approx is not None and not approx.crs.equals(wcrs):
             try:
                 given = transform_bounds(ds.crs, approx.crs, *dataset_bounds(ds), densify_pts=21)
@@ -2163,6 +2165,15 @@ def _check_overlap(
         if approx is not None:
             x, y, where = approx.x, approx.y, approx.crs
             hint = diagnose.position_mix_up(x, y, where.is_projected, given, what)
+            if not hint and not where.equals(own_crs) and own[0] <= x <= own[2]:
+                if own[1] <= y <= own[3]:
+                    # The raster's own numbers under another CRS: another UTM zone or
+                    # hemisphere (32634 for 32734), or a national grid's twin.
+                    hint = (
+                        f"x={x:.10g}, y={y:.10g} is on the raster in its own CRS "
+                        f"({own_crs.name}): is the CRS of {what} ({where.name}) wrong? "
+                        "give the CRS its numbers are in"
+                    )
         d = 1 if where.is_projected else 6  # decimals: 0.1 m, or about 0.1 m in degrees
         raise InputError(
             f"{path}: the photo's footprint (from {what} at x={x:.{d}f}, "
@@ -2257,11 +2268,59 @@ def _check_rasters_overlap(ortho: str | Path, dem: str | Path, wcrs: CRS) -> Non
     def box(e: tuple[float, float, float, float]) -> str:
         return f"x {e[0]:.1f}..{e[2]:.1f}, y {e[1]:.1f}..{e[3]:.1f}"
 
+    hint = _overlap_mix_up(ortho, dem)
     raise InputError(
         f"{ortho} and {dem} do not overlap (the ortho covers {box(a)}, the DEM {box(b)} in "
         f"{wcrs.name}): they are of two places, or one's georeferencing (CRS, geotransform) "
-        "is wrong; give an ortho and a DEM of the photo's area"
+        f"is wrong{hint}; give an ortho and a DEM of the photo's area"
     )
+
+
+def _pixel_grid(t: Affine, width: int, height: int) -> bool:
+    """Whether a geotransform is a raster's own pixel grid (unit pixels from 0, north-up or
+    down): what some image editors and exports keep of a GeoTIFF's georeferencing, under a
+    CRS tag that survived. (The identity itself is refused on reading.)"""
+    return (
+        abs(t.a) == 1.0
+        and abs(t.e) == 1.0
+        and t.b == 0.0
+        and t.d == 0.0
+        and t.c in (0.0, -t.a * width)
+        and t.f in (0.0, -t.e * height)
+    )
+
+
+def _overlap_mix_up(ortho: str | Path, dem: str | Path) -> str:
+    """The likely mistake behind an ortho and a DEM that do not overlap, as "; ..." or "":
+    one's geotransform is its pixel grid (an extent of 0..width x 0..height), or both hold
+    the same numbers under two CRSs (one CRS tag wrong: another UTM zone or hemisphere)."""
+    from .geo.raster import _open, dataset_bounds
+
+    info = []
+    for what, path in (("ortho", ortho), ("DEM", dem)):
+        try:
+            with _open(path) as ds:
+                crs = parse_crs(ds.crs.to_wkt())
+                info.append(
+                    (what, path, ds.transform, ds.width, ds.height, crs, dataset_bounds(ds))
+                )
+        except InputError:
+            return ""  # the readers name it
+    for what, path, t, w, h, _, _ in info:
+        if _pixel_grid(t, w, h):
+            return (
+                f"; the {what}'s extent is its pixel grid ({w} x {h} pixels of 1 from 0): "
+                f"{path} has pixel coordinates, not map coordinates, as its geotransform (its "
+                "georeferencing was lost on export?)"
+            )
+    (_, _, _, _, _, ca, ea), (_, _, _, _, _, cb, eb) = info
+    if not ca.equals(cb) and ea[0] < eb[2] and eb[0] < ea[2] and ea[1] < eb[3] and eb[1] < ea[3]:
+        return (
+            f"; their numbers overlap in their own CRSs (the ortho's {ca.name}, "
+            f"the DEM's {cb.name}): one of the two CRS tags is likely wrong "
+            "(another UTM zone or hemisphere?)"
+        )
+    return ""
 
 
 def _extent(path: str | Path, wcrs: CRS, pad: float = 0.0) -> tuple[float, float, float, float]:
