@@ -39,6 +39,7 @@ from .features.matching import Match, match_landmarks
 from .geo.crs import (
     horizontal_crs,
     is_metric_projected,
+    lon_near,
     parse_crs,
     transfer_pose,
     transform_points,
@@ -53,6 +54,7 @@ from .geo.scene import (
     check_dem_nodata,
     dem_height_unit,
     dem_in_metres,
+    lon_centre,
     open_scene,
 )
 from .geo.viewing import (
@@ -1414,7 +1416,10 @@ def choose_landmarks(
         reg = region
     else:
         rx, ry = transform_points(scene.crs, ocrs, region[:, 0], region[:, 1])
-        reg = np.stack([np.asarray(rx, float), np.asarray(ry, float)], axis=1)
+        h, w = ortho.raster.shape
+        ref = lon_centre(ortho.raster.transform, w, h, ocrs)
+        rx = np.asarray(rx, float) if ref is None else lon_near(rx, ref)  # the antimeridian
+        reg = np.stack([rx, np.asarray(ry, float)], axis=1)
     found = select_landmarks(
         ortho.raster, scene.dem_in(ocrs), n, region=reg, chip_px=chip_px, seed=seed
     )

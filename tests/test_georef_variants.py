@@ -699,3 +699,55 @@ def test_numbers_of_one_crs_under_another_are_named(
         "their numbers overlap in their own CRSs (the ortho's WGS 84 / UTM zone 34S, the DEM's "
         "WGS 84 / UTM zone 34N): one of the two CRS tags is likely wrong" in line
     )
+
+
+# -- the antimeridian: a geographic raster over 180 degrees ----------------------------------
+
+#: The sample moved to 180 E, 17 S (Fiji) on a transverse Mercator on 180 (k 0.9996).
+FIJI = (
+    "+proj=tmerc +lat_0=-17 +lon_0=180 +k=0.9996 +x_0=331500 +y_0=6228500 +datum=WGS84 "
+    "+units=m +no_defs"
+)
+
+
+@pytest.fixture(scope="module")
+def antimeridian(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The moved sample, and its DEM and ortho in EPSG:4326 on grids over 180 degrees, as
+    179.986..180.014 (longitudes past 180, as gdalwarp writes them there) and as
+    -180.014..-179.986; cells of about 5 m and 1 m (GDAL's default grid has no width here)."""
+    tmp = tmp_path_factory.mktemp("antimeridian")
+    out = {n: _relabel(SAMPLE / f"{n}.tif", tmp / f"{n}_fiji.tif", FIJI) for n in ("ortho", "dem")}
+    lon, lat = _lonlat(FIJI, *TRUTH.center[:2])
+    assert abs(abs(lon) - 180.0) < 1e-6  # the premise
+    per_m = (1.0 / (111320.0 * math.cos(math.radians(lat))), 1.0 / 110700.0)
+    for n, cell, east in (("dem", 5.0, 180.0), ("dem", 5.0, -180.0), ("ortho", 1.0, 180.0)):
+        k = int(3000 / cell)
+        tr = Affine(
+            cell * per_m[0],
+            0.0,
+            east - 1500.0 * per_m[0],
+            0.0,
+            -cell * per_m[1],
+            lat + 1500.0 * per_m[1],
+        )
+        out[f"{n}-{east:+.0f}"] = _resample(
+            out[n], tmp / f"{n}_{east:+.0f}.tif", "EPSG:4326", tr, k, k
+        )
+    return out
+
+
+@pytest.mark.parametrize("case", ["dem-+180", "dem--180", "ortho-+180"])
+def test_geographic_raster_over_the_antimeridian(
+    antimeridian: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+) -> None:
+    """A scene on 180 degrees with the DEM or the ortho in EPSG:4326: pyproj gives -179.99
+    for 180.01, which the grid fit took 360 degrees off the raster ("the map ... is not
+    smooth over the region (error 3.7e+06 px); the region is too large for its projection"),
+    and the ortho's landmark region fell off it ("no part of the photo matched")."""
+    kind = case.split("-")[0]
+    o = antimeridian[case] if kind == "ortho" else antimeridian["ortho"]
+    d = antimeridian[case] if kind == "dem" else antimeridian["dem"]
+    r = _solve(
+        capsys, tmp_path, ortho=o, dem=d, approx=_prior_moved(tmp_path, FIJI), extra=("--crs", FIJI)
+    )
+    _check(r, frame=CRS(FIJI))

@@ -45,6 +45,7 @@ __all__ = [
     "grid_heading",
     "transfer_pose",
     "transform_points",
+    "lon_near",
     "vertical_datum_name",
     "vertical_unit",
     "crs_to_dict",
@@ -317,6 +318,17 @@ def transform_points(
     if z is None:
         return xo, yo
     return xo, yo, np.array(z, dtype=float)
+
+
+def lon_near(lon: ArrayLike, ref: float) -> NDArray[np.float64]:
+    """Longitudes (degrees) moved by whole turns to within 180 degrees of ``ref``.
+
+    pyproj gives longitudes in -180..180, but a geographic raster over the antimeridian holds
+    e.g. 179.9..180.1 (or -180.1..-179.9): east of 180 a position must keep counting up, to
+    the raster's columns, not jump 360 degrees (a whole raster's width away). ``ref`` is the
+    raster's centre longitude."""
+    a = np.asarray(lon, dtype=float)
+    return np.asarray(a - 360.0 * np.round((a - ref) / 360.0), dtype=float)
 
 
 def meridian_convergence(crs: Any, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64] | float:

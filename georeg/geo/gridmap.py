@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from pyproj import CRS
 
 from ..errors import InputError
-from .crs import transform_points
+from .crs import lon_near, transform_points
 
 __all__ = ["GridMap"]
 
@@ -82,6 +82,7 @@ class GridMap:
         *,
         tolerance_px: float = FIT_TOLERANCE_PX,
         name: str = "raster",
+        lon_ref: float | None = None,
     ) -> GridMap:
         """Fit the map from ``src`` (working frame) to the pixels of a raster in ``dst``.
 
@@ -97,6 +98,10 @@ class GridMap:
             Largest admitted error against pyproj (pixels).
         name : str
             For the error message.
+        lon_ref : float, optional
+            The centre longitude of a raster in a geographic ``dst``: longitudes are taken
+            within 180 degrees of it (:func:`~georeg.geo.crs.lon_near`), so that a raster
+            over the antimeridian is reached.
 
         Raises
         ------
@@ -113,7 +118,7 @@ class GridMap:
 
         def exact(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
             X, Y = transform_points(src, dst, x, y)
-            X = np.asarray(X, dtype=float)
+            X = np.asarray(X, dtype=float) if lon_ref is None else lon_near(X, lon_ref)
             Y = np.asarray(Y, dtype=float)
             col = inv.a * X + inv.b * Y + inv.c - 0.5
             row = inv.d * X + inv.e * Y + inv.f - 0.5

@@ -33,7 +33,7 @@ from .. import diagnose
 from .._options import merge_options
 from ..diagnose import METRES, HeightUnit
 from ..errors import InputError
-from .crs import horizontal_crs, parse_crs, transform_points
+from .crs import horizontal_crs, lon_near, parse_crs, transform_points
 from .gridmap import GridMap
 from .raster import (
     Raster,
@@ -494,7 +494,8 @@ def _window(ds: Any, bounds: Bounds, wcrs: CRS, pad_px: int) -> Window:
             X, Y = ex, ey
         else:
             X, Y = transform_points(wcrs, src, ex, ey)
-    X = np.asarray(X, dtype=float)
+    ref = lon_centre(ds.transform, ds.width, ds.height, src)
+    X = np.asarray(X, dtype=float) if ref is None else lon_near(X, ref)
     Y = np.asarray(Y, dtype=float)
     good = np.isfinite(X) & np.isfinite(Y)
     if not good.any():
@@ -905,7 +906,19 @@ def _height_grid(
     return HeightGrid(z, _gridmap(wcrs, d_r, bounds, str(dem)), str(dem))
 
 
+def lon_centre(transform: Affine, width: int, height: int, crs: CRS) -> float | None:
+    """The centre longitude of a raster in a geographic ``crs`` (None for another CRS): the
+    reference that puts positions on a raster over the antimeridian (``lon_near``)."""
+    if not crs.is_geographic:
+        return None
+    return float((transform * (0.5 * width, 0.5 * height))[0])
+
+
 def _gridmap(wcrs: CRS, r: Raster, bounds: Bounds, name: str) -> GridMap:
     if _same_horizontal(wcrs, r.crs):
         return GridMap.affine(r.transform)
-    return GridMap.fit(horizontal_crs(wcrs), horizontal_crs(r.crs), r.transform, bounds, name=name)
+    h, w = r.shape
+    ref = lon_centre(r.transform, w, h, r.crs)
+    return GridMap.fit(
+        horizontal_crs(wcrs), horizontal_crs(r.crs), r.transform, bounds, name=name, lon_ref=ref
+    )
