@@ -38,7 +38,7 @@ from ._jsonfile import json_kind, read_json
 from ._textfile import read_text
 from .approx_metashape import metashape_header, read_metashape
 from .errors import InputError
-from .geo.crs import grid_heading, horizontal_crs, parse_crs, transform_points
+from .geo.crs import geocentric_hint, grid_heading, horizontal_crs, parse_crs, transform_points
 from .rotation import hpr_from_opk
 
 __all__ = [
@@ -480,7 +480,7 @@ def _position_crs(value: Any) -> CRS:
     if not (h.is_projected or h.is_geographic):
         raise InputError(
             f"crs: {crs.name!r} has no horizontal coordinates (give a projected or geographic "
-            "CRS, e.g. EPSG:32734 or EPSG:4326)"
+            f"CRS, e.g. EPSG:32734 or EPSG:4326){geocentric_hint(crs)}"
         )
     return crs
 

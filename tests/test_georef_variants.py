@@ -751,3 +751,25 @@ def test_geographic_raster_over_the_antimeridian(
         capsys, tmp_path, ortho=o, dem=d, approx=_prior_moved(tmp_path, FIJI), extra=("--crs", FIJI)
     )
     _check(r, frame=CRS(FIJI))
+
+
+# -- a prior in geocentric (ECEF) coordinates -------------------------------------------------
+
+
+def test_prior_in_geocentric_coordinates_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The prior as GNSS ECEF X, Y, Z (EPSG:4978, named just "WGS 84"): refused, as before,
+    and now saying it is geocentric and what to give; --approx-crs the same."""
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    t = Transformer.from_crs(UTM34S.to_3d(), 4978, always_xy=True)
+    a["x"], a["y"], a["z"] = t.transform(a["x"], a["y"], a["z"])
+    a["crs"] = "EPSG:4978"
+    p = tmp_path / "approx.json"
+    p.write_text(json.dumps(a))
+    line = solve_error(*run_solve(capsys, approx=p)[::2])
+    assert f"{p}: field 'crs': 'WGS 84' has no horizontal coordinates" in line
+    assert "it is geocentric (Earth-centred X, Y, Z)" in line and "EPSG:4979" in line
+    line = solve_error(*run_solve(capsys, extra=("--approx-crs", "EPSG:4978"))[::2])
+    assert "--approx-crs: 'WGS 84' (EPSG:4978) has no horizontal coordinates" in line
+    assert "it is geocentric" in line

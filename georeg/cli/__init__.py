@@ -53,7 +53,7 @@ def crs_option(value: str | None, option: str) -> Any:
     given or written in it."""
     if value is None:
         return None
-    from ..geo.crs import horizontal_crs, parse_crs
+    from ..geo.crs import geocentric_hint, horizontal_crs, parse_crs
 
     try:
         crs = parse_crs(value)
@@ -63,7 +63,7 @@ def crs_option(value: str | None, option: str) -> Any:
     if not (h.is_projected or h.is_geographic):
         raise InputError(
             f"{option}: {crs.name!r} ({value}) has no horizontal coordinates; give a projected "
-            "or geographic CRS (e.g. EPSG:32734 or EPSG:4326)"
+            f"or geographic CRS (e.g. EPSG:32734 or EPSG:4326){geocentric_hint(crs)}"
         )
     return crs
 

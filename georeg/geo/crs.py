@@ -46,6 +46,7 @@ __all__ = [
     "transfer_pose",
     "transform_points",
     "lon_near",
+    "geocentric_hint",
     "vertical_datum_name",
     "vertical_unit",
     "crs_to_dict",
@@ -318,6 +319,18 @@ def transform_points(
     if z is None:
         return xo, yo
     return xo, yo, np.array(z, dtype=float)
+
+
+def geocentric_hint(crs: CRS) -> str:
+    """For the refusal of a CRS with no horizontal part: "; ..." saying what to give instead
+    when it is geocentric (ECEF X, Y, Z, as GNSS and some trajectories give positions; the
+    bare name, "WGS 84", reads like the geographic CRS), else ""."""
+    if not crs.is_geocentric:
+        return ""
+    return (
+        "; it is geocentric (Earth-centred X, Y, Z): give the position as longitude, latitude "
+        "and ellipsoidal height in EPSG:4979 (pyproj: Transformer.from_crs(4978, 4979))"
+    )
 
 
 def lon_near(lon: ArrayLike, ref: float) -> NDArray[np.float64]:
