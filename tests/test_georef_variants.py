@@ -42,12 +42,17 @@ from solve_cli import SAMPLE, run_solve, solve_error
 from georeg.diagnose import FOOT_M, US_SURVEY_FOOT_M
 from georeg.synth import load_truth_pose
 
-TRUTH = load_truth_pose(SAMPLE / "nadir.truth.json")
-HPR = dict(zip(("heading", "pitch", "roll"), TRUTH.heading_pitch_roll(), strict=True))
+TRUTHS = {
+    p: load_truth_pose(SAMPLE / f"{p}.truth.json") for p in ("nadir", "oblique30", "oblique45")
+}
+TRUTH = TRUTHS["nadir"]
 UTM34S = CRS.from_epsg(32734)
 with rasterio.open(SAMPLE / "dem.tif") as _ds:
-    #: The nadir camera's height above the sample DEM's ground under it (about 1800 m).
-    ABOVE_GROUND_M = float(TRUTH.center[2]) - float(next(_ds.sample([TRUTH.center[:2]]))[0])
+    #: Each camera's height above the sample DEM's ground under it (nadir: about 1800 m).
+    ABOVE_GROUND_M = {
+        p: float(t.center[2]) - float(next(_ds.sample([t.center[:2]]))[0])
+        for p, t in TRUTHS.items()
+    }
 
 XY_TOL_M = 0.3
 ANGLE_TOL_DEG = 0.02
@@ -146,10 +151,13 @@ def _grid_in(src: Path, crs: Any, res: Any = None, src_crs: Any = None) -> tuple
     return tr, w, h
 
 
-def _approx_in(tmp: Path, crs: Any, frame: Any = UTM34S, name: str = "approx.json") -> Path:
-    """The sample's prior (numbers in ``frame``) moved to ``crs`` by pyproj: x, y, and the
-    heading kept from true north (grid heading there = true heading - its convergence)."""
-    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+def _approx_in(
+    tmp: Path, crs: Any, frame: Any = UTM34S, name: str = "approx.json", photo: str = "nadir"
+) -> Path:
+    """The sample ``photo``'s prior (numbers in ``frame``) moved to ``crs`` by pyproj: x, y,
+    and the heading kept from true north (grid heading there = true heading - its
+    convergence)."""
+    a = json.loads((SAMPLE / f"{photo}.approx.json").read_text())
     x, y = Transformer.from_crs(frame, crs, always_xy=True).transform(a["x"], a["y"])
     true = a["heading"] + _convergence(frame, a["x"], a["y"], frame)
     heading = true - _convergence(crs, a["x"], a["y"], frame)
@@ -186,19 +194,25 @@ def _scale(crs: Any, lon: float, lat: float) -> float:
 
 
 def _check(
-    r: dict[str, Any], frame: Any = UTM34S, z_unit_m: float = 1.0, xy_unit_m: float | None = None
+    r: dict[str, Any],
+    frame: Any = UTM34S,
+    z_unit_m: float = 1.0,
+    xy_unit_m: float | None = None,
+    photo: str = "nadir",
 ) -> None:
-    """The result ``r`` (RESULT.json) is the truth (numbers in ``frame``, the frame the photo
-    was rendered in) moved to the result's CRS by pyproj, within the module's tolerance and
-    3 reported std (std are metres and degrees); z in ``z_unit_m``, x/y in the result CRS's
-    unit (``xy_unit_m``, default its axis unit)."""
+    """The result ``r`` (RESULT.json) is ``photo``'s truth (numbers in ``frame``, the frame the
+    photo was rendered in) moved to the result's CRS by pyproj, within the module's tolerance
+    and 3 reported std (std are metres and degrees); z in ``z_unit_m``, x/y in the result
+    CRS's unit (``xy_unit_m``, default its axis unit)."""
+    TRUTH = TRUTHS[photo]
+    HPR = dict(zip(("heading", "pitch", "roll"), TRUTH.heading_pitch_roll(), strict=True))
     rc = CRS.from_user_input(r["crs"]["wkt"])
     u = xy_unit_m if xy_unit_m is not None else rc.axis_info[0].unit_conversion_factor
     tx, ty = Transformer.from_crs(frame, rc, always_xy=True).transform(*TRUTH.center[:2])
     lon, lat = _lonlat(frame, *TRUTH.center[:2])
     wc = CRS.from_user_input(r["working_crs"]["wkt"])
     # The documented scale convention: height above ground k_working / k_truth times true.
-    dz = (_scale(wc, lon, lat) / _scale(frame, lon, lat) - 1.0) * ABOVE_GROUND_M
+    dz = (_scale(wc, lon, lat) / _scale(frame, lon, lat) - 1.0) * ABOVE_GROUND_M[photo]
     st = r["std"]
     err_m = {
         "x": (r["center"]["x"] - tx) * u,
@@ -220,9 +234,11 @@ def _check(
         assert abs(e) <= min(ANGLE_TOL_DEG, 3.0 * s), (k, e, s, r["crs"]["name"])
 
 
-def _solve(capsys: pytest.CaptureFixture[str], tmp: Path, **kw: Any) -> dict[str, Any]:
+def _solve(
+    capsys: pytest.CaptureFixture[str], tmp: Path, *photo_approx: Path, **kw: Any
+) -> dict[str, Any]:
     out = tmp / "RESULT.json"
-    code, _, err = run_solve(capsys, out=out, **kw)
+    code, _, err = run_solve(capsys, *photo_approx, out=out, **kw)
     assert code == 0, err
     return dict(json.loads(out.read_text()))
 
@@ -438,29 +454,39 @@ def convergent(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path
             )
             for n in ("ortho", "dem")
         ]
-        out[tag] = (files[0], files[1], _approx_in(tmp, crs, name=f"approx_{tag}.json"))
+        out[tag] = (files[0], files[1], tmp)
     return out
 
 
-@pytest.mark.parametrize("tag", list(CONVERGENT))
+@pytest.mark.parametrize(
+    ("tag", "photo"),
+    [
+        *((t, "nadir") for t in CONVERGENT),
+        ("polar-stereographic", "oblique30"),
+        ("tm-6deg-off-true-scale", "oblique45"),
+    ],
+)
 def test_convergent_crs_heading_grid_and_true(
     convergent: dict[str, tuple[Path, Path, Path]],
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
     tag: str,
+    photo: str,
 ) -> None:
     """Ortho, DEM and prior in a CRS whose grid north is 3.5 deg (transverse Mercator 6 deg
     off) or 19 deg (Antarctic polar stereographic) from true north: RESULT's grid heading is
-    the truth's in that CRS and its true heading the truth's (convergences by pyproj)."""
+    the truth's in that CRS and its true heading the truth's (convergences by pyproj); the
+    oblique photos' pitch (30, 45 deg) and roll stay theirs, not mixed by the rotation."""
     assert abs(_convergence(CONVERGENT[tag], *TRUTH.center[:2])) > 3.0  # the premise
-    o, d, a = convergent[tag]
-    r = _solve(capsys, tmp_path, ortho=o, dem=d, approx=a)
+    o, d, tmp = convergent[tag]
+    a = _approx_in(tmp_path, CONVERGENT[tag], photo=photo)
+    r = _solve(capsys, tmp_path, SAMPLE / f"{photo}.jpg", a, ortho=o, dem=d)
     crs = CRS.from_user_input(CONVERGENT[tag])
     assert CRS.from_user_input(r["crs"]["wkt"]).equals(crs)
     # True to scale, the transverse Mercator is the working frame (convergence in the solve);
     # the others are not (scale 1.004 and 1.9): the solve runs in UTM and is transferred.
     assert CRS.from_user_input(r["working_crs"]["wkt"]).equals(crs) == tag.endswith("scale")
-    _check(r)
+    _check(r, photo=photo)
 
 
 # -- 7: US survey and international feet -----------------------------------------------------
