@@ -799,3 +799,46 @@ def test_prior_in_geocentric_coordinates_is_named(
     line = solve_error(*run_solve(capsys, extra=("--approx-crs", "EPSG:4978"))[::2])
     assert "--approx-crs: 'WGS 84' (EPSG:4978) has no horizontal coordinates" in line
     assert "it is geocentric" in line
+
+
+# -- SRTM .hgt tiles (a point grid) ----------------------------------------------------------
+
+
+def test_srtm_hgt_tile_is_read_on_its_point_grid(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A 3-arc-second SRTM tile, S35E019.hgt (1201 x 1201 big-endian int16, no header; its
+    cells are points on whole multiples of 3" from the tile's corner, SRTM's definition), and
+    the same zipped, as NASA delivers it: refused before ("GDAL driver SRTMHGT"). Heights
+    at the points the SRTM definition gives the cells are the cells' values, and the solve
+    holds within 3 reported std (the 92 m cells are far coarser than the sample's 5 m)."""
+    import zipfile
+
+    from georeg.geo.scene import open_heights
+
+    n = 1201
+    rr, cc = np.mgrid[0:n, 0:n]
+    lon, lat = 19.0 + cc / 1200.0, -34.0 - rr / 1200.0
+    x, y = Transformer.from_crs(4326, 32734, always_xy=True).transform(lon, lat)
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        z, inv = ds.read(1), ~ds.transform
+    col = (inv.a * x + inv.b * y + inv.c - 0.5).astype(np.float32)
+    row = (inv.d * x + inv.e * y + inv.f - 0.5).astype(np.float32)
+    v = cv2.remap(z, col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=300)
+    hgt = np.round(v).astype(">i2")
+    p = tmp_path / "S35E019.hgt"
+    hgt.tofile(p)
+    zp = tmp_path / "S35E019.SRTMGL3.hgt.zip"
+    with zipfile.ZipFile(zp, "w") as zf:
+        zf.write(p, "S35E019.hgt")
+    rs, cs = np.array([80, 85, 90, 84]), np.array([200, 205, 210, 199])  # on the sample
+    px, py = x[rs, cs], y[rs, cs]
+    for dem in (p, zp):
+        b = (px.min() - 200, py.min() - 200, px.max() + 200, py.max() + 200)
+        got, ok = open_heights(dem, UTM34S, b).sample(px, py)
+        assert ok.all()
+        np.testing.assert_allclose(got, hgt[rs, cs], atol=1e-3)
+    r = _solve(capsys, tmp_path, dem=zp)
+    st = r["std"]
+    for k, want in zip("xyz", TRUTH.center, strict=True):
+        assert abs(r["center"][k] - want) <= 3.0 * st[k], (k, r["center"][k], want, st[k])

@@ -178,6 +178,9 @@ RASTER_DRIVERS: dict[str, str] = {
     "GPKG": "GeoPackage",
     # The DEM tiles of many LiDAR deliveries (.asc + .prj); GDAL indexes the lines once.
     "AAIGrid": "ESRI ASCII grid",
+    # SRTM / NASADEM tiles as NASA and USGS deliver them (N34E019.hgt, also zipped): GDAL
+    # reads their point grid (cell centres on whole arc-seconds) with the half-cell shift.
+    "SRTMHGT": "SRTM HGT file",
     # Georeferenced by a world file (.jgw, .pgw, .wld) and a .prj or .aux.xml beside them,
     # as portals and Esri's "JPEG with world file" export hand orthos over. Not tiled: GDAL
     # decodes a window's rows from the top, which the few window reads of a solve afford.
@@ -186,7 +189,7 @@ RASTER_DRIVERS: dict[str, str] = {
 }
 _SUPPORTED = (
     "GeoTIFF/COG, VRT, JPEG 2000, ERDAS IMAGINE (.img), GeoPackage, ESRI ASCII grid (.asc), "
-    "or JPEG/PNG with a world file"
+    "SRTM .hgt, or JPEG/PNG with a world file"
 )
 #: Drivers whose files take their geotransform from a world file and their CRS from a
 #: ``.prj`` beside it, which GDAL reads for none of them (:func:`gdal_name`).
@@ -251,7 +254,7 @@ def _prj_sidecar(path: str) -> Path | None:
 
 
 #: Extensions of the rasters :func:`_zip_member` looks for in a ZIP archive.
-_RASTER_SUFFIXES = (".tif", ".tiff", ".vrt", ".jp2", ".img", ".gpkg", ".asc")
+_RASTER_SUFFIXES = (".tif", ".tiff", ".vrt", ".jp2", ".img", ".gpkg", ".asc", ".hgt")
 
 
 def _zip_member(path: str) -> str:
