@@ -842,3 +842,36 @@ def test_srtm_hgt_tile_is_read_on_its_point_grid(
     st = r["std"]
     for k, want in zip("xyz", TRUTH.center, strict=True):
         assert abs(r["center"][k] - want) <= 3.0 * st[k], (k, r["center"][k], want, st[k])
+
+
+# -- 8 km from the South Pole ---------------------------------------------------------------
+
+#: The sample moved to 8 km from the South Pole (89.93 S, 30 E) on a polar stereographic true
+#: to scale at the pole (k 1): grid north is 30 deg from true north there and turns by 20 deg
+#: across the scene.
+POLE = (
+    "+proj=stere +lat_0=-90 +lat_ts=-90 +k=1 +x_0=327500 +y_0=6221572 +datum=WGS84 +units=m "
+    "+no_defs"
+)
+
+
+def test_near_the_pole(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Ortho, DEM and prior in the polar stereographic solve (grid heading and true heading,
+    30 deg apart, both the truth's); the DEM in EPSG:4326 (longitude spans 21 deg over the
+    scene) is refused saying why and to warp it to a polar stereographic CRS, not that "the
+    region is too large for its projection"."""
+    o = _relabel(SAMPLE / "ortho.tif", tmp_path / "ortho_pole.tif", POLE)
+    d = _relabel(SAMPLE / "dem.tif", tmp_path / "dem_pole.tif", POLE)
+    lon, lat = _lonlat(POLE, *TRUTH.center[:2])
+    assert lat < -89.9 and abs(_convergence(POLE, *TRUTH.center[:2], POLE) + 30.0) < 0.01
+    a = _prior_moved(tmp_path, POLE)
+    _check(_solve(capsys, tmp_path, ortho=o, dem=d, approx=a), frame=CRS(POLE))
+    # Cells of about 5 m each way: 0.037 deg of longitude, 4.5e-5 deg of latitude.
+    dlat = 5.0 / 111700.0
+    dlon = dlat / math.cos(math.radians(lat))
+    tr = Affine(dlon, 0.0, lon - 400 * dlon, 0.0, -dlat, lat + 330 * dlat)
+    d4 = _resample(d, tmp_path / "dem_pole_4326.tif", "EPSG:4326", tr, 800, 660)
+    line = solve_error(*run_solve(capsys, approx=a, ortho=o, dem=d4)[::2])
+    assert f"{d4}: the map from the working frame" in line
+    assert "longitude/latitude cells at latitude -89.93 bend too fast" in line
+    assert "gdalwarp -t_srs EPSG:3031" in line

@@ -148,10 +148,20 @@ class GridMap:
             err = float(np.abs(_terms(uk, vk, degree) @ coef - pk).max())
             if err <= tolerance_px:
                 return cls(np.asarray(coef, dtype=float), x0, y0, scale, degree, err)
+        why = "the region is too large for its projection"
+        if dst.is_geographic:
+            # Longitude/latitude cells near a pole bend too fast over even a small region
+            # (longitude spans tens of degrees within a few km of it).
+            _, lat = transform_points(src, dst, [x0], [y0])
+            pole = "EPSG:3031" if float(lat[0]) < 0 else "EPSG:3413"
+            why = (
+                f"longitude/latitude cells at latitude {float(lat[0]):.2f} bend too fast over "
+                "it: warp the raster to a projected CRS (near a pole, polar stereographic: "
+                f"gdalwarp -t_srs {pole} in.tif out.tif)"
+            )
         raise InputError(
             f"{name}: the map from the working frame ({src.name}) to the raster's CRS "
-            f"({dst.name}) is not smooth over the region (error {err:.2g} px); the region is "
-            "too large for its projection"
+            f"({dst.name}) is not smooth over the region (error {err:.2g} px); {why}"
         )
 
     def __call__(
