@@ -1,8 +1,9 @@
 """``georeg solve`` on the bundled sample with its rasters and prior georeferenced the other
 ways real files come: rotated, sheared, bottom-up and mirrored grids, a PixelIsPoint DEM,
 GCP/RPC-only and CRS-less rasters, strongly convergent and polar CRSs, CRSs in feet, a prior
-in geographic 3D, ortho and DEM in two CRSs, a datum shift, a scene on a UTM zone boundary and
-a high-latitude western-hemisphere scene with a DEM in degrees.
+in geographic 3D or geocentric, ortho and DEM in two CRSs, a datum shift, a scene on a UTM
+zone boundary, a high-latitude western-hemisphere scene with rasters in degrees, a scene on
+the antimeridian, one 8 km from the South Pole, and SRTM .hgt tiles.
 
 Each variant is built here from the sample with rasterio / pyproj / numpy / OpenCV, and its
 truth is the sample's truth pose moved with pyproj (never with georeg's code). A variant
