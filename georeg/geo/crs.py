@@ -45,6 +45,8 @@ __all__ = [
     "grid_heading",
     "transfer_pose",
     "transform_points",
+    "lon_near",
+    "geocentric_hint",
     "vertical_datum_name",
     "vertical_unit",
     "crs_to_dict",
@@ -317,6 +319,29 @@ def transform_points(
     if z is None:
         return xo, yo
     return xo, yo, np.array(z, dtype=float)
+
+
+def geocentric_hint(crs: CRS) -> str:
+    """For the refusal of a CRS with no horizontal part: "; ..." saying what to give instead
+    when it is geocentric (ECEF X, Y, Z, as GNSS and some trajectories give positions; the
+    bare name, "WGS 84", reads like the geographic CRS), else ""."""
+    if not crs.is_geocentric:
+        return ""
+    return (
+        "; it is geocentric (Earth-centred X, Y, Z): give the position as longitude, latitude "
+        "and ellipsoidal height in EPSG:4979 (pyproj: Transformer.from_crs(4978, 4979))"
+    )
+
+
+def lon_near(lon: ArrayLike, ref: float) -> NDArray[np.float64]:
+    """Longitudes (degrees) moved by whole turns to within 180 degrees of ``ref``.
+
+    pyproj gives longitudes in -180..180, but a geographic raster over the antimeridian holds
+    e.g. 179.9..180.1 (or -180.1..-179.9): east of 180 a position must keep counting up, to
+    the raster's columns, not jump 360 degrees (a whole raster's width away). ``ref`` is the
+    raster's centre longitude."""
+    a = np.asarray(lon, dtype=float)
+    return np.asarray(a - 360.0 * np.round((a - ref) / 360.0), dtype=float)
 
 
 def meridian_convergence(crs: Any, x: ArrayLike, y: ArrayLike) -> NDArray[np.float64] | float:
