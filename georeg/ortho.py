@@ -906,11 +906,13 @@ def read_photo_dem(
         check_dem_raster,
         dem_height_unit,
         dem_in_metres,
+        warn_unknown_dem_unit,
     )
     from .pipeline import ApproxPose, _file_crs, _footprint_bounds
 
     wcrs = parse_crs(frame)
     unit = dem_height_unit(dem)
+    warn_unknown_dem_unit(dem, unit)
     h, p, r = pose.heading_pitch_roll()
     x, y, z = (float(v) for v in pose.center)
     near = ApproxPose(wcrs, x, y, z, h, p, r, 1.0, 1.0, 0.5)

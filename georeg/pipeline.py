@@ -1963,15 +1963,10 @@ def _warnings(
             f"nothing matched with the approximate pose as given; solved {first.prior}: the "
             f"approximate pose is {d:.0f} m and {dh:.0f} deg (heading) off; check it{why}"
         )
-    u = scene.dem_unit
-    if u.source == "unknown band unit":
-        out.append(
-            f"{scene.dem_path}: band unit {u.name!r} names no length unit georeg knows; "
-            "heights read as metres (gdal_edit -units m, ft or ftUS to say which)"
-        )
-    elif u.metres != 1.0:
-        out.append(f"{scene.dem_path}: heights in {u.name} ({u.source}), converted to metres")
-    return out
+    from .geo.scene import dem_unit_note
+
+    note = dem_unit_note(scene.dem_path, scene.dem_unit)
+    return out + ([note] if note is not None else [])
 
 
 def _south_orientated(crs: Any) -> bool:

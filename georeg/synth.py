@@ -48,6 +48,7 @@ from .geo.scene import (
     dem_height_unit,
     dem_in_metres,
     open_heights,
+    warn_unknown_dem_unit,
 )
 from .geo.viewing import HeightGrid, ray_dem_distance, ray_dem_intersection
 
@@ -648,6 +649,7 @@ def synthesize(
         bounds=_dem_region(dem_path, camera, pose, wcrs, opt.dem_nodata),
     )
     unit = dem_height_unit(dem_path)
+    warn_unknown_dem_unit(dem_path, unit)  # read as metres, as solve reads it (and says)
     dem = dem_in_metres(dem, unit)
     # As georeg solve: swapped rasters and a camera under the ground are named, not rendered
     # into junk or "sees none of the DEM".

@@ -56,6 +56,8 @@ __all__ = [
     "SceneOptions",
     "raster_accuracy_tags",
     "dem_height_unit",
+    "dem_unit_note",
+    "warn_unknown_dem_unit",
     "check_ortho_raster",
     "check_dem_raster",
     "check_camera_height",
@@ -160,6 +162,32 @@ def dem_height_unit(path: str | Path) -> HeightUnit:
     if cause is not None:
         raise InputError(cause)
     return diagnose.height_unit(band, vertical)
+
+
+def dem_unit_note(dem: str | Path, unit: HeightUnit) -> str | None:
+    """What a command says of a DEM's height unit, or None when it states metres or nothing:
+    a band unit that names no length georeg knows (the heights are read as metres, which may
+    be wrong), or a unit converted to metres. Shared by solve's result warnings, ``ortho``
+    and ``synth`` (which had read such a DEM as metres without a word)."""
+    if unit.source == "unknown band unit":
+        return (
+            f"{dem}: band unit {unit.name!r} names no length unit georeg knows; "
+            "heights read as metres (gdal_edit -units m, ft or ftUS to say which)"
+        )
+    if unit.metres != 1.0:
+        return f"{dem}: heights in {unit.name} ({unit.source}), converted to metres"
+    return None
+
+
+def warn_unknown_dem_unit(dem: str | Path, unit: HeightUnit) -> None:
+    """Warn of a DEM band unit that names no length (``"metre"`` misspelt, ``"elevation"``):
+    its heights are read as metres. Solve says so in its result's warnings; ``ortho`` and
+    ``synth`` call this, as they had read such a DEM as metres without a word."""
+    import warnings
+
+    note = dem_unit_note(dem, unit)
+    if unit.source == "unknown band unit" and note is not None:
+        warnings.warn(note, UserWarning, stacklevel=3)
 
 
 def dem_in_metres(dem: Raster, unit: HeightUnit) -> Raster:

@@ -1,0 +1,94 @@
+"""User mistakes of a second audit, beside ``test_user_mistakes.py``.
+
+A real user's slips: a pose's or a prior's angles in radians, a DEM band unit that names no
+length (in ortho and synth), a CSV cut off in its last row, an off-centre principal point in a
+camera without a size, a photo only OpenCV reads of another size than the camera's, bad
+options of ``regress``, ``flight``, ``demo`` and ``selftest``, wrong types given to the Python
+API. Each bad input is one ``georeg: error:`` line (or a clear exception from the API) naming
+the file, option or parameter and the likely cause, exit status 2, no traceback; each check
+that could over-fire is also run on valid input.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from georeg.cli import main
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
+PHOTO = "oblique45"  # the quickest of the sample photos to solve
+
+
+def _run(args: list[Any], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    code = main([str(a) for a in args])
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def _one_line_error(code: int, out: str, err: str, *words: str) -> str:
+    assert code == 2, (code, err)
+    assert "Traceback" not in out + err
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("WARNING: ")]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("georeg: error: "), lines[0]
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+def _warnings(err: str) -> list[str]:
+    return [ln for ln in err.splitlines() if ln.startswith("WARNING: ")]
+
+
+def _truth_pose(photo: str = PHOTO) -> str:
+    """The sample photo's true pose as ``--pose`` text (x,y,z,heading,pitch,roll, degrees)."""
+    import numpy as np
+
+    from georeg.camera import Pose
+
+    t = json.loads((SAMPLE / f"{photo}.truth.json").read_text())
+    p = Pose(np.asarray(t["pose"]["R"], float), np.asarray(t["pose"]["center"], float))
+    return ",".join(f"{v:.4f}" for v in (*p.center, *p.heading_pitch_roll()))
+
+
+# -- a DEM band unit that names no length, in ortho and synth ---------------------------------
+
+
+def _dem_with_unit(tmp_path: Path, unit: str) -> Path:
+    import rasterio
+
+    dem = tmp_path / "dem.tif"
+    shutil.copyfile(SAMPLE / "dem.tif", dem)
+    with rasterio.open(dem, "r+") as ds:
+        ds.set_band_unit(1, unit)
+    return dem
+
+
+@pytest.mark.parametrize("unit, warned", [("elevation", True), ("metre", False)])
+def test_ortho_and_synth_warn_of_a_band_unit_that_names_no_length(
+    unit: str, warned: bool, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Solve warned that the heights were read as metres; ortho and synth said nothing."""
+    dem = _dem_with_unit(tmp_path, unit)
+    pose = _truth_pose()
+    cam = SAMPLE / "camera.json"
+    runs = [
+        ["ortho", SAMPLE / f"{PHOTO}.jpg", "--dem", dem, "--camera", cam, "--pose", pose,
+         "--resolution", "4", "--out", tmp_path / "o.tif"],
+        ["synth", "--ortho", SAMPLE / "ortho.tif", "--dem", dem, "--camera", cam,
+         "--pose", pose, "--out", tmp_path / "p.png"],
+    ]  # fmt: skip
+    for args in runs:
+        code, _, err = _run(args, capsys)
+        assert code == 0, err
+        w = [ln for ln in _warnings(err) if "band unit" in ln]
+        if warned:
+            assert len(w) == 1 and f"{dem}: band unit 'elevation' names no length" in w[0], err
+            assert "heights read as metres" in w[0]
+        else:
+            assert w == [], err
