@@ -42,6 +42,7 @@ __all__ = [
     "size_of_centre",
     "position_mix_up",
     "angles_in_radians",
+    "approx_angles_in_radians",
     "height_in_feet",
     "points_outside_image",
     "looking_up_from_below",
@@ -777,6 +778,20 @@ def angles_in_radians(angles: Sequence[float], sigma_angle_deg: float) -> str:
     return (
         f"; heading, pitch, roll {given} are all within +-2 pi: if they are radians, give "
         f"them in degrees ({meant})"
+    )
+
+
+def approx_angles_in_radians(angles: Sequence[float], good: int, n: int) -> str:
+    """The cause when nothing matched with the approximate ``angles`` (heading, pitch, roll)
+    read as degrees, and the photo matches (``good`` of ``n`` landmarks) with them read as
+    radians: a heading from an INS or a script's ``math.atan2`` written unconverted (with
+    pitch and roll 0, a nadir photo's, as often as not)."""
+    given = ", ".join(f"{float(v):g}" for v in angles)
+    meant = ", ".join(f"{math.degrees(float(v)):.1f}" for v in angles)
+    return (
+        f"the approximate heading, pitch, roll (APPROX.json, --approx-xyzhpr) {given} look "
+        f"like radians: read as degrees nothing matched, read as radians ({meant} degrees) "
+        f"{good} of {count(n, 'landmark')} match; give them in degrees"
     )
 
 

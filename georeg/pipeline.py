@@ -809,6 +809,7 @@ class _Solve:
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
         self.feet_diagnosis(approx, scene, pose0)
         self.approx_z_feet_diagnosis(approx, scene, pose0)
+        self.radians_diagnosis(approx)
         widest = max(a.sigma_xy_m for a, _ in priors)
         terrain, _ = _terrain_under(scene, pose0)
         uncovered = diagnose.footprint_uncovered(
@@ -926,6 +927,25 @@ class _Solve:
                 crs.name, name, approx.z, feet.z, terrain, len(r.good), len(r.matches)
             )
         )
+
+    def radians_diagnosis(self, approx: ApproxPose) -> None:
+        """When nothing matched and the approximate angles may be radians (all within +-2 pi,
+        and read so they move the attitude by more than ``sigma_angle_deg``:
+        :func:`georeg.diagnose.angles_in_radians`), one round with them read as radians
+        decides: a pose means they are radians, said as an error (a heading of 0.18 and a
+        nadir photo's pitch and roll of 0 are degrees just as well, so nothing is assumed
+        without the photo's word). Nothing otherwise: the failure keeps its hint."""
+        hpr = (approx.heading, approx.pitch, approx.roll)
+        if not diagnose.angles_in_radians(hpr, approx.sigma_angle_deg):
+            return
+        h, p, r = (math.degrees(v) for v in hpr)
+        rad = replace(approx, heading=h, pitch=p, roll=r)
+        try:
+            res = self.first_round(rad, "with the angles read as radians", None,
+                                   "diagnosis, angles in radians")  # fmt: skip
+        except GeoregError:
+            return
+        raise InputError(diagnose.approx_angles_in_radians(hpr, len(res.good), len(res.matches)))
 
     def iterate(self, first: _FirstRound) -> _Rounds:
         """Rounds of re-prediction through the improved pose and matching in tight windows

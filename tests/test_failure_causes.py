@@ -312,15 +312,18 @@ def test_dem_in_centimetres_is_named_not_z_above_ground(
 
 def test_angles_in_radians_are_hinted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # The nadir photo's heading, pitch, roll in radians: the error named only the position
-    # and the height, never the angles.
+    # and the height, never the angles; then only as a maybe. One round with them read as
+    # radians now matches, and the error says they are.
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     rad = {k: math.radians(a[k]) for k in ("heading", "pitch", "roll")}
     code, _, err = run_solve(capsys, SAMPLE / "nadir.jpg", _approx(tmp_path, "nadir", **rad))
     line = solve_error(code, err)
-    assert line.endswith(
-        "; heading, pitch, roll 0.18415, -0.0732689, -0.0544717 are all within +-2 pi: if "
-        "they are radians, give them in degrees (10.6, -4.2, -3.1)"
-    ), line
+    assert (
+        "heading, pitch, roll (APPROX.json, --approx-xyzhpr) 0.18415, -0.0732689, -0.0544717 "
+        "look like radians: read as degrees nothing matched, read as radians (10.6, -4.2, "
+        "-3.1 degrees)"
+    ) in line, line
+    assert line.endswith("give them in degrees"), line
 
 
 def test_angles_in_radians_hint_only_when_radians_would_change_them() -> None:

@@ -92,3 +92,72 @@ def test_ortho_and_synth_warn_of_a_band_unit_that_names_no_length(
             assert "heights read as metres" in w[0]
         else:
             assert w == [], err
+
+
+# -- angles in radians ---------------------------------------------------------------------------
+
+
+def _radians(pose: str) -> str:
+    import math
+
+    v = [float(t) for t in pose.split(",")]
+    return ",".join(f"{t:.4f}" for t in (*v[:3], *(math.radians(a) for a in v[3:])))
+
+
+def test_ortho_pose_in_radians_is_warned_of(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--pose x,y,z,h,p,r`` with the angles in radians rectified a nadir view of the wrong
+    ground without a word. Nothing tells the readings apart without a reference (a nadir photo
+    flown near grid north has angles that small in degrees too): a warning that names both."""
+    true = _truth_pose()
+    base = ["ortho", SAMPLE / f"{PHOTO}.jpg", "--dem", SAMPLE / "dem.tif",
+            "--camera", SAMPLE / "camera.json", "--resolution", "4"]  # fmt: skip
+    code, _, err = _run([*base, "--pose", _radians(true), "--out", tmp_path / "r.tif"], capsys)
+    assert code == 0, err
+    h, p, r = (float(v) for v in true.split(",")[3:])
+    w = _warnings(err)
+    assert len(w) == 1 and "--pose: heading, pitch, roll" in w[0], err
+    assert f"if they are radians, give them in degrees ({h:.1f}, {p:.1f}, {r:.1f})" in w[0]
+    # Degrees as given (an oblique), a level pose, and angles whose radians reading would
+    # look at the horizon: no warning.
+    x, y, z = true.split(",")[:3]
+    for k, pose in enumerate([true, f"{x},{y},{z},0,0,0", f"{x},{y},{z},3,1.5,0"]):
+        code, _, err = _run([*base, "--pose", pose, "--out", tmp_path / f"d{k}.tif"], capsys)
+        assert code == 0 and _warnings(err) == [], (pose, err)
+
+
+def test_approx_angles_in_radians_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A nadir prior's heading in radians (0.1841 for 10.5 deg), pitch and roll 0: "the
+    approximate position may be off ...", with "if they are radians" last, as a maybe. One
+    round with the angles read as radians now decides and names them."""
+    import math
+
+    from solve_cli import run_solve, solve_error
+
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    a.update(heading=round(math.radians(a["heading"]), 4), pitch=0, roll=0)
+    p = tmp_path / "approx.json"
+    p.write_text(json.dumps(a))
+    code, _, err = run_solve(capsys, SAMPLE / "nadir.jpg", p, extra=("--quiet",))
+    line = solve_error(code, err)
+    assert f"{a['heading']:g}, 0, 0 look like radians" in line, line
+    assert "read as radians (10.5, 0.0, 0.0 degrees)" in line and "give them in degrees" in line
+
+
+def test_approx_small_angles_in_degrees_still_solve(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Degrees all within +-2 pi (a nadir photo flown near grid north) solve as before: the
+    radians round runs only when nothing matched."""
+    from solve_cli import run_solve
+
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    a.update(heading=6.0)  # 4.5 deg off the sample's prior, pitch -4.2, roll -3.1
+    p = tmp_path / "approx.json"
+    p.write_text(json.dumps(a))
+    code, out, err = run_solve(capsys, SAMPLE / "nadir.jpg", p, extra=("--quiet",))
+    assert code == 0, err
+    assert "radians" not in out + err

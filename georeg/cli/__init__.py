@@ -84,7 +84,40 @@ def parse_pose(text: str, option: str = "--pose") -> Any:
         raise InputError(f"{option}: not numbers: {text!r}") from None
     if not all(math.isfinite(x) for x in v):
         raise InputError(f"{option}: not finite numbers: {text!r}")
+    _warn_if_radians(v[3:], option)
     return Pose.from_heading_pitch_roll(v[:3], *v[3:])
+
+
+#: Largest tilt (pitch or roll, degrees) of the radians reading of a pose's angles for which
+#: they may be radians: beyond it the camera would look at the horizon, so they are degrees.
+_RADIANS_MAX_TILT_DEG = 80.0
+
+
+def _warn_if_radians(hpr: list[float], option: str) -> None:
+    """Warn when a pose's heading, pitch and roll may be radians: all within +-2 pi, read
+    as radians more than a degree from the degrees reading, and an aerial attitude (tilts
+    below :data:`_RADIANS_MAX_TILT_DEG`). ``ortho`` and ``synth`` have no reference to
+    match, so nothing tells the two readings apart (a nadir photo flown near grid north has
+    angles that small in degrees too): a warning, never an error; it had been silent, and
+    the orthophoto or the rendered photo silently wrong."""
+    import math
+    import warnings
+
+    rad = [math.degrees(a) for a in hpr]
+    if not all(abs(a) <= 2.0 * math.pi for a in hpr):
+        return
+    if max(abs(r - a) for r, a in zip(rad, hpr, strict=True)) <= 1.0:
+        return
+    if max(abs(rad[1]), abs(rad[2])) >= _RADIANS_MAX_TILT_DEG:
+        return
+    given = ", ".join(f"{a:g}" for a in hpr)
+    meant = ", ".join(f"{a:.1f}" for a in rad)
+    warnings.warn(
+        f"{option}: heading, pitch, roll {given} are read as degrees; they are all within "
+        f"+-2 pi: if they are radians, give them in degrees ({meant})",
+        UserWarning,
+        stacklevel=3,
+    )
 
 
 def _file_option(
