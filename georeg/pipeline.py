@@ -1145,8 +1145,40 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
                 f"{implied[1]} image: {why}; give "
                 "the camera's size, or the camera of this photo"
             )
-        camera = replace(camera, size=size)
+        camera = replace(camera, size=size)  # checks the principal point inside it
+        _check_centre_without_size(photo, camera, size)
     return camera
+
+
+#: Farthest a principal point of a camera without ``size`` may be from the photo's centre,
+#: as a fraction of its width (height). A calibrated principal point is within a few per cent
+#: of its image's centre; farther, the camera is likely another image's (the full sensor's
+#: for a crop, another resolution's) or its point an offset or in mm. The camera's ``size``
+#: says the photo is its image, and then only the usual warning (25 %) applies.
+PP_OFF_CENTRE_NO_SIZE_FRACTION = 0.10
+
+
+def _check_centre_without_size(
+    photo: str | Path | NDArray[Any], camera: Camera, size: tuple[int, int]
+) -> None:
+    """Refuse a camera without ``size`` whose principal point is more than
+    :data:`PP_OFF_CENTRE_NO_SIZE_FRACTION` from the centre of the photo it is given for:
+    the solve then failed as "the approximate height may be too far off" or "nothing
+    matched", never naming the camera."""
+    w, h = size
+    cx, cy = camera.pp
+    dx, dy = abs(cx - (w - 1) / 2) / w, abs(cy - (h - 1) / 2) / h
+    if max(dx, dy) <= PP_OFF_CENTRE_NO_SIZE_FRACTION:
+        return
+    name = "photo" if isinstance(photo, np.ndarray) else str(photo)
+    raise InputError(
+        f"{name}: the camera gives no size, and its principal point ({cx:g}, {cy:g}) is "
+        f"{100 * dx:.0f} % of the width and {100 * dy:.0f} % of the height from the centre "
+        f"({(w - 1) / 2:g}, {(h - 1) / 2:g}) of this {w}x{h} photo: the camera of another "
+        "image size (the full sensor's, another resolution's) or a principal point given "
+        "as an offset from the centre or in mm? Give the camera of this photo, or its "
+        f"'size' [{w}, {h}] if the principal point is right for it"
+    )
 
 
 #: The global search (no approximate pose) runs on a level at most this large (short side).

@@ -161,3 +161,51 @@ def test_approx_small_angles_in_degrees_still_solve(
     code, out, err = run_solve(capsys, SAMPLE / "nadir.jpg", p, extra=("--quiet",))
     assert code == 0, err
     assert "radians" not in out + err
+
+
+# -- a camera without a size whose principal point is off the photo's centre --------------------
+
+
+def _camera_without_size(tmp_path: Path, pp: list[float]) -> Path:
+    cam = json.loads((SAMPLE / "camera.json").read_text())
+    del cam["size"]
+    cam["principal_point"] = pp
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps(cam))
+    return p
+
+
+@pytest.mark.parametrize("pp", [[1000.0, 499.5], [999.5, 699.5]], ids=["right", "2000x1400"])
+def test_an_off_centre_principal_point_without_size_is_named(
+    pp: list[float], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A camera of another image (principal point 17 % off the 1500x1000 photo's centre, not
+    that of a turned or proportionally scaled image): solve failed as "the approximate height
+    may be too far off to match", ortho rectified it silently."""
+    cam = _camera_without_size(tmp_path, pp)
+    photo = SAMPLE / f"{PHOTO}.jpg"
+    args = ["solve", photo, "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", cam, "--approx", SAMPLE / f"{PHOTO}.approx.json", "--quiet"]  # fmt: skip
+    words = [f"{photo}: the camera gives no size", f"principal point ({pp[0]:g}, {pp[1]:g})",
+             "from the centre (749.5, 499.5)", "'size' [1500, 1000]"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, *words)
+    args = ["ortho", photo, "--dem", SAMPLE / "dem.tif", "--camera", cam,
+            "--pose", _truth_pose(), "--out", tmp_path / "o.tif"]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    _one_line_error(code, so, se, *words)
+    assert not (tmp_path / "o.tif").exists()
+
+
+def test_a_principal_point_near_the_centre_or_with_size_is_accepted(tmp_path: Path) -> None:
+    """A calibrated principal point a few per cent off the centre, without a size, and one
+    far off with the camera's size (which says the photo is its image) are not refused."""
+    from georeg.camera import Camera
+    from georeg.pipeline import photo_camera
+
+    photo = SAMPLE / f"{PHOTO}.jpg"
+    cam = Camera.from_dict(json.loads(_camera_without_size(tmp_path, [790.0, 470.0]).read_text()))
+    assert photo_camera(photo, cam).size == (1500, 1000)
+    d = json.loads((SAMPLE / "camera.json").read_text())
+    d["principal_point"] = [1000.0, 499.5]
+    assert photo_camera(photo, Camera.from_dict(d)).pp == (1000.0, 499.5)

@@ -204,7 +204,7 @@ def ortho_command(
     memory is bounded by a block, not by the output.
     """
     from ..ortho import ortho_grid, orthorectify_to_file, pose_in_frame, read_photo_dem
-    from ..pipeline import _file_crs
+    from ..pipeline import _check_centre_without_size, _file_crs
 
     if not out_path.parent.is_dir():
         raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
@@ -240,7 +240,9 @@ def ortho_command(
     out_crs = crs_option(crs, "--crs") or horizontal_crs(pose_crs)
     out_res_m = resolution if is_metric_projected(out_crs) else None
     if camera.size is None:
-        camera = replace(camera, size=(int(img.shape[1]), int(img.shape[0])))
+        size = (int(img.shape[1]), int(img.shape[0]))
+        camera = replace(camera, size=size)
+        _check_centre_without_size(photo, camera, size)  # as solve: another image's camera?
     dem_r = read_photo_dem(dem, camera, pose, frame, resolution_m=out_res_m, dem_nodata=dem_nodata)
     grid = ortho_grid(camera, pose, dem_r, resolution=resolution, crs=out_crs)
     bands = (img.shape[2] if img.ndim == 3 else 1) + (1 if alpha else 0)
