@@ -481,9 +481,17 @@ def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None
     size = photo_size(path)
     if size is None or camera.size is None or tuple(camera.size) == size:
         return size
+    raise _size_error(path, size, camera.size, "found from the file's header, before decoding")
+
+
+def _size_error(
+    path: str | Path, size: tuple[int, int], camera_size: tuple[int, int], found: str
+) -> InputError:
+    """The error of a photo whose ``size`` is not the camera's, with its likely cause;
+    ``found`` says how the size was read (from the header, or decoded)."""
     from .diagnose import photo_size_mismatch
 
-    (w, h), (cw, ch) = size, camera.size
+    (w, h), (cw, ch) = size, camera_size
     why = photo_size_mismatch((w, h), (cw, ch))
     page = _tiff_page_of_size(Path(path), (cw, ch))
     if page is not None:
@@ -504,9 +512,8 @@ def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None
             f"camera was calibrated on the turned image, else give the camera of the {w}x{h} "
             "stored pixels"
         )
-    raise InputError(
-        f"{path}: size {w}x{h} does not match the camera size {cw}x{ch} (found from the "
-        f"file's header, before decoding): {why}"
+    return InputError(
+        f"{path}: size {w}x{h} does not match the camera size {cw}x{ch} ({found}): {why}"
     )
 
 
@@ -534,9 +541,20 @@ def read_colour_photo(path: str | Path, camera: Camera | None = None) -> NDArray
         ends early, a damaged PNG or TIFF) or, with ``camera``, a size that does not match it.
     """
     p, head = _existing(path)
-    if camera is not None:
-        check_photo_size(p, camera)
-    return _read_tiff(p) if head[:4] in _TIFF_MAGIC else _read_opencv(p)
+    size = check_photo_size(p, camera) if camera is not None else None
+    img = _read_tiff(p) if head[:4] in _TIFF_MAGIC else _read_opencv(p)
+    if camera is not None and camera.size is not None and size is None:
+        # A format only OpenCV reads (PFM, Radiance HDR) has no header size: checked after
+        # decoding, with the same causes (the commands' own later check named none).
+        h, w = img.shape[:2]
+        if (w, h) != tuple(camera.size):
+            raise _size_error(
+                p,
+                (w, h),
+                camera.size,
+                "decoded: georeg reads no size from this format before decoding",
+            )
+    return img
 
 
 def read_photo(path: str | Path, camera: Camera | None = None) -> NDArray[np.float32]:

@@ -209,3 +209,48 @@ def test_a_principal_point_near_the_centre_or_with_size_is_accepted(tmp_path: Pa
     d = json.loads((SAMPLE / "camera.json").read_text())
     d["principal_point"] = [1000.0, 499.5]
     assert photo_camera(photo, Camera.from_dict(d)).pp == (1000.0, 499.5)
+
+
+# -- the photo-size check for a format only OpenCV reads -----------------------------------------
+
+
+@pytest.mark.parametrize("change, why", [
+    ("rotated", "the photo is rotated (portrait vs landscape)"),
+    ("half", "the camera's image scaled by 0.5"),
+])  # fmt: skip
+def test_photo_size_of_a_format_only_opencv_reads_names_the_cause(
+    change: str, why: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A PFM photo (no size before decoding) of another size than the camera's: "photo size
+    1000x1500 does not match the camera size 1500x1000" (ortho: without the file), no cause."""
+    import cv2
+    import numpy as np
+
+    img = cv2.imread(str(SAMPLE / f"{PHOTO}.jpg"))
+    turned = np.ascontiguousarray(np.rot90(img))
+    img = turned if change == "rotated" else cv2.resize(img, (750, 500))
+    photo = tmp_path / "photo.pfm"
+    assert cv2.imwrite(str(photo), img.astype(np.float32) / 255)
+    w, h = img.shape[1], img.shape[0]
+    words = [f"{photo}: size {w}x{h} does not match the camera size 1500x1000", why]
+    cam = SAMPLE / "camera.json"
+    args = ["solve", photo, "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif",
+            "--camera", cam, "--approx", SAMPLE / f"{PHOTO}.approx.json", "--quiet"]  # fmt: skip
+    _one_line_error(*_run(args, capsys), *words)
+    args = ["ortho", photo, "--dem", SAMPLE / "dem.tif", "--camera", cam,
+            "--pose", _truth_pose(), "--out", tmp_path / "o.tif"]  # fmt: skip
+    _one_line_error(*_run(args, capsys), *words)
+
+
+def test_a_format_only_opencv_reads_of_the_cameras_size_is_read(tmp_path: Path) -> None:
+    import cv2
+    import numpy as np
+
+    from georeg.camera import Camera
+    from georeg.photo import read_photo
+
+    img = cv2.imread(str(SAMPLE / f"{PHOTO}.jpg"))
+    photo = tmp_path / "photo.pfm"
+    assert cv2.imwrite(str(photo), img.astype(np.float32))
+    cam = Camera.from_dict(json.loads((SAMPLE / "camera.json").read_text()))
+    assert read_photo(photo, cam).shape == (1000, 1500)
