@@ -7,11 +7,12 @@ decoder for all of them, so that every reader accepts the first two and names th
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["read_text", "decode_text"]
+__all__ = ["read_text", "decode_text", "check_last_row_whole"]
 
 # Share of ASCII characters above which UTF-16 text (with its BOM) is taken as text: camera
 # and pose files are numbers and field names, and a binary file that starts with the bytes of
@@ -63,3 +64,58 @@ def read_text(path: str | Path, what: str = "file") -> str:
     except OSError as e:
         raise InputError(f"{p}: cannot read {what} ({e.strerror or e})") from None
     return decode_text(raw, p, what)
+
+
+#: Data rows besides the last that must share its last field's decimals for the last row to
+#: be taken as cut off: two or more make a fixed format, not a coincidence.
+_CUT_MIN_ROWS = 2
+
+
+def _decimals(v: str) -> int | None:
+    """Digits after the decimal point of a number field (0 for an integer), or None when
+    the field is not a plain decimal number (an exponent, text)."""
+    t = v.strip().lstrip("+-")
+    whole, dot, frac = t.partition(".")
+    if not (whole.isdigit() or (dot and (whole == "" or whole.isdigit()))):
+        return None
+    if frac and not frac.isdigit():
+        return None
+    return len(frac)
+
+
+def check_last_row_whole(
+    source: str | Path, text: str, data: Sequence[tuple[int, Sequence[str]]]
+) -> None:
+    """Refuse a table whose last row was cut off inside its last field (a copy or download
+    that stopped; a file written while it was read), which keeps the field count and reads
+    as a valid number (``331600.25`` cut to ``3316``): the file does not end with a line
+    break and the other data rows give that field one number of decimals, the last fewer.
+    A file saved without its final line break whose last row is whole passes: its field has
+    the others' decimals.
+
+    ``data``: (line number, fields) of the data rows (no header), in the file's order.
+
+    Raises
+    ------
+    InputError
+        Naming the file, the line and the field as read.
+    """
+    if text.endswith(("\n", "\r")) or len(data) <= _CUT_MIN_ROWS:
+        return
+    line, last = data[-1]
+    j = len(last) - 1
+    if j < 0 or not last[j].strip():
+        return
+    cut = _decimals(last[j])
+    others = {_decimals(rec[j]) if len(rec) > j else None for _, rec in data[:-1]}
+    if cut is None or len(others) != 1:
+        return
+    d = others.pop()
+    if d is None or cut >= d:
+        return
+    raise InputError(
+        f"{source}, line {line}: the last row looks cut off (the file ends inside it, without "
+        f"a line break, and its last field {last[j].strip()!r} has {cut} decimals where every "
+        f"other row has {d}): the file was truncated (an interrupted copy or download?); "
+        "give the whole file"
+    )

@@ -35,7 +35,7 @@ import numpy as np
 from pyproj import CRS
 
 from ._jsonfile import json_kind, read_json
-from ._textfile import read_text
+from ._textfile import check_last_row_whole, read_text
 from .approx_metashape import metashape_header, read_metashape
 from .errors import InputError
 from .geo.crs import grid_heading, horizontal_crs, parse_crs, transform_points
@@ -590,8 +590,10 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
     names = [_column_name(c, f"{p}, line {first_line}") for c in first]
     if any(n in _NAME_COLUMNS for n in names):
         header, header_line, data = names, first_line, lines[1:]
+        check_last_row_whole(p, text, data)
     elif _looks_legacy(first):
         header, header_line, data = list(_LEGACY_COLUMNS), 0, lines
+        check_last_row_whole(p, text, data)
     else:
         raise InputError(
             f"{p}, line {first_line}: no photo column: the header needs 'filename' (or "

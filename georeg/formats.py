@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._atomic import atomic_path
+from ._textfile import check_last_row_whole
 from .errors import InputError
 
 if TYPE_CHECKING:  # importing it loads numba and scipy: seconds a light command need not pay
@@ -97,6 +98,7 @@ def read_correspondences(path: str | Path) -> Correspondences:
     data = rows[1:]
     if not data:
         raise InputError(f"{p}: no correspondences after the header")
+    check_last_row_whole(p, text, data)
     # Linear in the rows: a column-wise pass for the common, valid file; the row-wise pass
     # below (also linear) finds the first bad line in file order when this one sees a problem.
     fast = _correspondence_columns(data, len(header), cols, keys)

@@ -254,3 +254,40 @@ def test_a_format_only_opencv_reads_of_the_cameras_size_is_read(tmp_path: Path) 
     assert cv2.imwrite(str(photo), img.astype(np.float32))
     cam = Camera.from_dict(json.loads((SAMPLE / "camera.json").read_text()))
     assert read_photo(photo, cam).shape == (1000, 1500)
+
+
+# -- a CSV whose last row was cut off -----------------------------------------------------------
+
+_PRIORS = "filename,x,y,z,heading,pitch,roll\n" + "".join(
+    f"IMG_{k:04d}.jpg,{331500 + 100 * k:.3f},{6228500 + 7 * k:.3f},2000.000,10.50,-1.20,0.80\n"
+    for k in range(4)
+)
+_CORR = "id,X,Y,Z,x,y\n" + "".join(
+    f"L{k},{331500 + 13 * k:.2f},{6228500 + 17 * k:.2f},{100 + k:.2f},{100 + 31 * k:.1f},"
+    f"{200 + 23 * k:.1f}\n"
+    for k in range(8)
+)
+
+
+@pytest.mark.parametrize("kind", ["priors", "correspondences"])
+def test_a_csv_cut_off_in_its_last_row_is_named(kind: str, tmp_path: Path) -> None:
+    """The file ends inside its last row (``0.80`` cut to ``0.8``, ``361.0`` to ``36``): it
+    kept its field count and read as a valid, wrong number."""
+    from georeg.approx import read_approx_csv
+    from georeg.errors import InputError
+    from georeg.formats import read_correspondences
+
+    text, cut, read = (
+        (_PRIORS, 1, lambda p: read_approx_csv(p, "EPSG:32734"))
+        if kind == "priors"
+        else (_CORR, 3, read_correspondences)
+    )
+    p = tmp_path / "t.csv"
+    p.write_text(text[: -1 - cut])  # the line break and the last characters lost
+    n = text.count("\n")
+    with pytest.raises(InputError, match=rf"t\.csv, line {n}: the last row looks cut off"):
+        read(p)
+    # Whole, and whole without its final line break: read.
+    for t in (text, text[:-1]):
+        p.write_text(t)
+        assert len(read(p) if kind == "priors" else read(p).ids) == n - 1
