@@ -291,3 +291,51 @@ def test_a_csv_cut_off_in_its_last_row_is_named(kind: str, tmp_path: Path) -> No
     for t in (text, text[:-1]):
         p.write_text(t)
         assert len(read(p) if kind == "priors" else read(p).ids) == n - 1
+
+
+# -- resect: Z in feet beside X, Y in metres ------------------------------------------------------
+
+
+def _resect_files(
+    tmp_path: Path, view: str, z_factor: float, good: float = 1.0
+) -> tuple[Path, Path]:
+    import numpy as np
+
+    from georeg.problems import aerial_problem
+
+    prob = aerial_problem(20, good, seed=0, view=view)  # type: ignore[arg-type]
+    world = np.array(prob.world, float)
+    world[:, 2] *= z_factor
+    rows = [f"L{i},{X[0]:.3f},{X[1]:.3f},{X[2]:.3f},{u[0]:.3f},{u[1]:.3f}"
+            for i, (X, u) in enumerate(zip(world, prob.image, strict=True))]  # fmt: skip
+    csv = tmp_path / "corr.csv"
+    csv.write_text("id,X,Y,Z,x,y\n" + "\n".join(rows) + "\n")
+    cam = tmp_path / "camera.json"
+    cam.write_text(json.dumps(prob.camera.to_dict()))
+    return csv, cam
+
+
+@pytest.mark.parametrize("view", ["nadir", "oblique"])
+def test_resect_z_in_feet_is_named(
+    view: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Z in feet, X, Y in metres: a pose 600 m too high, half the landmarks "gross errors",
+    exit 0. A resection with Z read as feet fits all of them, and the error says so."""
+    csv, cam = _resect_files(tmp_path, view, 1 / 0.3048)
+    out = tmp_path / "r.json"
+    code, so, se = _run(["resect", csv, "--camera", cam, "--out", out], capsys)
+    _one_line_error(code, so, se, f"{csv}: ", "with Z read as feet, 20 of 20 fit one pose",
+                    "Z looks like feet", "Z x 0.3048")  # fmt: skip
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("view", ["nadir", "oblique"])
+def test_resect_z_in_metres_is_resected(
+    view: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The same landmarks in metres, 6 of them gross errors (a consensus that leaves some
+    out, as the feet check needs to run), resect as before."""
+    csv, cam = _resect_files(tmp_path, view, 1.0, good=0.7)
+    code, so, se = _run(["resect", csv, "--camera", cam], capsys)
+    assert code == 0 and "feet" not in so + se, se
+    assert "consensus         = 14 of 20" in so, so

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
 
 from .. import _jit
-from ..errors import InputError, ResectionError
+from ..errors import GeoregError, InputError, ResectionError
 from . import (
     OutFile,
     camera_option,
@@ -132,9 +133,9 @@ def resect_command(
     _jit.announce_cold_cache(_jit.RESECTION_KERNELS, check=False)
     from ..pnp.resect import resect
 
-    try:
-        res = resect(
-            corr.world,
+    def run(world: Any) -> Any:
+        return resect(
+            world,
             corr.image,
             camera,
             sigma_px=sig,
@@ -143,14 +144,24 @@ def resect_command(
             min_consensus=min_consensus,
             seed=seed,
         )
+
+    try:
+        res = run(corr.world)
     except InputError as e:
         # Too few, duplicate or degenerate correspondences: a property of the file.
         raise InputError(f"{correspondences}: {e}") from None
     except ResectionError as e:
-        hint = _degrees_hint(corr.world)
+        hint = _degrees_hint(corr.world) or _z_in_feet(corr.world, 0, run)
         if not hint:
             raise
         raise ResectionError(f"{correspondences}: {e}{hint}") from None
+    if res.n_inliers < len(corr.ids):
+        feet = _z_in_feet(corr.world, res.n_inliers, run)
+        if feet:
+            raise InputError(
+                f"{correspondences}: {res.n_inliers} of {len(corr.ids)} landmarks fit one pose "
+                f"(the rest called gross errors){feet}"
+            )
     looks_up = diagnose.looking_up_from_below(
         res.pose.R, res.pose.center, corr.world[np.asarray(res.inliers, bool), 2]
     )
@@ -183,6 +194,39 @@ def _degrees_hint(world: Any) -> str:
         f"; X, Y look like longitude and latitude in degrees (they span {span[0]:.4g} x "
         f"{span[1]:.4g}) beside Z in metres: give X, Y, Z in one metric frame (a projected "
         "CRS such as the UTM zone)"
+    )
+
+
+#: Landmarks more (at least, and as a share of all) that a consensus with Z read as feet
+#: must have than the one with Z as given, for Z to be named as feet: valid heights in
+#: metres lose landmarks when scaled by 0.3048 (gross errors stay gross errors), heights in
+#: feet gain a sixth to a half of them (20 of 20 for 13 to 15 on the synthetic problems).
+_FEET_MORE, _FEET_MORE_SHARE = 4, 0.15
+
+
+def _z_in_feet(world: Any, n_inliers: int, run: Callable[[Any], Any]) -> str:
+    """For a resection that left landmarks out (``n_inliers`` of them in its consensus, 0
+    when it found none): Z in feet beside X, Y in metres, or "". Heights 3.28 times too far
+    apart bend the terrain's relief, so that about half the landmarks fit no pose and are
+    called gross errors (a flat terrain only shifts the camera's z, which nothing tells).
+    ``run`` resects a copy of ``world`` with Z read as international feet; much the larger
+    consensus names the unit."""
+    import numpy as np
+
+    from ..diagnose import FOOT_M
+
+    w = np.array(world, float)
+    w[:, 2] *= FOOT_M
+    try:
+        n_feet = int(run(w).n_inliers)
+    except GeoregError:
+        return ""
+    if n_feet < n_inliers + max(_FEET_MORE, _FEET_MORE_SHARE * len(w)):
+        return ""
+    return (
+        f"; with Z read as feet, {n_feet} of {len(w)} fit one pose: Z looks like feet (an "
+        "altimeter's or a state plane's heights) beside X, Y in metres: give X, Y, Z in one "
+        "metric frame (Z x 0.3048)"
     )
 
 
