@@ -2217,13 +2217,18 @@ def write_report(
 
 def load(folder: Path) -> dict[str, Any]:
     """Read a report folder's ``records.json`` back (``None`` stands for NaN)."""
+    from ._jsonfile import read_json
+
     p = Path(folder) / "records.json"
+    if not Path(folder).exists():
+        raise InputError(f"{folder}: no such folder (give a report folder of georeg regress)")
     if not p.is_file():
         raise InputError(f"{folder}: no records.json (not a georeg regress report folder)")
-    doc = json.loads(p.read_text())
-    if not isinstance(doc, dict) or "records" not in doc:
-        raise InputError(f"{p}: not a georeg regress records file")
-    recs = [{k: (math.nan if v is None else v) for k, v in r.items()} for r in doc["records"]]
+    doc = read_json(p, "regress records file")  # a damaged one: named, not a traceback
+    rows = doc.get("records") if isinstance(doc, dict) else None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise InputError(f"{p}: not a georeg regress records file (no list of 'records')")
+    recs = [{k: (math.nan if v is None else v) for k, v in r.items()} for r in rows]
     return {"meta": doc.get("meta", {}), "records": recs}
 
 

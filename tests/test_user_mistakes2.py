@@ -339,3 +339,66 @@ def test_resect_z_in_metres_is_resected(
     code, so, se = _run(["resect", csv, "--camera", cam], capsys)
     assert code == 0 and "feet" not in so + se, se
     assert "consensus         = 14 of 20" in so, so
+
+
+# -- regress ------------------------------------------------------------------------------------
+
+
+def _regress(out: Path, *args: Any) -> list[Any]:
+    return ["regress", "--suite", "ivc", "--quick", "--trials", "1", "--no-progress",
+            "--out", out, *args]  # fmt: skip
+
+
+def test_regress_bad_set_compare_and_out_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--set twice with two values (the last won, silently), --compare a missing folder ("no
+    records.json") or a damaged records.json (a traceback: internal error), --out a folder
+    of other files (the report written among them, over any of the same name)."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "records.csv").write_text("my,own\n")
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    (damaged / "records.json").write_text('{"records": [1, 2')
+    new = tmp_path / "new"
+    cases = [
+        (_regress(new, "--set", "noise_px=2", "--set", "noise_px=3"),
+         ["--set noise_px is given twice (2, 3)"]),
+        (_regress(new, "--compare", tmp_path / "nodir"), ["--compare", "nodir: no such folder"]),
+        (_regress(new, "--compare", damaged),
+         [f"--compare {damaged}/records.json: not valid JSON"]),
+        (_regress(mine), [f"--out {mine}: a folder that holds other files (records.csv)",
+                          "no report (records.json)"]),
+    ]  # fmt: skip
+    for args, words in cases:
+        _one_line_error(*_run(args, capsys), *words)
+    assert (mine / "records.csv").read_text() == "my,own\n"
+    assert not new.exists() or list(new.iterdir()) == []
+
+
+def test_regress_into_an_earlier_report_or_an_empty_folder_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    code, _, err = _run(_regress(empty, "--set", "noise_px=2", "--set", "noise_px=2"), capsys)
+    assert code == 0, err
+    (empty / "notes.txt").write_text("mine")  # a report with the user's notes beside it
+    code, _, err = _run(_regress(empty, "--compare", empty), capsys)
+    assert code == 0, err
+    assert (empty / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.parametrize("address, words", [
+    ("nonsense", ["--scheduler nonsense: not a scheduler address", "tcp://host:port"]),
+    ("http://localhost:8787", ["unknown address scheme 'http'"]),
+    ("tcp://127.0.0.1:9", ["--scheduler tcp://127.0.0.1:9: no Dask scheduler answers there"]),
+])  # fmt: skip
+def test_a_bad_scheduler_address_is_named(
+    address: str, words: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A malformed address was an internal error ("missing port number in address"), an
+    unreachable one "in <distributed.comm.tcp.TCPConnector object at 0x...>: ..."."""
+    pytest.importorskip("distributed")
+    _one_line_error(*_run(_regress(tmp_path / "r", "--scheduler", address), capsys), *words)

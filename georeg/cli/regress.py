@@ -28,8 +28,27 @@ def _parse_set(values: tuple[str, ...]) -> dict[str, str]:
         key, sep, val = v.partition("=")
         if not sep or not key.strip():
             raise InputError(f"--set needs KEY=VALUE, got {v!r}")
-        out[key.strip()] = val.strip()
+        k = key.strip()
+        if k in out and out[k] != val.strip():
+            # The last one won, silently: the report was labelled with one value of two.
+            raise InputError(f"--set {k} is given twice ({out[k]}, {val.strip()}): give it once")
+        out[k] = val.strip()
     return out
+
+
+def _check_out(out: Path) -> None:
+    """Refuse an ``--out`` folder that holds files and is no report (no ``records.json``):
+    the report's files (``records.csv``, ``report.md``, plots) were written among the
+    user's, over any of the same name (``--out .``, ``--out ~/data``)."""
+    if not out.is_dir() or (out / "records.json").is_file():
+        return
+    held = sorted(p.name for p in out.iterdir())
+    if held:
+        shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
+        raise InputError(
+            f"--out {out}: a folder that holds other files ({shown}) and no report "
+            "(records.json): give a new or empty folder, or an earlier report's to replace it"
+        )
 
 
 @click.command("regress")
@@ -93,10 +112,14 @@ def regress_command(
     if quick and full:
         raise InputError("--quick and --full exclude each other")
     overrides_d = _parse_set(overrides)
+    _check_out(out)
     from .. import _jit, regress
 
     regress._plt()  # fail early, with the install hint, when matplotlib is missing
-    old = regress.load(compare_dir) if compare_dir is not None else None
+    try:
+        old = regress.load(compare_dir) if compare_dir is not None else None
+    except InputError as e:
+        raise InputError(f"--compare {e}") from None
     # Said at the first compile: a suite's first trial runs the resection at once.
     _jit.announce_cold_cache(_jit.RESECTION_KERNELS, check=False)
     t0 = time.perf_counter()
