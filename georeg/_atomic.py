@@ -23,6 +23,7 @@ Signals
 
 from __future__ import annotations
 
+import errno
 import os
 import secrets
 import signal
@@ -276,9 +277,21 @@ def atomic_path(path: str | Path, suffix: str | None = None) -> Iterator[str]:
         if isinstance(e, OSError) and e.filename is not None and _names_one_of(e.filename, mine):
             # The writer's error about the temporary file is an error about the target.
             raise OSError(e.errno, e.strerror, str(p)) from None
+        if isinstance(e, OSError) and e.filename is None and e.errno in _WRITE_ERRNOS:
+            # A full disk or quota: the writer's write() names no file, and the command said
+            # "No space left on device" alone. Only a write fails so: it is this file's.
+            why = f"{e.strerror}: not written (an earlier file of this name is kept)"
+            raise OSError(e.errno, why, str(p)) from None
         raise
     finally:
         _leave(mine)
+
+
+#: Error numbers that only a write gives (a full disk, a quota, the file size limit), which
+#: :func:`atomic_path` attributes to its file when the writer's error names none.
+_WRITE_ERRNOS = frozenset(
+    getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG") if hasattr(errno, n)
+)
 
 
 def _names_one_of(filename: Any, names: list[str]) -> bool:

@@ -402,3 +402,34 @@ def test_a_bad_scheduler_address_is_named(
     unreachable one "in <distributed.comm.tcp.TCPConnector object at 0x...>: ..."."""
     pytest.importorskip("distributed")
     _one_line_error(*_run(_regress(tmp_path / "r", "--scheduler", address), capsys), *words)
+
+
+# -- a full disk ---------------------------------------------------------------------------------
+
+
+def test_a_full_disk_names_the_file_and_keeps_the_earlier_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A disk that fills while the result is written (ENOSPC from write(), which names no
+    file): "georeg: error: No space left on device", without the file. Simulated in the JSON
+    writer of ``resect --out`` (``demo --out`` on a full tmpfs said the same)."""
+    import errno
+    import os
+    import types
+
+    import georeg.formats
+
+    csv, cam = _resect_files(tmp_path, "nadir", 1.0)
+    out = tmp_path / "RESULT.json"
+    out.write_text('{"earlier": true}\n')
+
+    def full(*args: Any, **kwargs: Any) -> None:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(georeg.formats, "json", types.SimpleNamespace(
+        dump=full, dumps=json.dumps, loads=json.loads))  # fmt: skip
+    code, so, se = _run(["resect", csv, "--camera", cam, "--out", out], capsys)
+    _one_line_error(code, "", se, f"{out}: {os.strerror(errno.ENOSPC)}: not written",
+                    "an earlier file of this name is kept")  # fmt: skip
+    assert out.read_text() == '{"earlier": true}\n'
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
