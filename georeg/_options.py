@@ -30,8 +30,13 @@ def merge_options(cls: type[T], options: T | None, shortcuts: dict[str, Any], ca
     Raises
     ------
     TypeError
-        For a keyword that is not a field of ``cls``, as Python raises for an unknown argument.
+        For a keyword that is not a field of ``cls``, as Python raises for an unknown argument,
+        and for ``options`` that are not a ``cls`` (a dict of settings, another options type).
     """
+    if options is not None and not isinstance(options, cls):
+        # A dict of settings was an AttributeError deep in the caller ("'dict' object has no
+        # attribute 'search_area'").
+        raise TypeError(_wrong_options(cls, options, caller))
     base = options if options is not None else cls()
     if not shortcuts:
         return base
@@ -44,3 +49,14 @@ def merge_options(cls: type[T], options: T | None, shortcuts: dict[str, Any], ca
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise TypeError(f"{caller}() got an unexpected keyword argument {unknown[0]!r}{hint}")
     return replace(base, **shortcuts)  # type: ignore[type-var]
+
+
+def _wrong_options(cls: type, options: Any, caller: str) -> str:
+    """The message for ``options`` of another type than ``cls``: how to give the settings."""
+    name = cls.__name__
+    how = (
+        f"give the settings as keywords, {caller}(..., **d), or as {name}(**d)"
+        if isinstance(options, dict)
+        else f"give a georeg {name}"
+    )
+    return f"{caller}(): options must be a {name} or None, got a {type(options).__name__}: {how}"

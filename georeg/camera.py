@@ -31,6 +31,8 @@ __all__ = [
     "Camera",
     "Distortion",
     "Pose",
+    "require_camera",
+    "require_pose",
     "FieldOfViewWarning",
     "FOV_WARN_DEG",
     "FOV_ERROR_DEG",
@@ -833,3 +835,32 @@ class Pose:
     def shifted(self, offset: ArrayLike) -> Pose:
         """The same pose with the centre expressed in a frame whose origin is ``offset``."""
         return Pose(self.R, self.center - np.asarray(offset, dtype=float))
+
+
+def require_camera(camera: Any, caller: str) -> Camera:
+    """``camera``, refused unless it is a :class:`Camera`: a camera file's path or a JSON
+    mapping given to the pose solvers was an AttributeError deep in them ("'str' object has
+    no attribute 'normalized'"). The message names ``caller`` and how to make one."""
+    if isinstance(camera, Camera):
+        return camera
+    if isinstance(camera, str | Path):
+        how = f" (a camera file: read it with georeg.read_camera({str(camera)!r}))"
+    elif isinstance(camera, Mapping):
+        how = " (a camera JSON mapping: georeg.Camera.from_dict(d))"
+    else:
+        how = ""
+    raise InputError(
+        f"{caller}: camera must be a georeg.Camera, got a {type(camera).__name__}{how}"
+    )
+
+
+def require_pose(pose: Any, caller: str) -> Pose:
+    """``pose``, refused unless it is a :class:`Pose` (a mapping or a result was an
+    AttributeError: "'dict' object has no attribute 'R'")."""
+    if isinstance(pose, Pose):
+        return pose
+    if hasattr(pose, "pose") and isinstance(pose.pose, Pose):
+        how = " (a result's pose is result.pose)"
+    else:
+        how = " (georeg.Pose(R, center) or georeg.Pose.from_heading_pitch_roll(center, h, p, r))"
+    raise InputError(f"{caller}: pose must be a georeg.Pose, got a {type(pose).__name__}{how}")

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -133,6 +134,15 @@ def read_camera(
         ``sensor_size`` that looks like millimetres, an OpenCV distortion of 4 coefficients,
         which ``cv::fisheye`` writes too).
     """
+    if not isinstance(path, str | os.PathLike):  # Path(d): "expected str, bytes or os.PathLike"
+        how = (
+            " (a camera JSON mapping: georeg.Camera.from_dict(d))"
+            if isinstance(path, Mapping)
+            else ""
+        )
+        raise InputError(
+            f"read_camera: path must be a camera file's path, got a {type(path).__name__}{how}"
+        )
     p = Path(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -35,7 +35,7 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import SimpleNamespace
@@ -1083,7 +1083,7 @@ def flight(
     photos: str | Path | list[str | Path] | tuple[str | Path, ...],
     ortho: str | Path,
     dem: str | Path,
-    camera: Camera | str | Path,
+    camera: Camera | str | Path | Mapping[str, Any],
     out_dir: str | Path,
     *,
     approx: str | Path | None = None,
@@ -1099,9 +1099,9 @@ def flight(
         (:func:`find_jobs`).
     ortho, dem : str or Path
         Reference orthophoto and DEM (paths: every worker opens them itself).
-    camera : Camera or path
-        Interior orientation, or a camera file (:func:`georeg.read_camera`; then hashed into
-        every RESULT.json).
+    camera : Camera, path or mapping
+        Interior orientation (or a camera JSON's mapping), or a camera file
+        (:func:`georeg.read_camera`; then hashed into every RESULT.json).
     out_dir : str or Path
         Where the results go (created; shared by the workers on a cluster).
     approx : str or Path, optional
@@ -1133,6 +1133,13 @@ def flight(
     created_utc()  # a malformed SOURCE_DATE_EPOCH fails before the flight, not after
     _no_solve_options(shortcuts)
     opts = merge_options(FlightOptions, _flight_options(options), shortcuts, "flight")
+    if isinstance(camera, Mapping):  # a camera JSON's object, as georegister takes it
+        camera = Camera.from_dict(camera)
+    if not isinstance(camera, Camera | str | os.PathLike):  # Path(5): a TypeError
+        raise InputError(
+            f"camera must be a georeg.Camera, the path of a camera file or a camera JSON "
+            f"mapping, got a {type(camera).__name__}"
+        )
     camera_path = None if isinstance(camera, Camera) else Path(camera)
     given = {"photos": photos, "approx": approx, "camera": camera_path, "ortho": ortho, "dem": dem}
     _check_inputs_not_written(given, Path(out_dir), opts.ortho_dir)
@@ -1275,6 +1282,10 @@ def _flight_options(options: RunOptions | None) -> FlightOptions | None:
     """A caller's :class:`RunOptions` as :class:`FlightOptions` (job-finding defaults)."""
     if options is None or isinstance(options, FlightOptions):
         return options
+    if not isinstance(options, RunOptions):  # a dict: an AttributeError below
+        from ._options import _wrong_options
+
+        raise TypeError(_wrong_options(RunOptions, options, "flight"))
     # Field by field: dataclasses.asdict would deep-copy the progress stream.
     return FlightOptions(**{f.name: getattr(options, f.name) for f in fields(RunOptions)})
 

@@ -693,6 +693,11 @@ def write_orthophoto(
     -------
     Path
     """
+    if not isinstance(ortho, OrthoImage):  # an array: "'ndarray' has no attribute 'transform'"
+        raise InputError(
+            f"write_orthophoto: ortho must be a georeg.OrthoImage (what georeg.orthorectify "
+            f"returns, with its grid and CRS), got a {type(ortho).__name__}"
+        )
     nb = int(ortho.data.shape[0])
     dt, count, nd, ci = _file_layout(nb, ortho.dtype, alpha=alpha, nodata=nodata)
     h, w = ortho.shape

@@ -26,8 +26,12 @@ A nadir photo with image-up north is again (0, 0, 0).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from .errors import InputError
 
 __all__ = [
     "rotation_from_hpr",
@@ -65,9 +69,42 @@ def _active_z(a: float) -> NDArray[np.float64]:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def _radians(angles: tuple[Any, Any, Any], names: str) -> NDArray[np.float64]:
+    """``angles`` (degrees) in radians; a value that is no number is an InputError naming
+    ``names`` (numpy said "ufunc 'radians' not supported for the input types")."""
+    try:
+        out = np.radians(np.asarray(angles, dtype=float))
+    except (TypeError, ValueError):
+        shown = ", ".join(repr(a) for a in angles)
+        raise InputError(f"{names} must be numbers (degrees), got {shown}") from None
+    return out
+
+
+def _rotation(R: ArrayLike, caller: str) -> NDArray[np.float64]:
+    """``R`` as a (3, 3) float array, refused unless it is a proper rotation (to 1e-5: a
+    matrix read from a file keeps six decimals or more): a wrong shape was a numpy matmul
+    error, and any other matrix gave angles without a word."""
+    try:
+        M = np.asarray(R, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{caller}: R must be a (3, 3) rotation matrix of numbers") from None
+    if M.shape != (3, 3) or not np.all(np.isfinite(M)):
+        raise InputError(
+            f"{caller}: R must be a finite (3, 3) rotation matrix, got shape {M.shape}"
+        )
+    err = float(np.abs(M @ M.T - np.eye(3)).max())
+    if err > 1e-5 or np.linalg.det(M) <= 0:
+        raise InputError(
+            f"{caller}: R is not a proper rotation matrix (R R^T - I up to {err:.2g}, det "
+            f"{np.linalg.det(M):.3g}): a scaled matrix (a DLT's) or one with a mirrored "
+            "axis (det -1) is none"
+        )
+    return M
+
+
 def rotation_from_hpr(heading: float, pitch: float, roll: float) -> NDArray[np.float64]:
     """World->camera rotation (3, 3) from heading, pitch, roll in degrees (module conventions)."""
-    h, p, r = np.radians([heading, pitch, roll])
+    h, p, r = _radians((heading, pitch, roll), "heading, pitch, roll")
     # A frame rotation by angle a is the transpose of the active rotation by a.
     body_from_ned = _active_x(r).T @ _active_y(p).T @ _active_z(h).T
     return _BODY_TO_CAM @ body_from_ned @ _MAP_TO_NED
@@ -80,7 +117,7 @@ def hpr_from_rotation(R: ArrayLike) -> tuple[float, float, float]:
     (camera looking at the horizon straight ahead) heading and roll are not separable and the
     whole rotation about the vertical is put into heading.
     """
-    M = _BODY_TO_CAM.T @ np.asarray(R, dtype=float) @ _MAP_TO_NED.T
+    M = _BODY_TO_CAM.T @ _rotation(R, "hpr_from_rotation") @ _MAP_TO_NED.T
     s_pitch = float(np.clip(-M[0, 2], -1.0, 1.0))
     pitch = np.arcsin(s_pitch)
     if abs(s_pitch) < 1.0 - 1e-12:
@@ -98,14 +135,14 @@ def hpr_from_rotation(R: ArrayLike) -> tuple[float, float, float]:
 
 def rotation_from_opk(omega: float, phi: float, kappa: float) -> NDArray[np.float64]:
     """World->camera rotation (3, 3) from photogrammetric omega, phi, kappa in degrees."""
-    o, p, k = np.radians([omega, phi, kappa])
+    o, p, k = _radians((omega, phi, kappa), "omega, phi, kappa")
     cam_to_world = _active_x(o) @ _active_y(p) @ _active_z(k)
     return _FLIP_YZ @ cam_to_world.T
 
 
 def opk_from_rotation(R: ArrayLike) -> tuple[float, float, float]:
     """Omega, phi, kappa in degrees of a world->camera rotation (3, 3); phi in [-90, 90]."""
-    C = np.asarray(R, dtype=float).T @ _FLIP_YZ
+    C = _rotation(R, "opk_from_rotation").T @ _FLIP_YZ
     s_phi = float(np.clip(C[0, 2], -1.0, 1.0))
     phi = np.arcsin(s_phi)
     if abs(s_phi) < 1.0 - 1e-12:

@@ -584,6 +584,16 @@ def rectify_scan(scan: NDArray[Any], film: FilmCamera) -> RectifiedScan:
         The frame image, its pinhole :class:`~georeg.camera.Camera` (focal length and
         principal point from the report), and the interior orientation with its residuals.
     """
+    if not isinstance(scan, np.ndarray):  # a path: "'str' object has no attribute 'ndim'"
+        raise InputError(
+            f"rectify_scan: scan must be a grey image array, got a {type(scan).__name__} (read "
+            "a scan file first, e.g. georeg.photo.read_photo(path))"
+        )
+    if not isinstance(film, FilmCamera):
+        raise InputError(
+            f"rectify_scan: film must be a georeg.FilmCamera, got a {type(film).__name__} "
+            "(read a film camera file with georeg.read_film_camera(path))"
+        )
     if scan.ndim != 2:
         raise InputError(f"the scan must be a grey image, got shape {scan.shape}")
     found, missing = detect_fiducials(scan, film)

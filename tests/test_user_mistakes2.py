@@ -433,3 +433,90 @@ def test_a_full_disk_names_the_file_and_keeps_the_earlier_one(
                     "an earlier file of this name is kept")  # fmt: skip
     assert out.read_text() == '{"earlier": true}\n'
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+# -- the Python API given wrong types ------------------------------------------------------------
+
+
+def _api_cases() -> list[tuple[str, Any, type[Exception], str]]:
+    import numpy as np
+
+    import georeg
+    from georeg.camera import Camera, Pose
+
+    d = json.loads((SAMPLE / "camera.json").read_text())
+    cam = Camera.from_dict(d)
+    pose = Pose.from_heading_pitch_roll([0.0, 0.0, 1000.0], 0.0, 0.0, 0.0)
+    W = np.random.default_rng(0).normal(size=(10, 3)) * 100.0
+    U = np.random.default_rng(1).uniform(0.0, 1000.0, size=(10, 2))
+    photo, ortho, dem = SAMPLE / "nadir.jpg", SAMPLE / "ortho.tif", SAMPLE / "dem.tif"
+    err = georeg.InputError
+    return [
+        ("georegister options dict",
+         lambda: georeg.georegister(photo, ortho, dem, cam, SAMPLE / "nadir.approx.json",
+                                    options={"n_landmarks": 40}),
+         TypeError, "georegister(): options must be a SolveOptions or None, got a dict"),
+        ("flight options dict",
+         lambda: georeg.flight(SAMPLE, ortho, dem, cam, SAMPLE / "never", options={"seed": 1}),
+         TypeError, "flight(): options must be a RunOptions or None, got a dict"),
+        ("flight camera int", lambda: georeg.flight(SAMPLE, ortho, dem, 5, SAMPLE / "never"),
+         err, "camera must be a georeg.Camera, the path of a camera file"),
+        ("pnp camera path", lambda: georeg.pnp(W, U, "camera.json"),
+         err, "pnp: camera must be a georeg.Camera, got a str (a camera file: read it with "
+              "georeg.read_camera('camera.json'))"),
+        ("dlt camera dict", lambda: georeg.dlt(W, U, d),
+         err, "dlt: camera must be a georeg.Camera, got a dict (a camera JSON mapping: "
+              "georeg.Camera.from_dict(d))"),
+        ("p4p camera path", lambda: georeg.p4p_planar(W[:4], U[:4], "c.json"),
+         err, "p4p_planar: camera must be a georeg.Camera"),
+        ("refine pose dict", lambda: georeg.refine({"center": [0, 0, 0]}, W, U, cam),
+         err, "refine: pose must be a georeg.Pose, got a dict"),
+        ("refine camera path", lambda: georeg.refine(pose, W, U, "c.json"),
+         err, "refine: camera must be a georeg.Camera"),
+        ("resect camera dict", lambda: georeg.resect(W, U, d),
+         err, "resect: camera must be a georeg.Camera, got a dict"),
+        ("read_camera dict", lambda: georeg.read_camera(d),  # type: ignore[arg-type]
+         err, "read_camera: path must be a camera file's path, got a dict"),
+        ("write_orthophoto array",
+         lambda: georeg.write_orthophoto(SAMPLE / "never.tif", np.zeros((4, 4))),  # type: ignore[arg-type]
+         err, "write_orthophoto: ortho must be a georeg.OrthoImage"),
+        ("rectify_scan path", lambda: georeg.rectify_scan("scan.tif", None),  # type: ignore[arg-type]
+         err, "rectify_scan: scan must be a grey image array, got a str"),
+        ("hpr_from_rotation 2x2", lambda: georeg.hpr_from_rotation(np.eye(2)),
+         err, "hpr_from_rotation: R must be a finite (3, 3) rotation matrix, got shape (2, 2)"),
+        ("hpr_from_rotation no rotation", lambda: georeg.hpr_from_rotation(np.ones((3, 3))),
+         err, "hpr_from_rotation: R is not a proper rotation matrix"),
+        ("opk_from_rotation vector", lambda: georeg.opk_from_rotation([1.0, 2.0, 3.0]),
+         err, "opk_from_rotation: R must be a finite (3, 3) rotation matrix, got shape (3,)"),
+        ("rotation_from_hpr text", lambda: georeg.rotation_from_hpr("north", 0.0, 0.0),  # type: ignore[arg-type]
+         err, "heading, pitch, roll must be numbers (degrees), got 'north', 0.0, 0.0"),
+    ]  # fmt: skip
+
+
+def test_the_api_given_wrong_types_names_the_parameter() -> None:
+    """Each was an AttributeError, IndexError or a numpy error from deep inside (or, for a
+    matrix that is no rotation, angles without a word); the flight's would have run."""
+    for name, call, kind, words in _api_cases():
+        with pytest.raises(kind) as e:
+            call()
+        assert words in str(e.value), (name, str(e.value))
+        assert issubclass(type(e.value), kind) and type(e.value) is not AttributeError
+    assert not (SAMPLE / "never").exists() and not (SAMPLE / "never.tif").exists()
+
+
+def test_the_api_given_right_types_still_works() -> None:
+    """Rotations read from a file (six decimals), options structs, a camera mapping."""
+    import numpy as np
+
+    import georeg
+    from georeg.pnp.refine import RefineOptions
+    from georeg.problems import aerial_problem
+
+    R = georeg.rotation_from_hpr(200.0, 45.0, 1.5)
+    assert georeg.hpr_from_rotation(np.round(R, 6)) == pytest.approx((200.0, 45.0, 1.5), abs=1e-3)
+    o, p, k = georeg.opk_from_rotation(R.tolist())
+    assert georeg.rotation_from_opk(o, p, k) == pytest.approx(R)
+    prob = aerial_problem(12, 1.0, seed=3)
+    pose = georeg.pnp(prob.world, prob.image, prob.camera)
+    res = georeg.refine(pose, prob.world, prob.image, prob.camera, options=RefineOptions())
+    assert np.allclose(res.pose.center, prob.pose.center, atol=5.0)

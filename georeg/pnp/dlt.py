@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..camera import Camera, Pose
+from ..camera import Camera, Pose, require_camera
 from ..errors import DegenerateInputError, InputError
 
 __all__ = ["dlt", "dlt_matrix", "dlt_normalized", "validate_correspondences"]
@@ -220,6 +220,7 @@ def dlt(world_points: ArrayLike, image_points: ArrayLike, camera: Camera) -> Pos
         Fewer than 6 points, NaN/inf, duplicated world points, coplanar world points, or a
         linear system with more than one solution.
     """
+    require_camera(camera, "dlt")
     X, uv = validate_correspondences(world_points, image_points, 6, "dlt")
     R, C, _ = dlt_normalized(X, camera.normalized(uv))
     return Pose(R, C)
@@ -236,5 +237,6 @@ def dlt_matrix(
     ``camera.K`` on the left for a pixel projection matrix (without distortion). Inputs and
     errors as in :func:`dlt`.
     """
+    require_camera(camera, "dlt_matrix")
     X, uv = validate_correspondences(world_points, image_points, 6, "dlt")
     return dlt_normalized(X, camera.normalized(uv))[2]

@@ -31,7 +31,7 @@ from itertools import combinations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..camera import Camera, Pose
+from ..camera import Camera, Pose, require_camera
 from ..errors import DegenerateInputError, InputError
 from .dlt import validate_correspondences
 from .refine import gauss_newton
@@ -325,6 +325,7 @@ def pnp(
     DegenerateInputError
         n < 4, NaN/inf, duplicated or collinear world points, or no valid solution.
     """
+    require_camera(camera, "pnp")
     if method != "epnp":
         raise InputError(f"pnp: unknown method {method!r} (available: 'epnp')")
     X, uv = validate_correspondences(world_points, image_points, 4, "pnp")

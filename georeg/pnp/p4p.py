@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..camera import Camera, Pose
+from ..camera import Camera, Pose, require_camera
 from ..errors import DegenerateInputError
 from .p3p import _checked_arrays
 
@@ -207,6 +207,7 @@ def p4p_planar(
         Non-coplanar points, three collinear points, a camera in the object plane, or no
         solution with the points in front of the camera.
     """
+    require_camera(camera, "p4p_planar")
     X, uv = _checked_arrays(
         ("world_points", world_points, (4, 3)), ("image_points", image_points, (4, 2))
     )

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._options import merge_options
-from ..camera import Camera, Pose
+from ..camera import Camera, Pose, require_camera, require_pose
 from ..errors import DegenerateInputError, InputError
 from ..rotation import (
     _BODY_TO_CAM,
@@ -569,6 +569,8 @@ def refine(
     TypeError
         A keyword that is not a field of :class:`RefineOptions`.
     """
+    require_pose(pose, "refine")
+    require_camera(camera, "refine")
     opt = merge_options(RefineOptions, options, shortcuts, "refine")
     _check_options(opt)
     min_n = 4 if opt.variance == "a-posteriori" else 3

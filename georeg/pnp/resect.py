@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._checks import MIN_CONSENSUS, check_int, check_real, check_seed
 from .._options import merge_options
-from ..camera import Camera, Pose, _shown
+from ..camera import Camera, Pose, _shown, require_camera
 from ..errors import DegenerateInputError, InputError, ResectionError
 from ..robust import ransac
 from . import _kernels
@@ -624,11 +624,7 @@ def resect(
     """
     opt = merge_options(ResectOptions, options, shortcuts, "resect")
     _check_options(opt)
-    if not isinstance(camera, Camera):  # a file's path was an AttributeError in the kernels
-        raise InputError(
-            f"camera must be a georeg.Camera, got a {type(camera).__name__} (read a camera "
-            "file with georeg.read_camera)"
-        )
+    require_camera(camera, "resect")  # a file's path was an AttributeError in the kernels
     data, origin, uv, sig = _ld_data(world_points, image_points, sigma_px, camera)
     n = len(data)
     gate = gate_radius(opt.confidence, n)

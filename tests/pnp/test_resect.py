@@ -215,7 +215,8 @@ def test_deleted_residuals_are_the_leave_one_out_gate_test():
 
 def test_a_camera_file_path_is_named_not_an_attribute_error():
     prob = aerial_problem(20, 1.0, seed=0)
-    with pytest.raises(InputError, match=r"^camera must be a georeg.Camera, got a str \(read a"):
+    want = r"^resect: camera must be a georeg.Camera, got a str \(a camera file"
+    with pytest.raises(InputError, match=want):
         resect(prob.world, prob.image, "camera.json")
 
 
