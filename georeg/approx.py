@@ -25,6 +25,7 @@ import io
 import json
 import math
 import re
+import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from numbers import Real
@@ -647,6 +648,7 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
 
     rows: list[ApproxRow] = []
     seen: dict[str, int] = {}
+    gon = ""  # the first azimuth in (360, 400]: the table may be in gon
     for line, rec in data:
         src = f"{p}, line {line}"
         if len(rec) < len(header):
@@ -683,6 +685,7 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
                     "--approx-crs"
                 )
         opk = [_finite(d.pop(k), f"{src}: field '{k}'") for k in opk_check]
+        gon = gon or _beyond_a_turn(d, src)
         pose = ApproxPose.from_dict(d, source=src, crs=row_crs)
         if opk:
             _check_same_rotation(pose, opk, src)
@@ -691,7 +694,33 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
         rows.append(ApproxRow(name, line, pose))
     if not rows:
         raise InputError(f"{p}: no rows after the header (one row per photo)")
+    if gon:
+        warnings.warn(gon, UserWarning, stacklevel=2)
     return rows
+
+
+#: Degrees in a turn, and gon (grads) in one: an azimuth between the two is no angle an
+#: export writes in degrees ([0, 360) or (-180, 180]), but is one in gon (European and
+#: older photogrammetric software, Leica's and Inpho's EO files).
+_TURN_DEG, _TURN_GON = 360.0, 400.0
+
+
+def _beyond_a_turn(d: Mapping[str, Any], src: str) -> str:
+    """The warning for a row whose heading, kappa or yaw is in (360, 400], or "": the table's
+    angles may be in gon, read as degrees (kappa 390.5 gon is 351.45 degrees; and every
+    other angle is off by a tenth). Only a warning: an INS's unwrapped yaw passes 360 too."""
+    for k in ("heading", "kappa", "yaw"):
+        try:
+            v = float(d[k])
+        except (KeyError, TypeError, ValueError):
+            continue
+        if _TURN_DEG < abs(v) <= _TURN_GON:
+            return (
+                f"{src}: {k} {v:g} is beyond a turn of 360 degrees: if the table's angles are "
+                f"in gon (400 a turn), convert them to degrees (x 0.9: {k} {0.9 * v:g}); read "
+                "as degrees"
+            )
+    return ""
 
 
 #: Largest angle (deg) between a row's heading, pitch, roll and its omega, phi, kappa: beyond

@@ -520,3 +520,30 @@ def test_the_api_given_right_types_still_works() -> None:
     pose = georeg.pnp(prob.world, prob.image, prob.camera)
     res = georeg.refine(pose, prob.world, prob.image, prob.camera, options=RefineOptions())
     assert np.allclose(res.pose.center, prob.pose.center, atol=5.0)
+
+
+# -- an exterior-orientation table in gon ---------------------------------------------------
+
+
+def test_a_table_of_priors_in_gon_is_warned_of(tmp_path: Path) -> None:
+    """Omega, phi, kappa in gon (400 a turn, Leica's and Inpho's EO files): read as degrees
+    without a word, kappa 200 gon as 200 deg for 180. A kappa in (360, 400] is no degree angle
+    an export writes: a warning naming the line and the degrees. Only a warning: an INS's
+    unwrapped yaw passes 360 too."""
+    from georeg.approx import read_approx_csv
+
+    head = "filename,x,y,z,omega,phi,kappa\n"
+    p = tmp_path / "eo.csv"
+    p.write_text(head + "A.jpg,331500,6228500,2000,0.5,-0.3,200.2\n"
+                 "B.jpg,331600,6228500,2000,0.2,0.1,390.5\n")  # fmt: skip
+    said = r"eo\.csv, line 3: kappa 390\.5 is beyond a turn of 360 degrees: if the table's "
+    with pytest.warns(UserWarning, match=said + r"angles are in gon .* kappa 351\.45"):
+        assert len(read_approx_csv(p, "EPSG:32734")) == 2
+    # Degrees, within a turn either way: no warning.
+    p.write_text(head + "A.jpg,331500,6228500,2000,0.5,-0.3,359.9\n"
+                 "B.jpg,331600,6228500,2000,0.2,0.1,-179.5\n")  # fmt: skip
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(read_approx_csv(p, "EPSG:32734")) == 2
