@@ -269,19 +269,25 @@ _CORR = "id,X,Y,Z,x,y\n" + "".join(
 )
 
 
-@pytest.mark.parametrize("kind", ["priors", "correspondences"])
+_LANDMARKS = "id,x,y\n" + "".join(
+    f"L{k},{331500 + 13 * k:.2f},{6228500 + 17 * k:.2f}\n" for k in range(5)
+)
+
+
+@pytest.mark.parametrize("kind", ["priors", "correspondences", "landmarks"])
 def test_a_csv_cut_off_in_its_last_row_is_named(kind: str, tmp_path: Path) -> None:
     """The file ends inside its last row (``0.80`` cut to ``0.8``, ``361.0`` to ``36``): it
     kept its field count and read as a valid, wrong number."""
     from georeg.approx import read_approx_csv
     from georeg.errors import InputError
+    from georeg.features.landmarks import read_landmarks
     from georeg.formats import read_correspondences
 
-    text, cut, read = (
-        (_PRIORS, 1, lambda p: read_approx_csv(p, "EPSG:32734"))
-        if kind == "priors"
-        else (_CORR, 3, read_correspondences)
-    )
+    text, cut, read = {
+        "priors": (_PRIORS, 1, lambda p: read_approx_csv(p, "EPSG:32734")),
+        "correspondences": (_CORR, 3, read_correspondences),
+        "landmarks": (_LANDMARKS, 2, read_landmarks),
+    }[kind]
     p = tmp_path / "t.csv"
     p.write_text(text[: -1 - cut])  # the line break and the last characters lost
     n = text.count("\n")
@@ -290,7 +296,7 @@ def test_a_csv_cut_off_in_its_last_row_is_named(kind: str, tmp_path: Path) -> No
     # Whole, and whole without its final line break: read.
     for t in (text, text[:-1]):
         p.write_text(t)
-        assert len(read(p) if kind == "priors" else read(p).ids) == n - 1
+        assert len(read(p) if kind != "correspondences" else read(p).ids) == n - 1
 
 
 # -- resect: Z in feet beside X, Y in metres ------------------------------------------------------

@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._jsonfile import parse_json
 from .._options import merge_options
+from .._textfile import check_last_row_whole
 from ..errors import InputError
 from ..geo.raster import Raster
 from .matching import second_peak
@@ -594,9 +595,13 @@ def _read_csv(p: Path, text: str) -> list[Landmark]:
     ii, ix, iy = cols.index("id"), cols.index("x"), cols.index("y")
     iz = cols.index("z") if "z" in cols else None
     out = []
-    for lineno, row in records:
-        if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
-            continue
+    rows = [
+        (lineno, row)
+        for lineno, row in records
+        if row and any(c.strip() for c in row) and not row[0].lstrip().startswith("#")
+    ]
+    check_last_row_whole(p, text, rows)  # a cut-off file's last x or y reads as a number
+    for lineno, row in rows:
         where = f"{p}, line {lineno}"
         if len(row) < len(cols):
             raise InputError(f"{where}: expected {len(cols)} fields, got {len(row)}")
