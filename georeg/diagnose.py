@@ -42,6 +42,7 @@ __all__ = [
     "size_of_centre",
     "position_mix_up",
     "angles_in_radians",
+    "attitude_near_horizon",
     "approx_angles_in_radians",
     "height_in_feet",
     "points_outside_image",
@@ -792,6 +793,25 @@ def approx_angles_in_radians(angles: Sequence[float], good: int, n: int) -> str:
         f"the approximate heading, pitch, roll (APPROX.json, --approx-xyzhpr) {given} look "
         f"like radians: read as degrees nothing matched, read as radians ({meant} degrees) "
         f"{good} of {count(n, 'landmark')} match; give them in degrees"
+    )
+
+
+#: An optical axis less than this far below the horizon (degrees) is named as the cause of a
+#: footprint that misses the rasters: its ground is tens of kilometres away.
+NEAR_HORIZON_DEG = 10.0
+
+
+def attitude_near_horizon(axis_z: float, pitch: float, roll: float, what: str) -> str:
+    """The cause of a footprint that misses the DEM, or "": the optical axis (its map ``z``
+    component, -1 straight down) less than :data:`NEAR_HORIZON_DEG` below the horizon, what
+    a drone gimbal's pitch gives (-90 looking down, georeg's 0). ``what`` names the attitude
+    (``"the approximate attitude"``, ``"the pose's attitude"``)."""
+    if axis_z <= -math.sin(math.radians(NEAR_HORIZON_DEG)):
+        return ""
+    return (
+        f"{what} (pitch {pitch:g}, roll {roll:g}) looks at or near the horizon; georeg's "
+        "pitch and roll are 0 for a nadir photo (a drone gimbal's pitch -90 is georeg's 0: "
+        "add 90 to it)"
     )
 
 

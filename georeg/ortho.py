@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from pyproj import CRS
 from rasterio.windows import Window
 
+from . import diagnose
 from ._options import merge_options
 from .camera import Camera, Pose
 from .errors import InputError
@@ -285,6 +286,18 @@ def _check_photo(photo: ArrayLike, camera: Camera) -> tuple[NDArray[Any], Camera
     return img, camera
 
 
+def _no_footprint(pose: Pose) -> str:
+    """The error of a pose whose footprint does not meet the DEM, with the cause when the
+    attitude looks at the horizon (a drone gimbal's pitch -90 given as georeg's pitch)."""
+    _, pitch, roll = pose.heading_pitch_roll()
+    why = diagnose.attitude_near_horizon(
+        float(pose.optical_axis[2]), pitch, roll, "the pose's attitude"
+    )
+    return "the photo's footprint (from the pose) does not meet the DEM" + (
+        f": {why}" if why else ""
+    )
+
+
 def gsd_resolution(pose: Pose, camera: Camera, dem: Raster, crs: Any = None) -> tuple[float, float]:
     """The default output cell size: the photo's GSD at the image centre (:func:`photo_gsd`),
     in ``crs`` units (default the DEM's) at the footprint's centre, rounded to 3 significant
@@ -304,7 +317,7 @@ def gsd_resolution(pose: Pose, camera: Camera, dem: Raster, crs: Any = None) -> 
         # One GSD east and north at the footprint's centre, measured in the output CRS.
         fp = photo_footprint(pose, camera, dem)
         if fp.shape[0] < 3:
-            raise InputError("the photo's footprint (from the pose) does not meet the DEM")
+            raise InputError(_no_footprint(pose))
         cx, cy = fp.mean(axis=0)
         xs, ys = transform_points(h_dem, h_out, [cx, cx + gsd, cx], [cy, cy, cy + gsd])
         xs, ys = np.asarray(xs, float), np.asarray(ys, float)
@@ -347,7 +360,7 @@ def ortho_grid(
     if bounds is None or resolution is None:
         fp = photo_footprint(pose, camera, dem)
         if fp.shape[0] < 3:
-            raise InputError("the photo's footprint (from the pose) does not meet the DEM")
+            raise InputError(_no_footprint(pose))
     if resolution is None:
         res = gsd_resolution(pose, camera, dem, out_crs)
     else:
@@ -368,7 +381,7 @@ def ortho_grid(
             min(float(fy.max()), dt),
         )
         if not (box[2] > box[0] and box[3] > box[1]):
-            raise InputError("the photo's footprint (from the pose) does not meet the DEM")
+            raise InputError(_no_footprint(pose))
         transform, w, h = _grid(box, res, snap=True)
     else:
         bl = [float(v) for v in bounds]

@@ -1847,13 +1847,10 @@ def _no_footprint(pose0: Pose, scene: Scene, ortho: str | Path, dem: str | Path)
             f"the approximate camera height z={pose0.center[2]:.1f} is not above the "
             f"terrain there ({z_here[0]:.1f} in {dem})"
         )
-    elif pose0.optical_axis[2] > -math.sin(math.radians(NEAR_HORIZON_DEG)):
+    else:
         _, pitch, roll = pose0.heading_pitch_roll()
-        why = (
-            f"the approximate attitude (pitch {pitch:g}, roll {roll:g}) looks at or near the "
-            "horizon; georeg's pitch and roll are 0 for a nadir photo (a drone gimbal's pitch "
-            "-90 is georeg's 0: add 90 to it)"
-        )
+        axis = float(pose0.optical_axis[2])
+        why = diagnose.attitude_near_horizon(axis, pitch, roll, "the approximate attitude") or why
     raise InputError(
         f"{ortho}: the photo's footprint (from the approximate pose) does not intersect "
         f"the DEM / orthophoto: {why}"
@@ -1862,7 +1859,7 @@ def _no_footprint(pose0: Pose, scene: Scene, ortho: str | Path, dem: str | Path)
 
 #: An approximate optical axis less than this far below the horizon (degrees) is named as the
 #: cause of a footprint that misses the rasters: its ground is tens of kilometres away.
-NEAR_HORIZON_DEG = 10.0
+NEAR_HORIZON_DEG = diagnose.NEAR_HORIZON_DEG
 
 #: Factor by which a retry widens the prior's sigma_xy_m when the first round found nothing.
 WIDER_PRIOR = 5.0

@@ -657,9 +657,10 @@ def synthesize(
     check_camera_height(pose.center, dem, str(dem_path), "--pose's z")
     bounds = _footprint_bounds(dem, camera, pose)
     if bounds is None:
+        why = _pose_mix_up(dem_path, pose, wcrs) or _horizon(pose) or "check the pose and its CRS"
         raise InputError(
             f"the photo at {[round(float(v), 3) for v in pose.center]} sees none of the DEM "
-            f"{dem_path} ({_pose_mix_up(dem_path, pose, wcrs) or 'check the pose and its CRS'})"
+            f"{dem_path} ({why})"
         )
     check_dem_nodata(dem_path, wcrs, bounds, opt.dem_nodata)  # -32768 would render as pits
     ortho_resolution = opt.ortho_resolution
@@ -719,6 +720,14 @@ def _pose_in_working_frame(crs: Any, pose: Pose) -> tuple[Any, Pose]:
         stacklevel=3,
     )
     return wcrs, Pose.from_heading_pitch_roll(center, *hpr)
+
+
+def _horizon(pose: Pose) -> str:
+    """A pose looking at the horizon (a drone gimbal's pitch -90 as georeg's), or ""."""
+    from .diagnose import attitude_near_horizon
+
+    _, pitch, roll = pose.heading_pitch_roll()
+    return attitude_near_horizon(float(pose.optical_axis[2]), pitch, roll, "--pose's attitude")
 
 
 def _pose_mix_up(dem_path: str | Path, pose: Pose, wcrs: Any) -> str:

@@ -553,3 +553,22 @@ def test_a_table_of_priors_in_gon_is_warned_of(tmp_path: Path) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert len(read_approx_csv(p, "EPSG:32734")) == 2
+
+
+# -- a drone gimbal's pitch as the pose's ----------------------------------------------------------
+
+
+def test_a_gimbal_pitch_in_ortho_and_synth_poses_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--pose x,y,z,15,-90,1`` (DJI's gimbal pitch, -90 looking down): "the photo's footprint
+    (from the pose) does not meet the DEM", "(check the pose and its CRS)"; solve named it."""
+    pose = "331500,6228500,2034.3,15,-90,1"
+    words = ["(pitch -90, roll 0) looks at or near the horizon", "add 90 to it"]
+    args = ["ortho", SAMPLE / "nadir.jpg", "--dem", SAMPLE / "dem.tif", "--camera",
+            SAMPLE / "camera.json", "--pose", pose, "--out", tmp_path / "o.tif"]  # fmt: skip
+    _one_line_error(*_run(args, capsys), "does not meet the DEM: the pose's attitude", *words)
+    args = ["synth", "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif", "--camera",
+            SAMPLE / "camera.json", "--pose", pose, "--out", tmp_path / "p.png"]  # fmt: skip
+    _one_line_error(*_run(args, capsys), "sees none of the DEM", "--pose's attitude", *words)
+    assert list(tmp_path.iterdir()) == []
