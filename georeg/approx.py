@@ -193,6 +193,9 @@ class ApproxPose:
         from it is a legitimate prior."""
         d = read_json(path, "approximate pose file")
         kind = json_kind(d)
+        gon = _beyond_a_turn(d, str(path)) if isinstance(d, Mapping) else ""
+        if gon:  # an APPROX.json in gon, as a table's (read_approx_csv)
+            warnings.warn(gon, UserWarning, stacklevel=2)
         if kind == "result":
             return _from_result(cls, d, str(path))
         if kind in ("camera", "truth"):
@@ -706,8 +709,8 @@ _TURN_DEG, _TURN_GON = 360.0, 400.0
 
 
 def _beyond_a_turn(d: Mapping[str, Any], src: str) -> str:
-    """The warning for a row whose heading, kappa or yaw is in (360, 400], or "": the table's
-    angles may be in gon, read as degrees (kappa 390.5 gon is 351.45 degrees; and every
+    """The warning for a row (or an APPROX.json) whose heading, kappa or yaw is in (360, 400],
+    or "": its angles may be in gon, read as degrees (kappa 390.5 gon is 351.45 degrees; and every
     other angle is off by a tenth). Only a warning: an INS's unwrapped yaw passes 360 too."""
     for k in ("heading", "kappa", "yaw"):
         try:
@@ -716,9 +719,9 @@ def _beyond_a_turn(d: Mapping[str, Any], src: str) -> str:
             continue
         if _TURN_DEG < abs(v) <= _TURN_GON:
             return (
-                f"{src}: {k} {v:g} is beyond a turn of 360 degrees: if the table's angles are "
-                f"in gon (400 a turn), convert them to degrees (x 0.9: {k} {0.9 * v:g}); read "
-                "as degrees"
+                f"{src}: {k} {v:g} is beyond a turn of 360 degrees: if the angles are in gon "
+                f"(400 a turn), convert them to degrees (x 0.9: {k} {0.9 * v:g}); read as "
+                "degrees"
             )
     return ""
 

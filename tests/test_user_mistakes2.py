@@ -542,8 +542,8 @@ def test_a_table_of_priors_in_gon_is_warned_of(tmp_path: Path) -> None:
     p = tmp_path / "eo.csv"
     p.write_text(head + "A.jpg,331500,6228500,2000,0.5,-0.3,200.2\n"
                  "B.jpg,331600,6228500,2000,0.2,0.1,390.5\n")  # fmt: skip
-    said = r"eo\.csv, line 3: kappa 390\.5 is beyond a turn of 360 degrees: if the table's "
-    with pytest.warns(UserWarning, match=said + r"angles are in gon .* kappa 351\.45"):
+    said = r"eo\.csv, line 3: kappa 390\.5 is beyond a turn of 360 degrees: if the angles "
+    with pytest.warns(UserWarning, match=said + r"are in gon .* kappa 351\.45"):
         assert len(read_approx_csv(p, "EPSG:32734")) == 2
     # Degrees, within a turn either way: no warning.
     p.write_text(head + "A.jpg,331500,6228500,2000,0.5,-0.3,359.9\n"
@@ -553,6 +553,18 @@ def test_a_table_of_priors_in_gon_is_warned_of(tmp_path: Path) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert len(read_approx_csv(p, "EPSG:32734")) == 2
+    # An APPROX.json likewise.
+    from georeg.approx import ApproxPose
+
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    j = tmp_path / "a.json"
+    j.write_text(json.dumps({**a, "heading": 371.2}))
+    with pytest.warns(UserWarning, match=r"a\.json: heading 371\.2 is beyond a turn"):
+        ApproxPose.from_json(j)
+    j.write_text(json.dumps(a))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ApproxPose.from_json(j)
 
 
 # -- a drone gimbal's pitch as the pose's ----------------------------------------------------------
