@@ -55,6 +55,10 @@ _DIST_KEYS = ("k1", "k2", "k3", "p1", "p2")
 # length in mm typed as focal_px: 120 "px" on a 640 x 1152 image is 159 deg).
 FOV_WARN_DEG = 120.0
 FOV_ERROR_DEG = 150.0
+#: Field of view (image diagonal, degrees) below which a focal length is refused: the
+#: longest zoom payloads of aerial platforms see about half a degree; a thousand times too
+#: long a focal length (a pixel pitch in metres, a focal length in micrometres) sees 0.05.
+FOV_NARROW_ERROR_DEG = 0.2
 
 
 class FieldOfViewWarning(UserWarning):
@@ -480,14 +484,17 @@ class Camera:
         :data:`FOV_ERROR_DEG`), warn above :data:`FOV_WARN_DEG` (a :class:`FieldOfViewWarning`):
         the usual cause is a focal length in mm given as ``focal_px``."""
         fov = self.field_of_view_deg
-        if fov is None or fov <= FOV_WARN_DEG:
+        if fov is None or FOV_NARROW_ERROR_DEG <= fov <= FOV_WARN_DEG:
             return
         w, h = self.size if self.size is not None else (0, 0)
         f = f"{self.fx:g}" if self.fx == self.fy else f"[{self.fx:g}, {self.fy:g}]"
-        what = (
-            f"focal_px {f} gives a {fov:.0f}\N{DEGREE SIGN} field of view "
-            f"({w} x {h} image diagonal)"
-        )
+        deg = f"{fov:.0f}" if fov >= 1.0 else f"{fov:.2g}"
+        what = f"focal_px {f} gives a {deg}\N{DEGREE SIGN} field of view ({w} x {h} image diagonal)"
+        if fov < FOV_NARROW_ERROR_DEG:
+            raise InputError(
+                f"{what}, narrower than any aerial camera: is it a thousand times too long "
+                "(focal_px from a focal length in micrometres, or a pixel pitch in metres)?"
+            )
         if fov > FOV_ERROR_DEG:
             raise InputError(
                 f"{what}, more than any frame camera: is it in mm? "

@@ -590,15 +590,26 @@ def _georeg_camera(d: Mapping[str, Any]) -> Camera:
         if "field of view" not in str(e):
             raise
         # The focal length in pixels came from these fields: "give focal_mm" is no advice.
-        fov = str(e).split(", more than")[0].removeprefix("focal_px ")
-        unit = (
-            "sensor_size_mm in pixels or another unit (a sensor is about 5-100 mm wide)"
-            if key0.startswith("sensor")
-            else f"{key0} in micrometres (a pixel is about 0.002-0.02 mm)"
-        )
+        narrow = ", narrower than" in str(e)
+        fov = re.split(", more than|, narrower than", str(e))[0].removeprefix("focal_px ")
+        by_sensor = key0.startswith("sensor")
+        if narrow:  # a thousand times too long: metres where mm were meant
+            unit = (
+                "sensor_size_mm in metres (a sensor is about 5-100 mm wide)"
+                if by_sensor
+                else f"{key0} in metres (a pixel is about 0.002-0.02 mm)"
+            )
+            beyond = "narrower than any aerial camera"
+        else:
+            unit = (
+                "sensor_size_mm in pixels or another unit (a sensor is about 5-100 mm wide)"
+                if by_sensor
+                else f"{key0} in micrometres (a pixel is about 0.002-0.02 mm)"
+            )
+            beyond = "more than any frame camera"
         raise InputError(
             f"focal_mm {focal_mm:g} / {key0} {[round(x, 9) for x in pitch]} mm = focal_px "
-            f"{fov}, more than any frame camera: is {unit}, or focal_mm in another unit?"
+            f"{fov}, {beyond}: is {unit}, or focal_mm in another unit?"
         ) from None
     if focal_px is not None:
         fpx = Camera(focal_px, principal_point=metric.pp)

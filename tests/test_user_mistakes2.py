@@ -584,3 +584,41 @@ def test_a_gimbal_pitch_in_ortho_and_synth_poses_is_named(
             SAMPLE / "camera.json", "--pose", pose, "--out", tmp_path / "p.png"]  # fmt: skip
     _one_line_error(*_run(args, capsys), "sees none of the DEM", "--pose's attitude", *words)
     assert list(tmp_path.iterdir()) == []
+
+
+# -- a focal length a thousand times too long ----------------------------------------------------
+
+
+@pytest.mark.parametrize("fields, words", [
+    ({"focal_mm": 8.8, "pixel_size_mm": 0.0000044},
+     ["pixel_size_mm [4.4e-06, 4.4e-06] mm", "is pixel_size_mm in metres"]),
+    ({"focal_mm": 8.8, "sensor_size_mm": [0.0132, 0.0088]}, ["is sensor_size_mm in metres"]),
+    ({"focal_px": 2000000}, ["focal_px 2e+06 gives a 0.052° field of view", "micrometres"]),
+])  # fmt: skip
+def test_a_pixel_pitch_in_metres_is_named(
+    fields: dict[str, Any], words: list[str], tmp_path: Path
+) -> None:
+    """A pixel pitch or sensor size in metres (4.4e-6 for 4.4 um): focal_px 2 000 000, a
+    0.05 deg view, accepted; the solve then failed on the scale. The wide-view check had no
+    narrow counterpart."""
+    from georeg.camera_formats import read_camera
+    from georeg.errors import InputError
+
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps({**fields, "size": [1500, 1000]}))
+    with pytest.raises(InputError) as e:
+        read_camera(p)
+    assert "narrower than any aerial camera" in str(e.value), str(e.value)
+    for w in words:
+        assert w in str(e.value), (w, str(e.value))
+
+
+def test_a_long_zoom_payloads_focal_length_is_accepted(tmp_path: Path) -> None:
+    """A long zoom (a 0.7 deg view: 30x optical zoom payloads see 2 deg, the longest half of
+    one) and the sample's camera pass."""
+    from georeg.camera_formats import read_camera
+
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps({"focal_px": 145100, "size": [1500, 1000]}))
+    assert read_camera(p).fx == 145100
+    assert read_camera(SAMPLE / "camera.json").fx == 1451
