@@ -622,3 +622,22 @@ def test_a_long_zoom_payloads_focal_length_is_accepted(tmp_path: Path) -> None:
     p.write_text(json.dumps({"focal_px": 145100, "size": [1500, 1000]}))
     assert read_camera(p).fx == 145100
     assert read_camera(SAMPLE / "camera.json").fx == 1451
+
+
+# -- ortho: a resolution in metres for a CRS in degrees ------------------------------------------
+
+
+def test_ortho_resolution_in_metres_for_degrees_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--crs EPSG:4326 --resolution 0.5`` (metres meant): "wrote o.tif: 1 x 1 cells of 0.5°
+    (~4.61e+04 x 5.55e+04 m), 0.0 % seen", exit 0. Degrees that fit still write."""
+    base = ["ortho", SAMPLE / f"{PHOTO}.jpg", "--dem", SAMPLE / "dem.tif", "--camera",
+            SAMPLE / "camera.json", "--pose", _truth_pose(), "--crs", "EPSG:4326"]  # fmt: skip
+    out = tmp_path / "o.tif"
+    _one_line_error(*_run([*base, "--resolution", "0.5", "--out", out], capsys),
+                    "--resolution 0.5: the orthophoto would be 1 x 1 cells",
+                    "in the units of WGS 84 (degree)", "the photo's GSD is 8.")  # fmt: skip
+    assert not out.exists()
+    code, so, se = _run([*base, "--resolution", "0.0001", "--out", out], capsys)
+    assert code == 0 and out.exists(), se

@@ -247,6 +247,7 @@ def ortho_command(
     grid = ortho_grid(camera, pose, dem_r, resolution=resolution, crs=out_crs)
     bands = (img.shape[2] if img.ndim == 3 else 1) + (1 if alpha else 0)
     _check_size(grid, bands, img.dtype, max_size_gb, resolution, pose, camera, dem_r)
+    _check_not_coarser_than_the_photo(grid, resolution, pose, camera, dem_r)
     grid, seen = orthorectify_to_file(
         out_path, img, camera, pose, dem_r, grid=grid, occlusion=occlusion, alpha=alpha
     )
@@ -337,6 +338,28 @@ def _check_size(
         f"{given}: the orthophoto would be {grid.width} x {grid.height} cells x {bands} "
         f"bands = {size / 1e9:.3g} GB, above --max-size {max_size_gb:g} GB; use a coarser "
         f"--resolution, {hint}, or raise --max-size"
+    )
+
+
+def _check_not_coarser_than_the_photo(
+    grid: OrthoGrid, resolution: float | None, pose: Pose, camera: Camera, dem: Raster
+) -> None:
+    """Refuse a --resolution that leaves the orthophoto under two cells a side: metres given
+    for a CRS in degrees (--crs EPSG:4326 --resolution 0.5 wrote one cell of 0.5 degrees,
+    46 km, "0.0 % seen", exit 0), or a cell far coarser than the footprint."""
+    from ..ortho import gsd_resolution
+
+    if resolution is None or min(grid.width, grid.height) >= 2:
+        return
+    try:
+        gsd = f"; the photo's GSD is {max(gsd_resolution(pose, camera, dem, grid.crs)):.3g}"
+    except InputError:
+        gsd = ""
+    unit = str(grid.crs.axis_info[0].unit_name) if grid.crs.axis_info else "the CRS's unit"
+    raise InputError(
+        f"--resolution {resolution:g}: the orthophoto would be {grid.width} x {grid.height} "
+        f"cells, coarser than the photo's footprint: the resolution is in the units of "
+        f"{grid.crs.name} ({unit}){gsd}"
     )
 
 
