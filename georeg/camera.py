@@ -31,6 +31,8 @@ __all__ = [
     "Camera",
     "Distortion",
     "Pose",
+    "require_camera",
+    "require_pose",
     "FieldOfViewWarning",
     "FOV_WARN_DEG",
     "FOV_ERROR_DEG",
@@ -53,6 +55,10 @@ _DIST_KEYS = ("k1", "k2", "k3", "p1", "p2")
 # length in mm typed as focal_px: 120 "px" on a 640 x 1152 image is 159 deg).
 FOV_WARN_DEG = 120.0
 FOV_ERROR_DEG = 150.0
+#: Field of view (image diagonal, degrees) below which a focal length is refused: the
+#: longest zoom payloads of aerial platforms see about half a degree; a thousand times too
+#: long a focal length (a pixel pitch in metres, a focal length in micrometres) sees 0.05.
+FOV_NARROW_ERROR_DEG = 0.2
 
 
 class FieldOfViewWarning(UserWarning):
@@ -478,14 +484,17 @@ class Camera:
         :data:`FOV_ERROR_DEG`), warn above :data:`FOV_WARN_DEG` (a :class:`FieldOfViewWarning`):
         the usual cause is a focal length in mm given as ``focal_px``."""
         fov = self.field_of_view_deg
-        if fov is None or fov <= FOV_WARN_DEG:
+        if fov is None or FOV_NARROW_ERROR_DEG <= fov <= FOV_WARN_DEG:
             return
         w, h = self.size if self.size is not None else (0, 0)
         f = f"{self.fx:g}" if self.fx == self.fy else f"[{self.fx:g}, {self.fy:g}]"
-        what = (
-            f"focal_px {f} gives a {fov:.0f}\N{DEGREE SIGN} field of view "
-            f"({w} x {h} image diagonal)"
-        )
+        deg = f"{fov:.0f}" if fov >= 1.0 else f"{fov:.2g}"
+        what = f"focal_px {f} gives a {deg}\N{DEGREE SIGN} field of view ({w} x {h} image diagonal)"
+        if fov < FOV_NARROW_ERROR_DEG:
+            raise InputError(
+                f"{what}, narrower than any aerial camera: is it a thousand times too long "
+                "(focal_px from a focal length in micrometres, or a pixel pitch in metres)?"
+            )
         if fov > FOV_ERROR_DEG:
             raise InputError(
                 f"{what}, more than any frame camera: is it in mm? "
@@ -833,3 +842,32 @@ class Pose:
     def shifted(self, offset: ArrayLike) -> Pose:
         """The same pose with the centre expressed in a frame whose origin is ``offset``."""
         return Pose(self.R, self.center - np.asarray(offset, dtype=float))
+
+
+def require_camera(camera: Any, caller: str) -> Camera:
+    """``camera``, refused unless it is a :class:`Camera`: a camera file's path or a JSON
+    mapping given to the pose solvers was an AttributeError deep in them ("'str' object has
+    no attribute 'normalized'"). The message names ``caller`` and how to make one."""
+    if isinstance(camera, Camera):
+        return camera
+    if isinstance(camera, str | Path):
+        how = f" (a camera file: read it with georeg.read_camera({str(camera)!r}))"
+    elif isinstance(camera, Mapping):
+        how = " (a camera JSON mapping: georeg.Camera.from_dict(d))"
+    else:
+        how = ""
+    raise InputError(
+        f"{caller}: camera must be a georeg.Camera, got a {type(camera).__name__}{how}"
+    )
+
+
+def require_pose(pose: Any, caller: str) -> Pose:
+    """``pose``, refused unless it is a :class:`Pose` (a mapping or a result was an
+    AttributeError: "'dict' object has no attribute 'R'")."""
+    if isinstance(pose, Pose):
+        return pose
+    if hasattr(pose, "pose") and isinstance(pose.pose, Pose):
+        how = " (a result's pose is result.pose)"
+    else:
+        how = " (georeg.Pose(R, center) or georeg.Pose.from_heading_pitch_roll(center, h, p, r))"
+    raise InputError(f"{caller}: pose must be a georeg.Pose, got a {type(pose).__name__}{how}")

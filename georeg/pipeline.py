@@ -860,6 +860,7 @@ class _Solve:
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
         self.feet_diagnosis(approx, scene, pose0)
         self.approx_z_feet_diagnosis(approx, scene, pose0)
+        self.radians_diagnosis(approx)
         widest = max(a.sigma_xy_m for a, _ in priors)
         terrain, _ = _terrain_under(scene, pose0)
         uncovered = diagnose.footprint_uncovered(
@@ -977,6 +978,25 @@ class _Solve:
                 crs.name, name, approx.z, feet.z, terrain, len(r.good), len(r.matches)
             )
         )
+
+    def radians_diagnosis(self, approx: ApproxPose) -> None:
+        """When nothing matched and the approximate angles may be radians (all within +-2 pi,
+        and read so they move the attitude by more than ``sigma_angle_deg``:
+        :func:`georeg.diagnose.angles_in_radians`), one round with them read as radians
+        decides: a pose means they are radians, said as an error (a heading of 0.18 and a
+        nadir photo's pitch and roll of 0 are degrees just as well, so nothing is assumed
+        without the photo's word). Nothing otherwise: the failure keeps its hint."""
+        hpr = (approx.heading, approx.pitch, approx.roll)
+        if not diagnose.angles_in_radians(hpr, approx.sigma_angle_deg):
+            return
+        h, p, r = (math.degrees(v) for v in hpr)
+        rad = replace(approx, heading=h, pitch=p, roll=r)
+        try:
+            res = self.first_round(rad, "with the angles read as radians", None,
+                                   "diagnosis, angles in radians")  # fmt: skip
+        except GeoregError:
+            return
+        raise InputError(diagnose.approx_angles_in_radians(hpr, len(res.good), len(res.matches)))
 
     def iterate(self, first: _FirstRound) -> _Rounds:
         """Rounds of re-prediction through the improved pose and matching in tight windows
@@ -1202,8 +1222,40 @@ def photo_camera(photo: str | Path | NDArray[Any], camera: Camera) -> Camera:
                 f"{implied[1]} image: {why}; give "
                 "the camera's size, or the camera of this photo"
             )
-        camera = replace(camera, size=size)
+        camera = replace(camera, size=size)  # checks the principal point inside it
+        _check_centre_without_size(photo, camera, size)
     return camera
+
+
+#: Farthest a principal point of a camera without ``size`` may be from the photo's centre,
+#: as a fraction of its width (height). A calibrated principal point is within a few per cent
+#: of its image's centre; farther, the camera is likely another image's (the full sensor's
+#: for a crop, another resolution's) or its point an offset or in mm. The camera's ``size``
+#: says the photo is its image, and then only the usual warning (25 %) applies.
+PP_OFF_CENTRE_NO_SIZE_FRACTION = 0.10
+
+
+def _check_centre_without_size(
+    photo: str | Path | NDArray[Any], camera: Camera, size: tuple[int, int]
+) -> None:
+    """Refuse a camera without ``size`` whose principal point is more than
+    :data:`PP_OFF_CENTRE_NO_SIZE_FRACTION` from the centre of the photo it is given for:
+    the solve then failed as "the approximate height may be too far off" or "nothing
+    matched", never naming the camera."""
+    w, h = size
+    cx, cy = camera.pp
+    dx, dy = abs(cx - (w - 1) / 2) / w, abs(cy - (h - 1) / 2) / h
+    if max(dx, dy) <= PP_OFF_CENTRE_NO_SIZE_FRACTION:
+        return
+    name = "photo" if isinstance(photo, np.ndarray) else str(photo)
+    raise InputError(
+        f"{name}: the camera gives no size, and its principal point ({cx:g}, {cy:g}) is "
+        f"{100 * dx:.0f} % of the width and {100 * dy:.0f} % of the height from the centre "
+        f"({(w - 1) / 2:g}, {(h - 1) / 2:g}) of this {w}x{h} photo: the camera of another "
+        "image size (the full sensor's, another resolution's) or a principal point given "
+        "as an offset from the centre or in mm? Give the camera of this photo, or its "
+        f"'size' [{w}, {h}] if the principal point is right for it"
+    )
 
 
 #: The global search (no approximate pose) runs on a level at most this large (short side).
@@ -1889,13 +1941,10 @@ def _no_footprint(pose0: Pose, scene: Scene, ortho: str | Path, dem: str | Path)
             f"the approximate camera height z={pose0.center[2]:.1f} is not above the "
             f"terrain there ({z_here[0]:.1f} in {dem})"
         )
-    elif pose0.optical_axis[2] > -math.sin(math.radians(NEAR_HORIZON_DEG)):
+    else:
         _, pitch, roll = pose0.heading_pitch_roll()
-        why = (
-            f"the approximate attitude (pitch {pitch:g}, roll {roll:g}) looks at or near the "
-            "horizon; georeg's pitch and roll are 0 for a nadir photo (a drone gimbal's pitch "
-            "-90 is georeg's 0: add 90 to it)"
-        )
+        axis = float(pose0.optical_axis[2])
+        why = diagnose.attitude_near_horizon(axis, pitch, roll, "the approximate attitude") or why
     raise InputError(
         f"{ortho}: the photo's footprint (from the approximate pose) does not intersect "
         f"the DEM / orthophoto: {why}"
@@ -1904,7 +1953,7 @@ def _no_footprint(pose0: Pose, scene: Scene, ortho: str | Path, dem: str | Path)
 
 #: An approximate optical axis less than this far below the horizon (degrees) is named as the
 #: cause of a footprint that misses the rasters: its ground is tens of kilometres away.
-NEAR_HORIZON_DEG = 10.0
+NEAR_HORIZON_DEG = diagnose.NEAR_HORIZON_DEG
 
 #: Factor by which a retry widens the prior's sigma_xy_m when the first round found nothing.
 WIDER_PRIOR = 5.0
@@ -2057,15 +2106,10 @@ def _warnings(
             f"nothing matched with the approximate pose as given; solved {first.prior}: the "
             f"approximate pose is {d:.0f} m and {dh:.0f} deg (heading) off; check it{why}"
         )
-    u = scene.dem_unit
-    if u.source == "unknown band unit":
-        out.append(
-            f"{scene.dem_path}: band unit {u.name!r} names no length unit georeg knows; "
-            "heights read as metres (gdal_edit -units m, ft or ftUS to say which)"
-        )
-    elif u.metres != 1.0:
-        out.append(f"{scene.dem_path}: heights in {u.name} ({u.source}), converted to metres")
-    return out
+    from .geo.scene import dem_unit_note
+
+    note = dem_unit_note(scene.dem_path, scene.dem_unit)
+    return out + ([note] if note is not None else [])
 
 
 def _south_orientated(crs: Any) -> bool:

@@ -209,7 +209,7 @@ def ortho_command(
     memory is bounded by a block, not by the output.
     """
     from ..ortho import ortho_grid, orthorectify_to_file, pose_in_frame, read_photo_dem
-    from ..pipeline import _file_crs
+    from ..pipeline import _check_centre_without_size, _file_crs
 
     if not out_path.parent.is_dir():
         raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
@@ -248,11 +248,14 @@ def ortho_command(
     out_crs = crs_option(crs, "--crs") or horizontal_crs(pose_crs)
     out_res_m = resolution if is_metric_projected(out_crs) else None
     if camera.size is None:
-        camera = replace(camera, size=(int(img.shape[1]), int(img.shape[0])))
+        size = (int(img.shape[1]), int(img.shape[0]))
+        camera = replace(camera, size=size)
+        _check_centre_without_size(photo, camera, size)  # as solve: another image's camera?
     dem_r = read_photo_dem(dem, camera, pose, frame, resolution_m=out_res_m, dem_nodata=dem_nodata)
     grid = ortho_grid(camera, pose, dem_r, resolution=resolution, crs=out_crs)
     bands = (img.shape[2] if img.ndim == 3 else 1) + (1 if alpha else 0)
     _check_size(grid, bands, img.dtype, max_size_gb, resolution, pose, camera, dem_r)
+    _check_not_coarser_than_the_photo(grid, resolution, pose, camera, dem_r)
     grid, seen = orthorectify_to_file(
         out_path, img, camera, pose, dem_r, grid=grid, occlusion=occlusion, alpha=alpha
     )
@@ -360,6 +363,28 @@ def _check_size(
         f"{given}: the orthophoto would be {grid.width} x {grid.height} cells x {bands} "
         f"bands = {size / 1e9:.3g} GB, above --max-size {max_size_gb:g} GB; use a coarser "
         f"--resolution, {hint}, or raise --max-size"
+    )
+
+
+def _check_not_coarser_than_the_photo(
+    grid: OrthoGrid, resolution: float | None, pose: Pose, camera: Camera, dem: Raster
+) -> None:
+    """Refuse a --resolution that leaves the orthophoto under two cells a side: metres given
+    for a CRS in degrees (--crs EPSG:4326 --resolution 0.5 wrote one cell of 0.5 degrees,
+    46 km, "0.0 % seen", exit 0), or a cell far coarser than the footprint."""
+    from ..ortho import gsd_resolution
+
+    if resolution is None or min(grid.width, grid.height) >= 2:
+        return
+    try:
+        gsd = f"; the photo's GSD is {max(gsd_resolution(pose, camera, dem, grid.crs)):.3g}"
+    except InputError:
+        gsd = ""
+    unit = str(grid.crs.axis_info[0].unit_name) if grid.crs.axis_info else "the CRS's unit"
+    raise InputError(
+        f"--resolution {resolution:g}: the orthophoto would be {grid.width} x {grid.height} "
+        f"cells, coarser than the photo's footprint: the resolution is in the units of "
+        f"{grid.crs.name} ({unit}){gsd}"
     )
 
 
