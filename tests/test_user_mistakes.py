@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from solve_cli import one_line_error, run_main
 
 from georeg.cli import main
 
@@ -26,21 +27,8 @@ PHOTO = "oblique45"  # the quickest of the sample photos to solve
 POSE = "331600,6229000,2000,0,0,0"
 
 
-def _run(args: list[Any], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = main([str(a) for a in args])
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
-
-
-def _one_line_error(code: int, out: str, err: str, *words: str) -> str:
-    assert code == 2, (code, err)
-    assert "Traceback" not in out + err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("georeg: error: "), lines[0]
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
+_run = run_main
+_one_line_error = one_line_error
 
 
 @pytest.fixture()

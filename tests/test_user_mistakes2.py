@@ -17,28 +17,17 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from georeg.cli import main
+from solve_cli import one_line_error, run_main
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"
 PHOTO = "oblique45"  # the quickest of the sample photos to solve
 
 
-def _run(args: list[Any], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = main([str(a) for a in args])
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
+_run = run_main
 
 
 def _one_line_error(code: int, out: str, err: str, *words: str) -> str:
-    assert code == 2, (code, err)
-    assert "Traceback" not in out + err
-    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("WARNING: ")]
-    assert len(lines) == 1, err
-    assert lines[0].startswith("georeg: error: "), lines[0]
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
+    return one_line_error(code, out, err, *words, allow_warnings=True)
 
 
 def _warnings(err: str) -> list[str]:
