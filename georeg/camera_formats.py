@@ -662,6 +662,14 @@ def _orthority_camera(entries: Mapping[Any, Any], p: Path, name: str | None) -> 
 
 
 def _orthority_params(d: Mapping[str, Any]) -> Camera:
+    if "rpc" in d or str(d.get("type", "")).lower() == "rpc":
+        # Orthority's RPC camera (a satellite image's rational polynomial model) has no focal
+        # length nor pose: "field 'type' is missing" would send the user after the wrong fix.
+        raise InputError(
+            "Orthority RPC parameters (a satellite pushbroom image's rational polynomial "
+            "model), not a frame camera: georeg solves frame-camera poses only; orthorectify "
+            "the image with its RPCs (Orthority's oty rpc, gdalwarp -rpc)"
+        )
     for key in ("type", "im_size", "focal_len"):
         if key not in d:
             raise InputError(f"Orthority field '{key}' is missing")

@@ -456,6 +456,30 @@ def _georeferenced(p: Path) -> str:
     )
 
 
+def _refuse_rpc_image(p: Path) -> None:
+    """Refuse a TIFF that carries RPC coefficients (GDAL's RPC metadata domain, or the
+    RPCCoefficientTag): a satellite pushbroom image (e.g. QuickBird Basic 1B), whose geometry
+    no frame camera and pose describe. Solved as a frame photo it gives a pose that means
+    nothing, or a size mismatch that blames the camera file."""
+    import rasterio
+
+    try:
+        if not is_tiff(p):
+            return
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with rasterio.open(p) as ds:
+                rpc = bool(ds.tags(ns="RPC"))
+    except Exception:  # noqa: BLE001 - unreadable files are reported by the readers
+        return
+    if rpc:
+        raise InputError(
+            f"{p}: the image carries RPC coefficients (a satellite pushbroom image, e.g. "
+            "QuickBird/WorldView Basic 1B), not a frame photo: georeg solves frame-camera "
+            "poses only; orthorectify it with its RPCs (gdalwarp -rpc, Orthority's oty rpc)"
+        )
+
+
 def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None:
     """Check, from the header only, that the photo has the camera's size.
 
@@ -479,6 +503,7 @@ def check_photo_size(path: str | Path, camera: Camera) -> tuple[int, int] | None
         cause, and the errors of :func:`photo_size`.
     """
     size = photo_size(path)
+    _refuse_rpc_image(Path(path))
     if size is None or camera.size is None or tuple(camera.size) == size:
         return size
     from .diagnose import photo_size_mismatch

@@ -368,7 +368,7 @@ def test_orthority_json_and_legacy_layouts(tmp_path: Path) -> None:
         ({"type": "fisheye", "k1": 0.1}, ["fisheye", "cannot be represented"]),
         ({"type": "opencv", "k4": 0.01}, ["k4", "cannot be represented"]),
         ({"type": "pinhole", "k1": 0.1}, ["unsupported parameter", "k1"]),
-        ({"type": "rpc"}, ["unknown Orthority type"]),
+        ({"type": "rpc"}, ["Orthority RPC parameters", "not a frame camera"]),
         ({"im_size": [640.5, 1152]}, ["im_size", "whole pixels"]),
         ({"focal_len": "120"}, ["focal_len"]),
         ({"sensor_size": [0, 165.888]}, ["sensor_size", "positive"]),
