@@ -11,6 +11,7 @@ grid of its CRS (``docs/conventions.md``). It can be read from
   ``filename,latitude,longitude,altitude,roll,pitch,yaw``), Pix4D's calibrated external
   camera parameters (``imageName X Y Z Omega Phi Kappa``, or latitude, longitude, altitude)
   and Agisoft Metashape's camera reference export (:mod:`georeg.approx_metashape`);
+* Orthority's exterior-parameter GeoJSON (:mod:`georeg.approx_geojson`), read as a table;
 * the command-line strings ``x,y,z,heading,pitch,roll`` and ``x,y,z,omega,phi,kappa``
   (:meth:`ApproxPose.from_string`).
 
@@ -36,6 +37,7 @@ from pyproj import CRS
 
 from ._jsonfile import json_kind, read_json
 from ._textfile import read_text
+from .approx_geojson import is_orthority_geojson, read_orthority_geojson
 from .approx_metashape import metashape_header, read_metashape
 from .errors import InputError
 from .geo.crs import grid_heading, horizontal_crs, parse_crs, transform_points
@@ -568,12 +570,15 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
         return read_metashape(p, raw, crs=crs, default_crs=default_crs)
     text = _without_leading_comments(raw)
     if text.lstrip().startswith(("{", "[")):
+        try:
+            parsed = json.loads(text)
+        except (ValueError, RecursionError):
+            parsed = None
+        if is_orthority_geojson(parsed):  # Orthority's exterior parameters: a table too
+            return read_orthority_geojson(p, parsed, crs=crs, default_crs=default_crs)
         # One photo's APPROX.json (or another JSON) as a flight's table: it said "no photo
         # column ... got '{'".
-        try:
-            kind = json_kind(json.loads(text))
-        except (ValueError, RecursionError):
-            kind = None
+        kind = json_kind(parsed) if parsed is not None else None
         what = {"approx": "an APPROX.json, one photo's prior", "result": "a RESULT.json",
                 "camera": "a camera file", "truth": "a truth file of georeg synth"}.get(
             kind or "", "a JSON file"
@@ -844,20 +849,26 @@ def read_approx(
 ) -> ApproxPose:
     """The approximate pose of ``photo`` from APPROX.json or from a CSV table.
 
-    A ``.json`` file, or one whose text starts with ``{``, is APPROX.json; anything else is
-    read as a CSV table (:func:`read_approx_csv`) and the row of ``photo`` is picked by its
-    name or stem (:func:`approx_for_photo`). ``crs`` (``--approx-crs``) is the CRS of a file
-    that names none, and must put the camera where the file's own does; ``default_crs``
-    serves the CSV only.
+    A ``.json`` file, or one whose text starts with ``{``, is APPROX.json, or Orthority's
+    exterior-parameter GeoJSON (:mod:`georeg.approx_geojson`: the feature of ``photo``, by
+    name as for a table); anything else is read as a CSV table (:func:`read_approx_csv`)
+    and the row of ``photo`` is picked by its name or stem (:func:`approx_for_photo`).
+    ``crs`` (``--approx-crs``) is the CRS of a file that names none, and must put the camera
+    where the file's own does; ``default_crs`` serves the tables only.
     """
     p = Path(path)
     if p.suffix.lower() == ".json" or _starts_with_brace(p):
+        d = read_json(p, "approximate pose file")
+        if is_orthority_geojson(d):  # Orthority's exterior parameters: a photo per feature
+            if photo is None:
+                raise InputError(f"{p}: Orthority exterior parameters; name the photo to pick")
+            rows = read_orthority_geojson(p, d, crs=crs, default_crs=default_crs)
+            return approx_for_photo(rows, photo, p)
         user = _resolve(crs)
         if user is None:
             return ApproxPose.from_json(p)
         # --approx-crs with an APPROX.json: the CRS of a file without one; beside the file's
         # own, the two must agree (as for a table's .prj), else one would be ignored silently.
-        d = read_json(p, "approximate pose file")
         pose = ApproxPose.from_dict(d, source=str(p), json_numbers=True, crs=user)
         if isinstance(d, Mapping) and "crs" in d:
             _check_same_place(pose, user, str(p), "its 'crs' field")

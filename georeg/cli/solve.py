@@ -180,8 +180,9 @@ def format_result(r: GeoregResult) -> str:
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
     help="Approximate pose: APPROX.json, or a table with a row per photo (georeg's flight CSV, "
-    "Orthority's exterior CSV, Pix4D's calibrated external parameters, Metashape's camera "
-    "reference export, a drone geotag CSV) whose photo name is PHOTO's name or stem.",
+    "Orthority's exterior CSV or GeoJSON, Pix4D's calibrated external parameters, "
+    "Metashape's camera reference export, a drone geotag CSV) whose photo name is PHOTO's "
+    "name or stem.",
 )
 @click.option(
     "--approx-xyzhpr",

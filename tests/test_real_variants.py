@@ -1,0 +1,351 @@
+"""georeg used on Orthority's real test data the way users would, through the CLI, with the
+files as Orthority ships them and the variations real users bring (see ``orthority_data``).
+
+Truth is the data's own exterior orientation (the NGI aerotriangulation, the ODM SfM poses),
+never georeg's output. There is no independent orthophoto: references are the *other* frames
+orthorectified with their known EO (as in ``test_real_frames``), here built with
+:func:`georeg.ortho.orthorectify` and the camera written out by hand from the SOURCE.md
+numbers, not read through the file formats under test.
+
+Tolerances (physics, from ``test_real_frames`` / ``test_real_drone``, which measured them):
+a solved NGI frame must lie within 3 reported sd + 1 GSD (~5.9 m) of the AT per axis, and
+its attitude within 3 x the reported sd + 0.02 degrees; a drone frame within 2 GSD
+horizontally, 1.5 GSD vertically, 0.15 degrees (its sd is optimistic, see
+``test_real_drone``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rasterio
+from orthority_data import DATA, IO, needs_data
+
+from georeg.camera import Camera, Pose
+from georeg.cli import main
+from georeg.geo.raster import read_dem
+from georeg.ortho import orthorectify, photo_footprint, photo_gsd, write_orthophoto
+from georeg.photo import read_colour_photo
+from georeg.rotation import rotation_angle_deg
+
+NGI = DATA / "ngi"
+ODM = DATA / "odm"
+DSM = ODM / "odm_dem" / "dsm.tif"
+NGI_CAMERA = Camera.from_metric(120.0, (92.16 / 640, 165.888 / 1152), (640, 1152))
+
+
+def _photo(key: str) -> Path:
+    return NGI / f"3324c_2015_1004_{key}_RGB.tif"
+
+
+def _ngi_truth() -> dict[str, Pose]:
+    """The AT EO, read here with the csv module (x, y, z; omega, phi, kappa in degrees)."""
+    with open(IO / "ngi_xyz_opk.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return {
+        r["filename"]
+        .removeprefix("3324c_2015_1004_")
+        .removesuffix("_RGB"): Pose.from_omega_phi_kappa(
+            np.array([float(r[k]) for k in "xyz"]),
+            *(float(r[k]) for k in ("omega", "phi", "kappa")),
+        )
+        for r in rows
+    }
+
+
+def _mosaic(path: Path, photos: dict[str, Path], poses: dict[str, Pose], camera: Camera,
+            dem_path: Path, res: float) -> Path:  # fmt: skip
+    """The ``photos`` orthorectified with their known ``poses`` onto one grid (first valid
+    wins), written as a GeoTIFF."""
+    dem = read_dem(dem_path)
+    fp = np.concatenate([photo_footprint(poses[k], camera, dem) for k in photos])
+    lo, hi = np.floor(fp.min(axis=0) / res) * res, np.ceil(fp.max(axis=0) / res) * res
+    out = None
+    for k, p in photos.items():
+        o = orthorectify(read_colour_photo(p), camera, poses[k], dem, resolution=res,
+                         bounds=(lo[0], lo[1], hi[0], hi[1]))  # fmt: skip
+        if out is None:
+            out = o
+        else:
+            m = ~out.valid & o.valid
+            out.data[:, m] = o.data[:, m]
+            out.valid |= m
+    assert out is not None
+    return write_orthophoto(path, out)
+
+
+def _cli(capsys: pytest.CaptureFixture[str], *args: object) -> tuple[int, str]:
+    code = main([str(a) for a in args])
+    cap = capsys.readouterr()
+    return code, cap.out + cap.err
+
+
+def _one_error(code: int, text: str) -> str:
+    """The one ``georeg: error:`` line of a refused run: exit 2, no traceback."""
+    assert code == 2, text
+    lines = [ln for ln in text.splitlines() if ln.startswith("georeg: error: ")]
+    assert len(lines) == 1 and "Traceback" not in text, text
+    return lines[0]
+
+
+def _check_ngi(pose: Pose, std: dict[str, float], truth: Pose) -> None:
+    gsd = photo_gsd(truth, NGI_CAMERA, read_dem(NGI / "dem.tif"))
+    d = pose.center - truth.center
+    for i, axis in enumerate("xyz"):
+        assert abs(d[i]) < 3.0 * std[axis] + gsd, (axis, d, std)
+    att_sd = math.hypot(std["heading"], std["pitch"], std["roll"])
+    assert rotation_angle_deg(pose.R, truth.R) < 3.0 * att_sd + 0.02, (d, std)
+
+
+def _result_pose(path: Path) -> tuple[Pose, dict[str, float]]:
+    r = json.loads(path.read_text())
+    c = np.array([r["center"][k] for k in "xyz"])
+    pose = Pose.from_heading_pitch_roll(c, r["heading_deg"], r["pitch_deg"], r["roll_deg"])
+    return pose, {k: float(v) for k, v in r["std"].items()}
+
+
+@pytest.fixture(scope="module")
+def ngi_refs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    base = tmp_path_factory.mktemp("ngi_refs")
+    truth = _ngi_truth()
+    strip = {s: {k: _photo(k) for k in truth if k.startswith(s)} for s in ("05", "06")}
+    not_0182 = {k: _photo(k) for k in truth if k != "05_0182"}
+    return {
+        "not_0182": _mosaic(
+            base / "not_0182.tif", not_0182, truth, NGI_CAMERA, NGI / "dem.tif", 6.0
+        ),
+        "strip06": _mosaic(
+            base / "strip06.tif", strip["06"], truth, NGI_CAMERA, NGI / "dem.tif", 6.0
+        ),
+    }
+
+
+# -- 1. Orthority's files straight in -----------------------------------------------------------
+
+
+@needs_data
+def test_orthority_geojson_ext_params_are_the_csv(tmp_path: Path) -> None:
+    from georeg.approx import read_approx, read_approx_csv
+
+    # The GeoJSON (opk in radians, world_crs WKT) and the CSV (degrees, .prj) are the same EO.
+    csv_rows = {r.name: r.pose for r in read_approx_csv(IO / "ngi_xyz_opk.csv")}
+    for name, a in csv_rows.items():
+        g = read_approx(IO / "ngi_ext_param.geojson", f"{name}.tif")
+        assert g.crs.equals(a.crs)
+        # The CSV is rounded to 1 mm and 0.001 degrees.
+        assert np.allclose([g.x, g.y, g.z], [a.x, a.y, a.z], atol=1e-3), name
+        ga = Pose.from_heading_pitch_roll(np.zeros(3), g.heading, g.pitch, g.roll)
+        aa = Pose.from_heading_pitch_roll(np.zeros(3), a.heading, a.pitch, a.roll)
+        assert rotation_angle_deg(ga.R, aa.R) < 1e-3, name
+
+
+@needs_data
+def test_solve_with_orthority_camera_and_geojson(
+    ngi_refs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A user's first try: Orthority's int_param YAML and ext_param GeoJSON as they are.
+    out = tmp_path / "r.json"
+    code, text = _cli(
+        capsys, "solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
+        NGI / "dem.tif", "--camera", IO / "ngi_int_param.yaml", "--approx",
+        IO / "ngi_ext_param.geojson", "--quiet", "--out", out,
+    )  # fmt: skip
+    assert code == 0, text
+    pose, std = _result_pose(out)
+    _check_ngi(pose, std, _ngi_truth()["05_0182"])
+
+
+@needs_data
+def test_geojson_world_crs_against_approx_crs(tmp_path: Path) -> None:
+    from georeg.approx import read_approx
+    from georeg.errors import InputError
+
+    # --approx-crs naming another CRS than world_crs would move the cameras: refused.
+    with pytest.raises(InputError, match="world_crs.*different places"):
+        read_approx(IO / "ngi_ext_param.geojson", _photo("05_0182").name, crs="EPSG:32735")
+    # Without world_crs, --approx-crs is the CRS (here the .prj's, the same EO).
+    d = json.loads((IO / "ngi_ext_param.geojson").read_text())
+    del d["world_crs"]
+    p = tmp_path / "ext.geojson"
+    p.write_text(json.dumps(d))
+    prj = (IO / "ngi_xyz_opk.prj").read_text()
+    g = read_approx(p, _photo("06_0251").name, crs=prj)
+    assert abs(g.x - (-57682.68)) < 1e-3 and abs(g.y - (-3731579.572)) < 1e-3
+
+
+# -- 2./3. A flight with a noisy prior, a coarser DEM; its products against the AT --------------
+
+
+def _coarse_dem(path: Path, factor: int) -> Path:
+    """The NGI DEM averaged over factor x factor cells (24 m -> 24 * factor m), as a user with
+    a coarser national DEM would have."""
+    with rasterio.open(NGI / "dem.tif") as src:
+        a = src.read(1)
+        h, w = (s // factor for s in a.shape)
+        b = a[: h * factor, : w * factor].reshape(h, factor, w, factor).mean(axis=(1, 3))
+        t = src.transform @ src.transform.scale(factor, factor)
+        prof = src.profile | {"width": w, "height": h, "transform": t}
+        with rasterio.open(path, "w", **prof) as dst:
+            dst.write(b.astype(prof["dtype"]), 1)
+    return path
+
+
+@needs_data
+def test_flight_noisy_geojson_prior_coarse_dem(
+    ngi_refs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    truth = _ngi_truth()
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    d = json.loads((IO / "ngi_ext_param.geojson").read_text())
+    rng = np.random.default_rng(7)
+    feats = []
+    for f in d["features"]:  # strip 05: it overlaps the strip-06 reference by ~35 %
+        name = f["properties"]["filename"]
+        if "_05_" not in name:
+            continue
+        (photos / f"{name}.tif").write_bytes((NGI / f"{name}.tif").read_bytes())
+        # GNSS/INS-grade prior: +-50 m, +-20 m height, +-2 degrees on every angle.
+        f["properties"]["xyz"] = (np.array(f["properties"]["xyz"]) + rng.uniform(
+            [-50, -50, -20], [50, 50, 20])).tolist()  # fmt: skip
+        f["properties"]["opk"] = (np.array(f["properties"]["opk"]) + np.radians(
+            rng.uniform(-2, 2, 3))).tolist()  # fmt: skip
+        feats.append(f)
+    d["features"] = feats
+    ext = tmp_path / "noisy_ext.geojson"
+    ext.write_text(json.dumps(d))
+    dem = _coarse_dem(tmp_path / "dem72.tif", 3)
+    out = tmp_path / "out"
+    code, text = _cli(
+        capsys, "flight", photos, "--ortho", ngi_refs["strip06"], "--dem", dem, "--camera",
+        IO / "ngi_int_param.yaml", "--approx", ext, "--out", out,
+    )  # fmt: skip
+    assert code == 0, text
+    with open(out / "exterior_orientations.csv", newline="") as fh:
+        rows = {r["photo"]: r for r in csv.DictReader(fh)}
+    assert len(rows) == 2
+    from georeg.approx import read_approx_csv
+    from georeg.camera_formats import read_camera
+
+    # Orthority's CSV (+ .prj) the flight wrote reads back as the EO CSV's poses.
+    oty = {r.name: r.pose for r in read_approx_csv(out / "orthority_ext_param.csv")}
+    cam = read_camera(out / "orthority_int_param.yaml")
+    assert np.isclose(cam.fx, NGI_CAMERA.fx, rtol=1e-9) and cam.size == NGI_CAMERA.size
+    fc = json.loads((out / "footprints.geojson").read_text())
+    for name, r in rows.items():
+        assert r["status"] == "ok", r
+        key = name.removeprefix("3324c_2015_1004_").removesuffix("_RGB.tif")
+        c = np.array([float(r[k]) for k in "xyz"])
+        pose = Pose.from_omega_phi_kappa(c, *(float(r[k]) for k in ("omega", "phi", "kappa")))
+        std = {k: float(r[f"std_{k}"]) for k in ("x", "y", "z", "heading", "pitch", "roll")}
+        # A 72 m DEM: the ground heights the landmarks take are off by up to tens of metres
+        # on the slopes; the reported sd carries the DEM sigma (a tenth of a cell) and must
+        # still cover the error.
+        _check_ngi(pose, std, truth[key])
+        o = oty[name]
+        assert np.allclose([o.x, o.y, o.z], c, atol=2e-3)
+        # The footprint polygon holds the ground point of the true image centre.
+        ring = next(
+            f["geometry"]["coordinates"][0] for f in fc["features"]
+            if f["properties"]["photo"] == name and f["geometry"]["type"] == "Polygon"
+        )  # fmt: skip
+        assert len(ring) >= 4
+        _footprint_holds_nadir(ring, truth[key], fc)
+
+
+def _footprint_holds_nadir(ring: list, truth: Pose, fc: dict) -> None:
+    from matplotlib.path import Path as MPath
+    from pyproj import Transformer
+
+    from georeg.geo.crs import parse_crs
+
+    prj = parse_crs((IO / "ngi_xyz_opk.prj").read_text())
+    lon, lat = Transformer.from_crs(prj, "EPSG:4326", always_xy=True).transform(
+        truth.center[0], truth.center[1]
+    )
+    assert MPath(np.array(ring)[:, :2]).contains_point((lon, lat)), (lon, lat)
+
+
+# -- 4./5. Inputs that are not what the camera describes ---------------------------------------
+
+
+@needs_data
+def test_rpc_satellite_image_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    qb = DATA / "rpc" / "qb2_basic1b.tif"
+    # Even with a frame camera of its size, the QuickBird image is no frame photo.
+    cam = tmp_path / "camera.json"
+    cam.write_text(json.dumps({"focal_px": 8000.0, "size": [850, 1450]}))
+    for camera in (cam, DATA / "rpc" / "rpc_param.yaml"):
+        for cmd in (["solve", "--ortho", NGI / "dem.tif", "--approx-xyzhpr=-55000,-3727000,"
+                     "500000,0,0,0"], ["ortho", "--pose=-55000,-3727000,500000,0,0,0",
+                                       "--out", tmp_path / "o.tif"]):  # fmt: skip
+            code, text = _cli(capsys, cmd[0], qb, *cmd[1:], "--dem", NGI / "dem.tif",
+                              "--camera", camera)  # fmt: skip
+            err = _one_error(code, text)
+            assert "RPC" in err and "frame" in err, err
+            assert not (tmp_path / "o.tif").exists()
+
+
+@needs_data
+def test_half_size_photo_is_named_as_such(
+    ngi_refs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import cv2
+
+    img = read_colour_photo(_photo("05_0182"))
+    half = tmp_path / "3324c_2015_1004_05_0182_RGB.jpg"
+    cv2.imwrite(str(half), cv2.resize(img, (320, 576), interpolation=cv2.INTER_AREA)[..., ::-1])
+    code, text = _cli(
+        capsys, "solve", half, "--ortho", ngi_refs["not_0182"], "--dem", NGI / "dem.tif",
+        "--camera", IO / "ngi_int_param.yaml", "--approx", IO / "ngi_ext_param.geojson",
+    )  # fmt: skip
+    err = _one_error(code, text)
+    assert "320x576" in err and "640x1152" in err and "scaled by 0.5" in err, err
+
+
+# -- 2. The drone frames: their tags as the only prior ------------------------------------------
+
+
+@needs_data
+def test_drone_frame_from_its_tags_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from georeg.camera_formats import read_camera
+
+    with open(IO / "odm_xyz_opk.csv", newline="") as fh:
+        rows = list(csv.reader(fh, delimiter=" ", quotechar="'"))
+    truth = {
+        r[0]: Pose.from_omega_phi_kappa(
+            np.array([float(v) for v in r[1:4]]), *(float(v) for v in r[4:7])
+        )  # fmt: skip
+        for r in rows[1:]
+    }
+    # The camera of the reference is OpenSfM's brown model written out by hand (SOURCE.md /
+    # test_real_drone); solve reads reconstruction.json itself.
+    rec = json.loads((ODM / "opensfm" / "reconstruction.json").read_text())[0]
+    (c,) = rec["cameras"].values()
+    s = 1368
+    camera = Camera((c["focal_x"] * s, c["focal_y"] * s),
+                    (683.5 + c["c_x"] * s, 455.5 + c["c_y"] * s), (1368, 912),
+                    {k: float(c[k]) for k in ("k1", "k2", "k3", "p1", "p2")})  # fmt: skip
+    target = "100_0005_0140"
+    others = {k: ODM / "images" / f"{k}.tif" for k in truth if k != target}
+    ref = _mosaic(tmp_path / "ref.tif", others, truth, camera, DSM, 0.2)
+    out = tmp_path / "r.json"
+    code, text = _cli(
+        capsys, "solve", ODM / "images" / f"{target}.tif", "--ortho", ref, "--dem", DSM,
+        "--camera", ODM / "opensfm" / "reconstruction.json", "--quiet", "--out", out,
+    )  # fmt: skip
+    assert code == 0, text
+    assert "GPS and gimbal tags" in text  # the prior it took, said
+    assert np.isclose(read_camera(ODM / "opensfm" / "reconstruction.json").fx, camera.fx)
+    pose, _ = _result_pose(out)
+    gsd = photo_gsd(truth[target], camera, read_dem(DSM))
+    d = pose.center - truth[target].center
+    assert math.hypot(d[0], d[1]) < 2.0 * gsd and abs(d[2]) < 1.5 * gsd, d
+    assert rotation_angle_deg(pose.R, truth[target].R) < 0.15
