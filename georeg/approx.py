@@ -12,6 +12,8 @@ grid of its CRS (``docs/conventions.md``). It can be read from
   camera parameters (``imageName X Y Z Omega Phi Kappa``, or latitude, longitude, altitude)
   and Agisoft Metashape's camera reference export (:mod:`georeg.approx_metashape`);
 * Orthority's exterior-parameter GeoJSON (:mod:`georeg.approx_geojson`), read as a table;
+* OpenSfM / OpenDroneMap ``reconstruction.json`` shots (:mod:`georeg.approx_opensfm`), read
+  as a table;
 * the command-line strings ``x,y,z,heading,pitch,roll`` and ``x,y,z,omega,phi,kappa``
   (:meth:`ApproxPose.from_string`).
 
@@ -39,6 +41,7 @@ from ._jsonfile import json_kind, read_json
 from ._textfile import read_text
 from .approx_geojson import is_orthority_geojson, read_orthority_geojson
 from .approx_metashape import metashape_header, read_metashape
+from .approx_opensfm import is_opensfm_reconstruction, read_opensfm_shots
 from .errors import InputError
 from .geo.crs import grid_heading, horizontal_crs, parse_crs, transform_points
 from .rotation import hpr_from_opk
@@ -576,6 +579,8 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
             parsed = None
         if is_orthority_geojson(parsed):  # Orthority's exterior parameters: a table too
             return read_orthority_geojson(p, parsed, crs=crs, default_crs=default_crs)
+        if is_opensfm_reconstruction(parsed):  # OpenSfM / ODM shots: a table too
+            return read_opensfm_shots(p, parsed)
         # One photo's APPROX.json (or another JSON) as a flight's table: it said "no photo
         # column ... got '{'".
         kind = json_kind(parsed) if parsed is not None else None
@@ -864,6 +869,10 @@ def read_approx(
                 raise InputError(f"{p}: Orthority exterior parameters; name the photo to pick")
             rows = read_orthority_geojson(p, d, crs=crs, default_crs=default_crs)
             return approx_for_photo(rows, photo, p)
+        if is_opensfm_reconstruction(d):  # OpenSfM / ODM reconstruction.json: its shots
+            if photo is None:
+                raise InputError(f"{p}: an OpenSfM reconstruction; name the photo to pick")
+            return approx_for_photo(read_opensfm_shots(p, d), photo, p)
         user = _resolve(crs)
         if user is None:
             return ApproxPose.from_json(p)

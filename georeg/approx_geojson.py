@@ -95,7 +95,7 @@ def read_orthority_geojson(
         name = props.get("filename")
         if not isinstance(name, str) or not name.strip():
             raise InputError(f"{src}: property 'filename' is missing or not a string")
-        xyz, opk = (_triple(props.get(k), f"{src} ({name}): property '{k}'") for k in _XYZ_OPK)
+        xyz, opk = (triple(props.get(k), f"{src} ({name}): property '{k}'") for k in _XYZ_OPK)
         if name in seen:
             raise InputError(f"{src}: photo '{name}' is listed twice (also feature {seen[name]})")
         seen[name] = i
@@ -109,8 +109,8 @@ def read_orthority_geojson(
     return rows
 
 
-def _triple(v: Any, what: str) -> list[float]:
-    """Three finite JSON numbers."""
+def triple(v: Any, what: str) -> list[float]:
+    """Three finite JSON numbers (not numeric strings: no writer of these files quotes them)."""
     ok = (
         isinstance(v, list)
         and len(v) == 3

@@ -178,6 +178,28 @@ def test_geojson_world_crs_against_approx_crs(tmp_path: Path) -> None:
     assert abs(g.x - (-57682.68)) < 1e-3 and abs(g.y - (-3731579.572)) < 1e-3
 
 
+@needs_data
+def test_opensfm_shots_are_orthoritys_odm_poses() -> None:
+    from georeg.approx import read_approx, read_approx_csv
+
+    # Orthority converted this reconstruction.json into odm_xyz_opk.csv (UTM 51N): the same
+    # poses, to the CSV's rounding (1 mm, 0.001 degrees) — read by flight (the table) and by
+    # solve (the photo's shot).
+    rec = ODM / "opensfm" / "reconstruction.json"
+    oty = {r.name: r.pose for r in read_approx_csv(IO / "odm_xyz_opk.csv", crs="EPSG:32651")}
+    rows = read_approx_csv(rec)
+    assert sorted(r.name for r in rows) == sorted(oty)
+    for r in rows:
+        a, b = r.pose, oty[r.name]
+        assert a.crs.to_epsg() == 32651
+        assert np.allclose([a.x, a.y, a.z], [b.x, b.y, b.z], atol=2e-3), r.name
+        pa, pb = (Pose.from_heading_pitch_roll(np.zeros(3), p.heading, p.pitch, p.roll)
+                  for p in (a, b))  # fmt: skip
+        assert rotation_angle_deg(pa.R, pb.R) < 1e-3, r.name
+        s = read_approx(rec, ODM / "images" / f"{r.name}.tif")
+        assert (s.x, s.heading) == (a.x, a.heading)
+
+
 # -- 2./3. A flight with a noisy prior, a coarser DEM; its products against the AT --------------
 
 
@@ -312,7 +334,7 @@ def test_half_size_photo_is_named_as_such(
 
 
 @needs_data
-def test_drone_frame_from_its_tags_alone(
+def test_drone_frame_from_its_tags_or_reconstruction(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from georeg.camera_formats import read_camera
@@ -336,16 +358,19 @@ def test_drone_frame_from_its_tags_alone(
     target = "100_0005_0140"
     others = {k: ODM / "images" / f"{k}.tif" for k in truth if k != target}
     ref = _mosaic(tmp_path / "ref.tif", others, truth, camera, DSM, 0.2)
-    out = tmp_path / "r.json"
-    code, text = _cli(
-        capsys, "solve", ODM / "images" / f"{target}.tif", "--ortho", ref, "--dem", DSM,
-        "--camera", ODM / "opensfm" / "reconstruction.json", "--quiet", "--out", out,
-    )  # fmt: skip
-    assert code == 0, text
-    assert "GPS and gimbal tags" in text  # the prior it took, said
-    assert np.isclose(read_camera(ODM / "opensfm" / "reconstruction.json").fx, camera.fx)
-    pose, _ = _result_pose(out)
+    recon = ODM / "opensfm" / "reconstruction.json"
+    assert np.isclose(read_camera(recon).fx, camera.fx)
     gsd = photo_gsd(truth[target], camera, read_dem(DSM))
-    d = pose.center - truth[target].center
-    assert math.hypot(d[0], d[1]) < 2.0 * gsd and abs(d[2]) < 1.5 * gsd, d
-    assert rotation_angle_deg(pose.R, truth[target].R) < 0.15
+    # The tags alone (no --approx), then the ODM reconstruction's shot as the prior.
+    for prior in ((), ("--approx", recon)):
+        out = tmp_path / "r.json"
+        code, text = _cli(
+            capsys, "solve", ODM / "images" / f"{target}.tif", "--ortho", ref, "--dem", DSM,
+            "--camera", recon, *prior, "--quiet", "--out", out,
+        )  # fmt: skip
+        assert code == 0, text
+        assert ("GPS and gimbal tags" in text) == (not prior), text  # the prior taken, said
+        pose, _ = _result_pose(out)
+        d = pose.center - truth[target].center
+        assert math.hypot(d[0], d[1]) < 2.0 * gsd and abs(d[2]) < 1.5 * gsd, (prior, d)
+        assert rotation_angle_deg(pose.R, truth[target].R) < 0.15, prior

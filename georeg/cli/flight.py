@@ -49,8 +49,9 @@ Exit status:
     "approx_csv",
     type=click.Path(dir_okay=False, exists=True, path_type=Path),
     default=None,
-    help="Approximate-pose CSV (georeg flight CSV or Orthority exterior CSV or GeoJSON), a "
-    "row per photo. Default: <stem>.approx.json beside each photo (or PHOTOS is a manifest CSV).",
+    help="Approximate-pose table (georeg flight CSV, Orthority exterior CSV or GeoJSON, "
+    "OpenSfM reconstruction.json, ...), a row per photo. Default: <stem>.approx.json beside "
+    "each photo (or PHOTOS is a manifest CSV).",
 )
 @click.option("--approx-crs", default=None, help="CRS of the --approx table if it names none.")
 @dask_options

@@ -181,8 +181,8 @@ def format_result(r: GeoregResult) -> str:
     default=None,
     help="Approximate pose: APPROX.json, or a table with a row per photo (georeg's flight CSV, "
     "Orthority's exterior CSV or GeoJSON, Pix4D's calibrated external parameters, "
-    "Metashape's camera reference export, a drone geotag CSV) whose photo name is PHOTO's "
-    "name or stem.",
+    "Metashape's camera reference export, a drone geotag CSV, OpenSfM's "
+    "reconstruction.json) whose photo name is PHOTO's name or stem.",
 )
 @click.option(
     "--approx-xyzhpr",
