@@ -200,6 +200,34 @@ def test_opensfm_shots_are_orthoritys_odm_poses() -> None:
         assert (s.x, s.heading) == (a.x, a.heading)
 
 
+@needs_data
+def test_ortho_with_orthority_ext_file_as_pose(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Rectifying with the AT's EO file as it is (GeoJSON, radians) gives the orthophoto of the
+    # pose typed in by hand from the CSV (degrees): the same pose to the CSV's rounding
+    # (0.001 deg at 5 km is 0.09 m, under 1/60 of a 6 m cell).
+    truth = _ngi_truth()["05_0182"]
+    h, p, r = truth.heading_pitch_roll()
+    x, y, z = truth.center
+    outs = {}
+    for how, pose in (("file", ["--pose-json", IO / "ngi_ext_param.geojson"]),
+                      ("typed", [f"--pose={x},{y},{z},{h},{p},{r}", "--pose-crs",
+                                 (IO / "ngi_xyz_opk.prj").read_text()])):  # fmt: skip
+        outs[how] = tmp_path / f"{how}.tif"
+        code, text = _cli(
+            capsys, "ortho", _photo("05_0182"), "--dem", NGI / "dem.tif", "--camera",
+            IO / "ngi_int_param.yaml", *pose, "--resolution", "6", "--out", outs[how],
+        )  # fmt: skip
+        assert code == 0, text
+    with rasterio.open(outs["file"]) as a, rasterio.open(outs["typed"]) as b:
+        assert a.transform == b.transform and a.shape == b.shape
+        da, db = a.read().astype(int), b.read().astype(int)
+    seen = (da > 0).any(axis=0) & (db > 0).any(axis=0)
+    assert seen.mean() > 0.8
+    assert np.mean(np.abs(da - db)[:, seen] <= 2) > 0.99
+
+
 # -- 2./3. A flight with a noisy prior, a coarser DEM; its products against the AT --------------
 
 

@@ -148,7 +148,10 @@ def pose_frames_from_result_json(path: Path) -> tuple[Pose, CRS, CRS | None]:
     "pose_json",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="RESULT.json of `georeg solve` (or a synth truth JSON).",
+    help="RESULT.json of `georeg solve` (or a synth truth JSON), or an exterior-orientation "
+    "file with the photo's row, taken as exact: Orthority's exterior CSV or GeoJSON, OpenSfM's "
+    "reconstruction.json, a flight's exterior_orientations.csv (in --pose-crs, else the "
+    "DEM's CRS, if it names none).",
 )
 @click.option("--pose", "pose_text", default=None, help="Pose as x,y,z,heading,pitch,roll.")
 @click.option(
@@ -226,7 +229,9 @@ def ortho_command(
     # 12000 x 9000 photo takes seconds and gigabytes to decode).
     img = read_colour_photo(photo, camera)
     working = None
-    if pose_json is not None:
+    if pose_json is not None and _is_pose_table(pose_json):
+        pose_in, pose_crs = _pose_from_table(pose_json, photo, pose_crs_text, dem)
+    elif pose_json is not None:
         pose_in, pose_crs, working = pose_frames_from_result_json(pose_json)
         _check_result_of_photo(pose_json, photo)
     else:
@@ -253,6 +258,35 @@ def ortho_command(
     centre = (left + grid.transform.a * w_o / 2, top + grid.transform.e * h_o / 2)
     cell = format_cell_size(grid.resolution, grid.crs, at=centre)  # degrees for EPSG:4326
     click.echo(f"wrote {out_path}: {w_o} x {h_o} cells of {cell}, {100.0 * seen:.1f} % seen")
+
+
+def _is_pose_table(path: Path) -> bool:
+    """Whether ``--pose-json`` is a table of poses (a CSV, Orthority's GeoJSON, OpenSfM's
+    reconstruction) rather than one RESULT.json: users orthorectify with the exterior
+    orientation their aerotriangulation or SfM wrote, which said "not valid JSON"."""
+    from ..approx import _starts_with_brace
+    from ..approx_geojson import is_orthority_geojson
+    from ..approx_opensfm import is_opensfm_reconstruction
+
+    if path.suffix.lower() != ".json" and not _starts_with_brace(path):
+        return path.is_file()  # a CSV table (a missing file is reported as a RESULT.json)
+    try:
+        d = read_json(path, "pose file")
+    except InputError:
+        return False  # reported by the RESULT.json reader
+    return is_orthority_geojson(d) or is_opensfm_reconstruction(d)
+
+
+def _pose_from_table(path: Path, photo: Path, crs_text: str | None, dem: Path) -> tuple[Pose, CRS]:
+    """The photo's row of an exterior-orientation table as an exact pose in the table's CRS,
+    else --pose-crs, else the DEM's (as for --pose); the prior's sigmas it carries mean
+    nothing here."""
+    from ..approx import read_approx
+    from ..pipeline import _file_crs
+
+    user = crs_option(crs_text, "--pose-crs")
+    a = read_approx(path, photo, crs=user, default_crs=lambda: _file_crs(dem))
+    return Pose.from_heading_pitch_roll((a.x, a.y, a.z), a.heading, a.pitch, a.roll), a.crs
 
 
 def _check_result_of_photo(pose_json: Path, photo: Path) -> None:
