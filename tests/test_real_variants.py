@@ -228,6 +228,86 @@ def test_ortho_with_orthority_ext_file_as_pose(
     assert np.mean(np.abs(da - db)[:, seen] <= 2) > 0.99
 
 
+@needs_data
+def test_raw_ngi_eo_with_its_prj_file_as_approx_crs(
+    ngi_refs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # ngi/camera_pos_ori.txt: the AT's raw header-less 'name x y z omega phi kappa' with no
+    # CRS beside it; the user names the .prj file as --approx-crs (as gdalwarp -t_srs takes).
+    out = tmp_path / "r.json"
+    code, text = _cli(
+        capsys, "solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
+        NGI / "dem.tif", "--camera", IO / "ngi_int_param.yaml", "--approx",
+        NGI / "camera_pos_ori.txt", "--approx-crs", IO / "ngi_xyz_opk.prj", "--quiet",
+        "--out", out,
+    )  # fmt: skip
+    assert code == 0, text
+    pose, std = _result_pose(out)
+    _check_ngi(pose, std, _ngi_truth()["05_0182"])
+    # A raster named as the CRS is not read as one: one clear line.
+    code, text = _cli(
+        capsys, "solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
+        NGI / "dem.tif", "--camera", IO / "ngi_int_param.yaml", "--approx",
+        NGI / "camera_pos_ori.txt", "--approx-crs", NGI / "dem.tif",
+    )  # fmt: skip
+    assert "--approx-crs" in _one_error(code, text)
+
+
+def _to_lonlat(src: Path, dst: Path) -> Path:
+    from rasterio.warp import Resampling, calculate_default_transform, reproject
+
+    with rasterio.open(src) as s:
+        t, w, h = calculate_default_transform(s.crs, "EPSG:4326", s.width, s.height, *s.bounds)
+        prof = s.profile | {"crs": "EPSG:4326", "transform": t, "width": w, "height": h}
+        with rasterio.open(dst, "w", **prof) as d:
+            for b in range(1, s.count + 1):
+                reproject(rasterio.band(s, b), rasterio.band(d, b), resampling=Resampling.bilinear)
+    return dst
+
+
+@needs_data
+def test_lonlat_ortho_and_dem_with_lonlat_prior(
+    ngi_refs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pyproj import CRS, Proj, Transformer
+
+    # The reference and the DEM reprojected to EPSG:4326 (as the NGI's own ortho tiles come),
+    # the prior as GNSS latitude, longitude and a true heading, 30-40 m and 1-2 deg off.
+    ortho = _to_lonlat(ngi_refs["not_0182"], tmp_path / "ortho4326.tif")
+    dem = _to_lonlat(NGI / "dem.tif", tmp_path / "dem4326.tif")
+    truth = _ngi_truth()["05_0182"]
+    lo25 = CRS.from_user_input((IO / "ngi_xyz_opk.prj").read_text())
+    lon, lat = Transformer.from_crs(lo25, "EPSG:4326", always_xy=True).transform(
+        truth.center[0] + 40.0, truth.center[1] - 30.0
+    )
+    conv = Proj(lo25).get_factors(lon, lat).meridian_convergence  # grid north from true north
+    h, p, r = truth.heading_pitch_roll()
+    approx = tmp_path / "approx.json"
+    approx.write_text(json.dumps({"latitude": lat, "longitude": lon, "altitude": truth.center[2]
+                                  - 25.0, "heading": h + conv + 2.0, "pitch": p - 1.5,
+                                  "roll": r + 1.0}))  # fmt: skip
+    out = tmp_path / "r.json"
+    code, text = _cli(
+        capsys, "solve", _photo("05_0182"), "--ortho", ortho, "--dem", dem, "--camera",
+        IO / "ngi_int_param.yaml", "--approx", approx, "--quiet", "--out", out,
+    )  # fmt: skip
+    assert code == 0, text
+    res = json.loads(out.read_text())
+    crs = CRS.from_wkt(res["crs"]["wkt"])
+    assert crs.to_epsg() == 32735  # a geographic ortho: the result is in its UTM zone
+    x, y = Transformer.from_crs(lo25, crs, always_xy=True).transform(*truth.center[:2])
+    d = np.array(
+        [res["center"]["x"] - x, res["center"]["y"] - y, res["center"]["z"] - truth.center[2]]
+    )
+    gsd = photo_gsd(truth, NGI_CAMERA, read_dem(NGI / "dem.tif"))
+    for i, axis in enumerate("xyz"):
+        assert abs(d[i]) < 3.0 * res["std"][axis] + gsd, (axis, d, res["std"])
+    to_ll = Transformer.from_crs(lo25, "EPSG:4326", always_xy=True)
+    true_h = h + Proj(lo25).get_factors(*to_ll.transform(*truth.center[:2])).meridian_convergence
+    dh = (res["true_heading_deg"] - true_h + 180.0) % 360.0 - 180.0
+    assert abs(dh) < 3.0 * res["std"]["heading"] + 0.02, (dh, res["std"])
+
+
 # -- 2./3. A flight with a noisy prior, a coarser DEM; its products against the AT --------------
 
 

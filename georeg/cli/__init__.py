@@ -55,8 +55,9 @@ def crs_option(value: str | None, option: str) -> Any:
         return None
     from ..geo.crs import horizontal_crs, parse_crs
 
+    text = _crs_file_text(value, option)
     try:
-        crs = parse_crs(value)
+        crs = parse_crs(value if text is None else text)
     except GeoregError as e:
         raise InputError(f"{option}: {str(e).removeprefix('crs: ')}") from None
     h = horizontal_crs(crs)
@@ -66,6 +67,22 @@ def crs_option(value: str | None, option: str) -> Any:
             "or geographic CRS (e.g. EPSG:32734 or EPSG:4326)"
         )
     return crs
+
+
+def _crs_file_text(value: str, option: str) -> str | None:
+    """The CRS text in the file ``value`` names (a ``.prj`` or ``.wkt`` beside the data, as
+    GDAL's ``-t_srs`` and Orthority's ``--crs`` take one), None when ``value`` names no file:
+    the user passing the EO table's ``.prj`` was told its path is not a CRS."""
+    import os
+
+    if "\n" in value or len(value) > 4096 or not os.path.isfile(value):
+        return None
+    try:
+        with open(value, encoding="utf-8-sig") as fh:
+            return fh.read(1 << 20).strip()
+    except (OSError, UnicodeDecodeError) as e:
+        why = e.strerror if isinstance(e, OSError) else "not a text file: give WKT, PROJ or EPSG"
+        raise InputError(f"{option} {value}: cannot read the CRS file ({why})") from None
 
 
 def parse_pose(text: str, option: str = "--pose") -> Any:

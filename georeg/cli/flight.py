@@ -10,6 +10,7 @@ import click
 from . import (
     EXIT_INTERNAL,
     EXIT_USAGE,
+    _crs_file_text,
     camera_option,
     dask_options,
     dem_option,
@@ -133,7 +134,10 @@ def flight_command(
         camera_path,
         out_dir,
         approx=approx_csv,
-        approx_crs=approx_crs,
+        # a .prj file named as the CRS is read here, as for solve's --approx-crs
+        approx_crs=None
+        if approx_crs is None
+        else _crs_file_text(approx_crs, "--approx-crs") or approx_crs,
         workers=workers,
         scheduler=scheduler,
         redo=redo,
