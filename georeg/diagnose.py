@@ -550,7 +550,13 @@ def photo_size_mismatch(size: tuple[int, int], camera_size: tuple[int, int]) -> 
             "camera's size is off by that much (a resized image would differ in proportion)"
         )
     if abs(sx - sy) <= 0.01 * max(sx, sy):
-        return f"the photo is the camera's image scaled by {sx:.3g} (a preview or resized export?)"
+        # Say the remedy: the pose of a resized photo needs the camera resized alike (for
+        # the formats whose focal length and principal point are not in pixels, the size).
+        return (
+            f"the photo is the camera's image scaled by {sx:.3g} (a preview or resized export?):"
+            f" give the full-size photo, or a camera for {w}x{h} (focal_px and principal_point"
+            f" scaled by {sx:.3g}; in an Orthority or OpenSfM file only im_size or width, height)"
+        )
     if w * h * 100 < cw * ch:
         return "the photo is far too small for this camera (a thumbnail or preview?)"
     return "the photo was resized or cropped, or the camera file is another camera's"

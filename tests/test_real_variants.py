@@ -93,8 +93,9 @@ def _one_error(code: int, text: str) -> str:
     return lines[0]
 
 
-def _check_ngi(pose: Pose, std: dict[str, float], truth: Pose) -> None:
-    gsd = photo_gsd(truth, NGI_CAMERA, read_dem(NGI / "dem.tif"))
+def _check_ngi(pose: Pose, std: dict[str, float], truth: Pose, scale: float = 1.0) -> None:
+    """``pose`` against the AT within 3 sd + 1 GSD (of the photo scaled by ``scale``)."""
+    gsd = photo_gsd(truth, NGI_CAMERA, read_dem(NGI / "dem.tif")) / scale
     d = pose.center - truth.center
     for i, axis in enumerate("xyz"):
         assert abs(d[i]) < 3.0 * std[axis] + gsd, (axis, d, std)
@@ -436,6 +437,20 @@ def test_half_size_photo_is_named_as_such(
     )  # fmt: skip
     err = _one_error(code, text)
     assert "320x576" in err and "640x1152" in err and "scaled by 0.5" in err, err
+    # Its advice followed: the Orthority file with im_size [320, 576] (focal and sensor in mm)
+    # is the half-size camera, and the half-size photo solves to the AT at its GSD.
+    text_yaml = (IO / "ngi_int_param.yaml").read_text()
+    assert "im_size: [640, 1152]" in text_yaml
+    cam = tmp_path / "half.yaml"
+    cam.write_text(text_yaml.replace("im_size: [640, 1152]", "im_size: [320, 576]"))
+    out = tmp_path / "r.json"
+    code, text = _cli(
+        capsys, "solve", half, "--ortho", ngi_refs["not_0182"], "--dem", NGI / "dem.tif",
+        "--camera", cam, "--approx", IO / "ngi_ext_param.geojson", "--quiet", "--out", out,
+    )  # fmt: skip
+    assert code == 0, text
+    pose, std = _result_pose(out)
+    _check_ngi(pose, std, _ngi_truth()["05_0182"], scale=0.5)
 
 
 # -- 2. The drone frames: their tags as the only prior ------------------------------------------
