@@ -523,11 +523,20 @@ class ApproxRow:
         Line of the row in the file (1-based).
     pose : ApproxPose
         The row's approximate pose.
+    unit : str
+        What ``line`` counts, for messages: ``"line"`` (a CSV), ``"feature"`` (a GeoJSON),
+        ``"shot"`` (an OpenSfM reconstruction).
     """
 
     name: str
     line: int
     pose: ApproxPose
+    unit: str = "line"
+
+    @property
+    def place(self) -> str:
+        """Where the row is in its file, ``"line 3"`` or ``"feature 3"``."""
+        return f"{self.unit} {self.line}"
 
 
 def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) -> list[ApproxRow]:
@@ -839,7 +848,7 @@ def approx_for_photo(rows: list[ApproxRow], photo: str | Path, source: str | Pat
     hits = [r for s, r in scored if s == best]
     if len(hits) > 1:
         raise InputError(
-            f"{source}: photo {name!r} matches lines {hits[0].line} and {hits[1].line} "
+            f"{source}: photo {name!r} matches {hits[0].unit}s {hits[0].line} and {hits[1].line} "
             f"({hits[0].name!r}, {hits[1].name!r}); give the full file name"
         )
     return hits[0].pose

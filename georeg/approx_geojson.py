@@ -105,7 +105,7 @@ def read_orthority_geojson(
         pose = ApproxPose.from_dict(fields, source=f"{src} ({name})", crs=world)
         if user_crs is not None and file_crs is not None:
             _check_same_place(pose, user_crs, src, "its 'world_crs' member")
-        rows.append(ApproxRow(name, i, pose))
+        rows.append(ApproxRow(name, i, pose, unit="feature"))
     return rows
 
 

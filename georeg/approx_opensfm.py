@@ -116,7 +116,8 @@ def read_opensfm_shots(p: Path, d: Any) -> list[ApproxRow]:
             h, pitch, roll = hpr_from_rotation(R)
             fields = {"x": e0 + c[0], "y": n0 + c[1], "z": alt + c[2],
                       "heading": h, "pitch": pitch, "roll": roll}  # fmt: skip
-            rows.append(ApproxRow(str(name), i, ApproxPose.from_dict(fields, src, crs=utm)))
+            pose = ApproxPose.from_dict(fields, src, crs=utm)
+            rows.append(ApproxRow(str(name), i, pose, unit="shot"))
     if not rows:
         raise InputError(f"{p}: an OpenSfM reconstruction without shots")
     return rows

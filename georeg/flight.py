@@ -202,9 +202,17 @@ def _rows_for(rows: list[ApproxRow], files: list[Path], where: str) -> dict[Path
         scored = [(name_match(row.name, f.name), f) for f in files]
         best = max((s for s, _ in scored), default=0)
         hits = [f for s, f in scored if s == best]
-        at = f"{where}, line {row.line}"
+        at = f"{where}, {row.place}"
         if best == 0:
-            raise InputError(f"{at}: photo {row.name!r} not found{_case_hint(row.name, files)}")
+            hint = _case_hint(row.name, files)
+            found = sum(any(name_match(r.name, f.name) for f in files) for r in rows)
+            if not hint and found:  # the EO of a whole block over a folder of part of it
+                hint = (
+                    f" ({found} of the table's {len(rows)} photos are among the {len(files)} "
+                    "found: every row of the table is flown, so give a table of the photos "
+                    "present, or the folder of them all)"
+                )
+            raise InputError(f"{at}: photo {row.name!r} not found{hint}")
         if len(hits) > 1:
             raise InputError(
                 f"{at}: photo {row.name!r} matches {hits[0].name!r} and {hits[1].name!r}; "
@@ -212,7 +220,7 @@ def _rows_for(rows: list[ApproxRow], files: list[Path], where: str) -> dict[Path
             )
         if hits[0] in out:
             raise InputError(
-                f"{at}: {row.name!r} is photo {hits[0].name!r} again (line {out[hits[0]].line})"
+                f"{at}: {row.name!r} is photo {hits[0].name!r} again ({out[hits[0]].place})"
             )
         out[hits[0]] = row
     return out

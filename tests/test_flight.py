@@ -164,7 +164,9 @@ def test_a_table_row_naming_a_photo_in_another_letter_case_says_so(tmp_path):
         "table or rename the photo)"
     )
     (tmp_path / "f.csv").write_text(head + "DJI_0001.jpg" + pose + "GONE.JPG" + pose)
-    with pytest.raises(InputError, match=r", line 3: photo 'GONE.JPG' not found$"):
+    # No case hint for a photo that is not there; the count of the rows that are instead.
+    gone = r", line 3: photo 'GONE.JPG' not found \(1 of the table's 2 photos are among the 2 "
+    with pytest.raises(InputError, match=gone):
         find_jobs(tmp_path, tmp_path / "f.csv", "EPSG:32734", 0)
 
 

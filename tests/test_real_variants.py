@@ -389,6 +389,26 @@ def test_flight_noisy_geojson_prior_coarse_dem(
         _footprint_holds_nadir(ring, truth[key], fc)
 
 
+@needs_data
+def test_block_eo_over_a_folder_of_part_of_the_block(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The block's EO file over a folder of one strip: every row is flown, so it is refused,
+    # naming the feature (not a "line" of the GeoJSON), the count and what to do.
+    photos = tmp_path / "strip05"
+    photos.mkdir()
+    for k in ("05_0182", "05_0184"):
+        (photos / _photo(k).name).write_bytes(_photo(k).read_bytes())
+    code, text = _cli(
+        capsys, "flight", photos, "--ortho", NGI / "dem.tif", "--dem", NGI / "dem.tif",
+        "--camera", IO / "ngi_int_param.yaml", "--approx", IO / "ngi_ext_param.geojson",
+        "--out", tmp_path / "out",
+    )  # fmt: skip
+    err = _one_error(code, text)
+    assert "feature 3: photo '3324c_2015_1004_06_0251_RGB' not found" in err, err
+    assert "2 of the table's 4 photos are among the 2 found" in err, err
+
+
 def _footprint_holds_nadir(ring: list, truth: Pose, fc: dict) -> None:
     from matplotlib.path import Path as MPath
     from pyproj import Transformer
