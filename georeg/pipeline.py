@@ -522,6 +522,10 @@ def georegister(
     out = make_result(res, adj, camera, scene, out_crs, dem, record)
     out.photo_level = level
     out.template_px = rounds.template_px
+    if first.prior == "as given":  # a retried prior has its own warning (how far off it was)
+        far = _far_from_prior(pose0, out.pose, approx, out.std)
+        if far:
+            out.warnings.append(far)
     return out
 
 
@@ -1972,6 +1976,48 @@ def _warnings(
     elif u.metres != 1.0:
         out.append(f"{scene.dem_path}: heights in {u.name} ({u.source}), converted to metres")
     return out
+
+
+#: Combined sigmas (the prior's and the solution's) beyond which a solved pose is said to
+#: disagree with its approximate pose: 5 sigma is about 1 in 1.7 million for a Gaussian error,
+#: so an honest GNSS/INS prior is not flagged, while a reference that is no orthophoto is (a
+#: raw NGI frame with its nominal geotransform as --ortho gave a pose with z 440 m = 6 sigma
+#: and x 1.5 km = 9 sigma from the exact prior, a small consensus and status ok).
+_PRIOR_SIGMAS = 5.0
+
+
+def _far_from_prior(
+    pose0: Pose, pose: Pose, approx: ApproxPose, std: dict[str, float]
+) -> str | None:
+    """A warning when the solved ``pose`` lies more than :data:`_PRIOR_SIGMAS` combined
+    sigmas from the approximate pose ``pose0`` (both in the working frame) on some axis,
+    naming the worst; None otherwise. Either is then wrong, and the result cannot say which."""
+    d = pose.center - pose0.center
+    dh = [
+        (a - b + 180.0) % 360.0 - 180.0
+        for a, b in zip(pose.heading_pitch_roll(), pose0.heading_pitch_roll(), strict=True)
+    ]
+    axes = [
+        ("x", float(d[0]), approx.sigma_xy_m, "m"),
+        ("y", float(d[1]), approx.sigma_xy_m, "m"),
+        ("z", float(d[2]), approx.sigma_z_m, "m"),
+        *(
+            (k, dh[i], approx.sigma_angle_deg, "deg")
+            for i, k in enumerate(("heading", "pitch", "roll"))
+        ),
+    ]
+    worst = max(axes, key=lambda a: abs(a[1]) / math.hypot(a[2], std.get(a[0], 0.0)))
+    name, off, sigma, unit = worst
+    n = abs(off) / math.hypot(sigma, std.get(name, 0.0))
+    if not n > _PRIOR_SIGMAS:
+        return None
+    return (
+        f"the solved pose is {n:.1f} sigma from the approximate pose in {name} ({off:+.4g} "
+        f"{unit}; sigma {sigma:g} {unit} prior, {std.get(name, 0.0):.3g} {unit} solution): one "
+        "of them is wrong. Check the reference (an --ortho that is not an orthophoto, e.g. a "
+        "frame photo with a nominal geotransform), the prior (another photo's, heights in "
+        "another datum) and its sigmas before using the pose"
+    )
 
 
 def _south_orientated(crs: Any) -> bool:

@@ -105,6 +105,8 @@ def _check_ngi(pose: Pose, std: dict[str, float], truth: Pose, scale: float = 1.
 
 def _result_pose(path: Path) -> tuple[Pose, dict[str, float]]:
     r = json.loads(path.read_text())
+    # A good solve from an honest prior is not flagged as disagreeing with it.
+    assert not any("from the approximate pose" in w for w in r["warnings"]), r["warnings"]
     c = np.array([r["center"][k] for k in "xyz"])
     pose = Pose.from_heading_pitch_roll(c, r["heading_deg"], r["pitch_deg"], r["roll_deg"])
     return pose, {k: float(v) for k, v in r["std"].items()}
@@ -307,6 +309,33 @@ def test_lonlat_ortho_and_dem_with_lonlat_prior(
     true_h = h + Proj(lo25).get_factors(*to_ll.transform(*truth.center[:2])).meridian_convergence
     dh = (res["true_heading_deg"] - true_h + 180.0) % 360.0 - 180.0
     assert abs(dh) < 3.0 * res["std"]["heading"] + 0.02, (dh, res["std"])
+
+
+@needs_data
+@pytest.mark.parametrize("ref, target", [("05_0184", "05_0182"), ("06_0251", "06_0253")])
+def test_raw_frame_as_ortho_is_not_a_silent_pose(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], ref: str, target: str
+) -> None:
+    # The NGI frames carry a nominal geotransform (SOURCE.md: not an orthorectification); one
+    # given as the reference ortho, with the exact AT pose as the prior, gave a pose 0.4-1 km
+    # off with status ok and no word. Now it is refused or the result says it disagrees with
+    # the prior.
+    out = tmp_path / "r.json"
+    code, text = _cli(
+        capsys, "solve", _photo(target), "--ortho", _photo(ref), "--dem", NGI / "dem.tif",
+        "--camera", IO / "ngi_int_param.yaml", "--approx", IO / "ngi_ext_param.geojson",
+        "--quiet", "--out", out,
+    )  # fmt: skip
+    if code == 2:
+        _one_error(code, text)
+        return
+    assert code == 0, text
+    r = json.loads(out.read_text())
+    c = np.array([r["center"][k] for k in "xyz"])
+    truth = _ngi_truth()[target]
+    if np.linalg.norm(c - truth.center) > 3.0 * math.hypot(*(r["std"][k] for k in "xyz")):
+        said = [w for w in r["warnings"] if "sigma from the approximate pose" in w]
+        assert said and f"WARNING: {said[0]}" in text, r["warnings"]
 
 
 # -- 2./3. A flight with a noisy prior, a coarser DEM; its products against the AT --------------
