@@ -28,6 +28,7 @@ import io
 import json
 import math
 import re
+import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from numbers import Real
@@ -612,6 +613,11 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
     elif _looks_legacy(first):
         header, header_line, data = list(_LEGACY_COLUMNS), 0, lines
     else:
+        if _is_camera_file(p):
+            raise InputError(
+                f"{p}: a camera file (interior orientation), not a table of poses: give it as "
+                "--camera"
+            )
         raise InputError(
             f"{p}, line {first_line}: no photo column: the header needs 'filename' (or "
             f"'photo', 'image', 'imageName'), x, y, z (or latitude, longitude, altitude) and "
@@ -714,6 +720,30 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
 #: Largest angle (deg) between a row's heading, pitch, roll and its omega, phi, kappa: beyond
 #: the rounding of written angles (georeg writes 1e-4 deg or finer), far below a mix-up.
 _BOTH_ATTITUDES_TOL_DEG = 0.01
+
+
+#: Set while one reader probes a file with the other (a camera file given as --approx, a
+#: pose table given as --camera), so that neither probes back.
+_probing: list[bool] = [False]
+
+
+def _is_camera_file(p: Path) -> bool:
+    """Whether ``p`` reads as a camera file (an Orthority YAML, an OpenCV calibration, a
+    COLMAP cameras.txt given as --approx), for the message only."""
+    from .camera_formats import read_camera
+
+    if _probing[0]:
+        return False
+    _probing[0] = True
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            read_camera(p, size=(1000, 1000))
+    except Exception:  # noqa: BLE001 - only a hint for a message
+        return False
+    finally:
+        _probing[0] = False
+    return True
 
 
 def _check_same_rotation(pose: ApproxPose, opk: list[float], src: str) -> None:

@@ -267,10 +267,16 @@ def _from_data(data: Any, p: Path, name: str | None, size: _Size = None) -> Came
             f"reconstruction list, got a list; {_ACCEPTED}"
         )
     if not isinstance(data, Mapping):
+        if isinstance(data, str) and _is_pose_table(p):
+            raise InputError(f"{p}: {_POSES}")
         raise InputError(
             f"{p}: not a camera file (the content is a {type(data).__name__}, not a mapping); "
             f"{_ACCEPTED}"
         )
+    from .approx_geojson import is_orthority_geojson
+
+    if is_orthority_geojson(data):  # its "type" key made it an Orthority camera missing im_size
+        raise InputError(f"{p}: Orthority exterior parameters (GeoJSON), {_POSES}")
     if not data:
         raise InputError(f"{p}: empty object: no camera fields; {_ACCEPTED}")
     keys = set(data)
@@ -314,6 +320,25 @@ def _from_data(data: Any, p: Path, name: str | None, size: _Size = None) -> Came
     if other:
         raise InputError(f"{p}: this is {other}, not a camera file; {_ACCEPTED}")
     raise InputError(f"{p}: not a recognised camera file (top-level keys {shown}); {_ACCEPTED}")
+
+
+# A file of poses given as the camera: said, rather than "not a mapping" or a missing field.
+_POSES = "a table of camera poses (exterior orientation), not a camera file: give it as --approx"
+
+
+def _is_pose_table(p: Path) -> bool:
+    """Whether ``p`` reads as a table of approximate poses (for the message only)."""
+    from .approx import _probing, read_approx_csv
+
+    if _probing[0]:
+        return False
+    _probing[0] = True
+    try:
+        return bool(read_approx_csv(p, default_crs="EPSG:4326"))
+    except Exception:  # noqa: BLE001 - only a hint for a message
+        return False
+    finally:
+        _probing[0] = False
 
 
 def _build(where: str, make: Callable[[], _T]) -> _T:

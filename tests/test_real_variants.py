@@ -338,6 +338,31 @@ def test_raw_frame_as_ortho_is_not_a_silent_pose(
         assert said and f"WARNING: {said[0]}" in text, r["warnings"]
 
 
+@needs_data
+@pytest.mark.parametrize(
+    "camera, approx, words",
+    [
+        (IO / "ngi_ext_param.geojson", IO / "ngi_ext_param.geojson", "give it as --approx"),
+        (IO / "ngi_xyz_opk.csv", IO / "ngi_ext_param.geojson", "give it as --approx"),
+        (IO / "ngi_int_param.yaml", IO / "ngi_int_param.yaml", "give it as --camera"),
+    ],
+    ids=["geojson-as-camera", "csv-as-camera", "int-param-as-approx"],
+)
+def test_orthority_files_swapped(
+    ngi_refs: dict[str, Path], capsys: pytest.CaptureFixture[str], camera: Path, approx: Path,
+    words: str,
+) -> None:  # fmt: skip
+    # Orthority's interior and exterior files given the other way round: said so (it was
+    # "Orthority field 'im_size' is missing", "the content is a str", "no photo column").
+    code, text = _cli(
+        capsys, "solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
+        NGI / "dem.tif", "--camera", camera, "--approx", approx,
+    )  # fmt: skip
+    err = _one_error(code, text)
+    bad = camera if "approx" in words else approx
+    assert f"{bad}: " in err and words in err, err
+
+
 # -- 2./3. A flight with a noisy prior, a coarser DEM; its products against the AT --------------
 
 
