@@ -440,7 +440,7 @@ def test_flight_noisy_geojson_prior_coarse_dem(
             if f["properties"]["photo"] == name and f["geometry"]["type"] == "Polygon"
         )  # fmt: skip
         assert len(ring) >= 4
-        _footprint_holds_nadir(ring, truth[key], fc)
+        _footprint_matches_the_at(ring, truth[key])
 
 
 @needs_data
@@ -463,17 +463,22 @@ def test_block_eo_over_a_folder_of_part_of_the_block(
     assert "2 of the table's 4 photos are among the 2 found" in err, err
 
 
-def _footprint_holds_nadir(ring: list, truth: Pose, fc: dict) -> None:
-    from matplotlib.path import Path as MPath
+def _footprint_matches_the_at(ring: list, truth: Pose) -> None:
+    """The flight's footprint polygon (WGS 84) against the AT footprint (the frame's ground
+    points on the 24 m DEM with the AT pose), both as convex hulls. Pose errors of ~10 m and
+    ~0.1 deg (the reported sd) move the edges by ~20 m at 4.8 km above ground, ~1 % of the
+    3.7 km frame width: intersection over union above 0.97; the true nadir point inside."""
     from pyproj import Transformer
+    from shapely.geometry import MultiPoint, Point, Polygon
 
-    from georeg.geo.crs import parse_crs
-
-    prj = parse_crs((IO / "ngi_xyz_opk.prj").read_text())
-    lon, lat = Transformer.from_crs(prj, "EPSG:4326", always_xy=True).transform(
-        truth.center[0], truth.center[1]
-    )
-    assert MPath(np.array(ring)[:, :2]).contains_point((lon, lat)), (lon, lat)
+    lo25 = (IO / "ngi_xyz_opk.prj").read_text()
+    to_ll = Transformer.from_crs(lo25, "EPSG:4326", always_xy=True)
+    at = photo_footprint(truth, NGI_CAMERA, read_dem(NGI / "dem.tif"))
+    hull = MultiPoint(np.column_stack(to_ll.transform(at[:, 0], at[:, 1]))).convex_hull
+    fp = Polygon(np.array(ring)[:, :2]).convex_hull  # the ring follows the relief; hulls compare
+    iou = fp.intersection(hull).area / fp.union(hull).area
+    assert iou > 0.97, iou
+    assert fp.contains(Point(*to_ll.transform(truth.center[0], truth.center[1])))
 
 
 # -- 4./5. Inputs that are not what the camera describes ---------------------------------------
