@@ -522,7 +522,9 @@ def georegister(
     out = make_result(res, adj, camera, scene, out_crs, dem, record)
     out.photo_level = level
     out.template_px = rounds.template_px
-    if first.prior == "as given":  # a retried prior has its own warning (how far off it was)
+    # A retried prior has its own warning (how far off it was); a global-search candidate's
+    # image-anchored prior is not described by its sigmas alone.
+    if first.prior == "as given" and approx.pose_cov is None:
         far = _far_from_prior(pose0, out.pose, approx, out.std)
         if far:
             out.warnings.append(far)
