@@ -43,7 +43,7 @@ from ._textfile import read_text
 from .approx_geojson import is_orthority_geojson, read_orthority_geojson
 from .approx_metashape import metashape_header, read_metashape
 from .approx_opensfm import is_opensfm_reconstruction, read_opensfm_shots
-from .errors import InputError
+from .errors import GeoregError, InputError
 from .geo.crs import grid_heading, horizontal_crs, parse_crs, transform_points
 from .rotation import hpr_from_opk
 
@@ -524,6 +524,9 @@ class ApproxRow:
         Line of the row in the file (1-based).
     pose : ApproxPose
         The row's approximate pose.
+    camera : str or None
+        The camera the row names (Orthority's ``camera`` column or property, an OpenSfM
+        shot's ``camera``): which of a multi-camera file's cameras took the photo.
     unit : str
         What ``line`` counts, for messages: ``"line"`` (a CSV), ``"feature"`` (a GeoJSON),
         ``"shot"`` (an OpenSfM reconstruction).
@@ -533,6 +536,7 @@ class ApproxRow:
     line: int
     pose: ApproxPose
     unit: str = "line"
+    camera: str | None = None
 
     @property
     def place(self) -> str:
@@ -654,6 +658,7 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
     )
     # A results table's failed rows (status 'failed', no pose) give no prior.
     status_col = header.index("status") if "status" in header else None
+    cam_col = header.index("camera") if "camera" in header else None  # Orthority's
     needs_world = pos_kind == "xyz" or att_kind == "opk"
 
     prj = p.with_suffix(".prj")
@@ -711,7 +716,8 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
             _check_same_rotation(pose, opk, src)
         if user_crs is not None and file_crs is not None and row_crs is file_crs:
             _check_same_place(pose, user_crs, src, prj.name)
-        rows.append(ApproxRow(name, line, pose))
+        cam = rec[cam_col].strip() if cam_col is not None else ""
+        rows.append(ApproxRow(name, line, pose, camera=cam or None))
     if not rows:
         raise InputError(f"{p}: no rows after the header (one row per photo)")
     return rows
@@ -925,6 +931,31 @@ def read_approx(
         raise InputError(f"{p}: a CSV table of photos; name the photo to pick its row")
     rows = read_approx_csv(p, crs=crs, default_crs=default_crs)
     return approx_for_photo(rows, photo, p)
+
+
+def camera_of_photo(path: str | Path, photo: str | Path) -> str | None:
+    """The camera the --approx table's row of ``photo`` names (Orthority's ``camera``
+    column or property, an OpenSfM shot's), None when it names none or the file is no table
+    (its errors are the reader's, reported when the pose is read)."""
+    p = Path(path)
+    try:
+        if p.suffix.lower() == ".json" or _starts_with_brace(p):
+            d = read_json(p, "approximate pose file")
+            if is_orthority_geojson(d):
+                rows = read_orthority_geojson(p, d, default_crs="EPSG:4326")
+            elif is_opensfm_reconstruction(d):
+                rows = read_opensfm_shots(p, d)
+            else:
+                return None
+        else:
+            rows = read_approx_csv(p, default_crs="EPSG:4326")
+        name = Path(photo).name
+        scored = [(name_match(r.name, name), r) for r in rows]
+        best = max((s for s, _ in scored), default=0)
+        hits = [r for s, r in scored if s == best and s > 0]
+    except GeoregError:
+        return None
+    return hits[0].camera if len(hits) == 1 else None
 
 
 def _starts_with_brace(p: Path) -> bool:

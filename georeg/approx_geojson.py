@@ -105,7 +105,9 @@ def read_orthority_geojson(
         pose = ApproxPose.from_dict(fields, source=f"{src} ({name})", crs=world)
         if user_crs is not None and file_crs is not None:
             _check_same_place(pose, user_crs, src, "its 'world_crs' member")
-        rows.append(ApproxRow(name, i, pose, unit="feature"))
+        cam = props.get("camera")
+        cam = cam if isinstance(cam, str) and cam.strip() else None
+        rows.append(ApproxRow(name, i, pose, unit="feature", camera=cam))
     return rows
 
 

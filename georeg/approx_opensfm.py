@@ -117,7 +117,9 @@ def read_opensfm_shots(p: Path, d: Any) -> list[ApproxRow]:
             fields = {"x": e0 + c[0], "y": n0 + c[1], "z": alt + c[2],
                       "heading": h, "pitch": pitch, "roll": roll}  # fmt: skip
             pose = ApproxPose.from_dict(fields, src, crs=utm)
-            rows.append(ApproxRow(str(name), i, pose, unit="shot"))
+            cam = shot.get("camera")
+            cam = cam if isinstance(cam, str) and cam else None
+            rows.append(ApproxRow(str(name), i, pose, unit="shot", camera=cam))
     if not rows:
         raise InputError(f"{p}: an OpenSfM reconstruction without shots")
     return rows

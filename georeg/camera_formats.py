@@ -169,7 +169,10 @@ def _of_size(p: Path, ids: list[str], size: tuple[int, int], several: str) -> Ca
     if len(fits) == 1:
         return _read(p, fits[0])
     how = "none" if not fits else f"{len(fits)} ({', '.join(map(repr, fits))})"
-    raise InputError(f"{several}; {how} of them has the photo's size {size[0]} x {size[1]}")
+    msg = f"{several}; {how} of them has the photo's size {size[0]} x {size[1]}"
+    # Still several: a caller that knows the photo's camera by name (an exterior file's
+    # camera column) can pick it.
+    raise _SeveralCameras(msg, fits) if fits else InputError(msg)
 
 
 # -- reading and detection ----------------------------------------------------------------

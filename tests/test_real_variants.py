@@ -164,6 +164,29 @@ def test_solve_with_orthority_camera_and_geojson(
 
 
 @needs_data
+def test_multi_camera_file_takes_the_camera_the_ext_file_names(
+    ngi_refs: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Two cameras of one size (a twin-camera rig): the GeoJSON's 'camera' property picks the
+    # DMC; the CSV, which names none, is refused as before.
+    text = (IO / "ngi_int_param.yaml").read_text()
+    other = text.replace("Integraph DMC:", "Other DMC:").replace(
+        "focal_len: 120.0", "focal_len: 100.0"
+    )
+    cams = tmp_path / "two.yaml"
+    cams.write_text(other + text)
+    out = tmp_path / "r.json"
+    args = ["solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
+            NGI / "dem.tif", "--camera", cams, "--quiet", "--out", out]  # fmt: skip
+    code, text_out = _cli(capsys, *args, "--approx", IO / "ngi_ext_param.geojson")
+    assert code == 0, text_out
+    pose, std = _result_pose(out)
+    _check_ngi(pose, std, _ngi_truth()["05_0182"])
+    code, text_out = _cli(capsys, *args, "--approx", IO / "ngi_xyz_opk.csv")
+    assert "2 cameras" in _one_error(code, text_out)
+
+
+@needs_data
 def test_geojson_world_crs_against_approx_crs(tmp_path: Path) -> None:
     from georeg.approx import read_approx
     from georeg.errors import InputError

@@ -397,7 +397,7 @@ def solve_command(
             # The headers only (the pipeline reads them again): a bad raster is then said
             # before the compile notice.
             check_raster(path)
-        scan, camera = _camera(photo, camera_path, frame_image)
+        scan, camera = _camera(photo, camera_path, frame_image, approx_path)
         approx = _approx(photo, ortho, a_crs, approx_path, approx_xyzhpr, approx_opk)
         from_tags = None
         if approx is None and not searched and scan is None:
@@ -465,7 +465,7 @@ def solve_command(
 
 
 def _camera(
-    photo: Path, camera_path: Path, frame_image: Path | None
+    photo: Path, camera_path: Path, frame_image: Path | None, approx_path: Path | None = None
 ) -> tuple[RectifiedScan | None, Camera]:
     """(scan, camera): a film camera's scan resampled into its frame image, or the camera
     file's camera, checked against the photo's header."""
@@ -479,10 +479,20 @@ def _camera(
         raise InputError(
             f"--frame-image needs a film camera (fiducials_mm); {camera_path} is not one"
         )
+    from ..camera_formats import _SeveralCameras
     from ..photo import photo_size
 
-    # A file of several cameras gives the one of the photo's size.
-    camera = read_camera(camera_path, size=lambda: photo_size(photo))
+    # A file of several cameras gives the one of the photo's size, else the one the --approx
+    # table's row names (Orthority's exterior files name each photo's camera).
+    try:
+        camera = read_camera(camera_path, size=lambda: photo_size(photo))
+    except _SeveralCameras:
+        from ..approx import camera_of_photo
+
+        named = camera_of_photo(approx_path, photo) if approx_path is not None else None
+        if named is None:
+            raise
+        camera = read_camera(camera_path, name=named)
     check_photo_size(photo, camera)  # as the pipeline does first, before the compile notice
     return None, camera
 
