@@ -11,6 +11,9 @@ grid of its CRS (``docs/conventions.md``). It can be read from
   ``filename,latitude,longitude,altitude,roll,pitch,yaw``), Pix4D's calibrated external
   camera parameters (``imageName X Y Z Omega Phi Kappa``, or latitude, longitude, altitude)
   and Agisoft Metashape's camera reference export (:mod:`georeg.approx_metashape`);
+* Orthority's exterior-parameter GeoJSON (:mod:`georeg.approx_geojson`), read as a table;
+* OpenSfM / OpenDroneMap ``reconstruction.json`` shots (:mod:`georeg.approx_opensfm`), read
+  as a table;
 * the command-line strings ``x,y,z,heading,pitch,roll`` and ``x,y,z,omega,phi,kappa``
   (:meth:`ApproxPose.from_string`).
 
@@ -37,8 +40,10 @@ from pyproj import CRS
 
 from ._jsonfile import json_kind, read_json
 from ._textfile import check_last_row_whole, read_text
+from .approx_geojson import is_orthority_geojson, read_orthority_geojson
 from .approx_metashape import metashape_header, read_metashape
-from .errors import InputError
+from .approx_opensfm import is_opensfm_reconstruction, read_opensfm_shots
+from .errors import GeoregError, InputError
 from .geo.crs import geocentric_hint, grid_heading, horizontal_crs, parse_crs, transform_points
 from .rotation import hpr_from_opk
 
@@ -522,11 +527,24 @@ class ApproxRow:
         Line of the row in the file (1-based).
     pose : ApproxPose
         The row's approximate pose.
+    camera : str or None
+        The camera the row names (Orthority's ``camera`` column or property, an OpenSfM
+        shot's ``camera``): which of a multi-camera file's cameras took the photo.
+    unit : str
+        What ``line`` counts, for messages: ``"line"`` (a CSV), ``"feature"`` (a GeoJSON),
+        ``"shot"`` (an OpenSfM reconstruction).
     """
 
     name: str
     line: int
     pose: ApproxPose
+    unit: str = "line"
+    camera: str | None = None
+
+    @property
+    def place(self) -> str:
+        """Where the row is in its file, ``"line 3"`` or ``"feature 3"``."""
+        return f"{self.unit} {self.line}"
 
 
 def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) -> list[ApproxRow]:
@@ -572,12 +590,17 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
         return read_metashape(p, raw, crs=crs, default_crs=default_crs)
     text = _without_leading_comments(raw)
     if text.lstrip().startswith(("{", "[")):
+        try:
+            parsed = json.loads(text)
+        except (ValueError, RecursionError):
+            parsed = None
+        if is_orthority_geojson(parsed):  # Orthority's exterior parameters: a table too
+            return read_orthority_geojson(p, parsed, crs=crs, default_crs=default_crs)
+        if is_opensfm_reconstruction(parsed):  # OpenSfM / ODM shots: a table too
+            return read_opensfm_shots(p, parsed)
         # One photo's APPROX.json (or another JSON) as a flight's table: it said "no photo
         # column ... got '{'".
-        try:
-            kind = json_kind(json.loads(text))
-        except (ValueError, RecursionError):
-            kind = None
+        kind = json_kind(parsed) if parsed is not None else None
         what = {"approx": "an APPROX.json, one photo's prior", "result": "a RESULT.json",
                 "camera": "a camera file", "truth": "a truth file of georeg synth"}.get(
             kind or "", "a JSON file"
@@ -599,6 +622,11 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
         header, header_line, data = list(_LEGACY_COLUMNS), 0, lines
         check_last_row_whole(p, text, data)
     else:
+        if _is_camera_file(p):
+            raise InputError(
+                f"{p}: a camera file (interior orientation), not a table of poses: give it as "
+                "--camera"
+            )
         raise InputError(
             f"{p}, line {first_line}: no photo column: the header needs 'filename' (or "
             f"'photo', 'image', 'imageName'), x, y, z (or latitude, longitude, altitude) and "
@@ -635,6 +663,7 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
     )
     # A results table's failed rows (status 'failed', no pose) give no prior.
     status_col = header.index("status") if "status" in header else None
+    cam_col = header.index("camera") if "camera" in header else None  # Orthority's
     needs_world = pos_kind == "xyz" or att_kind == "opk"
 
     prj = p.with_suffix(".prj")
@@ -694,7 +723,8 @@ def read_approx_csv(path: str | Path, crs: Any = None, default_crs: Any = None) 
             _check_same_rotation(pose, opk, src)
         if user_crs is not None and file_crs is not None and row_crs is file_crs:
             _check_same_place(pose, user_crs, src, prj.name)
-        rows.append(ApproxRow(name, line, pose))
+        cam = rec[cam_col].strip() if cam_col is not None else ""
+        rows.append(ApproxRow(name, line, pose, camera=cam or None))
     if not rows:
         raise InputError(f"{p}: no rows after the header (one row per photo)")
     if gon:
@@ -729,6 +759,30 @@ def _beyond_a_turn(d: Mapping[str, Any], src: str) -> str:
 #: Largest angle (deg) between a row's heading, pitch, roll and its omega, phi, kappa: beyond
 #: the rounding of written angles (georeg writes 1e-4 deg or finer), far below a mix-up.
 _BOTH_ATTITUDES_TOL_DEG = 0.01
+
+
+#: Set while one reader probes a file with the other (a camera file given as --approx, a
+#: pose table given as --camera), so that neither probes back.
+_probing: list[bool] = [False]
+
+
+def _is_camera_file(p: Path) -> bool:
+    """Whether ``p`` reads as a camera file (an Orthority YAML, an OpenCV calibration, a
+    COLMAP cameras.txt given as --approx), for the message only."""
+    from .camera_formats import read_camera
+
+    if _probing[0]:
+        return False
+    _probing[0] = True
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            read_camera(p, size=(1000, 1000))
+    except Exception:  # noqa: BLE001 - only a hint for a message
+        return False
+    finally:
+        _probing[0] = False
+    return True
 
 
 def _check_same_rotation(pose: ApproxPose, opk: list[float], src: str) -> None:
@@ -863,7 +917,7 @@ def approx_for_photo(rows: list[ApproxRow], photo: str | Path, source: str | Pat
     hits = [r for s, r in scored if s == best]
     if len(hits) > 1:
         raise InputError(
-            f"{source}: photo {name!r} matches lines {hits[0].line} and {hits[1].line} "
+            f"{source}: photo {name!r} matches {hits[0].unit}s {hits[0].line} and {hits[1].line} "
             f"({hits[0].name!r}, {hits[1].name!r}); give the full file name"
         )
     return hits[0].pose
@@ -878,20 +932,30 @@ def read_approx(
 ) -> ApproxPose:
     """The approximate pose of ``photo`` from APPROX.json or from a CSV table.
 
-    A ``.json`` file, or one whose text starts with ``{``, is APPROX.json; anything else is
-    read as a CSV table (:func:`read_approx_csv`) and the row of ``photo`` is picked by its
-    name or stem (:func:`approx_for_photo`). ``crs`` (``--approx-crs``) is the CRS of a file
-    that names none, and must put the camera where the file's own does; ``default_crs``
-    serves the CSV only.
+    A ``.json`` file, or one whose text starts with ``{``, is APPROX.json, or Orthority's
+    exterior-parameter GeoJSON (:mod:`georeg.approx_geojson`: the feature of ``photo``, by
+    name as for a table); anything else is read as a CSV table (:func:`read_approx_csv`)
+    and the row of ``photo`` is picked by its name or stem (:func:`approx_for_photo`).
+    ``crs`` (``--approx-crs``) is the CRS of a file that names none, and must put the camera
+    where the file's own does; ``default_crs`` serves the tables only.
     """
     p = Path(path)
     if p.suffix.lower() == ".json" or _starts_with_brace(p):
+        d = read_json(p, "approximate pose file")
+        if is_orthority_geojson(d):  # Orthority's exterior parameters: a photo per feature
+            if photo is None:
+                raise InputError(f"{p}: Orthority exterior parameters; name the photo to pick")
+            rows = read_orthority_geojson(p, d, crs=crs, default_crs=default_crs)
+            return approx_for_photo(rows, photo, p)
+        if is_opensfm_reconstruction(d):  # OpenSfM / ODM reconstruction.json: its shots
+            if photo is None:
+                raise InputError(f"{p}: an OpenSfM reconstruction; name the photo to pick")
+            return approx_for_photo(read_opensfm_shots(p, d), photo, p)
         user = _resolve(crs)
         if user is None:
             return ApproxPose.from_json(p)
         # --approx-crs with an APPROX.json: the CRS of a file without one; beside the file's
         # own, the two must agree (as for a table's .prj), else one would be ignored silently.
-        d = read_json(p, "approximate pose file")
         pose = ApproxPose.from_dict(d, source=str(p), json_numbers=True, crs=user)
         if isinstance(d, Mapping) and "crs" in d:
             _check_same_place(pose, user, str(p), "its 'crs' field")
@@ -900,6 +964,31 @@ def read_approx(
         raise InputError(f"{p}: a CSV table of photos; name the photo to pick its row")
     rows = read_approx_csv(p, crs=crs, default_crs=default_crs)
     return approx_for_photo(rows, photo, p)
+
+
+def camera_of_photo(path: str | Path, photo: str | Path) -> str | None:
+    """The camera the --approx table's row of ``photo`` names (Orthority's ``camera``
+    column or property, an OpenSfM shot's), None when it names none or the file is no table
+    (its errors are the reader's, reported when the pose is read)."""
+    p = Path(path)
+    try:
+        if p.suffix.lower() == ".json" or _starts_with_brace(p):
+            d = read_json(p, "approximate pose file")
+            if is_orthority_geojson(d):
+                rows = read_orthority_geojson(p, d, default_crs="EPSG:4326")
+            elif is_opensfm_reconstruction(d):
+                rows = read_opensfm_shots(p, d)
+            else:
+                return None
+        else:
+            rows = read_approx_csv(p, default_crs="EPSG:4326")
+        name = Path(photo).name
+        scored = [(name_match(r.name, name), r) for r in rows]
+        best = max((s for s, _ in scored), default=0)
+        hits = [r for s, r in scored if s == best and s > 0]
+    except GeoregError:
+        return None
+    return hits[0].camera if len(hits) == 1 else None
 
 
 def _starts_with_brace(p: Path) -> bool:

@@ -179,7 +179,10 @@ def _of_size(p: Path, ids: list[str], size: tuple[int, int], several: str) -> Ca
     if len(fits) == 1:
         return _read(p, fits[0])
     how = "none" if not fits else f"{len(fits)} ({', '.join(map(repr, fits))})"
-    raise InputError(f"{several}; {how} of them has the photo's size {size[0]} x {size[1]}")
+    msg = f"{several}; {how} of them has the photo's size {size[0]} x {size[1]}"
+    # Still several: a caller that knows the photo's camera by name (an exterior file's
+    # camera column) can pick it.
+    raise _SeveralCameras(msg, fits) if fits else InputError(msg)
 
 
 # -- reading and detection ----------------------------------------------------------------
@@ -277,10 +280,16 @@ def _from_data(data: Any, p: Path, name: str | None, size: _Size = None) -> Came
             f"reconstruction list, got a list; {_ACCEPTED}"
         )
     if not isinstance(data, Mapping):
+        if isinstance(data, str) and _is_pose_table(p):
+            raise InputError(f"{p}: {_POSES}")
         raise InputError(
             f"{p}: not a camera file (the content is a {type(data).__name__}, not a mapping); "
             f"{_ACCEPTED}"
         )
+    from .approx_geojson import is_orthority_geojson
+
+    if is_orthority_geojson(data):  # its "type" key made it an Orthority camera missing im_size
+        raise InputError(f"{p}: Orthority exterior parameters (GeoJSON), {_POSES}")
     if not data:
         raise InputError(f"{p}: empty object: no camera fields; {_ACCEPTED}")
     keys = set(data)
@@ -324,6 +333,25 @@ def _from_data(data: Any, p: Path, name: str | None, size: _Size = None) -> Came
     if other:
         raise InputError(f"{p}: this is {other}, not a camera file; {_ACCEPTED}")
     raise InputError(f"{p}: not a recognised camera file (top-level keys {shown}); {_ACCEPTED}")
+
+
+# A file of poses given as the camera: said, rather than "not a mapping" or a missing field.
+_POSES = "a table of camera poses (exterior orientation), not a camera file: give it as --approx"
+
+
+def _is_pose_table(p: Path) -> bool:
+    """Whether ``p`` reads as a table of approximate poses (for the message only)."""
+    from .approx import _probing, read_approx_csv
+
+    if _probing[0]:
+        return False
+    _probing[0] = True
+    try:
+        return bool(read_approx_csv(p, default_crs="EPSG:4326"))
+    except Exception:  # noqa: BLE001 - only a hint for a message
+        return False
+    finally:
+        _probing[0] = False
 
 
 def _build(where: str, make: Callable[[], _T]) -> _T:
@@ -683,6 +711,14 @@ def _orthority_camera(entries: Mapping[Any, Any], p: Path, name: str | None) -> 
 
 
 def _orthority_params(d: Mapping[str, Any]) -> Camera:
+    if "rpc" in d or str(d.get("type", "")).lower() == "rpc":
+        # Orthority's RPC camera (a satellite image's rational polynomial model) has no focal
+        # length nor pose: "field 'type' is missing" would send the user after the wrong fix.
+        raise InputError(
+            "Orthority RPC parameters (a satellite pushbroom image's rational polynomial "
+            "model), not a frame camera: georeg solves frame-camera poses only; orthorectify "
+            "the image with its RPCs (Orthority's oty rpc, gdalwarp -rpc)"
+        )
     for key in ("type", "im_size", "focal_len"):
         if key not in d:
             raise InputError(f"Orthority field '{key}' is missing")

@@ -10,6 +10,7 @@ import click
 from . import (
     EXIT_INTERNAL,
     EXIT_USAGE,
+    _crs_file_text,
     camera_option,
     dask_options,
     dem_option,
@@ -54,8 +55,9 @@ Exit status:
     "approx_csv",
     type=click.Path(dir_okay=False, exists=True, path_type=Path),
     default=None,
-    help="Approximate-pose CSV (georeg flight CSV or Orthority exterior CSV), a row per "
-    "photo. Default: <stem>.approx.json beside each photo (or PHOTOS is a manifest CSV).",
+    help="Approximate-pose table (georeg flight CSV, Orthority exterior CSV or GeoJSON, "
+    "OpenSfM reconstruction.json, ...), a row per photo. Default: <stem>.approx.json beside "
+    "each photo (or PHOTOS is a manifest CSV).",
 )
 @click.option("--approx-crs", default=None, help="CRS of the --approx table if it names none.")
 @dask_options
@@ -137,7 +139,10 @@ def flight_command(
         camera_path,
         out_dir,
         approx=approx_csv,
-        approx_crs=approx_crs,
+        # a .prj file named as the CRS is read here, as for solve's --approx-crs
+        approx_crs=None
+        if approx_crs is None
+        else _crs_file_text(approx_crs, "--approx-crs") or approx_crs,
         workers=workers,
         scheduler=scheduler,
         redo=redo,

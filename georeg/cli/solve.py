@@ -188,8 +188,9 @@ def format_result(r: GeoregResult) -> str:
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
     help="Approximate pose: APPROX.json, or a table with a row per photo (georeg's flight CSV, "
-    "Orthority's exterior CSV, Pix4D's calibrated external parameters, Metashape's camera "
-    "reference export, a drone geotag CSV) whose photo name is PHOTO's name or stem.",
+    "Orthority's exterior CSV or GeoJSON, Pix4D's calibrated external parameters, "
+    "Metashape's camera reference export, a drone geotag CSV, OpenSfM's "
+    "reconstruction.json) whose photo name is PHOTO's name or stem.",
 )
 @click.option(
     "--approx-xyzhpr",
@@ -414,7 +415,7 @@ def solve_command(
             # The headers only (the pipeline reads them again): a bad raster is then said
             # before the compile notice.
             check_raster(path)
-        scan, camera, tagged = _camera(photo, camera_path, frame_image)
+        scan, camera, tagged = _camera(photo, camera_path, frame_image, approx_path)
         if tagged is not None and interior is None:
             interior = (tagged.focal_sigma, tagged.principal_point_sigma_px)
         approx = _approx(photo, ortho, a_crs, approx_path, approx_xyzhpr, approx_opk)
@@ -511,11 +512,15 @@ def _interior_sigma(text: str | None) -> tuple[float, float] | None:
 
 
 def _camera(
-    photo: Path, camera_path: Path | None, frame_image: Path | None
+    photo: Path,
+    camera_path: Path | None,
+    frame_image: Path | None,
+    approx_path: Path | None = None,
 ) -> tuple[RectifiedScan | None, Camera, TagCamera | None]:
     """(scan, camera, tagged): a film camera's scan resampled into its frame image, or the
-    camera file's camera, checked against the photo's header; without a camera file, the
-    photo's tags' camera (``tagged``, with its source and uncertainty)."""
+    camera file's camera (of several, the photo's size's, else the one ``approx_path``'s
+    row names), checked against the photo's header; without a camera file, the photo's
+    tags' camera (``tagged``, with its source and uncertainty)."""
     from ..camera_formats import is_film_camera, read_camera
     from ..photo import check_photo_size
 
@@ -533,10 +538,20 @@ def _camera(
         raise InputError(
             f"--frame-image needs a film camera (fiducials_mm); {camera_path} is not one"
         )
+    from ..camera_formats import _SeveralCameras
     from ..photo import photo_size
 
-    # A file of several cameras gives the one of the photo's size.
-    camera = read_camera(camera_path, size=lambda: photo_size(photo))
+    # A file of several cameras gives the one of the photo's size, else the one the --approx
+    # table's row names (Orthority's exterior files name each photo's camera).
+    try:
+        camera = read_camera(camera_path, size=lambda: photo_size(photo))
+    except _SeveralCameras:
+        from ..approx import camera_of_photo
+
+        named = camera_of_photo(approx_path, photo) if approx_path is not None else None
+        if named is None:
+            raise
+        camera = read_camera(camera_path, name=named)
     check_photo_size(photo, camera)  # as the pipeline does first, before the compile notice
     return None, camera, None
 
