@@ -52,6 +52,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from orthority_data import first_valid_mosaic
 
 from georeg.camera import Camera, Pose
 from georeg.cli.ortho import read_colour_photo
@@ -180,17 +181,10 @@ def _mosaic(odm: dict, keys: list[str], res: float) -> OrthoImage:
         min(math.ceil(fp[:, 0].max() / res) * res, dr),
         min(math.ceil(fp[:, 1].max() / res) * res, dt),
     )
-    out: OrthoImage | None = None
-    for k in keys:
-        o = orthorectify(odm["photos"][k], camera, odm["poses"][k], dem, resolution=res, bounds=b)
-        if out is None:
-            out = o
-        else:
-            m = ~out.valid & o.valid
-            out.data[:, m] = o.data[:, m]
-            out.valid |= m
-    assert out is not None
-    return out
+    return first_valid_mosaic(
+        orthorectify(odm["photos"][k], camera, odm["poses"][k], dem, resolution=res, bounds=b)
+        for k in keys
+    )
 
 
 CASES = [

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from orthority_data import first_valid_mosaic
 
 from georeg.camera import Camera, Pose
 from georeg.cli.ortho import read_colour_photo
@@ -137,18 +138,13 @@ def _ortho(
         math.ceil(fp[:, 0].max() / res) * res,
         math.ceil(fp[:, 1].max() / res) * res,
     )
-    out: OrthoImage | None = None
-    for k in keys:
-        img = read_colour_photo(ngi["photos"][k])
-        o = orthorectify(img, camera, ngi["poses"][k], dem, resolution=res, bounds=b)
-        if out is None:
-            out = o
-        else:
-            m = ~out.valid & o.valid
-            out.data[:, m] = o.data[:, m]
-            out.valid |= m
-    assert out is not None
-    return out
+    return first_valid_mosaic(
+        orthorectify(
+            read_colour_photo(ngi["photos"][k]), camera, ngi["poses"][k], dem, resolution=res,
+            bounds=b,
+        )
+        for k in keys
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize("pair", [("05_0182", "05_0184"), ("06_0251", "06_0253")])

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rasterio
-from orthority_data import DATA, IO, needs_data
+from orthority_data import DATA, IO, first_valid_mosaic, needs_data
 
 from georeg.camera import Camera, Pose
 from georeg.cli import main
@@ -65,17 +65,11 @@ def _mosaic(path: Path, photos: dict[str, Path], poses: dict[str, Pose], camera:
     dem = read_dem(dem_path)
     fp = np.concatenate([photo_footprint(poses[k], camera, dem) for k in photos])
     lo, hi = np.floor(fp.min(axis=0) / res) * res, np.ceil(fp.max(axis=0) / res) * res
-    out = None
-    for k, p in photos.items():
-        o = orthorectify(read_colour_photo(p), camera, poses[k], dem, resolution=res,
-                         bounds=(lo[0], lo[1], hi[0], hi[1]))  # fmt: skip
-        if out is None:
-            out = o
-        else:
-            m = ~out.valid & o.valid
-            out.data[:, m] = o.data[:, m]
-            out.valid |= m
-    assert out is not None
+    out = first_valid_mosaic(
+        orthorectify(read_colour_photo(p), camera, poses[k], dem, resolution=res,
+                     bounds=(lo[0], lo[1], hi[0], hi[1]))
+        for k, p in photos.items()
+    )  # fmt: skip
     return write_orthophoto(path, out)
 
 
