@@ -25,8 +25,9 @@ deviations say so: :class:`TagCamera` carries the 1-sigma of its focal length (r
 principal point (pixels), which :func:`georeg.pnp.adjust.adjust` propagates into the pose
 (``std_terms["interior"]``). They are assumptions, stated here and in ``docs/conventions.md``:
 
-* a factory calibration (1.): 0.5 % focal, 0.2 % of the longer side principal point (thermal
-  and focus changes and the calibration's own error);
+* a factory calibration (1.): fx and fy each 0.5 % (calibrated apart, so a common 0.35 % and
+  an aspect 0.7 %), the principal point 0.2 % of the longer side (thermal and focus changes
+  and the calibration's own error);
 * a calibrated focal alone (2.): 1 % and 0.5 %;
 * a marked focal length (3., 4.): 3 %: ISO 517 lets a lens's actual focal length differ from
   its marking by up to 5 %, a uniform 2.9 % sigma, and the 35 mm figure is also rounded to
@@ -53,10 +54,12 @@ FULL_FRAME_DIAGONAL_MM = math.hypot(36.0, 24.0)
 #: EXIF FocalPlaneResolutionUnit codes -> millimetres (2 inch, 3 cm; 4 mm and 5 um as DNG).
 _UNIT_MM = {2: 25.4, 3: 10.0, 4: 1.0, 5: 0.001}
 
-#: (relative focal sigma, principal-point sigma as a fraction of the longer side) by source.
-SIGMA_FACTORY = (0.005, 0.002)
-SIGMA_CALIBRATED_FOCAL = (0.01, 0.005)
-SIGMA_MARKED = (0.03, 0.01)
+#: (relative focal sigma, principal-point sigma as a fraction of the longer side, relative
+#: aspect sigma) by source. A factory calibration's fx and fy (0.5 % each, independent) are a
+#: common error of 0.5 / sqrt(2) % and an aspect error of 0.5 sqrt(2) %.
+SIGMA_FACTORY = (0.005 / math.sqrt(2.0), 0.002, 0.005 * math.sqrt(2.0))
+SIGMA_CALIBRATED_FOCAL = (0.01, 0.005, 0.0)
+SIGMA_MARKED = (0.03, 0.01, 0.0)
 
 #: Largest relative difference between the focal lengths of the mm and focal-plane tags and
 #: of the 35 mm equivalent: three times their combined sigma (3 % each, ISO 517), plus an
@@ -97,15 +100,23 @@ class TagCamera:
     source : str
         Which tags gave it (e.g. ``"DJI DewarpData calibration"``).
     focal_sigma : float
-        1-sigma of the focal length, relative (0.01 = 1 %).
+        1-sigma of the focal length, relative (0.01 = 1 %), fx and fy together.
     principal_point_sigma_px : float
         1-sigma of the principal point, per axis (pixels at the photo's size).
+    aspect_sigma : float
+        1-sigma of fx / fy beyond the common error, relative (0 for square pixels).
     """
 
     camera: Camera
     source: str
     focal_sigma: float
     principal_point_sigma_px: float
+    aspect_sigma: float = 0.0
+
+    @property
+    def interior_sigma(self) -> tuple[float, float, float]:
+        """(focal, principal point, aspect): :class:`georeg.SolveOptions`' ``interior_sigma``."""
+        return self.focal_sigma, self.principal_point_sigma_px, self.aspect_sigma
 
 
 def _number(v: Any) -> float | None:
@@ -263,7 +274,8 @@ def _from_exif(
         cam = _camera(f_35, None, size, None, photo)
         # The 35 mm figure is a whole number of millimetres: its rounding adds to the marking's.
         rel = math.hypot(SIGMA_MARKED[0], 0.5 / math.sqrt(3.0) / f35)
-        return _tagged(cam, "EXIF 35 mm equivalent focal length", (rel, SIGMA_MARKED[1]), size)
+        sigma = (rel, *SIGMA_MARKED[1:])
+        return _tagged(cam, "EXIF 35 mm equivalent focal length", sigma, size)
     return None
 
 
@@ -283,9 +295,9 @@ def _camera(
 
 
 def _tagged(
-    cam: Camera, source: str, sigma: tuple[float, float], size: tuple[int, int]
+    cam: Camera, source: str, sigma: tuple[float, float, float], size: tuple[int, int]
 ) -> TagCamera:
-    return TagCamera(cam, source, sigma[0], sigma[1] * max(size))
+    return TagCamera(cam, source, sigma[0], sigma[1] * max(size), sigma[2])
 
 
 def camera_from_tags(photo: str | Path, size: tuple[int, int] | None = None) -> TagCamera:
@@ -326,13 +338,14 @@ def camera_from_tags(photo: str | Path, size: tuple[int, int] | None = None) -> 
     return found
 
 
-def tag_camera_note(photo: str | Path, tc: TagCamera, sigma: tuple[float, float]) -> str:
+def tag_camera_note(photo: str | Path, tc: TagCamera, sigma: tuple[float, ...]) -> str:
     """The warning of a solve whose camera came from the photo's tags: which tags, the
-    camera, and the interior sigma its std includes."""
+    camera, and the interior sigma (:attr:`TagCamera.interior_sigma`) its std includes."""
     c = tc.camera
+    aspect = f", aspect {100 * sigma[2]:.2g} %" if len(sigma) > 2 and sigma[2] > 0 else ""
     return (
         f"{photo}: no camera file given: the camera is from the photo's {tc.source} "
         f"(focal {c.fx:.2f} x {c.fy:.2f} px, principal point {c.pp[0]:.1f}, {c.pp[1]:.1f} px); "
-        f"the std includes its uncertainty, focal {100 * sigma[0]:.2g} % and principal point "
-        f"{sigma[1]:.2g} px; give --camera for a calibration of your own"
+        f"the std includes its uncertainty, focal {100 * sigma[0]:.2g} %{aspect} and principal "
+        f"point {sigma[1]:.2g} px; give --camera for a calibration of your own"
     )

@@ -524,10 +524,10 @@ def run_job(
     return _outcome(job, "done", "", t0)
 
 
-def _interior_sigma(shared: dict[str, Any]) -> tuple[float, float] | None:
+def _interior_sigma(shared: dict[str, Any]) -> tuple[float, ...] | None:
     """The flight's interior sigma (a camera from the photos' tags), else None."""
     v = shared.get("options", {}).get("interior_sigma")
-    return (float(v[0]), float(v[1])) if v is not None else None
+    return tuple(float(x) for x in v) if v is not None else None
 
 
 def _write_products(
@@ -1418,10 +1418,7 @@ def _run(
         # Recorded with the camera, so that a rerun sees the same inputs, and read by every
         # worker (run_job).
         shared["options"]["camera_source"] = f"the photos' {tagged.source}"
-        shared["options"]["interior_sigma"] = [
-            tagged.focal_sigma,
-            tagged.principal_point_sigma_px,
-        ]
+        shared["options"]["interior_sigma"] = list(tagged.interior_sigma)
     products = _products(opts)
     args = (str(ortho), str(dem), cam.to_dict(), str(out), shared, products)
 

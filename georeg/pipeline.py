@@ -289,11 +289,12 @@ class SolveOptions:
         tenth of a DEM cell (``docs/conventions.md``).
     frame_correlation : float
         Share of the reference variance common to the whole footprint (0..1).
-    interior_sigma : (float, float), optional
+    interior_sigma : (float, float) or (float, float, float), optional
         1-sigma of the camera's interior orientation, propagated into the pose's std
-        (``std_terms["interior"]``): focal length (relative, 0.01 = 1 %) and principal point
-        (pixels of the full-size photo, per axis). Default: 0 for a camera given, the tags'
-        own (:mod:`georeg.exif_camera`) for a camera taken from the photo's tags.
+        (``std_terms["interior"]``): focal length (relative, 0.01 = 1 %), principal point
+        (pixels of the full-size photo, per axis) and optionally the aspect fx / fy
+        (relative; :class:`georeg.pnp.adjust.AdjustOptions`). Default: 0 for a camera given,
+        the tags' own (:mod:`georeg.exif_camera`) for a camera taken from the photo's tags.
     refine_template_scale : float, optional
         After the rounds converge, the landmarks are matched once more with templates this
         many times larger, and the larger ones are kept unless the pose std from their matches
@@ -329,7 +330,7 @@ class SolveOptions:
     ortho_sigma_m: float | None = None
     dem_sigma_m: float | None = None
     frame_correlation: float = 0.5
-    interior_sigma: tuple[float, float] | None = None
+    interior_sigma: tuple[float, ...] | None = None
     refine_template_scale: float | None = 2.0
     search_area: tuple[float, float, float, float] | None = None
     search_crs: Any = None
@@ -389,11 +390,12 @@ def _check_solve_numbers(o: SolveOptions) -> None:
             iv = [float(v) for v in o.interior_sigma]
         except (TypeError, ValueError):
             iv = []
-        if len(iv) != 2 or not all(math.isfinite(v) and v >= 0.0 for v in iv) or iv[0] >= 1.0:
+        ok = len(iv) in (2, 3) and all(math.isfinite(v) and v >= 0.0 for v in iv)
+        if not ok or iv[0] >= 1.0 or (len(iv) == 3 and iv[2] >= 1.0):
             raise InputError(
-                "interior_sigma must be (focal, principal point): the focal length's relative "
-                f"sigma (0 <= s < 1; 0.01 = 1 %) and the principal point's (px, >= 0), got "
-                f"{o.interior_sigma!r}"
+                "interior_sigma must be (focal, principal point[, aspect]): the focal length's "
+                "relative sigma (0 <= s < 1; 0.01 = 1 %), the principal point's (px, >= 0) and "
+                f"the aspect's (relative, 0 <= s < 1), got {o.interior_sigma!r}"
             )
     ranges = (
         ("search_area", o.search_area, 4),
@@ -755,7 +757,7 @@ class _Solve:
     landmarks: str | Path | list[Landmark] | None
     template_px: int
     opt: SolveOptions
-    interior_sigma: tuple[float, float] | None = None  # in this camera's pixels
+    interior_sigma: tuple[float, ...] | None = None  # in this camera's pixels
 
     def match(
         self,
@@ -1159,18 +1161,18 @@ def _camera_from_tags(photo: Any, opt: SolveOptions) -> tuple[Camera, SolveOptio
         )
     tc = camera_from_tags(Path(os.fspath(photo)), _photo_size(photo))
     if opt.interior_sigma is None:
-        opt = replace(opt, interior_sigma=(tc.focal_sigma, tc.principal_point_sigma_px))
+        opt = replace(opt, interior_sigma=tc.interior_sigma)
     assert opt.interior_sigma is not None
     return tc.camera, opt, tag_camera_note(Path(os.fspath(photo)), tc, opt.interior_sigma)
 
 
 def _interior_at(
-    sigma: tuple[float, float] | None, camera: Camera, full: Camera
-) -> tuple[float, float] | None:
+    sigma: tuple[float, ...] | None, camera: Camera, full: Camera
+) -> tuple[float, ...] | None:
     """``interior_sigma`` (principal point in full-size pixels) in ``camera``'s pixels."""
     if sigma is None:
         return None
-    return float(sigma[0]), float(sigma[1]) * camera.fx / full.fx
+    return float(sigma[0]), float(sigma[1]) * camera.fx / full.fx, *map(float, sigma[2:])
 
 
 def _photo_size(photo: Any) -> tuple[int, int] | None:
@@ -1795,7 +1797,7 @@ def adjust_pose(
     good: list[Match],
     camera: Camera,
     scene: Scene,
-    interior_sigma: tuple[float, float] | None = None,
+    interior_sigma: tuple[float, ...] | None = None,
 ) -> Adjustment:
     """Refinement: generalised least squares on the consensus with each match's covariance,
     the reference's accuracy and the camera's (``interior_sigma``: focal relative, principal

@@ -108,6 +108,8 @@ def test_dji_dewarp_data_on_a_resized_photo(tmp_path: Path) -> None:
         (-0.267098, 0.111977, 0.000924881, 0.0000882056, -0.0331614)
     )
     assert tc.principal_point_sigma_px == pytest.approx(0.002 * 1368)
+    # fx and fy calibrated apart, 0.5 % each: a common 0.35 % and an aspect 0.71 %.
+    assert tc.interior_sigma == pytest.approx((0.005 / math.sqrt(2), 2.736, 0.005 * math.sqrt(2)))
 
 
 def test_public_name() -> None:
@@ -244,8 +246,8 @@ def test_interior_term_is_the_pose_shift_of_a_one_sigma_camera_error() -> None:
     shared with the code)."""
     pose, X, uv, cov, cam = _grid_problem(3)
     uv = pose.project(X, cam)  # exact observations
-    sf, spp = 0.01, 4.0
-    base = adjust(pose, X, uv, cov, cam, interior_sigma=(sf, spp), estimate_model_error=False)
+    sf, spp, sa = 0.01, 4.0, 0.006
+    base = adjust(pose, X, uv, cov, cam, interior_sigma=(sf, spp, sa), estimate_model_error=False)
     shifted = [
         Camera(focal_px=(cam.fx * (1 + sf), cam.fy * (1 + sf)), size=cam.size,
                principal_point=cam.pp, distortion=cam.dist),
@@ -253,6 +255,8 @@ def test_interior_term_is_the_pose_shift_of_a_one_sigma_camera_error() -> None:
                principal_point=(cam.pp[0] + spp, cam.pp[1])),
         Camera(focal_px=cam.focal_px, size=cam.size, distortion=cam.dist,
                principal_point=(cam.pp[0], cam.pp[1] + spp)),
+        Camera(focal_px=(cam.fx * (1 + sa / 2), cam.fy * (1 - sa / 2)), size=cam.size,
+               principal_point=cam.pp, distortion=cam.dist),
     ]  # fmt: skip
     var = np.zeros(6)
     for c in shifted:
@@ -294,6 +298,8 @@ def test_dji_factory_calibration_agrees_with_opensfm(frame: str) -> None:
     assert c.size == (w, h)
     f_sfm = sfm["focal_x"] * m
     assert abs(c.f / f_sfm - 1.0) <= 2 * tc.focal_sigma
+    assert sfm["focal_y"] == sfm["focal_x"]  # square pixels in the self-calibration
+    assert abs(c.fx / c.fy - 1.0) <= 2 * tc.aspect_sigma
     pp_sfm = ((w - 1) / 2 + sfm["c_x"] * m, (h - 1) / 2 + sfm["c_y"] * m)
     for a, b in zip(c.pp, pp_sfm, strict=True):
         assert abs(a - b) <= 2 * tc.principal_point_sigma_px

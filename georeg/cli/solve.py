@@ -281,10 +281,10 @@ def format_result(r: GeoregResult) -> str:
 @click.option(
     "--interior-sigma",
     default=None,
-    metavar="FOCAL_PCT,PP_PX",
-    help="Accuracy of the camera's interior orientation, one sigma: focal length in percent "
-    "and principal point in pixels, included in the std (default: 0,0 with --camera; the "
-    "tags' own without it, docs/conventions.md).",
+    metavar="FOCAL_PCT,PP_PX[,ASPECT_PCT]",
+    help="Accuracy of the camera's interior orientation, one sigma: focal length in percent, "
+    "principal point in pixels and optionally the aspect fx/fy in percent, included in the "
+    "std (default: 0,0 with --camera; the tags' own without it, docs/conventions.md).",
 )
 @click.option(
     "--prediction",
@@ -417,7 +417,7 @@ def solve_command(
             check_raster(path)
         scan, camera, tagged = _camera(photo, camera_path, frame_image, approx_path)
         if tagged is not None and interior is None:
-            interior = (tagged.focal_sigma, tagged.principal_point_sigma_px)
+            interior = tagged.interior_sigma
         approx = _approx(photo, ortho, a_crs, approx_path, approx_xyzhpr, approx_opk)
         from_tags = None
         altitudes = None
@@ -497,18 +497,20 @@ def solve_command(
         click.echo(f"wrote {page}")
 
 
-def _interior_sigma(text: str | None) -> tuple[float, float] | None:
-    """--interior-sigma FOCAL_PCT,PP_PX as (relative focal sigma, principal point px)."""
-    vals = _numbers(text, 2, "--interior-sigma")
-    if vals is None:
+def _interior_sigma(text: str | None) -> tuple[float, ...] | None:
+    """--interior-sigma FOCAL_PCT,PP_PX[,ASPECT_PCT] as (relative focal sigma, principal
+    point px[, relative aspect sigma])."""
+    if text is None:
         return None
-    pct, pp = vals
-    if not (0.0 <= pct < 100.0 and pp >= 0.0):
+    n = 3 if text.count(",") == 2 else 2
+    vals = _numbers(text, n, "--interior-sigma")
+    pct, pp, asp = (*vals, 0.0)[:3]
+    if not (0.0 <= pct < 100.0 and pp >= 0.0 and 0.0 <= asp < 100.0):
         raise InputError(
-            f"--interior-sigma: needs FOCAL_PCT,PP_PX with 0 <= FOCAL_PCT < 100 (percent) and "
-            f"PP_PX >= 0 (pixels), got {text!r}"
+            f"--interior-sigma: needs FOCAL_PCT,PP_PX[,ASPECT_PCT] with 0 <= FOCAL_PCT, "
+            f"ASPECT_PCT < 100 (percent) and PP_PX >= 0 (pixels), got {text!r}"
         )
-    return pct / 100.0, pp
+    return pct / 100.0, pp, asp / 100.0
 
 
 def _camera(
@@ -556,7 +558,7 @@ def _camera(
     return None, camera, None
 
 
-def _tag_camera_warning(photo: Path, tc: TagCamera, sigma: tuple[float, float]) -> str:
+def _tag_camera_warning(photo: Path, tc: TagCamera, sigma: tuple[float, ...]) -> str:
     """The camera-from-tags note, also warned now (as the prior-from-tags one is)."""
     import warnings
 

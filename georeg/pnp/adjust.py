@@ -378,16 +378,18 @@ class AdjustOptions:
         Gauss-Newton iterations.
     estimate_model_error : bool
         Estimate the isotropic model-error variance from the residuals.
-    interior_sigma : (float, float), optional
+    interior_sigma : (float, float) or (float, float, float), optional
         1-sigma of the camera's interior orientation: its focal length (relative, 0.01 =
-        1 %) and principal point (pixels, per axis). Propagated into the pose covariance
-        (``std_terms["interior"]``); None or zeros for a camera taken as exact.
+        1 %; fx and fy together), principal point (pixels, per axis) and, third, the aspect
+        fx / fy (relative, beyond the common focal error; default 0, square pixels). Propagated
+        into the pose covariance (``std_terms["interior"]``); None or zeros for a camera taken
+        as exact.
     """
 
     common_cov: ArrayLike | None = None
     iterations: int = 10
     estimate_model_error: bool = True
-    interior_sigma: tuple[float, float] | None = None
+    interior_sigma: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -545,7 +547,7 @@ def _common_cov(R: NDArray, C: NDArray, Xr: NDArray, common: NDArray) -> NDArray
 
 
 def _interior_cov(
-    prob: _Problem, R: NDArray, C: NDArray, s2: float, camera: Camera, sigma: tuple[float, float]
+    prob: _Problem, R: NDArray, C: NDArray, s2: float, camera: Camera, sigma: tuple[float, ...]
 ) -> NDArray[np.float64]:
     """Pose covariance (6 x 6, native) of the interior orientation's error ``sigma`` (focal
     relative, principal point px): the estimator's linear response to the shift each
@@ -554,9 +556,10 @@ def _interior_cov(
     The observations are ideal normalised coordinates, computed with the camera as given. A
     true focal length ``f (1 + e)`` moves the distorted normalised coordinates ``xd`` by
     ``-e xd``, a principal point shifted by ``d`` px by ``-d / f``; both pass into ideal
-    coordinates through the distortion's Jacobian. The pose the GLS returns moves by
-    ``N^-1 J^T W dxy``, with the weights it used."""
-    sf, spp = (float(v) for v in sigma)
+    coordinates through the distortion's Jacobian. An aspect error ``a`` (fx (1 + a / 2),
+    fy (1 - a / 2)) moves them by ``(-a / 2 xd_x, a / 2 xd_y)``. The pose the GLS returns
+    moves by ``N^-1 J^T W dxy``, with the weights it used."""
+    sf, spp, sa = (*(float(v) for v in sigma), 0.0)[:3]
     n = len(prob.xy)
     xd = camera.dist.apply(prob.xy) if not camera.dist.is_zero else prob.xy
     shifts = [
@@ -564,6 +567,8 @@ def _interior_cov(
         np.broadcast_to([-spp / camera.fx, 0.0], (n, 2)),
         np.broadcast_to([0.0, -spp / camera.fy], (n, 2)),
     ]
+    if sa > 0.0:
+        shifts.append(0.5 * sa * np.stack([-xd[:, 0], xd[:, 1]], axis=1))
     if not camera.dist.is_zero:
         Di = np.linalg.inv(camera.dist._jacobian(prob.xy))
         shifts = [np.einsum("nij,nj->ni", Di, d) for d in shifts]
