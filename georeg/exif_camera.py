@@ -21,9 +21,10 @@ read from the EXIF blocks (Pillow), GDAL's ``GDALMetadata`` TIFF tag (``EXIF_*``
 GeoTIFF written by GDAL from a drone JPEG keeps them there) and the XMP packet.
 
 Such a camera is less certain than a calibration made for the job, and the pose's standard
-deviations say so: :class:`TagCamera` carries the 1-sigma of its focal length (relative) and
-principal point (pixels), which :func:`georeg.pnp.adjust.adjust` propagates into the pose
-(``std_terms["interior"]``). They are assumptions, stated here and in ``docs/conventions.md``:
+deviations say so: :class:`TagCamera` carries the 1-sigma of its focal length (relative),
+principal point (pixels) and aspect fx / fy (relative), which
+:func:`georeg.pnp.adjust.adjust` propagates into the pose (``std_terms["interior"]``). They
+are assumptions, stated here and in ``docs/conventions.md``:
 
 * a factory calibration (1.): fx and fy each 0.5 % (calibrated apart, so a common 0.35 % and
   an aspect 0.7 %), the principal point 0.2 % of the longer side (thermal and focus changes
