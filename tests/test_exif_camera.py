@@ -488,3 +488,10 @@ def test_flight_searches_around_the_gps_position_of_a_photo_without_attitude(
     assert math.hypot(d["center"]["x"] - x, d["center"]["y"] - y) <= 3 * math.hypot(
         d["std"]["x"], d["std"]["y"]
     )
+
+
+@pytest.mark.parametrize("value", ["1,2,3,4", "5", "-1,2", "1,2,100"])
+def test_interior_sigma_option_is_checked(value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    code, err = _solve(capsys, SAMPLE / "nadir.jpg", "--camera", str(SAMPLE / "camera.json"),
+                       "--interior-sigma", value)  # fmt: skip
+    assert "--interior-sigma" in solve_error(code, err)

@@ -502,8 +502,11 @@ def _interior_sigma(text: str | None) -> tuple[float, ...] | None:
     point px[, relative aspect sigma])."""
     if text is None:
         return None
-    n = 3 if text.count(",") == 2 else 2
-    vals = _numbers(text, n, "--interior-sigma")
+    if text.count(",") not in (1, 2):
+        raise InputError(
+            f"--interior-sigma: needs FOCAL_PCT,PP_PX or FOCAL_PCT,PP_PX,ASPECT_PCT, got {text!r}"
+        )
+    vals = _numbers(text, text.count(",") + 1, "--interior-sigma")
     pct, pp, asp = (*vals, 0.0)[:3]
     if not (0.0 <= pct < 100.0 and pp >= 0.0 and 0.0 <= asp < 100.0):
         raise InputError(
