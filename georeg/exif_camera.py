@@ -47,7 +47,13 @@ from .camera import Camera
 from .errors import InputError
 from .exif_pose import DJI, _xmp_fields
 
-__all__ = ["TagCamera", "camera_from_tags", "read_camera_tags", "tag_camera_note"]
+__all__ = [
+    "TagCamera",
+    "camera_from_tags",
+    "has_camera_tags",
+    "read_camera_tags",
+    "tag_camera_note",
+]
 
 #: The 36 x 24 mm frame's diagonal (mm), by which the 35 mm equivalent focal length is defined.
 FULL_FRAME_DIAGONAL_MM = math.hypot(36.0, 24.0)
@@ -190,6 +196,14 @@ def read_camera_tags(photo: str | Path) -> dict[str, Any]:
         if DJI + k in xmp:
             out[k] = xmp[DJI + k]
     return out
+
+
+def has_camera_tags(photo: str | Path) -> bool:
+    """Whether ``photo``'s tags hold a focal length of any kind :func:`camera_from_tags`
+    reads (DJI's calibration, EXIF FocalLength, FocalLengthIn35mmFilm)."""
+    keys = ("DewarpData", "CalibratedFocalLength", "FocalLength", "FocalLengthIn35mmFilm")
+    tags = read_camera_tags(photo)
+    return any((_number(tags.get(k)) or 0) > 0 or (k == "DewarpData" and k in tags) for k in keys)
 
 
 def _tagged_frame(tags: dict[str, Any], size: tuple[int, int], photo: Path) -> float:

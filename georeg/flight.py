@@ -1213,16 +1213,16 @@ def flight(
 def _camera_from_tags(jobs: list[Job]) -> tuple[Camera, TagCamera]:
     """The camera of the flight's photos' own tags (headers only), the same for every photo
     that has some: a flight is one camera's (its COLMAP and Orthority files hold one)."""
-    from .exif_camera import camera_from_tags
+    from .exif_camera import camera_from_tags, has_camera_tags
 
     first: TagCamera | None = None
-    for j in jobs:
-        try:
-            tc = camera_from_tags(j.photo)
-        except InputError:
-            if first is None and j is jobs[-1]:
-                raise
-            continue
+    tagged = [j for j in jobs if has_camera_tags(j.photo)]
+    if not tagged:
+        camera_from_tags(jobs[0].photo)  # raises, saying that its tags hold no focal length
+    # A photo with no such tags at all (stripped by an editor) is solved with the flight's
+    # camera; one whose tags do not fit it (cropped, turned, disagreeing) is refused.
+    for j in tagged:
+        tc = camera_from_tags(j.photo)
         if first is None:
             first, name = tc, j.name
         elif tc.camera != first.camera:

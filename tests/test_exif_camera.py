@@ -495,3 +495,21 @@ def test_interior_sigma_option_is_checked(value: str, capsys: pytest.CaptureFixt
     code, err = _solve(capsys, SAMPLE / "nadir.jpg", "--camera", str(SAMPLE / "camera.json"),
                        "--interior-sigma", value)  # fmt: skip
     assert "--interior-sigma" in solve_error(code, err)
+
+
+def test_flight_refuses_a_tagged_photo_the_camera_does_not_fit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A flight without --camera: a photo with no focal tags at all is solved with the
+    flight's camera, but one whose tags describe another frame (cropped after it was taken)
+    stops the flight before any work."""
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    _tagged_copy(SAMPLE / "nadir.jpg", photos / "a.jpg")
+    with Image.open(SAMPLE / "nadir.jpg") as im:
+        exif = Image.Exif()
+        ifd = exif.get_ifd(_EXIF_IFD)
+        ifd[0x920A], ifd[0xA20E], ifd[0xA210], ifd[0xA002], ifd[0xA003] = 10.0, 145.1, 4, 1500, 1000
+        im.crop((0, 0, 1500, 900)).save(photos / "b.jpg", "JPEG", exif=exif, quality=95)
+    line = solve_error(_flight(photos, tmp_path / "out"), capsys.readouterr().err)
+    assert "b.jpg" in line and "cropped" in line
