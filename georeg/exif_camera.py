@@ -198,11 +198,11 @@ def read_camera_tags(photo: str | Path) -> dict[str, Any]:
     return out
 
 
-def has_camera_tags(photo: str | Path) -> bool:
-    """Whether ``photo``'s tags hold a focal length of any kind :func:`camera_from_tags`
-    reads (DJI's calibration, EXIF FocalLength, FocalLengthIn35mmFilm)."""
+def has_camera_tags(tags: dict[str, Any]) -> bool:
+    """Whether the tags of :func:`read_camera_tags` hold a focal length of any kind
+    :func:`camera_from_tags` reads (DJI's calibration, EXIF FocalLength,
+    FocalLengthIn35mmFilm)."""
     keys = ("DewarpData", "CalibratedFocalLength", "FocalLength", "FocalLengthIn35mmFilm")
-    tags = read_camera_tags(photo)
     return any((_number(tags.get(k)) or 0) > 0 or (k == "DewarpData" and k in tags) for k in keys)
 
 
@@ -315,7 +315,9 @@ def _tagged(
     return TagCamera(cam, source, sigma[0], sigma[1] * max(size), sigma[2])
 
 
-def camera_from_tags(photo: str | Path, size: tuple[int, int] | None = None) -> TagCamera:
+def camera_from_tags(
+    photo: str | Path, size: tuple[int, int] | None = None, *, tags: dict[str, Any] | None = None
+) -> TagCamera:
     """The camera a photo's own tags describe (see the module docstring for which tags).
 
     Parameters
@@ -323,6 +325,8 @@ def camera_from_tags(photo: str | Path, size: tuple[int, int] | None = None) -> 
     photo : str or Path
     size : (int, int), optional
         The photo's (width, height) in pixels; default read from its header.
+    tags : dict, optional
+        Its tags as :func:`read_camera_tags` gives them, when already read.
 
     Returns
     -------
@@ -341,7 +345,8 @@ def camera_from_tags(photo: str | Path, size: tuple[int, int] | None = None) -> 
         size = photo_size(p)
         if size is None:
             raise InputError(f"{p}: its size cannot be read from its header; give --camera")
-    tags = read_camera_tags(p)
+    if tags is None:
+        tags = read_camera_tags(p)
     s = _tagged_frame(tags, size, p)
     found = _from_dji(tags, size, s, p) or _from_exif(tags, size, s, p)
     if found is None:

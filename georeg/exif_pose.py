@@ -17,7 +17,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-__all__ = ["approx_from_tags", "read_tags", "search_from_tags", "search_note"]
+__all__ = ["approx_from_tags", "prior_from_tags", "read_tags", "search_note"]
 
 DJI = "{http://www.dji.com/drone-dji/1.0/}"
 _GPS_IFD = 0x8825
@@ -130,7 +130,48 @@ def approx_from_tags(photo: str | Path) -> dict[str, Any] | None:
         ``latitude, longitude, altitude, roll, pitch, yaw`` and the sigmas
         (:data:`SIGMA_XY_M`, :data:`SIGMA_Z_M`, :data:`SIGMA_ANGLE_DEG`).
     """
+    return _approx_record(read_tags(photo))
+
+
+def prior_from_tags(photo: str | Path) -> dict[str, Any] | None:
+    """What the photo's tags give in place of an approximate pose, read once: the APPROX.json
+    record of :func:`approx_from_tags`; else, for a photo whose tags give a GPS position but
+    no attitude (no DJI gimbal tags: a fixed-wing mapping drone, a camera with a GPS unit),
+    ``{"search": bounds}``, the global search's bounds (:mod:`georeg.search`, near-vertical
+    photos) within 3 sigma of consumer GNSS of that position, horizontally
+    (:data:`SIGMA_XY_M`) and vertically (:data:`SIGMA_Z_M`); else None.
+
+    Parameters
+    ----------
+    photo : str or Path
+
+    Returns
+    -------
+    dict or None
+        The record, or ``{"search": {"search_area": lon/lat bounds, "search_crs":
+        "EPSG:4326", "altitude_range": (min, max) metres}}`` (the :class:`georeg.SolveOptions`
+        fields), or None.
+    """
     t = read_tags(photo)
+    record = _approx_record(t)
+    if record is not None:
+        return record
+    if not all(k in t for k in ("latitude", "longitude", "altitude")):
+        return None
+    lat, lon, alt = float(t["latitude"]), float(t["longitude"]), float(t["altitude"])
+    r = 3.0 * SIGMA_XY_M
+    dlat = r / 111_320.0
+    dlon = r / (111_320.0 * max(math.cos(math.radians(lat)), 1e-6))
+    bounds = {
+        "search_area": (lon - dlon, lat - dlat, lon + dlon, lat + dlat),
+        "search_crs": "EPSG:4326",
+        "altitude_range": (alt - 3.0 * SIGMA_Z_M, alt + 3.0 * SIGMA_Z_M),
+    }
+    return {"search": bounds}
+
+
+def _approx_record(t: dict[str, Any]) -> dict[str, Any] | None:
+    """The APPROX.json record of the tags ``t`` (:func:`read_tags`), or None."""
     need = ("latitude", "longitude", "altitude", "roll", "pitch", "yaw")
     if not all(k in t for k in need):
         return None
@@ -142,40 +183,9 @@ def approx_from_tags(photo: str | Path) -> dict[str, Any] | None:
     }
 
 
-def search_from_tags(photo: str | Path) -> dict[str, Any] | None:
-    """For a photo whose tags give a GPS position but no attitude (no DJI gimbal tags: a
-    fixed-wing mapping drone, a camera with a GPS unit), the global search's bounds
-    (:mod:`georeg.search`, near-vertical photos) around that position: within 3 sigma of
-    consumer GNSS horizontally (:data:`SIGMA_XY_M`) and vertically (:data:`SIGMA_Z_M`).
-
-    Parameters
-    ----------
-    photo : str or Path
-
-    Returns
-    -------
-    dict or None
-        ``search_area`` (lon/lat bounds), ``search_crs`` ("EPSG:4326") and
-        ``altitude_range`` (metres), the :class:`georeg.SolveOptions` fields; None without a
-        position in the tags.
-    """
-    t = read_tags(photo)
-    if not all(k in t for k in ("latitude", "longitude", "altitude")):
-        return None
-    lat, lon, alt = float(t["latitude"]), float(t["longitude"]), float(t["altitude"])
-    r = 3.0 * SIGMA_XY_M
-    dlat = r / 111_320.0
-    dlon = r / (111_320.0 * max(math.cos(math.radians(lat)), 1e-6))
-    return {
-        "search_area": (lon - dlon, lat - dlat, lon + dlon, lat + dlat),
-        "search_crs": "EPSG:4326",
-        "altitude_range": (alt - 3.0 * SIGMA_Z_M, alt + 3.0 * SIGMA_Z_M),
-    }
-
-
 def search_note(photo: str | Path) -> str:
     """The warning of a solve searched for around the tags' position
-    (:func:`search_from_tags`)."""
+    (:func:`prior_from_tags`)."""
     return (
         f"{photo}: no approximate pose given, and the photo's tags give a position but no "
         f"attitude: searched for it (the global search, for near-vertical photos) within "

@@ -49,7 +49,7 @@ from .approx import ApproxRow, name_match, read_approx_csv
 from .camera import Camera
 from .errors import GeoregError, InputError
 from .exif_camera import TagCamera
-from .exif_pose import approx_from_tags, search_from_tags, search_note
+from .exif_pose import prior_from_tags, search_note
 
 __all__ = [
     "flight",
@@ -102,7 +102,7 @@ class Job:
     approx : dict or None
         Its approximate pose (:meth:`georeg.ApproxPose.to_dict`, or ``{"file": APPROX.json}``),
         or ``{"search": ...}``, the global search's bounds around its GPS position
-        (:func:`georeg.exif_pose.search_from_tags`); None when the flight has none for it.
+        (:func:`georeg.exif_pose.prior_from_tags`); None when the flight has none for it.
     seed : int
         RANSAC seed of this photo.
     approx_source : str, optional
@@ -277,7 +277,7 @@ def find_jobs(
         georeg's flight CSV, Orthority's exterior CSV, Pix4D's or Metashape's exports). A row
         names its photo by file name, or by stem. Without it (and without a manifest),
         ``<photo stem>.approx.json`` beside each photo, else the photo's own GPS and DJI gimbal
-        tags (:func:`georeg.exif_pose.approx_from_tags`).
+        tags (:func:`georeg.exif_pose.prior_from_tags`).
     approx_crs : str, optional
         CRS of the table's x, y, z when it names none.
     seed : int
@@ -363,10 +363,7 @@ def find_jobs(
         elif f.with_name(f.stem + ".approx.json").is_file():
             approx = {"file": str(f.with_name(f.stem + ".approx.json"))}
         else:  # a drone photo's own GPS and gimbal tags, else its GPS position alone
-            approx = approx_from_tags(f)
-            if approx is None:
-                search = search_from_tags(f)
-                approx = {"search": search} if search is not None else None
+            approx = prior_from_tags(f)
         jobs.append(Job(str(f), approx, seed + i, source if f in table else None))
     return jobs
 
@@ -1213,16 +1210,17 @@ def flight(
 def _camera_from_tags(jobs: list[Job]) -> tuple[Camera, TagCamera]:
     """The camera of the flight's photos' own tags (headers only), the same for every photo
     that has some: a flight is one camera's (its COLMAP and Orthority files hold one)."""
-    from .exif_camera import camera_from_tags, has_camera_tags
+    from .exif_camera import camera_from_tags, has_camera_tags, read_camera_tags
 
     first: TagCamera | None = None
-    tagged = [j for j in jobs if has_camera_tags(j.photo)]
+    read = [(j, read_camera_tags(j.photo)) for j in jobs]
+    tagged = [(j, t) for j, t in read if has_camera_tags(t)]
     if not tagged:
-        camera_from_tags(jobs[0].photo)  # raises, saying that its tags hold no focal length
+        camera_from_tags(jobs[0].photo, tags=read[0][1])  # raises: no focal length in its tags
     # A photo with no such tags at all (stripped by an editor) is solved with the flight's
     # camera; one whose tags do not fit it (cropped, turned, disagreeing) is refused.
-    for j in tagged:
-        tc = camera_from_tags(j.photo)
+    for j, t in tagged:
+        tc = camera_from_tags(j.photo, tags=t)
         if first is None:
             first, name = tc, j.name
         elif tc.camera != first.camera:

@@ -423,11 +423,10 @@ def solve_command(
         altitudes = None
         search_crs = a_crs
         if approx is None and not searched and scan is None:
-            approx, from_tags = _approx_from_tags(photo)
-            if approx is None:
-                found = _search_from_tags(photo)
-                if found is not None:
-                    area, search_crs, altitudes, from_tags = found
+            approx, search, from_tags = _prior_from_tags(photo)
+            if search is not None:
+                area, search_crs = search["search_area"], search["search_crs"]
+                altitudes = search["altitude_range"]
     with stage("imports (pipeline, numba, scipy)"):
         # Every input the command reads itself is good: a cold cache is announced now, before
         # numba's import (the pipeline's own findings in the rasters may still follow it).
@@ -593,43 +592,30 @@ def _approx(
     return None
 
 
-def _approx_from_tags(photo: Path) -> tuple[ApproxPose | None, str | None]:
-    """Without an approximate pose given, a drone photo's own GPS and gimbal tags, as
-    ``georeg flight`` reads them (:func:`georeg.exif_pose.approx_from_tags`), with the note
-    that says so (a warning now and in RESULT.json); (None, None) without such tags."""
+def _prior_from_tags(photo: Path) -> tuple[ApproxPose | None, dict[str, Any] | None, str | None]:
+    """Without an approximate pose given: what the photo's own tags give instead, as
+    ``georeg flight`` reads them (:func:`georeg.exif_pose.prior_from_tags`): (the prior of
+    its GPS and gimbal tags, or the global search's bounds around its GPS position alone, and
+    the note that says so, a warning now and in RESULT.json); (None, None, None) without."""
     import warnings
 
     from ..approx import ApproxPose
-    from ..exif_pose import approx_from_tags
+    from ..exif_pose import prior_from_tags, search_note
 
-    d = approx_from_tags(photo)
+    d = prior_from_tags(photo)
     if d is None:
-        return None, None
+        return None, None, None
+    if "search" in d:
+        note = search_note(photo)
+        warnings.warn(note, UserWarning, stacklevel=2)
+        return None, d["search"], note
     note = (
         f"{photo}: no approximate pose given: taken from the photo's GPS and gimbal tags "
         f"(sigma {d['sigma_xy_m']:g} m horizontal, {d['sigma_z_m']:g} m vertical, "
         f"{d['sigma_angle_deg']:g} deg); give --approx to override"
     )
     warnings.warn(note, UserWarning, stacklevel=2)
-    return ApproxPose.from_dict(d, source=f"{photo} (GPS and gimbal tags)"), note
-
-
-def _search_from_tags(
-    photo: Path,
-) -> tuple[tuple[float, float, float, float], str, tuple[float, float], str] | None:
-    """Without an approximate pose or gimbal tags, but with a GPS position in the photo's
-    tags: (search area, its CRS, altitude range, the note, also warned now), for the global
-    search around it (:func:`georeg.exif_pose.search_from_tags`); None without a position."""
-    import warnings
-
-    from ..exif_pose import search_from_tags, search_note
-
-    found = search_from_tags(photo)
-    if found is None:
-        return None
-    note = search_note(photo)
-    warnings.warn(note, UserWarning, stacklevel=2)
-    return found["search_area"], found["search_crs"], found["altitude_range"], note
+    return ApproxPose.from_dict(d, source=f"{photo} (GPS and gimbal tags)"), None, note
 
 
 def _raster_crs(path: Path) -> CRS:
