@@ -547,7 +547,7 @@ def _common_cov(R: NDArray, C: NDArray, Xr: NDArray, common: NDArray) -> NDArray
 
 
 def _interior_cov(
-    prob: _Problem, R: NDArray, C: NDArray, s2: float, camera: Camera, sigma: tuple[float, ...]
+    xy: NDArray, N: NDArray, W: NDArray, J: NDArray, camera: Camera, sigma: tuple[float, ...]
 ) -> NDArray[np.float64]:
     """Pose covariance (6 x 6, native) of the interior orientation's error ``sigma`` (focal
     relative, principal point px): the estimator's linear response to the shift each
@@ -558,10 +558,11 @@ def _interior_cov(
     ``-e xd``, a principal point shifted by ``d`` px by ``-d / f``; both pass into ideal
     coordinates through the distortion's Jacobian. An aspect error ``a`` (fx (1 + a / 2),
     fy (1 - a / 2)) moves them by ``(-a / 2 xd_x, a / 2 xd_y)``. The pose the GLS returns
-    moves by ``N^-1 J^T W dxy``, with the weights it used."""
+    moves by ``N^-1 J^T W dxy``, with the normal matrix ``N``, weights ``W`` and Jacobian ``J``
+    it used, at the observations ``xy``."""
     sf, spp, sa = (*(float(v) for v in sigma), 0.0)[:3]
-    n = len(prob.xy)
-    xd = camera.dist.apply(prob.xy) if not camera.dist.is_zero else prob.xy
+    n = len(xy)
+    xd = camera.dist.apply(xy) if not camera.dist.is_zero else xy
     shifts = [
         -sf * xd,
         np.broadcast_to([-spp / camera.fx, 0.0], (n, 2)),
@@ -570,10 +571,8 @@ def _interior_cov(
     if sa > 0.0:
         shifts.append(0.5 * sa * np.stack([-xd[:, 0], xd[:, 1]], axis=1))
     if not camera.dist.is_zero:
-        Di = np.linalg.inv(camera.dist._jacobian(prob.xy))
+        Di = np.linalg.inv(camera.dist._jacobian(xy))
         shifts = [np.einsum("nij,nj->ni", Di, d) for d in shifts]
-    N, _, _, W = prob.system(R, C, s2)
-    _, _, J = projection_jacobian(R, C, prob.Xr)
     JW = np.einsum("nki,nkl->nil", J, W)  # (n, 6, 2)
     resp = [np.linalg.solve(N, np.einsum("nil,nl->i", JW, d)) for d in shifts]
     return np.asarray(sum(np.outer(v, v) for v in resp), dtype=np.float64)
@@ -706,7 +705,7 @@ def adjust(
         terms = _terms_white(prob, R, C, N, s2_m, sigma0, dof)
     cov_interior = np.zeros((6, 6))
     if opt.interior_sigma is not None and any(opt.interior_sigma):
-        cov_interior = _interior_cov(prob, R, C, s2_m, camera, opt.interior_sigma)
+        cov_interior = _interior_cov(prob.xy, N, W, J, camera, opt.interior_sigma)
     f2 = camera.fx * camera.fy
     total = covariance_hpr(final.R, terms.native + cov_common + cov_interior)
     return Adjustment(
