@@ -45,7 +45,7 @@ from typing import Any
 
 from .camera import Camera
 from .errors import InputError
-from .exif_pose import DJI, _xmp_fields
+from .exif_pose import DJI, read_blocks
 
 __all__ = [
     "TagCamera",
@@ -175,17 +175,13 @@ def read_camera_tags(photo: str | Path) -> dict[str, Any]:
         CalibratedOpticalCenterY``, as written (EXIF values as Pillow gives them). Empty when
         the file cannot be read.
     """
-    from PIL import Image
-
-    out: dict[str, Any] = {}
-    try:
-        with Image.open(photo) as im:
-            exif = im.getexif()
-            blocks = [dict(exif), dict(exif.get_ifd(_EXIF_IFD))]
-            gdal = _gdal_items(exif.get(_GDAL_METADATA))
-            xmp = _xmp_fields(im.info.get("xmp") or im.info.get("XML:com.adobe.xmp"))
-    except (OSError, ValueError, SyntaxError):
+    read = read_blocks(photo, (_EXIF_IFD,))
+    if read is None:
         return {}
+    main, (sub,), xmp = read
+    blocks = [main, sub]
+    gdal = _gdal_items(main.get(_GDAL_METADATA))
+    out: dict[str, Any] = {}
     # GDAL's copy first, so that a real EXIF block, where there is one, has the last word.
     out.update({k: v for k, v in gdal.items() if k in _TAG_NAMES.values()})
     for block in blocks:

@@ -17,7 +17,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-__all__ = ["approx_from_tags", "prior_from_tags", "read_tags", "search_note"]
+__all__ = ["approx_from_tags", "prior_from_tags", "read_blocks", "read_tags", "search_note"]
 
 DJI = "{http://www.dji.com/drone-dji/1.0/}"
 _GPS_IFD = 0x8825
@@ -51,6 +51,24 @@ def _xmp_fields(xmp: bytes | str | None) -> dict[str, str]:
     return out
 
 
+def read_blocks(
+    photo: str | Path, ifds: tuple[int, ...]
+) -> tuple[dict[int, Any], list[dict[int, Any]], dict[str, str]] | None:
+    """The photo's tag blocks, read with Pillow: its main EXIF block, the sub-IFDs ``ifds``
+    (e.g. GPS 0x8825, Exif 0x8769) and the XMP packet's fields (:func:`_xmp_fields`); None
+    when the file cannot be read."""
+    from PIL import Image
+
+    try:
+        with Image.open(photo) as im:
+            exif = im.getexif()
+            subs = [dict(exif.get_ifd(i)) for i in ifds]
+            xmp = _xmp_fields(im.info.get("xmp") or im.info.get("XML:com.adobe.xmp"))
+            return dict(exif), subs, xmp
+    except (OSError, ValueError, SyntaxError):
+        return None
+
+
 def _rational(v: Any) -> float:
     return float(v[0]) / float(v[1]) if isinstance(v, tuple) and len(v) == 2 else float(v)
 
@@ -74,15 +92,10 @@ def read_tags(photo: str | Path) -> dict[str, Any]:
         (``"xmp"`` or ``"exif"``), and ``roll, pitch, yaw`` (Orthority's convention, degrees).
         Empty when the file cannot be read or has no such tags.
     """
-    from PIL import Image
-
-    try:
-        with Image.open(photo) as im:
-            exif = im.getexif()
-            gps = dict(exif.get_ifd(_GPS_IFD))
-            xmp = _xmp_fields(im.info.get("xmp") or im.info.get("XML:com.adobe.xmp"))
-    except (OSError, ValueError, SyntaxError):
+    blocks = read_blocks(photo, (_GPS_IFD,))
+    if blocks is None:
         return {}
+    _, (gps,), xmp = blocks
     out: dict[str, Any] = {}
     try:
         if all(DJI + k in xmp for k in ("GpsLatitude", "GpsLongtitude", "AbsoluteAltitude")):
