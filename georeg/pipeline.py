@@ -1693,6 +1693,8 @@ class MatchRoundOptions:
     fit_steps : int, optional
         Re-rendering Gauss-Newton steps of each sub-pixel fit (rendered prediction only;
         None: :attr:`MatchOptions.max_iterations <georeg.features.locate.MatchOptions>`).
+        Given (the first round), a fit within its own std also counts as settled
+        (``MatchOptions.settled_sd`` 1).
     """
 
     template_px: int | None = None
@@ -1775,7 +1777,9 @@ def _match(
         )
     mo = MatchOptions(template_px=template_px, aligned=opt.aligned, pose_cov=opt.pose_cov)
     if opt.fit_steps is not None:
-        mo = replace(mo, max_iterations=opt.fit_steps)
+        # The first round: its fits predict the next round's, so one within its own precision
+        # counts as settled (at a coarse pyramid level most stop short of 0.1 px in two steps).
+        mo = replace(mo, max_iterations=opt.fit_steps, settled_sd=1.0)
     return match_rendered(
         img,
         camera,

@@ -574,10 +574,14 @@ def reference_error(loo: _LeaveOneOut, tmpdir: Path) -> tuple[float, float]:
                 (dx, dy), peak = cv2.phaseCorrelate(q, p, window)
                 if peak >= 0.2 and max(abs(dx), abs(dy)) <= n / 4:
                     shifts.append((dx, -dy))  # columns east, rows south
+        if not shifts:  # a coarse mosaic may hold no patch of texture under a frame
+            continue
         d = np.asarray(shifts) * loo.res
         mu = d.mean(axis=0)
         about.append(d - mu)
         means.append(mu)
+    if not about:
+        raise ValueError(f"{loo.name} at {loo.res} m: no textured patch pair to measure")
     var_about = float(np.mean(np.concatenate(about) ** 2))
     var_common = float(np.mean(np.square(means)))
     out = (math.sqrt(var_about + var_common), var_common / (var_about + var_common))
@@ -656,16 +660,21 @@ def _odm_set(res: float) -> _LeaveOneOut:
     return _LeaveOneOut("odm", ODM_KEYS, camera, frames, photos, dem_path, world, "EPSG:32651", res)
 
 
-def odm_case(target: str, seed: int, tmpdir: Path, res: float = 0.2) -> AccuracyCase:
-    """An ODM drone frame against a 0.2 m mosaic of the other three (their SfM EO, the DSM);
-    prior 5-9 m, 2-4 m and 3-5 degrees off (drone GNSS/IMU scale)."""
+def odm_case(
+    target: str, seed: int, tmpdir: Path, res: float = 0.2, error_res: float | None = None
+) -> AccuracyCase:
+    """An ODM drone frame against a ``res`` (0.2 m) mosaic of the other three (their SfM EO,
+    the DSM); prior 5-9 m, 2-4 m and 3-5 degrees off (drone GNSS/IMU scale). The mosaic's
+    error is measured on the mosaics at ``error_res`` (default ``res``): the same EO and DSM
+    place a coarser mosaic's cells as they place a fine one's, and phase correlation of a
+    coarse mosaic's few textured patches measures mostly its own noise."""
     rng = np.random.default_rng(seed)
     loo = _odm_set(res)
     camera, frames, cam, dem_path, world = loo.camera, loo.frames, loo.cam, loo.dem_path, loo.world
     dem = _dem(dem_path)
     others = [k for k in ODM_KEYS if k != target]
     ref = loo.reference(target, tmpdir)
-    sigma, common = reference_error(loo, tmpdir)
+    sigma, common = reference_error(loo if error_res is None else _odm_set(error_res), tmpdir)
     R, C = frames[target]
     truth = TruePose(world, *(float(c) for c in C), *ir.hpr_from_matrix(R))
     terrain = ir.Terrain(dem, world)

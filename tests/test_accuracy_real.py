@@ -74,3 +74,22 @@ def test_pose_accuracy(name: str, tmp_path: Path) -> None:
     assert out.attitude_deg <= tol_deg, e
     for axis, z in out.z_scores().items():
         assert math.isfinite(z) and abs(z) <= 3.0, (axis, e)
+
+
+@pytest.mark.parametrize("frame", ac.ODM_KEYS)
+def test_drone_frame_against_a_coarse_reference(frame: str, tmp_path: Path) -> None:
+    """A real drone frame (0.11 m GSD) against a 1 m mosaic of the other three, a GSD ratio
+    of about 9, as under a national ortho. Matched at pyramid level 3, the frame sees only
+    about 150 x 100 reference cells, and its 12-20 matches carry the mosaic's own error
+    (measured on the 0.2 m mosaics, ``ac.reference_error``: a coarser mosaic's cells sit
+    where the same EO and DSM put the fine ones). The pose is then known to a few tenths of a
+    metre, so the check is that it solves and that each axis lies within 3 of its reported
+    std (which includes that reference error)."""
+    if not ac.odm_available():
+        pytest.skip(f"{ac.DATA} absent")
+    case = ac.odm_case(frame, 4000 + ac.ODM_KEYS.index(frame), tmp_path, res=1.0, error_res=0.2)
+    out = ac.solve(case, "render")
+    assert out.ok, out.error
+    e = {k: (round(out.err[k], 4), round(out.std[k], 4)) for k in out.err}
+    for axis, z in out.z_scores().items():
+        assert math.isfinite(z) and abs(z) <= 3.0, (axis, e)

@@ -23,6 +23,7 @@ same variance, and the white-noise bound would claim too much precision.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -73,6 +74,16 @@ class MatchOptions:
         Re-rendering Gauss-Newton steps of the sub-pixel fit.
     tolerance_px : float
         The fit stops when a step is smaller than this (px).
+    settled_px : float
+        A fit whose last step is larger than this (px) did not converge: the landmark fails.
+    settled_sd : float
+        ... unless that step is also smaller than this many of the fit's own standard
+        deviations (0: never). A fit stopped short of 0.1 px but within its own precision is
+        as good a prediction as a settled one; a solve's first round, which has fewer steps
+        and only predicts the next round, takes 1. The last rounds keep 0: there such fits
+        are mostly where render and photo differ (reference errors, view-dependent
+        differences) and their std is too small; admitting them made the leave-one-out
+        suites of ``bench/bench_accuracy.py`` worse (an NGI frame 0.69 -> 1.14 GSD).
     sigma_xy_m, sigma_z_m : float
         Uncertainty of the pose's camera centre, horizontal and vertical (metres, one sigma):
         with ``sigma_angle_deg`` it sets the search windows. Required (None: not given).
@@ -102,6 +113,8 @@ class MatchOptions:
     min_valid: float = 0.7
     max_iterations: int = 3
     tolerance_px: float = 0.02
+    settled_px: float = 0.1
+    settled_sd: float = 0.0
     sigma_xy_m: float | None = None
     sigma_z_m: float | None = None
     sigma_angle_deg: float | None = None
@@ -516,6 +529,8 @@ def _refine(
                 # The ground point of this render's centre ray, at (q0 - d_old) + (cx, cy),
                 # shows in the photo at that position + d_new = q0 + (cx, cy) + delta.
                 uv = q0[j] + np.array([cx, cy]) + delta
-                done[k] = _Fit(rp.ground[j].copy(), uv, coloured, rho, size < 0.1)
+                sd = math.sqrt(max(float(np.linalg.eigvalsh(coloured)[-1]), 0.0))
+                settled = size < max(opt.settled_px, opt.settled_sd * sd)
+                done[k] = _Fit(rp.ground[j].copy(), uv, coloured, rho, settled)
                 active[k] = False
     return done
