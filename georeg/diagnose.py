@@ -640,6 +640,34 @@ def footprint_uncovered(dem_share: float, ortho_share: float, dem: str, ortho: s
     )
 
 
+#: A footprint fewer reference pixels than this across its short side leaves matching little
+#: to tell landmarks apart by (twice the fewest it is tried with, ``MIN_REFERENCE_SIDE_PX``
+#: in :mod:`georeg.pipeline`): when nothing matched there, the reference's coarseness is named
+#: first. The real drone frames of the tests solved with 63 reference pixels across (a 1 m
+#: mosaic) and failed with 46-49 (2 m).
+COARSE_REFERENCE_SIDE_PX = 96
+
+
+def reference_too_coarse(
+    size: tuple[int, int], photo_gsd_m: float, reference_gsd_m: float
+) -> str | None:
+    """The cause when nothing matched and the photo (``size`` pixels at ``photo_gsd_m`` at
+    its centre) covers fewer than :data:`COARSE_REFERENCE_SIDE_PX` pixels of the reference
+    (``reference_gsd_m``) across its short side, else None."""
+    if not (photo_gsd_m > 0 and reference_gsd_m > 0):
+        return None
+    ratio = reference_gsd_m / photo_gsd_m
+    if min(size) / ratio >= COARSE_REFERENCE_SIDE_PX:
+        return None
+    finer = min(size) * photo_gsd_m / COARSE_REFERENCE_SIDE_PX
+    return (
+        f"the photo covers only about {size[0] / ratio:.0f}x{size[1] / ratio:.0f} pixels of the "
+        f"reference ortho (photo GSD {photo_gsd_m:.3g} m, reference {reference_gsd_m:.3g} m, "
+        f"{ratio:.0f}x coarser): too few to tell landmarks apart, the likely cause; give a "
+        f"reference of at most about {finer:.2g} m pixels, or a photo that covers more ground"
+    )
+
+
 def nothing_matched(
     attempts: Sequence[Attempt],
     widest_sigma_xy_m: float,
@@ -648,6 +676,7 @@ def nothing_matched(
     sigma_z_m: float | None = None,
     requested: int | None = None,
     uncovered: str | None = None,
+    coarse: str | None = None,
 ) -> str:
     """The cause when every first round failed, with the best attempt's match statistics.
 
@@ -655,6 +684,7 @@ def nothing_matched(
 
     * ``uncovered`` (:func:`footprint_uncovered`): the DEM or ortho has no data under most
       of the footprint, so most landmarks fall on nodata whatever the pose.
+    * ``coarse`` (:func:`reference_too_coarse`): the photo spans too few reference pixels.
     * Fewer than :data:`FEW_LANDMARKS` landmarks in the attempts: their number (asked for
       with ``requested``, given by the user when ``requested`` is None, or all the footprint
       offered) leaves nothing to spare for the six-member rule.
@@ -677,6 +707,8 @@ def nothing_matched(
     )
     if uncovered is not None:
         return f"{uncovered} ({stats})"
+    if coarse is not None:
+        return f"{coarse} ({stats})"
     n = max(a.landmarks for a in attempts)
     if 0 < n < FEW_LANDMARKS:
         if requested is not None and requested < FEW_LANDMARKS:

@@ -538,7 +538,9 @@ def georegister(
     )
     img, camera, template_px = load_photo(photo, full_camera, opt.template_px, level)
     interior = _interior_at(opt.interior_sigma, camera, full_camera)
-    solve = _Solve(img, camera, ortho, dem, wcrs, landmarks, template_px, opt, interior)
+    solve = _Solve(
+        img, camera, ortho, dem, wcrs, landmarks, template_px, opt, interior, full_camera
+    )
     first = solve.first_rounds(approx, scene, pose0)
     scene = first.scene
     rounds = solve.iterate(first)
@@ -758,6 +760,7 @@ class _Solve:
     template_px: int
     opt: SolveOptions
     interior_sigma: tuple[float, ...] | None = None  # in this camera's pixels
+    full_camera: Camera | None = None  # the photo's, when ``camera`` is a pyramid level's
 
     def match(
         self,
@@ -866,9 +869,19 @@ class _Solve:
                 if k == 0:
                     raise
                 failed.append(diagnose.Attempt(prior, 0, 0, str(e)))
-        self.feet_diagnosis(approx, scene, pose0)
-        self.approx_z_feet_diagnosis(approx, scene, pose0)
-        self.radians_diagnosis(approx)
+        cam = self.full_camera or self.camera
+        coarse = None
+        if cam.size is not None:
+            coarse = diagnose.reference_too_coarse(
+                cam.size, _photo_gsd(pose0, cam, scene.dem), scene.ortho.resolution_m
+            )
+        if coarse is None:
+            # Each decides by one more round: on a reference too coarse to match reliably,
+            # that round's success says nothing of the units (the sample at 20 m cells
+            # matched 6 of 10 with its heights read as feet).
+            self.feet_diagnosis(approx, scene, pose0)
+            self.approx_z_feet_diagnosis(approx, scene, pose0)
+            self.radians_diagnosis(approx)
         widest = max(a.sigma_xy_m for a, _ in priors)
         terrain, _ = _terrain_under(scene, pose0)
         uncovered = diagnose.footprint_uncovered(
@@ -882,6 +895,7 @@ class _Solve:
                 sigma_z_m=approx.sigma_z_m,
                 requested=self.opt.n_landmarks if self.landmarks is None else None,
                 uncovered=uncovered,
+                coarse=coarse,
             )
             + diagnose.angles_in_radians(
                 (approx.heading, approx.pitch, approx.roll), approx.sigma_angle_deg

@@ -93,3 +93,20 @@ def test_drone_frame_against_a_coarse_reference(frame: str, tmp_path: Path) -> N
     e = {k: (round(out.err[k], 4), round(out.std[k], 4)) for k in out.err}
     for axis, z in out.z_scores().items():
         assert math.isfinite(z) and abs(z) <= 3.0, (axis, e)
+
+
+@pytest.mark.parametrize("frame", ac.ODM_KEYS)
+def test_drone_frame_against_a_too_coarse_reference(frame: str, tmp_path: Path) -> None:
+    """The same frames against a 2 m mosaic (GSD ratio about 19: 46-55 reference pixels
+    across the frame). A solve must then either land within 3 reported std or say that the
+    reference is too coarse for the photo, not blame the prior or its heading."""
+    if not ac.odm_available():
+        pytest.skip(f"{ac.DATA} absent")
+    case = ac.odm_case(frame, 5000 + ac.ODM_KEYS.index(frame), tmp_path, res=2.0, error_res=0.2)
+    out = ac.solve(case, "render")
+    if not out.ok:
+        assert "pixels of the reference ortho" in out.error, out.error
+        assert "sigma_xy_m" not in out.error.split(" (tried")[0], out.error
+        return
+    for axis, z in out.z_scores().items():
+        assert math.isfinite(z) and abs(z) <= 3.0, (axis, out.err, out.std)

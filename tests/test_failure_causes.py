@@ -38,6 +38,7 @@ from georeg.diagnose import (
     nothing_matched,
     ortho_looks_like_dem,
     photo_size_mismatch,
+    reference_too_coarse,
 )
 from georeg.errors import InputError
 from georeg.geo.raster import read_dem
@@ -382,6 +383,52 @@ def test_footprint_uncovered_names_the_raster_short_of_data() -> None:
     assert "dem.tif" not in msg
     given = Attempt("as given", 40, 0, "on nodata (30)")
     assert nothing_matched([given], 500.0, uncovered=msg).startswith(msg + " (tried the prior")
+
+
+def test_reference_too_coarse_is_named_only_under_its_threshold() -> None:
+    # 1500 px at 1.2 m across a 20 m reference: 90 reference pixels, under 96.
+    msg = reference_too_coarse((1500, 1000), 1.2, 20.0)
+    assert msg is not None and msg.startswith("the photo covers only about 90x60 pixels")
+    assert "17x coarser" in msg and "at most about 12 m pixels" in msg
+    assert reference_too_coarse((1500, 1000), 1.2, 12.0) is None  # 100 across
+    given = Attempt("as given", 12, 2, "ambiguous (8)")
+    out = nothing_matched([given], 500.0, requested=150, coarse=msg)
+    assert out.startswith(msg + " (tried the prior as given")
+    # Few landmarks in a small footprint: the coarseness is the cause, not --landmark-count.
+    assert "--landmark-count" not in out
+
+
+def test_a_reference_too_coarse_for_the_photo_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The sample ortho averaged to 20 m cells: the nadir photo's 1000 px short side spans
+    about 62 of them, above the 48 below which a solve is refused outright but too few to
+    tell landmarks apart. A solve either succeeds (within a 20 m cell) or names the
+    reference's coarseness, not the prior."""
+    with rasterio.open(SAMPLE / "ortho.tif") as ds:
+        k = 20
+        shape = (ds.count, ds.height // k, ds.width // k)
+        a = ds.read(out_shape=shape, resampling=rasterio.enums.Resampling.average)
+        prof = {
+            "driver": "GTiff",
+            "dtype": "uint8",
+            "count": ds.count,
+            "width": shape[2],
+            "height": shape[1],
+            "crs": ds.crs,
+            "transform": ds.transform * ds.transform.scale(k, k),
+        }
+    ortho = tmp_path / "ortho_20m.tif"
+    with rasterio.open(ortho, "w", **prof) as ds:
+        ds.write(a)
+    out = tmp_path / "r.json"
+    code, _, err = run_solve(capsys, ortho=ortho, out=out)
+    if code == 0:
+        _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 20.0)
+        return
+    line = solve_error(code, err)
+    assert "the photo covers only about " in line and "20 m, 16x coarser" in line, line
+    assert "too few to tell landmarks apart" in line and "sigma_xy_m" not in line.split("(")[0]
 
 
 # -- 6. --ortho and --dem swapped ---------------------------------------------------------------
