@@ -286,7 +286,8 @@ class SolveOptions:
     ortho_sigma_m, dem_sigma_m : float, optional
         One-sigma accuracy of the reference: ortho horizontal (per axis) and DEM vertical,
         metres. Default: the file's metadata when it states one, else one ortho pixel and a
-        tenth of a DEM cell (``docs/conventions.md``).
+        tenth of a DEM cell, or the relief its cells cannot hold where that is more
+        (``docs/conventions.md``).
     frame_correlation : float
         Share of the reference variance common to the whole footprint (0..1).
     interior_sigma : (float, float) or (float, float, float), optional
@@ -1479,7 +1480,8 @@ class ReferenceOptions:
     ortho_sigma_m, dem_sigma_m : float, optional
         One-sigma accuracy of the reference: ortho horizontal (per axis) and DEM vertical,
         metres. Default: the file's metadata when it states one, else one ortho pixel and a
-        tenth of a DEM cell (``docs/conventions.md``).
+        tenth of a DEM cell, or the relief its cells cannot hold where that is more
+        (``docs/conventions.md``).
     frame_correlation : float
         Share of the reference variance common to the whole footprint (0..1).
     dem_unit : HeightUnit, optional

@@ -446,8 +446,8 @@ def test_flight_noisy_geojson_prior_coarse_dem(
         pose = Pose.from_omega_phi_kappa(c, *(float(r[k]) for k in ("omega", "phi", "kappa")))
         std = {k: float(r[f"std_{k}"]) for k in ("x", "y", "z", "heading", "pitch", "roll")}
         # A 72 m DEM: the ground heights the landmarks take are off by up to tens of metres
-        # on the slopes; the reported sd carries the DEM sigma (a tenth of a cell) and must
-        # still cover the error.
+        # on the slopes; the reported sd carries the DEM sigma (its default: a tenth of a
+        # cell, or the relief the cells cannot hold) and must still cover the error.
         _check_ngi(pose, std, truth[key])
         o = oty[name]
         assert np.allclose([o.x, o.y, o.z], c, atol=2e-3)

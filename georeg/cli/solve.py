@@ -276,7 +276,7 @@ def format_result(r: GeoregResult) -> str:
     type=click.FloatRange(0.0),
     default=None,
     help="Vertical accuracy of the DEM, metres, one sigma (default: the file's metadata, else "
-    "a tenth of a DEM cell).",
+    "a tenth of a DEM cell, or the relief its cells cannot hold where that is more).",
 )
 @click.option(
     "--interior-sigma",

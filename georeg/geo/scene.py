@@ -190,6 +190,38 @@ def warn_unknown_dem_unit(dem: str | Path, unit: HeightUnit) -> None:
         warnings.warn(note, UserWarning, stacklevel=3)
 
 
+def dem_relief_sigma(z: NDArray[np.floating], valid: NDArray[np.bool_]) -> float:
+    """The height error of a DEM from the relief its grid cannot hold (same unit as ``z``).
+
+    Half the rms second difference of neighbouring cells along rows and columns: how far a
+    cell lies from the mean of its two neighbours, the error of predicting it from the grid
+    at twice its spacing. Terrain rough at the cell's scale is as rough below it, so the
+    same error is made between the cells (tested on the NGI DEM averaged to 48-192 m cells
+    against its own 24 m cells: predicted 6.6 / 10.6 / 18.1 / 28.6 m, found 6.6 / 8.0 / 19.3 /
+    34.6 m). 0 where fewer than three valid cells are in line.
+
+    Parameters
+    ----------
+    z : (h, w) array
+        Heights on the DEM's grid.
+    valid : (h, w) bool array
+        Cells with a height.
+    """
+    z = np.asarray(z, dtype=np.float64)
+    parts = []
+    for a, m in ((z, valid), (z.T, valid.T)):
+        if a.shape[1] < 3:
+            continue
+        ok = m[:, 2:] & m[:, 1:-1] & m[:, :-2]
+        d2 = (a[:, 2:] - 2.0 * a[:, 1:-1] + a[:, :-2])[ok]
+        if d2.size:
+            parts.append(d2)
+    if not parts:
+        return 0.0
+    d = np.concatenate(parts)
+    return 0.5 * float(np.sqrt(np.mean(d * d)))
+
+
 def dem_in_metres(dem: Raster, unit: HeightUnit) -> Raster:
     """``dem`` (a raster read as stored) with its heights in metres, from ``unit`` (as
     :func:`dem_height_unit` gives it); the same raster when they are metres already."""
@@ -770,7 +802,8 @@ class SceneOptions:
     ortho_sigma_m, dem_sigma_m : float, optional
         One-sigma horizontal accuracy of the ortho and vertical accuracy of the DEM (metres).
         Default: the value in the file's metadata when it states one, else one ortho pixel
-        and a tenth of a DEM cell (``docs/conventions.md``, reference accuracy).
+        and, for the DEM, a tenth of a cell or the relief its cells cannot hold where that
+        is more (:func:`dem_relief_sigma`; ``docs/conventions.md``, reference accuracy).
     frame_correlation : float
         Share of the reference variance common to the whole footprint
         (:class:`ReferenceAccuracy`), 0..1.
@@ -856,7 +889,11 @@ def open_scene(
         ortho_sigma_m = tag_h if tag_h is not None else o_res / k  # a file pixel
         source = "metadata" if tag_h is not None and source == "default" else source
     if dem_sigma_m is None:
-        dem_sigma_m = tag_v if tag_v is not None else max(0.1 * d_res / kd, 0.1)  # file cell
+        dem_sigma_m = tag_v
+        if dem_sigma_m is None:
+            # A tenth of a file cell, or more where the terrain is rough at the cell's scale.
+            relief = dem_relief_sigma(d_r.data, d_r.valid) * unit.metres
+            dem_sigma_m = max(0.1 * d_res / kd, relief, 0.1)
         source = "metadata" if tag_v is not None and source == "default" else source
     acc = ReferenceAccuracy(float(ortho_sigma_m), float(dem_sigma_m), opt.frame_correlation, source)
     return Scene(
