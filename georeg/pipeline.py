@@ -1986,6 +1986,12 @@ NEAR_HORIZON_DEG = diagnose.NEAR_HORIZON_DEG
 #: Factor by which a retry widens the prior's sigma_xy_m when the first round found nothing.
 WIDER_PRIOR = 5.0
 
+#: Heading steps (degrees) of the retries that turn the prior's heading within its own 3
+#: sigma. Templates rendered at the prior correlate with a photo turned by up to about 12
+#: degrees from it (NGI frames against a mosaic of the others: 8 of 8 solved with the heading
+#: 8 and 12 degrees off, 2 of 8 with 16), so steps of 20 leave at most 10 uncovered.
+HEADING_STEP_DEG = 20.0
+
 
 @dataclass
 class _FirstRound:
@@ -2013,15 +2019,23 @@ class _NothingMatched(ResectionError):
 
 def _priors(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
     """The approximate pose as given, then what a first round that finds nothing retries:
-    the position's sigma widened by :data:`WIDER_PRIOR`, then the heading flipped by 180
-    degrees (a flight line flown the other way), then the heading's sense reversed (-heading);
-    with a description of each."""
+    the heading turned by :data:`HEADING_STEP_DEG` steps up to its 3 sigma (a turn the
+    templates, rendered at one heading, would not follow), the position's sigma widened by
+    :data:`WIDER_PRIOR`, then the heading flipped by 180 degrees (a flight line flown the
+    other way), then the heading's sense reversed (-heading); with a description of each."""
     # A full covariance (an image-anchored prior) belongs to the pose as given: the retries
     # fall back to the sigmas.
     wide = replace(approx, sigma_xy_m=WIDER_PRIOR * approx.sigma_xy_m, pose_cov=None)
     flipped = replace(approx, heading=(approx.heading + 180.0) % 360.0, pose_cov=None)
-    out = [
-        (approx, "as given"),
+    out = [(approx, "as given")]
+    reach = min(3.0 * approx.sigma_angle_deg, 180.0)
+    k = 1
+    while k * HEADING_STEP_DEG <= reach and k * HEADING_STEP_DEG < 180.0:
+        for turn in (k * HEADING_STEP_DEG, -k * HEADING_STEP_DEG):
+            a = replace(approx, heading=(approx.heading + turn) % 360.0, pose_cov=None)
+            out.append((a, f"with the heading turned by {turn:+g} deg to {a.heading:g}"))
+        k += 1
+    out += [
         (wide, f"with sigma_xy_m widened to {wide.sigma_xy_m:g}"),
         (flipped, f"with the heading flipped to {flipped.heading:g}"),
     ]

@@ -327,6 +327,29 @@ def test_angles_in_radians_are_hinted(tmp_path: Path, capsys: pytest.CaptureFixt
     assert line.endswith("give them in degrees"), line
 
 
+def test_heading_off_within_its_sigma_solves_by_turning_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A heading 21 degrees off (the sample's prior turned by 25 away from its truth's 15),
+    with the prior's sigma_angle_deg 10: templates rendered at the prior's heading do not
+    follow a photo turned that far, so the first round found nothing; the retries turn the
+    heading in 20 degree steps up to the 3 sigma the prior allows, and the warning says how
+    far off the heading was."""
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    approx = _approx(tmp_path, "nadir", heading=a["heading"] + 25.0, sigma_angle_deg=10.0)
+    out = tmp_path / "r.json"
+    code, stdout, err = run_solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    assert code == 0, err
+    assert "matching round 1 (retry with the heading turned by -20 deg to 15.551" in err
+    assert re.search(
+        r"WARNING: nothing matched with the approximate pose as given; solved with the "
+        r"heading turned by -20 deg to 15.551: the approximate pose is \d+ m and 21 deg "
+        r"\(heading\) off",
+        stdout,
+    ), stdout
+    _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 1.0)
+
+
 def test_angles_in_radians_hint_only_when_radians_would_change_them() -> None:
     assert angles_in_radians((200.0, 45.0, 1.5), 5.0) == ""  # degrees beyond 2 pi
     assert angles_in_radians((0.05, 0.02, -0.01), 5.0) == ""  # as radians within 1 sigma
