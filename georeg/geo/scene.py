@@ -207,19 +207,25 @@ def dem_relief_sigma(z: NDArray[np.floating], valid: NDArray[np.bool_]) -> float
     valid : (h, w) bool array
         Cells with a height.
     """
-    z = np.asarray(z, dtype=np.float64)
-    parts = []
-    for a, m in ((z, valid), (z.T, valid.T)):
-        if a.shape[1] < 3:
-            continue
-        ok = m[:, 2:] & m[:, 1:-1] & m[:, :-2]
-        d2 = (a[:, 2:] - 2.0 * a[:, 1:-1] + a[:, :-2])[ok]
-        if d2.size:
-            parts.append(d2)
-    if not parts:
+    total, count = 0.0, 0
+    h, w = z.shape
+    # In strips of rows, so that a large window costs a few strips of float64, not copies.
+    step = max(1, (1 << 20) // max(w, 1))
+    for r0 in range(0, h, step):
+        a = np.asarray(z[max(r0 - 1, 0) : r0 + step + 1], dtype=np.float64)
+        m = valid[max(r0 - 1, 0) : r0 + step + 1]
+        own = slice(r0 - max(r0 - 1, 0), r0 - max(r0 - 1, 0) + min(step, h - r0))
+        if w >= 3:  # along rows, the strip's own rows
+            ok = m[own, 2:] & m[own, 1:-1] & m[own, :-2]
+            d2 = (a[own, 2:] - 2.0 * a[own, 1:-1] + a[own, :-2])[ok]
+            total, count = total + float(np.dot(d2, d2)), count + d2.size
+        if a.shape[0] >= 3:  # along columns, centred on the strip's inner rows
+            ok = m[2:] & m[1:-1] & m[:-2]
+            d2 = (a[2:] - 2.0 * a[1:-1] + a[:-2])[ok]
+            total, count = total + float(np.dot(d2, d2)), count + d2.size
+    if count == 0:
         return 0.0
-    d = np.concatenate(parts)
-    return 0.5 * float(np.sqrt(np.mean(d * d)))
+    return 0.5 * math.sqrt(total / count)
 
 
 def dem_in_metres(dem: Raster, unit: HeightUnit) -> Raster:
