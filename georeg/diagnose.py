@@ -688,13 +688,11 @@ def nothing_matched(
     * Fewer than :data:`FEW_LANDMARKS` landmarks in the attempts: their number (asked for
       with ``requested``, given by the user when ``requested`` is None, or all the footprint
       offered) leaves nothing to spare for the six-member rule.
-    * An approximate height whose ``sigma_z_m`` allows more than :data:`SCALE_TOLERANCE` of the
-      height ``above_ground_m`` (3 sigma): the chips are rendered at the approximate height,
-      and matching does not follow a scale that far off, whatever sigma_xy_m.
     * Some good matches in one attempt (at least :data:`PARTIAL_MATCHES`) but no pose mean the
       photo shows the reference, only not where the prior says: the position is off by more
-      than the widest search (3 sigma) -- or the height by more than the scale matching
-      follows, which the message names with the height when it is known.
+      than the widest search (3 sigma) -- or the height by more than the retries covered
+      (3 ``sigma_z_m``, or the :data:`SCALE_TOLERANCE` matching follows when that is more),
+      which the message names with the height ``above_ground_m`` when it is known.
     * Fewer in every attempt is what a photo of another place gives -- and also a position
       off by far more than the search, which matching alone cannot tell apart, so that
       message names both.
@@ -724,23 +722,15 @@ def nothing_matched(
     h = above_ground_m
     if h is not None and not (math.isfinite(h) and h > 0):
         h = None
-    if h is not None and sigma_z_m is not None and 3.0 * sigma_z_m > SCALE_TOLERANCE * h:
-        share = 300.0 * sigma_z_m / h
-        return (
-            f"the approximate height may be too far off to match: z is {h:.0f} m "
-            f"above the terrain and sigma_z_m {sigma_z_m:g} allows {share:.0f} % of that "
-            "(3 sigma), but the photo's scale follows the height and matching copes with "
-            f"about {100 * SCALE_TOLERANCE:.0f} % only; give z within about "
-            f"{SCALE_TOLERANCE * h / 3.0:.0f} m (1 sigma), in the DEM's vertical "
-            f"datum ({stats})"
-        )
     off = f"more than 3 sigma_xy_m ({3.0 * widest_sigma_xy_m:g} m)"
-    z_too = (
-        f"; or z may be off by more than about {100 * SCALE_TOLERANCE:.0f} % of its "
-        f"{h:.0f} m above the terrain"
-        if h is not None
-        else ""
-    )
+    z_too = ""
+    if h is not None:
+        # The height retries cover 3 sigma_z_m; matching itself a scale this far off.
+        reach = max(SCALE_TOLERANCE * h, 3.0 * sigma_z_m if sigma_z_m is not None else 0.0)
+        z_too = (
+            f"; or z may be off by more than about {100 * reach / h:.0f} % of its "
+            f"{h:.0f} m above the terrain"
+        )
     if best.matched >= PARTIAL_MATCHES:
         return (
             f"the approximate position may be off by {off}; raise sigma_xy_m{z_too} (some "

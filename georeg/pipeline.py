@@ -857,7 +857,8 @@ class _Solve:
                 approx, pose0, diagnose.FEET, "with the DEM's heights read as feet"
             ),
         )
-        priors = _priors(approx)
+        terrain, _ = _terrain_under(scene, pose0)
+        priors = _priors(approx, float(pose0.center[2]) - terrain)
         failed: list[diagnose.Attempt] = []
         for k, (a, prior) in enumerate(priors):
             try:
@@ -884,7 +885,6 @@ class _Solve:
             self.approx_z_feet_diagnosis(approx, scene, pose0)
             self.radians_diagnosis(approx)
         widest = max(a.sigma_xy_m for a, _ in priors)
-        terrain, _ = _terrain_under(scene, pose0)
         uncovered = diagnose.footprint_uncovered(
             *_footprint_cover(pose0, self.camera, scene), str(self.dem), str(self.ortho)
         )
@@ -1986,6 +1986,12 @@ NEAR_HORIZON_DEG = diagnose.NEAR_HORIZON_DEG
 #: Factor by which a retry widens the prior's sigma_xy_m when the first round found nothing.
 WIDER_PRIOR = 5.0
 
+#: Factor between the heights above the terrain that the height retries try, within the
+#: prior's 3 sigma: matching follows a scale about ``diagnose.SCALE_TOLERANCE`` (20 %) off,
+#: so steps of 1.3 leave at most 14 % uncovered.
+HEIGHT_STEP = 1.3
+_HEIGHT_RETRY = "with the height above the ground "
+
 #: Heading steps (degrees) of the retries that turn the prior's heading within its own 3
 #: sigma. Templates rendered at the prior correlate with a photo turned by up to about 12
 #: degrees from it (NGI frames against a mosaic of the others: 8 of 8 solved with the heading
@@ -2017,10 +2023,14 @@ class _NothingMatched(ResectionError):
         self.attempt = attempt
 
 
-def _priors(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
+def _priors(
+    approx: ApproxPose, above_ground_m: float | None = None
+) -> list[tuple[ApproxPose, str]]:
     """The approximate pose as given, then what a first round that finds nothing retries:
     the heading turned by :data:`HEADING_STEP_DEG` steps up to its 3 sigma (a turn the
-    templates, rendered at one heading, would not follow), the position's sigma widened by
+    templates, rendered at one heading, would not follow), the camera's height above the
+    ground (``above_ground_m`` at the prior) scaled by :data:`HEIGHT_STEP` steps within 3
+    ``sigma_z_m`` (a scale they would not follow), the position's sigma widened by
     :data:`WIDER_PRIOR`, then the heading flipped by 180 degrees (a flight line flown the
     other way), then the heading's sense reversed (-heading); with a description of each."""
     # A full covariance (an image-anchored prior) belongs to the pose as given: the retries
@@ -2035,6 +2045,7 @@ def _priors(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
             a = replace(approx, heading=(approx.heading + turn) % 360.0, pose_cov=None)
             out.append((a, f"with the heading turned by {turn:+g} deg to {a.heading:g}"))
         k += 1
+    out += _height_retries(approx, above_ground_m)
     out += [
         (wide, f"with sigma_xy_m widened to {wide.sigma_xy_m:g}"),
         (flipped, f"with the heading flipped to {flipped.heading:g}"),
@@ -2052,6 +2063,31 @@ def _priors(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
                 "counter-clockwise yaw given as heading?)",
             )
         )
+    return out
+
+
+def _height_retries(
+    approx: ApproxPose, above_ground_m: float | None
+) -> list[tuple[ApproxPose, str]]:
+    """The prior with its height above the ground ``h`` scaled by :data:`HEIGHT_STEP`
+    (1.3, 1.69, ... times, and as many times less, alternately) within ``h +- 3 sigma_z_m``,
+    no lower than a tenth of ``h``; none when ``h`` is unknown or not positive, or when that
+    range stays within the scale matching follows."""
+    h = above_ground_m
+    if h is None or not (math.isfinite(h) and h > 0):
+        return []
+    lo = max(h - 3.0 * approx.sigma_z_m, 0.1 * h)
+    hi = h + 3.0 * approx.sigma_z_m
+    out = []
+    k = 1
+    while True:
+        tries = [f for f in (HEIGHT_STEP**k, HEIGHT_STEP**-k) if lo <= f * h <= hi]
+        if not tries:
+            break
+        for f in tries:
+            a = replace(approx, z=approx.z + (f - 1.0) * h, pose_cov=None)
+            out.append((a, f"{_HEIGHT_RETRY}{f * h:.0f} m (z {a.z:.6g})"))
+        k += 1
     return out
 
 
@@ -2144,9 +2180,13 @@ def _warnings(
                 f" ({approx_crs.name} is south-orientated: a heading in it counts from grid "
                 "south, clockwise, docs/conventions.md)"
             )
+        dz = float(res.pose.center[2] - pose0.center[2])
+        z_off = ""
+        if first.prior.startswith(_HEIGHT_RETRY):
+            z_off = f", its z {abs(dz):.0f} m too {'low' if dz > 0 else 'high'}"
         out.append(
             f"nothing matched with the approximate pose as given; solved {first.prior}: the "
-            f"approximate pose is {d:.0f} m and {dh:.0f} deg (heading) off; check it{why}"
+            f"approximate pose is {d:.0f} m and {dh:.0f} deg (heading) off{z_off}; check it{why}"
         )
     from .geo.scene import dem_unit_note
 

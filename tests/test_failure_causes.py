@@ -350,6 +350,29 @@ def test_heading_off_within_its_sigma_solves_by_turning_it(
     _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 1.0)
 
 
+def test_height_off_within_its_sigma_solves_by_scaling_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The prior's z 35 % too high above the ground, with a sigma_z_m that admits it: the
+    templates, rendered at that scale, did not match (matching follows about 20 %); the
+    retries scale the height above the ground by 1.3 steps within 3 sigma_z_m, and the
+    warning says how far off z was."""
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    truth = load_truth_pose(SAMPLE / "nadir.truth.json")
+    with rasterio.open(SAMPLE / "dem.tif") as ds:
+        ground = float(next(ds.sample([(a["x"], a["y"])]))[0])
+    z = ground + 1.35 * (truth.center[2] - ground)
+    approx = _approx(tmp_path, "nadir", z=z, sigma_z_m=300.0)
+    out = tmp_path / "r.json"
+    code, stdout, err = run_solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    assert code == 0, err
+    assert "matching round 1 (retry with the height above the ground " in err
+    m = re.search(r"its z (\d+) m too high; check it", stdout)
+    assert m is not None, stdout
+    assert abs(int(m.group(1)) - (z - truth.center[2])) <= 2, (m.group(0), z - truth.center[2])
+    _check_pose(out, truth, 1.0)
+
+
 def test_angles_in_radians_hint_only_when_radians_would_change_them() -> None:
     assert angles_in_radians((200.0, 45.0, 1.5), 5.0) == ""  # degrees beyond 2 pi
     assert angles_in_radians((0.05, 0.02, -0.01), 5.0) == ""  # as radians within 1 sigma
@@ -572,15 +595,15 @@ def test_few_landmarks_are_named_before_the_prior() -> None:
     assert msg.startswith("only 9 landmarks could be chosen in the footprint")
 
 
-def test_a_height_sigma_beyond_the_matching_scale_is_named() -> None:
+def test_the_height_the_retries_covered_is_named() -> None:
     tries = [Attempt("as given", 150, 5, "ambiguous (108)")]
-    msg = nothing_matched(tries, 500.0, above_ground_m=1264.0, sigma_z_m=500.0, requested=150)
-    assert msg.startswith("the approximate height may be too far off to match: z is 1264 m")
-    assert "sigma_z_m 500 allows 119 % of that" in msg and "give z within about 84 m" in msg
-    # A tight sigma_z: the position is the likelier cause, the height is still mentioned.
+    # A tight sigma_z: the scale matching follows, 20 %.
     msg = nothing_matched(tries, 500.0, above_ground_m=1427.0, sigma_z_m=50.0, requested=150)
     assert msg.startswith("the approximate position may be off by more than 3 sigma_xy_m")
     assert "or z may be off by more than about 20 % of its 1427 m above the terrain" in msg
+    # A wide one: the height retries covered its 3 sigma.
+    msg = nothing_matched(tries, 500.0, above_ground_m=1264.0, sigma_z_m=500.0, requested=150)
+    assert "or z may be off by more than about 119 % of its 1264 m above the terrain" in msg
 
 
 def test_photo_size_a_few_pixels_off_is_a_crop_not_a_resize() -> None:
@@ -607,17 +630,22 @@ def test_small_landmark_count_is_named(capsys: pytest.CaptureFixture[str]) -> No
     assert "raise sigma_xy_m" not in line
 
 
-def test_height_500_m_low_with_a_wide_sigma_z_is_named(
+def test_height_500_m_low_with_a_wide_sigma_z_solves(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """z 500 m too low (x, y 57 m off, as the sample's approximate pose is) with sigma_z_m
-    500: the height, not sigma_xy_m, is what to fix."""
+    500: it used to end as 'the approximate height may be too far off to match'; the height
+    retries, within the 3 sigma that admits, solve it and the warning names the height."""
     a = json.loads((SAMPLE / "nadir.approx.json").read_text())
     approx = _approx(tmp_path, "nadir", z=a["z"] - 500.0, sigma_z_m=500.0)
-    code, _, err = run_solve(capsys, SAMPLE / "nadir.jpg", approx)
-    line = solve_error(code, err)
-    assert "the approximate height may be too far off to match" in line, line
-    assert "sigma_z_m 500" in line and "raise sigma_xy_m" not in line
+    out = tmp_path / "r.json"
+    code, stdout, err = run_solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    assert code == 0, err
+    truth = load_truth_pose(SAMPLE / "nadir.truth.json")
+    low = truth.center[2] - (a["z"] - 500.0)
+    m = re.search(r"its z (\d+) m too low; check it", stdout)
+    assert m is not None and abs(int(m.group(1)) - low) <= 2, (stdout, low)
+    _check_pose(out, truth, 1.0)
 
 
 def test_photo_cropped_by_one_pixel_is_named(
