@@ -2037,14 +2037,7 @@ def _priors(
     # fall back to the sigmas.
     wide = replace(approx, sigma_xy_m=WIDER_PRIOR * approx.sigma_xy_m, pose_cov=None)
     flipped = replace(approx, heading=(approx.heading + 180.0) % 360.0, pose_cov=None)
-    out = [(approx, "as given")]
-    reach = min(3.0 * approx.sigma_angle_deg, 180.0)
-    k = 1
-    while k * HEADING_STEP_DEG <= reach and k * HEADING_STEP_DEG < 180.0:
-        for turn in (k * HEADING_STEP_DEG, -k * HEADING_STEP_DEG):
-            a = replace(approx, heading=(approx.heading + turn) % 360.0, pose_cov=None)
-            out.append((a, f"with the heading turned by {turn:+g} deg to {a.heading:g}"))
-        k += 1
+    out = [(approx, "as given"), *_heading_retries(approx)]
     out += _height_retries(approx, above_ground_m)
     out += [
         (wide, f"with sigma_xy_m widened to {wide.sigma_xy_m:g}"),
@@ -2063,6 +2056,20 @@ def _priors(
                 "counter-clockwise yaw given as heading?)",
             )
         )
+    return out
+
+
+def _heading_retries(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
+    """The prior with its heading turned by +- :data:`HEADING_STEP_DEG`, +- twice that, ...,
+    up to 3 ``sigma_angle_deg`` (short of 180, the flipped retry's)."""
+    reach = min(3.0 * approx.sigma_angle_deg, 180.0)
+    out = []
+    k = 1
+    while k * HEADING_STEP_DEG <= reach and k * HEADING_STEP_DEG < 180.0:
+        for turn in (k * HEADING_STEP_DEG, -k * HEADING_STEP_DEG):
+            a = replace(approx, heading=(approx.heading + turn) % 360.0, pose_cov=None)
+            out.append((a, f"with the heading turned by {turn:+g} deg to {a.heading:g}"))
+        k += 1
     return out
 
 
