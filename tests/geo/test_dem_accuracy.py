@@ -48,7 +48,7 @@ def test_relief_sigma_skips_invalid_cells() -> None:
 def test_relief_sigma_predicts_a_coarsened_dem_error(k: int) -> None:
     """The real NGI DEM (24 m cells, 150-780 m of relief) averaged to 48-192 m cells: its
     heights, bilinear between the coarse cells, differ from the 24 m ones by an rms that the
-    coarse grid's own relief sigma predicts within a third (the default of a tenth of a cell
+    coarse grid's own relief sigma predicts within 35 % (the default of a tenth of a cell
     says 0.55-0.75 of it)."""
     import cv2
 
