@@ -630,3 +630,59 @@ def test_ortho_resolution_in_metres_for_degrees_is_named(
     assert not out.exists()
     code, so, se = _run([*base, "--resolution", "0.0001", "--out", out], capsys)
     assert code == 0 and out.exists(), se
+
+
+# -- a JSON output named as another format ---------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("command", "name", "what"),
+    [
+        ("solve", "pose.csv", "RESULT.json"),
+        ("solve", "pose.geojson", "RESULT.json"),
+        ("resect", "result.txt", "the result"),
+        ("synth", "truth.yaml", "the truth"),
+    ],
+)
+def test_a_json_output_named_as_another_format_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str, name: str, what: str
+) -> None:
+    """``solve --out pose.csv`` wrote RESULT.json's JSON under a .csv name, which a CSV (or
+    GeoJSON) reader then choked on. Refused before any work, naming the format, and nothing
+    is written; .json and names without an extension are written as before."""
+    out = tmp_path / name
+    cam = SAMPLE / "camera.json"
+    if command == "solve":
+        args = [
+            "solve", SAMPLE / "nadir.jpg", "--ortho", SAMPLE / "ortho.tif", "--dem",
+            SAMPLE / "dem.tif", "--camera", cam, "--approx", SAMPLE / "nadir.approx.json",
+            "--out", out,
+        ]  # fmt: skip
+    elif command == "resect":
+        corr = tmp_path / "corr.csv"
+        corr.write_text("u,v,x,y,z\n")
+        args = ["resect", corr, "--camera", cam, "--out", out]
+    else:
+        args = [
+            "synth", "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif", "--camera",
+            cam, "--pose", "331500,6228500,2034,15,0,1", "--out", tmp_path / "p.png",
+            "--truth", out,
+        ]  # fmt: skip
+    code, so, se = _run(args, capsys)
+    suffix = Path(name).suffix
+    one_line_error(code, so, se, f"{out}: {what} is JSON, not the {suffix} its name says")
+    assert not out.exists()
+
+
+def test_a_json_output_without_an_extension_is_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "result"
+    args = [
+        "synth", "--ortho", SAMPLE / "ortho.tif", "--dem", SAMPLE / "dem.tif", "--camera",
+        SAMPLE / "camera.json", "--pose", "331500,6228500,2034,15,0,1", "--out",
+        tmp_path / "p.png", "--truth", out,
+    ]  # fmt: skip
+    code, _, err = _run(args, capsys)
+    assert code == 0, err
+    assert json.loads(out.read_text())

@@ -257,12 +257,16 @@ def writable_dir(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
 class OutFile(click.Path):
     """An output file's path: a file, never a folder. A name ending in ``/`` means a folder
     (``--out results/``) and is refused before ``pathlib`` drops the slash and the result is
-    written as a file named ``results``."""
+    written as a file named ``results``. With ``json`` (what the file holds, e.g.
+    "RESULT.json"), :func:`check_outputs_against_inputs` refuses a name with another
+    extension (``--out pose.csv``): the JSON would be written under a name that says
+    otherwise."""
 
     name = "file"
 
-    def __init__(self) -> None:
+    def __init__(self, json: str | None = None) -> None:
         super().__init__(dir_okay=False, path_type=Path)
+        self.json = json
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
         if isinstance(value, str) and value.endswith(("/", os.sep)):
@@ -272,6 +276,20 @@ class OutFile(click.Path):
                 ctx,
             )
         return super().convert(value, param, ctx)
+
+
+def _json_named_otherwise(name: str, out: Any, param: click.Parameter) -> str | None:
+    """The error for a JSON output (an :class:`OutFile` with ``json``) whose name has another
+    extension, else None."""
+    what = getattr(param.type, "json", None)
+    suffix = Path(os.fspath(out)).suffix
+    if what is None or not suffix or suffix.lower() == ".json":
+        return None
+    return (
+        f"{name} {out}: {what} is JSON, not the {suffix} its name says; give a name ending in "
+        ".json (georeg flight writes a folder's poses as EO CSV, Orthority, COLMAP, ODM "
+        "gcp_list and GeoJSON)"
+    )
 
 
 def out_file_option(dest: str, help: str) -> Any:
@@ -341,7 +359,8 @@ _IMAGE_INPUTS = {
 def check_outputs_against_inputs(ctx: click.Context) -> None:
     """Refuse, before the command runs, an output file that is one of its input files
     (``--out camera.json``: the result would replace the camera file) or the same file as
-    another output (``--out r.json --truth r.json``: the one written last would win).
+    another output (``--out r.json --truth r.json``: the one written last would win), and a
+    JSON output named as another format (``--out pose.csv``).
 
     Outputs are the parameters checked by :func:`writable_file` and :func:`writable_dir`;
     inputs are the other path parameters but folders, and a path-like argument that names an
@@ -357,6 +376,7 @@ def check_outputs_against_inputs(ctx: click.Context) -> None:
         ``"--ortho PATH: the same file as PHOTO; ..."``.
     """
     outputs: list[tuple[str, Any, bool]] = []
+    params_out: list[click.Parameter] = []  # the parameter of each output
     inputs: list[tuple[str, Any]] = []
     for param in ctx.command.params:
         value = ctx.params.get(param.name or "")
@@ -368,6 +388,7 @@ def check_outputs_against_inputs(ctx: click.Context) -> None:
             raise InputError(_url_error(_param_name(param), url))
         if param.callback in (writable_file, writable_dir):
             outputs.append((_param_name(param), value, param.callback is writable_dir))
+            params_out.append(param)
         elif os.path.isfile(os.fspath(value)) or (
             isinstance(param.type, click.Path) and not os.path.isdir(os.fspath(value))
         ):
@@ -399,6 +420,10 @@ def check_outputs_against_inputs(ctx: click.Context) -> None:
                 raise InputError(
                     f"{name} {out}: the same path as {other}; give each output its own path"
                 )
+    for (name, out, _), param in zip(outputs, params_out, strict=True):
+        why = _json_named_otherwise(name, out, param)
+        if why is not None:
+            raise InputError(why)
 
 
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -90,7 +90,7 @@ def format_summary(res: Resection, ids: list[str]) -> str:
 @click.option(
     "--out",
     "out_path",
-    type=OutFile(),
+    type=OutFile(json="the result"),
     default=None,
     callback=writable_file,
     help="Write the result JSON here.",

@@ -297,7 +297,7 @@ def format_result(r: GeoregResult) -> str:
 @click.option(
     "--out",
     "out_path",
-    type=OutFile(),
+    type=OutFile(json="RESULT.json"),
     default=None,
     callback=writable_file,
     help="Write RESULT.json here.",

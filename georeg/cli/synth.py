@@ -89,7 +89,7 @@ __all__ = ["synth_command"]
     "--truth",
     "out_truth",
     default=None,
-    type=OutFile(),
+    type=OutFile(json="the truth"),
     callback=writable_file,
     help="Output truth JSON.",
 )
