@@ -2032,13 +2032,17 @@ def _priors(
     ground (``above_ground_m`` at the prior) scaled by :data:`HEIGHT_STEP` steps within 3
     ``sigma_z_m`` (a scale they would not follow), the position's sigma widened by
     :data:`WIDER_PRIOR`, then the heading flipped by 180 degrees (a flight line flown the
-    other way), then the heading's sense reversed (-heading); with a description of each."""
+    other way), then the heading's sense reversed (-heading); with a description of each.
+    A global search's candidate (``pose_cov`` given) gets no heading or height retries."""
     # A full covariance (an image-anchored prior) belongs to the pose as given: the retries
     # fall back to the sigmas.
     wide = replace(approx, sigma_xy_m=WIDER_PRIOR * approx.sigma_xy_m, pose_cov=None)
     flipped = replace(approx, heading=(approx.heading + 180.0) % 360.0, pose_cov=None)
-    out = [(approx, "as given"), *_heading_retries(approx)]
-    out += _height_retries(approx, above_ground_m)
+    out = [(approx, "as given")]
+    if approx.pose_cov is None:
+        # A global search's candidate (an image-anchored prior, the only kind with a full
+        # covariance) comes from its own grid of headings and heights.
+        out += _heading_retries(approx) + _height_retries(approx, above_ground_m)
     out += [
         (wide, f"with sigma_xy_m widened to {wide.sigma_xy_m:g}"),
         (flipped, f"with the heading flipped to {flipped.heading:g}"),

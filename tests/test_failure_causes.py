@@ -373,6 +373,36 @@ def test_height_off_within_its_sigma_solves_by_scaling_it(
     _check_pose(out, truth, 1.0)
 
 
+def test_which_retries_a_prior_gets() -> None:
+    from georeg.pipeline import ApproxPose, _priors
+
+    a = ApproxPose("EPSG:32734", 0.0, 0.0, 1000.0, 350.0, 0.0, 0.0, 50.0, 100.0, 14.0)
+    names = [n for _, n in _priors(a, 800.0)]
+    turns = [n for n in names if "heading turned" in n]
+    # 3 sigma = 42 deg: +-20 and +-40, wrapping through north.
+    assert turns == [
+        "with the heading turned by +20 deg to 10",
+        "with the heading turned by -20 deg to 330",
+        "with the heading turned by +40 deg to 30",
+        "with the heading turned by -40 deg to 310",
+    ]
+    # 800 m +- 300 m above the ground: 1040 and 615 m (x 1.3, / 1.3), not 1352 or 473.
+    heights = [n for n in names if "height above the ground" in n]
+    assert heights == [
+        "with the height above the ground 1040 m (z 1240)",
+        "with the height above the ground 615 m (z 815.385)",
+    ]
+    assert names[0] == "as given" and names.index(heights[-1]) < names.index(
+        "with sigma_xy_m widened to 250"
+    )
+    # Tight sigmas: the retries as before.
+    tight = replace(a, sigma_z_m=20.0, sigma_angle_deg=2.0)
+    assert not any("turned" in n or "height" in n for _, n in _priors(tight, 800.0))
+    # A search candidate (a full covariance): its grid covered headings and heights.
+    cand = replace(a, pose_cov=np.eye(6))
+    assert not any("turned" in n or "height" in n for _, n in _priors(cand, 800.0))
+
+
 def test_angles_in_radians_hint_only_when_radians_would_change_them() -> None:
     assert angles_in_radians((200.0, 45.0, 1.5), 5.0) == ""  # degrees beyond 2 pi
     assert angles_in_radians((0.05, 0.02, -0.01), 5.0) == ""  # as radians within 1 sigma
