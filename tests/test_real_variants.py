@@ -106,6 +106,24 @@ def _result_pose(path: Path) -> tuple[Pose, dict[str, float]]:
     return pose, {k: float(v) for k, v in r["std"].items()}
 
 
+def _solve_0182(
+    capsys: pytest.CaptureFixture[str], ngi_refs: dict[str, Path], *args: object
+) -> tuple[int, str]:
+    """``georeg solve`` of frame 05_0182 against the mosaic of the other three frames and the
+    NGI DEM, with ``args`` (camera, prior, ...) after them: (exit status, output)."""
+    return _cli(
+        capsys, "solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
+        NGI / "dem.tif", *args,
+    )  # fmt: skip
+
+
+def _check_solved_0182(code: int, text: str, out: Path) -> None:
+    """A solve of frame 05_0182 that succeeded, its RESULT.json ``out`` within the AT's."""
+    assert code == 0, text
+    pose, std = _result_pose(out)
+    _check_ngi(pose, std, _ngi_truth()["05_0182"])
+
+
 @pytest.fixture(scope="module")
 def ngi_refs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     base = tmp_path_factory.mktemp("ngi_refs")
@@ -147,14 +165,11 @@ def test_solve_with_orthority_camera_and_geojson(
 ) -> None:
     # A user's first try: Orthority's int_param YAML and ext_param GeoJSON as they are.
     out = tmp_path / "r.json"
-    code, text = _cli(
-        capsys, "solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
-        NGI / "dem.tif", "--camera", IO / "ngi_int_param.yaml", "--approx",
+    code, text = _solve_0182(
+        capsys, ngi_refs, "--camera", IO / "ngi_int_param.yaml", "--approx",
         IO / "ngi_ext_param.geojson", "--quiet", "--out", out,
     )  # fmt: skip
-    assert code == 0, text
-    pose, std = _result_pose(out)
-    _check_ngi(pose, std, _ngi_truth()["05_0182"])
+    _check_solved_0182(code, text, out)
 
 
 @needs_data
@@ -170,13 +185,10 @@ def test_multi_camera_file_takes_the_camera_the_ext_file_names(
     cams = tmp_path / "two.yaml"
     cams.write_text(other + text)
     out = tmp_path / "r.json"
-    args = ["solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
-            NGI / "dem.tif", "--camera", cams, "--quiet", "--out", out]  # fmt: skip
-    code, text_out = _cli(capsys, *args, "--approx", IO / "ngi_ext_param.geojson")
-    assert code == 0, text_out
-    pose, std = _result_pose(out)
-    _check_ngi(pose, std, _ngi_truth()["05_0182"])
-    code, text_out = _cli(capsys, *args, "--approx", IO / "ngi_xyz_opk.csv")
+    args = ["--camera", cams, "--quiet", "--out", out]
+    code, text_out = _solve_0182(capsys, ngi_refs, *args, "--approx", IO / "ngi_ext_param.geojson")
+    _check_solved_0182(code, text_out, out)
+    code, text_out = _solve_0182(capsys, ngi_refs, *args, "--approx", IO / "ngi_xyz_opk.csv")
     assert "2 cameras" in _one_error(code, text_out)
 
 
@@ -255,19 +267,15 @@ def test_raw_ngi_eo_with_its_prj_file_as_approx_crs(
     # ngi/camera_pos_ori.txt: the AT's raw header-less 'name x y z omega phi kappa' with no
     # CRS beside it; the user names the .prj file as --approx-crs (as gdalwarp -t_srs takes).
     out = tmp_path / "r.json"
-    code, text = _cli(
-        capsys, "solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
-        NGI / "dem.tif", "--camera", IO / "ngi_int_param.yaml", "--approx",
+    code, text = _solve_0182(
+        capsys, ngi_refs, "--camera", IO / "ngi_int_param.yaml", "--approx",
         NGI / "camera_pos_ori.txt", "--approx-crs", IO / "ngi_xyz_opk.prj", "--quiet",
         "--out", out,
     )  # fmt: skip
-    assert code == 0, text
-    pose, std = _result_pose(out)
-    _check_ngi(pose, std, _ngi_truth()["05_0182"])
+    _check_solved_0182(code, text, out)
     # A raster named as the CRS is not read as one: one clear line.
-    code, text = _cli(
-        capsys, "solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
-        NGI / "dem.tif", "--camera", IO / "ngi_int_param.yaml", "--approx",
+    code, text = _solve_0182(
+        capsys, ngi_refs, "--camera", IO / "ngi_int_param.yaml", "--approx",
         NGI / "camera_pos_ori.txt", "--approx-crs", NGI / "dem.tif",
     )  # fmt: skip
     assert "--approx-crs" in _one_error(code, text)
@@ -371,10 +379,7 @@ def test_orthority_files_swapped(
 ) -> None:  # fmt: skip
     # Orthority's interior and exterior files given the other way round: said so (it was
     # "Orthority field 'im_size' is missing", "the content is a str", "no photo column").
-    code, text = _cli(
-        capsys, "solve", _photo("05_0182"), "--ortho", ngi_refs["not_0182"], "--dem",
-        NGI / "dem.tif", "--camera", camera, "--approx", approx,
-    )  # fmt: skip
+    code, text = _solve_0182(capsys, ngi_refs, "--camera", camera, "--approx", approx)
     err = _one_error(code, text)
     bad = camera if "approx" in words else approx
     assert f"{bad}: " in err and words in err, err
