@@ -889,7 +889,7 @@ def read_photo_dem(
     ``frame`` (on the file's own grid when its horizontal CRS is the frame's), checked.
 
     Reads the window that a pose known to about a metre and 0.5 degrees sees (the solve's
-    :func:`georeg.pipeline._footprint_bounds`), decimated when the DEM is much finer than
+    :func:`georeg.geo.cover.footprint_bounds`), decimated when the DEM is much finer than
     the output needs (:func:`dem_decimation`). Heights are converted from the unit the file
     states (band unit tag or compound CRS, :func:`georeg.geo.scene.dem_height_unit`, as
     ``georeg solve`` reads them).
@@ -918,7 +918,9 @@ def read_photo_dem(
         A DEM that holds an image (``--ortho`` and ``--dem`` swapped?), a camera at or below
         the terrain, or unreadable, conflicting or missing heights.
     """
-    from .geo.raster import read_dem
+    from .approx import ApproxPose
+    from .geo.cover import footprint_bounds
+    from .geo.raster import raster_crs, read_dem
     from .geo.scene import (
         check_camera_height,
         check_dem_raster,
@@ -926,7 +928,6 @@ def read_photo_dem(
         dem_in_metres,
         warn_unknown_dem_unit,
     )
-    from .pipeline import ApproxPose, _file_crs, _footprint_bounds
 
     wcrs = parse_crs(frame)
     unit = dem_height_unit(dem)
@@ -934,9 +935,9 @@ def read_photo_dem(
     h, p, r = pose.heading_pitch_roll()
     x, y, z = (float(v) for v in pose.center)
     near = ApproxPose(wcrs, x, y, z, h, p, r, 1.0, 1.0, 0.5)
-    bounds = _footprint_bounds(pose, camera, near, dem, wcrs, dem_nodata, unit.metres, "the pose")
+    bounds = footprint_bounds(pose, camera, near, dem, wcrs, dem_nodata, unit.metres, "the pose")
     # No resampling when the frame is the DEM's CRS (or its horizontal part).
-    same = horizontal_crs(wcrs).equals(horizontal_crs(_file_crs(dem)))
+    same = horizontal_crs(wcrs).equals(horizontal_crs(raster_crs(dem)))
     k = dem_decimation(Path(dem), wcrs, bounds, pose, camera, resolution_m, dem_nodata,
                        unit.metres)  # fmt: skip
     raw = read_dem(

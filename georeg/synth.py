@@ -767,12 +767,13 @@ def _dem_region(
     with _open(dem_path) as ds:
         if int(ds.width) * int(ds.height) <= _WHOLE_DEM_CELLS:
             return None
-    from .pipeline import ApproxPose, _footprint_bounds
+    from .approx import ApproxPose
+    from .geo.cover import footprint_bounds
 
     h, p, r = pose.heading_pitch_roll()
     x, y, z = (float(v) for v in pose.center)
     near = ApproxPose(parse_crs(wcrs), x, y, z, h, p, r, 1.0, 1.0, 0.5)
-    return _footprint_bounds(pose, camera, near, dem_path, parse_crs(wcrs), nodata, what="the pose")
+    return footprint_bounds(pose, camera, near, dem_path, parse_crs(wcrs), nodata, what="the pose")
 
 
 def _ortho_read_resolution(

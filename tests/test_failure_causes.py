@@ -414,7 +414,8 @@ def test_height_off_within_its_sigma_solves_by_scaling_it(
 
 
 def test_which_retries_a_prior_gets() -> None:
-    from georeg.pipeline import ApproxPose, _priors
+    from georeg.pipeline import ApproxPose
+    from georeg.pipeline.priors import _priors
 
     a = ApproxPose("EPSG:32734", 0.0, 0.0, 1000.0, 350.0, 0.0, 0.0, 50.0, 100.0, 14.0)
     names = [n for _, n in _priors(a, 800.0)]

@@ -434,7 +434,7 @@ def test_next_round_windows_are_n_sigma_of_the_pose_std() -> None:
     from types import SimpleNamespace
 
     from georeg.features.locate import MatchOptions
-    from georeg.pipeline import _next_windows
+    from georeg.pipeline.matching import _next_windows
 
     n = MatchOptions().n_sigma
     cam = Camera(1000.0, size=(1000, 800))

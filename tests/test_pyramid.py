@@ -21,7 +21,8 @@ import georeg
 from georeg.camera import Camera, Pose
 from georeg.errors import InputError
 from georeg.photo import decimate, read_photo, read_photo_level
-from georeg.pipeline import MIN_LEVEL_SIDE_PX, pyramid_level
+from georeg.pipeline import pyramid_level
+from georeg.pipeline.photo_input import MIN_LEVEL_SIDE_PX
 from georeg.testing import render as ir  # the independent renderer (tests/independent_render.py)
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_imagery"

@@ -211,8 +211,9 @@ def ortho_command(
     larger than --max-size; the file is then written block by block (tiled GeoTIFF), so
     memory is bounded by a block, not by the output.
     """
+    from ..geo.raster import raster_crs
     from ..ortho import ortho_grid, orthorectify_to_file, pose_in_frame, read_photo_dem
-    from ..pipeline import _check_centre_without_size, _file_crs
+    from ..pipeline.photo_input import _check_centre_without_size
 
     if not out_path.parent.is_dir():
         raise InputError(f"{out_path}: directory {out_path.parent} does not exist")
@@ -244,7 +245,7 @@ def ortho_command(
         _check_result_of_photo(pose_json, photo)
     else:
         assert pose_text is not None
-        pose_crs = crs_option(pose_crs_text, "--pose-crs") or _file_crs(dem)
+        pose_crs = crs_option(pose_crs_text, "--pose-crs") or raster_crs(dem)
         pose_in = parse_pose(pose_text)
     # Rectified in a metric, conformal frame true to scale at the photo (the solve's working
     # frame); written in --crs, else the pose's CRS (its horizontal part).
@@ -310,10 +311,10 @@ def _pose_from_table(path: Path, photo: Path, crs_text: str | None, dem: Path) -
     else --pose-crs, else the DEM's (as for --pose); the prior's sigmas it carries mean
     nothing here."""
     from ..approx import read_approx
-    from ..pipeline import _file_crs
+    from ..geo.raster import raster_crs
 
     user = crs_option(crs_text, "--pose-crs")
-    a = read_approx(path, photo, crs=user, default_crs=lambda: _file_crs(dem))
+    a = read_approx(path, photo, crs=user, default_crs=lambda: raster_crs(dem))
     return Pose.from_heading_pitch_roll((a.x, a.y, a.z), a.heading, a.pitch, a.roll), a.crs
 
 
@@ -356,11 +357,12 @@ def _check_pose_on_dem(dem: Path, pose_in: Pose, pose_crs: CRS, pose: Pose, fram
     given, the DEM's extent in its CRS and the likely mix-up (x and y swapped, degrees in a
     projected CRS), as the solve does; the DEM read said only 'the requested bounds do not
     overlap the raster'."""
-    from ..pipeline import ApproxPose, _check_overlap
+    from ..approx import ApproxPose
+    from ..geo.cover import check_overlap
 
     x, y, z = (float(v) for v in pose_in.center)
     given = ApproxPose(pose_crs, x, y, z, *pose_in.heading_pitch_roll())
-    _check_overlap(dem, pose, frame, approx=given, what="the pose")
+    check_overlap(dem, pose, frame, approx=given, what="the pose")
 
 
 def _check_size(

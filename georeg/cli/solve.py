@@ -589,13 +589,14 @@ def _approx(
     """The approximate pose given by one of --approx, --approx-xyzhpr, --approx-opk (in
     --approx-crs, else the ortho's CRS), or None."""
     from ..approx import ApproxPose, read_approx
+    from ..geo.raster import raster_crs
 
     if approx_path is not None:
-        return read_approx(approx_path, photo, crs=a_crs, default_crs=lambda: _raster_crs(ortho))
+        return read_approx(approx_path, photo, crs=a_crs, default_crs=lambda: raster_crs(ortho))
     if approx_xyzhpr is not None:
-        return ApproxPose.from_string(approx_xyzhpr, a_crs or _raster_crs(ortho))
+        return ApproxPose.from_string(approx_xyzhpr, a_crs or raster_crs(ortho))
     if approx_opk is not None:
-        return ApproxPose.from_string(approx_opk, a_crs or _raster_crs(ortho), angles="opk")
+        return ApproxPose.from_string(approx_opk, a_crs or raster_crs(ortho), angles="opk")
     return None
 
 
@@ -608,9 +609,10 @@ def _position_only(
     if approx_path is None:
         return None
     from ..approx import position_search
+    from ..geo.raster import raster_crs
 
     return position_search(
-        approx_path, crs=a_crs, photo=photo, default_crs=lambda: _raster_crs(ortho)
+        approx_path, crs=a_crs, photo=photo, default_crs=lambda: raster_crs(ortho)
     )
 
 
@@ -650,16 +652,6 @@ def _prior_from_tags(photo: Path) -> tuple[ApproxPose | None, dict[str, Any] | N
     )
     warnings.warn(note, UserWarning, stacklevel=2)
     return ApproxPose.from_dict(d, source=f"{photo} (GPS and gimbal tags)"), None, note
-
-
-def _raster_crs(path: Path) -> CRS:
-    """A raster's CRS from its header (``georeg.pipeline._file_crs``, which would import the
-    pipeline before the compile notice)."""
-    from ..geo.crs import parse_crs
-    from ..geo.raster import _open
-
-    with _open(path) as ds:
-        return parse_crs(ds.crs.to_wkt())
 
 
 def _rectified_scan(photo: Path, camera_path: Path) -> RectifiedScan:

@@ -509,6 +509,12 @@ def _open(path: str | Path) -> Any:
     return ds
 
 
+def raster_crs(path: str | Path) -> CRS:
+    """The CRS of the raster file ``path``, from its header (as :func:`parse_crs` reads it)."""
+    with _open(path) as ds:
+        return parse_crs(ds.crs.to_wkt())
+
+
 def dataset_bounds(ds: Any) -> Bounds:
     """(left, bottom, right, top) of an open rasterio dataset's outer edges, whatever way its
     rows run: rasterio's ``ds.bounds`` of a south-up raster (positive y pixel size) has

@@ -1,0 +1,118 @@
+"""The approximate poses a first round is tried from: the user's, then wider priors, other
+headings and heights when nothing matched (:func:`_priors`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from .. import diagnose
+from ..approx import ApproxPose
+
+#: An approximate optical axis less than this far below the horizon (degrees) is named as the
+#: cause of a footprint that misses the rasters: its ground is tens of kilometres away.
+NEAR_HORIZON_DEG = diagnose.NEAR_HORIZON_DEG
+
+
+#: Factor by which a retry widens the prior's sigma_xy_m when the first round found nothing.
+WIDER_PRIOR = 5.0
+
+
+#: Factor between the heights above the terrain that the height retries try, within the
+#: prior's 3 sigma: matching follows a scale about ``diagnose.SCALE_TOLERANCE`` (20 %) off,
+#: so steps of 1.3 leave at most 14 % uncovered.
+HEIGHT_STEP = 1.3
+
+
+_HEIGHT_RETRY = "with the height above the ground "
+
+
+#: Heading steps (degrees) of the retries that turn the prior's heading within its own 3
+#: sigma. Templates rendered at the prior correlate with a photo turned by up to about 12
+#: degrees from it (NGI frames against a mosaic of the others: 8 of 8 solved with the heading
+#: 8 and 12 degrees off, 2 of 8 with 16), so steps of 20 leave at most 10 uncovered.
+HEADING_STEP_DEG = 20.0
+
+
+def _priors(
+    approx: ApproxPose, above_ground_m: float | None = None
+) -> list[tuple[ApproxPose, str]]:
+    """The approximate pose as given, then what a first round that finds nothing retries:
+    the heading turned by :data:`HEADING_STEP_DEG` steps up to its 3 sigma (a turn the
+    templates, rendered at one heading, would not follow), the camera's height above the
+    ground (``above_ground_m`` at the prior) scaled by :data:`HEIGHT_STEP` steps within 3
+    ``sigma_z_m`` (a scale they would not follow), the position's sigma widened by
+    :data:`WIDER_PRIOR`, then the heading flipped by 180 degrees (a flight line flown the
+    other way), then the heading's sense reversed (-heading); with a description of each.
+    A global search's candidate (``pose_cov`` given) gets no heading or height retries."""
+    # A full covariance (an image-anchored prior) belongs to the pose as given: the retries
+    # fall back to the sigmas.
+    wide = replace(approx, sigma_xy_m=WIDER_PRIOR * approx.sigma_xy_m, pose_cov=None)
+    flipped = replace(approx, heading=(approx.heading + 180.0) % 360.0, pose_cov=None)
+    out = [(approx, "as given")]
+    if approx.pose_cov is None:
+        # A global search's candidate (an image-anchored prior, the only kind with a full
+        # covariance) comes from its own grid of headings and heights.
+        out += _heading_retries(approx) + _height_retries(approx, above_ground_m)
+    out += [
+        (wide, f"with sigma_xy_m widened to {wide.sigma_xy_m:g}"),
+        (flipped, f"with the heading flipped to {flipped.heading:g}"),
+    ]
+    # A kappa (about -heading for a near-vertical photo) or a yaw counted counter-clockwise
+    # given as the heading: the heading's sense reversed, unless that is (nearly) the
+    # heading as given or flipped, which were tried.
+    reversed_ = replace(approx, heading=(-approx.heading) % 360.0, pose_cov=None)
+    near = 3.0 * approx.sigma_angle_deg
+    if all(_angle_apart(reversed_.heading, a.heading) > near for a in (approx, flipped)):
+        out.append(
+            (
+                reversed_,
+                f"with the heading's sense reversed to {reversed_.heading:g} (a kappa or a "
+                "counter-clockwise yaw given as heading?)",
+            )
+        )
+    return out
+
+
+def _heading_retries(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
+    """The prior with its heading turned by +- :data:`HEADING_STEP_DEG`, +- twice that, ...,
+    up to 3 ``sigma_angle_deg`` (short of 180, the flipped retry's)."""
+    reach = min(3.0 * approx.sigma_angle_deg, 180.0)
+    out = []
+    k = 1
+    while k * HEADING_STEP_DEG <= reach and k * HEADING_STEP_DEG < 180.0:
+        for turn in (k * HEADING_STEP_DEG, -k * HEADING_STEP_DEG):
+            a = replace(approx, heading=(approx.heading + turn) % 360.0, pose_cov=None)
+            out.append((a, f"with the heading turned by {turn:+g} deg to {a.heading:g}"))
+        k += 1
+    return out
+
+
+def _height_retries(
+    approx: ApproxPose, above_ground_m: float | None
+) -> list[tuple[ApproxPose, str]]:
+    """The prior with its height above the ground ``h`` scaled by :data:`HEIGHT_STEP`
+    (1.3, 1.69, ... times, and as many times less, alternately) within ``h +- 3 sigma_z_m``,
+    no lower than a tenth of ``h``; none when ``h`` is unknown or not positive, or when that
+    range stays within the scale matching follows."""
+    h = above_ground_m
+    if h is None or not (math.isfinite(h) and h > 0):
+        return []
+    lo = max(h - 3.0 * approx.sigma_z_m, 0.1 * h)
+    hi = h + 3.0 * approx.sigma_z_m
+    out = []
+    k = 1
+    while True:
+        tries = [f for f in (HEIGHT_STEP**k, HEIGHT_STEP**-k) if lo <= f * h <= hi]
+        if not tries:
+            break
+        for f in tries:
+            a = replace(approx, z=approx.z + (f - 1.0) * h, pose_cov=None)
+            out.append((a, f"{_HEIGHT_RETRY}{f * h:.0f} m (z {a.z:.6g})"))
+        k += 1
+    return out
+
+
+def _angle_apart(a: float, b: float) -> float:
+    """How far apart two headings are, degrees in [0, 180]."""
+    return abs((a - b + 180.0) % 360.0 - 180.0)
