@@ -51,6 +51,7 @@ __all__ = [
     "points_outside_image",
     "looking_up_from_below",
     "reference_too_coarse",
+    "dem_too_coarse",
     "scale_off",
     "photo_mirrored",
     "photo_undistorted",
@@ -641,6 +642,30 @@ class Attempt:
     landmarks: int
     matched: int
     reasons: str
+
+
+#: A DEM with fewer cells than this across the short side of the photo's footprint holds
+#: little more than a plane under the photo: the buildings, trees and slopes between its cells
+#: are not in it, and their relief displacement moves the photo's details from where the
+#: rendering puts them. Measured on the real drone frames (0.11 m GSD, a 150 x 100 m
+#: footprint over 50 m of relief, their own DSM block-averaged): all four solved with 4 m and
+#: 10 m cells (about 25 and 10 across), two of four found nothing with 30 m cells (about 3).
+COARSE_DEM_CELLS = 6.0
+
+
+def dem_too_coarse(cells_across: float, cell_m: float, dem: str) -> str:
+    """A hint for a photo that matched nowhere, or "": the footprint's short side spans only
+    ``cells_across`` cells (of ``cell_m`` metres) of the DEM ``dem``, fewer than
+    :data:`COARSE_DEM_CELLS`. Flat ground needs no finer DEM, so this is never an error of
+    its own."""
+    if not (math.isfinite(cells_across) and cells_across < COARSE_DEM_CELLS):
+        return ""
+    return (
+        f"; or the DEM may be too coarse for this photo: {dem} has {cell_m:.3g} m cells, about "
+        f"{cells_across:.0f} across the photo's footprint, which cannot hold the relief between "
+        "them (buildings, trees, slopes) that moves the photo's details from where the DEM puts "
+        "them: give a finer DEM (a DSM of the area)"
+    )
 
 
 #: Share of the photo's footprint below which the reference rasters' holes, not the pose,

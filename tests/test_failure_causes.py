@@ -30,10 +30,12 @@ from solve_cli import run_solve, solve_error
 from georeg.camera import Camera, Pose
 from georeg.cli import main
 from georeg.diagnose import (
+    COARSE_DEM_CELLS,
     FOOT_M,
     US_SURVEY_FOOT_M,
     Attempt,
     angles_in_radians,
+    dem_too_coarse,
     footprint_uncovered,
     nothing_matched,
     ortho_looks_like_dem,
@@ -672,6 +674,40 @@ def test_reference_too_coarse_is_named_only_under_its_threshold() -> None:
     assert out.startswith(msg + " (tried the prior as given")
     # Few landmarks in a small footprint: the coarseness is the cause, not --landmark-count.
     assert "--landmark-count" not in out
+
+
+def test_dem_too_coarse_is_hinted_only_under_its_threshold() -> None:
+    msg = dem_too_coarse(3.4, 30.0, "dem.tif")
+    assert msg.startswith("; or the DEM may be too coarse for this photo: dem.tif has 30 m cells")
+    assert "about 3 across the photo's footprint" in msg and "a finer DEM" in msg
+    assert dem_too_coarse(COARSE_DEM_CELLS + 0.1, 30.0, "dem.tif") == ""
+    assert dem_too_coarse(math.nan, 30.0, "dem.tif") == ""
+
+
+def test_dem_cells_across_a_nadir_footprint() -> None:
+    """A nadir camera H = 800 m above a flat DEM of 25 m cells, f = 1000 px, 1200 x 900 px:
+    the middle column (899 px) spans 899 * 800 / 1000 = 719.2 m on the ground, 28.8 cells;
+    the middle row is longer. Turning the camera (heading 30 deg) changes neither."""
+    from types import SimpleNamespace
+
+    from affine import Affine
+
+    from georeg.geo.gridmap import GridMap
+    from georeg.geo.viewing import HeightGrid
+    from georeg.pipeline.solve import _dem_cells_across
+
+    z = np.full((200, 200), 100.0, dtype=np.float32)
+    grid = HeightGrid(z, GridMap.affine(Affine(25.0, 0, 0.0, 0, -25.0, 5000.0)))
+    scene = SimpleNamespace(dem=grid)
+    cam = Camera(1000.0, (599.5, 449.5), (1200, 900))
+    for heading in (0.0, 30.0):
+        pose = Pose.from_heading_pitch_roll((2500.0, 2500.0, 900.0), heading, 0.0, 0.0)
+        cells, cell_m = _dem_cells_across(pose, cam, scene)  # type: ignore[arg-type]
+        assert cells == pytest.approx(899 * 0.8 / 25.0, rel=1e-6)
+        assert cell_m == pytest.approx(25.0, rel=1e-6)
+    # An oblique whose top row looks above the horizon: no footprint to count.
+    high = Pose.from_heading_pitch_roll((2500.0, 2500.0, 900.0), 0.0, 70.0, 0.0)
+    assert math.isnan(_dem_cells_across(high, cam, scene)[0])  # type: ignore[arg-type]
 
 
 def test_a_reference_too_coarse_for_the_photo_is_named(

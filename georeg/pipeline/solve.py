@@ -260,7 +260,9 @@ class _Solve:
             )
             # A footprint far larger than the rasters: a z in feet is one cause.
             + (
-                ""
+                diagnose.dem_too_coarse(
+                    *_dem_cells_across(pose0, self.camera, scene), str(self.dem)
+                )
                 if uncovered is None
                 else diagnose.height_in_feet(float(pose0.center[2]), terrain, "the approximate z")
             )
@@ -859,6 +861,27 @@ def _search_region(
     keep = ok | (steep & (t > 0))
     pts = np.where(ok[:, None], P[:, :2], pose.center[:2] + t[:, None] * d[:, :2])[keep]
     return _clip_to_box(pts, scene.bounds)
+
+
+def _dem_cells_across(pose: Pose, camera: Camera, scene: Scene) -> tuple[float, float]:
+    """(DEM cells, metres per cell) along the shorter of the photo's middle row and middle
+    column, taken to the plane of the DEM window's median height; NaN when a ray of either
+    misses that plane (an oblique's horizon)."""
+    assert camera.size is not None
+    w, h = camera.size
+    ends = [(0.0, 0.5 * (h - 1)), (w - 1.0, 0.5 * (h - 1)), (0.5 * (w - 1), 0.0)]
+    ends.append((0.5 * (w - 1), h - 1.0))
+    d = pixel_rays(pose, camera, np.array(ends))
+    if not np.all(d[:, 2] < 0):
+        return math.nan, math.nan
+    t = (float(np.nanmedian(scene.dem.z)) - pose.center[2]) / d[:, 2]
+    xy = pose.center[:2] + t[:, None] * d[:, :2]
+    rows, cols = scene.dem.gridmap(xy[:, 0], xy[:, 1])
+    rc = np.column_stack([rows, cols])
+    cells = [float(np.linalg.norm(rc[1] - rc[0])), float(np.linalg.norm(rc[3] - rc[2]))]
+    metres = [float(np.linalg.norm(xy[1] - xy[0])), float(np.linalg.norm(xy[3] - xy[2]))]
+    k = int(np.argmin(cells))
+    return cells[k], metres[k] / max(cells[k], 1e-9)
 
 
 def _footprint_cover(pose: Pose, camera: Camera, scene: Scene) -> tuple[float, float]:
