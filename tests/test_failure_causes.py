@@ -304,6 +304,30 @@ def test_an_oblique_photo_given_as_nadir_names_the_tilt(
     _check_pose(out, truth, 5.5)  # 3 sigma of its std (x, y, z 1.4-1.8 m)
 
 
+@pytest.mark.parametrize("mistake", ["pitch sign", "pitch and roll swapped"])
+def test_a_tilt_in_another_convention_solves_with_its_retry(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], mistake: str
+) -> None:
+    """The 30 degree oblique sample with its prior's pitch given with the other sign, or with
+    pitch and roll swapped: 'no part of the photo matched the reference'. The retry of that
+    convention solves, and the warning names it."""
+    a = json.loads((SAMPLE / "oblique30.approx.json").read_text())
+    p, r = a["pitch"], a["roll"]
+    wrong = {"pitch": -p} if mistake == "pitch sign" else {"pitch": r, "roll": p}
+    approx = _approx(tmp_path, "oblique30", **wrong)
+    out = tmp_path / "R.json"
+    many = ("--landmark-count", "150")  # 40 are too few this far off, as for the nadir prior
+    code, stdout, err = run_solve(capsys, SAMPLE / "oblique30.jpg", approx, out=out, extra=many)
+    assert code == 0, err
+    said = (
+        f"solved with the pitch's sign reversed to {p:g} (a pitch counted the other way?)"
+        if mistake == "pitch sign"
+        else f"solved with pitch and roll swapped to {p:g}, {r:g} (another body frame's axes?)"
+    )
+    assert said in stdout, stdout
+    _check_pose(out, load_truth_pose(SAMPLE / "oblique30.truth.json"), 5.5)
+
+
 def test_kappa_given_as_heading_solves_with_the_reversed_retry(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -444,6 +468,16 @@ def test_which_retries_a_prior_gets() -> None:
     # A search candidate (a full covariance): its grid covered headings and heights.
     cand = replace(a, pose_cov=np.eye(6))
     assert not any("turned" in n or "height" in n for _, n in _priors(cand, 800.0))
+    # A nadir prior gets no tilt retries; a tilted one its other conventions, last.
+    assert not any("pitch" in n or "roll" in n for n in names)
+    tilted = replace(a, pitch=30.0, roll=-10.0, sigma_angle_deg=5.0)
+    tilt = [(t.pitch, t.roll, n) for t, n in _priors(tilted, 800.0)][-3:]
+    assert [(p, r) for p, r, _ in tilt] == [(-30.0, -10.0), (30.0, 10.0), (-10.0, 30.0)]
+    assert tilt[0][2] == "with the pitch's sign reversed to -30 (a pitch counted the other way?)"
+    # A roll of 1 deg reversed is within 3 sigma of the prior: not retried.
+    slight = replace(tilted, roll=1.0)
+    assert [n for _, n in _priors(slight, 800.0) if "roll's sign" in n] == []
+    assert not any("pitch" in n for _, n in _priors(replace(cand, pitch=30.0), 800.0))
 
 
 def test_angles_in_radians_hint_only_when_radians_would_change_them() -> None:

@@ -34,6 +34,14 @@ _HEIGHT_RETRY = "with the height above the ground "
 HEADING_STEP_DEG = 20.0
 
 
+#: A prior tilted at least this much (pitch or roll, degrees) also gets the retries of the
+#: other conventions of a tilt: its pitch's or roll's sign reversed (a pitch counted positive
+#: toward the back, a roll toward the left) and pitch and roll swapped (the axes of another
+#: body frame). The sample's 30 deg oblique failed with either mistake in its prior ("no part
+#: of the photo matched the reference").
+TILT_RETRY_DEG = 10.0
+
+
 def _priors(
     approx: ApproxPose, above_ground_m: float | None = None
 ) -> list[tuple[ApproxPose, str]]:
@@ -43,8 +51,9 @@ def _priors(
     ground (``above_ground_m`` at the prior) scaled by :data:`HEIGHT_STEP` steps within 3
     ``sigma_z_m`` (a scale they would not follow), the position's sigma widened by
     :data:`WIDER_PRIOR`, then the heading flipped by 180 degrees (a flight line flown the
-    other way), then the heading's sense reversed (-heading); with a description of each.
-    A global search's candidate (``pose_cov`` given) gets no heading or height retries."""
+    other way), then the heading's sense reversed (-heading), then for a tilted prior the
+    other conventions of its tilt (:func:`_tilt_retries`); with a description of each. A
+    global search's candidate (``pose_cov`` given) gets no heading, height or tilt retries."""
     # A full covariance (an image-anchored prior) belongs to the pose as given: the retries
     # fall back to the sigmas.
     wide = replace(approx, sigma_xy_m=WIDER_PRIOR * approx.sigma_xy_m, pose_cov=None)
@@ -71,6 +80,27 @@ def _priors(
                 "counter-clockwise yaw given as heading?)",
             )
         )
+    if approx.pose_cov is None:
+        out += _tilt_retries(approx)
+    return out
+
+
+def _tilt_retries(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
+    """For a prior tilted by :data:`TILT_RETRY_DEG` or more: the prior with its pitch's sign
+    reversed, its roll's, and pitch and roll swapped, each only when it moves the tilt by more
+    than 3 ``sigma_angle_deg``."""
+    p, r = approx.pitch, approx.roll
+    if max(abs(p), abs(r)) < TILT_RETRY_DEG:
+        return []
+    near = 3.0 * approx.sigma_angle_deg
+    out = []
+    for pitch, roll, how in (
+        (-p, r, f"with the pitch's sign reversed to {-p:g} (a pitch counted the other way?)"),
+        (p, -r, f"with the roll's sign reversed to {-r:g} (a roll counted the other way?)"),
+        (r, p, f"with pitch and roll swapped to {r:g}, {p:g} (another body frame's axes?)"),
+    ):
+        if max(abs(pitch - p), abs(roll - r)) > near:
+            out.append((replace(approx, pitch=pitch, roll=roll, pose_cov=None), how))
     return out
 
 
