@@ -304,6 +304,29 @@ def test_an_oblique_photo_given_as_nadir_names_the_tilt(
     _check_pose(out, truth, 5.5)  # 3 sigma of its std (x, y, z 1.4-1.8 m)
 
 
+@pytest.mark.parametrize("turn", ["+90", "90 - heading"])
+def test_a_heading_a_quarter_turn_off_solves_with_its_retry(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], turn: str
+) -> None:
+    """The nadir photo's prior with its heading turned by 90 degrees (a camera mounted across
+    the flight line, given the aircraft's heading) or given as 90 - heading (counted
+    counter-clockwise from east): both ended as 'the approximate position may be off'."""
+    a = json.loads((SAMPLE / "nadir.approx.json").read_text())
+    h = a["heading"]
+    wrong = (h + 90.0) % 360.0 if turn == "+90" else (90.0 - h) % 360.0
+    approx = _approx(tmp_path, "nadir", heading=wrong)
+    out = tmp_path / "R.json"
+    code, stdout, err = run_solve(capsys, SAMPLE / "nadir.jpg", approx, out=out)
+    assert code == 0, err
+    said = (
+        f"solved with the heading turned by -90 deg to {h:g} (a camera mounted across"
+        if turn == "+90"
+        else f"solved with the heading as 90 - heading, {h:g} (an angle counted counter-clockwise"
+    )
+    assert said in stdout, stdout
+    _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 1.0)
+
+
 @pytest.mark.parametrize("mistake", ["pitch sign", "pitch and roll swapped"])
 def test_a_tilt_in_another_convention_solves_with_its_retry(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], mistake: str
@@ -445,7 +468,7 @@ def test_which_retries_a_prior_gets() -> None:
 
     a = ApproxPose("EPSG:32734", 0.0, 0.0, 1000.0, 350.0, 0.0, 0.0, 50.0, 100.0, 14.0)
     names = [n for _, n in _priors(a, 800.0)]
-    turns = [n for n in names if "heading turned" in n]
+    turns = [n for n in names if "heading turned" in n and "flight line" not in n]
     # 3 sigma = 42 deg: +-20 and +-40, wrapping through north.
     assert turns == [
         "with the heading turned by +20 deg to 10",
@@ -464,10 +487,29 @@ def test_which_retries_a_prior_gets() -> None:
     )
     # Tight sigmas: the retries as before.
     tight = replace(a, sigma_z_m=20.0, sigma_angle_deg=2.0)
-    assert not any("turned" in n or "height" in n for _, n in _priors(tight, 800.0))
+    assert not any(
+        ("turned" in n and "flight line" not in n) or "height" in n
+        for _, n in _priors(tight, 800.0)
+    )
     # A search candidate (a full covariance): its grid covered headings and heights.
     cand = replace(a, pose_cov=np.eye(6))
     assert not any("turned" in n or "height" in n for _, n in _priors(cand, 800.0))
+    # Quarter turns after the flipped and reversed headings (350 + 90 = 80, 350 - 90 = 260,
+    # 90 - 350 = 100), none within 3 sigma of a heading tried (with 14 deg, 100 is of 80).
+    five = [n for _, n in _priors(replace(a, sigma_angle_deg=5.0), 800.0)]
+    quarter = [n for n in five if "90" in n and "heading" in n]
+    assert [n for n in names if "90" in n and "heading" in n] == quarter[:2]
+    assert quarter == [
+        "with the heading turned by +90 deg to 80 (a camera mounted across the flight line?)",
+        "with the heading turned by -90 deg to 260 (a camera mounted across the flight line?)",
+        "with the heading as 90 - heading, 100 (an angle counted counter-clockwise from east?)",
+    ]
+    assert five.index(quarter[0]) > five.index("with the heading flipped to 170")
+    # Heading 45: -90 (315) is the reversed heading, 90 - 45 the heading itself: not again.
+    h45 = [n for _, n in _priors(replace(a, heading=45.0), 800.0) if "90" in n]
+    assert h45 == [
+        "with the heading turned by +90 deg to 135 (a camera mounted across the flight line?)"
+    ]
     # A nadir prior gets no tilt retries; a tilted one its other conventions, last.
     assert not any("pitch" in n or "roll" in n for n in names)
     tilted = replace(a, pitch=30.0, roll=-10.0, sigma_angle_deg=5.0)

@@ -51,8 +51,9 @@ def _priors(
     ground (``above_ground_m`` at the prior) scaled by :data:`HEIGHT_STEP` steps within 3
     ``sigma_z_m`` (a scale they would not follow), the position's sigma widened by
     :data:`WIDER_PRIOR`, then the heading flipped by 180 degrees (a flight line flown the
-    other way), then the heading's sense reversed (-heading), then for a tilted prior the
-    other conventions of its tilt (:func:`_tilt_retries`); with a description of each. A
+    other way), then the heading's sense reversed (-heading), then quarter turns of it
+    (:func:`_quarter_turn_retries`), then for a tilted prior the other conventions of its
+    tilt (:func:`_tilt_retries`); with a description of each. A
     global search's candidate (``pose_cov`` given) gets no heading, height or tilt retries."""
     # A full covariance (an image-anchored prior) belongs to the pose as given: the retries
     # fall back to the sigmas.
@@ -81,7 +82,36 @@ def _priors(
             )
         )
     if approx.pose_cov is None:
+        out += _quarter_turn_retries(approx, [a.heading for a, _ in out])
         out += _tilt_retries(approx)
+    return out
+
+
+def _quarter_turn_retries(approx: ApproxPose, tried: list[float]) -> list[tuple[ApproxPose, str]]:
+    """The prior with its heading turned by +-90 degrees (a camera mounted across the flight
+    line, its image's top to one side, given the aircraft's heading) and as 90 - heading (an
+    angle counted counter-clockwise from east, a script's atan2), each unless within 3
+    ``sigma_angle_deg`` of a heading in ``tried``."""
+    h = approx.heading
+    near = 3.0 * approx.sigma_angle_deg
+    out: list[tuple[ApproxPose, str]] = []
+    for heading, why in (
+        (
+            (h + 90.0) % 360.0,
+            "turned by +90 deg to {:g} (a camera mounted across the flight line?)",
+        ),
+        (
+            (h - 90.0) % 360.0,
+            "turned by -90 deg to {:g} (a camera mounted across the flight line?)",
+        ),
+        (
+            (90.0 - h) % 360.0,
+            "as 90 - heading, {:g} (an angle counted counter-clockwise from east?)",
+        ),
+    ):
+        if all(_angle_apart(heading, t) > near for t in tried + [a.heading for a, _ in out]):
+            a = replace(approx, heading=heading, pose_cov=None)
+            out.append((a, "with the heading " + why.format(heading)))
     return out
 
 
