@@ -327,26 +327,34 @@ def test_a_heading_a_quarter_turn_off_solves_with_its_retry(
     _check_pose(out, load_truth_pose(SAMPLE / "nadir.truth.json"), 1.0)
 
 
-@pytest.mark.parametrize("mistake", ["pitch sign", "pitch and roll swapped"])
+@pytest.mark.parametrize("mistake", ["pitch sign", "pitch and roll swapped", "omega phi kappa"])
 def test_a_tilt_in_another_convention_solves_with_its_retry(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], mistake: str
 ) -> None:
-    """The 30 degree oblique sample with its prior's pitch given with the other sign, or with
-    pitch and roll swapped: 'no part of the photo matched the reference'. The retry of that
-    convention solves, and the warning names it."""
+    """The 30 degree oblique sample with its prior's pitch given with the other sign, with
+    pitch and roll swapped, or with its omega, phi, kappa as heading, pitch, roll: 'no part of
+    the photo matched the reference'. The retry of that convention solves, and the warning
+    names it."""
+    from georeg import opk_from_hpr
+
     a = json.loads((SAMPLE / "oblique30.approx.json").read_text())
     p, r = a["pitch"], a["roll"]
-    wrong = {"pitch": -p} if mistake == "pitch sign" else {"pitch": r, "roll": p}
+    o, f, k = opk_from_hpr(a["heading"], p, r)
+    wrong = {
+        "pitch sign": {"pitch": -p},
+        "pitch and roll swapped": {"pitch": r, "roll": p},
+        "omega phi kappa": {"heading": k, "pitch": f, "roll": o},  # kappa as the heading
+    }[mistake]
     approx = _approx(tmp_path, "oblique30", **wrong)
     out = tmp_path / "R.json"
     many = ("--landmark-count", "150")  # 40 are too few this far off, as for the nadir prior
     code, stdout, err = run_solve(capsys, SAMPLE / "oblique30.jpg", approx, out=out, extra=many)
     assert code == 0, err
-    said = (
-        f"solved with the pitch's sign reversed to {p:g} (a pitch counted the other way?)"
-        if mistake == "pitch sign"
-        else f"solved with pitch and roll swapped to {p:g}, {r:g} (another body frame's axes?)"
-    )
+    said = {
+        "pitch sign": f"solved with the pitch's sign reversed to {p:g} (a pitch counted the",
+        "pitch and roll swapped": f"solved with pitch and roll swapped to {p:g}, {r:g} (another",
+        "omega phi kappa": "solved with the heading, pitch and roll read as kappa, phi, omega",
+    }[mistake]
     assert said in stdout, stdout
     _check_pose(out, load_truth_pose(SAMPLE / "oblique30.truth.json"), 5.5)
 
@@ -510,16 +518,32 @@ def test_which_retries_a_prior_gets() -> None:
     assert h45 == [
         "with the heading turned by +90 deg to 135 (a camera mounted across the flight line?)"
     ]
-    # A nadir prior gets no tilt retries; a tilted one its other conventions, last.
+    # A nadir prior gets no tilt retries; a tilted one its other conventions.
     assert not any("pitch" in n or "roll" in n for n in names)
     tilted = replace(a, pitch=30.0, roll=-10.0, sigma_angle_deg=5.0)
-    tilt = [(t.pitch, t.roll, n) for t, n in _priors(tilted, 800.0)][-3:]
+    tilt = [
+        (t.pitch, t.roll, n)
+        for t, n in _priors(tilted, 800.0)
+        if "sign reversed" in n or "swapped" in n
+    ]
     assert [(p, r) for p, r, _ in tilt] == [(-30.0, -10.0), (30.0, 10.0), (-10.0, 30.0)]
     assert tilt[0][2] == "with the pitch's sign reversed to -30 (a pitch counted the other way?)"
     # A roll of 1 deg reversed is within 3 sigma of the prior: not retried.
     slight = replace(tilted, roll=1.0)
     assert [n for _, n in _priors(slight, 800.0) if "roll's sign" in n] == []
     assert not any("pitch" in n for _, n in _priors(replace(cand, pitch=30.0), 800.0))
+    # Its angles read as omega, phi, kappa, in order and with kappa first: the attitude those
+    # give, as heading, pitch, roll.
+    from georeg import hpr_from_opk
+
+    opk = [(t, n) for t, n in _priors(tilted, 800.0) if "omega" in n]
+    assert [n for _, n in opk] == [
+        "with the heading, pitch and roll read as omega, phi, kappa (an omega, phi, kappa?)",
+        "with the heading, pitch and roll read as kappa, phi, omega (an omega, phi, kappa?)",
+    ]
+    for (t, _), angles in zip(opk, [(350.0, 30.0, -10.0), (-10.0, 30.0, 350.0)], strict=True):
+        h, p, r = hpr_from_opk(*angles)
+        assert (t.heading, t.pitch, t.roll) == pytest.approx((h % 360.0, p, r))
 
 
 def test_angles_in_radians_hint_only_when_radians_would_change_them() -> None:

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 from .. import diagnose
 from ..approx import ApproxPose
+from ..rotation import hpr_from_opk
 
 #: An approximate optical axis less than this far below the horizon (degrees) is named as the
 #: cause of a footprint that misses the rasters: its ground is tens of kilometres away.
@@ -117,9 +118,10 @@ def _quarter_turn_retries(approx: ApproxPose, tried: list[float]) -> list[tuple[
 
 def _tilt_retries(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
     """For a prior tilted by :data:`TILT_RETRY_DEG` or more: the prior with its pitch's sign
-    reversed, its roll's, and pitch and roll swapped, each only when it moves the tilt by more
-    than 3 ``sigma_angle_deg``."""
-    p, r = approx.pitch, approx.roll
+    reversed, its roll's, and pitch and roll swapped, then with its three angles read as
+    omega, phi, kappa (in that order, and with kappa and omega swapped), each only when it
+    moves the attitude by more than 3 ``sigma_angle_deg``."""
+    h, p, r = approx.heading, approx.pitch, approx.roll
     if max(abs(p), abs(r)) < TILT_RETRY_DEG:
         return []
     near = 3.0 * approx.sigma_angle_deg
@@ -131,6 +133,16 @@ def _tilt_retries(approx: ApproxPose) -> list[tuple[ApproxPose, str]]:
     ):
         if max(abs(pitch - p), abs(roll - r)) > near:
             out.append((replace(approx, pitch=pitch, roll=roll, pose_cov=None), how))
+    # Omega, phi, kappa given as heading, pitch, roll: in that order, or kappa as the heading
+    # and omega as the roll.
+    for opk, how in (
+        ((h, p, r), "read as omega, phi, kappa"),
+        ((r, p, h), "read as kappa, phi, omega"),
+    ):
+        hpr = hpr_from_opk(*opk)
+        if max(_angle_apart(a, b) for a, b in zip(hpr, (h, p, r), strict=True)) > near:
+            a = replace(approx, heading=hpr[0] % 360.0, pitch=hpr[1], roll=hpr[2], pose_cov=None)
+            out.append((a, f"with the heading, pitch and roll {how} (an omega, phi, kappa?)"))
     return out
 
 
