@@ -809,8 +809,9 @@ def position_mix_up(
 ) -> str:
     """The likely mistake behind an approximate position ``x, y`` off a raster whose
     ``extent`` (left, bottom, right, top) is in the position's CRS, or "" for none seen:
-    longitude and latitude given in a ``projected`` CRS, or x and y swapped (northing
-    first, the axis order of many national grids' own definitions) when ``y, x`` is on it.
+    longitude and latitude given in a ``projected`` CRS, x and y swapped (northing first,
+    the axis order of many national grids' own definitions) when ``y, x`` is on it, or in a
+    geographic CRS a latitude or longitude of the wrong sign (a hemisphere lost).
     ``what`` names the pose in the advice that ends the hint.
     """
     left, bottom, right, top = extent
@@ -827,6 +828,15 @@ def position_mix_up(
             f"x={y:.10g}, y={x:.10g} is on the raster; "
             f"check {what} and its CRS"
         )
+    if not projected:
+        for sx, sy, which in ((1, -1, "latitude's"), (-1, 1, "longitude's"), (-1, -1, "both")):
+            if left <= sx * x <= right and bottom <= sy * y <= top:
+                signs = "the signs of both look" if which == "both" else f"the {which} sign looks"
+                return (
+                    f"{signs} wrong: x={sx * x:.10g}, y={sy * y:.10g} is on the raster "
+                    "(southern latitudes and western longitudes are negative: a hemisphere's "
+                    f"N/S or E/W reference lost or misread?); check {what}"
+                )
     return ""
 
 

@@ -526,6 +526,19 @@ def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
             _approx(crs="EPSG:4326", x=-34.0788, y=19.169),
             ["x=-34.078800, y=19.169000 in WGS 84", "x and y look swapped", "x=19.169, y=-34.0788"],
         ),
+        # A hemisphere lost (GPSLatitudeRef S dropped; a longitude's sign added).
+        "latitude-sign": (
+            _approx(crs="EPSG:4326", x=19.169, y=34.0788),
+            [
+                "x=19.169000, y=34.078800 in WGS 84",
+                "the latitude's sign looks wrong",
+                "x=19.169, y=-34.0788 is on the raster",
+            ],
+        ),  # fmt: skip
+        "longitude-sign": (
+            _approx(crs="EPSG:4326", x=-19.169, y=-34.0788),
+            ["the longitude's sign looks wrong", "x=19.169, y=-34.0788 is on the raster"],
+        ),
         "outside-the-rasters": (
             _approx(x=351650.84),
             ["footprint", "outside the raster", "check the approximate pose and its CRS"],
@@ -539,7 +552,8 @@ def _case_approx(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
     if case in bad:
         doc, words = bad[case]
         p.write_text(json.dumps(doc))
-        off = ("lonlat-in-utm", "xy-swapped", "latlon-swapped", "outside-the-rasters")
+        off = ("lonlat-in-utm", "xy-swapped", "latlon-swapped", "latitude-sign", "longitude-sign")
+        off += ("outside-the-rasters",)
         named = (
             [] if case in (*off, "below-terrain", "looking-up", "gimbal-pitch") else ["approx.json"]
         )
@@ -687,6 +701,8 @@ _SOLVE_CASES = (
             "lonlat-in-utm",
             "xy-swapped",
             "latlon-swapped",
+            "latitude-sign",
+            "longitude-sign",
             "outside-the-rasters",
             "below-terrain",
             "looking-up",
