@@ -1177,6 +1177,7 @@ def flight(
     """
     from .camera_formats import read_camera
     from .formats import created_utc
+    from .geo.mosaic import is_tile_set
     from .geo.raster import check_raster
 
     created_utc()  # a malformed SOURCE_DATE_EPOCH fails before the flight, not after
@@ -1195,7 +1196,8 @@ def flight(
     cam = read_camera(camera_path) if camera_path is not None else camera
     assert cam is None or isinstance(cam, Camera)
     for what, path in (("ortho", ortho), ("dem", dem)):
-        if not Path(path).is_file() and not Path(path).is_dir():  # a folder: check_raster
+        # A folder or pattern of tiles, or a GDAL name, is for check_raster to judge.
+        if not (Path(path).exists() or is_tile_set(path) or str(path).startswith("/vsi")):
             raise InputError(f"{path}: no such {what} file")
         check_raster(path)  # a reference every photo would fail on stops the flight here
     # The flight's own orthophotos are no photos of it (--ortho-dir PHOTOS: a rerun took

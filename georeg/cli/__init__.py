@@ -154,10 +154,11 @@ def _file_option(
 def ortho_option(
     help: str = (
         "Reference orthophoto: GeoTIFF/COG, VRT, JPEG 2000, ERDAS .img, GeoPackage, JPEG/PNG "
-        "with a world file and .prj, or any raster GDAL reads georeferenced (any CRS)."
+        "with a world file and .prj, or any raster GDAL reads georeferenced (any CRS); or "
+        "tiles of one grid: a folder, a quoted glob pattern or a ZIP of them."
     ),
 ) -> Any:
-    # A folder (of tiles) is named by the raster reader, with the VRT that mosaics them.
+    # A folder or a pattern of tiles is mosaicked by the raster reader (geo/mosaic.py).
     return _file_option("--ortho", None, help, dir_okay=True)
 
 
@@ -166,7 +167,8 @@ def dem_option(
         "DEM: GeoTIFF/COG, VRT, ESRI ASCII grid (.asc), .bil/.flt, XYZ, netCDF, DTED or any "
         "raster GDAL reads georeferenced. "
         "Heights in metres, or in the unit the file states (band unit tag: ft, US survey ft, "
-        "cm, ...; or the vertical CRS of a compound CRS such as EPSG:6360)."
+        "cm, ...; or the vertical CRS of a compound CRS such as EPSG:6360). Tiles as for "
+        "--ortho (SRTM's: 'srtm/*.hgt')."
     ),
 ) -> Any:
     return _file_option("--dem", None, help, dir_okay=True)

@@ -39,6 +39,7 @@ from .._filekind import not_an_image
 from .._options import merge_options
 from ..errors import InputError
 from .crs import parse_crs, require_earth_crs
+from .mosaic import is_tile_set, tile_files, tile_mosaic
 
 __all__ = [
     "Raster",
@@ -234,21 +235,22 @@ def _subdataset_file(name: str) -> str | None:
 Bounds = tuple[float, float, float, float]
 
 
+def _tile_set_name(path: str) -> str:
+    """GDAL's name of a folder or pattern of raster tiles: its one raster, or a VRT mosaic of
+    them (:func:`georeg.geo.mosaic.tile_mosaic`); a folder of none is an error."""
+    files = tile_files(path, _RASTER_SUFFIXES)
+    if not files:
+        raise InputError(_folder_of_rasters(path))
+    if len(files) == 1:
+        return gdal_name(files[0])
+    return tile_mosaic(path, files, _open)
+
+
 def _folder_of_rasters(path: str) -> str:
-    """The error for a folder given as a raster (an ortho delivered as a folder of tiles)."""
-    names = sorted(
-        f.name
-        for f in Path(path).iterdir()
-        if f.suffix.lower() in _RASTER_SUFFIXES and not f.name.startswith(".")
-    )
-    if not names:
-        return f"{path}: a folder, not a raster file"
-    ext = Path(names[0]).suffix
-    listed = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+    """The error for a folder given as a raster that holds no raster file."""
     return (
-        f"{path}: a folder of {len(names)} raster{'s' if len(names) > 1 else ''} ({listed}), "
-        f"not a raster file; give one, or a VRT mosaic of them (gdalbuildvrt mosaic.vrt "
-        f"{os.path.join(path, '*' + ext)})"
+        f"{path}: a folder with no raster file in it (by name: "
+        f"{', '.join(_RASTER_SUFFIXES)}); give a raster, or a folder or pattern of tiles"
     )
 
 
@@ -300,12 +302,13 @@ _RASTER_SUFFIXES = (
 def _zip_member(path: str) -> str:
     """GDAL's name (``/vsizip/``) of the one raster in a ZIP archive (an ortho or DEM as a
     portal delivers it, read without unpacking); sidecars (.tfw, .prj, .aux.xml) beside it
-    in the archive are read by GDAL as beside a file.
+    in the archive are read by GDAL as beside a file. An archive of several rasters (tiles)
+    is their mosaic (:func:`georeg.geo.mosaic.tile_mosaic`).
 
     Raises
     ------
     InputError
-        An archive with no raster, or several (naming them).
+        An archive with no raster, or tiles that do not share a grid.
     """
     try:
         with zipfile.ZipFile(path) as z:
@@ -325,18 +328,17 @@ def _zip_member(path: str) -> str:
         raise InputError(
             f"{path}: a ZIP archive with no raster ({', '.join(_RASTER_SUFFIXES)}) in it"
         )
-    listed = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
-    raise InputError(
-        f"{path}: a ZIP archive of {len(names)} rasters ({listed}); unzip it and give one, "
-        "or a VRT mosaic of them (gdalbuildvrt mosaic.vrt *.tif)"
-    )
+    # Tiles zipped together (SRTM's, a map sheet's): their mosaic.
+    members = [f"/vsizip/{os.path.abspath(path)}/{n}" for n in sorted(names)]
+    return tile_mosaic(path, members, _open)
 
 
 def gdal_name(path: str | Path) -> str:
     """The name to open a reference raster by in GDAL: its path, or for a raster whose CRS is
     only in an ESRI ``.prj`` beside it (a plain TIFF, JPEG or PNG + world file + ``.prj``, as
     ArcGIS and many portals hand orthos over; an XYZ grid + ``.prj``), a ``vrt://`` of it
-    with that CRS assigned; for a ZIP archive, the raster in it (:func:`_zip_member`).
+    with that CRS assigned; for a ZIP archive, the raster in it (:func:`_zip_member`); for a
+    folder or a glob pattern of tiles, a VRT mosaic of them (:mod:`georeg.geo.mosaic`).
 
     GDAL reads the world file of such a file (the geotransform) but, for most formats, not
     its ``.prj``; the file is not changed.
@@ -347,6 +349,8 @@ def gdal_name(path: str | Path) -> str:
         A ``.prj`` that is not a CRS pyproj reads, naming it.
     """
     p = str(path)
+    if is_tile_set(p):
+        return _tile_set_name(p)
     if p.startswith("vrt://") or not os.path.isfile(p):
         return p
     # A ZIP by its first bytes: zipfile.is_zipfile looks for an end record anywhere in the
@@ -412,14 +416,14 @@ def _open(path: str | Path) -> Any:
     )
     if network:
         raise InputError(f"{p}: not a local file; georeg reads local files: download it")
+    if is_tile_set(p):
+        return _open(_tile_set_name(p))
     if not p.startswith("/vsi") and not os.path.exists(p):
         inner = _subdataset_file(p)
         if inner is None:
             raise InputError(f"{p}: file not found")
         if not inner.startswith("/vsi") and not os.path.exists(inner):
             raise InputError(f"{p}: file not found ({inner})")
-    if os.path.isdir(p):
-        raise InputError(_folder_of_rasters(p))
     try:
         with warnings.catch_warnings():
             # A plain image opens with a warning; we report "not a GeoTIFF" ourselves.

@@ -3,6 +3,7 @@ and ray/DEM intersection against analytic surfaces."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
@@ -236,8 +237,10 @@ def test_errors(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------------------------
 # Formats other than GeoTIFF: VRT mosaics, JPEG 2000, ERDAS IMAGINE
 # ---------------------------------------------------------------------------------------------
-def _tiles(tmp_path: Path, data: np.ndarray, tr: Affine) -> list[Path]:
-    """``data`` cut into 2 x 2 GeoTIFF tiles (uneven halves)."""
+def _tiles(
+    tmp_path: Path, data: np.ndarray, tr: Affine, colorinterp: tuple[str, ...] | None = None
+) -> list[Path]:
+    """``data`` ([bands,] rows, cols) cut into 2 x 2 GeoTIFF tiles (uneven halves)."""
     h, w = data.shape[-2:]
     tiles = []
     for i, (r0, r1, c0, c1) in enumerate(
@@ -249,7 +252,10 @@ def _tiles(tmp_path: Path, data: np.ndarray, tr: Affine) -> list[Path]:
         ]
     ):
         t = tr @ Affine.translation(c0, r0)
-        tiles.append(write_geotiff(tmp_path / f"tile{i}.tif", data[..., r0:r1, c0:c1], t, UTM34S))
+        part = data[..., r0:r1, c0:c1]
+        tiles.append(
+            write_geotiff(tmp_path / f"tile{i}.tif", part, t, UTM34S, colorinterp=colorinterp)
+        )
     return tiles
 
 
@@ -369,30 +375,121 @@ def test_jpeg2000_and_erdas_imagine_need_their_georeferencing(
         read_dem(ident)
 
 
-def test_a_folder_of_tiles_is_named_with_the_vrt_that_mosaics_them(
+def test_a_folder_or_pattern_of_tiles_reads_as_their_mosaic(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A folder given as the ortho (tiles as delivered) says how many rasters it holds and
-    the gdalbuildvrt that makes one of them, from Python and on the command line (click
-    said "File '...' is a directory"); an empty folder is 'a folder, not a raster file'."""
-    from georeg.cli import main
+    """Tiles as delivered (a folder, a quoted glob pattern, a ZIP of them) read as the raster
+    they were cut from, cell for cell, also in the solve's window; the sample photo solves on
+    its ortho and DEM cut into tiles to the same pose as on the files. A folder used to be
+    refused with the gdalbuildvrt that pip's GDAL does not install."""
+    import zipfile
 
+    from georeg.cli import main
+    from georeg.geo.scene import _read
+
+    rng = np.random.default_rng(3)
+    z = (100.0 + 50.0 * rng.random((20, 30))).astype(np.float32)
     tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    whole = write_geotiff(tmp_path / "whole.tif", z, tr, UTM34S)
     tiles = tmp_path / "tiles"
     tiles.mkdir()
-    _tiles(tiles, np.ones((20, 30), np.float32), tr)
-    with pytest.raises(InputError, match=r"tiles: a folder of 4 rasters \(tile0.tif, tile1.tif, "):
-        read_ortho(tiles)
-    (tmp_path / "empty").mkdir()
-    with pytest.raises(InputError, match="empty: a folder, not a raster file"):
-        read_dem(tmp_path / "empty")
+    cut = _tiles(tiles, z, tr)
+    (tiles / "readme.txt").write_text("licence")  # not a raster: left out
+    archive = tmp_path / "tiles.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        for t in cut:
+            zf.write(t, t.name)
+    bounds = (330010.0, 6230000.0 - 30.0, 330050.0, 6229990.0)
+    ref = read_dem(whole)
+    want, _ = _read(whole, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=2.0)
+    for given in (tiles, str(tiles / "tile*.tif"), archive):
+        got = read_dem(given)
+        assert got.transform == ref.transform and np.array_equal(got.data, ref.data), given
+        assert got.valid.all()
+        win, _ = _read(given, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=2.0)
+        assert win.transform == want.transform and np.array_equal(win.data, want.data)
+
     sample = Path(__file__).resolve().parents[2] / "sample_imagery"
-    args = ["solve", str(sample / "nadir.jpg"), "--ortho", str(tiles), "--dem", str(tiles)]
-    args += ["--camera", str(sample / "camera.json"), "--approx", str(sample / "nadir.approx.json")]
-    assert main(args) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "a folder of 4 rasters" in err
-    assert f"gdalbuildvrt mosaic.vrt {tiles / '*.tif'}" in err
+    for name in ("ortho", "dem"):
+        (tmp_path / name).mkdir()
+        with rasterio.open(sample / f"{name}.tif") as ds:
+            data = ds.read()
+            colours = ("red", "green", "blue") if ds.count == 3 else None
+            _tiles(tmp_path / name, data, ds.transform, colours)
+    outs = []
+    for ortho, dem, out in (
+        (tmp_path / "ortho", str(tmp_path / "dem" / "*.tif"), tmp_path / "tiles.json"),
+        (sample / "ortho.tif", sample / "dem.tif", tmp_path / "whole.json"),
+    ):
+        args = ["solve", str(sample / "nadir.jpg"), "--ortho", str(ortho), "--dem", str(dem)]
+        args += ["--camera", str(sample / "camera.json"), "--approx"]
+        args += [str(sample / "nadir.approx.json"), "--landmark-count", "40", "--quiet"]
+        assert main([*args, "--out", str(out)]) == 0, capsys.readouterr().err
+        outs.append(json.loads(out.read_text()))
+    a, b = (np.array([r["center"][k] for k in "xyz"]) for r in outs)
+    # The tiles hold the files' pixels (the JPEG ortho decoded, then stored losslessly).
+    assert np.abs(a - b).max() < 1e-3, (a, b)
+    assert outs[0]["inputs"]["files"]["ortho"]["path"] == str(tmp_path / "ortho")
+    # A flight takes them too (it checked that --ortho and --dem were files or folders).
+    import shutil
+
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for name in ("nadir.jpg", "nadir.approx.json"):
+        shutil.copyfile(sample / name, photos / name)
+    args = ["flight", str(photos), "--ortho", str(tmp_path / "ortho"), "--dem"]
+    args += [str(tmp_path / "dem" / "*.tif"), "--camera", str(sample / "camera.json")]
+    assert main([*args, "--out", str(tmp_path / "flight")]) == 0, capsys.readouterr().err
+    assert "1 of 1 photos georegistered" in capsys.readouterr().out
+
+
+def test_tiles_leave_what_none_covers_invalid_and_keep_data_under_nodata(tmp_path: Path) -> None:
+    """A tile missing from the set: its cells are invalid, not heights of 0 (tiles without
+    nodata: through the mosaic's mask). Tiles that overlap by a row (SRTM's) with nodata in
+    the later one: the earlier one's heights stay under it."""
+    z = np.arange(20 * 30, dtype=np.float32).reshape(20, 30) + 100.0
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    gap = tmp_path / "gap"
+    gap.mkdir()
+    cut = _tiles(gap, z, tr)
+    cut[3].unlink()  # rows 10-19, columns 10-29
+    got = read_dem(gap)
+    assert got.data.shape == z.shape
+    assert not got.valid[10:, 10:].any() and got.valid[:10].all() and got.valid[10:, :10].all()
+    assert np.array_equal(got.data[:10], z[:10])
+
+    srtm = tmp_path / "srtm"
+    srtm.mkdir()
+    a = z[:11].astype(np.int16)  # rows 0-10
+    b = z[10:].astype(np.int16)  # rows 10-19: row 10 shared
+    b[0, :5] = -32768  # a void in the shared row of the later tile
+    write_geotiff(srtm / "a.tif", a, tr, UTM34S, nodata=-32768)
+    write_geotiff(srtm / "b.tif", b, tr @ Affine.translation(0, 10), UTM34S, nodata=-32768)
+    got = read_dem(srtm)
+    assert got.valid.all() and np.array_equal(got.data, z.astype(np.int16).astype(np.float32))
+
+
+def test_tiles_off_one_grid_are_refused_naming_the_tile(tmp_path: Path) -> None:
+    z = np.ones((10, 10), np.float32)
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    cases = {
+        "crs": (tr @ Affine.translation(10, 0), CRS.from_epsg(32733), {}, "is in EPSG:32733"),
+        "pixel": (Affine(1.0, 0, 330020.0, 0, -1.0, 6230000.0), UTM34S, {}, "share a pixel size"),
+        "grid": (tr @ Affine.translation(10.5, 0), UTM34S, {}, "0.5 pixels off the grid"),
+        "nodata": (tr @ Affine.translation(10, 0), UTM34S, {"nodata": -9999}, "share a nodata"),
+    }
+    for name, (t2, crs, kw, words) in cases.items():
+        d = tmp_path / name
+        d.mkdir()
+        write_geotiff(d / "a.tif", z, tr, UTM34S)
+        write_geotiff(d / "b.tif", z, t2, crs, **kw)
+        with pytest.raises(InputError, match=f"{name}: tile b.tif.*{words}"):
+            read_dem(d)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InputError, match="empty: a folder with no raster file in it"):
+        read_dem(tmp_path / "empty")
+    with pytest.raises(InputError, match=r"nomatch\*.tif: no file matches this pattern"):
+        read_dem(tmp_path / "nomatch*.tif")
 
 
 def test_a_bmp_with_world_file_and_prj_reads_like_the_geotiff(tmp_path: Path) -> None:
@@ -524,8 +621,8 @@ def test_jpeg_or_png_with_world_file_and_prj_reads_like_the_geotiff(
 def test_a_zip_of_one_raster_reads_as_that_raster(tmp_path: Path) -> None:
     """An ortho or DEM delivered as a ZIP archive (a portal's download) is read from inside
     it, on its grid, in the solve's window and the global search's grid; it was 'not
-    recognized as being in a supported file format'. A ZIP of several rasters or of none is
-    refused naming what it holds; a URL is named as not a local file."""
+    recognized as being in a supported file format'. A ZIP of several rasters is their
+    mosaic; one of none is refused; a URL is named as not a local file."""
     import zipfile
 
     from georeg.find_pose import _read_warped
@@ -554,8 +651,8 @@ def test_a_zip_of_one_raster_reads_as_that_raster(tmp_path: Path) -> None:
     with zipfile.ZipFile(two, "w") as zf:
         zf.write(tif, "a.tif")
         zf.write(tif, "b.TIF")
-    with pytest.raises(InputError, match=r"two.zip: a ZIP archive of 2 rasters \(a.tif, b.TIF\)"):
-        read_ortho(two)
+    # Two rasters: tiles, read as their mosaic (here the same grid twice).
+    assert np.array_equal(read_dem(two).data, b.data)
     none = tmp_path / "none.zip"
     with zipfile.ZipFile(none, "w") as zf:
         zf.writestr("readme.txt", "licence")
