@@ -128,7 +128,8 @@ def tile_mosaic(path: str | Path, files: list[str], open_tile: Any) -> str:
 def _describe(ds: Any, path: str) -> dict[str, Any]:
     t = ds.transform
     return {
-        "path": path if path.startswith("/vsi") else os.path.abspath(path),
+        # The name GDAL opened: a zipped tile's /vsizip/ member, a .prj's vrt://.
+        "path": ds.name if str(ds.name).startswith(("/vsi", "vrt://")) else os.path.abspath(path),
         "name": os.path.basename(path),
         "crs": ds.crs,
         "a": t.a,

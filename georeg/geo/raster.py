@@ -238,7 +238,8 @@ Bounds = tuple[float, float, float, float]
 def _tile_set_name(path: str) -> str:
     """GDAL's name of a folder or pattern of raster tiles: its one raster, or a VRT mosaic of
     them (:func:`georeg.geo.mosaic.tile_mosaic`); a folder of none is an error."""
-    files = tile_files(path, _RASTER_SUFFIXES)
+    # A folder of zipped tiles too (NASA's N34E019.SRTMGL1.hgt.zip, one raster each).
+    files = tile_files(path, (*_RASTER_SUFFIXES, ".zip"))
     if not files:
         raise InputError(_folder_of_rasters(path))
     if len(files) == 1:

@@ -378,7 +378,8 @@ def test_jpeg2000_and_erdas_imagine_need_their_georeferencing(
 def test_a_folder_or_pattern_of_tiles_reads_as_their_mosaic(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """Tiles as delivered (a folder, a quoted glob pattern, a ZIP of them) read as the raster
+    """Tiles as delivered (a folder, a quoted glob pattern, a ZIP of them, a folder of ZIPs)
+    read as the raster
     they were cut from, cell for cell, also in the solve's window; the sample photo solves on
     its ortho and DEM cut into tiles to the same pose as on the files. A folder used to be
     refused with the gdalbuildvrt that pip's GDAL does not install."""
@@ -399,10 +400,15 @@ def test_a_folder_or_pattern_of_tiles_reads_as_their_mosaic(
     with zipfile.ZipFile(archive, "w") as zf:
         for t in cut:
             zf.write(t, t.name)
+    zipped = tmp_path / "zipped"  # a tile a ZIP, as NASA delivers SRTM's
+    zipped.mkdir()
+    for t in cut:
+        with zipfile.ZipFile(zipped / f"{t.stem}.zip", "w") as zf:
+            zf.write(t, t.name)
     bounds = (330010.0, 6230000.0 - 30.0, 330050.0, 6229990.0)
     ref = read_dem(whole)
     want, _ = _read(whole, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=2.0)
-    for given in (tiles, str(tiles / "tile*.tif"), archive):
+    for given in (tiles, str(tiles / "tile*.tif"), archive, zipped):
         got = read_dem(given)
         assert got.transform == ref.transform and np.array_equal(got.data, ref.data), given
         assert got.valid.all()
