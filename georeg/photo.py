@@ -279,6 +279,11 @@ def _existing(path: str | Path) -> tuple[Path, bytes]:
     """The photo's path and first bytes; errors as :func:`read_colour_photo`'s."""
     p = Path(path)
     if not p.is_file():
+        if p.is_dir() or any(c in str(p) for c in "*?["):
+            raise InputError(
+                f"{p}: a {'folder' if p.is_dir() else 'pattern'}, not a photo: solve takes one "
+                "photo; georeg flight takes a folder or a pattern of them"
+            )
         raise InputError(f"{p}: photo not found")
     suffix = p.suffix.lower()
     if suffix in _RAW_SUFFIXES:

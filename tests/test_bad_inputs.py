@@ -419,7 +419,8 @@ def _case_photo(case: str, tmp: Path) -> tuple[list[Any], list[str]]:
         p.write_text("hello, I am not a photo\n")
         return _solve_args(photo=p), ["photo.jpg", "not a readable image"]
     if case == "directory":
-        return _solve_args(photo=tmp), ["PHOTO", "is a directory"]
+        # It was click's "File '...' is a directory": now with the command that takes one.
+        return _solve_args(photo=tmp), ["a folder, not a photo", "georeg flight takes a folder"]
     if case == "truncated-jpeg":  # a partial download: the first 5000 bytes
         p.write_bytes((SAMPLE / f"{PHOTO}.jpg").read_bytes()[:5000])
         return _solve_args(photo=p), ["photo.jpg", "truncated or corrupt image", "Premature end"]

@@ -245,8 +245,10 @@ def test_16_bit_png(tmp_path: Path) -> None:
 def test_errors_name_the_file(tmp_path: Path) -> None:
     with pytest.raises(InputError, match=r"nope\.jpg: photo not found"):
         read_photo(tmp_path / "nope.jpg")
-    with pytest.raises(InputError, match="photo not found"):
-        read_colour_photo(tmp_path)  # a directory
+    with pytest.raises(InputError, match="a folder, not a photo: solve takes one photo"):
+        read_colour_photo(tmp_path)
+    with pytest.raises(InputError, match=r"\*\.jpg: a pattern, not a photo"):
+        read_colour_photo(tmp_path / "*.jpg")
     junk = tmp_path / "junk.jpg"
     junk.write_bytes(b"not an image at all")
     with pytest.raises(InputError, match=r"junk\.jpg: not a readable image \(TIFF, JPEG or PNG\)"):

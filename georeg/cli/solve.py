@@ -171,7 +171,8 @@ def format_result(r: GeoregResult) -> str:
 
 
 @click.command("solve")
-@click.argument("photo", type=click.Path(dir_okay=False, path_type=Path))
+# A folder is named by the photo reader, with the command that takes one.
+@click.argument("photo", type=click.Path(dir_okay=True, path_type=Path))
 @ortho_option()
 @dem_option()
 @camera_option(
