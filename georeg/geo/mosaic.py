@@ -50,7 +50,8 @@ def is_tile_set(path: str | Path) -> bool:
 
 def tile_files(path: str | Path, suffixes: tuple[str, ...]) -> list[str]:
     """The raster files of a tile set, in name order: a folder's files (not its subfolders')
-    whose suffix is one of ``suffixes``, or the files a glob pattern matches.
+    whose suffix is one of ``suffixes``, or the files a glob pattern matches but for the
+    sidecars beside rasters (world files, ``.prj``, ``.aux.xml``, overviews).
 
     Raises
     ------
@@ -63,10 +64,16 @@ def tile_files(path: str | Path, suffixes: tuple[str, ...]) -> list[str]:
             f for f in os.listdir(p) if Path(f).suffix.lower() in suffixes and not f.startswith(".")
         )
         return [os.path.join(p, f) for f in names if os.path.isfile(os.path.join(p, f))]
-    found = sorted(f for f in glob.glob(p) if os.path.isfile(f))
+    found = sorted(
+        f for f in glob.glob(p) if os.path.isfile(f) and not f.lower().endswith(_SIDECARS)
+    )
     if not found:
         raise InputError(f"{p}: no file matches this pattern")
     return found
+
+
+# Files beside rasters that a pattern such as 'tiles/*' also matches: not tiles.
+_SIDECARS = (".aux.xml", ".ovr", ".prj", ".tfw", ".tifw", ".jgw", ".pgw", ".wld", ".xml", ".txt")
 
 
 def _key(files: list[str]) -> str:

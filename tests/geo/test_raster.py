@@ -396,6 +396,7 @@ def test_a_folder_or_pattern_of_tiles_reads_as_their_mosaic(
     tiles.mkdir()
     cut = _tiles(tiles, z, tr)
     (tiles / "readme.txt").write_text("licence")  # not a raster: left out
+    (tiles / "tile0.prj").write_text(UTM34S.to_wkt())  # a sidecar, which 'tiles/*' matches
     archive = tmp_path / "tiles.zip"
     with zipfile.ZipFile(archive, "w") as zf:
         for t in cut:
@@ -408,7 +409,7 @@ def test_a_folder_or_pattern_of_tiles_reads_as_their_mosaic(
     bounds = (330010.0, 6230000.0 - 30.0, 330050.0, 6229990.0)
     ref = read_dem(whole)
     want, _ = _read(whole, bounds, UTM34S, kind="dem", nodata=None, max_resolution_m=2.0)
-    for given in (tiles, str(tiles / "tile*.tif"), archive, zipped):
+    for given in (tiles, str(tiles / "tile*.tif"), str(tiles / "*"), archive, zipped):
         got = read_dem(given)
         assert got.transform == ref.transform and np.array_equal(got.data, ref.data), given
         assert got.valid.all()
