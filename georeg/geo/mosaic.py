@@ -38,6 +38,9 @@ GRID_TOLERANCE_PX = 1e-3
 # must stay open for GDAL to read its /vsimem/ file.
 _MOSAICS: dict[str, tuple[Any, str]] = {}
 
+# Files beside rasters that a pattern such as 'tiles/*' also matches: not tiles.
+_SIDECARS = (".aux.xml", ".ovr", ".prj", ".tfw", ".tifw", ".jgw", ".pgw", ".wld", ".xml", ".txt")
+
 
 def is_tile_set(path: str | Path) -> bool:
     """Whether ``path`` names a set of tiles: a folder, or a glob pattern (``*``, ``?``,
@@ -70,10 +73,6 @@ def tile_files(path: str | Path, suffixes: tuple[str, ...]) -> list[str]:
     if not found:
         raise InputError(f"{p}: no file matches this pattern")
     return found
-
-
-# Files beside rasters that a pattern such as 'tiles/*' also matches: not tiles.
-_SIDECARS = (".aux.xml", ".ovr", ".prj", ".tfw", ".tifw", ".jgw", ".pgw", ".wld", ".xml", ".txt")
 
 
 def _key(files: list[str]) -> str:
