@@ -156,6 +156,8 @@ def _describe(ds: Any, path: str) -> dict[str, Any]:
         "block": ds.block_shapes[0],
         "wkt": ds.crs.to_wkt(),
         "vrt_type": _GDAL_TYPES.get(ds.dtypes[0], ds.dtypes[0]),
+        # A palette band's colours (scanned maps, some orthos): the VRT band needs them too.
+        "colormap": ds.colormap(1) if ds.colorinterp[0].name == "palette" else None,
     }
 
 
@@ -198,7 +200,12 @@ def _check_same(path: str | Path, first: dict[str, Any], t: dict[str, Any]) -> N
                 f"{here} has {what} {t[k]}, tile {first['name']} {first[k]}: tiles of one "
                 "mosaic have the same bands"
             )
-    for k, what in (("scales", "scale"), ("offsets", "offset"), ("units", "unit")):
+    for k, what in (
+        ("scales", "scale"),
+        ("offsets", "offset"),
+        ("units", "unit"),
+        ("colormap", "colour table"),
+    ):
         if t[k] != first[k]:
             raise InputError(
                 f"{here} has the {what} {t[k]}, tile {first['name']} {first[k]}: tiles of "
@@ -250,6 +257,12 @@ def _vrt_xml(tiles: list[dict[str, Any]]) -> str:
         if nodata is not None:
             out.append(f"    <NoDataValue>{_number(nodata)}</NoDataValue>")
         out.append(f"    <ColorInterp>{first['colorinterp'][band - 1].capitalize()}</ColorInterp>")
+        if band == 1 and first["colormap"] is not None:
+            out.append("    <ColorTable>")
+            for i in range(max(first["colormap"]) + 1):
+                c = first["colormap"].get(i, (0, 0, 0, 0))
+                out.append(f'      <Entry c1="{c[0]}" c2="{c[1]}" c3="{c[2]}" c4="{c[3]}"/>')
+            out.append("    </ColorTable>")
         if first["units"][band - 1]:
             out.append(f"    <UnitType>{escape(first['units'][band - 1])}</UnitType>")
         if first["offsets"][band - 1] != 0.0:

@@ -251,7 +251,8 @@ def _folder_of_rasters(path: str) -> str:
     """The error for a folder given as a raster that holds no raster file."""
     return (
         f"{path}: a folder with no raster file in it (by name: "
-        f"{', '.join(_RASTER_SUFFIXES)}); give a raster, or a folder or pattern of tiles"
+        f"{', '.join((*_RASTER_SUFFIXES, '.zip'))}); give a raster, or a folder or pattern "
+        "of tiles"
     )
 
 

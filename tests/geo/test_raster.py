@@ -476,6 +476,30 @@ def test_tiles_leave_what_none_covers_invalid_and_keep_data_under_nodata(tmp_pat
     assert got.valid.all() and np.array_equal(got.data, z.astype(np.int16).astype(np.float32))
 
 
+def test_palette_tiles_read_as_their_colours(tmp_path: Path) -> None:
+    """Palette tiles (scanned map sheets): the mosaic keeps the colour table, so the tiles
+    read as the colours of their indexes, as the whole file does."""
+    rng = np.random.default_rng(0)
+    idx = rng.integers(0, 4, (40, 60)).astype(np.uint8)
+    cmap = {0: (0, 0, 0, 255), 1: (255, 0, 0, 255), 2: (0, 255, 0, 255), 3: (30, 60, 90, 255)}
+    tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
+    prof = {"driver": "GTiff", "dtype": "uint8", "count": 1, "height": 40, "crs": "EPSG:32734"}
+    prof["photometric"] = "palette"
+    with rasterio.open(tmp_path / "whole.tif", "w", width=60, transform=tr, **prof) as ds:
+        ds.write(idx, 1)
+        ds.write_colormap(1, cmap)
+    (tmp_path / "t").mkdir()
+    for i, (c0, c1) in enumerate([(0, 25), (25, 60)]):
+        t = tr @ Affine.translation(c0, 0)
+        with rasterio.open(
+            tmp_path / "t" / f"{i}.tif", "w", width=c1 - c0, transform=t, **prof
+        ) as ds:
+            ds.write(idx[:, c0:c1], 1)
+            ds.write_colormap(1, cmap)
+    a, b = read_ortho(tmp_path / "whole.tif"), read_ortho(tmp_path / "t")
+    assert a.transform == b.transform and np.array_equal(a.data, b.data) and b.valid.all()
+
+
 def test_tiles_off_one_grid_are_refused_naming_the_tile(tmp_path: Path) -> None:
     z = np.ones((10, 10), np.float32)
     tr = Affine(2.0, 0, 330000.0, 0, -2.0, 6230000.0)
