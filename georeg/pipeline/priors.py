@@ -37,9 +37,9 @@ HEADING_STEP_DEG = 20.0
 
 #: A prior tilted at least this much (pitch or roll, degrees) also gets the retries of the
 #: other conventions of a tilt: its pitch's or roll's sign reversed (a pitch counted positive
-#: toward the back, a roll toward the left) and pitch and roll swapped (the axes of another
-#: body frame). The sample's 30 deg oblique failed with either mistake in its prior ("no part
-#: of the photo matched the reference").
+#: toward the back, a roll toward the left), pitch and roll swapped (the axes of another body
+#: frame), and its angles read as omega, phi, kappa. The sample's 30 deg oblique failed with
+#: each of these mistakes in its prior ("no part of the photo matched the reference").
 TILT_RETRY_DEG = 10.0
 
 
