@@ -75,15 +75,12 @@ def tile_files(path: str | Path, suffixes: tuple[str, ...]) -> list[str]:
     return found
 
 
-def _key(files: list[str]) -> str:
-    """The tiles' names, sizes and times (an archive's, for its members), hashed."""
+def _key(path: str | Path, files: list[str]) -> str:
+    """The tiles' names, sizes and times, hashed; for members of an archive (``/vsizip/``
+    names) the archive's, which is ``path``."""
     h = hashlib.sha256()
     for f in files:
-        on_disk = f
-        if f.startswith("/vsizip/"):
-            low = f.lower()
-            on_disk = f[len("/vsizip/") : low.index(".zip") + 4] if ".zip" in low else f
-        st = os.stat(on_disk)
+        st = os.stat(path if f.startswith("/vsi") else f)
         h.update(f"{os.path.abspath(f)}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
     return h.hexdigest()[:16]
 
@@ -95,7 +92,7 @@ def tile_mosaic(path: str | Path, files: list[str], open_tile: Any) -> str:
     Parameters
     ----------
     path : str or Path
-        The folder or pattern, as given.
+        The folder or pattern, as given, or the ZIP archive whose members ``files`` are.
     files : list of str
         Its raster files (:func:`tile_files`), two or more.
     open_tile : callable
@@ -113,7 +110,7 @@ def tile_mosaic(path: str | Path, files: list[str], open_tile: Any) -> str:
         A tile that is not on the first tile's grid, or differs from it in bands, type,
         nodata, scale or unit, naming both and what differs.
     """
-    key = _key(files)
+    key = _key(path, files)
     if key in _MOSAICS:
         return _MOSAICS[key][1]
     tiles = []
@@ -155,7 +152,6 @@ def _describe(ds: Any, path: str) -> dict[str, Any]:
         "units": tuple(u or "" for u in ds.units),
         "block": ds.block_shapes[0],
         "wkt": ds.crs.to_wkt(),
-        "vrt_type": _GDAL_TYPES.get(ds.dtypes[0], ds.dtypes[0]),
         # A palette band's colours (scanned maps, some orthos): the VRT band needs them too.
         "colormap": ds.colormap(1) if ds.colorinterp[0].name == "palette" else None,
     }
@@ -252,7 +248,8 @@ def _vrt_xml(tiles: list[dict[str, Any]]) -> str:
     ]
     placed = [(t, cl - c0, rw - r0) for t, cl, rw in zip(tiles, cols, rows, strict=True)]
     for band in range(1, first["count"] + 1):
-        vtype = _GDAL_TYPES.get(first["dtypes"][band - 1], first["vrt_type"])
+        dtype = first["dtypes"][band - 1]
+        vtype = _GDAL_TYPES.get(dtype, dtype)
         out.append(f'  <VRTRasterBand dataType="{vtype}" band="{band}">')
         if nodata is not None:
             out.append(f"    <NoDataValue>{_number(nodata)}</NoDataValue>")
