@@ -863,6 +863,14 @@ def _search_region(
     return _clip_to_box(pts, scene.bounds)
 
 
+def _on_median_plane(pose: Pose, d: NDArray[np.float64], scene: Scene) -> NDArray[np.float64]:
+    """(n, 2) map positions where the downward rays ``d`` (n, 3) from the camera cut the
+    plane of the DEM window's median height (not the DEM, whose holes or coarseness the
+    callers are judging)."""
+    t = (float(np.nanmedian(scene.dem.z)) - pose.center[2]) / d[:, 2]
+    return np.asarray(pose.center[:2] + t[:, None] * d[:, :2], dtype=np.float64)
+
+
 def _dem_cells_across(pose: Pose, camera: Camera, scene: Scene) -> tuple[float, float]:
     """(DEM cells, metres per cell) along the shorter of the photo's middle row and middle
     column, taken to the plane of the DEM window's median height; NaN when a ray of either
@@ -874,8 +882,7 @@ def _dem_cells_across(pose: Pose, camera: Camera, scene: Scene) -> tuple[float, 
     d = pixel_rays(pose, camera, np.array(ends))
     if not np.all(d[:, 2] < 0):
         return math.nan, math.nan
-    t = (float(np.nanmedian(scene.dem.z)) - pose.center[2]) / d[:, 2]
-    xy = pose.center[:2] + t[:, None] * d[:, :2]
+    xy = _on_median_plane(pose, d, scene)
     rows, cols = scene.dem.gridmap(xy[:, 0], xy[:, 1])
     rc = np.column_stack([rows, cols])
     cells = [float(np.linalg.norm(rc[1] - rc[0])), float(np.linalg.norm(rc[3] - rc[2]))]
@@ -896,8 +903,7 @@ def _footprint_cover(pose: Pose, camera: Camera, scene: Scene) -> tuple[float, f
     d = d[d[:, 2] < -math.sin(math.radians(5.0))]
     if len(d) == 0:
         return 1.0, 1.0  # nothing to tell
-    t = (float(np.nanmedian(scene.dem.z)) - pose.center[2]) / d[:, 2]
-    xy = pose.center[:2] + t[:, None] * d[:, :2]
+    xy = _on_median_plane(pose, d, scene)
     dem_ok = scene.heights(xy[:, 0], xy[:, 1])[1]
     ortho_ok = scene.ortho.sample(xy[:, 0], xy[:, 1])[1]
     return float(np.mean(dem_ok)), float(np.mean(ortho_ok))
