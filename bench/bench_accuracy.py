@@ -4,7 +4,8 @@
 
 Suites (``tests/accuracy_cases.py``): Swellendam renders (NGI ortho + SRTM, nadir and
 25-30 degree oblique, random heading, photometric changes, with and without lens distortion),
-cross-band Landsat renders (Zion; band 3 photo, band 4 reference), NGI frames against a mosaic
+cross-band Landsat renders (Zion; band 3 photo, band 4 reference; each photo also solved
+against band 3 as a control), NGI frames against a mosaic
 of the other three (AT truth) and ODM drone frames against a mosaic of the other three (SfM
 truth). Each photo is solved with ``prediction="render"`` and ``prediction="plane"`` in the
 same run (when georegister takes ``prediction``; else once with today's default), the first
@@ -208,6 +209,34 @@ def suite_table(
             f"plane: {pf} failed; horizontal median {f(med(phg), 4)} / worst "
             f"{f(worst(phg), 4)} GSD; median time render/plane {f(med(ratios), 2)}"
         )
+
+
+def same_band_table(pairs: list[tuple[ac.Outcome, ac.Outcome]]) -> None:
+    """The Zion photos solved against band 3 as well (:func:`accuracy_cases.zion_same_band`),
+    next to their band-4 solves: what the band pair costs, against the pipeline's own error."""
+    print("\n#### Control: the same photos against their own band (b3 -> b3)\n")
+    print("| case | b3->b4 horiz (GSD) | b3->b4 err/CRB | b3->b3 horiz (GSD) | b3->b3 err/CRB |")
+    print("|---|---|---|---|---|")
+    for r, c in pairs:
+        g = r.case.gsd_m
+        cells = []
+        for o in (r, c):
+            cells += [f(o.horizontal_m / g, 4), f(o.crb_ratio(), 2)] if o.ok else ["FAILED", "-"]
+        print(f"| {r.case.name} | " + " | ".join(cells) + " |")
+    line = []
+    for label, outs in (("b3->b4", [r for r, _ in pairs]), ("b3->b3", [c for _, c in pairs])):
+        ok = [o for o in outs if o.ok]
+        hg = [o.horizontal_m / o.case.gsd_m for o in ok]
+        crb = [x for x in (o.crb_ratio() for o in ok) if x is not None]
+        line.append(
+            f"{label}: {len(outs) - len(ok)} failed, horizontal median {f(med(hg), 4)} / worst "
+            f"{f(worst(hg), 4)} GSD, err/CRB median {f(med(crb), 2)}"
+        )
+    print("\n" + "; ".join(line))
+    print(
+        "Same photos, DEM, poses and noise: the difference between the rows is what the two "
+        "bands differ by (their content, any band-to-band displacement), not the pipeline."
+    )
 
 
 def targets(
@@ -529,6 +558,7 @@ def main() -> None:
     results: dict[str, list[tuple[ac.Outcome, ac.Outcome | None]]] = {}
     t_start = time.perf_counter()
     build_errors: list[str] = []
+    controls: list[tuple[ac.Outcome, ac.Outcome]] = []  # Zion: (b3 -> b4, b3 -> b3)
     for suite, build in case_specs(a.quick, a.seeds, tmp):
         t0 = time.perf_counter()
         try:
@@ -547,6 +577,8 @@ def main() -> None:
         r = ac.solve(case, "render" if has_plane else None)
         p = ac.solve(case, "plane") if has_plane else None
         results.setdefault(suite, []).append((r, p))
+        if suite == "zion":
+            controls.append((r, ac.solve(ac.zion_same_band(case), "render" if has_plane else None)))
         msg = (
             f"h={r.horizontal_m / case.gsd_m:.3f} GSD att={r.attitude_deg:.4f}"
             if r.ok
@@ -565,6 +597,8 @@ def main() -> None:
     for s in SUITES:
         if results.get(s):
             suite_table(s, results[s], has_plane)
+        if s == "zion" and controls:
+            same_band_table(controls)
     all_ok = [r for rs in results.values() for r, _ in rs if r.ok]
     n_all = sum(len(rs) for rs in results.values())
     print(f"\n## Coverage of the reported std ({len(all_ok)} successful of {n_all} solves)\n")

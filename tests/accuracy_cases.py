@@ -383,6 +383,18 @@ def zion_case(seed: int, variant: str = "mild") -> AccuracyCase:
     )
 
 
+def zion_same_band(case: AccuracyCase) -> AccuracyCase:
+    """A Zion case solved against the band its photo was rendered from (band 3), not band 4: a
+    control that takes away what differs between the two bands (the spectral content, and
+    any band-to-band displacement of the Level-1 product) and keeps everything else (photo,
+    DEM, poses, noise). Its error is then the pipeline's own on this terrain."""
+    return dataclasses.replace(
+        case,
+        name=case.name.replace("b3->b4", "b3->b3"),
+        ortho_path=ZION / "landsat_b3.tif",
+    )
+
+
 # -- leave-one-out frames ---------------------------------------------------------------------
 
 

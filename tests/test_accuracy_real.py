@@ -1,17 +1,17 @@
 """Accuracy of georegister on real geodata, against truth that does not come from georeg.
 
 Cases (``tests/accuracy_cases.py``): two Swellendam renders (NGI ortho + SRTM; one nadir, one
-~30-degree oblique), one cross-band Landsat render (band 3 photo against the band 4
-reference, Zion, 1.9 km of relief) and one NGI frame against a mosaic of the other three
-(leave-one-out, truth = aerotriangulation). The photos of the renders come from
+~30-degree oblique), one Landsat render (Zion, 1.9 km of relief) solved against the band it
+was rendered from (band 3; its cross-band solve against band 4 is tracked by the bench) and
+one NGI frame against a mosaic of the other three (leave-one-out, truth =
+aerotriangulation). The photos of the renders come from
 ``tests/independent_render.py``, which shares no code with georeg.
 
 Tolerances are physics-based, not fitted to today's output:
 
 * renders: the reference *is* the truth, so the only error sources are matching and the
-  solve: horizontal error <= 0.1 GSD; attitude <= 0.005 degrees (Swellendam: 0.1 px of an
-  f = 1000 px camera is 0.0057 degrees) and <= 0.01 degrees (Landsat: a 30 m reference for a
-  ~20 m photo, across bands);
+  solve: horizontal error <= 0.1 GSD; attitude <= 0.005 degrees (0.1 px of the renders'
+  f = 1000 px camera is 0.0057 degrees);
 * NGI leave-one-out: the mosaic inherits the other frames' AT and DEM errors (~2 px
   consistency per the data's SOURCE.md): <= 0.5 GSD and <= 0.03 degrees;
 * every case: each axis' error within 3 reported standard deviations.
@@ -37,6 +37,10 @@ def _swellendam_oblique(tmp: Path) -> ac.AccuracyCase:
     return ac.swellendam_case(ac.SWELLENDAM_TILES[1], True, "strong", 12, distortion=True)
 
 
+def _zion_same_band(tmp: Path) -> ac.AccuracyCase:
+    return ac.zion_same_band(ac.zion_case(21))
+
+
 def _ngi(tmp: Path) -> ac.AccuracyCase:
     return ac.ngi_case("05_0184", 31, tmp)
 
@@ -46,7 +50,10 @@ CASES: dict[str, tuple[Callable[[Path], ac.AccuracyCase], Callable[[], bool], fl
     "swellendam-nadir": (_swellendam_nadir, ac.swellendam_available, 0.1, 0.005),
     "swellendam-oblique": (_swellendam_oblique, ac.swellendam_available, 0.1, 0.005),
     # The cross-band Landsat case (target 0.1 GSD, 0.01 deg) is not met yet: measured 0.14-0.26
-    # GSD. It is tracked, with its FAIL, by bench/bench_accuracy.py, not relaxed here.
+    # GSD. It is tracked, with its FAIL, by bench/bench_accuracy.py, not relaxed here. The same
+    # photo against its own band is a render whose reference is the truth, as Swellendam's:
+    # f = 1000 px, so 0.1 px is 0.0057 degrees.
+    "zion-same-band": (_zion_same_band, ac.zion_available, 0.1, 0.005),
     "ngi-leave-one-out": (_ngi, ac.ngi_available, 0.5, 0.03),
 }
 
