@@ -44,6 +44,8 @@ SCRIPT = textwrap.dedent(
         np.arange(8.0).reshape(4, 2), 0.5,
     )
     assert choice.tolist() == [2, 2] and stuck.tolist() == [False, True]
+    # One of the lowering registries numba's target refresh imports (georeg._numba).
+    print("REGISTRIES", "numba.np.arraymath" in sys.modules, flush=True)
     print("COMPILES", watch.compiles, flush=True)
     """
 )
@@ -82,6 +84,7 @@ def test_cold_cache_is_announced_before_the_compile_and_warm_is_silent(tmp_path:
     # The notice comes once, at announce time (before the kernel is even imported).
     assert err == ["BEFORE", _notice(where), "AFTER"]
     assert int(compiles.split()[1]) >= 1
+    assert out[-2] == "REGISTRIES True"  # compiling needed them
     # numba wrote the index and the code there (keyed by the source file's directory).
     written = sorted(p.name for p in Path(where).iterdir())
     assert any(re.fullmatch(r"_kernels\._spread_choose-\d+\.py\d+\.nbi", n) for n in written)
@@ -92,6 +95,8 @@ def test_cold_cache_is_announced_before_the_compile_and_warm_is_silent(tmp_path:
     assert out[0].split()[1:4] == ["False", "0", "1"]
     assert err == ["BEFORE", "AFTER"]
     assert out[-1] == "COMPILES 0"
+    # ... and the cached kernel ran without numba's lowering registries (georeg._numba).
+    assert out[-2] == "REGISTRIES False"
 
 
 def test_compile_the_check_did_not_foresee_is_announced_when_it_starts(tmp_path: Path) -> None:
@@ -130,15 +135,18 @@ def test_kernels_finds_every_jitted_function() -> None:
     """Every decorated kernel in the modules is inspected (a new one cannot be missed)."""
     for mod in _jit.KERNEL_MODULES:
         src = (ROOT / Path(*mod.split("."))).with_suffix(".py").read_text()
-        decorated = re.findall(r"^@(?:_jit|nb\.njit\b)", src, flags=re.M)
+        decorated = re.findall(r"^@(?:_jit|kernel)$", src, flags=re.M)
         assert len(_jit.kernels((mod,))) == len(decorated) > 0, mod
-    # ... and the modules are all there are.
+    # ... and the modules are all there are: every kernel comes from georeg._numba's
+    # decorator, the one place that calls numba's.
     found = {
         ".".join(p.relative_to(ROOT).with_suffix("").parts)
         for p in (ROOT / "georeg").rglob("*.py")
-        if "njit" in p.read_text() and p.name != "_jit.py"
+        if "from .._numba import kernel" in p.read_text()
     }
     assert found == set(_jit.KERNEL_MODULES)
+    callers = {p.name for p in (ROOT / "georeg").rglob("*.py") if "nb.njit(" in p.read_text()}
+    assert callers == {"_numba.py"}
 
 
 def test_watch_announces_once_and_honours_quiet() -> None:

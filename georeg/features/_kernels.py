@@ -15,13 +15,12 @@ rounding. It exists because numpy needs a few dozen small calls per landmark and
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["coloured_products", "gn_step"]
+from .._numba import kernel as _jit
 
-_jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+__all__ = ["coloured_products", "gn_step"]
 
 
 @_jit

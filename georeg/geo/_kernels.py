@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 from numpy.typing import NDArray
+
+from .._numba import kernel as _jit
 
 __all__ = [
     "bilinear_pair",
@@ -30,8 +31,6 @@ __all__ = [
     "sample_mapped",
     "sample_mapped_masked",
 ]
-
-_jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 
 @_jit

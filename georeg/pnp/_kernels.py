@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 from numpy.typing import NDArray
+
+from .._numba import kernel as _jit
 
 __all__ = [
     "lambda_twist",
@@ -34,7 +35,6 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 
-_jit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 #: Relative residual of the leg equations above which a P3P candidate is rejected
 #: (``georeg.pnp.p3p._LEG_TOL``).

@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 from numpy.typing import NDArray
+
+from .._numba import kernel
 
 __all__ = ["spread_choose"]
 
 
-@nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
+@kernel
 def _spread_choose(
     u: NDArray[np.float64],
     pool: NDArray[np.intp],
