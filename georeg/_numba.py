@@ -30,13 +30,13 @@ _njit = nb.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)
 
 def kernel(fn: F) -> F:
     """``fn`` compiled by numba with georeg's kernel options, its disk cache loaded lightly."""
-    disp = _njit(fn)
+    disp: Any = _njit(fn)
     _load_lightly(disp)
-    return disp  # type: ignore[no-any-return]
+    return disp
 
 
 def _load_lightly(disp: Any) -> None:
-    cache = getattr(disp, "_cache", None)
+    cache: Any = getattr(disp, "_cache", None)
     load = getattr(cache, "_load_overload", None)
     guard = getattr(cache, "_guard_against_spurious_io_errors", None)
     if load is None or guard is None or not callable(getattr(cache, "load_overload", None)):
