@@ -5,11 +5,11 @@
 Suites (``tests/accuracy_cases.py``): Swellendam renders (NGI ortho + SRTM, nadir and
 25-30 degree oblique, random heading, photometric changes, with and without lens distortion),
 cross-band Landsat renders (Zion; band 3 photo, band 4 reference; each photo also solved
-against band 3 as a control), NGI frames against a mosaic
-of the other three (AT truth) and ODM drone frames against a mosaic of the other three (SfM
-truth). Each photo is solved with ``prediction="render"`` and ``prediction="plane"`` in the
-same run (when georegister takes ``prediction``; else once with today's default), the first
-case once untimed first, so that neither side's time includes loading numba's kernels.
+against band 3 as a control), NGI frames against a mosaic of the other three (AT truth) and
+ODM drone frames against a mosaic of the other three (SfM truth). Each photo is solved with
+``prediction="render"`` and ``prediction="plane"`` in the same run (when georegister takes
+``prediction``; else once with today's default), the first case once untimed first, so that
+neither side's time includes loading numba's kernels.
 
 Prints Markdown: a table per suite (for the leave-one-out suites also the share of each
 photo that the mosaic of the other frames covers), a summary with PASS/FAIL against the
