@@ -554,6 +554,7 @@ def main() -> None:
     if hasattr(georeg, "SolveOptions"):  # keyword shortcuts for its fields
         accepted |= {f.name for f in dataclasses.fields(georeg.SolveOptions)}
     has_plane = "prediction" in accepted and not a.no_plane
+    render = "render" if has_plane else None  # None: georegister's default prediction
     tmp = Path(tempfile.mkdtemp(prefix="georeg_bench_acc_"))
     results: dict[str, list[tuple[ac.Outcome, ac.Outcome | None]]] = {}
     t_start = time.perf_counter()
@@ -571,14 +572,14 @@ def main() -> None:
         if not results:
             # Untimed: the first solve of a process loads numba's cached kernels (about half
             # a second), which would count against whichever side ran first.
-            ac.solve(case, "render" if has_plane else None)
+            ac.solve(case, render)
             if has_plane:
                 ac.solve(case, "plane")
-        r = ac.solve(case, "render" if has_plane else None)
+        r = ac.solve(case, render)
         p = ac.solve(case, "plane") if has_plane else None
         results.setdefault(suite, []).append((r, p))
         if suite == "zion":
-            controls.append((r, ac.solve(ac.zion_same_band(case), "render" if has_plane else None)))
+            controls.append((r, ac.solve(ac.zion_same_band(case), render)))
         msg = (
             f"h={r.horizontal_m / case.gsd_m:.3f} GSD att={r.attitude_deg:.4f}"
             if r.ok
