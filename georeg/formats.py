@@ -665,6 +665,15 @@ def resection_to_dict(
     return out
 
 
+def _outlier_reason(res: Any, i: int) -> str:
+    """Why match ``i`` is not in the consensus: RANSAC/LD's gate, or the adjustment's
+    screening (:func:`georeg.pipeline.result.screened_consensus`)."""
+    aside = res.extra.get("set_aside", {})
+    if i in aside:
+        return f"set aside by the adjustment's screening: distance {aside[i]:.1f} robust sigma"
+    return f"gross error: Mahalanobis distance {res.mahalanobis[i]:.1f}"
+
+
 def _final_residuals(result: Any, good: list[Any], camera: Any) -> NDArray[np.float64]:
     """Observed minus predicted (ideal pixels) of the matches under the final pose."""
     pose = result.pose
@@ -745,7 +754,7 @@ def georeg_result_to_dict(
             rec["inlier"] = bool(res.inliers[i])
             rec["residual_px"] = _px(np.hypot(*resid[i]), d)
             if not res.inliers[i]:
-                rec["reason"] = f"gross error: Mahalanobis distance {res.mahalanobis[i]:.1f}"
+                rec["reason"] = _outlier_reason(res, i)
         else:
             rec["inlier"] = False
             rec["reason"] = m.reason

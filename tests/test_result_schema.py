@@ -48,6 +48,7 @@ from georeg.formats import (
 )
 from georeg.geo.crs import transform_points
 from georeg.pipeline import ApproxPose, GeoregResult
+from georeg.pnp.adjust import screening_bound
 from georeg.pnp.resect import resect
 from georeg.problems import aerial_problem
 from georeg.rotation import matrix_to_rotvec, rotation_from_hpr, rotation_from_opk
@@ -367,6 +368,43 @@ def test_solve_result_is_valid_and_has_what_resect_has(solve_file: Path) -> None
     inl = np.array([[by_id[i]["du_px"], by_id[i]["dv_px"]] for i in d["inliers"]])
     assert abs(float(np.sqrt(np.mean(np.sum(inl**2, axis=1)))) - d["rmse_px"]) < 1e-3
     assert all(by_id[i]["mahalanobis"] < 5.0 for i in d["inliers"])
+
+
+def test_points_the_adjustment_set_aside_are_outliers_with_their_reason(
+    lib_result: GeoregResult,
+) -> None:
+    """A match in RANSAC/LD's consensus that the adjustment's screening set aside is listed
+    as an outlier everywhere (``inliers``, ``n_inliers``, its landmark record), with the
+    screening's reason, not the consensus gate's. The sample's nadir solve sets some aside
+    (the screening itself is tested in tests/pnp/test_adjust.py)."""
+    from georeg.pipeline.result import screened_consensus
+
+    res, adj = lib_result.resection, lib_result.adjustment
+    assert adj is not None
+    aside = res.extra["set_aside"]
+    assert len(aside) == int((~adj.inliers).sum()) >= 1
+    # The consensus before the screening, folded again, gives the result's.
+    gate = np.asarray(res.inliers, dtype=bool).copy()
+    gate[list(aside)] = True
+    before = replace(res, inliers=gate, extra={})
+    again = screened_consensus(before, adj)
+    np.testing.assert_array_equal(again.inliers, res.inliers)
+    assert again.extra["set_aside"] == aside
+    assert screened_consensus(before, replace(adj, inliers=np.ones_like(adj.inliers))) is before
+    d = georeg_result_to_dict(lib_result, camera=Camera.from_json(_sample()["camera"]))
+    assert_valid(d)
+    ids = [m.landmark_id for m in lib_result.matches if m.ok]
+    assert d["n_inliers"] == int(adj.inliers.sum()) == len(d["inliers"])
+    records = {x["id"]: x for x in d["landmarks"]}
+    for i, dist in aside.items():
+        assert ids[i] in d["outliers"] and ids[i] not in d["inliers"]
+        rec = records[ids[i]]
+        assert rec["matched"] and not rec["inlier"]
+        want = f"set aside by the adjustment's screening: distance {dist:.1f} robust sigma"
+        assert rec["reason"] == want
+        assert dist > screening_bound(3.0)
+    for i in np.nonzero(~gate)[0]:
+        assert records[ids[i]]["reason"].startswith("gross error: Mahalanobis distance")
 
 
 def test_solve_round_trip_moves_the_pose_less_than_1e3_std(

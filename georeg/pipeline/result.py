@@ -215,7 +215,7 @@ def make_result(
     )
     th = true_heading(hpr_out[0], out_crs, c_out[0], c_out[1])
     return GeoregResult(
-        resection=res,
+        resection=screened_consensus(res, adj),
         crs=out_crs,
         center=c_out,
         heading_deg=hpr_out[0],
@@ -234,6 +234,22 @@ def make_result(
         reference_accuracy=scene.accuracy,
         warnings=list(rec.warnings or []),
     )
+
+
+def screened_consensus(res: Resection, adj: Adjustment) -> Resection:
+    """The consensus less the matches the adjustment's screening set aside
+    (:attr:`georeg.pnp.adjust.AdjustOptions.reject_sigma`), so that every output names the
+    matches the pose rests on. ``res.extra["set_aside"]`` maps each one's index (in the
+    consensus's matches) to its screening distance; ``res`` itself when none was."""
+    keep = np.asarray(adj.inliers, dtype=bool)
+    inl = np.nonzero(res.inliers)[0]
+    if keep.size != inl.size or keep.all():
+        return res
+    inliers = np.asarray(res.inliers, dtype=bool).copy()
+    inliers[inl[~keep]] = False
+    dist = np.asarray(adj.screening_distance, dtype=float)[~keep]
+    aside = {int(i): float(d) for i, d in zip(inl[~keep], dist, strict=True)}
+    return replace(res, inliers=inliers, extra={**res.extra, "set_aside": aside})
 
 
 def _result_crs(crs: Any, ortho: str | Path, wcrs: CRS) -> CRS:

@@ -39,6 +39,17 @@ The pose stays the block-diagonal GLS estimate; its covariance is the sandwich
 looks like a pose change, invisible in the residuals but implied by the estimated field, is
 in the reported std.
 
+RANSAC/LD's consensus takes every point within a loose gate of one isotropic sigma, so it
+keeps the moderate tail of the errors: pieces of a reference mosaic displaced by a few of its
+sigmas (relief the DEM lacks, seen from other views), a match pulled by a tree. Weighed in
+with the rest, that tail moves the pose by several of its stds. So the adjustment screens its
+points (Baarda's data snooping, with a robust scale): each point's residual, standardised by
+its full covariance, is measured against the median of all of them, and the points beyond
+``reject_sigma`` (3) such sigmas are set aside and the pose adjusted again on the others,
+until the set settles. The median, not the model error, sets the scale, since the tail
+inflates the model error it is estimated with. On the leave-one-out NGI frames (a mosaic of
+the other frames as the reference) this took the worst horizontal error from 0.69 to 0.25 GSD.
+
 The Cramér-Rao bound of the pose from the matches alone (no model error, no reference error,
 no variance factor) is returned beside it: the yardstick of the matcher's efficiency.
 """
@@ -46,7 +57,7 @@ no variance factor) is returned beside it: the yardstick of the matcher's effici
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from statistics import NormalDist
 from typing import Any
 
@@ -61,7 +72,7 @@ from ..rotation import rotvec_to_matrix
 from ._geometry import projection_jacobian
 from .refine import covariance_hpr
 
-__all__ = ["AdjustOptions", "Adjustment", "adjust", "correlated_error"]
+__all__ = ["AdjustOptions", "Adjustment", "adjust", "correlated_error", "screening_bound"]
 
 _KEYS = ("x", "y", "z", "heading", "pitch", "roll")
 
@@ -93,6 +104,12 @@ class Adjustment:
     sigma0 : float
         A-posteriori standard deviation of unit weight with the estimated model error.
     model_error_px : float
+    inliers : (n,) bool array
+        The points the pose was adjusted on: False for those set aside by the screening
+        (:attr:`AdjustOptions.reject_sigma`). ``residuals_px`` holds every point's.
+    screening_distance : (n,) array
+        Each point's standardised residual over the points' robust spread (see
+        :func:`screening_bound`); NaN when no screening ran.
     """
 
     pose: Pose
@@ -103,6 +120,8 @@ class Adjustment:
     residuals_px: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     sigma0: float = math.nan
     model_error_px: float = 0.0
+    inliers: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    screening_distance: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
 #: Below this many matches the correlated part is not estimated (two variance components and
@@ -392,6 +411,10 @@ class AdjustOptions:
         fx / fy (relative, beyond the common focal error; default 0, square pixels). Propagated
         into the pose covariance (``std_terms["interior"]``); None or zeros for a camera taken
         as exact.
+    reject_sigma : float, optional
+        Points whose standardised residual lies beyond this many robust sigmas are set aside
+        and the pose is adjusted on the others (``Adjustment.inliers``); None keeps every
+        point. See the module docstring and :func:`adjust`'s notes.
     """
 
     common_cov: ArrayLike | None = None
@@ -399,6 +422,7 @@ class AdjustOptions:
     iterations: int = 10
     estimate_model_error: bool = True
     interior_sigma: tuple[float, ...] | None = None
+    reject_sigma: float | None = 3.0
 
 
 @dataclass(frozen=True)
@@ -674,6 +698,15 @@ def adjust(
         Fewer than 4 points or a singular normal matrix.
     TypeError
         A keyword that is not a field of :class:`AdjustOptions`.
+
+    Notes
+    -----
+    The screening (module docstring) runs with :data:`MIN_SCREENED_POINTS` points or more
+    and sets aside at most :data:`MAX_REJECTED_SHARE` of them; a point's distance is
+    ``sqrt(r^T S^-1 r / s)``, ``s`` the median of ``r^T S^-1 r`` over all points over
+    ``2 ln 2`` (its value for points of the model), and it is set aside beyond
+    ``screening_bound(reject_sigma)``. The covariance, model error and ``sigma0`` are those
+    of the points kept.
     """
     opt = merge_options(AdjustOptions, options, shortcuts, "adjust")
     X = np.asarray(world_points, dtype=float).reshape(-1, 3)
@@ -682,12 +715,95 @@ def adjust(
     n = len(X)
     if n < 4:
         raise DegenerateInputError(f"adjust needs at least 4 points, got {n}")
-    origin = X.mean(axis=0)
-    Xr = X - origin
-    xy = camera.normalized(uv)
     G = None
     if ground_cov is not None:
         G = np.broadcast_to(np.asarray(ground_cov, dtype=float), (n, 3, 3))
+    keep = np.ones(n, dtype=bool)
+    out = _adjust_points(pose, X, uv, C_px, camera, G, opt)
+    if opt.reject_sigma is None or n < MIN_SCREENED_POINTS:
+        return out
+    bound2 = screening_bound(opt.reject_sigma) ** 2
+    # Redescending: each pass screens every point (one set aside may come back) at the last
+    # pose, against the spread of all of them.
+    floor = max(MIN_SCREENED_POINTS, math.ceil(MAX_REJECTED_SHARE * n))
+    for _ in range(SCREENING_PASSES):
+        d2, _ = _screening_distances(out, X, uv, C_px, camera, G)
+        new = d2 <= bound2
+        if np.array_equal(new, keep) or new.sum() < floor:
+            break
+        keep = new
+        G_k = None if G is None else G[keep]
+        out = _adjust_points(out.pose, X[keep], uv[keep], C_px[keep], camera, G_k, opt)
+    # Every point's residual and distance at the final pose, those set aside included.
+    d2, resid = _screening_distances(out, X, uv, C_px, camera, G)
+    return replace(out, residuals_px=resid, inliers=keep, screening_distance=np.sqrt(d2))
+
+
+def screening_bound(k: float) -> float:
+    """The screening's bound on a point's distance (:attr:`Adjustment.screening_distance`)
+    for ``k`` sigma: the 2-D radius with the tail probability of ``k`` sigma in 1-D
+    (3 sigma, 0.27 %: 3.44)."""
+    return math.sqrt(-2.0 * math.log(math.erfc(k / math.sqrt(2.0))))
+
+
+#: Points needed for the screening (the robust spread needs a sample); fewer are kept whole.
+MIN_SCREENED_POINTS = 12
+
+#: The screening sets aside at most this share of the points: beyond it the spread itself
+#: is in doubt (the median's breakdown point), and they are kept.
+MAX_REJECTED_SHARE = 0.5
+
+#: Passes of the screening (each one a full adjustment); it usually settles in two.
+SCREENING_PASSES = 4
+
+#: The least spread the screening measures against (a share of the stated variance): residuals
+#: a hundredth of their sigma fit the model exactly, and none is set aside for being a few
+#: such hundredths off (noise-free data, rounding).
+SCREENING_SCALE_FLOOR = 1e-4
+
+#: Median of the chi-square distribution with 2 degrees of freedom, ``2 ln 2``.
+_CHI2_2_MEDIAN = 2.0 * math.log(2.0)
+
+
+def _screening_distances(
+    a: Adjustment,
+    X: NDArray[np.float64],
+    uv: NDArray[np.float64],
+    C_px: NDArray[np.float64],
+    camera: Camera,
+    G: NDArray[np.float64] | None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Every point's squared distance at the adjusted pose, and its residual (ideal pixels).
+
+    The distance is the standardised residual ``r^T S^-1 r`` (``S`` the point's match
+    covariance, white model error and projected ground covariance: chi-square with 2 degrees
+    of freedom for a point of the model) over its median-based scale, floored at
+    :data:`SCREENING_SCALE_FLOOR`: measured against the points' own spread, as a tail of
+    reference errors inflates the model error it is estimated with."""
+    origin = X.mean(axis=0)
+    xy = camera.normalized(uv)
+    prob = _Problem(X - origin, xy, _ideal_cov(camera, xy, C_px), G, 1)
+    s2 = a.model_error_px**2 / (camera.fx * camera.fy)
+    _, _, r, W = prob.system(a.pose.R, a.pose.center - origin, s2)
+    z2 = np.asarray(np.einsum("ni,nij,nj->n", r, W, r), dtype=np.float64)
+    scale = max(float(np.median(z2)) / _CHI2_2_MEDIAN, SCREENING_SCALE_FLOOR)
+    return z2 / scale, r * np.array([camera.fx, camera.fy])
+
+
+def _adjust_points(
+    pose: Pose,
+    X: NDArray[np.float64],
+    uv: NDArray[np.float64],
+    C_px: NDArray[np.float64],
+    camera: Camera,
+    G: NDArray[np.float64] | None,
+    opt: AdjustOptions,
+) -> Adjustment:
+    """The adjustment on these points (no screening)."""
+    n = len(X)
+    origin = X.mean(axis=0)
+    Xr = X - origin
+    xy = camera.normalized(uv)
     prob = _Problem(Xr, xy, _ideal_cov(camera, xy, C_px), G, opt.iterations)
     R = pose.R.copy()
     C = pose.center - origin
@@ -734,4 +850,6 @@ def adjust(
         residuals_px=r * np.array([camera.fx, camera.fy]),
         sigma0=sigma0,
         model_error_px=float(np.sqrt(terms.s2_white * f2)),
+        inliers=np.ones(n, dtype=bool),
+        screening_distance=np.full(n, np.nan),
     )

@@ -201,3 +201,73 @@ def test_common_rotation_and_scale_are_sized_over_the_reference_extent() -> None
     sim = own["x"] ** 2 - s_xy**2
     assert wide["x"] == pytest.approx(np.sqrt(s_xy**2 + sim / 9.0), rel=1e-9)
     assert narrow == pytest.approx(own, rel=1e-12)
+
+
+def _tail_trial(seed: int, reject_sigma: float | None) -> tuple[dict, dict, np.ndarray, np.ndarray]:
+    """80 points with 0.3 px white noise, 8 of them displaced a further 5-8 sigma (the
+    moderate tail a loose consensus gate keeps): the errors of the adjustment with
+    ``reject_sigma`` and of least squares on the 72 clean points (the oracle), which points
+    the adjustment kept, and which were displaced."""
+    rng = np.random.default_rng(1000 + seed)
+    n, s = 80, 0.3
+    truth, X, uv, cam = _scene(rng, n)
+    noise = rng.normal(0.0, s, (n, 2))
+    bad = np.zeros(n, bool)
+    bad[rng.choice(n, 8, replace=False)] = True
+    ang = rng.uniform(0.0, 2 * np.pi, bad.sum())
+    noise[bad] += (
+        s * rng.uniform(5.0, 8.0, bad.sum())[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    )
+    cov = np.broadcast_to(np.eye(2) * s**2, (n, 2, 2))
+    adj = adjust_mod.adjust(truth, X, uv + noise, cov, cam, reject_sigma=reject_sigma)
+    clean = ~bad
+    oracle = adjust_mod.adjust(
+        truth, X[clean], uv[clean] + noise[clean], cov[clean], cam, reject_sigma=None
+    )
+    return _errors(adj, truth), _errors(oracle, truth), adj.inliers, bad
+
+
+def test_screening_sets_aside_a_tail_and_recovers_the_clean_fit() -> None:
+    """Data snooping with a robust scale: the displaced points are set aside, the clean ones
+    kept, and the pose is as good as least squares on the clean points alone, where keeping
+    the tail costs accuracy."""
+    rms = {"screened": [], "kept whole": [], "oracle": []}
+    recall, false_share = [], []
+    for seed in range(30):
+        e, e_oracle, keep, bad = _tail_trial(seed, 3.0)
+        e_all, *_ = _tail_trial(seed, None)
+        for name, err in (("screened", e), ("kept whole", e_all), ("oracle", e_oracle)):
+            rms[name].append(np.hypot(err["x"], err["y"]))
+        recall.append(np.mean(~keep[bad]))
+        false_share.append(np.mean(~keep[~bad]))
+    r = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in rms.items()}
+    # A point displaced 5 sigma or more passes the 3-sigma bound (3.44 in 2-D) with under
+    # 10 % chance; a clean one is set aside with 0.27 % (a little more, as the median of a
+    # sample with a tail is larger than the clean one's).
+    assert np.mean(recall) >= 0.9
+    assert np.mean(false_share) <= 0.02
+    assert r["screened"] <= 1.1 * r["oracle"]
+    assert r["kept whole"] >= 1.2 * r["oracle"]
+
+
+def test_screening_leaves_clean_data_alone() -> None:
+    """White noise only: about 0.27 % of the points beyond 3 sigma, so nearly none is set
+    aside, and the pose is the unscreened one where none is."""
+    aside = []
+    for seed in range(40):
+        rng = np.random.default_rng(2000 + seed)
+        truth, X, uv, cam = _scene(rng, 60)
+        obs = uv + rng.normal(0.0, 0.5, (60, 2))
+        cov = np.broadcast_to(np.eye(2) * 0.25, (60, 2, 2))
+        adj = adjust_mod.adjust(truth, X, obs, cov, cam)
+        aside.append(np.mean(~adj.inliers))
+        if adj.inliers.all():
+            plain = adjust_mod.adjust(truth, X, obs, cov, cam, reject_sigma=None)
+            np.testing.assert_allclose(adj.pose.center, plain.pose.center, atol=1e-9)
+    # 2400 points at 0.27 %: about 6.5 expected; a binomial 99.9 % ceiling near 0.7 %.
+    assert np.mean(aside) <= 0.01
+
+
+def test_screening_bound_is_the_2d_radius_of_the_1d_tail() -> None:
+    # P(chi2_2 > r^2) = exp(-r^2 / 2) = P(|N(0, 1)| > 3) = 0.0026998: r = 3.4393.
+    assert adjust_mod.screening_bound(3.0) == pytest.approx(3.4393, abs=1e-4)
