@@ -631,6 +631,8 @@ def test_footprints_are_counter_clockwise_lon_lat(
         g = shape(f["geometry"])
         ring = f["geometry"]["coordinates"][0]
         assert ring[0] == ring[-1] and g.is_valid
+        # No vertex repeats but the closing one (each image corner once).
+        assert len({tuple(p) for p in ring[:-1]}) == len(ring) - 1
         assert g.exterior.is_ccw  # RFC 7946 section 3.1.6
         lon, lat = g.centroid.x, g.centroid.y
         assert 18 < lon < 24 and -35 < lat < -33

@@ -101,11 +101,13 @@ def ground_points(
 
 
 def image_border(camera: Camera, n: int = 5, inset_px: float = 0.0) -> NDArray[np.float64]:
-    """Points (4n, 2) around the image border, ``inset_px`` inside it, clockwise."""
+    """Points (4n, 2) around the image border, ``inset_px`` inside it, clockwise from the
+    top-left corner: ``n`` per side, each side from its first corner up to (not including)
+    the next, so no point repeats (a polygon's ring without duplicate vertices)."""
     assert camera.size is not None
     w, h = camera.size
     a = min(inset_px, 0.25 * (w - 1), 0.25 * (h - 1))
-    t = np.linspace(0.0, 1.0, n)
+    t = np.linspace(0.0, 1.0, n, endpoint=False)
     u0, u1, v0, v1 = a, w - 1.0 - a, a, h - 1.0 - a
     u = np.concatenate([u0 + t * (u1 - u0), np.full(n, u1), u1 - t * (u1 - u0), np.full(n, u0)])
     v = np.concatenate([np.full(n, v0), v0 + t * (v1 - v0), np.full(n, v1), v1 - t * (v1 - v0)])
