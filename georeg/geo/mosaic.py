@@ -120,6 +120,7 @@ def tile_mosaic(path: str | Path, files: list[str], open_tile: Any) -> str:
     first = tiles[0]
     for t in tiles[1:]:
         _check_same(path, first, t)
+    _check_apart(path, tiles)
     xml = _vrt_xml(tiles)
     from rasterio.io import MemoryFile
 
@@ -205,6 +206,22 @@ def _same_nodata(a: float | None, b: float | None) -> bool:
     if a is None or b is None:
         return a is b
     return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def _check_apart(path: str | Path, tiles: list[dict[str, Any]]) -> None:
+    """Refuse two tiles on the same ground: a later tile covers an earlier one, so of files
+    with one extent only the last would be seen. Such files are the bands of one image
+    (Landsat and Sentinel-2 deliver a file per band) or copies, never tiles."""
+    seen: dict[tuple[float, float, int, int], str] = {}
+    for t in tiles:
+        key = (t["c"], t["f"], t["width"], t["height"])
+        if key in seen:
+            raise InputError(
+                f"{path}: {seen[key]} and {t['name']} cover the same ground (the bands of one "
+                "image, or copies of a tile?); a tile set is tiles side by side, where a later "
+                "one would hide an earlier: give the one file (or band) to match"
+            )
+        seen[key] = t["name"]
 
 
 def _check_same(path: str | Path, first: dict[str, Any], t: dict[str, Any]) -> None:

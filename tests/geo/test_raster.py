@@ -523,6 +523,31 @@ def test_tiles_off_one_grid_are_refused_naming_the_tile(tmp_path: Path) -> None:
         read_dem(tmp_path / "nomatch*.tif")
 
 
+def test_files_on_the_same_ground_are_refused_as_bands_not_tiles(tmp_path: Path) -> None:
+    """A folder of per-band files (Landsat's B2.TIF ... B5.TIF) is not a tile set: mosaicked,
+    the last band would hide the others and be matched alone, silently."""
+    rng = np.random.default_rng(3)
+    tr = Affine(30.0, 0, 320000.0, 0, -30.0, 4140000.0)
+    d = tmp_path / "bands"
+    d.mkdir()
+    for b in ("B2", "B3", "B4"):
+        write_geotiff(
+            d / f"scene_{b}.tif", rng.integers(0, 4000, (12, 12)).astype(np.uint16), tr, UTM34S
+        )
+    with pytest.raises(
+        InputError,
+        match=r"bands: scene_B2.tif and scene_B3.tif cover the same ground.*bands of one image",
+    ):
+        read_ortho(d)
+    # Tiles side by side (sharing an edge) are still a mosaic.
+    t = tmp_path / "tiles"
+    t.mkdir()
+    z = np.ones((12, 12), np.float32)
+    write_geotiff(t / "a.tif", z, tr, UTM34S)
+    write_geotiff(t / "b.tif", z, tr @ Affine.translation(12, 0), UTM34S)
+    assert read_dem(t).data.shape == (12, 24)
+
+
 def test_a_bmp_with_world_file_and_prj_reads_like_the_geotiff(tmp_path: Path) -> None:
     """Any raster GDAL reads with its georeferencing is a reference: a BMP with a world file
     (.bpw) and a .prj reads on the GeoTIFF's grid and CRS. It was refused as 'not a GeoTIFF
