@@ -686,3 +686,38 @@ def test_a_json_output_without_an_extension_is_written(
     code, _, err = _run(args, capsys)
     assert code == 0, err
     assert json.loads(out.read_text())
+
+
+# -- a constant DEM ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("flat", [True, False], ids=["constant", "terrain"])
+def test_a_constant_dem_is_warned_of(
+    flat: bool, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A DEM whose every height is one number (a zero-filled placeholder) under relief it
+    does not hold: the solve returned a z 210 m off with a std of 1.2 m and no warning. The
+    real DEM gives none."""
+    import numpy as np
+    import rasterio
+
+    dem = tmp_path / "dem.tif"
+    shutil.copyfile(SAMPLE / "dem.tif", dem)
+    if flat:
+        with rasterio.open(dem, "r+") as ds:
+            ds.write(np.zeros((ds.height, ds.width), np.float32), 1)
+    args = ["solve", SAMPLE / f"{PHOTO}.jpg", "--ortho", SAMPLE / "ortho.tif", "--dem", dem,
+            "--camera", SAMPLE / "camera.json", "--approx", SAMPLE / f"{PHOTO}.approx.json",
+            "--out", tmp_path / "r.json"]  # fmt: skip
+    code, out, err = _run(args, capsys)
+    warned = [w for w in _warnings(out + err) if "constant DEM" in w]
+    if flat:
+        assert warned == [
+            f"WARNING: {dem}: every height under the photo is 0 m (a constant DEM: a "
+            "placeholder, a fill?); the pose and its std hold only if the ground there is "
+            "that flat: give a DEM of the terrain"
+        ]
+        d = json.loads((tmp_path / "r.json").read_text())
+        assert any("constant DEM" in w for w in d["warnings"])
+    else:
+        assert code == 0 and warned == []

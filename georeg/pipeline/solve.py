@@ -245,7 +245,12 @@ class _Solve:
         uncovered = diagnose.footprint_uncovered(
             *_footprint_cover(pose0, self.camera, scene), str(self.dem), str(self.ortho)
         )
-        raise ResectionError(
+        feet = (
+            ""
+            if uncovered is None
+            else diagnose.height_in_feet(float(pose0.center[2]), terrain, "the approximate z")
+        )
+        msg = (
             diagnose.nothing_matched(
                 failed,
                 widest,
@@ -264,9 +269,13 @@ class _Solve:
                     *_dem_cells_across(pose0, self.camera, scene), str(self.dem)
                 )
                 if uncovered is None
-                else diagnose.height_in_feet(float(pose0.center[2]), terrain, "the approximate z")
+                else ""
             )
         )
+        if feet:
+            # The likely cause first: behind the retried priors it was read last, if at all.
+            msg = f"{feet.removeprefix('; ')}. {msg[:1].upper()}{msg[1:]}"
+        raise ResectionError(msg)
 
     def round_in_unit(
         self, approx: ApproxPose, pose0: Pose, unit: diagnose.HeightUnit, how: str
@@ -768,7 +777,24 @@ def _warnings(
     from ..geo.scene import dem_unit_note
 
     note = dem_unit_note(scene.dem_path, scene.dem_unit)
-    return out + ([note] if note is not None else [])
+    flat = _constant_dem(scene)
+    return out + [n for n in (note, flat) if n is not None]
+
+
+def _constant_dem(scene: Scene) -> str | None:
+    """A warning when every height of the DEM under the photo is the same number: a
+    placeholder or a fill, not terrain (real elevation models vary by centimetres to metres
+    even over a lake). Solved over relief it does not hold, such a DEM gave a z 210 m off
+    with a std of 1.2 m and no other sign than a small consensus."""
+    z = scene.dem.z
+    z = z[np.isfinite(z)]
+    if z.size < 4 or float(z.max()) != float(z.min()):
+        return None
+    return (
+        f"{scene.dem_path}: every height under the photo is {float(z[0]):g} m (a constant DEM: "
+        "a placeholder, a fill?); the pose and its std hold only if the ground there is that "
+        "flat: give a DEM of the terrain"
+    )
 
 
 #: Combined sigmas (the prior's and the solution's) beyond which a solved pose is said to
