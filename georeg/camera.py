@@ -311,7 +311,11 @@ class Camera:
         pp = self.principal_point
         if pp is None:
             if self.size is None:
-                raise InputError("principal_point is required when size is not given")
+                raise InputError(
+                    "the camera gives neither size nor principal_point: give 'size' [width, "
+                    "height] in pixels (the principal point is then the image centre) or "
+                    "'principal_point' [cx, cy]"
+                )
             pp = ((self.size[0] - 1) / 2.0, (self.size[1] - 1) / 2.0)
         ppa = _floats(pp, "principal_point", "(cx, cy)")
         if ppa.size != 2 or not np.all(np.isfinite(ppa)):

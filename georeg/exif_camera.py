@@ -349,10 +349,17 @@ def camera_from_tags(
         from .photo import _refuse_rpc_image
 
         _refuse_rpc_image(p)  # a satellite image has no focal length to find: say what it is
+        f_mm = _number(tags.get("FocalLength"))
+        held = (
+            f"a focal length ({f_mm:g} mm) but not the sensor's size to turn it into pixels "
+            "(EXIF FocalPlaneXResolution, or FocalLengthIn35mmFilm)"
+            if f_mm is not None and f_mm > 0
+            else "no focal length (EXIF FocalLength with FocalPlaneXResolution, "
+            "FocalLengthIn35mmFilm, or DJI's calibration)"
+        )
         raise InputError(
-            f"{p}: no camera file given and the photo's tags hold no focal length (EXIF "
-            "FocalLength with FocalPlaneXResolution, FocalLengthIn35mmFilm, or DJI's "
-            "calibration): give --camera CAMERA.json"
+            f"{p}: no camera file given and the photo's tags hold {held}: give --camera "
+            "CAMERA.json (focal_mm with sensor_size_mm, or focal_px)"
         )
     return found
 

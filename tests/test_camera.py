@@ -87,3 +87,11 @@ def test_opencv_distcoeffs_array_is_refused_not_misread() -> None:
         distortion=dict(zip(("k1", "k2", "p1", "p2", "k3"), dist.ravel(), strict=True)),
     )
     assert (by_name.dist.p1, by_name.dist.k3) == (1e-3, 0.001)
+
+
+def test_a_camera_without_size_or_principal_point_asks_for_the_size() -> None:
+    """{"focal_px": 1451} alone: the message asked for the principal point, which defaults to
+    the centre; what is missing is the size that centre is taken from."""
+    with pytest.raises(InputError, match=r"neither size nor principal_point: give 'size'"):
+        Camera(focal_px=1451.0)
+    assert Camera(focal_px=1451.0, size=(1500, 1000)).pp == (749.5, 499.5)

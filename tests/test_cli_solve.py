@@ -335,6 +335,21 @@ def test_landmark_files(kind: str, tmp_path: Path, capsys: pytest.CaptureFixture
     _check_close_to_truth(d)
 
 
+def test_too_short_a_landmark_list_asks_for_more(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Three good landmarks: the error asks for three more. It blamed their CRS, which is a
+    likely cause only when some of the list was lost."""
+    lms = _landmark_list()[:3]
+    path = tmp_path / "gcp.csv"
+    path.write_text("\n".join(["id,x,y"] + [f"{i},{x:.3f},{y:.3f}" for i, x, y, _ in lms]) + "\n")
+    code = main(_args(_files(), "--landmarks", str(path), "--quiet"))
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "only 3 of 3 landmarks are usable" in err and "give 3 more" in err, err
+    assert "CRS" not in err, err
+
+
 def test_demo_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["demo", "--data", str(SAMPLE), "--out", str(tmp_path), "--quiet"])
     cap = capsys.readouterr()

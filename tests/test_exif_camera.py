@@ -171,6 +171,17 @@ def test_solve_without_camera_and_without_focal_tags_says_so(
     assert "nadir.jpg" in line and "no focal length" in line and "--camera" in line
 
 
+def test_a_focal_length_without_the_sensor_size_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """EXIF FocalLength alone (no focal-plane resolution, no 35 mm equivalent): the tags hold
+    a focal length, but not what turns it into pixels; said so, not "no focal length"."""
+    p = _jpeg(tmp_path / "f.jpg", (1500, 1000), {0x920A: 8.8})
+    line = solve_error(*_solve(capsys, p))
+    assert "f.jpg" in line and "a focal length (8.8 mm) but not the sensor's size" in line
+    assert "no focal length" not in line and "--camera" in line
+
+
 def test_solve_takes_the_camera_from_the_tags(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

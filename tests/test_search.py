@@ -177,8 +177,10 @@ def test_a_peak_that_is_not_significant_alone_is_decided_by_the_consensus(
     assert math.hypot(r.center[0] - x, r.center[1] - y) < RES
     assert any("not significant alone" in w for w in r.warnings)
     noise = np.random.default_rng(3).uniform(20, 220, (H, W)).astype(np.float32)
-    with pytest.raises(georeg.ResectionError, match="not found in the search area"):
+    with pytest.raises(georeg.ResectionError, match="not found in the search area") as e:
         georeg.georegister(noise, o_path, d_path, CAM, None, **kw)
+    # Both the area and the heights were given: only the approximate pose is left to ask for.
+    assert "narrow it with" not in str(e.value) and "give an approximate pose" in str(e.value)
 
 
 @pytest.mark.parametrize("n", [1, 10, 100, 1000])

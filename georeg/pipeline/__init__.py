@@ -263,8 +263,9 @@ def _search_and_solve(
         raise InputError(
             "an approximate pose is needed to guide the correlation: give an APPROX.json "
             "(--approx, fields crs, x, y, z, heading, pitch, roll), --approx-xyzhpr or "
-            "--approx-opk; or ask for the global search of a near-vertical photo with "
-            "--search-area MINX,MINY,MAXX,MAXY and/or --height-range MIN,MAX"
+            "--approx-opk (in Python: approx=, an ApproxPose or its file); or ask for the "
+            "global search of a near-vertical photo with --search-area MINX,MINY,MAXX,MAXY "
+            "and/or --height-range MIN,MAX (search_area=, height_range=)"
         )
     from ..find_pose import search_approx
 
@@ -289,10 +290,20 @@ def _search_and_solve(
         f"best peak: correlation {top.score:.2f}, z {top.z:.1f} (needs "
         f"{found.significance_z:.1f}), margin {found.margin:.2f} over the best elsewhere"
     )
+    # Name only what the user has not narrowed yet.
+    narrow = " / ".join(
+        name
+        for name, given in (
+            ("--search-area (search_area)", opt.search_area is not None),
+            ("--height-range (height_range)", opt.height_range is not None),
+        )
+        if not given
+    )
+    tighter = f"narrow it with {narrow}, or give" if narrow else "give"
     not_found = (
         "no approximate pose given, and the photo was not found in the search area "
-        f"({peaks}{{}}): is it the right area? give --search-area / --height-range, or an "
-        "approximate pose (--approx)"
+        f"({peaks}{{}}): is it the right area (and a near-vertical photo)? {tighter} an "
+        "approximate pose (--approx, approx=)"
     )
     if not cands:
         raise ResectionError(not_found.format(""))

@@ -91,8 +91,13 @@ def user_landmarks(
         raise InputError(
             f"{src}: only {usable} of {len(given)} landmarks "
             f"{'is' if usable == 1 else 'are'} usable (with a height, in the DEM); at least "
-            f"{MIN_CONSENSUS} are needed (the six-member rule); check "
-            "that the coordinates are in the orthophoto's CRS"
+            f"{MIN_CONSENSUS} are needed (the six-member rule)"
+            # Only when some were lost is their CRS a likely cause; too few given is just that.
+            + (
+                "; check that the coordinates are in the orthophoto's CRS"
+                if usable < len(given)
+                else f": give {MIN_CONSENSUS - usable} more"
+            )
             + _landmark_mix_up(scene, given, file_crs)
             + (f" (e.g. {dropped[0][0]}: {dropped[0][1]})" if dropped else "")
         )
