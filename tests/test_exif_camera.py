@@ -271,7 +271,10 @@ def test_interior_term_is_the_pose_shift_of_a_one_sigma_camera_error() -> None:
     ]  # fmt: skip
     var = np.zeros(6)
     for c in shifted:
-        a = adjust(pose, X, uv, cov, c, estimate_model_error=False)
+        # The term is the adjustment's linear response on its points: re-solved on all of
+        # them (a camera error moves every observation; the screening would set aside those
+        # it moves most, another estimator).
+        a = adjust(pose, X, uv, cov, c, estimate_model_error=False, reject_sigma=None)
         d = np.r_[
             a.pose.center - base.pose.center,
             np.array(a.pose.heading_pitch_roll()) - np.array(base.pose.heading_pitch_roll()),
