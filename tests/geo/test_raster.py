@@ -703,12 +703,21 @@ def test_a_zip_of_one_raster_reads_as_that_raster(tmp_path: Path) -> None:
     assert np.array_equal(
         _read_warped(one, UTM34S, bounds, 4.0, 1), _read_warped(tif, UTM34S, bounds, 4.0, 1)
     )
+    east = write_geotiff(tmp_path / "east.tif", z + 1.0, tr @ Affine.translation(60, 0), UTM34S)
     two = tmp_path / "two.zip"
     with zipfile.ZipFile(two, "w") as zf:
         zf.write(tif, "a.tif")
+        zf.write(east, "b.TIF")
+    # Two rasters: tiles, read as their mosaic (side by side).
+    m = read_dem(two)
+    assert m.transform == b.transform and m.data.shape == (40, 120)
+    assert np.array_equal(m.data[:, :60], b.data) and np.array_equal(m.data[:, 60:], z + 1.0)
+    same = tmp_path / "same.zip"
+    with zipfile.ZipFile(same, "w") as zf:
+        zf.write(tif, "a.tif")
         zf.write(tif, "b.TIF")
-    # Two rasters: tiles, read as their mosaic (here the same grid twice).
-    assert np.array_equal(read_dem(two).data, b.data)
+    with pytest.raises(InputError, match="same.zip: a.tif and b.TIF cover the same ground"):
+        read_dem(same)
     none = tmp_path / "none.zip"
     with zipfile.ZipFile(none, "w") as zf:
         zf.writestr("readme.txt", "licence")
