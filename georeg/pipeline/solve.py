@@ -245,12 +245,7 @@ class _Solve:
         uncovered = diagnose.footprint_uncovered(
             *_footprint_cover(pose0, self.camera, scene), str(self.dem), str(self.ortho)
         )
-        feet = (
-            ""
-            if uncovered is None
-            else diagnose.height_in_feet(float(pose0.center[2]), terrain, "the approximate z")
-        )
-        msg = (
+        raise ResectionError(
             diagnose.nothing_matched(
                 failed,
                 widest,
@@ -263,19 +258,18 @@ class _Solve:
             + diagnose.angles_in_radians(
                 (approx.heading, approx.pitch, approx.roll), approx.sigma_angle_deg
             )
-            # A footprint far larger than the rasters: a z in feet is one cause.
+            # A footprint far larger than the rasters: a z in feet is one cause. Only one: a
+            # reference that ends inside the photo does the same at any height, and an
+            # aerial's z read as feet is still well above the terrain, so the hint comes last
+            # (put first, it led the error of every leave-one-out NGI frame that failed).
             + (
                 diagnose.dem_too_coarse(
                     *_dem_cells_across(pose0, self.camera, scene), str(self.dem)
                 )
                 if uncovered is None
-                else ""
+                else diagnose.height_in_feet(float(pose0.center[2]), terrain, "the approximate z")
             )
         )
-        if feet:
-            # The likely cause first: behind the retried priors it was read last, if at all.
-            msg = f"{feet.removeprefix('; ')}. {msg[:1].upper()}{msg[1:]}"
-        raise ResectionError(msg)
 
     def round_in_unit(
         self, approx: ApproxPose, pose0: Pose, unit: diagnose.HeightUnit, how: str
