@@ -117,3 +117,25 @@ def test_drone_frame_against_a_too_coarse_reference(frame: str, tmp_path: Path) 
         return
     for axis, z in out.z_scores().items():
         assert math.isfinite(z) and abs(z) <= 3.0, (axis, out.err, out.std)
+
+
+def test_a_photo_too_blurred_to_match_is_not_said_to_have_a_dem_in_feet() -> None:
+    """The Swellendam nadir render blurred by a 6 px Gaussian: nothing matched, and one
+    diagnosis round with the DEM's heights read as feet found a consensus of 11 of 146
+    landmarks, which was taken for proof that the DEM was in feet (an InputError). A cause
+    is named only on a consensus of a fifth of the landmarks (the DEM really in feet gives
+    over half)."""
+    if not ac.swellendam_available():
+        pytest.skip(f"{ac.DATA} absent")
+    import cv2
+    import numpy as np
+
+    case = _swellendam_nadir(Path())
+    p = case.photo
+    lo, hi = np.percentile(p, [0.5, 99.5])
+    grey = (np.clip((p - lo) / (hi - lo), 0.0, 1.0) * 255.0).astype(np.float32)
+    out = ac.solve(case, "render", photo=cv2.GaussianBlur(grey, (0, 0), 6.0))
+    if out.ok:  # a solve must then be right within its std
+        assert all(abs(z) <= 3.0 for z in out.z_scores().values()), (out.err, out.std)
+        return
+    assert "look like feet" not in out.error, out.error

@@ -322,6 +322,8 @@ class _Solve:
             )
         except GeoregError:
             return
+        if not _convincing(r):
+            return
         raise InputError(
             diagnose.dem_heights_in_feet(
                 str(self.dem),
@@ -357,6 +359,8 @@ class _Solve:
         try:
             r = self.first_round(feet, f"with z read in {name}", None, f"diagnosis, z in {name}")
         except GeoregError:
+            return
+        if not _convincing(r):
             return
         raise InputError(
             diagnose.approx_z_in_feet(
@@ -773,6 +777,20 @@ def _warnings(
     note = dem_unit_note(scene.dem_path, scene.dem_unit)
     flat = _constant_dem(scene)
     return out + [n for n in (note, flat) if n is not None]
+
+
+#: The share of a diagnosis round's landmarks its consensus must hold to name a cause (heights
+#: or z in feet): the sample's DEM in feet gave 81 of 150 and 93 of 136 matched; a photo too
+#: blurred to match at all gave a consensus of 11 of 146 with the heights read as feet, and
+#: was told its DEM was in feet.
+DIAGNOSIS_MIN_SHARE = 0.2
+
+
+def _convincing(r: _FirstRound) -> bool:
+    """Whether a diagnosis round's pose is backed by a consensus a cause can be named on:
+    at least :data:`DIAGNOSIS_MIN_SHARE` of its landmarks and twice the six-member rule."""
+    n = r.res.n_inliers
+    return n >= max(2 * MIN_CONSENSUS, DIAGNOSIS_MIN_SHARE * len(r.matches))
 
 
 def _constant_dem(scene: Scene) -> str | None:
