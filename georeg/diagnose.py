@@ -735,6 +735,7 @@ def nothing_matched(
     requested: int | None = None,
     uncovered: str | None = None,
     coarse: str | None = None,
+    sigma_angle_deg: float | None = None,
 ) -> str:
     """The cause when every first round failed, with the best attempt's match statistics.
 
@@ -788,6 +789,13 @@ def nothing_matched(
         z_too = (
             f"; or z may be off by more than about {100 * reach / h:.0f} % of its "
             f"{h:.0f} m above the terrain"
+        )
+    if sigma_angle_deg is not None and math.isfinite(sigma_angle_deg):
+        # The retries turn the heading only within 3 sigma_angle_deg (and by 180 degrees): a
+        # crab angle of 20 degrees on a heading taken from the track is beyond the default.
+        z_too += (
+            f"; or the heading may be off by more than 3 sigma_angle_deg "
+            f"({3.0 * sigma_angle_deg:g} deg; raise sigma_angle_deg)"
         )
     if best.matched >= PARTIAL_MATCHES:
         return (

@@ -972,6 +972,15 @@ def test_the_height_the_retries_covered_is_named() -> None:
     assert "or z may be off by more than about 119 % of its 1264 m above the terrain" in msg
 
 
+def test_the_heading_the_retries_covered_is_named() -> None:
+    """A heading 20-30 degrees off with the default sigma_angle_deg (a crab angle on a
+    heading from the track): the message named only the position and z."""
+    tries = [Attempt("as given", 150, 5, "ambiguous (108)")]
+    msg = nothing_matched(tries, 150.0, above_ground_m=1500.0, sigma_angle_deg=1.5)
+    assert "or the heading may be off by more than 3 sigma_angle_deg (4.5 deg; raise " in msg
+    assert "sigma_angle_deg" not in nothing_matched(tries, 150.0, above_ground_m=1500.0)
+
+
 def test_photo_size_a_few_pixels_off_is_a_crop_not_a_resize() -> None:
     msg = photo_size_mismatch((1499, 1000), (1500, 1000))
     assert msg.startswith("the photo is 1 px narrower than the camera's image: cropped")

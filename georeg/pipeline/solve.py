@@ -254,6 +254,7 @@ class _Solve:
                 requested=self.opt.n_landmarks if self.landmarks is None else None,
                 uncovered=uncovered,
                 coarse=coarse,
+                sigma_angle_deg=approx.sigma_angle_deg,
             )
             + diagnose.angles_in_radians(
                 (approx.heading, approx.pitch, approx.roll), approx.sigma_angle_deg
