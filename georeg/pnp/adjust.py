@@ -718,22 +718,28 @@ def adjust(
     G = None
     if ground_cov is not None:
         G = np.broadcast_to(np.asarray(ground_cov, dtype=float), (n, 3, 3))
-    keep = np.ones(n, dtype=bool)
-    out = _adjust_points(pose, X, uv, C_px, camera, G, opt)
     if opt.reject_sigma is None or n < MIN_SCREENED_POINTS:
-        return out
+        return _adjust_points(pose, X, uv, C_px, camera, G, opt)
     bound2 = screening_bound(opt.reject_sigma) ** 2
-    # Redescending: each pass screens every point (one set aside may come back) at the last
+    # The screening fits with the white model error alone: the correlated part's REML costs
+    # many times more (0.6 s for 250 points), and the adjustment proper runs once, on the
+    # points kept. Each pass screens every point (one set aside may come back) at the last
     # pose, against the spread of all of them.
     floor = max(MIN_SCREENED_POINTS, math.ceil(MAX_REJECTED_SHARE * n))
+    keep = np.ones(n, dtype=bool)
+    fit = _adjust_points(pose, X, uv, C_px, camera, G, opt, correlated=False)
     for _ in range(SCREENING_PASSES):
-        d2, _ = _screening_distances(out, X, uv, C_px, camera, G)
+        d2, _ = _screening_distances(fit, X, uv, C_px, camera, G)
         new = d2 <= bound2
         if np.array_equal(new, keep) or new.sum() < floor:
             break
         keep = new
         G_k = None if G is None else G[keep]
-        out = _adjust_points(out.pose, X[keep], uv[keep], C_px[keep], camera, G_k, opt)
+        fit = _adjust_points(
+            fit.pose, X[keep], uv[keep], C_px[keep], camera, G_k, opt, correlated=False
+        )
+    G_k = None if G is None else G[keep]
+    out = _adjust_points(fit.pose, X[keep], uv[keep], C_px[keep], camera, G_k, opt)
     # Every point's residual and distance at the final pose, those set aside included.
     d2, resid = _screening_distances(out, X, uv, C_px, camera, G)
     return replace(out, residuals_px=resid, inliers=keep, screening_distance=np.sqrt(d2))
@@ -798,8 +804,10 @@ def _adjust_points(
     camera: Camera,
     G: NDArray[np.float64] | None,
     opt: AdjustOptions,
+    correlated: bool = True,
 ) -> Adjustment:
-    """The adjustment on these points (no screening)."""
+    """The adjustment on these points (no screening); with ``correlated`` False, the model
+    error is white only (the screening's fits)."""
     n = len(X)
     origin = X.mean(axis=0)
     Xr = X - origin
@@ -811,7 +819,7 @@ def _adjust_points(
     dof = max(2 * n - 6, 1)
 
     corr = None
-    if opt.estimate_model_error and n >= MIN_CORRELATED_POINTS:
+    if correlated and opt.estimate_model_error and n >= MIN_CORRELATED_POINTS:
         # White and correlated model error by REML at the fit without model error, then the
         # weights refitted with the white part (the correlated part enters the covariance).
         R, C = prob.fit(R, C, 0.0)
