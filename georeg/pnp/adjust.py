@@ -48,7 +48,8 @@ its full covariance, is measured against the median of all of them, and the poin
 ``reject_sigma`` (3) such sigmas are set aside and the pose adjusted again on the others,
 until the set settles. The median, not the model error, sets the scale, since the tail
 inflates the model error it is estimated with. On the leave-one-out NGI frames (a mosaic of
-the other frames as the reference) this took the worst horizontal error from 0.69 to 0.25 GSD.
+the other frames as the reference; 20 solves of ``bench/bench_accuracy.py``) this took the
+worst horizontal error from 0.82 to 0.31 GSD and the rms from 0.47 to 0.21 GSD.
 
 The Cramér-Rao bound of the pose from the matches alone (no model error, no reference error,
 no variance factor) is returned beside it: the yardstick of the matcher's efficiency.
