@@ -437,6 +437,11 @@ class _Problem:
     G: NDArray[np.float64] | None
     iterations: int
 
+    def subset(self, keep: NDArray[np.bool_]) -> _Problem:
+        """The same problem on the points ``keep`` (the same recentring)."""
+        G = None if self.G is None else self.G[keep]
+        return _Problem(self.Xr[keep], self.xy[keep], self.C_m[keep], G, self.iterations)
+
     def ground_blocks(self, J: NDArray) -> NDArray:
         """The ground covariances propagated into the image through the Jacobian ``J``."""
         if self.G is None:
@@ -719,8 +724,12 @@ def adjust(
     G = None
     if ground_cov is not None:
         G = np.broadcast_to(np.asarray(ground_cov, dtype=float), (n, 3, 3))
+    origin = X.mean(axis=0)
+    xy = camera.normalized(uv)
+    # Built once: the screening's passes adjust subsets of it.
+    prob = _Problem(X - origin, xy, _ideal_cov(camera, xy, C_px), G, opt.iterations)
     if opt.reject_sigma is None or n < MIN_SCREENED_POINTS:
-        return _adjust_points(pose, X, uv, C_px, camera, G, opt)
+        return _adjust_points(pose, prob, origin, uv, camera, opt)
     bound2 = screening_bound(opt.reject_sigma) ** 2
     # The screening fits with the white model error alone: the correlated part's REML costs
     # many times more (0.6 s for 250 points), and the adjustment proper runs once, on the
@@ -728,21 +737,19 @@ def adjust(
     # pose, against the spread of all of them.
     floor = max(MIN_SCREENED_POINTS, math.ceil(MAX_REJECTED_SHARE * n))
     keep = np.ones(n, dtype=bool)
-    fit = _adjust_points(pose, X, uv, C_px, camera, G, opt, correlated=False)
+    fit = _adjust_points(pose, prob, origin, uv, camera, opt, correlated=False)
     for _ in range(SCREENING_PASSES):
-        d2, _ = _screening_distances(fit, X, uv, C_px, camera, G)
+        d2, _ = _screening_distances(fit, prob, origin, camera)
         new = d2 <= bound2
         if np.array_equal(new, keep) or new.sum() < floor:
             break
         keep = new
-        G_k = None if G is None else G[keep]
         fit = _adjust_points(
-            fit.pose, X[keep], uv[keep], C_px[keep], camera, G_k, opt, correlated=False
+            fit.pose, prob.subset(keep), origin, uv[keep], camera, opt, correlated=False
         )
-    G_k = None if G is None else G[keep]
-    out = _adjust_points(fit.pose, X[keep], uv[keep], C_px[keep], camera, G_k, opt)
+    out = _adjust_points(fit.pose, prob.subset(keep), origin, uv[keep], camera, opt)
     # Every point's residual and distance at the final pose, those set aside included.
-    d2, resid = _screening_distances(out, X, uv, C_px, camera, G)
+    d2, resid = _screening_distances(out, prob, origin, camera)
     return replace(out, residuals_px=resid, inliers=keep, screening_distance=np.sqrt(d2))
 
 
@@ -760,7 +767,7 @@ MIN_SCREENED_POINTS = 12
 #: is in doubt (the median's breakdown point), and they are kept.
 MAX_REJECTED_SHARE = 0.5
 
-#: Passes of the screening (each one a full adjustment); it usually settles in two.
+#: Passes of the screening (each a fit with the white model error); it usually settles in two.
 SCREENING_PASSES = 4
 
 #: The least spread the screening measures against (a share of the stated variance): residuals
@@ -773,12 +780,7 @@ _CHI2_2_MEDIAN = 2.0 * math.log(2.0)
 
 
 def _screening_distances(
-    a: Adjustment,
-    X: NDArray[np.float64],
-    uv: NDArray[np.float64],
-    C_px: NDArray[np.float64],
-    camera: Camera,
-    G: NDArray[np.float64] | None,
+    a: Adjustment, prob: _Problem, origin: NDArray[np.float64], camera: Camera
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Every point's squared distance at the adjusted pose, and its residual (ideal pixels).
 
@@ -787,9 +789,6 @@ def _screening_distances(
     of freedom for a point of the model) over its median-based scale, floored at
     :data:`SCREENING_SCALE_FLOOR`: measured against the points' own spread, as a tail of
     reference errors inflates the model error it is estimated with."""
-    origin = X.mean(axis=0)
-    xy = camera.normalized(uv)
-    prob = _Problem(X - origin, xy, _ideal_cov(camera, xy, C_px), G, 1)
     s2 = a.model_error_px**2 / (camera.fx * camera.fy)
     _, _, r, W = prob.system(a.pose.R, a.pose.center - origin, s2)
     z2 = np.asarray(np.einsum("ni,nij,nj->n", r, W, r), dtype=np.float64)
@@ -799,21 +798,18 @@ def _screening_distances(
 
 def _adjust_points(
     pose: Pose,
-    X: NDArray[np.float64],
+    prob: _Problem,
+    origin: NDArray[np.float64],
     uv: NDArray[np.float64],
-    C_px: NDArray[np.float64],
     camera: Camera,
-    G: NDArray[np.float64] | None,
     opt: AdjustOptions,
     correlated: bool = True,
 ) -> Adjustment:
-    """The adjustment on these points (no screening); with ``correlated`` False, the model
-    error is white only (the screening's fits)."""
-    n = len(X)
-    origin = X.mean(axis=0)
-    Xr = X - origin
-    xy = camera.normalized(uv)
-    prob = _Problem(Xr, xy, _ideal_cov(camera, xy, C_px), G, opt.iterations)
+    """The adjustment on the points of ``prob`` (recentred on ``origin``; ``uv`` their
+    pixels), no screening; with ``correlated`` False, the model error is white only (the
+    screening's fits)."""
+    Xr = prob.Xr
+    n = len(Xr)
     R = pose.R.copy()
     C = pose.center - origin
     s2_m = 0.0  # model-error variance, ideal normalised units
