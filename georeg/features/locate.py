@@ -14,6 +14,20 @@ over the integer photo pixels ``q`` of a patch, with ``R`` the rendering at the 
 the fixed point. The match is the pair (ground point seen at the template centre, the photo
 position that shows it).
 
+Where the photo's tones are not an affine function of the reference's over a whole template
+(another band: vegetation bright in one, dark in the other), the fit can instead run on both
+images' local contrast (``MatchOptions.local_contrast_px``): each divided by its local,
+Gaussian-weighted standard deviation after removing the local mean,
+
+    L(X) = (X - G*X) / sqrt(G*(X - G*X)^2 + f^2),
+
+computed on the photo patch and on each re-rendered template after rendering, so that the
+filter commutes with the shift (``L`` is translation-equivariant) and the fixed point is the
+same. ``f`` keeps flat, noise-only areas from being amplified to unit contrast: at least twice
+the photo's noise sigma (Immerkaer's estimate) for the photo, and half the median local
+standard deviation of each patch for both. The local model costs precision where the affine
+one holds; :mod:`georeg.pipeline` chooses between the two by their consensus residuals.
+
 The match covariance is the Cramér-Rao bound of the shift, ``N^-1 (J^T C J) N^-1`` with
 ``J = b grad R``, ``N = J^T J`` and ``C`` the residuals' autocovariance estimated from the patch
 itself (lags up to 4 px): residuals that are correlated between neighbouring
@@ -51,7 +65,7 @@ from .prediction import Prediction, render_templates
 from .radiometry import GainField, fit_gain_field
 from .subpixel import parabola_peak
 
-__all__ = ["MatchOptions", "match_rendered", "shift_covariance"]
+__all__ = ["MatchOptions", "local_contrast", "match_rendered", "noise_sigma", "shift_covariance"]
 
 
 @dataclass(frozen=True)
@@ -104,6 +118,10 @@ class MatchOptions:
         Divide the photo by its smooth gain field against the reference (vignetting,
         illumination fall-off; :func:`georeg.features.radiometry.fit_gain_field`), fitted to
         the found templates, before the sub-pixel fit. Only a significant field is used.
+    local_contrast_px : float
+        Gaussian sigma (photo pixels) of the local contrast the sub-pixel fit runs on (see
+        the module notes); 0 (default) fits the photo itself, with one gain and offset per
+        template.
     """
 
     template_px: int = 32
@@ -122,6 +140,7 @@ class MatchOptions:
     progress: Callable[[int, int], None] | None = None
     pose_cov: NDArray[np.float64] | None = None
     gain_field: bool = True
+    local_contrast_px: float = 0.0
 
 
 def shift_covariance(
@@ -476,12 +495,20 @@ def _refine(
     field: GainField | None = None,
 ) -> dict[int, _Fit]:
     """Re-rendering Gauss-Newton on the shift of every template in ``which`` (batched: one
-    render per iteration for all of them), on the photo divided by its gain ``field``."""
+    render per iteration for all of them), on the photo divided by its gain ``field``; on
+    both images' local contrast with ``opt.local_contrast_px``."""
     h, w = img.shape
     th, tw = pred.templates.shape[1:]
     cx, cy = (tw - 1) / 2.0, (th - 1) / 2.0
+    s = float(opt.local_contrast_px)
+    # The local contrast of a template pixel needs its neighbours to 3 sigma: the patches
+    # are rendered and cut that much larger, and cropped after the filter.
+    pad = int(math.ceil(3.0 * s)) if s > 0 else 0
+    size = (th + 2 * pad, tw + 2 * pad)
+    floor = 2.0 * noise_sigma(img) if s > 0 else 0.0
     d = shifts.copy()
-    ranges = pred.ranges.copy()
+    ranges = pred.ranges.copy() if pad == 0 else np.full((len(d), *size), np.nan)
+    rendered = np.zeros(len(d), bool)
     active = np.zeros(len(d), bool)
     active[which] = True
     done: dict[int, _Fit] = {}
@@ -500,19 +527,28 @@ def _refine(
         ks, q0 = ks[inside], q0[inside]
         if ks.size == 0:
             break
-        if np.array_equal(q0 - d[ks], pred.origins[ks]):
+        if pad == 0 and np.array_equal(q0 - d[ks], pred.origins[ks]):
             rp = _taken(pred, ks)  # the prediction is this render already
         else:
             # The chips move by about a pixel at most: the last ranges start the ray casting.
-            rp = render_templates(scene, pose, camera, q0 - d[ks], (th, tw), ranges=ranges[ks])
+            start = ranges[ks] if pad == 0 or rendered[ks].all() else None
+            rp = render_templates(scene, pose, camera, q0 - d[ks] - pad, size, ranges=start)
+            rendered[ks] = True
         ranges[ks] = rp.ranges
         for j, k in enumerate(ks):
-            u0, v0 = int(q0[j, 0]), int(q0[j, 1])
-            P = img[v0 : v0 + th, u0 : u0 + tw].astype(np.float64)
+            u0, v0 = int(q0[j, 0]) - pad, int(q0[j, 1]) - pad
+            P, pm = _photo_patch(img, u0, v0, size)
             if field is not None:
-                P /= field(np.arange(u0, u0 + tw)[None, :], np.arange(v0, v0 + th)[:, None])
+                P /= field(
+                    np.arange(u0, u0 + size[1])[None, :], np.arange(v0, v0 + size[0])[:, None]
+                )
             T = rp.templates[j].astype(np.float64)
             m = rp.masks[j]
+            if s > 0:
+                P, pm = local_contrast(P, pm, s, floor)
+                T, m = local_contrast(T, m, s)
+                inner = (slice(pad, pad + th), slice(pad, pad + tw))
+                P, T, m = P[inner], T[inner], m[inner] & pm[inner]
             step = _gn_step(P, T, m)
             if step is None:
                 active[k] = False
@@ -522,15 +558,86 @@ def _refine(
                 active[k] = False
                 continue
             d[k] = d[k] + delta
-            size = float(np.hypot(*delta))
-            small = size < opt.tolerance_px
+            moved = float(np.hypot(*delta))
+            small = moved < opt.tolerance_px
             if small or it == steps - 1:
                 _, coloured = shift_covariance(J, e, np.abs(J).sum(axis=2) > 0)
                 # The ground point of this render's centre ray, at (q0 - d_old) + (cx, cy),
                 # shows in the photo at that position + d_new = q0 + (cx, cy) + delta.
                 uv = q0[j] + np.array([cx, cy]) + delta
                 sd = math.sqrt(max(float(np.linalg.eigvalsh(coloured)[-1]), 0.0))
-                settled = size < max(opt.settled_px, opt.settled_sd * sd)
+                settled = moved < max(opt.settled_px, opt.settled_sd * sd)
                 done[k] = _Fit(rp.ground[j].copy(), uv, coloured, rho, settled)
                 active[k] = False
     return done
+
+
+def _photo_patch(
+    img: NDArray[np.float32], u0: int, v0: int, size: tuple[int, int]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The photo's (th, tw) patch with top-left (u0, v0) as float, and where it is inside
+    the photo (a padded patch may reach past the border)."""
+    h, w = img.shape
+    th, tw = size
+    if 0 <= u0 and 0 <= v0 and u0 + tw <= w and v0 + th <= h:
+        return img[v0 : v0 + th, u0 : u0 + tw].astype(np.float64), np.ones(size, bool)
+    P = np.zeros(size)
+    m = np.zeros(size, bool)
+    a0, a1, b0, b1 = max(u0, 0), min(u0 + tw, w), max(v0, 0), min(v0 + th, h)
+    P[b0 - v0 : b1 - v0, a0 - u0 : a1 - u0] = img[b0:b1, a0:a1]
+    m[b0 - v0 : b1 - v0, a0 - u0 : a1 - u0] = True
+    return P, m
+
+
+def noise_sigma(img: NDArray[np.floating]) -> float:
+    """White-noise sigma of an image (grey levels), by Immerkaer's Laplacian-difference
+    estimate (J. Immerkaer, "Fast noise variance estimation", CVIU 64(2), 1996): the mean
+    absolute response to the 3x3 mask ``[1 -2 1; -2 4 -2; 1 -2 1]``, which cancels locally
+    linear structure, times ``sqrt(pi / 2) / 6``. Texture raises it a little: it bounds the
+    noise from above."""
+    import cv2
+
+    a = np.asarray(img, dtype=np.float32)
+    if a.ndim != 2 or min(a.shape) < 3:
+        return 0.0
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    r = cv2.filter2D(a, cv2.CV_32F, k)[1:-1, 1:-1]
+    return float(math.sqrt(math.pi / 2.0) / 6.0 * np.mean(np.abs(r), dtype=np.float64))
+
+
+def local_contrast(
+    X: NDArray[np.float64], valid: NDArray[np.bool_], sigma_px: float, floor: float = 0.0
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Local contrast of an image patch (see the module notes).
+
+    Parameters
+    ----------
+    X : (h, w) array
+        Grey levels.
+    valid : (h, w) bool array
+        Pixels that carry data; the local moments are normalised convolutions over them.
+    sigma_px : float
+        Gaussian sigma of the local moments (px).
+    floor : float
+        Least denominator (grey levels, e.g. twice the noise sigma); the patch's own floor
+        is half its median local standard deviation.
+
+    Returns
+    -------
+    L : (h, w) array
+        Dimensionless; 0 where not defined.
+    ok : (h, w) bool array
+        ``valid`` pixels whose window is at least half valid.
+    """
+    import cv2
+
+    wgt = cv2.GaussianBlur(valid.astype(np.float64), (0, 0), sigma_px)
+    ok = valid & (wgt > 0.5)
+    wgt = np.maximum(wgt, 1e-12)
+    mean = cv2.GaussianBlur(np.where(valid, X, 0.0), (0, 0), sigma_px) / wgt
+    dev = np.where(valid, X - mean, 0.0)
+    var = np.maximum(cv2.GaussianBlur(dev * dev, (0, 0), sigma_px) / wgt, 0.0)
+    f = max(floor, 0.5 * float(np.median(np.sqrt(var[ok])))) if ok.any() else floor
+    if not f > 0:
+        return np.zeros_like(X), np.zeros_like(valid)
+    return np.where(ok, dev / np.sqrt(var + f * f), 0.0), ok

@@ -217,6 +217,7 @@ def georegister(
             f"the consensus of {res.n_inliers} landmarks has residuals far above the matches' "
             f"sigma (sigma0 = {res.sigma0:.2f} > {opt.max_sigma0}); the pose is not trustworthy"
         )
+    solve, rounds = solve.contrast(rounds, scene, first.legacy)
     rounds, adj = solve.wider_templates(rounds, scene, first.legacy)
     undistorted = _undistorted_photo(rounds.good, rounds.res, solve.camera, opt, full_camera)
     if undistorted is not None:

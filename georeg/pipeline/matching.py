@@ -56,6 +56,9 @@ class MatchRoundOptions:
         None: :attr:`MatchOptions.max_iterations <georeg.features.locate.MatchOptions>`).
         Given (the first round), a fit within its own std also counts as settled
         (``MatchOptions.settled_sd`` 1).
+    local_contrast_px : float
+        Fit on both images' local contrast of this Gaussian sigma (photo pixels; rendered
+        prediction only; 0: the photo itself; see :mod:`georeg.features.locate`).
     """
 
     template_px: int | None = None
@@ -65,6 +68,7 @@ class MatchRoundOptions:
     progress: Callable[[int, int], None] | None = None
     pose_cov: NDArray[np.float64] | None = None
     fit_steps: int | None = None
+    local_contrast_px: float = 0.0
 
 
 @stage("matching (render + NCC)")
@@ -136,7 +140,12 @@ def _match(
             progress=progress,
             pose_cov=opt.pose_cov,
         )
-    mo = MatchOptions(template_px=template_px, aligned=opt.aligned, pose_cov=opt.pose_cov)
+    mo = MatchOptions(
+        template_px=template_px,
+        aligned=opt.aligned,
+        pose_cov=opt.pose_cov,
+        local_contrast_px=opt.local_contrast_px,
+    )
     if opt.fit_steps is not None:
         # The first round: its fits predict the next round's, so one within its own precision
         # counts as settled (at a coarse pyramid level most stop short of 0.1 px in two steps).

@@ -64,6 +64,10 @@ WIDER_TEMPLATE_MARGIN = 1.2
 #: scaled chi-square with 2 degrees of freedom, so 1.5 rejects at most ~10 % of noise-only
 #: cases (exp(-1.5^2)).
 WIDER_TEMPLATE_CONSISTENCY = 1.5
+#: Gaussian sigma of the local contrast, in resolution cells of the coarser of photo and
+#: reference: Zion's cross-band renders (30 m reference, 20 m photo) solved to rms 0.089,
+#: 0.078 and 0.079 GSD at 0.67, 1 and 1.7 cells, against 0.102 on the photo itself.
+LOCAL_CONTRAST_CELLS = 1.0
 
 
 #: The rounds stop (from the second on) when the pose moved the predictions by less than
@@ -113,6 +117,7 @@ class _Solve:
     opt: SolveOptions
     interior_sigma: tuple[float, ...] | None = None  # in this camera's pixels
     full_camera: Camera | None = None  # the photo's, when ``camera`` is a pyramid level's
+    local_contrast_px: float = 0.0  # the sub-pixel fits' (:meth:`contrast`)
 
     def match(
         self,
@@ -142,6 +147,7 @@ class _Solve:
             progress=cb,
             pose_cov=pose_cov,
             fit_steps=fit_steps,
+            local_contrast_px=self.local_contrast_px,
         )
 
     def resect(self, matches: list[Match]) -> tuple[list[Match], Resection]:
@@ -578,6 +584,65 @@ class _Solve:
         if shift > WIDER_TEMPLATE_CONSISTENCY * math.hypot(s1, s2):
             return r, adj
         return replace(r, res=res, good=good, matches=matches, template_px=tp), adj_w
+
+    def contrast(
+        self, r: _Rounds, scene: Scene, legacy: tuple[Raster, Raster] | None
+    ) -> tuple[_Solve, _Rounds]:
+        """The converged round matched once more on local contrast (:mod:`georeg.features.locate`)
+        at the final pose and windows; with ``local_contrast="auto"`` the local fit is kept
+        (for this round and the ones after it) when its consensus residuals are smaller
+        (:func:`_agrees_better`), with ``"on"`` always.
+
+        Where the photo's tones are an affine function of the reference's over a template
+        (the same band, a gamma), the global fit uses all the signal and its matches agree
+        better with one pose; where they are not (another band or season), the local fit's
+        matches do, and their pose is closer to the truth (``bench/bench_accuracy.py``, Zion:
+        the local fit's residuals were smaller in 18 of 20 cross-band solves, the global
+        fit's in 8 of 8 Swellendam renders)."""
+        mode = self.opt.local_contrast
+        if mode == "off" or legacy is not None:
+            return self, r
+        gsd = _photo_gsd(r.pose, self.camera, scene.dem)
+        # One resolution cell of the coarser of photo and reference.
+        s = LOCAL_CONTRAST_CELLS * max(1.0, scene.ortho.resolution_m / gsd)
+        if not math.isfinite(s):
+            return self, r
+        local = replace(self, local_contrast_px=s)
+        try:
+            label = f"matching round {r.iterations + 1} (local contrast)"
+            matches = local.match(r.pose, scene, r.lms, r.sig, legacy, label, aligned=True)
+            good, res = local.resect(matches)
+        except (ResectionError, DegenerateInputError):
+            return self, r
+        if res.sigma0 > self.opt.max_sigma0:
+            return self, r
+        if mode == "auto":
+            adj = adjust_pose(r.res, r.good, self.camera, scene, self.interior_sigma)
+            adj_l = adjust_pose(res, good, self.camera, scene, self.interior_sigma)
+            if not _agrees_better((adj_l, res, good), (adj, r.res, r.good)):
+                return self, r
+        return local, replace(r, res=res, good=good, matches=matches, pose=res.pose)
+
+
+def _agrees_better(
+    a: tuple[Adjustment, Resection, list[Match]], b: tuple[Adjustment, Resection, list[Match]]
+) -> bool:
+    """Whether adjustment ``a``'s consensus residuals are smaller than ``b``'s (each with the
+    resection and matches it adjusted): the median residual length (px) over the landmarks
+    both kept (all of each's when fewer than :data:`MIN_CONSENSUS` are common)."""
+
+    def lengths(adj: Adjustment, res: Resection, good: list[Match]) -> dict[str, float]:
+        ids = [good[i].landmark_id for i in np.nonzero(res.inliers)[0]]
+        keep = adj.inliers if len(adj.inliers) == len(ids) else np.ones(len(ids), bool)
+        r = np.hypot(*adj.residuals_px.T)
+        return {i: float(x) for i, x, k in zip(ids, r, keep, strict=True) if k}
+
+    la, lb = lengths(*a), lengths(*b)
+    both = la.keys() & lb.keys()
+    if len(both) >= MIN_CONSENSUS:
+        la = {k: la[k] for k in both}
+        lb = {k: lb[k] for k in both}
+    return bool(np.median(list(la.values())) < np.median(list(lb.values())))
 
 
 def _undistorted_photo(

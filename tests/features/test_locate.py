@@ -174,3 +174,45 @@ def test_compiled_gn_step_equals_the_numpy_formulation() -> None:
     assert gn_step(T, T, np.zeros((10, 10), bool)) is None
     assert gn_step(T, np.ones((10, 10)), np.ones((10, 10), bool)) is None
     assert gn_step(-T, T, np.ones((10, 10), bool)) is None
+
+
+def test_local_contrast_is_affine_invariant_and_shift_equivariant() -> None:
+    """The local contrast removes any gain and offset exactly (both its moments and its floor
+    scale with the gain), and commutes with a shift: so the fit on it has the same fixed point
+    as the fit on the images."""
+    from georeg.features.locate import local_contrast
+
+    rng = np.random.default_rng(5)
+    X = cv2.GaussianBlur(rng.normal(size=(60, 60)), (0, 0), 1.5)
+    valid = np.ones(X.shape, bool)
+    L, ok = local_contrast(X, valid, 1.5)
+    L2, ok2 = local_contrast(3.0 * X + 7.0, valid, 1.5)
+    assert np.array_equal(ok, ok2)
+    assert np.allclose(L, L2, atol=1e-9)
+    # Shift by (3, 2) px; away from the borders (two passes of OpenCV's 4-sigma kernel, plus
+    # the shift) the filter sees the same pixels.
+    # The patch's own floor is its median local sd, which a shift changes slightly: a given
+    # floor above it (the local sd of this texture is below 0.2) fixes the denominator.
+    Ls, _ = local_contrast(np.roll(X, (2, 3), axis=(0, 1)), valid, 1.5, floor=0.3)
+    L0, _ = local_contrast(X, valid, 1.5, floor=0.3)
+    inner = (slice(16, 44), slice(16, 44))
+    assert np.allclose(Ls[inner], np.roll(L0, (2, 3), axis=(0, 1))[inner], atol=1e-9)
+    # Masked pixels are left out of the moments, not read as zeros.
+    m = valid.copy()
+    m[:, :20] = False
+    Lm, okm = local_contrast(np.where(m, X, 1e6), m, 1.5, floor=0.3)
+    assert not okm[:, :20].any()
+    assert np.allclose(Lm[:, 30:], L0[:, 30:], atol=1e-6)
+
+
+def test_noise_sigma_reads_white_noise_on_a_ramp() -> None:
+    """Immerkaer's mask cancels locally linear structure: on a ramp plus white noise of sigma
+    4 it reads 4. Its estimate is a mean of |r| over ~2.5e5 pixels whose responses correlate
+    over 3x3 neighbourhoods; a relative standard error of well under 1 %: 3 % allowed."""
+    from georeg.features.locate import noise_sigma
+
+    rng = np.random.default_rng(6)
+    v, u = np.mgrid[0:500, 0:500]
+    img = 0.3 * u + 0.1 * v + rng.normal(0.0, 4.0, size=u.shape)
+    assert abs(noise_sigma(img) / 4.0 - 1.0) < 0.03
+    assert noise_sigma(0.3 * u + 0.1 * v) < 1e-3
