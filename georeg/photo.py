@@ -762,3 +762,160 @@ def read_photo_level(
     if out is None:
         out = decimate(_grey(read_colour_photo(p)), level)
     return out
+
+
+# -- sharpness -----------------------------------------------------------------------------------
+
+#: Gaussian scale (pixels) of the derivative filter :func:`blur_sigma_px` measures edges with.
+_EDGE_SCALE_PX = 1.0
+
+#: An edge point's gradient must exceed the noise's gradient std by this factor: its log
+#: curvature is then biased by the noise by under 1 % (the bias is ~ (noise / gradient)^2).
+_EDGE_SNR = 10.0
+
+#: Fewer edge points than this give no estimate (a texture-poor or flat photo).
+_MIN_EDGE_POINTS = 200
+
+#: A decimated level whose edges read narrower than this (its pixels) does not resolve the
+#: blur: the finer level's reading stands.
+_MIN_LEVEL_BLUR_PX = 1.0
+
+#: Levels are measured down to this short side (pixels).
+_MIN_BLUR_SIDE_PX = 128
+
+#: Longest side (pixels) measured; a larger image is measured on a grid of tiles of this side.
+_BLUR_TILE_PX = 512
+
+
+def _derivative_kernels(s: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Sampled Gaussian of scale ``s`` (sum 1) and its derivative (unit response to a ramp)."""
+    r = int(np.ceil(4 * s))
+    x = np.arange(-r, r + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (x / s) ** 2)
+    g /= g.sum()
+    d = -x * g
+    d /= -np.sum(d * x)  # correlating a unit ramp gives slope 1
+    return g.astype(np.float32), d.astype(np.float32)
+
+
+def _edge_widths(img: NDArray[np.float32], bad: NDArray[np.bool_] | None) -> NDArray[np.float64]:
+    """Squared widths (pixels^2) of the gradient-magnitude profiles across the strong edges
+    of ``img``, each corrected to the edge's normal (see :func:`blur_sigma_px`); none within
+    the filters' reach of a ``bad`` pixel (filled, not the photo's)."""
+    import cv2
+
+    s = _EDGE_SCALE_PX
+    g, d = _derivative_kernels(s)
+    gx = cv2.sepFilter2D(img, cv2.CV_32F, d, g, borderType=cv2.BORDER_REFLECT)
+    gy = cv2.sepFilter2D(img, cv2.CV_32F, g, d, borderType=cv2.BORDER_REFLECT)
+    mag = np.hypot(gx, gy).astype(np.float64)
+    # Noise (Immerkaer 1996): the 3x3 kernel below cancels planes and is 6 in L2 norm; the
+    # median of its absolute response, / 0.6745, is its std on noise; textured photos read
+    # high, which only raises the threshold. The noise's gradient std is its std times the
+    # derivative filter's L2 norm (the Gaussian's norm times the derivative's).
+    lap = cv2.filter2D(
+        img,
+        cv2.CV_32F,
+        np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32),
+        borderType=cv2.BORDER_REFLECT,
+    )
+    noise = float(np.median(np.abs(lap[1:-1, 1:-1]))) / 0.6745 / 6.0
+    noise_grad = noise * float(np.linalg.norm(g) * np.linalg.norm(d))
+    m = int(np.ceil(4 * s)) + 1  # the filters' reach: the border's values are reflections
+    c = mag[m:-m, m:-m]
+    along_x = np.abs(gx[m:-m, m:-m]) >= np.abs(gy[m:-m, m:-m])
+    left, right = mag[m:-m, m - 1 : -m - 1], mag[m:-m, m + 1 : -m + 1]
+    up, down = mag[m - 1 : -m - 1, m:-m], mag[m + 1 : -m + 1, m:-m]
+    a = np.where(along_x, left, up)
+    b = np.where(along_x, right, down)
+    # A maximum across the edge (the axis nearer its normal), well above the noise.
+    keep = (c > a) & (c >= b) & (c > _EDGE_SNR * noise_grad) & (a > 0) & (b > 0)
+    if bad is not None:
+        k = 2 * m + 1
+        near = cv2.dilate(bad.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+        keep &= ~near[m:-m, m:-m]
+    if not keep.any():
+        return np.empty(0)
+    lc = np.log(a[keep]) + np.log(b[keep]) - 2.0 * np.log(c[keep])
+    # Along the axis the profile is wider by 1 / cos(angle to the normal); cos = |g_axis|/|g|.
+    g_axis = np.where(along_x, np.abs(gx[m:-m, m:-m]), np.abs(gy[m:-m, m:-m]))[keep]
+    cos2 = (g_axis / c[keep]) ** 2
+    convex = lc < 0  # a log-concave peak; others are junctions, corners or noise
+    return -cos2[convex] / lc[convex]
+
+
+def _tiles(img: NDArray[Any], side: int) -> list[NDArray[Any]]:
+    """``img`` itself when no side exceeds ``2 side``, else up to 3 x 3 tiles of ``side``
+    spread over it (a large photo's edges are many more than a median needs)."""
+    h, w = img.shape
+    if max(h, w) <= 2 * side:
+        return [img]
+    rows = np.linspace(0, max(h - side, 0), 3).astype(int)
+    cols = np.linspace(0, max(w - side, 0), 3).astype(int)
+    return [np.ascontiguousarray(img[r : r + side, c : c + side]) for r in rows for c in cols]
+
+
+def blur_sigma_px(img: NDArray[Any]) -> float:
+    """The photo's blur: the standard deviation of a Gaussian point spread function that
+    would give its edges their width, in pixels of ``img``.
+
+    Method: a step edge blurred by a Gaussian of ``sigma`` and differentiated at scale ``s``
+    has a gradient-magnitude profile across it that is a Gaussian of width
+    ``t = sqrt(sigma^2 + s^2)``, whatever its contrast. At each maximum of the gradient
+    magnitude (the derivative of Gaussian at ``s`` = 1 px) along the image axis nearer the
+    edge's normal, the second difference of the log magnitude over the three pixels is
+    ``-1 / t_axis^2`` exactly, for any sub-pixel position of the edge; the axis' width is
+    ``t / cos`` of the angle to the normal, which the gradient's components give. Only maxima
+    whose gradient is ten times the noise's are kept (the noise from the median absolute
+    Laplacian, Immerkaer 1996), so that flat or texture-poor areas give no points rather than
+    noise. The median of ``t^2`` over the points, less ``s^2``, is ``sigma^2``: the median
+    is robust to the points that are not isolated steps (lines, corners, close edge pairs),
+    which read narrower or wider. A blur beyond :data:`_MAX_LEVEL_BLUR_PX` is measured again
+    on the image decimated by 2 (block means; their box adds 1/12 pixel^2 of variance, taken
+    out), where its edges are narrow enough to read.
+
+    Parameters
+    ----------
+    img : (h, w) array
+        Grey image (any real dtype; non-finite pixels are set to the median and the edges
+        near them dropped). An image larger than 1024 pixels is measured on nine 512-pixel
+        tiles spread over it.
+
+    Returns
+    -------
+    float
+        Gaussian sigma of the blur, pixels of ``img``: about 0.3-0.8 for a sharp digital
+        photo (pixel aperture, optics, demosaicking), ``hypot(s0, s)`` for one blurred by a
+        Gaussian of ``s`` pixels. NaN when fewer than 200 edge points stand out of the noise.
+    """
+    a = np.asarray(img, dtype=np.float32)
+    if a.ndim != 2:
+        raise ValueError(f"img must be a grey (h, w) image, got shape {a.shape}")
+    bad: NDArray[np.bool_] | None = ~np.isfinite(a)
+    if bad is not None and bad.all():
+        return float("nan")
+    if bad is not None and bad.any():
+        a = np.where(bad, np.float32(np.median(a[~bad])), a)
+    else:
+        bad = None
+    best = float("nan")
+    scale = 1.0  # pixels of ``img`` per pixel of the level measured
+    extra = 0.0  # variance (pixels of ``img``^2) the decimations' block means added
+    while min(a.shape) >= _MIN_BLUR_SIDE_PX:
+        tiles = _tiles(a, _BLUR_TILE_PX)
+        masks = [None] * len(tiles) if bad is None else _tiles(bad, _BLUR_TILE_PX)
+        w2 = np.concatenate([_edge_widths(t, b) for t, b in zip(tiles, masks, strict=True)])
+        if w2.size < _MIN_EDGE_POINTS:
+            break
+        sigma2 = max(float(np.median(w2)) - _EDGE_SCALE_PX**2, 0.0)
+        if scale > 1.0 and sigma2 < _MIN_LEVEL_BLUR_PX**2:
+            break  # not resolved at this level: the finer level's reading stands
+        best = float(np.sqrt(max(scale**2 * sigma2 - extra, 0.0)))
+        a = decimate(a, 1)
+        if bad is not None:  # a block with a filled pixel is not the photo's
+            bad = decimate(bad.astype(np.float32), 1) > 0
+        # A block mean of n = 2 pixels is a uniform over n positions: variance (n^2 - 1)/12
+        # of the level's pixels, here in ``img``'s.
+        extra += scale**2 * (4 - 1) / 12.0
+        scale *= 2.0
+    return best

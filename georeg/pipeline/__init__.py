@@ -60,7 +60,14 @@ from .photo_input import (
 )
 from .reference import ReferenceOptions, _reference, _terrain_under, open_reference, start_pose
 from .result import GeoregResult, SolveRecord, _result_crs, make_result
-from .solve import _INVERTED, _auto_level, _far_from_prior, _Solve, _undistorted_photo, _warnings
+from .solve import (
+    _INVERTED,
+    _auto_photo,
+    _far_from_prior,
+    _Solve,
+    _undistorted_photo,
+    _warnings,
+)
 
 __all__ = [
     "ApproxPose",
@@ -195,12 +202,14 @@ def georegister(
     wcrs, pose0 = start_pose(ortho, approx)
     out_crs = _result_crs(opt.crs, ortho, wcrs)
     scene = open_reference(ortho, dem, full_camera, approx, wcrs, pose0, **opt.reference)
-    level = (
-        _auto_level(photo, full_camera, scene, pose0, dem)
-        if opt.photo_level == "auto"
-        else int(opt.photo_level)
-    )
-    img, camera, template_px = load_photo(photo, full_camera, opt.template_px, level)
+    blurred = None
+    if opt.photo_level == "auto":
+        img, camera, template_px, level, blurred = _auto_photo(
+            photo, full_camera, scene, pose0, dem, opt.template_px
+        )
+    else:
+        level = int(opt.photo_level)
+        img, camera, template_px = load_photo(photo, full_camera, opt.template_px, level)
     img, dithered = smooth_dither(img, level)
     interior = _interior_at(opt.interior_sigma, camera, full_camera)
     solve = _Solve(
@@ -232,7 +241,7 @@ def georegister(
         camera = full_camera
         adj = adjust_pose(res, good, camera, scene, opt.interior_sigma)
     notes = _warnings(first, res, scene, pose0, approx.crs)
-    notes[:0] = [n for n in (tag_note, dithered) if n is not None]
+    notes[:0] = [n for n in (tag_note, blurred, dithered) if n is not None]
     record = SolveRecord(
         rounds.lms, matches, first.dropped, rounds.iterations, rounds.history, notes
     )

@@ -17,7 +17,7 @@ from .._timing import stage
 from ..camera import Camera, Distortion
 from ..errors import InputError
 from ..features.matching import Match
-from ..photo import check_photo_size, decimate, read_photo, read_photo_level
+from ..photo import blur_sigma_px, check_photo_size, decimate, read_photo, read_photo_level
 from ..pnp.resect import Resection
 from .options import SolveOptions
 
@@ -156,13 +156,40 @@ MIN_LEVEL_TEMPLATE_PX = 16
 MIN_REFERENCE_SIDE_PX = 48
 
 
+#: Blur (Gaussian sigma, pixels, as :func:`georeg.photo.blur_sigma_px` reads it) of a photo
+#: whose pixel is its resolution: a level is worth matching at while the photo's blur is at
+#: least this in its pixels. A sharp camera reads 0.3-1.0 px (the bench's renders 0.55-1.0,
+#: the sample's and the real NGI and drone frames below 1 at the level they match at), so it
+#: keeps the level its GSD gives until its edges are twice as wide. The Swellendam render
+#: blurred by 2-8 px matched within 2 sigma at the level of this rule (and 4.5 px at level 0
+#: gave a z error of 6 sigma, 6 px nothing).
+SHARP_PSF_PX = 1.0
+
+
+def level_blur_px(img: NDArray[Any], level: int) -> float:
+    """The blur of a photo (Gaussian sigma, full-resolution pixels) measured on its pyramid
+    level ``level`` (:func:`georeg.photo.blur_sigma_px`), the level's block means taken out
+    (a block of ``n = 2**level`` pixels adds ``(n^2 - 1) / 12`` px^2); NaN when unmeasured."""
+    sigma = blur_sigma_px(img)
+    n2 = float(4**level)
+    return math.sqrt(max(n2 * sigma * sigma - (n2 - 1.0) / 12.0, 0.0)) if sigma == sigma else sigma
+
+
 def pyramid_level(
     photo_gsd_m: float,
     reference_gsd_m: float,
     size: tuple[int, int] | None,
     photo: Any = "photo",
+    blur_px: float = float("nan"),
 ) -> int:
-    """The pyramid level to match at: the coarsest whose GSD is no coarser than the reference.
+    """The pyramid level to match at: the coarsest whose GSD is no coarser than the reference
+    nor than the photo's effective resolution.
+
+    A photo's effective GSD is its pixel GSD times ``blur_px / SHARP_PSF_PX`` when that is
+    above 1 (defocus, motion blur, haze, heavy JPEG, an upsampled image): its pixels are
+    finer than what it resolves, and matching it at full resolution compares wide edges with
+    a sharp prediction (biased, with a sigma that does not cover it). The level is chosen on
+    the coarser of the reference's GSD and this one.
 
     Parameters
     ----------
@@ -175,12 +202,16 @@ def pyramid_level(
         gives level 0.
     photo : str, optional
         Named in the error.
+    blur_px : float, optional
+        The photo's blur, Gaussian sigma in full-resolution pixels (:func:`level_blur_px`);
+        NaN (the default: not measured) or at most ``2 SHARP_PSF_PX`` leaves the GSD rule's
+        level.
 
     Returns
     -------
     int
-        ``floor(log2(reference_gsd_m / photo_gsd_m))``, at least 0, at most the level that
-        keeps :data:`MIN_LEVEL_SIDE_PX` on the short side.
+        ``floor(log2(max(reference_gsd_m / photo_gsd_m, blur_px / SHARP_PSF_PX)))``, at least
+        0, at most the level that keeps :data:`MIN_LEVEL_SIDE_PX` on the short side.
 
     Raises
     ------
@@ -203,7 +234,8 @@ def pyramid_level(
             f"{short * photo_gsd_m / (2 * MIN_REFERENCE_SIDE_PX):.2g} m pixels, or a photo that "
             "covers more ground"
         )
-    level = max(0, math.floor(math.log2(ratio) + 1e-9))
+    coarser = max(ratio, blur_px / SHARP_PSF_PX) if blur_px == blur_px else ratio
+    level = max(0, math.floor(math.log2(coarser) + 1e-9))
     while level > 0 and short >> level < MIN_LEVEL_SIDE_PX:
         level -= 1
     return level

@@ -30,7 +30,14 @@ from ..rotation import rotation_angle_deg
 from .landmarks import choose_landmarks, user_landmarks
 from .matching import _enough_selected, _next_windows, _screen, _top_reasons, adjust_pose, match
 from .options import SolveOptions, _stage_progress
-from .photo_input import UNDISTORTED_MIN_PX, UNDISTORTED_RATIO, distortion_reach_px, pyramid_level
+from .photo_input import (
+    UNDISTORTED_MIN_PX,
+    UNDISTORTED_RATIO,
+    distortion_reach_px,
+    level_blur_px,
+    load_photo,
+    pyramid_level,
+)
 from .priors import _HEIGHT_RETRY, _priors
 from .reference import _legacy_rasters, _photo_gsd, _terrain_under, open_reference, start_pose
 
@@ -753,16 +760,51 @@ def _resect(
 
 
 def _auto_level(
-    photo: str | Path | NDArray[Any], camera: Camera, scene: Scene, pose0: Pose, dem: str | Path
+    photo: str | Path | NDArray[Any],
+    camera: Camera,
+    scene: Scene,
+    pose0: Pose,
+    dem: str | Path,
+    blur_px: float = float("nan"),
 ) -> int:
-    """:func:`pyramid_level` at the approximate pose; 0 when the camera is at or below the
+    """:func:`pyramid_level` at the approximate pose, for a photo blurred by ``blur_px``
+    (full-resolution pixels; NaN: not measured); 0 when the camera is at or below the
     terrain (no GSD to speak of: :func:`_check_camera_height` names the mistake)."""
     terrain, known = _terrain_under(scene, pose0)
     z = float(pose0.center[2])
     if diagnose.camera_below_terrain(z, terrain, str(dem), known) is not None:
         return 0
     gsd = _photo_gsd(pose0, camera, scene.dem)
-    return pyramid_level(gsd, scene.ortho.resolution_m, camera.size, photo)
+    return pyramid_level(gsd, scene.ortho.resolution_m, camera.size, photo, blur_px)
+
+
+def _auto_photo(
+    photo: str | Path | NDArray[Any],
+    camera: Camera,
+    scene: Scene,
+    pose0: Pose,
+    dem: str | Path,
+    template_px: int | None,
+) -> tuple[NDArray[np.float32], Camera, int, int, str | None]:
+    """The photo at the automatic level (:func:`load_photo`'s image, level camera and
+    template, the level, a note for the warnings or None).
+
+    The GSD's level is read and the photo's blur measured on it (:func:`level_blur_px`, on
+    pixels already read); a photo blurred beyond its level's pixel is read again at the
+    level its blur gives. A sharp photo keeps the GSD's level, read once."""
+    level = _auto_level(photo, camera, scene, pose0, dem)
+    img, level_camera, tpx = load_photo(photo, camera, template_px, level)
+    blur = level_blur_px(img, level)
+    coarser = _auto_level(photo, camera, scene, pose0, dem, blur)
+    if coarser <= level:
+        return img, level_camera, tpx, level, None
+    img, level_camera, tpx = load_photo(photo, camera, template_px, coarser)
+    note = (
+        f"the photo is blurred (its edges are as wide as a Gaussian blur of {blur:.1f} px): "
+        f"matched at pyramid level {coarser} (1/{1 << coarser} scale), whose pixels are its "
+        "resolution"
+    )
+    return img, level_camera, tpx, coarser, note
 
 
 def _check_camera_height(
