@@ -120,7 +120,8 @@ def test_drone_frame_against_a_too_coarse_reference(frame: str, tmp_path: Path) 
 
 
 def test_a_photo_too_blurred_to_match_is_not_said_to_have_a_dem_in_feet() -> None:
-    """The Swellendam nadir render blurred by a 6 px Gaussian: nothing matched, and one
+    """The Swellendam nadir render blurred by a 6 px Gaussian, matched at full resolution:
+    nothing matched, and one
     diagnosis round with the DEM's heights read as feet found a consensus of 11 of 146
     landmarks, which was taken for proof that the DEM was in feet (an InputError). A cause
     is named only on a consensus of a fifth of the landmarks (the DEM really in feet gives
@@ -134,8 +135,41 @@ def test_a_photo_too_blurred_to_match_is_not_said_to_have_a_dem_in_feet() -> Non
     p = case.photo
     lo, hi = np.percentile(p, [0.5, 99.5])
     grey = (np.clip((p - lo) / (hi - lo), 0.0, 1.0) * 255.0).astype(np.float32)
-    out = ac.solve(case, "render", photo=cv2.GaussianBlur(grey, (0, 0), 6.0))
+    # At full resolution (photo_level 0): the automatic level matches this photo at level 2,
+    # where it solves (test_blurred_photo_solves_at_its_effective_resolution).
+    out = ac.solve(case, "render", photo=cv2.GaussianBlur(grey, (0, 0), 6.0), photo_level=0)
     if out.ok:  # a solve must then be right within its std
         assert all(abs(z) <= 3.0 for z in out.z_scores().values()), (out.err, out.std)
         return
     assert "look like feet" not in out.error, out.error
+
+
+@pytest.mark.parametrize("blur_px", [5.0, 6.0])
+def test_blurred_photo_solves_at_its_effective_resolution(blur_px: float) -> None:
+    """The Swellendam nadir render (GSD 1.5 m, at level 0 by the GSD rule: the ortho's pixel
+    is 0.5 m) blurred by a Gaussian of 5 or 6 px. At full resolution the 5 px photo solved
+    with a z error of 6.6 sigma and the 6 px one matched nothing; its edges read as a
+    4.7-5.6 px blur, whose level is 2 (pixels of 4: ``floor(log2(blur / SHARP_PSF_PX))``),
+    where every axis is within 3 reported sigma."""
+    if not ac.swellendam_available():
+        pytest.skip(f"{ac.DATA} absent")
+    import cv2
+    import numpy as np
+
+    import georeg
+
+    case = _swellendam_nadir(Path())
+    p = case.photo
+    lo, hi = np.percentile(p, [0.5, 99.5])
+    grey = (np.clip((p - lo) / (hi - lo), 0.0, 1.0) * 255.0).astype(np.float32)
+    photo = cv2.GaussianBlur(grey, (0, 0), blur_px)
+    kwargs, _ = ac.georegister_kwargs(case, "render")
+    res = georeg.georegister(
+        photo, case.ortho_path, case.dem_path, case.camera, case.approx, **kwargs
+    )
+    assert res.photo_level == 2
+    assert any("blurred" in w for w in res.warnings), res.warnings
+    err = ac.pose_errors(res, case.truth)
+    for axis in ac.AXES:
+        std = float(res.std[axis])
+        assert math.isfinite(std) and abs(err[axis]) <= 3.0 * std, (axis, err, dict(res.std))
