@@ -34,7 +34,9 @@ class SolveOptions:
         means, read decimated where the format allows: :func:`georeg.photo.read_photo_level`).
         ``"auto"`` (default) takes the coarsest level whose GSD at the approximate pose is
         still no coarser than the reference ortho's pixel (:func:`pyramid_level`): a photo
-        ten times finer than the reference is matched at level 3. Matches, their sigma and
+        ten times finer than the reference is matched at level 3; a photo blurred beyond
+        its pixel (measured on that level: :func:`georeg.photo.blur_sigma_px`) at the
+        coarser level whose pixel is its resolution, with a warning. Matches, their sigma and
         residuals are reported in full-resolution pixels; ``template_px``, ``min_sigma_px``
         and ``max_sigma_px`` are in pixels of the level matched.
     prediction : {"render", "plane"}
