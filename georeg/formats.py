@@ -799,6 +799,7 @@ def georeg_result_to_dict(
         "iterations": int(result.iterations),
         "photo_level": int(getattr(result, "photo_level", 0)),
         "template_px": int(getattr(result, "template_px", 0)),
+        "local_contrast": bool(getattr(result, "local_contrast", False)),
         "history": [
             {k: v if isinstance(v, int) else _sig(v, 6, d.enabled) for k, v in h.items()}
             for h in result.history

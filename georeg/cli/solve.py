@@ -258,6 +258,14 @@ def format_result(r: GeoregResult) -> str:
     "and keep them unless the pose they give is less certain (1: skip; faster).",
 )
 @click.option(
+    "--local-contrast",
+    type=click.Choice(["auto", "on", "off"]),
+    default="auto",
+    show_default=True,
+    help="Match the converged round once more on both images' local contrast (robust to "
+    "another band, season or sensor): 'auto' keeps the fit whose residuals are smaller.",
+)
+@click.option(
     "--photo-level",
     type=str,
     default="auto",
@@ -349,6 +357,7 @@ def solve_command(
     landmark_count: int,
     template_px: int | None,
     refine_template_scale: float,
+    local_contrast: str,
     photo_level: str,
     ortho_sigma: float | None,
     dem_sigma: float | None,
@@ -454,6 +463,7 @@ def solve_command(
             template_px=template_px,
             photo_level=level,
             refine_template_scale=refine_template_scale,
+            local_contrast=local_contrast,
             dem_nodata=dem_nodata,
             seed=seed,
             prediction=prediction,

@@ -248,6 +248,7 @@ def georegister(
     out = make_result(res, adj, camera, scene, out_crs, dem, record)
     out.photo_level = level
     out.template_px = rounds.template_px
+    out.local_contrast = solve.local_contrast_px > 0
     # A retried prior has its own warning (how far off it was); a global-search candidate's
     # image-anchored prior is not described by its sigmas alone.
     if first.prior in ("as given", _INVERTED) and approx.pose_cov is None:

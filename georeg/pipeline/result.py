@@ -76,6 +76,8 @@ class GeoregResult:
         quantity above is in full-resolution pixels all the same.
     template_px : int
         Side of the correlation templates of the final matches, in pixels of that level.
+    local_contrast : bool
+        Whether the final matches were fitted on local contrast (``SolveOptions.local_contrast``).
 
     Notes
     -----
@@ -109,6 +111,7 @@ class GeoregResult:
     warnings: list[str] = field(default_factory=list)
     photo_level: int = 0
     template_px: int = 0
+    local_contrast: bool = False
 
     @property
     def pose(self) -> Pose:

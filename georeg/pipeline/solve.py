@@ -604,7 +604,7 @@ class _Solve:
         (the same band, a gamma), the global fit uses all the signal and its matches agree
         better with one pose; where they are not (another band or season), the local fit's
         matches do, and their pose is closer to the truth (``bench/bench_accuracy.py``, Zion:
-        the local fit's residuals were smaller in 18 of 20 cross-band solves, the global
+        the local fit's residuals were smaller in 17 of 20 cross-band solves, the global
         fit's in 8 of 8 Swellendam renders)."""
         mode = self.opt.local_contrast
         if mode == "off" or legacy is not None:
