@@ -211,31 +211,47 @@ def suite_table(
         )
 
 
-def same_band_table(pairs: list[tuple[ac.Outcome, ac.Outcome]]) -> None:
+def same_band_table(rows: list[tuple[ac.Outcome, ac.Outcome, ac.Outcome | None]]) -> None:
     """The Zion photos solved against band 3 as well (:func:`accuracy_cases.zion_same_band`),
-    next to their band-4 solves: what the band pair costs, against the pipeline's own error."""
-    print("\n#### Control: the same photos against their own band (b3 -> b3)\n")
-    print("| case | b3->b4 horiz (GSD) | b3->b4 err/CRB | b3->b3 horiz (GSD) | b3->b3 err/CRB |")
-    print("|---|---|---|---|---|")
-    for r, c in pairs:
-        g = r.case.gsd_m
+    and against band 4 with ``local_contrast``, next to their band-4 solves: what the band
+    pair costs, against the pipeline's own error, and what the fit on local contrast changes
+    (accuracy and the coverage of its std)."""
+    has_lc = any(lc is not None for _, _, lc in rows)
+    print("\n#### Controls: the same photos against their own band (b3 -> b3)", end="")
+    print(", and against band 4 with local_contrast\n" if has_lc else "\n")
+    head = ["b3->b4", "b3->b3"] + (["b3->b4 local contrast"] if has_lc else [])
+    print("| case | " + " | ".join(f"{h} horiz (GSD) | {h} err/CRB" for h in head) + " |")
+    print("|---|" + "---|---|" * len(head))
+    for row in rows:
+        g = row[0].case.gsd_m
         cells = []
-        for o in (r, c):
-            cells += [f(o.horizontal_m / g, 4), f(o.crb_ratio(), 2)] if o.ok else ["FAILED", "-"]
-        print(f"| {r.case.name} | " + " | ".join(cells) + " |")
+        for o in row[: len(head)]:
+            if o is None or not o.ok:
+                cells += ["FAILED" if o is not None else "-", "-"]
+            else:
+                cells += [f(o.horizontal_m / g, 4), f(o.crb_ratio(), 2)]
+        print(f"| {row[0].case.name} | " + " | ".join(cells) + " |")
     line = []
-    for label, outs in (("b3->b4", [r for r, _ in pairs]), ("b3->b3", [c for _, c in pairs])):
-        ok = [o for o in outs if o.ok]
+    for j, label in enumerate(head):
+        outs = [row[j] for row in rows if row[j] is not None]
+        ok = [o for o in outs if o is not None and o.ok]
         hg = [o.horizontal_m / o.case.gsd_m for o in ok]
         crb = [x for x in (o.crb_ratio() for o in ok) if x is not None]
+        z = np.abs([v for o in ok for v in o.z_scores().values()])
+        cover = (
+            f", within 1 / 2 sd {100 * np.mean(z <= 1):.0f} / {100 * np.mean(z <= 2):.0f} %"
+            if z.size
+            else ""
+        )
         line.append(
             f"{label}: {len(outs) - len(ok)} failed, horizontal median {f(med(hg), 4)} / worst "
-            f"{f(worst(hg), 4)} GSD, err/CRB median {f(med(crb), 2)}"
+            f"{f(worst(hg), 4)} GSD, err/CRB median {f(med(crb), 2)}{cover}"
         )
     print("\n" + "; ".join(line))
     print(
-        "Same photos, DEM, poses and noise: the difference between the rows is what the two "
-        "bands differ by (their content, any band-to-band displacement), not the pipeline."
+        "Same photos, DEM, poses and noise: the difference between b3->b4 and b3->b3 is what "
+        "the two bands differ by (their content, any band-to-band displacement), not the "
+        "pipeline."
     )
 
 
@@ -559,7 +575,8 @@ def main() -> None:
     results: dict[str, list[tuple[ac.Outcome, ac.Outcome | None]]] = {}
     t_start = time.perf_counter()
     build_errors: list[str] = []
-    controls: list[tuple[ac.Outcome, ac.Outcome]] = []  # Zion: (b3 -> b4, b3 -> b3)
+    # Zion: (b3 -> b4, b3 -> b3, b3 -> b4 on local contrast)
+    controls: list[tuple[ac.Outcome, ac.Outcome, ac.Outcome | None]] = []
     for suite, build in case_specs(a.quick, a.seeds, tmp):
         t0 = time.perf_counter()
         try:
@@ -579,7 +596,13 @@ def main() -> None:
         p = ac.solve(case, "plane") if has_plane else None
         results.setdefault(suite, []).append((r, p))
         if suite == "zion":
-            controls.append((r, ac.solve(ac.zion_same_band(case), render)))
+            same = ac.solve(ac.zion_same_band(case), render)
+            lc = (
+                ac.solve(case, render, local_contrast=True)
+                if "local_contrast" in accepted
+                else None
+            )
+            controls.append((r, same, lc))
         msg = (
             f"h={r.horizontal_m / case.gsd_m:.3f} GSD att={r.attitude_deg:.4f}"
             if r.ok

@@ -175,30 +175,31 @@ def test_blurred_photo_solves_at_its_effective_resolution(blur_px: float) -> Non
         assert math.isfinite(std) and abs(err[axis]) <= 3.0 * std, (axis, err, dict(res.std))
 
 
-def test_the_fit_on_local_contrast_is_kept_where_the_bands_differ() -> None:
-    """The Zion render of band 3 solved against band 4 (vegetation and rock in other tones)
-    keeps the final fit on local contrast, and its error stays within 3 of its std on every
-    axis; the same photo against its own band keeps the fit on the photo itself, whose tones
-    are an affine function of the reference's. RESULT.json says which
-    (``local_contrast``)."""
+def test_the_fit_on_local_contrast_is_used_when_asked_and_said() -> None:
+    """The Zion render of band 3 solved against band 4 with ``local_contrast``: it solves,
+    each axis within 3 of its std, and RESULT.json says the final fit was on local contrast;
+    by default it is not."""
     if not ac.zion_available():
         pytest.skip(f"{ac.DATA} absent")
     import georeg
     from georeg.formats import georeg_result_to_dict
 
-    kept = {}
-    for name, case in (
-        ("cross", ac.zion_case(21)),
-        ("same", ac.zion_same_band(ac.zion_case(21))),
-    ):
-        kwargs, _ = ac.georegister_kwargs(case, "render")
+    case = ac.zion_case(21)
+    kwargs, _ = ac.georegister_kwargs(case, "render")
+    used = {}
+    for on in (True, False):
         res = georeg.georegister(
-            case.photo, case.ortho_path, case.dem_path, case.camera, case.approx, **kwargs
+            case.photo,
+            case.ortho_path,
+            case.dem_path,
+            case.camera,
+            case.approx,
+            local_contrast=on,
+            **kwargs,
         )
-        kept[name] = georeg_result_to_dict(res)["local_contrast"]
-        if name == "cross":
-            out = ac.solve(case, "render")
-            assert out.ok, out.error
-            for axis, z in out.z_scores().items():
-                assert abs(z) <= 3.0, (axis, out.err, out.std)
-    assert kept == {"cross": True, "same": False}
+        used[on] = georeg_result_to_dict(res)["local_contrast"]
+    assert used == {True: True, False: False}
+    out = ac.solve(case, "render", local_contrast=True)
+    assert out.ok, out.error
+    for axis, z in out.z_scores().items():
+        assert abs(z) <= 3.0, (axis, out.err, out.std)

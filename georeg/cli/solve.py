@@ -258,12 +258,11 @@ def format_result(r: GeoregResult) -> str:
     "and keep them unless the pose they give is less certain (1: skip; faster).",
 )
 @click.option(
-    "--local-contrast",
-    type=click.Choice(["auto", "on", "off"]),
-    default="auto",
+    "--local-contrast/--no-local-contrast",
+    default=False,
     show_default=True,
-    help="Match the converged round once more on both images' local contrast (robust to "
-    "another band, season or sensor): 'auto' keeps the fit whose residuals are smaller.",
+    help="Fit the final matches on both images' local contrast: for a reference in another "
+    "band, season or sensor (not for a mosaic of other views of the same scene).",
 )
 @click.option(
     "--photo-level",
@@ -357,7 +356,7 @@ def solve_command(
     landmark_count: int,
     template_px: int | None,
     refine_template_scale: float,
-    local_contrast: str,
+    local_contrast: bool,
     photo_level: str,
     ortho_sigma: float | None,
     dem_sigma: float | None,

@@ -80,11 +80,12 @@ class SolveOptions:
         many times larger, and the larger ones are kept unless the pose std from their matches
         is clearly worse (:data:`WIDER_TEMPLATE_MARGIN`); ``RESULT.json``'s ``template_px``
         says which. None (or 1) keeps the first size.
-    local_contrast : {"auto", "on", "off"}
-        The converged round is matched once more on both images' local contrast (robust to
-        tones that differ non-linearly: another band, season or sensor;
-        :mod:`georeg.features.locate`): ``"auto"`` keeps whichever fit's consensus residuals
-        are smaller, ``"on"`` always the local one, ``"off"`` never runs it.
+    local_contrast : bool
+        Match the converged round once more on both images' local contrast, and keep it
+        (:mod:`georeg.features.locate`): for a reference in another band, season or sensor,
+        whose tones are not an affine function of the photo's over a template. Off by
+        default: where the photo and the reference differ by the view instead (a mosaic of
+        other frames) it makes the pose worse (``docs/conventions.md``).
     search_area : (minx, miny, maxx, maxy), optional
         Without an approximate pose: where the camera may be, in ``search_crs`` (default the
         ortho's CRS); default the whole ortho.
@@ -117,7 +118,7 @@ class SolveOptions:
     frame_correlation: float = 0.5
     interior_sigma: tuple[float, ...] | None = None
     refine_template_scale: float | None = 2.0
-    local_contrast: str = "auto"
+    local_contrast: bool = False
     search_area: tuple[float, float, float, float] | None = None
     search_crs: Any = None
     height_range: tuple[float, float] | None = None
@@ -127,10 +128,8 @@ class SolveOptions:
     def __post_init__(self) -> None:
         if self.prediction not in ("render", "plane"):
             raise InputError(f"prediction must be 'render' or 'plane', got {self.prediction!r}")
-        if self.local_contrast not in ("auto", "on", "off"):
-            raise InputError(
-                f"local_contrast must be 'auto', 'on' or 'off', got {self.local_contrast!r}"
-            )
+        if not isinstance(self.local_contrast, bool):
+            raise InputError(f"local_contrast must be True or False, got {self.local_contrast!r}")
         lv = self.photo_level
         if not (lv == "auto" or (isinstance(lv, int) and not isinstance(lv, bool) and lv >= 0)):
             raise InputError(f"photo_level must be 'auto' or a level >= 0, got {lv!r}")

@@ -595,19 +595,19 @@ class _Solve:
     def contrast(
         self, r: _Rounds, scene: Scene, legacy: tuple[Raster, Raster] | None
     ) -> tuple[_Solve, _Rounds]:
-        """The converged round matched once more on local contrast (:mod:`georeg.features.locate`)
-        at the final pose and windows; with ``local_contrast="auto"`` the local fit is kept
-        (for this round and the ones after it) when its consensus residuals are smaller
-        (:func:`_agrees_better`), with ``"on"`` always.
+        """With ``local_contrast``: the converged round matched once more on local contrast
+        (:mod:`georeg.features.locate`) at the final pose and windows, and kept for this round
+        and the ones after it (unless it fails, or its consensus is not trustworthy).
 
-        Where the photo's tones are an affine function of the reference's over a template
-        (the same band, a gamma), the global fit uses all the signal and its matches agree
-        better with one pose; where they are not (another band or season), the local fit's
-        matches do, and their pose is closer to the truth (``bench/bench_accuracy.py``, Zion:
-        the local fit's residuals were smaller in 17 of 20 cross-band solves, the global
-        fit's in 8 of 8 Swellendam renders)."""
-        mode = self.opt.local_contrast
-        if mode == "off" or legacy is not None:
+        It is an option, not a default, because the consensus cannot tell when it helps. On
+        the bench's cross-band Zion renders the local fit's pose was closer to the truth
+        (20 solves: horizontal median 0.089 -> 0.059 GSD) and its residuals smaller; on the
+        leave-one-out NGI and drone frames its residuals were smaller too, in every solve, but
+        its poses were further from the truth (NGI median 0.19 -> 0.22 GSD, worst 0.31 ->
+        0.42). It weighs edges, and there the edges that differ are those of buildings and
+        trees seen from another view, displaced the same way across the frame, which
+        residuals do not show."""
+        if not self.opt.local_contrast or legacy is not None:
             return self, r
         gsd = _photo_gsd(r.pose, self.camera, scene.dem)
         # One resolution cell of the coarser of photo and reference.
@@ -623,33 +623,7 @@ class _Solve:
             return self, r
         if res.sigma0 > self.opt.max_sigma0:
             return self, r
-        if mode == "auto":
-            adj = adjust_pose(r.res, r.good, self.camera, scene, self.interior_sigma)
-            adj_l = adjust_pose(res, good, self.camera, scene, self.interior_sigma)
-            if not _agrees_better((adj_l, res, good), (adj, r.res, r.good)):
-                return self, r
         return local, replace(r, res=res, good=good, matches=matches, pose=res.pose)
-
-
-def _agrees_better(
-    a: tuple[Adjustment, Resection, list[Match]], b: tuple[Adjustment, Resection, list[Match]]
-) -> bool:
-    """Whether adjustment ``a``'s consensus residuals are smaller than ``b``'s (each with the
-    resection and matches it adjusted): the median residual length (px) over the landmarks
-    both kept (all of each's when fewer than :data:`MIN_CONSENSUS` are common)."""
-
-    def lengths(adj: Adjustment, res: Resection, good: list[Match]) -> dict[str, float]:
-        ids = [good[i].landmark_id for i in np.nonzero(res.inliers)[0]]
-        keep = adj.inliers if len(adj.inliers) == len(ids) else np.ones(len(ids), bool)
-        r = np.hypot(*adj.residuals_px.T)
-        return {i: float(x) for i, x, k in zip(ids, r, keep, strict=True) if k}
-
-    la, lb = lengths(*a), lengths(*b)
-    both = la.keys() & lb.keys()
-    if len(both) >= MIN_CONSENSUS:
-        la = {k: la[k] for k in both}
-        lb = {k: lb[k] for k in both}
-    return bool(np.median(list(la.values())) < np.median(list(lb.values())))
 
 
 def _undistorted_photo(
