@@ -26,7 +26,8 @@ filter commutes with the shift (``L`` is translation-equivariant) and the fixed 
 same. ``f`` keeps flat, noise-only areas from being amplified to unit contrast: at least twice
 the photo's noise sigma (Immerkaer's estimate) for the photo, and half the median local
 standard deviation of each patch for both. The local model costs precision where the affine
-one holds; :mod:`georeg.pipeline` chooses between the two by their consensus residuals.
+one holds (``georegister(local_contrast=True)`` asks for it; ``docs/conventions.md`` has what
+it changed on the bench).
 
 The match covariance is the Cramér-Rao bound of the shift, ``N^-1 (J^T C J) N^-1`` with
 ``J = b grad R``, ``N = J^T J`` and ``C`` the residuals' autocovariance estimated from the patch

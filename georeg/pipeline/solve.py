@@ -601,7 +601,7 @@ class _Solve:
 
         It is an option, not a default, because the consensus cannot tell when it helps. On
         the bench's cross-band Zion renders the local fit's pose was closer to the truth
-        (20 solves: horizontal median 0.089 -> 0.059 GSD) and its residuals smaller; on the
+        (20 solves: horizontal median 0.089 -> 0.064 GSD) and its residuals smaller; on the
         leave-one-out NGI and drone frames its residuals were smaller too, in every solve, but
         its poses were further from the truth (NGI median 0.19 -> 0.22 GSD, worst 0.31 ->
         0.42). It weighs edges, and there the edges that differ are those of buildings and
