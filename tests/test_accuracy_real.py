@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import accuracy_cases as ac
 import pytest
@@ -128,20 +129,26 @@ def test_a_photo_too_blurred_to_match_is_not_said_to_have_a_dem_in_feet() -> Non
     over half)."""
     if not ac.swellendam_available():
         pytest.skip(f"{ac.DATA} absent")
-    import cv2
-    import numpy as np
-
-    case = _swellendam_nadir(Path())
-    p = case.photo
-    lo, hi = np.percentile(p, [0.5, 99.5])
-    grey = (np.clip((p - lo) / (hi - lo), 0.0, 1.0) * 255.0).astype(np.float32)
+    case, photo = _blurred_nadir(6.0)
     # At full resolution (photo_level 0): the automatic level matches this photo at level 2,
     # where it solves (test_blurred_photo_solves_at_its_effective_resolution).
-    out = ac.solve(case, "render", photo=cv2.GaussianBlur(grey, (0, 0), 6.0), photo_level=0)
+    out = ac.solve(case, "render", photo=photo, photo_level=0)
     if out.ok:  # a solve must then be right within its std
         assert all(abs(z) <= 3.0 for z in out.z_scores().values()), (out.err, out.std)
         return
     assert "look like feet" not in out.error, out.error
+
+
+def _blurred_nadir(sigma_px: float) -> tuple[ac.AccuracyCase, Any]:
+    """The Swellendam nadir render, stretched to 8-bit grey and blurred by a Gaussian of
+    ``sigma_px``."""
+    import cv2
+    import numpy as np
+
+    case = _swellendam_nadir(Path())
+    lo, hi = np.percentile(case.photo, [0.5, 99.5])
+    grey = (np.clip((case.photo - lo) / (hi - lo), 0.0, 1.0) * 255.0).astype(np.float32)
+    return case, cv2.GaussianBlur(grey, (0, 0), sigma_px)
 
 
 @pytest.mark.parametrize("blur_px", [5.0, 6.0])
@@ -153,16 +160,9 @@ def test_blurred_photo_solves_at_its_effective_resolution(blur_px: float) -> Non
     where every axis is within 3 reported sigma."""
     if not ac.swellendam_available():
         pytest.skip(f"{ac.DATA} absent")
-    import cv2
-    import numpy as np
-
     import georeg
 
-    case = _swellendam_nadir(Path())
-    p = case.photo
-    lo, hi = np.percentile(p, [0.5, 99.5])
-    grey = (np.clip((p - lo) / (hi - lo), 0.0, 1.0) * 255.0).astype(np.float32)
-    photo = cv2.GaussianBlur(grey, (0, 0), blur_px)
+    case, photo = _blurred_nadir(blur_px)
     kwargs, _ = ac.georegister_kwargs(case, "render")
     res = georeg.georegister(
         photo, case.ortho_path, case.dem_path, case.camera, case.approx, **kwargs

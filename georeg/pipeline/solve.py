@@ -568,17 +568,13 @@ class _Solve:
         h, w = self.img.shape
         if tp <= self.template_px or 2 * tp > min(h, w):
             return r, adj
-        wide = replace(self, template_px=tp)
+        again = replace(self, template_px=tp).once_more(r, scene, legacy, "wider templates")
+        if again is None:
+            return r, adj
+        matches, good, res = again
         try:
-            label = f"matching round {r.iterations + 1} (wider templates)"
-            # At the converged pose every prediction is good to a fraction of a pixel: each
-            # fit starts at the whole-pixel peak, and its first render is the prediction.
-            matches = wide.match(r.pose, scene, r.lms, r.sig, legacy, label, aligned=True)
-            good, res = wide.resect(matches)
             adj_w = adjust_pose(res, good, self.camera, scene, self.interior_sigma)
         except (ResectionError, DegenerateInputError):
-            return r, adj
-        if res.sigma0 > self.opt.max_sigma0:
             return r, adj
         s1, s2 = _matching_std_m(adj), _matching_std_m(adj_w)
         if s2 > WIDER_TEMPLATE_MARGIN * s1:
@@ -615,15 +611,29 @@ class _Solve:
         if not math.isfinite(s):
             return self, r
         local = replace(self, local_contrast_px=s)
-        try:
-            label = f"matching round {r.iterations + 1} (local contrast)"
-            matches = local.match(r.pose, scene, r.lms, r.sig, legacy, label, aligned=True)
-            good, res = local.resect(matches)
-        except (ResectionError, DegenerateInputError):
+        again = local.once_more(r, scene, legacy, "local contrast")
+        if again is None:
             return self, r
-        if res.sigma0 > self.opt.max_sigma0:
-            return self, r
+        matches, good, res = again
         return local, replace(r, res=res, good=good, matches=matches, pose=res.pose)
+
+    def once_more(
+        self, r: _Rounds, scene: Scene, legacy: tuple[Raster, Raster] | None, what: str
+    ) -> tuple[list[Match], list[Match], Resection] | None:
+        """The converged round ``r`` matched and resected once more with these settings
+        (``what`` names them in the progress): (matches, good ones, resection), or None when
+        it fails or its consensus is not trustworthy (``max_sigma0``)."""
+        try:
+            label = f"matching round {r.iterations + 1} ({what})"
+            # At the converged pose every prediction is good to a fraction of a pixel: each
+            # fit starts at the whole-pixel peak, and its first render is the prediction.
+            matches = self.match(r.pose, scene, r.lms, r.sig, legacy, label, aligned=True)
+            good, res = self.resect(matches)
+        except (ResectionError, DegenerateInputError):
+            return None
+        if res.sigma0 > self.opt.max_sigma0:
+            return None
+        return matches, good, res
 
 
 def _undistorted_photo(
