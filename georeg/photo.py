@@ -870,9 +870,10 @@ def blur_sigma_px(img: NDArray[Any]) -> float:
     Laplacian, Immerkaer 1996), so that flat or texture-poor areas give no points rather than
     noise. The median of ``t^2`` over the points, less ``s^2``, is ``sigma^2``: the median
     is robust to the points that are not isolated steps (lines, corners, close edge pairs),
-    which read narrower or wider. A blur beyond :data:`_MAX_LEVEL_BLUR_PX` is measured again
-    on the image decimated by 2 (block means; their box adds 1/12 pixel^2 of variance, taken
-    out), where its edges are narrow enough to read.
+    which read narrower or wider. The image is then measured again decimated by 2 (block
+    means, whose box variance is taken out), down to 128 pixels, while its edges there still
+    read at least :data:`_MIN_LEVEL_BLUR_PX` wide: a wide blur reads best where its edges are
+    a few pixels across, and the coarsest level that resolves it gives the estimate.
 
     Parameters
     ----------
