@@ -119,6 +119,22 @@ def test_solve_result_fields(solved: tuple[dict, str, str]) -> None:
             assert r["reason"], r["id"]
     assert all(r["residual_px"] < 2.0 for r in inl)
     assert "camera centre" in stdout and "wrote" in stdout
+    assert d["local_contrast"] is False
+
+
+def test_local_contrast_from_the_command_line(tmp_path: Path) -> None:
+    """``--local-contrast`` reaches the solve: RESULT.json says the final fit was on local
+    contrast (the default run above says it was not), and the pose is still within a GSD of
+    the truth (the sample's photo and ortho share their tones, so the option costs some
+    precision there, not the pose)."""
+    out = tmp_path / "RESULT.json"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(_args(_files(), "--local-contrast", "--quiet", "--out", str(out)))
+    assert code == 0, err.getvalue()
+    d = read_valid(out)
+    assert d["local_contrast"] is True
+    _check_close_to_truth(d)
 
 
 def test_progress_is_one_line_per_stage(solved: tuple[dict, str, str]) -> None:
