@@ -122,11 +122,10 @@ def test_drone_frame_against_a_too_coarse_reference(frame: str, tmp_path: Path) 
 
 def test_a_photo_too_blurred_to_match_is_not_said_to_have_a_dem_in_feet() -> None:
     """The Swellendam nadir render blurred by a 6 px Gaussian, matched at full resolution:
-    nothing matched, and one
-    diagnosis round with the DEM's heights read as feet found a consensus of 11 of 146
-    landmarks, which was taken for proof that the DEM was in feet (an InputError). A cause
-    is named only on a consensus of a fifth of the landmarks (the DEM really in feet gives
-    over half)."""
+    nothing matched, and one diagnosis round with the DEM's heights read as feet found a
+    consensus of 11 of 146 landmarks, which was taken for proof that the DEM was in feet (an
+    InputError). A cause is named only on a consensus of a fifth of the landmarks (the DEM
+    really in feet gives over half)."""
     if not ac.swellendam_available():
         pytest.skip(f"{ac.DATA} absent")
     case, photo = _blurred_nadir(6.0)
@@ -154,10 +153,10 @@ def _blurred_nadir(sigma_px: float) -> tuple[ac.AccuracyCase, Any]:
 @pytest.mark.parametrize("blur_px", [5.0, 6.0])
 def test_blurred_photo_solves_at_its_effective_resolution(blur_px: float) -> None:
     """The Swellendam nadir render (GSD 1.5 m, at level 0 by the GSD rule: the ortho's pixel
-    is 0.5 m) blurred by a Gaussian of 5 or 6 px. At full resolution the 5 px photo solved
-    with a z error of 6.6 sigma and the 6 px one matched nothing; its edges read as a
-    4.7-5.6 px blur, whose level is 2 (pixels of 4: ``floor(log2(blur / SHARP_PSF_PX))``),
-    where every axis is within 3 reported sigma."""
+    is 2.5e-5 degrees, about 2.5 m) blurred by a Gaussian of 5 or 6 px. At full resolution
+    the 5 px photo solved with a z error of 6.6 sigma and the 6 px one matched nothing; its
+    edges read as a 4.7-5.6 px blur, whose level is 2 (pixels of 4:
+    ``floor(log2(blur / SHARP_PSF_PX))``), where every axis is within 3 reported sigma."""
     if not ac.swellendam_available():
         pytest.skip(f"{ac.DATA} absent")
     import georeg
