@@ -72,8 +72,9 @@ WIDER_TEMPLATE_MARGIN = 1.2
 #: cases (exp(-1.5^2)).
 WIDER_TEMPLATE_CONSISTENCY = 1.5
 #: Gaussian sigma of the local contrast, in resolution cells of the coarser of photo and
-#: reference: Zion's cross-band renders (30 m reference, 20 m photo) solved to rms 0.089,
-#: 0.078 and 0.079 GSD at 0.67, 1 and 1.7 cells, against 0.102 on the photo itself.
+#: reference: Zion's 20 cross-band renders (30 m reference, 20 m photo), fitted on local
+#: contrast in every round, solved to rms 0.089, 0.078 and 0.079 GSD at 0.67, 1 and 1.7
+#: cells, against 0.102 on the photo itself.
 LOCAL_CONTRAST_CELLS = 1.0
 
 
