@@ -45,6 +45,7 @@ multi-band TIFF without an RGB photometric tag, which OpenCV misread, now gives 
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import tempfile
@@ -787,6 +788,30 @@ _MIN_BLUR_SIDE_PX = 128
 _BLUR_TILE_PX = 512
 
 
+def _noise_response(img: NDArray[Any]) -> NDArray[np.float32]:
+    """The response of the interior pixels of ``img`` (h - 2, w - 2) to Immerkaer's 3x3 mask
+    ``[1 -2 1; -2 4 -2; 1 -2 1]`` (J. Immerkaer, "Fast noise variance estimation", CVIU 64(2),
+    1996): it cancels locally linear structure, and on white noise of sigma ``s`` it is a
+    zero-mean normal of std ``6 s``."""
+    import cv2
+
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    r = cv2.filter2D(np.asarray(img, dtype=np.float32), cv2.CV_32F, k)
+    return np.asarray(r[1:-1, 1:-1])
+
+
+def noise_sigma(img: NDArray[Any]) -> float:
+    """White-noise sigma of a grey image (its grey levels), by Immerkaer's estimate: the mean
+    absolute response to his mask (:func:`_noise_response`) times ``sqrt(pi / 2) / 6``.
+    Texture raises it a little: it bounds the noise from above. 0 for an image smaller than
+    3 x 3."""
+    a = np.asarray(img)
+    if a.ndim != 2 or min(a.shape) < 3:
+        return 0.0
+    r = _noise_response(a)
+    return float(math.sqrt(math.pi / 2.0) / 6.0 * np.mean(np.abs(r), dtype=np.float64))
+
+
 def _derivative_kernels(s: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Sampled Gaussian of scale ``s`` (sum 1) and its derivative (unit response to a ramp)."""
     r = int(np.ceil(4 * s))
@@ -813,13 +838,7 @@ def _edge_widths(img: NDArray[np.float32], bad: NDArray[np.bool_] | None) -> NDA
     # median of its absolute response, / 0.6745, is its std on noise; textured photos read
     # high, which only raises the threshold. The noise's gradient std is its std times the
     # derivative filter's L2 norm (the Gaussian's norm times the derivative's).
-    lap = cv2.filter2D(
-        img,
-        cv2.CV_32F,
-        np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32),
-        borderType=cv2.BORDER_REFLECT,
-    )
-    noise = float(np.median(np.abs(lap[1:-1, 1:-1]))) / 0.6745 / 6.0
+    noise = float(np.median(np.abs(_noise_response(img)))) / 0.6745 / 6.0
     noise_grad = noise * float(np.linalg.norm(g) * np.linalg.norm(d))
     m = int(np.ceil(4 * s)) + 1  # the filters' reach: the border's values are reflections
     c = mag[m:-m, m:-m]

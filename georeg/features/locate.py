@@ -24,7 +24,7 @@ Gaussian-weighted standard deviation after removing the local mean,
 computed on the photo patch and on each re-rendered template after rendering, so that the
 filter commutes with the shift (``L`` is translation-equivariant) and the fixed point is the
 same. ``f`` keeps flat, noise-only areas from being amplified to unit contrast: at least twice
-the photo's noise sigma (Immerkaer's estimate) for the photo, and half the median local
+the photo's noise sigma (:func:`georeg.photo.noise_sigma`) for the photo, and half the median local
 standard deviation of each patch for both. The local model costs precision where the affine
 one holds (``georegister(local_contrast=True)`` asks for it; ``docs/conventions.md`` has what
 it changed on the bench).
@@ -50,6 +50,7 @@ from .._options import merge_options
 from ..camera import Camera, Pose
 from ..errors import InputError
 from ..geo.scene import Scene
+from ..photo import noise_sigma
 from .matching import (
     Match,
     _coarsest_level,
@@ -66,7 +67,7 @@ from .prediction import Prediction, render_templates
 from .radiometry import GainField, fit_gain_field
 from .subpixel import parabola_peak
 
-__all__ = ["MatchOptions", "local_contrast", "match_rendered", "noise_sigma", "shift_covariance"]
+__all__ = ["MatchOptions", "local_contrast", "match_rendered", "shift_covariance"]
 
 
 @dataclass(frozen=True)
@@ -588,22 +589,6 @@ def _photo_patch(
     P[b0 - v0 : b1 - v0, a0 - u0 : a1 - u0] = img[b0:b1, a0:a1]
     m[b0 - v0 : b1 - v0, a0 - u0 : a1 - u0] = True
     return P, m
-
-
-def noise_sigma(img: NDArray[np.floating]) -> float:
-    """White-noise sigma of an image (grey levels), by Immerkaer's Laplacian-difference
-    estimate (J. Immerkaer, "Fast noise variance estimation", CVIU 64(2), 1996): the mean
-    absolute response to the 3x3 mask ``[1 -2 1; -2 4 -2; 1 -2 1]``, which cancels locally
-    linear structure, times ``sqrt(pi / 2) / 6``. Texture raises it a little: it bounds the
-    noise from above."""
-    import cv2
-
-    a = np.asarray(img, dtype=np.float32)
-    if a.ndim != 2 or min(a.shape) < 3:
-        return 0.0
-    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
-    r = cv2.filter2D(a, cv2.CV_32F, k)[1:-1, 1:-1]
-    return float(math.sqrt(math.pi / 2.0) / 6.0 * np.mean(np.abs(r), dtype=np.float64))
 
 
 def local_contrast(

@@ -209,7 +209,7 @@ def test_noise_sigma_reads_white_noise_on_a_ramp() -> None:
     """Immerkaer's mask cancels locally linear structure: on a ramp plus white noise of sigma
     4 it reads 4. Its estimate is a mean of |r| over ~2.5e5 pixels whose responses correlate
     over 3x3 neighbourhoods; a relative standard error of well under 1 %: 3 % allowed."""
-    from georeg.features.locate import noise_sigma
+    from georeg.photo import noise_sigma
 
     rng = np.random.default_rng(6)
     v, u = np.mgrid[0:500, 0:500]
