@@ -744,23 +744,15 @@ def _resect(
     )
 
 
-def _auto_level(
-    photo: str | Path | NDArray[Any],
-    camera: Camera,
-    scene: Scene,
-    pose0: Pose,
-    dem: str | Path,
-    blur_px: float = float("nan"),
-) -> int:
-    """:func:`pyramid_level` at the approximate pose, for a photo blurred by ``blur_px``
-    (full-resolution pixels; NaN: not measured); 0 when the camera is at or below the
-    terrain (no GSD to speak of: :func:`_check_camera_height` names the mistake)."""
+def _auto_gsd(camera: Camera, scene: Scene, pose0: Pose, dem: str | Path) -> float | None:
+    """The photo's GSD at the approximate pose, for :func:`pyramid_level`; None when the
+    camera is at or below the terrain (no GSD to speak of: :func:`_check_camera_height`
+    names the mistake, at level 0)."""
     terrain, known = _terrain_under(scene, pose0)
     z = float(pose0.center[2])
     if diagnose.camera_below_terrain(z, terrain, str(dem), known) is not None:
-        return 0
-    gsd = _photo_gsd(pose0, camera, scene.dem)
-    return pyramid_level(gsd, scene.ortho.resolution_m, camera.size, photo, blur_px)
+        return None
+    return _photo_gsd(pose0, camera, scene.dem)
 
 
 def _auto_photo(
@@ -774,13 +766,17 @@ def _auto_photo(
     """The photo at the automatic level (:func:`load_photo`'s image, level camera and
     template, the level, a note for the warnings or None).
 
-    The GSD's level is read and the photo's blur measured on it (:func:`level_blur_px`, on
-    pixels already read); a photo blurred beyond its level's pixel is read again at the
-    level its blur gives. A sharp photo keeps the GSD's level, read once."""
-    level = _auto_level(photo, camera, scene, pose0, dem)
+    The GSD's level (:func:`pyramid_level`) is read and the photo's blur measured on it
+    (:func:`level_blur_px`, on pixels already read); a photo blurred beyond its level's pixel
+    is read again at the level its blur gives. A sharp photo keeps the GSD's level, read once."""
+    gsd = _auto_gsd(camera, scene, pose0, dem)
+    res = scene.ortho.resolution_m
+    level = 0 if gsd is None else pyramid_level(gsd, res, camera.size, photo)
     img, level_camera, tpx = load_photo(photo, camera, template_px, level)
+    if gsd is None:
+        return img, level_camera, tpx, level, None
     blur = level_blur_px(img, level)
-    coarser = _auto_level(photo, camera, scene, pose0, dem, blur)
+    coarser = pyramid_level(gsd, res, camera.size, photo, blur)
     if coarser <= level:
         return img, level_camera, tpx, level, None
     img, level_camera, tpx = load_photo(photo, camera, template_px, coarser)
